@@ -1,0 +1,1 @@
+"""Linear analysis of operating-point linearizations (modes, frequency response, Campbell)."""

@@ -1,0 +1,1 @@
+"""Nonlinear analysis: engine excitation, harmonic balance and the time-domain simulator."""

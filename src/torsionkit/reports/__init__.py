@@ -1,0 +1,1 @@
+"""Figures and design-review reports, built from result objects only."""

@@ -1,0 +1,49 @@
+"""The model description: components, assembly, model files and the command line."""
+
+from torsionkit.toolkit.assembly import Constraint, Drivetrain, Element, assemble
+from torsionkit.toolkit.components import (
+    GROUND,
+    Backlash,
+    Clutch,
+    Differential,
+    Drag,
+    Gearbox,
+    GearboxGear,
+    GearPair,
+    Housing,
+    Inertia,
+    Isolator,
+    IsolatorStage,
+    Shaft,
+    Vehicle,
+)
+from torsionkit.toolkit.engine_spec import Engine
+from torsionkit.toolkit.model import VehicleModel
+from torsionkit.toolkit.modelfile import model_from_dict, model_to_dict, read_model, write_model
+
+__all__ = [
+    "GROUND",
+    "Backlash",
+    "Clutch",
+    "Constraint",
+    "Differential",
+    "Drag",
+    "Drivetrain",
+    "Element",
+    "Engine",
+    "GearPair",
+    "Gearbox",
+    "GearboxGear",
+    "Housing",
+    "Inertia",
+    "Isolator",
+    "IsolatorStage",
+    "Shaft",
+    "Vehicle",
+    "VehicleModel",
+    "assemble",
+    "model_from_dict",
+    "model_to_dict",
+    "read_model",
+    "write_model",
+]

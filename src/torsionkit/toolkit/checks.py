@@ -1,0 +1,204 @@
+"""Checks of a validated model that single fields cannot make: names, references, topology.
+
+:func:`check_model` returns every problem found; it assembles the model in every gear (and
+neutral) with fixed and flexible mounts, so a fault that shows in one configuration only is found.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from torsionkit.errors import ConfigurationError, ModelError, Problem
+from torsionkit.toolkit.components import (
+    GROUND,
+    Backlash,
+    Clutch,
+    Differential,
+    Drag,
+    Gearbox,
+    GearPair,
+    Housing,
+    Inertia,
+    Isolator,
+    Shaft,
+    Vehicle,
+)
+from torsionkit.toolkit.engine_spec import Engine
+from torsionkit.toolkit.model import VehicleModel
+
+_SINGLETONS = (Engine, Gearbox, Vehicle, Housing)
+
+
+def dof_names(model: VehicleModel) -> list[str]:
+    """Names of all DOFs the model's components create, in any configuration."""
+    names: list[str] = []
+    for c in model.components:
+        if isinstance(c, Inertia | Vehicle | Housing) or (
+            isinstance(c, Engine) and c.cylinder_nodes is None
+        ):
+            names.append(c.name)
+        elif isinstance(c, Gearbox):
+            names.extend(f"gear{g.number}.free" for g in c.gears)
+    return names
+
+
+def _generated_names(c) -> list[str]:
+    if isinstance(c, Gearbox):
+        out = []
+        for g in c.gears:
+            out += [
+                f"gear{g.number}.free",
+                f"gear{g.number}.mesh",
+                f"gear{g.number}.sync",
+                f"gear{g.number}.drag",
+            ]
+        return out
+    return []
+
+
+def _references(c) -> list[tuple[str, str]]:
+    """(field, referenced name) pairs of a component."""
+    if isinstance(c, Shaft | Isolator | Backlash | Clutch):
+        return [("upstream", c.upstream), ("downstream", c.downstream)]
+    if isinstance(c, GearPair):
+        return [("drive", c.drive), ("driven", c.driven)]
+    if isinstance(c, Gearbox):
+        return [("input_shaft", c.input_shaft), ("output_shaft", c.output_shaft)]
+    if isinstance(c, Drag):
+        return [("dof", c.dof), ("relative_to", c.relative_to)]
+    if isinstance(c, Differential):
+        return [("case", c.case), ("left", c.left), ("right", c.right)]
+    if isinstance(c, Vehicle):
+        return [(f"wheels[{k}]", w) for k, w in enumerate(c.wheels, start=1)]
+    if isinstance(c, Engine) and c.cylinder_nodes is not None:
+        return [(f"cylinder_nodes[{k}]", w) for k, w in enumerate(c.cylinder_nodes, start=1)]
+    return []
+
+
+def check_model(model: VehicleModel, base_dir: Path | None = None) -> list[Problem]:
+    """Return every problem of a field-validated model (empty list: the model is sound)."""
+    problems: list[Problem] = []
+    problems += _name_problems(model)
+    problems += _singleton_problems(model)
+    problems += _reference_problems(model)
+    problems += _file_problems(model, base_dir)
+    if problems:
+        return problems
+    problems += _configuration_problems(model)
+    return problems
+
+
+def _name_problems(model: VehicleModel) -> list[Problem]:
+    seen: dict[str, str] = {}
+    problems = []
+    for index, c in enumerate(model.components, start=1):
+        for name in [c.name, *_generated_names(c)]:
+            if name in (GROUND, "housing") and not isinstance(c, Housing):
+                problems.append(
+                    Problem(f"component '{c.name}' > name", f"{name!r} is a reserved name", name)
+                )
+            elif name in seen:
+                problems.append(
+                    Problem(
+                        f"component '{c.name}' > name",
+                        f"duplicate name: component[{index}] ({c.type}) has the name of "
+                        f"{seen[name]}",
+                        name,
+                    )
+                )
+            else:
+                seen[name] = f"component[{index}] ({c.type}) '{c.name}'"
+    return problems
+
+
+def _singleton_problems(model: VehicleModel) -> list[Problem]:
+    problems = []
+    for cls in _SINGLETONS:
+        found = model.of_type(cls)
+        if len(found) > 1:
+            problems.append(
+                Problem(
+                    f"component '{found[1].name}'",
+                    f"a model holds at most one {cls.__name__.lower()} (also: '{found[0].name}')",
+                )
+            )
+    return problems
+
+
+def _reference_problems(model: VehicleModel) -> list[Problem]:
+    dofs = set(dof_names(model))
+    has_housing = bool(model.of_type(Housing))
+    referenced: set[str] = set()
+    problems = []
+    for c in model.components:
+        for field, target in _references(c):
+            referenced.add(target)
+            ok = target in dofs or target == GROUND
+            if target == "housing" and (has_housing or isinstance(c, Drag)):
+                ok = True
+            if not ok:
+                problems.append(
+                    Problem(
+                        f"component '{c.name}' > {field}",
+                        f"no DOF of that name (DOFs: {', '.join(sorted(dofs)) or 'none'}; "
+                        "or 'ground')",
+                        target,
+                    )
+                )
+    engine = model.engine
+    if engine is not None and engine.cylinder_nodes is None:
+        referenced.add(engine.name)
+    box = model.gearbox
+    if box is not None:
+        referenced.update(f"gear{g.number}.free" for g in box.gears)
+    vehicle = model.of_type(Vehicle)
+    housing = model.of_type(Housing)
+    referenced.update(c.name for c in (*vehicle, *housing))
+    for c in model.of_type(Inertia):
+        if c.name not in referenced:
+            problems.append(
+                Problem(f"component '{c.name}'", "this inertia is not connected to anything")
+            )
+    return problems
+
+
+def _file_problems(model: VehicleModel, base_dir: Path | None) -> list[Problem]:
+    engine = model.engine
+    if engine is None or engine.excitation is None or base_dir is None:
+        return []
+    problems = []
+    for field in ("curve_file", "peak_file"):
+        name = getattr(engine.excitation, field)
+        if not (base_dir / name).is_file():
+            problems.append(
+                Problem(f"component '{engine.name}' > excitation > {field}", "file not found", name)
+            )
+    return problems
+
+
+def _configuration_problems(model: VehicleModel) -> list[Problem]:
+    from torsionkit.toolkit.assembly import assemble
+
+    box = model.gearbox
+    gears: list = ["neutral", *(g.number for g in box.gears)] if box else [None]
+    numbers = [g.number for g in box.gears] if box else []
+    if box is not None and model.gear not in (None, "neutral", *numbers):
+        return [Problem("gear", f"no such gear in '{box.name}'", model.gear)]
+    if box is None and model.gear not in (None, "neutral"):
+        return [Problem("gear", "the model has no gearbox", model.gear)]
+    problems: list[Problem] = []
+    seen: set[str] = set()
+    for gear in gears:
+        for mounts in ("fixed", "flexible"):
+            try:
+                assemble(model, gear, mounts)
+            except ModelError as exc:
+                for p in exc.problems:
+                    where = f"gear {gear}, mounts {mounts}" if box else f"mounts {mounts}"
+                    key = p.format()
+                    if key not in seen:
+                        seen.add(key)
+                        problems.append(Problem(p.field, f"{p.message} [{where}]", p.value))
+            except ConfigurationError as exc:
+                problems.append(Problem("", str(exc)))
+    return problems

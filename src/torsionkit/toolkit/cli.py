@@ -1,0 +1,185 @@
+"""The ``torsionkit`` command line: each verb wraps the same functions as the Python API.
+
+Errors caused by input print one clear message and exit with status 2, without a traceback
+(``--debug`` shows it). Machine-readable output comes with ``--json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+
+from torsionkit import __version__
+from torsionkit.errors import ModelError, TorsionkitError
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+
+_EPILOG = """examples:
+  torsionkit examples                          list the bundled models
+  torsionkit info compact-fwd                  DOFs, elements, parameters in the default gear
+  torsionkit info compact-fwd --gear neutral --mounts fixed --json
+  torsionkit check my_vehicle.toml compact-fwd every problem of each model, exit 2 if any
+"""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse's own errors: usage + message, exit 2
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of the ``torsionkit`` command."""
+    parser = _Parser(
+        prog="torsionkit",
+        description="Powertrain torsional vibration toolkit.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"torsionkit {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
+
+    p = verbs.add_parser(
+        "info",
+        help="describe a model: DOFs, elements, constraints, parameters with units",
+        description="Describe a model as assembled in one gear and mounting.",
+        epilog="example: torsionkit info compact-fwd --gear 3 --mounts flexible",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument("--gear", help="selected gear number or 'neutral' (default: the model's)")
+    p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(run=_run_info)
+
+    p = verbs.add_parser(
+        "check",
+        help="check models and report every problem found",
+        description="Check model files in every gear and mounting; exit 2 if any has problems.",
+        epilog="example: torsionkit check compact-fwd my_vehicle.toml",
+    )
+    p.add_argument("models", nargs="+", help="model files (TOML) or bundled names")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(run=_run_check)
+
+    p = verbs.add_parser(
+        "examples",
+        help="list the bundled models and reference cases",
+        description="List the bundled models, usable by name wherever a model path is accepted.",
+        epilog="example: torsionkit examples --json",
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(run=_run_examples)
+    return parser
+
+
+def _print_json(data) -> None:
+    print(json.dumps(data, indent=2, allow_nan=False))
+
+
+def _run_info(args) -> int:
+    from torsionkit.toolkit.assembly import assemble
+    from torsionkit.toolkit.describe import drivetrain_summary, format_summary
+    from torsionkit.toolkit.modelfile import read_model
+
+    model = read_model(args.model)
+    summary = drivetrain_summary(assemble(model, args.gear, args.mounts, source=args.model))
+    if args.json:
+        _print_json(summary)
+    else:
+        print(format_summary(summary))
+    return EXIT_OK
+
+
+def _run_check(args) -> int:
+    from torsionkit.toolkit.modelfile import read_model
+
+    results = []
+    for name in args.models:
+        try:
+            model = read_model(name)
+            results.append({"model": name, "name": model.name, "ok": True, "problems": []})
+        except ModelError as exc:
+            problems = [
+                {"field": p.field, "message": p.message, "value": _jsonable(p.value)}
+                for p in exc.problems
+            ]
+            results.append({"model": name, "source": exc.source, "ok": False, "problems": problems})
+            if not args.json:
+                print(exc.format(), file=sys.stderr)
+    if args.json:
+        _print_json({"ok": all(r["ok"] for r in results), "models": results})
+    else:
+        for r in results:
+            if r["ok"]:
+                print(f"{r['model']}: ok ({r['name']}, every gear and mounting)")
+    return EXIT_OK if all(r["ok"] for r in results) else EXIT_INPUT
+
+
+def _jsonable(value):
+    if value is None or isinstance(value, bool | int | str):
+        return value
+    if isinstance(value, float):
+        return value if value == value and abs(value) != float("inf") else str(value)
+    return str(value)
+
+
+def _run_examples(args) -> int:
+    from torsionkit.datasets import BUNDLED
+
+    if args.json:
+        _print_json(
+            [
+                {
+                    "name": b.name,
+                    "description": b.description,
+                    "source": b.source,
+                    "license": b.license,
+                    "path": str(b.file),
+                }
+                for b in BUNDLED.values()
+            ]
+        )
+        return EXIT_OK
+    for b in BUNDLED.values():
+        print(f"{b.name:<22} {b.description}")
+        print(f"{'':<22} source: {b.source}; licence: {b.license}")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.verb is None:
+        parser.print_help()
+        return EXIT_INPUT
+    run: Callable = args.run
+    try:
+        return run(args)
+    except TorsionkitError as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"torsionkit {args.verb}: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("torsionkit: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception as exc:  # a bug: say so plainly, never a raw traceback unless asked
+        if args.debug:
+            traceback.print_exc()
+        print(
+            f"torsionkit {args.verb}: internal error ({type(exc).__name__}: {exc}); "
+            "rerun with --debug and report it",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,595 @@
+"""Drivetrain components: the building blocks of a model, SI inside.
+
+Every component is a frozen dataclass validated by pydantic; values in model files may be SI
+numbers or unit strings (see :mod:`torsionkit.toolkit.units`). Connections are made by name:
+``upstream`` and ``downstream`` name inertias (or ``"ground"``). An element's relative angle is
+``upstream − downstream``, referred to the upstream shaft, so a driving load winds it positively
+and coasting winds it negatively. Components hold parameters only; the torque laws are in
+:mod:`torsionkit.toolkit.laws` and the topology in :mod:`torsionkit.toolkit.topology`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from torsionkit.toolkit._base import component
+from torsionkit.toolkit.fields import (
+    Angle,
+    Area,
+    Damping,
+    Density,
+    Length,
+    LinearStiffness,
+    NonNegativeTorque,
+    PositiveLength,
+    PositiveMass,
+    PositiveRatio,
+    PositiveStiffness,
+    PositiveTorque,
+    Ratio,
+    Stiffness,
+    quantity,
+)
+from torsionkit.toolkit.fields import Inertia as InertiaValue
+
+GROUND = "ground"
+"""Name of the fixed reference (chassis and road frame); not a DOF."""
+
+Name = str
+
+
+@component
+class Inertia:
+    """A rotating inertia: one degree of freedom.
+
+    Parameters
+    ----------
+    name : str
+        DOF name, unique in the model.
+    inertia : float
+        Polar moment of inertia. [kg·m²] Zero makes a massless node, which is condensed.
+    damping_to_ground : float
+        Absolute (viscous) damping to the fixed frame. [N·m·s/rad]
+    """
+
+    type: Literal["inertia"] = "inertia"
+    name: Name
+    inertia: InertiaValue
+    damping_to_ground: Damping = 0.0
+
+
+@component
+class Shaft:
+    """A linear torsional spring-damper (shaft, half shaft, coupling).
+
+    Parameters
+    ----------
+    name : str
+        Element name.
+    upstream, downstream : str
+        Names of the connected inertias (or ``"ground"``).
+    stiffness : float
+        Torsional stiffness. [N·m/rad]
+    damping : float
+        Viscous damping. [N·m·s/rad]
+    loss_factor : float
+        Structural (hysteretic) damping, c = η·k/ω in the frequency domain. [-]
+    """
+
+    type: Literal["shaft"] = "shaft"
+    name: Name
+    upstream: Name
+    downstream: Name
+    stiffness: PositiveStiffness
+    damping: Damping = 0.0
+    loss_factor: Ratio = 0.0
+
+
+@component
+class IsolatorStage:
+    """One stage of a multi-stage isolator; stages act in parallel.
+
+    Parameters
+    ----------
+    stiffness : float
+        Stage stiffness while engaged. [N·m/rad]
+    engage_drive : float or None
+        Relative angle at which the stage engages on the drive side (≥ 0); ``None``: the stage does
+        not act on the drive side. [rad]
+    engage_coast : float or None
+        Relative angle at which the stage engages on the coast side (≤ 0); ``None``: the stage does
+        not act on the coast side. [rad]
+    hysteresis : float
+        Total width of the torque-angle loop the stage adds while engaged (a friction torque of
+        ± half this width). [N·m]
+    """
+
+    stiffness: PositiveStiffness
+    engage_drive: Angle | None = None
+    engage_coast: Angle | None = None
+    hysteresis: NonNegativeTorque = 0.0
+
+    @model_validator(mode="after")
+    def _sides(self):
+        if self.engage_drive is None and self.engage_coast is None:
+            raise ValueError("a stage must engage on at least one side (engage_drive/engage_coast)")
+        if self.engage_drive is not None and self.engage_drive < 0.0:
+            raise ValueError(f"engage_drive must be ≥ 0 rad (got {self.engage_drive!r})")
+        if self.engage_coast is not None and self.engage_coast > 0.0:
+            raise ValueError(f"engage_coast must be ≤ 0 rad (got {self.engage_coast!r})")
+        return self
+
+
+@component
+class Isolator:
+    """Multi-stage clutch-disc isolator (torsion damper) with hysteresis and stops.
+
+    Parameters
+    ----------
+    name : str
+        Element name.
+    upstream, downstream : str
+        Names of the connected inertias (engine side, transmission side).
+    stages : tuple of IsolatorStage
+        Stages in order of engagement; stage 1 usually acts from zero.
+    stop_drive : float
+        Relative angle of the drive-side stop (> 0). [rad]
+    stop_coast : float
+        Relative angle of the coast-side stop (< 0). [rad]
+    stop_stiffness : float
+        Stiffness of the stops beyond their angles, added to the engaged stages. [N·m/rad]
+    damping : float
+        Viscous damping of all stages together. [N·m·s/rad]
+    """
+
+    type: Literal["isolator"] = "isolator"
+    name: Name
+    upstream: Name
+    downstream: Name
+    stages: tuple[IsolatorStage, ...] = Field(min_length=1)
+    stop_drive: Angle
+    stop_coast: Angle
+    stop_stiffness: PositiveStiffness
+    damping: Damping = 0.0
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.stop_drive > 0.0:
+            raise ValueError(f"stop_drive must be > 0 rad (got {self.stop_drive!r})")
+        if not self.stop_coast < 0.0:
+            raise ValueError(f"stop_coast must be < 0 rad (got {self.stop_coast!r})")
+        _check_engagement_order(self.stages, "engage_drive", self.stop_drive, +1)
+        _check_engagement_order(self.stages, "engage_coast", self.stop_coast, -1)
+        return self
+
+
+def _check_engagement_order(stages, side: str, stop: float, sign: int) -> None:
+    previous, previous_index = None, None
+    for index, stage in enumerate(stages, start=1):
+        angle = getattr(stage, side)
+        if angle is None:
+            continue
+        if previous is not None and sign * angle < sign * previous:
+            raise ValueError(
+                f"stage {index} {side} = {math.degrees(angle):.4g} deg engages before stage "
+                f"{previous_index} ({math.degrees(previous):.4g} deg): stages must be listed in "
+                "order of engagement"
+            )
+        if sign * angle >= sign * stop:
+            raise ValueError(
+                f"stage {index} {side} = {math.degrees(angle):.4g} deg lies beyond the stop "
+                f"({math.degrees(stop):.4g} deg)"
+            )
+        previous, previous_index = angle, index
+
+
+@component
+class Backlash:
+    """Backlash contact (after MSL ``ElastoBacklash``), e.g. a spline, with optional rigid bypass.
+
+    Parameters
+    ----------
+    name : str
+        Element name.
+    upstream, downstream : str
+        Names of the connected inertias.
+    lash : float
+        Total free play (the gap is ± lash/2). [rad]
+    stiffness : float
+        Contact stiffness acting on the penetration. [N·m/rad]
+    damping : float
+        Contact damping, acting only in contact. [N·m·s/rad]
+    bypass : bool
+        If true the element is replaced by a rigid lock (the paper's rigid bypass).
+    """
+
+    type: Literal["backlash"] = "backlash"
+    name: Name
+    upstream: Name
+    downstream: Name
+    lash: quantity("angle", ge=0.0)
+    stiffness: PositiveStiffness
+    damping: Damping = 0.0
+    bypass: bool = False
+
+
+@component
+class GearPair:
+    """A gear pair: rigid (a constraint) or a compliant mesh with backlash.
+
+    Parameters
+    ----------
+    name : str
+        Element name.
+    drive, driven : str
+        Names of the inertias carrying the driving and the driven gear.
+    teeth_drive, teeth_driven : int or None
+        Tooth counts; give both, or give ``ratio`` instead.
+    ratio : float or None
+        Speed ratio drive/driven relative to the housing (> 0). [-]
+    pitch_radius_drive, pitch_radius_driven : float or None
+        Pitch radii. [m] Required for a compliant mesh; one is derived from the other and the ratio.
+    mesh : {"rigid", "compliant"}
+        Rigid: a kinematic constraint. Compliant: a contact element along the line of action.
+    mesh_stiffness : float or None
+        Mesh stiffness along the line of action (compliant mesh). [N/m]
+    damping_ratio : float
+        Contact damping ratio on the mesh's own two-inertia mode, acting only in contact. [-]
+    backlash : float
+        Total backlash along the pitch circle (the gap is ± backlash/2). [m]
+    external : bool
+        External mesh (the driven gear turns the other way); false for an internal gear.
+    """
+
+    type: Literal["gear_pair"] = "gear_pair"
+    name: Name
+    drive: Name
+    driven: Name
+    teeth_drive: int | None = Field(default=None, gt=0)
+    teeth_driven: int | None = Field(default=None, gt=0)
+    ratio: PositiveRatio | None = None
+    pitch_radius_drive: PositiveLength | None = None
+    pitch_radius_driven: PositiveLength | None = None
+    mesh: Literal["rigid", "compliant"] = "rigid"
+    mesh_stiffness: LinearStiffness | None = None
+    damping_ratio: Ratio = 0.0
+    backlash: Length = 0.0
+    external: bool = True
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        teeth = (self.teeth_drive, self.teeth_driven)
+        if self.ratio is None and None in teeth:
+            raise ValueError("give teeth_drive and teeth_driven, or ratio")
+        if self.ratio is not None and None not in teeth:
+            from_teeth = self.teeth_driven / self.teeth_drive
+            if abs(from_teeth - self.ratio) > 1e-9 * from_teeth:
+                raise ValueError(
+                    f"ratio {self.ratio!r} contradicts the tooth counts ({from_teeth:.6g})"
+                )
+        if self.mesh == "compliant":
+            if self.mesh_stiffness is None:
+                raise ValueError("a compliant mesh needs mesh_stiffness [N/m]")
+            if self.pitch_radius_drive is None and self.pitch_radius_driven is None:
+                raise ValueError("a compliant mesh needs pitch_radius_drive or pitch_radius_driven")
+        return self
+
+    @property
+    def speed_ratio(self) -> float:
+        """Speed ratio drive/driven relative to the housing. [-]"""
+        if self.ratio is not None:
+            return self.ratio
+        return self.teeth_driven / self.teeth_drive
+
+    @property
+    def radii(self) -> tuple[float, float]:
+        """Pitch radii (drive, driven), the missing one derived from the ratio. [m]"""
+        i = self.speed_ratio
+        r1, r2 = self.pitch_radius_drive, self.pitch_radius_driven
+        if r1 is None and r2 is None:
+            return (math.nan, math.nan)
+        return (r1 if r1 is not None else r2 / i, r2 if r2 is not None else r1 * i)
+
+
+@component
+class GearboxGear:
+    """One gear of a gearbox: a fixed gear on one shaft meshing with a free gear on the other.
+
+    Parameters
+    ----------
+    number : int
+        Gear number (1, 2, …) used to select it.
+    teeth_drive, teeth_driven : int
+        Tooth counts of the gear on the input shaft and on the output shaft.
+    free : {"drive", "driven"}
+        Which gear of the pair is free (idler) on its shaft: the drive gear on the input shaft or
+        the driven gear on the output shaft; its synchronizer locks it when selected.
+    free_inertia : float
+        Inertia of the free gear. [kg·m²]
+    mesh_stiffness, backlash, damping_ratio : float or None
+        Overrides of the gearbox's mesh values. [N/m], [m], [-]
+    """
+
+    number: int = Field(gt=0)
+    teeth_drive: int = Field(gt=0)
+    teeth_driven: int = Field(gt=0)
+    free: Literal["drive", "driven"]
+    free_inertia: quantity("inertia", gt=0.0)
+    mesh_stiffness: LinearStiffness | None = None
+    backlash: Length | None = None
+    damping_ratio: Ratio | None = None
+
+    @property
+    def ratio(self) -> float:
+        """Speed ratio input/output. [-]"""
+        return self.teeth_driven / self.teeth_drive
+
+
+@component
+class Gearbox:
+    """A two-shaft gearbox described once with all its gears; ``gear`` selects the topology.
+
+    With gear g selected, g's free gear is locked to its shaft by its synchronizer; every other free
+    gear turns on its shaft with drag and meshes with backlash (it may rattle).
+
+    Parameters
+    ----------
+    name : str
+        Component name.
+    input_shaft, output_shaft : str
+        Names of the shaft inertias (with their fixed gears and hubs).
+    center_distance : float
+        Shaft centre distance; pitch radii are a/(1+i) and a·i/(1+i). [m]
+    gears : tuple of GearboxGear
+        The forward gears.
+    mesh : {"compliant", "rigid"}
+        Mesh model of every gear.
+    mesh_stiffness : float
+        Mesh stiffness along the line of action. [N/m]
+    backlash : float
+        Total backlash along the pitch circle. [m]
+    damping_ratio : float
+        Contact damping ratio on each mesh's own two-inertia mode. [-]
+    free_gear_drag_coulomb : float
+        Coulomb drag of a free gear on its shaft. [N·m]
+    free_gear_drag_viscous : float
+        Viscous drag of a free gear on its shaft. [N·m·s/rad]
+    """
+
+    type: Literal["gearbox"] = "gearbox"
+    name: Name
+    input_shaft: Name
+    output_shaft: Name
+    center_distance: PositiveLength
+    gears: tuple[GearboxGear, ...] = Field(min_length=1)
+    mesh: Literal["rigid", "compliant"] = "compliant"
+    mesh_stiffness: LinearStiffness | None = None
+    backlash: Length = 0.0
+    damping_ratio: Ratio = 0.0
+    free_gear_drag_coulomb: NonNegativeTorque = 0.0
+    free_gear_drag_viscous: Damping = 0.0
+
+    @model_validator(mode="after")
+    def _gears(self):
+        numbers = [g.number for g in self.gears]
+        duplicates = sorted({n for n in numbers if numbers.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"gear numbers must be unique, repeated: {duplicates}")
+        if self.mesh == "compliant" and self.mesh_stiffness is None:
+            missing = [g.number for g in self.gears if g.mesh_stiffness is None]
+            if missing:
+                raise ValueError(f"compliant meshes need mesh_stiffness (gears {missing})")
+        return self
+
+    def gear(self, number: int) -> GearboxGear:
+        """Return the gear with this number; raise ``KeyError`` if there is none."""
+        for g in self.gears:
+            if g.number == number:
+                return g
+        raise KeyError(number)
+
+
+@component
+class Drag:
+    """Coulomb plus viscous drag of an inertia, to the housing or relative to another inertia.
+
+    Parameters
+    ----------
+    name : str
+        Element name.
+    dof : str
+        The inertia that suffers the drag.
+    coulomb : float
+        Coulomb drag torque magnitude. [N·m]
+    viscous : float
+        Viscous drag coefficient. [N·m·s/rad]
+    relative_to : str
+        ``"housing"`` (the default), ``"ground"`` or the name of an inertia.
+    """
+
+    type: Literal["drag"] = "drag"
+    name: Name
+    dof: Name
+    coulomb: NonNegativeTorque = 0.0
+    viscous: Damping = 0.0
+    relative_to: Name = "housing"
+
+
+@component
+class Clutch:
+    """A friction clutch: locked while the transmitted torque is below its capacity, else slipping.
+
+    Parameters
+    ----------
+    name : str
+        Element name.
+    upstream, downstream : str
+        Names of the connected inertias.
+    capacity : float
+        Static torque capacity at full clamp. [N·m]
+    slip_speed : tuple of float
+        Slip speeds of the friction table (increasing, from 0). [rad/s]
+    friction_ratio : tuple of float
+        Dynamic over static friction coefficient at each slip speed. [-]
+    engaged : bool
+        Clamped (true) or released (false).
+    """
+
+    type: Literal["clutch"] = "clutch"
+    name: Name
+    upstream: Name
+    downstream: Name
+    capacity: PositiveTorque
+    slip_speed: tuple[quantity("angular speed", ge=0.0), ...] = (0.0,)
+    friction_ratio: tuple[Ratio, ...] = (1.0,)
+    engaged: bool = True
+
+    @model_validator(mode="after")
+    def _table(self):
+        _check_table(self.slip_speed, self.friction_ratio, "slip_speed", "friction_ratio")
+        return self
+
+
+def _check_table(x, y, x_name: str, y_name: str) -> None:
+    if len(x) != len(y):
+        raise ValueError(f"{x_name} and {y_name} must have the same length ({len(x)} ≠ {len(y)})")
+    if len(x) == 0:
+        raise ValueError(f"{x_name} must not be empty")
+    for a, b in itertools.pairwise(x):
+        if not b > a:
+            raise ValueError(f"{x_name} must increase strictly ({a!r} then {b!r})")
+
+
+@component
+class Differential:
+    """Differential: θ_case = (θ_left + θ_right)/2 relative to the housing (open) or all locked.
+
+    Parameters
+    ----------
+    name : str
+        Component name.
+    case : str
+        Inertia of the case with its ring gear.
+    left, right : str
+        Inertias of the side gears.
+    kind : {"open", "locked"}
+        Open (massless spiders) or locked (case and both sides turn together).
+    """
+
+    type: Literal["differential"] = "differential"
+    name: Name
+    case: Name
+    left: Name
+    right: Name
+    kind: Literal["open", "locked"] = "open"
+
+
+@component
+class Vehicle:
+    """Vehicle mass with road loads, carried by its wheels; adds the DOF ``name``.
+
+    The vehicle DOF is the wheels' rolling angle x/r_w with inertia m·r_w². Kinematic tyres lock
+    every wheel to it (the paper's model); compliant tyres join each wheel to it by a spring-damper.
+
+    Parameters
+    ----------
+    name : str
+        DOF name of the vehicle.
+    mass : float
+        Vehicle mass with driver. [kg]
+    rolling_radius : float
+        Dynamic rolling radius of the tyres. [m]
+    rolling_resistance : float
+        Rolling-resistance coefficient. [-]
+    drag_area : float
+        Aerodynamic drag area Cd·A. [m²]
+    air_density : float
+        Air density. [kg/m³]
+    grade : float
+        Road grade as an angle, positive uphill. [rad]
+    wheels : tuple of str
+        Inertias of the wheels (hub, brake, tyre), driven or not.
+    tyre : {"kinematic", "compliant"}
+        Tyre model.
+    tyre_stiffness : float
+        Rotational stiffness of one tyre (compliant tyres). [N·m/rad]
+    tyre_damping : float
+        Rotational damping of one tyre (compliant tyres). [N·m·s/rad]
+    """
+
+    type: Literal["vehicle"] = "vehicle"
+    name: Name = "vehicle"
+    mass: PositiveMass
+    rolling_radius: PositiveLength
+    rolling_resistance: Ratio = 0.0
+    drag_area: Area = 0.0
+    air_density: Density = 1.2
+    grade: Angle = 0.0
+    wheels: tuple[Name, ...] = Field(min_length=1)
+    tyre: Literal["kinematic", "compliant"] = "kinematic"
+    tyre_stiffness: Stiffness | None = None
+    tyre_damping: Damping = 0.0
+
+    @model_validator(mode="after")
+    def _tyre(self):
+        if self.tyre == "compliant" and not self.tyre_stiffness:
+            raise ValueError("compliant tyres need tyre_stiffness > 0 [N·m/rad]")
+        return self
+
+    @property
+    def inertia(self) -> float:
+        """Rotational inertia of the vehicle mass at the wheels, m·r_w². [kg·m²]"""
+        return self.mass * self.rolling_radius**2
+
+
+@component
+class Housing:
+    """The powertrain body (engine block and transaxle housing) rotating about its roll axis.
+
+    The engine's reaction torque and every gear mesh's reaction act on it. ``mounts = "fixed"`` in
+    the model or operating point grounds it; ``"flexible"`` puts it on its mounts.
+
+    Parameters
+    ----------
+    name : str
+        DOF name, ``"housing"`` by default.
+    inertia : float
+        Roll inertia of the powertrain. [kg·m²]
+    mount_stiffness : float
+        Roll stiffness of the mounts. [N·m/rad]
+    mount_damping_ratio : float
+        Damping ratio of the powertrain roll mode on its mounts, c = 2ζ√(kJ). [-]
+    """
+
+    type: Literal["housing"] = "housing"
+    name: Name = "housing"
+    inertia: quantity("inertia", gt=0.0)
+    mount_stiffness: PositiveStiffness
+    mount_damping_ratio: Ratio = 0.0
+
+    @property
+    def mount_damping(self) -> float:
+        """Viscous mount damping from the damping ratio. [N·m·s/rad]"""
+        return 2.0 * self.mount_damping_ratio * math.sqrt(self.mount_stiffness * self.inertia)
+
+
+__all__ = [
+    "GROUND",
+    "Backlash",
+    "Clutch",
+    "Differential",
+    "Drag",
+    "GearPair",
+    "Gearbox",
+    "GearboxGear",
+    "Housing",
+    "Inertia",
+    "Isolator",
+    "IsolatorStage",
+    "Shaft",
+    "Vehicle",
+]

@@ -1,0 +1,116 @@
+"""The model description: a named set of components with the default configuration.
+
+A :class:`VehicleModel` is what a model file holds. It does not know DOF indices; the topology
+for a configuration (selected gear, mounts) is made by :func:`torsionkit.toolkit.assemble`.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from torsionkit.toolkit._base import component
+from torsionkit.toolkit.components import (
+    Backlash,
+    Clutch,
+    Differential,
+    Drag,
+    Gearbox,
+    GearPair,
+    Housing,
+    Inertia,
+    Isolator,
+    Shaft,
+    Vehicle,
+)
+from torsionkit.toolkit.engine_spec import Engine
+
+Component = Annotated[
+    Inertia
+    | Shaft
+    | Isolator
+    | Backlash
+    | GearPair
+    | Gearbox
+    | Drag
+    | Clutch
+    | Differential
+    | Vehicle
+    | Housing
+    | Engine,
+    Field(discriminator="type"),
+]
+"""Any component of a model file, told apart by its ``type`` field."""
+
+COMPONENT_TYPES: tuple[str, ...] = (
+    "inertia",
+    "shaft",
+    "isolator",
+    "backlash",
+    "gear_pair",
+    "gearbox",
+    "drag",
+    "clutch",
+    "differential",
+    "vehicle",
+    "housing",
+    "engine",
+)
+
+Gear = int | Literal["neutral"]
+Mounts = Literal["fixed", "flexible"]
+
+
+@component
+class VehicleModel:
+    """A drivetrain model: components connected by name, and its default configuration.
+
+    Parameters
+    ----------
+    name : str
+        Model name.
+    description : str
+        What the model is.
+    source : str
+        Where its values come from.
+    license : str
+        Licence of the data.
+    gear : int, "neutral" or None
+        Default selected gear of the gearbox (None when there is no gearbox).
+    mounts : {"fixed", "flexible"}
+        Default mounting of the housing.
+    components : tuple of Component
+        The components.
+    """
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    source: str = ""
+    license: str = ""
+    gear: Gear | None = None
+    mounts: Mounts = "flexible"
+    components: tuple[Component, ...] = Field(min_length=1)
+
+    def component(self, name: str):
+        """Return the component called ``name``; raise ``KeyError`` if there is none."""
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def of_type(self, cls) -> tuple:
+        """Return the components that are instances of ``cls``, in file order."""
+        return tuple(c for c in self.components if isinstance(c, cls))
+
+    @property
+    def engine(self) -> Engine | None:
+        """The engine component, if any."""
+        engines = self.of_type(Engine)
+        return engines[0] if engines else None
+
+    @property
+    def gearbox(self) -> Gearbox | None:
+        """The gearbox component, if any."""
+        boxes = self.of_type(Gearbox)
+        return boxes[0] if boxes else None

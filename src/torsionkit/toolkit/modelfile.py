@@ -1,0 +1,260 @@
+"""Model files (TOML): read with all problems reported, write in SI, resolve bundled names.
+
+Reading goes TOML → pydantic validation (units, bounds, fields) → topology checks of every gear.
+Every problem is collected into one :class:`~torsionkit.errors.ModelError` that names the file,
+the field path and the value. Writing gives plain SI numbers; reading what was written gives an
+equal model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import os
+import tempfile
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+from pydantic import TypeAdapter, ValidationError
+
+from torsionkit.errors import ModelError, Problem
+from torsionkit.toolkit.model import COMPONENT_TYPES, VehicleModel
+
+_ADAPTER = TypeAdapter(VehicleModel)
+
+
+def model_from_dict(
+    data: dict, source: str = "<dict>", base_dir: Path | None = None
+) -> VehicleModel:
+    """Validate a model given as a dictionary (the parsed TOML) and check its topology.
+
+    Parameters
+    ----------
+    data : dict
+        The model as nested dictionaries and lists; values SI numbers or unit strings.
+    source : str
+        Name used in error messages (a file path or bundled name).
+    base_dir : pathlib.Path, optional
+        Directory that relative data-file paths are resolved against.
+
+    Raises
+    ------
+    ModelError
+        With every problem found.
+    """
+    data = _rename_component_list(data)
+    try:
+        model = _ADAPTER.validate_python(data)
+    except ValidationError as exc:
+        raise ModelError(source, _problems_from_validation(exc, data)) from None
+    from torsionkit.toolkit.checks import check_model
+
+    problems = check_model(model, base_dir=base_dir)
+    if problems:
+        raise ModelError(source, problems)
+    return model
+
+
+def read_model(path: str | os.PathLike) -> VehicleModel:
+    """Read a model file, or a bundled model by name (see ``torsionkit examples``).
+
+    Raises
+    ------
+    ModelError
+        The file is missing, is not valid TOML, or its content is invalid (all problems listed).
+    """
+    text_path = str(path)
+    file = Path(text_path)
+    if not file.suffix and not file.exists():
+        from torsionkit.datasets import bundled_model_path
+
+        file = bundled_model_path(text_path)
+    try:
+        raw = file.read_bytes()
+    except FileNotFoundError:
+        raise ModelError(text_path, [Problem("", "no such file")]) from None
+    except OSError as exc:
+        raise ModelError(
+            text_path, [Problem("", f"cannot read the file: {exc.strerror}")]
+        ) from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ModelError(
+            str(file), [Problem("", f"not a UTF-8 text file (byte {exc.start})")]
+        ) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(str(file), [Problem("", f"TOML syntax error: {exc}")]) from None
+    return model_from_dict(data, source=str(file), base_dir=file.parent)
+
+
+def model_to_dict(model: VehicleModel) -> dict:
+    """Return the model as TOML-ready nested dictionaries of SI numbers (None fields omitted)."""
+    data = _drop_none(dataclasses.asdict(model))
+    data["component"] = data.pop("components")
+    return data
+
+
+def write_model(model: VehicleModel, path: str | os.PathLike) -> Path:
+    """Write the model as a TOML file of SI numbers, atomically (temporary file, then rename)."""
+    text = (
+        "# torsionkit model file, all values in SI units "
+        "(see docs/model-format.md)\n" + tomli_w.dumps(model_to_dict(model))
+    )
+    return write_text_atomic(Path(path), text)
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` via a temporary file in the same folder and an atomic rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _drop_none(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _drop_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_drop_none(v) for v in value]
+    return value
+
+
+def _rename_component_list(data: dict) -> dict:
+    """Map the file's ``[[component]]``, ``stage`` and ``gear`` arrays to field names."""
+    if not isinstance(data, dict):
+        return data
+    data = dict(data)
+    if "component" in data and "components" not in data:
+        data["components"] = data.pop("component")
+    components = data.get("components")
+    if isinstance(components, list):
+        renamed = []
+        for item in components:
+            if isinstance(item, dict):
+                item = dict(item)
+                for singular, plural in (("stage", "stages"), ("gear", "gears")):
+                    if singular in item and plural not in item and item.get("type") != "engine":
+                        item[plural] = item.pop(singular)
+            renamed.append(item)
+        data["components"] = renamed
+    return data
+
+
+_UNKNOWN = {"extra_forbidden", "unexpected_keyword_argument"}
+
+
+def _problems_from_validation(exc: ValidationError, data: dict) -> list[Problem]:
+    errors = []
+    for error in exc.errors(include_url=False):
+        loc = _strip_union_tags(tuple(error.get("loc", ())))
+        errors.append((loc, error))
+    # A misspelled field shows as an unknown field plus a missing one: report it once, with a hint.
+    unknown = {loc[:-1]: loc[-1] for loc, e in errors if e.get("type") in _UNKNOWN and loc}
+    missing = {loc[:-1]: loc[-1] for loc, e in errors if e.get("type") == "missing" and loc}
+    component_failed = any(loc[:1] == ("components",) and len(loc) > 1 for loc, _ in errors)
+    problems: list[Problem] = []
+    seen: set[tuple] = set()
+    for loc, error in errors:
+        kind = error.get("type")
+        key = (loc, kind)
+        if key in seen:
+            continue
+        seen.add(key)
+        if kind == "too_short" and loc == ("components",) and component_failed:
+            continue
+        if kind == "missing" and loc[:-1] in unknown and _similar(loc[-1], unknown[loc[:-1]]):
+            continue
+        message = _message(error)
+        if kind in _UNKNOWN and loc[:-1] in missing and _similar(loc[-1], missing[loc[:-1]]):
+            message = f"unknown field; did you mean '{missing[loc[:-1]]}'?"
+        problems.append(Problem(_field_path(loc, data), message, _value(error)))
+    return problems
+
+
+def _similar(a: object, b: object) -> bool:
+    return bool(difflib.get_close_matches(str(a), [str(b)], n=1, cutoff=0.7))
+
+
+def _strip_union_tags(loc: tuple) -> tuple:
+    """Drop the union-member tags pydantic inserts (``'isolator'`` after the component index)."""
+    out: list = []
+    for i, part in enumerate(loc):
+        if (
+            i >= 2
+            and loc[0] == "components"
+            and isinstance(loc[i - 1], int)
+            and i == 2
+            and part in COMPONENT_TYPES
+        ):
+            continue
+        if isinstance(part, str) and part.startswith("function-"):
+            continue
+        out.append(part)
+    return tuple(out)
+
+
+def _field_path(loc: tuple, data: dict) -> str:
+    if not loc:
+        return ""
+    parts: list[str] = []
+    names = {"stages": "stage", "gears": "gear"}
+    if loc[0] == "components" and len(loc) >= 2 and isinstance(loc[1], int):
+        index = loc[1]
+        items = data.get("components") or []
+        item = items[index] if index < len(items) else {}
+        label = f"component[{index + 1}]"
+        if isinstance(item, dict) and isinstance(item.get("name"), str):
+            label = f"component '{item['name']}'"
+        parts.append(label)
+        rest = loc[2:]
+    else:
+        rest = loc
+    for part in rest:
+        if isinstance(part, int):
+            parts[-1] = f"{parts[-1]}[{part + 1}]"
+        else:
+            parts.append(names.get(part, "component" if part == "components" else str(part)))
+    return " > ".join(parts)
+
+
+def _message(error: dict) -> str:
+    kind = error.get("type", "")
+    ctx = error.get("ctx") or {}
+    if kind == "missing":
+        return "required field is missing"
+    if kind in _UNKNOWN:
+        return "unknown field (check the spelling; see docs/model-format.md)"
+    if kind == "union_tag_invalid":
+        return f"unknown component type; known types: {', '.join(COMPONENT_TYPES)}"
+    if kind == "union_tag_not_found":
+        return f"component has no 'type'; known types: {', '.join(COMPONENT_TYPES)}"
+    message = error.get("msg", "invalid value")
+    for prefix in ("Value error, ", "Assertion failed, "):
+        if message.startswith(prefix):
+            message = message[len(prefix) :]
+    if ctx.get("error") and kind == "value_error":
+        message = str(ctx["error"])
+    return message
+
+
+def _value(error: dict) -> object:
+    if error.get("type") in {"missing"}:
+        return None
+    value = error.get("input")
+    if isinstance(value, dict | list | tuple):
+        if error.get("type") == "union_tag_invalid" and isinstance(value, dict):
+            return value.get("type")
+        return None
+    if isinstance(value, float) and not math.isfinite(value):
+        return value
+    return value

@@ -1,0 +1,436 @@
+"""Expand a model's components into DOFs and links for one configuration (gear, mounts).
+
+A *link* is an element (a torque law on a relative coordinate) or a constraint (a rigid kinematic
+relation). Links are made before the rotation senses of the DOFs are known; their coupling vector
+over the physical DOFs is formed by :meth:`Link.coupling` once the senses are propagated.
+
+Coordinates are absolute rotation angles, each positive in its DOF's drive sense. The sense
+``d = ±1`` of a DOF relative to the housing (the crank's sense) flips across every external gear
+mesh. A gear relation holds relative to the housing,
+(θ_a − d_a·φ_h) = i·(θ_b − d_b·φ_h), so mesh reaction torques reach the mounts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from torsionkit.toolkit.components import (
+    GROUND,
+    Backlash,
+    Clutch,
+    Differential,
+    Drag,
+    Gearbox,
+    GearPair,
+    Housing,
+    Inertia,
+    Isolator,
+    Shaft,
+    Vehicle,
+)
+from torsionkit.toolkit.engine_spec import Engine
+from torsionkit.toolkit.laws import IsolatorTable
+from torsionkit.toolkit.model import VehicleModel
+
+HOUSING = "housing"
+"""Reserved reference name: the housing DOF when there is one, else the ground."""
+
+
+@dataclass(frozen=True)
+class Dof:
+    """A physical degree of freedom.
+
+    Parameters
+    ----------
+    name : str
+        DOF name.
+    inertia : float
+        Inertia. [kg·m²]
+    damping_to_ground : float
+        Absolute viscous damping. [N·m·s/rad]
+    component : str
+        The component it comes from.
+    """
+
+    name: str
+    inertia: float
+    damping_to_ground: float
+    component: str
+
+
+@dataclass(frozen=True)
+class LinearLaw:
+    """Parameters of a linear spring-damper law.
+
+    Parameters
+    ----------
+    stiffness : float
+        Stiffness. [N·m/rad]
+    damping : float
+        Viscous damping. [N·m·s/rad]
+    loss_factor : float
+        Structural damping loss factor. [-]
+    """
+
+    stiffness: float
+    damping: float = 0.0
+    loss_factor: float = 0.0
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """Parameters of a backlash contact in the element's angle coordinate.
+
+    Parameters
+    ----------
+    stiffness : float
+        Contact stiffness. [N·m/rad]
+    damping : float
+        Contact damping, resolved from ``damping_ratio`` by the assembly when set. [N·m·s/rad]
+    lash : float
+        Total free play. [rad]
+    damping_ratio : float or None
+        Damping ratio on the contact's own two-inertia mode, if the damping derives from it. [-]
+    """
+
+    stiffness: float
+    damping: float
+    lash: float
+    damping_ratio: float | None = None
+
+
+@dataclass(frozen=True)
+class DragLaw:
+    """Parameters of Coulomb [N·m] plus viscous [N·m·s/rad] drag."""
+
+    coulomb: float
+    viscous: float
+
+
+@dataclass(frozen=True)
+class Link:
+    """An element or a constraint between named DOFs, before senses are known.
+
+    Parameters
+    ----------
+    name : str
+        Element or constraint name.
+    role : {"element", "constraint"}
+        Torque law or rigid relation.
+    kind : str
+        Element kinds: ``spring``, ``isolator``, ``contact``, ``mesh``, ``drag``, ``mount``,
+        ``tyre``.
+        Constraint kinds: ``lock``, ``clutch``, ``sync``, ``bypass``, ``gear``, ``differential``,
+        ``ground``, ``rolling``.
+    nodes : tuple of str
+        Upstream then downstream (a ``gear``: drive, driven; a ``differential``: case, left, right).
+    component : str
+        The component it comes from.
+    ratio : float
+        Gear ratio i: rotation of the first node per rotation of the second, relative to the
+        housing. [-]
+    external : bool
+        True for an external gear mesh (the senses of the two nodes are opposite).
+    law : object
+        The element's law parameters (None for constraints).
+    slave : str or None
+        The DOF a constraint preferably eliminates.
+    """
+
+    name: str
+    role: str
+    kind: str
+    nodes: tuple[str, ...]
+    component: str
+    ratio: float = 1.0
+    external: bool = False
+    law: object = None
+    slave: str | None = None
+
+    @property
+    def geared(self) -> bool:
+        """True for gear meshes and rigid gear pairs (relations relative to the housing)."""
+        return self.kind in {"mesh", "gear"}
+
+    def coupling(self, sense: dict[str, int], housing: str | None) -> dict[str, float]:
+        """Coefficients of the link's relative coordinate over physical DOF names.
+
+        Parameters
+        ----------
+        sense : dict
+            Sense ±1 of each DOF relative to the housing.
+        housing : str or None
+            Name of the housing DOF, or None when the housing is the ground.
+        """
+        terms: dict[str, float] = {}
+
+        def add(name: str, value: float) -> None:
+            if name in (GROUND,) or value == 0.0:
+                return
+            if name == HOUSING and housing is None:
+                return
+            key = housing if name == HOUSING else name
+            terms[key] = terms.get(key, 0.0) + value
+
+        if self.kind == "differential":
+            case, left, right = self.nodes
+            add(case, 1.0)
+            add(left, -0.5)
+            add(right, -0.5)
+            return terms
+        a = self.nodes[0]
+        b = self.nodes[1] if len(self.nodes) > 1 else GROUND
+        if self.geared:
+            i = self.ratio
+            add(a, 1.0)
+            add(b, -i)
+            add(HOUSING, -(sense[a] - i * sense[b]))
+            return terms
+        add(a, 1.0)
+        if b == HOUSING and housing is not None and a != housing:
+            add(HOUSING, -float(sense[a]))
+        elif b != HOUSING:
+            add(b, -1.0)
+        return terms
+
+
+@dataclass(frozen=True)
+class Topology:
+    """DOFs and links of one configuration of a model.
+
+    Parameters
+    ----------
+    gear : int, "neutral" or None
+        The selected gear.
+    mounts : {"fixed", "flexible"}
+        Housing mounting.
+    dofs : tuple of Dof
+        Physical DOFs in model order.
+    links : tuple of Link
+        Elements and constraints.
+    engine_dofs : tuple of str
+        DOFs the engine's cylinders act on (one name per cylinder).
+    housing : str or None
+        Housing DOF name.
+    vehicle : str or None
+        Vehicle DOF name.
+    """
+
+    gear: int | str | None
+    mounts: str
+    dofs: tuple[Dof, ...]
+    links: tuple[Link, ...]
+    engine_dofs: tuple[str, ...] = ()
+    housing: str | None = None
+    vehicle: str | None = None
+    grounded: tuple[str, ...] = field(default_factory=tuple)
+
+
+def expand(model: VehicleModel, gear: int | str | None, mounts: str) -> Topology:
+    """Expand ``model`` into DOFs and links with ``gear`` selected and the housing ``mounts``.
+
+    Assumes the model passed the field validation; reference errors surface in the assembly.
+    """
+    dofs: list[Dof] = []
+    links: list[Link] = []
+    engine_dofs: tuple[str, ...] = ()
+    housing_name: str | None = None
+    vehicle_name: str | None = None
+    grounded: list[str] = []
+
+    for c in model.components:
+        if isinstance(c, Inertia):
+            dofs.append(Dof(c.name, c.inertia, c.damping_to_ground, c.name))
+        elif isinstance(c, Engine):
+            if c.cylinder_nodes is None:
+                dofs.append(Dof(c.name, c.rigid_inertia, 0.0, c.name))
+                engine_dofs = (c.name,) * c.cylinders
+            else:
+                engine_dofs = tuple(c.cylinder_nodes)
+        elif isinstance(c, Housing):
+            housing_name = c.name
+            dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
+            if mounts == "fixed":
+                links.append(
+                    Link(f"{c.name}.fixed", "constraint", "ground", (c.name,), c.name, slave=c.name)
+                )
+                grounded.append(c.name)
+            else:
+                law = LinearLaw(c.mount_stiffness, c.mount_damping)
+                links.append(Link("mounts", "element", "mount", (c.name, GROUND), c.name, law=law))
+        elif isinstance(c, Vehicle):
+            vehicle_name = c.name
+            dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
+            for wheel in c.wheels:
+                if c.tyre == "kinematic":
+                    links.append(
+                        Link(
+                            f"{wheel}.rolling",
+                            "constraint",
+                            "rolling",
+                            (wheel, c.name),
+                            c.name,
+                            slave=wheel,
+                        )
+                    )
+                else:
+                    law = LinearLaw(c.tyre_stiffness or 0.0, c.tyre_damping)
+                    links.append(
+                        Link(f"{wheel}.tyre", "element", "tyre", (wheel, c.name), c.name, law=law)
+                    )
+        elif isinstance(c, Shaft):
+            law = LinearLaw(c.stiffness, c.damping, c.loss_factor)
+            links.append(
+                Link(c.name, "element", "spring", (c.upstream, c.downstream), c.name, law=law)
+            )
+        elif isinstance(c, Isolator):
+            law = IsolatorTable.from_component(c)
+            links.append(
+                Link(c.name, "element", "isolator", (c.upstream, c.downstream), c.name, law=law)
+            )
+        elif isinstance(c, Backlash):
+            if c.bypass:
+                links.append(
+                    Link(
+                        c.name,
+                        "constraint",
+                        "bypass",
+                        (c.upstream, c.downstream),
+                        c.name,
+                        slave=c.downstream,
+                    )
+                )
+            else:
+                law = ContactLaw(c.stiffness, c.damping, c.lash)
+                links.append(
+                    Link(c.name, "element", "contact", (c.upstream, c.downstream), c.name, law=law)
+                )
+        elif isinstance(c, GearPair):
+            links.append(_gear_link(c.name, c, c.name))
+        elif isinstance(c, Gearbox):
+            new_dofs, new_links = _expand_gearbox(c, gear)
+            dofs.extend(new_dofs)
+            links.extend(new_links)
+        elif isinstance(c, Drag):
+            law = DragLaw(c.coulomb, c.viscous)
+            links.append(Link(c.name, "element", "drag", (c.dof, c.relative_to), c.name, law=law))
+        elif isinstance(c, Clutch):
+            if c.engaged:
+                links.append(
+                    Link(
+                        c.name,
+                        "constraint",
+                        "clutch",
+                        (c.upstream, c.downstream),
+                        c.name,
+                        slave=c.downstream,
+                    )
+                )
+        elif isinstance(c, Differential):
+            if c.kind == "open":
+                links.append(
+                    Link(
+                        c.name,
+                        "constraint",
+                        "differential",
+                        (c.case, c.left, c.right),
+                        c.name,
+                        slave=c.case,
+                    )
+                )
+            else:
+                for side in (c.left, c.right):
+                    links.append(
+                        Link(
+                            f"{c.name}.{side}",
+                            "constraint",
+                            "lock",
+                            (c.case, side),
+                            c.name,
+                            slave=side,
+                        )
+                    )
+    return Topology(
+        gear=gear,
+        mounts=mounts,
+        dofs=tuple(dofs),
+        links=tuple(links),
+        engine_dofs=engine_dofs,
+        housing=housing_name,
+        vehicle=vehicle_name,
+        grounded=tuple(grounded),
+    )
+
+
+def _gear_link(name: str, pair: GearPair, component: str) -> Link:
+    i = pair.speed_ratio
+    nodes = (pair.drive, pair.driven)
+    if pair.mesh == "rigid":
+        return Link(
+            name,
+            "constraint",
+            "gear",
+            nodes,
+            component,
+            ratio=i,
+            external=pair.external,
+            slave=pair.driven,
+        )
+    r_drive, _ = pair.radii
+    law = ContactLaw(
+        stiffness=pair.mesh_stiffness * r_drive**2,
+        damping=0.0,
+        lash=pair.backlash / r_drive,
+        damping_ratio=pair.damping_ratio,
+    )
+    return Link(name, "element", "mesh", nodes, component, ratio=i, external=pair.external, law=law)
+
+
+def gearbox_gear_pair(box: Gearbox, number: int) -> GearPair:
+    """Return the :class:`GearPair` of gear ``number`` of ``box`` (free gear ``gear<n>.free``)."""
+    g = box.gear(number)
+    free = f"gear{g.number}.free"
+    drive, driven = (box.input_shaft, free) if g.free == "driven" else (free, box.output_shaft)
+    i = g.ratio
+    return GearPair(
+        name=f"gear{g.number}.mesh",
+        drive=drive,
+        driven=driven,
+        teeth_drive=g.teeth_drive,
+        teeth_driven=g.teeth_driven,
+        pitch_radius_drive=box.center_distance / (1.0 + i),
+        pitch_radius_driven=box.center_distance * i / (1.0 + i),
+        mesh=box.mesh,
+        mesh_stiffness=g.mesh_stiffness if g.mesh_stiffness is not None else box.mesh_stiffness,
+        damping_ratio=g.damping_ratio if g.damping_ratio is not None else box.damping_ratio,
+        backlash=g.backlash if g.backlash is not None else box.backlash,
+        external=True,
+    )
+
+
+def _expand_gearbox(box: Gearbox, gear: int | str | None) -> tuple[list[Dof], list[Link]]:
+    dofs: list[Dof] = []
+    links: list[Link] = []
+    for g in box.gears:
+        free = f"gear{g.number}.free"
+        shaft = box.input_shaft if g.free == "drive" else box.output_shaft
+        dofs.append(Dof(free, g.free_inertia, 0.0, box.name))
+        pair = gearbox_gear_pair(box, g.number)
+        links.append(_gear_link(pair.name, pair, box.name))
+        if gear == g.number:
+            links.append(
+                Link(
+                    f"gear{g.number}.sync",
+                    "constraint",
+                    "sync",
+                    (shaft, free),
+                    box.name,
+                    slave=free,
+                )
+            )
+        else:
+            law = DragLaw(box.free_gear_drag_coulomb, box.free_gear_drag_viscous)
+            links.append(
+                Link(f"gear{g.number}.drag", "element", "drag", (free, shaft), box.name, law=law)
+            )
+    return dofs, links
