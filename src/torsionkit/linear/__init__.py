@@ -1,1 +1,27 @@
-"""Linear analysis of operating-point linearizations (modes, frequency response, Campbell)."""
+"""Linear analysis at operating points: linearization, modes with energy, frequency response."""
+
+from torsionkit.linear.frequency import FrequencyResponse, frequency_response
+from torsionkit.linear.linearize import LinearModel, linearize
+from torsionkit.linear.modes import ModalResult, Mode, modal_analysis
+from torsionkit.linear.operating_point import (
+    BUNDLED_POINTS,
+    OperatingPoint,
+    OperatingState,
+    operating_point,
+    solve_operating_point,
+)
+
+__all__ = [
+    "BUNDLED_POINTS",
+    "FrequencyResponse",
+    "LinearModel",
+    "ModalResult",
+    "Mode",
+    "OperatingPoint",
+    "OperatingState",
+    "frequency_response",
+    "linearize",
+    "modal_analysis",
+    "operating_point",
+    "solve_operating_point",
+]

@@ -11,6 +11,7 @@ import json
 import sys
 import traceback
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from torsionkit import __version__
 from torsionkit.errors import ModelError, TorsionkitError
@@ -22,6 +23,8 @@ _EPILOG = """examples:
   torsionkit info compact-fwd                  DOFs, elements, parameters in the default gear
   torsionkit info compact-fwd --gear neutral --mounts fixed --json
   torsionkit check my_vehicle.toml compact-fwd every problem of each model, exit 2 if any
+  torsionkit modes compact-fwd --op drive-3 --mounts fixed --json
+  torsionkit bode compact-fwd --op drive-3 --input engine --output input_shaft -o frf.csv
 """
 
 
@@ -64,6 +67,47 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("models", nargs="+", help="model files (TOML) or bundled names")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(run=_run_check)
+
+    p = verbs.add_parser(
+        "modes",
+        help="natural frequencies, damping, mode shapes and modal energy at an operating point",
+        description="Modal analysis of the linearized drivetrain at an operating point.",
+        epilog="example: torsionkit modes compact-fwd --op drive-3 --mounts fixed --json",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument(
+        "--op",
+        help="operating point: idle-neutral, drive-3, coast-3 or "
+        "'gear=3,rpm=2000,torque=60' (required when the model has an engine or gearbox)",
+    )
+    p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("-o", "--output", help="write the mode table as CSV")
+    p.set_defaults(run=_run_modes)
+
+    p = verbs.add_parser(
+        "bode",
+        help="frequency response from an input torque to an output",
+        description="Frequency response of the linearized drivetrain (one batched solve).",
+        epilog="example: torsionkit bode compact-fwd --op drive-3 --input engine "
+        "--output input_shaft --output isolator.torque",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument("--op", help="operating point (see 'modes')")
+    p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
+    p.add_argument("--input", action="append", required=True, help="engine, road, a DOF or element")
+    p.add_argument(
+        "--output",
+        action="append",
+        required=True,
+        help="a DOF (.angle/.speed/.acceleration) or element (.torque/.angle)",
+    )
+    p.add_argument("--fmin", type=float, default=1.0, help="lowest frequency [Hz]")
+    p.add_argument("--fmax", type=float, default=1000.0, help="highest frequency [Hz]")
+    p.add_argument("--points", type=int, default=400, help="log-spaced frequencies")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("-o", "--output-file", dest="output_file", help="write the response as CSV")
+    p.set_defaults(run=_run_bode)
 
     p = verbs.add_parser(
         "examples",
@@ -125,6 +169,95 @@ def _jsonable(value):
     if isinstance(value, float):
         return value if value == value and abs(value) != float("inf") else str(value)
     return str(value)
+
+
+def _linear_model(args):
+    from torsionkit.linear import linearize
+    from torsionkit.toolkit.modelfile import read_model
+
+    model = read_model(args.model)
+    if args.op is None and (model.engine is not None or model.gearbox is not None):
+        from torsionkit.errors import ConfigurationError
+
+        raise ConfigurationError(
+            "this model needs an operating point: --op idle-neutral|drive-3|..."
+        )
+    return linearize(model, args.op, mounts=args.mounts)
+
+
+def _run_modes(args) -> int:
+    from torsionkit.linear import modal_analysis
+    from torsionkit.toolkit.modelfile import write_text_atomic
+
+    result = modal_analysis(_linear_model(args))
+    if args.output:
+        write_text_atomic(Path(args.output), result.to_dataframe().to_csv(index=False))
+    if args.json:
+        _print_json(result.to_dict())
+        return EXIT_OK
+    data = result.to_dict()
+    print(
+        f"{data['model']}  operating point {data['operating_point']}  gear {data['gear']}  "
+        f"mounts {data['mounts']}"
+    )
+    print(f"{'mode':>4} {'f_n [Hz]':>10} {'f_d [Hz]':>10} {'zeta [-]':>9}  strain energy (largest)")
+    for k, m in enumerate(data["modes"], start=1):
+        if m["rigid_body"]:
+            top = "rigid body: " + ", ".join(n for n, v in m["shape"].items() if abs(v) > 1e-6)
+        else:
+            best = sorted(m["energy"].items(), key=lambda t: -t[1])[:3]
+            top = ", ".join(f"{n} {100 * v:.0f}%" for n, v in best)
+        print(
+            f"{k:>4} {m['frequency_hz']:>10.2f} {m['damped_frequency_hz']:>10.2f} "
+            f"{m['damping_ratio']:>9.4f}  {top}"
+        )
+    if data["decoupled"]:
+        print(f"decoupled (drag-coupled only): {', '.join(data['decoupled'])}")
+    return EXIT_OK
+
+
+def _run_bode(args) -> int:
+    import numpy as np
+
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.linear import frequency_response
+    from torsionkit.toolkit.modelfile import write_text_atomic
+
+    if not 0 < args.fmin < args.fmax or args.points < 2:
+        raise ConfigurationError("need 0 < --fmin < --fmax and --points ≥ 2")
+    lin = _linear_model(args)
+    freqs = np.geomspace(args.fmin, args.fmax, args.points)
+    fr = frequency_response(lin, args.input, args.output, freqs)
+    table = fr.to_dataframe()
+    if args.output_file:
+        write_text_atomic(Path(args.output_file), table.to_csv(index=False))
+    if args.json:
+        _print_json(
+            {
+                "frequencies_hz": freqs.tolist(),
+                "responses": [
+                    {
+                        "input": i,
+                        "output": o,
+                        "unit": fr.units[fr.outputs.index(o)],
+                        "magnitude": fr.magnitude(o, i).tolist(),
+                        "phase_deg": np.degrees(fr.phase(o, i)).tolist(),
+                    }
+                    for o in fr.outputs
+                    for i in fr.inputs
+                ],
+            }
+        )
+        return EXIT_OK
+    for o in fr.outputs:
+        for i in fr.inputs:
+            mag = fr.magnitude(o, i)
+            k = int(np.argmax(mag))
+            print(
+                f"{i} → {o}: peak {mag[k]:.4g} {fr.units[fr.outputs.index(o)]} at "
+                f"{freqs[k]:.2f} Hz ({args.points} points, {args.fmin:g}-{args.fmax:g} Hz)"
+            )
+    return EXIT_OK
 
 
 def _run_examples(args) -> int:

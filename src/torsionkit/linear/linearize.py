@@ -1,0 +1,282 @@
+"""Linear models of a drivetrain at an operating point: M, C, K, named inputs and outputs.
+
+Coordinates are the drivetrain's independent coordinates; results map back to the physical DOFs
+through the transformation T. Coordinates without inertia are condensed statically (Guyan, exact
+when they carry no damping). The engine DOF carries the cycle-mean oscillating inertia.
+Hysteresis (dry friction) does not enter; structural damping (loss factor) enters the frequency
+response exactly as complex stiffness and the state-space model as viscous damping η·k/ω_ref.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import control
+import numpy as np
+from numpy.typing import NDArray
+
+from torsionkit.errors import ConfigurationError, NumericalError
+from torsionkit.linear.operating_point import OperatingState, solve_operating_point
+from torsionkit.nonlinear.crank import mean_oscillating_inertia
+from torsionkit.toolkit.assembly import Drivetrain
+from torsionkit.toolkit.components import Vehicle
+from torsionkit.toolkit.model import VehicleModel
+
+
+@dataclass(frozen=True, eq=False)
+class LinearModel:
+    """Second-order linear model M q̈ + C q̇ + K q = B u in independent coordinates.
+
+    Parameters
+    ----------
+    drivetrain : Drivetrain
+        The assembled drivetrain (names, transformation).
+    state : OperatingState or None
+        The operating point it belongs to (None for a model without one).
+    mass, damping, stiffness : ndarray
+        Reduced matrices. [kg·m²], [N·m·s/rad], [N·m/rad]
+    structural : ndarray
+        Structural damping matrix Σ η_e k_e g_eᵀ g_e, entering as i·structural. [N·m/rad]
+    coordinates : tuple of str
+        Names of the kept coordinates (after condensation).
+    condensation : ndarray
+        q_full = condensation · q_kept. [rad/rad]
+    reference_frequency : float
+        Frequency at which structural damping becomes viscous in the state space. [rad/s]
+    """
+
+    drivetrain: Drivetrain
+    state: OperatingState | None
+    mass: NDArray
+    damping: NDArray
+    stiffness: NDArray
+    structural: NDArray
+    coordinates: tuple[str, ...]
+    condensation: NDArray
+    reference_frequency: float = 2 * np.pi * 100.0
+
+    @cached_property
+    def physical(self) -> NDArray:
+        """Physical DOF angles per kept coordinate, T·condensation. [rad/rad]"""
+        return self.drivetrain.transform @ self.condensation
+
+    @property
+    def dof_names(self) -> tuple[str, ...]:
+        """Names of the physical DOFs."""
+        return self.drivetrain.dof_names
+
+    def input_vector(self, name: str) -> NDArray:
+        """Generalized force over kept coordinates of a unit input ``name``.
+
+        ``engine``: the engine torque with its housing reaction; ``road``: a torque on the vehicle
+        DOF; an element name: a torque pair that winds the element up (+ on its upstream side);
+        a DOF name: a torque on that DOF against the ground.
+        """
+        dt = self.drivetrain
+        if name == "engine":
+            f = dt.engine_input()
+        elif name == "road":
+            if dt.vehicle is None:
+                raise ConfigurationError("the model has no vehicle: no 'road' input")
+            f = np.zeros(len(dt.dofs))
+            f[dt.dof_index(dt.vehicle)] = 1.0
+        elif name in dt.dof_names:
+            f = np.zeros(len(dt.dofs))
+            f[dt.dof_index(name)] = 1.0
+        elif name in {e.name for e in dt.elements}:
+            f = dt.element(name).coupling.copy()
+        else:
+            raise ConfigurationError(
+                f"unknown input {name!r}: use 'engine', 'road', a DOF or an element name"
+            )
+        return self.physical.T @ f
+
+    def output_row(self, name: str) -> tuple[NDArray, str, str | None]:
+        """Row over kept coordinates, quantity and element of an output ``<name>[.<quantity>]``.
+
+        Quantities: for a DOF ``angle`` [rad], ``speed`` [rad/s] (default), ``acceleration``
+        [rad/s²]; for an element ``torque`` [N·m] (default) or ``angle`` (relative angle) [rad].
+        """
+        dt = self.drivetrain
+        elements = {e.name for e in dt.elements}
+        base, _, suffix = name.rpartition(".")
+        for target, quantity in ((name, ""), (base, suffix)):
+            if target in dt.dof_names and quantity in ("", "angle", "speed", "acceleration"):
+                return self.physical[dt.dof_index(target)], quantity or "speed", None
+            if target in elements and quantity in ("", "torque", "angle"):
+                row = dt.element(target).coupling @ self.physical
+                return row, quantity or "torque", target
+        raise ConfigurationError(
+            f"unknown output {name!r}: use a DOF name (.angle/.speed/.acceleration) or an element "
+            "name (.torque/.angle)"
+        )
+
+    def element_tangent(self, name: str) -> tuple[float, float, float]:
+        """Tangent stiffness [N·m/rad], damping [N·m·s/rad], loss factor [-] of element ``name``."""
+        return _tangents(self.drivetrain, self.state)[name]
+
+    def to_statespace(self, inputs: list[str], outputs: list[str]) -> control.StateSpace:
+        """Return a labelled python-control state space with states (angle, speed) per coordinate.
+
+        Structural damping becomes viscous η·k/ω_ref at ``reference_frequency``. python-control
+        forbids ``.`` in signal names, so labels write it as ``:`` (``gear3:free:angle``).
+        """
+        n = len(self.coordinates)
+        m_inv_k = np.linalg.solve(self.mass, self.stiffness)
+        c_total = self.damping + self.structural / self.reference_frequency
+        m_inv_c = np.linalg.solve(self.mass, c_total)
+        a = np.block([[np.zeros((n, n)), np.eye(n)], [-m_inv_k, -m_inv_c]])
+        b_full = np.column_stack([self.input_vector(u) for u in inputs])
+        b = np.vstack([np.zeros((n, len(inputs))), np.linalg.solve(self.mass, b_full)])
+        c_rows, d_rows = [], []
+        zeros = np.zeros(n)
+        for y in outputs:
+            row, quantity, element = self.output_row(y)
+            d_row = np.zeros(len(inputs))
+            if quantity == "angle":
+                c_row = np.concatenate([row, zeros])
+            elif quantity == "speed":
+                c_row = np.concatenate([zeros, row])
+            elif quantity == "acceleration":
+                c_row, d_row = row @ a[n:], row @ b[n:]
+            else:  # element torque
+                k_e, c_e, eta = self.element_tangent(element)
+                c_row = np.concatenate(
+                    [k_e * row, (c_e + eta * k_e / self.reference_frequency) * row]
+                )
+            c_rows.append(c_row)
+            d_rows.append(d_row)
+        states = [f"{c}.angle" for c in self.coordinates] + [f"{c}.speed" for c in self.coordinates]
+        return control.ss(
+            a,
+            b,
+            np.array(c_rows),
+            np.array(d_rows),
+            states=[_label(x) for x in states],
+            inputs=[_label(x) for x in inputs],
+            outputs=[_label(x) for x in outputs],
+        )
+
+
+def _label(name: str) -> str:
+    return name.replace(".", ":")
+
+
+def linearize(
+    model: VehicleModel,
+    point,
+    *,
+    mounts: str | None = None,
+    modal_damping: float | None = None,
+) -> LinearModel:
+    """Linearize ``model`` at an operating point (a name, a spec string or an OperatingPoint).
+
+    Parameters
+    ----------
+    model : VehicleModel
+        The model.
+    point : str or OperatingPoint or None
+        The operating point; None for a model without engine and gearbox (static deflection zero).
+    mounts : {"fixed", "flexible"}, optional
+        Override the mounting.
+    modal_damping : float, optional
+        Replace the damping by classical modal damping of this ratio on every flexible mode
+        (C = M Φ diag(2ζω) Φᵀ M, mass-normalized Φ). [-]
+    """
+    if point is None:
+        from torsionkit.toolkit.assembly import assemble
+
+        dt, state = assemble(model, None, mounts), None
+    else:
+        state = solve_operating_point(model, point, mounts)
+        dt = state.drivetrain
+    tangents = _tangents(dt, state)
+    n = len(dt.coordinates)
+    k = np.zeros((n, n))
+    c = np.zeros((n, n))
+    h = np.zeros((n, n))
+    for e in dt.elements:
+        g = dt.reduced_coupling(e)
+        ke, ce, eta = tangents[e.name]
+        outer = np.outer(g, g)
+        k += ke * outer
+        c += ce * outer
+        h += eta * ke * outer
+    t = dt.transform
+    j = dt.inertias.copy()
+    cg = np.array([d.damping_to_ground for d in dt.dofs])
+    engine = model.engine
+    if engine is not None:
+        osc = mean_oscillating_inertia(
+            engine.oscillating_mass, engine.crank_radius, engine.rod_ratio
+        )
+        for node in dt.engine_dofs:
+            j[dt.dof_index(node)] += osc
+        if engine.friction_damping:
+            cg[dt.dof_index(dt.engine_dofs[0])] += engine.friction_damping
+    if dt.vehicle is not None and state is not None:
+        v = next(x for x in model.components if isinstance(x, Vehicle))
+        speed = abs(state.speed(dt.vehicle)) * v.rolling_radius
+        cg[dt.dof_index(dt.vehicle)] += v.air_density * v.drag_area * speed * v.rolling_radius**2
+    m = t.T @ (j[:, None] * t)
+    c += t.T @ (cg[:, None] * t)
+    m, c, k, h, kept, cond = _condense(dt, m, c, k, h)
+    if modal_damping is not None:
+        c = _modal_damping(m, k, modal_damping)
+        h = np.zeros_like(h)
+    return LinearModel(dt, state, m, c, k, h, kept, cond)
+
+
+def _tangents(
+    dt: Drivetrain, state: OperatingState | None
+) -> dict[str, tuple[float, float, float]]:
+    out = {}
+    for e in dt.elements:
+        law = e.law
+        eta = getattr(law, "loss_factor", 0.0)
+        if state is not None:
+            s = state.element(e.name)
+            out[e.name] = (s.stiffness, s.damping, eta)
+        elif e.kind in ("spring", "mount", "tyre"):
+            out[e.name] = (law.stiffness, law.damping, eta)
+        elif e.kind == "drag":
+            out[e.name] = (0.0, law.viscous, 0.0)
+        else:
+            raise ConfigurationError(
+                f"element {e.name!r} ({e.kind}) needs an operating point to be linearized"
+            )
+    return out
+
+
+def _condense(dt, m, c, k, h):
+    n = m.shape[0]
+    diag = np.diag(m)
+    scale = max(float(diag.max(initial=0.0)), 1.0)
+    zero = [i for i in range(n) if diag[i] <= 1e-12 * scale]
+    keep = [i for i in range(n) if i not in zero]
+    cond = np.eye(n)[:, keep]
+    if zero:
+        if np.abs(c[np.ix_(zero, zero)]).max() > 0 or np.abs(c[np.ix_(zero, keep)]).max() > 0:
+            names = ", ".join(dt.coordinates[i] for i in zero)
+            raise NumericalError(
+                f"massless coordinates {names} carry damping: static condensation would not be "
+                "exact; give them a small inertia"
+            )
+        k00 = k[np.ix_(zero, zero)]
+        if np.linalg.matrix_rank(k00) < len(zero):
+            names = ", ".join(dt.coordinates[i] for i in zero)
+            raise NumericalError(f"massless coordinates {names} have no stiffness to condense on")
+        cond[zero] = -np.linalg.solve(k00, k[np.ix_(zero, keep)])
+    kept = tuple(dt.coordinates[i] for i in keep)
+    return (cond.T @ m @ cond, cond.T @ c @ cond, cond.T @ k @ cond, cond.T @ h @ cond, kept, cond)
+
+
+def _modal_damping(m, k, zeta):
+    from scipy.linalg import eigh
+
+    w2, phi = eigh(k, m)
+    w = np.sqrt(np.clip(w2, 0.0, None))
+    rigid = w < 1e-6 * max(w.max(), 1.0)
+    gains = np.where(rigid, 0.0, 2.0 * zeta * w)
+    return m @ phi @ np.diag(gains) @ phi.T @ m

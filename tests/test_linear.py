@@ -1,0 +1,235 @@
+"""Linear analysis against closed forms, the friswell-5 reference and python-control."""
+
+import json
+import math
+import subprocess
+import sys
+
+import control
+import numpy as np
+import pytest
+
+from torsionkit.datasets import read_friswell_reference
+from torsionkit.errors import ConfigurationError
+from torsionkit.linear import frequency_response, linearize, modal_analysis, solve_operating_point
+from torsionkit.nonlinear.crank import mean_oscillating_inertia
+from torsionkit.toolkit import GearPair, Inertia, Shaft, VehicleModel, read_model
+
+DEG = math.pi / 180
+
+
+@pytest.fixture(scope="module")
+def friswell():
+    return read_model("friswell-5"), read_friswell_reference()
+
+
+def test_friswell_natural_frequencies(friswell):
+    model, ref = friswell
+    result = modal_analysis(linearize(model, None))
+    # The reference is rounded to 0.01 Hz: agree within half of that.
+    assert result.frequencies == pytest.approx(ref["documented_reference_undamped_hz"], abs=0.005)
+    assert result.modes[0].rigid_body
+    assert not any(m.rigid_body for m in result.modes[1:])
+
+
+def test_friswell_forced_response(friswell):
+    model, ref = friswell
+    lin = linearize(model, None, modal_damping=0.02)
+    cases = ref["results"]["forced_response"]
+    outputs = [f"disk{i}.angle" for i in range(5)] + ["shaft01", "shaft12", "shaft23", "shaft34"]
+    fr = frequency_response(lin, ["disk0"], outputs, np.array([c["f_hz"] for c in cases]))
+    for k, case in enumerate(cases):
+        angles = [case["angle_amplitude_rad"][str(i)] for i in range(5)]
+        torques = list(case["element_torque_amplitude_Nm"].values())
+        # openTorsion prints 16 digits from the same linear algebra: agree to 1e-9 relative.
+        assert np.abs(fr.response[:5, 0, k]) == pytest.approx(angles, rel=1e-9)
+        assert np.abs(fr.response[5:, 0, k]) == pytest.approx(torques, rel=1e-9)
+    modes = modal_analysis(lin).modes[1:]
+    assert [m.damping_ratio for m in modes] == pytest.approx([0.02] * 4, rel=1e-9)
+
+
+def _two_inertia(j1, j2, k, ratio=None):
+    parts = [Inertia(name="a", inertia=j1), Inertia(name="b", inertia=j2)]
+    if ratio is None:
+        parts.append(Shaft(name="s", upstream="a", downstream="b", stiffness=k))
+    else:
+        parts += [
+            Inertia(name="c", inertia=0.0),
+            GearPair(name="g", drive="b", driven="c", ratio=ratio),
+            Shaft(name="s", upstream="a", downstream="b", stiffness=k),
+        ]
+    return VehicleModel(name="two", components=tuple(parts), mounts="fixed")
+
+
+def test_two_inertia_closed_form():
+    j1, j2, k = 0.15, 0.02, 800.0
+    f = modal_analysis(linearize(_two_inertia(j1, j2, k), None)).frequencies
+    assert f[1] == pytest.approx(math.sqrt(k * (j1 + j2) / (j1 * j2)) / (2 * math.pi), rel=1e-12)
+
+
+def test_geared_chain_equals_reflected_equivalent():
+    j1, j2, j3, k1, k2, i = 0.1, 0.01, 0.5, 2e3, 500.0, 3.0
+    geared = VehicleModel(
+        name="geared",
+        mounts="fixed",
+        components=(
+            Inertia(name="a", inertia=j1),
+            Inertia(name="b", inertia=j2),
+            Inertia(name="c", inertia=0.0),
+            Inertia(name="d", inertia=j3),
+            Shaft(name="s1", upstream="a", downstream="b", stiffness=k1),
+            GearPair(name="g", drive="b", driven="c", ratio=i),
+            Shaft(name="s2", upstream="c", downstream="d", stiffness=k2),
+        ),
+    )
+    reflected = VehicleModel(
+        name="reflected",
+        mounts="fixed",
+        components=(
+            Inertia(name="a", inertia=j1),
+            Inertia(name="b", inertia=j2),
+            Inertia(name="d", inertia=j3 / i**2),
+            Shaft(name="s1", upstream="a", downstream="b", stiffness=k1),
+            Shaft(name="s2", upstream="b", downstream="d", stiffness=k2 / i**2),
+        ),
+    )
+    fg = modal_analysis(linearize(geared, None)).frequencies
+    fr = modal_analysis(linearize(reflected, None)).frequencies
+    assert fg == pytest.approx(fr, rel=1e-12, abs=1e-9)
+
+
+def _grounded_chain():
+    return VehicleModel(
+        name="grounded",
+        mounts="fixed",
+        components=(
+            Inertia(name="a", inertia=0.2),
+            Inertia(name="b", inertia=0.05),
+            Shaft(name="s0", upstream="a", downstream="ground", stiffness=3e3, damping=0.5),
+            Shaft(name="s1", upstream="a", downstream="b", stiffness=1e3, damping=0.2),
+        ),
+    )
+
+
+def test_static_limit_and_reciprocity():
+    lin = linearize(_grounded_chain(), None)
+    fr = frequency_response(lin, ["a", "b"], ["a.angle", "b.angle"], np.array([1e-6]))
+    compliance = np.linalg.inv(lin.stiffness)  # closed form of the static limit
+    assert fr.response[:, :, 0].real == pytest.approx(compliance, rel=1e-9)
+    f = np.geomspace(1, 500, 50)
+    fr = frequency_response(lin, ["a", "b"], ["a.angle", "b.angle"], f)
+    assert fr.response[0, 1] == pytest.approx(fr.response[1, 0], rel=1e-12)
+
+
+def test_batched_solve_agrees_with_python_control():
+    model = read_model("compact-fwd")
+    lin = linearize(model, "drive-3", mounts="flexible")
+    inputs = ["engine", "road"]
+    outputs = ["engine", "input_shaft", "vehicle.acceleration", "isolator.torque", "halfshaft_left"]
+    f = np.geomspace(0.5, 3000, 300)
+    ours = frequency_response(lin, inputs, outputs, f)
+    sys_ss = lin.to_statespace(inputs, outputs)
+    theirs = control.frequency_response(sys_ss, 2 * np.pi * f)
+    ref = np.asarray(theirs.complex).reshape(len(outputs), len(inputs), len(f))
+    # Same linear algebra in two forms (second-order vs state space): 1e-9 relative.
+    assert np.abs(ours.response - ref).max() <= 1e-9 * np.abs(ref).max()
+    assert sys_ss.input_labels == inputs
+    assert sys_ss.output_labels == [o.replace(".", ":") for o in outputs]
+    assert sys_ss.state_labels[0] == f"{lin.coordinates[0]}:angle".replace(".", ":")
+
+
+def test_energies_are_fractions_that_sum_to_one():
+    result = modal_analysis(linearize(read_model("compact-fwd"), "coast-3"))
+    for m in result.modes:
+        assert sum(m.kinetic_energy.values()) == pytest.approx(1.0)
+        if not m.rigid_body:
+            assert sum(m.strain_energy.values()) == pytest.approx(1.0)
+            assert all(0 <= v <= 1 for v in m.strain_energy.values())
+
+
+def test_operating_points_match_hand_statics():
+    model = read_model("compact-fwd")
+    drive = solve_operating_point(model, "drive-3")
+    iso = drive.element("isolator")
+    # Engine at 60 N·m accelerates the whole car: the isolator carries 60 − J_engine·α.
+    alpha = drive.acceleration["engine"]
+    assert iso.torque == pytest.approx(60.0 - 0.150 * alpha, rel=1e-9)
+    # Its angle satisfies the stage sum of the sheet (all three stages engaged).
+    d = iso.deflection / DEG
+    assert 0.6 * d + 6.0 * (d - 3) + 15.0 * (d - 7) == pytest.approx(iso.torque, rel=1e-9)
+    assert iso.state == "stages 1+2+3"
+    assert drive.element("gear3.mesh").state == "drive flank"
+    coast = solve_operating_point(model, "coast-3")
+    assert coast.element("isolator").state == "stages 1+3"  # original: no coast stage 2
+    assert coast.element("gear3.mesh").state == "coast flank"
+    modified = solve_operating_point(read_model("compact-fwd-modified"), "coast-3")
+    assert modified.element("isolator").state == "stages 1+2+3"
+    idle = solve_operating_point(model, "idle-neutral")
+    assert idle.acceleration["engine"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_engine_inertia_includes_oscillating_mass():
+    engine = read_model("compact-fwd").engine
+    osc = 4 * mean_oscillating_inertia(0.5, engine.crank_radius, engine.rod_ratio)
+    assert osc == pytest.approx(0.00170, abs=5e-6)  # sheet: ≈ 0.00170 kg·m²
+    lam = engine.rod_ratio  # PHYSICS.md: close to n·m r²(½ + λ²/8)
+    assert osc == pytest.approx(4 * 0.5 * engine.crank_radius**2 * (0.5 + lam**2 / 8), rel=2e-3)
+
+
+@pytest.mark.parametrize(
+    ("point", "fragment"),
+    [
+        ("gear=9,rpm=2000,torque=60", "gear 9 does not exist"),
+        ("gear=3,rpm=9000,torque=60", "exceeds the engine's range"),
+        ("gear=3,rpm=100,torque=60", "below half the idle speed"),
+        ("gear=3,rpm=2000,torque=900", "beyond the isolator stop"),
+        ("drive-9", "unknown operating point"),
+    ],
+)
+def test_bad_operating_points(point, fragment):
+    with pytest.raises(ConfigurationError, match=fragment):
+        linearize(read_model("compact-fwd"), point)
+
+
+def test_cli_modes_json_keys():
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsionkit",
+            "modes",
+            "compact-fwd",
+            "--op",
+            "drive-3",
+            "--mounts",
+            "fixed",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    data = json.loads(out.stdout)
+    mode = data["modes"][1]
+    assert set(mode) >= {"frequency_hz", "damping_ratio", "rigid_body", "shape", "energy"}
+    assert "housing" not in mode["shape"] or mode["shape"]["housing"] == 0.0
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsionkit",
+            "modes",
+            "compact-fwd",
+            "--op",
+            "drive-3",
+            "--mounts",
+            "flexible",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    flexible = json.loads(out.stdout)
+    assert any(abs(m["shape"]["housing"]) > 1e-3 for m in flexible["modes"])
+    assert "mounts" in {n for m in flexible["modes"] for n in m["energy"]}
