@@ -191,7 +191,7 @@ def test_bad_operating_points(point, fragment):
         linearize(read_model("compact-fwd"), point)
 
 
-def test_cli_modes_json_keys():
+def _modes_json(mounts):
     out = subprocess.run(
         [
             sys.executable,
@@ -202,34 +202,20 @@ def test_cli_modes_json_keys():
             "--op",
             "drive-3",
             "--mounts",
-            "fixed",
+            mounts,
             "--json",
         ],
         capture_output=True,
         text=True,
         check=True,
     )
-    data = json.loads(out.stdout)
-    mode = data["modes"][1]
+    return json.loads(out.stdout)
+
+
+def test_cli_modes_json_keys():
+    mode = _modes_json("fixed")["modes"][1]
     assert set(mode) >= {"frequency_hz", "damping_ratio", "rigid_body", "shape", "energy"}
     assert "housing" not in mode["shape"] or mode["shape"]["housing"] == 0.0
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "torsionkit",
-            "modes",
-            "compact-fwd",
-            "--op",
-            "drive-3",
-            "--mounts",
-            "flexible",
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    flexible = json.loads(out.stdout)
+    flexible = _modes_json("flexible")
     assert any(abs(m["shape"]["housing"]) > 1e-3 for m in flexible["modes"])
     assert "mounts" in {n for m in flexible["modes"] for n in m["energy"]}
