@@ -219,3 +219,86 @@ def test_cli_modes_json_keys():
     flexible = _modes_json("flexible")
     assert any(abs(m["shape"]["housing"]) > 1e-3 for m in flexible["modes"])
     assert "mounts" in {n for m in flexible["modes"] for n in m["energy"]}
+
+
+@pytest.fixture(scope="module")
+def mwm():
+    from torsionkit.datasets import BUNDLED
+    from torsionkit.linear.orders import engine_harmonics
+
+    model = read_model("mwm-6cyl")
+    return model, engine_harmonics(model, BUNDLED["mwm-6cyl"].file.parent)
+
+
+def test_mwm_first_crank_mode(mwm):
+    model, _ = mwm
+    f = modal_analysis(linearize(model, None)).frequencies
+    # The case's README: the resonance is the first crank mode, about 217 Hz (given to 3 digits).
+    assert f[1] == pytest.approx(217.0, abs=1.0)
+
+
+@pytest.mark.parametrize(("figure", "shaft"), [(31, "throw6-flywheel"), (32, "gear_train-pulley")])
+def test_mwm_vibratory_torque_against_published(mwm, figure, shaft):
+    from torsionkit.datasets import read_mwm_vibratory_torque
+    from torsionkit.linear.orders import order_response
+
+    model, harmonics = mwm
+    speeds = np.linspace(1000, 2600, 801) * np.pi / 30
+    result = order_response(linearize(model, None), harmonics, speeds, [shaft])
+    ours = result.order_sum(shaft)
+    speed_ref, torque_ref = read_mwm_vibratory_torque(figure)
+    k, kp = int(np.argmax(ours)), int(np.argmax(torque_ref))
+    # Tolerances of issue 3 for digitized published curves: peak 5 %, its speed 2 %, median 10 %.
+    assert ours[k] == pytest.approx(torque_ref[kp], rel=0.05)
+    assert speeds[k] == pytest.approx(speed_ref[kp], rel=0.02)
+    deviation = np.abs(np.interp(speed_ref, speeds, ours) - torque_ref) / torque_ref
+    assert np.median(deviation) < 0.10
+
+
+def test_trace_harmonics_agree_with_an_independent_dft(mwm):
+    from torsionkit.datasets import BUNDLED
+    from torsionkit.nonlinear.excitation import cylinder_torque, read_pressure_trace
+
+    model, harmonics = mwm
+    engine = model.engine
+    speed = 1800 * np.pi / 30
+    h = harmonics(speed)
+    trace = read_pressure_trace(engine, BUNDLED["mwm-6cyl"].file.parent)
+    theta = np.linspace(0, 4 * np.pi, 2880, endpoint=False)  # a different grid: 0.25°
+    torque = cylinder_torque(engine, theta, trace.pressure(theta, speed), speed)
+    for order in (0.5, 1.0, 3.0, 6.0):
+        direct = 2 * np.mean(torque * np.exp(-1j * order * theta))  # plain DFT sum
+        # Two grids over a piecewise-linear trace: agree to 0.5 % of the order's amplitude.
+        assert abs(h.coefficients[h.orders == order][0] - direct) < 5e-3 * abs(direct)
+    # An inline six on a rigid crank sums to orders 3, 6, 9, … only.
+    total = np.abs(h.total())
+    multiples = np.isclose(np.mod(h.orders, 3.0), 0.0)
+    assert total[~multiples].max() < 1e-9 * total[multiples].max()
+
+
+def test_cli_orders_linear():
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsionkit",
+            "orders",
+            "mwm-6cyl",
+            "--linear",
+            "--rpm",
+            "2000:2300:31",
+            "--output",
+            "throw6-flywheel",
+            "--orders",
+            "6",
+            "--sum",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    data = json.loads(out.stdout)
+    assert data["amplitude_convention"] == "0-peak"
+    amplitude = np.array(data["outputs"][0]["amplitude"]["6"])
+    assert 2100 < data["rpm"][int(np.argmax(amplitude))] < 2250

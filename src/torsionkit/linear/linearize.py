@@ -69,13 +69,21 @@ class LinearModel:
     def input_vector(self, name: str) -> NDArray:
         """Generalized force over kept coordinates of a unit input ``name``.
 
-        ``engine``: the engine torque with its housing reaction; ``road``: a torque on the vehicle
-        DOF; an element name: a torque pair that winds the element up (+ on its upstream side);
-        a DOF name: a torque on that DOF against the ground.
+        ``engine``: the engine torque with its housing reaction; ``engine.cyl<j>``: cylinder j's
+        torque alone (on its crank node for a flexible crankshaft); ``road``: a torque on the
+        vehicle DOF; an element name: a torque pair that winds the element up (+ on its upstream
+        side); a DOF name: a torque on that DOF against the ground.
         """
         dt = self.drivetrain
         if name == "engine":
             f = dt.engine_input()
+        elif name.startswith("engine.cyl") and name[len("engine.cyl") :].isdigit():
+            cylinder = int(name[len("engine.cyl") :])
+            if not 1 <= cylinder <= len(dt.engine_dofs):
+                raise ConfigurationError(
+                    f"no cylinder {cylinder}: the engine has {len(dt.engine_dofs)}"
+                )
+            f = dt.engine_input(cylinder)
         elif name == "road":
             if dt.vehicle is None:
                 raise ConfigurationError("the model has no vehicle: no 'road' input")
@@ -208,11 +216,12 @@ def linearize(
     cg = np.array([d.damping_to_ground for d in dt.dofs])
     engine = model.engine
     if engine is not None:
-        osc = mean_oscillating_inertia(
-            engine.oscillating_mass, engine.crank_radius, engine.rod_ratio
-        )
-        for node in dt.engine_dofs:
-            j[dt.dof_index(node)] += osc
+        if not engine.oscillating_inertia_included:
+            osc = mean_oscillating_inertia(
+                engine.oscillating_mass, engine.crank_radius, engine.rod_ratio
+            )
+            for node in dt.engine_dofs:
+                j[dt.dof_index(node)] += osc
         if engine.friction_damping:
             cg[dt.dof_index(dt.engine_dofs[0])] += engine.friction_damping
     if dt.vehicle is not None and state is not None:

@@ -110,6 +110,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_run_bode)
 
     p = verbs.add_parser(
+        "orders",
+        help="order response: speed fluctuation and torques per engine order vs engine speed",
+        description="Linear order response to the engine's torque harmonics (0-peak amplitudes).",
+        epilog="example: torsionkit orders mwm-6cyl --linear --rpm 1000:2600:161 "
+        "--output throw6-flywheel --sum",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument(
+        "--linear",
+        action="store_true",
+        required=True,
+        help="linear order response (the only kind so far)",
+    )
+    p.add_argument("--op", help="operating point whose gear and torque hold at every speed")
+    p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
+    p.add_argument("--rpm", default="1000:4000:61", help="START:STOP:COUNT engine speeds [rpm]")
+    p.add_argument("--orders", help="comma-separated orders (default: all, 0.5 to 12)")
+    p.add_argument("--output", action="append", help="DOF or element (default: every DOF)")
+    p.add_argument("--harmonics", help="CSV of one cylinder: order, amplitude [N*m], phase [deg]")
+    p.add_argument("--sum", action="store_true", help="also report the sum over orders")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("-o", "--output-file", dest="output_file", help="write the long table as CSV")
+    p.set_defaults(run=_run_orders)
+
+    p = verbs.add_parser(
         "examples",
         help="list the bundled models and reference cases",
         description="List the bundled models, usable by name wherever a model path is accepted.",
@@ -257,6 +282,90 @@ def _run_bode(args) -> int:
                 f"{i} → {o}: peak {mag[k]:.4g} {fr.units[fr.outputs.index(o)]} at "
                 f"{freqs[k]:.2f} Hz ({args.points} points, {args.fmin:g}-{args.fmax:g} Hz)"
             )
+    return EXIT_OK
+
+
+def _speed_range(text: str):
+    import numpy as np
+
+    from torsionkit.errors import ConfigurationError
+
+    try:
+        start, stop, count = text.split(":")
+        start, stop, count = float(start), float(stop), int(count)
+    except ValueError:
+        raise ConfigurationError(f"--rpm must be START:STOP:COUNT (got {text!r})") from None
+    if not 0 < start < stop or count < 2:
+        raise ConfigurationError(f"--rpm needs 0 < START < STOP and COUNT ≥ 2 (got {text!r})")
+    return np.linspace(start, stop, count) * np.pi / 30.0
+
+
+def _run_orders(args) -> int:
+    import dataclasses
+
+    import numpy as np
+
+    from torsionkit.linear import linearize, operating_point
+    from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
+
+    model = read_model(args.model)
+    speeds = _speed_range(args.rpm)
+    harmonics = engine_harmonics(model, resolve_model_path(args.model).parent, args.harmonics)
+    if args.op is None:
+        linear = linearize(model, None, mounts=args.mounts)
+    else:
+        base = operating_point(args.op)
+
+        def linear(speed):
+            point = dataclasses.replace(base, engine_speed=speed)
+            return linearize(model, point, mounts=args.mounts)
+
+    probe = linear if args.op is None else linear(float(speeds[0]))
+    outputs = args.output or list(probe.dof_names)
+    orders = None if args.orders is None else np.array([float(x) for x in args.orders.split(",")])
+    result = order_response(linear, harmonics, speeds, outputs, orders)
+    table = result.to_dataframe()
+    if args.output_file:
+        write_text_atomic(Path(args.output_file), table.to_csv(index=False))
+    if args.json:
+        _print_json(
+            {
+                "model": model.name,
+                "amplitude_convention": "0-peak",
+                "rpm": (result.speeds * 30 / np.pi).tolist(),
+                "orders": result.orders.tolist(),
+                "outputs": [
+                    {
+                        "name": o,
+                        "unit": result.units[i],
+                        "amplitude": {
+                            f"{k:g}": result.amplitude(o, k).tolist() for k in result.orders
+                        },
+                        **({"order_sum": result.order_sum(o).tolist()} if args.sum else {}),
+                    }
+                    for i, o in enumerate(result.outputs)
+                ],
+            }
+        )
+        return EXIT_OK
+    rpm = result.speeds * 30 / np.pi
+    print(
+        f"{model.name}: linear order response, 0-peak amplitudes, {len(rpm)} speeds "
+        f"{rpm[0]:.0f}-{rpm[-1]:.0f} rpm"
+    )
+    for i, o in enumerate(result.outputs):
+        amps = np.abs(result.response[i])
+        k, s = np.unravel_index(np.argmax(amps), amps.shape)
+        line = (
+            f"  {o:<22} largest: order {result.orders[k]:g}, {amps[k, s]:.4g} "
+            f"{result.units[i]} at {rpm[s]:.0f} rpm"
+        )
+        if args.sum:
+            total = result.order_sum(o)
+            at = rpm[total.argmax()]
+            line += f"; order sum peak {total.max():.4g} {result.units[i]} at {at:.0f} rpm"
+        print(line)
     return EXIT_OK
 
 

@@ -346,6 +346,9 @@ class Engine:
         Flywheel and what turns with it on the engine side of the clutch. [kg·m²]
     cylinder_nodes : tuple of str or None
         Inertias the cylinders act on, by cylinder number (flexible crankshaft).
+    oscillating_inertia_included : bool
+        True when the DOF inertias already hold the cycle-mean oscillating inertia (as published
+        crankshaft models often do); linear analysis then does not add it again.
     friction_damping : float
         Viscous part of the engine friction used by linear analysis. [N·m·s/rad]
     crankcase_pressure : float
@@ -385,6 +388,7 @@ class Engine:
     rotating_inertia: Inertia = 0.0
     flywheel_inertia: Inertia = 0.0
     cylinder_nodes: tuple[str, ...] | None = None
+    oscillating_inertia_included: bool = False
     friction_damping: Damping = 0.0
     crankcase_pressure: Pressure = 101325.0
     valves: ValveTrain | None = None

@@ -58,6 +58,16 @@ def model_from_dict(
     return model
 
 
+def resolve_model_path(path: str | os.PathLike) -> Path:
+    """Return the file a model path or bundled name refers to."""
+    file = Path(str(path))
+    if not file.suffix and not file.exists():
+        from torsionkit.datasets import bundled_model_path
+
+        return bundled_model_path(str(path))
+    return file
+
+
 def read_model(path: str | os.PathLike) -> VehicleModel:
     """Read a model file, or a bundled model by name (see ``torsionkit examples``).
 
@@ -67,11 +77,7 @@ def read_model(path: str | os.PathLike) -> VehicleModel:
         The file is missing, is not valid TOML, or its content is invalid (all problems listed).
     """
     text_path = str(path)
-    file = Path(text_path)
-    if not file.suffix and not file.exists():
-        from torsionkit.datasets import bundled_model_path
-
-        file = bundled_model_path(text_path)
+    file = resolve_model_path(path)
     try:
         raw = file.read_bytes()
     except FileNotFoundError:

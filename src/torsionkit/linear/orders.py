@@ -1,0 +1,172 @@
+"""Linear order response: steady response per engine order to the engine's torque harmonics.
+
+At crank speed Ω, order k excites at ω = kΩ with the force Σ_j b_j·T_k·e^{−ikφ_j} (cylinder j's
+input b_j, firing phase φ_j). Amplitudes are 0-peak: speed fluctuation [rad/s] (also in rpm),
+angular acceleration [rad/s²], element torque [N·m].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from torsionkit.linear.linearize import LinearModel
+from torsionkit.nonlinear.excitation import TorqueHarmonics
+
+RPM = np.pi / 30.0
+
+
+@dataclass(frozen=True, eq=False)
+class OrderResponse:
+    """Complex response per output, order and engine speed (0-peak amplitudes).
+
+    Parameters
+    ----------
+    speeds : ndarray
+        Mean engine speeds. [rad/s]
+    orders : ndarray
+        Engine orders. [-]
+    outputs : tuple of str
+        Output names (DOF: speed fluctuation; ``<dof>.acceleration``; element: torque).
+    response : ndarray
+        Complex 0-peak amplitude, shape (outputs, orders, speeds); units in ``units``.
+    units : tuple of str
+        Unit of each output: ``rad/s``, ``rad/s²``, ``N·m`` or ``rad``.
+    """
+
+    speeds: NDArray
+    orders: NDArray
+    outputs: tuple[str, ...]
+    response: NDArray
+    units: tuple[str, ...]
+
+    def amplitude(self, output: str, order: float) -> NDArray:
+        """0-peak amplitude of ``output`` at ``order`` vs speed (unit in ``units``)."""
+        k = int(np.flatnonzero(np.isclose(self.orders, order))[0])
+        return np.abs(self.response[self.outputs.index(output), k])
+
+    def order_sum(self, output: str) -> NDArray:
+        """Sum over orders of the amplitudes (the worst-case "vibratory" value) vs speed."""
+        return np.abs(self.response[self.outputs.index(output)]).sum(axis=0)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Long table: rpm, order, output, amplitude (0-peak), phase_deg, unit."""
+        frames = []
+        for o, name in enumerate(self.outputs):
+            for k, order in enumerate(self.orders):
+                h = self.response[o, k]
+                frames.append(
+                    pd.DataFrame(
+                        {
+                            "rpm": self.speeds / RPM,
+                            "order": order,
+                            "output": name,
+                            "amplitude": np.abs(h),
+                            "phase_deg": np.degrees(np.angle(h)),
+                            "unit": self.units[o],
+                            "amplitude_convention": "0-peak",
+                        }
+                    )
+                )
+        return pd.concat(frames, ignore_index=True)
+
+
+def order_response(
+    linear: LinearModel | Callable[[float], LinearModel],
+    harmonics: Callable[[float], TorqueHarmonics],
+    speeds: NDArray,
+    outputs: list[str],
+    orders: NDArray | None = None,
+) -> OrderResponse:
+    """Linear order response over ``speeds`` [rad/s].
+
+    Parameters
+    ----------
+    linear : LinearModel or callable
+        One linear model for all speeds, or a function of speed giving the model at that speed
+        (operating points that change with speed).
+    harmonics : callable
+        Speed [rad/s] → :class:`TorqueHarmonics` of one cylinder.
+    speeds : ndarray
+        Engine speeds. [rad/s]
+    outputs : list of str
+        DOF names (speed fluctuation), ``<dof>.acceleration``, ``<dof>.angle``, element names
+        (torque).
+    orders : ndarray, optional
+        Orders to keep (default: all of the harmonics).
+    """
+    speeds = np.asarray(speeds, float)
+    first = harmonics(float(speeds[0]))
+    orders = first.orders if orders is None else np.asarray(orders, float)
+    response = np.zeros((len(outputs), len(orders), len(speeds)), complex)
+    units: list[str] = []
+    fixed = linear if isinstance(linear, LinearModel) else None
+    for s, speed in enumerate(speeds):
+        lin = fixed if fixed is not None else linear(float(speed))
+        h = harmonics(float(speed))
+        idx = [int(np.flatnonzero(np.isclose(h.orders, k))[0]) for k in orders]
+        per_cylinder = h.per_cylinder()[idx]  # (orders, cylinders)
+        n_cyl = per_cylinder.shape[1]
+        inputs = np.column_stack([lin.input_vector(f"engine.cyl{j + 1}") for j in range(n_cyl)])
+        forces = per_cylinder @ inputs.T  # (orders, n)
+        w = orders * speed
+        z = (
+            lin.stiffness[None]
+            + 1j * lin.structural[None]
+            - (w**2)[:, None, None] * lin.mass[None]
+            + (1j * w)[:, None, None] * lin.damping[None]
+        )
+        q = np.linalg.solve(z, forces[..., None])[..., 0]  # (orders, n)
+        units = []
+        for o, name in enumerate(outputs):
+            row, quantity, element = lin.output_row(name)
+            angle = q @ row
+            if quantity == "speed":
+                value, unit = 1j * w * angle, "rad/s"
+            elif quantity == "acceleration":
+                value, unit = -(w**2) * angle, "rad/s²"
+            elif quantity == "torque":
+                k_e, c_e, eta = lin.element_tangent(element)
+                value, unit = (k_e * (1 + 1j * eta) + 1j * w * c_e) * angle, "N·m"
+            else:
+                value, unit = angle, "rad"
+            response[o, :, s] = value
+            units.append(unit)
+    return OrderResponse(speeds, orders, tuple(outputs), response, tuple(units))
+
+
+def engine_harmonics(model, base_dir=None, table=None) -> Callable[[float], TorqueHarmonics]:
+    """Return speed → torque harmonics for ``model``'s engine.
+
+    Uses, in order: a harmonics ``table`` file given here (orders, amplitude, phase for one
+    cylinder, the same at every speed); the engine's pressure trace (files relative to
+    ``base_dir``, the model file's folder). The thermodynamic engine model comes with issue 4.
+    """
+    from pathlib import Path
+
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.nonlinear.excitation import (
+        read_harmonics_table,
+        read_pressure_trace,
+        trace_harmonics,
+    )
+
+    engine = model.engine
+    if engine is None:
+        raise ConfigurationError(f"model {model.name!r} has no engine to excite it")
+    if table is not None:
+        fixed = read_harmonics_table(Path(table), engine)
+        return lambda speed: fixed
+    if engine.excitation is not None:
+        if base_dir is None:
+            raise ConfigurationError("the pressure-trace files need the model file's folder")
+        trace = read_pressure_trace(engine, Path(base_dir))
+        return lambda speed: trace_harmonics(engine, trace, speed)
+    raise ConfigurationError(
+        f"engine {engine.name!r} has no measured excitation: give a harmonics table "
+        "(--harmonics FILE with columns order, amplitude [N*m], phase [deg])"
+    )
