@@ -106,3 +106,11 @@ def test_mesh_laws_in_angle_of_drive_gear():
     assert final.law.stiffness == pytest.approx(4.0e8 * r_pinion**2, rel=1e-12)
     assert np.isfinite(final.law.damping)
     assert final.law.damping > 0
+
+
+@pytest.mark.parametrize("name", ["compact-fwd", "compact-fwd-modified"])
+def test_isolator_inverse_is_exact(isolators, name):
+    iso = isolators[name]
+    angles = np.linspace(-10.0, 15.0, 2001) * DEG  # both stops crossed
+    # Round trip through the forward law: exact to rounding of the piecewise-linear pieces.
+    assert iso.elastic_angle(iso.elastic_torque(angles)) == pytest.approx(angles, abs=1e-12)

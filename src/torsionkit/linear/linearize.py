@@ -42,6 +42,8 @@ class LinearModel:
         Names of the kept coordinates (after condensation).
     condensation : ndarray
         q_full = condensation · q_kept. [rad/rad]
+    tangents : dict
+        Element name → (stiffness [N·m/rad], damping [N·m·s/rad], loss factor [-]).
     reference_frequency : float
         Frequency at which structural damping becomes viscous in the state space. [rad/s]
     """
@@ -54,6 +56,7 @@ class LinearModel:
     structural: NDArray
     coordinates: tuple[str, ...]
     condensation: NDArray
+    tangents: dict
     reference_frequency: float = 2 * np.pi * 100.0
 
     @cached_property
@@ -122,7 +125,7 @@ class LinearModel:
 
     def element_tangent(self, name: str) -> tuple[float, float, float]:
         """Tangent stiffness [N·m/rad], damping [N·m·s/rad], loss factor [-] of element ``name``."""
-        return _tangents(self.drivetrain, self.state)[name]
+        return self.tangents[name]
 
     def to_statespace(self, inputs: list[str], outputs: list[str]) -> control.StateSpace:
         """Return a labelled python-control state space with states (angle, speed) per coordinate.
@@ -195,46 +198,92 @@ def linearize(
     if point is None:
         from torsionkit.toolkit.assembly import assemble
 
-        dt, state = assemble(model, None, mounts), None
-    else:
-        state = solve_operating_point(model, point, mounts)
-        dt = state.drivetrain
-    tangents = _tangents(dt, state)
-    n = len(dt.coordinates)
-    k = np.zeros((n, n))
-    c = np.zeros((n, n))
-    h = np.zeros((n, n))
-    for e in dt.elements:
-        g = dt.reduced_coupling(e)
-        ke, ce, eta = tangents[e.name]
-        outer = np.outer(g, g)
-        k += ke * outer
-        c += ce * outer
-        h += eta * ke * outer
-    t = dt.transform
-    j = dt.inertias.copy()
-    cg = np.array([d.damping_to_ground for d in dt.dofs])
-    engine = model.engine
-    if engine is not None:
-        if not engine.oscillating_inertia_included:
-            osc = mean_oscillating_inertia(
-                engine.oscillating_mass, engine.crank_radius, engine.rod_ratio
-            )
-            for node in dt.engine_dofs:
-                j[dt.dof_index(node)] += osc
-        if engine.friction_damping:
-            cg[dt.dof_index(dt.engine_dofs[0])] += engine.friction_damping
-    if dt.vehicle is not None and state is not None:
-        v = next(x for x in model.components if isinstance(x, Vehicle))
-        speed = abs(state.speed(dt.vehicle)) * v.rolling_radius
-        cg[dt.dof_index(dt.vehicle)] += v.air_density * v.drag_area * speed * v.rolling_radius**2
-    m = t.T @ (j[:, None] * t)
-    c += t.T @ (cg[:, None] * t)
-    m, c, k, h, kept, cond = _condense(dt, m, c, k, h)
-    if modal_damping is not None:
-        c = _modal_damping(m, k, modal_damping)
-        h = np.zeros_like(h)
-    return LinearModel(dt, state, m, c, k, h, kept, cond)
+        return LinearBuilder(assemble(model, None, mounts)).build(None, modal_damping)
+    state = solve_operating_point(model, point, mounts)
+    return LinearBuilder(state.drivetrain).build(state, modal_damping)
+
+
+class LinearBuilder:
+    """Builds linear models of one assembled drivetrain at any of its operating states.
+
+    The element outer products g·gᵀ, the mass matrix (with the engine's oscillating inertia) and
+    the constant damping are computed once; :meth:`stiffness` assembles K for many states in one
+    batched product.
+
+    Parameters
+    ----------
+    drivetrain : Drivetrain
+        The assembled drivetrain.
+    """
+
+    def __init__(self, drivetrain: Drivetrain):
+        dt = drivetrain
+        self.drivetrain = dt
+        self.names = [e.name for e in dt.elements]
+        g = np.array([dt.reduced_coupling(e) for e in dt.elements]).reshape(
+            len(dt.elements), len(dt.coordinates)
+        )
+        self.outer = np.einsum("ei,ej->eij", g, g)
+        self.loss = np.array([getattr(e.law, "loss_factor", 0.0) for e in dt.elements])
+        t = dt.transform
+        j = dt.inertias.copy()
+        cg = np.array([d.damping_to_ground for d in dt.dofs])
+        engine = dt.model.engine
+        if engine is not None:
+            if not engine.oscillating_inertia_included:
+                osc = mean_oscillating_inertia(
+                    engine.oscillating_mass, engine.crank_radius, engine.rod_ratio
+                )
+                for node in dt.engine_dofs:
+                    j[dt.dof_index(node)] += osc
+            if engine.friction_damping:
+                cg[dt.dof_index(dt.engine_dofs[0])] += engine.friction_damping
+        self.mass = t.T @ (j[:, None] * t)
+        self.ground_damping = t.T @ (cg[:, None] * t)
+        self.vehicle = next((c for c in dt.model.components if isinstance(c, Vehicle)), None)
+        if dt.vehicle is not None:
+            row = t[dt.dof_index(dt.vehicle)]
+            self.vehicle_outer = np.outer(row, row)
+
+    def tangents(self, state: OperatingState | None) -> tuple[NDArray, NDArray]:
+        """Tangent stiffness [N·m/rad] and damping [N·m·s/rad] of every element at ``state``."""
+        table = _tangents(self.drivetrain, state)
+        k = np.array([table[n][0] for n in self.names])
+        c = np.array([table[n][1] for n in self.names])
+        return k, c
+
+    def stiffness(self, k: NDArray) -> NDArray:
+        """K for tangent stiffnesses ``k`` of shape (..., elements). [N·m/rad]"""
+        return np.einsum("...e,eij->...ij", k, self.outer)
+
+    def damping(self, c: NDArray, vehicle_speed: NDArray | float = 0.0) -> NDArray:
+        """C for element dampings ``c`` (..., elements) and vehicle speed [m/s]. [N·m·s/rad]"""
+        out = np.einsum("...e,eij->...ij", c, self.outer) + self.ground_damping
+        if self.vehicle is not None:
+            v = self.vehicle
+            aero = v.air_density * v.drag_area * np.abs(vehicle_speed) * v.rolling_radius**2
+            out = out + np.asarray(aero)[..., None, None] * self.vehicle_outer
+        return out
+
+    def build(
+        self, state: OperatingState | None, modal_damping: float | None = None
+    ) -> LinearModel:
+        """Return the linear model at ``state`` (None: no operating point, linear elements only)."""
+        dt = self.drivetrain
+        table = _tangents(dt, state)
+        k_e = np.array([table[n][0] for n in self.names])
+        c_e = np.array([table[n][1] for n in self.names])
+        speed = 0.0
+        if state is not None and dt.vehicle is not None:
+            speed = state.speed(dt.vehicle) * self.vehicle.rolling_radius
+        k = self.stiffness(k_e)
+        c = self.damping(c_e, speed)
+        h = self.stiffness(k_e * self.loss)
+        m, c, k, h, kept, cond = _condense(dt, self.mass, c, k, h)
+        if modal_damping is not None:
+            c = _modal_damping(m, k, modal_damping)
+            h = np.zeros_like(h)
+        return LinearModel(dt, state, m, c, k, h, kept, cond, table)
 
 
 def _tangents(

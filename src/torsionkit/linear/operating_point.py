@@ -28,7 +28,7 @@ from torsionkit.toolkit.assembly import Drivetrain, assemble
 from torsionkit.toolkit.components import Vehicle
 from torsionkit.toolkit.laws import IsolatorTable, drag_torque
 from torsionkit.toolkit.model import VehicleModel
-from torsionkit.toolkit.topology import ContactLaw, DragLaw, LinearLaw
+from torsionkit.toolkit.topology import ContactLaw, LinearLaw
 from torsionkit.toolkit.units import to_si
 
 GRAVITY = 9.80665
@@ -215,31 +215,114 @@ def solve_operating_point(
 ) -> OperatingState:
     """Assemble ``model`` at ``point`` and solve its quasi-static state (see the module docs)."""
     point = operating_point(point).with_mounts(mounts)
-    if not point.engine_speed > 0.0:
-        raise ConfigurationError(f"operating point {point.name!r}: engine speed must be > 0")
-    dt = assemble(model, point.gear, point.mounts)
-    _check_speed_range(dt, point)
-    elastic = [e for e in dt.elements if e.kind in ELASTIC_KINDS]
-    g = np.array([dt.reduced_coupling(e) for e in elastic]).reshape(len(elastic), -1)
-    modes = _group_modes(g, len(dt.coordinates))
-    speeds_q = _mean_speeds(dt, modes, point)
-    speeds = dt.transform @ speeds_q
-    loads, engine_torque = _loads(dt, speeds, point, modes)
-    m = dt.mass_matrix
-    accelerations = {}
-    effective = loads.copy()
-    for psi in modes:
-        inertia = psi @ m @ psi
-        if inertia <= 0.0:
-            continue
-        alpha = (psi @ loads) / inertia
-        effective -= m @ psi * alpha
-        first = dt.coordinates[int(np.flatnonzero(psi)[0])]
-        accelerations[first] = float(alpha)
-    torques = _element_torques(dt, g, effective, elastic)
-    states = [_element_state(dt, e, t) for e, t in zip(elastic, torques, strict=True)]
-    states += [_drag_state(dt, e, speeds) for e in dt.elements if e.kind == "drag"]
-    return OperatingState(dt, point, speeds, engine_torque, accelerations, tuple(states))
+    return StaticSolver(assemble(model, point.gear, point.mounts)).solve(point)
+
+
+class StaticSolver:
+    """Quasi-static solver of one assembled drivetrain, reusable across operating points.
+
+    What depends only on the topology (kinematic groups, the equilibrium operator and its
+    pseudo-inverse, the unit engine input) is computed once; :meth:`solve` then costs a few small
+    matrix products per operating point.
+
+    Parameters
+    ----------
+    drivetrain : Drivetrain
+        The assembled drivetrain (one gear and mounting).
+    """
+
+    def __init__(self, drivetrain: Drivetrain):
+        dt = drivetrain
+        n = len(dt.coordinates)
+        self.drivetrain = dt
+        self.elastic = [e for e in dt.elements if e.kind in ELASTIC_KINDS]
+        self.drags = [e for e in dt.elements if e.kind == "drag"]
+        self.g = np.array([dt.reduced_coupling(e) for e in self.elastic]).reshape(-1, n)
+        self.modes = _group_modes(self.g, n)
+        self.unit_speeds = _unit_speeds(dt, self.modes)
+        self.drag_coupling = np.array([e.coupling for e in self.drags]).reshape(-1, len(dt.dofs))
+        self.drag_coulomb = np.array([e.law.coulomb for e in self.drags])
+        self.drag_viscous = np.array([e.law.viscous for e in self.drags])
+        self.ground_damping = np.array([d.damping_to_ground for d in dt.dofs])
+        self.unit_engine = dt.transform.T @ dt.engine_input() if dt.engine_dofs else np.zeros(n)
+        self.vehicle = next((c for c in dt.model.components if isinstance(c, Vehicle)), None)
+        self._operator = self.g.T  # generalized force of unit element torques is −g
+        self._rank = np.linalg.matrix_rank(self._operator) if self.elastic else 0
+        self._pinv = np.linalg.pinv(self._operator) if self.elastic else np.zeros((0, n))
+
+    def solve(self, point: OperatingPoint) -> OperatingState:
+        """Quasi-static state at ``point`` (its gear and mounts must be this drivetrain's)."""
+        dt = self.drivetrain
+        if not point.engine_speed > 0.0:
+            raise ConfigurationError(f"operating point {point.name!r}: engine speed must be > 0")
+        _check_speed_range(dt, point)
+        rolling = 0.0
+        if self.vehicle is not None:
+            rolling = point.vehicle_speed / self.vehicle.rolling_radius
+        speeds_q = np.zeros(len(dt.coordinates))
+        for psi, (per_engine, per_vehicle) in zip(self.modes, self.unit_speeds, strict=True):
+            speeds_q += psi * (point.engine_speed * per_engine + rolling * per_vehicle)
+        speeds = dt.transform @ speeds_q
+        rates = self.drag_coupling @ speeds
+        drags = drag_torque(rates, self.drag_coulomb, self.drag_viscous)
+        loads, engine_torque = self._loads(speeds, drags, point)
+        m = dt.mass_matrix
+        accelerations = {}
+        effective = loads.copy()
+        for psi in self.modes:
+            inertia = psi @ m @ psi
+            if inertia <= 0.0:
+                continue
+            alpha = (psi @ loads) / inertia
+            effective -= m @ psi * alpha
+            accelerations[dt.coordinates[int(np.flatnonzero(psi)[0])]] = float(alpha)
+        torques = self._element_torques(effective)
+        states = [_element_state(e, t) for e, t in zip(self.elastic, torques, strict=True)]
+        for e, rate, torque in zip(self.drags, rates, drags, strict=True):
+            state = "slipping" if abs(rate) > 1e-9 else "no slip"
+            states.append(
+                ElementState(e.name, e.kind, float(torque), 0.0, 0.0, e.law.viscous, state)
+            )
+        return OperatingState(dt, point, speeds, engine_torque, accelerations, tuple(states))
+
+    def _loads(self, speeds, drags, point: OperatingPoint) -> tuple[NDArray, float]:
+        dt = self.drivetrain
+        f = -self.ground_damping * speeds
+        if self.drags:
+            f -= self.drag_coupling.T @ drags
+        if self.vehicle is not None:
+            i = dt.dof_index(dt.vehicle)
+            f[i] -= _road_torque(self.vehicle, speeds[i])
+        q_loads = dt.transform.T @ f
+        torque = point.engine_torque
+        if torque is None:
+            engine_modes = [psi for psi in self.modes if abs(psi @ self.unit_engine) > 1e-12]
+            if len(engine_modes) != 1:
+                raise NumericalError(
+                    "cannot balance the drag: the engine is not in exactly one kinematic group"
+                )
+            psi = engine_modes[0]
+            torque = -float(psi @ q_loads) / float(psi @ self.unit_engine)
+        return q_loads + self.unit_engine * torque, float(torque)
+
+    def _element_torques(self, effective: NDArray) -> NDArray:
+        """Solve equilibrium Σ −g_e·τ_e + f = 0 for the element torques."""
+        if not self.elastic:
+            return np.zeros(0)
+        if self._rank < len(self.elastic):
+            raise NumericalError(
+                "the elastic network is statically indeterminate (parallel load paths); "
+                "its static deflection needs a nonlinear stiffness solve, which is not available"
+            )
+        torques = self._pinv @ effective
+        residual = self._operator @ torques - effective
+        scale = max(float(np.abs(effective).max()), 1.0)
+        if np.abs(residual).max() > 1e-8 * scale:
+            raise NumericalError(
+                "quasi-static equilibrium has no exact solution: "
+                f"residual {np.abs(residual).max():.3g} N·m at the loads given"
+            )
+        return torques
 
 
 def _check_speed_range(dt: Drivetrain, point: OperatingPoint) -> None:
@@ -272,53 +355,23 @@ def _group_modes(g: NDArray, n: int) -> list[NDArray]:
     return [row / row[np.flatnonzero(row)[0]] for row in reduced]
 
 
-def _mean_speeds(dt: Drivetrain, modes: list[NDArray], point: OperatingPoint) -> NDArray:
-    speeds = np.zeros(len(dt.coordinates))
+def _unit_speeds(dt: Drivetrain, modes: list[NDArray]) -> list[tuple[float, float]]:
+    """Per kinematic group: its scale per unit engine speed and per unit wheel speed."""
     engine = dt.engine_dofs[0] if dt.engine_dofs else dt.coordinates[0]
     engine_row = dt.transform[dt.dof_index(engine)]
-    vehicle = dt.vehicle
-    rolling = None
-    if vehicle is not None:
-        v_comp = next(c for c in dt.model.components if isinstance(c, Vehicle))
-        rolling = point.vehicle_speed / v_comp.rolling_radius
+    vehicle_row = dt.transform[dt.dof_index(dt.vehicle)] if dt.vehicle is not None else None
+    out = []
     for psi in modes:
         at_engine = engine_row @ psi
         if abs(at_engine) > 1e-12:
-            speeds += psi * (point.engine_speed / at_engine)
-        elif vehicle is not None:
-            at_vehicle = dt.transform[dt.dof_index(vehicle)] @ psi
-            if abs(at_vehicle) > 1e-12:
-                speeds += psi * (rolling / at_vehicle)
-    return speeds
+            out.append((1.0 / at_engine, 0.0))
+            continue
+        at_vehicle = vehicle_row @ psi if vehicle_row is not None else 0.0
+        out.append((0.0, 1.0 / at_vehicle if abs(at_vehicle) > 1e-12 else 0.0))
+    return out
 
 
-def _loads(dt: Drivetrain, speeds: NDArray, point: OperatingPoint, modes) -> tuple[NDArray, float]:
-    t = dt.transform
-    f = np.zeros(len(dt.dofs))
-    for e in dt.elements:
-        if e.kind == "drag":
-            rate = e.coupling @ speeds
-            f -= e.coupling * float(drag_torque(rate, e.law.coulomb, e.law.viscous))
-    for i, d in enumerate(dt.dofs):
-        f[i] -= d.damping_to_ground * speeds[i]
-    if dt.vehicle is not None:
-        f[dt.dof_index(dt.vehicle)] -= _road_torque(dt, speeds[dt.dof_index(dt.vehicle)])
-    q_loads = t.T @ f
-    unit = t.T @ dt.engine_input() if dt.engine_dofs else np.zeros(len(dt.coordinates))
-    torque = point.engine_torque
-    if torque is None:
-        engine_modes = [psi for psi in modes if abs(psi @ unit) > 1e-12]
-        if len(engine_modes) != 1:
-            raise NumericalError(
-                "cannot balance the drag: the engine is not in one kinematic group"
-            )
-        psi = engine_modes[0]
-        torque = -float(psi @ q_loads) / float(psi @ unit)
-    return q_loads + unit * torque, float(torque)
-
-
-def _road_torque(dt: Drivetrain, wheel_speed: float) -> float:
-    v = next(c for c in dt.model.components if isinstance(c, Vehicle))
+def _road_torque(v: Vehicle, wheel_speed: float) -> float:
     speed = wheel_speed * v.rolling_radius
     rolling = v.mass * GRAVITY * v.rolling_resistance * np.cos(v.grade) * np.sign(speed)
     grade = v.mass * GRAVITY * np.sin(v.grade)
@@ -326,99 +379,31 @@ def _road_torque(dt: Drivetrain, wheel_speed: float) -> float:
     return float((rolling + grade + aero) * v.rolling_radius)
 
 
-def _element_torques(dt, g: NDArray, effective: NDArray, elastic) -> NDArray:
-    """Solve equilibrium Σ −g_e·τ_e + f = 0 for the element torques."""
-    if not elastic:
-        return np.zeros(0)
-    b = g.T  # generalized force of unit element torques is −g
-    torques, *_ = np.linalg.lstsq(b, effective, rcond=None)
-    residual = b @ torques - effective
-    scale = max(float(np.abs(effective).max()), 1.0)
-    if np.abs(residual).max() > 1e-8 * scale:
-        raise NumericalError(
-            "quasi-static equilibrium has no exact solution: "
-            f"residual {np.abs(residual).max():.3g} N·m at the loads given"
-        )
-    rank = np.linalg.matrix_rank(b)
-    if rank < len(elastic):
-        raise NumericalError(
-            "the elastic network is statically indeterminate (parallel load paths); "
-            "its static deflection needs a nonlinear stiffness solve, which is not available yet"
-        )
-    return torques
-
-
-def _element_state(dt: Drivetrain, e, torque: float) -> ElementState:
+def _element_state(e, torque: float) -> ElementState:
     law = e.law
     tol = 1e-9
     if isinstance(law, LinearLaw):
-        deflection = torque / law.stiffness
         return ElementState(
-            e.name, e.kind, torque, deflection, law.stiffness, law.damping, "linear"
+            e.name, e.kind, torque, torque / law.stiffness, law.stiffness, law.damping, "linear"
         )
     if isinstance(law, ContactLaw):
         half = 0.5 * law.lash
-        if torque > tol:
-            return ElementState(
-                e.name,
-                e.kind,
-                torque,
-                half + torque / law.stiffness,
-                law.stiffness,
-                law.damping,
-                "drive flank",
-            )
-        if torque < -tol:
-            return ElementState(
-                e.name,
-                e.kind,
-                torque,
-                -half + torque / law.stiffness,
-                law.stiffness,
-                law.damping,
-                "coast flank",
-            )
-        return ElementState(e.name, e.kind, 0.0, 0.0, 0.0, 0.0, "in lash")
+        if abs(torque) <= tol:
+            return ElementState(e.name, e.kind, 0.0, 0.0, 0.0, 0.0, "in lash")
+        side, flank = (1.0, "drive flank") if torque > 0 else (-1.0, "coast flank")
+        deflection = side * half + torque / law.stiffness
+        return ElementState(e.name, e.kind, torque, deflection, law.stiffness, law.damping, flank)
     if isinstance(law, IsolatorTable):
-        deflection = _invert_isolator(law, torque, e.name)
+        low, high = law.elastic_torque(law.stop_coast), law.elastic_torque(law.stop_drive)
+        if not low <= torque <= high:
+            limit = high if torque > 0 else low
+            raise ConfigurationError(
+                f"element {e.name!r}: static torque {torque:.4g} N·m is beyond the isolator stop "
+                f"(the stop is reached at {float(limit):.4g} N·m)"
+            )
+        deflection = float(law.elastic_angle(torque))
         engaged = np.flatnonzero(law.engaged(deflection)) + 1
-        beyond = deflection > law.stop_drive or deflection < law.stop_coast
-        state = "stages " + "+".join(map(str, engaged)) + (" + stop" if beyond else "")
-        return ElementState(
-            e.name,
-            e.kind,
-            torque,
-            deflection,
-            float(law.tangent_stiffness(deflection)),
-            law.damping,
-            state,
-        )
+        state = "stages " + "+".join(map(str, engaged))
+        stiffness = float(law.tangent_stiffness(deflection))
+        return ElementState(e.name, e.kind, torque, deflection, stiffness, law.damping, state)
     raise ConfigurationError(f"element {e.name!r}: no static law for kind {e.kind!r}")
-
-
-def _invert_isolator(law: IsolatorTable, torque: float, name: str) -> float:
-    """Angle at which the elastic torque equals ``torque`` (the law is strictly increasing)."""
-    lo, hi = law.stop_coast, law.stop_drive
-    if torque > law.elastic_torque(hi) or torque < law.elastic_torque(lo):
-        limit = law.elastic_torque(hi if torque > 0 else lo)
-        raise ConfigurationError(
-            f"element {name!r}: static torque {torque:.4g} N·m is beyond the isolator stop "
-            f"(the stop is reached at {float(limit):.4g} N·m)"
-        )
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if law.elastic_torque(mid) < torque:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo < 1e-15:
-            break
-    return 0.5 * (lo + hi)
-
-
-def _drag_state(dt: Drivetrain, e, speeds: NDArray) -> ElementState:
-    law: DragLaw = e.law
-    rate = float(e.coupling @ speeds)
-    torque = float(drag_torque(rate, law.coulomb, law.viscous))
-    state = "slipping" if abs(rate) > 1e-9 else "no slip"
-    return ElementState(e.name, e.kind, torque, 0.0, 0.0, law.viscous, state)

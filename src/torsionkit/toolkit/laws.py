@@ -169,6 +169,37 @@ class IsolatorTable:
         beyond = (d > self.stop_drive) | (d < self.stop_coast)
         return k + np.where(beyond, self.stop_stiffness, 0.0)
 
+    def breakpoints(self) -> NDArray:
+        """Angles where the elastic law changes slope (0, engagements, stops), sorted. [rad]"""
+        angles = [0.0, self.stop_drive, self.stop_coast]
+        angles += [a for a in self.engage_drive if not np.isnan(a)]
+        angles += [a for a in self.engage_coast if not np.isnan(a)]
+        return np.unique(np.array(angles, float))
+
+    def elastic_angle(self, torque: ArrayLike) -> NDArray:
+        """Inverse of :meth:`elastic_torque`: the angle at which it equals ``torque``. [rad]
+
+        Exact for the piecewise-linear law: interpolation between its breakpoints, and the stop
+        slope beyond the stops. Inside a flat stretch (no stage engaged) it returns its middle.
+        """
+        torque = np.asarray(torque, float)
+        angles = self.breakpoints()
+        levels = self.elastic_torque(angles)
+        if np.any(np.diff(levels) < 0):  # pragma: no cover - stiffnesses are validated > 0
+            raise ValueError("the isolator law is not monotone")
+        flat = np.diff(levels) <= 0
+        if np.any(flat):
+            keep = np.concatenate([[True], ~flat])
+            mids = 0.5 * (angles[:-1] + angles[1:])
+            angles = np.where(np.concatenate([[False], flat]), np.concatenate([[0], mids]), angles)
+            angles, levels = angles[keep], levels[keep]
+        inside = np.interp(torque, levels, angles)
+        slope_hi = self.tangent_stiffness(self.stop_drive + 1e-9)
+        slope_lo = self.tangent_stiffness(self.stop_coast - 1e-9)
+        above = angles[-1] + (torque - levels[-1]) / slope_hi
+        below = angles[0] + (torque - levels[0]) / slope_lo
+        return np.where(torque > levels[-1], above, np.where(torque < levels[0], below, inside))
+
     def friction_torque(self, delta: ArrayLike) -> NDArray:
         """Dry-friction torque magnitude: half the engaged stages' loop widths. [N·m]"""
         return 0.5 * (self.engaged(delta) * self.hysteresis).sum(axis=-1)
