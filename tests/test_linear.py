@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from torsionkit.datasets import read_friswell_reference
-from torsionkit.errors import ConfigurationError
+from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.linear import frequency_response, linearize, modal_analysis, solve_operating_point
 from torsionkit.nonlinear.crank import mean_oscillating_inertia
 from torsionkit.toolkit import GearPair, Inertia, Shaft, VehicleModel, read_model
@@ -302,3 +302,120 @@ def test_cli_orders_linear():
     assert data["amplitude_convention"] == "0-peak"
     amplitude = np.array(data["outputs"][0]["amplitude"]["6"])
     assert 2100 < data["rpm"][int(np.argmax(amplitude))] < 2250
+
+
+def test_campbell_equals_pointwise_modal_analysis():
+    import dataclasses
+
+    from torsionkit.linear import operating_point
+    from torsionkit.linear.campbell import campbell
+
+    model = read_model("compact-fwd")
+    speeds = np.array([1000.0, 2500.0, 4000.0]) * np.pi / 30
+    result = campbell(model, speeds, gears=[3], conditions={"drive": 60.0})
+    branch = result.branches[0]
+    for s, speed in enumerate(speeds):
+        point = dataclasses.replace(operating_point("drive-3"), engine_speed=float(speed))
+        reference = modal_analysis(linearize(model, point)).frequencies
+        # Batched eigh of the Cholesky-reduced problem vs scipy's generalized eigh: 1e-9.
+        assert np.sort(branch.frequencies[s]) == pytest.approx(reference, rel=1e-9, abs=1e-6)
+
+
+def test_campbell_crossings_closed_form():
+    from torsionkit.linear.campbell import campbell
+
+    model = read_model("friswell-5")
+    speeds = np.linspace(1000, 10000, 50) * np.pi / 30
+    result = campbell(model, speeds, orders=np.array([1.0]))
+    rpm = result.crossings["rpm"].to_numpy()
+    # Speed-independent modes: crossing of order 1 at n = 60·f_n exactly.
+    assert rpm == pytest.approx([60 * 81.20762902, 60 * 141.2140714], rel=1e-9)
+    assert list(result.crossings["label"]) == ["shaft34", "shaft23"]
+
+
+def test_campbell_flags_the_transmission_resonance():
+    from torsionkit.linear.campbell import campbell
+
+    speeds = np.linspace(800, 6000, 100) * np.pi / 30
+    result = campbell(read_model("compact-fwd"), speeds, gears=[3])
+    table = result.crossings
+    hit = table[
+        (table["condition"] == "drive") & (table["order"] == 2.0) & (table["label"] == "isolator")
+    ]
+    assert len(hit) == 1
+    row = hit.iloc[0]
+    # The isolator mode in drive-3 (73 Hz, modes of this test file) crosses order 2 near 2190 rpm;
+    # the transmission input then fluctuates more than the engine (the paper's Fig. 14 overshoot).
+    assert row["rpm"] == pytest.approx(60 * row["frequency_hz"] / 2.0, rel=1e-12)
+    assert 2000 < row["rpm"] < 2400
+    assert row["amplification"] > 1.0
+    assert row["amplification_dof"] == "hub"
+    tracked = result.branches[0]
+    r = tracked.labels.index("isolator")
+    assert np.ptp(tracked.frequencies[:, r]) < 1.0  # one mode, tracked across the range
+
+
+def test_cli_campbell_json():
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsionkit",
+            "campbell",
+            "compact-fwd",
+            "--gears",
+            "3",
+            "--rpm",
+            "800:6000:40",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    data = json.loads(out.stdout)
+    assert data["orders"] == [2.0, 4.0, 6.0]
+    assert {b["condition"] for b in data["branches"]} == {"drive", "coast"}
+    assert all({"gear", "order", "rpm", "amplification"} <= set(c) for c in data["crossings"])
+
+
+@pytest.fixture(scope="module")
+def drive_fixed():
+    return linearize(read_model("compact-fwd"), "drive-3", mounts="fixed")
+
+
+def test_modal_truncation_with_every_mode_is_exact(drive_fixed):
+    from torsionkit.linear.reduction import modal_truncation
+
+    lin = drive_fixed
+    n_flexible = sum(not m.rigid_body for m in modal_analysis(lin).modes)
+    reduced = modal_truncation(lin, ["engine"], ["engine", "hub"], n_flexible, band=(1, 5000))
+    # A change of basis only: the same response to rounding.
+    assert reduced.max_relative_error < 1e-9
+    small = modal_truncation(lin, ["engine"], ["engine", "hub"], 2, band=(1, 200))
+    assert small.states == 6  # rigid-body pair + two flexible modes
+    assert small.max_relative_error < 0.01
+
+
+def test_balanced_truncation_meets_the_hankel_bound_and_keeps_rigid_body(drive_fixed):
+    from torsionkit.linear.reduction import balanced_truncation
+
+    lin = drive_fixed
+    inputs, outputs = ["engine"], ["engine", "hub", "isolator"]
+    full = lin.to_statespace(inputs, outputs)
+    reduced = balanced_truncation(lin, inputs, outputs, order=6, band=(1, 200))
+    assert reduced.rigid_states == 2
+    s = reduced.hankel_singular_values
+    bound = 2 * s[reduced.states - reduced.rigid_states :].sum()
+    f = np.geomspace(1e-3, 1e4, 3000)
+    h = np.asarray(control.frequency_response(full, 2 * np.pi * f).complex).reshape(3, 1, -1)
+    hr = np.asarray(control.frequency_response(reduced.system, 2 * np.pi * f).complex)
+    error = np.abs(h - hr.reshape(3, 1, -1))[:, 0, :]
+    # Theory: ‖G − G_r‖∞ ≤ 2 Σ (discarded Hankel singular values); the slow part is exact.
+    assert np.linalg.norm(error, axis=0).max() <= bound * (1 + 1e-6)
+    # The rigid-body (mass-line) behaviour at 1 mHz is kept: relative error 1e-6.
+    assert (
+        np.abs(hr.reshape(3, 1, -1)[:, 0, 0] - h[:, 0, 0]).max() <= 1e-6 * np.abs(h[:, 0, 0]).max()
+    )
+    with pytest.raises(NumericalError, match="largest meaningful order"):
+        balanced_truncation(lin, inputs, outputs, order=20)

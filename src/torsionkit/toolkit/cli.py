@@ -110,6 +110,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_run_bode)
 
     p = verbs.add_parser(
+        "campbell",
+        help="Campbell diagram per gear and condition with the table of order crossings",
+        description="Natural frequencies vs engine speed, engine-order lines and their crossings.",
+        epilog="example: torsionkit campbell compact-fwd --gears 3,neutral --rpm 800:6000:100 "
+        "-o crossings.csv",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument("--gears", help="comma-separated gears and/or neutral (default: all)")
+    p.add_argument("--rpm", default="800:6000:100", help="START:STOP:COUNT engine speeds [rpm]")
+    p.add_argument("--orders", help="comma-separated orders (default: firing order ×1, ×2, ×3)")
+    p.add_argument("--half-orders", action="store_true", help="add every half order")
+    p.add_argument("--drive-torque", type=float, default=60.0, help="drive condition [N*m]")
+    p.add_argument("--coast-torque", type=float, default=-25.0, help="coast condition [N*m]")
+    p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("-o", "--output-file", dest="output_file", help="write the crossings as CSV")
+    p.set_defaults(run=_run_campbell)
+
+    p = verbs.add_parser(
         "orders",
         help="order response: speed fluctuation and torques per engine order vs engine speed",
         description="Linear order response to the engine's torque harmonics (0-peak amplitudes).",
@@ -300,6 +319,83 @@ def _speed_range(text: str):
     return np.linspace(start, stop, count) * np.pi / 30.0
 
 
+def _run_campbell(args) -> int:
+    import numpy as np
+
+    from torsionkit.linear.campbell import campbell, default_orders
+    from torsionkit.toolkit.modelfile import read_model, write_text_atomic
+
+    model = read_model(args.model)
+    gears = None
+    if args.gears:
+        gears = [g if g == "neutral" else _int(g, "--gears") for g in args.gears.split(",")]
+    if args.orders:
+        orders = np.array([_float(x, "--orders") for x in args.orders.split(",")])
+    else:
+        orders = default_orders(model, args.half_orders) if model.engine else None
+    if orders is None:
+        from torsionkit.errors import ConfigurationError
+
+        raise ConfigurationError("the model has no engine: give --orders")
+    conditions = {"drive": args.drive_torque, "coast": args.coast_torque}
+    result = campbell(
+        model,
+        _speed_range(args.rpm),
+        gears=gears,
+        conditions=conditions,
+        orders=orders,
+        mounts=args.mounts,
+    )
+    table = result.crossings
+    if args.output_file:
+        write_text_atomic(Path(args.output_file), table.to_csv(index=False))
+    if args.json:
+        _print_json(result.to_dict())
+        return EXIT_OK
+    print(
+        f"{result.model}: Campbell diagram, mounts {result.mounts}, orders "
+        f"{', '.join(f'{k:g}' for k in result.orders)}"
+    )
+    for b in result.branches:
+        flexible = [
+            f"{b.labels[r]} {b.frequencies[:, r].min():.1f}-{b.frequencies[:, r].max():.1f}"
+            for r in range(len(b.labels))
+            if not b.rigid[r]
+        ]
+        print(f"  gear {b.gear} {b.condition}: modes [Hz] " + "; ".join(flexible[:6]))
+    print(f"crossings ({len(table)}): gear condition mode order rpm f[Hz] Q transmissibility")
+    for row in table.itertuples():
+        q = "—" if row.q_factor is None else f"{row.q_factor:.1f}"
+        amp = (
+            "—"
+            if row.amplification is None
+            else f"{row.amplification:.2f} ({row.amplification_dof})"
+        )
+        print(
+            f"  {row.gear!s:>7} {row.condition:<7} {row.label:<16} {row.order:>4g} "
+            f"{row.rpm:7.0f} {row.frequency_hz:7.1f} {q:>5} {amp}"
+        )
+    return EXIT_OK
+
+
+def _int(text: str, option: str) -> int:
+    from torsionkit.errors import ConfigurationError
+
+    try:
+        return int(text)
+    except ValueError:
+        raise ConfigurationError(f"{option}: {text!r} is not a whole number") from None
+
+
+def _float(text: str, option: str) -> float:
+    from torsionkit.errors import ConfigurationError
+
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigurationError(f"{option}: {text!r} is not a number") from None
+
+
 def _run_orders(args) -> int:
     import dataclasses
 
@@ -323,7 +419,9 @@ def _run_orders(args) -> int:
 
     probe = linear if args.op is None else linear(float(speeds[0]))
     outputs = args.output or list(probe.dof_names)
-    orders = None if args.orders is None else np.array([float(x) for x in args.orders.split(",")])
+    orders = None
+    if args.orders is not None:
+        orders = np.array([_float(x, "--orders") for x in args.orders.split(",")])
     result = order_response(linear, harmonics, speeds, outputs, orders)
     table = result.to_dataframe()
     if args.output_file:
