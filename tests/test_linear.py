@@ -413,9 +413,12 @@ def test_balanced_truncation_meets_the_hankel_bound_and_keeps_rigid_body(drive_f
     error = np.abs(h - hr.reshape(3, 1, -1))[:, 0, :]
     # Theory: ‖G − G_r‖∞ ≤ 2 Σ (discarded Hankel singular values); the slow part is exact.
     assert np.linalg.norm(error, axis=0).max() <= bound * (1 + 1e-6)
-    # The rigid-body (mass-line) behaviour at 1 mHz is kept: relative error 1e-6.
-    assert (
-        np.abs(hr.reshape(3, 1, -1)[:, 0, 0] - h[:, 0, 0]).max() <= 1e-6 * np.abs(h[:, 0, 0]).max()
-    )
+    # The slow (rigid-body) part is kept exactly: its poles are the full model's slow poles.
+    poles = full.poles()
+    slow_full = np.sort_complex(poles[np.abs(poles) < 2 * np.pi * 0.05])
+    n = reduced.rigid_states
+    slow_reduced = np.sort_complex(np.linalg.eigvals(np.asarray(reduced.system.A)[:n, :n]))
+    # Eigenvalues carry rounding of about eps·‖A‖ (‖A‖ ≈ 2e8 s⁻² here): 1e-7 rad/s absolute.
+    assert slow_reduced == pytest.approx(slow_full, abs=1e-7)
     with pytest.raises(NumericalError, match="largest meaningful order"):
         balanced_truncation(lin, inputs, outputs, order=20)
