@@ -422,3 +422,20 @@ def test_balanced_truncation_meets_the_hankel_bound_and_keeps_rigid_body(drive_f
     assert slow_reduced == pytest.approx(slow_full, abs=1e-7)
     with pytest.raises(NumericalError, match="largest meaningful order"):
         balanced_truncation(lin, inputs, outputs, order=20)
+
+
+def test_linear_sweep_equals_pointwise_linearization():
+    import dataclasses
+
+    from torsionkit.linear import operating_point
+    from torsionkit.linear.sweep import linear_sweep
+
+    model = read_model("compact-fwd")
+    speeds = np.array([900.0, 2000.0, 5000.0]) * np.pi / 30
+    sweep = linear_sweep(model, 3, -25.0, speeds)
+    for s, speed in enumerate(speeds):
+        point = dataclasses.replace(operating_point("coast-3"), engine_speed=float(speed))
+        lin = linearize(model, point)
+        # Batched einsum assembly vs per-point assembly of the same tangents: rounding only.
+        assert sweep.stiffness[s] == pytest.approx(lin.stiffness, rel=1e-12, abs=1e-9)
+        assert sweep.damping[s] == pytest.approx(lin.damping, rel=1e-12, abs=1e-12)

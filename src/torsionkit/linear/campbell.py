@@ -25,6 +25,7 @@ from torsionkit.errors import ConfigurationError
 from torsionkit.linear.frequency import frequency_response
 from torsionkit.linear.linearize import LinearBuilder
 from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
+from torsionkit.linear.sweep import linear_sweep
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.model import VehicleModel
 
@@ -209,36 +210,24 @@ def campbell(
 
 def _branch(model, gear, condition, torque, speeds, mounts, rigid_tolerance):
     dt = assemble(model, gear, mounts)
-    builder = LinearBuilder(dt)
-    has_engine = bool(dt.engine_dofs)
-    solver = StaticSolver(dt) if has_engine else None
-    states, k_rows, c_rows, vehicle_speed = [], [], [], []
-    for speed in speeds:
-        state = None
-        if solver is not None:
-            point = OperatingPoint(f"{condition} {speed / RPM:.0f} rpm", gear, float(speed), torque)
-            state = solver.solve(point)
-        k, c = builder.tangents(state)
-        states.append(state)
-        k_rows.append(k)
-        c_rows.append(c)
-        v = 0.0
-        if state is not None and dt.vehicle is not None:
-            v = state.speed(dt.vehicle) * builder.vehicle.rolling_radius
-        vehicle_speed.append(v)
-    k_e, c_e = np.array(k_rows), np.array(c_rows)
-    stiffness = builder.stiffness(k_e)
-    damping = builder.damping(c_e, np.array(vehicle_speed))
-    if dt.massless:
-        raise ConfigurationError(
-            "Campbell diagrams of models with massless coordinates are not supported yet: "
-            f"{', '.join(dt.massless)}"
-        )
+    if dt.engine_dofs:
+        sweep = linear_sweep(model, gear, torque, speeds, mounts)
+        builder, stiffness, damping = sweep.builder, sweep.stiffness, sweep.damping
+        k_e = sweep.statics.stiffness
+        states = sweep
+    else:  # no engine, no operating point: the same linear model at every speed
+        builder = LinearBuilder(dt)
+        lin = builder.build(None)
+        stiffness = np.broadcast_to(lin.stiffness, (len(speeds), *lin.stiffness.shape))
+        damping = np.broadcast_to(lin.damping, (len(speeds), *lin.damping.shape))
+        k_e = np.broadcast_to(builder.tangents(None)[0], (len(speeds), len(dt.elements)))
+        states = None
     chol = np.linalg.cholesky(builder.mass)
     inv = np.linalg.inv(chol)
-    w2, vectors = np.linalg.eigh(inv @ stiffness @ inv.T)
+    reduced = inv @ stiffness @ inv.T
+    _, vectors = np.linalg.eigh(reduced)
     vectors = _track(vectors)
-    w2 = np.einsum("sim,sij,sjm->sm", vectors, inv @ stiffness @ inv.T, vectors)
+    w2 = np.einsum("sim,sij,sjm->sm", vectors, reduced, vectors)
     scale = max(float(np.abs(w2).max(initial=0.0)), 1.0)
     w2 = np.where(np.abs(w2) < 1e-12 * scale, 0.0, w2)
     omega = np.sqrt(np.clip(w2, 0.0, None))
@@ -289,7 +278,8 @@ def _crossings(branch: CampbellBranch, states, builder: LinearBuilder, orders) -
                 near = s if t < 0.5 else s + 1
                 energy = branch.energy[near, :, r]
                 top = np.argsort(energy)[::-1][:3]
-                amp, dof = _amplification(builder, states[near], order * rpm_c / 60.0)
+                state = None if states is None else _state_at(states, near)
+                amp, dof = _amplification(builder, state, order * rpm_c / 60.0)
                 rows.append(
                     {
                         "gear": branch.gear,
@@ -309,6 +299,18 @@ def _crossings(branch: CampbellBranch, states, builder: LinearBuilder, orders) -
                     }
                 )
     return rows
+
+
+def _state_at(sweep, index: int):
+    """Return the operating state at one speed of a sweep (for a crossing's response)."""
+    statics = sweep.statics
+    point = OperatingPoint(
+        "crossing",
+        statics.drivetrain.gear,
+        float(statics.engine_speed[index]),
+        float(statics.engine_torque[index]),
+    )
+    return StaticSolver(statics.drivetrain).solve(point)
 
 
 def _q(zeta: float) -> float | None:

@@ -252,70 +252,115 @@ class StaticSolver:
 
     def solve(self, point: OperatingPoint) -> OperatingState:
         """Quasi-static state at ``point`` (its gear and mounts must be this drivetrain's)."""
+        sweep = self.sweep(
+            np.array([point.engine_speed]),
+            point.engine_torque,
+            point.vehicle_speed,
+            name=point.name,
+        )
         dt = self.drivetrain
-        if not point.engine_speed > 0.0:
-            raise ConfigurationError(f"operating point {point.name!r}: engine speed must be > 0")
-        _check_speed_range(dt, point)
+        states = []
+        for k, e in enumerate(dt.elements):
+            states.append(
+                ElementState(
+                    e.name,
+                    e.kind,
+                    float(sweep.torque[0, k]),
+                    float(sweep.deflection[0, k]),
+                    float(sweep.stiffness[0, k]),
+                    float(sweep.damping[0, k]),
+                    _state_label(e, sweep, k),
+                )
+            )
+        accelerations = {name: float(a[0]) for name, a in sweep.acceleration.items()}
+        return OperatingState(
+            dt, point, sweep.speeds[0], float(sweep.engine_torque[0]), accelerations, tuple(states)
+        )
+
+    def sweep(
+        self,
+        engine_speed: NDArray,
+        engine_torque: float | None,
+        vehicle_speed: float = 0.0,
+        name: str = "sweep",
+    ) -> StaticSweep:
+        """Quasi-static states at many engine speeds [rad/s] with one torque [N·m] (None: balance).
+
+        All speeds are solved together; the result holds, per speed and element (in the
+        drivetrain's element order), the torque, deflection and tangent stiffness and damping.
+        """
+        dt = self.drivetrain
+        w = np.atleast_1d(np.asarray(engine_speed, float))
+        for speed in w:
+            if not speed > 0.0:
+                raise ConfigurationError(f"operating point {name!r}: engine speed must be > 0")
+            _check_speed_range(dt, OperatingPoint(name, dt.gear, float(speed), engine_torque))
         rolling = 0.0
         if self.vehicle is not None:
-            rolling = point.vehicle_speed / self.vehicle.rolling_radius
-        speeds_q = np.zeros(len(dt.coordinates))
+            rolling = vehicle_speed / self.vehicle.rolling_radius
+        speeds_q = np.zeros((w.size, len(dt.coordinates)))
         for psi, (per_engine, per_vehicle) in zip(self.modes, self.unit_speeds, strict=True):
-            speeds_q += psi * (point.engine_speed * per_engine + rolling * per_vehicle)
-        speeds = dt.transform @ speeds_q
-        rates = self.drag_coupling @ speeds
+            speeds_q += np.outer(w * per_engine + rolling * per_vehicle, psi)
+        speeds = speeds_q @ dt.transform.T
+        rates = speeds @ self.drag_coupling.T
         drags = drag_torque(rates, self.drag_coulomb, self.drag_viscous)
-        loads, engine_torque = self._loads(speeds, drags, point)
-        m = dt.mass_matrix
-        accelerations = {}
-        effective = loads.copy()
-        for psi in self.modes:
-            inertia = psi @ m @ psi
-            if inertia <= 0.0:
-                continue
-            alpha = (psi @ loads) / inertia
-            effective -= m @ psi * alpha
-            accelerations[dt.coordinates[int(np.flatnonzero(psi)[0])]] = float(alpha)
-        torques = self._element_torques(effective)
-        states = [_element_state(e, t) for e, t in zip(self.elastic, torques, strict=True)]
-        for e, rate, torque in zip(self.drags, rates, drags, strict=True):
-            state = "slipping" if abs(rate) > 1e-9 else "no slip"
-            states.append(
-                ElementState(e.name, e.kind, float(torque), 0.0, 0.0, e.law.viscous, state)
-            )
-        return OperatingState(dt, point, speeds, engine_torque, accelerations, tuple(states))
-
-    def _loads(self, speeds, drags, point: OperatingPoint) -> tuple[NDArray, float]:
-        dt = self.drivetrain
-        f = -self.ground_damping * speeds
-        if self.drags:
-            f -= self.drag_coupling.T @ drags
+        f = -self.ground_damping * speeds - drags @ self.drag_coupling
         if self.vehicle is not None:
             i = dt.dof_index(dt.vehicle)
-            f[i] -= _road_torque(self.vehicle, speeds[i])
-        q_loads = dt.transform.T @ f
-        torque = point.engine_torque
-        if torque is None:
+            f[:, i] -= _road_torque(self.vehicle, speeds[:, i])
+        q_loads = f @ dt.transform
+        if engine_torque is None:
             engine_modes = [psi for psi in self.modes if abs(psi @ self.unit_engine) > 1e-12]
             if len(engine_modes) != 1:
                 raise NumericalError(
                     "cannot balance the drag: the engine is not in exactly one kinematic group"
                 )
             psi = engine_modes[0]
-            torque = -float(psi @ q_loads) / float(psi @ self.unit_engine)
-        return q_loads + self.unit_engine * torque, float(torque)
+            torque = -(q_loads @ psi) / float(psi @ self.unit_engine)
+        else:
+            torque = np.full(w.size, float(engine_torque))
+        loads = q_loads + np.outer(torque, self.unit_engine)
+        m = dt.mass_matrix
+        effective = loads.copy()
+        accelerations = {}
+        for psi in self.modes:
+            inertia = psi @ m @ psi
+            if inertia <= 0.0:
+                continue
+            alpha = (loads @ psi) / inertia
+            effective -= np.outer(alpha, m @ psi)
+            accelerations[dt.coordinates[int(np.flatnonzero(psi)[0])]] = alpha
+        elastic_torque = self._element_torques(effective)
+        n_el = len(dt.elements)
+        torque_all = np.zeros((w.size, n_el))
+        deflection = np.zeros((w.size, n_el))
+        stiffness = np.zeros((w.size, n_el))
+        damping = np.zeros((w.size, n_el))
+        index = {e.name: k for k, e in enumerate(dt.elements)}
+        for j, e in enumerate(self.elastic):
+            k = index[e.name]
+            tau = elastic_torque[:, j]
+            torque_all[:, k] = tau
+            deflection[:, k], stiffness[:, k], damping[:, k] = _tangent(e, tau, w)
+        for j, e in enumerate(self.drags):
+            k = index[e.name]
+            torque_all[:, k] = drags[:, j]
+            damping[:, k] = e.law.viscous
+        return StaticSweep(
+            dt, w, speeds, torque, accelerations, torque_all, deflection, stiffness, damping, rates
+        )
 
     def _element_torques(self, effective: NDArray) -> NDArray:
-        """Solve equilibrium Σ −g_e·τ_e + f = 0 for the element torques."""
+        """Solve equilibrium Σ −g_e·τ_e + f = 0 for the element torques (rows: speeds)."""
         if not self.elastic:
-            return np.zeros(0)
+            return np.zeros((effective.shape[0], 0))
         if self._rank < len(self.elastic):
             raise NumericalError(
                 "the elastic network is statically indeterminate (parallel load paths); "
                 "its static deflection needs a nonlinear stiffness solve, which is not available"
             )
-        torques = self._pinv @ effective
-        residual = self._operator @ torques - effective
+        torques = effective @ self._pinv.T
+        residual = torques @ self._operator.T - effective
         scale = max(float(np.abs(effective).max()), 1.0)
         if np.abs(residual).max() > 1e-8 * scale:
             raise NumericalError(
@@ -323,6 +368,89 @@ class StaticSolver:
                 f"residual {np.abs(residual).max():.3g} N·m at the loads given"
             )
         return torques
+
+
+@dataclass(frozen=True, eq=False)
+class StaticSweep:
+    """Quasi-static states of one drivetrain at many engine speeds.
+
+    Parameters
+    ----------
+    drivetrain : Drivetrain
+        The drivetrain.
+    engine_speed : ndarray
+        Engine speeds, shape (S,). [rad/s]
+    speeds : ndarray
+        Mean speed of every physical DOF, shape (S, dofs). [rad/s]
+    engine_torque : ndarray
+        Engine brake torque per speed. [N·m]
+    acceleration : dict
+        Quasi-static acceleration per kinematic group, arrays over speed. [rad/s²]
+    torque, deflection, stiffness, damping : ndarray
+        Per speed and element (drivetrain element order): transmitted torque [N·m], static
+        relative angle [rad], tangent stiffness [N·m/rad], tangent damping [N·m·s/rad].
+    slip : ndarray
+        Relative speed of each drag element, shape (S, drags). [rad/s]
+    """
+
+    drivetrain: Drivetrain
+    engine_speed: NDArray
+    speeds: NDArray
+    engine_torque: NDArray
+    acceleration: dict
+    torque: NDArray
+    deflection: NDArray
+    stiffness: NDArray
+    damping: NDArray
+    slip: NDArray
+
+    def vehicle_speed(self) -> NDArray:
+        """Vehicle speed per engine speed (0 without a vehicle). [m/s]"""
+        dt = self.drivetrain
+        if dt.vehicle is None:
+            return np.zeros(self.engine_speed.size)
+        v = next(c for c in dt.model.components if isinstance(c, Vehicle))
+        return self.speeds[:, dt.dof_index(dt.vehicle)] * v.rolling_radius
+
+
+def _tangent(e, tau: NDArray, speeds: NDArray):
+    """Deflection, tangent stiffness and damping of an elastic element for torques ``tau``."""
+    law = e.law
+    tol = 1e-9
+    if isinstance(law, LinearLaw):
+        return tau / law.stiffness, np.full(tau.size, law.stiffness), np.full(tau.size, law.damping)
+    if isinstance(law, ContactLaw):
+        closed = np.abs(tau) > tol
+        side = np.sign(tau)
+        deflection = np.where(closed, side * 0.5 * law.lash + tau / law.stiffness, 0.0)
+        return deflection, np.where(closed, law.stiffness, 0.0), np.where(closed, law.damping, 0.0)
+    if isinstance(law, IsolatorTable):
+        low, high = law.elastic_torque(law.stop_coast), law.elastic_torque(law.stop_drive)
+        bad = (tau < low) | (tau > high)
+        if np.any(bad):
+            k = int(np.flatnonzero(bad)[0])
+            limit = high if tau[k] > 0 else low
+            raise ConfigurationError(
+                f"element {e.name!r}: static torque {tau[k]:.4g} N·m at {speeds[k] / RPM:.0f} rpm "
+                f"is beyond the isolator stop (the stop is reached at {float(limit):.4g} N·m)"
+            )
+        deflection = law.elastic_angle(tau)
+        return deflection, law.tangent_stiffness(deflection), np.full(tau.size, law.damping)
+    raise ConfigurationError(f"element {e.name!r}: no static law for kind {e.kind!r}")
+
+
+def _state_label(e, sweep: StaticSweep, k: int) -> str:
+    law = e.law
+    if e.kind == "drag":
+        j = [d.name for d in sweep.drivetrain.elements if d.kind == "drag"].index(e.name)
+        return "slipping" if abs(sweep.slip[0, j]) > 1e-9 else "no slip"
+    if isinstance(law, LinearLaw):
+        return "linear"
+    if isinstance(law, ContactLaw):
+        tau = sweep.torque[0, k]
+        return "in lash" if abs(tau) <= 1e-9 else ("drive flank" if tau > 0 else "coast flank")
+    engaged = np.flatnonzero(law.engaged(sweep.deflection[0, k])) + 1
+    return "stages " + "+".join(map(str, engaged))
 
 
 def _check_speed_range(dt: Drivetrain, point: OperatingPoint) -> None:
@@ -371,39 +499,10 @@ def _unit_speeds(dt: Drivetrain, modes: list[NDArray]) -> list[tuple[float, floa
     return out
 
 
-def _road_torque(v: Vehicle, wheel_speed: float) -> float:
-    speed = wheel_speed * v.rolling_radius
+def _road_torque(v: Vehicle, wheel_speed):
+    """Road-load torque at the wheels for wheel speed(s) [rad/s]. [N·m]"""
+    speed = np.asarray(wheel_speed, float) * v.rolling_radius
     rolling = v.mass * GRAVITY * v.rolling_resistance * np.cos(v.grade) * np.sign(speed)
     grade = v.mass * GRAVITY * np.sin(v.grade)
-    aero = 0.5 * v.air_density * v.drag_area * speed * abs(speed)
-    return float((rolling + grade + aero) * v.rolling_radius)
-
-
-def _element_state(e, torque: float) -> ElementState:
-    law = e.law
-    tol = 1e-9
-    if isinstance(law, LinearLaw):
-        return ElementState(
-            e.name, e.kind, torque, torque / law.stiffness, law.stiffness, law.damping, "linear"
-        )
-    if isinstance(law, ContactLaw):
-        half = 0.5 * law.lash
-        if abs(torque) <= tol:
-            return ElementState(e.name, e.kind, 0.0, 0.0, 0.0, 0.0, "in lash")
-        side, flank = (1.0, "drive flank") if torque > 0 else (-1.0, "coast flank")
-        deflection = side * half + torque / law.stiffness
-        return ElementState(e.name, e.kind, torque, deflection, law.stiffness, law.damping, flank)
-    if isinstance(law, IsolatorTable):
-        low, high = law.elastic_torque(law.stop_coast), law.elastic_torque(law.stop_drive)
-        if not low <= torque <= high:
-            limit = high if torque > 0 else low
-            raise ConfigurationError(
-                f"element {e.name!r}: static torque {torque:.4g} N·m is beyond the isolator stop "
-                f"(the stop is reached at {float(limit):.4g} N·m)"
-            )
-        deflection = float(law.elastic_angle(torque))
-        engaged = np.flatnonzero(law.engaged(deflection)) + 1
-        state = "stages " + "+".join(map(str, engaged))
-        stiffness = float(law.tangent_stiffness(deflection))
-        return ElementState(e.name, e.kind, torque, deflection, stiffness, law.damping, state)
-    raise ConfigurationError(f"element {e.name!r}: no static law for kind {e.kind!r}")
+    aero = 0.5 * v.air_density * v.drag_area * speed * np.abs(speed)
+    return (rolling + grade + aero) * v.rolling_radius

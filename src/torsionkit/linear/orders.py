@@ -14,7 +14,6 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from torsionkit.linear.linearize import LinearModel
 from torsionkit.nonlinear.excitation import TorqueHarmonics
 
 RPM = np.pi / 30.0
@@ -76,66 +75,77 @@ class OrderResponse:
 
 
 def order_response(
-    linear: LinearModel | Callable[[float], LinearModel],
+    linear,
     harmonics: Callable[[float], TorqueHarmonics],
-    speeds: NDArray,
+    speeds: NDArray | None,
     outputs: list[str],
     orders: NDArray | None = None,
 ) -> OrderResponse:
-    """Linear order response over ``speeds`` [rad/s].
+    """Linear order response over engine speed.
 
     Parameters
     ----------
-    linear : LinearModel or callable
-        One linear model for all speeds, or a function of speed giving the model at that speed
-        (operating points that change with speed).
+    linear : LinearModel or LinearSweep
+        One linear model for all speeds (``speeds`` required), or a sweep of models along speed
+        (operating points that change with speed; its own speeds are used).
     harmonics : callable
         Speed [rad/s] → :class:`TorqueHarmonics` of one cylinder.
-    speeds : ndarray
-        Engine speeds. [rad/s]
+    speeds : ndarray or None
+        Engine speeds [rad/s] for a single model; None for a sweep.
     outputs : list of str
         DOF names (speed fluctuation), ``<dof>.acceleration``, ``<dof>.angle``, element names
         (torque).
     orders : ndarray, optional
         Orders to keep (default: all of the harmonics).
     """
-    speeds = np.asarray(speeds, float)
+    from torsionkit.linear.sweep import LinearSweep
+
+    if isinstance(linear, LinearSweep):
+        lin = linear.reference
+        speeds = linear.speeds
+        stiffness, damping, structural = linear.stiffness, linear.damping, linear.structural
+    else:
+        lin = linear
+        speeds = np.asarray(speeds, float)
+        stiffness = np.broadcast_to(lin.stiffness, (len(speeds), *lin.stiffness.shape))
+        damping = np.broadcast_to(lin.damping, (len(speeds), *lin.damping.shape))
+        structural = np.broadcast_to(lin.structural, (len(speeds), *lin.structural.shape))
     first = harmonics(float(speeds[0]))
     orders = first.orders if orders is None else np.asarray(orders, float)
-    response = np.zeros((len(outputs), len(orders), len(speeds)), complex)
-    units: list[str] = []
-    fixed = linear if isinstance(linear, LinearModel) else None
+    n_cyl = len(lin.drivetrain.engine_dofs)
+    inputs = np.column_stack([lin.input_vector(f"engine.cyl{j + 1}") for j in range(n_cyl)])
+    forces = np.empty((len(speeds), len(orders), inputs.shape[0]), complex)
     for s, speed in enumerate(speeds):
-        lin = fixed if fixed is not None else linear(float(speed))
         h = harmonics(float(speed))
         idx = [int(np.flatnonzero(np.isclose(h.orders, k))[0]) for k in orders]
-        per_cylinder = h.per_cylinder()[idx]  # (orders, cylinders)
-        n_cyl = per_cylinder.shape[1]
-        inputs = np.column_stack([lin.input_vector(f"engine.cyl{j + 1}") for j in range(n_cyl)])
-        forces = per_cylinder @ inputs.T  # (orders, n)
-        w = orders * speed
-        z = (
-            lin.stiffness[None]
-            + 1j * lin.structural[None]
-            - (w**2)[:, None, None] * lin.mass[None]
-            + (1j * w)[:, None, None] * lin.damping[None]
-        )
-        q = np.linalg.solve(z, forces[..., None])[..., 0]  # (orders, n)
-        units = []
-        for o, name in enumerate(outputs):
-            row, quantity, element = lin.output_row(name)
-            angle = q @ row
-            if quantity == "speed":
-                value, unit = 1j * w * angle, "rad/s"
-            elif quantity == "acceleration":
-                value, unit = -(w**2) * angle, "rad/s²"
-            elif quantity == "torque":
-                k_e, c_e, eta = lin.element_tangent(element)
-                value, unit = (k_e * (1 + 1j * eta) + 1j * w * c_e) * angle, "N·m"
+        forces[s] = h.per_cylinder()[idx] @ inputs.T
+    w = orders[None, :] * speeds[:, None]  # (speeds, orders)
+    z = (
+        (stiffness + 1j * structural)[:, None]
+        - (w**2)[..., None, None] * lin.mass
+        + (1j * w)[..., None, None] * damping[:, None]
+    )
+    q = np.linalg.solve(z, forces[..., None])[..., 0]  # (speeds, orders, n)
+    response = np.zeros((len(outputs), len(orders), len(speeds)), complex)
+    units = []
+    for o, name in enumerate(outputs):
+        row, quantity, element = lin.output_row(name)
+        angle = (q @ row).T  # (orders, speeds)
+        wt = w.T
+        if quantity == "speed":
+            value, unit = 1j * wt * angle, "rad/s"
+        elif quantity == "acceleration":
+            value, unit = -(wt**2) * angle, "rad/s²"
+        elif quantity == "torque":
+            if isinstance(linear, LinearSweep):
+                k_e, c_e, eta = linear.element_tangents(element)
             else:
-                value, unit = angle, "rad"
-            response[o, :, s] = value
-            units.append(unit)
+                k_e, c_e, eta = lin.element_tangent(element)
+            value, unit = (k_e * (1 + 1j * eta) + 1j * wt * c_e) * angle, "N·m"
+        else:
+            value, unit = angle, "rad"
+        response[o] = value
+        units.append(unit)
     return OrderResponse(speeds, orders, tuple(outputs), response, tuple(units))
 
 

@@ -397,12 +397,11 @@ def _float(text: str, option: str) -> float:
 
 
 def _run_orders(args) -> int:
-    import dataclasses
-
     import numpy as np
 
     from torsionkit.linear import linearize, operating_point
     from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.linear.sweep import linear_sweep
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
 
     model = read_model(args.model)
@@ -410,19 +409,17 @@ def _run_orders(args) -> int:
     harmonics = engine_harmonics(model, resolve_model_path(args.model).parent, args.harmonics)
     if args.op is None:
         linear = linearize(model, None, mounts=args.mounts)
+        probe, at = linear, speeds
     else:
         base = operating_point(args.op)
-
-        def linear(speed):
-            point = dataclasses.replace(base, engine_speed=speed)
-            return linearize(model, point, mounts=args.mounts)
-
-    probe = linear if args.op is None else linear(float(speeds[0]))
+        mounts = args.mounts or base.mounts
+        linear = linear_sweep(model, base.gear, base.engine_torque, speeds, mounts)
+        probe, at = linear.reference, None
     outputs = args.output or list(probe.dof_names)
     orders = None
     if args.orders is not None:
         orders = np.array([_float(x, "--orders") for x in args.orders.split(",")])
-    result = order_response(linear, harmonics, speeds, outputs, orders)
+    result = order_response(linear, harmonics, at, outputs, orders)
     table = result.to_dataframe()
     if args.output_file:
         write_text_atomic(Path(args.output_file), table.to_csv(index=False))
