@@ -439,3 +439,15 @@ def test_linear_sweep_equals_pointwise_linearization():
         # Batched einsum assembly vs per-point assembly of the same tangents: rounding only.
         assert sweep.stiffness[s] == pytest.approx(lin.stiffness, rel=1e-12, abs=1e-9)
         assert sweep.damping[s] == pytest.approx(lin.damping, rel=1e-12, abs=1e-12)
+
+
+def test_transmissibility_low_frequency_and_resonance():
+    from torsionkit.linear import transmissibility
+
+    lin = linearize(read_model("compact-fwd"), "drive-3", mounts="fixed")
+    t = transmissibility(lin, "engine", "input_shaft", np.array([0.05, 73.0, 400.0]))
+    # Far below the isolator mode the drivetrain moves as one body: |T| → 1 (a rigid-body
+    # closed form); near the 73 Hz isolator mode the input shaft overshoots the engine.
+    assert abs(t[0]) == pytest.approx(1.0, rel=1e-3)
+    assert abs(t[1]) > 1.0
+    assert abs(t[2]) < 0.1

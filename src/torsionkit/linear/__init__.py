@@ -1,6 +1,6 @@
 """Linear analysis at operating points: linearization, modes with energy, frequency response."""
 
-from torsionkit.linear.frequency import FrequencyResponse, frequency_response
+from torsionkit.linear.frequency import FrequencyResponse, frequency_response, transmissibility
 from torsionkit.linear.linearize import LinearModel, linearize
 from torsionkit.linear.modes import ModalResult, Mode, modal_analysis
 from torsionkit.linear.operating_point import (
@@ -24,4 +24,5 @@ __all__ = [
     "modal_analysis",
     "operating_point",
     "solve_operating_point",
+    "transmissibility",
 ]

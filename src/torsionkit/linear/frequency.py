@@ -119,3 +119,15 @@ def frequency_response_loop(
         tuple(outputs),
         tuple(_UNITS["angle"] for _ in outputs),
     )
+
+
+def transmissibility(
+    lin: LinearModel, source: str, target: str, frequencies: NDArray, excitation: str = "engine"
+) -> NDArray:
+    """Speed transmissibility H_target/H_source under ``excitation`` (default the engine). [-]
+
+    E.g. ``transmissibility(lin, "engine", "input_shaft", f)``: how much of the engine's speed
+    fluctuation reaches the transmission input at each frequency [Hz] (complex).
+    """
+    fr = frequency_response(lin, [excitation], [f"{source}.speed", f"{target}.speed"], frequencies)
+    return fr.response[1, 0] / fr.response[0, 0]

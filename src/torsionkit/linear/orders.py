@@ -53,11 +53,12 @@ class OrderResponse:
         return np.abs(self.response[self.outputs.index(output)]).sum(axis=0)
 
     def to_dataframe(self) -> pd.DataFrame:
-        """Long table: rpm, order, output, amplitude (0-peak), phase_deg, unit."""
+        """Long table: rpm, order, output, amplitude (0-peak; speeds also in rpm), phase, unit."""
         frames = []
         for o, name in enumerate(self.outputs):
             for k, order in enumerate(self.orders):
                 h = self.response[o, k]
+                in_rpm = np.abs(h) / RPM if self.units[o] == "rad/s" else np.nan
                 frames.append(
                     pd.DataFrame(
                         {
@@ -65,6 +66,7 @@ class OrderResponse:
                             "order": order,
                             "output": name,
                             "amplitude": np.abs(h),
+                            "amplitude_rpm": in_rpm,
                             "phase_deg": np.degrees(np.angle(h)),
                             "unit": self.units[o],
                             "amplitude_convention": "0-peak",
