@@ -1,0 +1,364 @@
+"""Engine controller: normalized torque request → cylinder controls, from maps the model builds.
+
+**Mapping process** (the paper's): at each speed of a grid the engine model runs at steady state
+over a grid of intake manifold pressures, the combustion phased for best torque (a search over
+CA50; burn duration rising with speed and at light load) and the air-fuel ratio stoichiometric,
+enriched towards full load (power enrichment); below the closed-throttle point, spark retard
+lowers the torque further. Brake torque along these settings is inverted so that the normalized
+request u ∈ [0, 1] maps linearly onto brake torque between the most retarded closed-throttle and
+the full-load torque at that speed: brake torque rises monotonically with the request, and u = 1
+is full load.
+
+**Fuel cut** on overrun: with u = 0 and the speed above ``fuel_cut_above`` no cylinder fires;
+fuel resumes below ``fuel_resume_below``. **Idle speed control**: a PI loop on the torque request
+with anti-windup (the integrator holds while the request is saturated in the direction the error
+drives it), active at or near idle.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from torsionkit.errors import ConfigurationError
+from torsionkit.nonlinear.engine import CylinderControl, EngineModel
+from torsionkit.toolkit.engine_spec import Engine
+
+RPM = math.pi / 30.0
+WIEBE_CA50 = 0.518
+"""CA50 as a fraction of the burn duration for a = 5, exponent 3 (PHYSICS.md §2). [-]"""
+
+
+def burn_duration(speed: float, intake_pressure: float) -> float:
+    """Return the SI burn duration [rad] vs speed [rad/s] and manifold pressure [Pa]: 40-65°."""
+    load = min(max(intake_pressure / 1.0e5, 0.0), 1.0)
+    return math.radians(40.0 + 15.0 * min(speed / (6000 * RPM), 1.0) + 10.0 * (1.0 - load))
+
+
+def air_fuel_ratio(stoichiometric: float, intake_pressure: float, p_max: float) -> float:
+    """Stoichiometric, enriched linearly to λ = 0.88 over the top 10 % of manifold pressure. [-]"""
+    start = 0.9 * p_max
+    if intake_pressure <= start:
+        return stoichiometric
+    x = min((intake_pressure - start) / (p_max - start), 1.0)
+    return stoichiometric * (1.0 - 0.12 * x)
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerMaps:
+    """Maps of the engine controller over speed and normalized request.
+
+    Parameters
+    ----------
+    speeds : ndarray
+        Speed grid. [rad/s]
+    requests : ndarray
+        Normalized torque request grid, 0 to 1. [-]
+    intake_pressure : ndarray
+        Manifold pressure per (speed, request). [Pa]
+    air_fuel_ratio : ndarray
+        Air-fuel ratio per (speed, request). [-]
+    combustion_start : ndarray
+        Start of combustion relative to firing TDC per (speed, request). [rad]
+    burn_duration : ndarray
+        Burn duration per (speed, request). [rad]
+    brake_torque : ndarray
+        Steady brake torque per (speed, request), rising with the request. [N·m]
+    motored_torque : ndarray
+        Brake torque with no cylinder firing (fuel cut) per speed, closed throttle. [N·m]
+    engine : str
+        Name of the engine the maps belong to.
+    """
+
+    speeds: NDArray
+    requests: NDArray
+    intake_pressure: NDArray
+    air_fuel_ratio: NDArray
+    combustion_start: NDArray
+    burn_duration: NDArray
+    brake_torque: NDArray
+    motored_torque: NDArray
+    engine: str = ""
+    meta: dict = field(default_factory=dict)
+
+    def _interp(self, table: NDArray, speed: float, request: float) -> float:
+        """Bilinear interpolation, held flat outside the grid (plain Python: called per step)."""
+        grid_s, grid_u = self._grids
+        s = min(max(speed, grid_s[0]), grid_s[-1])
+        u = min(max(request, 0.0), 1.0)
+        i = min(max(bisect.bisect_right(grid_s, s) - 1, 0), len(grid_s) - 2)
+        j = min(max(bisect.bisect_right(grid_u, u) - 1, 0), len(grid_u) - 2)
+        ts = (s - grid_s[i]) / (grid_s[i + 1] - grid_s[i])
+        tu = (u - grid_u[j]) / (grid_u[j + 1] - grid_u[j])
+        return float(
+            (1 - ts) * (1 - tu) * table[i, j]
+            + ts * (1 - tu) * table[i + 1, j]
+            + (1 - ts) * tu * table[i, j + 1]
+            + ts * tu * table[i + 1, j + 1]
+        )
+
+    @property
+    def _grids(self) -> tuple[list, list]:
+        return self.speeds.tolist(), self.requests.tolist()
+
+    def control(self, speed: float, request: float, firing: bool = True) -> CylinderControl:
+        """Cylinder controls for a request u [-] at ``speed`` [rad/s] (bilinear in the maps)."""
+        return CylinderControl(
+            intake_pressure=self._interp(self.intake_pressure, speed, request),
+            air_fuel_ratio=self._interp(self.air_fuel_ratio, speed, request),
+            combustion_start=self._interp(self.combustion_start, speed, request),
+            burn_duration=self._interp(self.burn_duration, speed, request),
+            firing=firing,
+        )
+
+    def torque(self, speed: float, request: float) -> float:
+        """Steady brake torque for request u at ``speed`` [rad/s]. [N·m]"""
+        return self._interp(self.brake_torque, speed, request)
+
+    def request_for(self, speed: float, torque: float) -> float:
+        """Return the request giving brake ``torque`` [N·m] at ``speed`` (clipped to 0-1). [-]"""
+        levels = np.array([self.torque(speed, u) for u in self.requests])
+        return float(np.clip(np.interp(torque, levels, self.requests), 0.0, 1.0))
+
+    def to_dict(self) -> dict:
+        """JSON-ready maps (SI; speeds also in rpm)."""
+        return {
+            "engine": self.engine,
+            "meta": self.meta,
+            "speeds_rad_s": self.speeds.tolist(),
+            "speeds_rpm": (self.speeds / RPM).tolist(),
+            "requests": self.requests.tolist(),
+            "intake_pressure_pa": self.intake_pressure.tolist(),
+            "air_fuel_ratio": self.air_fuel_ratio.tolist(),
+            "combustion_start_rad": self.combustion_start.tolist(),
+            "burn_duration_rad": self.burn_duration.tolist(),
+            "brake_torque_nm": self.brake_torque.tolist(),
+            "motored_torque_nm": self.motored_torque.tolist(),
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the maps as JSON, atomically."""
+        from torsionkit.toolkit.modelfile import write_text_atomic
+
+        return write_text_atomic(Path(path), json.dumps(self.to_dict(), indent=1))
+
+    @classmethod
+    def load(cls, path: str | Path) -> ControllerMaps:
+        """Read maps written by :meth:`save`."""
+        d = json.loads(Path(path).read_text(encoding="utf-8"))
+        return cls(
+            speeds=np.array(d["speeds_rad_s"]),
+            requests=np.array(d["requests"]),
+            intake_pressure=np.array(d["intake_pressure_pa"]),
+            air_fuel_ratio=np.array(d["air_fuel_ratio"]),
+            combustion_start=np.array(d["combustion_start_rad"]),
+            burn_duration=np.array(d["burn_duration_rad"]),
+            brake_torque=np.array(d["brake_torque_nm"]),
+            motored_torque=np.array(d["motored_torque_nm"]),
+            engine=d.get("engine", ""),
+            meta=d.get("meta", {}),
+        )
+
+
+MBT_SEARCH_DEG = (0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 24.0)
+"""CA50 candidates [deg ATDC] of the best-torque search; the best is refined by a parabola."""
+RETARD_DEG = (40.0, 30.0, 20.0, 10.0)
+"""Spark retard from best torque [deg] that extends the map below the closed-throttle torque."""
+
+
+def build_maps(
+    engine: Engine,
+    speeds_rpm: NDArray | None = None,
+    pressures: int = 9,
+    requests: int = 11,
+    model: EngineModel | None = None,
+) -> ControllerMaps:
+    """Build the controller maps by running the engine model at steady speeds (SI engines).
+
+    At each speed and manifold pressure the combustion phasing of best torque (MBT) is searched
+    (CA50 candidates, parabolic refinement); below the closed-throttle MBT torque the map goes on
+    with spark retard, the idle controller's fast torque lever. The request u then maps linearly
+    onto brake torque between the most retarded closed-throttle point and full load.
+    """
+    if engine.kind != "SI":
+        raise ConfigurationError("controller maps are built for SI engines only so far")
+    model = model or EngineModel(engine)
+    man = engine.manifolds
+    if speeds_rpm is None:
+        top = max(engine.friction.speed) / RPM if engine.friction else 6000.0
+        speeds_rpm = np.linspace(600.0, top, 12)
+    speeds = np.asarray(speeds_rpm, float) * RPM
+    p_grid = np.linspace(man.intake_pressure_min, man.intake_pressure_max, pressures)
+    u_grid = np.linspace(0.0, 1.0, requests)
+    shape = (len(speeds), len(u_grid))
+    out = {k: np.zeros(shape) for k in ("p", "afr", "start", "dur", "bt")}
+    motored = np.zeros(len(speeds))
+    stoich = engine.fuel.stoichiometric_afr
+    for i, w in enumerate(speeds):
+        settings = []  # (brake torque, pressure, ca50)
+        for k, p in enumerate(p_grid):
+            afr = air_fuel_ratio(stoich, p, man.intake_pressure_max)
+            ca50, torque = _best_torque(model, w, p, afr)
+            if k == 0:
+                for retard in RETARD_DEG:
+                    late = ca50 + math.radians(retard)
+                    settings.append((_torque(model, w, p, afr, late), p, late))
+            settings.append((torque, p, ca50))
+        torque = np.array([x[0] for x in settings])
+        if np.any(np.diff(torque) <= 0):
+            raise ConfigurationError(
+                f"brake torque does not rise along the map at {w / RPM:.0f} rpm: "
+                f"{np.round(torque, 2).tolist()} N·m"
+            )
+        motored[i] = model.brake_torque(
+            w, CylinderControl(p_grid[0], stoich, 0.0, 1.0, firing=False)
+        )
+        targets = torque[0] + u_grid * (torque[-1] - torque[0])
+        position = np.interp(targets, torque, np.arange(len(settings)))
+        pressure_at = np.array([x[1] for x in settings])
+        ca50_at = np.array([x[2] for x in settings])
+        for j, pos in enumerate(position):
+            p = float(np.interp(pos, np.arange(len(settings)), pressure_at))
+            ca50 = float(np.interp(pos, np.arange(len(settings)), ca50_at))
+            duration = burn_duration(w, p)
+            out["p"][i, j] = p
+            out["afr"][i, j] = air_fuel_ratio(stoich, p, man.intake_pressure_max)
+            out["start"][i, j] = ca50 - WIEBE_CA50 * duration
+            out["dur"][i, j] = duration
+            out["bt"][i, j] = targets[j]
+    return ControllerMaps(
+        speeds=speeds,
+        requests=u_grid,
+        intake_pressure=out["p"],
+        air_fuel_ratio=out["afr"],
+        combustion_start=out["start"],
+        burn_duration=out["dur"],
+        brake_torque=out["bt"],
+        motored_torque=motored,
+        engine=engine.name,
+        meta={
+            "pressures": pressures,
+            "step_deg": math.degrees(model.step),
+            "cycles": model.cycles,
+            "phasing": "MBT search on CA50, spark retard below",
+        },
+    )
+
+
+def _torque(model: EngineModel, speed: float, pressure: float, afr: float, ca50: float) -> float:
+    duration = burn_duration(speed, pressure)
+    control = CylinderControl(pressure, afr, ca50 - WIEBE_CA50 * duration, duration)
+    return model.brake_torque(speed, control)
+
+
+def _best_torque(model, speed, pressure, afr) -> tuple[float, float]:
+    """CA50 of best brake torque [rad] and that torque [N·m] (grid search + parabola)."""
+    grid = np.radians(MBT_SEARCH_DEG)
+    torque = np.array([_torque(model, speed, pressure, afr, c) for c in grid])
+    k = int(np.argmax(torque))
+    if 0 < k < len(grid) - 1:
+        y0, y1, y2 = torque[k - 1 : k + 2]
+        denominator = y0 - 2 * y1 + y2
+        shift = 0.5 * (y0 - y2) / denominator if denominator < 0 else 0.0
+        ca50 = grid[k] + shift * (grid[1] - grid[0])
+        return float(ca50), _torque(model, speed, pressure, afr, float(ca50))
+    return float(grid[k]), float(torque[k])
+
+
+MAPS_VERSION = 1
+"""Bumped whenever the mapping process changes, so that cached maps are rebuilt."""
+
+
+def maps_for(engine: Engine, cache_dir: str | Path | None = None) -> ControllerMaps:
+    """The controller maps of ``engine``, built once and cached on disk by a hash of its data.
+
+    The cache folder is ``cache_dir``, else ``$TORSIONKIT_CACHE``, else ``~/.cache/torsionkit``.
+    """
+    import dataclasses
+    import hashlib
+    import os
+
+    payload = json.dumps([MAPS_VERSION, dataclasses.asdict(engine)], sort_keys=True, default=str)
+    key = hashlib.sha256(payload.encode()).hexdigest()[:16]
+    folder = Path(
+        cache_dir or os.environ.get("TORSIONKIT_CACHE") or Path.home() / ".cache" / "torsionkit"
+    )
+    path = folder / f"maps-{engine.name}-{key}.json"
+    if path.is_file():
+        try:
+            return ControllerMaps.load(path)
+        except (ValueError, KeyError, OSError):
+            path.unlink(missing_ok=True)  # a damaged cache file is rebuilt
+    maps = build_maps(engine)
+    try:
+        maps.save(path)
+    except OSError:
+        pass  # a read-only home is no reason to fail: the maps are in hand
+    return maps
+
+
+@dataclass
+class IdleSpeedControl:
+    """PI idle speed control on the normalized torque request, with anti-windup.
+
+    Parameters
+    ----------
+    target : float
+        Idle speed target. [rad/s]
+    proportional : float
+        Request per speed error. [1/(rad/s)]
+    integral : float
+        Request per integrated speed error. [1/rad]
+    feedforward : float
+        Request that holds the target at the expected load. [-]
+    """
+
+    target: float
+    proportional: float = 0.008
+    integral: float = 0.012
+    feedforward: float = 0.0
+    state: float = 0.0
+
+    def request(self, speed: float, dt: float) -> float:
+        """Update with the measured ``speed`` [rad/s] over ``dt`` [s]; return the request [-]."""
+        error = self.target - speed
+        raw = self.feedforward + self.proportional * error + self.integral * self.state
+        saturated_high = raw >= 1.0 and error > 0
+        saturated_low = raw <= 0.0 and error < 0
+        if not (saturated_high or saturated_low):
+            self.state += error * dt
+        raw = self.feedforward + self.proportional * error + self.integral * self.state
+        return float(min(max(raw, 0.0), 1.0))
+
+
+@dataclass
+class FuelCut:
+    """Fuel cut on overrun with hysteresis: cut while u = 0 above ``cut_above``, resume below.
+
+    Parameters
+    ----------
+    cut_above : float
+        Fuel is cut on overrun above this speed. [rad/s]
+    resume_below : float
+        Fuel resumes below this speed. [rad/s]
+    """
+
+    cut_above: float
+    resume_below: float
+    active: bool = False
+
+    def firing(self, speed: float, request: float) -> bool:
+        """Whether the cylinders fire at ``speed`` [rad/s] and request u [-]."""
+        if request > 0.0:
+            self.active = False
+        elif speed > self.cut_above:
+            self.active = True
+        elif speed < self.resume_below:
+            self.active = False
+        return not self.active
