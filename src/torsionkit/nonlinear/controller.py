@@ -18,6 +18,7 @@ drives it), active at or near idle.
 from __future__ import annotations
 
 import bisect
+import contextlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -276,7 +277,7 @@ MAPS_VERSION = 1
 
 
 def maps_for(engine: Engine, cache_dir: str | Path | None = None) -> ControllerMaps:
-    """The controller maps of ``engine``, built once and cached on disk by a hash of its data.
+    """Return the maps of ``engine``, built once and cached on disk by a hash of its data.
 
     The cache folder is ``cache_dir``, else ``$TORSIONKIT_CACHE``, else ``~/.cache/torsionkit``.
     """
@@ -296,10 +297,8 @@ def maps_for(engine: Engine, cache_dir: str | Path | None = None) -> ControllerM
         except (ValueError, KeyError, OSError):
             path.unlink(missing_ok=True)  # a damaged cache file is rebuilt
     maps = build_maps(engine)
-    try:
+    with contextlib.suppress(OSError):  # a read-only home is no reason to fail
         maps.save(path)
-    except OSError:
-        pass  # a read-only home is no reason to fail: the maps are in hand
     return maps
 
 
