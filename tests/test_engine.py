@@ -1,0 +1,250 @@
+"""Engine model: PHYSICS.md check values, closed forms, misfire, Fig. 9 trend, idle control."""
+
+import dataclasses
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from torsionkit.nonlinear import _engine_kernels as kern
+from torsionkit.nonlinear.controller import maps_for
+from torsionkit.nonlinear.crank import piston_lever, piston_lever_derivative, piston_travel
+from torsionkit.nonlinear.engine import CylinderControl, EngineModel
+from torsionkit.nonlinear.engine_sim import mean_inertia, simulate_engine
+from torsionkit.nonlinear.fourier import angle_fourier
+from torsionkit.toolkit import read_model
+
+RPM = math.pi / 30
+DEG = math.pi / 180
+
+
+@pytest.fixture(scope="module")
+def engine():
+    return read_model("compact-fwd").engine
+
+
+@pytest.fixture(scope="module")
+def model(engine):
+    return EngineModel(engine)
+
+
+@pytest.fixture(scope="module")
+def maps(engine, tmp_path_factory):
+    # Built by the mapping process into a fresh cache folder: no state from outside the test.
+    return maps_for(engine, cache_dir=tmp_path_factory.mktemp("maps"))
+
+
+# ---------------------------------------------------------------- crank train (PHYSICS.md §1)
+
+
+def test_crank_kinematics_check_values():
+    r, lam = 0.04, 0.3
+    assert piston_travel(0.0, r, lam) == pytest.approx(0.0, abs=1e-15)
+    assert piston_travel(math.pi, r, lam) == pytest.approx(2 * r, rel=1e-14)
+    assert piston_lever(math.pi / 2, r, lam) == pytest.approx(r, rel=1e-14)
+    # With pin offset: the kernel's analytic derivatives equal finite differences of travel.
+    for theta in np.linspace(0.1, 6.0, 7):
+        h = 1e-5
+        for e in (0.0, 0.002):
+            x = [kern.piston_travel(theta + d, r, r / lam, e) for d in (-h, 0.0, h)]
+            assert kern.piston_lever(theta, r, r / lam, e) == pytest.approx(
+                (x[2] - x[0]) / (2 * h), rel=1e-7, abs=1e-12
+            )
+            # x″ against a central difference of the analytic x′ (rounding ≈ eps·x′/h).
+            lever = [kern.piston_lever(theta + d, r, r / lam, e) for d in (-1e-6, 1e-6)]
+            assert kern.piston_lever_derivative(theta, r, r / lam, e) == pytest.approx(
+                (lever[1] - lever[0]) / 2e-6, rel=1e-6, abs=1e-10
+            )
+
+
+@pytest.mark.parametrize("lam", [0.2, 0.3, 0.35])
+def test_inertia_torque_order_two_coefficient(lam):
+    """PHYSICS.md: −½·m r² ω² within 0.1 % for λ ≤ 0.35.
+
+    The exact coefficient is ½·m r² ω²·(1 + λ⁴/16 + O(λ⁶)): 0.056 % off at λ = 0.3 but 0.107 %
+    at λ = 0.35, so the sheet's bound is held where it is true, and the series everywhere.
+    """
+    r, m, w = 0.04, 0.5, 300.0
+    theta = np.linspace(0, 2 * math.pi, 4096, endpoint=False)
+    torque = -m * piston_lever(theta, r, lam) * piston_lever_derivative(theta, r, lam) * w**2
+    c2 = 2 * np.mean(torque * np.exp(-2j * theta))
+    ratio = abs(c2) / (0.5 * m * r**2 * w**2)
+    assert abs(ratio - 1 - lam**4 / 16) <= lam**6 / 10  # remainder of order λ⁶
+    if lam <= 0.3:
+        assert ratio == pytest.approx(1.0, rel=1e-3)
+
+
+def test_inline_four_inertia_orders():
+    r, lam, m, w = 0.04, 0.3, 0.5, 300.0
+    theta = np.linspace(0, 4 * math.pi, 8192, endpoint=False)
+    total = sum(
+        -m * piston_lever(theta - p, r, lam) * piston_lever_derivative(theta - p, r, lam) * w**2
+        for p in np.radians([0, 540, 180, 360])
+    )
+    spectrum = 2 * np.fft.rfft(total) / total.size  # index k ↔ order k/2
+    scale = m * r**2 * w**2
+    assert abs(spectrum[4]) == pytest.approx(2.00 * scale, rel=1e-3)  # order 2: in phase
+    assert abs(spectrum[2]) < 1e-9 * scale  # order 1 cancels
+    assert abs(spectrum[6]) < 1e-9 * scale  # order 3 cancels
+
+
+# ---------------------------------------------------------------- check values (PHYSICS.md §2)
+
+
+def test_woschni_check_value():
+    # p = 50 bar, T = 1500 K, B = 86 mm, w = 30 m/s → 1319 W/(m²K) (given to 4 digits).
+    assert kern.woschni_coefficient(0.086, 50e5, 1500.0, 30.0) == pytest.approx(1319, abs=0.5)
+
+
+def test_orifice_check_values():
+    critical = (2 / 2.4) ** (1.4 / 0.4)
+    assert critical == pytest.approx(0.52828, abs=5e-6)
+    assert kern.flow_function(0.3, 1.4) == pytest.approx(0.68473, abs=5e-6)  # choked: Ψ*
+    below = kern.flow_function(critical - 1e-9, 1.4)
+    above = kern.flow_function(critical + 1e-9, 1.4)
+    assert above == pytest.approx(below, abs=1e-7)  # continuous at π*
+    assert kern.flow_function(1.0, 1.4) == 0.0
+
+
+def test_wiebe_check_values():
+    a, m = 5.0, 2.0  # exponent m + 1 = 3
+    xb_end, _ = kern.wiebe(1.0, 0.0, 1.0, a, m)
+    assert xb_end == pytest.approx(0.99326, abs=5e-6)
+    grid = np.linspace(0, 1, 200001)
+    xb = np.array([kern.wiebe(y, 0.0, 1.0, a, m)[0] for y in grid[::10]])
+    for target, fraction in ((0.10, 0.276), (0.50, 0.518), (0.90, 0.772)):
+        assert np.interp(target, xb, grid[::10]) == pytest.approx(fraction, abs=5e-4)
+
+
+# ---------------------------------------------------------------- cycle and torque
+
+
+def test_motored_inertia_torque_is_the_exact_formula(engine, model):
+    w = 3000 * RPM
+    s = model.steady_state(w, CylinderControl(0.5e5, 14.6, 0.0, 1.0, firing=False))
+    r, lam = engine.crank_radius, engine.rod_ratio
+    exact = sum(
+        -engine.oscillating_mass
+        * piston_lever(s.angle - p, r, lam)
+        * piston_lever_derivative(s.angle - p, r, lam)
+        * w**2
+        for p in engine.phases
+    )
+    assert s.inertia_torque == pytest.approx(exact, rel=1e-12, abs=1e-9)
+    assert s.fuel_mass.max() == 0.0 or s.brake_torque < 0  # no combustion: the engine is dragged
+
+
+def test_mean_gas_torque_equals_imep(engine, model, maps):
+    w = 2500 * RPM
+    s = model.steady_state(w, maps.control(w, 0.6))
+    # Two quadratures of one cycle (mean of p·A·x′ vs ∮p dV): agree to 1e-4 at 1° steps.
+    expected = s.mean_imep * engine.total_displacement / (4 * math.pi)
+    assert s.indicated_torque == pytest.approx(expected, rel=1e-4)
+    assert s.bmep == pytest.approx(
+        s.mean_imep - s.fmep - 2.5 * 4 * math.pi / engine.total_displacement, rel=1e-3
+    )
+
+
+def test_step_convergence(engine):
+    w = 2000 * RPM
+    control = CylinderControl(0.6e5, 14.6, math.radians(-20), math.radians(50))
+    coarse = EngineModel(engine, step=math.radians(1.0)).steady_state(w, control)
+    fine = EngineModel(engine, step=math.radians(0.25)).steady_state(w, control)
+    assert coarse.mean_imep == pytest.approx(fine.mean_imep, rel=5e-4)
+
+
+def test_misfire_brings_half_orders(model, maps):
+    w = 2000 * RPM
+    control = maps.control(w, 0.5)
+    healthy = model.steady_state(w, control)
+    h = np.abs(healthy.total_harmonics)  # index k ↔ order (k + 1)/2
+    assert max(h[0], h[1], h[2]) < 1e-6 * h[3]  # orders 0.5, 1, 1.5 vanish
+    misfire = model.steady_state(w, [dataclasses.replace(control, firing=False)] + [control] * 3)
+    m = np.abs(misfire.total_harmonics)
+    assert m[0] > 0.2 * m[3]  # strong order 0.5
+    assert m[1] > 0.2 * m[3]  # strong order 1
+
+
+def test_full_load_target_and_monotone_maps(maps):
+    # The sheet: about 150 N·m at 4000 rpm at full request, within 10 %.
+    assert maps.torque(4000 * RPM, 1.0) == pytest.approx(150.0, rel=0.10)
+    assert np.all(np.diff(maps.brake_torque, axis=1) > 0)
+
+
+def test_trend_reversal_of_order_two_speed_fluctuation(engine, model, maps):
+    # Fig. 9: at constant load the order-2 speed fluctuation of a rigid engine + flywheel first
+    # falls, then rises with speed; the dip lies near n_c = (30/π)·√(2·T_g2,cyl/(m r²)).
+    speeds = np.linspace(1000, 6000, 26) * RPM
+    inertia = mean_inertia(model)
+    fluctuation, gas2 = [], []
+    for w in speeds:
+        s = model.steady_state(w, maps.control(w, 0.5))
+        fluctuation.append(abs(s.total_harmonics[3]) / (inertia * 2 * w))
+        gas = s.gas_torque  # cylinder 1's share of order 2 from the phased gas torque
+        gas2.append(abs(2 * np.mean(gas * np.exp(-2j * s.angle))) / engine.cylinders)
+    k = int(np.argmin(fluctuation))
+    assert 0 < k < len(speeds) - 1  # a minimum inside the range: falls, then rises
+    n_c = (30 / math.pi) * math.sqrt(
+        2 * gas2[k] / (engine.oscillating_mass * engine.crank_radius**2)
+    )
+    # The gas harmonic changes with speed, so the dip matches n_c to the grid's 200 rpm steps.
+    assert speeds[k] / RPM == pytest.approx(n_c, abs=250)
+
+
+def test_idle_speed_control_with_and_without_air_conditioning(model, maps):
+    run = simulate_engine(
+        model, maps, 6.0, initial_speed=800 * RPM, air_conditioning=lambda t: t > 3.0
+    )
+    inertia = mean_inertia(model)
+    for t0, t1, ac in ((2.0, 3.0, False), (5.0, 6.0, True)):
+        sel = (run.time >= t0) & (run.time < t1)
+        mean = np.trapezoid(run.speed[sel], run.time[sel]) / (run.time[sel][-1] - run.time[sel][0])
+        assert mean / RPM == pytest.approx(800, abs=5)  # held by the idle controller
+        request = float(np.mean(run.request[sel]))
+        windows = angle_fourier(run.theta[sel], run.speed[sel], 2.0)
+        measured = float(np.median(windows.amplitude))
+        s = model.steady_state(
+            mean, maps.control(mean, request), accessories=2.5 + (7.0 if ac else 0.0)
+        )
+        expected = abs(s.total_harmonics[3]) / (inertia * 2 * mean)
+        # Δω = T₂/(J·2ω) neglects J(θ)'s own order-2 variation (about 1 % of J) and the
+        # request's per-cycle steps: 3 %.
+        assert measured == pytest.approx(expected, rel=0.03)
+
+
+# ---------------------------------------------------------------- compiled core vs twin
+
+
+def test_kernel_matches_pure_python_twin(model):
+    rng = np.random.default_rng(7)
+    control = np.array([0.6e5, 14.6, -0.3, 0.9, 1.0])
+    latch = np.array([2e-5, 1.2e5, 4e-4, 350.0])
+    out_c, out_p = np.zeros(9), np.zeros(9)
+    for _ in range(50):
+        phi = rng.uniform(0, 4 * math.pi)
+        m = rng.uniform(1e-4, 5e-4)
+        t = rng.uniform(300, 2500)
+        kern.cylinder_rhs(phi, m, t, 250.0, model.params, control, latch, out_c)
+        kern.cylinder_rhs.py_func(phi, m, t, 250.0, model.params, control, latch, out_p)
+        assert out_c == pytest.approx(out_p, rel=1e-12, abs=1e-300)
+
+
+def test_steady_state_without_jit_equals_compiled(model):
+    code = (
+        "import math; from torsionkit.toolkit import read_model;"
+        "from torsionkit.nonlinear.engine import EngineModel, CylinderControl;"
+        "e = read_model('compact-fwd').engine;"
+        "m = EngineModel(e, step=math.radians(2.0), cycles=2);"
+        "print(repr(m.brake_torque(2000*math.pi/30, CylinderControl(0.6e5, 14.6, -0.35, 0.9))))"
+    )
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    )
+    compiled = EngineModel(model.engine, step=math.radians(2.0), cycles=2).brake_torque(
+        2000 * RPM, CylinderControl(0.6e5, 14.6, -0.35, 0.9)
+    )
+    assert float(out.stdout) == pytest.approx(compiled, rel=1e-10)
