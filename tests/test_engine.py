@@ -222,7 +222,7 @@ def test_kernel_matches_pure_python_twin(model):
     rng = np.random.default_rng(7)
     control = np.array([0.6e5, 14.6, -0.3, 0.9, 1.0])
     latch = np.array([2e-5, 1.2e5, 4e-4, 350.0])
-    out_c, out_p = np.zeros(9), np.zeros(9)
+    out_c, out_p = np.zeros(11), np.zeros(11)
     for _ in range(50):
         phi = rng.uniform(0, 4 * math.pi)
         m = rng.uniform(1e-4, 5e-4)
@@ -248,3 +248,124 @@ def test_steady_state_without_jit_equals_compiled(model):
         2000 * RPM, CylinderControl(0.6e5, 14.6, -0.35, 0.9)
     )
     assert float(out.stdout) == pytest.approx(compiled, rel=1e-10)
+
+
+# ---------------------------------------------------------------- bad data, CLI, diesel
+
+
+def _engine_file(tmp_path, replace: dict, extra: str = "") -> str:
+    from torsionkit.datasets import BUNDLED
+
+    text = BUNDLED["compact-fwd"].file.read_text(encoding="utf-8")
+    for old, new in replace.items():
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / "engine.toml"
+    path.write_text(text + extra, encoding="utf-8")
+    return str(path)
+
+
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "torsionkit", *args], capture_output=True, text=True, check=False
+    )
+
+
+def test_bore_of_zero_is_a_clear_error(tmp_path):
+    out = _cli("check", _engine_file(tmp_path, {'bore = "79.0 mm"': 'bore = "0 mm"'}))
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert "component 'engine' > bore: must be > 0 m (got '0 mm')" in out.stderr
+
+
+def test_pressure_trace_must_span_720_degrees(tmp_path):
+    from torsionkit.datasets import BUNDLED
+
+    folder = BUNDLED["mwm-6cyl"].file.parent
+    model = (folder / "model.toml").read_text(encoding="utf-8")
+    (tmp_path / "model.toml").write_text(model, encoding="utf-8")
+    (tmp_path / "peak_data.csv").write_text((folder / "peak_data.csv").read_text())
+    short = [
+        ln
+        for ln in (folder / "pressure_data.csv").read_text().splitlines()
+        if float(ln.split(";")[0]) <= 540.0
+    ]
+    (tmp_path / "pressure_data.csv").write_text("\n".join(short) + "\n")
+    out = _cli("engine", str(tmp_path / "model.toml"), "--rpm", "2000")
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert "pressure_data.csv" in out.stderr
+    assert "must span 720 deg" in out.stderr
+
+
+def test_cli_engine_json(maps, tmp_path):
+    path = tmp_path / "maps.json"
+    maps.save(path)
+    out = _cli(
+        "engine",
+        "compact-fwd",
+        "--rpm",
+        "2000",
+        "--load",
+        "0.5",
+        "--maps",
+        str(path),
+        "--json",
+        "-o",
+        str(tmp_path / "torque.csv"),
+    )
+    assert out.returncode == 0, out.stderr
+    import json
+
+    data = json.loads(out.stdout)
+    assert {"brake_torque_nm", "imep_bar", "fmep_bar", "harmonics"} <= set(data)
+    assert set(data["harmonics"][0]) == {"order", "amplitude_nm", "phase_deg"}
+    assert data["brake_torque_nm"] == pytest.approx(maps.torque(2000 * RPM, 0.5), rel=0.01)
+    trace = (tmp_path / "torque.csv").read_text().splitlines()
+    assert trace[0].startswith("crank_angle_deg,gas_torque_nm")
+    assert len(trace) == 721
+    bad = _cli("engine", "compact-fwd", "--rpm", "2000", "--misfire", "7")
+    assert bad.returncode == 2
+    assert "no cylinder [7]" in bad.stderr
+
+
+def test_block_reaction_balances_the_crank(model, maps):
+    w = 1800 * RPM
+    s = model.steady_state(w, maps.control(w, 0.4))
+    # Inside the engine the crank and block torques sum to zero at every angle.
+    assert s.block_torque + s.crank_torque == pytest.approx(np.zeros_like(s.angle), abs=1e-9)
+
+
+def test_diesel_double_wiebe_runs(engine):
+    from torsionkit.toolkit.engine_spec import Combustion
+
+    diesel = dataclasses.replace(
+        engine,
+        kind="diesel",
+        compression_ratio=17.0,
+        combustion=Combustion(
+            wiebe_a=6.9,
+            wiebe_m=1.0,
+            premixed_fraction=0.15,
+            premixed_m=2.0,
+            premixed_duration_ratio=0.2,
+        ),
+    )
+    m = EngineModel(diesel)
+    s = m.steady_state(2000 * RPM, CylinderControl(1.0e5, 30.0, math.radians(-8), math.radians(50)))
+    # A plausible diesel cycle: high peak pressure from compression, IMEP of a lean mixture.
+    assert 50e5 < s.pressure.max() < 150e5
+    assert 4e5 < s.mean_imep < 12e5
+    # At the end of the diffusion burn (−8° + 50°) the premixed Wiebe is complete (y = 5):
+    # x_b = β + (1 − β)(1 − e^{−a}) exactly.
+    x_end, _ = kern.burn_rate(math.radians(42), m.params, math.radians(-8), math.radians(50))
+    assert x_end == pytest.approx(0.15 + 0.85 * (1 - math.exp(-6.9)), rel=1e-12)
+
+
+def test_inlined_woschni_equals_the_check_value_function(model):
+    # The kernel's inlined Woschni (bore factor precomputed) against woschni_coefficient.
+    p, t, w = 40e5, 1800.0, 25.0
+    inline = model.params[kern.WOSCHNI_K] * math.exp(
+        0.8 * math.log(p / 1000.0 * w) - 0.55 * math.log(t)
+    )
+    assert inline == pytest.approx(kern.woschni_coefficient(model.engine.bore, p, t, w), rel=1e-13)

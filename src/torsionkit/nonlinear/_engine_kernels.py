@@ -29,7 +29,7 @@ EV_N, EV_D, EV_L, EV_OPEN, EV_DUR = 11, 12, 13, 14, 15
 CD, T_IM, P_EM, T_EM, T_WALL = 16, 17, 18, 19, 20
 C1, C1_GE, C2, LHV, ETA_C = 21, 22, 23, 24, 25
 W_A, W_M, PRE_FRAC, PRE_M, PRE_RATIO = 26, 27, 28, 29, 30
-P_CC, M_OSC, DIESEL, N_PARAMS = 31, 32, 33, 34
+P_CC, M_OSC, DIESEL, WOSCHNI_K, N_PARAMS = 31, 32, 33, 34, 35
 
 # Indices into a per-cylinder control vector U.
 U_PIM, U_AFR, U_START, U_DUR, U_FIRE, N_CONTROLS = 0, 1, 2, 3, 4, 5
@@ -139,8 +139,9 @@ def wiebe(phi_c, start, duration, a, m):
     if phi_c <= start:
         return 0.0, 0.0
     y = (phi_c - start) / duration
-    e = math.exp(-a * y ** (m + 1.0))
-    return 1.0 - e, a * (m + 1.0) / duration * y**m * e
+    ym = y**m
+    e = math.exp(-a * ym * y)
+    return 1.0 - e, a * (m + 1.0) / duration * ym * e
 
 
 @njit(cache=True)
@@ -173,10 +174,17 @@ def cylinder_rhs(phi, m, t, omega, P, U, latch, out):
     Parameters: φ local angle [rad], m mass [kg], t temperature [K], ω crank speed [rad/s],
     P engine parameters, U this cylinder's controls, latch = [fuel mass, p_ivc, V_ivc, T_ivc]
     of the current cycle. ``out`` receives [dm/dφ, dT/dφ, p, V, dV/dφ, heat-release rate dQ/dφ,
-    wall heat dQw/dφ, intake flow, exhaust flow].
+    wall heat dQw/dφ, intake flow, exhaust flow, x′, x″].
     """
-    lever = piston_lever(phi, P[CRANK], P[ROD], P[OFFSET])
-    v = P[VC] + P[AREA] * piston_travel(phi, P[CRANK], P[ROD], P[OFFSET])
+    # Crank kinematics once (sin and cos shared): travel, lever x′ and its derivative x″.
+    r, rod, e = P[CRANK], P[ROD], P[OFFSET]
+    sn, cs = math.sin(phi), math.cos(phi)
+    u = r * sn - e
+    root = math.sqrt(rod * rod - u * u)
+    lever = r * sn + u * r * cs / root
+    out[9] = lever
+    out[10] = r * cs + (r * r * cs * cs - u * r * sn) / root + u * u * r * r * cs * cs / root**3
+    v = P[VC] + P[AREA] * (math.sqrt((rod + r) ** 2 - e * e) - (r * cs + root))
     dv = P[AREA] * lever
     p = m * R_GAS * t / v
     # Valves: signed flows into the cylinder [kg/s] and the enthalpy they carry [W].
@@ -213,7 +221,8 @@ def cylinder_rhs(phi, m, t, omega, P, U, latch, out):
         p_motored = latch[1] * (latch[2] / v) ** 1.32
         vd = P[AREA] * 2.0 * P[CRANK]
         w += P[C2] * vd * latch[3] / (latch[1] * latch[2]) * max(p - p_motored, 0.0)
-    h_w = woschni_coefficient(P[BORE], p, t, max(w, 1e-3))
+    # Woschni with the bore factor 3.26·B^-0.2 precomputed (P[WOSCHNI_K]); p in kPa.
+    h_w = P[WOSCHNI_K] * math.exp(0.8 * math.log(p / 1000.0 * max(w, 1e-3)) - 0.55 * math.log(t))
     area_w = 2.0 * P[AREA] + math.pi * P[BORE] * v / P[AREA]
     dqw = h_w * area_w * (t - P[T_WALL]) / omega  # [J/rad]
     # Mass and energy, per radian: d(m u)/dφ = dQ − dQw − p dV/dφ + (H_in − H_out)/ω.
@@ -251,10 +260,10 @@ def run_cycles(P, U, omega, step, cycles, m0, t0):
     traces = np.zeros((6, n))
     record = np.zeros(3)
     latch = np.zeros(4)
-    k1 = np.zeros(9)
-    k2 = np.zeros(9)
-    k3 = np.zeros(9)
-    k4 = np.zeros(9)
+    k1 = np.zeros(11)
+    k2 = np.zeros(11)
+    k3 = np.zeros(11)
+    k4 = np.zeros(11)
     m, t = m0, t0
     ivc = (P[IV_OPEN] + P[IV_DUR]) % FOUR_PI
     evc = (P[EV_OPEN] + P[EV_DUR]) % FOUR_PI
@@ -314,9 +323,6 @@ def engine_rhs(
     Returns the gas torque and the inertia torque. ``dy`` receives the derivatives.
     """
     n = phases.size
-    r = P[CRANK]
-    rod = P[ROD]
-    e = P[OFFSET]
     gas = 0.0
     inertia_torque = 0.0
     inertia = inertia0
@@ -325,9 +331,9 @@ def engine_rhs(
         cylinder_rhs(phi, m[j], t[j], omega, P, U[j], latch[j], scratch)
         dy[1 + j] = scratch[0]
         dy[1 + n + j] = scratch[1]
-        lever = piston_lever(phi, r, rod, e)
+        lever = scratch[9]
         gas += (scratch[2] - P[P_CC]) * P[AREA] * lever
-        inertia_torque -= P[M_OSC] * lever * piston_lever_derivative(phi, r, rod, e) * omega**2
+        inertia_torque -= P[M_OSC] * lever * scratch[10] * omega**2
         inertia += P[M_OSC] * lever * lever
     friction = np.interp(omega, fric_w, fric_t)
     dy[0] = (gas + inertia_torque - friction - load) / (inertia * omega)
@@ -370,7 +376,7 @@ def engine_segment(
     k3 = np.zeros(size)
     k4 = np.zeros(size)
     tmp = np.zeros(size)
-    scratch = np.zeros(9)
+    scratch = np.zeros(11)
     ivc = (P[IV_OPEN] + P[IV_DUR]) % FOUR_PI
     evc = (P[EV_OPEN] + P[EV_DUR]) % FOUR_PI
     for j in range(n):

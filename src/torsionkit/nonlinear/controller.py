@@ -187,9 +187,9 @@ def build_maps(
     with spark retard, the idle controller's fast torque lever. The request u then maps linearly
     onto brake torque between the most retarded closed-throttle point and full load.
     """
-    if engine.kind != "SI":
-        raise ConfigurationError("controller maps are built for SI engines only so far")
     model = model or EngineModel(engine)
+    if engine.kind == "diesel":
+        return _build_diesel_maps(engine, model, speeds_rpm, requests)
     man = engine.manifolds
     if speeds_rpm is None:
         top = max(engine.friction.speed) / RPM if engine.friction else 6000.0
@@ -249,6 +249,59 @@ def build_maps(
             "cycles": model.cycles,
             "phasing": "MBT search on CA50, spark retard below",
         },
+    )
+
+
+DIESEL_DURATION = math.radians(50.0)
+"""Diesel burn duration (diffusion Wiebe) used by the maps. [rad]"""
+
+
+def _build_diesel_maps(engine, model, speeds_rpm, requests) -> ControllerMaps:
+    """Build diesel maps: unthrottled, the request sets the fuel.
+
+    The manifold is at its maximum pressure; the request sets the fuel through the air-fuel ratio
+    between a lean limit (AFR 80) and a smoke limit (1.3 × stoichiometric), and the start of
+    combustion is searched for best torque at each point.
+    """
+    man = engine.manifolds
+    if speeds_rpm is None:
+        top = max(engine.friction.speed) / RPM if engine.friction else 4000.0
+        speeds_rpm = np.linspace(600.0, top, 10)
+    speeds = np.asarray(speeds_rpm, float) * RPM
+    u_grid = np.linspace(0.0, 1.0, requests)
+    stoich = engine.fuel.stoichiometric_afr
+    # Fuel per cycle ∝ 1/AFR: interpolate the request linearly in fuel.
+    lean, rich = 1.0 / 80.0, 1.0 / (1.3 * stoich)
+    shape = (len(speeds), len(u_grid))
+    p_tab, afr_tab, start_tab, dur_tab, bt = (np.zeros(shape) for _ in range(5))
+    motored = np.zeros(len(speeds))
+    p = man.intake_pressure_max
+    for i, w in enumerate(speeds):
+        for j, u in enumerate(u_grid):
+            afr = 1.0 / (lean + u * (rich - lean))
+            best, best_start = -np.inf, 0.0
+            for start in np.radians([-20.0, -15.0, -10.0, -5.0, 0.0]):
+                torque = model.brake_torque(w, CylinderControl(p, afr, start, DIESEL_DURATION))
+                if torque > best:
+                    best, best_start = torque, start
+            p_tab[i, j], afr_tab[i, j] = p, afr
+            start_tab[i, j], dur_tab[i, j], bt[i, j] = best_start, DIESEL_DURATION, best
+        motored[i] = model.brake_torque(w, CylinderControl(p, stoich, 0.0, 1.0, firing=False))
+        if np.any(np.diff(bt[i]) <= 0):
+            raise ConfigurationError(
+                f"diesel brake torque does not rise with fuel at {w / RPM:.0f} rpm"
+            )
+    return ControllerMaps(
+        speeds,
+        u_grid,
+        p_tab,
+        afr_tab,
+        start_tab,
+        dur_tab,
+        bt,
+        motored,
+        engine=engine.name,
+        meta={"kind": "diesel", "fuel": "linear in u"},
     )
 
 

@@ -121,6 +121,18 @@ class SteadyState:
         return self.gas_torque + self.inertia_torque - self.friction_torque - self.accessory_torque
 
     @property
+    def block_torque(self) -> NDArray:
+        """Reaction torque on the engine block (for the mounts) vs angle. [N·m]
+
+        The crank train's gas and inertia torque reacts on the block, and friction and the
+        accessories (driven by the crank, mounted on the block) react there too, so that crank
+        and block torques sum to zero inside the engine.
+        """
+        return (
+            -(self.gas_torque + self.inertia_torque) + self.friction_torque + self.accessory_torque
+        )
+
+    @property
     def brake_torque(self) -> float:
         """Mean brake torque. [N·m]"""
         return float(np.mean(self.crank_torque))
@@ -373,4 +385,55 @@ def lower(engine: Engine) -> NDArray:
     p[kern.P_CC] = engine.crankcase_pressure
     p[kern.M_OSC] = engine.oscillating_mass
     p[kern.DIESEL] = 1.0 if engine.kind == "diesel" else 0.0
+    p[kern.WOSCHNI_K] = 3.26 * engine.bore**-0.2
     return p
+
+
+def steady_state_from_trace(engine: Engine, trace, speed: float, max_order: float = 12.0):
+    """Return the steady state of a pressure-trace engine at ``speed`` [rad/s].
+
+    Friction comes from the engine's table if it has one, else zero; IMEP from ∮p dV.
+    """
+    from torsionkit.nonlinear.excitation import cylinder_torque
+
+    n = engine.cylinders
+    samples = 7200
+    theta = np.linspace(0.0, 4 * math.pi, samples, endpoint=False)
+    phases = np.array(engine.phases)
+    area = 0.25 * math.pi * engine.bore**2
+    r, rod = engine.crank_radius, engine.conrod
+    pressure = np.array([trace.pressure(np.mod(theta - p, 4 * math.pi), speed) for p in phases])
+    gas = np.zeros(samples)
+    inertia = np.zeros(samples)
+    for j in range(n):
+        local = np.mod(theta - phases[j], 4 * math.pi)
+        lever = _lever(local, r, rod, engine.pin_offset)
+        gas += (pressure[j] - engine.crankcase_pressure) * area * lever
+        inertia += (
+            -engine.oscillating_mass
+            * lever
+            * _lever_derivative(local, r, rod, engine.pin_offset)
+            * speed**2
+        )
+    clearance = (
+        engine.displacement / (engine.compression_ratio - 1) if engine.compression_ratio else 0
+    )
+    volume = clearance + area * _travel(theta, r, rod, engine.pin_offset)
+    local_p = trace.pressure(theta, speed)
+    imep = np.full(n, _cycle_work(local_p, volume) / engine.displacement)
+    single = cylinder_torque(engine, theta, local_p, speed)
+    return SteadyState(
+        speed=speed,
+        angle=theta,
+        pressure=pressure,
+        gas_torque=gas,
+        inertia_torque=inertia,
+        friction_torque=engine.friction_torque(speed),
+        accessory_torque=0.0,
+        imep=imep,
+        fuel_mass=np.full(n, np.nan),
+        trapped_mass=np.full(n, np.nan),
+        harmonics=harmonics_of_trace(single, phases, max_order),
+        total_harmonics=harmonics_of_trace(gas + inertia, np.zeros(1), max_order).coefficients,
+        displacement=engine.total_displacement,
+    )

@@ -23,6 +23,8 @@ _EPILOG = """examples:
   torsionkit info compact-fwd                  DOFs, elements, parameters in the default gear
   torsionkit info compact-fwd --gear neutral --mounts fixed --json
   torsionkit check my_vehicle.toml compact-fwd every problem of each model, exit 2 if any
+  torsionkit engine compact-fwd --rpm 2000 --load 0.5 -o torque.csv
+  torsionkit engine-map compact-fwd -o maps.json
   torsionkit modes compact-fwd --op drive-3 --mounts fixed --json
   torsionkit bode compact-fwd --op drive-3 --input engine --output input_shaft -o frf.csv
 """
@@ -152,6 +154,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.add_argument("-o", "--output-file", dest="output_file", help="write the long table as CSV")
     p.set_defaults(run=_run_orders)
+
+    p = verbs.add_parser(
+        "engine",
+        help="engine at steady speed and load: torque trace, mean pressures, torque harmonics",
+        description="Crank-angle resolved engine at constant speed: torque vs crank angle "
+        "(gas, inertia, friction), IMEP/BMEP/FMEP and the torque harmonics per order.",
+        epilog="example: torsionkit engine compact-fwd --rpm 2000 --load 0.5 --json",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument("--rpm", type=float, required=True, help="engine speed [rpm]")
+    p.add_argument("--load", type=float, default=0.5, help="normalized torque request 0..1")
+    p.add_argument("--misfire", help="comma-separated cylinders that do not fire")
+    p.add_argument("--ac", action="store_true", help="A/C compressor on")
+    p.add_argument("--maps", help="controller maps file (default: built once and cached)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("-o", "--output-file", dest="output_file", help="write the torque trace as CSV")
+    p.set_defaults(run=_run_engine)
+
+    p = verbs.add_parser(
+        "engine-map",
+        help="build the engine controller maps by running the engine model (mapping process)",
+        description="Build and store the controller maps: request → manifold pressure, AFR, "
+        "combustion phasing, with the brake torque they give.",
+        epilog="example: torsionkit engine-map compact-fwd -o maps.json",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument("-o", "--output-file", dest="output_file", help="maps file (JSON)")
+    p.add_argument("--json", action="store_true", help="print the maps as JSON")
+    p.set_defaults(run=_run_engine_map)
 
     p = verbs.add_parser(
         "examples",
@@ -461,6 +492,144 @@ def _run_orders(args) -> int:
             at = rpm[total.argmax()]
             line += f"; order sum peak {total.max():.4g} {result.units[i]} at {at:.0f} rpm"
         print(line)
+    return EXIT_OK
+
+
+def _engine_of(model):
+    from torsionkit.errors import ConfigurationError
+
+    if model.engine is None:
+        raise ConfigurationError(f"model {model.name!r} has no engine")
+    return model.engine
+
+
+def _run_engine(args) -> int:
+    import dataclasses
+    import math
+
+    import numpy as np
+
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
+
+    model = read_model(args.model)
+    engine = _engine_of(model)
+    if not args.rpm > 0:
+        raise ConfigurationError(f"--rpm must be > 0 (got {args.rpm!r})")
+    if not 0.0 <= args.load <= 1.0:
+        raise ConfigurationError(f"--load must lie in 0..1 (got {args.load!r})")
+    speed = args.rpm * math.pi / 30
+    misfire = set()
+    if args.misfire:
+        misfire = {_int(x, "--misfire") for x in args.misfire.split(",")}
+        bad = sorted(c for c in misfire if not 1 <= c <= engine.cylinders)
+        if bad:
+            raise ConfigurationError(f"--misfire: no cylinder {bad} (1-{engine.cylinders})")
+    if engine.valves is not None:
+        from torsionkit.nonlinear.controller import ControllerMaps, maps_for
+        from torsionkit.nonlinear.engine import EngineModel
+
+        if args.ac:
+            engine = dataclasses.replace(
+                engine,
+                accessories=dataclasses.replace(engine.accessories, air_conditioning_on=True),
+            )
+        maps = ControllerMaps.load(args.maps) if args.maps else maps_for(engine)
+        control = maps.control(speed, args.load)
+        controls = [
+            dataclasses.replace(control, firing=(j + 1) not in misfire)
+            for j in range(engine.cylinders)
+        ]
+        state = EngineModel(engine).steady_state(speed, controls)
+        source = "engine model"
+    else:
+        from torsionkit.nonlinear.engine import steady_state_from_trace
+        from torsionkit.nonlinear.excitation import read_pressure_trace
+
+        trace = read_pressure_trace(engine, resolve_model_path(args.model).parent)
+        state = steady_state_from_trace(engine, trace, speed)
+        source = "measured pressure trace"
+    if args.output_file:
+        write_text_atomic(Path(args.output_file), state.to_dataframe().to_csv(index=False))
+    orders = np.arange(1, len(state.total_harmonics) + 1) / 2.0
+    harmonics = [
+        {
+            "order": float(k),
+            "amplitude_nm": float(abs(c)),
+            "phase_deg": float(np.degrees(np.angle(c))),
+        }
+        for k, c in zip(orders, state.total_harmonics, strict=True)
+    ]
+    data = {
+        "model": model.name,
+        "source": source,
+        "rpm": args.rpm,
+        "load": args.load if engine.valves is not None else None,
+        "misfire": sorted(misfire),
+        "brake_torque_nm": state.brake_torque,
+        "indicated_torque_nm": state.indicated_torque,
+        "imep_bar": state.mean_imep / 1e5,
+        "bmep_bar": state.bmep / 1e5,
+        "fmep_bar": state.fmep / 1e5,
+        "peak_pressure_bar": float(state.pressure.max() / 1e5),
+        "amplitude_convention": "0-peak",
+        "harmonics": harmonics,
+        "cylinder_harmonics": [
+            {
+                "order": float(k),
+                "amplitude_nm": float(abs(c)),
+                "phase_deg": float(np.degrees(np.angle(c))),
+            }
+            for k, c in zip(state.harmonics.orders, state.harmonics.coefficients, strict=True)
+        ],
+        "firing_angles_deg": np.degrees(state.harmonics.phases).tolist(),
+    }
+    if args.json:
+        _print_json(data)
+        return EXIT_OK
+    print(
+        f"{model.name}: {source}, {args.rpm:.0f} rpm"
+        + (f", request {args.load:g}" if engine.valves is not None else "")
+        + (f", misfire {sorted(misfire)}" if misfire else "")
+    )
+    print(
+        f"  brake torque {data['brake_torque_nm']:.2f} N·m   IMEP {data['imep_bar']:.3f} bar   "
+        f"BMEP {data['bmep_bar']:.3f} bar   FMEP {data['fmep_bar']:.3f} bar   "
+        f"p_max {data['peak_pressure_bar']:.1f} bar"
+    )
+    print("  crank torque harmonics (0-peak):")
+    for h in harmonics:
+        if h["amplitude_nm"] > 1e-6 * max(x["amplitude_nm"] for x in harmonics):
+            print(
+                f"    order {h['order']:>4g}: {h['amplitude_nm']:9.3f} N·m  "
+                f"{h['phase_deg']:7.1f} deg"
+            )
+    return EXIT_OK
+
+
+def _run_engine_map(args) -> int:
+    import numpy as np
+
+    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.toolkit.modelfile import read_model
+
+    model = read_model(args.model)
+    maps = maps_for(_engine_of(model))
+    if args.output_file:
+        maps.save(args.output_file)
+    if args.json:
+        _print_json(maps.to_dict())
+        return EXIT_OK
+    rpm = maps.speeds * 30 / np.pi
+    print(f"{model.name}: controller maps, {len(rpm)} speeds × {len(maps.requests)} requests")
+    print("  rpm    full-load [N·m]  closed-throttle [N·m]  motored [N·m]")
+    for k, n in enumerate(rpm):
+        print(
+            f"  {n:5.0f}  {maps.brake_torque[k, -1]:15.1f}  {maps.brake_torque[k, 0]:21.1f}  "
+            f"{maps.motored_torque[k]:13.1f}"
+        )
+    if args.output_file:
+        print(f"written: {args.output_file}")
     return EXIT_OK
 
 
