@@ -25,6 +25,8 @@ demo: $(STAMP)
 	$(BIN)/torsionkit check compact-fwd
 	$(BIN)/torsionkit check compact-fwd-modified
 	$(BIN)/torsionkit info compact-fwd
+	$(BIN)/torsionkit campbell compact-fwd --gears 3,neutral
+	$(BIN)/torsionkit engine compact-fwd --rpm 2000 --load 0.5
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
