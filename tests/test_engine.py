@@ -369,3 +369,41 @@ def test_inlined_woschni_equals_the_check_value_function(model):
         0.8 * math.log(p / 1000.0 * w) - 0.55 * math.log(t)
     )
     assert inline == pytest.approx(kern.woschni_coefficient(model.engine.bore, p, t, w), rel=1e-13)
+
+
+def test_coast_down_fuel_cut_then_idle_control(model, maps):
+    # Fig. 10 shape, engine alone with a drivetrain-like inertia: overrun from 2200 rpm with no
+    # request → fuel cut; fuel resumes at 1200 rpm and idle speed control holds 850 rpm.
+    run = simulate_engine(
+        model, maps, 8.0, initial_speed=2200 * RPM, idle_target=850 * RPM, extra_inertia=0.1
+    )
+    cut = ~run.firing.astype(bool)
+    assert cut[0]  # fuel cut from the start (request 0, above 1200 rpm)
+    resumed = int(np.flatnonzero(~cut)[0])
+    assert run.speed[resumed] / RPM == pytest.approx(1200, abs=40)  # within one firing interval
+    assert np.all(run.speed[:resumed] / RPM > 1150)  # no fuel below the resume speed
+    late = run.time > 6.5
+    mean = np.trapezoid(run.speed[late], run.time[late]) / (run.time[late][-1] - run.time[late][0])
+    assert mean / RPM == pytest.approx(850, abs=5)
+    assert run.speed.min() / RPM > 700  # the anti-windup leaves no deep undershoot
+
+
+def test_linear_order_response_from_the_engine_model(engine, maps, model):
+    from torsionkit.linear import linearize
+    from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.toolkit import VehicleModel
+
+    # The engine alone (rigid crank and flywheel): the linear order response is the rigid-body
+    # closed form |T_k|/(J·kΩ), J with the cycle-mean oscillating inertia.
+    alone = VehicleModel(name="engine-alone", components=(engine,), mounts="fixed")
+    speeds = np.array([800.0, 1500.0]) * RPM
+    harmonics = engine_harmonics(alone, request=0.3)
+    result = order_response(
+        linearize(alone, None), harmonics, speeds, ["engine"], orders=np.array([2.0, 4.0])
+    )
+    inertia = mean_inertia(model)
+    for s, w in enumerate(speeds):
+        state = model.steady_state(w, maps.control(w, 0.3))
+        for k, order in enumerate((2.0, 4.0)):
+            expected = abs(state.total_harmonics[int(2 * order) - 1]) / (inertia * order * w)
+            assert abs(result.response[0, k, s]) == pytest.approx(expected, rel=1e-9)

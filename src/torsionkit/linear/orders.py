@@ -151,12 +151,15 @@ def order_response(
     return OrderResponse(speeds, orders, tuple(outputs), response, tuple(units))
 
 
-def engine_harmonics(model, base_dir=None, table=None) -> Callable[[float], TorqueHarmonics]:
-    """Return speed → torque harmonics for ``model``'s engine.
+def engine_harmonics(
+    model, base_dir=None, table=None, engine_torque: float | None = None, request: float = 0.5
+) -> Callable[[float], TorqueHarmonics]:
+    """Return speed → torque harmonics of one cylinder of ``model``'s engine.
 
-    Uses, in order: a harmonics ``table`` file given here (orders, amplitude, phase for one
-    cylinder, the same at every speed); the engine's pressure trace (files relative to
-    ``base_dir``, the model file's folder). The thermodynamic engine model comes with issue 4.
+    Sources, in order: a harmonics ``table`` file (orders, amplitude, phase for one cylinder, the
+    same at every speed); the engine's pressure trace (files relative to ``base_dir``, the model
+    file's folder); the crank-angle resolved engine model with its controller maps, at the request
+    that gives ``engine_torque`` [N·m] at each speed (or at the fixed ``request`` when None).
     """
     from pathlib import Path
 
@@ -178,7 +181,19 @@ def engine_harmonics(model, base_dir=None, table=None) -> Callable[[float], Torq
             raise ConfigurationError("the pressure-trace files need the model file's folder")
         trace = read_pressure_trace(engine, Path(base_dir))
         return lambda speed: trace_harmonics(engine, trace, speed)
+    if engine.valves is not None:
+        from torsionkit.nonlinear.controller import maps_for
+        from torsionkit.nonlinear.engine import EngineModel
+
+        engine_model, maps = EngineModel(engine), maps_for(engine)
+
+        def from_model(speed: float) -> TorqueHarmonics:
+            u = request if engine_torque is None else maps.request_for(speed, engine_torque)
+            return engine_model.steady_state(speed, maps.control(speed, u)).harmonics
+
+        return from_model
     raise ConfigurationError(
-        f"engine {engine.name!r} has no measured excitation: give a harmonics table "
-        "(--harmonics FILE with columns order, amplitude [N*m], phase [deg])"
+        f"engine {engine.name!r} has neither a thermodynamic description nor a measured "
+        "excitation: give a harmonics table (--harmonics FILE with columns order, "
+        "amplitude [N*m], phase [deg])"
     )

@@ -150,6 +150,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--orders", help="comma-separated orders (default: all, 0.5 to 12)")
     p.add_argument("--output", action="append", help="DOF or element (default: every DOF)")
     p.add_argument("--harmonics", help="CSV of one cylinder: order, amplitude [N*m], phase [deg]")
+    p.add_argument(
+        "--load",
+        type=float,
+        default=0.5,
+        help="engine request 0..1 when no --op gives the torque (engine model)",
+    )
     p.add_argument("--sum", action="store_true", help="also report the sum over orders")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.add_argument("-o", "--output-file", dest="output_file", help="write the long table as CSV")
@@ -437,7 +443,10 @@ def _run_orders(args) -> int:
 
     model = read_model(args.model)
     speeds = _speed_range(args.rpm)
-    harmonics = engine_harmonics(model, resolve_model_path(args.model).parent, args.harmonics)
+    torque = operating_point(args.op).engine_torque if args.op else None
+    harmonics = engine_harmonics(
+        model, resolve_model_path(args.model).parent, args.harmonics, torque, args.load
+    )
     if args.op is None:
         linear = linearize(model, None, mounts=args.mounts)
         probe, at = linear, speeds
