@@ -1,0 +1,539 @@
+"""Compiled core of the drivetrain simulator (numba, ``cache=True``).
+
+The right-hand side and the adaptive Dormand-Prince 5(4) integrator with contact events.
+
+Conventions: float64 arrays, no Python objects. The state is y = [q (n), v (n), m_cyl (c),
+T_cyl (c)]: reduced coordinates and speeds, then each cylinder's mass and temperature. Element
+tables (see :mod:`torsionkit.nonlinear.lowering`): kind per row (``SPRING`` rows are folded into
+the constant K and C matrices and do not appear), reduced coupling rows ``g`` and parameter rows.
+Dry friction (drag, isolator hysteresis) is regularized, τ = F·tanh(δ̇/ε) with ε = ``V_EPS``
+[rad/s]; the tests show the regularization does not change the results they check.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from torsionkit.nonlinear._engine_kernels import (
+    M_OSC,
+    _between,
+    cylinder_rhs,
+    cylinder_volume,
+)
+
+CONTACT, ISOLATOR, DRAG = 1, 2, 3
+MAX_STAGES = 4
+# Isolator parameter row: damping, stop_drive, stop_coast, stop_stiffness, stages, then per stage
+# stiffness, engage_drive, engage_coast (NaN: absent), hysteresis.
+I_DAMP, I_STOP_D, I_STOP_C, I_STOP_K, I_N, I_STAGE = 0, 1, 2, 3, 4, 5
+N_ELEMENT_PARAMS = I_STAGE + 4 * MAX_STAGES
+V_EPS = 1e-2
+
+
+@njit(cache=True)
+def contact_torque(delta, rate, k, c, lash):
+    """MSL ElastoBacklash torque (see :func:`torsionkit.toolkit.laws.contact_torque`). [N·m]"""
+    half = 0.5 * lash
+    if delta > half:
+        spring = k * (delta - half)
+        damper = c * rate
+        if spring + damper <= 0.0:
+            return 0.0
+        return spring + min(spring, damper)
+    if delta < -half:
+        spring = k * (delta + half)
+        damper = c * rate
+        if spring + damper >= 0.0:
+            return 0.0
+        return spring + max(spring, damper)
+    return 0.0
+
+
+@njit(cache=True)
+def isolator_torque(delta, rate, p):
+    """Isolator torque: engaged stages, stops, viscous damping, regularized hysteresis. [N·m]"""
+    torque = p[I_DAMP] * rate
+    friction = 0.0
+    for s in range(int(p[I_N])):
+        base = I_STAGE + 4 * s
+        k, ed, ec, h = p[base], p[base + 1], p[base + 2], p[base + 3]
+        if delta > 0.0 and not math.isnan(ed) and delta > ed:
+            torque += k * (delta - ed)
+            friction += 0.5 * h
+        elif delta < 0.0 and not math.isnan(ec) and delta < ec:
+            torque += k * (delta - ec)
+            friction += 0.5 * h
+        elif delta == 0.0 and ed == 0.0 and ec == 0.0:
+            friction += 0.5 * h
+    if delta > p[I_STOP_D]:
+        torque += p[I_STOP_K] * (delta - p[I_STOP_D])
+    elif delta < p[I_STOP_C]:
+        torque += p[I_STOP_K] * (delta - p[I_STOP_C])
+    return torque + friction * math.tanh(rate / V_EPS)
+
+
+@njit(cache=True)
+def element_torque(kind, delta, rate, p):
+    """Torque of one nonlinear element row. [N·m]"""
+    if kind == CONTACT:
+        return contact_torque(delta, rate, p[0], p[1], p[2])
+    if kind == ISOLATOR:
+        return isolator_torque(delta, rate, p)
+    if kind == DRAG:
+        return p[0] * math.tanh(rate / V_EPS) + p[1] * rate
+    return 0.0
+
+
+@njit(cache=True)
+def rhs(
+    t,
+    y,
+    n,
+    minv,
+    k_lin,
+    c_lin,
+    kinds,
+    g,
+    ep,
+    road,
+    road_row,
+    engine_row,
+    eng_p,
+    phases,
+    controls,
+    latch,
+    fric_w,
+    fric_t,
+    extra_torque,
+    theta0,
+    forcing_vec,
+    forcing,
+    out,
+    scratch,
+):
+    """Time derivative of the state ``y`` into ``out``; returns the crank speed.
+
+    ``engine_row`` is the reduced row of the crank angle relative to the block (zero without an
+    engine); ``theta0`` its value at q = 0. ``extra_torque`` is the constant engine-pair torque
+    (accessories and any external request torque, negative = load).
+    """
+    q = y[:n]
+    v = y[n : 2 * n]
+    f = np.zeros(n)
+    # Linear elements folded into matrices, and the prescribed forcing.
+    drive = forcing[0] + forcing[1] * math.cos(forcing[2] * t + forcing[3])
+    for i in range(n):
+        acc = forcing_vec[i] * drive
+        for j in range(n):
+            acc -= k_lin[i, j] * q[j] + c_lin[i, j] * v[j]
+        f[i] = acc
+    # Nonlinear elements.
+    for e in range(kinds.size):
+        delta = 0.0
+        rate = 0.0
+        for j in range(n):
+            delta += g[e, j] * q[j]
+            rate += g[e, j] * v[j]
+        tau = element_torque(kinds[e], delta, rate, ep[e])
+        for j in range(n):
+            f[j] -= g[e, j] * tau
+    # Road load on the vehicle coordinate.
+    if road[0] > 0.0:
+        w = 0.0
+        for j in range(n):
+            w += road_row[j] * v[j]
+        speed = w * road[1]
+        load = (
+            road[0]
+            * road[5]
+            * (road[2] * math.cos(road[4]) * math.tanh(speed / 0.01) + math.sin(road[4]))
+            + road[3] * speed * abs(speed)
+        ) * road[1]
+        for j in range(n):
+            f[j] -= road_row[j] * load
+    # Engine: gas, oscillating inertia, friction and accessories as a crank-block torque pair.
+    ncyl = phases.size
+    omega = 0.0
+    extra_inertia = 0.0
+    if ncyl > 0:
+        theta = theta0
+        for j in range(n):
+            theta += engine_row[j] * q[j]
+            omega += engine_row[j] * v[j]
+        torque = extra_torque - np.interp(omega, fric_w, fric_t)
+        w_abs = max(abs(omega), 1e-3)
+        for c in range(ncyl):
+            phi = (theta - phases[c]) % (4.0 * math.pi)
+            cylinder_rhs(
+                phi, y[2 * n + c], y[2 * n + ncyl + c], w_abs, eng_p, controls[c], latch[c], scratch
+            )
+            out[2 * n + c] = scratch[0] * omega  # d/dt = ω·d/dφ
+            out[2 * n + ncyl + c] = scratch[1] * omega
+            torque += (scratch[2] - eng_p[31]) * eng_p[5] * scratch[9]
+            torque -= eng_p[M_OSC] * scratch[9] * scratch[10] * omega * omega
+            extra_inertia += eng_p[M_OSC] * scratch[9] * scratch[9]
+        for j in range(n):
+            f[j] += engine_row[j] * torque
+    # Accelerations: M(θ) = M_base + J_osc(θ)·b·bᵀ, solved by Sherman-Morrison on M_base⁻¹.
+    a = minv @ f
+    if extra_inertia > 0.0:
+        mb = minv @ engine_row
+        denominator = 1.0 + extra_inertia * (engine_row @ mb)
+        a -= mb * (extra_inertia * (engine_row @ a) / denominator)
+    for i in range(n):
+        out[i] = v[i]
+        out[n + i] = a[i]
+    return omega
+
+
+# Dormand-Prince 5(4) tableau.
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+_A = np.array(
+    [
+        [0, 0, 0, 0, 0, 0],
+        [1 / 5, 0, 0, 0, 0, 0],
+        [3 / 40, 9 / 40, 0, 0, 0, 0],
+        [44 / 45, -56 / 15, 32 / 9, 0, 0, 0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0, 0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0],
+        [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+    ]
+)
+_B5 = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0])
+_B4 = np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
+
+
+@njit(cache=True)
+def _hermite(y0, d0, y1, d1, h, s):
+    """Cubic Hermite interpolation at fraction s of a step h."""
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    return h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1
+
+
+@njit(cache=True)
+def integrate(
+    t,
+    y,
+    t_end,
+    theta_end,
+    n,
+    minv,
+    k_lin,
+    c_lin,
+    kinds,
+    g,
+    ep,
+    road,
+    road_row,
+    engine_row,
+    eng_p,
+    phases,
+    controls,
+    latch,
+    residual,
+    demand,
+    mask,
+    fric_w,
+    fric_t,
+    extra_torque,
+    theta0,
+    forcing_vec,
+    forcing,
+    ivc,
+    evc,
+    rtol,
+    atol_q,
+    atol_v,
+    h,
+    h_max,
+    rec_t,
+    rec_y,
+    rec_w,
+    ev,
+    counters,
+):
+    """Integrate from t to ``t_end`` or until the crank angle reaches ``theta_end``.
+
+    Adaptive Dormand-Prince 5(4); the angle error is controlled absolutely (``atol_q`` [rad]),
+    speeds and cylinder states relatively. Contact entries and exits are located on a cubic
+    Hermite interpolant of the step and the step is cut there. Each cylinder latches its fuel and
+    the controller's ``demand`` at intake valve closing. Records every accepted step into
+    ``rec_*`` and every contact event into ``ev`` rows [t, element, +1 entry / −1 exit, δ̇, δ̈, τ].
+    ``counters`` = [records, events, steps, rejected] is updated in place.
+
+    Returns (status, t, h): status 0 reached t_end, 1 reached theta_end, 2 a buffer is full,
+    −1 the state became non-finite or non-physical, −2 the step size underflowed.
+    """
+    size = y.size
+    ncyl = phases.size
+    k = np.zeros((7, size))
+    scratch = np.zeros(11)
+    y_new = np.zeros(size)
+    y_err = np.zeros(size)
+    tmp = np.zeros(size)
+    n_el = kinds.size
+    inside = np.zeros(n_el, dtype=np.int64)
+    for e in range(n_el):
+        if kinds[e] == CONTACT:
+            delta = 0.0
+            for j in range(n):
+                delta += g[e, j] * y[j]
+            inside[e] = 1 if abs(delta) > 0.5 * ep[e, 2] else 0
+    rhs(
+        t,
+        y,
+        n,
+        minv,
+        k_lin,
+        c_lin,
+        kinds,
+        g,
+        ep,
+        road,
+        road_row,
+        engine_row,
+        eng_p,
+        phases,
+        controls,
+        latch,
+        fric_w,
+        fric_t,
+        extra_torque,
+        theta0,
+        forcing_vec,
+        forcing,
+        k[0],
+        scratch,
+    )
+    retry = False
+    while True:
+        if t >= t_end:
+            return 0, t, h
+        h = min(h, h_max, t_end - t)
+        if h < 1e-14:
+            return -2, t, h
+        for s in range(1, 7):
+            for i in range(size):
+                acc = y[i]
+                for r in range(s):
+                    acc += h * _A[s, r] * k[r, i]
+                tmp[i] = acc
+            rhs(
+                t + _C[s] * h,
+                tmp,
+                n,
+                minv,
+                k_lin,
+                c_lin,
+                kinds,
+                g,
+                ep,
+                road,
+                road_row,
+                engine_row,
+                eng_p,
+                phases,
+                controls,
+                latch,
+                fric_w,
+                fric_t,
+                extra_torque,
+                theta0,
+                forcing_vec,
+                forcing,
+                k[s],
+                scratch,
+            )
+        err = 0.0
+        for i in range(size):
+            y5 = y[i]
+            y4 = y[i]
+            for r in range(7):
+                y5 += h * _B5[r] * k[r, i]
+                y4 += h * _B4[r] * k[r, i]
+            y_new[i] = y5
+            y_err[i] = y5 - y4
+            if i < n:
+                sc = atol_q
+            elif i < 2 * n:
+                sc = atol_v + rtol * max(abs(y[i]), abs(y5))
+            else:
+                sc = rtol * max(abs(y[i]), abs(y5)) + 1e-300
+            err += (y_err[i] / sc) ** 2
+        err = math.sqrt(err / size)
+        if not math.isfinite(err):
+            return -1, t, h
+        if err > 1.0:
+            counters[3] += 1
+            h *= max(0.2, 0.9 * err**-0.2)
+            retry = False  # the shorter step no longer reaches the crossing
+            continue
+        # Accepted by the error test. A contact boundary or the crank-angle target crossed inside
+        # the step is located on the Hermite interpolant, and the step is redone with its size cut
+        # to land just past the first crossing: the state at the event is then a Dormand-Prince
+        # solution, not an interpolation.
+        cut = 1.0
+        for e in range(n_el):
+            if kinds[e] != CONTACT:
+                continue
+            d1 = 0.0
+            for j in range(n):
+                d1 += g[e, j] * y_new[j]
+            now = 1 if abs(d1) > 0.5 * ep[e, 2] else 0
+            if now != inside[e]:
+                d0 = 0.0
+                r0 = 0.0
+                r1 = 0.0
+                for j in range(n):
+                    d0 += g[e, j] * y[j]
+                    r0 += g[e, j] * y[n + j]
+                    r1 += g[e, j] * y_new[n + j]
+                half = 0.5 * ep[e, 2]
+                lo, hi = 0.0, 1.0
+                for _ in range(60):
+                    mid = 0.5 * (lo + hi)
+                    dm = _hermite(d0, r0, d1, r1, h, mid)
+                    if (1 if abs(dm) > half else 0) == inside[e]:
+                        lo = mid
+                    else:
+                        hi = mid
+                cut = min(cut, hi)
+        if ncyl > 0 and theta_end == theta_end:
+            th0 = theta0
+            th1 = theta0
+            w0 = 0.0
+            w1 = 0.0
+            for j in range(n):
+                th0 += engine_row[j] * y[j]
+                th1 += engine_row[j] * y_new[j]
+                w0 += engine_row[j] * y[n + j]
+                w1 += engine_row[j] * y_new[n + j]
+            if th0 < theta_end <= th1:
+                lo, hi = 0.0, 1.0
+                for _ in range(60):
+                    mid = 0.5 * (lo + hi)
+                    if _hermite(th0, w0, th1, w1, h, mid) < theta_end:
+                        lo = mid
+                    else:
+                        hi = mid
+                cut = min(cut, hi)
+        if cut < 1.0 - 1e-9 and not retry:
+            # Land just past the crossing: a relative margin, and a floor of 1e-11 s so that a
+            # crossing found at the very start of a step is still passed.
+            h = max(cut * h * (1.0 + 1e-7), 1e-11)
+            retry = True
+            continue
+        retry = False
+        h_used = h
+        # Cylinder valve events latch fuel and controls (end-of-step state).
+        if ncyl > 0:
+            th0 = theta0
+            th1 = theta0
+            for j in range(n):
+                th0 += engine_row[j] * y[j]
+                th1 += engine_row[j] * y_new[j]
+            for c in range(ncyl):
+                a = (th0 - phases[c]) % (4.0 * math.pi)
+                b = (th1 - phases[c]) % (4.0 * math.pi)
+                if _between(a, b, evc):
+                    residual[c] = y_new[2 * n + c]
+                if _between(a, b, ivc):
+                    m_c = y_new[2 * n + c]
+                    t_c = y_new[2 * n + ncyl + c]
+                    fresh = max(m_c - residual[c], 0.0)
+                    afr = demand[1]
+                    latch[c, 0] = fresh / afr if eng_p[33] > 0.5 else fresh / (afr + 1.0)
+                    vol = cylinder_volume(b, eng_p)
+                    latch[c, 1] = m_c * 287.0 * t_c / vol
+                    latch[c, 2] = vol
+                    latch[c, 3] = t_c
+                    controls[c, 1] = demand[1]
+                    controls[c, 2] = demand[2]
+                    controls[c, 3] = demand[3]
+                    controls[c, 4] = demand[4] * mask[c]
+            for c in range(ncyl):
+                controls[c, 0] = demand[0]
+        for i in range(size):
+            y[i] = y_new[i]
+            if not math.isfinite(y[i]):
+                return -1, t, h
+        for c in range(ncyl):
+            if not (y[2 * n + c] > 0.0 and y[2 * n + ncyl + c] > 0.0):
+                return -1, t, h
+        t += h_used
+        counters[2] += 1
+        omega = rhs(
+            t,
+            y,
+            n,
+            minv,
+            k_lin,
+            c_lin,
+            kinds,
+            g,
+            ep,
+            road,
+            road_row,
+            engine_row,
+            eng_p,
+            phases,
+            controls,
+            latch,
+            fric_w,
+            fric_t,
+            extra_torque,
+            theta0,
+            forcing_vec,
+            forcing,
+            k[0],
+            scratch,
+        )
+        r = counters[0]
+        if r < rec_t.size:
+            rec_t[r] = t
+            for i in range(2 * n):
+                rec_y[r, i] = y[i]
+            rec_w[r] = omega
+            counters[0] += 1
+        for e in range(n_el):
+            if kinds[e] != CONTACT:
+                continue
+            delta = 0.0
+            for j in range(n):
+                delta += g[e, j] * y[j]
+            now = 1 if abs(delta) > 0.5 * ep[e, 2] else 0
+            if now == inside[e]:
+                continue
+            inside[e] = now
+            ne = counters[1]
+            if ne >= ev.shape[0]:
+                return 2, t, h
+            rate = 0.0
+            accel = 0.0
+            for j in range(n):
+                rate += g[e, j] * y[n + j]
+                accel += g[e, j] * k[0, n + j]
+            ev[ne, 0] = t
+            ev[ne, 1] = e
+            ev[ne, 2] = 1.0 if now == 1 else -1.0
+            ev[ne, 3] = rate
+            ev[ne, 4] = accel
+            ev[ne, 5] = contact_torque(delta, rate, ep[e, 0], ep[e, 1], ep[e, 2])
+            counters[1] += 1
+        crank_hit = False
+        if ncyl > 0 and theta_end == theta_end:
+            th = theta0
+            for j in range(n):
+                th += engine_row[j] * y[j]
+            crank_hit = th >= theta_end
+        if crank_hit:
+            return 1, t, h
+        if counters[0] >= rec_t.size:
+            return 2, t, h
+        h = h * min(5.0, max(0.2, 0.9 * max(err, 1e-10) ** -0.2))

@@ -1,0 +1,171 @@
+"""Lower an assembled drivetrain into the flat arrays of the compiled simulator.
+
+Linear elements (shafts, half shafts, mounts, compliant tyres) and DOF damping to ground are
+folded into constant K and C matrices; contacts (backlash, gear meshes), isolators and drags form
+the nonlinear element table. The mass matrix holds the rigid inertias only; the engine's
+oscillating inertia J_osc(θ) = Σ m·x′² is added exactly at every evaluation (rank one). The initial
+state is the quasi-static state of the first instant: element deflections and mean speeds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from torsionkit.errors import ConfigurationError
+from torsionkit.nonlinear import _sim_kernels as sk
+from torsionkit.toolkit.assembly import Drivetrain
+from torsionkit.toolkit.components import Vehicle
+from torsionkit.toolkit.laws import IsolatorTable
+from torsionkit.toolkit.topology import ContactLaw, DragLaw, LinearLaw
+
+GRAVITY = 9.80665
+
+
+@dataclass(frozen=True, eq=False)
+class LoweredDrivetrain:
+    """A drivetrain as the compiled simulator's arrays.
+
+    Parameters
+    ----------
+    drivetrain : Drivetrain
+        The source.
+    minv : ndarray
+        Inverse of the rigid mass matrix (reduced). [1/(kg·m²)]
+    stiffness, damping : ndarray
+        Constant linear stiffness and damping (reduced). [N·m/rad], [N·m·s/rad]
+    kinds : ndarray
+        Kind of each nonlinear element (CONTACT, ISOLATOR, DRAG).
+    coupling : ndarray
+        Reduced coupling row of each nonlinear element.
+    params : ndarray
+        Parameter row of each nonlinear element.
+    names : tuple of str
+        Names of the nonlinear elements.
+    road, road_row : ndarray
+        Road-load parameters [mass, rolling radius, rolling resistance, ½ρ·CdA, grade, g] and the
+        vehicle coordinate's row (zeros without a vehicle).
+    engine_row : ndarray
+        Reduced row of the crank angle relative to the block (zeros without an engine).
+    """
+
+    drivetrain: Drivetrain
+    minv: NDArray
+    stiffness: NDArray
+    damping: NDArray
+    kinds: NDArray
+    coupling: NDArray
+    params: NDArray
+    names: tuple[str, ...]
+    road: NDArray
+    road_row: NDArray
+    engine_row: NDArray
+
+    @property
+    def n(self) -> int:
+        """Number of reduced coordinates."""
+        return self.minv.shape[0]
+
+
+def lower(dt: Drivetrain, structural_frequency: float = 2 * math.pi * 100.0) -> LoweredDrivetrain:
+    """Lower ``dt``; structural damping becomes viscous η·k/ω at ``structural_frequency``.
+
+    ``structural_frequency`` is in [rad/s].
+    """
+    if dt.massless:
+        raise ConfigurationError(
+            f"the simulator needs inertia on every coordinate; massless: {', '.join(dt.massless)}"
+        )
+    n = len(dt.coordinates)
+    t = dt.transform
+    mass = dt.mass_matrix
+    minv = np.linalg.inv(mass)
+    stiffness = np.zeros((n, n))
+    damping = t.T @ (np.array([d.damping_to_ground for d in dt.dofs])[:, None] * t)
+    kinds, rows, params, names = [], [], [], []
+    for e in dt.elements:
+        g = dt.reduced_coupling(e)
+        law = e.law
+        if isinstance(law, LinearLaw):
+            stiffness += law.stiffness * np.outer(g, g)
+            c = law.damping + law.loss_factor * law.stiffness / structural_frequency
+            damping += c * np.outer(g, g)
+            continue
+        row = np.zeros(sk.N_ELEMENT_PARAMS)
+        if isinstance(law, ContactLaw):
+            kinds.append(sk.CONTACT)
+            row[:3] = (law.stiffness, law.damping, law.lash)
+        elif isinstance(law, IsolatorTable):
+            if law.stiffness.size > sk.MAX_STAGES:
+                raise ConfigurationError(
+                    f"isolator {e.name!r}: at most {sk.MAX_STAGES} stages in the simulator"
+                )
+            kinds.append(sk.ISOLATOR)
+            row[sk.I_DAMP] = law.damping
+            row[sk.I_STOP_D], row[sk.I_STOP_C] = law.stop_drive, law.stop_coast
+            row[sk.I_STOP_K] = law.stop_stiffness
+            row[sk.I_N] = law.stiffness.size
+            for s in range(law.stiffness.size):
+                base = sk.I_STAGE + 4 * s
+                row[base : base + 4] = (
+                    law.stiffness[s],
+                    law.engage_drive[s],
+                    law.engage_coast[s],
+                    law.hysteresis[s],
+                )
+        elif isinstance(law, DragLaw):
+            kinds.append(sk.DRAG)
+            row[:2] = (law.coulomb, law.viscous)
+        else:  # pragma: no cover - every law is handled above
+            raise ConfigurationError(f"element {e.name!r}: no simulator law for {e.kind!r}")
+        rows.append(g)
+        params.append(row)
+        names.append(e.name)
+    road = np.zeros(6)
+    road_row = np.zeros(n)
+    if dt.vehicle is not None:
+        v = next(c for c in dt.model.components if isinstance(c, Vehicle))
+        road[:] = (
+            v.mass,
+            v.rolling_radius,
+            v.rolling_resistance,
+            0.5 * v.air_density * v.drag_area,
+            v.grade,
+            GRAVITY,
+        )
+        road_row = t[dt.dof_index(dt.vehicle)].copy()
+    engine_row = t.T @ dt.engine_input() if dt.engine_dofs else np.zeros(n)
+    if dt.engine_dofs and len(set(dt.engine_dofs)) > 1:
+        raise ConfigurationError("the simulator supports a rigid crankshaft (one engine DOF) only")
+    return LoweredDrivetrain(
+        drivetrain=dt,
+        minv=minv,
+        stiffness=stiffness,
+        damping=damping,
+        kinds=np.array(kinds, dtype=np.int64),
+        coupling=np.array(rows).reshape(len(rows), n),
+        params=np.array(params).reshape(len(params), sk.N_ELEMENT_PARAMS),
+        names=tuple(names),
+        road=road,
+        road_row=road_row,
+        engine_row=engine_row,
+    )
+
+
+def static_coordinates(lowered: LoweredDrivetrain, state) -> tuple[NDArray, NDArray]:
+    """Return the initial q and v of an operating state: element deflections, mean speeds."""
+    dt = lowered.drivetrain
+    rows, targets = [], []
+    for e in dt.elements:
+        if e.kind == "drag":
+            continue
+        rows.append(dt.reduced_coupling(e))
+        targets.append(state.element(e.name).deflection)
+    q = np.linalg.lstsq(np.array(rows), np.array(targets), rcond=None)[0] if rows else None
+    if q is None:
+        q = np.zeros(lowered.n)
+    v = np.array([state.speeds[dt.dof_index(c)] for c in dt.coordinates])
+    return q, v

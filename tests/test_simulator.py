@@ -1,0 +1,192 @@
+"""The compiled simulator against scipy, closed forms and the linear model."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from torsionkit.nonlinear import _sim_kernels as sk
+from torsionkit.nonlinear.lowering import lower
+from torsionkit.nonlinear.simulate import Tolerances, run_free
+from torsionkit.toolkit import (
+    Backlash,
+    Inertia,
+    Isolator,
+    IsolatorStage,
+    Shaft,
+    VehicleModel,
+    assemble,
+)
+
+
+def _rattle_model():
+    # A flywheel driving a hub through a two-stage isolator; a free gear on the hub's backlash.
+    return VehicleModel(
+        name="isolator-backlash",
+        mounts="fixed",
+        components=(
+            Inertia(name="fly", inertia=0.15),
+            Inertia(name="hub", inertia=0.005),
+            Inertia(name="gear", inertia=3e-4),
+            Isolator(
+                name="iso",
+                upstream="fly",
+                downstream="hub",
+                stop_drive=0.2,
+                stop_coast=-0.15,
+                stop_stiffness=5e4,
+                damping=0.3,
+                stages=(
+                    IsolatorStage(stiffness=34.4, engage_drive=0, engage_coast=0, hysteresis=0.4),
+                    IsolatorStage(
+                        stiffness=860, engage_drive=0.12, engage_coast=-0.06, hysteresis=8
+                    ),
+                ),
+            ),
+            Backlash(
+                name="lash",
+                upstream="hub",
+                downstream="gear",
+                lash=0.004,
+                stiffness=2e5,
+                damping=1.0,
+            ),
+            Shaft(name="s", upstream="hub", downstream="ground", stiffness=100.0, damping=0.5),
+        ),
+    )
+
+
+@pytest.fixture(scope="module")
+def rattle():
+    dt = assemble(_rattle_model())
+    low = lower(dt)
+    force = dt.transform.T @ np.eye(len(dt.dofs))[dt.dof_index("fly")]
+    return low, force
+
+
+def _scipy_rhs(low, force, forcing):
+    n = low.n
+    empty = np.zeros(0)
+    out = np.zeros(2 * n)
+    scratch = np.zeros(11)
+
+    def f(t, y):
+        sk.rhs(
+            t,
+            y,
+            n,
+            low.minv,
+            low.stiffness,
+            low.damping,
+            low.kinds,
+            low.coupling,
+            low.params,
+            low.road,
+            low.road_row,
+            low.engine_row,
+            np.zeros(35),
+            empty,
+            np.zeros((0, 5)),
+            np.zeros((0, 4)),
+            np.array([0.0, 1e9]),
+            np.array([0.0, 0.0]),
+            0.0,
+            0.0,
+            force,
+            np.asarray(forcing),
+            out,
+            scratch,
+        )
+        return out.copy()
+
+    return f
+
+
+def test_against_scipy_dop853(rattle):
+    low, force = rattle
+    forcing = (0.0, 20.0, 2 * math.pi * 30, 0.0)
+    k = low.names.index("lash")
+    g, half = low.coupling[k], 0.5 * low.params[k, 2]
+
+    def contact(t, y):
+        return abs(g @ y[: low.n]) - half
+
+    ref = solve_ivp(
+        _scipy_rhs(low, force, forcing),
+        (0, 0.5),
+        np.zeros(2 * low.n),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+        events=contact,
+        dense_output=True,
+    )
+    assert ref.success
+    scale = np.abs(ref.y).max(axis=1)
+    deviation = {}
+    for rtol in (1e-10, 1e-11):
+        tol = Tolerances(rtol=rtol, atol_angle=rtol * 1e-2, atol_speed=rtol, max_step=1e-4)
+        ours = run_free(low, np.zeros(low.n), np.zeros(low.n), 0.5, force, forcing, tol)
+        states = np.hstack([ours.coordinates, ours.speeds])
+        deviation[rtol] = (np.abs(states - ref.sol(ours.time).T) / scale).max(axis=0)
+        # Every contact entry and exit is found, at the reference's times (0.1 µs, a thousandth
+        # of the 10 kHz contact mode's period).
+        assert len(ours.events) == len(ref.t_events[0])
+        assert np.abs(ours.events[:, 0] - ref.t_events[0]).max() < 1e-7
+        # The end state agrees to 1e-6 of each state's range.
+        final = np.abs(states[-1] - ref.y[:, -1]) / scale
+        assert final.max() < 1e-6
+    # Pointwise deviations peak at impacts (a nanosecond of event time × the contact
+    # acceleration); they shrink with the tolerance: both solvers converge to one solution.
+    assert np.all(deviation[1e-11] < deviation[1e-10] / 3)
+
+
+def test_energy_of_an_undamped_linear_subset_is_conserved():
+    # Two inertias on a spring, no damping, free: E = ½(J1 v1² + J2 v2²) + ½ k δ² over 1e4 periods.
+    model = VehicleModel(
+        name="two",
+        mounts="fixed",
+        components=(
+            Inertia(name="a", inertia=0.1),
+            Inertia(name="b", inertia=0.02),
+            Shaft(name="s", upstream="a", downstream="b", stiffness=400.0),
+        ),
+    )
+    low = lower(assemble(model))
+    omega = math.sqrt(400.0 * (0.12) / (0.1 * 0.02))
+    periods = 1e4
+    duration = periods * 2 * math.pi / omega
+    tol = Tolerances(rtol=1e-11, atol_angle=1e-13, atol_speed=1e-11, max_step=1e-3)
+    r = run_free(low, np.array([0.0, 0.01]), np.zeros(2), duration, tolerances=tol)
+    j = np.array([0.1, 0.02])
+    energy = (
+        0.5 * (r.speeds**2 @ j) + 0.5 * 400.0 * (r.coordinates[:, 1] - r.coordinates[:, 0]) ** 2
+    )
+    e0 = 0.5 * 400.0 * 0.01**2
+    assert np.abs(energy - e0).max() / e0 < 1e-6
+
+
+def test_convergence_order_is_five():
+    # Fixed steps (tolerances so loose that no step is rejected): the error of the two-inertia
+    # oscillator against its exact solution falls as h⁵ (Dormand-Prince 5(4), local extrapolation).
+    model = VehicleModel(
+        name="two",
+        mounts="fixed",
+        components=(
+            Inertia(name="a", inertia=0.1),
+            Inertia(name="b", inertia=0.02),
+            Shaft(name="s", upstream="a", downstream="b", stiffness=400.0),
+        ),
+    )
+    low = lower(assemble(model))
+    omega = math.sqrt(400.0 * 0.12 / (0.1 * 0.02))
+    duration = 10 * 2 * math.pi / omega
+    errors = []
+    for h in (2e-3, 1e-3):
+        tol = Tolerances(rtol=1e3, atol_angle=1e3, atol_speed=1e3, max_step=h)
+        r = run_free(low, np.array([0.0, 0.01]), np.zeros(2), duration, tolerances=tol)
+        exact = 0.01 * math.cos(omega * r.time[-1])  # relative angle b − a
+        errors.append(abs(r.coordinates[-1, 1] - r.coordinates[-1, 0] - exact))
+    order = math.log2(errors[0] / errors[1])
+    assert order == pytest.approx(5.0, abs=0.3)
