@@ -190,3 +190,76 @@ def test_convergence_order_is_five():
         errors.append(abs(r.coordinates[-1, 1] - r.coordinates[-1, 0] - exact))
     order = math.log2(errors[0] / errors[1])
     assert order == pytest.approx(5.0, abs=0.3)
+
+
+@pytest.mark.parametrize("point", ["drive-3", "coast-3"])
+def test_jacobian_of_the_simulator_equals_the_linear_model(point):
+    import dataclasses
+
+    from torsionkit.linear.linearize import LinearBuilder
+    from torsionkit.linear.operating_point import solve_operating_point
+    from torsionkit.nonlinear.lowering import static_coordinates
+    from torsionkit.toolkit import read_model
+
+    # One source of truth (ARCHITECTURE decision 1). Dry friction is excluded: hysteresis does
+    # not enter the linear model, and its regularized law is steep at zero relative speed.
+    model = read_model("compact-fwd")
+    iso = model.component("isolator")
+    stages = tuple(dataclasses.replace(s, hysteresis=0.0) for s in iso.stages)
+    parts = tuple(
+        dataclasses.replace(c, stages=stages) if c.name == "isolator" else c
+        for c in model.components
+        if c.type != "engine"
+    )
+    engine = model.engine
+    parts = (*parts, dataclasses.replace(engine, oscillating_inertia_included=True))
+    model = dataclasses.replace(model, components=parts)
+    state = solve_operating_point(model, point)
+    dt = state.drivetrain
+    low = lower(dt)
+    q0, v0 = static_coordinates(low, state)
+    n = low.n
+    empty = np.zeros(0)
+
+    def force(q, v):
+        out = np.zeros(2 * n)
+        sk.rhs(
+            0.0,
+            np.concatenate([q, v]),
+            n,
+            low.minv,
+            low.stiffness,
+            low.damping,
+            low.kinds,
+            low.coupling,
+            low.params,
+            low.road,
+            low.road_row,
+            np.zeros(n),
+            np.zeros(35),
+            empty,
+            np.zeros((0, 5)),
+            np.zeros((0, 4)),
+            np.array([0.0, 1e9]),
+            np.array([0.0, 0.0]),
+            0.0,
+            0.0,
+            np.zeros(n),
+            np.zeros(4),
+            out,
+            np.zeros(11),
+        )
+        return dt.mass_matrix @ out[n:]  # generalized force
+
+    lin = LinearBuilder(dt).build(state)
+    k_num = np.zeros((n, n))
+    c_num = np.zeros((n, n))
+    for j in range(n):
+        dq = np.zeros(n)
+        dq[j] = 1e-9
+        k_num[:, j] = -(force(q0 + dq, v0) - force(q0 - dq, v0)) / 2e-9
+        c_num[:, j] = -(force(q0, v0 + dq) - force(q0, v0 - dq)) / 2e-9
+    # Central differences of piecewise-linear laws away from their kinks: 1e-5 of the largest
+    # entry (rounding of differences over 1e-9 rad at stiffness up to 5e5 N·m/rad).
+    assert k_num == pytest.approx(lin.stiffness, abs=1e-5 * np.abs(lin.stiffness).max())
+    assert c_num == pytest.approx(lin.damping, abs=1e-5 * np.abs(lin.damping).max())

@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from torsionkit.errors import NumericalError
+from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear import _engine_kernels as ek
 from torsionkit.nonlinear import _sim_kernels as sk
-from torsionkit.nonlinear.lowering import LoweredDrivetrain
+from torsionkit.nonlinear.lowering import LoweredDrivetrain, lower, static_coordinates
 
 RPM = math.pi / 30.0
 STATUS = {
@@ -239,3 +239,187 @@ def _check(status, t, lowered, rec_y, counters) -> None:
         k = int(np.argmax(np.abs(lowered.coupling @ q)))
         culprit = f"; largest deformation in element {lowered.names[k]!r}"
     raise NumericalError(f"simulation stopped at t = {t:.6f} s: {STATUS[status]}{culprit}")
+
+
+def simulate(
+    model,
+    maneuver,
+    *,
+    mounts: str | None = None,
+    tolerances: Tolerances = Tolerances(),
+    maps=None,
+    progress=None,
+) -> SimulationResult:
+    """Simulate ``model`` (with its engine and controller) through a maneuver.
+
+    The run starts from the quasi-static state of its first instant; the controller acts once per
+    firing interval on the segment-mean crank speed: the maneuver's request table, or idle speed
+    control when it asks for none (or asks for zero once fuel has resumed), fuel cut on overrun.
+
+    Parameters
+    ----------
+    model : VehicleModel
+        A model with a thermodynamic engine and a gearbox.
+    maneuver : str or Maneuver
+        A bundled maneuver name or a :class:`~torsionkit.nonlinear.maneuvers.Maneuver`.
+    mounts : {"fixed", "flexible"}, optional
+        Housing mounting.
+    tolerances : Tolerances
+        Integrator tolerances.
+    maps : ControllerMaps, optional
+        Controller maps (default: built once and cached).
+    progress : callable, optional
+        Called with the simulated time after each firing interval.
+    """
+    from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
+    from torsionkit.nonlinear.controller import FuelCut, IdleSpeedControl, maps_for
+    from torsionkit.nonlinear.engine import EngineModel
+    from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
+    from torsionkit.toolkit.assembly import assemble
+
+    man = get_maneuver(maneuver)
+    engine = model.engine
+    if engine is None or engine.valves is None:
+        raise ConfigurationError("simulate needs a model whose engine has a thermodynamic model")
+    maps = maps or maps_for(engine)
+    emodel = EngineModel(engine)
+    dt = assemble(model, man.gear, mounts)
+    low = lower(dt)
+    n = low.n
+    # Quasi-static first instant.
+    u0 = man.request(0.0)
+    u_first = u0 if u0 is not None else maps.request_for(man.initial_speed, 0.0)
+    torque0 = maps.torque(man.initial_speed, u_first)
+    point = OperatingPoint(man.name, man.gear, man.initial_speed, torque0, man.vehicle_speed)
+    state = StaticSolver(dt).solve(point)
+    q0, v0 = static_coordinates(low, state)
+    ncyl = engine.cylinders
+    phases = np.array(engine.phases, float)
+    control = maps.control(man.initial_speed, u_first)
+    traces, record = emodel.cylinder_cycle(control, man.initial_speed)
+    theta = float(low.engine_row @ q0)
+    y = np.zeros(2 * n + 2 * ncyl)
+    y[:n], y[n : 2 * n] = q0, v0
+    latch = np.zeros((ncyl, 4))
+    residual = np.full(ncyl, record[2])
+    controls = np.tile(control.vector(), (ncyl, 1))
+    ivc = (emodel.params[ek.IV_OPEN] + emodel.params[ek.IV_DUR]) % (4 * math.pi)
+    evc = (emodel.params[ek.EV_OPEN] + emodel.params[ek.EV_DUR]) % (4 * math.pi)
+    for c in range(ncyl):
+        local = (theta - phases[c]) % (4 * math.pi)
+        y[2 * n + c] = np.interp(local, traces[0], traces[3], period=4 * math.pi)
+        y[2 * n + ncyl + c] = np.interp(local, traces[0], traces[2], period=4 * math.pi)
+        latch[c] = (
+            record[0],
+            record[1]
+            * ek.R_GAS
+            * engine.manifolds.intake_temperature
+            / ek.cylinder_volume(ivc, emodel.params),
+            ek.cylinder_volume(ivc, emodel.params),
+            engine.manifolds.intake_temperature,
+        )
+    mask = np.ones(ncyl)
+    fric_w = np.array(engine.friction.speed, float)
+    fric_t = np.array(engine.friction.torque, float)
+    isc = IdleSpeedControl(target=man.idle_target or engine.control.idle_speed)
+    isc.feedforward = maps.request_for(isc.target, 0.0)
+    cut = FuelCut(engine.control.fuel_cut_above, engine.control.fuel_resume_below)
+    span = 4 * math.pi / ncyl
+    size = 400_000
+    rec_t, rec_y, rec_w, ev, counters = _buffers(size, n)
+    times, states, crank, events, requests = [], [], [], [], []
+    steps = rejected = 0
+    t, h = 0.0, 1e-5
+    measured = float(man.initial_speed)
+    interval = span / measured
+    start = time.perf_counter()
+    theta_target = theta + span
+    status = 0
+    while t < man.duration:
+        wanted = man.request(t)
+        fuel = cut.firing(measured, 0.0 if wanted is None else wanted)
+        # Idle speed control when the driver asks for nothing, or for zero once fuel is back on.
+        idle = wanted is None or (wanted == 0.0 and fuel)
+        u = isc.request(measured, interval) if idle else wanted
+        fuel = cut.firing(measured, u)
+        demand = maps.control(measured, u, fuel).vector()
+        acc = engine.accessories
+        ac_on = man.air_conditioning_on_at is not None and t >= man.air_conditioning_on_at
+        extra = -(acc.alternator + (acc.air_conditioning if ac_on else 0.0))
+        counters[:] = 0
+        t_start = t
+        status, t, h = sk.integrate(
+            t,
+            y,
+            man.duration,
+            theta_target,
+            n,
+            low.minv,
+            low.stiffness,
+            low.damping,
+            low.kinds,
+            low.coupling,
+            low.params,
+            low.road,
+            low.road_row,
+            low.engine_row,
+            emodel.params,
+            phases,
+            controls,
+            latch,
+            residual,
+            demand,
+            mask,
+            fric_w,
+            fric_t,
+            extra,
+            0.0,
+            np.zeros(n),
+            np.zeros(4),
+            ivc,
+            evc,
+            tolerances.rtol,
+            tolerances.atol_angle,
+            tolerances.atol_speed,
+            h,
+            tolerances.max_step,
+            rec_t,
+            rec_y,
+            rec_w,
+            ev,
+            counters,
+        )
+        r, ne = int(counters[0]), int(counters[1])
+        times.append(rec_t[:r].copy())
+        states.append(rec_y[:r].copy())
+        crank.append(rec_w[:r].copy())
+        events.append(ev[:ne].copy())
+        requests.append(np.full(r, u))
+        steps += int(counters[2])
+        rejected += int(counters[3])
+        if status < 0:
+            break
+        if status == 1:
+            interval = t - t_start
+            measured = span / interval if interval > 0 else measured
+            theta_target += span
+        if progress is not None:
+            progress(t)
+        if man.stop_speed is not None and measured >= man.stop_speed:
+            break
+    wall = time.perf_counter() - start
+    _check(status, t, low, rec_y, counters)
+    y_all = np.concatenate(states) if states else np.zeros((0, 2 * n))
+    return SimulationResult(
+        low,
+        np.concatenate(times),
+        y_all[:, :n],
+        y_all[:, n:],
+        np.concatenate(crank),
+        np.concatenate(events),
+        steps,
+        rejected,
+        wall,
+        STATUS[max(status, 0)],
+        np.concatenate(requests),
+    )
