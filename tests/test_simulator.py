@@ -263,3 +263,101 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(point):
     # entry (rounding of differences over 1e-9 rad at stiffness up to 5e5 N·m/rad).
     assert k_num == pytest.approx(lin.stiffness, abs=1e-5 * np.abs(lin.stiffness).max())
     assert c_num == pytest.approx(lin.damping, abs=1e-5 * np.abs(lin.damping).max())
+
+
+@pytest.fixture(scope="module")
+def maps(tmp_path_factory):
+    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.toolkit import read_model
+
+    return maps_for(read_model("compact-fwd").engine, cache_dir=tmp_path_factory.mktemp("maps"))
+
+
+def test_modified_isolator_rattles_less_when_coasting_to_idle(maps):
+    # The paper's Fig. 16: coasting in 3rd gear down to idle speed control, the free gears of the
+    # original isolator rattle more than with the coast-side stage 2 added. Fuel resumes at
+    # 1200 rpm within the first second; the comparison is the settled phase (4-8 s), when each
+    # isolator rests at its coast knee (original −3.5°, modified −2.0°) under light load.
+    from torsionkit.nonlinear.maneuvers import Maneuver
+    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    rpm = math.pi / 30
+    coast = Maneuver("coast-to-idle-3", 3, 1260 * rpm, 8.0, (0.0,), (0.0,), idle_target=850 * rpm)
+    index, rest = {}, {}
+    for name in ("compact-fwd", "compact-fwd-modified"):
+        run = simulate(read_model(name), coast, maps=maps)
+        meshes = [n for n in run.lowered.names if n.startswith("gear") and n.endswith(".mesh")]
+        index[name] = sum(rattle_metrics(run, n, 8.0).rattle_index(4.0, 8.0) for n in meshes)
+        late = run.time > 4.0
+        rest[name] = float(np.median(run.element_angle("isolator")[late])) * 180 / math.pi
+    assert rest["compact-fwd"] == pytest.approx(-3.5, abs=0.1)
+    assert rest["compact-fwd-modified"] == pytest.approx(-2.0, abs=0.3)
+    assert index["compact-fwd-modified"] < 0.9 * index["compact-fwd"]
+
+
+def test_cli_simulate_writes_summary_and_windows(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    env = dict(os.environ, TORSIONKIT_CACHE=str(tmp_path / "cache"))
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsionkit",
+            "simulate",
+            "compact-fwd",
+            "--maneuver",
+            "coast-isc-3",
+            "--duration",
+            "0.3",
+            "-o",
+            str(out),
+            "--signals",
+            "engine,hub",
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"steps", "rejected_steps", "wall_time_s"} <= set(summary)
+    mesh = summary["elements"]["gear1.mesh"]
+    assert {"impacts", "rattle_index"} <= set(mesh)
+    assert mesh["impacts"] > 0
+    header = (out / "rattle_windows.csv").read_text().splitlines()[0]
+    assert header == (
+        "element,window_start_s,collisions_per_s,mean_rel_speed_rad_s,"
+        "mean_rel_accel_rad_s2,impact_power_w"
+    )
+    assert (out / "signals.csv").read_text().splitlines()[0] == (
+        "time_s,crank_speed_rpm,engine_speed_rad_s,hub_speed_rad_s"
+    )
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsionkit",
+            "simulate",
+            "compact-fwd",
+            "--maneuver",
+            "nope",
+            "-o",
+            str(tmp_path / "x"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert bad.returncode == 2
+    assert "unknown maneuver" in bad.stderr
+    assert not (tmp_path / "x").exists()  # nothing half-written

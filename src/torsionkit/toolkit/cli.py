@@ -191,6 +191,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_run_engine_map)
 
     p = verbs.add_parser(
+        "simulate",
+        help="time-domain simulation of a maneuver: rattle metrics, signals, summary",
+        description="Compiled crank-angle resolved simulation of engine and drivetrain through a "
+        "maneuver; writes summary.json, rattle_windows.csv and signals.csv into the output folder.",
+        epilog="example: torsionkit simulate compact-fwd --maneuver coast-isc-3 -o run/",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument(
+        "--maneuver", required=True, help="idle-neutral, drive-sweep-3, tip-out-3 or coast-isc-3"
+    )
+    p.add_argument("--duration", type=float, help="override the maneuver's duration [s]")
+    p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
+    p.add_argument("--signals", help="comma-separated DOFs whose speed to store (default: all)")
+    p.add_argument("-o", "--output-dir", dest="output_dir", required=True, help="output folder")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=_run_simulate)
+
+    p = verbs.add_parser(
         "examples",
         help="list the bundled models and reference cases",
         description="List the bundled models, usable by name wherever a model path is accepted.",
@@ -639,6 +657,111 @@ def _run_engine_map(args) -> int:
         )
     if args.output_file:
         print(f"written: {args.output_file}")
+    return EXIT_OK
+
+
+def _run_simulate(args) -> int:
+    import dataclasses
+    import shutil
+    import tempfile
+
+    import numpy as np
+    import pandas as pd
+    from tqdm import tqdm
+
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
+    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit.modelfile import read_model
+
+    model = read_model(args.model)
+    man = get_maneuver(args.maneuver)
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ConfigurationError(f"--duration must be > 0 (got {args.duration!r})")
+        man = dataclasses.replace(man, duration=args.duration)
+    bar = tqdm(
+        total=round(man.duration * 1000),
+        unit="ms",
+        disable=args.no_progress,
+        leave=False,
+        desc=f"{man.name} (simulated time)",
+    )
+    state = {"ms": 0}
+
+    def progress(t):
+        now = min(round(t * 1000), bar.total)
+        bar.update(now - state["ms"])
+        state["ms"] = now
+
+    try:
+        result = simulate(model, man, mounts=args.mounts, progress=progress)
+    finally:
+        bar.close()
+    dt = result.lowered.drivetrain
+    signals = args.signals.split(",") if args.signals else list(dt.dof_names)
+    for name in signals:
+        dt.dof_index(name)  # unknown names are a clear error before anything is written
+    contacts = [
+        n for n, k in zip(result.lowered.names, result.lowered.kinds, strict=True) if k == 1
+    ]
+    metrics = {n: rattle_metrics(result, n, man.duration) for n in contacts}
+    phases = [*man.phases, ("end", man.duration)]
+    summary = {
+        "model": model.name,
+        "maneuver": man.name,
+        "gear": dt.gear,
+        "duration_s": float(result.time[-1]) if result.time.size else 0.0,
+        "steps": result.steps,
+        "rejected_steps": result.rejected_steps,
+        "wall_time_s": result.wall_time,
+        "status": result.status,
+        "rattle_index_unit": "W (mean impact kinetic-energy rate)",
+        "elements": {
+            n: {
+                "impacts": m.impacts,
+                "rattle_index": m.rattle_index(0.0, man.duration),
+                "rattle_index_by_phase": {
+                    label: m.rattle_index(start, phases[k + 1][1])
+                    for k, (label, start) in enumerate(phases[:-1])
+                },
+                "mean_impact_speed_rad_s": float(np.mean(m.impact_speed)) if m.impacts else 0.0,
+                "equivalent_inertia_kgm2": m.equivalent_inertia,
+            }
+            for n, m in metrics.items()
+        },
+    }
+    windows = (
+        pd.concat([m.windows for m in metrics.values()], ignore_index=True)
+        if metrics
+        else (pd.DataFrame())
+    )
+    table = {"time_s": result.time, "crank_speed_rpm": result.crank_speed * 30 / np.pi}
+    for name in signals:
+        table[f"{name}_speed_rad_s"] = result.dof_speed(name)
+    target = Path(args.output_dir)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
+    try:
+        (scratch / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+        windows.to_csv(scratch / "rattle_windows.csv", index=False)
+        pd.DataFrame(table).to_csv(scratch / "signals.csv", index=False)
+        if target.exists():
+            shutil.rmtree(target)
+        scratch.rename(target)
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    print(
+        f"{model.name}, {man.name}: {summary['duration_s']:.2f} s simulated in "
+        f"{result.wall_time:.1f} s ({result.steps} steps, {result.rejected_steps} rejected)"
+    )
+    for n, m in summary["elements"].items():
+        print(
+            f"  {n:<14} impacts {m['impacts']:6d}   rattle index {m['rattle_index'] * 1e3:8.3f} mW"
+        )
+    print(f"written: {target}/summary.json, rattle_windows.csv, signals.csv")
     return EXIT_OK
 
 

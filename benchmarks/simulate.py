@@ -1,0 +1,176 @@
+"""Simulator speed: the coast-isc-3 maneuver, and the integrator against scipy's RK45.
+
+1. compact-fwd, coast-isc-3 (12 s): wall time, real-time factor, steps; the first (JIT) call
+   reported apart.
+2. The drivetrain of compact-fwd in 3rd gear driven by a prescribed engine-order torque over
+   0.5 s: our compiled Dormand-Prince integrator vs scipy ``solve_ivp`` (RK45) calling the same
+   compiled right-hand side from Python (scipy's best case), at the same tolerances, with the
+   deviation of the two end states printed to show matched accuracy.
+"""
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+RPM = math.pi / 30
+
+
+def coast() -> None:
+    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    model = read_model("compact-fwd")
+    maps = maps_for(model.engine)
+    start = time.perf_counter()
+    simulate(model, dataclasses.replace(BUNDLED_MANEUVERS["coast-isc-3"], duration=0.01), maps=maps)
+    first = time.perf_counter() - start
+    run = simulate(model, "coast-isc-3", maps=maps)
+    simulated = float(run.time[-1])
+    print(f"first call (JIT compile or cache load + 0.01 s run): {first:.2f} s")
+    print(
+        f"coast-isc-3: {simulated:.2f} s simulated in {run.wall_time:.2f} s wall "
+        f"(target < 10 s), real-time factor {simulated / run.wall_time:.2f}, "
+        f"{run.steps} steps, {run.rejected_steps} rejected, {len(run.events)} contact events"
+    )
+
+
+def case():
+    """Return the 0.5 s comparison case: drivetrain, initial state, forcing, tolerances."""
+    from torsionkit.linear.operating_point import solve_operating_point
+    from torsionkit.nonlinear.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.simulate import Tolerances
+    from torsionkit.toolkit import read_model
+
+    model = read_model("compact-fwd")
+    state = solve_operating_point(model, "gear=3,rpm=1500,torque=-25")
+    dt = state.drivetrain
+    low = lower(dt)
+    q0, v0 = static_coordinates(low, state)
+    force = dt.transform.T @ dt.engine_input()
+    forcing = (-25.0, 40.0, 2 * 1500 * RPM, 0.0)  # mean coast torque plus order 2
+    tol = Tolerances(rtol=1e-6, atol_angle=1e-8, atol_speed=1e-6, max_step=2e-4)
+    return low, q0, v0, force, forcing, tol
+
+
+def versus_scipy() -> float:
+    from torsionkit.nonlinear import _sim_kernels as sk
+    from torsionkit.nonlinear.simulate import run_free
+
+    low, q0, v0, force, forcing, tol = case()
+    n = low.n
+    run_free(low, q0, v0, 0.01, force, forcing, tol)  # compile
+    ours = run_free(low, q0, v0, 0.5, force, forcing, tol)
+    empty = np.zeros(0)
+    out = np.zeros(2 * n)
+    scratch = np.zeros(11)
+
+    def rhs(t, y):
+        sk.rhs(
+            t,
+            y,
+            n,
+            low.minv,
+            low.stiffness,
+            low.damping,
+            low.kinds,
+            low.coupling,
+            low.params,
+            low.road,
+            low.road_row,
+            np.zeros(n),
+            np.zeros(35),
+            empty,
+            np.zeros((0, 5)),
+            np.zeros((0, 4)),
+            np.array([0.0, 1e9]),
+            np.array([0.0, 0.0]),
+            0.0,
+            0.0,
+            force,
+            np.asarray(forcing),
+            out,
+            scratch,
+        )
+        return out.copy()
+
+    atol = np.concatenate([np.full(n, tol.atol_angle), np.full(n, tol.atol_speed)])
+    start = time.perf_counter()
+    ref = solve_ivp(
+        rhs,
+        (0, 0.5),
+        np.concatenate([q0, v0]),
+        method="RK45",
+        rtol=tol.rtol,
+        atol=atol,
+        max_step=tol.max_step,
+    )
+    scipy_wall = time.perf_counter() - start
+    deviation = np.abs(np.concatenate([ours.coordinates[-1], ours.speeds[-1]]) - ref.y[:, -1])
+    rel = deviation[n:].max() / np.abs(ref.y[n:, -1]).max()
+    print(
+        f"0.5 s, compact-fwd in 3rd gear under coast torque + order 2: ours {ours.wall_time:.3f} s "
+        f"({ours.steps} steps), scipy RK45 {scipy_wall:.2f} s ({ref.t.size} steps): "
+        f"ratio {scipy_wall / ours.wall_time:.0f}x (target ≥ 50x); end-state speed deviation "
+        f"{rel:.1e} of the largest speed"
+    )
+    return ours.wall_time
+
+
+PURE = """
+import math, sys, time
+import numpy as np
+from scipy.integrate import solve_ivp
+sys.path.insert(0, sys.argv[1])
+import simulate as bench
+from torsionkit.nonlinear import _sim_kernels as sk
+low, q0, v0, force, forcing, tol = bench.case()
+n = low.n
+empty = np.zeros(0)
+out = np.zeros(2 * n)
+scratch = np.zeros(11)
+def rhs(t, y):
+    sk.rhs(t, y, n, low.minv, low.stiffness, low.damping, low.kinds, low.coupling, low.params,
+           low.road, low.road_row, np.zeros(n), np.zeros(35), empty, np.zeros((0, 5)),
+           np.zeros((0, 4)), np.array([0.0, 1e9]), np.array([0.0, 0.0]), 0.0, 0.0, force,
+           np.asarray(forcing), out, scratch)
+    return out.copy()
+atol = np.concatenate([np.full(n, tol.atol_angle), np.full(n, tol.atol_speed)])
+span = float(sys.argv[2])
+start = time.perf_counter()
+solve_ivp(rhs, (0, span), np.concatenate([q0, v0]), method="RK45", rtol=tol.rtol, atol=atol,
+          max_step=tol.max_step)
+print(time.perf_counter() - start)
+"""
+
+
+def pure_python(ours_wall: float) -> None:
+    import os
+    import subprocess
+    import sys
+
+    span = 0.02
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    folder = os.path.dirname(os.path.abspath(__file__))
+    out = subprocess.run(
+        [sys.executable, "-c", PURE, folder, str(span)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    wall = float(out.stdout) * (0.5 / span)
+    print(
+        f"scipy RK45 with the same right-hand side in pure Python (NUMBA_DISABLE_JIT=1, "
+        f"{span} s scaled to 0.5 s): {wall:.0f} s: ratio {wall / ours_wall:.0f}x "
+        "(target ≥ 50x)"
+    )
+
+
+if __name__ == "__main__":
+    coast()
+    pure_python(versus_scipy())
