@@ -361,3 +361,64 @@ def test_cli_simulate_writes_summary_and_windows(tmp_path):
     assert bad.returncode == 2
     assert "unknown maneuver" in bad.stderr
     assert not (tmp_path / "x").exists()  # nothing half-written
+
+
+def test_isolator_torsion_curve_under_slow_torque():
+    # The paper's Fig. 11 unit test: a slow sinusoidal torque through the isolator. The loading
+    # and unloading branches differ by the engaged stages' loop widths; slopes and knees follow
+    # the stage table (compact-fwd original).
+    import dataclasses
+
+    from torsionkit.toolkit import read_model
+
+    iso = read_model("compact-fwd").component("isolator")
+    iso = dataclasses.replace(iso, upstream="fly", downstream="ground")
+    model = VehicleModel(
+        name="torsion-rig", mounts="fixed", components=(Inertia(name="fly", inertia=0.01), iso)
+    )
+    low = lower(assemble(model))
+    amplitude, frequency = 120.0, 2 * math.pi * 0.5
+    tol = Tolerances(rtol=1e-7, atol_angle=1e-9, atol_speed=1e-7, max_step=1e-3)
+    run = run_free(
+        low,
+        np.zeros(1),
+        np.zeros(1),
+        4.0,
+        np.ones(1),
+        (0.0, amplitude, frequency, -math.pi / 2),
+        tol,
+    )
+    angle = run.coordinates[:, 0]
+    rate = run.speeds[:, 0]
+    # The spring-and-friction torque: applied torque minus the isolator's viscous part and the
+    # small rig inertia's (both known exactly), i.e. the curve a quasi-static rig would show.
+    accel = np.gradient(rate, run.time)
+    torque = amplitude * np.cos(frequency * run.time - math.pi / 2) - iso.damping * rate
+    torque -= 0.01 * accel
+    deg = math.pi / 180
+
+    def branch(sign, at_deg):
+        # The second period: both branches swept once from stop to stop.
+        sel = (np.sign(rate) == sign) & (np.abs(rate) > 0.05) & (run.time > 2.0)
+        order = np.argsort(angle[sel])
+        return float(np.interp(at_deg * deg, angle[sel][order], torque[sel][order]))
+
+    # Loop width (loading − unloading) = Σ loop widths of the engaged stages [N·m].
+    for at, width in (
+        (1.5, 0.4),
+        (5.0, 0.4 + 2.0),
+        (9.0, 0.4 + 2.0 + 8.0),
+        (-2.0, 0.4),
+        (-5.0, 0.4 + 8.0),
+    ):
+        assert branch(1, at) - branch(-1, at) == pytest.approx(width, rel=0.03)
+    # Slopes between the knees (mean of both branches) = Σ engaged stiffness [N·m/deg].
+    for lo, hi, slope in (
+        (0.5, 2.5, 0.6),
+        (3.5, 6.5, 6.6),
+        (7.5, 11.0, 21.6),
+        (-3.0, -1.0, 0.6),
+        (-7.0, -4.0, 15.6),
+    ):
+        mid = [(branch(1, a) + branch(-1, a)) / 2 for a in (lo, hi)]
+        assert (mid[1] - mid[0]) / (hi - lo) == pytest.approx(slope, rel=0.02)
