@@ -422,3 +422,45 @@ def test_isolator_torsion_curve_under_slow_torque():
     ):
         mid = [(branch(1, a) + branch(-1, a)) / 2 for a in (lo, hi)]
         assert (mid[1] - mid[0]) / (hi - lo) == pytest.approx(slope, rel=0.02)
+
+
+def test_drive_sweep_transmission_resonance_against_the_linear_model(maps):
+    # Fig. 14: sweeping 3rd gear through the isolator mode, the transmission input's order-2
+    # speed fluctuation overshoots the engine's. Without hysteresis the simulator must find the
+    # linear model's resonance (the Campbell crossing of drive-3); with the sheet's hysteresis
+    # (±5.2 N·m of friction on stages 1-3) the friction damps the isolator mode away, the paper's
+    # point that isolator hysteresis matters to this resonance.
+    import dataclasses
+
+    from torsionkit.linear.campbell import campbell
+    from torsionkit.nonlinear.maneuvers import Maneuver
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    rpm = math.pi / 30
+    model = read_model("compact-fwd")
+    iso = model.component("isolator")
+    smooth = dataclasses.replace(
+        iso, stages=tuple(dataclasses.replace(s, hysteresis=0.0) for s in iso.stages)
+    )
+    frictionless = dataclasses.replace(
+        model, components=tuple(smooth if c.name == "isolator" else c for c in model.components)
+    )
+    table = campbell(
+        frictionless, np.linspace(800, 6000, 100) * rpm, gears=[3], conditions={"drive": 90.0}
+    ).crossings
+    crossing = table[(table["order"] == 2.0) & (table["label"] == "isolator")].iloc[0]
+    sweep = Maneuver("sweep-3", 3, 1700 * rpm, 20.0, (0.0,), (0.6,), stop_speed=2700 * rpm)
+    ratios = {}
+    for name, variant in (("frictionless", frictionless), ("sheet", model)):
+        run = simulate(variant, sweep, maps=maps)
+        engine, hub = run.order_windows("engine", 2.0), run.order_windows("hub", 2.0)
+        ratio = hub.amplitude / engine.amplitude
+        k = int(np.argmax(ratio))
+        ratios[name] = (float(ratio[k]), float(engine.mean[k] / rpm))
+    peak, at = ratios["frictionless"]
+    # The sweep passes the 73 Hz mode quasi-statically (its time constant Q/(πf) ≈ 0.03 s against
+    # about 2 s to cross its bandwidth): the peak speed within 3 %, the peak within 10 %.
+    assert at == pytest.approx(crossing["rpm"], rel=0.03)
+    assert peak == pytest.approx(crossing["amplification"], rel=0.10)
+    assert ratios["sheet"][0] < 1.2  # no overshoot with the sheet's hysteresis

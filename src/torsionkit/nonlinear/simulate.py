@@ -106,6 +106,22 @@ class SimulationResult:
         """Relative angle of element ``name`` vs time. [rad]"""
         return self.coordinates @ self.lowered.drivetrain.reduced_coupling(name)
 
+    def crank_angle(self) -> NDArray:
+        """Crank angle relative to the block vs time (the engine's order reference). [rad]"""
+        return self.coordinates @ self.lowered.engine_row
+
+    def order_windows(self, dof: str, order: float):
+        """Order ``order`` of DOF ``dof``'s speed over crank-angle windows (see ``fourier``).
+
+        Integrated in crank angle over whole windows (one revolution for integer orders, two for
+        half orders); amplitudes 0-peak [rad/s], with each window's mean speed of ``dof``.
+        """
+        from torsionkit.nonlinear.fourier import angle_fourier
+
+        theta = self.crank_angle()
+        keep = np.concatenate([[True], np.diff(theta) > 0])
+        return angle_fourier(theta[keep], self.dof_speed(dof)[keep], order)
+
     def impacts(self, element: str) -> NDArray:
         """Contact entries of ``element``: rows [t, δ̇, δ̈, τ]."""
         k = self.lowered.names.index(element)
