@@ -27,8 +27,8 @@ demo: $(STAMP)
 	$(BIN)/torsionkit info compact-fwd
 	$(BIN)/torsionkit campbell compact-fwd --gears 3,neutral
 	$(BIN)/torsionkit engine compact-fwd --rpm 2000 --load 0.5
-	$(BIN)/torsionkit simulate compact-fwd --maneuver coast-isc-3 --duration 3 -o out/coast-original --no-progress
-	$(BIN)/torsionkit simulate compact-fwd-modified --maneuver coast-isc-3 --duration 3 -o out/coast-modified --no-progress
+	$(BIN)/torsionkit simulate compact-fwd --maneuver coast-idle-3 -o out/coast-idle-original --no-progress
+	$(BIN)/torsionkit simulate compact-fwd-modified --maneuver coast-idle-3 -o out/coast-idle-modified --no-progress
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -107,6 +107,19 @@ BUNDLED_MANEUVERS: dict[str, Maneuver] = {
             idle_target=850 * RPM,
             phases=(("engine braking", 0.0),),
         ),
+        # torsionkit's own (not in the sheet): the end of coast-isc-3, where fuel resumes and idle
+        # speed control takes over in gear, at light coast load on the isolator (the rattle case
+        # of the paper's section 6, which the sheet's vehicle reaches only after 12 s).
+        Maneuver(
+            "coast-idle-3",
+            3,
+            1260 * RPM,
+            8.0,
+            (0.0,),
+            (0.0,),
+            idle_target=850 * RPM,
+            phases=(("fuel resumes", 0.0), ("idle control", 4.0)),
+        ),
     )
 }
 
