@@ -122,7 +122,16 @@ def rhs(
     """
     q = y[:n]
     v = y[n : 2 * n]
-    f = np.zeros(n)
+    # Workspace: past the 11 cylinder slots of ``scratch`` when the caller made room (the
+    # integrator does), else fresh arrays.
+    if scratch.size >= 11 + 3 * n:
+        f = scratch[11 : 11 + n]
+        a = scratch[11 + n : 11 + 2 * n]
+        mb = scratch[11 + 2 * n : 11 + 3 * n]
+    else:
+        f = np.zeros(n)
+        a = np.zeros(n)
+        mb = np.zeros(n)
     # Linear elements folded into matrices, and the prescribed forcing.
     drive = forcing[0] + forcing[1] * math.cos(forcing[2] * t + forcing[3])
     for i in range(n):
@@ -178,11 +187,24 @@ def rhs(
         for j in range(n):
             f[j] += engine_row[j] * torque
     # Accelerations: M(θ) = M_base + J_osc(θ)·b·bᵀ, solved by Sherman-Morrison on M_base⁻¹.
-    a = minv @ f
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += minv[i, j] * f[j]
+        a[i] = acc
     if extra_inertia > 0.0:
-        mb = minv @ engine_row
-        denominator = 1.0 + extra_inertia * (engine_row @ mb)
-        a -= mb * (extra_inertia * (engine_row @ a) / denominator)
+        eb = 0.0
+        ea = 0.0
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += minv[i, j] * engine_row[j]
+            mb[i] = acc
+            eb += engine_row[i] * acc
+            ea += engine_row[i] * a[i]
+        shift = extra_inertia * ea / (1.0 + extra_inertia * eb)
+        for i in range(n):
+            a[i] -= mb[i] * shift
     for i in range(n):
         out[i] = v[i]
         out[n + i] = a[i]
@@ -248,6 +270,7 @@ def integrate(
     ivc,
     evc,
     rtol,
+    rtol_cylinder,
     atol_q,
     atol_v,
     h,
@@ -261,8 +284,9 @@ def integrate(
     """Integrate from t to ``t_end`` or until the crank angle reaches ``theta_end``.
 
     Adaptive Dormand-Prince 5(4); the angle error is controlled absolutely (``atol_q`` [rad]),
-    speeds and cylinder states relatively. Contact entries and exits are located on a cubic
-    Hermite interpolant of the step and the step is cut there. Each cylinder latches its fuel and
+    speeds relatively (``rtol``) and the cylinder gas states with their own ``rtol_cylinder``.
+    Contact entries and exits are located on a cubic Hermite interpolant of the step, and the step
+    is redone with its size cut to land just past them. Each cylinder latches its fuel and
     the controller's ``demand`` at intake valve closing. Records every accepted step into
     ``rec_*`` and every contact event into ``ev`` rows [t, element, +1 entry / −1 exit, δ̇, δ̈, τ].
     ``counters`` = [records, events, steps, rejected] is updated in place.
@@ -273,7 +297,7 @@ def integrate(
     size = y.size
     ncyl = phases.size
     k = np.zeros((7, size))
-    scratch = np.zeros(11)
+    scratch = np.zeros(11 + 3 * n)
     y_new = np.zeros(size)
     y_err = np.zeros(size)
     tmp = np.zeros(size)
@@ -364,7 +388,7 @@ def integrate(
             elif i < 2 * n:
                 sc = atol_v + rtol * max(abs(y[i]), abs(y5))
             else:
-                sc = rtol * max(abs(y[i]), abs(y5)) + 1e-300
+                sc = rtol_cylinder * max(abs(y[i]), abs(y5)) + 1e-300
             err += (y_err[i] / sc) ** 2
         err = math.sqrt(err / size)
         if not math.isfinite(err):
