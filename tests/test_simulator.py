@@ -464,3 +464,37 @@ def test_drive_sweep_transmission_resonance_against_the_linear_model(maps):
     assert at == pytest.approx(crossing["rpm"], rel=0.03)
     assert peak == pytest.approx(crossing["amplification"], rel=0.10)
     assert ratios["sheet"][0] < 1.2  # no overshoot with the sheet's hysteresis
+
+
+def test_idle_neutral_isolation_against_the_linear_model(maps):
+    # Fig. 12: at idle in neutral the pre-damper isolates the transmission input from the
+    # engine's order 2 (800 rpm, 26.7 Hz, above the 14 Hz first-stage mode). Without hysteresis
+    # the simulated transmissibility equals the linear model's; the sheet's 0.4 N·m loop of
+    # stage 1 stiffens the isolator somewhat, and it still isolates.
+    import dataclasses
+
+    from torsionkit.linear import linearize, transmissibility
+    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    model = read_model("compact-fwd")
+    iso = model.component("isolator")
+    smooth = dataclasses.replace(
+        iso, stages=tuple(dataclasses.replace(s, hysteresis=0.0) for s in iso.stages)
+    )
+    frictionless = dataclasses.replace(
+        model, components=tuple(smooth if c.name == "isolator" else c for c in model.components)
+    )
+    idle = dataclasses.replace(BUNDLED_MANEUVERS["idle-neutral"], duration=2.5)
+    ratio = {}
+    for name, variant in (("frictionless", frictionless), ("sheet", model)):
+        run = simulate(variant, idle, maps=maps)
+        engine, hub = run.order_windows("engine", 2.0), run.order_windows("hub", 2.0)
+        settled = slice(len(engine.amplitude) // 3, None)
+        ratio[name] = float(np.median(hub.amplitude[settled] / engine.amplitude[settled]))
+    lin = linearize(frictionless, "idle-neutral")
+    expected = abs(transmissibility(lin, "engine", "hub", np.array([2 * 800 / 60]))[0])
+    # Idle holds 800 rpm within a few rpm and the order-2 torque is steady: 5 %.
+    assert ratio["frictionless"] == pytest.approx(expected, rel=0.05)
+    assert ratio["sheet"] < 1.0
