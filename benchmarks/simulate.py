@@ -2,14 +2,19 @@
 
 1. compact-fwd, coast-isc-3 (12 s): wall time, real-time factor, steps; the first (JIT) call
    reported apart.
-2. The drivetrain of compact-fwd in 3rd gear driven by a prescribed engine-order torque over
-   0.5 s: our compiled Dormand-Prince integrator vs scipy ``solve_ivp`` (RK45) calling the same
-   compiled right-hand side from Python (scipy's best case), at the same tolerances, with the
-   deviation of the two end states printed to show matched accuracy.
+2. The drivetrain of compact-fwd in 3rd gear driven by a prescribed coast torque plus order 2
+   over 0.5 s: our compiled Dormand-Prince integrator vs scipy ``solve_ivp`` (RK45) on the same
+   right-hand side (``python_rhs``), at the same tolerances, with the end states' deviation to show
+   matched accuracy: once with the compiled right-hand side called from Python (scipy's best
+   case), once with the right-hand side in pure Python (NUMBA_DISABLE_JIT=1, in a subprocess over
+   a shorter span scaled to 0.5 s), the issue's baseline.
 """
 
 import dataclasses
 import math
+import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -46,8 +51,7 @@ def case():
     from torsionkit.nonlinear.simulate import Tolerances
     from torsionkit.toolkit import read_model
 
-    model = read_model("compact-fwd")
-    state = solve_operating_point(model, "gear=3,rpm=1500,torque=-25")
+    state = solve_operating_point(read_model("compact-fwd"), "gear=3,rpm=1500,torque=-25")
     dt = state.drivetrain
     low = lower(dt)
     q0, v0 = static_coordinates(low, state)
@@ -57,120 +61,60 @@ def case():
     return low, q0, v0, force, forcing, tol
 
 
-def versus_scipy() -> float:
-    from torsionkit.nonlinear import _sim_kernels as sk
-    from torsionkit.nonlinear.simulate import run_free
+def scipy_run(span: float):
+    """Run scipy RK45 over ``span`` on the case; return (wall time, solution)."""
+    from torsionkit.nonlinear.simulate import python_rhs
 
     low, q0, v0, force, forcing, tol = case()
     n = low.n
-    run_free(low, q0, v0, 0.01, force, forcing, tol)  # compile
-    ours = run_free(low, q0, v0, 0.5, force, forcing, tol)
-    empty = np.zeros(0)
-    out = np.zeros(2 * n)
-    scratch = np.zeros(11)
-
-    def rhs(t, y):
-        sk.rhs(
-            t,
-            y,
-            n,
-            low.minv,
-            low.stiffness,
-            low.damping,
-            low.kinds,
-            low.coupling,
-            low.params,
-            low.road,
-            low.road_row,
-            np.zeros(n),
-            np.zeros(35),
-            empty,
-            np.zeros((0, 5)),
-            np.zeros((0, 4)),
-            np.array([0.0, 1e9]),
-            np.array([0.0, 0.0]),
-            0.0,
-            0.0,
-            force,
-            np.asarray(forcing),
-            out,
-            scratch,
-        )
-        return out.copy()
-
     atol = np.concatenate([np.full(n, tol.atol_angle), np.full(n, tol.atol_speed)])
     start = time.perf_counter()
-    ref = solve_ivp(
-        rhs,
-        (0, 0.5),
+    sol = solve_ivp(
+        python_rhs(low, force, forcing),
+        (0, span),
         np.concatenate([q0, v0]),
         method="RK45",
         rtol=tol.rtol,
         atol=atol,
         max_step=tol.max_step,
     )
-    scipy_wall = time.perf_counter() - start
+    return time.perf_counter() - start, sol
+
+
+def versus_scipy() -> None:
+    from torsionkit.nonlinear.simulate import run_free
+
+    low, q0, v0, force, forcing, tol = case()
+    n = low.n
+    run_free(low, q0, v0, 0.01, force, forcing, tol)  # compile
+    ours = run_free(low, q0, v0, 0.5, force, forcing, tol)
+    scipy_run(0.001)  # compile the right-hand side's call path
+    wall, ref = scipy_run(0.5)
     deviation = np.abs(np.concatenate([ours.coordinates[-1], ours.speeds[-1]]) - ref.y[:, -1])
     rel = deviation[n:].max() / np.abs(ref.y[n:, -1]).max()
     print(
-        f"0.5 s, compact-fwd in 3rd gear under coast torque + order 2: ours {ours.wall_time:.3f} s "
-        f"({ours.steps} steps), scipy RK45 {scipy_wall:.2f} s ({ref.t.size} steps): "
-        f"ratio {scipy_wall / ours.wall_time:.0f}x (target ≥ 50x); end-state speed deviation "
-        f"{rel:.1e} of the largest speed"
+        f"0.5 s, compact-fwd in 3rd gear under coast torque + order 2: ours "
+        f"{ours.wall_time:.3f} s ({ours.steps} steps), scipy RK45 with the compiled right-hand "
+        f"side {wall:.2f} s ({ref.t.size} steps): ratio {wall / ours.wall_time:.0f}x; "
+        f"end-state speed deviation {rel:.1e} of the largest speed"
     )
-    return ours.wall_time
-
-
-PURE = """
-import math, sys, time
-import numpy as np
-from scipy.integrate import solve_ivp
-sys.path.insert(0, sys.argv[1])
-import simulate as bench
-from torsionkit.nonlinear import _sim_kernels as sk
-low, q0, v0, force, forcing, tol = bench.case()
-n = low.n
-empty = np.zeros(0)
-out = np.zeros(2 * n)
-scratch = np.zeros(11)
-def rhs(t, y):
-    sk.rhs(t, y, n, low.minv, low.stiffness, low.damping, low.kinds, low.coupling, low.params,
-           low.road, low.road_row, np.zeros(n), np.zeros(35), empty, np.zeros((0, 5)),
-           np.zeros((0, 4)), np.array([0.0, 1e9]), np.array([0.0, 0.0]), 0.0, 0.0, force,
-           np.asarray(forcing), out, scratch)
-    return out.copy()
-atol = np.concatenate([np.full(n, tol.atol_angle), np.full(n, tol.atol_speed)])
-span = float(sys.argv[2])
-start = time.perf_counter()
-solve_ivp(rhs, (0, span), np.concatenate([q0, v0]), method="RK45", rtol=tol.rtol, atol=atol,
-          max_step=tol.max_step)
-print(time.perf_counter() - start)
-"""
-
-
-def pure_python(ours_wall: float) -> None:
-    import os
-    import subprocess
-    import sys
-
     span = 0.02
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    folder = os.path.dirname(os.path.abspath(__file__))
-    out = subprocess.run(
-        [sys.executable, "-c", PURE, folder, str(span)],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
+    code = (
+        f"import sys; sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r}); "
+        f"import simulate as b; print(b.scipy_run({span})[0])"
     )
-    wall = float(out.stdout) * (0.5 / span)
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
+    python_wall = float(out.stdout) * (0.5 / span)
     print(
         f"scipy RK45 with the same right-hand side in pure Python (NUMBA_DISABLE_JIT=1, "
-        f"{span} s scaled to 0.5 s): {wall:.0f} s: ratio {wall / ours_wall:.0f}x "
-        "(target ≥ 50x)"
+        f"{span} s scaled to 0.5 s): {python_wall:.0f} s: ratio "
+        f"{python_wall / ours.wall_time:.0f}x (target ≥ 50x)"
     )
 
 
 if __name__ == "__main__":
     coast()
-    pure_python(versus_scipy())
+    versus_scipy()

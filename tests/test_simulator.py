@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from torsionkit.nonlinear import _sim_kernels as sk
 from torsionkit.nonlinear.lowering import lower
-from torsionkit.nonlinear.simulate import Tolerances, run_free
+from torsionkit.nonlinear.simulate import Tolerances, python_rhs, run_free
 from torsionkit.toolkit import (
     Backlash,
     Inertia,
@@ -57,50 +57,25 @@ def _rattle_model():
     )
 
 
+def _without_hysteresis(model):
+    """Return the model without its isolator's friction hysteresis (the linear model's view)."""
+    import dataclasses
+
+    iso = model.component("isolator")
+    smooth = dataclasses.replace(
+        iso, stages=tuple(dataclasses.replace(s, hysteresis=0.0) for s in iso.stages)
+    )
+    return dataclasses.replace(
+        model, components=tuple(smooth if c.name == "isolator" else c for c in model.components)
+    )
+
+
 @pytest.fixture(scope="module")
 def rattle():
     dt = assemble(_rattle_model())
     low = lower(dt)
     force = dt.transform.T @ np.eye(len(dt.dofs))[dt.dof_index("fly")]
     return low, force
-
-
-def _scipy_rhs(low, force, forcing):
-    n = low.n
-    empty = np.zeros(0)
-    out = np.zeros(2 * n)
-    scratch = np.zeros(11)
-
-    def f(t, y):
-        sk.rhs(
-            t,
-            y,
-            n,
-            low.minv,
-            low.stiffness,
-            low.damping,
-            low.kinds,
-            low.coupling,
-            low.params,
-            low.road,
-            low.road_row,
-            low.engine_row,
-            np.zeros(35),
-            empty,
-            np.zeros((0, 5)),
-            np.zeros((0, 4)),
-            np.array([0.0, 1e9]),
-            np.array([0.0, 0.0]),
-            0.0,
-            0.0,
-            force,
-            np.asarray(forcing),
-            out,
-            scratch,
-        )
-        return out.copy()
-
-    return f
 
 
 def test_against_scipy_dop853(rattle):
@@ -113,7 +88,7 @@ def test_against_scipy_dop853(rattle):
         return abs(g @ y[: low.n]) - half
 
     ref = solve_ivp(
-        _scipy_rhs(low, force, forcing),
+        python_rhs(low, force, forcing),
         (0, 0.5),
         np.zeros(2 * low.n),
         method="DOP853",
@@ -430,7 +405,6 @@ def test_drive_sweep_transmission_resonance_against_the_linear_model(maps):
     # linear model's resonance (the Campbell crossing of drive-3); with the sheet's hysteresis
     # (±5.2 N·m of friction on stages 1-3) the friction damps the isolator mode away, the paper's
     # point that isolator hysteresis matters to this resonance.
-    import dataclasses
 
     from torsionkit.linear.campbell import campbell
     from torsionkit.nonlinear.maneuvers import Maneuver
@@ -439,13 +413,7 @@ def test_drive_sweep_transmission_resonance_against_the_linear_model(maps):
 
     rpm = math.pi / 30
     model = read_model("compact-fwd")
-    iso = model.component("isolator")
-    smooth = dataclasses.replace(
-        iso, stages=tuple(dataclasses.replace(s, hysteresis=0.0) for s in iso.stages)
-    )
-    frictionless = dataclasses.replace(
-        model, components=tuple(smooth if c.name == "isolator" else c for c in model.components)
-    )
+    frictionless = _without_hysteresis(model)
     table = campbell(
         frictionless, np.linspace(800, 6000, 100) * rpm, gears=[3], conditions={"drive": 90.0}
     ).crossings
@@ -479,13 +447,7 @@ def test_idle_neutral_isolation_against_the_linear_model(maps):
     from torsionkit.toolkit import read_model
 
     model = read_model("compact-fwd")
-    iso = model.component("isolator")
-    smooth = dataclasses.replace(
-        iso, stages=tuple(dataclasses.replace(s, hysteresis=0.0) for s in iso.stages)
-    )
-    frictionless = dataclasses.replace(
-        model, components=tuple(smooth if c.name == "isolator" else c for c in model.components)
-    )
+    frictionless = _without_hysteresis(model)
     idle = dataclasses.replace(BUNDLED_MANEUVERS["idle-neutral"], duration=2.5)
     ratio = {}
     for name, variant in (("frictionless", frictionless), ("sheet", model)):

@@ -448,3 +448,53 @@ def simulate(
         STATUS[max(status, 0)],
         np.concatenate(requests),
     )
+
+
+def python_rhs(
+    lowered: LoweredDrivetrain,
+    forcing_vector: NDArray | None = None,
+    forcing: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+):
+    """Return the simulator's right-hand side as f(t, y), for scipy ``solve_ivp`` and others.
+
+    Drivetrain without engine under the prescribed torque of :func:`run_free`; y = [q, v].
+    """
+    n = lowered.n
+    vec = np.zeros(n) if forcing_vector is None else np.asarray(forcing_vector, float)
+    drive = np.asarray(forcing, float)
+    empty = np.zeros(0)
+    no_engine = np.zeros(ek.N_PARAMS)
+    out = np.zeros(2 * n)
+    scratch = np.zeros(11 + 3 * n)
+    flat = (np.array([0.0, 1e9]), np.array([0.0, 0.0]))
+
+    def f(t, y):
+        sk.rhs(
+            t,
+            y,
+            n,
+            lowered.minv,
+            lowered.stiffness,
+            lowered.damping,
+            lowered.kinds,
+            lowered.coupling,
+            lowered.params,
+            lowered.road,
+            lowered.road_row,
+            np.zeros(n),
+            no_engine,
+            empty,
+            np.zeros((0, 5)),
+            np.zeros((0, 4)),
+            flat[0],
+            flat[1],
+            0.0,
+            0.0,
+            vec,
+            drive,
+            out,
+            scratch,
+        )
+        return out.copy()
+
+    return f
