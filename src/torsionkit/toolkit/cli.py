@@ -757,9 +757,14 @@ def _run_simulate(args) -> int:
         f"{model.name}, {man.name}: {summary['duration_s']:.2f} s simulated in "
         f"{result.wall_time:.1f} s ({result.steps} steps, {result.rejected_steps} rejected)"
     )
+    labels = [label for label, _ in man.phases]
+    print("  rattle index [mW] by phase: " + " | ".join(["whole run", *labels]))
     for n, m in summary["elements"].items():
+        phases_text = " | ".join(
+            f"{m['rattle_index_by_phase'][label] * 1e3:.3f}" for label in labels
+        )
         print(
-            f"  {n:<14} impacts {m['impacts']:6d}   rattle index {m['rattle_index'] * 1e3:8.3f} mW"
+            f"  {n:<14} impacts {m['impacts']:6d}   {m['rattle_index'] * 1e3:.3f} | {phases_text}"
         )
     print(f"written: {target}/summary.json, rattle_windows.csv, signals.csv")
     return EXIT_OK
