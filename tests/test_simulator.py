@@ -460,3 +460,81 @@ def test_idle_neutral_isolation_against_the_linear_model(maps):
     # Idle holds 800 rpm within a few rpm and the order-2 torque is steady: 5 %.
     assert ratio["frictionless"] == pytest.approx(expected, rel=0.05)
     assert ratio["sheet"] < 1.0
+
+
+def _contact_pair():
+    # a —(backlash, preloaded closed)— b —(shaft)— ground.
+    return VehicleModel(
+        name="preloaded-contact",
+        mounts="fixed",
+        components=(
+            Inertia(name="a", inertia=0.002),
+            Inertia(name="b", inertia=0.004),
+            Backlash(
+                name="lash", upstream="a", downstream="b", lash=0.004, stiffness=2e4, damping=2.0
+            ),
+            Shaft(name="s", upstream="b", downstream="ground", stiffness=500.0, damping=0.2),
+        ),
+    )
+
+
+def test_small_excitation_in_contact_reproduces_the_linear_frf():
+    # Preload 5 N·m keeps the contact closed; a 0.2 N·m harmonic torque on a is a small
+    # excitation, so the steady response is the linear one with the contact's stiffness and
+    # damping (within 1 %, the tolerance).
+    low = lower(assemble(_contact_pair()))
+    force = np.array([1.0, 0.0])  # on a (the reduced coordinates are a and b)
+    preload, amplitude, omega = 5.0, 0.2, 2 * math.pi * 60
+    g = low.coupling[0]
+    k_static = low.stiffness + 2e4 * np.outer(g, g)
+    gap = 0.5 * low.params[0, 2]
+    # Closed contact: τ = k·(δ − b/2), so K·q = F + k·(b/2)·g at rest.
+    q0 = np.linalg.solve(k_static, force * preload + 2e4 * gap * g)
+    tol = Tolerances(rtol=1e-9, atol_angle=1e-12, atol_speed=1e-9, max_step=1e-4)
+    run = run_free(low, q0, np.zeros(2), 3.0, force, (preload, amplitude, omega, 0.0), tol)
+    assert np.all(np.abs(run.coordinates @ g) > gap)  # stayed in contact
+    late = run.time > 2.0  # transients (τ ≈ 0.1 s) have died away
+    b = run.coordinates[late, 1]
+    simulated = 0.5 * (b.max() - b.min())
+    c = low.damping + 2.0 * np.outer(g, g)
+    mass = np.linalg.inv(low.minv)
+    z = k_static - omega**2 * mass + 1j * omega * c
+    linear = abs(np.linalg.solve(z, force * amplitude)[1])
+    assert simulated == pytest.approx(linear, rel=0.01)
+
+
+def test_simulator_kernels_without_jit_equal_compiled(rattle):
+    import os
+    import subprocess
+    import sys
+
+    low, force = rattle
+    forcing = (0.0, 20.0, 2 * math.pi * 30, 0.0)
+    tol = Tolerances(rtol=1e-8, atol_angle=1e-10, atol_speed=1e-8, max_step=1e-4)
+    ours = run_free(low, np.zeros(low.n), np.zeros(low.n), 0.02, force, forcing, tol)
+    code = (
+        "import math, sys, numpy as np; sys.path.insert(0, %r);"
+        "import test_simulator as t; from torsionkit.toolkit import assemble;"
+        "from torsionkit.nonlinear.lowering import lower;"
+        "from torsionkit.nonlinear.simulate import Tolerances, run_free;"
+        "dt = assemble(t._rattle_model()); low = lower(dt);"
+        "f = dt.transform.T @ np.eye(len(dt.dofs))[dt.dof_index('fly')];"
+        "r = run_free(low, np.zeros(low.n), np.zeros(low.n), 0.02, f,"
+        " (0.0, 20.0, 2 * math.pi * 30, 0.0),"
+        " Tolerances(rtol=1e-8, atol_angle=1e-10, atol_speed=1e-8, max_step=1e-4));"
+        "print(repr(list(np.concatenate([r.coordinates[-1], r.speeds[-1]]))), r.steps)"
+    ).replace("%r", repr(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+        timeout=600,
+    )
+    values, steps = out.stdout.rsplit(" ", 1)
+    python_state = np.array(eval(values))  # a printed list of floats
+    assert int(steps) == ours.steps  # the same step sequence
+    compiled = np.concatenate([ours.coordinates[-1], ours.speeds[-1]])
+    assert python_state == pytest.approx(compiled, rel=1e-9, abs=1e-12)
