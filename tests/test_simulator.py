@@ -538,3 +538,23 @@ def test_simulator_kernels_without_jit_equal_compiled(rattle):
     assert int(steps) == ours.steps  # the same step sequence
     compiled = np.concatenate([ours.coordinates[-1], ours.speeds[-1]])
     assert python_state == pytest.approx(compiled, rel=1e-9, abs=1e-12)
+
+
+def test_friction_regularization_does_not_change_the_result(maps):
+    # Dry friction is regularized (tanh, ε = 0.01 rad/s). Halving ε must leave a result that hangs
+    # on the friction unchanged: the idle isolation of Fig. 12, where the pre-damper's 0.4 N·m
+    # loop stiffens the isolator (0.767 against 0.58 without friction). Measured: 0.2 % per halving.
+    import dataclasses
+
+    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    idle = dataclasses.replace(BUNDLED_MANEUVERS["idle-neutral"], duration=2.5)
+    ratios = []
+    for eps in (1e-2, 5e-3):
+        run = simulate(read_model("compact-fwd"), idle, maps=maps, friction_regularization=eps)
+        engine, hub = run.order_windows("engine", 2.0), run.order_windows("hub", 2.0)
+        settled = slice(len(engine.amplitude) // 3, None)
+        ratios.append(float(np.median(hub.amplitude[settled] / engine.amplitude[settled])))
+    assert ratios[1] == pytest.approx(ratios[0], rel=5e-3)

@@ -6,7 +6,8 @@ Conventions: float64 arrays, no Python objects. The state is y = [q (n), v (n), 
 T_cyl (c)]: reduced coordinates and speeds, then each cylinder's mass and temperature. Element
 tables (see :mod:`torsionkit.nonlinear.lowering`): kind per row (``SPRING`` rows are folded into
 the constant K and C matrices and do not appear), reduced coupling rows ``g`` and parameter rows.
-Dry friction (drag, isolator hysteresis) is regularized, τ = F·tanh(δ̇/ε) with ε = ``V_EPS``
+Dry friction (drag, isolator hysteresis) is regularized, τ = F·tanh(δ̇/ε), ε in the last slot
+(``EPS``) of each element's parameter row (default ``V_EPS``)
 [rad/s]; the tests show the regularization does not change the results they check.
 """
 
@@ -29,7 +30,8 @@ MAX_STAGES = 4
 # Isolator parameter row: damping, stop_drive, stop_coast, stop_stiffness, stages, then per stage
 # stiffness, engage_drive, engage_coast (NaN: absent), hysteresis.
 I_DAMP, I_STOP_D, I_STOP_C, I_STOP_K, I_N, I_STAGE = 0, 1, 2, 3, 4, 5
-N_ELEMENT_PARAMS = I_STAGE + 4 * MAX_STAGES
+EPS = I_STAGE + 4 * MAX_STAGES
+N_ELEMENT_PARAMS = EPS + 1
 V_EPS = 1e-2
 
 
@@ -72,7 +74,7 @@ def isolator_torque(delta, rate, p):
         torque += p[I_STOP_K] * (delta - p[I_STOP_D])
     elif delta < p[I_STOP_C]:
         torque += p[I_STOP_K] * (delta - p[I_STOP_C])
-    return torque + friction * math.tanh(rate / V_EPS)
+    return torque + friction * math.tanh(rate / p[EPS])
 
 
 @njit(cache=True)
@@ -83,7 +85,7 @@ def element_torque(kind, delta, rate, p):
     if kind == ISOLATOR:
         return isolator_torque(delta, rate, p)
     if kind == DRAG:
-        return p[0] * math.tanh(rate / V_EPS) + p[1] * rate
+        return p[0] * math.tanh(rate / p[EPS]) + p[1] * rate
     return 0.0
 
 

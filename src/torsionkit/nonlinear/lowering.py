@@ -70,11 +70,24 @@ class LoweredDrivetrain:
         return self.minv.shape[0]
 
 
-def lower(dt: Drivetrain, structural_frequency: float = 2 * math.pi * 100.0) -> LoweredDrivetrain:
-    """Lower ``dt``; structural damping becomes viscous η·k/ω at ``structural_frequency``.
+def lower(
+    dt: Drivetrain,
+    structural_frequency: float = 2 * math.pi * 100.0,
+    friction_regularization: float = sk.V_EPS,
+) -> LoweredDrivetrain:
+    """Lower ``dt`` into the simulator's arrays.
 
-    ``structural_frequency`` is in [rad/s].
+    Parameters
+    ----------
+    dt : Drivetrain
+        The assembled drivetrain.
+    structural_frequency : float
+        Structural damping becomes viscous η·k/ω at this frequency. [rad/s]
+    friction_regularization : float
+        ε of the regularized dry friction F·tanh(δ̇/ε) (drags, isolator hysteresis). [rad/s]
     """
+    if not friction_regularization > 0:
+        raise ConfigurationError("friction_regularization must be > 0 rad/s")
     if dt.massless:
         raise ConfigurationError(
             f"the simulator needs inertia on every coordinate; massless: {', '.join(dt.massless)}"
@@ -95,6 +108,7 @@ def lower(dt: Drivetrain, structural_frequency: float = 2 * math.pi * 100.0) -> 
             damping += c * np.outer(g, g)
             continue
         row = np.zeros(sk.N_ELEMENT_PARAMS)
+        row[sk.EPS] = friction_regularization
         if isinstance(law, ContactLaw):
             kinds.append(sk.CONTACT)
             row[:3] = (law.stiffness, law.damping, law.lash)

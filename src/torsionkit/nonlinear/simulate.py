@@ -273,6 +273,7 @@ def simulate(
     tolerances: Tolerances = Tolerances(),
     maps=None,
     progress=None,
+    friction_regularization: float = sk.V_EPS,
 ) -> SimulationResult:
     """Simulate ``model`` (with its engine and controller) through a maneuver.
 
@@ -294,6 +295,8 @@ def simulate(
         Controller maps (default: built once and cached).
     progress : callable, optional
         Called with the simulated time after each firing interval.
+    friction_regularization : float
+        ε of the regularized dry friction F·tanh(δ̇/ε). [rad/s]
     """
     from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
     from torsionkit.nonlinear.controller import FuelCut, IdleSpeedControl, maps_for
@@ -308,7 +311,7 @@ def simulate(
     maps = maps or maps_for(engine)
     emodel = EngineModel(engine)
     dt = assemble(model, man.gear, mounts)
-    low = lower(dt)
+    low = lower(dt, friction_regularization=friction_regularization)
     n = low.n
     # Quasi-static first instant.
     u0 = man.request(0.0)
