@@ -558,3 +558,27 @@ def test_friction_regularization_does_not_change_the_result(maps):
         settled = slice(len(engine.amplitude) // 3, None)
         ratios.append(float(np.median(hub.amplitude[settled] / engine.amplitude[settled])))
     assert ratios[1] == pytest.approx(ratios[0], rel=5e-3)
+
+
+def test_result_save_and_load_round_trip(tmp_path, maps):
+    import dataclasses
+
+    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.simulate import SimulationResult, simulate
+    from torsionkit.toolkit import read_model
+
+    man = dataclasses.replace(BUNDLED_MANEUVERS["coast-isc-3"], duration=0.2)
+    run = simulate(read_model("compact-fwd"), man, maps=maps)
+    folder = run.save(tmp_path / "result")
+    again = SimulationResult.load(folder)
+    assert np.array_equal(again.time, run.time)
+    assert np.array_equal(again.coordinates, run.coordinates)
+    assert np.array_equal(again.events, run.events)
+    assert again.lowered.names == run.lowered.names
+    assert again.steps == run.steps
+    # Derived results come out the same from the loaded copy.
+    assert (
+        rattle_metrics(again, "gear1.mesh", 0.2).impacts
+        == rattle_metrics(run, "gear1.mesh", 0.2).impacts
+    )

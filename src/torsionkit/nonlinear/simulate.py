@@ -11,8 +11,10 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
@@ -128,6 +130,92 @@ class SimulationResult:
         theta = self.crank_angle()
         keep = np.concatenate([[True], np.diff(theta) > 0])
         return angle_fourier(theta[keep], self.dof_speed(dof)[keep], order)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Return the steps as a table: time, crank speed, request, q_* [rad], v_* [rad/s]."""
+        names = self.lowered.drivetrain.coordinates
+        data = {"time_s": self.time, "crank_speed_rad_s": self.crank_speed}
+        if self.request.size == self.time.size:
+            data["request"] = self.request
+        for k, name in enumerate(names):
+            data[f"q_{name}"] = self.coordinates[:, k]
+        for k, name in enumerate(names):
+            data[f"v_{name}"] = self.speeds[:, k]
+        return pd.DataFrame(data)
+
+    def save(self, folder: str | Path) -> Path:
+        """Write the result to ``folder`` atomically (Parquet steps and events, JSON model)."""
+        import json
+        import shutil
+        import tempfile
+
+        from torsionkit.toolkit.modelfile import model_to_dict
+
+        target = Path(folder)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
+        dt = self.lowered.drivetrain
+        meta = {
+            "format": "torsionkit.simulation/1",
+            "model": model_to_dict(dt.model),
+            "gear": dt.gear,
+            "mounts": dt.mounts,
+            "steps": self.steps,
+            "rejected_steps": self.rejected_steps,
+            "wall_time_s": self.wall_time,
+            "status": self.status,
+            "elements": list(self.lowered.names),
+        }
+        try:
+            (scratch / "result.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
+            self.to_dataframe().to_parquet(scratch / "steps.parquet", index=False)
+            pd.DataFrame(
+                self.events,
+                columns=[
+                    "time_s",
+                    "element",
+                    "kind",
+                    "rate_rad_s",
+                    "acceleration_rad_s2",
+                    "torque_nm",
+                ],
+            ).to_parquet(scratch / "events.parquet", index=False)
+            if target.exists():
+                shutil.rmtree(target)
+            scratch.rename(target)
+        except BaseException:
+            shutil.rmtree(scratch, ignore_errors=True)
+            raise
+        return target
+
+    @classmethod
+    def load(cls, folder: str | Path) -> SimulationResult:
+        """Read a result written by :meth:`save` (the model is rebuilt from the stored copy)."""
+        import json
+
+        from torsionkit.toolkit.assembly import assemble
+        from torsionkit.toolkit.modelfile import model_from_dict
+
+        folder = Path(folder)
+        meta = json.loads((folder / "result.json").read_text(encoding="utf-8"))
+        model = model_from_dict(meta["model"], source=str(folder / "result.json"))
+        low = lower(assemble(model, meta["gear"], meta["mounts"]))
+        steps = pd.read_parquet(folder / "steps.parquet")
+        events = pd.read_parquet(folder / "events.parquet").to_numpy()
+        names = low.drivetrain.coordinates
+        return cls(
+            lowered=low,
+            time=steps["time_s"].to_numpy(),
+            coordinates=steps[[f"q_{n}" for n in names]].to_numpy(),
+            speeds=steps[[f"v_{n}" for n in names]].to_numpy(),
+            crank_speed=steps["crank_speed_rad_s"].to_numpy(),
+            events=events.reshape(-1, 6),
+            steps=int(meta["steps"]),
+            rejected_steps=int(meta["rejected_steps"]),
+            wall_time=float(meta["wall_time_s"]),
+            status=meta["status"],
+            request=steps["request"].to_numpy() if "request" in steps else np.zeros(0),
+        )
 
     def impacts(self, element: str) -> NDArray:
         """Contact entries of ``element``: rows [t, δ̇, δ̈, τ]."""

@@ -747,6 +747,7 @@ def _run_simulate(args) -> int:
         (scratch / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
         windows.to_csv(scratch / "rattle_windows.csv", index=False)
         pd.DataFrame(table).to_csv(scratch / "signals.csv", index=False)
+        pd.DataFrame(table).to_parquet(scratch / "signals.parquet", index=False)
         if target.exists():
             shutil.rmtree(target)
         scratch.rename(target)
@@ -766,7 +767,7 @@ def _run_simulate(args) -> int:
         print(
             f"  {n:<14} impacts {m['impacts']:6d}   {m['rattle_index'] * 1e3:.3f} | {phases_text}"
         )
-    print(f"written: {target}/summary.json, rattle_windows.csv, signals.csv")
+    print(f"written: {target}/summary.json, rattle_windows.csv, signals.csv, signals.parquet")
     return EXIT_OK
 
 
