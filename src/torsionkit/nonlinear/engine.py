@@ -220,6 +220,43 @@ class EngineModel:
             )
         return traces, record
 
+    def initial_cylinders(
+        self, control: CylinderControl, speed: float, theta: float = 0.0
+    ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+        """Cylinder states for a simulation starting at crank angle ``theta`` [rad].
+
+        Each cylinder takes the periodic steady cycle at ``speed`` [rad/s] and ``control`` at its
+        own local angle; its latched cycle data (fuel, and the pressure, volume and temperature at
+        intake valve closing, from the trapped mass at intake temperature) and residual mass come
+        from the same cycle.
+
+        Returns
+        -------
+        mass, temperature : ndarray
+            Per cylinder. [kg], [K]
+        latch : ndarray
+            Per cylinder [fuel mass, p_ivc, V_ivc, T_ivc]. [kg, Pa, m³, K]
+        residual : ndarray
+            Residual mass per cylinder. [kg]
+        controls : ndarray
+            The kernels' control vector per cylinder.
+        """
+        traces, record = self.cylinder_cycle(control, speed)
+        phases = np.array(self.engine.phases, float)
+        local = np.mod(theta - phases, 4 * math.pi)
+        mass = np.interp(local, traces[0], traces[3], period=4 * math.pi)
+        temperature = np.interp(local, traces[0], traces[2], period=4 * math.pi)
+        ivc = (self.params[kern.IV_OPEN] + self.params[kern.IV_DUR]) % (4 * math.pi)
+        volume = kern.cylinder_volume(ivc, self.params)
+        t_intake = self.engine.manifolds.intake_temperature
+        n = phases.size
+        latch = np.tile(
+            [record[0], record[1] * kern.R_GAS * t_intake / volume, volume, t_intake], (n, 1)
+        )
+        residual = np.full(n, record[2])
+        controls = np.tile(control.vector(), (n, 1))
+        return mass, temperature, latch, residual, controls
+
     def brake_torque(self, speed: float, control: CylinderControl) -> float:
         """Mean brake torque with all cylinders alike: n·∮p dV/(4π) − friction − accessories.
 

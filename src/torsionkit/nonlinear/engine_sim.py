@@ -168,29 +168,12 @@ def simulate_engine(
 
 
 def _initial_state(model, maps, speed, u, phases, mask):
-    """Cylinder states from the steady cycle at the initial speed and request."""
-    n = phases.size
-    control = maps.control(speed, u, True)
-    traces, record = model.cylinder_cycle(control, speed)
-    angle, temperature, mass = traces[0], traces[2], traces[3]
-    y = np.zeros(1 + 2 * n)
-    y[0] = speed
-    latch = np.zeros((n, 4))
-    residual = np.zeros(n)
-    cyl = np.tile(control.vector(), (n, 1))
-    for j in range(n):
-        local = (-phases[j]) % (4 * math.pi)
-        y[1 + j] = np.interp(local, angle, mass, period=4 * math.pi)
-        y[1 + n + j] = np.interp(local, angle, temperature, period=4 * math.pi)
-        latch[j, 0] = record[0]
-        cyl[j, kern.U_FIRE] *= mask[j]
-        residual[j] = record[2]
-        v = kern.cylinder_volume(
-            (model.params[kern.IV_OPEN] + model.params[kern.IV_DUR]) % (4 * math.pi), model.params
-        )
-        latch[j, 1] = record[1] * kern.R_GAS * model.engine.manifolds.intake_temperature / v
-        latch[j, 2] = v
-        latch[j, 3] = model.engine.manifolds.intake_temperature
+    """Engine state [ω, masses, temperatures] and cylinder data at θ = 0 from the steady cycle."""
+    mass, temperature, latch, residual, cyl = model.initial_cylinders(
+        maps.control(speed, u, True), speed
+    )
+    cyl[:, kern.U_FIRE] *= mask
+    y = np.concatenate([[speed], mass, temperature])
     return y, latch, residual, cyl
 
 

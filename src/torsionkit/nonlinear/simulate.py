@@ -410,29 +410,13 @@ def simulate(
     q0, v0 = static_coordinates(low, state)
     ncyl = engine.cylinders
     phases = np.array(engine.phases, float)
-    control = maps.control(man.initial_speed, u_first)
-    traces, record = emodel.cylinder_cycle(control, man.initial_speed)
     theta = float(low.engine_row @ q0)
-    y = np.zeros(2 * n + 2 * ncyl)
-    y[:n], y[n : 2 * n] = q0, v0
-    latch = np.zeros((ncyl, 4))
-    residual = np.full(ncyl, record[2])
-    controls = np.tile(control.vector(), (ncyl, 1))
+    mass, temperature, latch, residual, controls = emodel.initial_cylinders(
+        maps.control(man.initial_speed, u_first), man.initial_speed, theta
+    )
+    y = np.concatenate([q0, v0, mass, temperature])
     ivc = (emodel.params[ek.IV_OPEN] + emodel.params[ek.IV_DUR]) % (4 * math.pi)
     evc = (emodel.params[ek.EV_OPEN] + emodel.params[ek.EV_DUR]) % (4 * math.pi)
-    for c in range(ncyl):
-        local = (theta - phases[c]) % (4 * math.pi)
-        y[2 * n + c] = np.interp(local, traces[0], traces[3], period=4 * math.pi)
-        y[2 * n + ncyl + c] = np.interp(local, traces[0], traces[2], period=4 * math.pi)
-        latch[c] = (
-            record[0],
-            record[1]
-            * ek.R_GAS
-            * engine.manifolds.intake_temperature
-            / ek.cylinder_volume(ivc, emodel.params),
-            ek.cylinder_volume(ivc, emodel.params),
-            engine.manifolds.intake_temperature,
-        )
     mask = np.ones(ncyl)
     fric_w = np.array(engine.friction.speed, float)
     fric_t = np.array(engine.friction.torque, float)
