@@ -12,6 +12,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -224,14 +225,159 @@ class SimulationResult:
         return rows[:, [0, 3, 4, 5]]
 
 
-def _buffers(size: int, n: int, events: int = 200_000):
-    return (
-        np.zeros(size),
-        np.zeros((size, 2 * n)),
-        np.zeros(size),
-        np.zeros((events, 6)),
-        np.zeros(4, dtype=np.int64),
-    )
+class KernelEngine(NamedTuple):
+    """The engine arguments of the compiled integrator (arrays are updated in place by it).
+
+    ``params`` is the engine kernels' parameter array, ``controls`` [p_im, afr, start, duration,
+    firing] per cylinder, ``latch`` [fuel, p_ivc, V_ivc, T_ivc] per cylinder, ``residual`` the
+    residual mass per cylinder [kg], ``demand`` the controller's current controls, ``mask`` 0 for a
+    cylinder that never fires, ``friction_speed``/``friction_torque`` the friction table [rad/s],
+    [N·m], ``extra_torque`` the accessory pair torque [N·m], ``theta0`` the crank angle at q = 0
+    [rad], ``ivc``/``evc`` the valve-closing angles [rad].
+    """
+
+    params: NDArray
+    phases: NDArray
+    controls: NDArray
+    latch: NDArray
+    residual: NDArray
+    demand: NDArray
+    mask: NDArray
+    friction_speed: NDArray
+    friction_torque: NDArray
+    extra_torque: float
+    theta0: float
+    ivc: float
+    evc: float
+
+    @classmethod
+    def none(cls) -> KernelEngine:
+        """No engine (drivetrains under a prescribed torque)."""
+        empty = np.zeros(0)
+        return cls(
+            np.zeros(ek.N_PARAMS),
+            empty,
+            np.zeros((0, 5)),
+            np.zeros((0, 4)),
+            empty,
+            np.zeros(5),
+            empty,
+            np.array([0.0, 1e9]),
+            np.array([0.0, 0.0]),
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
+
+
+class _Run:
+    """Record buffers of the compiled integrator, and the chunks collected from them."""
+
+    def __init__(self, lowered: LoweredDrivetrain, size: int, events: int = 200_000):
+        n = lowered.n
+        self.lowered = lowered
+        self.rec_t = np.zeros(size)
+        self.rec_y = np.zeros((size, 2 * n))
+        self.rec_w = np.zeros(size)
+        self.ev = np.zeros((events, 6))
+        self.counters = np.zeros(4, dtype=np.int64)
+        self.chunks: list[tuple] = []
+        self.steps = self.rejected = 0
+        self.started = time.perf_counter()
+
+    def integrate(
+        self,
+        t,
+        y,
+        t_end,
+        theta_end,
+        engine: KernelEngine,
+        forcing_vector,
+        forcing,
+        tol: Tolerances,
+        h,
+        request: float = math.nan,
+    ):
+        """Run the compiled integrator once from ``t`` and keep what it recorded."""
+        low = self.lowered
+        self.counters[:] = 0
+        status, t, h = sk.integrate(
+            t,
+            y,
+            t_end,
+            theta_end,
+            low.n,
+            low.minv,
+            low.stiffness,
+            low.damping,
+            low.kinds,
+            low.coupling,
+            low.params,
+            low.road,
+            low.road_row,
+            low.engine_row,
+            engine.params,
+            engine.phases,
+            engine.controls,
+            engine.latch,
+            engine.residual,
+            engine.demand,
+            engine.mask,
+            engine.friction_speed,
+            engine.friction_torque,
+            engine.extra_torque,
+            engine.theta0,
+            forcing_vector,
+            forcing,
+            engine.ivc,
+            engine.evc,
+            tol.rtol,
+            tol.rtol_cylinder,
+            tol.atol_angle,
+            tol.atol_speed,
+            h,
+            tol.max_step,
+            self.rec_t,
+            self.rec_y,
+            self.rec_w,
+            self.ev,
+            self.counters,
+        )
+        r, ne = int(self.counters[0]), int(self.counters[1])
+        self.chunks.append(
+            (
+                self.rec_t[:r].copy(),
+                self.rec_y[:r].copy(),
+                self.rec_w[:r].copy(),
+                self.ev[:ne].copy(),
+                np.full(r, request),
+            )
+        )
+        self.steps += int(self.counters[2])
+        self.rejected += int(self.counters[3])
+        return status, t, h
+
+    def result(self, status: int, t: float, with_request: bool) -> SimulationResult:
+        """Check the final status and assemble the result."""
+        wall = time.perf_counter() - self.started
+        _check(status, t, self.lowered, self.rec_y, self.counters)
+        n = self.lowered.n
+        times, states, crank, events, requests = (list(x) for x in zip(*self.chunks, strict=True))
+        y_all = np.concatenate(states)
+        return SimulationResult(
+            self.lowered,
+            np.concatenate(times),
+            y_all[:, :n],
+            y_all[:, n:],
+            np.concatenate(crank),
+            np.concatenate(events),
+            self.steps,
+            self.rejected,
+            wall,
+            STATUS[max(status, 0)],
+            np.concatenate(requests) if with_request else np.zeros(0),
+        )
 
 
 def run_free(
@@ -263,81 +409,15 @@ def run_free(
     n = lowered.n
     y = np.concatenate([q0, v0]).astype(float)
     vec = np.zeros(n) if forcing_vector is None else np.asarray(forcing_vector, float)
-    size = min(int(duration / tolerances.max_step * 1.2) + 1000, 2_000_000)
-    rec_t, rec_y, rec_w, ev, counters = _buffers(size, n)
-    empty = np.zeros(0)
-    times, states, crank, events = [], [], [], []
-    steps = rejected = 0
+    run = _Run(lowered, min(int(duration / tolerances.max_step * 1.2) + 1000, 2_000_000))
+    engine = KernelEngine.none()
     t, h = 0.0, 1e-5
-    start = time.perf_counter()
-    while True:
-        counters[:] = 0
-        status, t, h = sk.integrate(
-            t,
-            y,
-            duration,
-            math.nan,
-            n,
-            lowered.minv,
-            lowered.stiffness,
-            lowered.damping,
-            lowered.kinds,
-            lowered.coupling,
-            lowered.params,
-            lowered.road,
-            lowered.road_row,
-            lowered.engine_row,
-            np.zeros(ek.N_PARAMS),
-            empty,
-            np.zeros((0, 5)),
-            np.zeros((0, 4)),
-            empty,
-            np.zeros(5),
-            empty,
-            np.array([0.0, 1e9]),
-            np.array([0.0, 0.0]),
-            0.0,
-            0.0,
-            vec,
-            np.asarray(forcing, float),
-            0.0,
-            0.0,
-            tolerances.rtol,
-            tolerances.rtol_cylinder,
-            tolerances.atol_angle,
-            tolerances.atol_speed,
-            h,
-            tolerances.max_step,
-            rec_t,
-            rec_y,
-            rec_w,
-            ev,
-            counters,
+    while True:  # a full record buffer (status 2) is emptied and the run goes on
+        status, t, h = run.integrate(
+            t, y, duration, math.nan, engine, vec, np.asarray(forcing, float), tolerances, h
         )
-        r, ne = int(counters[0]), int(counters[1])
-        times.append(rec_t[:r].copy())
-        states.append(rec_y[:r].copy())
-        crank.append(rec_w[:r].copy())
-        events.append(ev[:ne].copy())
-        steps += int(counters[2])
-        rejected += int(counters[3])
-        if status != 2:  # a full buffer is emptied and the run goes on
-            break
-    wall = time.perf_counter() - start
-    _check(status, t, lowered, rec_y, counters)
-    y_all = np.concatenate(states)
-    return SimulationResult(
-        lowered,
-        np.concatenate(times),
-        y_all[:, :n],
-        y_all[:, n:],
-        np.concatenate(crank),
-        np.concatenate(events),
-        steps,
-        rejected,
-        wall,
-        STATUS[status],
-    )
+        if status != 2:
+            return run.result(status, t, with_request=False)
 
 
 def _check(status, t, lowered, rec_y, counters) -> None:
@@ -417,21 +497,30 @@ def simulate(
     y = np.concatenate([q0, v0, mass, temperature])
     ivc = (emodel.params[ek.IV_OPEN] + emodel.params[ek.IV_DUR]) % (4 * math.pi)
     evc = (emodel.params[ek.EV_OPEN] + emodel.params[ek.EV_DUR]) % (4 * math.pi)
-    mask = np.ones(ncyl)
-    fric_w = np.array(engine.friction.speed, float)
-    fric_t = np.array(engine.friction.torque, float)
+    kernel = KernelEngine(
+        emodel.params,
+        phases,
+        controls,
+        latch,
+        residual,
+        np.zeros(5),
+        np.ones(ncyl),
+        np.array(engine.friction.speed, float),
+        np.array(engine.friction.torque, float),
+        0.0,
+        0.0,
+        ivc,
+        evc,
+    )
     isc = IdleSpeedControl(target=man.idle_target or engine.control.idle_speed)
     isc.feedforward = maps.request_for(isc.target, 0.0)
     cut = FuelCut(engine.control.fuel_cut_above, engine.control.fuel_resume_below)
     span = 4 * math.pi / ncyl
-    size = 400_000
-    rec_t, rec_y, rec_w, ev, counters = _buffers(size, n)
-    times, states, crank, events, requests = [], [], [], [], []
-    steps = rejected = 0
+    run = _Run(low, 400_000)
+    no_forcing = (np.zeros(n), np.zeros(4))
     t, h = 0.0, 1e-5
     measured = float(man.initial_speed)
     interval = span / measured
-    start = time.perf_counter()
     theta_target = theta + span
     status = 0
     while t < man.duration:
@@ -441,62 +530,16 @@ def simulate(
         idle = wanted is None or (wanted == 0.0 and fuel)
         u = isc.request(measured, interval) if idle else wanted
         fuel = cut.firing(measured, u)
-        demand = maps.control(measured, u, fuel).vector()
         acc = engine.accessories
         ac_on = man.air_conditioning_on_at is not None and t >= man.air_conditioning_on_at
-        extra = -(acc.alternator + (acc.air_conditioning if ac_on else 0.0))
-        counters[:] = 0
-        t_start = t
-        status, t, h = sk.integrate(
-            t,
-            y,
-            man.duration,
-            theta_target,
-            n,
-            low.minv,
-            low.stiffness,
-            low.damping,
-            low.kinds,
-            low.coupling,
-            low.params,
-            low.road,
-            low.road_row,
-            low.engine_row,
-            emodel.params,
-            phases,
-            controls,
-            latch,
-            residual,
-            demand,
-            mask,
-            fric_w,
-            fric_t,
-            extra,
-            0.0,
-            np.zeros(n),
-            np.zeros(4),
-            ivc,
-            evc,
-            tolerances.rtol,
-            tolerances.rtol_cylinder,
-            tolerances.atol_angle,
-            tolerances.atol_speed,
-            h,
-            tolerances.max_step,
-            rec_t,
-            rec_y,
-            rec_w,
-            ev,
-            counters,
+        segment = kernel._replace(
+            demand=maps.control(measured, u, fuel).vector(),
+            extra_torque=-(acc.alternator + (acc.air_conditioning if ac_on else 0.0)),
         )
-        r, ne = int(counters[0]), int(counters[1])
-        times.append(rec_t[:r].copy())
-        states.append(rec_y[:r].copy())
-        crank.append(rec_w[:r].copy())
-        events.append(ev[:ne].copy())
-        requests.append(np.full(r, u))
-        steps += int(counters[2])
-        rejected += int(counters[3])
+        t_start = t
+        status, t, h = run.integrate(
+            t, y, man.duration, theta_target, segment, *no_forcing, tolerances, h, request=u
+        )
         if status < 0:
             break
         if status == 1:
@@ -507,22 +550,7 @@ def simulate(
             progress(t)
         if man.stop_speed is not None and measured >= man.stop_speed:
             break
-    wall = time.perf_counter() - start
-    _check(status, t, low, rec_y, counters)
-    y_all = np.concatenate(states) if states else np.zeros((0, 2 * n))
-    return SimulationResult(
-        low,
-        np.concatenate(times),
-        y_all[:, :n],
-        y_all[:, n:],
-        np.concatenate(crank),
-        np.concatenate(events),
-        steps,
-        rejected,
-        wall,
-        STATUS[max(status, 0)],
-        np.concatenate(requests),
-    )
+    return run.result(status, t, with_request=True)
 
 
 def python_rhs(
@@ -537,11 +565,9 @@ def python_rhs(
     n = lowered.n
     vec = np.zeros(n) if forcing_vector is None else np.asarray(forcing_vector, float)
     drive = np.asarray(forcing, float)
-    empty = np.zeros(0)
-    no_engine = np.zeros(ek.N_PARAMS)
+    none = KernelEngine.none()
     out = np.zeros(2 * n)
     scratch = np.zeros(11 + 3 * n)
-    flat = (np.array([0.0, 1e9]), np.array([0.0, 0.0]))
 
     def f(t, y):
         sk.rhs(
@@ -557,12 +583,12 @@ def python_rhs(
             lowered.road,
             lowered.road_row,
             np.zeros(n),
-            no_engine,
-            empty,
-            np.zeros((0, 5)),
-            np.zeros((0, 4)),
-            flat[0],
-            flat[1],
+            none.params,
+            none.phases,
+            none.controls,
+            none.latch,
+            none.friction_speed,
+            none.friction_torque,
             0.0,
             0.0,
             vec,
