@@ -407,3 +407,16 @@ def test_linear_order_response_from_the_engine_model(engine, maps, model):
         for k, order in enumerate((2.0, 4.0)):
             expected = abs(state.total_harmonics[int(2 * order) - 1]) / (inertia * order * w)
             assert abs(result.response[0, k, s]) == pytest.approx(expected, rel=1e-9)
+
+
+def test_numpy_crank_functions_with_pin_offset_equal_the_kernels():
+    # The steady-state torque uses the numpy functions, the simulator the compiled ones.
+    r, lam, e = 0.04, 0.3, 0.002
+    theta = np.linspace(0, 4 * math.pi, 97)
+    for numpy_f, kernel_f in (
+        (piston_travel, kern.piston_travel),
+        (piston_lever, kern.piston_lever),
+        (piston_lever_derivative, kern.piston_lever_derivative),
+    ):
+        expected = [kernel_f(t, r, r / lam, e) for t in theta]
+        assert numpy_f(theta, r, lam, e) == pytest.approx(expected, rel=1e-12, abs=1e-15)

@@ -23,8 +23,13 @@ from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear import _engine_kernels as kern
-from torsionkit.nonlinear.crank import piston_lever, piston_lever_derivative
-from torsionkit.nonlinear.excitation import TorqueHarmonics, harmonics_of_trace
+from torsionkit.nonlinear.crank import piston_travel
+from torsionkit.nonlinear.excitation import (
+    TorqueHarmonics,
+    crank_torque_parts,
+    cylinder_torque,
+    harmonics_of_trace,
+)
 from torsionkit.toolkit.engine_spec import Engine
 
 RPM = math.pi / 30.0
@@ -265,14 +270,8 @@ class EngineModel:
         """
         e = self.engine
         traces, _ = self.cylinder_cycle(control, speed)
-        theta = traces[0]
-        area = 0.25 * math.pi * e.bore**2
-        volume = self.params[kern.VC] + area * _travel(
-            theta, e.crank_radius, e.conrod, e.pin_offset
-        )
-        work = _cycle_work(traces[1], volume)
-        acc = e.accessories
-        accessories = acc.alternator + (acc.air_conditioning if acc.air_conditioning_on else 0.0)
+        work = _cycle_work(traces[1], _volume(e, self.params[kern.VC], traces[0]))
+        accessories = _accessory_torque(e)
         return e.cylinders * work / (4 * math.pi) - e.friction_torque(speed) - accessories
 
     def steady_state(
@@ -306,32 +305,26 @@ class EngineModel:
             records.append(record)
         theta = np.arange(samples) * (4 * math.pi / samples)
         phases = np.array(e.phases)
-        pressure = np.zeros((n, samples))
-        gas = np.zeros(samples)
-        inertia = np.zeros(samples)
-        area = 0.25 * math.pi * e.bore**2
-        r, rod = e.crank_radius, e.conrod
-        for j in range(n):
-            local = np.mod(theta - phases[j], 4 * math.pi)
-            # Sample the cylinder's periodic trace at its own local angle (the grids coincide
-            # when phases are multiples of the step; otherwise linear interpolation).
-            p = np.interp(local, theta, pressure_local[j], period=4 * math.pi)
-            pressure[j] = p
-            lever = _lever(local, r, rod, e.pin_offset)
-            gas += (p - e.crankcase_pressure) * area * lever
-            inertia += (
-                -e.oscillating_mass
-                * lever
-                * _lever_derivative(local, r, rod, e.pin_offset)
-                * speed**2
-            )
-        volume = self.params[kern.VC] + area * _travel(theta, r, rod, e.pin_offset)
+        # Each cylinder's periodic trace at its own local angle (the grids coincide when the
+        # phases are multiples of the step; otherwise linear interpolation).
+        pressure = np.array(
+            [
+                np.interp(
+                    np.mod(theta - phases[j], 4 * math.pi),
+                    theta,
+                    pressure_local[j],
+                    period=4 * math.pi,
+                )
+                for j in range(n)
+            ]
+        )
+        gas, inertia = crank_torque_parts(e, theta, pressure, speed)
+        volume = _volume(e, self.params[kern.VC], theta)
         imep = np.array([_cycle_work(pressure_local[j], volume) for j in range(n)]) / e.displacement
         friction = e.friction_torque(speed)
         if accessories is None:
-            acc = e.accessories
-            accessories = acc.alternator + (acc.air_conditioning if acc.air_conditioning_on else 0)
-        single = self._single_cylinder_torque(pressure_local[0], theta, speed)
+            accessories = _accessory_torque(e)
+        single = cylinder_torque(e, theta, pressure_local[0], speed)
         harmonics = harmonics_of_trace(single, phases, max_order)
         total = harmonics_of_trace(gas + inertia, np.zeros(1), max_order).coefficients
         return SteadyState(
@@ -350,33 +343,17 @@ class EngineModel:
             displacement=e.total_displacement,
         )
 
-    def _single_cylinder_torque(self, pressure: NDArray, theta: NDArray, speed: float) -> NDArray:
-        e = self.engine
-        area = 0.25 * math.pi * e.bore**2
-        lever = _lever(theta, e.crank_radius, e.conrod, e.pin_offset)
-        second = _lever_derivative(theta, e.crank_radius, e.conrod, e.pin_offset)
-        gas = (pressure - e.crankcase_pressure) * area * lever
-        return gas - e.oscillating_mass * lever * second * speed**2
+
+def _volume(engine: Engine, clearance: float, theta: NDArray) -> NDArray:
+    """Cylinder volume over crank angles: clearance + A·x(θ). [m³]"""
+    travel = piston_travel(theta, engine.crank_radius, engine.rod_ratio, engine.pin_offset)
+    return clearance + 0.25 * math.pi * engine.bore**2 * travel
 
 
-def _lever(theta, r, rod, offset):
-    if offset == 0.0:
-        return piston_lever(theta, r, r / rod)
-    return np.array([kern.piston_lever(t, r, rod, offset) for t in np.atleast_1d(theta)])
-
-
-def _lever_derivative(theta, r, rod, offset):
-    if offset == 0.0:
-        return piston_lever_derivative(theta, r, r / rod)
-    return np.array([kern.piston_lever_derivative(t, r, rod, offset) for t in np.atleast_1d(theta)])
-
-
-def _travel(theta, r, rod, offset):
-    """Piston travel over an array of angles (pin offset e). [m]"""
-    theta = np.atleast_1d(np.asarray(theta, float))
-    top = np.sqrt((rod + r) ** 2 - offset**2)
-    u = r * np.sin(theta) - offset
-    return top - (r * np.cos(theta) + np.sqrt(rod * rod - u * u))
+def _accessory_torque(engine: Engine) -> float:
+    """Accessory load in the engine's default state: alternator, plus the A/C when on. [N·m]"""
+    acc = engine.accessories
+    return acc.alternator + (acc.air_conditioning if acc.air_conditioning_on else 0.0)
 
 
 def _cycle_work(pressure: NDArray, volume: NDArray) -> float:
@@ -431,33 +408,16 @@ def steady_state_from_trace(engine: Engine, trace, speed: float, max_order: floa
 
     Friction comes from the engine's table if it has one, else zero; IMEP from ∮p dV.
     """
-    from torsionkit.nonlinear.excitation import cylinder_torque
-
     n = engine.cylinders
-    samples = 7200
-    theta = np.linspace(0.0, 4 * math.pi, samples, endpoint=False)
+    theta = np.linspace(0.0, 4 * math.pi, 7200, endpoint=False)
     phases = np.array(engine.phases)
-    area = 0.25 * math.pi * engine.bore**2
-    r, rod = engine.crank_radius, engine.conrod
     pressure = np.array([trace.pressure(np.mod(theta - p, 4 * math.pi), speed) for p in phases])
-    gas = np.zeros(samples)
-    inertia = np.zeros(samples)
-    for j in range(n):
-        local = np.mod(theta - phases[j], 4 * math.pi)
-        lever = _lever(local, r, rod, engine.pin_offset)
-        gas += (pressure[j] - engine.crankcase_pressure) * area * lever
-        inertia += (
-            -engine.oscillating_mass
-            * lever
-            * _lever_derivative(local, r, rod, engine.pin_offset)
-            * speed**2
-        )
+    gas, inertia = crank_torque_parts(engine, theta, pressure, speed)
     clearance = (
         engine.displacement / (engine.compression_ratio - 1) if engine.compression_ratio else 0
     )
-    volume = clearance + area * _travel(theta, r, rod, engine.pin_offset)
     local_p = trace.pressure(theta, speed)
-    imep = np.full(n, _cycle_work(local_p, volume) / engine.displacement)
+    imep = np.full(n, _cycle_work(local_p, _volume(engine, clearance, theta)) / engine.displacement)
     single = cylinder_torque(engine, theta, local_p, speed)
     return SteadyState(
         speed=speed,

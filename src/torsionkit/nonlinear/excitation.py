@@ -97,31 +97,57 @@ def harmonics_of_trace(
     )
 
 
-def cylinder_torque(engine: Engine, theta: NDArray, pressure: NDArray, speed: float) -> NDArray:
-    """Torque of one cylinder from its pressure, with the oscillating inertia torque at ``speed``.
+def cylinder_torque_parts(
+    engine: Engine, theta: NDArray, pressure: NDArray, speed: float
+) -> tuple[NDArray, NDArray]:
+    """Gas and oscillating-inertia torque of one cylinder at its local crank angles.
 
     Parameters
     ----------
     engine : Engine
-        Geometry and oscillating mass.
+        Geometry (with pin offset) and oscillating mass.
     theta : ndarray
-        Crank angle from firing TDC. [rad]
+        The cylinder's crank angle from its firing TDC. [rad]
     pressure : ndarray
-        Cylinder pressure (absolute). [Pa]
+        Cylinder pressure (absolute) at those angles. [Pa]
     speed : float
         Constant crank speed. [rad/s]
 
     Returns
     -------
-    ndarray
-        Gas torque (p − p_crankcase)·A·x′ minus m·x′·x″·ω². [N·m]
+    gas, inertia : ndarray
+        (p − p_crankcase)·A·x′ and −m·x′·x″·ω². [N·m]
     """
-    r, lam = engine.crank_radius, engine.rod_ratio
-    area = 0.25 * np.pi * engine.bore**2
-    lever = piston_lever(theta, r, lam)
-    gas = (pressure - engine.crankcase_pressure) * area * lever
-    inertia = -engine.oscillating_mass * lever * piston_lever_derivative(theta, r, lam) * speed**2
+    r, lam, e = engine.crank_radius, engine.rod_ratio, engine.pin_offset
+    lever = piston_lever(theta, r, lam, e)
+    gas = (pressure - engine.crankcase_pressure) * 0.25 * np.pi * engine.bore**2 * lever
+    inertia = (
+        -engine.oscillating_mass * lever * piston_lever_derivative(theta, r, lam, e) * speed**2
+    )
+    return gas, inertia
+
+
+def cylinder_torque(engine: Engine, theta: NDArray, pressure: NDArray, speed: float) -> NDArray:
+    """Torque of one cylinder: gas plus oscillating inertia (cylinder_torque_parts). [N·m]"""
+    gas, inertia = cylinder_torque_parts(engine, theta, pressure, speed)
     return gas + inertia
+
+
+def crank_torque_parts(
+    engine: Engine, theta: NDArray, pressures: NDArray, speed: float
+) -> tuple[NDArray, NDArray]:
+    """Gas and inertia torque of all cylinders on the crank at crank angles ``theta`` [rad].
+
+    ``pressures`` [Pa] has one row per cylinder, sampled at ``theta`` (cylinder j at its local
+    angle θ − φ_j). Returns the summed gas and inertia torque. [N·m]
+    """
+    gas = np.zeros_like(np.asarray(theta, float))
+    inertia = np.zeros_like(gas)
+    for phase, pressure in zip(engine.phases, pressures, strict=True):
+        g, i = cylinder_torque_parts(engine, np.mod(theta - phase, 4 * np.pi), pressure, speed)
+        gas += g
+        inertia += i
+    return gas, inertia
 
 
 @dataclass(frozen=True)
