@@ -593,3 +593,153 @@ def test_result_save_and_load_round_trip(tmp_path, maps):
         rattle_metrics(again, "gear1.mesh", 0.2).impacts
         == rattle_metrics(run, "gear1.mesh", 0.2).impacts
     )
+
+
+# ---------------------------------------------------------------- clutch stick-slip
+
+
+def _clutch_pair(capacity=50.0, ratio_table=None):
+    from torsionkit.toolkit import Clutch
+
+    extra = {} if ratio_table is None else ratio_table
+    model = VehicleModel(
+        name="clutch-pair",
+        mounts="fixed",
+        components=(
+            Inertia(name="a", inertia=0.1),
+            Inertia(name="b", inertia=0.02),
+            Clutch(name="clutch", upstream="a", downstream="b", capacity=capacity, **extra),
+        ),
+    )
+    return lower(assemble(model, slip=True))
+
+
+def test_clutch_engagement_closed_form():
+    # Two inertias, 0.1 kg·m² at 100 rad/s and 0.02 kg·m² at rest, joined by a slipping clutch of
+    # 50 N·m: constant decelerations until the speeds meet at t* = Δω·J_eq/T, then locked at the
+    # momentum-conserving common speed; ½·J_eq·Δω² dissipated. The accelerations are constant,
+    # so the integrator is exact and the stick time is located to the bisection's precision.
+    low = _clutch_pair()
+    dt = low.drivetrain
+    v0 = np.array([100.0 if c == "a" else 0.0 for c in dt.coordinates])
+    res = run_free(low, np.zeros(low.n), v0, 0.1)
+    j1, j2, cap = 0.1, 0.02, 50.0
+    j_eq = j1 * j2 / (j1 + j2)
+    stick = res.friction_events("clutch")
+    assert stick.shape[0] == 1 and stick[0, 1] == 2  # sticks once, never breaks away
+    assert stick[0, 0] == pytest.approx(100.0 * j_eq / cap, abs=1e-9)
+    common = 100.0 * j1 / (j1 + j2)
+    np.testing.assert_allclose(res.dof_speed("a")[-1], common, rtol=1e-9)
+    np.testing.assert_allclose(res.dof_speed("b")[-1], common, rtol=1e-9)
+    energy0 = 0.5 * j1 * 100.0**2
+    energy1 = 0.5 * (j1 + j2) * common**2
+    assert energy0 - energy1 == pytest.approx(0.5 * j_eq * 100.0**2, rel=1e-9)
+    # While slipping, the recorded clutch torque is the capacity; stuck, no torque is needed.
+    slipping = res.time < stick[0, 0] - 1e-6
+    np.testing.assert_allclose(res.friction_torque[slipping, 0], cap, rtol=1e-12)
+    assert np.all(np.abs(res.friction_torque[res.time > stick[0, 0] + 1e-6, 0]) < 1e-6)
+
+
+def test_clutch_breakaway_closed_form():
+    # Locked pair, torque 100·sin(2πt) N·m on the light side: the clutch carries J_a/(J_a+J_b) of
+    # it and breaks away when that reaches its 50 N·m capacity, at sin(2πt) = 0.6. The breakaway
+    # is located on the step's linear interpolation of the transmitted torque and refined by the
+    # next steps; 1e-6 s is 1e-5 of the period.
+    low = _clutch_pair()
+    dt = low.drivetrain
+    force = dt.transform.T @ np.eye(len(dt.dofs))[dt.dof_index("b")]
+    res = run_free(
+        low, np.zeros(low.n), np.zeros(low.n), 0.2, force, (0.0, 100.0, 2 * math.pi, -math.pi / 2)
+    )
+    events = res.friction_events("clutch")
+    assert events[0, 1] == -2
+    assert events[0, 0] == pytest.approx(math.asin(0.6) / (2 * math.pi), abs=1e-6)
+    # The clutch torque before breakaway: J_a/(J_a+J_b)·T(t), with the sign of an element torque
+    # (positive resists b lagging a: here b is pulled ahead, so it is negative).
+    early = res.time < events[0, 0] - 1e-4
+    expected = -(0.1 / 0.12) * 100.0 * np.sin(2 * math.pi * res.time[early])
+    np.testing.assert_allclose(res.friction_torque[early, 0], expected, atol=1e-6 * 100.0)
+    # Slipping afterwards at the capacity, opposing the slip.
+    rate = res.speeds @ low.coupling[0]
+    after = (res.time > events[0, 0] + 1e-4) & (np.abs(rate) > 1e-3)
+    if len(events) > 1:
+        after &= res.time < events[1, 0] - 1e-4
+    np.testing.assert_allclose(res.friction_torque[after, 0], 50.0 * np.sign(rate[after]))
+
+
+def test_stuck_clutch_and_synchronizer_equal_the_locked_drivetrain():
+    # The stick-slip topology with the clutch and the 3rd-gear synchronizer stuck is the locked
+    # 3rd-gear drivetrain: at random states the physical accelerations agree to round-off
+    # (relative 1e-12 of the largest: the matrices differ only in the order of operations).
+    import dataclasses
+
+    from torsionkit.toolkit.modelfile import read_model
+
+    model = read_model("compact-fwd")
+    locked = lower(assemble(model, 3))
+    slip = lower(assemble(model, 3, slip=True))
+    p = slip.params.copy()
+    for k, name in enumerate(slip.names):
+        if slip.kinds[k] == sk.FRICTION:
+            on = name in ("clutch", "gear3.sync")
+            p[k, sk.F_MODE] = 1.0 if on else 0.0
+            p[k, sk.F_CAP] = math.inf if on else 0.0
+    slip = dataclasses.replace(slip, params=p)
+    ta, tb = locked.drivetrain.transform, slip.drivetrain.transform
+    order = [locked.drivetrain.dof_index(n) for n in slip.drivetrain.dof_names]
+    fa, fb = python_rhs(locked), python_rhs(slip)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = rng.normal(scale=1e-3, size=locked.n)
+        v = rng.normal(scale=1.0, size=locked.n)
+        qb = np.linalg.lstsq(tb, (ta @ q)[order], rcond=None)[0]
+        vb = np.linalg.lstsq(tb, (ta @ v)[order], rcond=None)[0]
+        acc_a = (ta @ fa(0.0, np.concatenate([q, v]))[locked.n :])[order]
+        acc_b = tb @ fb(0.0, np.concatenate([qb, vb]))[slip.n :]
+        np.testing.assert_allclose(acc_b, acc_a, atol=1e-12 * np.abs(acc_a).max())
+
+
+@pytest.fixture(scope="module")
+def shift_run():
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit.modelfile import read_model
+
+    return simulate(read_model("compact-fwd"), "shift-2-3")
+
+
+def test_shift_2_3_sequence(shift_run):
+    # The upshift of the bundled maneuver, event by event: the clutch slips as its engagement
+    # ramps down under the coast torque (0.55-0.65 s), the 2nd-gear dog is released at 0.7 s,
+    # the 3rd-gear synchronizer synchronizes between 0.8 s and the clutch re-engagement at 1.0 s
+    # and its dog then holds; the clutch sticks again before it is fully clamped (1.5 s).
+    from torsionkit.toolkit.topology import gearbox_gear_pair
+
+    r = shift_run
+    assert r.status == "reached the end time"
+    clutch = r.friction_events("clutch")
+    sync2 = r.friction_events("gear2.sync")
+    sync3 = r.friction_events("gear3.sync")
+    assert clutch[0, 1] == -2 and 0.55 < clutch[0, 0] < 0.65
+    assert sync2[0, 1] == -2 and 0.7 <= sync2[0, 0] < 0.72
+    assert sync3.shape[0] == 1 and sync3[0, 1] == 2 and 0.8 < sync3[0, 0] < 1.0
+    assert clutch[-1, 1] == 2 and 1.0 < clutch[-1, 0] < 1.5
+    # While synchronizing, the cone torque is the synchronizer capacity (20 N·m).
+    k3 = r.lowered.friction_names.index("gear3.sync")
+    syncing = (r.time > 0.81) & (r.time < sync3[0, 0] - 1e-4)
+    np.testing.assert_allclose(np.abs(r.friction_torque[syncing, k3]), 20.0)
+    # Synchronized: the free gear turns with its shaft (the stuck constraint holds to the
+    # integrator's speed tolerance), and the shafts turn at the 3rd gear ratio on average (the
+    # compliant mesh vibrates about it: 1.7 % peak, 1e-3 in the mean).
+    box = r.lowered.drivetrain.model.component("gearbox")
+    ratio = gearbox_gear_pair(box, 3).speed_ratio
+    after = r.time > sync3[0, 0] + 1e-3
+    sync_rate = r.speeds[after] @ r.lowered.coupling[r.lowered.names.index("gear3.sync")]
+    assert np.abs(sync_rate).max() < 1e-4
+    w_in, w_out = r.dof_speed("input_shaft")[after], r.dof_speed("output_shaft")[after]
+    assert np.mean(w_in) / np.mean(w_out) == pytest.approx(ratio, rel=1e-3)
+    # Clutch clamped again: engine and disc turn together; the engine follows the new gear.
+    late = r.time > clutch[-1, 0] + 1e-3
+    np.testing.assert_allclose(
+        r.dof_speed("engine")[late], r.dof_speed("clutch_disc")[late], rtol=1e-7
+    )
+    assert set(np.unique(r.gear)) == {0.0, 2.0, 3.0}

@@ -25,7 +25,7 @@ from torsionkit.nonlinear._engine_kernels import (
     cylinder_volume,
 )
 
-CONTACT, ISOLATOR, DRAG = 1, 2, 3
+CONTACT, ISOLATOR, DRAG, FRICTION = 1, 2, 3, 4
 MAX_STAGES = 4
 # Isolator parameter row: damping, stop_drive, stop_coast, stop_stiffness, stages, then per stage
 # stiffness, engage_drive, engage_coast (NaN: absent), hysteresis.
@@ -33,6 +33,19 @@ I_DAMP, I_STOP_D, I_STOP_C, I_STOP_K, I_N, I_STAGE = 0, 1, 2, 3, 4, 5
 EPS = I_STAGE + 4 * MAX_STAGES
 N_ELEMENT_PARAMS = EPS + 1
 V_EPS = 1e-2
+# Friction (clutch, synchronizer) parameter row: static capacity (may be inf: a dog engaged), mode
+# (1 stuck, 0 slipping), slip direction (±1, 0 while free), transmitted torque (written by the
+# right-hand side), table length, then (slip speed, dynamic/static ratio) pairs.
+F_CAP, F_MODE, F_DIR, F_TORQUE, F_N, F_TABLE = 0, 1, 2, 3, 4, 5
+MAX_FRICTION_TABLE = 7
+# Lock on sticking (a synchronizer whose dog teeth engage once synchronized: capacity → inf).
+F_LOCK = F_TABLE + 2 * MAX_FRICTION_TABLE
+# A stuck friction element is an exact constraint g·v̇ = −β·g·v (β damps the drift of the tiny
+# relative speed left by the integrator). [1/s]
+STICK_BETA = 100.0
+# Scratch layout: 11 cylinder slots, the oscillating inertia, then three work vectors of n.
+S_JOSC = 11
+S_WORK = 12
 
 
 @njit(cache=True)
@@ -78,14 +91,126 @@ def isolator_torque(delta, rate, p):
 
 
 @njit(cache=True)
+def slip_torque(rate, p):
+    """Torque of a slipping friction element: capacity · ratio(|slip speed|) · direction. [N·m]"""
+    cap = p[F_CAP]
+    if cap <= 0.0 or p[F_DIR] == 0.0:
+        return 0.0
+    nt = int(p[F_N])
+    ratio = 1.0
+    if nt > 1:
+        speed = abs(rate)
+        ratio = p[F_TABLE + 2 * nt - 1]
+        if speed <= p[F_TABLE]:
+            ratio = p[F_TABLE + 1]
+        else:
+            for k in range(nt - 1):
+                x0 = p[F_TABLE + 2 * k]
+                x1 = p[F_TABLE + 2 * k + 2]
+                if speed <= x1:
+                    y0 = p[F_TABLE + 2 * k + 1]
+                    y1 = p[F_TABLE + 2 * k + 3]
+                    ratio = y0 + (y1 - y0) * (speed - x0) / (x1 - x0)
+                    break
+    elif nt == 1:
+        ratio = p[F_TABLE + 1]
+    return cap * ratio * p[F_DIR]
+
+
+@njit(cache=True)
+def _mass_solve(minv, engine_row, extra_inertia, eb, mb, x, out):
+    """Set out = M(θ)⁻¹·x, M(θ) = M_base + J_osc·b·bᵀ (Sherman-Morrison; mb = M_base⁻¹·b)."""
+    n = x.size
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += minv[i, j] * x[j]
+        out[i] = acc
+    if extra_inertia > 0.0:
+        ea = 0.0
+        for i in range(n):
+            ea += engine_row[i] * out[i]
+        shift = extra_inertia * ea / (1.0 + extra_inertia * eb)
+        for i in range(n):
+            out[i] -= mb[i] * shift
+
+
+@njit(cache=True)
+def _solve_small(a, b):
+    """Solve a·x = b in place (b becomes x) by Gaussian elimination; False when singular."""
+    m = b.size
+    for c in range(m):
+        piv = c
+        for r in range(c + 1, m):
+            if abs(a[r, c]) > abs(a[piv, c]):
+                piv = r
+        if not abs(a[piv, c]) > 1e-300:
+            return False
+        if piv != c:
+            for k in range(m):
+                a[c, k], a[piv, k] = a[piv, k], a[c, k]
+            b[c], b[piv] = b[piv], b[c]
+        for r in range(c + 1, m):
+            f = a[r, c] / a[c, c]
+            for k in range(c, m):
+                a[r, k] -= f * a[c, k]
+            b[r] -= f * b[c]
+    for c in range(m - 1, -1, -1):
+        acc = b[c]
+        for k in range(c + 1, m):
+            acc -= a[c, k] * b[k]
+        b[c] = acc / a[c, c]
+    return True
+
+
+@njit(cache=True)
+def _constrained(minv, engine_row, extra_inertia, eb, mb, g, stuck, m, v, a, beta):
+    """Impose the stuck friction elements on accelerations ``a``; return their torques.
+
+    Solves (G·M⁻¹·Gᵀ)·λ = G·a + β·G·v and sets a ← a − M⁻¹·Gᵀ·λ, so that G·a = −β·G·v. The torques
+    λ are NaN when the stuck set is singular (redundant locks).
+    """
+    n = a.size
+    bcols = np.zeros((m, n))
+    smat = np.zeros((m, m))
+    lam = np.zeros(m)
+    col = np.zeros(n)
+    for k in range(m):
+        for j in range(n):
+            col[j] = g[stuck[k], j]
+        _mass_solve(minv, engine_row, extra_inertia, eb, mb, col, bcols[k])
+    for r in range(m):
+        acc = 0.0
+        rate = 0.0
+        for j in range(n):
+            acc += g[stuck[r], j] * a[j]
+            rate += g[stuck[r], j] * v[j]
+        lam[r] = acc + beta * rate
+        for k in range(m):
+            acc = 0.0
+            for j in range(n):
+                acc += g[stuck[r], j] * bcols[k, j]
+            smat[r, k] = acc
+    if not _solve_small(smat, lam):
+        lam[:] = np.nan
+        return lam
+    for k in range(m):
+        for j in range(n):
+            a[j] -= bcols[k, j] * lam[k]
+    return lam
+
+
+@njit(cache=True)
 def element_torque(kind, delta, rate, p):
-    """Torque of one nonlinear element row. [N·m]"""
+    """Torque of one nonlinear element row (a stuck friction element's: by the caller). [N·m]"""
     if kind == CONTACT:
         return contact_torque(delta, rate, p[0], p[1], p[2])
     if kind == ISOLATOR:
         return isolator_torque(delta, rate, p)
     if kind == DRAG:
         return p[0] * math.tanh(rate / p[EPS]) + p[1] * rate
+    if kind == FRICTION:
+        return slip_torque(rate, p)
     return 0.0
 
 
@@ -124,12 +249,12 @@ def rhs(
     """
     q = y[:n]
     v = y[n : 2 * n]
-    # Workspace: past the 11 cylinder slots of ``scratch`` when the caller made room (the
-    # integrator does), else fresh arrays.
-    if scratch.size >= 11 + 3 * n:
-        f = scratch[11 : 11 + n]
-        a = scratch[11 + n : 11 + 2 * n]
-        mb = scratch[11 + 2 * n : 11 + 3 * n]
+    # Workspace: past the cylinder slots of ``scratch`` when the caller made room (the integrator
+    # does), else fresh arrays.
+    if scratch.size >= S_WORK + 3 * n:
+        f = scratch[S_WORK : S_WORK + n]
+        a = scratch[S_WORK + n : S_WORK + 2 * n]
+        mb = scratch[S_WORK + 2 * n : S_WORK + 3 * n]
     else:
         f = np.zeros(n)
         a = np.zeros(n)
@@ -141,14 +266,20 @@ def rhs(
         for j in range(n):
             acc -= k_lin[i, j] * q[j] + c_lin[i, j] * v[j]
         f[i] = acc
-    # Nonlinear elements.
+    # Nonlinear elements; stuck friction elements are constraints, imposed after the mass solve.
+    n_stuck = 0
     for e in range(kinds.size):
+        if kinds[e] == FRICTION and ep[e, F_MODE] > 0.5:
+            n_stuck += 1
+            continue
         delta = 0.0
         rate = 0.0
         for j in range(n):
             delta += g[e, j] * q[j]
             rate += g[e, j] * v[j]
         tau = element_torque(kinds[e], delta, rate, ep[e])
+        if kinds[e] == FRICTION:
+            ep[e, F_TORQUE] = tau
         for j in range(n):
             f[j] -= g[e, j] * tau
     # Road load on the vehicle coordinate.
@@ -189,28 +320,123 @@ def rhs(
         for j in range(n):
             f[j] += engine_row[j] * torque
     # Accelerations: M(θ) = M_base + J_osc(θ)·b·bᵀ, solved by Sherman-Morrison on M_base⁻¹.
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += minv[i, j] * f[j]
-        a[i] = acc
+    eb = 0.0
     if extra_inertia > 0.0:
-        eb = 0.0
-        ea = 0.0
         for i in range(n):
             acc = 0.0
             for j in range(n):
                 acc += minv[i, j] * engine_row[j]
             mb[i] = acc
             eb += engine_row[i] * acc
-            ea += engine_row[i] * a[i]
-        shift = extra_inertia * ea / (1.0 + extra_inertia * eb)
-        for i in range(n):
-            a[i] -= mb[i] * shift
+    if scratch.size > S_JOSC:
+        scratch[S_JOSC] = extra_inertia
+    _mass_solve(minv, engine_row, extra_inertia, eb, mb, f, a)
+    if n_stuck > 0:
+        stuck = np.zeros(n_stuck, dtype=np.int64)
+        m = 0
+        for e in range(kinds.size):
+            if kinds[e] == FRICTION and ep[e, F_MODE] > 0.5:
+                stuck[m] = e
+                m += 1
+        lam = _constrained(
+            minv, engine_row, extra_inertia, eb, mb, g, stuck, n_stuck, v, a, STICK_BETA
+        )
+        for k in range(n_stuck):
+            ep[stuck[k], F_TORQUE] = lam[k]
     for i in range(n):
         out[i] = v[i]
         out[n + i] = a[i]
     return omega
+
+
+@njit(cache=True)
+def _project_stuck(n, minv, engine_row, extra_inertia, kinds, g, ep, y):
+    """Remove the relative speed of every stuck friction element.
+
+    A momentum-conserving plastic impulse, v ← v − M⁻¹·Gᵀ·μ with G·v = 0 after it.
+    """
+    m = 0
+    for e in range(kinds.size):
+        if kinds[e] == FRICTION and ep[e, F_MODE] > 0.5:
+            m += 1
+    if m == 0:
+        return
+    stuck = np.zeros(m, dtype=np.int64)
+    m = 0
+    for e in range(kinds.size):
+        if kinds[e] == FRICTION and ep[e, F_MODE] > 0.5:
+            stuck[m] = e
+            m += 1
+    mb = np.zeros(n)
+    eb = 0.0
+    if extra_inertia > 0.0:
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += minv[i, j] * engine_row[j]
+            mb[i] = acc
+            eb += engine_row[i] * acc
+    v = y[n : 2 * n].copy()
+    _constrained(minv, engine_row, extra_inertia, eb, mb, g, stuck, m, np.zeros(n), v, 0.0)
+    for j in range(n):
+        y[n + j] = v[j]
+
+
+@njit(cache=True)
+def _friction_update(
+    t, y, n, kinds, g, ep, fresh, minv, engine_row, extra_inertia, dy, ev, counters
+):
+    """Switch friction elements between stuck and slipping at the state ``y`` (derivative ``dy``).
+
+    Stuck → slipping when the transmitted torque exceeds the capacity (direction: its sign);
+    slipping → stuck when the slip speed has reached zero (its relative speed is then removed);
+    an element released or freed in this pass (``fresh`` = 1) does not stick again in it.
+    Records events [t, element, +2 stick / −2 slip, δ̇, δ̈, τ]. Returns the number of switches,
+    or −1 when the event buffer is full.
+    """
+    changed = 0
+    for e in range(kinds.size):
+        if kinds[e] != FRICTION:
+            continue
+        rate = 0.0
+        accel = 0.0
+        for j in range(n):
+            rate += g[e, j] * y[n + j]
+            accel += g[e, j] * dy[n + j]
+        cap = ep[e, F_CAP]
+        kind = 0.0
+        if ep[e, F_MODE] > 0.5:
+            lam = ep[e, F_TORQUE]
+            if cap <= 0.0 or abs(lam) > cap:
+                ep[e, F_MODE] = 0.0
+                ep[e, F_DIR] = 0.0 if cap <= 0.0 else (1.0 if lam > 0.0 else -1.0)
+                fresh[e] = 1
+                kind = -2.0
+        elif cap <= 0.0:
+            ep[e, F_DIR] = 0.0  # free: no direction until a capacity is applied again
+        elif fresh[e] == 0:
+            if ep[e, F_DIR] == 0.0 and rate != 0.0:
+                ep[e, F_DIR] = 1.0 if rate > 0.0 else -1.0  # capacity applied while slipping
+                changed += 1
+            elif ep[e, F_DIR] * rate <= 0.0:
+                ep[e, F_MODE] = 1.0
+                if ep[e, F_LOCK] > 0.5:
+                    ep[e, F_CAP] = math.inf
+                _project_stuck(n, minv, engine_row, extra_inertia, kinds, g, ep, y)
+                kind = 2.0
+        if kind != 0.0:
+            changed += 1
+            ne = counters[1]
+            if ne >= ev.shape[0]:
+                return -1
+            ev[ne, 0] = t
+            ev[ne, 1] = e
+            ev[ne, 2] = kind
+            ev[ne, 3] = rate
+            ev[ne, 4] = accel
+            ev[ne, 5] = ep[e, F_TORQUE]
+            counters[1] += 1
+    return changed
 
 
 # Dormand-Prince 5(4) tableau.
@@ -280,6 +506,7 @@ def integrate(
     rec_t,
     rec_y,
     rec_w,
+    rec_f,
     ev,
     counters,
 ):
@@ -290,8 +517,11 @@ def integrate(
     Contact entries and exits are located on a cubic Hermite interpolant of the step, and the step
     is redone with its size cut to land just past them. Each cylinder latches its fuel and
     the controller's ``demand`` at intake valve closing. Records every accepted step into
-    ``rec_*`` and every contact event into ``ev`` rows [t, element, +1 entry / −1 exit, δ̇, δ̈, τ].
-    ``counters`` = [records, events, steps, rejected] is updated in place.
+    ``rec_*`` (``rec_f``: the torque of each friction element) and every event into ``ev`` rows
+    [t, element, kind, δ̇, δ̈, τ]: kind +1 contact entry, −1 exit, +2 friction sticks, −2 slips.
+    A friction element's breakaway (transmitted torque reaching the capacity) and sticking (slip
+    speed reaching zero) are located like contact events; its mode is switched at the state just
+    past them. ``counters`` = [records, events, steps, rejected] is updated in place.
 
     Returns (status, t, h): status 0 reached t_end, 1 reached theta_end, 2 a buffer is full,
     −1 the state became non-finite or non-physical, −2 the step size underflowed.
@@ -299,7 +529,7 @@ def integrate(
     size = y.size
     ncyl = phases.size
     k = np.zeros((7, size))
-    scratch = np.zeros(11 + 3 * n)
+    scratch = np.zeros(S_WORK + 3 * n)
     y_new = np.zeros(size)
     y_err = np.zeros(size)
     tmp = np.zeros(size)
@@ -337,6 +567,56 @@ def integrate(
         k[0],
         scratch,
     )
+    released = np.zeros(n_el, dtype=np.int64)
+    nf = 0
+    for e in range(n_el):
+        if kinds[e] == FRICTION:
+            nf += 1
+    fric = np.zeros(nf, dtype=np.int64)
+    nf = 0
+    for e in range(n_el):
+        if kinds[e] == FRICTION:
+            fric[nf] = e
+            nf += 1
+    for _ in range(2 * n_el + 1):
+        if nf == 0:
+            break
+        switched = _friction_update(
+            t, y, n, kinds, g, ep, released, minv, engine_row, scratch[S_JOSC], k[0], ev, counters
+        )
+        if switched < 0:
+            return 2, t, h
+        if switched == 0:
+            break
+        rhs(
+            t,
+            y,
+            n,
+            minv,
+            k_lin,
+            c_lin,
+            kinds,
+            g,
+            ep,
+            road,
+            road_row,
+            engine_row,
+            eng_p,
+            phases,
+            controls,
+            latch,
+            fric_w,
+            fric_t,
+            extra_torque,
+            theta0,
+            forcing_vec,
+            forcing,
+            k[0],
+            scratch,
+        )
+    lam0 = np.zeros(n_el)
+    for e in range(n_el):
+        lam0[e] = ep[e, F_TORQUE]
     retry = False
     while True:
         if t >= t_end:
@@ -430,6 +710,37 @@ def integrate(
                     else:
                         hi = mid
                 cut = min(cut, hi)
+        for e in range(n_el):
+            cap = ep[e, F_CAP]
+            if kinds[e] != FRICTION or cap <= 0.0:
+                continue
+            if ep[e, F_MODE] > 0.5:
+                lam1 = ep[e, F_TORQUE]  # the last stage is evaluated at the step's end
+                if abs(lam1) > cap:
+                    target = cap if lam1 > 0.0 else -cap
+                    den = lam1 - lam0[e]
+                    frac = (target - lam0[e]) / den if den != 0.0 else 1.0
+                    cut = min(cut, min(max(frac, 0.0), 1.0))
+            elif ep[e, F_DIR] != 0.0:
+                d = ep[e, F_DIR]
+                r0 = 0.0
+                r1 = 0.0
+                a0 = 0.0
+                a1 = 0.0
+                for j in range(n):
+                    r0 += d * g[e, j] * y[n + j]
+                    r1 += d * g[e, j] * y_new[n + j]
+                    a0 += d * g[e, j] * k[0, n + j]
+                    a1 += d * g[e, j] * k[6, n + j]
+                if r0 > 0.0 >= r1:
+                    lo, hi = 0.0, 1.0
+                    for _ in range(60):
+                        mid = 0.5 * (lo + hi)
+                        if _hermite(r0, a0, r1, a1, h, mid) > 0.0:
+                            lo = mid
+                        else:
+                            hi = mid
+                    cut = min(cut, hi)
         if ncyl > 0 and theta_end == theta_end:
             th0 = theta0
             th1 = theta0
@@ -520,6 +831,57 @@ def integrate(
             k[0],
             scratch,
         )
+        if nf > 0:
+            for e in range(n_el):
+                released[e] = 0
+            for _ in range(2 * n_el + 1):
+                switched = _friction_update(
+                    t,
+                    y,
+                    n,
+                    kinds,
+                    g,
+                    ep,
+                    released,
+                    minv,
+                    engine_row,
+                    scratch[S_JOSC],
+                    k[0],
+                    ev,
+                    counters,
+                )
+                if switched < 0:
+                    return 2, t, h
+                if switched == 0:
+                    break
+                omega = rhs(
+                    t,
+                    y,
+                    n,
+                    minv,
+                    k_lin,
+                    c_lin,
+                    kinds,
+                    g,
+                    ep,
+                    road,
+                    road_row,
+                    engine_row,
+                    eng_p,
+                    phases,
+                    controls,
+                    latch,
+                    fric_w,
+                    fric_t,
+                    extra_torque,
+                    theta0,
+                    forcing_vec,
+                    forcing,
+                    k[0],
+                    scratch,
+                )
+            for e in range(n_el):
+                lam0[e] = ep[e, F_TORQUE]
         r = counters[0]
         if r < rec_t.size:
             rec_t[r] = t
@@ -527,6 +889,8 @@ def integrate(
                 rec_y[r, i] = y[i]
             rec_w[r] = omega
             counters[0] += 1
+            for k_f in range(nf):
+                rec_f[r, k_f] = ep[fric[k_f], F_TORQUE]
         for e in range(n_el):
             if kinds[e] != CONTACT:
                 continue

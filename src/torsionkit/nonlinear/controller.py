@@ -414,3 +414,23 @@ class FuelCut:
         elif speed < self.resume_below:
             self.active = False
         return not self.active
+
+
+@dataclass
+class SpeedDriver(IdleSpeedControl):
+    """A driver following a vehicle-speed target: PI on the torque request, with anti-windup.
+
+    Parameters
+    ----------
+    target : float
+        Vehicle-speed target. [m/s]
+    proportional : float
+        Request per speed error. [1/(m/s)]
+    integral : float
+        Request per integrated speed error. [1/m]
+    feedforward : float
+        Request at the start. [-]
+    """
+
+    proportional: float = 0.15
+    integral: float = 0.05

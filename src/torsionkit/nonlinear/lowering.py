@@ -20,7 +20,7 @@ from torsionkit.nonlinear import _sim_kernels as sk
 from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import Vehicle
 from torsionkit.toolkit.laws import IsolatorTable
-from torsionkit.toolkit.topology import ContactLaw, DragLaw, LinearLaw
+from torsionkit.toolkit.topology import ContactLaw, DragLaw, FrictionLaw, LinearLaw
 
 GRAVITY = 9.80665
 
@@ -38,7 +38,7 @@ class LoweredDrivetrain:
     stiffness, damping : ndarray
         Constant linear stiffness and damping (reduced). [N·m/rad], [N·m·s/rad]
     kinds : ndarray
-        Kind of each nonlinear element (CONTACT, ISOLATOR, DRAG).
+        Kind of each nonlinear element (CONTACT, ISOLATOR, DRAG, FRICTION).
     coupling : ndarray
         Reduced coupling row of each nonlinear element.
     params : ndarray
@@ -68,6 +68,13 @@ class LoweredDrivetrain:
     def n(self) -> int:
         """Number of reduced coordinates."""
         return self.minv.shape[0]
+
+    @property
+    def friction_names(self) -> tuple[str, ...]:
+        """Names of the friction elements (clutches, synchronizers), in element order."""
+        return tuple(
+            name for name, kind in zip(self.names, self.kinds, strict=True) if kind == sk.FRICTION
+        )
 
 
 def lower(
@@ -133,6 +140,17 @@ def lower(
         elif isinstance(law, DragLaw):
             kinds.append(sk.DRAG)
             row[:2] = (law.coulomb, law.viscous)
+        elif isinstance(law, FrictionLaw):
+            if len(law.slip_speed) > sk.MAX_FRICTION_TABLE:
+                raise ConfigurationError(
+                    f"friction element {e.name!r}: at most {sk.MAX_FRICTION_TABLE} points in its "
+                    "friction table in the simulator"
+                )
+            kinds.append(sk.FRICTION)
+            row[sk.F_CAP], row[sk.F_MODE], row[sk.F_DIR] = law.capacity, 1.0, 0.0
+            row[sk.F_N] = len(law.slip_speed)
+            for k, (w, r) in enumerate(zip(law.slip_speed, law.friction_ratio, strict=True)):
+                row[sk.F_TABLE + 2 * k : sk.F_TABLE + 2 * k + 2] = (w, r)
         else:  # pragma: no cover - every law is handled above
             raise ConfigurationError(f"element {e.name!r}: no simulator law for {e.kind!r}")
         rows.append(g)
@@ -170,8 +188,21 @@ def lower(
 
 
 def static_coordinates(lowered: LoweredDrivetrain, state) -> tuple[NDArray, NDArray]:
-    """Return the initial q and v of an operating state: element deflections, mean speeds."""
+    """Return the initial q and v of an operating state: element deflections, mean speeds.
+
+    A stick-slip drivetrain takes the state of the locked configuration it was solved in (every
+    physical DOF's angle and speed), which holds its stuck clutches and synchronizers closed.
+    """
     dt = lowered.drivetrain
+    if dt.slip and not state.drivetrain.slip:
+        src = state.drivetrain
+        q_src, v_src = static_coordinates(lower(src), state)
+        x = src.transform @ q_src
+        xd = src.transform @ v_src
+        order = [src.dof_index(name) for name in dt.dof_names]
+        q = np.linalg.lstsq(dt.transform, x[order], rcond=None)[0]
+        v = np.linalg.lstsq(dt.transform, xd[order], rcond=None)[0]
+        return q, v
     rows, targets = [], []
     for e in dt.elements:
         if e.kind == "drag":

@@ -2,11 +2,15 @@
 
 A maneuver names the gear, the initial engine speed, the duration, and what the driver does: a
 time table of the normalized torque request (linear between points), or idle speed control
-(``request = None``) with its target; optionally an A/C schedule and a stop speed.
+(``request = None``) with its target; optionally time tables of the gear (held from each time
+on), the clutch engagement (0 open … 1 clamped, linear), the idle-control engine-speed target and
+a vehicle-speed target (a driver controller then sets the request), an A/C schedule and a stop
+speed. Files in this form: :mod:`torsionkit.nonlinear.maneuver_file`.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -44,6 +48,18 @@ class Maneuver:
         Vehicle speed at t = 0 in neutral. [m/s]
     phases : tuple of (str, float)
         Named phases by start time, for rattle metrics per phase. [s]
+    gear_times, gear_values : tuple
+        Gear schedule: gear ``gear_values[k]`` (int or "neutral") from ``gear_times[k]`` on; empty:
+        ``gear`` throughout. [s]
+    clutch_times, clutch_values : tuple of float
+        Clutch engagement (0 open … 1 clamped, linear between points); empty: clamped. [s], [-]
+    speed_target_times, speed_target_values : tuple of float
+        Engine-speed target of idle speed control (linear); empty: ``idle_target``. [s], [rad/s]
+    vehicle_target_times, vehicle_target_values : tuple of float
+        Vehicle-speed target (linear); a driver controller sets the request to follow it. [s],
+        [m/s]
+    description : str
+        What the maneuver does.
     """
 
     name: str
@@ -57,6 +73,80 @@ class Maneuver:
     stop_speed: float | None = None
     vehicle_speed: float = 0.0
     phases: tuple[tuple[str, float], ...] = (("all", 0.0),)
+    gear_times: tuple[float, ...] = ()
+    gear_values: tuple[int | str, ...] = ()
+    clutch_times: tuple[float, ...] = ()
+    clutch_values: tuple[float, ...] = ()
+    speed_target_times: tuple[float, ...] = ()
+    speed_target_values: tuple[float, ...] = ()
+    vehicle_target_times: tuple[float, ...] = ()
+    vehicle_target_values: tuple[float, ...] = ()
+    description: str = ""
+
+    def __post_init__(self):
+        tables = {
+            "request": (self.request_times, self.request_values),
+            "gear": (self.gear_times, self.gear_values),
+            "clutch": (self.clutch_times, self.clutch_values),
+            "engine_speed_target": (self.speed_target_times, self.speed_target_values),
+            "vehicle_speed_target": (self.vehicle_target_times, self.vehicle_target_values),
+        }
+        for label, (times, values) in tables.items():
+            if len(times) != len(values):
+                raise ConfigurationError(
+                    f"maneuver {self.name!r}: {label} has {len(times)} times and "
+                    f"{len(values)} values"
+                )
+            if any(b < a for a, b in itertools.pairwise(times)):
+                raise ConfigurationError(
+                    f"maneuver {self.name!r}: {label} times must not decrease: {list(times)}"
+                )
+        if any(not 0.0 <= c <= 1.0 for c in self.clutch_values):
+            raise ConfigurationError(
+                f"maneuver {self.name!r}: clutch engagement must lie in [0, 1]: "
+                f"{list(self.clutch_values)}"
+            )
+        if self.clutch_values and self.clutch_at(0.0) != 1.0:
+            raise ConfigurationError(
+                f"maneuver {self.name!r}: the clutch must be clamped (1) at t = 0: the run starts "
+                f"from the static equilibrium of its first instant; got {self.clutch_at(0.0)}"
+            )
+        if self.gear_values and self.gear_at(0.0) != self.gear:
+            raise ConfigurationError(
+                f"maneuver {self.name!r}: the gear table starts in {self.gear_at(0.0)!r}, "
+                f"the maneuver's gear is {self.gear!r}"
+            )
+
+    @property
+    def shifts(self) -> bool:
+        """True when the clutch or the gear changes: the run needs the stick-slip topology."""
+        return bool(self.clutch_values) or len(set(self.gear_values) | {self.gear}) > 1
+
+    def gear_at(self, t: float) -> int | str:
+        """Return the gear selected at time ``t`` [s]."""
+        gear = self.gear
+        for start, value in zip(self.gear_times, self.gear_values, strict=True):
+            if t >= start:
+                gear = value
+        return gear
+
+    def clutch_at(self, t: float) -> float:
+        """Clutch engagement at time ``t`` [s] (1: clamped). [-]"""
+        if not self.clutch_times:
+            return 1.0
+        return float(np.interp(t, self.clutch_times, self.clutch_values))
+
+    def speed_target(self, t: float) -> float | None:
+        """Idle-control engine-speed target at time ``t`` [s]. [rad/s]"""
+        if self.speed_target_times:
+            return float(np.interp(t, self.speed_target_times, self.speed_target_values))
+        return self.idle_target
+
+    def vehicle_target(self, t: float) -> float | None:
+        """Vehicle-speed target at time ``t`` [s], if any. [m/s]"""
+        if not self.vehicle_target_times:
+            return None
+        return float(np.interp(t, self.vehicle_target_times, self.vehicle_target_values))
 
     def request(self, t: float) -> float | None:
         """Driver request at time ``t`` [s]; None means idle speed control."""
@@ -120,14 +210,35 @@ BUNDLED_MANEUVERS: dict[str, Maneuver] = {
             idle_target=850 * RPM,
             phases=(("fuel resumes", 0.0), ("idle control", 4.0)),
         ),
+        # torsionkit's own: an upshift 2 → 3 under part load, with clutch slip and synchronizer.
+        Maneuver(
+            "shift-2-3",
+            2,
+            3000 * RPM,
+            3.0,
+            (0.0, 0.5, 0.6, 1.3, 1.6),
+            (0.5, 0.5, 0.0, 0.0, 0.5),
+            idle_target=850 * RPM,
+            phases=(("2nd", 0.0), ("shift", 0.5), ("engagement", 1.0), ("3rd", 1.6)),
+            gear_times=(0.0, 0.7, 0.8),
+            gear_values=(2, "neutral", 3),
+            clutch_times=(0.0, 0.55, 0.65, 1.0, 1.5),
+            clutch_values=(1.0, 1.0, 0.0, 0.0, 1.0),
+            description="2nd at 3000 rpm, request 0.5; tip-out, clutch open, shift to 3rd through "
+            "the synchronizer, clutch re-engaged with slip, tip-in",
+        ),
     )
 }
 
 
 def maneuver(name: str | Maneuver) -> Maneuver:
-    """Return a bundled maneuver by name (or pass a Maneuver through)."""
+    """Return a bundled maneuver by name, read a maneuver file (``*.toml``), or pass one through."""
     if isinstance(name, Maneuver):
         return name
+    if str(name).endswith(".toml"):
+        from torsionkit.nonlinear.maneuver_file import read_maneuver
+
+        return read_maneuver(name)
     try:
         return BUNDLED_MANEUVERS[name]
     except KeyError:

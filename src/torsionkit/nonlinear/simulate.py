@@ -88,6 +88,11 @@ class SimulationResult:
         How the run ended.
     request : ndarray
         Torque request per step (empty without an engine). [-]
+    friction_torque : ndarray
+        Torque of each friction element (clutch, synchronizers) per step, shape (steps,
+        friction elements), in the order of ``lowered.friction_names``. [N·m]
+    gear : ndarray
+        Selected gear per step (0: neutral; empty without a maneuver). [-]
     """
 
     lowered: LoweredDrivetrain
@@ -101,6 +106,8 @@ class SimulationResult:
     wall_time: float
     status: str
     request: NDArray = field(default_factory=lambda: np.zeros(0))
+    friction_torque: NDArray = field(default_factory=lambda: np.zeros((0, 0)))
+    gear: NDArray = field(default_factory=lambda: np.zeros(0))
 
     def dof_angle(self, name: str) -> NDArray:
         """Angle of physical DOF ``name`` vs time. [rad]"""
@@ -138,6 +145,11 @@ class SimulationResult:
         data = {"time_s": self.time, "crank_speed_rad_s": self.crank_speed}
         if self.request.size == self.time.size:
             data["request"] = self.request
+        if self.gear.size == self.time.size:
+            data["gear"] = self.gear
+        if self.friction_torque.shape[0] == self.time.size:
+            for k, name in enumerate(self.lowered.friction_names):
+                data[f"torque_{name}"] = self.friction_torque[:, k]
         for k, name in enumerate(names):
             data[f"q_{name}"] = self.coordinates[:, k]
         for k, name in enumerate(names):
@@ -161,6 +173,7 @@ class SimulationResult:
             "model": model_to_dict(dt.model),
             "gear": dt.gear,
             "mounts": dt.mounts,
+            "slip": dt.slip,
             "steps": self.steps,
             "rejected_steps": self.rejected_steps,
             "wall_time_s": self.wall_time,
@@ -200,7 +213,7 @@ class SimulationResult:
         folder = Path(folder)
         meta = json.loads((folder / "result.json").read_text(encoding="utf-8"))
         model = model_from_dict(meta["model"], source=str(folder / "result.json"))
-        low = lower(assemble(model, meta["gear"], meta["mounts"]))
+        low = lower(assemble(model, meta["gear"], meta["mounts"], slip=meta.get("slip", False)))
         steps = pd.read_parquet(folder / "steps.parquet")
         events = pd.read_parquet(folder / "events.parquet").to_numpy()
         names = low.drivetrain.coordinates
@@ -216,13 +229,21 @@ class SimulationResult:
             wall_time=float(meta["wall_time_s"]),
             status=meta["status"],
             request=steps["request"].to_numpy() if "request" in steps else np.zeros(0),
+            friction_torque=steps[[f"torque_{n}" for n in low.friction_names]].to_numpy(),
+            gear=steps["gear"].to_numpy() if "gear" in steps else np.zeros(0),
         )
 
     def impacts(self, element: str) -> NDArray:
         """Contact entries of ``element``: rows [t, δ̇, δ̈, τ]."""
         k = self.lowered.names.index(element)
-        rows = self.events[(self.events[:, 1] == k) & (self.events[:, 2] > 0)]
+        rows = self.events[(self.events[:, 1] == k) & (self.events[:, 2] == 1)]
         return rows[:, [0, 3, 4, 5]]
+
+    def friction_events(self, element: str) -> NDArray:
+        """Stick (+2) and slip (−2) events of friction element ``element``: rows [t, kind, τ]."""
+        k = self.lowered.names.index(element)
+        rows = self.events[(self.events[:, 1] == k) & (np.abs(self.events[:, 2]) == 2)]
+        return rows[:, [0, 2, 5]]
 
 
 class KernelEngine(NamedTuple):
@@ -280,6 +301,8 @@ class _Run:
         self.rec_t = np.zeros(size)
         self.rec_y = np.zeros((size, 2 * n))
         self.rec_w = np.zeros(size)
+        self.rec_f = np.zeros((size, len(lowered.friction_names)))
+        self.params = lowered.params.copy()  # friction modes and capacities change in a run
         self.ev = np.zeros((events, 6))
         self.counters = np.zeros(4, dtype=np.int64)
         self.chunks: list[tuple] = []
@@ -298,6 +321,7 @@ class _Run:
         tol: Tolerances,
         h,
         request: float = math.nan,
+        gear: float = math.nan,
     ):
         """Run the compiled integrator once from ``t`` and keep what it recorded."""
         low = self.lowered
@@ -313,7 +337,7 @@ class _Run:
             low.damping,
             low.kinds,
             low.coupling,
-            low.params,
+            self.params,
             low.road,
             low.road_row,
             low.engine_row,
@@ -341,6 +365,7 @@ class _Run:
             self.rec_t,
             self.rec_y,
             self.rec_w,
+            self.rec_f,
             self.ev,
             self.counters,
         )
@@ -352,6 +377,8 @@ class _Run:
                 self.rec_w[:r].copy(),
                 self.ev[:ne].copy(),
                 np.full(r, request),
+                self.rec_f[:r].copy(),
+                np.full(r, gear),
             )
         )
         self.steps += int(self.counters[2])
@@ -363,7 +390,9 @@ class _Run:
         wall = time.perf_counter() - self.started
         _check(status, t, self.lowered, self.rec_y, self.counters)
         n = self.lowered.n
-        times, states, crank, events, requests = (list(x) for x in zip(*self.chunks, strict=True))
+        times, states, crank, events, requests, friction, gears = (
+            list(x) for x in zip(*self.chunks, strict=True)
+        )
         y_all = np.concatenate(states)
         return SimulationResult(
             self.lowered,
@@ -377,6 +406,8 @@ class _Run:
             wall,
             STATUS[max(status, 0)],
             np.concatenate(requests) if with_request else np.zeros(0),
+            np.concatenate(friction),
+            np.concatenate(gears) if with_request else np.zeros(0),
         )
 
 
@@ -410,6 +441,12 @@ def run_free(
     y = np.concatenate([q0, v0]).astype(float)
     vec = np.zeros(n) if forcing_vector is None else np.asarray(forcing_vector, float)
     run = _Run(lowered, min(int(duration / tolerances.max_step * 1.2) + 1000, 2_000_000))
+    # Friction elements start stuck where their two sides turn together, else slipping.
+    for k, kind in enumerate(lowered.kinds):
+        if kind == sk.FRICTION:
+            rate = float(lowered.coupling[k] @ v0)
+            run.params[k, sk.F_MODE] = 1.0 if rate == 0.0 else 0.0
+            run.params[k, sk.F_DIR] = float(np.sign(rate))
     engine = KernelEngine.none()
     t, h = 0.0, 1e-5
     while True:  # a full record buffer (status 2) is emptied and the run goes on
@@ -433,6 +470,60 @@ def _check(status, t, lowered, rec_y, counters) -> None:
     raise NumericalError(f"simulation stopped at t = {t:.6f} s: {STATUS[status]}{culprit}")
 
 
+class _FrictionSchedule:
+    """Capacities of the clutch and synchronizers along a maneuver (stick-slip topology).
+
+    The clutch holds up to its capacity times the engagement. The synchronizer of the selected
+    gear synchronizes with its cone capacity; once its gear is synchronized (stuck), the dog
+    teeth hold it (infinite capacity). The synchronizers of the other gears are free.
+    """
+
+    def __init__(self, lowered: LoweredDrivetrain, man):
+        self.man = man
+        self.rows: list[tuple[int, str, int | None, float]] = []
+        for k, (name, kind) in enumerate(zip(lowered.names, lowered.kinds, strict=True)):
+            if kind != sk.FRICTION:
+                continue
+            e = lowered.drivetrain.element(name)
+            capacity = float(lowered.params[k, sk.F_CAP])
+            if e.kind == "friction" and name.endswith(".sync"):
+                number = int(name.removeprefix("gear").removesuffix(".sync"))
+                self.rows.append((k, "sync", number, capacity))
+            else:
+                self.rows.append((k, "clutch", None, capacity))
+        for start, gear in zip(man.gear_times, man.gear_values, strict=True):
+            for _k, role, number, capacity in self.rows:
+                if role == "sync" and number == gear and capacity <= 0.0 and start > 0.0:
+                    raise ConfigurationError(
+                        f"maneuver {man.name!r} shifts into gear {gear} at {start} s, but the "
+                        "gearbox has no synchronizer_capacity"
+                    )
+
+    def initial(self, params: NDArray) -> None:
+        """Set the modes of the first instant: clutch clamped, the maneuver's gear engaged."""
+        for k, role, number, _capacity in self.rows:
+            engaged = role == "clutch" or number == self.man.gear
+            params[k, sk.F_MODE] = 1.0 if engaged else 0.0
+            params[k, sk.F_DIR] = 0.0
+        self.update(params, 0.0)
+
+    def update(self, params: NDArray, t: float) -> float:
+        """Set the capacities at time ``t`` [s]; return the selected gear (0 for neutral)."""
+        gear = self.man.gear_at(t)
+        for k, role, number, capacity in self.rows:
+            if role == "clutch":
+                params[k, sk.F_CAP] = capacity * self.man.clutch_at(t)
+                continue
+            params[k, sk.F_LOCK] = 1.0 if number == gear else 0.0
+            if number != gear:
+                params[k, sk.F_CAP] = 0.0
+            elif params[k, sk.F_MODE] > 0.5:
+                params[k, sk.F_CAP] = math.inf  # synchronized: the dog teeth are engaged
+            else:
+                params[k, sk.F_CAP] = capacity
+        return 0.0 if gear == "neutral" else float(gear)
+
+
 def simulate(
     model,
     maneuver,
@@ -442,6 +533,7 @@ def simulate(
     maps=None,
     progress=None,
     friction_regularization: float = sk.V_EPS,
+    slip: bool = False,
 ) -> SimulationResult:
     """Simulate ``model`` (with its engine and controller) through a maneuver.
 
@@ -465,9 +557,12 @@ def simulate(
         Called with the simulated time after each firing interval.
     friction_regularization : float
         ε of the regularized dry friction F·tanh(δ̇/ε). [rad/s]
+    slip : bool
+        Model the clutch and synchronizers as stick-slip friction elements even when the
+        maneuver neither shifts nor declutches (always so when it does).
     """
     from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
-    from torsionkit.nonlinear.controller import FuelCut, IdleSpeedControl, maps_for
+    from torsionkit.nonlinear.controller import FuelCut, IdleSpeedControl, SpeedDriver, maps_for
     from torsionkit.nonlinear.engine import EngineModel
     from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
     from torsionkit.toolkit.assembly import assemble
@@ -478,15 +573,17 @@ def simulate(
         raise ConfigurationError("simulate needs a model whose engine has a thermodynamic model")
     maps = maps or maps_for(engine)
     emodel = EngineModel(engine)
-    dt = assemble(model, man.gear, mounts)
+    locked = assemble(model, man.gear, mounts)
+    dt = assemble(model, man.gear, mounts, slip=True) if (slip or man.shifts) else locked
     low = lower(dt, friction_regularization=friction_regularization)
     n = low.n
+    frictions = _FrictionSchedule(low, man)
     # Quasi-static first instant.
     u0 = man.request(0.0)
     u_first = u0 if u0 is not None else maps.request_for(man.initial_speed, 0.0)
     torque0 = maps.torque(man.initial_speed, u_first)
     point = OperatingPoint(man.name, man.gear, man.initial_speed, torque0, man.vehicle_speed)
-    state = StaticSolver(dt).solve(point)
+    state = StaticSolver(locked).solve(point)
     q0, v0 = static_coordinates(low, state)
     ncyl = engine.cylinders
     phases = np.array(engine.phases, float)
@@ -512,11 +609,14 @@ def simulate(
         ivc,
         evc,
     )
-    isc = IdleSpeedControl(target=man.idle_target or engine.control.idle_speed)
+    isc = IdleSpeedControl(target=man.speed_target(0.0) or engine.control.idle_speed)
     isc.feedforward = maps.request_for(isc.target, 0.0)
+    v_target = man.vehicle_target(0.0)
+    driver = None if v_target is None else SpeedDriver(target=v_target, feedforward=u_first)
     cut = FuelCut(engine.control.fuel_cut_above, engine.control.fuel_resume_below)
     span = 4 * math.pi / ncyl
     run = _Run(low, 400_000)
+    frictions.initial(run.params)
     no_forcing = (np.zeros(n), np.zeros(4))
     t, h = 0.0, 1e-5
     measured = float(man.initial_speed)
@@ -525,9 +625,17 @@ def simulate(
     status = 0
     while t < man.duration:
         wanted = man.request(t)
+        if driver is not None:
+            driver.target = man.vehicle_target(t)
+            vehicle = float(y[n : 2 * n] @ low.road_row) * low.road[1]
+            wanted = driver.request(vehicle, interval)
         fuel = cut.firing(measured, 0.0 if wanted is None else wanted)
         # Idle speed control when the driver asks for nothing, or for zero once fuel is back on.
         idle = wanted is None or (wanted == 0.0 and fuel)
+        target = man.speed_target(t)
+        if target is not None and target != isc.target:
+            isc.target = target
+            isc.feedforward = maps.request_for(target, 0.0)
         u = isc.request(measured, interval) if idle else wanted
         fuel = cut.firing(measured, u)
         acc = engine.accessories
@@ -536,9 +644,19 @@ def simulate(
             demand=maps.control(measured, u, fuel).vector(),
             extra_torque=-(acc.alternator + (acc.air_conditioning if ac_on else 0.0)),
         )
+        gear = frictions.update(run.params, t)
         t_start = t
         status, t, h = run.integrate(
-            t, y, man.duration, theta_target, segment, *no_forcing, tolerances, h, request=u
+            t,
+            y,
+            man.duration,
+            theta_target,
+            segment,
+            *no_forcing,
+            tolerances,
+            h,
+            request=u,
+            gear=gear,
         )
         if status < 0:
             break
@@ -567,7 +685,8 @@ def python_rhs(
     drive = np.asarray(forcing, float)
     none = KernelEngine.none()
     out = np.zeros(2 * n)
-    scratch = np.zeros(11 + 3 * n)
+    scratch = np.zeros(sk.S_WORK + 3 * n)
+    params = lowered.params.copy()
 
     def f(t, y):
         sk.rhs(
@@ -579,7 +698,7 @@ def python_rhs(
             lowered.damping,
             lowered.kinds,
             lowered.coupling,
-            lowered.params,
+            params,
             lowered.road,
             lowered.road_row,
             np.zeros(n),

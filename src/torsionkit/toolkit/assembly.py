@@ -11,6 +11,7 @@ condensed by the analyses.
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
@@ -116,6 +117,9 @@ class Drivetrain:
         DOF each engine cylinder acts on.
     housing, vehicle : str or None
         Names of the housing and vehicle DOFs.
+    slip : bool
+        Clutches and synchronizers are friction elements (the simulator's stick-slip topology)
+        rather than rigid constraints.
     """
 
     model: VehicleModel
@@ -130,6 +134,7 @@ class Drivetrain:
     engine_dofs: tuple[str, ...]
     housing: str | None
     vehicle: str | None
+    slip: bool = False
 
     @cached_property
     def dof_names(self) -> tuple[str, ...]:
@@ -224,6 +229,7 @@ def assemble(
     mounts: str | None = None,
     *,
     source: str | None = None,
+    slip: bool = False,
 ) -> Drivetrain:
     """Assemble ``model`` with ``gear`` selected and the housing ``mounts`` (model defaults).
 
@@ -236,14 +242,30 @@ def assemble(
         or unconnected DOFs, parts with no inertia), with every problem found.
     """
     gear, mounts = _configuration(model, gear, mounts)
-    topo = expand(model, gear, mounts)
+    topo = expand(model, gear, mounts, slip=slip)
     problems = _reference_problems(topo)
     if problems:
         raise ModelError(source or model.name, problems)
     sense, sense_problems = _propagate_senses(topo)
     if sense_problems:
         raise ModelError(source or model.name, sense_problems)
-    return _build(model, topo, sense, source or model.name)
+    dt = _build(model, topo, sense, source or model.name)
+    if slip:
+        # Contact damping derives from each contact's two-inertia mode; take it from the locked
+        # configuration of ``gear`` so that a stuck clutch and synchronizer reproduce it exactly.
+        locked = {e.name: e.law for e in assemble(model, gear, mounts, source=source).elements}
+        dt = Drivetrain(
+            **{
+                **{f: getattr(dt, f) for f in dt.__dataclass_fields__},
+                "elements": tuple(
+                    dataclasses.replace(e, law=locked[e.name])
+                    if isinstance(e.law, ContactLaw) and e.name in locked
+                    else e
+                    for e in dt.elements
+                ),
+            }
+        )
+    return dt
 
 
 def _configuration(model: VehicleModel, gear, mounts) -> tuple[int | str | None, str]:
@@ -400,6 +422,7 @@ def _build(model: VehicleModel, topo: Topology, sense: dict[str, int], source: s
         engine_dofs=topo.engine_dofs,
         housing=topo.housing,
         vehicle=topo.vehicle,
+        slip=any(lk.kind == "friction" for lk in elements_raw),
     )
     return _resolve_contact_damping(drivetrain)
 

@@ -358,6 +358,9 @@ class Gearbox:
         Coulomb drag of a free gear on its shaft. [N·m]
     free_gear_drag_viscous : float
         Viscous drag of a free gear on its shaft. [N·m·s/rad]
+    synchronizer_capacity : float or None
+        Friction torque of a synchronizer cone while it synchronizes its free gear, referred to
+        the free gear's shaft; needed by maneuvers that shift gears. [N·m]
     """
 
     type: Literal["gearbox"] = "gearbox"
@@ -372,6 +375,7 @@ class Gearbox:
     damping_ratio: Ratio = 0.0
     free_gear_drag_coulomb: NonNegativeTorque = 0.0
     free_gear_drag_viscous: Damping = 0.0
+    synchronizer_capacity: PositiveTorque | None = None
 
     @model_validator(mode="after")
     def _gears(self):

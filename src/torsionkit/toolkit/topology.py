@@ -108,6 +108,25 @@ class DragLaw:
 
 
 @dataclass(frozen=True)
+class FrictionLaw:
+    """Parameters of a friction clutch or synchronizer cone (stick-slip in the simulator).
+
+    Parameters
+    ----------
+    capacity : float
+        Static torque capacity at full engagement. [N·m]
+    slip_speed : tuple of float
+        Slip speeds of the dynamic-friction table (increasing, from 0). [rad/s]
+    friction_ratio : tuple of float
+        Dynamic over static friction at each slip speed. [-]
+    """
+
+    capacity: float
+    slip_speed: tuple[float, ...] = (0.0,)
+    friction_ratio: tuple[float, ...] = (1.0,)
+
+
+@dataclass(frozen=True)
 class Link:
     """An element or a constraint between named DOFs, before senses are known.
 
@@ -119,7 +138,7 @@ class Link:
         Torque law or rigid relation.
     kind : str
         Element kinds: ``spring``, ``isolator``, ``contact``, ``mesh``, ``drag``, ``mount``,
-        ``tyre``.
+        ``tyre``, ``friction`` (a clutch or synchronizer that may slip: simulator only).
         Constraint kinds: ``lock``, ``clutch``, ``sync``, ``bypass``, ``gear``, ``differential``,
         ``ground``, ``rolling``.
     nodes : tuple of str
@@ -226,9 +245,14 @@ class Topology:
     grounded: tuple[str, ...] = field(default_factory=tuple)
 
 
-def expand(model: VehicleModel, gear: int | str | None, mounts: str) -> Topology:
+def expand(
+    model: VehicleModel, gear: int | str | None, mounts: str, *, slip: bool = False
+) -> Topology:
     """Expand ``model`` into DOFs and links with ``gear`` selected and the housing ``mounts``.
 
+    With ``slip``, clutches and synchronizers are friction elements (the simulator's stick-slip
+    state machine decides whether they hold) instead of rigid constraints, and every free gear is
+    a coordinate of its own; ``gear`` then only names the configuration of the initial state.
     Assumes the model passed the field validation; reference errors surface in the assembly.
     """
     dofs: list[Dof] = []
@@ -308,14 +332,19 @@ def expand(model: VehicleModel, gear: int | str | None, mounts: str) -> Topology
         elif isinstance(c, GearPair):
             links.append(_gear_link(c.name, c, c.name))
         elif isinstance(c, Gearbox):
-            new_dofs, new_links = _expand_gearbox(c, gear)
+            new_dofs, new_links = _expand_gearbox(c, gear, slip)
             dofs.extend(new_dofs)
             links.extend(new_links)
         elif isinstance(c, Drag):
             law = DragLaw(c.coulomb, c.viscous)
             links.append(Link(c.name, "element", "drag", (c.dof, c.relative_to), c.name, law=law))
         elif isinstance(c, Clutch):
-            if c.engaged:
+            if slip:
+                law = FrictionLaw(c.capacity, tuple(c.slip_speed), tuple(c.friction_ratio))
+                links.append(
+                    Link(c.name, "element", "friction", (c.upstream, c.downstream), c.name, law=law)
+                )
+            elif c.engaged:
                 links.append(
                     Link(
                         c.name,
@@ -408,7 +437,9 @@ def gearbox_gear_pair(box: Gearbox, number: int) -> GearPair:
     )
 
 
-def _expand_gearbox(box: Gearbox, gear: int | str | None) -> tuple[list[Dof], list[Link]]:
+def _expand_gearbox(
+    box: Gearbox, gear: int | str | None, slip: bool = False
+) -> tuple[list[Dof], list[Link]]:
     dofs: list[Dof] = []
     links: list[Link] = []
     for g in box.gears:
@@ -417,7 +448,16 @@ def _expand_gearbox(box: Gearbox, gear: int | str | None) -> tuple[list[Dof], li
         dofs.append(Dof(free, g.free_inertia, 0.0, box.name))
         pair = gearbox_gear_pair(box, g.number)
         links.append(_gear_link(pair.name, pair, box.name))
-        if gear == g.number:
+        if slip:
+            # The synchronizer cone (capacity while synchronizing; the simulator holds the dog
+            # engaged once the gear is synchronized) in parallel with the free gear's drag.
+            law = FrictionLaw(box.synchronizer_capacity or 0.0)
+            links.append(
+                Link(
+                    f"gear{g.number}.sync", "element", "friction", (shaft, free), box.name, law=law
+                )
+            )
+        if gear == g.number and not slip:
             links.append(
                 Link(
                     f"gear{g.number}.sync",
