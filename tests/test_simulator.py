@@ -626,7 +626,8 @@ def test_clutch_engagement_closed_form():
     j1, j2, cap = 0.1, 0.02, 50.0
     j_eq = j1 * j2 / (j1 + j2)
     stick = res.friction_events("clutch")
-    assert stick.shape[0] == 1 and stick[0, 1] == 2  # sticks once, never breaks away
+    assert stick.shape[0] == 1  # sticks once, never breaks away
+    assert stick[0, 1] == 2
     assert stick[0, 0] == pytest.approx(100.0 * j_eq / cap, abs=1e-9)
     common = 100.0 * j1 / (j1 + j2)
     np.testing.assert_allclose(res.dof_speed("a")[-1], common, rtol=1e-9)
@@ -719,10 +720,15 @@ def test_shift_2_3_sequence(shift_run):
     clutch = r.friction_events("clutch")
     sync2 = r.friction_events("gear2.sync")
     sync3 = r.friction_events("gear3.sync")
-    assert clutch[0, 1] == -2 and 0.55 < clutch[0, 0] < 0.65
-    assert sync2[0, 1] == -2 and 0.7 <= sync2[0, 0] < 0.72
-    assert sync3.shape[0] == 1 and sync3[0, 1] == 2 and 0.8 < sync3[0, 0] < 1.0
-    assert clutch[-1, 1] == 2 and 1.0 < clutch[-1, 0] < 1.5
+    assert clutch[0, 1] == -2
+    assert 0.55 < clutch[0, 0] < 0.65
+    assert sync2[0, 1] == -2
+    assert 0.7 <= sync2[0, 0] < 0.72
+    assert sync3.shape[0] == 1
+    assert sync3[0, 1] == 2
+    assert 0.8 < sync3[0, 0] < 1.0
+    assert clutch[-1, 1] == 2
+    assert 1.0 < clutch[-1, 0] < 1.5
     # While synchronizing, the cone torque is the synchronizer capacity (20 N·m).
     k3 = r.lowered.friction_names.index("gear3.sync")
     syncing = (r.time > 0.81) & (r.time < sync3[0, 0] - 1e-4)
