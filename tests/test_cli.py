@@ -126,3 +126,33 @@ def test_bad_arguments_exit_2():
     out = run("info")
     assert out.returncode == 2
     assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize(
+    ("name", "field", "value"),
+    [("bad_clutch.toml", "initial_speed", "40 Hz"), ("bad_times.toml", "request", "0.5 s")],
+)
+def test_bad_maneuver_files(tmp_path, name, field, value):
+    # A malformed maneuver file: exit 2, the file, the field and the value named, no traceback,
+    # nothing written.
+    path = Path(__file__).parent / "data" / "maneuvers" / name
+    out = run("simulate", "compact-fwd", "--maneuver", str(path), "-o", str(tmp_path / "run"))
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert str(path) in out.stderr
+    assert field in out.stderr
+    assert value in out.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_maneuver_file_reads_as_the_table_says():
+    from torsionkit.nonlinear.maneuvers import RPM, maneuver
+
+    man = maneuver(str(Path(__file__).parent / "data" / "maneuvers" / "shift-3-4.toml"))
+    assert man.gear == 3
+    assert man.initial_speed == pytest.approx(3500 * RPM)
+    assert man.gear_at(0.75) == "neutral"
+    assert man.gear_at(0.8) == 4
+    assert man.clutch_at(0.6) == pytest.approx(0.5)
+    assert man.request(1.45) == pytest.approx(0.25)
+    assert man.shifts

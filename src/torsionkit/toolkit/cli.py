@@ -199,7 +199,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument(
-        "--maneuver", required=True, help="idle-neutral, drive-sweep-3, tip-out-3 or coast-isc-3"
+        "--maneuver",
+        required=True,
+        help="a bundled maneuver (idle-neutral, drive-sweep-3, tip-out-3, coast-isc-3, "
+        "coast-idle-3, shift-2-3) or a maneuver file (*.toml: time tables of request, gear, "
+        "clutch and speed targets)",
     )
     p.add_argument("--duration", type=float, help="override the maneuver's duration [s]")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
@@ -673,6 +677,7 @@ def _run_simulate(args) -> int:
     from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
     from torsionkit.nonlinear.rattle import rattle_metrics
     from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.modelfile import read_model
 
     model = read_model(args.model)
@@ -681,6 +686,10 @@ def _run_simulate(args) -> int:
         if not args.duration > 0:
             raise ConfigurationError(f"--duration must be > 0 (got {args.duration!r})")
         man = dataclasses.replace(man, duration=args.duration)
+    known = assemble(model, man.gear, args.mounts)
+    signals = args.signals.split(",") if args.signals else list(known.dof_names)
+    for name in signals:
+        known.dof_index(name)  # unknown names are a clear error before the run
     bar = tqdm(
         total=round(man.duration * 1000),
         unit="ms",
@@ -700,9 +709,6 @@ def _run_simulate(args) -> int:
     finally:
         bar.close()
     dt = result.lowered.drivetrain
-    signals = args.signals.split(",") if args.signals else list(dt.dof_names)
-    for name in signals:
-        dt.dof_index(name)  # unknown names are a clear error before anything is written
     contacts = [
         n for n, k in zip(result.lowered.names, result.lowered.kinds, strict=True) if k == 1
     ]
@@ -731,6 +737,7 @@ def _run_simulate(args) -> int:
             }
             for n, m in metrics.items()
         },
+        "friction": _friction_summary(result),
     }
     windows = (
         pd.concat([m.windows for m in metrics.values()], ignore_index=True)
@@ -769,6 +776,29 @@ def _run_simulate(args) -> int:
         )
     print(f"written: {target}/summary.json, rattle_windows.csv, signals.csv, signals.parquet")
     return EXIT_OK
+
+
+def _friction_summary(result) -> dict:
+    """Per clutch and synchronizer: slip and stick events, slip time, dissipated energy."""
+    import numpy as np
+
+    low = result.lowered
+    out = {}
+    for k, name in enumerate(low.friction_names):
+        rate = result.speeds @ low.coupling[low.names.index(name)]
+        power = np.abs(result.friction_torque[:, k] * rate)
+        slipping = (np.abs(rate) > 1e-3) & (np.abs(result.friction_torque[:, k]) > 0.0)
+        dt = np.diff(result.time, prepend=result.time[0] if result.time.size else 0.0)
+        events = result.friction_events(name)
+        out[name] = {
+            "slips": int(np.sum(events[:, 1] == -2)),
+            "sticks": int(np.sum(events[:, 1] == 2)),
+            "slip_time_s": float(np.sum(dt[slipping])),
+            "dissipated_energy_j": float(np.trapezoid(power, result.time))
+            if result.time.size > 1
+            else 0.0,
+        }
+    return out
 
 
 def _run_examples(args) -> int:
