@@ -328,6 +328,12 @@ def test_cli_simulate_writes_summary_and_windows(tmp_path):
     assert (out / "signals.csv").read_text().splitlines()[0] == (
         "time_s,crank_speed_rpm,engine_speed_rad_s,hub_speed_rad_s"
     )
+    orders = (out / "orders.csv").read_text().splitlines()
+    assert orders[0] == (
+        "signal,order,window_start_rad,time_s,crank_speed_rad_s,amplitude,phase_rad,mean"
+    )
+    assert summary["orders"] == ["crank:2", "crank:4", "hub:2", "hub:4"]
+    assert len(orders) > 4 * 5  # 0.3 s at 2200 rpm: 11 revolutions, first and last dropped
     bad = subprocess.run(
         [
             sys.executable,
@@ -749,3 +755,104 @@ def test_shift_2_3_sequence(shift_run):
         r.dof_speed("engine")[late], r.dof_speed("clutch_disc")[late], rtol=1e-7
     )
     assert set(np.unique(r.gear)) == {0.0, 2.0, 3.0}
+
+
+def test_order_tracker_closed_form():
+    # x = 3 + 2·cos(2θ + 0.4) + 0.5·cos(4θ − 1) sampled at irregular steps of about 1° of an
+    # increasing crank angle, fed in uneven chunks. Linear interpolation between samples scales
+    # an order-k coefficient by sinc²(kΔθ/2) ≈ 1 − (kΔθ)²/12: 1.2e-4 for k = 2 and 4.9e-4 for
+    # k = 4 at Δθ = 1.1°, the tolerances below.
+    from torsionkit.nonlinear.fourier import OrderTracker
+
+    rng = np.random.default_rng(3)
+    steps = np.radians(rng.uniform(0.9, 1.1, 20_000))
+    theta = 0.3 + np.cumsum(steps)
+    t = theta / 200.0
+    x = 3 + 2 * np.cos(2 * theta + 0.4) + 0.5 * np.cos(4 * theta - 1.0)
+    states = np.column_stack([theta, x])
+    tracker = OrderTracker({"x": np.array([0.0, 1.0])}, np.array([1.0, 0.0]), (2.0, 4.0, 1.5))
+    cuts = np.sort(rng.choice(np.arange(1, theta.size), 40, replace=False))
+    for chunk in np.split(np.arange(theta.size), cuts):
+        tracker.feed(t[chunk], states[chunk])
+    out = tracker.result()
+    two, four, half = out[("x", 2.0)], out[("x", 4.0)], out[("x", 1.5)]
+    assert two.amplitude.size == int(theta[-1] // (2 * math.pi)) - 1
+    np.testing.assert_allclose(two.amplitude, 2.0, rtol=1.2e-4 * 1.5)
+    np.testing.assert_allclose(two.phase, 0.4, atol=1e-4)
+    np.testing.assert_allclose(four.amplitude, 0.5, rtol=4.9e-4 * 1.5)
+    np.testing.assert_allclose(four.phase, -1.0, atol=1e-4)
+    np.testing.assert_allclose(two.mean, 3.0, rtol=1e-6)
+    np.testing.assert_allclose(two.speed, 200.0, rtol=1e-9)
+    assert np.abs(half.amplitude).max() < 1e-3  # no order 1.5 in x (two-revolution windows)
+
+
+def test_on_the_fly_orders_equal_post_processing(shift_run):
+    # The orders computed during the run equal the crank-angle Fourier of the stored history
+    # (the post-processing interpolates to 2048 points a window: 1e-5 is its resolution).
+    from torsionkit.nonlinear.fourier import angle_fourier
+
+    r = shift_run
+    theta = r.crank_angle()
+    keep = np.concatenate([[True], np.diff(theta) > 0])
+    post = angle_fourier(theta[keep], r.crank_speed[keep], 2.0)
+    live = r.orders[("crank", 2.0)]
+    n = min(post.amplitude.size, live.amplitude.size)
+    assert n > 80
+    np.testing.assert_allclose(live.amplitude[:n], post.amplitude[:n], rtol=1e-5)
+    np.testing.assert_allclose(live.mean[:n], post.mean[:n], rtol=1e-7)
+
+
+def test_coasting_with_idle_speed_control_trace(maps):
+    # The paper's Fig. 10: coasting in gear (2nd here: the sheet's car takes over 20 s in 3rd)
+    # from above the fuel-cut speed with the request at zero. Fuel is cut (engine braking), fuel
+    # resumes when the segment-mean speed falls below 1200 rpm, the car coasts on with the
+    # throttle closed, and idle speed control catches the engine at 850 rpm. Measured: cut
+    # −129 rpm/s, fueled −40 rpm/s, resume at 1196 rpm, dip to 826 rpm, 855 rpm at 12.9 s.
+    from torsionkit.nonlinear.maneuvers import RPM, Maneuver
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    man = Maneuver("coast-isc-2", 2, 1300 * RPM, 13.0, (0.0,), (0.0,), idle_target=850 * RPM)
+    r = simulate(read_model("compact-fwd"), man, maps=maps)
+    tr = r.orders[("crank", 2.0)]
+    rpm = tr.mean / RPM
+    assert r.firing[0] == 0.0  # fuel cut on overrun above 1200 rpm
+    k = int(np.argmax(r.firing > 0.5))
+    t_resume = r.time[k]
+    # The sheet's cut and resume speeds are equal (no hysteresis band): fuel may toggle near
+    # 1200 rpm, but stays on once the engine is clearly below it.
+    below = r.time > tr.time[np.argmax(rpm < 1150)]
+    assert np.all(r.firing[below] == 1.0)
+    # Resumes within one firing interval (25 ms, about 3 rpm of deceleration) below 1200 rpm.
+    assert 1190 < np.interp(t_resume, tr.time, rpm) < 1200
+    cut = tr.time < t_resume
+    fueled = (tr.time > t_resume + 0.5) & (rpm > 900)
+    slope_cut = np.polyfit(tr.time[cut], rpm[cut], 1)[0]
+    slope_fueled = np.polyfit(tr.time[fueled], rpm[fueled], 1)[0]
+    assert slope_cut < 2 * slope_fueled < 0  # engine braking decelerates much harder
+    # Idle speed control acts only near its target and catches the engine without a stall dip.
+    assert np.interp(r.time[np.argmax(r.request > 0)], tr.time, rpm) < 870
+    assert rpm.min() > 0.95 * 850
+    assert abs(rpm[-1] - 850) < 0.02 * 850
+
+
+def test_plots_are_delegated_to_reports(shift_run, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from torsionkit.nonlinear.rattle import rattle_metrics
+
+    ax = shift_run.plot("speeds", dofs=["input_shaft"])
+    assert [line.get_label() for line in ax.get_lines()] == [
+        "crank (relative to block)",
+        "input_shaft",
+    ]
+    ax = shift_run.plot("orders", signal="crank", order=2.0, versus="speed")
+    np.testing.assert_allclose(
+        ax.get_lines()[0].get_ydata(), shift_run.orders[("crank", 2.0)].amplitude
+    )
+    ax = shift_run.plot("friction")
+    assert "clutch" in [line.get_label() for line in ax.get_lines()]
+    ax = rattle_metrics(shift_run, "gear4.mesh", 3.0).plot()
+    ax.figure.savefig(tmp_path / "rattle.png")
+    assert (tmp_path / "rattle.png").stat().st_size > 1000

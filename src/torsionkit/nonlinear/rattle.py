@@ -59,6 +59,12 @@ class RattleMetrics:
         """Number of impacts."""
         return int(self.impact_times.size)
 
+    def plot(self, ax=None):
+        """Draw the per-window impact power (:func:`torsionkit.reports.simulation_plots.rattle`)."""
+        from torsionkit.reports import simulation_plots
+
+        return simulation_plots.rattle(self, ax=ax)
+
     def rattle_index(self, start: float, end: float) -> float:
         """Mean impact power over [start, end). [W]"""
         if end <= start:

@@ -93,7 +93,53 @@ class SimulationResult:
         friction elements), in the order of ``lowered.friction_names``. [N·m]
     gear : ndarray
         Selected gear per step (0: neutral; empty without a maneuver). [-]
+    firing : ndarray
+        1 while the cylinders are fueled, 0 during fuel cut, per step (empty without an engine).
+    orders : dict
+        (signal, order) → :class:`~torsionkit.nonlinear.fourier.TrackedOrder`: the on-the-fly
+        Fourier analysis over crank-angle windows computed during the run.
     """
+
+    def plot(self, kind: str = "speeds", ax=None, **options):
+        """Draw the result with :mod:`torsionkit.reports.simulation_plots` and return the axis.
+
+        ``kind``: ``speeds`` (options ``dofs``), ``orders`` (``signal``, ``order``, ``versus`` =
+        "time" or "speed") or ``friction``.
+        """
+        from torsionkit.reports import simulation_plots
+
+        drawers = {
+            "speeds": simulation_plots.speeds,
+            "orders": simulation_plots.orders,
+            "friction": simulation_plots.friction,
+        }
+        if kind not in drawers:
+            raise ConfigurationError(f"unknown plot {kind!r}; choose from {', '.join(drawers)}")
+        return drawers[kind](self, ax=ax, **options)
+
+    def orders_table(self) -> pd.DataFrame:
+        """Return the tracked orders as one table (a row per signal, order and window)."""
+        frames = [
+            pd.DataFrame(
+                {
+                    "signal": tr.signal,
+                    "order": tr.order,
+                    "window_start_rad": tr.start,
+                    "time_s": tr.time,
+                    "crank_speed_rad_s": tr.speed,
+                    "amplitude": tr.amplitude,
+                    "phase_rad": tr.phase,
+                    "mean": tr.mean,
+                }
+            )
+            for tr in self.orders.values()
+        ]
+        columns = ["signal", "order", "window_start_rad", "time_s", "crank_speed_rad_s"]
+        return (
+            pd.concat(frames, ignore_index=True)
+            if frames
+            else pd.DataFrame(columns=[*columns, "amplitude", "phase_rad", "mean"])
+        )
 
     lowered: LoweredDrivetrain
     time: NDArray
@@ -108,6 +154,8 @@ class SimulationResult:
     request: NDArray = field(default_factory=lambda: np.zeros(0))
     friction_torque: NDArray = field(default_factory=lambda: np.zeros((0, 0)))
     gear: NDArray = field(default_factory=lambda: np.zeros(0))
+    orders: dict = field(default_factory=dict)
+    firing: NDArray = field(default_factory=lambda: np.zeros(0))
 
     def dof_angle(self, name: str) -> NDArray:
         """Angle of physical DOF ``name`` vs time. [rad]"""
@@ -147,6 +195,8 @@ class SimulationResult:
             data["request"] = self.request
         if self.gear.size == self.time.size:
             data["gear"] = self.gear
+        if self.firing.size == self.time.size:
+            data["firing"] = self.firing
         if self.friction_torque.shape[0] == self.time.size:
             for k, name in enumerate(self.lowered.friction_names):
                 data[f"torque_{name}"] = self.friction_torque[:, k]
@@ -194,6 +244,7 @@ class SimulationResult:
                     "torque_nm",
                 ],
             ).to_parquet(scratch / "events.parquet", index=False)
+            self.orders_table().to_parquet(scratch / "orders.parquet", index=False)
             if target.exists():
                 shutil.rmtree(target)
             scratch.rename(target)
@@ -231,6 +282,10 @@ class SimulationResult:
             request=steps["request"].to_numpy() if "request" in steps else np.zeros(0),
             friction_torque=steps[[f"torque_{n}" for n in low.friction_names]].to_numpy(),
             gear=steps["gear"].to_numpy() if "gear" in steps else np.zeros(0),
+            firing=steps["firing"].to_numpy() if "firing" in steps else np.zeros(0),
+            orders=_orders_from_table(pd.read_parquet(folder / "orders.parquet"))
+            if (folder / "orders.parquet").exists()
+            else {},
         )
 
     def impacts(self, element: str) -> NDArray:
@@ -244,6 +299,24 @@ class SimulationResult:
         k = self.lowered.names.index(element)
         rows = self.events[(self.events[:, 1] == k) & (np.abs(self.events[:, 2]) == 2)]
         return rows[:, [0, 2, 5]]
+
+
+def _orders_from_table(table: pd.DataFrame) -> dict:
+    from torsionkit.nonlinear.fourier import TrackedOrder
+
+    out = {}
+    for (signal, order), g in table.groupby(["signal", "order"], sort=False):
+        out[(signal, float(order))] = TrackedOrder(
+            signal,
+            float(order),
+            g["window_start_rad"].to_numpy(),
+            g["time_s"].to_numpy(),
+            g["crank_speed_rad_s"].to_numpy(),
+            g["amplitude"].to_numpy(),
+            g["phase_rad"].to_numpy(),
+            g["mean"].to_numpy(),
+        )
+    return out
 
 
 class KernelEngine(NamedTuple):
@@ -306,6 +379,7 @@ class _Run:
         self.ev = np.zeros((events, 6))
         self.counters = np.zeros(4, dtype=np.int64)
         self.chunks: list[tuple] = []
+        self.tracker = None  # an OrderTracker fed with every chunk, if set
         self.steps = self.rejected = 0
         self.started = time.perf_counter()
 
@@ -322,6 +396,7 @@ class _Run:
         h,
         request: float = math.nan,
         gear: float = math.nan,
+        firing: float = math.nan,
     ):
         """Run the compiled integrator once from ``t`` and keep what it recorded."""
         low = self.lowered
@@ -379,8 +454,11 @@ class _Run:
                 np.full(r, request),
                 self.rec_f[:r].copy(),
                 np.full(r, gear),
+                np.full(r, firing),
             )
         )
+        if self.tracker is not None:
+            self.tracker.feed(self.rec_t[:r], self.rec_y[:r])
         self.steps += int(self.counters[2])
         self.rejected += int(self.counters[3])
         return status, t, h
@@ -390,7 +468,7 @@ class _Run:
         wall = time.perf_counter() - self.started
         _check(status, t, self.lowered, self.rec_y, self.counters)
         n = self.lowered.n
-        times, states, crank, events, requests, friction, gears = (
+        times, states, crank, events, requests, friction, gears, firing = (
             list(x) for x in zip(*self.chunks, strict=True)
         )
         y_all = np.concatenate(states)
@@ -408,6 +486,8 @@ class _Run:
             np.concatenate(requests) if with_request else np.zeros(0),
             np.concatenate(friction),
             np.concatenate(gears) if with_request else np.zeros(0),
+            self.tracker.result() if self.tracker is not None else {},
+            np.concatenate(firing) if with_request else np.zeros(0),
         )
 
 
@@ -468,6 +548,40 @@ def _check(status, t, lowered, rec_y, counters) -> None:
         k = int(np.argmax(np.abs(lowered.coupling @ q)))
         culprit = f"; largest deformation in element {lowered.names[k]!r}"
     raise NumericalError(f"simulation stopped at t = {t:.6f} s: {STATUS[status]}{culprit}")
+
+
+def _order_tracker(low: LoweredDrivetrain, signals, orders, cylinders: int):
+    """Return the on-the-fly Fourier analysis of ``signals`` at ``orders`` (see simulate)."""
+    from torsionkit.nonlinear.fourier import OrderTracker
+
+    dt = low.drivetrain
+    n = low.n
+    if signals is None:
+        after = [e.downstream for e in dt.elements if e.kind == "isolator"]
+        signals = ("crank", *after[:1])
+    if orders is None:
+        orders = (cylinders / 2, float(cylinders))
+    bad = [k for k in orders if not (k > 0 and float(2 * k).is_integer())]
+    if bad:
+        raise ConfigurationError(f"orders must be positive multiples of 0.5; got {bad}")
+    rows = {}
+    for name in signals:
+        row = np.zeros(2 * n)
+        if name == "crank":
+            row[n:] = low.engine_row
+        elif name in dt.dof_names:
+            row[n:] = dt.transform[dt.dof_index(name)]
+        elif name in {e.name for e in dt.elements}:
+            row[:n] = dt.reduced_coupling(name)
+        else:
+            raise ConfigurationError(
+                f"no signal {name!r} to track: give 'crank', a DOF ({', '.join(dt.dof_names)}) "
+                f"or an element ({', '.join(e.name for e in dt.elements)})"
+            )
+        rows[name] = row
+    crank = np.zeros(2 * n)
+    crank[:n] = low.engine_row
+    return OrderTracker(rows, crank, orders)
 
 
 class _FrictionSchedule:
@@ -534,6 +648,8 @@ def simulate(
     progress=None,
     friction_regularization: float = sk.V_EPS,
     slip: bool = False,
+    order_signals: tuple[str, ...] | None = None,
+    orders: tuple[float, ...] | None = None,
 ) -> SimulationResult:
     """Simulate ``model`` (with its engine and controller) through a maneuver.
 
@@ -560,6 +676,12 @@ def simulate(
     slip : bool
         Model the clutch and synchronizers as stick-slip friction elements even when the
         maneuver neither shifts nor declutches (always so when it does).
+    order_signals : tuple of str, optional
+        Signals for the on-the-fly Fourier analysis: DOF names (their speed), element names
+        (their relative angle) or ``crank`` (crank speed relative to the block); default: the
+        engine and the DOF after the isolator.
+    orders : tuple of float, optional
+        Orders to track (default: the firing order and its double).
     """
     from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
     from torsionkit.nonlinear.controller import FuelCut, IdleSpeedControl, SpeedDriver, maps_for
@@ -616,6 +738,7 @@ def simulate(
     cut = FuelCut(engine.control.fuel_cut_above, engine.control.fuel_resume_below)
     span = 4 * math.pi / ncyl
     run = _Run(low, 400_000)
+    run.tracker = _order_tracker(low, order_signals, orders, ncyl)
     frictions.initial(run.params)
     no_forcing = (np.zeros(n), np.zeros(4))
     t, h = 0.0, 1e-5
@@ -657,6 +780,7 @@ def simulate(
             h,
             request=u,
             gear=gear,
+            firing=float(fuel),
         )
         if status < 0:
             break

@@ -208,6 +208,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the maneuver's duration [s]")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
     p.add_argument("--signals", help="comma-separated DOFs whose speed to store (default: all)")
+    p.add_argument(
+        "--orders", help="comma-separated engine orders to track on the fly (default: 2,4 for I4)"
+    )
+    p.add_argument(
+        "--order-signals",
+        dest="order_signals",
+        help="comma-separated signals to track: crank, DOF names (speed), element names (angle); "
+        "default: crank and the DOF after the isolator",
+    )
     p.add_argument("-o", "--output-dir", dest="output_dir", required=True, help="output folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_simulate)
@@ -704,8 +713,22 @@ def _run_simulate(args) -> int:
         bar.update(now - state["ms"])
         state["ms"] = now
 
+    orders = None
+    if args.orders:
+        try:
+            orders = tuple(float(k) for k in args.orders.split(","))
+        except ValueError:
+            raise ConfigurationError(f"--orders: not a list of numbers: {args.orders!r}") from None
+    order_signals = tuple(args.order_signals.split(",")) if args.order_signals else None
     try:
-        result = simulate(model, man, mounts=args.mounts, progress=progress)
+        result = simulate(
+            model,
+            man,
+            mounts=args.mounts,
+            progress=progress,
+            orders=orders,
+            order_signals=order_signals,
+        )
     finally:
         bar.close()
     dt = result.lowered.drivetrain
@@ -738,6 +761,7 @@ def _run_simulate(args) -> int:
             for n, m in metrics.items()
         },
         "friction": _friction_summary(result),
+        "orders": sorted({f"{sig}:{k:g}" for sig, k in result.orders}),
     }
     windows = (
         pd.concat([m.windows for m in metrics.values()], ignore_index=True)
@@ -755,6 +779,7 @@ def _run_simulate(args) -> int:
         windows.to_csv(scratch / "rattle_windows.csv", index=False)
         pd.DataFrame(table).to_csv(scratch / "signals.csv", index=False)
         pd.DataFrame(table).to_parquet(scratch / "signals.parquet", index=False)
+        result.orders_table().to_csv(scratch / "orders.csv", index=False)
         if target.exists():
             shutil.rmtree(target)
         scratch.rename(target)
@@ -774,7 +799,10 @@ def _run_simulate(args) -> int:
         print(
             f"  {n:<14} impacts {m['impacts']:6d}   {m['rattle_index'] * 1e3:.3f} | {phases_text}"
         )
-    print(f"written: {target}/summary.json, rattle_windows.csv, signals.csv, signals.parquet")
+    print(
+        f"written: {target}/summary.json, rattle_windows.csv, orders.csv, signals.csv, "
+        "signals.parquet"
+    )
     return EXIT_OK
 
 
