@@ -29,6 +29,7 @@ demo: $(STAMP)
 	$(BIN)/torsionkit engine compact-fwd --rpm 2000 --load 0.5
 	$(BIN)/torsionkit simulate compact-fwd --maneuver coast-idle-3 -o out/coast-idle-original --no-progress
 	$(BIN)/torsionkit simulate compact-fwd-modified --maneuver coast-idle-3 -o out/coast-idle-modified --no-progress
+	$(BIN)/torsionkit simulate compact-fwd --maneuver shift-2-3 -o out/shift-2-3 --no-progress
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -115,6 +115,38 @@ def versus_scipy() -> None:
     )
 
 
+def shift() -> None:
+    """shift-2-3 with clutch and synchronizer stick-slip, and the cost of the stick-slip topology.
+
+    The same 1 s in 3rd gear (request 0.5 from 2000 rpm) in the locked topology and in the
+    stick-slip topology with clutch and synchronizer stuck (constraints solved at every
+    evaluation), measured in one run.
+    """
+    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.nonlinear.maneuvers import Maneuver
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    model = read_model("compact-fwd")
+    maps = maps_for(model.engine)
+    run = simulate(model, "shift-2-3", maps=maps)
+    slips = sum(int(np.sum(run.friction_events(n)[:, 1] == -2)) for n in run.lowered.friction_names)
+    print(
+        f"shift-2-3: {run.time[-1]:.2f} s simulated in {run.wall_time:.2f} s wall, "
+        f"{run.steps} steps, {run.rejected_steps} rejected, {slips} breakaways/releases"
+    )
+    drive = Maneuver("drive-3", 3, 2000 * RPM, 1.0, (0.0,), (0.5,))
+    simulate(model, dataclasses.replace(drive, duration=0.01), maps=maps, slip=True)
+    locked = simulate(model, drive, maps=maps)
+    slip = simulate(model, drive, maps=maps, slip=True)
+    print(
+        f"1 s in 3rd: locked {locked.wall_time:.2f} s ({locked.steps} steps), stick-slip "
+        f"topology {slip.wall_time:.2f} s ({slip.steps} steps): ratio "
+        f"{slip.wall_time / locked.wall_time:.2f}"
+    )
+
+
 if __name__ == "__main__":
     coast()
+    shift()
     versus_scipy()
