@@ -1,0 +1,222 @@
+"""Fourier basis and alternating frequency-time (AFT) evaluation for harmonic balance.
+
+A periodic signal of the normalized time τ = ω·t (period 2π) is held as its real coefficients
+``[c0, a1, b1, a2, b2, …, aH, bH]``: x(τ) = c0 + Σ a_k·cos kτ + b_k·sin kτ. The nonlinear laws are
+evaluated at N equally spaced instants of the period and transformed back with the FFT; their
+Jacobian with respect to the coefficients is formed from the laws' local derivatives at the same
+instants (through the sampling and projection matrices), never by finite differences of the
+whole residual, so a piecewise-linear law's kinks are handled exactly at the sample level.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class FourierBasis:
+    """H harmonics sampled at N instants of the period.
+
+    Parameters
+    ----------
+    harmonics : int
+        Number of harmonics H of the base frequency. [-]
+    samples : int
+        Time samples N per period of the AFT (N > 2H; of the order of 1024 for H = 15-30 with
+        piecewise-linear laws). [-]
+    """
+
+    harmonics: int
+    samples: int
+
+    def __post_init__(self):
+        if self.harmonics < 1:
+            raise ValueError(f"harmonics must be >= 1 (got {self.harmonics})")
+        if self.samples <= 2 * self.harmonics:
+            raise ValueError(
+                f"samples ({self.samples}) must exceed twice the harmonics ({self.harmonics})"
+            )
+
+    @property
+    def size(self) -> int:
+        """Coefficients per signal, 2H + 1."""
+        return 2 * self.harmonics + 1
+
+    def doubled(self) -> FourierBasis:
+        """Return the same harmonics at twice the samples."""
+        return basis(self.harmonics, 2 * self.samples)
+
+    @cached_property
+    def _to_complex(self) -> NDArray:
+        """Q (4H+1 × 2H+1): complex exponential coefficients X_{−H…H} = Q·c, padded to ±2H."""
+        h = self.harmonics
+        q = np.zeros((4 * h + 1, self.size), complex)
+        mid = 2 * h
+        q[mid, 0] = 1.0
+        for k in range(1, h + 1):
+            q[mid + k, 2 * k - 1], q[mid + k, 2 * k] = 0.5, -0.5j
+            q[mid - k, 2 * k - 1], q[mid - k, 2 * k] = 0.5, 0.5j
+        return q
+
+    @cached_property
+    def _from_complex(self) -> NDArray:
+        """R (2H+1 × 2H+1 complex rows k = −H…H) mapping X_{−H…H} back to real c."""
+        h = self.harmonics
+        r = np.zeros((self.size, 2 * h + 1), complex)
+        r[0, h] = 1.0
+        for k in range(1, h + 1):
+            r[2 * k - 1, h + k], r[2 * k - 1, h - k] = 1.0, 1.0  # a = X_k + X_−k
+            r[2 * k, h + k], r[2 * k, h - k] = 1j, -1j  # b = i(X_k − X_−k)
+        return r
+
+    def multiplication(self, g: NDArray) -> NDArray:
+        """Matrices P·diag(g)·T (…, 2H+1, 2H+1) of sampled functions g (…, N), by the FFT.
+
+        The product's coefficients are the Toeplitz convolution of the discrete spectrum of g
+        (indices up to ±2H) with the operand's, exactly the sampled product's projection.
+        """
+        h = self.harmonics
+        spec = np.fft.rfft(np.asarray(g, float), axis=-1) / self.samples
+        full = np.concatenate([np.conj(spec[..., 2 * h : 0 : -1]), spec[..., : 2 * h + 1]], -1)
+        # Toeplitz over k, j in −H…H: G_{k−j}, index (k − j) + 2H into ``full``.
+        kk = np.arange(-h, h + 1)
+        index = (kk[:, None] - kk[None, :]) + 2 * h
+        toeplitz = full[..., index]
+        q = self._to_complex[h : 3 * h + 1]
+        return np.real(self._from_complex @ toeplitz @ q)
+
+    @cached_property
+    def tau(self) -> NDArray:
+        """Sampling instants of the normalized period. [rad]"""
+        return 2 * math.pi * np.arange(self.samples) / self.samples
+
+    @cached_property
+    def sampling(self) -> NDArray:
+        """Matrix T (N × 2H+1): signal samples = T · coefficients."""
+        k = np.arange(1, self.harmonics + 1)
+        t = np.empty((self.samples, self.size))
+        t[:, 0] = 1.0
+        t[:, 1::2] = np.cos(np.outer(self.tau, k))
+        t[:, 2::2] = np.sin(np.outer(self.tau, k))
+        return t
+
+    @cached_property
+    def projection(self) -> NDArray:
+        """Matrix P (2H+1 × N): coefficients = P · samples (the discrete Fourier projection)."""
+        p = self.sampling.T * (2.0 / self.samples)
+        p[0] *= 0.5
+        return p
+
+    @cached_property
+    def derivative(self) -> NDArray:
+        """Matrix D (2H+1 × 2H+1) of d/dτ on the coefficients."""
+        d = np.zeros((self.size, self.size))
+        for k in range(1, self.harmonics + 1):
+            d[2 * k - 1, 2 * k] = k  # a'_k = k·b_k
+            d[2 * k, 2 * k - 1] = -k  # b'_k = −k·a_k
+        return d
+
+    def to_time(self, coefficients: NDArray) -> NDArray:
+        """Return samples (…, N) of signals given by coefficients (…, 2H+1)."""
+        c = np.asarray(coefficients, float)
+        spec = np.zeros((*c.shape[:-1], self.samples // 2 + 1), complex)
+        spec[..., 0] = c[..., 0]
+        spec[..., 1 : self.harmonics + 1] = 0.5 * (c[..., 1::2] - 1j * c[..., 2::2])
+        return np.fft.irfft(spec * self.samples, n=self.samples, axis=-1)
+
+    def from_time(self, samples: NDArray) -> NDArray:
+        """Coefficients (…, 2H+1) of the first H harmonics of samples (…, N)."""
+        spec = np.fft.rfft(np.asarray(samples, float), axis=-1) / self.samples
+        out = np.empty((*spec.shape[:-1], self.size))
+        out[..., 0] = spec[..., 0].real
+        out[..., 1::2] = 2 * spec[..., 1 : self.harmonics + 1].real
+        out[..., 2::2] = -2 * spec[..., 1 : self.harmonics + 1].imag
+        return out
+
+    def amplitudes(self, coefficients: NDArray) -> NDArray:
+        """0-peak amplitude per harmonic k = 1…H, shape (…, H)."""
+        c = np.asarray(coefficients, float)
+        return np.hypot(c[..., 1::2], c[..., 2::2])
+
+    def phases(self, coefficients: NDArray) -> NDArray:
+        """Phase φ_k of A_k·cos(kτ + φ_k) per harmonic, shape (…, H). [rad]"""
+        c = np.asarray(coefficients, float)
+        return np.arctan2(-c[..., 2::2], c[..., 1::2])
+
+
+@functools.lru_cache(maxsize=64)
+def basis(harmonics: int, samples: int) -> FourierBasis:
+    """Return the (cached) basis of ``harmonics`` harmonics at ``samples`` samples."""
+    return FourierBasis(harmonics, samples)
+
+
+def aft(basis: FourierBasis, law, u: NDArray, omega: float, jacobian: bool = True):
+    """Evaluate element-wise nonlinear laws by AFT.
+
+    Parameters
+    ----------
+    basis : FourierBasis
+        The basis.
+    law : callable
+        ``law(x, v) -> (f, df_dx, df_dv)`` on sample arrays of shape (m, N): the torque of each
+        element at its coordinate x and rate v (d/dt), with the local derivatives.
+    u : ndarray
+        Coefficients of the m coordinates, shape (m, 2H+1).
+    omega : float
+        Base angular frequency (d/dt = ω·d/dτ). [rad/s]
+
+    Returns
+    -------
+    forces : ndarray
+        Coefficients of the law's output, shape (m, 2H+1).
+    jac_x, jac_v : ndarray
+        Per element, the Jacobians of the output coefficients with respect to the coordinate's
+        coefficients through x and through v = ω·D·u (without the factor ω·D), shape
+        (m, 2H+1, 2H+1): d forces_e / d u_e = jac_x[e] + ω·jac_v[e] @ D.
+    samples : tuple of ndarray
+        (x, v, f) at the sampling instants, shape (m, N).
+    """
+    d = basis.derivative
+    x = basis.to_time(u)
+    v = omega * basis.to_time(u @ d.T)
+    f, dfdx, dfdv = law(x, v)
+    forces = basis.from_time(f)
+    if not jacobian:
+        return forces, None, None, (x, v, f)
+    jac_x = basis.multiplication(dfdx)
+    jac_v = basis.multiplication(dfdv) if np.any(dfdv) else np.zeros_like(jac_x)
+    return forces, jac_x, jac_v, (x, v, f)
+
+
+def extrema(basis: FourierBasis, coefficients: NDArray) -> tuple[float, float]:
+    """Minimum and maximum of a signal over the period, refined on its Fourier series.
+
+    The sample extremes are polished by Newton's method on the derivative of the series, so the
+    result does not depend on the sampling (a piecewise-linear law's contact loss is located on
+    them).
+    """
+    c = np.asarray(coefficients, float)
+    x = basis.to_time(c)
+    k = np.arange(1, basis.harmonics + 1)
+    a, b = c[1::2], c[2::2]
+    out = []
+    for j in (int(np.argmin(x)), int(np.argmax(x))):
+        t = basis.tau[j]
+        for _ in range(20):
+            d1 = np.sum(k * (-a * np.sin(k * t) + b * np.cos(k * t)))
+            d2 = np.sum(k * k * (-a * np.cos(k * t) - b * np.sin(k * t)))
+            if d2 == 0.0:
+                break
+            step = d1 / d2
+            t -= step
+            if abs(step) < 1e-14:
+                break
+        value = c[0] + np.sum(a * np.cos(k * t) + b * np.sin(k * t))
+        out.append(float(value))
+    return min(out[0], float(x.min())), max(out[1], float(x.max()))

@@ -1,0 +1,444 @@
+"""Harmonic balance problems, Newton's method and pseudo-arclength continuation.
+
+A problem has m coordinates u with a linear dynamic stiffness Z(kω) per harmonic (complex m × m;
+from M, C, K or from a condensed linear structure), element-wise nonlinear laws f(u, u̇) and a
+forcing; its residual in real Fourier coefficients is R(U, ω) = Z·U + F_nl(U) − F_ext(ω). The
+parameter of the continuation is a scalar p (the base frequency, or the engine speed of which the
+base frequency and the forcing are functions).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from torsionkit.errors import NumericalError
+from torsionkit.nonlinear.hb_basis import FourierBasis, aft
+
+
+@dataclass
+class HarmonicProblem:
+    """A harmonic balance problem in m coordinates.
+
+    Parameters
+    ----------
+    m : int
+        Number of coordinates.
+    stiffness : callable
+        ``stiffness(p, k) -> (Z, dZ/dp)``: complex m × m dynamic stiffness of harmonic k ≥ 0 at
+        parameter p, and its derivative.
+    law : callable
+        Element-wise nonlinear law ``law(x, v) -> (f, df/dx, df/dv)`` on arrays (m, N); x, v the
+        coordinates and their time derivatives.
+    forcing : callable
+        ``forcing(p, basis) -> (F, dF/dp)``: coefficients (m, 2H+1) of the external force.
+    omega : callable
+        ``omega(p) -> (ω, dω/dp)``: base angular frequency at parameter p [rad/s].
+    mass, damping : ndarray, optional
+        M and C when Z(s) = K + s·C + s²·M with constant matrices (enables Hill's method).
+    """
+
+    m: int
+    stiffness: object
+    law: object
+    forcing: object
+    omega: object
+    mass: NDArray | None = None
+    damping: NDArray | None = None
+
+    def linear_operator(self, basis: FourierBasis, p: float) -> tuple[NDArray, NDArray]:
+        """Real-coefficient matrices of Z and dZ/dp, shape (m·(2H+1),)·2, index e·(2H+1) + j."""
+        size, m = basis.size, self.m
+        big = np.zeros((m, size, m, size))
+        dbig = np.zeros((m, size, m, size))
+        for k in range(basis.harmonics + 1):
+            z, dz = self.stiffness(p, k)
+            for target, mat in ((big, np.atleast_2d(z)), (dbig, np.atleast_2d(dz))):
+                if k == 0:
+                    target[:, 0, :, 0] = mat.real
+                    continue
+                a, b = 2 * k - 1, 2 * k
+                target[:, a, :, a] = mat.real
+                target[:, a, :, b] = mat.imag
+                target[:, b, :, a] = -mat.imag
+                target[:, b, :, b] = mat.real
+        return big.reshape(m * size, m * size), dbig.reshape(m * size, m * size)
+
+    def residual(self, basis: FourierBasis, y: NDArray, p: float, jacobian: bool = True):
+        """Residual R (flat), and if asked dR/dU and dR/dp, at coefficients y (flat) and p."""
+        size = basis.size
+        u = y.reshape(self.m, size)
+        w, dw = self.omega(p)
+        z, dz = self.linear_operator(basis, p)
+        fext, dfext = self.forcing(p, basis)
+        fnl, jx, jv, _ = aft(basis, self.law, u, w, jacobian)
+        r = z @ y + fnl.ravel() - np.asarray(fext).ravel()
+        if not jacobian:
+            return r
+        d = basis.derivative
+        jac = z.copy()
+        dr_dp = dz @ y - np.asarray(dfext).ravel()
+        for e in range(self.m):
+            sl = slice(e * size, (e + 1) * size)
+            jac[sl, sl] += jx[e] + w * jv[e] @ d
+            dr_dp[sl] += dw * (jv[e] @ (d @ u[e]))
+        return r, jac, dr_dp
+
+
+@dataclass
+class Solution:
+    """One harmonic balance solution.
+
+    Parameters
+    ----------
+    p : float
+        Continuation parameter.
+    omega : float
+        Base angular frequency. [rad/s]
+    y : ndarray
+        Coefficients, shape (m, 2H+1).
+    residual : float
+        Final residual norm (relative to the forcing's).
+    iterations : int
+        Newton iterations.
+    samples : int
+        AFT samples per period used.
+    stable : bool or None
+        Stability (None: not computed).
+    multipliers : ndarray
+        Floquet multipliers (empty: not computed).
+    """
+
+    p: float
+    omega: float
+    y: NDArray
+    residual: float
+    iterations: int
+    samples: int
+    stable: bool | None = None
+    multipliers: NDArray = field(default_factory=lambda: np.zeros(0, complex))
+
+
+def newton(
+    problem: HarmonicProblem,
+    basis: FourierBasis,
+    y0: NDArray,
+    p: float,
+    tol: float = 1e-9,
+    max_iter: int = 40,
+) -> tuple[NDArray, float, int]:
+    """Solve R(y, p) = 0 for y at fixed p; damped Newton with backtracking on ‖R‖.
+
+    Returns (y, relative residual, iterations); raises NumericalError when it does not converge.
+    """
+    scale = _force_scale(problem, basis, p)
+    y = np.array(y0, float).ravel()
+    r, jac, _ = problem.residual(basis, y, p)
+    norm = np.linalg.norm(r)
+    for it in range(1, max_iter + 1):
+        if norm <= tol * scale:
+            return y, norm / scale, it - 1
+        try:
+            step = np.linalg.solve(jac, -r)
+        except np.linalg.LinAlgError:
+            raise NumericalError(
+                f"harmonic balance at p = {p:.6g}: singular Jacobian (residual {norm / scale:.1e})"
+            ) from None
+        alpha = 1.0
+        while alpha > 1e-4:
+            trial = y + alpha * step
+            r_new = problem.residual(basis, trial, p, jacobian=False)
+            if np.linalg.norm(r_new) < (1 - 1e-4 * alpha) * norm or alpha < 2e-4:
+                break
+            alpha *= 0.5
+        y = trial
+        r, jac, _ = problem.residual(basis, y, p)
+        norm = np.linalg.norm(r)
+    if norm <= tol * scale:
+        return y, norm / scale, max_iter
+    raise NumericalError(
+        f"harmonic balance at p = {p:.6g}: Newton did not converge in {max_iter} iterations "
+        f"(relative residual {norm / scale:.1e}; tried damped steps down to 1e-4)"
+    )
+
+
+def _force_scale(problem: HarmonicProblem, basis: FourierBasis, p: float) -> float:
+    f, _ = problem.forcing(p, basis)
+    return max(float(np.linalg.norm(f)), 1e-300)
+
+
+def aft_converged(
+    problem: HarmonicProblem, basis: FourierBasis, y: NDArray, p: float, tol: float
+) -> bool:
+    """Whether doubling the AFT samples leaves the residual of ``y`` within ``tol`` (relative)."""
+    r = problem.residual(basis.doubled(), y, p, jacobian=False)
+    return bool(np.linalg.norm(r) <= tol * _force_scale(problem, basis, p))
+
+
+def solve(
+    problem: HarmonicProblem,
+    basis: FourierBasis,
+    y0: NDArray,
+    p: float,
+    tol: float = 1e-9,
+    aft_tol: float = 1e-6,
+    max_samples: int = 1 << 15,
+) -> tuple[Solution, FourierBasis]:
+    """Newton at fixed p, doubling the AFT samples until doubling no longer changes the result.
+
+    Returns the solution and the basis it was accepted with.
+    """
+    y, res, it = newton(problem, basis, y0, p, tol)
+    while not aft_converged(problem, basis, y, p, aft_tol):
+        if basis.samples * 2 > max_samples:
+            raise NumericalError(
+                f"harmonic balance at p = {p:.6g}: the AFT does not converge up to "
+                f"{max_samples} samples per period"
+            )
+        basis = basis.doubled()
+        y, res, it2 = newton(problem, basis, y, p, tol)
+        it += it2
+    w, _ = problem.omega(p)
+    return Solution(p, w, y.reshape(problem.m, basis.size), res, it, basis.samples), basis
+
+
+@dataclass
+class Branch:
+    """A continuation branch: solutions in order of arclength, with what happened on the way.
+
+    Parameters
+    ----------
+    solutions : list of Solution
+        Converged points.
+    basis : FourierBasis
+        The basis of the last point (samples may have grown along the branch).
+    folds : list of float
+        Parameter values at turning points (sign change of dp/ds), interpolated.
+    failures : list of str
+        Points where the corrector failed and what was tried.
+    """
+
+    solutions: list[Solution]
+    basis: FourierBasis
+    folds: list[float] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def p(self) -> NDArray:
+        """Continuation parameter per point."""
+        return np.array([s.p for s in self.solutions])
+
+    def coefficients(self) -> NDArray:
+        """Coefficients per point, shape (points, m, 2H+1)."""
+        return np.array([s.y for s in self.solutions])
+
+
+def continuation(
+    problem: HarmonicProblem,
+    basis: FourierBasis,
+    y0: NDArray,
+    p0: float,
+    p_end: float,
+    step: float,
+    *,
+    max_points: int = 2000,
+    min_step: float | None = None,
+    max_step: float | None = None,
+    tol: float = 1e-9,
+    aft_tol: float = 1e-6,
+    p_scale: float | None = None,
+    stability=None,
+    callback=None,
+) -> Branch:
+    """Pseudo-arclength continuation from (y0, p0) towards p_end; passes turning points.
+
+    The first point is solved by Newton at p0. Each step predicts along the tangent of
+    [dR/dy, dR/dp] (unit length in the scaled variables (y, p/p_scale)) and corrects on the
+    hyperplane orthogonal to it; the step grows after easy corrections and is halved after hard
+    or failed ones. A failed corrector is recorded and the step is retried smaller; below
+    ``min_step`` the continuation stops with that failure recorded.
+
+    Parameters
+    ----------
+    step : float
+        Initial arclength step, in units of the scaled variables.
+    p_scale : float, optional
+        Scale of p against the coefficients (default |p_end − p0|/ y-norm ratio from the start).
+    stability : callable, optional
+        ``stability(problem, basis, solution) -> (stable, multipliers)`` evaluated per point.
+    callback : callable, optional
+        Called with each accepted Solution.
+    """
+    direction = 1.0 if p_end >= p0 else -1.0
+    first, basis = solve(problem, basis, y0, p0, tol, aft_tol)
+    y = first.y.ravel()
+    scale_y = max(float(np.linalg.norm(y)), 1e-12)
+    p_scale = p_scale or abs(p_end - p0) / 1.0
+    min_step = min_step or step * 1e-4
+    max_step = max_step or step * 5
+    branch = Branch([first], basis)
+    _finish(problem, branch.basis, first, stability, callback)
+
+    def scaled_tangent(yv, pv, previous):
+        _, jac, drdp = problem.residual(branch.basis, yv, pv)
+        # Null vector of [J, dR/dp] in scaled variables z = (y/scale_y, p/p_scale).
+        a = np.hstack([jac * scale_y, (drdp * p_scale)[:, None]])
+        rhs = np.zeros(a.shape[0] + 1)
+        rhs[-1] = 1.0
+        guess = previous if previous is not None else np.r_[np.zeros(a.shape[1] - 1), direction]
+        full = np.vstack([a, guess])
+        try:
+            t = np.linalg.solve(full, rhs)
+        except np.linalg.LinAlgError:
+            t = np.linalg.lstsq(full, rhs, rcond=None)[0]
+        t /= np.linalg.norm(t)
+        if previous is not None and t @ previous < 0:
+            t = -t
+        return t
+
+    tangent = scaled_tangent(y, p0, None)
+    p = p0
+    h = step
+    while len(branch.solutions) < max_points:
+        if (p - p_end) * direction >= 0:
+            break
+        z0 = np.r_[y / scale_y, p / p_scale]
+        zp = z0 + h * tangent
+        ok, z, it, why = _corrector(problem, branch.basis, zp, tangent, scale_y, p_scale, tol)
+        if not ok:
+            branch.failures.append(f"p = {zp[-1] * p_scale:.6g}, step {h:.2e}: {why}")
+            h *= 0.5
+            if h < min_step:
+                branch.failures.append(f"stopped: step below {min_step:.1e} at p = {p:.6g}")
+                break
+            continue
+        y_new, p_new = z[:-1] * scale_y, z[-1] * p_scale
+        new_tangent = scaled_tangent(y_new, p_new, tangent)
+        # Reject steps that cut a corner: a hard correction, a corrected point far from the
+        # prediction or a tangent turned by more than 20° (the branch may have been switched).
+        far = np.linalg.norm(z - zp) > 0.5 * h
+        turned = float(new_tangent @ tangent) < math.cos(math.radians(20.0))
+        if (it > 8 or far or turned) and h > min_step:
+            h *= 0.5
+            continue
+        basis_now = branch.basis
+        while not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
+            basis_now = basis_now.doubled()
+            y_new, _, _ = newton(problem, basis_now, y_new, p_new, tol)
+        branch.basis = basis_now
+        if new_tangent[-1] * tangent[-1] < 0:  # dp/ds changed sign: a turning point
+            branch.folds.append(_interpolate_fold(p, p_new, tangent[-1], new_tangent[-1]))
+        w, _ = problem.omega(p_new)
+        res = float(
+            np.linalg.norm(problem.residual(basis_now, y_new, p_new, jacobian=False))
+            / _force_scale(problem, basis_now, p_new)
+        )
+        sol = Solution(
+            p_new, w, y_new.reshape(problem.m, basis_now.size), res, it, basis_now.samples
+        )
+        _finish(problem, basis_now, sol, stability, callback)
+        branch.solutions.append(sol)
+        y, p, tangent = y_new, p_new, new_tangent
+        h = min(h * 1.5, max_step) if it <= 4 else h
+    return branch
+
+
+def _finish(problem, basis, sol, stability, callback) -> None:
+    if stability is not None:
+        sol.stable, sol.multipliers = stability(problem, basis, sol)
+    if callback is not None:
+        callback(sol)
+
+
+def _interpolate_fold(p0, p1, t0, t1) -> float:
+    s = t0 / (t0 - t1)
+    return float(p0 + s * (p1 - p0))
+
+
+def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
+    """Newton on [R(z); tangent·(z − zp)] = 0 in scaled variables."""
+    z = zp.copy()
+    force = _force_scale(problem, basis, zp[-1] * p_scale)
+    for it in range(1, max_iter + 1):
+        y, p = z[:-1] * scale_y, z[-1] * p_scale
+        r, jac, drdp = problem.residual(basis, y, p)
+        g = tangent @ (z - zp)
+        if np.linalg.norm(r) <= tol * force and abs(g) < 1e-10:
+            return True, z, it - 1, ""
+        a = np.vstack([np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), tangent])
+        try:
+            dz = np.linalg.solve(a, -np.r_[r, g])
+        except np.linalg.LinAlgError:
+            return False, z, it, "singular augmented Jacobian"
+        z = z + dz
+        if not np.all(np.isfinite(z)):
+            return False, z, it, "the corrector diverged (non-finite state)"
+    y, p = z[:-1] * scale_y, z[-1] * p_scale
+    r = problem.residual(basis, y, p, jacobian=False)
+    if np.linalg.norm(r) <= tol * force * 10:
+        return True, z, max_iter, ""
+    return (
+        False,
+        z,
+        max_iter,
+        (
+            f"corrector did not converge in {max_iter} iterations "
+            f"(relative residual {np.linalg.norm(r) / force:.1e})"
+        ),
+    )
+
+
+def second_order(mass, damping, stiffness):
+    """``stiffness(p, k)`` of Z(kω) = K − (kω)²·M + i·kω·C with ω = p (p is the frequency)."""
+    mass, damping, stiffness = (
+        np.atleast_2d(np.asarray(a, float)) for a in (mass, damping, stiffness)
+    )
+
+    def z(p, k):
+        w = k * p
+        return stiffness - w * w * mass + 1j * w * damping, -2 * k * w * mass + 1j * k * damping
+
+    return z
+
+
+def frequency_parameter(p: float) -> tuple[float, float]:
+    """``omega(p)`` for problems whose parameter is the base frequency itself."""
+    return p, 1.0
+
+
+def locate(problem, basis: FourierBasis, a: Solution, b: Solution, fn, tol: float = 1e-9):
+    """Locate the parameter between solutions ``a`` and ``b`` where ``fn(solution)`` is zero.
+
+    Secant (regula falsi, Illinois) on p with a Newton solve at each trial parameter started from
+    the linear interpolation of the neighbours. ``fn`` has opposite signs at ``a`` and ``b``.
+    Returns the located Solution.
+    """
+    fa, fb = fn(a), fn(b)
+    if fa * fb > 0:
+        raise ValueError("fn has the same sign at both ends")
+    lo, hi = a, b
+    side = 0
+    best = a if abs(fa) < abs(fb) else b
+    for _ in range(60):
+        s = fa / (fa - fb)
+        p = lo.p + s * (hi.p - lo.p)
+        y0 = lo.y + s * (hi.y - lo.y)
+        sol, _ = solve(problem, basis, y0, p)
+        f = fn(sol)
+        best = sol
+        if abs(f) <= tol or abs(hi.p - lo.p) <= tol * max(1.0, abs(p)):
+            return sol
+        if f * fa > 0:
+            lo, fa = sol, f
+            if side == -1:
+                fb *= 0.5
+            side = -1
+        else:
+            hi, fb = sol, f
+            if side == 1:
+                fa *= 0.5
+            side = 1
+    return best

@@ -1,0 +1,400 @@
+"""Harmonic balance machinery against closed forms, time integration and Hill vs monodromy."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from torsionkit.errors import NumericalError
+from torsionkit.nonlinear.hb_basis import FourierBasis, extrema
+from torsionkit.nonlinear.hb_solve import (
+    HarmonicProblem,
+    continuation,
+    frequency_parameter,
+    locate,
+    newton,
+    second_order,
+)
+from torsionkit.nonlinear.hb_stability import (
+    bifurcation_kind,
+    hill_exponents,
+    hill_stability,
+    monodromy_multipliers,
+    multipliers,
+)
+
+
+def test_fourier_basis_round_trip_and_derivative():
+    basis = FourierBasis(5, 64)
+    rng = np.random.default_rng(0)
+    c = rng.normal(size=(3, basis.size))
+    x = basis.to_time(c)
+    tau = basis.tau
+    direct = c[:, :1] + sum(
+        c[:, 2 * k - 1 : 2 * k] * np.cos(k * tau) + c[:, 2 * k : 2 * k + 1] * np.sin(k * tau)
+        for k in range(1, 6)
+    )
+    np.testing.assert_allclose(x, direct, atol=1e-12)
+    np.testing.assert_allclose(basis.from_time(x), c, atol=1e-12)
+    np.testing.assert_allclose(basis.sampling @ c.T, x.T, atol=1e-12)
+    np.testing.assert_allclose(basis.projection @ basis.sampling, np.eye(basis.size), atol=1e-12)
+    # d/dτ of the series, term by term.
+    dx = basis.to_time(c @ basis.derivative.T)
+    direct_d = sum(
+        -k * c[:, 2 * k - 1 : 2 * k] * np.sin(k * tau)
+        + k * c[:, 2 * k : 2 * k + 1] * np.cos(k * tau)
+        for k in range(1, 6)
+    )
+    np.testing.assert_allclose(dx, direct_d, atol=1e-11)
+    lo, hi = extrema(basis, c[0])
+    # A 2^20-sample grid misses the extremes by at most (Δτ)²·Σk²|c_k|/8 ≈ 2e-10.
+    fine = FourierBasis(5, 1 << 20).to_time(c[0])
+    assert lo == pytest.approx(fine.min(), abs=1e-9)
+    assert hi == pytest.approx(fine.max(), abs=1e-9)
+
+
+# ---------------------------------------------------------------- Duffing oscillator
+
+ZETA, GAMMA, FORCE = 0.05, 0.1, 0.3  # x'' + 2ζx' + x + γx³ = F·cos(Ωt)
+
+
+def _duffing():
+    def law(x, v):
+        return GAMMA * x**3, 3 * GAMMA * x**2, np.zeros_like(v)
+
+    def forcing(p, basis):
+        f = np.zeros((1, basis.size))
+        f[0, 1] = FORCE
+        return f, np.zeros_like(f)
+
+    return HarmonicProblem(
+        1,
+        second_order(1.0, 2 * ZETA, 1.0),
+        law,
+        forcing,
+        frequency_parameter,
+        mass=np.array([[1.0]]),
+        damping=np.array([[2 * ZETA]]),
+    )
+
+
+def _duffing_branch(harmonics):
+    basis = FourierBasis(harmonics, 64)
+    y0 = np.zeros((1, basis.size))
+    y0[0, 1] = FORCE
+    return continuation(_duffing(), basis, y0, 0.3, 2.0, 0.02, stability=hill_stability)
+
+
+def _first_harmonic(branch):
+    return np.array([math.hypot(s.y[0, 1], s.y[0, 2]) for s in branch.solutions])
+
+
+def test_duffing_single_harmonic_closed_form():
+    # H = 1: the amplitude equation [(1 − Ω² + ¾γA²)² + (2ζΩ)²]·A² = F² holds on the whole branch
+    # (the AFT of a cubic is exact with N ≥ 4), and the turning points are those of the
+    # closed form, where dΩ/dA = 0 on its solution curve.
+    branch = _duffing_branch(1)
+    a, w = _first_harmonic(branch), branch.p
+    residual = ((1 - w**2 + 0.75 * GAMMA * a**2) ** 2 + (2 * ZETA * w) ** 2) * a**2 - FORCE**2
+    assert np.abs(residual).max() < 1e-9
+    # Closed-form folds: on P(A, s) = ((β − s)² + 4ζ²s)·A² − F² = 0 (s = Ω², β = 1 + ¾γA²), Ω
+    # turns where ∂P/∂A = 0; both equations solved to 1e-12 from the HB folds.
+    from scipy.optimize import fsolve
+
+    def equations(z):
+        amp, sq = z
+        beta = 1 + 0.75 * GAMMA * amp**2
+        p = ((beta - sq) ** 2 + 4 * ZETA**2 * sq) * amp**2 - FORCE**2
+        dp = 2 * amp * ((beta - sq) ** 2 + 4 * ZETA**2 * sq) + 3 * GAMMA * amp**3 * (beta - sq)
+        return [p, dp]
+
+    closed = []
+    for fold in branch.folds:
+        k = int(np.argmin(np.abs(w - fold)))
+        _amp, sq = fsolve(equations, [a[k], fold**2], xtol=1e-13)
+        closed.append(math.sqrt(sq))
+    assert len(branch.folds) == 2
+    # The folds are interpolated between continuation points where dΩ/ds changes sign; 1e-4 is
+    # the interpolation's precision at the steps used.
+    np.testing.assert_allclose(branch.folds, closed, rtol=1e-4)
+    # Between the folds the middle branch is unstable (Hill), elsewhere stable.
+    stable = np.array([s.stable for s in branch.solutions])
+    assert not stable.all()
+    assert stable[w < 1.0].all()
+    assert stable[w > 1.5].all()
+
+
+def _duffing_steady(omega, y0, periods=120):
+    def rhs(t, y):
+        return [y[1], FORCE * math.cos(omega * t) - 2 * ZETA * y[1] - y[0] - GAMMA * y[0] ** 3]
+
+    period = 2 * math.pi / omega
+    sol = solve_ivp(rhs, (0, periods * period), y0, method="DOP853", rtol=1e-10, atol=1e-12)
+    end = sol.y[:, -1]
+    last = solve_ivp(
+        rhs, (0, period), end, method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True
+    )
+    x = last.sol(np.linspace(0, period, 2001))[0]
+    return 0.5 * (x.max() - x.min()), end
+
+
+def test_duffing_multiharmonic_against_time_integration():
+    # H = 7 against scipy DOP853 run to the steady state: amplitudes within 1 % on stable
+    # branches; the jump frequencies of slow sweeps up and down within 1 % of the HB folds; the
+    # unstable middle branch is not a steady state of the time domain.
+    branch = _duffing_branch(7)
+    w = branch.p
+    basis = FourierBasis(7, 64)
+    fold_lo, fold_hi = min(branch.folds), max(branch.folds)
+
+    def hb_peak(s):
+        x = basis.to_time(s.y[0])
+        return 0.5 * (x.max() - x.min())
+
+    for s in branch.solutions[::10]:
+        if not s.stable:
+            continue
+        x0 = basis.to_time(s.y[0])[0]
+        v0 = s.omega * basis.to_time(s.y[0] @ basis.derivative.T)[0]
+        amp, _ = _duffing_steady(s.omega, [x0, v0], periods=40)
+        assert amp == pytest.approx(hb_peak(s), rel=0.01)
+    # Sweep up on the resonant branch: it jumps down just past the upper fold.
+    state = [2.0, 0.0]
+    jump_up = None
+    for omega in np.arange(fold_hi - 0.03, fold_hi + 0.03, 0.003):
+        amp, state = _duffing_steady(omega, state, periods=80)
+        if amp < 1.0:
+            jump_up = omega
+            break
+    assert jump_up == pytest.approx(fold_hi, rel=0.01)
+    # Sweep down on the low branch: it jumps up just past the lower fold.
+    state = [0.3, 0.0]
+    jump_down = None
+    for omega in np.arange(fold_lo + 0.03, fold_lo - 0.03, -0.003):
+        amp, state = _duffing_steady(omega, state, periods=80)
+        if amp > 1.2:
+            jump_down = omega
+            break
+    assert jump_down == pytest.approx(fold_lo, rel=0.01)
+    # A middle-branch (unstable) solution, started exactly, is left for another one.
+    middle = [
+        s
+        for s, ok in zip(branch.solutions, [s.stable for s in branch.solutions], strict=True)
+        if not ok
+    ]
+    s = middle[len(middle) // 2]
+    x0 = basis.to_time(s.y[0])[0]
+    v0 = s.omega * basis.to_time(s.y[0] @ basis.derivative.T)[0]
+    amp, _ = _duffing_steady(s.omega, [x0, v0], periods=200)
+    assert abs(amp - hb_peak(s)) > 0.1 * hb_peak(s)
+    assert w.size > 40
+
+
+def test_hill_multipliers_equal_monodromy():
+    # At a stable and an unstable point the Floquet multipliers of Hill's method (H = 7) equal
+    # the eigenvalues of the monodromy matrix from time integration over one period, to the
+    # monodromy's finite-difference precision (1e-4).
+    branch = _duffing_branch(7)
+    basis = FourierBasis(7, 64)
+    problem = _duffing()
+    picks = [next(s for s in branch.solutions if s.stable and s.omega > 1.1)]
+    picks.append(next(s for s in branch.solutions if not s.stable))
+    for s in picks:
+        mu_hill = multipliers(hill_exponents(problem, basis, s), s.omega)
+        x0 = basis.to_time(s.y[0])[0]
+        v0 = s.omega * basis.to_time(s.y[0] @ basis.derivative.T)[0]
+
+        def rhs(t, y, omega=s.omega):
+            return [y[1], FORCE * math.cos(omega * t) - 2 * ZETA * y[1] - y[0] - GAMMA * y[0] ** 3]
+
+        mu_td = monodromy_multipliers(rhs, np.array([x0, v0]), 2 * math.pi / s.omega)
+        np.testing.assert_allclose(np.sort_complex(mu_hill), np.sort_complex(mu_td), atol=1e-4)
+    unstable = picks[1]
+    assert bifurcation_kind(unstable.multipliers) == "fold"
+
+
+# ---------------------------------------------------------------- clearance oscillator
+# Comparin & Singh (1989): x'' + 2ζx' + f(x) = F_m + F_a·cos(Ωτ), f the dead-zone spring of unit
+# half-gap. The linear part x carries the unit stiffness; the law is f(x) − x.
+
+
+def _clearance(zeta, fm, fa):
+    def law(x, v):
+        f = np.where(x > 1, -1.0, np.where(x < -1, 1.0, -x))
+        df = np.where(np.abs(x) > 1, 0.0, -1.0)
+        return f, df, np.zeros_like(v)
+
+    def forcing(p, basis):
+        f = np.zeros((1, basis.size))
+        f[0, 0], f[0, 1] = fm, fa
+        return f, np.zeros_like(f)
+
+    return HarmonicProblem(
+        1,
+        second_order(1.0, 2 * zeta, 1.0),
+        law,
+        forcing,
+        frequency_parameter,
+        mass=np.array([[1.0]]),
+        damping=np.array([[2 * zeta]]),
+    )
+
+
+def _clearance_branch(zeta, fm, fa, harmonics=15, w0=0.2, w1=1.4, stability=hill_stability):
+    basis = FourierBasis(harmonics, 1024)
+    y0 = np.zeros((1, basis.size))
+    y0[0, 0] = 1 + fm
+    y0[0, 1] = fa / math.hypot(1 - w0**2, 2 * zeta * w0)
+    problem = _clearance(zeta, fm, fa)
+    return problem, continuation(problem, basis, y0, w0, w1, 0.01, stability=stability)
+
+
+def _margin(s):
+    return extrema(FourierBasis(15, s.samples), s.y[0])[0] - 1.0
+
+
+def test_clearance_oscillator_closed_forms():
+    zeta, fm, fa = 0.05, 0.1, 0.05
+    problem, branch = _clearance_branch(zeta, fm, fa)
+    w = branch.p
+    margin = np.array([_margin(s) for s in branch.solutions])
+    # In contact the response is linear: x = 1 + F_m + F_a/|1 − Ω² + 2iζΩ|·cos(...).
+    first = np.array([math.hypot(s.y[0, 1], s.y[0, 2]) for s in branch.solutions])
+    linear = fa / np.hypot(1 - w**2, 2 * zeta * w)
+    mean = np.array([s.y[0, 0] for s in branch.solutions])
+    inside = margin > 1e-9
+    np.testing.assert_allclose(first[inside], linear[inside], rtol=1e-8)
+    np.testing.assert_allclose(mean[inside], 1 + fm, rtol=1e-8)
+    # Contact loss where the linear amplitude equals F_m: (1 − Ω²)² + 4ζ²Ω² = (F_a/F_m)².
+    b = 4 * zeta**2 - 2
+    r = (fa / fm) ** 2
+    closed = [math.sqrt((-b - s * math.sqrt(b * b - 4 * (1 - r))) / 2) for s in (1, -1)]
+    crossings = np.nonzero(np.sign(margin[:-1]) != np.sign(margin[1:]))[0]
+    located = [
+        locate(
+            problem,
+            FourierBasis(15, branch.solutions[j].samples),
+            branch.solutions[j],
+            branch.solutions[j + 1],
+            _margin,
+        ).p
+        for j in crossings
+    ]
+    # The first crossing (loss, sweeping up) and the last (regain, on the way back down to the
+    # linear branch beyond the resonance) are the two closed-form roots; the Newton solves at
+    # located points converge to 1e-9, the roots to 1e-8.
+    assert located[0] == pytest.approx(closed[0], abs=1e-8)
+    assert located[-1] == pytest.approx(closed[1], abs=1e-8)
+    # Softening: past the contact loss the branch bends back (two folds, an unstable middle).
+    assert len(branch.folds) == 2
+    assert min(branch.folds) < closed[0] < max(branch.folds)
+    assert not all(s.stable for s in branch.solutions)
+
+
+def test_clearance_oscillator_no_impact_below_threshold():
+    # No contact loss anywhere when F_a < 2ζ√(1 − ζ²)·F_m (the linear resonance peak stays
+    # below F_m): just below the threshold the whole sweep stays in contact; just above it
+    # loses contact near resonance.
+    zeta, fm = 0.05, 0.1
+    threshold = 2 * zeta * math.sqrt(1 - zeta**2) * fm
+    _, below = _clearance_branch(zeta, fm, 0.98 * threshold, stability=None)
+    assert min(_margin(s) for s in below.solutions) > 0
+    assert below.folds == []
+    _, above = _clearance_branch(zeta, fm, 1.1 * threshold, stability=None)
+    assert min(_margin(s) for s in above.solutions) < 0
+
+
+def test_clearance_oscillator_double_sided_impacts():
+    # A larger excitation drives the response across the whole gap onto the far side (x < −1)
+    # near resonance: the no-impact, single-sided and double-sided regimes along one sweep.
+    _, branch = _clearance_branch(0.05, 0.1, 0.08, stability=None)
+    lows = np.array([extrema(FourierBasis(15, s.samples), s.y[0])[0] for s in branch.solutions])
+    assert lows.max() > 1.0  # in contact at the ends of the sweep
+    assert lows.min() < -1.0  # double-sided impacts near resonance
+
+
+def _clearance_steady(zeta, fm, fa, omega, y0, periods):
+    def f(x):
+        return x - 1 if x > 1 else (x + 1 if x < -1 else 0.0)
+
+    def rhs(t, y):
+        return [y[1], fm + fa * math.cos(omega * t) - 2 * zeta * y[1] - f(y[0])]
+
+    def entry(t, y):
+        return y[0] - 1.0
+
+    entry.direction = 1
+    period = 2 * math.pi / omega
+    sol = solve_ivp(rhs, (0, periods * period), y0, method="DOP853", rtol=1e-10, atol=1e-12)
+    last = solve_ivp(
+        rhs,
+        (0, period),
+        sol.y[:, -1],
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-13,
+        dense_output=True,
+        events=entry,
+    )
+    x = last.sol(np.linspace(0, period, 4001))[0]
+    speeds = last.y_events[0][:, 1] if last.y_events[0].size else np.zeros(0)
+    return 0.5 * (x.max() - x.min()), sol.y[:, -1], speeds
+
+
+def test_clearance_oscillator_against_time_integration():
+    # On the stable impacting branch: HB peak amplitude and impact (contact-entry) velocity
+    # within 1 % of scipy DOP853 run to the steady state; the up-sweep jump (lower fold) and
+    # down-sweep jump within 1 % of the HB folds.
+    zeta, fm, fa = 0.05, 0.1, 0.05
+    _, branch = _clearance_branch(zeta, fm, fa)
+    fold_lo, fold_hi = min(branch.folds), max(branch.folds)
+    upper = [
+        s
+        for s in branch.solutions
+        if s.stable and _margin(s) < -0.05 and fold_lo + 0.02 < s.omega < 1.0
+    ]
+    assert len(upper) >= 3
+    for s in upper[:: max(1, len(upper) // 3)]:
+        basis = FourierBasis(15, s.samples)
+        x = basis.to_time(s.y[0])
+        v = s.omega * basis.to_time(s.y[0] @ basis.derivative.T)
+        # HB impact velocity: x crossing 1 upwards, interpolated on the samples.
+        k = int(np.nonzero((x[:-1] < 1) & (x[1:] >= 1))[0][0])
+        frac = (1 - x[k]) / (x[k + 1] - x[k])
+        v_hb = v[k] + frac * (v[k + 1] - v[k])
+        amp, _, speeds = _clearance_steady(zeta, fm, fa, s.omega, [x[0], v[0]], 30)
+        assert amp == pytest.approx(0.5 * (x.max() - x.min()), rel=0.01)
+        assert speeds.size == 1
+        assert speeds[0] == pytest.approx(v_hb, rel=0.01)
+    # Sweep up along the contact (linear) branch: it jumps onto the impacting branch at the
+    # upper fold; sweeping down on the impacting branch falls back at the lower fold.
+    omega0 = fold_hi - 0.02
+    lin = fa / (1 - omega0**2 + 2j * zeta * omega0)  # the in-contact (linear) solution
+    state = [1 + fm + lin.real, -omega0 * lin.imag]
+    jump = None
+    for omega in np.arange(omega0, fold_hi + 0.03, 0.002):
+        amp, state, _ = _clearance_steady(zeta, fm, fa, omega, state, 60)
+        if amp > 0.2:
+            jump = omega
+            break
+    assert jump == pytest.approx(fold_hi, rel=0.01)
+    s = upper[0]
+    basis = FourierBasis(15, s.samples)
+    state = [basis.to_time(s.y[0])[0], s.omega * basis.to_time(s.y[0] @ basis.derivative.T)[0]]
+    jump = None
+    for omega in np.arange(s.omega, fold_lo - 0.03, -0.002):
+        amp, state, _ = _clearance_steady(zeta, fm, fa, omega, state, 60)
+        if amp < 0.15:
+            jump = omega
+            break
+    assert jump == pytest.approx(fold_lo, rel=0.01)
+
+
+def test_non_convergence_is_reported_with_where_and_why():
+    problem = _clearance(0.05, 0.1, 0.05)
+    basis = FourierBasis(15, 1024)
+    y0 = np.zeros((1, basis.size))  # far from any solution: in the gap, no contact
+    y0[0, 0] = 5.0
+    with pytest.raises(NumericalError, match=r"p = 0\.8.*did not converge in 2 iterations"):
+        newton(problem, basis, y0, 0.8, max_iter=2)
