@@ -398,3 +398,79 @@ def test_non_convergence_is_reported_with_where_and_why():
     y0[0, 0] = 5.0
     with pytest.raises(NumericalError, match=r"p = 0\.8.*did not converge in 2 iterations"):
         newton(problem, basis, y0, 0.8, max_iter=2)
+
+
+def test_clearance_oscillator_period_two_orbit():
+    # ζ = 0.02, F_m = 0.1, F_a = 0.2, Ω = 1.9: the time domain settles on an orbit of period 2T
+    # (found by a scan of Ω). HB with base frequency Ω/2 (forcing on its 2nd harmonic) finds
+    # it from the time-domain orbit's coefficients: its odd harmonics are not zero, its peak
+    # amplitude is the time domain's within 1 %, and Hill's method finds it stable. The period-1
+    # solution at the same Ω is unstable through a period doubling (a multiplier below −1).
+    zeta, fm, fa, omega = 0.02, 0.1, 0.2, 1.9
+
+    def f(x):
+        return x - 1 if x > 1 else (x + 1 if x < -1 else 0.0)
+
+    def rhs(t, y):
+        return [y[1], fm + fa * math.cos(omega * t) - 2 * zeta * y[1] - f(y[0])]
+
+    period = 2 * math.pi / omega
+    settle = solve_ivp(rhs, (0, 400 * period), [1 + fm, 0.0], method="DOP853", rtol=1e-10)
+    orbit = solve_ivp(
+        rhs,
+        (0, 2 * period),
+        settle.y[:, -1],
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-13,
+        dense_output=True,
+    )
+    half = FourierBasis(30, 2048)
+    x_td = orbit.sol(2 * period * np.arange(half.samples) / half.samples)[0]
+    # (the orbit starts at t = 400T, a whole number of forcing periods: phases line up)
+    base = _clearance(zeta, fm, 0.0)
+
+    def forcing(p, b):
+        g = np.zeros((1, b.size))
+        g[0, 0], g[0, 3] = fm, fa  # forcing on harmonic 2 of the base Ω/2
+        return g, np.zeros_like(g)
+
+    def half_frequency(p):
+        return p / 2, 0.5
+
+    problem = HarmonicProblem(
+        1,
+        second_order(1.0, 2 * zeta, 1.0, half_frequency),
+        base.law,
+        forcing,
+        half_frequency,
+        mass=base.mass,
+        damping=base.damping,
+    )
+    from torsionkit.nonlinear.hb_solve import solve
+
+    sol, used = solve(problem, half, half.from_time(x_td[None]), omega)
+    x_hb = used.to_time(sol.y[0])
+    odd = used.amplitudes(sol.y[0])[0::2]  # harmonics 1, 3, 5 … of Ω/2
+    assert odd.max() > 0.01
+    assert 0.5 * np.ptp(x_hb) == pytest.approx(0.5 * np.ptp(x_td), rel=0.01)
+    stable, mu = hill_stability(problem, used, sol)
+    assert stable
+    # Hill's multipliers of the period-2 orbit equal the monodromy matrix's over 2T.
+    x0, v0 = x_hb[0], sol.omega * used.to_time(sol.y[0] @ used.derivative.T)[0]
+    mu_td = monodromy_multipliers(rhs, np.array([x0, v0]), 2 * period, rtol=1e-10)
+    np.testing.assert_allclose(np.sort(np.abs(mu)), np.sort(np.abs(mu_td)), atol=1e-3)
+    # The in-contact period-1 solution coexists and is stable too (Hill = monodromy): started
+    # on it, the time domain stays on it.
+    one = _clearance(zeta, fm, fa)
+    y1 = np.zeros((1, 31))
+    y1[0, 0], y1[0, 1] = 1 + fm, fa / (1 - omega**2)
+    p1, b1 = solve(one, FourierBasis(15, 2048), y1, omega)
+    stable1, mu1 = hill_stability(one, b1, p1)
+    assert stable1
+    x1 = b1.to_time(p1.y[0])
+    v1 = omega * b1.to_time(p1.y[0] @ b1.derivative.T)
+    mu1_td = monodromy_multipliers(rhs, np.array([x1[0], v1[0]]), period, rtol=1e-10)
+    np.testing.assert_allclose(np.sort(np.abs(mu1)), np.sort(np.abs(mu1_td)), atol=1e-3)
+    later = solve_ivp(rhs, (0, 100 * period), [x1[0], v1[0]], method="DOP853", rtol=1e-10)
+    assert later.y[0, -1] == pytest.approx(x1[0], abs=1e-6)

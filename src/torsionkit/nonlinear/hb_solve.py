@@ -391,15 +391,18 @@ def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
     )
 
 
-def second_order(mass, damping, stiffness):
-    """``stiffness(p, k)`` of Z(kω) = K − (kω)²·M + i·kω·C with ω = p (p is the frequency)."""
+def second_order(mass, damping, stiffness, omega=None):
+    """``stiffness(p, k)`` of Z(kω) = K − (kω)²·M + i·kω·C, with ω = omega(p) (default ω = p)."""
     mass, damping, stiffness = (
         np.atleast_2d(np.asarray(a, float)) for a in (mass, damping, stiffness)
     )
+    omega = omega or frequency_parameter
 
     def z(p, k):
-        w = k * p
-        return stiffness - w * w * mass + 1j * w * damping, -2 * k * w * mass + 1j * k * damping
+        base, dbase = omega(p)
+        w = k * base
+        dz_dw = -2 * w * mass + 1j * damping
+        return stiffness - w * w * mass + 1j * w * damping, dz_dw * k * dbase
 
     return z
 
