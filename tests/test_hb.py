@@ -474,3 +474,159 @@ def test_clearance_oscillator_period_two_orbit():
     np.testing.assert_allclose(np.sort(np.abs(mu1)), np.sort(np.abs(mu1_td)), atol=1e-3)
     later = solve_ivp(rhs, (0, 100 * period), [x1[0], v1[0]], method="DOP853", rtol=1e-10)
     assert later.y[0, -1] == pytest.approx(x1[0], abs=1e-6)
+
+
+# ---------------------------------------------------------------- drivetrain
+
+
+def _fit_amplitude(time, signal, omega, start):
+    """Return the 0-peak amplitude at ``omega`` [rad/s] of ``signal`` after ``start`` [s].
+
+    Least squares on a uniform resample, with mean and linear trend.
+    """
+    keep = time > start
+    t = np.linspace(time[keep][0], time[keep][-1], 20_000)
+    s = np.interp(t, time[keep], signal[keep])
+    a = np.column_stack([np.ones_like(t), t - t[0], np.cos(omega * t), np.sin(omega * t)])
+    c = np.linalg.lstsq(a, s, rcond=None)[0]
+    return math.hypot(c[2], c[3])
+
+
+@pytest.mark.parametrize(("op", "rpm"), [("drive-3", 2190.0), ("coast-3", 1500.0)])
+def test_drivetrain_hb_against_the_simulator(op, rpm):
+    # compact-fwd at the drive-3 isolator-mode crossing with order 2 (2190 rpm, the Campbell
+    # diagram's flag) and at coast-3: HB (H = 16, order-2 excitation of the engine model at that
+    # speed and load, structural damping as the simulator's) against the compiled simulator
+    # under the same prescribed torque (mean + order 2) after 1 s of transient. Engine and hub
+    # speed fluctuation within 3 % (measured 0.9-1.2 %: the simulator's free gears rattle, HB
+    # holds them on their drag flank); both points stable by Hill's method, as the time domain
+    # settles on them.
+    import dataclasses
+
+    from torsionkit.linear.operating_point import BUNDLED_POINTS
+    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.simulate import run_free
+    from torsionkit.toolkit import read_model
+
+    point = BUNDLED_POINTS[op]
+    hb = DrivetrainHB(
+        read_model("compact-fwd"), point, harmonics=16, orders=(2.0,), structural="viscous"
+    )
+    result = hb.solve_at([rpm * RPM])
+    assert result.stable[0]
+    state = hb.solver.solve(dataclasses.replace(point, engine_speed=rpm * RPM))
+    low = lower(hb.dt)
+    q0, v0 = static_coordinates(low, state)
+    harmonics = hb.excitation(rpm * RPM)
+    c = harmonics.total()[int(np.flatnonzero(np.isclose(harmonics.orders, 2.0))[0])]
+    w2 = 2 * rpm * RPM
+    run = run_free(
+        low,
+        q0,
+        v0,
+        1.5,
+        hb.dt.transform.T @ hb.dt.engine_input(),
+        (point.engine_torque, abs(c), w2, math.atan2(c.imag, c.real)),
+    )
+    for dof in ("engine", "hub"):
+        td = _fit_amplitude(run.time, run.dof_speed(dof), w2, 1.0)
+        assert result.dof_speed(dof, 2.0)[0] == pytest.approx(td, rel=0.03)
+
+
+def test_drivetrain_hb_small_excitation_is_the_linear_order_response():
+    # Without isolator hysteresis and at 1e-3 of the engine's excitation nothing leaves its
+    # operating state: the harmonic balance is the linear order response of the linearized
+    # drivetrain, order by order (to the Newton tolerance, 1e-8 relative).
+    import dataclasses
+
+    from torsionkit.linear.linearize import LinearBuilder
+    from torsionkit.linear.operating_point import BUNDLED_POINTS
+    from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.nonlinear.excitation import TorqueHarmonics
+    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.toolkit import read_model
+
+    model = read_model("compact-fwd")
+    iso = model.component("isolator")
+    smooth = dataclasses.replace(
+        iso, stages=tuple(dataclasses.replace(s, hysteresis=0.0) for s in iso.stages)
+    )
+    model = dataclasses.replace(
+        model, components=tuple(smooth if c.name == "isolator" else c for c in model.components)
+    )
+    point = BUNDLED_POINTS["drive-3"]
+    full = engine_harmonics(model, engine_torque=point.engine_torque)
+
+    def small(speed):
+        h = full(speed)
+        return TorqueHarmonics(h.orders, 1e-3 * h.coefficients, h.mean, h.phases)
+
+    hb = DrivetrainHB(model, point, harmonics=12, excitation=small)
+    # (speeds on the 50 rpm grid where HB takes the engine's excitation: between the nodes it
+    # interpolates linearly, about 1e-4 off the engine model)
+    speeds = np.array([1500.0, 2200.0, 3000.0]) * RPM
+    result = hb.solve_at(speeds, stability=False)
+    for k, speed in enumerate(speeds):
+        state = hb.solver.solve(dataclasses.replace(point, engine_speed=speed))
+        lin = LinearBuilder(hb.dt).build(state)
+        linear = order_response(lin, small, np.array([speed]), ["hub", "isolator"], hb.orders)
+        for order in hb.orders:
+            np.testing.assert_allclose(
+                result.dof_speed("hub", order)[k], linear.amplitude("hub", order)[0], rtol=1e-6
+            )
+            np.testing.assert_allclose(
+                result.element_torque("isolator", order)[k],
+                linear.amplitude("isolator", order)[0],
+                rtol=1e-6,
+            )
+
+
+def test_cli_hb_json(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsionkit",
+            "hb",
+            "compact-fwd",
+            "--op",
+            "coast-3",
+            "--rpm",
+            "1400:1600",
+            "--harmonics",
+            "8",
+            "--points",
+            "10",
+            "--json",
+            "-o",
+            str(tmp_path / "hb.csv"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    points = data["points"]
+    assert len(points) >= 5
+    assert points[0]["rpm"] == pytest.approx(1400.0)
+    assert points[-1]["rpm"] >= 1600.0
+    assert all(isinstance(p["stable"], bool) for p in points)
+    assert set(points[0]["amplitudes"]) >= {"isolator", "gear3.mesh", "final_drive"}
+    assert points[0]["amplitudes"]["isolator"]["2"] > 0
+    assert (tmp_path / "hb.csv").read_text().startswith("rpm,stable,")
+    bad = subprocess.run(
+        [sys.executable, "-m", "torsionkit", "hb", "compact-fwd", "--op", "coast-3", "--rpm", "x"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert bad.returncode == 2
+    assert "--rpm" in bad.stderr
+    assert "Traceback" not in bad.stderr

@@ -39,6 +39,8 @@ class HarmonicProblem:
         ``omega(p) -> (ω, dω/dp)``: base angular frequency at parameter p [rad/s].
     mass, damping : ndarray, optional
         M and C when Z(s) = K + s·C + s²·M with constant matrices (enables Hill's method).
+    law_at : callable, optional
+        ``law_at(p) -> law`` when the laws depend on the parameter (replaces ``law``).
     """
 
     m: int
@@ -48,9 +50,30 @@ class HarmonicProblem:
     omega: object
     mass: NDArray | None = None
     damping: NDArray | None = None
+    law_at: object = None
+    _memo: dict = field(default_factory=dict, repr=False)
+
+    def _cached(self, key, make):
+        """Memoize per-parameter quantities (the corrector revisits each p several times)."""
+        if key not in self._memo:
+            if len(self._memo) > 64:
+                self._memo.clear()
+            self._memo[key] = make()
+        return self._memo[key]
+
+    def law_for(self, p: float):
+        """Return the nonlinear law at parameter ``p``."""
+        return self.law if self.law_at is None else self.law_at(p)
 
     def linear_operator(self, basis: FourierBasis, p: float) -> tuple[NDArray, NDArray]:
         """Real-coefficient matrices of Z and dZ/dp, shape (m·(2H+1),)·2, index e·(2H+1) + j."""
+        return self._cached(("Z", basis.harmonics, p), lambda: self._linear_operator(basis, p))
+
+    def external_force(self, basis: FourierBasis, p: float) -> tuple[NDArray, NDArray]:
+        """Return the forcing coefficients and their p-derivative at ``p`` (memoized)."""
+        return self._cached(("F", basis.harmonics, p), lambda: self.forcing(p, basis))
+
+    def _linear_operator(self, basis: FourierBasis, p: float) -> tuple[NDArray, NDArray]:
         size, m = basis.size, self.m
         big = np.zeros((m, size, m, size))
         dbig = np.zeros((m, size, m, size))
@@ -73,8 +96,8 @@ class HarmonicProblem:
         u = y.reshape(self.m, size)
         w, dw = self.omega(p)
         z, dz = self.linear_operator(basis, p)
-        fext, dfext = self.forcing(p, basis)
-        fnl, jx, jv, _ = aft(basis, self.law, u, w, jacobian)
+        fext, dfext = self.external_force(basis, p)
+        fnl, jx, jv, _ = aft(basis, self.law_for(p), u, w, jacobian)
         r = z @ y + fnl.ravel() - np.asarray(fext).ravel()
         if not jacobian:
             return r
@@ -166,7 +189,7 @@ def newton(
 
 
 def _force_scale(problem: HarmonicProblem, basis: FourierBasis, p: float) -> float:
-    f, _ = problem.forcing(p, basis)
+    f, _ = problem.external_force(basis, p)
     return max(float(np.linalg.norm(f)), 1e-300)
 
 
@@ -250,6 +273,7 @@ def continuation(
     tol: float = 1e-9,
     aft_tol: float = 1e-6,
     p_scale: float | None = None,
+    y_scale: float | None = None,
     stability=None,
     callback=None,
 ) -> Branch:
@@ -266,7 +290,9 @@ def continuation(
     step : float
         Initial arclength step, in units of the scaled variables.
     p_scale : float, optional
-        Scale of p against the coefficients (default |p_end − p0|/ y-norm ratio from the start).
+        Scale of p in the arclength (default |p_end − p0|).
+    y_scale : float, optional
+        Scale of the coefficients in the arclength (default the norm of the first solution).
     stability : callable, optional
         ``stability(problem, basis, solution) -> (stable, multipliers)`` evaluated per point.
     callback : callable, optional
@@ -275,7 +301,7 @@ def continuation(
     direction = 1.0 if p_end >= p0 else -1.0
     first, basis = solve(problem, basis, y0, p0, tol, aft_tol)
     y = first.y.ravel()
-    scale_y = max(float(np.linalg.norm(y)), 1e-12)
+    scale_y = y_scale or max(float(np.linalg.norm(y)), 1e-12)
     p_scale = p_scale or abs(p_end - p0) / 1.0
     min_step = min_step or step * 1e-4
     max_step = max_step or step * 5
@@ -445,3 +471,32 @@ def locate(problem, basis: FourierBasis, a: Solution, b: Solution, fn, tol: floa
                 fa *= 0.5
             side = 1
     return best
+
+
+def forcing_homotopy(problem: HarmonicProblem, p0: float) -> HarmonicProblem:
+    """Return the problem at fixed ``p0`` with its forcing scaled by a new parameter s.
+
+    Continuing s from near 0 (where the response is that of the linear structure at its
+    operating point) to 1 reaches the forced solution at p0 through contact losses and turning
+    points, where Newton from the linear guess alone would not converge.
+    """
+    w0 = problem.omega(p0)[0]
+
+    def stiffness(s, k):
+        z, _ = problem.stiffness(p0, k)
+        return z, np.zeros_like(z)
+
+    def forcing(s, b):
+        f, _ = problem.forcing(p0, b)
+        return s * f, f
+
+    law = problem.law_for(p0)
+    return HarmonicProblem(
+        problem.m,
+        stiffness,
+        law,
+        forcing,
+        lambda s: (w0, 0.0),
+        mass=problem.mass,
+        damping=problem.damping,
+    )

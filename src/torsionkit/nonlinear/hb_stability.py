@@ -29,7 +29,7 @@ def hill_exponents(problem, basis: FourierBasis, solution) -> NDArray:
     w = solution.omega
     y = solution.y.ravel()
     _, jac, _ = problem.residual(basis, y, solution.p)
-    _, _, jv, _ = aft(basis, problem.law, solution.y, w)
+    _, _, jv, _ = aft(basis, problem.law_for(solution.p), solution.y, w)
     eye = np.eye(size)
     d = basis.derivative
     mass = np.atleast_2d(problem.mass)
@@ -38,12 +38,16 @@ def hill_exponents(problem, basis: FourierBasis, solution) -> NDArray:
     for e in range(m):
         sl = slice(e * size, (e + 1) * size)
         d1[sl, sl] += jv[e]
-    d2 = np.kron(mass, eye)
+    return hill_from_matrices(jac, d1, np.kron(mass, eye), m, size)
+
+
+def hill_from_matrices(d0: NDArray, d1: NDArray, d2: NDArray, m: int, size: int) -> NDArray:
+    """Return the 2m Floquet exponents of (λ²·Δ2 + λ·Δ1 + Δ0)·P = 0 (m coordinates, 2H+1 each)."""
     n = m * size
     inv2 = np.linalg.inv(d2)
     a = np.zeros((2 * n, 2 * n))
     a[:n, n:] = np.eye(n)
-    a[n:, :n] = -inv2 @ jac
+    a[n:, :n] = -inv2 @ d0
     a[n:, n:] = -inv2 @ d1
     lam, vec = linalg.eig(a)
     centroid = np.array([_centroid(vec[:n, j], m, size) for j in range(2 * n)])

@@ -222,6 +222,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_run_simulate)
 
     p = verbs.add_parser(
+        "hb",
+        help="harmonic balance per engine order over engine speed, with stability and jumps",
+        description="Periodic response of the isolator and the loaded contacts (and, with "
+        "--free-gears, the free-gear meshes) to the engine's torque harmonics, continued over "
+        "engine speed through turning points; stability by Hill's method.",
+        epilog="example: torsionkit hb compact-fwd --op coast-3 --rpm 800:3000 --harmonics 32 "
+        "--json",
+    )
+    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument("--op", required=True, help="operating point: gear, engine torque, mounts")
+    p.add_argument("--rpm", default="800:4000", help="START:STOP engine speeds [rpm]")
+    p.add_argument("--harmonics", type=int, default=32, help="harmonics of the base frequency")
+    p.add_argument("--orders", help="comma-separated excitation orders (default: all)")
+    p.add_argument("--points", type=int, default=200, help="about this many continuation points")
+    p.add_argument(
+        "--free-gears",
+        dest="free_gears",
+        action="store_true",
+        help="treat the free-gear meshes as nonlinear too",
+    )
+    p.add_argument(
+        "--no-stability", dest="stability", action="store_false", help="skip Hill's method"
+    )
+    p.add_argument("--dofs", help="comma-separated DOFs whose speed to report (default: engine)")
+    p.add_argument("-o", "--output-file", dest="output_file", help="write the points as CSV")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(run=_run_hb)
+
+    p = verbs.add_parser(
         "examples",
         help="list the bundled models and reference cases",
         description="List the bundled models, usable by name wherever a model path is accepted.",
@@ -803,6 +832,76 @@ def _run_simulate(args) -> int:
         f"written: {target}/summary.json, rattle_windows.csv, orders.csv, signals.csv, "
         "signals.parquet"
     )
+    return EXIT_OK
+
+
+def _run_hb(args) -> int:
+    import numpy as np
+    import pandas as pd
+
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.linear import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.toolkit.modelfile import read_model, write_text_atomic
+
+    model = read_model(args.model)
+    point = operating_point(args.op)
+    try:
+        start, stop = (float(x) for x in args.rpm.split(":"))
+    except ValueError:
+        raise ConfigurationError(f"--rpm must be START:STOP (got {args.rpm!r})") from None
+    if not 0 < start < stop:
+        raise ConfigurationError(f"--rpm needs 0 < START < STOP (got {args.rpm!r})")
+    if args.harmonics < 1 or args.points < 2:
+        raise ConfigurationError("--harmonics must be ≥ 1 and --points ≥ 2")
+    orders = None
+    if args.orders:
+        orders = [_float(x, "--orders") for x in args.orders.split(",")]
+    hb = DrivetrainHB(
+        model, point, harmonics=args.harmonics, orders=orders, free_gears=args.free_gears
+    )
+    dofs = args.dofs.split(",") if args.dofs else [hb.dt.engine_dofs[0]]
+    for name in dofs:
+        hb.dt.dof_index(name)
+    result = hb.sweep(start * RPM, stop * RPM, points=args.points, stability=args.stability)
+    summary = result.to_dict(dofs=dofs)
+    summary.update({"model": model.name, "op": args.op})
+    if args.output_file:
+        rows = []
+        for p in summary["points"]:
+            row = {"rpm": p["rpm"], "stable": p["stable"]}
+            for name, per in p["amplitudes"].items():
+                for order, value in per.items():
+                    row[f"{name}_order{order}_nm"] = value
+            for name, per in p["dof_speed_rad_s"].items():
+                for order, value in per.items():
+                    row[f"{name}_order{order}_rad_s"] = value
+            rows.append(row)
+        write_text_atomic(Path(args.output_file), pd.DataFrame(rows).to_csv(index=False))
+    if args.json:
+        _print_json(summary)
+        return EXIT_OK
+    rpm = np.array([p["rpm"] for p in summary["points"]])
+    stable = [p["stable"] for p in summary["points"]]
+    print(
+        f"{model.name}, {args.op}: harmonic balance, {len(rpm)} points {rpm.min():.0f}-"
+        f"{rpm.max():.0f} rpm, H = {args.harmonics} (base: {summary['base_frequency']}), "
+        f"nonlinear: {', '.join(summary['nonlinear_elements'])}"
+    )
+    jumps = ", ".join(f"{x:.0f}" for x in summary["jump_rpm"]) or "none"
+    print(f"  turning points (jumps) at rpm: {jumps}")
+    if args.stability:
+        print(f"  unstable points: {sum(1 for s in stable if s is False)}")
+    for f in summary["failures"]:
+        print(f"  not converged: {f}")
+    first = summary["points"][0]["amplitudes"]
+    order = next(iter(next(iter(first.values()))))
+    name = summary["nonlinear_elements"][0]
+    print(f"  {name} torque, order {order} [N·m, 0-peak]:")
+    step = max(1, len(rpm) // 12)
+    for p in summary["points"][::step]:
+        flag = "" if p["stable"] in (True, None) else "  unstable"
+        print(f"    {p['rpm']:7.0f} rpm  {p['amplitudes'][name][order]:9.3f}{flag}")
     return EXIT_OK
 
 

@@ -1,0 +1,657 @@
+"""Harmonic balance of a drivetrain per engine order, condensed onto its nonlinear elements.
+
+At every engine speed the drivetrain is linearized at its operating point (the tangent of each
+nonlinear element in K, hysteresis left out); a contact open at the operating point gets an
+auxiliary stiffness there, removed again in its law, so that the linear structure keeps only the
+true rigid-body mode. The nonlinear laws act on the relative coordinates δ = G·q of the isolator,
+the contacts and meshes and the free-gear drags, as residual laws
+r(Δ, Δ̇) = τ(δ_op + Δ, δ̇_op + Δ̇) − τ_op − k_t·Δ − c_t·Δ̇. Per harmonic j of the base frequency,
+the linear structure's dynamic compliance W_j = G·H_j·Gᵀ (H_j = (K + iS − (jω)²M + ijωC)⁻¹; for
+j = 0 the inertia-relief flexibility) condenses the problem onto Δ:
+
+    W_j⁻¹·Δ_j + R_j(Δ) = W_j⁻¹·G·H_j·F_j,
+
+F_j the engine torque harmonics as generalized forces. Every named DOF and element is recovered
+from X_j = H_j·(F_j − Gᵀ·R_j). The continuation parameter is the engine speed [rad/s]; the base
+frequency is the crank frequency, or half of it when half orders excite (a 720° cycle), divided
+by ``subharmonic`` to follow period-ν responses.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from torsionkit.errors import ConfigurationError, NumericalError
+from torsionkit.nonlinear import hb_laws
+from torsionkit.nonlinear.hb_basis import FourierBasis, aft, basis
+from torsionkit.nonlinear.hb_solve import Branch, HarmonicProblem, continuation
+from torsionkit.toolkit.laws import IsolatorTable
+from torsionkit.toolkit.topology import ContactLaw, DragLaw
+
+RPM = math.pi / 30.0
+STRUCTURAL_FREQUENCY = 2 * math.pi * 100.0  # structural damping as viscous in Hill's method
+LOADED_CONTACT = 1.0  # [N·m]: contacts carrying less at the operating point are free-gear meshes
+
+
+@dataclass(frozen=True, eq=False)
+class _Structure:
+    """The linear structure and the nonlinear elements' operating state at one engine speed."""
+
+    speed: float
+    omega: float
+    lin: object
+    g: NDArray  # (m, n) couplings of the nonlinear elements over the kept coordinates
+    stiffness: NDArray  # K with auxiliary stiffnesses
+    delta_op: NDArray
+    rate_op: NDArray
+    tau_op: NDArray
+    k_t: NDArray
+    c_t: NDArray
+    force: NDArray  # (H+1, n) complex generalized force per harmonic
+    dforce: NDArray  # its derivative by the engine speed
+    compliance: NDArray  # (H+1, n, n) complex H_j
+    z: NDArray  # (H+1, m, m) complex condensed dynamic stiffness
+    dz: NDArray
+
+
+class DrivetrainHB:
+    """Harmonic balance of a drivetrain along engine speed at a fixed gear and engine torque.
+
+    Parameters
+    ----------
+    model : VehicleModel
+        The model.
+    point : OperatingPoint
+        Gear, engine torque and mounting; its speed is replaced along the sweep.
+    harmonics : int
+        Harmonics H of the base frequency. [-]
+    samples : int
+        Initial AFT samples per period (doubled while it changes the result). [-]
+    excitation : callable
+        Engine speed [rad/s] → TorqueHarmonics of one cylinder.
+    orders : sequence of float, optional
+        Excite only these orders (single-order studies); default all within the harmonics.
+    friction_regularization : float
+        ε of F·tanh(δ̇/ε) for the isolator hysteresis and the free-gear drags (the simulator's
+        default). [rad/s]
+    subharmonic : int
+        ν: base frequency divided by ν to follow period-ν responses. [-]
+    speed_grid : float
+        Spacing of the engine speeds at which the excitation is computed (linear between). [rad/s]
+    free_gears : bool
+        Treat the meshes of the free gears (contacts carrying less than 1 N·m at the operating
+        point: only their drag) as nonlinear too. By default they stay closed on their drag flank
+        in the linear structure: their rattle, impacts of a few microseconds at the mesh's
+        kilohertz contact modes, is beyond a few tens of harmonics and is the simulator's job;
+        the isolator and the loaded contacts (gear in mesh, final drive) are nonlinear.
+    structural : {"hysteretic", "viscous"}
+        Structural damping (loss factors) as i·η·k, or as the simulator's viscous η·k/ω at
+        100 Hz (for like-for-like comparisons with the time domain).
+    """
+
+    def __init__(
+        self,
+        model,
+        point,
+        *,
+        harmonics: int = 32,
+        samples: int = 1024,
+        excitation=None,
+        orders=None,
+        friction_regularization: float = 0.01,
+        subharmonic: int = 1,
+        speed_grid: float = 50 * RPM,
+        free_gears: bool = False,
+        structural: str = "hysteretic",
+    ):
+        from torsionkit.linear.linearize import LinearBuilder
+        from torsionkit.linear.operating_point import StaticSolver
+        from torsionkit.toolkit.assembly import assemble
+
+        if not friction_regularization > 0:
+            raise ConfigurationError("friction_regularization must be > 0 rad/s")
+        self.model = model
+        self.point = point
+        self.dt = assemble(model, point.gear, point.mounts)
+        self.solver = StaticSolver(self.dt)
+        self.builder = LinearBuilder(self.dt)
+        self.eps = float(friction_regularization)
+        self.free_gears = bool(free_gears)
+        if structural not in ("hysteretic", "viscous"):
+            raise ConfigurationError(
+                f"structural must be 'hysteretic' or 'viscous' (got {structural!r})"
+            )
+        self.structural = structural
+        if excitation is None:
+            from torsionkit.linear.orders import engine_harmonics
+
+            excitation = engine_harmonics(model, engine_torque=point.engine_torque)
+        self.excitation = excitation
+        self.speed_grid = float(speed_grid)
+        probe = excitation(point.engine_speed)
+        keep = probe.orders if orders is None else np.asarray(orders, float)
+        # Orders that excite the drivetrain: on a rigid crankshaft the half orders of identical
+        # cylinders cancel in the sum and are dropped (their generalized force vanishes).
+        inputs = np.column_stack(
+            [self.dt.engine_input(j + 1) for j in range(len(self.dt.engine_dofs))]
+        )
+        force = np.abs(probe.per_cylinder() @ inputs.T).max(axis=1)
+        active = force > 1e-9 * force.max()
+        self.orders = np.array(
+            [
+                k
+                for k, on in zip(probe.orders, active, strict=True)
+                if on and k > 0 and np.any(np.isclose(keep, k))
+            ],
+            float,
+        )
+        half = [k for k in self.orders if not float(k).is_integer()]
+        self.nu = (2 if half else 1) * int(subharmonic)
+        self.harmonics = int(harmonics)
+        self.orders = self.orders[self.orders * self.nu <= self.harmonics + 1e-9]
+        if self.orders.size == 0:
+            raise ConfigurationError(
+                f"no excitation order within {harmonics} harmonics of the base frequency"
+            )
+        self.basis0 = basis(self.harmonics, samples)
+        self.elements = self._nonlinear_elements()
+        self.names = tuple(e.name for e in self.elements)
+        self._excitation_cache: dict[int, NDArray] = {}
+        self._structure = functools.lru_cache(maxsize=8)(self._build)
+
+    # ------------------------------------------------------------------ structure
+    def _nonlinear_elements(self):
+        state = self.solver.solve(self.point)
+        out = []
+        for e in self.dt.elements:
+            law = e.law
+            if isinstance(law, IsolatorTable):
+                out.append(e)
+            elif isinstance(law, ContactLaw):
+                loaded = abs(state.element(e.name).torque) >= LOADED_CONTACT
+                if loaded or self.free_gears:
+                    out.append(e)
+            elif isinstance(law, DragLaw) and law.coulomb > 0:
+                rate = float(e.coupling @ state.speeds)
+                if abs(rate) < 50 * self.eps:  # a free gear on its shaft: Coulomb acts
+                    out.append(e)
+        return out
+
+    def base_omega(self, speed: float) -> tuple[float, float]:
+        """Return the base angular frequency at ``speed`` and its derivative. [rad/s]"""
+        return speed / self.nu, 1.0 / self.nu
+
+    def _cylinder_forces(self, speed: float) -> NDArray:
+        """Complex excitation coefficient per order per cylinder at ``speed`` (interpolated)."""
+        grid = self.speed_grid
+        lo = int(speed // grid)
+        s = speed / grid - lo
+        values = []
+        for node in (lo, lo + 1):
+            if node not in self._excitation_cache:
+                h = self.excitation(max(node * grid, 1e-3))
+                idx = [int(np.flatnonzero(np.isclose(h.orders, k))[0]) for k in self.orders]
+                self._excitation_cache[node] = h.per_cylinder()[idx]
+            values.append(self._excitation_cache[node])
+        return (1 - s) * values[0] + s * values[1], (values[1] - values[0]) / grid
+
+    def _build(self, speed: float) -> _Structure:
+        from dataclasses import replace
+
+        point = replace(self.point, engine_speed=float(speed))
+        state = self.solver.solve(point)
+        lin = self.builder.build(state)
+        n = lin.mass.shape[0]
+        g = np.array([self.dt.reduced_coupling(e) @ lin.condensation for e in self.elements])
+        g = g.reshape(len(self.elements), n)
+        delta = np.array([state.element(e.name).deflection for e in self.elements])
+        rate = np.array([float(e.coupling @ state.speeds) for e in self.elements])
+        k_t = np.array([lin.tangents[e.name][0] for e in self.elements])
+        c_t = np.array([lin.tangents[e.name][1] for e in self.elements])
+        stiffness = lin.stiffness.copy()
+        for i, e in enumerate(self.elements):
+            if isinstance(e.law, ContactLaw) and k_t[i] == 0.0:
+                extra = 1e-3 * e.law.stiffness  # auxiliary: removed again in the law
+                stiffness += extra * np.outer(g[i], g[i])
+                k_t[i] = extra
+        tau = np.array(
+            [self._law(i, delta[i : i + 1], rate[i : i + 1])[0][0] for i in range(len(delta))]
+        )
+        w, dw = self.base_omega(speed)
+        h = self.harmonics
+        cyl, dcyl = self._cylinder_forces(speed)
+        inputs = np.column_stack(
+            [lin.input_vector(f"engine.cyl{j + 1}") for j in range(cyl.shape[1])]
+        )
+        force = np.zeros((h + 1, n), complex)
+        dforce = np.zeros((h + 1, n), complex)
+        for o, order in enumerate(self.orders):
+            j = round(order * self.nu)
+            force[j] = inputs @ cyl[o]
+            dforce[j] = inputs @ dcyl[o]
+        compliance = np.zeros((h + 1, n, n), complex)
+        z = np.zeros((h + 1, len(self.elements), len(self.elements)), complex)
+        dz = np.zeros_like(z)
+        compliance[0] = _inertia_relief_flexibility(stiffness, lin.mass)
+        damping, structural, mass = lin.damping, lin.structural, lin.mass
+        if self.structural == "viscous":
+            damping = damping + structural / STRUCTURAL_FREQUENCY
+            structural = np.zeros_like(structural)
+        for j in range(h + 1):
+            if j > 0:
+                wj = j * w
+                a = stiffness + 1j * structural - wj * wj * mass + 1j * wj * damping
+                compliance[j] = np.linalg.inv(a)
+            wmat = g @ compliance[j] @ g.T
+            try:
+                z[j] = np.linalg.inv(wmat)
+            except np.linalg.LinAlgError:
+                raise NumericalError(
+                    f"harmonic balance at {speed / RPM:.1f} rpm: the condensed compliance of "
+                    f"harmonic {j} is singular (nonlinear elements not independent)"
+                ) from None
+            if j > 0:
+                da = (-2 * j * j * w * mass + 1j * j * damping) * dw
+                dh = -compliance[j] @ da @ compliance[j]
+                dz[j] = -z[j] @ (g @ dh @ g.T) @ z[j]
+        return _Structure(
+            speed,
+            w,
+            lin,
+            g,
+            stiffness,
+            delta,
+            rate,
+            tau,
+            k_t,
+            c_t,
+            force,
+            dforce,
+            compliance,
+            z,
+            dz,
+        )
+
+    def structure(self, speed: float) -> _Structure:
+        """Return the linear structure at engine speed ``speed`` [rad/s] (cached)."""
+        return self._structure(float(speed))
+
+    # ------------------------------------------------------------------ laws
+    def _law(self, i: int, delta: NDArray, rate: NDArray):
+        e = self.elements[i]
+        law = e.law
+        if isinstance(law, IsolatorTable):
+            return hb_laws.isolator(delta, rate, law, self.eps)
+        if isinstance(law, ContactLaw):
+            return hb_laws.contact(delta, rate, law.stiffness, law.damping, law.lash)
+        return hb_laws.drag(rate, law.coulomb, law.viscous, self.eps)
+
+    def residual_law(self, speed: float):
+        """Return the residual laws r(Δ, Δ̇) at engine speed ``speed`` as one AFT callable."""
+        s = self.structure(speed)
+
+        def law(x, v):
+            f = np.empty_like(x)
+            dfx = np.empty_like(x)
+            dfv = np.empty_like(x)
+            for i in range(x.shape[0]):
+                tau, dx, dv = self._law(i, s.delta_op[i] + x[i], s.rate_op[i] + v[i])
+                f[i] = tau - s.tau_op[i] - s.k_t[i] * x[i] - s.c_t[i] * v[i]
+                dfx[i] = dx - s.k_t[i]
+                dfv[i] = dv - s.c_t[i]
+            return f, dfx, dfv
+
+        return law
+
+    # ------------------------------------------------------------------ problem
+    def problem(self) -> HarmonicProblem:
+        """Return the condensed problem with the engine speed as parameter."""
+        m = len(self.elements)
+
+        def stiffness(p, k):
+            s = self.structure(p)
+            return s.z[k], s.dz[k]
+
+        def forcing(p, b: FourierBasis):
+            s = self.structure(p)
+            f = np.zeros((m, b.size))
+            df = np.zeros((m, b.size))
+            for j in range(1, self.harmonics + 1):
+                if not np.any(s.force[j]):
+                    continue
+                d = s.g @ s.compliance[j] @ s.force[j]
+                c = s.z[j] @ d
+                # derivative: the compliance's through the base frequency, the excitation's slope
+                wj = j * s.omega
+                da = (-2 * j * wj * s.lin.mass + 1j * j * s.lin.damping) / self.nu
+                dh = -s.compliance[j] @ da @ s.compliance[j]
+                dd = s.g @ (dh @ s.force[j] + s.compliance[j] @ s.dforce[j])
+                dc = s.dz[j] @ d + s.z[j] @ dd
+                f[:, 2 * j - 1], f[:, 2 * j] = c.real, -c.imag
+                df[:, 2 * j - 1], df[:, 2 * j] = dc.real, -dc.imag
+            return f, df
+
+        return HarmonicProblem(
+            m, stiffness, None, forcing, self.base_omega, law_at=self.residual_law
+        )
+
+    def start(self, speed: float, tol: float = 1e-8, aft_tol: float = 1e-5):
+        """Return the solution at ``speed`` by continuation in the forcing scale from 1e-3 to 1.
+
+        Returns (coefficients, basis).
+        """
+        from torsionkit.nonlinear.hb_solve import forcing_homotopy, locate
+
+        problem = forcing_homotopy(self.problem(), speed)
+        b = self.basis0
+        linear = self.linear_guess(speed, b)
+        branch = continuation(
+            problem,
+            b,
+            1e-3 * linear,
+            1e-3,
+            1.0,
+            0.05,
+            tol=tol,
+            aft_tol=aft_tol,
+            y_scale=float(np.linalg.norm(linear)),
+        )
+        last = branch.solutions[-1]
+        if last.p < 1.0:
+            raise NumericalError(
+                f"harmonic balance at {speed / RPM:.1f} rpm: the forcing homotopy stopped at "
+                f"{last.p:.3f} of the excitation ({'; '.join(branch.failures) or 'no reason'})"
+            )
+        if len(branch.solutions) > 1 and not math.isclose(last.p, 1.0):
+            prev = branch.solutions[-2]
+            last = locate(
+                problem, basis(self.harmonics, last.samples), prev, last, lambda s: s.p - 1.0
+            )
+        return last.y, basis(self.harmonics, last.samples)
+
+    def solve_at(self, speeds, tol: float = 1e-8, aft_tol: float = 1e-5, stability=True):
+        """Solve at each of ``speeds`` [rad/s] independently (forcing homotopy at each)."""
+        from torsionkit.nonlinear.hb_solve import Solution
+
+        sols = []
+        b = self.basis0
+        for speed in np.atleast_1d(speeds):
+            y, b = self.start(float(speed), tol=tol, aft_tol=aft_tol)
+            w, _ = self.base_omega(float(speed))
+            sol = Solution(float(speed), w, y, 0.0, 0, b.samples)
+            if stability:
+                sol.stable, sol.multipliers = self.hill(sol, b)
+            sols.append(sol)
+        return HBResult(self, Branch(sols, b))
+
+    def linear_guess(self, speed: float, b: FourierBasis) -> NDArray:
+        """Δ of the linear structure alone (R = 0) at ``speed``: the first continuation guess."""
+        s = self.structure(speed)
+        y = np.zeros((len(self.elements), b.size))
+        for j in range(1, self.harmonics + 1):
+            d = s.g @ s.compliance[j] @ s.force[j]
+            y[:, 2 * j - 1], y[:, 2 * j] = d.real, -d.imag
+        return y
+
+    def sweep(
+        self,
+        speed_start: float,
+        speed_end: float,
+        *,
+        points: int = 200,
+        max_points: int = 5000,
+        stability: bool = True,
+        stability_harmonics: int = 6,
+        tol: float = 1e-8,
+        aft_tol: float = 1e-5,
+        progress=None,
+    ) -> HBResult:
+        """Continue the periodic solution from ``speed_start`` to ``speed_end`` [rad/s].
+
+        Parameters
+        ----------
+        points : int
+            About this many points: the arclength step is at most 1/points of the speed range
+            in scaled units (coefficients by the first solution's norm), smaller where the branch
+            bends. [-]
+        stability : bool
+            Hill's method at every point, on ``stability_harmonics`` harmonics.
+        tol, aft_tol : float
+            Newton tolerance and the AFT doubling criterion, relative to the forcing. [-]
+        """
+        problem = self.problem()
+        b = self.basis0
+        y0, b = self.start(speed_start, tol=tol, aft_tol=aft_tol)
+        hill = None
+        if stability:
+
+            def hill(prob, bas, sol):
+                return self.hill(sol, bas, stability_harmonics)
+
+        branch = continuation(
+            problem,
+            b,
+            y0,
+            speed_start,
+            speed_end,
+            0.5 / points,
+            max_points=max_points,
+            max_step=1.0 / points,
+            tol=tol,
+            aft_tol=aft_tol,
+            stability=hill,
+            callback=progress,
+            y_scale=50.0 * float(np.linalg.norm(y0)),
+        )
+        return HBResult(self, branch)
+
+    # ------------------------------------------------------------------ stability
+    def hill(self, solution, b: FourierBasis, harmonics: int = 6):
+        """``(stable, multipliers)`` by Hill's method on the full linear structure.
+
+        The variational operator is the full solution's (law derivatives sampled on it),
+        projected onto ``harmonics`` harmonics; structural damping enters as viscous at 100 Hz.
+        """
+        from torsionkit.nonlinear.hb_stability import hill_from_matrices, multipliers
+
+        s = self.structure(solution.p)
+        hs = min(harmonics, self.harmonics)
+        small = basis(hs, b.samples)
+        law = self.residual_law(solution.p)
+        x = b.to_time(solution.y)
+        v = solution.omega * b.to_time(solution.y @ b.derivative.T)
+        _, dfx, dfv = law(x, v)
+        jx = small.multiplication(dfx)
+        jv = small.multiplication(dfv)
+        n = s.lin.mass.shape[0]
+        size = small.size
+        eye = np.eye(size)
+        d = small.derivative
+        w = solution.omega
+        mass = s.lin.mass
+        damping = s.lin.damping + s.lin.structural / STRUCTURAL_FREQUENCY
+        d0 = np.kron(s.stiffness, eye) + w * np.kron(damping, d) + w * w * np.kron(mass, d @ d)
+        d1 = 2 * w * np.kron(mass, d) + np.kron(damping, eye)
+        gk = np.kron(s.g, eye)  # (m·size, n·size)
+        jx_full = _block_diag(jx) + w * _block_diag(jv @ d)
+        d0 += gk.T @ jx_full @ gk
+        d1 += gk.T @ _block_diag(jv) @ gk
+        d2 = np.kron(mass, eye)
+        lam = hill_from_matrices(d0, d1, d2, n, size)
+        mu = multipliers(lam, w)
+        return bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
+
+
+def _block_diag(blocks: NDArray) -> NDArray:
+    m, size, _ = blocks.shape
+    out = np.zeros((m * size, m * size))
+    for e in range(m):
+        out[e * size : (e + 1) * size, e * size : (e + 1) * size] = blocks[e]
+    return out
+
+
+def _inertia_relief_flexibility(stiffness: NDArray, mass: NDArray) -> NDArray:
+    """Return the static flexibility on the elastic modes only: Σ φ·φᵀ/ω² (unit modal mass)."""
+    from scipy.linalg import eigh
+
+    w2, phi = eigh(stiffness, mass)
+    scale = max(float(np.abs(w2).max()), 1.0)
+    elastic = w2 > 1e-9 * scale
+    return (phi[:, elastic] / w2[elastic]) @ phi[:, elastic].T
+
+
+@dataclass(eq=False)
+class HBResult:
+    """A harmonic balance sweep of a drivetrain: per point the periodic solution and stability.
+
+    Parameters
+    ----------
+    hb : DrivetrainHB
+        The problem it solves.
+    branch : Branch
+        The continuation branch (points in arclength order).
+    """
+
+    hb: DrivetrainHB
+    branch: Branch
+    _cache: dict = field(default_factory=dict)
+
+    @property
+    def speeds(self) -> NDArray:
+        """Engine speed per point. [rad/s]"""
+        return self.branch.p
+
+    @property
+    def stable(self) -> NDArray:
+        """Stability per point (None where not computed)."""
+        return np.array([s.stable for s in self.branch.solutions], dtype=object)
+
+    @property
+    def jump_speeds(self) -> list[float]:
+        """Engine speeds of the turning points (jumps of a sweep). [rad/s]"""
+        return list(self.branch.folds)
+
+    def _point(self, k: int):
+        if k not in self._cache:
+            sol = self.branch.solutions[k]
+            b = basis(self.hb.harmonics, sol.samples)
+            s = self.hb.structure(sol.p)
+            law = self.hb.residual_law(sol.p)
+            r, _, _, (x, v, _) = aft(b, law, sol.y, sol.omega, jacobian=False)
+            # Full-coordinate harmonics X_j = H_j (F_j − Gᵀ R_j), j ≥ 1.
+            rc = r[:, 1::2] - 1j * r[:, 2::2]  # (m, H) complex coefficients of R
+            xs = np.zeros((self.hb.harmonics + 1, s.lin.mass.shape[0]), complex)
+            for j in range(1, self.hb.harmonics + 1):
+                xs[j] = s.compliance[j] @ (s.force[j] - s.g.T @ rc[:, j - 1])
+            delta = s.delta_op[:, None] + x
+            tau = np.array(
+                [self.hb._law(i, delta[i], s.rate_op[i] + v[i])[0] for i in range(len(delta))]
+            )
+            self._cache[k] = (sol, b, s, xs, delta, tau)
+        return self._cache[k]
+
+    def _harmonic(self, order: float) -> int:
+        j = order * self.hb.nu
+        if not float(j).is_integer() or not 1 <= j <= self.hb.harmonics:
+            raise ConfigurationError(
+                f"order {order} is not resolved by {self.hb.harmonics} harmonics of the base "
+                f"frequency (crank frequency / {self.hb.nu})"
+            )
+        return int(j)
+
+    def dof_speed(self, name: str, order: float) -> NDArray:
+        """0-peak speed fluctuation of DOF ``name`` at ``order`` per point. [rad/s]"""
+        j = self._harmonic(order)
+        out = []
+        for k in range(len(self.branch.solutions)):
+            sol, _, s, xs, _, _ = self._point(k)
+            row = s.lin.physical[self.hb.dt.dof_index(name)]
+            out.append(abs(1j * j * sol.omega * (row @ xs[j])))
+        return np.array(out)
+
+    def element_torque(self, name: str, order: float) -> NDArray:
+        """0-peak torque of element ``name`` at ``order`` per point. [N·m]"""
+        j = self._harmonic(order)
+        out = []
+        for k in range(len(self.branch.solutions)):
+            sol, b, s, xs, _, tau = self._point(k)
+            if name in self.hb.names:
+                c = b.from_time(tau[self.hb.names.index(name)])
+                out.append(math.hypot(c[2 * j - 1], c[2 * j]))
+                continue
+            e = self.hb.dt.element(name)
+            k_e, c_e, eta = s.lin.tangents[name]
+            angle = (e.coupling @ s.lin.physical) @ xs[j]
+            out.append(abs((k_e * (1 + 1j * eta) + 1j * j * sol.omega * c_e) * angle))
+        return np.array(out)
+
+    def element_angle(self, name: str, order: float) -> NDArray:
+        """0-peak relative angle of nonlinear element ``name`` at ``order`` per point. [rad]"""
+        j = self._harmonic(order)
+        i = self.hb.names.index(name)
+        return np.array(
+            [math.hypot(s.y[i, 2 * j - 1], s.y[i, 2 * j]) for s in self.branch.solutions]
+        )
+
+    def contact_fraction(self, name: str) -> NDArray:
+        """Fraction of each period element ``name`` (a contact) spends in contact, per point."""
+        i = self.hb.names.index(name)
+        law = self.hb.elements[i].law
+        if not isinstance(law, ContactLaw):
+            raise ConfigurationError(f"{name!r} is not a contact")
+        return np.array(
+            [
+                np.mean(np.abs(self._point(k)[4][i]) > 0.5 * law.lash)
+                for k in range(len(self.branch.solutions))
+            ]
+        )
+
+    def stage_fractions(self, name: str) -> NDArray:
+        """Fraction of each period each stage of isolator ``name`` is engaged, (points, stages)."""
+        i = self.hb.names.index(name)
+        law = self.hb.elements[i].law
+        if not isinstance(law, IsolatorTable):
+            raise ConfigurationError(f"{name!r} is not an isolator")
+        return np.array(
+            [
+                law.engaged(self._point(k)[4][i]).mean(axis=0)
+                for k in range(len(self.branch.solutions))
+            ]
+        )
+
+    def to_dict(self, orders=None, dofs=None) -> dict:
+        """JSON-ready summary: per point rpm, stable, per-order amplitudes by element and DOF."""
+        orders = list(self.hb.orders if orders is None else orders)
+        elements = [e.name for e in self.hb.dt.elements]
+        dofs = list(dofs) if dofs is not None else [self.hb.dt.engine_dofs[0]]
+        torques = {(n, o): self.element_torque(n, o) for n in elements for o in orders}
+        speeds = {(n, o): self.dof_speed(n, o) for n in dofs for o in orders}
+        points = []
+        for k, sol in enumerate(self.branch.solutions):
+            points.append(
+                {
+                    "rpm": sol.p / RPM,
+                    "stable": sol.stable,
+                    "samples": sol.samples,
+                    "amplitudes": {
+                        n: {f"{o:g}": float(torques[(n, o)][k]) for o in orders} for n in elements
+                    },
+                    "dof_speed_rad_s": {
+                        n: {f"{o:g}": float(speeds[(n, o)][k]) for o in orders} for n in dofs
+                    },
+                }
+            )
+        return {
+            "amplitude_convention": "0-peak; element torques [N·m], DOF speeds [rad/s]",
+            "harmonics": self.hb.harmonics,
+            "nonlinear_elements": list(self.hb.names),
+            "base_frequency": f"crank / {self.hb.nu}",
+            "jump_rpm": [p / RPM for p in self.jump_speeds],
+            "failures": list(self.branch.failures),
+            "points": points,
+        }
