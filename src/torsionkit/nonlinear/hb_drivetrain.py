@@ -35,6 +35,7 @@ from torsionkit.toolkit.topology import ContactLaw, DragLaw
 
 RPM = math.pi / 30.0
 STRUCTURAL_FREQUENCY = 2 * math.pi * 100.0  # structural damping as viscous in Hill's method
+OPERATING_GRID = 25 * RPM  # [rad/s] grid of the operating states (interpolated between)
 LOADED_CONTACT = 1.0  # [N·m]: contacts carrying less at the operating point are free-gear meshes
 
 
@@ -162,6 +163,7 @@ class DrivetrainHB:
         self.elements = self._nonlinear_elements()
         self.names = tuple(e.name for e in self.elements)
         self._excitation_cache: dict[int, NDArray] = {}
+        self._nodes: dict[int, dict] = {}
         self._structure = functools.lru_cache(maxsize=8)(self._build)
 
     # ------------------------------------------------------------------ structure
@@ -200,25 +202,53 @@ class DrivetrainHB:
             values.append(self._excitation_cache[node])
         return (1 - s) * values[0] + s * values[1], (values[1] - values[0]) / grid
 
-    def _build(self, speed: float) -> _Structure:
+    def _operating(self, node: int) -> dict:
+        """Linearization at the grid speed ``node``·grid (cached): arrays to interpolate."""
         from dataclasses import replace
 
-        point = replace(self.point, engine_speed=float(speed))
-        state = self.solver.solve(point)
-        lin = self.builder.build(state)
-        n = lin.mass.shape[0]
-        g = np.array([self.dt.reduced_coupling(e) @ lin.condensation for e in self.elements])
-        g = g.reshape(len(self.elements), n)
-        delta = np.array([state.element(e.name).deflection for e in self.elements])
-        rate = np.array([float(e.coupling @ state.speeds) for e in self.elements])
-        k_t = np.array([lin.tangents[e.name][0] for e in self.elements])
-        c_t = np.array([lin.tangents[e.name][1] for e in self.elements])
-        stiffness = lin.stiffness.copy()
-        for i, e in enumerate(self.elements):
-            if isinstance(e.law, ContactLaw) and k_t[i] == 0.0:
-                extra = 1e-3 * e.law.stiffness  # auxiliary: removed again in the law
-                stiffness += extra * np.outer(g[i], g[i])
-                k_t[i] = extra
+        if node not in self._nodes:
+            speed = node * OPERATING_GRID
+            state = self.solver.solve(replace(self.point, engine_speed=float(speed)))
+            lin = self.builder.build(state)
+            n = lin.mass.shape[0]
+            g = np.array([self.dt.reduced_coupling(e) @ lin.condensation for e in self.elements])
+            g = g.reshape(len(self.elements), n)
+            k_t = np.array([lin.tangents[e.name][0] for e in self.elements])
+            stiffness = lin.stiffness.copy()
+            for i, e in enumerate(self.elements):
+                if isinstance(e.law, ContactLaw) and k_t[i] == 0.0:
+                    extra = 1e-3 * e.law.stiffness  # auxiliary: removed again in the law
+                    stiffness += extra * np.outer(g[i], g[i])
+                    k_t[i] = extra
+            self._nodes[node] = {
+                "lin": lin,
+                "g": g,
+                "stiffness": stiffness,
+                "damping": lin.damping,
+                "structural": lin.structural,
+                "delta": np.array([state.element(e.name).deflection for e in self.elements]),
+                "rate": np.array([float(e.coupling @ state.speeds) for e in self.elements]),
+                "k_t": k_t,
+                "c_t": np.array([lin.tangents[e.name][1] for e in self.elements]),
+            }
+        return self._nodes[node]
+
+    def _build(self, speed: float) -> _Structure:
+        # The operating state and the linearization vary slowly with speed (drag, road load):
+        # they are taken on a 25 rpm grid and interpolated linearly; the dynamic compliance is
+        # formed at the exact speed.
+        lo = int(speed // OPERATING_GRID)
+        frac = speed / OPERATING_GRID - lo
+        a, b = self._operating(lo), self._operating(lo + 1)
+
+        def mix(key):
+            return (1 - frac) * a[key] + frac * b[key]
+
+        lin = a["lin"] if frac < 0.5 else b["lin"]
+        g = a["g"]
+        n = g.shape[1]
+        stiffness = mix("stiffness")
+        delta, rate, k_t, c_t = mix("delta"), mix("rate"), mix("k_t"), mix("c_t")
         tau = np.array(
             [self._law(i, delta[i : i + 1], rate[i : i + 1])[0][0] for i in range(len(delta))]
         )
@@ -238,27 +268,25 @@ class DrivetrainHB:
         z = np.zeros((h + 1, len(self.elements), len(self.elements)), complex)
         dz = np.zeros_like(z)
         compliance[0] = _inertia_relief_flexibility(stiffness, lin.mass)
-        damping, structural, mass = lin.damping, lin.structural, lin.mass
+        damping, structural, mass = mix("damping"), mix("structural"), lin.mass
         if self.structural == "viscous":
             damping = damping + structural / STRUCTURAL_FREQUENCY
             structural = np.zeros_like(structural)
-        for j in range(h + 1):
-            if j > 0:
-                wj = j * w
-                a = stiffness + 1j * structural - wj * wj * mass + 1j * wj * damping
-                compliance[j] = np.linalg.inv(a)
-            wmat = g @ compliance[j] @ g.T
-            try:
-                z[j] = np.linalg.inv(wmat)
-            except np.linalg.LinAlgError:
-                raise NumericalError(
-                    f"harmonic balance at {speed / RPM:.1f} rpm: the condensed compliance of "
-                    f"harmonic {j} is singular (nonlinear elements not independent)"
-                ) from None
-            if j > 0:
-                da = (-2 * j * j * w * mass + 1j * j * damping) * dw
-                dh = -compliance[j] @ da @ compliance[j]
-                dz[j] = -z[j] @ (g @ dh @ g.T) @ z[j]
+        jj = np.arange(1, h + 1)[:, None, None]
+        wj = jj * w
+        a = stiffness + 1j * structural - wj * wj * mass + 1j * wj * damping
+        compliance[1:] = np.linalg.inv(a)
+        wmat = g @ compliance @ g.T
+        try:
+            z[:] = np.linalg.inv(wmat)
+        except np.linalg.LinAlgError:
+            raise NumericalError(
+                f"harmonic balance at {speed / RPM:.1f} rpm: the condensed compliance is singular "
+                "(nonlinear elements not independent)"
+            ) from None
+        da = (-2 * jj * jj * w * mass + 1j * jj * damping) * dw
+        dh = -compliance[1:] @ da @ compliance[1:]
+        dz[1:] = -z[1:] @ (g @ dh @ g.T) @ z[1:]
         return _Structure(
             speed,
             w,
@@ -317,6 +345,10 @@ class DrivetrainHB:
             s = self.structure(p)
             return s.z[k], s.dz[k]
 
+        def stiffness_all(p):
+            s = self.structure(p)
+            return s.z, s.dz
+
         def forcing(p, b: FourierBasis):
             s = self.structure(p)
             f = np.zeros((m, b.size))
@@ -337,7 +369,13 @@ class DrivetrainHB:
             return f, df
 
         return HarmonicProblem(
-            m, stiffness, None, forcing, self.base_omega, law_at=self.residual_law
+            m,
+            stiffness,
+            None,
+            forcing,
+            self.base_omega,
+            law_at=self.residual_law,
+            stiffness_all=stiffness_all,
         )
 
     def start(self, speed: float, tol: float = 1e-8, aft_tol: float = 1e-5):
@@ -406,7 +444,7 @@ class DrivetrainHB:
         points: int = 200,
         max_points: int = 5000,
         stability: bool = True,
-        stability_harmonics: int = 6,
+        stability_harmonics: int = 4,
         tol: float = 1e-8,
         aft_tol: float = 1e-5,
         progress=None,

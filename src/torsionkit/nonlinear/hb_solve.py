@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from torsionkit.errors import NumericalError
+from torsionkit.errors import NumericalError, TorsionkitError
 from torsionkit.nonlinear.hb_basis import FourierBasis, aft
 
 
@@ -41,6 +41,8 @@ class HarmonicProblem:
         M and C when Z(s) = K + s·C + s²·M with constant matrices (enables Hill's method).
     law_at : callable, optional
         ``law_at(p) -> law`` when the laws depend on the parameter (replaces ``law``).
+    stiffness_all : callable, optional
+        ``stiffness_all(p) -> (Z, dZ/dp)`` of all harmonics 0…H at once, shape (H+1, m, m).
     """
 
     m: int
@@ -51,6 +53,7 @@ class HarmonicProblem:
     mass: NDArray | None = None
     damping: NDArray | None = None
     law_at: object = None
+    stiffness_all: object = None
     _memo: dict = field(default_factory=dict, repr=False)
 
     def _cached(self, key, make):
@@ -74,21 +77,26 @@ class HarmonicProblem:
         return self._cached(("F", basis.harmonics, p), lambda: self.forcing(p, basis))
 
     def _linear_operator(self, basis: FourierBasis, p: float) -> tuple[NDArray, NDArray]:
-        size, m = basis.size, self.m
-        big = np.zeros((m, size, m, size))
-        dbig = np.zeros((m, size, m, size))
-        for k in range(basis.harmonics + 1):
-            z, dz = self.stiffness(p, k)
-            for target, mat in ((big, np.atleast_2d(z)), (dbig, np.atleast_2d(dz))):
-                if k == 0:
-                    target[:, 0, :, 0] = mat.real
-                    continue
-                a, b = 2 * k - 1, 2 * k
-                target[:, a, :, a] = mat.real
-                target[:, a, :, b] = mat.imag
-                target[:, b, :, a] = -mat.imag
-                target[:, b, :, b] = mat.real
-        return big.reshape(m * size, m * size), dbig.reshape(m * size, m * size)
+        size, m, h = basis.size, self.m, basis.harmonics
+        if self.stiffness_all is not None:
+            z, dz = self.stiffness_all(p)
+            z, dz = np.asarray(z)[: h + 1], np.asarray(dz)[: h + 1]
+        else:
+            pairs = [self.stiffness(p, k) for k in range(h + 1)]
+            z = np.array([np.atleast_2d(a) for a, _ in pairs]).reshape(h + 1, m, m)
+            dz = np.array([np.atleast_2d(b) for _, b in pairs]).reshape(h + 1, m, m)
+        out = []
+        ia = np.arange(1, 2 * h, 2)
+        ib = ia + 1
+        for mat in (z, dz):
+            big = np.zeros((m, size, m, size))
+            big[:, 0, :, 0] = mat[0].real
+            big[:, ia, :, ia] = mat[1:].real
+            big[:, ia, :, ib] = mat[1:].imag
+            big[:, ib, :, ia] = -mat[1:].imag
+            big[:, ib, :, ib] = mat[1:].real
+            out.append(big.reshape(m * size, m * size))
+        return out[0], out[1]
 
     def residual(self, basis: FourierBasis, y: NDArray, p: float, jacobian: bool = True):
         """Residual R (flat), and if asked dR/dU and dR/dp, at coefficients y (flat) and p."""
@@ -390,7 +398,10 @@ def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
     force = _force_scale(problem, basis, zp[-1] * p_scale)
     for it in range(1, max_iter + 1):
         y, p = z[:-1] * scale_y, z[-1] * p_scale
-        r, jac, drdp = problem.residual(basis, y, p)
+        try:
+            r, jac, drdp = problem.residual(basis, y, p)
+        except TorsionkitError as exc:  # the parameter left the model's domain
+            return False, z, it, f"the corrector left the domain: {exc}"
         g = tangent @ (z - zp)
         if np.linalg.norm(r) <= tol * force and abs(g) < 1e-10:
             return True, z, it - 1, ""
@@ -403,7 +414,10 @@ def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
         if not np.all(np.isfinite(z)):
             return False, z, it, "the corrector diverged (non-finite state)"
     y, p = z[:-1] * scale_y, z[-1] * p_scale
-    r = problem.residual(basis, y, p, jacobian=False)
+    try:
+        r = problem.residual(basis, y, p, jacobian=False)
+    except TorsionkitError as exc:
+        return False, z, max_iter, f"the corrector left the domain: {exc}"
     if np.linalg.norm(r) <= tol * force * 10:
         return True, z, max_iter, ""
     return (
