@@ -38,8 +38,21 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q
 
-bench: $(STAMP)
-	@for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+BENCH_VENV := .venv-bench
+BENCH_STAMP := $(BENCH_VENV)/.installed
+
+# pyHarm-os (and its jax, notebook, ...) is a benchmark-only dependency: its own venv.
+$(BENCH_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(BENCH_VENV)/bin/python -m pip install --quiet -e . pyHarm-os
+	touch $@
+
+bench: $(STAMP) $(BENCH_STAMP)
+	@for b in benchmarks/*.py; do \
+		case $$b in *_pyharm.py) continue;; esac; \
+		echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	@echo "== benchmarks/hb_pyharm.py"; $(BENCH_VENV)/bin/python benchmarks/hb_pyharm.py
 
 clean:
-	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(BENCH_VENV) build dist src/*.egg-info .pytest_cache .ruff_cache

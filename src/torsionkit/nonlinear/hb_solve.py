@@ -364,7 +364,13 @@ def continuation(
             y_new, _, _ = newton(problem, basis_now, y_new, p_new, tol)
         branch.basis = basis_now
         if new_tangent[-1] * tangent[-1] < 0:  # dp/ds changed sign: a turning point
-            branch.folds.append(_interpolate_fold(p, p_new, tangent[-1], new_tangent[-1]))
+            fold = _interpolate_fold(p, p_new, tangent[-1], new_tangent[-1])
+            # Near a sharp turn dp/ds hovers about zero and may flip back and forth; two flips
+            # at the same parameter (1e-4 relative) cancel, an odd number is one turning point.
+            if branch.folds and abs(fold - branch.folds[-1]) <= 1e-4 * max(abs(fold), 1e-12):
+                branch.folds.pop()
+            else:
+                branch.folds.append(fold)
         w, _ = problem.omega(p_new)
         res = float(
             np.linalg.norm(problem.residual(basis_now, y_new, p_new, jacobian=False))
