@@ -183,8 +183,9 @@ def aft(basis: FourierBasis, law, u: NDArray, omega: float, jacobian: bool = Tru
         (x, v, f) at the sampling instants, shape (m, N).
     """
     d = basis.derivative
-    x = basis.to_time(u)
-    v = omega * basis.to_time(u @ d.T)
+    both = basis.to_time(np.concatenate([u, u @ d.T]))
+    m = u.shape[0]
+    x, v = both[:m], omega * both[m:]
     f, dfdx, dfdv = law(x, v)
     forces = basis.from_time(f)
     if not jacobian:

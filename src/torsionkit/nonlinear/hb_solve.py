@@ -78,8 +78,11 @@ class HarmonicProblem:
 
     def _linear_operator(self, basis: FourierBasis, p: float) -> tuple[NDArray, NDArray]:
         size, m, h = basis.size, self.m, basis.harmonics
-        if self.stiffness_all is not None:
-            z, dz = self.stiffness_all(p)
+        if self.stiffness_all is not None or hasattr(self.stiffness, "all"):
+            if self.stiffness_all is not None:
+                z, dz = self.stiffness_all(p)
+            else:
+                z, dz = self.stiffness.all(p, h)
             z, dz = np.asarray(z)[: h + 1], np.asarray(dz)[: h + 1]
         else:
             pairs = [self.stiffness(p, k) for k in range(h + 1)]
@@ -437,20 +440,31 @@ def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
     )
 
 
-def second_order(mass, damping, stiffness, omega=None):
-    """``stiffness(p, k)`` of Z(kω) = K − (kω)²·M + i·kω·C, with ω = omega(p) (default ω = p)."""
-    mass, damping, stiffness = (
-        np.atleast_2d(np.asarray(a, float)) for a in (mass, damping, stiffness)
-    )
-    omega = omega or frequency_parameter
+class second_order:  # noqa: N801 - used as a function
+    """``stiffness(p, k)`` of Z(kω) = K − (kω)²·M + i·kω·C, with ω = omega(p) (default ω = p).
 
-    def z(p, k):
-        base, dbase = omega(p)
+    Also ``all(p, H)``: every harmonic 0…H at once, shape (H+1, m, m).
+    """
+
+    def __init__(self, mass, damping, stiffness, omega=None):
+        self.mass, self.damping, self.stiffness = (
+            np.atleast_2d(np.asarray(a, float)) for a in (mass, damping, stiffness)
+        )
+        self.omega = omega or frequency_parameter
+
+    def __call__(self, p, k):
+        """Return Z and dZ/dp of harmonic ``k`` at ``p``."""
+        z, dz = self.all(p, k)
+        return z[k], dz[k]
+
+    def all(self, p, harmonics):
+        """Return Z and dZ/dp of harmonics 0…``harmonics`` at ``p``, shape (H+1, m, m)."""
+        base, dbase = self.omega(p)
+        k = np.arange(harmonics + 1)[:, None, None]
         w = k * base
-        dz_dw = -2 * w * mass + 1j * damping
-        return stiffness - w * w * mass + 1j * w * damping, dz_dw * k * dbase
-
-    return z
+        z = self.stiffness - w * w * self.mass + 1j * w * self.damping
+        dz = (-2 * w * self.mass + 1j * self.damping) * k * dbase
+        return z, dz
 
 
 def frequency_parameter(p: float) -> tuple[float, float]:

@@ -50,20 +50,21 @@ def hill_from_matrices(d0: NDArray, d1: NDArray, d2: NDArray, m: int, size: int)
     a[n:, :n] = -inv2 @ d0
     a[n:, n:] = -inv2 @ d1
     lam, vec = linalg.eig(a)
-    centroid = np.array([_centroid(vec[:n, j], m, size) for j in range(2 * n)])
+    centroid = _centroids(vec[:n], m, size)
     keep = np.argsort(np.abs(centroid), kind="stable")[: 2 * m]
     return lam[keep]
 
 
-def _centroid(p: NDArray, m: int, size: int) -> float:
-    c = p.reshape(m, size)
+def _centroids(vectors: NDArray, m: int, size: int) -> NDArray:
+    """Energy centroid over the harmonic index k = −H…H of each eigenvector (columns)."""
+    c = vectors.reshape(m, size, -1)
     a, b = c[:, 1::2], c[:, 2::2]
-    pos = np.sum(np.abs(0.5 * (a - 1j * b)) ** 2, axis=0)
+    pos = np.sum(np.abs(0.5 * (a - 1j * b)) ** 2, axis=0)  # (H, vectors)
     neg = np.sum(np.abs(0.5 * (a + 1j * b)) ** 2, axis=0)
-    zero = np.sum(np.abs(c[:, 0]) ** 2)
-    k = np.arange(1, pos.size + 1)
-    total = zero + pos.sum() + neg.sum()
-    return float((k @ pos - k @ neg) / total) if total > 0 else 0.0
+    zero = np.sum(np.abs(c[:, 0]) ** 2, axis=0)
+    k = np.arange(1, pos.shape[0] + 1)
+    total = zero + pos.sum(axis=0) + neg.sum(axis=0)
+    return np.where(total > 0, (k @ pos - k @ neg) / np.where(total > 0, total, 1.0), 0.0)
 
 
 def multipliers(exponents: NDArray, omega: float) -> NDArray:
