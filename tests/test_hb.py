@@ -48,10 +48,35 @@ def test_fourier_basis_round_trip_and_derivative():
     )
     np.testing.assert_allclose(dx, direct_d, atol=1e-11)
     lo, hi = extrema(basis, c[0])
+    # The AFT Jacobian operator is the sampled product's projection P·diag(g)·T, also when N is
+    # small enough for the product to alias (N = 33 < 4H + 1 for H = 15).
+    for h, n in ((5, 64), (15, 33), (15, 1024)):
+        b = FourierBasis(h, n)
+        g = rng.normal(size=(2, n))
+        direct = np.einsum("kn,en,nj->ekj", b.projection, g, b.sampling)
+        np.testing.assert_allclose(b.multiplication(g), direct, atol=1e-13)
     # A 2^20-sample grid misses the extremes by at most (Δτ)²·Σk²|c_k|/8 ≈ 2e-10.
     fine = FourierBasis(5, 1 << 20).to_time(c[0])
     assert lo == pytest.approx(fine.min(), abs=1e-9)
     assert hi == pytest.approx(fine.max(), abs=1e-9)
+
+
+def test_vectorized_isolator_law_equals_the_table():
+    from torsionkit.nonlinear import hb_laws
+    from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.laws import IsolatorTable
+
+    table = IsolatorTable.from_component(read_model("compact-fwd").component("isolator"))
+    delta = np.linspace(-0.3, 0.3, 4001)
+    rate = np.linspace(-3.0, 3.0, 4001)
+    tau, k_t, _ = hb_laws.isolator(delta, rate, table, 0.01)
+    expected = (
+        table.elastic_torque(delta)
+        + table.damping * rate
+        + table.friction_torque(delta) * np.tanh(rate / 0.01)
+    )
+    np.testing.assert_allclose(tau, expected, atol=1e-12)
+    np.testing.assert_allclose(k_t, table.tangent_stiffness(delta))
 
 
 # ---------------------------------------------------------------- Duffing oscillator

@@ -52,44 +52,35 @@ class FourierBasis:
         """Return the same harmonics at twice the samples."""
         return basis(self.harmonics, 2 * self.samples)
 
-    @cached_property
-    def _to_complex(self) -> NDArray:
-        """Q (4H+1 × 2H+1): complex exponential coefficients X_{−H…H} = Q·c, padded to ±2H."""
-        h = self.harmonics
-        q = np.zeros((4 * h + 1, self.size), complex)
-        mid = 2 * h
-        q[mid, 0] = 1.0
-        for k in range(1, h + 1):
-            q[mid + k, 2 * k - 1], q[mid + k, 2 * k] = 0.5, -0.5j
-            q[mid - k, 2 * k - 1], q[mid - k, 2 * k] = 0.5, 0.5j
-        return q
-
-    @cached_property
-    def _from_complex(self) -> NDArray:
-        """R (2H+1 × 2H+1 complex rows k = −H…H) mapping X_{−H…H} back to real c."""
-        h = self.harmonics
-        r = np.zeros((self.size, 2 * h + 1), complex)
-        r[0, h] = 1.0
-        for k in range(1, h + 1):
-            r[2 * k - 1, h + k], r[2 * k - 1, h - k] = 1.0, 1.0  # a = X_k + X_−k
-            r[2 * k, h + k], r[2 * k, h - k] = 1j, -1j  # b = i(X_k − X_−k)
-        return r
-
     def multiplication(self, g: NDArray) -> NDArray:
         """Matrices P·diag(g)·T (…, 2H+1, 2H+1) of sampled functions g (…, N), by the FFT.
 
-        The product's coefficients are the Toeplitz convolution of the discrete spectrum of g
-        (indices up to ±2H) with the operand's, exactly the sampled product's projection.
+        With G_n the discrete spectrum of g (n up to ±2H), the product's coefficients are the
+        convolution F_k = Σ_j G_{k−j}·X_j, written out for the real basis: cos-cos
+        Re(G_{k−j} + G_{k+j}), sin-cos −Im(G_{k−j} + G_{k+j}), cos-sin Im(G_{k−j} − G_{k+j}),
+        sin-sin Re(G_{k−j} − G_{k+j}); exactly the sampled product's projection.
         """
         h = self.harmonics
-        spec = np.fft.rfft(np.asarray(g, float), axis=-1) / self.samples
-        full = np.concatenate([np.conj(spec[..., 2 * h : 0 : -1]), spec[..., : 2 * h + 1]], -1)
-        # Toeplitz over k, j in −H…H: G_{k−j}, index (k − j) + 2H into ``full``.
-        kk = np.arange(-h, h + 1)
-        index = (kk[:, None] - kk[None, :]) + 2 * h
-        toeplitz = full[..., index]
-        q = self._to_complex[h : 3 * h + 1]
-        return np.real(self._from_complex @ toeplitz @ q)
+        spec = np.fft.fft(np.asarray(g, float), axis=-1) / self.samples
+        full = spec[..., np.arange(-2 * h, 2 * h + 1) % self.samples]  # aliased, as sampled
+        k = np.arange(1, h + 1)
+        diff = full[..., (k[:, None] - k[None, :]) + 2 * h]
+        summ = full[..., (k[:, None] + k[None, :]) + 2 * h]
+        s_ = diff + summ
+        d_ = diff - summ
+        out = np.empty((*full.shape[:-1], self.size, self.size))
+        g0 = full[..., 2 * h]
+        gk = full[..., 2 * h + 1 : 3 * h + 1]
+        out[..., 0, 0] = g0.real
+        out[..., 1::2, 0] = 2 * gk.real
+        out[..., 2::2, 0] = -2 * gk.imag
+        out[..., 0, 1::2] = gk.real
+        out[..., 0, 2::2] = -gk.imag
+        out[..., 1::2, 1::2] = s_.real
+        out[..., 2::2, 1::2] = -s_.imag
+        out[..., 1::2, 2::2] = d_.imag
+        out[..., 2::2, 2::2] = d_.real
+        return out
 
     @cached_property
     def tau(self) -> NDArray:

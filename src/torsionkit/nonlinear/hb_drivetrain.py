@@ -353,19 +353,24 @@ class DrivetrainHB:
             s = self.structure(p)
             f = np.zeros((m, b.size))
             df = np.zeros((m, b.size))
-            for j in range(1, self.harmonics + 1):
-                if not np.any(s.force[j]):
-                    continue
-                d = s.g @ s.compliance[j] @ s.force[j]
-                c = s.z[j] @ d
-                # derivative: the compliance's through the base frequency, the excitation's slope
-                wj = j * s.omega
-                da = (-2 * j * wj * s.lin.mass + 1j * j * s.lin.damping) / self.nu
-                dh = -s.compliance[j] @ da @ s.compliance[j]
-                dd = s.g @ (dh @ s.force[j] + s.compliance[j] @ s.dforce[j])
-                dc = s.dz[j] @ d + s.z[j] @ dd
-                f[:, 2 * j - 1], f[:, 2 * j] = c.real, -c.imag
-                df[:, 2 * j - 1], df[:, 2 * j] = dc.real, -dc.imag
+            j = np.arange(1, self.harmonics + 1)
+            live = np.flatnonzero(np.any(s.force[1:] != 0, axis=1))
+            if live.size == 0:
+                return f, df
+            jl = j[live]
+            comp = s.compliance[1:][live]  # (live, n, n)
+            force = s.force[1:][live][..., None]
+            d = s.g @ (comp @ force)  # (live, m, 1)
+            z = s.z[1:][live]
+            c = (z @ d)[..., 0]
+            # derivative: the compliance's through the base frequency, the excitation's slope
+            wj = (jl * s.omega)[:, None, None]
+            da = -2 * jl[:, None, None] * wj * s.lin.mass + 1j * jl[:, None, None] * s.lin.damping
+            dh = -comp @ (da / self.nu) @ comp
+            dd = s.g @ (dh @ force + comp @ s.dforce[1:][live][..., None])
+            dc = (s.dz[1:][live] @ d + z @ dd)[..., 0]
+            f[:, 2 * jl - 1], f[:, 2 * jl] = c.real.T, -c.imag.T
+            df[:, 2 * jl - 1], df[:, 2 * jl] = dc.real.T, -dc.imag.T
             return f, df
 
         return HarmonicProblem(

@@ -37,9 +37,26 @@ def contact(delta: NDArray, rate: NDArray, k: float, c: float, lash: float):
 
 def isolator(delta: NDArray, rate: NDArray, table: IsolatorTable, eps: float):
     """Isolator: engaged stages, stops, viscous damping, regularized friction hysteresis."""
-    tau_el = table.elastic_torque(delta)
-    k_t = table.tangent_stiffness(delta)
-    friction = table.friction_torque(delta)
+    d = np.asarray(delta, float)
+    dd = d[..., None]
+    with np.errstate(invalid="ignore"):
+        drive = ~np.isnan(table.engage_drive) & (dd > table.engage_drive) & (dd > 0.0)
+        coast = ~np.isnan(table.engage_coast) & (dd < table.engage_coast) & (dd < 0.0)
+    at_zero = (dd == 0.0) & (table.engage_drive == 0.0) & (table.engage_coast == 0.0)
+    engaged = drive | coast | at_zero
+    engage = np.where(drive, table.engage_drive, np.where(coast, table.engage_coast, 0.0))
+    stiffness = np.where(drive | coast, table.stiffness, 0.0)
+    tau_el = (stiffness * (dd - engage)).sum(axis=-1)
+    beyond_d = d > table.stop_drive
+    beyond_c = d < table.stop_coast
+    tau_el += table.stop_stiffness * (
+        np.where(beyond_d, d - table.stop_drive, 0.0)
+        + np.where(beyond_c, d - table.stop_coast, 0.0)
+    )
+    k_t = (engaged * table.stiffness).sum(axis=-1) + np.where(
+        beyond_d | beyond_c, table.stop_stiffness, 0.0
+    )
+    friction = 0.5 * (engaged * table.hysteresis).sum(axis=-1)
     th = np.tanh(rate / eps)
     tau = tau_el + table.damping * rate + friction * th
     d_rate = table.damping + friction * (1.0 - th * th) / eps
