@@ -78,37 +78,14 @@ def versus_time_integration() -> None:
 
 def clearance() -> None:
     from torsionkit.nonlinear.hb_basis import FourierBasis
-    from torsionkit.nonlinear.hb_solve import (
-        HarmonicProblem,
-        continuation,
-        frequency_parameter,
-        second_order,
-    )
+    from torsionkit.nonlinear.hb_examples import clearance_oscillator, in_contact_start
+    from torsionkit.nonlinear.hb_solve import continuation
     from torsionkit.nonlinear.hb_stability import hill_stability
 
     zeta, fm, fa = 0.05, 0.1, 0.05
-
-    def law(x, v):
-        f = np.where(x > 1, -1.0, np.where(x < -1, 1.0, -x))
-        return f, np.where(np.abs(x) > 1, 0.0, -1.0), np.zeros_like(v)
-
-    def forcing(p, b):
-        f = np.zeros((1, b.size))
-        f[0, 0], f[0, 1] = fm, fa
-        return f, np.zeros_like(f)
-
-    problem = HarmonicProblem(
-        1,
-        second_order(1.0, 2 * zeta, 1.0),
-        law,
-        forcing,
-        frequency_parameter,
-        mass=np.array([[1.0]]),
-        damping=np.array([[2 * zeta]]),
-    )
+    problem = clearance_oscillator(zeta, fm, fa)
     basis = FourierBasis(15, 1024)
-    y0 = np.zeros((1, basis.size))
-    y0[0, 0], y0[0, 1] = 1 + fm, fa / math.hypot(1 - 0.04, 2 * zeta * 0.2)
+    y0 = in_contact_start(zeta, fm, fa, 0.2, basis.size)
     for stability in (None, hill_stability):
         start = time.perf_counter()
         branch = continuation(

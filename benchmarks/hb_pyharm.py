@@ -98,31 +98,10 @@ def pyharm_run(ds: float):
 
 def ours_run(step: float, stability):
     from torsionkit.nonlinear.hb_basis import FourierBasis
-    from torsionkit.nonlinear.hb_solve import (
-        HarmonicProblem,
-        continuation,
-        frequency_parameter,
-        second_order,
-    )
+    from torsionkit.nonlinear.hb_examples import clearance_oscillator
+    from torsionkit.nonlinear.hb_solve import continuation
 
-    def law(x, v):
-        f = np.where(x > 1, -1.0, np.where(x < -1, 1.0, -x))
-        return f, np.where(np.abs(x) > 1, 0.0, -1.0), np.zeros_like(v)
-
-    def forcing(p, b):
-        f = np.zeros((1, b.size))
-        f[0, 0], f[0, 1] = FM, FA
-        return f, np.zeros_like(f)
-
-    problem = HarmonicProblem(
-        1,
-        second_order(1.0, 2 * ZETA, 1.0),
-        law,
-        forcing,
-        frequency_parameter,
-        mass=np.array([[1.0]]),
-        damping=np.array([[2 * ZETA]]),
-    )
+    problem = clearance_oscillator(ZETA, FM, FA)
     basis = FourierBasis(15, 1024)
     t0 = time.perf_counter()
     branch = continuation(

@@ -8,13 +8,11 @@ from scipy.integrate import solve_ivp
 
 from torsionkit.errors import NumericalError
 from torsionkit.nonlinear.hb_basis import FourierBasis, extrema
+from torsionkit.nonlinear.hb_examples import clearance_oscillator, duffing
 from torsionkit.nonlinear.hb_solve import (
-    HarmonicProblem,
     continuation,
-    frequency_parameter,
     locate,
     newton,
-    second_order,
 )
 from torsionkit.nonlinear.hb_stability import (
     bifurcation_kind,
@@ -85,23 +83,7 @@ ZETA, GAMMA, FORCE = 0.05, 0.1, 0.3  # x'' + 2ζx' + x + γx³ = F·cos(Ωt)
 
 
 def _duffing():
-    def law(x, v):
-        return GAMMA * x**3, 3 * GAMMA * x**2, np.zeros_like(v)
-
-    def forcing(p, basis):
-        f = np.zeros((1, basis.size))
-        f[0, 1] = FORCE
-        return f, np.zeros_like(f)
-
-    return HarmonicProblem(
-        1,
-        second_order(1.0, 2 * ZETA, 1.0),
-        law,
-        forcing,
-        frequency_parameter,
-        mass=np.array([[1.0]]),
-        damping=np.array([[2 * ZETA]]),
-    )
+    return duffing(ZETA, GAMMA, FORCE)
 
 
 def _duffing_branch(harmonics):
@@ -245,25 +227,7 @@ def test_hill_multipliers_equal_monodromy():
 
 
 def _clearance(zeta, fm, fa):
-    def law(x, v):
-        f = np.where(x > 1, -1.0, np.where(x < -1, 1.0, -x))
-        df = np.where(np.abs(x) > 1, 0.0, -1.0)
-        return f, df, np.zeros_like(v)
-
-    def forcing(p, basis):
-        f = np.zeros((1, basis.size))
-        f[0, 0], f[0, 1] = fm, fa
-        return f, np.zeros_like(f)
-
-    return HarmonicProblem(
-        1,
-        second_order(1.0, 2 * zeta, 1.0),
-        law,
-        forcing,
-        frequency_parameter,
-        mass=np.array([[1.0]]),
-        damping=np.array([[2 * zeta]]),
-    )
+    return clearance_oscillator(zeta, fm, fa)
 
 
 def _clearance_branch(zeta, fm, fa, harmonics=15, w0=0.2, w1=1.4, stability=hill_stability):
@@ -453,25 +417,7 @@ def test_clearance_oscillator_period_two_orbit():
     half = FourierBasis(30, 2048)
     x_td = orbit.sol(2 * period * np.arange(half.samples) / half.samples)[0]
     # (the orbit starts at t = 400T, a whole number of forcing periods: phases line up)
-    base = _clearance(zeta, fm, 0.0)
-
-    def forcing(p, b):
-        g = np.zeros((1, b.size))
-        g[0, 0], g[0, 3] = fm, fa  # forcing on harmonic 2 of the base Ω/2
-        return g, np.zeros_like(g)
-
-    def half_frequency(p):
-        return p / 2, 0.5
-
-    problem = HarmonicProblem(
-        1,
-        second_order(1.0, 2 * zeta, 1.0, half_frequency),
-        base.law,
-        forcing,
-        half_frequency,
-        mass=base.mass,
-        damping=base.damping,
-    )
+    problem = clearance_oscillator(zeta, fm, fa, omega=lambda p: (p / 2, 0.5), forcing_harmonic=2)
     from torsionkit.nonlinear.hb_solve import solve
 
     sol, used = solve(problem, half, half.from_time(x_td[None]), omega)

@@ -527,9 +527,40 @@ def integrate(
     −1 the state became non-finite or non-physical, −2 the step size underflowed.
     """
     size = y.size
+
     ncyl = phases.size
     k = np.zeros((7, size))
     scratch = np.zeros(S_WORK + 3 * n)
+
+    def f(tt, yy, out):
+        # the right-hand side of this call's model (one place for its long argument list)
+        return rhs(
+            tt,
+            yy,
+            n,
+            minv,
+            k_lin,
+            c_lin,
+            kinds,
+            g,
+            ep,
+            road,
+            road_row,
+            engine_row,
+            eng_p,
+            phases,
+            controls,
+            latch,
+            fric_w,
+            fric_t,
+            extra_torque,
+            theta0,
+            forcing_vec,
+            forcing,
+            out,
+            scratch,
+        )
+
     y_new = np.zeros(size)
     y_err = np.zeros(size)
     tmp = np.zeros(size)
@@ -541,32 +572,7 @@ def integrate(
             for j in range(n):
                 delta += g[e, j] * y[j]
             inside[e] = 1 if abs(delta) > 0.5 * ep[e, 2] else 0
-    rhs(
-        t,
-        y,
-        n,
-        minv,
-        k_lin,
-        c_lin,
-        kinds,
-        g,
-        ep,
-        road,
-        road_row,
-        engine_row,
-        eng_p,
-        phases,
-        controls,
-        latch,
-        fric_w,
-        fric_t,
-        extra_torque,
-        theta0,
-        forcing_vec,
-        forcing,
-        k[0],
-        scratch,
-    )
+    f(t, y, k[0])
     released = np.zeros(n_el, dtype=np.int64)
     nf = 0
     for e in range(n_el):
@@ -588,32 +594,7 @@ def integrate(
             return 2, t, h
         if switched == 0:
             break
-        rhs(
-            t,
-            y,
-            n,
-            minv,
-            k_lin,
-            c_lin,
-            kinds,
-            g,
-            ep,
-            road,
-            road_row,
-            engine_row,
-            eng_p,
-            phases,
-            controls,
-            latch,
-            fric_w,
-            fric_t,
-            extra_torque,
-            theta0,
-            forcing_vec,
-            forcing,
-            k[0],
-            scratch,
-        )
+        f(t, y, k[0])
     lam0 = np.zeros(n_el)
     for e in range(n_el):
         lam0[e] = ep[e, F_TORQUE]
@@ -630,32 +611,7 @@ def integrate(
                 for r in range(s):
                     acc += h * _A[s, r] * k[r, i]
                 tmp[i] = acc
-            rhs(
-                t + _C[s] * h,
-                tmp,
-                n,
-                minv,
-                k_lin,
-                c_lin,
-                kinds,
-                g,
-                ep,
-                road,
-                road_row,
-                engine_row,
-                eng_p,
-                phases,
-                controls,
-                latch,
-                fric_w,
-                fric_t,
-                extra_torque,
-                theta0,
-                forcing_vec,
-                forcing,
-                k[s],
-                scratch,
-            )
+            f(t + _C[s] * h, tmp, k[s])
         err = 0.0
         for i in range(size):
             y5 = y[i]
@@ -805,32 +761,7 @@ def integrate(
                 return -1, t, h
         t += h_used
         counters[2] += 1
-        omega = rhs(
-            t,
-            y,
-            n,
-            minv,
-            k_lin,
-            c_lin,
-            kinds,
-            g,
-            ep,
-            road,
-            road_row,
-            engine_row,
-            eng_p,
-            phases,
-            controls,
-            latch,
-            fric_w,
-            fric_t,
-            extra_torque,
-            theta0,
-            forcing_vec,
-            forcing,
-            k[0],
-            scratch,
-        )
+        omega = f(t, y, k[0])
         if nf > 0:
             for e in range(n_el):
                 released[e] = 0
@@ -854,32 +785,7 @@ def integrate(
                     return 2, t, h
                 if switched == 0:
                     break
-                omega = rhs(
-                    t,
-                    y,
-                    n,
-                    minv,
-                    k_lin,
-                    c_lin,
-                    kinds,
-                    g,
-                    ep,
-                    road,
-                    road_row,
-                    engine_row,
-                    eng_p,
-                    phases,
-                    controls,
-                    latch,
-                    fric_w,
-                    fric_t,
-                    extra_torque,
-                    theta0,
-                    forcing_vec,
-                    forcing,
-                    k[0],
-                    scratch,
-                )
+                omega = f(t, y, k[0])
             for e in range(n_el):
                 lam0[e] = ep[e, F_TORQUE]
         r = counters[0]

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import itertools
 import os
-import tomllib
 from pathlib import Path
 from typing import Literal
 
@@ -43,7 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from torsionkit.errors import ConfigurationError, ModelError, Problem
 from torsionkit.nonlinear.maneuvers import Maneuver
 from torsionkit.toolkit.fields import quantity
-from torsionkit.toolkit.modelfile import _problems_from_validation
+from torsionkit.toolkit.modelfile import _problems_from_validation, read_toml
 
 Time = quantity("time", ge=0.0)
 PositiveTime = quantity("time", gt=0.0)
@@ -188,12 +187,4 @@ def read_maneuver(path: str | os.PathLike) -> Maneuver:
         The file is missing, is not valid TOML, or its content is invalid (all problems listed).
     """
     file = Path(path)
-    try:
-        data = tomllib.loads(file.read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise ModelError(str(path), [Problem("", "no such file")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError(str(path), [Problem("", f"cannot read the file: {exc}")]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(str(file), [Problem("", f"TOML syntax error: {exc}")]) from None
-    return maneuver_from_dict(data, source=str(file))
+    return maneuver_from_dict(read_toml(file, shown=str(path)), source=str(file))

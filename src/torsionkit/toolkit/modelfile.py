@@ -76,25 +76,32 @@ def read_model(path: str | os.PathLike) -> VehicleModel:
     ModelError
         The file is missing, is not valid TOML, or its content is invalid (all problems listed).
     """
-    text_path = str(path)
     file = resolve_model_path(path)
+    data = read_toml(file, shown=str(path))
+    return model_from_dict(data, source=str(file), base_dir=file.parent)
+
+
+def read_toml(file: Path, shown: str | None = None) -> dict:
+    """Read a TOML file; a missing, unreadable or malformed file is a ModelError naming it.
+
+    ``shown`` is the path as the user gave it (for a missing file).
+    """
     try:
         raw = file.read_bytes()
     except FileNotFoundError:
-        raise ModelError(text_path, [Problem("", "no such file")]) from None
+        raise ModelError(shown or str(file), [Problem("", "no such file")]) from None
     except OSError as exc:
         raise ModelError(
-            text_path, [Problem("", f"cannot read the file: {exc.strerror}")]
+            shown or str(file), [Problem("", f"cannot read the file: {exc.strerror}")]
         ) from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise ModelError(
             str(file), [Problem("", f"not a UTF-8 text file (byte {exc.start})")]
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(str(file), [Problem("", f"TOML syntax error: {exc}")]) from None
-    return model_from_dict(data, source=str(file), base_dir=file.parent)
 
 
 def model_to_dict(model: VehicleModel) -> dict:
