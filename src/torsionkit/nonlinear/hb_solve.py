@@ -287,6 +287,7 @@ def continuation(
     y_scale: float | None = None,
     stability=None,
     callback=None,
+    max_samples: int = 1 << 14,
 ) -> Branch:
     """Pseudo-arclength continuation from (y0, p0) towards p_end; passes turning points.
 
@@ -308,6 +309,8 @@ def continuation(
         ``stability(problem, basis, solution) -> (stable, multipliers)`` evaluated per point.
     callback : callable, optional
         Called with each accepted Solution.
+    max_samples : int
+        Most AFT samples per period (doubled on stalls and by the AFT check).
     """
     direction = 1.0 if p_end >= p0 else -1.0
     first, basis = solve(problem, basis, y0, p0, tol, aft_tol)
@@ -345,6 +348,15 @@ def continuation(
         z0 = np.r_[y / scale_y, p / p_scale]
         zp = z0 + h * tangent
         ok, z, it, why = _corrector(problem, branch.basis, zp, tangent, scale_y, p_scale, tol)
+        if not ok and why.startswith("stalled") and branch.basis.samples < max_samples:
+            # Newton stalls at a small residual when the samples resolve a kink or a sharp
+            # friction transition too coarsely: retry the step with twice the samples.
+            branch.failures.append(
+                f"p = {zp[-1] * p_scale:.6g}, step {h:.2e}: {why}; retried with "
+                f"{2 * branch.basis.samples} samples"
+            )
+            branch.basis = branch.basis.doubled()
+            continue
         if not ok:
             branch.failures.append(f"p = {zp[-1] * p_scale:.6g}, step {h:.2e}: {why}")
             h *= 0.5
@@ -429,15 +441,9 @@ def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
         return False, z, max_iter, f"the corrector left the domain: {exc}"
     if np.linalg.norm(r) <= tol * force * 10:
         return True, z, max_iter, ""
-    return (
-        False,
-        z,
-        max_iter,
-        (
-            f"corrector did not converge in {max_iter} iterations "
-            f"(relative residual {np.linalg.norm(r) / force:.1e})"
-        ),
-    )
+    rel = np.linalg.norm(r) / force
+    kind = "stalled" if rel < 1e-3 else "corrector did not converge"
+    return False, z, max_iter, f"{kind} in {max_iter} iterations (relative residual {rel:.1e})"
 
 
 class second_order:  # noqa: N801 - used as a function
