@@ -553,6 +553,26 @@ def test_drivetrain_hb_small_excitation_is_the_linear_order_response():
             )
 
 
+def test_hb_result_plots(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from torsionkit.linear.operating_point import BUNDLED_POINTS
+    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.toolkit import read_model
+
+    hb = DrivetrainHB(read_model("compact-fwd"), BUNDLED_POINTS["coast-3"], harmonics=8)
+    result = hb.sweep(1400 * RPM, 1600 * RPM, points=10, stability=False)
+    ax = result.plot("response", name="isolator", orders=[2.0, 4.0])
+    np.testing.assert_allclose(
+        ax.get_lines()[0].get_ydata(), result.element_torque("isolator", 2.0)
+    )
+    ax = result.plot("contact")
+    assert {line.get_label() for line in ax.get_lines()} == {"gear3.mesh", "final_drive"}
+    ax.figure.savefig(tmp_path / "contact.png")
+    assert (tmp_path / "contact.png").stat().st_size > 1000
+
+
 def test_cli_hb_json(tmp_path):
     import json
     import subprocess

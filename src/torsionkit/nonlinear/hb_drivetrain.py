@@ -667,6 +667,18 @@ class HBResult:
             ]
         )
 
+    def plot(self, kind: str = "response", ax=None, **options):
+        """Draw with :mod:`torsionkit.reports.hb_plots` and return the axis.
+
+        ``kind``: ``response`` (options ``name``, ``orders``) or ``contact``.
+        """
+        from torsionkit.reports import hb_plots
+
+        drawers = {"response": hb_plots.response, "contact": hb_plots.contact}
+        if kind not in drawers:
+            raise ConfigurationError(f"unknown plot {kind!r}; choose from {', '.join(drawers)}")
+        return drawers[kind](self, ax=ax, **options)
+
     def to_dict(self, orders=None, dofs=None) -> dict:
         """JSON-ready summary: per point rpm, stable, per-order amplitudes by element and DOF."""
         orders = list(self.hb.orders if orders is None else orders)
