@@ -322,8 +322,9 @@ def continuation(
     branch = Branch([first], basis)
     _finish(problem, branch.basis, first, stability, callback)
 
-    def scaled_tangent(yv, pv, previous):
-        _, jac, drdp = problem.residual(branch.basis, yv, pv)
+    def scaled_tangent(yv, pv, previous, linear=None):
+        # ``linear``: (J, dR/dp) at (yv, pv) when the corrector has just formed them
+        _, jac, drdp = (None, *linear) if linear else problem.residual(branch.basis, yv, pv)
         # Null vector of [J, dR/dp] in scaled variables z = (y/scale_y, p/p_scale).
         a = np.hstack([jac * scale_y, (drdp * p_scale)[:, None]])
         rhs = np.zeros(a.shape[0] + 1)
@@ -348,6 +349,7 @@ def continuation(
         z0 = np.r_[y / scale_y, p / p_scale]
         zp = z0 + h * tangent
         ok, z, it, why = _corrector(problem, branch.basis, zp, tangent, scale_y, p_scale, tol)
+        linear = _corrector.last if ok else None
         if not ok and why.startswith("stalled") and branch.basis.samples < max_samples:
             # Newton stalls at a small residual when the samples resolve a kink or a sharp
             # friction transition too coarsely: retry the step with twice the samples.
@@ -365,7 +367,7 @@ def continuation(
                 break
             continue
         y_new, p_new = z[:-1] * scale_y, z[-1] * p_scale
-        new_tangent = scaled_tangent(y_new, p_new, tangent)
+        new_tangent = scaled_tangent(y_new, p_new, tangent, linear)
         # Reject steps that cut a corner: a hard correction, a corrected point far from the
         # prediction or a tangent turned by more than 20° (the branch may have been switched).
         far = np.linalg.norm(z - zp) > 0.5 * h
@@ -414,7 +416,10 @@ def _interpolate_fold(p0, p1, t0, t1) -> float:
 
 
 def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
-    """Newton on [R(z); tangent·(z − zp)] = 0 in scaled variables."""
+    """Newton on [R(z); tangent·(z − zp)] = 0 in scaled variables.
+
+    On convergence ``_corrector.last`` holds (J, dR/dp) at the solution, for the next tangent.
+    """
     z = zp.copy()
     force = _force_scale(problem, basis, zp[-1] * p_scale)
     for it in range(1, max_iter + 1):
@@ -425,6 +430,7 @@ def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
             return False, z, it, f"the corrector left the domain: {exc}"
         g = tangent @ (z - zp)
         if np.linalg.norm(r) <= tol * force and abs(g) < 1e-10:
+            _corrector.last = (jac, drdp)
             return True, z, it - 1, ""
         a = np.vstack([np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), tangent])
         try:
@@ -434,6 +440,7 @@ def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
         z = z + dz
         if not np.all(np.isfinite(z)):
             return False, z, it, "the corrector diverged (non-finite state)"
+    _corrector.last = None
     y, p = z[:-1] * scale_y, z[-1] * p_scale
     try:
         r = problem.residual(basis, y, p, jacobian=False)
