@@ -393,17 +393,23 @@ class DrivetrainHB:
         problem = forcing_homotopy(self.problem(), speed)
         b = self.basis0
         linear = self.linear_guess(speed, b)
-        branch = continuation(
-            problem,
-            b,
-            1e-3 * linear,
-            1e-3,
-            1.0,
-            0.05,
-            tol=tol,
-            aft_tol=aft_tol,
-            y_scale=float(np.linalg.norm(linear)),
-        )
+        try:
+            branch = continuation(
+                problem,
+                b,
+                1e-3 * linear,
+                1e-3,
+                1.0,
+                0.05,
+                tol=tol,
+                aft_tol=aft_tol,
+                y_scale=float(np.linalg.norm(linear)),
+            )
+        except NumericalError as exc:
+            raise NumericalError(
+                f"harmonic balance at {speed / RPM:.1f} rpm, continuation in the excitation "
+                f"scale from 0.001 to 1 (p below is that scale): {exc}"
+            ) from None
         last = branch.solutions[-1]
         if last.p < 1.0:
             raise NumericalError(
