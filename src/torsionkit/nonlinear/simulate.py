@@ -209,14 +209,10 @@ class SimulationResult:
     def save(self, folder: str | Path) -> Path:
         """Write the result to ``folder`` atomically (Parquet steps and events, JSON model)."""
         import json
-        import shutil
-        import tempfile
 
-        from torsionkit.toolkit.modelfile import model_to_dict
+        from torsionkit.toolkit.modelfile import atomic_folder, model_to_dict
 
         target = Path(folder)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        scratch = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
         dt = self.lowered.drivetrain
         meta = {
             "format": "torsionkit.simulation/1",
@@ -230,7 +226,7 @@ class SimulationResult:
             "status": self.status,
             "elements": list(self.lowered.names),
         }
-        try:
+        with atomic_folder(target) as scratch:
             (scratch / "result.json").write_text(json.dumps(meta, indent=1), encoding="utf-8")
             self.to_dataframe().to_parquet(scratch / "steps.parquet", index=False)
             pd.DataFrame(
@@ -245,12 +241,6 @@ class SimulationResult:
                 ],
             ).to_parquet(scratch / "events.parquet", index=False)
             self.orders_table().to_parquet(scratch / "orders.parquet", index=False)
-            if target.exists():
-                shutil.rmtree(target)
-            scratch.rename(target)
-        except BaseException:
-            shutil.rmtree(scratch, ignore_errors=True)
-            raise
         return target
 
     @classmethod

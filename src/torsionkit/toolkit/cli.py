@@ -704,8 +704,6 @@ def _run_engine_map(args) -> int:
 
 def _run_simulate(args) -> int:
     import dataclasses
-    import shutil
-    import tempfile
 
     import numpy as np
     import pandas as pd
@@ -716,7 +714,7 @@ def _run_simulate(args) -> int:
     from torsionkit.nonlinear.rattle import rattle_metrics
     from torsionkit.nonlinear.simulate import simulate
     from torsionkit.toolkit.assembly import assemble
-    from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.modelfile import atomic_folder, read_model
 
     model = read_model(args.model)
     man = get_maneuver(args.maneuver)
@@ -801,20 +799,12 @@ def _run_simulate(args) -> int:
     for name in signals:
         table[f"{name}_speed_rad_s"] = result.dof_speed(name)
     target = Path(args.output_dir)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
-    try:
+    with atomic_folder(target) as scratch:
         (scratch / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
         windows.to_csv(scratch / "rattle_windows.csv", index=False)
         pd.DataFrame(table).to_csv(scratch / "signals.csv", index=False)
         pd.DataFrame(table).to_parquet(scratch / "signals.parquet", index=False)
         result.orders_table().to_csv(scratch / "orders.csv", index=False)
-        if target.exists():
-            shutil.rmtree(target)
-        scratch.rename(target)
-    except BaseException:
-        shutil.rmtree(scratch, ignore_errors=True)
-        raise
     print(
         f"{model.name}, {man.name}: {summary['duration_s']:.2f} s simulated in "
         f"{result.wall_time:.1f} s ({result.steps} steps, {result.rejected_steps} rejected)"
