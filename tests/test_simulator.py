@@ -856,3 +856,34 @@ def test_plots_are_delegated_to_reports(shift_run, tmp_path):
     ax = rattle_metrics(shift_run, "gear4.mesh", 3.0).plot()
     ax.figure.savefig(tmp_path / "rattle.png")
     assert (tmp_path / "rattle.png").stat().st_size > 1000
+
+
+def test_vehicle_speed_target_is_followed(maps):
+    # A maneuver with a vehicle-speed target ramping 2 m/s over 4 s from the cruise speed of
+    # 2000 rpm in 3rd: the driver controller (PI on the request, about 1 s loop) follows it, the
+    # tracking error shrinks along the ramp (measured 0.44 m/s at 2 s, 0.24 m/s at 3.9 s).
+    from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
+    from torsionkit.nonlinear.maneuvers import RPM, Maneuver
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    model = read_model("compact-fwd")
+    dt = assemble(model, 3)
+    radius = model.component("vehicle").rolling_radius
+    state = StaticSolver(dt).solve(OperatingPoint("cruise", 3, 2000 * RPM, 20.0))
+    v0 = state.speed(dt.vehicle) * radius
+    man = Maneuver(
+        "cruise",
+        3,
+        2000 * RPM,
+        4.0,
+        vehicle_target_times=(0.0, 4.0),
+        vehicle_target_values=(v0, v0 + 2.0),
+        idle_target=850 * RPM,
+    )
+    run = simulate(model, man, maps=maps)
+    speed = run.dof_speed("vehicle") * radius
+    error = [v0 + 0.5 * t - np.interp(t, run.time, speed) for t in (2.0, 3.9)]
+    assert 0 < error[1] < error[0] < 0.6
+    assert error[1] < 0.3
+    assert np.all(run.request > 0)

@@ -420,6 +420,9 @@ class FuelCut:
 class SpeedDriver(IdleSpeedControl):
     """A driver following a vehicle-speed target: PI on the torque request, with anti-windup.
 
+    The default gains close the loop in about 1 s on the compact car in 3rd gear (a request of
+    1 accelerates it at about 2 m/s²).
+
     Parameters
     ----------
     target : float
@@ -432,5 +435,5 @@ class SpeedDriver(IdleSpeedControl):
         Request at the start. [-]
     """
 
-    proportional: float = 0.15
-    integral: float = 0.05
+    proportional: float = 0.5
+    integral: float = 0.2
