@@ -382,12 +382,14 @@ def engine_segment(
     for j in range(n):
         U[j, U_PIM] = demand[U_PIM]
     theta = theta0
-    for i in range(steps):
-        gas, inert = engine_rhs(
-            theta,
-            y[0],
-            y[1 : 1 + n],
-            y[1 + n :],
+
+    def f(th, state, dy):
+        # the engine's right-hand side at crank angle ``th`` (one place for its argument list)
+        return engine_rhs(
+            th,
+            state[0],
+            state[1 : 1 + n],
+            state[1 + n :],
             P,
             phases,
             U,
@@ -396,63 +398,21 @@ def engine_segment(
             load,
             fric_w,
             fric_t,
-            k1,
+            dy,
             scratch,
         )
+
+    for i in range(steps):
+        gas, inert = f(theta, y, k1)
         for q in range(size):
             tmp[q] = y[q] + 0.5 * h * k1[q]
-        engine_rhs(
-            theta + 0.5 * h,
-            tmp[0],
-            tmp[1 : 1 + n],
-            tmp[1 + n :],
-            P,
-            phases,
-            U,
-            latch,
-            inertia0,
-            load,
-            fric_w,
-            fric_t,
-            k2,
-            scratch,
-        )
+        f(theta + 0.5 * h, tmp, k2)
         for q in range(size):
             tmp[q] = y[q] + 0.5 * h * k2[q]
-        engine_rhs(
-            theta + 0.5 * h,
-            tmp[0],
-            tmp[1 : 1 + n],
-            tmp[1 + n :],
-            P,
-            phases,
-            U,
-            latch,
-            inertia0,
-            load,
-            fric_w,
-            fric_t,
-            k3,
-            scratch,
-        )
+        f(theta + 0.5 * h, tmp, k3)
         for q in range(size):
             tmp[q] = y[q] + h * k3[q]
-        engine_rhs(
-            theta + h,
-            tmp[0],
-            tmp[1 : 1 + n],
-            tmp[1 + n :],
-            P,
-            phases,
-            U,
-            latch,
-            inertia0,
-            load,
-            fric_w,
-            fric_t,
-            k4,
-            scratch,
-        )
+        f(theta + h, tmp, k4)
         omega_old = y[0]
         for q in range(size):
             y[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])

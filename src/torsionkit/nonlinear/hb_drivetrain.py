@@ -56,6 +56,7 @@ class _Structure:
     force: NDArray  # (H+1, n) complex generalized force per harmonic
     dforce: NDArray  # its derivative by the engine speed
     compliance: NDArray  # (H+1, n, n) complex H_j
+    dcompliance: NDArray  # its derivative by the engine speed (through the base frequency)
     z: NDArray  # (H+1, m, m) complex condensed dynamic stiffness
     dz: NDArray
 
@@ -285,8 +286,9 @@ class DrivetrainHB:
                 "(nonlinear elements not independent)"
             ) from None
         da = (-2 * jj * jj * w * mass + 1j * jj * damping) * dw
-        dh = -compliance[1:] @ da @ compliance[1:]
-        dz[1:] = -z[1:] @ (g @ dh @ g.T) @ z[1:]
+        dcompliance = np.zeros_like(compliance)
+        dcompliance[1:] = -compliance[1:] @ da @ compliance[1:]
+        dz[1:] = -z[1:] @ (g @ dcompliance[1:] @ g.T) @ z[1:]
         return _Structure(
             speed,
             w,
@@ -301,6 +303,7 @@ class DrivetrainHB:
             force,
             dforce,
             compliance,
+            dcompliance,
             z,
             dz,
         )
@@ -364,9 +367,7 @@ class DrivetrainHB:
             z = s.z[1:][live]
             c = (z @ d)[..., 0]
             # derivative: the compliance's through the base frequency, the excitation's slope
-            wj = (jl * s.omega)[:, None, None]
-            da = -2 * jl[:, None, None] * wj * s.lin.mass + 1j * jl[:, None, None] * s.lin.damping
-            dh = -comp @ (da / self.nu) @ comp
+            dh = s.dcompliance[1:][live]
             dd = s.g @ (dh @ force + comp @ s.dforce[1:][live][..., None])
             dc = (s.dz[1:][live] @ d + z @ dd)[..., 0]
             f[:, 2 * jl - 1], f[:, 2 * jl] = c.real.T, -c.imag.T

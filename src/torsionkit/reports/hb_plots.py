@@ -6,16 +6,9 @@ import math
 
 import numpy as np
 
+from torsionkit.reports._axes import axis
+
 RPM = math.pi / 30.0
-
-
-def _axis(ax):
-    if ax is not None:
-        return ax
-    import matplotlib.pyplot as plt
-
-    _, ax = plt.subplots(figsize=(8, 4))
-    return ax
 
 
 def response(result, name: str, orders=None, ax=None):
@@ -23,7 +16,7 @@ def response(result, name: str, orders=None, ax=None):
 
     Stable points are drawn solid, unstable ones dashed; turning points are marked.
     """
-    ax = _axis(ax)
+    ax = axis(ax)
     hb = result.hb
     orders = list(hb.orders if orders is None else orders)
     is_dof = name in hb.dt.dof_names
@@ -46,7 +39,7 @@ def contact(result, ax=None):
     """Fraction of each period in contact, per loaded contact, vs engine speed."""
     from torsionkit.toolkit.topology import ContactLaw
 
-    ax = _axis(ax)
+    ax = axis(ax)
     rpm = result.speeds / RPM
     for e in result.hb.elements:
         if isinstance(e.law, ContactLaw):

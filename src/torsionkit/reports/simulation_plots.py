@@ -10,21 +10,14 @@ import math
 
 import numpy as np
 
+from torsionkit.reports._axes import axis
+
 RPM = math.pi / 30.0
-
-
-def _axis(ax):
-    if ax is not None:
-        return ax
-    import matplotlib.pyplot as plt
-
-    _, ax = plt.subplots(figsize=(8, 4))
-    return ax
 
 
 def speeds(result, dofs=None, ax=None):
     """Crank speed and DOF speeds [rpm] vs time [s]."""
-    ax = _axis(ax)
+    ax = axis(ax)
     ax.plot(result.time, result.crank_speed / RPM, label="crank (relative to block)", lw=0.8)
     for name in dofs or ():
         ax.plot(result.time, result.dof_speed(name) / RPM, label=name, lw=0.8)
@@ -37,7 +30,7 @@ def speeds(result, dofs=None, ax=None):
 
 def orders(result, signal="crank", order=None, ax=None, versus="time"):
     """Tracked order amplitude of ``signal`` per crank-angle window vs time or mean speed."""
-    ax = _axis(ax)
+    ax = axis(ax)
     keys = [k for k in result.orders if k[0] == signal and (order is None or k[1] == order)]
     if not keys:
         from torsionkit.errors import ConfigurationError
@@ -59,7 +52,7 @@ def orders(result, signal="crank", order=None, ax=None, versus="time"):
 
 def friction(result, ax=None):
     """Clutch and synchronizer torques [N·m] vs time, with their stick (+) and slip (×) events."""
-    ax = _axis(ax)
+    ax = axis(ax)
     for k, name in enumerate(result.lowered.friction_names):
         torque = result.friction_torque[:, k]
         if not np.any(torque):
@@ -78,7 +71,7 @@ def friction(result, ax=None):
 
 def rattle(metrics, ax=None):
     """Collisions per second and impact power per 0.02 s window of one backlash element."""
-    ax = _axis(ax)
+    ax = axis(ax)
     w = metrics.windows
     ax.step(w["window_start_s"], w["impact_power_w"] * 1e3, where="post", lw=0.8)
     ax.set_xlabel("time [s]")
