@@ -66,6 +66,10 @@ class ModelError(TorsionkitError):
         return "\n".join([head, *lines])
 
 
+class DataError(ModelError):
+    """A test-data file is invalid: every problem with its column and line (or sample)."""
+
+
 class ConfigurationError(TorsionkitError):
     """A request that does not fit the model, e.g. an unknown gear or DOF name."""
 

@@ -210,6 +210,18 @@ BUNDLED_MANEUVERS: dict[str, Maneuver] = {
             idle_target=850 * RPM,
             phases=(("fuel resumes", 0.0), ("idle control", 4.0)),
         ),
+        # torsionkit's own: a short run-up in 3rd through the drive-3 resonance (about 2190 rpm),
+        # the maneuver of the bundled synthetic test data (datasets: compact-fwd-runup-3)
+        Maneuver(
+            "runup-3",
+            3,
+            1500 * RPM,
+            5.0,
+            (0.0,),
+            (0.8,),
+            stop_speed=3000 * RPM,
+            description="3rd gear, request 0.8 from 1500 rpm for 5 s (stops at 3000 rpm)",
+        ),
         # torsionkit's own: an upshift 2 → 3 under part load, with clutch slip and synchronizer.
         Maneuver(
             "shift-2-3",

@@ -167,6 +167,14 @@ class SimulationResult:
         dt = self.lowered.drivetrain
         return self.speeds @ dt.transform[dt.dof_index(name)]
 
+    def housing_relative_speed(self, name: str) -> NDArray:
+        """Speed of DOF ``name`` relative to the housing (a housing-mounted sensor's). [rad/s]"""
+        return self.speeds @ self.lowered.drivetrain.housing_relative_row(name)
+
+    def housing_relative_angle(self, name: str) -> NDArray:
+        """Angle of DOF ``name`` relative to the housing. [rad]"""
+        return self.coordinates @ self.lowered.drivetrain.housing_relative_row(name)
+
     def element_angle(self, name: str) -> NDArray:
         """Relative angle of element ``name`` vs time. [rad]"""
         return self.coordinates @ self.lowered.drivetrain.reduced_coupling(name)
@@ -559,13 +567,16 @@ def _order_tracker(low: LoweredDrivetrain, signals, orders, cylinders: int):
         row = np.zeros(2 * n)
         if name == "crank":
             row[n:] = low.engine_row
+        elif name.endswith("@housing") and name.removesuffix("@housing") in dt.dof_names:
+            row[n:] = dt.housing_relative_row(name.removesuffix("@housing"))
         elif name in dt.dof_names:
             row[n:] = dt.transform[dt.dof_index(name)]
         elif name in {e.name for e in dt.elements}:
             row[:n] = dt.reduced_coupling(name)
         else:
             raise ConfigurationError(
-                f"no signal {name!r} to track: give 'crank', a DOF ({', '.join(dt.dof_names)}) "
+                f"no signal {name!r} to track: give 'crank', a DOF ({', '.join(dt.dof_names)}; "
+                "its speed, or with '@housing' relative to the housing) "
                 f"or an element ({', '.join(e.name for e in dt.elements)})"
             )
         rows[name] = row

@@ -150,6 +150,18 @@ class Drivetrain:
                 f"no DOF named {name!r}; DOFs: {', '.join(self.dof_names)}"
             ) from None
 
+    def housing_relative_row(self, name: str) -> NDArray:
+        """Row r over the coordinates with r·q = angle of DOF ``name`` relative to the housing.
+
+        θ_name − sense·θ_housing, in the DOF's own rotation sense (what a sensor mounted on the
+        housing measures); the absolute angle when the housing is fixed or absent. [-]
+        """
+        i = self.dof_index(name)
+        row = self.transform[i].copy()
+        if self.housing is not None and self.housing in self.dof_names:
+            row -= self.sense[i] * self.transform[self.dof_index(self.housing)]
+        return row
+
     def element(self, name: str) -> Element:
         """Return the element called ``name``; raise ConfigurationError listing the elements."""
         for e in self.elements:

@@ -133,16 +133,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = verbs.add_parser(
         "orders",
         help="order response: speed fluctuation and torques per engine order vs engine speed",
-        description="Linear order response to the engine's torque harmonics (0-peak amplitudes).",
-        epilog="example: torsionkit orders mwm-6cyl --linear --rpm 1000:2600:161 "
-        "--output throw6-flywheel --sum",
+        description="Linear order response of a model to the engine's torque harmonics (0-peak "
+        "amplitudes), or computed order tracking of a measurement (--test).",
+        epilog="examples: torsionkit orders mwm-6cyl --linear --rpm 1000:2600:161 "
+        "--output throw6-flywheel --sum\n"
+        "          torsionkit orders --test compact-fwd-runup-3 --orders 2,4 -o cuts.csv",
     )
-    p.add_argument("model", help="model file (TOML) or bundled name")
+    p.add_argument("model", nargs="?", help="model file (TOML) or bundled name (with --linear)")
+    p.add_argument("--linear", action="store_true", help="linear order response of the model")
     p.add_argument(
-        "--linear",
-        action="store_true",
-        required=True,
-        help="linear order response (the only kind so far)",
+        "--test",
+        help="order analysis of a measurement alone (time history; file or bundled name)",
+    )
+    p.add_argument(
+        "--convention",
+        default="peak",
+        help="amplitude convention of --test results: peak (0-peak), peak-peak or rms",
     )
     p.add_argument("--op", help="operating point whose gear and torque hold at every speed")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
@@ -249,6 +255,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output-file", dest="output_file", help="write the points as CSV")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(run=_run_hb)
+
+    from torsionkit.toolkit.cli_testdata import add_verbs
+
+    add_verbs(verbs)
 
     p = verbs.add_parser(
         "examples",
@@ -495,6 +505,17 @@ def _float(text: str, option: str) -> float:
 
 def _run_orders(args) -> int:
     import numpy as np
+
+    from torsionkit.errors import ConfigurationError
+
+    if args.test:
+        if args.linear or args.model:
+            raise ConfigurationError("orders: give either --test FILE or MODEL --linear")
+        from torsionkit.toolkit.cli_testdata import run_orders_test
+
+        return run_orders_test(args)
+    if not (args.linear and args.model):
+        raise ConfigurationError("orders: give MODEL --linear, or --test FILE")
 
     from torsionkit.linear import linearize, operating_point
     from torsionkit.linear.orders import engine_harmonics, order_response

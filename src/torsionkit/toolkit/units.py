@@ -63,6 +63,8 @@ KINDS: dict[str, Kind] = {
         Kind("time", "s", "s"),
         Kind("velocity", "m/s", "m/s"),
         Kind("frequency", "Hz", "Hz"),
+        Kind("angular acceleration", "rad/s**2", "rad/s²", angular_rate=True),
+        Kind("voltage", "V", "V"),
     )
 }
 

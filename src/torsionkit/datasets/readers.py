@@ -1,0 +1,59 @@
+"""One entry point for test data: :func:`read_test_data` picks the reader by file name."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from torsionkit.datasets import csvfile, formats
+from torsionkit.datasets.testdata import TestData
+from torsionkit.errors import DataError, Problem
+
+_READERS = {
+    ".csv": csvfile.read_csv,
+    ".txt": csvfile.read_csv,
+    ".gz": csvfile.read_csv,
+    ".mf4": formats.read_mdf,
+    ".mdf": formats.read_mdf,
+    ".tdms": formats.read_tdms,
+    ".uff": formats.read_uff,
+    ".unv": formats.read_uff,
+}
+_WRITERS = {
+    ".csv": csvfile.write_csv,
+    ".gz": csvfile.write_csv,
+    ".mf4": formats.write_mdf,
+    ".tdms": formats.write_tdms,
+    ".uff": formats.write_uff,
+    ".unv": formats.write_uff,
+}
+
+
+def _suffix(path: Path) -> str:
+    return path.suffix.lower()
+
+
+def read_test_data(path: str | Path) -> TestData:
+    """Read a test-data file: CSV (``.csv``, ``.csv.gz``), MDF4 (``.mf4``), TDMS, UFF 58.
+
+    Columns are renamed into the nomenclature and converted to SI; see docs/test-data.md.
+    """
+    path = Path(path)
+    reader = _READERS.get(_suffix(path))
+    if reader is None:
+        raise DataError(
+            str(path),
+            [Problem("", f"unknown test-data format; use one of {sorted(_READERS)}", path.suffix)],
+        )
+    return reader(path)
+
+
+def write_test_data(data: TestData, path: str | Path, **options) -> Path:
+    """Write ``data`` in the format its file name says (atomically)."""
+    path = Path(path)
+    writer = _WRITERS.get(_suffix(path))
+    if writer is None:
+        raise DataError(
+            str(path),
+            [Problem("", f"unknown test-data format; use one of {sorted(_WRITERS)}", path.suffix)],
+        )
+    return writer(data, path, **options)

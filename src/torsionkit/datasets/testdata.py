@@ -1,0 +1,444 @@
+"""Test data: one labelled table per measurement, renamed into the nomenclature and in SI.
+
+Four kinds, told apart by the ``kind`` metadata or by their columns (docs/test-data.md):
+
+``time-history``
+    ``time`` and channels (``engine_speed [rpm]``, ``engine_encoder [V]``, ...).
+``order-cut``
+    ``speed``, ``order``, ``amplitude`` (and optionally ``phase``) of one ``signal``; the order
+    may be given once in the metadata instead (``order: 2``, or ``order: sum`` for the sum of the
+    orders' magnitudes, stored as NaN); the
+    amplitude convention (``peak``, ``peak-peak`` or ``rms``) is stated in the metadata and
+    converted to 0-peak on load.
+``torsion-curve``
+    ``angle``, ``torque`` and optionally ``branch`` (``loading``/``unloading``; derived from the
+    direction of the angle when absent).
+``frf``
+    ``frequency`` and ``magnitude``/``phase`` or ``real``/``imag`` of ``output``/``input``.
+
+Every reader ends in :func:`build_test_data`, which checks the columns and returns
+:class:`TestData`; every problem names the file, the column and the line or sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from torsionkit.datasets import channels
+from torsionkit.errors import DataError, Problem, UnitError
+from torsionkit.toolkit import units
+
+DataKind = Literal["time-history", "order-cut", "torsion-curve", "frf"]
+KINDS: tuple[str, ...] = ("time-history", "order-cut", "torsion-curve", "frf")
+
+#: Amplitude conventions and their factor to 0-peak.
+AMPLITUDE_CONVENTIONS: dict[str, float] = {
+    "peak": 1.0,
+    "0-peak": 1.0,
+    "peak-peak": 0.5,
+    "rms": math.sqrt(2.0),
+}
+
+_REQUIRED: dict[str, tuple[str, ...]] = {
+    "time-history": ("time",),
+    "order-cut": ("speed", "order", "amplitude"),
+    "torsion-curve": ("angle", "torque"),
+    "frf": ("frequency",),
+}
+
+
+@dataclass(frozen=True)
+class RawColumn:
+    """A column as read from a file, before renaming and unit conversion.
+
+    Parameters
+    ----------
+    header : str
+        Name as written in the file.
+    unit : str
+        Unit as written in the file (``""`` when none).
+    values : ndarray
+        Values: float (NaN where missing) or, for text columns, objects.
+    bad : ndarray, optional
+        Indices of entries that could not be read as numbers.
+    """
+
+    header: str
+    unit: str
+    values: NDArray
+    bad: NDArray = field(default_factory=lambda: np.zeros(0, int))
+
+
+@dataclass(frozen=True)
+class TestData:
+    """A measurement in the toolkit's nomenclature and in SI.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    table : pandas.DataFrame
+        Columns by canonical name, in SI (amplitudes 0-peak; FRFs complex in ``response``).
+    units : dict
+        SI unit label of each column (``""`` dimensionless, ``None`` text).
+    metadata : dict
+        Key-value metadata of the file (provenance, maneuver, signal, ...), as strings.
+    source : str
+        File the data came from.
+    original : dict
+        Canonical name → (header, unit) as written in the file.
+    """
+
+    __test__ = False  # not a pytest class
+
+    kind: str
+    table: pd.DataFrame
+    units: dict[str, str | None]
+    metadata: dict[str, str]
+    source: str
+    original: dict[str, tuple[str, str]] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> NDArray:
+        """Column ``name`` in SI."""
+        if name not in self.table.columns:
+            raise KeyError(
+                f"{self.source}: no column {name!r}; it has {list(self.table.columns)}"
+                + channels.suggestion(name, list(self.table.columns))
+            )
+        return self.table[name].to_numpy()
+
+    @property
+    def channels(self) -> list[str]:
+        """Names of the columns other than the kind's abscissa."""
+        axis = _REQUIRED[self.kind][0]
+        return [c for c in self.table.columns if c != axis]
+
+    @property
+    def synthetic(self) -> bool:
+        """True when the metadata labels the data as synthetic (generated, not measured)."""
+        return self.metadata.get("provenance", "").lower().startswith("synthetic")
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Return a copy of the table (SI, canonical names)."""
+        return self.table.copy()
+
+
+def _locate(index: int, first_line: int | None) -> str:
+    return f"line {first_line + index}" if first_line is not None else f"sample {index}"
+
+
+def _span(first: int, last: int, first_line: int | None) -> str:
+    if first_line is None:
+        return f"samples {first}-{last}"
+    return f"lines {first_line + first}-{first_line + last}"
+
+
+def _runs(mask: NDArray) -> list[tuple[int, int]]:
+    """(first, last) index of each run of True in ``mask``."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    ends = np.concatenate([idx[breaks], [idx[-1]]])
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def unit_factor(unit: str, kind: str) -> tuple[float, str]:
+    """Factor from ``unit`` to SI for a channel of ``kind`` and the SI label.
+
+    For kind ``""`` (the unit decides) the unit is converted to pint's SI base units.
+    """
+    if kind:
+        k = units.kind(kind)
+        return units.to_si(f"1 {unit}" if unit else 1.0, kind), k.si
+    if not unit:
+        return 1.0, ""
+    ureg = units.registry()
+    try:
+        quantity = ureg.Quantity(1.0, unit).to_base_units()
+    except Exception:
+        raise UnitError(f"unknown unit {unit!r}") from None
+    return float(quantity.magnitude), f"{quantity.units:~}"
+
+
+def detect_kind(names: list[str], metadata: dict[str, str]) -> str | None:
+    """Kind of a table from its ``kind`` metadata or from its column names."""
+    given = metadata.get("kind")
+    if given:
+        return given
+    cols = set(names)
+    if "time" in cols:
+        return "time-history"
+    if {"speed", "order", "amplitude"} <= cols:
+        return "order-cut"
+    if {"angle", "torque"} <= cols:
+        return "torsion-curve"
+    if "frequency" in cols:
+        return "frf"
+    for kind, required in _REQUIRED.items():  # a misspelled abscissa: say so as a missing column
+        if channels.suggestion(required[0], names):
+            return kind
+    return None
+
+
+def build_test_data(
+    raw: list[RawColumn],
+    metadata: dict[str, str],
+    source: str,
+    first_line: int | None = None,
+) -> TestData:
+    """Check, rename and convert raw columns into :class:`TestData`.
+
+    Parameters
+    ----------
+    raw : list of RawColumn
+        The file's columns.
+    metadata : dict
+        The file's metadata.
+    source : str
+        File name used in messages.
+    first_line : int, optional
+        File line of the first data row (text files); binary files report sample indices.
+
+    Raises
+    ------
+    DataError
+        Every problem found, each naming the column and the line or sample.
+    """
+    problems: list[Problem] = []
+    metadata = {str(k).strip().lower(): str(v).strip() for k, v in metadata.items()}
+    names = [channels.canonical(c.header) for c in raw]
+    seen: dict[str, str] = {}
+    for name, col in zip(names, raw, strict=True):
+        if name in seen:
+            problems.append(
+                Problem(
+                    f"column {col.header!r}",
+                    f"names the same channel {name!r} as column {seen[name]!r}",
+                )
+            )
+        seen.setdefault(name, col.header)
+    if not raw or len(raw[0].values) == 0:
+        raise DataError(source, [Problem("", "no data rows")])
+    kind = detect_kind(names, metadata)
+    if kind is None or kind not in KINDS:
+        field_name = "metadata 'kind'" if kind else "columns"
+        message = (
+            f"unknown kind; use one of {list(KINDS)}"
+            if kind
+            else "cannot tell the kind of data: need a 'time' column (time history), "
+            "'speed, order, amplitude' (order cut), 'angle, torque' (torsion curve) or "
+            "'frequency' (FRF), or a 'kind' metadata line"
+        )
+        raise DataError(source, [Problem(field_name, message, kind or [c.header for c in raw])])
+    order_given = metadata.get("order", "")
+    for need in _REQUIRED[kind]:
+        if need == "order" and order_given:
+            continue
+        if need not in names:
+            problems.append(
+                Problem(
+                    f"column {need!r}",
+                    f"missing (required in a {kind} file; columns are "
+                    f"{[c.header for c in raw]})" + channels.suggestion(need, names),
+                )
+            )
+    amplitude_factor = 1.0
+    signal_kind = ""
+    if kind == "order-cut":
+        convention = metadata.get("amplitude", "").lower()
+        if convention not in AMPLITUDE_CONVENTIONS:
+            problems.append(
+                Problem(
+                    "metadata 'amplitude'",
+                    f"state the amplitude convention: one of {list(AMPLITUDE_CONVENTIONS)}",
+                    metadata.get("amplitude"),
+                )
+            )
+        else:
+            amplitude_factor = AMPLITUDE_CONVENTIONS[convention]
+            metadata["amplitude"] = "peak"
+            metadata["amplitude_as_given"] = convention
+        signal = metadata.get("signal", "")
+        if not signal and "signal" not in names:
+            problems.append(Problem("metadata 'signal'", "name the signal the cut belongs to"))
+        signal_kind = channels.kind_of(channels.canonical(signal)) or "" if signal else ""
+    if kind == "frf":
+        pairs = ({"magnitude", "phase"} <= set(names), {"real", "imag"} <= set(names))
+        if not any(pairs):
+            problems.append(
+                Problem("columns", "an FRF needs 'magnitude' and 'phase', or 'real' and 'imag'")
+            )
+        for key in ("input", "output"):
+            if not metadata.get(key):
+                problems.append(Problem(f"metadata {key!r}", "name the FRF's " + key))
+    if problems:
+        raise DataError(source, problems)
+
+    table: dict[str, NDArray] = {}
+    unit_labels: dict[str, str | None] = {}
+    original: dict[str, tuple[str, str]] = {}
+    for name, col in zip(names, raw, strict=True):
+        original[name] = (col.header, col.unit)
+        where = f"column {col.header!r}"
+        ckind = channels.kind_of(name)
+        if ckind is None:
+            table[name] = np.array([str(v).strip().lower() for v in col.values], dtype=object)
+            unit_labels[name] = None
+            continue
+        if col.bad.size:
+            i = int(col.bad[0])
+            problems.append(
+                Problem(
+                    f"{where} {_locate(i, first_line)}",
+                    f"not a number ({col.bad.size} such entr{'y' if col.bad.size == 1 else 'ies'})",
+                    col.values[i] if col.values.dtype == object else None,
+                )
+            )
+            continue
+        values = np.asarray(col.values, float)
+        missing = ~np.isfinite(values)
+        if missing.any():
+            runs = _runs(missing)
+            a, b = runs[0]
+            span = _locate(a, first_line) if a == b else _span(a, b, first_line)
+            problems.append(
+                Problem(
+                    f"{where} {span}",
+                    f"missing or non-finite values ({int(missing.sum())} in {len(runs)} "
+                    f"run{'s' if len(runs) != 1 else ''})",
+                )
+            )
+            continue
+        if ckind == "" and name == "amplitude":
+            ckind = signal_kind
+        if ckind and ckind != "dimensionless" and not col.unit:
+            problems.append(
+                Problem(
+                    where,
+                    f"no unit: write the header as '{col.header} [unit]' "
+                    f"(a {units.kind(ckind).name}, e.g. {units.kind(ckind).label})",
+                )
+            )
+            continue
+        try:
+            factor, label = unit_factor(col.unit, ckind)
+        except UnitError as exc:
+            problems.append(Problem(where, str(exc), col.unit))
+            continue
+        values = values * factor
+        if name == "amplitude":
+            values = values * amplitude_factor
+        table[name] = values
+        unit_labels[name] = label
+    if problems:
+        raise DataError(source, problems)
+    if kind == "order-cut" and "order" not in table:
+        if order_given.lower() == "sum":
+            table["order"] = np.full(len(next(iter(table.values()))), np.nan)
+        else:
+            try:
+                table["order"] = np.full(len(next(iter(table.values()))), float(order_given))
+            except ValueError:
+                raise DataError(
+                    source,
+                    [Problem("metadata 'order'", "an order number or 'sum'", order_given)],
+                ) from None
+        unit_labels["order"] = ""
+    _check_abscissa(kind, table, source, first_line)
+    if kind == "torsion-curve":
+        table["branch"] = _branches(table, source, first_line, original)
+        unit_labels["branch"] = None
+    if kind == "frf":
+        if "real" in table and "imag" in table:
+            response = table["real"] + 1j * table["imag"]
+            unit_labels["response"] = unit_labels["real"]
+        else:
+            response = table["magnitude"] * np.exp(1j * table["phase"])
+            unit_labels["response"] = unit_labels["magnitude"]
+        for key in ("real", "imag", "magnitude", "phase"):
+            table.pop(key, None)
+            unit_labels.pop(key, None)
+        table["response"] = response
+    frame = pd.DataFrame(table)
+    return TestData(kind, frame, unit_labels, metadata, source, original)
+
+
+def _check_abscissa(kind: str, table: dict, source: str, first_line: int | None) -> None:
+    if kind == "time-history":
+        t = table["time"]
+        steps = np.diff(t)
+        bad = np.flatnonzero(steps <= 0)
+        if bad.size:
+            i = int(bad[0]) + 1
+            what = "repeats" if steps[bad[0]] == 0 else "decreases"
+            raise DataError(
+                source,
+                [
+                    Problem(
+                        f"column 'time' {_locate(i, first_line)}",
+                        f"time {what} ({t[i]:.9g} s after {t[i - 1]:.9g} s): the time "
+                        f"column must increase strictly ({bad.size} such "
+                        f"step{'s' if bad.size > 1 else ''})",
+                    )
+                ],
+            )
+    if kind == "frf" and np.any(np.diff(table["frequency"]) <= 0):
+        i = int(np.flatnonzero(np.diff(table["frequency"]) <= 0)[0]) + 1
+        raise DataError(
+            source,
+            [Problem(f"column 'frequency' {_locate(i, first_line)}", "must increase strictly")],
+        )
+    if kind == "order-cut" and np.any(table["speed"] <= 0):
+        i = int(np.flatnonzero(table["speed"] <= 0)[0])
+        raise DataError(
+            source, [Problem(f"column 'speed' {_locate(i, first_line)}", "must be positive")]
+        )
+
+
+_BRANCH_WORDS = {
+    "loading": "loading",
+    "load": "loading",
+    "up": "loading",
+    "+1": "loading",
+    "1": "loading",
+    "unloading": "unloading",
+    "unload": "unloading",
+    "down": "unloading",
+    "-1": "unloading",
+}
+
+
+def _branches(table: dict, source: str, first_line: int | None, original: dict) -> NDArray:
+    """Loading/unloading label per sample (given, or from the direction of the angle)."""
+    if "branch" in table:
+        out = []
+        for i, word in enumerate(table["branch"]):
+            if word not in _BRANCH_WORDS:
+                header = original["branch"][0]
+                raise DataError(
+                    source,
+                    [
+                        Problem(
+                            f"column {header!r} {_locate(i, first_line)}",
+                            "branch must be 'loading' or 'unloading'",
+                            word,
+                        )
+                    ],
+                )
+            out.append(_BRANCH_WORDS[word])
+        return np.array(out, dtype=object)
+    angle = table["angle"]
+    step = np.diff(angle)
+    direction = np.sign(np.concatenate([step[:1], step]))
+    for i in range(1, direction.size):  # a sample without motion keeps the previous direction
+        if direction[i] == 0:
+            direction[i] = direction[i - 1]
+    return np.where(direction >= 0, "loading", "unloading").astype(object)

@@ -1,0 +1,552 @@
+"""Validation of a model against test data: metrics per signal and order, pass/fail, overlays.
+
+What is compared depends on the kind of test data (docs/test-data.md):
+
+``time-history``
+    The model is simulated through the maneuver the file names (metadata ``maneuver``: a bundled
+    name or a maneuver file beside the test file). Measured speeds (from pulse channels or
+    speed channels) and the model's speeds relative to the housing go through the same
+    crank-angle Fourier; compared are the window-mean speeds over time and the order cuts vs
+    speed.
+``order-cut``
+    The model's linear order response at the file's operating point (metadata ``op``; none for a
+    bare crankshaft) to the engine's torque harmonics, at the test's speeds.
+``torsion-curve``
+    The model's isolator law (metadata ``element``, default the first isolator): elastic torque
+    plus the engaged stages' friction on loading, minus it on unloading.
+``frf``
+    The model's linear FRF ``output``/``input`` at the operating point ``op``.
+
+Order-cut metrics per signal and order: the RMS over common speed bins of the amplitude ratio in
+dB, the peak-speed error and the relative peak-amplitude error. Each metric has a tolerance the
+user states (:class:`Tolerances`); the verdict is pass only when every metric passes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from torsionkit.datasets.analysis import measured_orders
+from torsionkit.datasets.testdata import TestData
+from torsionkit.errors import ConfigurationError, DataError, Problem, UnitError
+from torsionkit.nonlinear.order_tracking import OrderCut, order_cut
+from torsionkit.toolkit import units
+
+RPM = math.pi / 30
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Pass/fail limits of the validation metrics.
+
+    Parameters
+    ----------
+    amplitude_db : float
+        RMS over speed of the order amplitude ratio model/test. [dB]
+    peak_speed : float
+        Speed of an order cut's peak, model vs test. [rad/s]
+    peak_amplitude : float
+        Relative error of an order cut's peak amplitude. [-]
+    mean_speed : float
+        RMS error of the window-mean speed over time, relative to the test's mean. [-]
+    torque_rms : float
+        RMS torque error of a torsion curve per branch. [N·m]
+    frf_db : float
+        RMS over frequency of the FRF magnitude ratio. [dB]
+    resonance : float
+        Relative error of the FRF's peak frequency. [-]
+    """
+
+    amplitude_db: float = 2.0
+    peak_speed: float = 100 * RPM
+    peak_amplitude: float = 0.2
+    mean_speed: float = 0.02
+    torque_rms: float = 1.0
+    frf_db: float = 3.0
+    resonance: float = 0.03
+
+    _KINDS = {  # noqa: RUF012 - a class constant, not a field
+        "amplitude_db": "dimensionless",
+        "peak_speed": "angular speed",
+        "peak_amplitude": "dimensionless",
+        "mean_speed": "dimensionless",
+        "torque_rms": "torque",
+        "frf_db": "dimensionless",
+        "resonance": "dimensionless",
+    }
+
+    @classmethod
+    def parse(cls, items: list[str] | None) -> Tolerances:
+        """Build from ``KEY=VALUE`` strings (``peak_speed=50 rpm``, ``amplitude_db=3``)."""
+        values = {}
+        known = [f.name for f in fields(cls)]
+        for item in items or []:
+            key, sep, text = item.partition("=")
+            key = key.strip()
+            if not sep or key not in known:
+                raise ConfigurationError(
+                    f"tolerance {item!r}: use KEY=VALUE with KEY one of {', '.join(known)}"
+                )
+            try:
+                values[key] = units.to_si(text.strip(), cls._KINDS[key])
+            except UnitError as exc:
+                raise ConfigurationError(f"tolerance {key}: {exc}") from None
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One validation metric.
+
+    Parameters
+    ----------
+    item : str
+        What is compared (``input_shaft_speed order 2``).
+    metric : str
+        Which metric (``amplitude_db``, ``peak_speed``, ...).
+    value : float
+        Its value, in ``unit``.
+    unit : str
+        Display unit.
+    tolerance : float
+        Its limit, in ``unit``.
+    passed : bool
+        Whether ``|value| ≤ tolerance``.
+    """
+
+    item: str
+    metric: str
+    value: float
+    unit: str
+    tolerance: float
+    passed: bool
+
+
+@dataclass(frozen=True)
+class Overlay:
+    """A test and model curve on a common abscissa, for the overlay plots.
+
+    Parameters
+    ----------
+    name : str
+        Title (``engine_speed order 2``).
+    x_test, y_test : ndarray
+        The test's curve.
+    x_model, y_model : ndarray
+        The model's curve.
+    x_label, y_label : str
+        Axis labels with display units.
+    x_scale, y_scale : float
+        Factors from SI to the display units of the labels.
+    log : bool
+        Logarithmic ordinate.
+    """
+
+    name: str
+    x_test: NDArray
+    y_test: NDArray
+    x_model: NDArray
+    y_model: NDArray
+    x_label: str
+    y_label: str
+    x_scale: float = 1.0
+    y_scale: float = 1.0
+    log: bool = False
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """Metrics, verdict and overlays of one model against one test file.
+
+    Parameters
+    ----------
+    model : str
+        Model name.
+    test : str
+        Test file.
+    kind : str
+        Kind of the test data.
+    metrics : list of Metric
+        Every metric with its tolerance.
+    overlays : list of Overlay
+        Curves for the plots.
+    notes : list of str
+        What was assumed (sensor mounting, synthetic data, corrections).
+    """
+
+    model: str
+    test: str
+    kind: str
+    metrics: list[Metric]
+    overlays: list[Overlay] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        """True when every metric is within its tolerance."""
+        return all(m.passed for m in self.metrics)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Return the metrics table."""
+        return pd.DataFrame([asdict(m) for m in self.metrics])
+
+    def to_dict(self) -> dict:
+        """Return a JSON-ready summary (metrics, verdict, notes)."""
+        return {
+            "model": self.model,
+            "test": self.test,
+            "kind": self.kind,
+            "passed": self.passed,
+            "metrics": [asdict(m) for m in self.metrics],
+            "notes": self.notes,
+        }
+
+    def plot(self, **options):
+        """Overlay plots of test and model (see :mod:`torsionkit.reports.validation_plots`)."""
+        from torsionkit.reports.validation_plots import validation_plot
+
+        return validation_plot(self, **options)
+
+
+# ----------------------------------------------------------------------------------- metrics
+def compare_cuts(test: OrderCut, model: OrderCut, tol: Tolerances, item: str) -> list[Metric]:
+    """Metrics of two order cuts on the same speed bins (only the bins both have count)."""
+    key_t = np.round(test.speed, 6)
+    key_m = np.round(model.speed, 6)
+    common = np.intersect1d(key_t, key_m)
+    if common.size < 2:
+        raise DataError(item, [Problem("speed", "test and model share fewer than two speed bins")])
+    at = test.amplitude[np.isin(key_t, common)]
+    am = model.amplitude[np.isin(key_m, common)]
+    speed = test.speed[np.isin(key_t, common)]
+    with np.errstate(divide="ignore"):
+        db = 20 * np.log10(am / at)
+    db = db[np.isfinite(db)]
+    rms_db = float(np.sqrt(np.mean(db**2)))
+    kt, km = int(np.argmax(at)), int(np.argmax(am))
+    dspeed = float(speed[km] - speed[kt])
+    dpeak = float(am[km] / at[kt] - 1.0)
+    return [
+        Metric(item, "amplitude_db", rms_db, "dB", tol.amplitude_db, rms_db <= tol.amplitude_db),
+        Metric(
+            item,
+            "peak_speed",
+            dspeed / RPM,
+            "rpm",
+            tol.peak_speed / RPM,
+            abs(dspeed) <= tol.peak_speed,
+        ),
+        Metric(
+            item,
+            "peak_amplitude",
+            dpeak,
+            "-",
+            tol.peak_amplitude,
+            abs(dpeak) <= tol.peak_amplitude,
+        ),
+    ]
+
+
+def speed_bins(*speeds: NDArray, width: float = 25 * RPM) -> NDArray:
+    """Return common bin edges, multiples of ``width`` [rad/s], covering all ``speeds`` [rad/s]."""
+    lo = min(float(np.min(s)) for s in speeds)
+    hi = max(float(np.max(s)) for s in speeds)
+    return np.arange(math.floor(lo / width), math.ceil(hi / width) + 1) * width
+
+
+def _model_signal(name: str) -> str:
+    """Return the simulator signal of a measured speed: the crank, or a DOF to the housing."""
+    dof = name.removesuffix("_speed")
+    return "crank" if dof == "engine" else f"{dof}@housing"
+
+
+def _resolve_maneuver(data: TestData):
+    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
+
+    name = data.metadata.get("maneuver")
+    if not name:
+        raise DataError(
+            data.source,
+            [Problem("metadata 'maneuver'", "a time history needs the maneuver it was run in")],
+        )
+    if name in BUNDLED_MANEUVERS:
+        return name
+    path = Path(data.source).parent / name
+    if path.suffix == ".toml" and path.is_file():
+        return str(path)
+    raise DataError(
+        data.source,
+        [
+            Problem(
+                "metadata 'maneuver'",
+                f"neither a bundled maneuver ({', '.join(BUNDLED_MANEUVERS)}) nor a .toml file "
+                "beside the test file",
+                name,
+            )
+        ],
+    )
+
+
+def validate_time_history(
+    model, data: TestData, orders=None, tol: Tolerances = Tolerances(), mounts=None, progress=None
+) -> ValidationResult:
+    """Simulate the test's maneuver and compare mean speeds and order cuts (see module doc)."""
+    from torsionkit.nonlinear.simulate import simulate
+
+    orders = tuple(float(k) for k in (orders or (2.0, 4.0)))
+    measured = measured_orders(data, orders)
+    speed_signals = sorted({s for (s, _) in measured.tracked if s.endswith("_speed")})
+    if not speed_signals:
+        raise DataError(data.source, [Problem("channels", "no speed or pulse channel to compare")])
+    dofs = {s: _model_signal(s) for s in speed_signals}
+    result = simulate(
+        model,
+        _resolve_maneuver(data),
+        mounts=mounts,
+        order_signals=tuple(dofs.values()),
+        orders=orders,
+        progress=progress,
+    )
+    metrics, overlays = [], []
+    notes = list(measured.notes)
+    notes.append(
+        "model speeds are relative to the housing (block- and housing-mounted sensors); "
+        "the engine's is the crank's relative to the block"
+    )
+    if data.synthetic:
+        notes.append("the test data are synthetic (generated by the simulator), not measured")
+    for signal in speed_signals:
+        sim = dofs[signal]
+        first = measured.tracked[(signal, orders[0])]
+        model_first = result.orders[(sim, orders[0])]
+        model_mean = np.interp(first.time, model_first.time, model_first.mean)
+        inside = (first.time >= model_first.time[0]) & (first.time <= model_first.time[-1])
+        err = model_mean[inside] - first.mean[inside]
+        rel = float(np.sqrt(np.mean(err**2)) / np.mean(np.abs(first.mean[inside])))
+        metrics.append(
+            Metric(f"{signal} mean", "mean_speed", rel, "-", tol.mean_speed, rel <= tol.mean_speed)
+        )
+        overlays.append(
+            Overlay(
+                f"{signal}: window-mean speed",
+                first.time,
+                first.mean,
+                model_first.time,
+                model_first.mean,
+                "time [s]",
+                "speed [rpm]",
+                1.0,
+                1 / RPM,
+            )
+        )
+        for order in orders:
+            tracked, simulated = measured.tracked[(signal, order)], result.orders[(sim, order)]
+            edges = speed_bins(tracked.speed, simulated.speed)
+            test_cut = order_cut(tracked, edges=edges, unit="rad/s")
+            model_cut = order_cut(simulated, edges=edges, unit="rad/s")
+            item = f"{signal} order {order:g}"
+            metrics += compare_cuts(test_cut, model_cut, tol, item)
+            overlays.append(
+                Overlay(
+                    item + " (0-peak)",
+                    test_cut.speed,
+                    test_cut.amplitude,
+                    model_cut.speed,
+                    model_cut.amplitude,
+                    "engine speed [rpm]",
+                    "amplitude [rpm]",
+                    1 / RPM,
+                    1 / RPM,
+                )
+            )
+    return ValidationResult(model.name, data.source, data.kind, metrics, overlays, notes)
+
+
+def validate_order_cut(
+    model, data: TestData, tol: Tolerances = Tolerances(), model_folder: Path | None = None
+) -> ValidationResult:
+    """Compare a test order cut with the model's linear order response (see module doc)."""
+    from torsionkit.linear import linearize, operating_point
+    from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.linear.sweep import linear_sweep
+
+    signal = data.metadata.get("signal") or str(data["signal"][0])
+    output = _output_name(signal, data)
+    speed = data["speed"]
+    order = data["order"]
+    op = data.metadata.get("op")
+    base = operating_point(op) if op else None
+    harmonics = engine_harmonics(
+        model, model_folder or Path("."), None, base.engine_torque if base else None, 0.5
+    )
+    if base is None:
+        linear = linearize(model, None)
+        response = order_response(linear, harmonics, speed, [output])
+    else:
+        linear = linear_sweep(model, base.gear, base.engine_torque, speed, base.mounts)
+        response = order_response(linear, harmonics, None, [output])
+    metrics, overlays = [], []
+    unit = data.units.get("amplitude") or ""
+    for k in np.unique(order[np.isfinite(order)]).tolist() + (
+        ["sum"] if np.isnan(order).any() else []
+    ):
+        sel = np.isnan(order) if k == "sum" else order == k
+        model_amp = (
+            response.order_sum(output) if k == "sum" else response.amplitude(output, float(k))
+        )
+        model_amp = np.interp(speed[sel], response.speeds, model_amp)
+        label = "sum of orders" if k == "sum" else f"order {k:g}"
+        test_cut = OrderCut(
+            signal, math.nan, speed[sel], data["amplitude"][sel], np.ones(sel.sum())
+        )
+        model_cut = OrderCut(signal, math.nan, speed[sel], model_amp, np.ones(sel.sum()))
+        metrics += compare_cuts(test_cut, model_cut, tol, f"{signal} {label}")
+        overlays.append(
+            Overlay(
+                f"{signal} {label} (0-peak)",
+                speed[sel],
+                data["amplitude"][sel],
+                speed[sel],
+                model_amp,
+                "engine speed [rpm]",
+                f"amplitude [{unit}]",
+                1 / RPM,
+                1.0,
+            )
+        )
+    notes = [f"model: linear order response at {op or 'no operating point (bare crankshaft)'}"]
+    return ValidationResult(model.name, data.source, data.kind, metrics, overlays, notes)
+
+
+def _output_name(signal: str, data: TestData) -> str:
+    for suffix, quantity in (("_torque", "torque"), ("_speed", "speed"), ("_angle", "angle")):
+        if signal.endswith(suffix):
+            return f"{signal.removesuffix(suffix)}.{quantity}"
+    raise DataError(
+        data.source,
+        [Problem("metadata 'signal'", "end it in _torque, _speed or _angle", signal)],
+    )
+
+
+def validate_torsion_curve(
+    model, data: TestData, tol: Tolerances = Tolerances()
+) -> ValidationResult:
+    """Compare a measured torsion curve with the model's isolator law (see module doc)."""
+    from torsionkit.toolkit.laws import IsolatorTable
+
+    name = data.metadata.get("element")
+    isolators = [c for c in model.components if getattr(c, "type", "") == "isolator"]
+    chosen = [c for c in isolators if name in (None, c.name)]
+    if not chosen:
+        raise DataError(
+            data.source,
+            [Problem("metadata 'element'", "no such isolator in the model", name)],
+        )
+    table = IsolatorTable.from_component(chosen[0])
+    angle, torque, branch = data["angle"], data["torque"], data["branch"]
+    overlays_notes: list[str] = []
+    sign = np.where(branch == "loading", 1.0, -1.0)
+    predicted = table.elastic_torque(angle) + sign * table.friction_torque(angle)
+    metrics, overlays = [], []
+    for which in ("loading", "unloading"):
+        sel = branch == which
+        if not sel.any():
+            continue
+        err = predicted[sel] - torque[sel]
+        rms = float(np.sqrt(np.mean(err**2)))
+        worst = int(np.argmax(np.abs(err)))
+        metrics.append(
+            Metric(
+                f"{chosen[0].name} {which}",
+                "torque_rms",
+                rms,
+                "N·m",
+                tol.torque_rms,
+                rms <= tol.torque_rms,
+            )
+        )
+        where = math.degrees(angle[sel][worst])
+        overlays_notes.append(f"{which}: largest error {err[worst]:+.3g} N·m at {where:.3g} deg")
+    order = np.arange(angle.size)
+    overlays.append(
+        Overlay(
+            f"{chosen[0].name} torsion curve",
+            angle[order],
+            torque[order],
+            angle[order],
+            predicted[order],
+            "angle [deg]",
+            "torque [N·m]",
+            180 / math.pi,
+            1.0,
+        )
+    )
+    notes = [
+        "model: quasi-static isolator law, elastic ± half the engaged stages' loop widths",
+        *overlays_notes,
+    ]
+    return ValidationResult(model.name, data.source, data.kind, metrics, overlays, notes)
+
+
+def validate_frf(model, data: TestData, tol: Tolerances = Tolerances()) -> ValidationResult:
+    """Compare a measured FRF with the model's linear FRF at the operating point ``op``."""
+    from torsionkit.linear import linearize
+    from torsionkit.linear.frequency import frequency_response
+
+    op = data.metadata.get("op")
+    lin = linearize(model, op)
+    frf = frequency_response(
+        lin, [data.metadata["input"]], [data.metadata["output"]], data["frequency"]
+    )
+    model_h = frf.response[0, 0]
+    test_h = data["response"]
+    db = 20 * np.log10(np.abs(model_h) / np.abs(test_h))
+    rms = float(np.sqrt(np.mean(db**2)))
+    f = data["frequency"]
+    df = float(f[np.argmax(np.abs(model_h))] / f[np.argmax(np.abs(test_h))] - 1.0)
+    item = f"{data.metadata['output']}/{data.metadata['input']}"
+    metrics = [
+        Metric(item, "frf_db", rms, "dB", tol.frf_db, rms <= tol.frf_db),
+        Metric(item, "resonance", df, "-", tol.resonance, abs(df) <= tol.resonance),
+    ]
+    overlays = [
+        Overlay(
+            item,
+            f,
+            np.abs(test_h),
+            f,
+            np.abs(model_h),
+            "frequency [Hz]",
+            f"|H| [{frf.units[0]}]",
+            1.0,
+            1.0,
+            log=True,
+        )
+    ]
+    return ValidationResult(model.name, data.source, data.kind, metrics, overlays, [f"op {op}"])
+
+
+def validate(
+    model,
+    data: TestData,
+    *,
+    orders=None,
+    tolerances: Tolerances = Tolerances(),
+    mounts: str | None = None,
+    model_folder: Path | None = None,
+    progress=None,
+) -> ValidationResult:
+    """Validate ``model`` against ``data`` (any kind; see the module docstring)."""
+    if data.kind == "time-history":
+        return validate_time_history(model, data, orders, tolerances, mounts, progress)
+    if data.kind == "order-cut":
+        return validate_order_cut(model, data, tolerances, model_folder)
+    if data.kind == "torsion-curve":
+        return validate_torsion_curve(model, data, tolerances)
+    return validate_frf(model, data, tolerances)

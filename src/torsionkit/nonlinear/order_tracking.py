@@ -1,0 +1,380 @@
+"""Computed order tracking of measured (or simulated) signals, in crank angle.
+
+Orders are the per-window crank-angle Fourier of the simulator's on-the-fly analysis
+(:mod:`torsionkit.nonlinear.fourier`): windows of one revolution for integer orders and two for
+half orders, A·cos(kθ + φ) with 0-peak A, each window reported at its mean crank speed (window
+angle over its duration), as :class:`~torsionkit.nonlinear.fourier.TrackedOrder`. Measured and
+simulated signals go through :func:`order_cut` alike, so they compare like with like.
+
+Angular resampling of a signal sampled uniformly in time:
+
+1. the crank angle θ(t) comes from a reference (encoder edges, a crank-angle channel, or the
+   integrated engine speed);
+2. the signal is interpolated (cubic) onto a uniform angle grid dense enough that its sample rate
+   is at least the time sampling rate at every speed of the run: nothing aliases here;
+3. an anti-aliasing FIR low-pass in the angle domain (``scipy.signal.resample_poly``) decimates
+   to ``samples_per_rev``, removing every order above the new angular Nyquist order;
+4. the per-window Fourier on the uniform grid is a rectangle rule, exact for the band-limited
+   result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import CubicSpline
+from scipy.signal import resample_poly
+
+from torsionkit.errors import NumericalError
+from torsionkit.nonlinear.fourier import TrackedOrder, window_for
+
+Convention = Literal["peak", "peak-peak", "rms"]
+
+#: Factor from a 0-peak amplitude to each convention.
+FROM_PEAK: dict[str, float] = {"peak": 1.0, "peak-peak": 2.0, "rms": 1 / math.sqrt(2.0)}
+
+
+@dataclass(frozen=True)
+class AngleSignal:
+    """A signal on a uniform crank-angle grid.
+
+    Parameters
+    ----------
+    name : str
+        Signal name.
+    theta : ndarray
+        Crank angle, uniform, starting on a whole revolution. [rad]
+    time : ndarray
+        Time at each angle. [s]
+    values : ndarray
+        The signal (unit of the signal).
+    samples_per_rev : int
+        Grid points per revolution. [-]
+    """
+
+    name: str
+    theta: NDArray
+    time: NDArray
+    values: NDArray
+    samples_per_rev: int
+
+
+def angle_grid(
+    theta_of_time,
+    time_of_theta,
+    t_start: float,
+    t_end: float,
+    samples_per_rev: int,
+) -> tuple[NDArray, NDArray]:
+    """Uniform crank-angle grid over whole revolutions within [t_start, t_end].
+
+    Returns the angles [rad] and their times [s] (from the inverse map ``time_of_theta``).
+    """
+    a0, a1 = float(theta_of_time(t_start)), float(theta_of_time(t_end))
+    rev = 2 * math.pi
+    first = math.ceil(a0 / rev - 1e-12) * rev
+    revs = math.floor((a1 - first) / rev + 1e-12)
+    if revs < 1:
+        raise NumericalError(
+            f"order tracking needs at least one whole revolution (the record spans "
+            f"{(a1 - a0) / rev:.3g})"
+        )
+    theta = first + np.arange(revs * samples_per_rev + 1) * (rev / samples_per_rev)
+    return theta, np.asarray(time_of_theta(theta), float)
+
+
+def resample_to_angle(
+    name: str,
+    time: ArrayLike,
+    values: ArrayLike,
+    theta_of_time,
+    time_of_theta,
+    samples_per_rev: int = 256,
+) -> AngleSignal:
+    """Resample a uniformly time-sampled signal onto a uniform crank-angle grid, anti-aliased.
+
+    Parameters
+    ----------
+    name : str
+        Signal name.
+    time : array_like
+        Sample times, uniform. [s]
+    values : array_like
+        The signal.
+    theta_of_time, time_of_theta : callable
+        Crank angle at a time [rad] and its inverse [s].
+    samples_per_rev : int
+        Samples per revolution of the result; orders up to 0.4·samples_per_rev pass the
+        anti-aliasing filter. [-]
+    """
+    t = np.asarray(time, float)
+    x = np.asarray(values, float)
+    dt = float(np.median(np.diff(t)))
+    theta_t = np.asarray(theta_of_time(t), float)
+    ok = np.isfinite(theta_t)
+    if ok.sum() < 8:
+        raise NumericalError(f"{name}: the crank-angle reference does not cover the signal")
+    t, x, theta_t = t[ok], x[ok], theta_t[ok]
+    speed_min = float(np.min(np.diff(theta_t)) / dt)
+    if speed_min <= 0:
+        raise NumericalError(f"{name}: the crank angle does not increase (engine stopped?)")
+    rev = 2 * math.pi
+    dense = max(samples_per_rev, int(2 ** math.ceil(math.log2(rev / (speed_min * dt)))))
+    factor = max(1, dense // samples_per_rev)
+    dense = factor * samples_per_rev
+    theta, grid_time = angle_grid(
+        lambda tt: np.interp(tt, t, theta_t), time_of_theta, t[0], t[-1], dense
+    )
+    upsampled = CubicSpline(t, x)(grid_time)
+    if factor > 1:
+        values_out = resample_poly(upsampled, 1, factor, padtype="line")
+        theta, grid_time = theta[::factor], grid_time[::factor]
+        values_out = values_out[: theta.size]
+    else:
+        values_out = upsampled
+    # the filter's start-up and run-out: drop one revolution at each end
+    cut = samples_per_rev if theta.size > 4 * samples_per_rev else 0
+    end = theta.size - cut
+    return AngleSignal(
+        name, theta[cut:end], grid_time[cut:end], values_out[cut:end], samples_per_rev
+    )
+
+
+def interpolate_to_angle(
+    name: str,
+    theta_samples: ArrayLike,
+    values: ArrayLike,
+    time_of_theta,
+    samples_per_rev: int = 64,
+) -> AngleSignal:
+    """Put a signal given at (non-uniform) crank angles onto a uniform grid by cubic interpolation.
+
+    For edge-timed speeds, whose pitch average is the only band limit (no further anti-aliasing
+    is possible from edges alone).
+    """
+    th = np.asarray(theta_samples, float)
+    x = np.asarray(values, float)
+    rev = 2 * math.pi
+    first = math.ceil(th[0] / rev - 1e-12) * rev
+    revs = math.floor((th[-1] - first) / rev + 1e-12)
+    if revs < 1:
+        raise NumericalError(f"{name}: less than one whole revolution of samples")
+    theta = first + np.arange(revs * samples_per_rev + 1) * (rev / samples_per_rev)
+    return AngleSignal(
+        name,
+        theta,
+        np.asarray(time_of_theta(theta), float),
+        CubicSpline(th, x)(theta),
+        samples_per_rev,
+    )
+
+
+def cycle_orders(signal: AngleSignal, orders: tuple[float, ...]) -> dict[float, TrackedOrder]:
+    """Per-window crank-angle Fourier of ``signal`` at each of ``orders`` (0-peak, A·cos(kθ+φ)).
+
+    Windows are one revolution (integer orders) or two (half orders), from the grid's first
+    whole revolution; each is reported at its middle time and mean crank speed.
+    """
+    out = {}
+    spr = signal.samples_per_rev
+    for order in orders:
+        span = window_for(order)
+        per = round(spr * span / (2 * math.pi))
+        count = (signal.theta.size - 1) // per
+        if count < 1:
+            raise NumericalError(f"{signal.name}: no whole window for order {order:g}")
+        n = count * per
+        theta = signal.theta[:n].reshape(count, per)
+        x = signal.values[:n].reshape(count, per)
+        a = 2.0 / per * np.sum(x * np.cos(order * theta), axis=1)
+        b = 2.0 / per * np.sum(x * np.sin(order * theta), axis=1)
+        t_start = signal.time[0:n:per]
+        t_end = signal.time[per : n + 1 : per]
+        out[order] = TrackedOrder(
+            signal=signal.name,
+            order=float(order),
+            start=theta[:, 0].copy(),
+            time=0.5 * (t_start + t_end),
+            speed=span / (t_end - t_start),
+            amplitude=np.hypot(a, b),
+            phase=np.arctan2(-b, a),
+            mean=x.mean(axis=1),
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class OrderCut:
+    """Order amplitude vs crank speed, averaged in speed bins.
+
+    Parameters
+    ----------
+    signal : str
+        The signal.
+    order : float
+        Engine order. [-]
+    speed : ndarray
+        Bin centres of crank speed. [rad/s]
+    amplitude : ndarray
+        Mean amplitude per bin, in ``convention``.
+    count : ndarray
+        Windows per bin. [-]
+    convention : str
+        ``peak`` (0-peak), ``peak-peak`` or ``rms``.
+    unit : str
+        Unit of the amplitude (SI).
+    """
+
+    signal: str
+    order: float
+    speed: NDArray
+    amplitude: NDArray
+    count: NDArray
+    convention: str = "peak"
+    unit: str = ""
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Return the cut as a table: speed_rpm, speed_rad_s, amplitude, count."""
+        return pd.DataFrame(
+            {
+                "signal": self.signal,
+                "order": self.order,
+                "speed_rpm": self.speed * 30 / math.pi,
+                "speed_rad_s": self.speed,
+                "amplitude": self.amplitude,
+                "count": self.count,
+            }
+        )
+
+    def peak(self) -> tuple[float, float]:
+        """Speed [rad/s] and amplitude of the highest bin."""
+        k = int(np.argmax(self.amplitude))
+        return float(self.speed[k]), float(self.amplitude[k])
+
+
+def order_cut(
+    tracked: TrackedOrder,
+    bin_width: float = 25 * math.pi / 30,
+    convention: Convention = "peak",
+    unit: str = "",
+    edges: NDArray | None = None,
+) -> OrderCut:
+    """Average a tracked order's window amplitudes in bins of crank speed.
+
+    Parameters
+    ----------
+    tracked : TrackedOrder
+        Window amplitudes (0-peak) and speeds.
+    bin_width : float
+        Width of the speed bins (default 25 rpm). [rad/s]
+    convention : {"peak", "peak-peak", "rms"}
+        Amplitude convention of the result.
+    unit : str
+        Unit of the signal, for labels.
+    edges : ndarray, optional
+        Bin edges to use instead (for comparing two cuts bin by bin). [rad/s]
+    """
+    if convention not in FROM_PEAK:
+        raise ValueError(f"convention must be one of {list(FROM_PEAK)} (got {convention!r})")
+    speed = tracked.speed
+    if edges is None:
+        lo = math.floor(speed.min() / bin_width) * bin_width
+        hi = math.ceil(speed.max() / bin_width) * bin_width + 1e-9
+        edges = np.arange(lo, hi + bin_width, bin_width)
+    which = np.digitize(speed, edges) - 1
+    centres, means, counts = [], [], []
+    for k in range(len(edges) - 1):
+        sel = which == k
+        if sel.any():
+            centres.append(0.5 * (edges[k] + edges[k + 1]))
+            means.append(tracked.amplitude[sel].mean())
+            counts.append(int(sel.sum()))
+    return OrderCut(
+        tracked.signal,
+        tracked.order,
+        np.array(centres),
+        np.array(means) * FROM_PEAK[convention],
+        np.array(counts),
+        convention,
+        unit,
+    )
+
+
+@dataclass(frozen=True)
+class OrderMap:
+    """Order spectra vs crank speed (a waterfall / rpm-order map).
+
+    Parameters
+    ----------
+    signal : str
+        The signal.
+    orders : ndarray
+        Order axis (resolution 1/revolutions per block). [-]
+    speed : ndarray
+        Mean crank speed of each block. [rad/s]
+    time : ndarray
+        Middle time of each block. [s]
+    amplitude : ndarray
+        Amplitude (speed × order), Hann window, amplitude-corrected, in ``convention``.
+    convention : str
+        Amplitude convention.
+    """
+
+    signal: str
+    orders: NDArray
+    speed: NDArray
+    time: NDArray
+    amplitude: NDArray
+    convention: str = "peak"
+
+
+def order_map(
+    signal: AngleSignal,
+    revolutions: int = 8,
+    overlap: float = 0.5,
+    convention: Convention = "peak",
+    max_order: float | None = None,
+) -> OrderMap:
+    """Order spectra of blocks of ``revolutions`` crank revolutions (Hann window).
+
+    Parameters
+    ----------
+    signal : AngleSignal
+        The signal on a uniform crank-angle grid.
+    revolutions : int
+        Revolutions per block; order resolution 1/revolutions. [-]
+    overlap : float
+        Block overlap, 0 ≤ overlap < 1. [-]
+    convention : {"peak", "peak-peak", "rms"}
+        Amplitude convention.
+    max_order : float, optional
+        Highest order kept (default: 0.4 × samples per revolution). [-]
+    """
+    spr = signal.samples_per_rev
+    n = revolutions * spr
+    hop = max(1, round(n * (1 - overlap)))
+    starts = np.arange(0, signal.values.size - n, hop)
+    if starts.size == 0:
+        raise NumericalError(f"{signal.name}: shorter than one block of {revolutions} revolutions")
+    window = np.hanning(n + 1)[:-1]
+    blocks = np.stack([signal.values[s : s + n] for s in starts])
+    blocks = blocks - blocks.mean(axis=1, keepdims=True)
+    spectrum = np.abs(np.fft.rfft(blocks * window, axis=1)) * 2 / window.sum()
+    orders = np.arange(spectrum.shape[1]) / revolutions
+    top = 0.4 * spr if max_order is None else max_order
+    keep = orders <= top
+    t0 = signal.time[starts]
+    t1 = signal.time[starts + n]
+    return OrderMap(
+        signal.name,
+        orders[keep],
+        2 * math.pi * revolutions / (t1 - t0),
+        0.5 * (t0 + t1),
+        spectrum[:, keep] * FROM_PEAK[convention],
+        convention,
+    )
