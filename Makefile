@@ -31,6 +31,8 @@ demo: $(STAMP)
 	$(BIN)/torsionkit simulate compact-fwd-modified --maneuver coast-idle-3 -o out/coast-idle-modified --no-progress
 	$(BIN)/torsionkit simulate compact-fwd --maneuver shift-2-3 -o out/shift-2-3 --no-progress
 	$(BIN)/torsionkit hb compact-fwd --op drive-3 --rpm 1000:4000 --harmonics 32 --points 100 -o out/hb-drive-3.csv
+	$(BIN)/torsionkit validate compact-fwd --test compact-fwd-runup-3 -o out/validation-runup-3
+	$(BIN)/torsionkit identify-isolator compact-fwd-torsion-curve -o out/identified-isolator.toml
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

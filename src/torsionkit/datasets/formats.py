@@ -131,7 +131,10 @@ def read_tdms(path: str | Path) -> TestData:
     for c in columns:
         unit = str(c.properties.get("unit_string", ""))
         raw.append(RawColumn(c.name, unit, np.asarray(c[:], float)))
-    if "time" not in {n.lower() for n in names}:
+    time_history = meta.get("kind", "time-history") == "time-history" and not (
+        {n.lower() for n in names} & {"frequency", "angle", "speed"}
+    )
+    if time_history and "time" not in {n.lower() for n in names}:
         first = columns[0]
         if "wf_increment" not in first.properties:
             raise DataError(
@@ -176,7 +179,8 @@ def read_uff(path: str | Path) -> TestData:
     """Read UFF 58 records (pyuff): time responses, or one frequency response function.
 
     Time responses (function type 1) share one time base; an FRF (type 4) is named
-    ``output/input`` in its ID line 1. ASCII UFF 58 holds 12 significant digits.
+    ``output/input`` in its ID line 1. ASCII UFF 58 holds 12 significant digits of the
+    ordinates and of real abscissae, 6 of the abscissae of complex (FRF) records.
     """
     source = str(path)
     pyuff = _require("pyuff", source)
@@ -255,6 +259,7 @@ def write_uff(data: TestData, path: str | Path) -> Path:
     if data.kind == "frf":
         x = data["frequency"]
         name = f"{data.metadata['output']}/{data.metadata['input']}"
+
         sets = [
             pyuff.prepare_58(
                 id1=name,

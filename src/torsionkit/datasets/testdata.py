@@ -435,10 +435,13 @@ def _branches(table: dict, source: str, first_line: int | None, original: dict) 
                 )
             out.append(_BRANCH_WORDS[word])
         return np.array(out, dtype=object)
-    angle = table["angle"]
-    step = np.diff(angle)
-    direction = np.sign(np.concatenate([step[:1], step]))
-    for i in range(1, direction.size):  # a sample without motion keeps the previous direction
+    angle, torque = table["angle"], table["torque"]
+    # the direction of the angle; where it stands still (the vertical stretch of a loop at a
+    # turning point) the direction of the torque; else the previous direction
+    step = np.sign(np.diff(angle))
+    step = np.where(step == 0, np.sign(np.diff(torque)), step)
+    direction = np.concatenate([step[:1], step])
+    for i in range(1, direction.size):
         if direction[i] == 0:
             direction[i] = direction[i - 1]
     return np.where(direction >= 0, "loading", "unloading").astype(object)

@@ -542,7 +542,33 @@ def validate(
     model_folder: Path | None = None,
     progress=None,
 ) -> ValidationResult:
-    """Validate ``model`` against ``data`` (any kind; see the module docstring)."""
+    """Validate ``model`` against ``data`` (any kind; see the module docstring).
+
+    Parameters
+    ----------
+    model : VehicleModel or str
+        The model, or a model file / bundled name.
+    data : TestData
+        The test data.
+    orders : tuple of float, optional
+        Engine orders compared for time histories (default 2 and 4). [-]
+    tolerances : Tolerances
+        Pass/fail limits.
+    mounts : {"fixed", "flexible"}, optional
+        Housing mounting of the simulation.
+    model_folder : Path, optional
+        Folder of the model file (for its pressure trace; found for bundled models).
+    progress : callable, optional
+        Passed to the simulator.
+    """
+    from torsionkit.datasets.registry import BUNDLED
+    from torsionkit.toolkit.modelfile import read_model, resolve_model_path
+
+    if isinstance(model, str | Path):
+        model_folder = model_folder or resolve_model_path(model).parent
+        model = read_model(model)
+    elif model_folder is None and model.name in BUNDLED:
+        model_folder = BUNDLED[model.name].file.parent
     if data.kind == "time-history":
         return validate_time_history(model, data, orders, tolerances, mounts, progress)
     if data.kind == "order-cut":

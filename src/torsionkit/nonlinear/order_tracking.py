@@ -12,8 +12,9 @@ Angular resampling of a signal sampled uniformly in time:
    integrated engine speed);
 2. the signal is interpolated (cubic) onto a uniform angle grid dense enough that its sample rate
    is at least the time sampling rate at every speed of the run: nothing aliases here;
-3. an anti-aliasing FIR low-pass in the angle domain (``scipy.signal.resample_poly``) decimates
-   to ``samples_per_rev``, removing every order above the new angular Nyquist order;
+3. an anti-aliasing FIR low-pass in the angle domain (Kaiser, flat within 1e-5 up to
+   0.4 × ``samples_per_rev`` orders, 100 dB down from 0.6 ×) decimates to ``samples_per_rev``
+   with ``scipy.signal.resample_poly``: nothing folds onto the orders that are kept;
 4. the per-window Fourier on the uniform grid is a rectangle rule, exact for the band-limited
    result.
 """
@@ -22,13 +23,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache
 from typing import Literal
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
-from scipy.signal import resample_poly
+from scipy.signal import firwin, kaiserord, resample_poly
 
 from torsionkit.errors import NumericalError
 from torsionkit.nonlinear.fourier import TrackedOrder, window_for
@@ -88,6 +90,18 @@ def angle_grid(
     return theta, np.asarray(time_of_theta(theta), float)
 
 
+@cache
+def _anti_alias(factor: int) -> NDArray:
+    """Kaiser FIR for decimation by ``factor``: flat to 0.8, 100 dB down from 1.2 × new Nyquist.
+
+    Orders up to 0.4 × samples per revolution pass within 1e-5; everything that would fold onto
+    them is attenuated by 100 dB.
+    """
+    numtaps, beta = kaiserord(100.0, 0.4 / factor)
+    numtaps |= 1  # odd: zero phase after the centred polyphase filter
+    return firwin(numtaps, 1.0 / factor, window=("kaiser", beta))
+
+
 def resample_to_angle(
     name: str,
     time: ArrayLike,
@@ -132,7 +146,7 @@ def resample_to_angle(
     )
     upsampled = CubicSpline(t, x)(grid_time)
     if factor > 1:
-        values_out = resample_poly(upsampled, 1, factor, padtype="line")
+        values_out = resample_poly(upsampled, 1, factor, window=_anti_alias(factor), padtype="line")
         theta, grid_time = theta[::factor], grid_time[::factor]
         values_out = values_out[: theta.size]
     else:
