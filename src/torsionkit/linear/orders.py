@@ -167,33 +167,61 @@ def engine_harmonics(
     from torsionkit.nonlinear.excitation import (
         read_harmonics_table,
         read_pressure_trace,
-        trace_harmonics,
     )
 
     engine = model.engine
     if engine is None:
         raise ConfigurationError(f"model {model.name!r} has no engine to excite it")
     if table is not None:
-        fixed = read_harmonics_table(Path(table), engine)
-        return lambda speed: fixed
+        return _FixedHarmonics(read_harmonics_table(Path(table), engine))
     if engine.excitation is not None:
         if base_dir is None:
             raise ConfigurationError("the pressure-trace files need the model file's folder")
-        trace = read_pressure_trace(engine, Path(base_dir))
-        return lambda speed: trace_harmonics(engine, trace, speed)
+        return _TraceHarmonics(engine, read_pressure_trace(engine, Path(base_dir)))
     if engine.valves is not None:
         from torsionkit.nonlinear.controller import maps_for
         from torsionkit.nonlinear.engine import EngineModel
 
-        engine_model, maps = EngineModel(engine), maps_for(engine)
-
-        def from_model(speed: float) -> TorqueHarmonics:
-            u = request if engine_torque is None else maps.request_for(speed, engine_torque)
-            return engine_model.steady_state(speed, maps.control(speed, u)).harmonics
-
-        return from_model
+        return _ModelHarmonics(EngineModel(engine), maps_for(engine), engine_torque, request)
     raise ConfigurationError(
         f"engine {engine.name!r} has neither a thermodynamic description nor a measured "
         "excitation: give a harmonics table (--harmonics FILE with columns order, "
         "amplitude [N*m], phase [deg])"
     )
+
+
+# Speed → harmonics callables as small objects (picklable, unlike closures: results that hold
+# them travel between processes).
+@dataclass(frozen=True)
+class _FixedHarmonics:
+    harmonics: TorqueHarmonics
+
+    def __call__(self, speed: float) -> TorqueHarmonics:
+        return self.harmonics
+
+
+@dataclass(frozen=True)
+class _TraceHarmonics:
+    engine: object
+    trace: object
+
+    def __call__(self, speed: float) -> TorqueHarmonics:
+        from torsionkit.nonlinear.excitation import trace_harmonics
+
+        return trace_harmonics(self.engine, self.trace, speed)
+
+
+@dataclass(frozen=True)
+class _ModelHarmonics:
+    engine_model: object
+    maps: object
+    engine_torque: float | None
+    request: float
+
+    def __call__(self, speed: float) -> TorqueHarmonics:
+        u = (
+            self.request
+            if self.engine_torque is None
+            else self.maps.request_for(speed, self.engine_torque)
+        )
+        return self.engine_model.steady_state(speed, self.maps.control(speed, u)).harmonics

@@ -168,6 +168,15 @@ class DrivetrainHB:
         self._structure = functools.lru_cache(maxsize=8)(self._build)
 
     # ------------------------------------------------------------------ structure
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_structure", None)  # a cache wrapping a bound method: rebuilt on load
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._structure = functools.lru_cache(maxsize=8)(self._build)
+
     def _nonlinear_elements(self):
         state = self.solver.solve(self.point)
         out = []

@@ -114,3 +114,43 @@ def rattle_metrics(result, element: str, duration: float | None = None) -> Rattl
         }
     )
     return RattleMetrics(element, times, speed, accel, energy, j_eq, windows)
+
+
+def rattle_summary(result, maneuver) -> dict:
+    """Rattle metrics of every backlash and mesh of a run: impacts, rattle index per phase.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    maneuver : Maneuver
+        Its maneuver (for the phases).
+
+    Returns
+    -------
+    dict
+        Element name → ``impacts``, ``duration_s`` [s], ``rattle_index`` [W],
+        ``rattle_index_by_phase`` [W], ``mean_impact_speed_rad_s`` [rad/s],
+        ``equivalent_inertia_kgm2`` [kg·m²].
+    """
+    contacts = [
+        n for n, k in zip(result.lowered.names, result.lowered.kinds, strict=True) if k == 1
+    ]
+    duration = float(result.time[-1]) if result.time.size else 0.0
+    phases = [(label, start) for label, start in maneuver.phases if start < duration]
+    phases = [*phases, ("end", duration)]
+    out = {}
+    for name in contacts:
+        m = rattle_metrics(result, name, duration)
+        out[name] = {
+            "impacts": m.impacts,
+            "duration_s": duration,
+            "rattle_index": m.rattle_index(0.0, duration),
+            "rattle_index_by_phase": {
+                label: m.rattle_index(start, phases[k + 1][1])
+                for k, (label, start) in enumerate(phases[:-1])
+            },
+            "mean_impact_speed_rad_s": float(np.mean(m.impact_speed)) if m.impacts else 0.0,
+            "equivalent_inertia_kgm2": m.equivalent_inertia,
+        }
+    return out

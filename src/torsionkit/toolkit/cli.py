@@ -256,9 +256,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(run=_run_hb)
 
-    from torsionkit.toolkit.cli_testdata import add_verbs
+    from torsionkit.toolkit import cli_study, cli_testdata
 
-    add_verbs(verbs)
+    cli_testdata.add_verbs(verbs)
+    cli_study.add_verbs(verbs)
 
     p = verbs.add_parser(
         "examples",
@@ -732,7 +733,7 @@ def _run_simulate(args) -> int:
 
     from torsionkit.errors import ConfigurationError
     from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
-    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.rattle import rattle_metrics, rattle_summary
     from torsionkit.nonlinear.simulate import simulate
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.modelfile import atomic_folder, read_model
@@ -784,7 +785,6 @@ def _run_simulate(args) -> int:
         n for n, k in zip(result.lowered.names, result.lowered.kinds, strict=True) if k == 1
     ]
     metrics = {n: rattle_metrics(result, n, man.duration) for n in contacts}
-    phases = [*man.phases, ("end", man.duration)]
     summary = {
         "model": model.name,
         "maneuver": man.name,
@@ -795,19 +795,7 @@ def _run_simulate(args) -> int:
         "wall_time_s": result.wall_time,
         "status": result.status,
         "rattle_index_unit": "W (mean impact kinetic-energy rate)",
-        "elements": {
-            n: {
-                "impacts": m.impacts,
-                "rattle_index": m.rattle_index(0.0, man.duration),
-                "rattle_index_by_phase": {
-                    label: m.rattle_index(start, phases[k + 1][1])
-                    for k, (label, start) in enumerate(phases[:-1])
-                },
-                "mean_impact_speed_rad_s": float(np.mean(m.impact_speed)) if m.impacts else 0.0,
-                "equivalent_inertia_kgm2": m.equivalent_inertia,
-            }
-            for n, m in metrics.items()
-        },
+        "elements": rattle_summary(result, man),
         "friction": _friction_summary(result),
         "orders": sorted({f"{sig}:{k:g}" for sig, k in result.orders}),
     }
@@ -834,7 +822,7 @@ def _run_simulate(args) -> int:
     print("  rattle index [mW] by phase: " + " | ".join(["whole run", *labels]))
     for n, m in summary["elements"].items():
         phases_text = " | ".join(
-            f"{m['rattle_index_by_phase'][label] * 1e3:.3f}" for label in labels
+            f"{m['rattle_index_by_phase'].get(label, 0.0) * 1e3:.3f}" for label in labels
         )
         print(
             f"  {n:<14} impacts {m['impacts']:6d}   {m['rattle_index'] * 1e3:.3f} | {phases_text}"

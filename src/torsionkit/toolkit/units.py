@@ -65,6 +65,7 @@ KINDS: dict[str, Kind] = {
         Kind("frequency", "Hz", "Hz"),
         Kind("angular acceleration", "rad/s**2", "rad/s²", angular_rate=True),
         Kind("voltage", "V", "V"),
+        Kind("power", "W", "W"),
     )
 }
 

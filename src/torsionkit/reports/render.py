@@ -1,0 +1,96 @@
+"""Render a :class:`~torsionkit.reports.content.Report` as self-contained HTML and as PDF.
+
+HTML: one jinja2 template with autoescaping (every user-supplied string is escaped), the
+stylesheet inlined, figures as inline SVG, no network access. PDF: WeasyPrint from the same HTML.
+:func:`write_report` writes ``report.html``, ``report.pdf``, ``figures/*.svg`` and ``data/*``
+(CSV of every table and figure, ``summary.json``) into a folder atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from importlib.resources import files
+from pathlib import Path
+
+from markupsafe import Markup
+
+from torsionkit.reports.content import Figure, Paragraph, Report, Table
+
+
+def _blocks(section):
+    for block in section.blocks:
+        if isinstance(block, Paragraph):
+            yield {"kind": "paragraph", "item": block}
+        elif isinstance(block, Table):
+            yield {"kind": "table", "item": block}
+        elif isinstance(block, Figure):
+            # matplotlib writes the SVG and escapes the text in it: trusted markup
+            yield {"kind": "figure", "item": block, "svg": Markup(block.svg)}
+
+
+def render_html(report: Report) -> str:
+    """Return the report as one self-contained HTML document."""
+    import jinja2
+
+    from torsionkit import __version__
+
+    templates = files("torsionkit.reports") / "templates"
+    env = jinja2.Environment(
+        autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True
+    )
+    template = env.from_string((templates / "report.html.j2").read_text(encoding="utf-8"))
+    sections = [{"id": s.id, "title": s.title, "blocks": list(_blocks(s))} for s in report.sections]
+    view = {
+        "title": report.title,
+        "subtitle": report.subtitle,
+        "verdict": report.verdict,
+        "passed": report.passed,
+        "sections": sections,
+    }
+    css = (templates / "report.css").read_text(encoding="utf-8")
+    return template.render(report=view, css=Markup(css), version=__version__)
+
+
+def render_pdf(html: str) -> bytes:
+    """Return the PDF of ``html`` (WeasyPrint; no network: only inline content)."""
+    import weasyprint
+
+    def no_fetch(url, *args, **kwargs):
+        raise ValueError(f"the report fetches nothing ({url})")
+
+    document = weasyprint.HTML(string=html, url_fetcher=no_fetch)
+    return document.write_pdf(pdf_identifier=b"torsionkit-report", uncompressed_pdf=False)
+
+
+def write_report(report: Report, folder: Path, summary: dict | None = None) -> dict[str, float]:
+    """Write the report into ``folder`` atomically; return the seconds per rendering step."""
+    from torsionkit.toolkit.modelfile import atomic_folder
+
+    seconds = {}
+    with atomic_folder(Path(folder)) as tmp:
+        t0 = time.perf_counter()
+        html = render_html(report)
+        (tmp / "report.html").write_text(html, encoding="utf-8")
+        seconds["html"] = time.perf_counter() - t0
+        (tmp / "figures").mkdir()
+        (tmp / "data").mkdir()
+        for fig in report.figures():
+            (tmp / "figures" / f"{fig.id}.svg").write_text(fig.svg, encoding="utf-8")
+            if not fig.data.empty:
+                fig.data.to_csv(tmp / "data" / f"figure-{fig.id}.csv", index=False)
+        for table in report.tables():
+            frame = table.data
+            if frame.empty:
+                import pandas as pd
+
+                frame = pd.DataFrame(table.rows, columns=table.columns)
+            frame.to_csv(tmp / "data" / f"table-{table.id}.csv", index=False)
+        if summary is not None:
+            (tmp / "summary.json").write_text(
+                json.dumps(summary, indent=2, allow_nan=False, sort_keys=True), encoding="utf-8"
+            )
+        t0 = time.perf_counter()
+        (tmp / "report.pdf").write_bytes(render_pdf(html))
+        seconds["pdf"] = time.perf_counter() - t0
+    return seconds

@@ -1,0 +1,763 @@
+"""The design-review report of a study: one builder per section, from result objects only.
+
+Each section appears when its analysis exists in the :class:`StudyResult`. Variants are shown
+side by side wherever it makes sense (same axes, same tables).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import platform
+import sys
+import time
+from importlib import metadata
+
+import numpy as np
+import pandas as pd
+
+from torsionkit.reports import review_plots as plots
+from torsionkit.reports.content import Figure, Paragraph, Report, Section, Table, svg_of
+
+RPM = math.pi / 30
+DEG = math.pi / 180
+
+
+def _figure(id_: str, caption: str, made) -> Figure:
+    fig, data = made
+    return Figure(id_, caption, svg_of(fig), data)
+
+
+def _fmt(value, digits: int = 4) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, str):
+        return value
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if not np.isfinite(value):
+        return "–"
+    return f"{value:.{digits}g}"
+
+
+# ----------------------------------------------------------------------------------- sections
+def cover(result) -> Section:
+    """Build the verdict: every target per variant, and the flagged resonances with why."""
+    rows, status, data = [], [], []
+    for v in result.variants:
+        for t in v.targets:
+            unit, scale = _target_unit(t.target)
+            rows.append(
+                [
+                    v.variant.name,
+                    t.target.name,
+                    f"{t.value * scale:.4g} {unit}",
+                    f"{t.limit * scale:.4g} {unit}",
+                    t.where,
+                    "met" if t.passed else "NOT met",
+                ]
+            )
+            status.append("pass" if t.passed else "fail")
+            data.append(
+                {
+                    "variant": v.variant.name,
+                    "target": t.target.name,
+                    "value_si": t.value,
+                    "limit_si": t.limit,
+                    "where": t.where,
+                    "passed": t.passed,
+                }
+            )
+    blocks = [Paragraph(result.study.description or "")] if result.study.description else []
+    blocks.append(
+        Table(
+            "targets",
+            "Targets per variant",
+            ["variant", "target", "value", "maximum", "where", "verdict"],
+            rows,
+            pd.DataFrame(data),
+            status,
+        )
+    )
+    flag_rows, flag_data = [], []
+    for v in result.variants:
+        for r in v.flagged.itertuples():
+            flag_rows.append(
+                [v.variant.name, f"{r.order:g}", f"{r.rpm:.0f}", f"{r.frequency_hz:.1f}", r.why]
+            )
+            flag_data.append(
+                {
+                    "variant": v.variant.name,
+                    "order": r.order,
+                    "rpm": r.rpm,
+                    "frequency_hz": r.frequency_hz,
+                    "why": r.why,
+                }
+            )
+    if flag_rows:
+        blocks.append(
+            Table(
+                "flagged",
+                "Flagged resonances (linear screen) and why",
+                ["variant", "order", "speed [rpm]", "mode [Hz]", "why"],
+                flag_rows,
+                pd.DataFrame(flag_data),
+            )
+        )
+    else:
+        blocks.append(
+            Paragraph(
+                "No Campbell crossing of an excited order within the speed "
+                "range exceeds the amplification threshold."
+            )
+        )
+    for v in result.variants:
+        for val in v.validations:
+            word = "passes" if val.passed else "fails"
+            blocks.append(
+                Paragraph(
+                    f"Validation of {v.variant.name} against {_short(val.test)} "
+                    f"{word} ({sum(m.passed for m in val.metrics)} of "
+                    f"{len(val.metrics)} metrics within tolerance)."
+                )
+            )
+    return Section("verdict", "Verdict", blocks)
+
+
+def _short(path: str) -> str:
+    return str(path).rsplit("/", 1)[-1]
+
+
+def _target_unit(target) -> tuple[str, float]:
+    if target.metric == "rattle_index":
+        return "mW", 1e3
+    if target.metric == "impacts_per_second":
+        return "1/s", 1.0
+    quantity = (target.output or "").rpartition(".")[2]
+    return {"speed": ("rpm", 1 / RPM), "torque": ("N·m", 1.0), "angle": ("deg", 1 / DEG)}.get(
+        quantity, ("", 1.0)
+    )
+
+
+def model_summary(result) -> Section:
+    """Topology of each variant and the parameters that differ, with units."""
+    blocks = []
+    first = result.variants[0]
+    blocks.append(
+        _figure(
+            "topology", f"Main torsional chain of {first.model.name}", plots.topology(first.summary)
+        )
+    )
+    rows, data = [], []
+    for c in first.summary["components"]:
+        keys = list(_flat(c["parameters"]))
+        for v in result.variants[1:]:
+            for other in v.summary["components"]:
+                if other["name"] == c["name"]:
+                    keys += [k for k in _flat(other["parameters"]) if k not in keys]
+        for key in keys:
+            values = [_component_value(v.summary, c["name"], key) for v in result.variants]
+            rows.append([c["name"], key, *[_fmt(x) for x in values]])
+            data.append(
+                {
+                    "component": c["name"],
+                    "parameter": key,
+                    **{v.variant.name: x for v, x in zip(result.variants, values, strict=True)},
+                }
+            )
+    names = [v.variant.name for v in result.variants]
+    differ = [r for r in rows if len(set(r[2:])) > 1]
+    blocks.append(
+        Paragraph(
+            "Variants: "
+            + "; ".join(
+                f"{v.variant.name} = {v.model.name}"
+                + (f" ({v.variant.description})" if v.variant.description else "")
+                for v in result.variants
+            )
+        )
+    )
+    if len(result.variants) > 1:
+        blocks.append(
+            Table(
+                "parameters-differing",
+                "Parameters that differ between variants (SI)",
+                ["component", "parameter", *names],
+                differ,
+            )
+        )
+    blocks.append(
+        Table(
+            "parameters",
+            "All component parameters (SI units in brackets)",
+            ["component", "parameter", *names],
+            rows,
+            pd.DataFrame(data),
+        )
+    )
+    return Section("model", "Model", blocks)
+
+
+def _flat(params: dict, prefix: str = "") -> dict:
+    """Flatten ``component_parameters`` into ``name [unit]`` → value."""
+    out = {}
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and set(value) == {"value", "unit"}:
+            unit = value["unit"]
+            label = f"{name} [{unit}]" if unit and unit != "-" else name
+            out[label] = (
+                value["value"] if not isinstance(value["value"], list) else str(value["value"])
+            )
+        elif isinstance(value, dict):
+            out.update(_flat(value, name + "."))
+        elif isinstance(value, list):
+            for k, item in enumerate(value):
+                if isinstance(item, dict):
+                    out.update(_flat(item, f"{name}[{k + 1}]."))
+                else:
+                    out[f"{name}[{k + 1}]"] = item
+        else:
+            out[name] = value
+    return out
+
+
+def _component_value(summary: dict, component: str, key: str):
+    for c in summary["components"]:
+        if c["name"] == component:
+            return _flat(c["parameters"]).get(key)
+    return None
+
+
+def operating_points(result) -> Section:
+    """Quasi-static state of every nonlinear element at every operating point."""
+    rows, data = [], []
+    for v in result.variants:
+        for name, state in v.operating.items():
+            for e in state.elements:
+                if e.kind not in ("isolator", "contact", "mesh", "drag"):
+                    continue
+                rows.append(
+                    [
+                        v.variant.name,
+                        name,
+                        e.name,
+                        e.state,
+                        f"{e.torque:.4g}",
+                        f"{e.deflection / DEG:.4g}",
+                        f"{e.stiffness:.4g}",
+                    ]
+                )
+                data.append(
+                    {
+                        "variant": v.variant.name,
+                        "op": name,
+                        "element": e.name,
+                        "state": e.state,
+                        "torque_nm": e.torque,
+                        "deflection_rad": e.deflection,
+                        "stiffness_nm_rad": e.stiffness,
+                    }
+                )
+    head = [
+        Paragraph(
+            "At each operating point the quasi-static state decides every nonlinear "
+            "element's tangent: isolator stages engaged, mesh flank closed or in lash."
+        )
+    ]
+    points = [
+        Paragraph(
+            ", ".join(
+                f"{n}: gear {s.point.gear}, {s.point.engine_speed / RPM:.0f} rpm,"
+                f" {s.engine_torque:.1f} N·m"
+                for n, s in result.variants[0].operating.items()
+            )
+        )
+    ]
+    table = Table(
+        "operating-points",
+        "Element states per operating point",
+        [
+            "variant",
+            "op",
+            "element",
+            "state",
+            "torque [N·m]",
+            "deflection [deg]",
+            "stiffness [N·m/rad]",
+        ],
+        rows,
+        pd.DataFrame(data),
+    )
+    return Section("operating-points", "Operating points", [*head, *points, table])
+
+
+def modes(result) -> Section:
+    """Natural frequencies, damping and energy per operating point; mode shapes."""
+    blocks, rows, data = [], [], []
+    for v in result.variants:
+        for op, modal in v.modes.items():
+            for m in modal.modes:
+                if m.rigid_body or m.frequency > 300:
+                    continue
+                top = (
+                    max(m.strain_energy.items(), key=lambda kv: kv[1])
+                    if m.strain_energy
+                    else ("", 0)
+                )
+                rows.append(
+                    [
+                        v.variant.name,
+                        op,
+                        f"{m.frequency:.2f}",
+                        f"{m.damping_ratio:.4f}",
+                        f"{top[0]} ({top[1]:.0%})",
+                    ]
+                )
+                data.append(
+                    {
+                        "variant": v.variant.name,
+                        "op": op,
+                        "frequency_hz": m.frequency,
+                        "damping_ratio": m.damping_ratio,
+                        "dominant_element": top[0],
+                        "energy_share": top[1],
+                    }
+                )
+    blocks.append(
+        Table(
+            "modes",
+            "Flexible modes below 300 Hz",
+            ["variant", "op", "frequency [Hz]", "damping ratio", "strain energy"],
+            rows,
+            pd.DataFrame(data),
+        )
+    )
+    for v in result.variants:
+        for op in ("drive-3", "coast-3"):
+            if op in v.modes:
+                blocks.append(
+                    _figure(
+                        f"modes-{v.variant.name}-{op}",
+                        f"Mode shapes and energy distribution, {v.variant.name}, {op}",
+                        plots.modes(v.modes[op], f"{v.variant.name}, {op}"),
+                    )
+                )
+    return Section("modes", "Modes", blocks)
+
+
+def campbell(result) -> Section:
+    """Campbell diagram per variant with the crossing table."""
+    blocks = []
+    for v in result.variants:
+        if v.campbell is None:
+            continue
+        blocks.append(
+            _figure(
+                f"campbell-{v.variant.name}",
+                f"Campbell diagram, {v.variant.name} (circles: flagged crossings)",
+                plots.campbell(v.campbell, v.flagged, result.study.speed_range),
+            )
+        )
+        table = v.campbell.crossings
+        lo, hi = (x / RPM for x in result.study.speed_range)
+        inside = table[(table.rpm >= lo) & (table.rpm <= hi)]
+        rows = [
+            [
+                f"{r.gear} {r.condition}",
+                f"{r.order:g}",
+                f"{r.rpm:.0f}",
+                f"{r.frequency_hz:.1f}",
+                r.label,
+                _fmt(r.q_factor, 3),
+                _fmt(r.amplification, 3),
+            ]
+            for r in inside.itertuples()
+        ]
+        blocks.append(
+            Table(
+                f"crossings-{v.variant.name}",
+                f"Crossings in range, {v.variant.name}",
+                ["branch", "order", "speed [rpm]", "mode [Hz]", "mode label", "Q", "amplification"],
+                rows,
+                inside.drop(columns=["energy"], errors="ignore"),
+            )
+        )
+    return Section("campbell", "Campbell diagram", blocks)
+
+
+def frequency_response(result) -> Section:
+    """Bode magnitude and transmissibility per operating point, variants overlaid."""
+    blocks = []
+    ops = list(dict.fromkeys(op for v in result.variants for op in v.frf))
+    for op in ops:
+        items = [(v.variant.name, v.frf[op]) for v in result.variants if op in v.frf]
+        blocks.append(
+            _figure(
+                f"frf-{op}",
+                f"Frequency response and transmissibility at {op}",
+                plots.frf(items, op),
+            )
+        )
+    return Section("frequency-response", "Bode and transmissibility", blocks)
+
+
+def linear_orders(result) -> Section:
+    """Linear order response of the input shaft per operating point, variants overlaid."""
+    blocks = []
+    ops = list(dict.fromkeys(op for v in result.variants for op in v.orders))
+    for op in ops:
+        curves = []
+        for v in result.variants:
+            resp = v.orders.get(op)
+            if resp is None or "input_shaft" not in resp.outputs:
+                continue
+            for k in (2.0, 4.0):
+                if k in resp.orders:
+                    curves.append(
+                        (
+                            f"{v.variant.name} order {k:g}",
+                            resp.speeds,
+                            resp.amplitude("input_shaft", k) / RPM,
+                            None,
+                        )
+                    )
+        if curves:
+            blocks.append(
+                _figure(
+                    f"orders-{op}",
+                    f"Linear order response of the input-shaft speed at {op} (0-peak)",
+                    plots.order_lines(curves, "input-shaft speed [rpm, 0-peak]", op),
+                )
+            )
+    return Section("linear-orders", "Linear order response", blocks)
+
+
+def harmonic_balance(result) -> Section:
+    """Harmonic-balance response per order with stability and jumps, variants overlaid."""
+    blocks = []
+    ops = list(dict.fromkeys(op for v in result.variants for op in v.hb))
+    rows = []
+    for op in ops:
+        items = [(v.variant.name, v.hb[op]) for v in result.variants if op in v.hb]
+        blocks.append(
+            _figure(
+                f"hb-{op}",
+                f"Harmonic balance at {op}: input-shaft order 2 (× unstable, dotted: jumps)",
+                plots.hb_response(items, "input_shaft", 2.0, op),
+            )
+        )
+        for name, hb in items:
+            stable = [s for s in hb.stable if s is not None]
+            rows.append(
+                [
+                    name,
+                    op,
+                    str(len(hb.speeds)),
+                    str(sum(1 for s in stable if not s)),
+                    ", ".join(f"{j / RPM:.0f}" for j in hb.jump_speeds) or "none",
+                ]
+            )
+    blocks.append(
+        Table(
+            "hb-summary",
+            "Harmonic-balance sweeps",
+            ["variant", "op", "points", "unstable points", "jumps [rpm]"],
+            rows,
+        )
+    )
+    return Section("harmonic-balance", "Harmonic balance per order", blocks)
+
+
+def engine(result) -> Section:
+    """Engine torque over the cycle and its harmonics (the paper's Fig. 2)."""
+    v = result.variants[0]
+    s = result.study
+    title = f"{v.model.name}: {s.engine_speed / RPM:.0f} rpm, request {s.engine_load:g}"
+    blocks = [
+        _figure(
+            "engine",
+            f"Crank torque and its harmonics, {title}",
+            plots.engine_torque(v.engine, title),
+        ),
+        Paragraph(
+            f"Brake torque {v.engine.brake_torque:.1f} N·m, IMEP "
+            f"{v.engine.mean_imep / 1e5:.2f} bar."
+        ),
+    ]
+    return Section("engine", "Engine torque and harmonics", blocks)
+
+
+_MANEUVER_SECTIONS = {
+    "idle-neutral": ("idle", "Idle (Figs. 8, 12)"),
+    "coast-idle-3": ("coasting", "Coasting into idle control (Fig. 10)"),
+    "coast-isc-3": ("coasting", "Coasting with idle speed control (Fig. 10)"),
+    "runup-3": ("drive", "Drive sweep (Figs. 9, 14)"),
+    "drive-sweep-3": ("drive", "Drive sweep (Figs. 9, 14)"),
+}
+
+
+def maneuvers(result) -> list[Section]:
+    """One section per simulated maneuver: speeds vs time and rattle per element."""
+    out = []
+    names = list(dict.fromkeys(m.name for m in result.study.maneuver))
+    for name in names:
+        sid, title = _MANEUVER_SECTIONS.get(name, (f"maneuver-{name}", f"Maneuver {name}"))
+        items = [
+            (v.variant.name, v.simulations[name]) for v in result.variants if name in v.simulations
+        ]
+        blocks = [
+            _figure(
+                f"time-{name}",
+                f"Engine and input-shaft speed, {name}",
+                plots.time_signals(items, name),
+            )
+        ]
+        rows = []
+        for v in result.variants:
+            for element, summary in v.rattle.get(name, {}).items():
+                worst = max(summary["rattle_index_by_phase"].values(), default=0.0)
+                rows.append(
+                    [
+                        v.variant.name,
+                        element,
+                        str(summary["impacts"]),
+                        f"{summary['rattle_index'] * 1e3:.3f}",
+                        f"{worst * 1e3:.3f}",
+                    ]
+                )
+        blocks.append(
+            Table(
+                f"rattle-{name}",
+                f"Rattle per element in {name}",
+                ["variant", "element", "impacts", "rattle index [mW]", "worst phase [mW]"],
+                rows,
+            )
+        )
+        if any(name in v.simulations for v in result.variants) and sid == "drive":
+            curves = []
+            for v in result.variants:
+                sim = v.simulations.get(name)
+                if sim is None:
+                    continue
+                key = next((k for k in sim.orders if k[1] == 2.0 and k[0] != "crank"), None)
+                if key:
+                    tr = sim.orders[key]
+                    curves.append(
+                        (f"{v.variant.name}: {key[0]}", tr.speed, tr.amplitude / RPM, ".")
+                    )
+            if curves:
+                blocks.append(
+                    _figure(
+                        f"orders-{name}",
+                        f"Order 2 of the {key[0]} speed over the "
+                        f"run, {name} (on-the-fly crank-angle Fourier, 0-peak)",
+                        plots.order_lines(curves, "order-2 speed [rpm, 0-peak]", name),
+                    )
+                )
+        out.append(Section(f"{sid}-{name}", title, blocks))
+    return out
+
+
+def isolator_curves(result) -> Section:
+    """Torsion curves of each variant's isolator with the run trajectories (Figs. 11, 15)."""
+    variants, trajectories = [], []
+    for v in result.variants:
+        iso = next((c for c in v.model.components if getattr(c, "type", "") == "isolator"), None)
+        if iso is None:
+            continue
+        variants.append((v.variant.name, iso))
+        sim = next(iter(v.simulations.values()), None)
+        if sim is not None:
+            from torsionkit.toolkit.laws import IsolatorTable
+
+            angle = sim.element_angle(iso.name)[::5]
+            trajectories.append(
+                (v.variant.name, angle, IsolatorTable.from_component(iso).elastic_torque(angle))
+            )
+    blocks = [
+        _figure(
+            "isolator",
+            "Isolator torsion curves (loading and unloading branches); "
+            "dots: the first maneuver's trajectory on the elastic curve",
+            plots.torsion_curves(variants, trajectories, "isolator"),
+        )
+    ]
+    return Section("isolator", "Isolator torsion curves (Figs. 11, 15)", blocks)
+
+
+def rattle(result) -> Section:
+    """Rattle index per element, maneuver and variant (Fig. 16)."""
+    rows = []
+    for v in result.variants:
+        for man, elements in v.rattle.items():
+            for element, s in elements.items():
+                rows.append(
+                    {
+                        "variant": v.variant.name,
+                        "maneuver": man,
+                        "element": element,
+                        "impacts": s["impacts"],
+                        "rattle_index_w": s["rattle_index"],
+                    }
+                )
+    table = pd.DataFrame(rows)
+    blocks = [
+        _figure(
+            "rattle",
+            "Rattle index per element and maneuver, variants side by side",
+            plots.rattle_bars(table, "rattle index (mean impact kinetic-energy rate)"),
+        )
+    ]
+    return Section("rattle", "Rattle metrics per gear and design (Fig. 16)", blocks)
+
+
+def validation(result) -> Section:
+    """Build the validation metrics and overlays per validation entry."""
+    from torsionkit.reports.validation_plots import validation_plot
+
+    blocks = []
+    for v in result.variants:
+        for k, val in enumerate(v.validations):
+            rows = [
+                [
+                    m.item,
+                    m.metric,
+                    f"{m.value:.4g} {m.unit}",
+                    f"{m.tolerance:.4g}",
+                    "pass" if m.passed else "FAIL",
+                ]
+                for m in val.metrics
+            ]
+            blocks.append(
+                Table(
+                    f"validation-{v.variant.name}-{k}",
+                    f"{v.variant.name} vs {_short(val.test)} ({val.kind})",
+                    ["item", "metric", "value", "tolerance", "result"],
+                    rows,
+                    val.to_dataframe(),
+                    ["pass" if m.passed else "fail" for m in val.metrics],
+                )
+            )
+            blocks += [Paragraph("Note: " + n) for n in val.notes]
+            fig = validation_plot(val)
+            rows_data = [
+                pd.DataFrame(
+                    {"curve": o.name, "x_test": pd.Series(o.x_test), "y_test": pd.Series(o.y_test)}
+                )
+                for o in val.overlays
+            ]
+            blocks.append(
+                Figure(
+                    f"validation-{v.variant.name}-{k}-overlays",
+                    f"Test (black) and model (red), {v.variant.name}",
+                    svg_of(fig),
+                    pd.concat(rows_data, ignore_index=True),
+                )
+            )
+    return Section("validation", "Validation against test data", blocks)
+
+
+def reproducibility(result, command: str) -> Section:
+    """Versions, model and study hashes, the command line, wall time per analysis."""
+    from torsionkit import __version__
+    from torsionkit.toolkit.modelfile import model_to_dict
+
+    rows = [["torsionkit", __version__], ["python", platform.python_version()]]
+    for pkg in (
+        "numpy",
+        "scipy",
+        "control",
+        "pandas",
+        "matplotlib",
+        "numba",
+        "pydantic",
+        "pint",
+        "cvxpy",
+        "jinja2",
+        "weasyprint",
+    ):
+        try:
+            rows.append([pkg, metadata.version(pkg)])
+        except metadata.PackageNotFoundError:
+            rows.append([pkg, "not installed"])
+    hashes = []
+    for v in result.variants:
+        text = json.dumps(model_to_dict(v.model), sort_keys=True, default=str)
+        hashes.append(
+            [v.variant.name, v.model.name, hashlib.sha256(text.encode()).hexdigest()[:16]]
+        )
+    return Section(
+        "reproducibility",
+        "Reproducibility",
+        [
+            Paragraph(f"Command: {command}"),
+            Paragraph(
+                f"Study: {result.study.name}; study file hash {_study_hash(result)}. Wall times "
+                "per analysis are in timings.json beside the report (they vary run to run)."
+            ),
+            Table("versions", "Toolkit and dependency versions", ["package", "version"], rows),
+            Table(
+                "model-hashes",
+                "Model hashes (SHA-256 of the model's content, first 16 hex)",
+                ["variant", "model", "hash"],
+                hashes,
+            ),
+        ],
+    )
+
+
+def _study_hash(result) -> str:
+    text = json.dumps(result.study.model_dump(mode="json"), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def build_report(result, command: str = "") -> Report:
+    """Assemble every section whose analysis exists; time each (printed by the CLI)."""
+    builders = [cover, model_summary]
+    first = result.variants[0]
+    if first.operating:
+        builders.append(operating_points)
+    if first.modes:
+        builders.append(modes)
+    if first.campbell is not None:
+        builders.append(campbell)
+    if first.frf:
+        builders.append(frequency_response)
+    if first.orders:
+        builders.append(linear_orders)
+    if first.hb:
+        builders.append(harmonic_balance)
+    if first.engine is not None:
+        builders.append(engine)
+    sections = []
+    for build in builders:
+        t0 = time.perf_counter()
+        section = build(result)
+        sections.append(_with_time(section, time.perf_counter() - t0))
+    if first.simulations:
+        t0 = time.perf_counter()
+        made = maneuvers(result)
+        share = (time.perf_counter() - t0) / max(1, len(made))
+        sections += [_with_time(s, share) for s in made]
+        for build in (isolator_curves, rattle):
+            t0 = time.perf_counter()
+            sections.append(_with_time(build(result), time.perf_counter() - t0))
+    if any(v.validations for v in result.variants):
+        t0 = time.perf_counter()
+        sections.append(_with_time(validation(result), time.perf_counter() - t0))
+    sections.append(reproducibility(result, command or " ".join(sys.argv)))
+    passed = all(v.passed for v in result.variants)
+    met = sum(t.passed for v in result.variants for t in v.targets)
+    total = sum(len(v.targets) for v in result.variants)
+    verdict = (
+        f"{'All' if passed else 'Not all'} targets met: {met} of {total}; "
+        f"{sum(len(v.flagged) for v in result.variants)} flagged resonances"
+    )
+    subtitle = " vs ".join(f"{v.variant.name} ({v.model.name})" for v in result.variants)
+    return Report(result.study.name, subtitle, verdict, passed, sections)
+
+
+def _with_time(section: Section, seconds: float) -> Section:
+    return Section(section.id, section.title, section.blocks, seconds)

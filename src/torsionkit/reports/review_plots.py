@@ -1,0 +1,355 @@
+"""Figures of the design-review report, one function each; every one returns (figure, data).
+
+``data`` is a :class:`pandas.DataFrame` of every number drawn (SI columns with units in their
+names), written beside the report. Variants share colours across figures.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+RPM = math.pi / 30
+DEG = math.pi / 180
+
+
+def _fig(rows: int = 1, cols: int = 1, width: float = 7.5, height: float = 3.4):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(rows, cols, figsize=(width, height), squeeze=False)
+    return fig, axes
+
+
+def _thin(*arrays, count: int = 2500):
+    """Every k-th sample so that at most ``count`` remain (keeps figures light)."""
+    step = max(1, arrays[0].size // count)
+    return tuple(a[::step] for a in arrays)
+
+
+def _colour(k: int) -> str:
+    return f"C{k % 10}"
+
+
+def topology(summary: dict):
+    """Chain diagram of the main torsional path: inertias as boxes, elements and rigid links."""
+    fig, axes = _fig(width=7.5, height=1.9)
+    ax = axes[0, 0]
+    skip = ("gear", "wheel_rear", "side_", "housing", "wheel_front_right")
+    chain = [d["name"] for d in summary["dofs"] if not d["name"].startswith(skip)][:10]
+    x = {name: k for k, name in enumerate(chain)}
+    for name, k in x.items():
+        ax.add_patch(_box(k))
+        ax.text(k, 0, name.replace("_", "\n"), ha="center", va="center", fontsize=6.5)
+    rows, linked = [], set()
+    for e in summary["elements"]:
+        up, down = e.get("upstream"), e.get("downstream")
+        rows.append({"element": e["name"], "kind": e["kind"], "upstream": up, "downstream": down})
+        if up in x and down in x and abs(x[up] - x[down]) == 1:
+            k0, k1 = sorted((x[up], x[down]))
+            linked.add(k0)
+            ax.plot([k0 + 0.3, k1 - 0.3], [0, 0], color="C3", lw=1.4)
+            ax.text(0.5 * (k0 + k1), 0.42, e["name"], ha="center", fontsize=6, color="C3")
+    for k in range(len(chain) - 1):
+        if k not in linked:  # a rigid relation or an element outside the main path
+            ax.plot([k + 0.3, k + 0.7], [0, 0], color="0.5", lw=0.8, ls="--")
+    ax.set_xlim(-0.6, len(chain) - 0.4)
+    ax.set_ylim(-0.55, 0.65)
+    ax.axis("off")
+    ax.set_title(
+        f"{summary.get('model', '')}: main torsional path, gear {summary.get('gear')} "
+        "(red: compliant elements; dashed: rigid relations)",
+        fontsize=8,
+    )
+    return fig, pd.DataFrame(rows)
+
+
+def _box(k: float):
+    from matplotlib.patches import FancyBboxPatch
+
+    return FancyBboxPatch(
+        (k - 0.3, -0.3), 0.6, 0.6, boxstyle="round,pad=0.02", fc="#eef3f8", ec="#34577a", lw=0.8
+    )
+
+
+def campbell(result, flagged: pd.DataFrame, speed_range):
+    """Modal frequencies vs engine speed per branch with the engine order lines and crossings."""
+    fig, axes = _fig(height=3.8)
+    ax = axes[0, 0]
+    rows = []
+    for k, branch in enumerate(result.branches):
+        rpm = branch.speeds / RPM
+        for m in range(branch.frequencies.shape[1]):
+            f = branch.frequencies[:, m]
+            if np.nanmax(f) > 300:
+                continue
+            label = f"gear {branch.gear} {branch.condition}" if m == 0 else None
+            ax.plot(rpm, f, color=_colour(k), lw=1.0, label=label)
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "branch": f"{branch.gear} {branch.condition}",
+                        "mode": m,
+                        "rpm": rpm,
+                        "frequency_hz": f,
+                    }
+                )
+            )
+    lo, hi = speed_range[0] / RPM, speed_range[1] / RPM
+    for order in (1, 2, 4, 6):
+        ax.plot([lo, hi], [order * lo / 60, order * hi / 60], color="0.6", lw=0.7, ls="--")
+        ax.text(hi, order * hi / 60, f" {order}", fontsize=7, color="0.4", va="center")
+    if not flagged.empty:
+        ax.plot(
+            flagged["rpm"],
+            flagged["frequency_hz"],
+            "o",
+            mfc="none",
+            mec="C3",
+            ms=7,
+            label="flagged crossing",
+        )
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(0, 160)
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    return fig, pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def modes(modal, title: str):
+    """Mode shapes (physical DOFs) and the energy distribution of the flexible modes < 300 Hz."""
+    fig, axes = _fig(1, 2, width=7.5, height=3.2)
+    flexible = [m for m in modal.modes if not m.rigid_body and m.frequency < 300][:5]
+    rows = []
+    names = list(flexible[0].shape) if flexible else []
+    for k, m in enumerate(flexible):
+        shape = np.real(np.array([m.shape[n] for n in names], complex))
+        shape = shape / (np.max(np.abs(shape)) or 1.0)
+        axes[0, 0].plot(
+            range(len(names)),
+            shape,
+            "o-",
+            ms=3,
+            lw=1,
+            color=_colour(k),
+            label=f"{m.frequency:.1f} Hz",
+        )
+        for name, value in zip(names, shape, strict=True):
+            rows.append({"mode_hz": m.frequency, "dof": name, "shape": value})
+    axes[0, 0].set_xticks(range(len(names)))
+    axes[0, 0].set_xticklabels(names, rotation=90, fontsize=5.5)
+    axes[0, 0].set_ylabel("normalized shape [-]")
+    axes[0, 0].legend(fontsize=6)
+    axes[0, 0].grid(True, alpha=0.3)
+    elements = sorted({e for m in flexible for e in m.strain_energy})
+    bottom = np.zeros(len(flexible))
+    for j, e in enumerate(elements):
+        share = np.array([m.strain_energy.get(e, 0.0) for m in flexible])
+        if share.max() < 0.05:
+            continue
+        axes[0, 1].bar(range(len(flexible)), share, bottom=bottom, label=e, color=_colour(j))
+        bottom += share
+    axes[0, 1].set_xticks(range(len(flexible)))
+    axes[0, 1].set_xticklabels([f"{m.frequency:.0f} Hz" for m in flexible], fontsize=7)
+    axes[0, 1].set_ylabel("strain energy share [-]")
+    axes[0, 1].legend(fontsize=6)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return fig, pd.DataFrame(rows)
+
+
+def frf(variants: list, op: str):
+    """Input-shaft speed per engine torque and the engine → input-shaft transmissibility."""
+    fig, axes = _fig(1, 2, width=7.5, height=3.2)
+    rows = []
+    for k, (name, (response, trans)) in enumerate(variants):
+        f = response.frequencies
+        h = np.abs(response.response[0, 0])
+        axes[0, 0].loglog(f, h, color=_colour(k), lw=1, label=name)
+        axes[0, 1].loglog(f, np.abs(trans), color=_colour(k), lw=1, label=name)
+        rows.append(
+            pd.DataFrame(
+                {
+                    "variant": name,
+                    "frequency_hz": f,
+                    "input_shaft_speed_per_torque": h,
+                    "transmissibility": np.abs(trans),
+                }
+            )
+        )
+    axes[0, 0].set_ylabel("|input-shaft speed / engine torque| [rad/s/(N·m)]", fontsize=7)
+    axes[0, 1].set_ylabel("|transmissibility engine → input shaft| [-]", fontsize=7)
+    for ax in axes[0]:
+        ax.set_xlabel("frequency [Hz]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"frequency response at {op}", fontsize=9)
+    fig.tight_layout()
+    return fig, pd.concat(rows, ignore_index=True)
+
+
+def order_lines(curves: list, ylabel: str, title: str, log: bool = False):
+    """Amplitude vs engine speed of several (label, rpm, amplitude, style) curves."""
+    fig, axes = _fig()
+    ax = axes[0, 0]
+    rows = []
+    for k, (label, speed, amp, style) in enumerate(curves):
+        (ax.semilogy if log else ax.plot)(
+            speed / RPM, amp, style or "-", color=_colour(k), lw=1.1, ms=2.5, label=label
+        )
+        rows.append(pd.DataFrame({"curve": label, "rpm": speed / RPM, "amplitude_si": amp}))
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return fig, pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def hb_response(results: list, dof: str, order: float, title: str):
+    """Harmonic-balance order amplitude vs speed, unstable points marked, jumps as lines."""
+    fig, axes = _fig()
+    ax = axes[0, 0]
+    rows = []
+    for k, (name, hb) in enumerate(results):
+        rpm = hb.speeds / RPM
+        amp = hb.dof_speed(dof, order) / RPM
+        stable = np.array([s is not False for s in hb.stable])
+        ax.plot(rpm, amp, color=_colour(k), lw=1.1, label=f"{name}")
+        if (~stable).any():
+            ax.plot(
+                rpm[~stable], amp[~stable], "x", color=_colour(k), ms=4, label=f"{name}: unstable"
+            )
+        for jump in hb.jump_speeds:
+            ax.axvline(jump / RPM, color=_colour(k), ls=":", lw=0.8)
+        rows.append(
+            pd.DataFrame({"variant": name, "rpm": rpm, "amplitude_rpm": amp, "stable": stable})
+        )
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel(f"{dof} order {order:g} [rpm, 0-peak]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return fig, pd.concat(rows, ignore_index=True)
+
+
+def engine_torque(state, title: str):
+    """Crank torque over the cycle and its harmonics (the paper's Fig. 2)."""
+    fig, axes = _fig(1, 2, width=7.5, height=3.0)
+    frame = state.to_dataframe()
+    angle_col = next(c for c in frame.columns if "angle" in c)
+    torque_cols = [c for c in frame.columns if "torque" in c]
+    for k, col in enumerate(torque_cols[:3]):
+        axes[0, 0].plot(frame[angle_col], frame[col], lw=0.9, color=_colour(k), label=col)
+    axes[0, 0].set_xlabel(angle_col)
+    axes[0, 0].set_ylabel("torque [N·m]")
+    axes[0, 0].legend(fontsize=6)
+    axes[0, 0].grid(True, alpha=0.3)
+    orders = np.arange(1, len(state.total_harmonics) + 1) / 2.0
+    amps = np.abs(state.total_harmonics)
+    keep = orders <= 12
+    axes[0, 1].bar(orders[keep], amps[keep], width=0.35, color="C0")
+    axes[0, 1].set_xlabel("engine order [-]")
+    axes[0, 1].set_ylabel("crank torque harmonic [N·m, 0-peak]")
+    axes[0, 1].grid(True, alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    harmonics = pd.DataFrame({"order": orders, "amplitude_nm": amps})
+    return fig, harmonics
+
+
+def time_signals(results: list, title: str):
+    """Engine and input-shaft speed vs time of one maneuver for each variant."""
+    fig, axes = _fig(height=3.2)
+    ax = axes[0, 0]
+    rows = []
+    for k, (name, sim) in enumerate(results):
+        t, crank = _thin(sim.time, sim.crank_speed / RPM)
+        ax.plot(t, crank, color=_colour(k), lw=0.8, label=f"{name}: crank")
+        row = {"variant": name, "time_s": t, "crank_speed_rpm": crank}
+        if "input_shaft" in sim.lowered.drivetrain.dof_names:
+            (shaft,) = _thin(sim.dof_speed("input_shaft") / RPM)
+            ax.plot(
+                t, shaft, color=_colour(k), lw=0.6, alpha=0.6, ls="--", label=f"{name}: input shaft"
+            )
+            row["input_shaft_speed_rpm"] = shaft
+        rows.append(pd.DataFrame(row))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [rpm]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return fig, pd.concat(rows, ignore_index=True)
+
+
+def torsion_curves(variants: list, trajectories: list, title: str):
+    """Isolator torsion curves of the variants (elastic ± friction) with run trajectories."""
+    from torsionkit.toolkit.laws import IsolatorTable
+
+    fig, axes = _fig(height=3.4)
+    ax = axes[0, 0]
+    rows = []
+    for k, (name, isolator) in enumerate(variants):
+        table = IsolatorTable.from_component(isolator)
+        angle = np.linspace(isolator.stop_coast * 1.05, isolator.stop_drive * 1.02, 800)
+        elastic = table.elastic_torque(angle)
+        fric = table.friction_torque(angle)
+        ax.plot(angle / DEG, elastic + fric, color=_colour(k), lw=1.0, label=f"{name}")
+        ax.plot(angle / DEG, elastic - fric, color=_colour(k), lw=1.0)
+        rows.append(
+            pd.DataFrame(
+                {
+                    "variant": name,
+                    "angle_deg": angle / DEG,
+                    "loading_nm": elastic + fric,
+                    "unloading_nm": elastic - fric,
+                }
+            )
+        )
+    for k, (_name, angle, torque) in enumerate(trajectories):
+        a, t = _thin(angle / DEG, torque, count=1500)
+        ax.plot(a, t, lw=0.5, color=_colour(k), alpha=0.5)
+    ax.set_xlim(-9, 14)
+    ax.set_ylim(-80, 180)
+    ax.set_xlabel("isolator angle [deg]")
+    ax.set_ylabel("isolator torque [N·m]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return fig, pd.concat(rows, ignore_index=True)
+
+
+def rattle_bars(table: pd.DataFrame, title: str):
+    """Rattle index per element, maneuver and variant (the paper's Fig. 16)."""
+    fig, axes = _fig(height=3.4)
+    ax = axes[0, 0]
+    groups = list(dict.fromkeys(zip(table["maneuver"], table["element"], strict=True)))
+    variants = list(dict.fromkeys(table["variant"]))
+    width = 0.8 / max(1, len(variants))
+    for k, v in enumerate(variants):
+        values = [
+            float(
+                table[(table.variant == v) & (table.maneuver == m) & (table.element == e)][
+                    "rattle_index_w"
+                ].sum()
+            )
+            for m, e in groups
+        ]
+        ax.bar(
+            np.arange(len(groups)) + k * width,
+            np.array(values) * 1e3,
+            width,
+            color=_colour(k),
+            label=v,
+        )
+    ax.set_xticks(np.arange(len(groups)) + 0.4 - width / 2)
+    ax.set_xticklabels([f"{m}\n{e}" for m, e in groups], rotation=90, fontsize=5.5)
+    ax.set_ylabel("rattle index [mW]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig, table

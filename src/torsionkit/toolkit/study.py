@@ -1,0 +1,312 @@
+"""Study files: design variants, operating range, analyses, validation data and targets (TOML).
+
+A study says what to analyse and what counts as good (docs/study-format.md)::
+
+    name = "compact-fwd isolator review"
+    speed_range = ["800 rpm", "4500 rpm"]
+    operating_points = ["idle-neutral", "drive-3", "coast-3"]
+    campbell_gears = [3, "neutral"]
+
+    [[variant]]
+    name = "original"
+    model = "compact-fwd"
+
+    [[maneuver]]
+    name = "coast-idle-3"
+
+    [[harmonic_balance]]
+    op = "coast-3"
+    harmonics = 32
+
+    [[validation]]
+    variant = "original"
+    test = "compact-fwd-runup-3"
+
+    [[target]]
+    name = "idle rattle of the 2nd-gear mesh"
+    metric = "rattle_index"
+    maneuver = "coast-idle-3"
+    element = "gear2.mesh"
+    maximum = 0.05          # [W]
+
+Models, maneuver files and test files are looked up by bundled name or relative to the study
+file. Every problem is reported with the file, the field path and the value, before anything is
+computed.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from torsionkit.errors import ModelError, Problem, UnitError
+from torsionkit.toolkit import units
+
+RPM = math.pi / 30
+
+#: Target metrics, their quantity kind and what they measure.
+TARGET_METRICS: dict[str, tuple[str, str]] = {
+    "order_amplitude": (
+        "",
+        "largest 0-peak amplitude of an order over the speed range (linear or harmonic balance)",
+    ),
+    "rattle_index": ("power", "mean impact kinetic-energy rate of a backlash in a maneuver [W]"),
+    "impacts_per_second": ("frequency", "impacts per second of a backlash in a maneuver [1/s]"),
+}
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Variant(_Strict):
+    """A design variant: a model (file or bundled name) with a label."""
+
+    name: str = Field(min_length=1)
+    model: str = Field(min_length=1)
+    description: str = ""
+
+
+class ManeuverSpec(_Strict):
+    """A maneuver to simulate for every variant (bundled name or file); optionally shortened."""
+
+    name: str = Field(min_length=1)
+    duration: float | str | None = None
+
+    @field_validator("duration")
+    @classmethod
+    def _duration(cls, value):
+        if value is None:
+            return None
+        seconds = units.to_si(value, "time")
+        if not seconds > 0:
+            raise ValueError(f"duration must be positive (got {value!r})")
+        return seconds
+
+
+class HarmonicBalanceSpec(_Strict):
+    """A harmonic-balance sweep at an operating point for every variant."""
+
+    op: str = Field(min_length=1)
+    harmonics: int = Field(default=32, ge=1, le=256)
+    points: int = Field(default=120, ge=5, le=5000)
+    stability: bool = True
+
+
+class ValidationSpec(_Strict):
+    """Test data to validate a variant against, with the tolerances the user states."""
+
+    variant: str
+    test: str
+    orders: tuple[float, ...] | None = None
+    tolerances: dict[str, str | float] = Field(default_factory=dict)
+
+
+class Target(_Strict):
+    """A design target: a metric, where it is taken, and its limit (SI or a unit string)."""
+
+    name: str = Field(min_length=1)
+    metric: Literal["order_amplitude", "rattle_index", "impacts_per_second"]
+    maximum: float | str
+    # order_amplitude
+    output: str | None = None
+    order: float | None = None
+    op: str | None = None
+    analysis: Literal["linear", "harmonic_balance"] = "linear"
+    # rattle metrics
+    maneuver: str | None = None
+    element: str | None = None
+
+    @model_validator(mode="after")
+    def _fields(self):
+        if self.metric == "order_amplitude":
+            missing = [k for k in ("output", "order", "op") if getattr(self, k) is None]
+            if missing:
+                raise ValueError(f"an order_amplitude target needs {', '.join(missing)}")
+        else:
+            missing = [k for k in ("maneuver", "element") if getattr(self, k) is None]
+            if missing:
+                raise ValueError(f"a {self.metric} target needs {', '.join(missing)}")
+        return self
+
+    def limit(self) -> float:
+        """Return the maximum in SI (the output's unit for order amplitudes). [W], [1/s] or SI"""
+        kind = TARGET_METRICS[self.metric][0]
+        if kind == "":
+            quantity = self.output.rsplit(".", 1)[-1] if self.output else ""
+            kind = {"speed": "angular speed", "torque": "torque", "angle": "angle"}.get(
+                quantity, "angle"
+            )
+        return units.to_si(self.maximum, kind)
+
+
+class Study(_Strict):
+    """A study file's content (see the module docstring)."""
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    speed_range: tuple[float | str, float | str] = ("800 rpm", "4500 rpm")
+    speed_points: int = Field(default=120, ge=5, le=5000)
+    operating_points: tuple[str, ...] = ("idle-neutral", "drive-3", "coast-3")
+    campbell_gears: tuple[int | str, ...] = (3, "neutral")
+    engine_speed: float | str = "2000 rpm"
+    engine_load: float = Field(default=0.5, ge=0.0, le=1.0)
+    mounts: Literal["fixed", "flexible"] | None = None
+    flag_amplification: float = Field(default=3.0, gt=0.0)
+    variant: tuple[Variant, ...] = Field(min_length=1)
+    maneuver: tuple[ManeuverSpec, ...] = ()
+    harmonic_balance: tuple[HarmonicBalanceSpec, ...] = ()
+    validation: tuple[ValidationSpec, ...] = ()
+    target: tuple[Target, ...] = ()
+
+    @field_validator("speed_range")
+    @classmethod
+    def _range(cls, value):
+        lo, hi = (units.to_si(v, "angular speed") for v in value)
+        if not 0 < lo < hi:
+            raise ValueError(f"speed_range must be increasing and positive (got {value!r})")
+        return (lo, hi)
+
+    @field_validator("engine_speed")
+    @classmethod
+    def _speed(cls, value):
+        speed = units.to_si(value, "angular speed")
+        if not speed > 0:
+            raise ValueError(f"engine_speed must be positive (got {value!r})")
+        return speed
+
+    @model_validator(mode="after")
+    def _names(self):
+        names = [v.name for v in self.variant]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"variant names must be unique (repeated: {sorted(dup)})")
+        for v in self.validation:
+            if v.variant not in names:
+                raise ValueError(f"validation names variant {v.variant!r}; variants: {names}")
+        return self
+
+    def variant_named(self, name: str) -> Variant:
+        """Return the variant called ``name``."""
+        return next(v for v in self.variant if v.name == name)
+
+
+def read_study(path: str | Path) -> tuple[Study, Path]:
+    """Read and check a study file (or a bundled study by name); return it and its folder.
+
+    Raises
+    ------
+    ModelError
+        Every problem: TOML syntax, unknown or missing fields, bad values, unknown models,
+        maneuvers, operating points, test files, outputs or elements, each with its field path.
+    """
+    from torsionkit.datasets.bundled_studies import bundled_study_path
+    from torsionkit.toolkit.modelfile import read_toml
+
+    file = bundled_study_path(str(path)) or Path(path)
+    shown = str(path)
+    data = read_toml(file, shown)
+    try:
+        study = Study.model_validate(data)
+    except ValidationError as exc:
+        raise ModelError(shown, _problems(exc)) from None
+    problems = check_references(study, file.parent)
+    if problems:
+        raise ModelError(shown, problems)
+    return study, file.parent
+
+
+def _problems(exc: ValidationError) -> list[Problem]:
+    out = []
+    for err in exc.errors():
+        loc = " > ".join(str(x) for x in err["loc"]) or "study"
+        message = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            message = "unknown field"
+        value = err.get("input") if err["type"] != "missing" else None
+        out.append(Problem(loc, message, value if not isinstance(value, dict) else None))
+    return out
+
+
+def resolve(reference: str, folder: Path) -> str:
+    """Return a bundled name as is, else a path relative to the study's folder."""
+    candidate = folder / reference
+    return str(candidate) if candidate.exists() else reference
+
+
+def check_references(study: Study, folder: Path) -> list[Problem]:
+    """Check that models, maneuvers, operating points, tests, outputs and elements exist."""
+    from torsionkit.datasets.bundled_tests import resolve_test_data
+    from torsionkit.linear.operating_point import operating_point
+    from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
+    from torsionkit.toolkit.assembly import assemble
+    from torsionkit.toolkit.modelfile import read_model
+
+    problems: list[Problem] = []
+    models = {}
+    for k, v in enumerate(study.variant):
+        try:
+            models[v.name] = read_model(resolve(v.model, folder))
+        except ModelError as exc:
+            problems.append(
+                Problem(
+                    f"variant[{k}] > model", f"cannot be read: {exc.problems[0].format()}", v.model
+                )
+            )
+    points = set(study.operating_points) | {h.op for h in study.harmonic_balance}
+    points |= {t.op for t in study.target if t.op}
+    for name in sorted(points):
+        try:
+            operating_point(name)
+        except Exception as exc:  # the operating-point parser raises several error kinds
+            problems.append(Problem("operating point", str(exc), name))
+    maneuvers = {m.name for m in study.maneuver} | {t.maneuver for t in study.target if t.maneuver}
+    for name in sorted(maneuvers):
+        try:
+            get_maneuver(resolve(name, folder))
+        except Exception as exc:
+            problems.append(Problem("maneuver", str(exc).splitlines()[0], name))
+    for k, spec in enumerate(study.validation):
+        if not Path(resolve_test_data(resolve(spec.test, folder))).exists():
+            problems.append(Problem(f"validation[{k}] > test", "no such test file", spec.test))
+        for key in spec.tolerances:
+            from torsionkit.datasets.validation import Tolerances
+
+            if key not in Tolerances.__dataclass_fields__:
+                problems.append(Problem(f"validation[{k}] > tolerances", "unknown tolerance", key))
+    for k, t in enumerate(study.target):
+        try:
+            t.limit()
+        except UnitError as exc:
+            problems.append(Problem(f"target[{k}] > maximum", str(exc), t.maximum))
+        for name, model in models.items():
+            if t.metric == "order_amplitude":
+                try:
+                    from torsionkit.linear import linearize
+
+                    linearize(model, t.op).output_row(t.output)
+                except Exception as exc:
+                    problems.append(
+                        Problem(f"target[{k}] > output", f"variant {name!r}: {exc}", t.output)
+                    )
+            else:
+                try:
+                    man = get_maneuver(resolve(t.maneuver, folder))
+                    dt = assemble(model, man.gear, study.mounts)
+                    element = dt.element(t.element)
+                    if element.kind not in ("contact", "mesh"):
+                        problems.append(
+                            Problem(
+                                f"target[{k}] > element",
+                                f"a {element.kind}, not a backlash or gear mesh",
+                                t.element,
+                            )
+                        )
+                except Exception as exc:
+                    problems.append(
+                        Problem(f"target[{k}] > element", f"variant {name!r}: {exc}", t.element)
+                    )
+    return problems

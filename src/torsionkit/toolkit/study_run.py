@@ -1,0 +1,396 @@
+"""Run a study: every analysis the study asks for, per variant, into one labelled result.
+
+The orchestration reads like the block diagram of the toolkit:
+
+    model → operating points → modes, Campbell (flagged crossings), FRF, linear order response
+          → harmonic balance per order over speed (stability, jumps)
+          → time-domain maneuvers (rattle metrics), engine torque and harmonics
+          → validation against test data → targets → verdict
+
+Simulations, the slow part, run in a process pool (``workers``); the rest runs meanwhile in the
+calling process. Results are plain result objects; reports consume them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from torsionkit.toolkit.study import Study, Target, Variant, resolve
+
+RPM = math.pi / 30
+
+
+@dataclass(frozen=True)
+class TargetResult:
+    """A target evaluated on one variant.
+
+    Parameters
+    ----------
+    target : Target
+        The target.
+    value : float
+        The metric's value (SI).
+    limit : float
+        Its maximum (SI).
+    where : str
+        Where the value was taken (speed, phase).
+    passed : bool
+        ``value ≤ limit``.
+    """
+
+    target: Target
+    value: float
+    limit: float
+    where: str
+    passed: bool
+
+
+@dataclass
+class VariantResult:
+    """Everything computed for one variant (absent analyses stay empty).
+
+    Parameters
+    ----------
+    variant : Variant
+        The variant.
+    model : VehicleModel
+        Its model.
+    summary : dict
+        Drivetrain summary in the model's default gear (DOFs, elements, parameters in SI).
+    operating : dict
+        Operating point name → OperatingState.
+    modes : dict
+        Operating point name → ModalResult.
+    campbell : CampbellResult or None
+        Campbell diagram over the study's speed range.
+    flagged : pandas.DataFrame
+        Flagged Campbell crossings with the reason for each.
+    frf : dict
+        Operating point → (FrequencyResponse, transmissibility engine → input shaft).
+    orders : dict
+        Operating point → OrderResponse.
+    engine : object or None
+        Engine steady state at the study's engine speed and load (torque trace, harmonics).
+    hb : dict
+        Operating point → HBResult.
+    simulations : dict
+        Maneuver name → SimulationResult.
+    rattle : dict
+        Maneuver name → element → rattle summary (impacts, rattle index per phase).
+    validations : list
+        ValidationResult per validation entry of this variant.
+    targets : list of TargetResult
+        Targets evaluated.
+    timings : dict
+        Wall time per analysis. [s]
+    """
+
+    variant: Variant
+    model: object
+    summary: dict = field(default_factory=dict)
+    operating: dict = field(default_factory=dict)
+    modes: dict = field(default_factory=dict)
+    campbell: object = None
+    flagged: pd.DataFrame = field(default_factory=pd.DataFrame)
+    frf: dict = field(default_factory=dict)
+    orders: dict = field(default_factory=dict)
+    engine: object = None
+    hb: dict = field(default_factory=dict)
+    simulations: dict = field(default_factory=dict)
+    rattle: dict = field(default_factory=dict)
+    validations: list = field(default_factory=list)
+    targets: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        """True when every target of this variant is met."""
+        return all(t.passed for t in self.targets)
+
+
+@dataclass
+class StudyResult:
+    """The result of :func:`run_study`.
+
+    Parameters
+    ----------
+    study : Study
+        The study.
+    folder : Path
+        The study file's folder.
+    variants : list of VariantResult
+        Per variant.
+    wall_time : float
+        Total wall time. [s]
+    """
+
+    study: Study
+    folder: Path
+    variants: list[VariantResult]
+    wall_time: float = 0.0
+
+
+def _timed(timings: dict, key: str):
+    class _T:
+        def __enter__(self):
+            self.t = time.perf_counter()
+
+        def __exit__(self, *exc):
+            timings[key] = timings.get(key, 0.0) + time.perf_counter() - self.t
+
+    return _T()
+
+
+def _simulate_job(model_ref: str, maneuver_ref: str, duration, mounts):
+    """Worker: simulate one variant through one maneuver (top level: picklable)."""
+    from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
+    from torsionkit.nonlinear.rattle import rattle_summary
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.toolkit.modelfile import read_model
+
+    man = get_maneuver(maneuver_ref)
+    if duration is not None:
+        man = dataclasses.replace(man, duration=min(duration, man.duration))
+    t0 = time.perf_counter()
+    result = simulate(read_model(model_ref), man)
+    return result, rattle_summary(result, man), time.perf_counter() - t0
+
+
+def _hb_job(model_ref: str, op: str, harmonics: int, points: int, stability: bool, lo, hi):
+    """Worker: one harmonic-balance sweep of one variant (top level: picklable)."""
+    from torsionkit.linear import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.toolkit.modelfile import read_model
+
+    t0 = time.perf_counter()
+    hb = DrivetrainHB(read_model(model_ref), operating_point(op), harmonics=harmonics)
+    result = hb.sweep(lo, hi, points=points, stability=stability)
+    return result, time.perf_counter() - t0
+
+
+def excited_orders(model, top: float = 12.0) -> np.ndarray:
+    """Orders a healthy engine excites: multiples of half the cylinder count. [-]"""
+    cylinders = model.engine.cylinders if model.engine is not None else 2
+    step = cylinders / 2
+    return np.arange(step, top + 1e-9, step)
+
+
+def flag_crossings(model, crossings: pd.DataFrame, lo: float, hi: float, threshold: float):
+    """Campbell crossings of excited orders within [lo, hi] [rad/s] amplifying ≥ ``threshold``."""
+    if crossings is None or crossings.empty:
+        return pd.DataFrame()
+    orders = excited_orders(model)
+    table = crossings.copy()
+    inside = (table["rpm"] * RPM >= lo) & (table["rpm"] * RPM <= hi)
+    excited = table["order"].apply(lambda k: bool(np.any(np.isclose(orders, k))))
+    strong = table["amplification"].fillna(0.0) >= threshold
+    flagged = table[inside & excited & strong].copy()
+    flagged["why"] = [
+        f"order {r.order:g} meets mode {int(r.mode)} ({r.label}, {r.frequency_hz:.1f} Hz, "
+        f"ζ = {r.damping_ratio:.3f}) at {r.rpm:.0f} rpm in gear {r.gear} {r.condition}; "
+        f"amplification {r.amplification:.1f} at {r.amplification_dof} ≥ {threshold:g}"
+        for r in flagged.itertuples()
+    ]
+    return flagged.reset_index(drop=True)
+
+
+def _order_output(output: str) -> str:
+    """Order-response output of a target's ``<name>.<quantity>``."""
+    name, _, quantity = output.rpartition(".")
+    return name if quantity in ("speed", "torque") else output
+
+
+def evaluate_target(target: Target, result: VariantResult, folder: Path) -> TargetResult:
+    """Evaluate ``target`` on a variant's results (computing a linear order response if needed)."""
+    limit = target.limit()
+    if target.metric == "order_amplitude":
+        name = _order_output(target.output)
+        if target.analysis == "harmonic_balance":
+            hb = result.hb.get(target.op)
+            if hb is None:
+                raise ValueError(f"target {target.name!r}: no harmonic balance at {target.op}")
+            quantity = target.output.rpartition(".")[2]
+            amp = (
+                hb.dof_speed(name, target.order)
+                if quantity == "speed"
+                else hb.element_torque(name, target.order)
+            )
+            speeds = hb.speeds
+        else:
+            response = result.orders.get(target.op)
+            if response is None or name not in response.outputs:
+                raise ValueError(f"target {target.name!r}: no order response at {target.op}")
+            amp = response.amplitude(name, target.order)
+            speeds = response.speeds
+        k = int(np.nanargmax(amp))
+        value = float(amp[k])
+        where = f"{speeds[k] / RPM:.0f} rpm ({target.op}, {target.analysis})"
+    else:
+        summary = result.rattle.get(target.maneuver, {}).get(target.element)
+        if summary is None:
+            raise ValueError(f"target {target.name!r}: no simulation of {target.maneuver}")
+        if target.metric == "rattle_index":
+            phase, value = max(summary["rattle_index_by_phase"].items(), key=lambda kv: kv[1])
+            where = f"{target.maneuver}, phase '{phase}' (worst)"
+        else:
+            value = summary["impacts"] / summary["duration_s"]
+            where = f"{target.maneuver}, whole run"
+    return TargetResult(target, value, limit, where, value <= limit)
+
+
+def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> StudyResult:
+    """Run every analysis of ``study`` for every variant (see the module docstring).
+
+    Parameters
+    ----------
+    study : Study
+        The study (from :func:`~torsionkit.toolkit.study.read_study`).
+    folder : Path
+        Folder of the study file (relative references).
+    workers : int
+        Processes for the simulations (1: in this process). [-]
+    progress : callable, optional
+        Called with a short text as each analysis finishes.
+    """
+    from torsionkit.datasets.bundled_tests import resolve_test_data
+    from torsionkit.datasets.readers import read_test_data
+    from torsionkit.datasets.validation import Tolerances, validate
+    from torsionkit.toolkit.modelfile import read_model, resolve_model_path
+
+    say = progress or (lambda text: None)
+    start = time.perf_counter()
+    results = []
+    for v in study.variant:
+        ref = resolve(v.model, folder)
+        results.append(VariantResult(v, read_model(ref)))
+    lo, hi = study.speed_range
+    jobs: dict[tuple, tuple] = {}
+    for r in results:  # the slow analyses, longest first, as jobs
+        ref = resolve(r.variant.model, folder)
+        for h in study.harmonic_balance:
+            args = (ref, h.op, h.harmonics, h.points, h.stability, lo, hi)
+            jobs[(r.variant.name, "hb", h.op)] = (_hb_job, args)
+        for m in study.maneuver:
+            args = (ref, resolve(m.name, folder), m.duration, study.mounts)
+            jobs[(r.variant.name, "simulate", m.name)] = (_simulate_job, args)
+    pool = ProcessPoolExecutor(workers) if workers > 1 and jobs else None
+    try:
+        futures = {key: pool.submit(fn, *args) for key, (fn, args) in jobs.items()} if pool else {}
+        for r in results:
+            base = resolve_model_path(resolve(r.variant.model, folder)).parent
+            _linear(study, r, base, say)
+            _engine(study, r, folder, say)
+        for key, (fn, args) in jobs.items():
+            name, what, which = key
+            r = next(x for x in results if x.variant.name == name)
+            out = futures[key].result() if pool else fn(*args)
+            if what == "hb":
+                r.hb[which], wall = out
+                r.timings[f"harmonic balance {which}"] = wall
+            else:
+                r.simulations[which], r.rattle[which], wall = out
+                r.timings[f"simulate {which}"] = wall
+            say(f"{name}: {what} {which} in {wall:.1f} s")
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    for r in results:
+        for spec in study.validation:
+            if spec.variant != r.variant.name:
+                continue
+            with _timed(r.timings, "validation"):
+                data = read_test_data(resolve_test_data(resolve(spec.test, folder)))
+                tol = Tolerances.parse([f"{k}={v}" for k, v in spec.tolerances.items()])
+                ref = resolve(r.variant.model, folder)
+                r.validations.append(
+                    validate(
+                        r.model,
+                        data,
+                        orders=spec.orders,
+                        tolerances=tol,
+                        mounts=study.mounts,
+                        model_folder=resolve_model_path(ref).parent,
+                    )
+                )
+            say(f"{r.variant.name}: validated against {spec.test}")
+        r.targets = [evaluate_target(t, r, folder) for t in study.target]
+    return StudyResult(study, folder, results, time.perf_counter() - start)
+
+
+def _linear(study: Study, r: VariantResult, folder: Path, say) -> None:
+    from torsionkit.linear import linearize, modal_analysis, operating_point
+    from torsionkit.linear.campbell import campbell
+    from torsionkit.linear.frequency import frequency_response, transmissibility
+    from torsionkit.linear.operating_point import solve_operating_point
+    from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.linear.sweep import linear_sweep
+    from torsionkit.toolkit.assembly import assemble
+    from torsionkit.toolkit.describe import drivetrain_summary
+
+    model = r.model
+    lo, hi = study.speed_range
+    speeds = np.linspace(lo, hi, study.speed_points)
+    with _timed(r.timings, "model summary"):
+        r.summary = drivetrain_summary(assemble(model, None, study.mounts))
+    with _timed(r.timings, "operating points and modes"):
+        for name in study.operating_points:
+            r.operating[name] = solve_operating_point(model, name, study.mounts)
+            r.modes[name] = modal_analysis(linearize(model, name, mounts=study.mounts))
+    with _timed(r.timings, "Campbell"):
+        r.campbell = campbell(model, speeds, gears=list(study.campbell_gears), mounts=study.mounts)
+        r.flagged = flag_crossings(model, r.campbell.crossings, lo, hi, study.flag_amplification)
+    f = np.geomspace(1.0, 300.0, 600)
+    for name in study.operating_points:
+        point = operating_point(name)
+        if point.gear == "neutral" or point.gear is None:
+            continue
+        with _timed(r.timings, "FRF"):
+            lin = linearize(model, name, mounts=study.mounts)
+            frf = frequency_response(lin, ["engine"], ["input_shaft.speed", "engine.speed"], f)
+            trans = transmissibility(lin, "engine", "input_shaft", f)
+            r.frf[name] = (frf, trans)
+        with _timed(r.timings, "linear order response"):
+            harmonics = engine_harmonics(model, folder, None, point.engine_torque, 0.5)
+            sweep = linear_sweep(model, point.gear, point.engine_torque, speeds, study.mounts)
+            outputs = [
+                o for o in ("engine", "hub", "input_shaft") if o in sweep.reference.dof_names
+            ]
+            isolators = [
+                e.name for e in sweep.reference.drivetrain.elements if e.kind == "isolator"
+            ]
+            r.orders[name] = order_response(sweep, harmonics, None, outputs + isolators)
+    say(f"{r.variant.name}: linear analyses done")
+
+
+def _engine(study: Study, r: VariantResult, folder: Path, say) -> None:
+    engine = r.model.engine
+    if engine is None:
+        return
+    with _timed(r.timings, "engine"):
+        if engine.valves is not None:
+            from torsionkit.nonlinear.controller import maps_for
+            from torsionkit.nonlinear.engine import EngineModel
+
+            maps = maps_for(engine)
+            control = maps.control(study.engine_speed, study.engine_load)
+            r.engine = EngineModel(engine).steady_state(
+                study.engine_speed, [control] * engine.cylinders
+            )
+        else:
+            from torsionkit.nonlinear.engine import steady_state_from_trace
+            from torsionkit.nonlinear.excitation import read_pressure_trace
+            from torsionkit.toolkit.modelfile import resolve_model_path
+
+            base = resolve_model_path(resolve(r.variant.model, folder)).parent
+            r.engine = steady_state_from_trace(
+                engine, read_pressure_trace(engine, base), study.engine_speed
+            )
+    say(f"{r.variant.name}: engine at {study.engine_speed / RPM:.0f} rpm")
