@@ -9,7 +9,7 @@ export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 export PYTHONHASHSEED := 0
 
-.PHONY: demo test lint bench clean venv
+.PHONY: demo test lint bench clean venv system-deps
 
 venv: $(STAMP)
 
@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	@touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(STAMP) system-deps
 	$(BIN)/torsionkit examples
 	$(BIN)/torsionkit check compact-fwd
 	$(BIN)/torsionkit check compact-fwd-modified
@@ -33,12 +33,25 @@ demo: $(STAMP)
 	$(BIN)/torsionkit hb compact-fwd --op drive-3 --rpm 1000:4000 --harmonics 32 --points 100 -o out/hb-drive-3.csv
 	$(BIN)/torsionkit validate compact-fwd --test compact-fwd-runup-3 -o out/validation-runup-3
 	$(BIN)/torsionkit identify-isolator compact-fwd-torsion-curve -o out/identified-isolator.toml
+	$(BIN)/torsionkit report compact-fwd-study -o out/report
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
 
-test: lint
+# The report tests open the HTML in Debian's chromium and render the PDF with pdftoppm; WeasyPrint
+# needs pango. Installed here when missing (as root, or with passwordless sudo).
+system-deps:
+	@if ! command -v chromium >/dev/null 2>&1 || ! command -v pdftoppm >/dev/null 2>&1 \
+	    || ! ldconfig -p 2>/dev/null | grep -q libpangoft2; then \
+	  echo "installing Debian's chromium, poppler-utils and pango (report tests)"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO="sudo -n"; fi; \
+	  ( $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
+	      chromium poppler-utils libpango-1.0-0 libpangoft2-1.0-0 >/dev/null ) \
+	    || echo "make: could not install chromium/poppler-utils; those tests will skip" >&2; \
+	fi
+
+test: lint system-deps
 	$(BIN)/python -m pytest -q
 
 BENCH_VENV := .venv-bench

@@ -450,19 +450,6 @@ def test_clearance_oscillator_period_two_orbit():
 # ---------------------------------------------------------------- drivetrain
 
 
-def _fit_amplitude(time, signal, omega, start):
-    """Return the 0-peak amplitude at ``omega`` [rad/s] of ``signal`` after ``start`` [s].
-
-    Least squares on a uniform resample, with mean and linear trend.
-    """
-    keep = time > start
-    t = np.linspace(time[keep][0], time[keep][-1], 20_000)
-    s = np.interp(t, time[keep], signal[keep])
-    a = np.column_stack([np.ones_like(t), t - t[0], np.cos(omega * t), np.sin(omega * t)])
-    c = np.linalg.lstsq(a, s, rcond=None)[0]
-    return math.hypot(c[2], c[3])
-
-
 @pytest.mark.parametrize(("op", "rpm"), [("drive-3", 2190.0), ("coast-3", 1500.0)])
 def test_drivetrain_hb_against_the_simulator(op, rpm):
     # compact-fwd at the drive-3 isolator-mode crossing with order 2 (2190 rpm, the Campbell
@@ -472,37 +459,21 @@ def test_drivetrain_hb_against_the_simulator(op, rpm):
     # speed fluctuation within 3 % (measured 0.9-1.2 %: the simulator's free gears rattle, HB
     # holds them on their drag flank); both points stable by Hill's method, as the time domain
     # settles on them.
-    import dataclasses
-
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
-    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
-    from torsionkit.nonlinear.lowering import lower, static_coordinates
-    from torsionkit.nonlinear.simulate import run_free
+    from torsionkit.nonlinear.hb_drivetrain import RPM
+    from torsionkit.nonlinear.verification import verify_point
     from torsionkit.toolkit import read_model
 
-    point = BUNDLED_POINTS[op]
-    hb = DrivetrainHB(
-        read_model("compact-fwd"), point, harmonics=16, orders=(2.0,), structural="viscous"
+    check = verify_point(
+        read_model("compact-fwd"),
+        op,
+        rpm * RPM,
+        2.0,
+        dofs=("engine", "hub"),
+        duration=1.5,
+        fit_start=1.0,
     )
-    result = hb.solve_at([rpm * RPM])
-    assert result.stable[0]
-    state = hb.solver.solve(dataclasses.replace(point, engine_speed=rpm * RPM))
-    low = lower(hb.dt)
-    q0, v0 = static_coordinates(low, state)
-    harmonics = hb.excitation(rpm * RPM)
-    c = harmonics.total()[int(np.flatnonzero(np.isclose(harmonics.orders, 2.0))[0])]
-    w2 = 2 * rpm * RPM
-    run = run_free(
-        low,
-        q0,
-        v0,
-        1.5,
-        hb.dt.transform.T @ hb.dt.engine_input(),
-        (point.engine_torque, abs(c), w2, math.atan2(c.imag, c.real)),
-    )
-    for dof in ("engine", "hub"):
-        td = _fit_amplitude(run.time, run.dof_speed(dof), w2, 1.0)
-        assert result.dof_speed(dof, 2.0)[0] == pytest.approx(td, rel=0.03)
+    assert check.stable
+    np.testing.assert_allclose(check.hb_amplitude, check.td_amplitude, rtol=0.03)
 
 
 def test_drivetrain_hb_small_excitation_is_the_linear_order_response():

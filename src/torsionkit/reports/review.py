@@ -470,6 +470,73 @@ def harmonic_balance(result) -> Section:
     return Section("harmonic-balance", "Harmonic balance per order", blocks)
 
 
+def verification(result) -> Section:
+    """Time-domain verification of the flagged resonances (HB against the simulator)."""
+    rows, data, status = [], [], []
+    for v in result.variants:
+        for ver in v.verifications:
+            for k, dof in enumerate(ver.dofs):
+                diff = float(ver.difference[k])
+                ok = abs(diff) <= 0.03 and ver.stable is not False
+                rows.append(
+                    [
+                        v.variant.name,
+                        ver.op,
+                        f"{ver.speed / RPM:.0f}",
+                        f"{ver.order:g}",
+                        dof,
+                        f"{ver.hb_amplitude[k] / RPM:.4g}",
+                        f"{ver.td_amplitude[k] / RPM:.4g}",
+                        f"{diff:+.2%}",
+                        _fmt(ver.stable),
+                        "confirmed" if ok else "NOT confirmed",
+                    ]
+                )
+                status.append("pass" if ok else "fail")
+                data.append(
+                    {
+                        "variant": v.variant.name,
+                        "op": ver.op,
+                        "rpm": ver.speed / RPM,
+                        "order": ver.order,
+                        "dof": dof,
+                        "hb_rad_s": ver.hb_amplitude[k],
+                        "td_rad_s": ver.td_amplitude[k],
+                        "difference": diff,
+                        "stable": ver.stable,
+                    }
+                )
+    blocks = [
+        Paragraph(
+            "At each flagged crossing the harmonic balance (the one order, viscous "
+            "structural damping, Hill stability) and the compiled simulator run under the "
+            "same prescribed torque: its mean plus the order at that speed and load. The "
+            "simulated order amplitude is fitted after the transient. Confirmed: within "
+            "3 % and stable."
+        ),
+        Table(
+            "verification",
+            "HB against the time domain at the flagged points (0-peak rpm)",
+            [
+                "variant",
+                "op",
+                "speed [rpm]",
+                "order",
+                "DOF",
+                "HB",
+                "time domain",
+                "difference",
+                "stable (Hill)",
+                "verdict",
+            ],
+            rows,
+            pd.DataFrame(data),
+            status,
+        ),
+    ]
+    return Section("verification", "Time-domain verification of flagged resonances", blocks)
+
+
 def engine(result) -> Section:
     """Engine torque over the cycle and its harmonics (the paper's Fig. 2)."""
     v = result.variants[0]
@@ -729,6 +796,8 @@ def build_report(result, command: str = "") -> Report:
         builders.append(linear_orders)
     if first.hb:
         builders.append(harmonic_balance)
+    if any(v.verifications for v in result.variants):
+        builders.append(verification)
     if first.engine is not None:
         builders.append(engine)
     sections = []

@@ -35,8 +35,14 @@ def overlay(ov, ax=None):
     ax = axis(ax)
     plot = ax.semilogy if ov.log else ax.plot
     test_style = {"color": "k", "lw": 1.0}
-    if ov.x_label.startswith("angle"):
-        test_style = {"color": "k", "ls": "none", "marker": ".", "ms": 1.5}
+    if ov.x_label.startswith("angle"):  # a measured curve as points, rasterized when dense
+        test_style = {
+            "color": "k",
+            "ls": "none",
+            "marker": ".",
+            "ms": 1.5,
+            "rasterized": ov.x_test.size > 500,
+        }
     plot(ov.x_test * ov.x_scale, ov.y_test * ov.y_scale, label="test", **test_style)
     plot(ov.x_model * ov.x_scale, ov.y_model * ov.y_scale, color="C3", lw=1.2, label="model")
     ax.set_xlabel(ov.x_label)
@@ -51,7 +57,15 @@ def isolator_fit(fit, ax=None):
     """Measured torsion curve and the identified law of an :class:`IsolatorFit`; return the axis."""
     ax = axis(ax)
     deg = 180 / math.pi
-    ax.plot(fit.angle * deg, fit.torque, ".", ms=1.5, color="k", label="test")
+    ax.plot(
+        fit.angle * deg,
+        fit.torque,
+        ".",
+        ms=1.5,
+        color="k",
+        label="test",
+        rasterized=fit.angle.size > 500,
+    )
     order = np.arange(fit.angle.size)
     ax.plot(fit.angle[order] * deg, fit.predicted[order], color="C3", lw=1.0, label="identified")
     for s in fit.stages:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -88,8 +87,9 @@ def run_report(args) -> int:
     with threadpool_limits(1):
         result = run_study(study, folder, workers=args.workers, progress=say)
         t1 = time.perf_counter()
-        command = "torsionkit report " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [])
-        report = build_report(result, command=command.strip())
+        # the inputs only (the output folder does not change the content)
+        command = f"torsionkit report {args.study} --workers {args.workers}"
+        report = build_report(result, command=command)
         t2 = time.perf_counter()
         summary = study_summary(result)
         seconds = write_report(report, Path(args.output), summary)

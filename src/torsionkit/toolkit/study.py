@@ -156,6 +156,7 @@ class Study(_Strict):
     engine_load: float = Field(default=0.5, ge=0.0, le=1.0)
     mounts: Literal["fixed", "flexible"] | None = None
     flag_amplification: float = Field(default=3.0, gt=0.0)
+    verify_flagged: bool = True
     variant: tuple[Variant, ...] = Field(min_length=1)
     maneuver: tuple[ManeuverSpec, ...] = ()
     harmonic_balance: tuple[HarmonicBalanceSpec, ...] = ()

@@ -81,6 +81,8 @@ class VariantResult:
         Engine steady state at the study's engine speed and load (torque trace, harmonics).
     hb : dict
         Operating point → HBResult.
+    verifications : list
+        :class:`~torsionkit.nonlinear.verification.Verification` of each flagged crossing.
     simulations : dict
         Maneuver name → SimulationResult.
     rattle : dict
@@ -104,6 +106,7 @@ class VariantResult:
     orders: dict = field(default_factory=dict)
     engine: object = None
     hb: dict = field(default_factory=dict)
+    verifications: list = field(default_factory=list)
     simulations: dict = field(default_factory=dict)
     rattle: dict = field(default_factory=dict)
     validations: list = field(default_factory=list)
@@ -174,6 +177,36 @@ def _hb_job(model_ref: str, op: str, harmonics: int, points: int, stability: boo
     hb = DrivetrainHB(read_model(model_ref), operating_point(op), harmonics=harmonics)
     result = hb.sweep(lo, hi, points=points, stability=stability)
     return result, time.perf_counter() - t0
+
+
+def _verify_job(model_ref: str, op: str, speed: float, order: float):
+    """Worker: time-domain verification of one flagged point (top level: picklable)."""
+    from torsionkit.nonlinear.verification import verify_point
+    from torsionkit.toolkit.modelfile import read_model
+
+    t0 = time.perf_counter()
+    return verify_point(read_model(model_ref), op, speed, order), time.perf_counter() - t0
+
+
+def flagged_points(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float, float]]:
+    """(operating point, speed [rad/s], order) to verify per flagged crossing.
+
+    A crossing in gear g under drive (coast) is verified at the study's operating point in gear
+    g with positive (negative) engine torque; crossings without one are not verified.
+    """
+    from torsionkit.linear import operating_point
+
+    out = []
+    for r in flagged.itertuples():
+        for name in study.operating_points:
+            point = operating_point(name)
+            sign = 1 if r.condition == "drive" else -1
+            if str(point.gear) == str(r.gear) and point.engine_torque * sign > 0:
+                key = (name, float(r.rpm) * RPM, float(r.order))
+                if key not in out:
+                    out.append(key)
+                break
+    return out
 
 
 def excited_orders(model, top: float = 12.0) -> np.ndarray:
@@ -288,6 +321,13 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             base = resolve_model_path(resolve(r.variant.model, folder)).parent
             _linear(study, r, base, say)
             _engine(study, r, folder, say)
+            if study.verify_flagged:
+                ref = resolve(r.variant.model, folder)
+                for op, speed, order in flagged_points(study, r.flagged):
+                    key = (r.variant.name, "verify", (op, speed, order))
+                    jobs[key] = (_verify_job, (ref, op, speed, order))
+                    if pool:
+                        futures[key] = pool.submit(_verify_job, ref, op, speed, order)
         for key, (fn, args) in jobs.items():
             name, what, which = key
             r = next(x for x in results if x.variant.name == name)
@@ -295,6 +335,12 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             if what == "hb":
                 r.hb[which], wall = out
                 r.timings[f"harmonic balance {which}"] = wall
+            elif what == "verify":
+                verification, wall = out
+                r.verifications.append(verification)
+                r.timings["time-domain verification"] = (
+                    r.timings.get("time-domain verification", 0.0) + wall
+                )
             else:
                 r.simulations[which], r.rattle[which], wall = out
                 r.timings[f"simulate {which}"] = wall

@@ -1,0 +1,274 @@
+"""Design-review reports: study files, HTML in headless Chromium, PDF pages and text, escaping."""
+
+import html as html_lib
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torsionkit.errors import ModelError
+
+STUDIES = Path(__file__).parent / "data" / "studies"
+ARTIFACTS = Path(__file__).parents[1] / "test-artifacts"
+NASTY = "<script>alert(1)</script>"
+
+
+def _study_with_a_nasty_name(folder: Path) -> Path:
+    """Write the fast study with its second variant's model renamed to a script tag."""
+    from torsionkit.datasets import BUNDLED
+
+    text = BUNDLED["compact-fwd-modified"].file.read_text(encoding="utf-8")
+    text = re.sub(r'^name = ".*"$', f'name = "{NASTY}"', text, count=1, flags=re.M)
+    (folder / "nasty.toml").write_text(text, encoding="utf-8")
+    study = (STUDIES / "fast-study.toml").read_text(encoding="utf-8")
+    study = study.replace('model = "compact-fwd-modified"', 'model = "nasty.toml"')
+    path = folder / "study.toml"
+    path.write_text(study, encoding="utf-8")
+    return path
+
+
+def _report(study: Path, out: Path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "torsionkit", "report", str(study), "-o", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("report")
+    study = _study_with_a_nasty_name(folder)
+    proc = _report(study, folder / "out")
+    return study, folder / "out", proc
+
+
+EXPECTED_SECTIONS = [
+    "verdict",
+    "model",
+    "operating-points",
+    "modes",
+    "campbell",
+    "frequency-response",
+    "linear-orders",
+    "harmonic-balance",
+    "verification",
+    "engine",
+    "coasting-coast-idle-3",
+    "isolator",
+    "rattle",
+    "validation",
+    "reproducibility",
+]
+
+
+def test_report_folder_and_sections(built):
+    _, out, proc = built
+    assert {p.name for p in out.iterdir()} >= {
+        "report.html",
+        "report.pdf",
+        "figures",
+        "data",
+        "summary.json",
+        "timings.json",
+    }
+    page = (out / "report.html").read_text(encoding="utf-8")
+    for section in EXPECTED_SECTIONS:
+        assert f'<section id="{section}"' in page
+    # self-contained: no external resources
+    assert not re.search(r'(src|href)="(https?:)?//', page)
+    assert "<img" not in page  # figures are inline SVG
+    assert page.count("<svg") == len(list((out / "figures").glob("*.svg")))
+    # every figure and table has its data
+    assert len(list((out / "data").glob("figure-*.csv"))) >= 10
+    assert len(list((out / "data").glob("table-*.csv"))) >= 8
+    assert "time per section" not in proc.stdout  # --quiet
+
+
+def test_user_strings_are_escaped_in_html_and_intact_in_pdf(built):
+    from pypdf import PdfReader
+
+    _, out, _ = built
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert NASTY not in page
+    assert html_lib.escape(NASTY) in page
+    text = "".join(p.extract_text() for p in PdfReader(out / "report.pdf").pages)
+    assert NASTY in text.replace("\n", "")
+
+
+def test_summary_holds_verdicts_and_flagged_list(built):
+    import json
+
+    _, out, _ = built
+    summary = json.loads((out / "summary.json").read_text())
+    assert [v["name"] for v in summary["variants"]] == ["original", "modified"]
+    for v in summary["variants"]:
+        assert {t["name"] for t in v["targets"]} == {
+            "order-2 input-shaft speed in drive",
+            "rattle of the 2nd-gear mesh",
+        }
+        assert all(f["why"] for f in v["flagged"])
+    # the drive-3 isolator mode (73 Hz) meets order 2 at 2190 rpm: flagged in both designs
+    rpm = [f["rpm"] for f in summary["variants"][0]["flagged"] if f["order"] == 2.0]
+    assert any(abs(r - 2190) < 20 for r in rpm)
+
+
+def test_pdf_pages_are_not_blank_and_hold_the_key_numbers(built, tmp_path):
+    from pypdf import PdfReader
+
+    _, out, _ = built
+    if shutil.which("pdftoppm") is None:
+        pytest.skip("pdftoppm (poppler-utils) is not installed: make test installs it")
+    reader = PdfReader(out / "report.pdf")
+    pages = len(reader.pages)
+    assert pages >= 5
+    subprocess.run(
+        ["pdftoppm", "-r", "30", "-png", str(out / "report.pdf"), str(tmp_path / "page")],
+        check=True,
+    )
+    images = sorted(tmp_path.glob("page-*.png"))
+    assert len(images) == pages
+    import matplotlib.image as mpimg
+
+    for image in images:
+        pixels = mpimg.imread(image)[..., :3]
+        ink = np.mean(pixels < 0.9)  # share of non-white pixels
+        assert ink > 0.005, f"{image.name} is blank"
+    text = "".join(p.extract_text() for p in reader.pages)
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())
+    for v in summary["variants"]:
+        for t in v["targets"]:
+            assert t["where"].split(" (")[0] in text  # e.g. the speed of the largest amplitude
+        for f in v["flagged"]:
+            assert f"{f['rpm']:.0f}" in text
+    assert "Verdict" in text
+    assert "Reproducibility" in text
+
+
+def test_html_in_headless_chromium(built):
+    chromium = shutil.which("chromium")
+    if chromium is None:
+        pytest.skip("chromium is not installed: make test installs Debian's chromium")
+    from playwright.sync_api import sync_playwright
+
+    _, out, _ = built
+    errors = []
+    ARTIFACTS.mkdir(exist_ok=True)
+    with sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=chromium,
+            args=[
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-quic",
+                "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+            ],
+        )
+        page = browser.new_page(viewport={"width": 1200, "height": 1600})
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.on("requestfailed", lambda r: errors.append(f"request failed: {r.url}"))
+        page.goto((out / "report.html").as_uri())
+        page.wait_for_load_state("load")
+        broken = page.evaluate(
+            "Array.from(document.images).filter(i => !i.complete || i.naturalWidth === 0).length"
+        )
+        sections = page.evaluate("Array.from(document.querySelectorAll('section')).map(s => s.id)")
+        empty_svgs = page.evaluate(
+            "Array.from(document.querySelectorAll('figure svg'))"
+            ".filter(s => s.getBoundingClientRect().height < 20).length"
+        )
+        alerted = page.evaluate("typeof window.alerted === 'undefined'")
+        page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=False)
+        browser.close()
+    assert errors == []
+    assert broken == 0
+    assert empty_svgs == 0
+    assert alerted
+    for section in EXPECTED_SECTIONS:
+        assert section in sections
+    assert (ARTIFACTS / "report.png").stat().st_size > 10_000
+
+
+def test_reports_are_deterministic(built, tmp_path):
+    study, out, _ = built
+    again = tmp_path / "again"
+    _report(study, again)
+    for path in sorted((out / "data").iterdir()):
+        assert path.read_bytes() == (again / "data" / path.name).read_bytes(), path.name
+    assert (out / "summary.json").read_bytes() == (again / "summary.json").read_bytes()
+    for path in sorted((out / "figures").iterdir()):
+        assert path.read_bytes() == (again / "figures" / path.name).read_bytes(), path.name
+    assert (out / "report.html").read_bytes() == (again / "report.html").read_bytes()
+
+
+BAD_STUDIES = {
+    "unknown field": ("speed_rang = ['800 rpm', '4000 rpm']\n", "speed_rang", "unknown field"),
+    "no variant": (None, "variant", "Field required"),
+    "unknown model": ("MODEL:does-not-exist", "variant[0] > model", "cannot be read"),
+    "unknown maneuver": ("[[maneuver]]\nname = 'no-such-maneuver'\n", "maneuver", "no-such"),
+    "unknown element": (
+        "[[target]]\nname = 'x'\nmetric = 'rattle_index'\nmaneuver = 'coast-idle-3'\n"
+        "element = 'gear9.mesh'\nmaximum = '1 W'\n",
+        "target[0] > element",
+        "gear9.mesh",
+    ),
+    "wrong unit": (
+        "[[target]]\nname = 'x'\nmetric = 'rattle_index'\nmaneuver = 'coast-idle-3'\n"
+        "element = 'gear2.mesh'\nmaximum = '1 kg'\n",
+        "target[0] > maximum",
+        "not a power",
+    ),
+    "empty range": ("speed_range = ['3000 rpm', '1000 rpm']\n", "speed_range", "increasing"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_STUDIES))
+def test_bad_study_files_are_refused_before_computing(tmp_path, case):
+    from torsionkit.toolkit.study import read_study
+
+    extra, where, what = BAD_STUDIES[case]
+    base = 'name = "bad"\n'
+    variant = '[[variant]]\nname = "a"\nmodel = "compact-fwd"\n'
+    if extra is None:
+        text = base
+    elif extra.startswith("MODEL:"):
+        text = base + variant.replace("compact-fwd", extra.removeprefix("MODEL:"))
+    elif extra.startswith("["):
+        text = base + variant + extra
+    else:
+        text = base + extra + variant
+    path = tmp_path / "study.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ModelError) as info:
+        read_study(path)
+    message = str(info.value)
+    assert str(path) in message
+    assert where in message
+    assert what in message
+
+
+def test_bad_study_at_the_command_line(tmp_path):
+    path = tmp_path / "study.toml"
+    path.write_text('name = "bad"\n', encoding="utf-8")
+    out = subprocess.run(
+        [sys.executable, "-m", "torsionkit", "report", str(path), "-o", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert not (tmp_path / "o").exists()  # nothing half-written
