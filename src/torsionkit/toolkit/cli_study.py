@@ -1,4 +1,4 @@
-"""Command-line verbs on study files: ``report``."""
+"""Command-line verbs on study files: ``report``, ``screen`` and ``sweep``."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ RPM = math.pi / 30
 
 
 def add_verbs(verbs) -> None:
-    """Add ``report`` to the sub-parsers ``verbs``."""
+    """Add ``report``, ``screen`` and ``sweep`` to the sub-parsers ``verbs``."""
     p = verbs.add_parser(
         "report",
         help="run a study and write its design-review report (HTML and PDF)",
@@ -26,6 +26,39 @@ def add_verbs(verbs) -> None:
     p.add_argument("--workers", type=int, default=2, help="processes for the slow analyses")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(run=run_report)
+
+    p = verbs.add_parser(
+        "screen",
+        help="screen a study's designs: linear → flagged → harmonic balance → time domain → "
+        "rattle → verdict → report",
+        description="The main job: every variant over the study's operating grid and maneuvers; "
+        "writes the report and summary.json (verdict per variant and target, flagged list).",
+        epilog="example: torsionkit screen compact-fwd-study -o out/screen",
+    )
+    p.add_argument("study", help="study file (TOML) or bundled study name")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--workers", type=int, default=2, help="processes for the slow analyses")
+    p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.set_defaults(run=run_report)
+
+    p = verbs.add_parser(
+        "sweep",
+        help="sweep or design of experiments over a variant's parameters (checkpointed)",
+        description="Run the study's [sweep]: every case screened linearly and by harmonic "
+        "balance at the sweep's points. Each finished case is checkpointed in OUT/cases/; "
+        "rerunning the same command resumes. Writes results.parquet/.csv, sensitivity.csv "
+        "and sweep.json.",
+        epilog="example: torsionkit sweep compact-fwd-study --samples 200 -o out/sweep",
+    )
+    p.add_argument("study", help="study file (TOML) or bundled study name")
+    p.add_argument("-o", "--output", required=True, help="output folder (resumed if it exists)")
+    p.add_argument("--samples", type=int, help="cases (lhs, monte-carlo); default the study's")
+    p.add_argument("--workers", type=int, default=2, help="worker processes")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--dask", choices=["local"], help="run on a dask LocalCluster")
+    group.add_argument("--scheduler", help="run on a dask scheduler, e.g. tcp://HOST:8786")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=run_sweep_cli)
 
 
 def study_summary(result) -> dict:
@@ -118,4 +151,81 @@ def run_report(args) -> int:
         f"PDF {seconds['pdf']:.1f} s; total {total:.1f} s"
     )
     print(f"written: {args.output}/report.html, report.pdf, figures/, data/, summary.json")
+    return EXIT_OK
+
+
+def run_sweep_cli(args) -> int:
+    """Run ``torsionkit sweep``."""
+    from threadpoolctl import threadpool_limits
+
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.toolkit import sweep as sw
+    from torsionkit.toolkit.study import read_study, resolve
+
+    if args.workers < 1:
+        raise ConfigurationError(f"--workers must be ≥ 1 (got {args.workers})")
+    if args.samples is not None and args.samples < 1:
+        raise ConfigurationError(f"--samples must be ≥ 1 (got {args.samples})")
+    study, folder = read_study(args.study)
+    if study.sweep is None:
+        raise ConfigurationError(f"{args.study}: the study has no [sweep] table")
+    spec_sweep = study.sweep
+    base = study.variant_named(spec_sweep.base)
+    table = sw.design(spec_sweep, args.samples)
+    units = sw.units_of(spec_sweep)
+    points = tuple(
+        (f"{p.op}@{p.speed / RPM:.0f}rpm/o{p.order:g}", p.op, p.speed, p.order, p.output)
+        for p in spec_sweep.point
+    )
+    spec = sw.CaseSpec(resolve(base.model, folder), points, spec_sweep.harmonics, study.mounts)
+    executor = "dask-local" if args.dask == "local" else "process"
+    t0 = time.perf_counter()
+    try:
+        with threadpool_limits(1):
+            results = sw.run_sweep(
+                spec,
+                table,
+                units,
+                dict(base.overrides),
+                Path(args.output),
+                workers=args.workers,
+                executor=executor,
+                scheduler=args.scheduler,
+                progress=not args.no_progress,
+            )
+    except ValueError as exc:
+        raise ConfigurationError(str(exc)) from None
+    wall = time.perf_counter() - t0
+    parameters = list(table.columns)
+    sens = sw.sensitivity(results, parameters)
+    failed = results[results["error"] != ""]
+    meta = {
+        "study": study.name,
+        "base": base.name,
+        "method": spec_sweep.method,
+        "seed": spec_sweep.seed,
+        "cases": len(results),
+        "failed": len(failed),
+        "failures": [{"case": int(i), "error": str(r["error"])} for i, r in failed.iterrows()],
+        "parameters": {p: units[p] for p in parameters},
+        "points": [[p[0], p[1], p[2] / RPM, p[3], p[4]] for p in points],
+        "wall_time_s": wall,
+        "workers": args.workers,
+        "executor": args.scheduler or executor,
+    }
+    sw.write_results(Path(args.output), results, sens, meta)
+    print(
+        f"{study.name}: {len(results)} cases of {base.name} ({spec_sweep.method}), "
+        f"{len(failed)} failed, {wall:.1f} s"
+    )
+    for metric in [c for c in results.columns if c.endswith("hb_rad_s")]:
+        values = results[metric][results["error"] == ""] / RPM
+        if len(values):
+            print(f"  {metric:<40} {values.min():.4g} .. {values.max():.4g} rpm (0-peak)")
+    if not sens.empty:
+        top = sens.reindex(sens["src"].abs().sort_values(ascending=False).index).head(6)
+        print("  strongest sensitivities (standardized regression coefficient, Spearman):")
+        for r in top.itertuples():
+            print(f"    {r.metric:<40} ← {r.parameter}: {r.src:+.3f}, {r.spearman:+.3f}")
+    print(f"written: {args.output}/results.parquet, results.csv, sensitivity.csv, sweep.json")
     return EXIT_OK

@@ -63,11 +63,26 @@ class _Strict(BaseModel):
 
 
 class Variant(_Strict):
-    """A design variant: a model (file or bundled name) with a label."""
+    """A design variant: a model (file or bundled name), optionally with parameter overrides.
+
+    ``overrides`` maps paths such as ``isolator.stage[2].engage_coast`` to SI numbers or unit
+    strings (see :mod:`torsionkit.toolkit.overrides`).
+    """
 
     name: str = Field(min_length=1)
     model: str = Field(min_length=1)
     description: str = ""
+    overrides: dict[str, float | str] = Field(default_factory=dict)
+
+
+def load_variant(model_ref: str, overrides: dict | None = None, name: str = ""):
+    """Read a variant's model: the file or bundled name with its overrides applied."""
+    from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.overrides import apply_overrides
+
+    if not overrides:
+        return read_model(model_ref)
+    return apply_overrides(model_ref, dict(overrides), source=f"variant {name or model_ref!r}")
 
 
 class ManeuverSpec(_Strict):
@@ -143,6 +158,44 @@ class Target(_Strict):
         return units.to_si(self.maximum, kind)
 
 
+class SweepParameter(_Strict):
+    """A swept parameter: an override path between ``low`` and ``high`` (one unit)."""
+
+    path: str = Field(min_length=3)
+    low: float | str
+    high: float | str
+    levels: int = Field(default=3, ge=2, le=1000)
+
+
+class SweepPoint(_Strict):
+    """An evaluation point of every sweep case: operating point, engine speed, order, output."""
+
+    op: str
+    speed: float | str
+    order: float = Field(default=2.0, gt=0.0)
+    output: str = "input_shaft"
+
+    @field_validator("speed")
+    @classmethod
+    def _speed(cls, value):
+        speed = units.to_si(value, "angular speed")
+        if not speed > 0:
+            raise ValueError(f"speed must be positive (got {value!r})")
+        return speed
+
+
+class Sweep(_Strict):
+    """A sweep or design of experiments over the parameters of one variant."""
+
+    base: str
+    method: Literal["grid", "lhs", "monte-carlo"] = "lhs"
+    samples: int = Field(default=50, ge=1, le=1_000_000)
+    seed: int = 0
+    harmonics: int = Field(default=16, ge=1, le=128)
+    parameter: tuple[SweepParameter, ...] = Field(min_length=1)
+    point: tuple[SweepPoint, ...] = Field(min_length=1)
+
+
 class Study(_Strict):
     """A study file's content (see the module docstring)."""
 
@@ -162,6 +215,7 @@ class Study(_Strict):
     harmonic_balance: tuple[HarmonicBalanceSpec, ...] = ()
     validation: tuple[ValidationSpec, ...] = ()
     target: tuple[Target, ...] = ()
+    sweep: Sweep | None = None
 
     @field_validator("speed_range")
     @classmethod
@@ -188,6 +242,10 @@ class Study(_Strict):
         for v in self.validation:
             if v.variant not in names:
                 raise ValueError(f"validation names variant {v.variant!r}; variants: {names}")
+        if self.sweep is not None and self.sweep.base not in names:
+            raise ValueError(f"sweep base {self.sweep.base!r} is not a variant; variants: {names}")
+        if not self.operating_points:
+            raise ValueError("the operating grid is empty: give at least one operating point")
         return self
 
     def variant_named(self, name: str) -> Variant:
@@ -244,19 +302,16 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
     from torsionkit.linear.operating_point import operating_point
     from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
     from torsionkit.toolkit.assembly import assemble
-    from torsionkit.toolkit.modelfile import read_model
 
     problems: list[Problem] = []
     models = {}
     for k, v in enumerate(study.variant):
         try:
-            models[v.name] = read_model(resolve(v.model, folder))
+            models[v.name] = load_variant(resolve(v.model, folder), v.overrides, v.name)
         except ModelError as exc:
-            problems.append(
-                Problem(
-                    f"variant[{k}] > model", f"cannot be read: {exc.problems[0].format()}", v.model
-                )
-            )
+            where = f"variant[{k}] > " + ("overrides" if v.overrides else "model")
+            for p in exc.problems:
+                problems.append(Problem(where, f"cannot be read: {p.format()}", v.model))
     points = set(study.operating_points) | {h.op for h in study.harmonic_balance}
     points |= {t.op for t in study.target if t.op}
     for name in sorted(points):
@@ -278,6 +333,8 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
 
             if key not in Tolerances.__dataclass_fields__:
                 problems.append(Problem(f"validation[{k}] > tolerances", "unknown tolerance", key))
+    if study.sweep is not None:
+        problems += _check_sweep(study, folder)
     for k, t in enumerate(study.target):
         try:
             t.limit()
@@ -310,4 +367,59 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
                     problems.append(
                         Problem(f"target[{k}] > element", f"variant {name!r}: {exc}", t.element)
                     )
+    return problems
+
+
+def _check_sweep(study: Study, folder: Path) -> list[Problem]:
+    """Check the sweep: parameters apply to the base model, points and outputs exist."""
+    from torsionkit.linear.operating_point import operating_point
+    from torsionkit.toolkit.sweep import _number_unit
+
+    problems = []
+    sweep = study.sweep
+    base = study.variant_named(sweep.base)
+    for k, p in enumerate(sweep.parameter):
+        try:
+            lo, unit_lo = _number_unit(p.low)
+            hi, unit_hi = _number_unit(p.high)
+        except ValueError as exc:
+            problems.append(Problem(f"sweep > parameter[{k}]", str(exc), p.low))
+            continue
+        if unit_lo != unit_hi:
+            problems.append(
+                Problem(f"sweep > parameter[{k}]", "low and high need the same unit", p.high)
+            )
+            continue
+        for value in {lo, hi}:
+            overrides = dict(base.overrides) | {p.path: f"{value!r} {unit_lo}".strip()}
+            try:
+                load_variant(resolve(base.model, folder), overrides, base.name)
+            except ModelError as exc:
+                for q in exc.problems:
+                    problems.append(
+                        Problem(f"sweep > parameter[{k}] > {p.path}", q.format(), value)
+                    )
+                break
+    model = None
+    try:
+        model = load_variant(resolve(base.model, folder), base.overrides, base.name)
+    except ModelError:
+        return problems
+    for k, pt in enumerate(sweep.point):
+        try:
+            point = operating_point(pt.op)
+        except Exception as exc:
+            problems.append(Problem(f"sweep > point[{k}] > op", str(exc), pt.op))
+            continue
+        from torsionkit.toolkit.assembly import assemble
+
+        dt = assemble(model, point.gear, study.mounts)
+        if pt.output not in dt.dof_names:
+            problems.append(
+                Problem(
+                    f"sweep > point[{k}] > output",
+                    f"no DOF {pt.output!r}; DOFs: {list(dt.dof_names)}",
+                    pt.output,
+                )
+            )
     return problems

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from torsionkit.toolkit.study import Study, Target, Variant, resolve
+from torsionkit.toolkit.study import Study, Target, Variant, load_variant, resolve
 
 RPM = math.pi / 30
 
@@ -152,40 +152,42 @@ def _timed(timings: dict, key: str):
     return _T()
 
 
-def _simulate_job(model_ref: str, maneuver_ref: str, duration, mounts):
+def _job_model(variant: Variant, folder: Path) -> tuple:
+    """How a worker reads a variant's model: (reference, overrides, name)."""
+    return (resolve(variant.model, folder), dict(variant.overrides), variant.name)
+
+
+def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts):
     """Worker: simulate one variant through one maneuver (top level: picklable)."""
     from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
     from torsionkit.nonlinear.rattle import rattle_summary
     from torsionkit.nonlinear.simulate import simulate
-    from torsionkit.toolkit.modelfile import read_model
 
     man = get_maneuver(maneuver_ref)
     if duration is not None:
         man = dataclasses.replace(man, duration=min(duration, man.duration))
     t0 = time.perf_counter()
-    result = simulate(read_model(model_ref), man)
+    result = simulate(load_variant(*model_ref), man)
     return result, rattle_summary(result, man), time.perf_counter() - t0
 
 
-def _hb_job(model_ref: str, op: str, harmonics: int, points: int, stability: bool, lo, hi):
+def _hb_job(model_ref: tuple, op: str, harmonics: int, points: int, stability: bool, lo, hi):
     """Worker: one harmonic-balance sweep of one variant (top level: picklable)."""
     from torsionkit.linear import operating_point
     from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
-    from torsionkit.toolkit.modelfile import read_model
 
     t0 = time.perf_counter()
-    hb = DrivetrainHB(read_model(model_ref), operating_point(op), harmonics=harmonics)
+    hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
     result = hb.sweep(lo, hi, points=points, stability=stability)
     return result, time.perf_counter() - t0
 
 
-def _verify_job(model_ref: str, op: str, speed: float, order: float):
+def _verify_job(model_ref: tuple, op: str, speed: float, order: float):
     """Worker: time-domain verification of one flagged point (top level: picklable)."""
     from torsionkit.nonlinear.verification import verify_point
-    from torsionkit.toolkit.modelfile import read_model
 
     t0 = time.perf_counter()
-    return verify_point(read_model(model_ref), op, speed, order), time.perf_counter() - t0
+    return verify_point(load_variant(*model_ref), op, speed, order), time.perf_counter() - t0
 
 
 def flagged_points(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float, float]]:
@@ -296,18 +298,18 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     from torsionkit.datasets.bundled_tests import resolve_test_data
     from torsionkit.datasets.readers import read_test_data
     from torsionkit.datasets.validation import Tolerances, validate
-    from torsionkit.toolkit.modelfile import read_model, resolve_model_path
+    from torsionkit.toolkit.modelfile import resolve_model_path
 
     say = progress or (lambda text: None)
     start = time.perf_counter()
     results = []
     for v in study.variant:
         ref = resolve(v.model, folder)
-        results.append(VariantResult(v, read_model(ref)))
+        results.append(VariantResult(v, load_variant(ref, v.overrides, v.name)))
     lo, hi = study.speed_range
     jobs: dict[tuple, tuple] = {}
     for r in results:  # the slow analyses, longest first, as jobs
-        ref = resolve(r.variant.model, folder)
+        ref = _job_model(r.variant, folder)
         for h in study.harmonic_balance:
             args = (ref, h.op, h.harmonics, h.points, h.stability, lo, hi)
             jobs[(r.variant.name, "hb", h.op)] = (_hb_job, args)
@@ -322,7 +324,7 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             _linear(study, r, base, say)
             _engine(study, r, folder, say)
             if study.verify_flagged:
-                ref = resolve(r.variant.model, folder)
+                ref = _job_model(r.variant, folder)
                 for op, speed, order in flagged_points(study, r.flagged):
                     key = (r.variant.name, "verify", (op, speed, order))
                     jobs[key] = (_verify_job, (ref, op, speed, order))

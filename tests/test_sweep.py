@@ -1,0 +1,185 @@
+"""Sweeps and designs of experiments: designs, resume, dask, failures, sensitivity."""
+
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from torsionkit.errors import ModelError
+from torsionkit.toolkit import sweep as sw
+from torsionkit.toolkit.study import read_study
+
+FAST = Path(__file__).parent / "data" / "studies" / "fast-study.toml"
+RPM = math.pi / 30
+
+
+def _spec(study, folder):
+    from torsionkit.toolkit.study import resolve
+
+    base = study.variant_named(study.sweep.base)
+    points = tuple(
+        (f"{p.op}@{p.speed / RPM:.0f}rpm/o{p.order:g}", p.op, p.speed, p.order, p.output)
+        for p in study.sweep.point
+    )
+    return (
+        sw.CaseSpec(resolve(base.model, folder), points, study.sweep.harmonics),
+        dict(base.overrides),
+    )
+
+
+def test_designs_are_seeded_and_cover_the_ranges():
+    study, _ = read_study(FAST)
+    lhs = sw.design(study.sweep, 8)
+    assert lhs.shape == (8, 2)
+    pd.testing.assert_frame_equal(lhs, sw.design(study.sweep, 8))  # the seed fixes it
+    # Latin hypercube: one sample in each of the 8 equal strata of every parameter
+    for p in study.sweep.parameter:
+        lo, _ = sw._number_unit(p.low)
+        hi, _ = sw._number_unit(p.high)
+        strata = np.floor((lhs[p.path] - lo) / (hi - lo) * 8).astype(int)
+        assert sorted(strata) == list(range(8))
+    grid = sw.design(study.sweep.model_copy(update={"method": "grid"}))
+    assert len(grid) == 3 * 3  # levels per parameter
+    mc = sw.design(study.sweep.model_copy(update={"method": "monte-carlo"}), 20)
+    assert mc.shape == (20, 2)
+
+
+def test_failing_case_is_recorded_and_the_others_go_on(tmp_path):
+    study, folder = read_study(FAST)
+    spec, base = _spec(study, folder)
+    table = pd.DataFrame(
+        {"isolator.stage[2].engage_coast": [-1.0, -5.0, -2.0]},  # -5 deg: before stage 3
+        index=pd.RangeIndex(3, name="case"),
+    )
+    results = sw.run_sweep(
+        spec,
+        table,
+        {"isolator.stage[2].engage_coast": "deg"},
+        base,
+        tmp_path,
+        workers=1,
+        progress=False,
+    )
+    assert list(results["error"] == "") == [True, False, True]
+    assert "engages before stage 2" in results.loc[1, "error"]
+    assert np.isfinite(results.loc[[0, 2], "coast-3@1973rpm/o2.hb_rad_s"]).all()
+
+
+def test_sensitivity_of_a_known_relation():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(size=(40, 2))
+    frame = pd.DataFrame(x, columns=["a", "b"])
+    frame["m"] = 3.0 * frame["a"] + 0.0 * frame["b"]
+    frame["error"] = ""
+    sens = sw.sensitivity(frame, ["a", "b"]).set_index("parameter")
+    # m depends on a alone, linearly: standardized coefficient 1 and 0, rank correlation 1
+    assert sens.loc["a", "src"] == pytest.approx(1.0, abs=1e-12)
+    assert sens.loc["b", "src"] == pytest.approx(0.0, abs=1e-12)
+    assert sens.loc["a", "spearman"] == pytest.approx(1.0, abs=1e-12)
+
+
+def _sweep_cmd(out, *extra):
+    return [
+        sys.executable,
+        "-m",
+        "torsionkit",
+        "sweep",
+        str(FAST),
+        "-o",
+        str(out),
+        "--no-progress",
+        *extra,
+    ]
+
+
+def _results(out):
+    frame = pd.read_csv(out / "results.csv", index_col="case")
+    return frame.drop(columns=["seconds"])
+
+
+def test_killed_sweep_resumes_without_recomputing(tmp_path):
+    whole = tmp_path / "whole"
+    subprocess.run(_sweep_cmd(whole, "--workers", "1"), check=True, capture_output=True)
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(
+        _sweep_cmd(killed, "--workers", "1"), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((killed / "cases").glob("*.parquet"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = {p.name: p.stat().st_mtime_ns for p in (killed / "cases").glob("*.parquet")}
+    assert 2 <= len(done) < 6  # killed mid-way
+    assert not (killed / "results.csv").exists()
+    subprocess.run(_sweep_cmd(killed, "--workers", "1"), check=True, capture_output=True)
+    after = {p.name: p.stat().st_mtime_ns for p in (killed / "cases").glob("*.parquet")}
+    assert len(after) == 6
+    for name, mtime in done.items():
+        assert after[name] == mtime  # finished cases were not recomputed
+    pd.testing.assert_frame_equal(_results(killed), _results(whole))
+
+
+def test_dask_local_cluster_gives_the_process_pool_results(tmp_path):
+    pool, dask = tmp_path / "pool", tmp_path / "dask"
+    subprocess.run(_sweep_cmd(pool, "--workers", "2"), check=True, capture_output=True)
+    out = subprocess.run(
+        _sweep_cmd(dask, "--workers", "2", "--dask", "local"),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    pd.testing.assert_frame_equal(_results(pool), _results(dask))
+    import json
+
+    meta = json.loads((dask / "sweep.json").read_text())
+    assert meta["executor"] == "dask-local"
+    assert meta["cases"] == 6
+    assert meta["failed"] == 0
+
+
+BAD = {
+    "unknown parameter": (
+        "[sweep]\nbase = 'a'\n[[sweep.parameter]]\npath = 'isolator.stage[2].engage_cost'\n"
+        "low = '-3 deg'\nhigh = '-1 deg'\n[[sweep.point]]\nop = 'coast-3'\nspeed = '1500 rpm'\n",
+        "sweep > parameter[0]",
+        "engage_cost",
+    ),
+    "unknown signal": (
+        "[[target]]\nname = 't'\nmetric = 'order_amplitude'\noutput = 'input_shaft.sped'\n"
+        "order = 2\nop = 'drive-3'\nmaximum = '1 rpm'\n",
+        "target[0] > output",
+        "input_shaft.sped",
+    ),
+    "empty operating grid": ("operating_points = []\n", "study", "operating grid is empty"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_studies_fail_before_any_computation(tmp_path, case):
+    extra, where, what = BAD[case]
+    variant = '[[variant]]\nname = "a"\nmodel = "compact-fwd"\n'
+    text = 'name = "bad"\n' + (extra + variant if not extra.startswith("[") else variant + extra)
+    path = tmp_path / "study.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ModelError) as info:
+        read_study(path)
+    message = str(info.value)
+    assert where in message
+    assert what in message
+    out = subprocess.run(
+        [sys.executable, "-m", "torsionkit", "sweep", str(path), "-o", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert not (tmp_path / "o").exists()
