@@ -33,7 +33,7 @@ demo: $(STAMP) system-deps
 	$(BIN)/torsionkit hb compact-fwd --op drive-3 --rpm 1000:4000 --harmonics 32 --points 100 -o out/hb-drive-3.csv
 	$(BIN)/torsionkit validate compact-fwd --test compact-fwd-runup-3 -o out/validation-runup-3
 	$(BIN)/torsionkit identify-isolator compact-fwd-torsion-curve -o out/identified-isolator.toml
-	$(BIN)/torsionkit report compact-fwd-study -o out/report
+	$(BIN)/torsionkit screen compact-fwd-study -o out/screen
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

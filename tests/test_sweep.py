@@ -183,3 +183,41 @@ def test_bad_studies_fail_before_any_computation(tmp_path, case):
     assert out.returncode == 2
     assert "Traceback" not in out.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_bundled_study_end_to_end_with_fast_settings(tmp_path):
+    import json
+
+    out = tmp_path / "screen"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "torsionkit",
+            "screen",
+            "compact-fwd-study",
+            "--fast",
+            "-o",
+            str(out),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert [v["name"] for v in summary["variants"]] == ["original", "modified"]
+    for v in summary["variants"]:
+        assert len(v["targets"]) == 2
+        assert all(isinstance(t["passed"], bool) and t["where"] for t in v["targets"])
+        assert v["flagged"]
+        assert all(f["why"] for f in v["flagged"])
+        assert isinstance(v["passed"], bool)
+    assert summary["variants"][0]["validations"] == [
+        {"test": "compact-fwd-runup-3.csv.gz", "passed": True}
+    ]
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert 'id="verification"' in page
+    assert 'id="rattle"' in page
+    assert (out / "report.pdf").stat().st_size > 10_000

@@ -582,23 +582,38 @@ def maneuvers(result) -> list[Section]:
             )
         ]
         rows = []
+        runs = 1
         for v in result.variants:
             for element, summary in v.rattle.get(name, {}).items():
+                runs = summary.get("runs", 1)
                 worst = max(summary["rattle_index_by_phase"].values(), default=0.0)
+                spread = (
+                    f"{summary['rattle_index_min'] * 1e3:.3f}-"
+                    f"{summary['rattle_index_max'] * 1e3:.3f}"
+                )
                 rows.append(
                     [
                         v.variant.name,
                         element,
-                        str(summary["impacts"]),
+                        f"{summary['impacts']:.0f}",
                         f"{summary['rattle_index'] * 1e3:.3f}",
+                        spread,
                         f"{worst * 1e3:.3f}",
                     ]
                 )
+        what = f"mean of {runs} runs from different start speeds" if runs > 1 else "one run"
         blocks.append(
             Table(
                 f"rattle-{name}",
-                f"Rattle per element in {name}",
-                ["variant", "element", "impacts", "rattle index [mW]", "worst phase [mW]"],
+                f"Rattle per element in {name} ({what})",
+                [
+                    "variant",
+                    "element",
+                    "impacts",
+                    "rattle index [mW]",
+                    "range over runs [mW]",
+                    "worst phase [mW]",
+                ],
                 rows,
             )
         )

@@ -25,6 +25,11 @@ def add_verbs(verbs) -> None:
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--workers", type=int, default=2, help="processes for the slow analyses")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.add_argument(
+        "--fast",
+        action="store_true",
+        help="fast settings: 0.6 s maneuvers, one run per ensemble, 8 HB harmonics and points",
+    )
     p.set_defaults(run=run_report)
 
     p = verbs.add_parser(
@@ -39,6 +44,11 @@ def add_verbs(verbs) -> None:
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--workers", type=int, default=2, help="processes for the slow analyses")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.add_argument(
+        "--fast",
+        action="store_true",
+        help="fast settings: 0.6 s maneuvers, one run per ensemble, 8 HB harmonics and points",
+    )
     p.set_defaults(run=run_report)
 
     p = verbs.add_parser(
@@ -109,19 +119,23 @@ def run_report(args) -> int:
     from torsionkit.errors import ConfigurationError
     from torsionkit.reports.render import write_report
     from torsionkit.reports.review import build_report
-    from torsionkit.toolkit.study import read_study
+    from torsionkit.toolkit.study import fast_settings, read_study
     from torsionkit.toolkit.study_run import run_study
 
     if args.workers < 1:
         raise ConfigurationError(f"--workers must be ≥ 1 (got {args.workers})")
     t0 = time.perf_counter()
     study, folder = read_study(args.study)
+    if args.fast:
+        study = fast_settings(study)
     say = (lambda text: None) if args.quiet else (lambda text: print(f"  {text}", flush=True))
     with threadpool_limits(1):
         result = run_study(study, folder, workers=args.workers, progress=say)
         t1 = time.perf_counter()
         # the inputs only (the output folder does not change the content)
-        command = f"torsionkit report {args.study} --workers {args.workers}"
+        command = f"torsionkit {args.verb} {args.study} --workers {args.workers}" + (
+            " --fast" if args.fast else ""
+        )
         report = build_report(result, command=command)
         t2 = time.perf_counter()
         summary = study_summary(result)

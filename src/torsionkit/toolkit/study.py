@@ -86,10 +86,23 @@ def load_variant(model_ref: str, overrides: dict | None = None, name: str = ""):
 
 
 class ManeuverSpec(_Strict):
-    """A maneuver to simulate for every variant (bundled name or file); optionally shortened."""
+    """A maneuver to simulate for every variant (bundled name or file).
+
+    ``duration`` shortens it. ``start_speeds`` makes it an ensemble, one run per initial engine
+    speed: rattle is close to chaotic, so designs are compared on ensemble means.
+    """
 
     name: str = Field(min_length=1)
     duration: float | str | None = None
+    start_speeds: tuple[float | str, ...] = ()
+
+    @field_validator("start_speeds")
+    @classmethod
+    def _starts(cls, value):
+        speeds = tuple(units.to_si(v, "angular speed") for v in value)
+        if any(not x > 0 for x in speeds):
+            raise ValueError(f"start speeds must be positive (got {value!r})")
+        return speeds
 
     @field_validator("duration")
     @classmethod
@@ -251,6 +264,34 @@ class Study(_Strict):
     def variant_named(self, name: str) -> Variant:
         """Return the variant called ``name``."""
         return next(v for v in self.variant if v.name == name)
+
+
+def fast_settings(study: Study) -> Study:
+    """Return the study with fast settings (tests, previews): short runs, few points.
+
+    Maneuvers are cut to 0.6 s and their ensembles to one run; harmonic-balance sweeps to 8
+    harmonics and 8 points; linear sweeps to 15 speeds. Everything else is kept.
+    """
+    maneuvers = tuple(
+        m.model_copy(
+            update={
+                "duration": min(m.duration or 0.6, 0.6),
+                "start_speeds": m.start_speeds[:1],
+            }
+        )
+        for m in study.maneuver
+    )
+    hb = tuple(
+        h.model_copy(update={"harmonics": min(h.harmonics, 8), "points": min(h.points, 8)})
+        for h in study.harmonic_balance
+    )
+    return study.model_copy(
+        update={
+            "maneuver": maneuvers,
+            "harmonic_balance": hb,
+            "speed_points": min(study.speed_points, 15),
+        }
+    )
 
 
 def read_study(path: str | Path) -> tuple[Study, Path]:

@@ -86,7 +86,10 @@ class VariantResult:
     simulations : dict
         Maneuver name → SimulationResult.
     rattle : dict
-        Maneuver name → element → rattle summary (impacts, rattle index per phase).
+        Maneuver name → element → rattle summary (impacts, rattle index per phase), the mean
+        over the maneuver's ensemble, with ``runs`` and the ``rattle_index_min``/``_max``.
+    ensembles : dict
+        Maneuver name → the rattle summary of every run of its ensemble.
     validations : list
         ValidationResult per validation entry of this variant.
     targets : list of TargetResult
@@ -109,6 +112,7 @@ class VariantResult:
     verifications: list = field(default_factory=list)
     simulations: dict = field(default_factory=dict)
     rattle: dict = field(default_factory=dict)
+    ensembles: dict = field(default_factory=dict)
     validations: list = field(default_factory=list)
     targets: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
@@ -157,7 +161,7 @@ def _job_model(variant: Variant, folder: Path) -> tuple:
     return (resolve(variant.model, folder), dict(variant.overrides), variant.name)
 
 
-def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts):
+def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=None):
     """Worker: simulate one variant through one maneuver (top level: picklable)."""
     from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
     from torsionkit.nonlinear.rattle import rattle_summary
@@ -166,6 +170,8 @@ def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts):
     man = get_maneuver(maneuver_ref)
     if duration is not None:
         man = dataclasses.replace(man, duration=min(duration, man.duration))
+    if start is not None:
+        man = dataclasses.replace(man, initial_speed=start)
     t0 = time.perf_counter()
     result = simulate(load_variant(*model_ref), man)
     return result, rattle_summary(result, man), time.perf_counter() - t0
@@ -208,6 +214,30 @@ def flagged_points(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float
                 if key not in out:
                     out.append(key)
                 break
+    return out
+
+
+def ensemble_rattle(members: list[dict]) -> dict:
+    """Mean rattle summary over the runs of an ensemble, with the spread of the rattle index."""
+    out = {}
+    for element in members[0]:
+        rows = [m[element] for m in members if element in m]
+        phases = rows[0]["rattle_index_by_phase"]
+        index = [r["rattle_index"] for r in rows]
+        out[element] = {
+            "runs": len(rows),
+            "impacts": float(np.mean([r["impacts"] for r in rows])),
+            "duration_s": float(np.mean([r["duration_s"] for r in rows])),
+            "rattle_index": float(np.mean(index)),
+            "rattle_index_min": float(np.min(index)),
+            "rattle_index_max": float(np.max(index)),
+            "rattle_index_by_phase": {
+                p: float(np.mean([r["rattle_index_by_phase"].get(p, 0.0) for r in rows]))
+                for p in phases
+            },
+            "mean_impact_speed_rad_s": float(np.mean([r["mean_impact_speed_rad_s"] for r in rows])),
+            "equivalent_inertia_kgm2": rows[0]["equivalent_inertia_kgm2"],
+        }
     return out
 
 
@@ -314,8 +344,9 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             args = (ref, h.op, h.harmonics, h.points, h.stability, lo, hi)
             jobs[(r.variant.name, "hb", h.op)] = (_hb_job, args)
         for m in study.maneuver:
-            args = (ref, resolve(m.name, folder), m.duration, study.mounts)
-            jobs[(r.variant.name, "simulate", m.name)] = (_simulate_job, args)
+            for k, initial in enumerate(m.start_speeds or (None,)):
+                args = (ref, resolve(m.name, folder), m.duration, study.mounts, initial)
+                jobs[(r.variant.name, "simulate", (m.name, k))] = (_simulate_job, args)
     pool = ProcessPoolExecutor(workers) if workers > 1 and jobs else None
     try:
         futures = {key: pool.submit(fn, *args) for key, (fn, args) in jobs.items()} if pool else {}
@@ -344,12 +375,18 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                     r.timings.get("time-domain verification", 0.0) + wall
                 )
             else:
-                r.simulations[which], r.rattle[which], wall = out
-                r.timings[f"simulate {which}"] = wall
+                name_m, member = which
+                sim, rattle, wall = out
+                if member == 0:
+                    r.simulations[name_m] = sim
+                r.ensembles.setdefault(name_m, []).append(rattle)
+                r.timings[f"simulate {name_m}"] = r.timings.get(f"simulate {name_m}", 0.0) + wall
             say(f"{name}: {what} {which} in {wall:.1f} s")
     finally:
         if pool is not None:
             pool.shutdown()
+    for r in results:
+        r.rattle = {name: ensemble_rattle(members) for name, members in r.ensembles.items()}
     for r in results:
         for spec in study.validation:
             if spec.variant != r.variant.name:
