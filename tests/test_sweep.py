@@ -221,3 +221,23 @@ def test_bundled_study_end_to_end_with_fast_settings(tmp_path):
     assert 'id="verification"' in page
     assert 'id="rattle"' in page
     assert (out / "report.pdf").stat().st_size > 10_000
+
+
+def test_jumps_and_unstable_branches_are_listed_for_verification():
+    from types import SimpleNamespace
+
+    from torsionkit.toolkit.study_run import hb_points
+
+    speeds = np.linspace(100.0, 300.0, 21)
+    stable = [True] * 10 + [False] * 4 + [True] * 7  # one unstable run from 200 rad/s
+    fake = SimpleNamespace(
+        speeds=speeds, stable=np.array(stable, dtype=object), jump_speeds=[150.0, 151.0, 250.0]
+    )
+    points = hb_points({"coast-3": fake}, 2.0, spacing=5.0)
+    # the second jump is within 5 rad/s of the first; the unstable run starts at 200 rad/s
+    assert [(p[1], p[3]) for p in points] == [
+        (150.0, "jump (turning point)"),
+        (250.0, "jump (turning point)"),
+        (200.0, "unstable branch (Hill)"),
+    ]
+    assert all(p[0] == "coast-3" and p[2] == 2.0 for p in points)

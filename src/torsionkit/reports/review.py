@@ -474,13 +474,16 @@ def verification(result) -> Section:
     """Time-domain verification of the flagged resonances (HB against the simulator)."""
     rows, data, status = [], [], []
     for v in result.variants:
+        reasons = {(op, round(sp, 6), k): why for op, sp, k, why in v.hb_checks}
         for ver in v.verifications:
+            why = reasons.get((ver.op, round(ver.speed, 6), ver.order), "flagged crossing")
             for k, dof in enumerate(ver.dofs):
                 diff = float(ver.difference[k])
                 ok = abs(diff) <= 0.03 and ver.stable is not False
                 rows.append(
                     [
                         v.variant.name,
+                        why,
                         ver.op,
                         f"{ver.speed / RPM:.0f}",
                         f"{ver.order:g}",
@@ -496,6 +499,7 @@ def verification(result) -> Section:
                 data.append(
                     {
                         "variant": v.variant.name,
+                        "why": why,
                         "op": ver.op,
                         "rpm": ver.speed / RPM,
                         "order": ver.order,
@@ -516,9 +520,11 @@ def verification(result) -> Section:
         ),
         Table(
             "verification",
-            "HB against the time domain at the flagged points (0-peak rpm)",
+            "HB against the time domain at the flagged points, jumps and unstable branches "
+            "(0-peak rpm)",
             [
                 "variant",
+                "why",
                 "op",
                 "speed [rpm]",
                 "order",

@@ -82,7 +82,10 @@ class VariantResult:
     hb : dict
         Operating point → HBResult.
     verifications : list
-        :class:`~torsionkit.nonlinear.verification.Verification` of each flagged crossing.
+        :class:`~torsionkit.nonlinear.verification.Verification` of each flagged crossing, and
+        of each harmonic-balance jump and unstable branch.
+    hb_checks : list
+        (op, speed [rad/s], order, why) of the jumps and unstable branches verified.
     simulations : dict
         Maneuver name → SimulationResult.
     rattle : dict
@@ -110,6 +113,7 @@ class VariantResult:
     engine: object = None
     hb: dict = field(default_factory=dict)
     verifications: list = field(default_factory=list)
+    hb_checks: list = field(default_factory=list)
     simulations: dict = field(default_factory=dict)
     rattle: dict = field(default_factory=dict)
     ensembles: dict = field(default_factory=dict)
@@ -241,6 +245,26 @@ def ensemble_rattle(members: list[dict]) -> dict:
     return out
 
 
+def hb_points(hb_results: dict, order: float, spacing: float = 50 * RPM) -> list:
+    """Return (op, speed [rad/s], order, why) to verify in time for harmonic-balance sweeps.
+
+    Every jump (turning point) and the first point of every run of unstable points; points
+    closer than ``spacing`` [rad/s] to one already listed are skipped.
+    """
+    out = []
+    for op, hb in hb_results.items():
+        speeds = np.asarray(hb.speeds)
+        stable = [s is not False for s in hb.stable]
+        candidates = [(float(j), "jump (turning point)") for j in hb.jump_speeds]
+        for k, ok in enumerate(stable):
+            if not ok and (k == 0 or stable[k - 1]):
+                candidates.append((float(speeds[k]), "unstable branch (Hill)"))
+        for speed, why in candidates:
+            if all(abs(speed - s) >= spacing for o, s, _, _ in out if o == op):
+                out.append((op, speed, order, why))
+    return out
+
+
 def excited_orders(model, top: float = 12.0) -> np.ndarray:
     """Orders a healthy engine excites: multiples of half the cylinder count. [-]"""
     cylinders = model.engine.cylinders if model.engine is not None else 2
@@ -368,6 +392,8 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             if what == "hb":
                 r.hb[which], wall = out
                 r.timings[f"harmonic balance {which}"] = wall
+                if study.verify_flagged:  # jumps and unstable branches: verified in time too
+                    _verify_hb(r, which, folder, pool)
             elif what == "verify":
                 verification, wall = out
                 r.verifications.append(verification)
@@ -408,6 +434,19 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             say(f"{r.variant.name}: validated against {spec.test}")
         r.targets = [evaluate_target(t, r, folder) for t in study.target]
     return StudyResult(study, folder, results, time.perf_counter() - start)
+
+
+def _verify_hb(r: VariantResult, op: str, folder: Path, pool) -> None:
+    """Verify the jumps and unstable branches of one HB sweep in the time domain."""
+    ref = _job_model(r.variant, folder)
+    order = float(excited_orders(r.model)[0])
+    for point, speed, k, why in hb_points({op: r.hb[op]}, order):
+        r.hb_checks.append((point, speed, k, why))
+        job = pool.submit(_verify_job, ref, point, speed, k) if pool else None
+        verification, seconds = job.result() if job else _verify_job(ref, point, speed, k)
+        r.verifications.append(verification)
+        key = "time-domain verification"
+        r.timings[key] = r.timings.get(key, 0.0) + seconds
 
 
 def _linear(study: Study, r: VariantResult, folder: Path, say) -> None:
