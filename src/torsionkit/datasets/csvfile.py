@@ -159,16 +159,11 @@ def write_csv(data: TestData, path: str | Path, units_as: dict[str, str] | None 
     meta["kind"] = data.kind
     for key, value in meta.items():
         out.write(f"# {key}: {value}\n")
-    table = data.table
-    if data.kind == "order-cut" and data.metadata.get("order"):
-        table = table.drop(columns=["order"])  # given once in the metadata
+    skip = {"order"} if data.kind == "order-cut" and data.metadata.get("order") else set()
     columns: dict[str, object] = {}
-    if data.kind == "frf":
-        response = table["response"].to_numpy()
-        table = table.drop(columns=["response"]).assign(real=response.real, imag=response.imag)
-    for name in table.columns:
-        label = data.units.get(name, data.units.get("response"))
-        values = table[name].to_numpy()
+    for name, label, values in data.columns_for_writing():
+        if name in skip:  # the order given once in the metadata
+            continue
         if label is None:
             columns[name] = values.astype(str)
             continue

@@ -152,13 +152,7 @@ def write_tdms(data: TestData, path: str | Path) -> Path:
     nptdms = _require("nptdms", str(path))
     meta = {k: str(v) for k, v in _with_kind(data).items()}
     objects = [nptdms.RootObject(properties=meta), nptdms.GroupObject("data")]
-    table = data.table
-    if data.kind == "frf":
-        response = table["response"].to_numpy()
-        table = table.drop(columns=["response"]).assign(real=response.real, imag=response.imag)
-    for name in table.columns:
-        label = data.units.get(name, data.units.get("response"))
-        values = table[name].to_numpy()
+    for name, label, values in data.columns_for_writing():
         if label is None:
             values = values.astype(str)
         props = {} if label is None else {"unit_string": label}
@@ -256,40 +250,36 @@ def write_uff(data: TestData, path: str | Path) -> Path:
         "z_axis_axis_units_lab": "",
         **ids,
     }
-    if data.kind == "frf":
-        x = data["frequency"]
-        name = f"{data.metadata['output']}/{data.metadata['input']}"
 
+    def record(name: str, unit: str, values, x, frf: bool) -> dict:
+        return pyuff.prepare_58(
+            id1=name,
+            func_type=4 if frf else 1,
+            ord_data_type=6 if frf else 4,
+            num_pts=x.size,
+            abscissa_spec_data_type=18 if frf else 17,
+            abscissa_axis_units_lab="Hz" if frf else "s",
+            ordinate_axis_units_lab=unit or "",
+            data=values,
+            x=x,
+            **common,
+        )
+
+    if data.kind == "frf":
+        name = f"{data.metadata['output']}/{data.metadata['input']}"
         sets = [
-            pyuff.prepare_58(
-                id1=name,
-                func_type=4,
-                ord_data_type=6,
-                num_pts=x.size,
-                abscissa_spec_data_type=18,
-                abscissa_axis_units_lab="Hz",
-                ordinate_axis_units_lab=data.units["response"] or "",
-                data=data["response"].astype(complex),
-                x=x,
-                **common,
+            record(
+                name,
+                data.units["response"],
+                data["response"].astype(complex),
+                data["frequency"],
+                True,
             )
         ]
     else:
         _need_time_history(data, path)
-        x = data["time"]
         sets = [
-            pyuff.prepare_58(
-                id1=c,
-                func_type=1,
-                ord_data_type=4,
-                num_pts=x.size,
-                abscissa_spec_data_type=17,
-                abscissa_axis_units_lab="s",
-                ordinate_axis_units_lab=data.units[c] or "",
-                data=data[c].astype(float),
-                x=x,
-                **common,
-            )
+            record(c, data.units[c], data[c].astype(float), data["time"], False)
             for c in data.channels
         ]
     return _save_via_scratch(path, lambda tmp: pyuff.UFF(tmp).write_sets(sets, mode="overwrite"))

@@ -128,6 +128,21 @@ class TestData:
         """Return a copy of the table (SI, canonical names)."""
         return self.table.copy()
 
+    def columns_for_writing(self) -> list[tuple[str, str | None, NDArray]]:
+        """(name, SI unit or None for text, values) per column as files store them.
+
+        An FRF's complex ``response`` becomes ``real`` and ``imag`` in the response's unit.
+        """
+        out = []
+        for name in self.table.columns:
+            values = self.table[name].to_numpy()
+            if name == "response" and self.kind == "frf":
+                unit = self.units.get("response")
+                out += [("real", unit, values.real), ("imag", unit, values.imag)]
+            else:
+                out.append((name, self.units.get(name), values))
+        return out
+
 
 def _locate(index: int, first_line: int | None) -> str:
     return f"line {first_line + index}" if first_line is not None else f"sample {index}"

@@ -11,16 +11,8 @@ EXIT_OK = 0
 RPM = math.pi / 30
 
 
-def add_verbs(verbs) -> None:
-    """Add ``report``, ``screen`` and ``sweep`` to the sub-parsers ``verbs``."""
-    p = verbs.add_parser(
-        "report",
-        help="run a study and write its design-review report (HTML and PDF)",
-        description="Run every analysis of a study file for each variant and write "
-        "report.html, report.pdf, figures/, data/ (CSV of every number), summary.json and "
-        "timings.json into the output folder, atomically.",
-        epilog="example: torsionkit report compact-fwd-study -o out/report",
-    )
+def _study_arguments(p) -> None:
+    """Arguments of ``report`` and ``screen`` (one pipeline)."""
     p.add_argument("study", help="study file (TOML) or bundled study name")
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--workers", type=int, default=2, help="processes for the slow analyses")
@@ -32,6 +24,19 @@ def add_verbs(verbs) -> None:
     )
     p.set_defaults(run=run_report)
 
+
+def add_verbs(verbs) -> None:
+    """Add ``report``, ``screen`` and ``sweep`` to the sub-parsers ``verbs``."""
+    p = verbs.add_parser(
+        "report",
+        help="run a study and write its design-review report (HTML and PDF)",
+        description="Run every analysis of a study file for each variant and write "
+        "report.html, report.pdf, figures/, data/ (CSV of every number), summary.json and "
+        "timings.json into the output folder, atomically.",
+        epilog="example: torsionkit report compact-fwd-study -o out/report",
+    )
+    _study_arguments(p)
+
     p = verbs.add_parser(
         "screen",
         help="screen a study's designs: linear → flagged → harmonic balance → time domain → "
@@ -40,16 +45,7 @@ def add_verbs(verbs) -> None:
         "writes the report and summary.json (verdict per variant and target, flagged list).",
         epilog="example: torsionkit screen compact-fwd-study -o out/screen",
     )
-    p.add_argument("study", help="study file (TOML) or bundled study name")
-    p.add_argument("-o", "--output", required=True, help="output folder")
-    p.add_argument("--workers", type=int, default=2, help="processes for the slow analyses")
-    p.add_argument("--quiet", action="store_true", help="print only the summary")
-    p.add_argument(
-        "--fast",
-        action="store_true",
-        help="fast settings: 0.6 s maneuvers, one run per ensemble, 8 HB harmonics and points",
-    )
-    p.set_defaults(run=run_report)
+    _study_arguments(p)
 
     p = verbs.add_parser(
         "sweep",
