@@ -19,6 +19,7 @@ import pandas as pd
 
 from torsionkit.reports import review_plots as plots
 from torsionkit.reports.content import Figure, Paragraph, Report, Section, Table, svg_of
+from torsionkit.toolkit.study_run import excited_orders
 
 RPM = math.pi / 30
 DEG = math.pi / 180
@@ -441,13 +442,15 @@ def harmonic_balance(result) -> Section:
     rows = []
     for op in ops:
         items = [(v.variant.name, v.hb[op]) for v in result.variants if op in v.hb]
-        blocks.append(
-            _figure(
-                f"hb-{op}",
-                f"Harmonic balance at {op}: input-shaft order 2 (× unstable, dotted: jumps)",
-                plots.hb_response(items, "input_shaft", 2.0, op),
+        for order in excited_orders(result.variants[0].model)[:2]:  # the firing order, twice
+            blocks.append(
+                _figure(
+                    f"hb-{op}" if order == 2 else f"hb-{op}-order-{order:g}",
+                    f"Harmonic balance at {op}: input-shaft order {order:g} "
+                    "(× unstable, dotted: jumps)",
+                    plots.hb_response(items, "input_shaft", float(order), f"{op}, order {order:g}"),
+                )
             )
-        )
         for name, hb in items:
             stable = [s for s in hb.stable if s is not None]
             rows.append(
