@@ -407,7 +407,13 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                     r.simulations[name_m] = sim
                 r.ensembles.setdefault(name_m, []).append(rattle)
                 r.timings[f"simulate {name_m}"] = r.timings.get(f"simulate {name_m}", 0.0) + wall
-            say(f"{name}: {what} {which} in {wall:.1f} s")
+            if what == "verify":
+                label = f"{which[0]} {which[1] / RPM:.0f} rpm order {which[2]:g}"
+            elif what == "simulate":
+                label = f"{which[0]} (run {which[1] + 1})"
+            else:
+                label = which
+            say(f"{name}: {what} {label} in {wall:.1f} s")
     finally:
         if pool is not None:
             pool.shutdown()
