@@ -349,9 +349,6 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     progress : callable, optional
         Called with a short text as each analysis finishes.
     """
-    from torsionkit.datasets.bundled_tests import resolve_test_data
-    from torsionkit.datasets.readers import read_test_data
-    from torsionkit.datasets.validation import Tolerances, validate
     from torsionkit.toolkit.modelfile import resolve_model_path
 
     say = progress or (lambda text: None)
@@ -385,6 +382,8 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                     jobs[key] = (_verify_job, (ref, op, speed, order))
                     if pool:
                         futures[key] = pool.submit(_verify_job, ref, op, speed, order)
+        for r in results:  # while the workers run
+            _validations(study, r, folder, say)
         for key, (fn, args) in jobs.items():
             name, what, which = key
             r = next(x for x in results if x.variant.name == name)
@@ -420,26 +419,35 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     for r in results:
         r.rattle = {name: ensemble_rattle(members) for name, members in r.ensembles.items()}
     for r in results:
-        for spec in study.validation:
-            if spec.variant != r.variant.name:
-                continue
-            with _timed(r.timings, "validation"):
-                data = read_test_data(resolve_test_data(resolve(spec.test, folder)))
-                tol = Tolerances.parse([f"{k}={v}" for k, v in spec.tolerances.items()])
-                ref = resolve(r.variant.model, folder)
-                r.validations.append(
-                    validate(
-                        r.model,
-                        data,
-                        orders=spec.orders,
-                        tolerances=tol,
-                        mounts=study.mounts,
-                        model_folder=resolve_model_path(ref).parent,
-                    )
-                )
-            say(f"{r.variant.name}: validated against {spec.test}")
         r.targets = [evaluate_target(t, r, folder) for t in study.target]
     return StudyResult(study, folder, results, time.perf_counter() - start)
+
+
+def _validations(study: Study, r: VariantResult, folder: Path, say) -> None:
+    """Validate a variant against the study's test data (in this process, while jobs run)."""
+    from torsionkit.datasets.bundled_tests import resolve_test_data
+    from torsionkit.datasets.readers import read_test_data
+    from torsionkit.datasets.validation import Tolerances, validate
+    from torsionkit.toolkit.modelfile import resolve_model_path
+
+    for spec in study.validation:
+        if spec.variant != r.variant.name:
+            continue
+        with _timed(r.timings, "validation"):
+            data = read_test_data(resolve_test_data(resolve(spec.test, folder)))
+            tol = Tolerances.parse([f"{k}={v}" for k, v in spec.tolerances.items()])
+            ref = resolve(r.variant.model, folder)
+            r.validations.append(
+                validate(
+                    r.model,
+                    data,
+                    orders=spec.orders,
+                    tolerances=tol,
+                    mounts=study.mounts,
+                    model_folder=resolve_model_path(ref).parent,
+                )
+            )
+        say(f"{r.variant.name}: validated against {spec.test}")
 
 
 def _verify_hb(r: VariantResult, op: str, folder: Path, pool) -> None:
