@@ -81,6 +81,25 @@ def cover(result) -> Section:
             status,
         )
     )
+    if len(result.variants) > 1 and result.variants[0].targets:
+        base = result.variants[0]
+        names = [v.variant.name for v in result.variants]
+        rows_c, data_c = [], []
+        for k, t in enumerate(base.targets):
+            unit, scale = _target_unit(t.target)
+            values = [v.targets[k].value for v in result.variants]
+            change = [f"{x / values[0] - 1:+.1%}" if values[0] else "–" for x in values[1:]]
+            rows_c.append([t.target.name, *[f"{x * scale:.4g} {unit}" for x in values], *change])
+            data_c.append({"target": t.target.name, **dict(zip(names, values, strict=True))})
+        blocks.append(
+            Table(
+                "comparison",
+                f"Design comparison: each target's value, and its change against {names[0]}",
+                ["target", *names, *[f"{n} vs {names[0]}" for n in names[1:]]],
+                rows_c,
+                pd.DataFrame(data_c),
+            )
+        )
     flag_rows, flag_data = [], []
     for v in result.variants:
         for r in v.flagged.itertuples():

@@ -184,7 +184,7 @@ def frf(variants: list, op: str):
     axes[0, 1].set_ylabel("|transmissibility engine → input shaft| [-]", fontsize=7)
     for ax in axes[0]:
         ax.set_xlabel("frequency [Hz]")
-        ax.grid(True, which="both", alpha=0.3)
+        ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(f"frequency response at {op}", fontsize=9)
     fig.tight_layout()
@@ -268,7 +268,7 @@ def time_signals(results: list, title: str):
     rows = []
     for k, (name, sim) in enumerate(results):
         t, crank = _thin(sim.time, sim.crank_speed / RPM)
-        ax.plot(t, crank, color=_colour(k), lw=0.8, label=f"{name}: crank")
+        ax.plot(t, crank, color=_colour(k), lw=0.8, label=f"{name}: crank", rasterized=True)
         row = {"variant": name, "time_s": t, "crank_speed_rpm": crank}
         if "input_shaft" in sim.lowered.drivetrain.dof_names:
             (shaft,) = _thin(sim.dof_speed("input_shaft") / RPM)

@@ -147,6 +147,7 @@ class Target(_Strict):
     # rattle metrics
     maneuver: str | None = None
     element: str | None = None
+    phase: str | None = None
 
     @model_validator(mode="after")
     def _fields(self):
@@ -264,6 +265,13 @@ class Study(_Strict):
     def variant_named(self, name: str) -> Variant:
         """Return the variant called ``name``."""
         return next(v for v in self.variant if v.name == name)
+
+
+def target_elements(pattern: str, names: list[str]) -> list[str]:
+    """Element names a target's ``element`` names: one name, or a pattern like ``gear*.mesh``."""
+    import fnmatch
+
+    return [n for n in names if fnmatch.fnmatchcase(n, pattern)]
 
 
 def fast_settings(study: Study) -> Study:
@@ -395,13 +403,26 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
                 try:
                     man = get_maneuver(resolve(t.maneuver, folder))
                     dt = assemble(model, man.gear, study.mounts)
-                    element = dt.element(t.element)
-                    if element.kind not in ("contact", "mesh"):
+                    matched = target_elements(t.element, [e.name for e in dt.elements])
+                    if not matched:
+                        dt.element(t.element)  # raises, listing the elements
+                    for name_e in matched:
+                        element = dt.element(name_e)
+                        if element.kind not in ("contact", "mesh"):
+                            problems.append(
+                                Problem(
+                                    f"target[{k}] > element",
+                                    f"{name_e} is a {element.kind}, not a backlash or gear mesh",
+                                    t.element,
+                                )
+                            )
+                    labels = [label for label, _ in man.phases]
+                    if t.phase is not None and t.phase not in labels:
                         problems.append(
                             Problem(
-                                f"target[{k}] > element",
-                                f"a {element.kind}, not a backlash or gear mesh",
-                                t.element,
+                                f"target[{k}] > phase",
+                                f"not a phase of {man.name} (phases: {labels})",
+                                t.phase,
                             )
                         )
                 except Exception as exc:

@@ -323,15 +323,35 @@ def evaluate_target(target: Target, result: VariantResult, folder: Path) -> Targ
         value = float(amp[k])
         where = f"{speeds[k] / RPM:.0f} rpm ({target.op}, {target.analysis})"
     else:
-        summary = result.rattle.get(target.maneuver, {}).get(target.element)
-        if summary is None:
+        from torsionkit.toolkit.study import target_elements
+
+        elements = result.rattle.get(target.maneuver, {})
+        names = target_elements(target.element, list(elements))
+        if not names:
             raise ValueError(f"target {target.name!r}: no simulation of {target.maneuver}")
-        if target.metric == "rattle_index":
-            phase, value = max(summary["rattle_index_by_phase"].items(), key=lambda kv: kv[1])
-            where = f"{target.maneuver}, phase '{phase}' (worst)"
+        runs = elements[names[0]].get("runs", 1)
+        ensemble = f", mean of {runs} runs" if runs > 1 else ""
+        if target.metric == "impacts_per_second":
+            value = sum(elements[n]["impacts"] / elements[n]["duration_s"] for n in names)
+            where = f"{target.maneuver}, whole run{ensemble}"
+        elif target.phase is not None:
+            phases = [elements[n]["rattle_index_by_phase"] for n in names]
+            if target.phase not in phases[0]:  # a shortened run (--fast) ends before it
+                value = 0.0
+                where = f"{target.maneuver}: phase '{target.phase}' not reached in this run"
+            else:
+                value = sum(p[target.phase] for p in phases)
+                where = f"{target.maneuver}, phase '{target.phase}'{ensemble}"
         else:
-            value = summary["impacts"] / summary["duration_s"]
-            where = f"{target.maneuver}, whole run"
+            worst = {
+                n: max(elements[n]["rattle_index_by_phase"].items(), key=lambda kv: kv[1])
+                for n in names
+            }
+            value = sum(v for _, v in worst.values())
+            phases = sorted({p for p, _ in worst.values()})
+            where = f"{target.maneuver}, worst phase ({', '.join(phases)}){ensemble}"
+        if len(names) > 1:
+            where += f"; sum over {len(names)} elements ({target.element})"
     return TargetResult(target, value, limit, where, value <= limit)
 
 
