@@ -762,12 +762,9 @@ def _run_simulate(args) -> int:
         bar.update(now - state["ms"])
         state["ms"] = now
 
-    orders = None
-    if args.orders:
-        try:
-            orders = tuple(float(k) for k in args.orders.split(","))
-        except ValueError:
-            raise ConfigurationError(f"--orders: not a list of numbers: {args.orders!r}") from None
+    from torsionkit.toolkit.cli_testdata import parse_orders
+
+    orders = parse_orders(args.orders)
     order_signals = tuple(args.order_signals.split(",")) if args.order_signals else None
     try:
         result = simulate(

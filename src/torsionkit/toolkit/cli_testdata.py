@@ -56,8 +56,9 @@ def add_verbs(verbs) -> None:
     p.set_defaults(run=run_identify)
 
 
-def _orders(text: str | None) -> tuple[float, ...] | None:
-    if text is None:
+def parse_orders(text: str | None) -> tuple[float, ...] | None:
+    """Parse ``--orders 2,4``: positive multiples of 0.5; ``None`` when not given."""
+    if not text:
         return None
     try:
         values = tuple(float(x) for x in text.split(","))
@@ -92,7 +93,7 @@ def run_validate(args) -> int:
     result = validate(
         model,
         data,
-        orders=_orders(args.orders),
+        orders=parse_orders(args.orders),
         tolerances=tolerances,
         mounts=args.mounts,
         model_folder=resolve_model_path(args.model).parent,
@@ -204,7 +205,7 @@ def run_orders_test(args) -> int:
     if args.convention not in FROM_PEAK:
         raise ConfigurationError(f"--convention: one of {list(FROM_PEAK)}")
     data = read_test_data(resolve_test_data(args.test))
-    orders = _orders(args.orders) or (2.0, 4.0)
+    orders = parse_orders(args.orders) or (2.0, 4.0)
     analysis = measured_orders(data, orders, signals=tuple(args.output) if args.output else None)
     cuts = analysis.cuts(convention=args.convention)
     table = pd.concat([c.to_dataframe() for c in cuts], ignore_index=True)

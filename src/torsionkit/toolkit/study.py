@@ -58,6 +58,14 @@ TARGET_METRICS: dict[str, tuple[str, str]] = {
 }
 
 
+def _positive_speed(value, name: str) -> float:
+    """Return an angular speed of a study file in SI; it must be positive. [rad/s]"""
+    speed = units.to_si(value, "angular speed")
+    if not speed > 0:
+        raise ValueError(f"{name} must be positive (got {value!r})")
+    return speed
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -192,10 +200,7 @@ class SweepPoint(_Strict):
     @field_validator("speed")
     @classmethod
     def _speed(cls, value):
-        speed = units.to_si(value, "angular speed")
-        if not speed > 0:
-            raise ValueError(f"speed must be positive (got {value!r})")
-        return speed
+        return _positive_speed(value, "speed")
 
 
 class Sweep(_Strict):
@@ -242,10 +247,7 @@ class Study(_Strict):
     @field_validator("engine_speed")
     @classmethod
     def _speed(cls, value):
-        speed = units.to_si(value, "angular speed")
-        if not speed > 0:
-            raise ValueError(f"engine_speed must be positive (got {value!r})")
-        return speed
+        return _positive_speed(value, "engine_speed")
 
     @model_validator(mode="after")
     def _names(self):

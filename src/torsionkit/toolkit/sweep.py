@@ -18,6 +18,7 @@ standardized regression coefficients) comes with the results.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -144,7 +145,7 @@ def _screen(model, spec: CaseSpec) -> dict:
     out = {}
     for label, op, speed, order, output in spec.points:
         base = operating_point(op)
-        point = dataclass_replace(base, engine_speed=speed)
+        point = dataclasses.replace(base, engine_speed=speed)
         lin = linearize(model, point, mounts=spec.mounts)
         modes = modal_analysis(lin)
         flexible = [m for m in modes.modes if not m.rigid_body]
@@ -160,13 +161,6 @@ def _screen(model, spec: CaseSpec) -> dict:
         out[f"{label}.hb_rad_s"] = float(solved.dof_speed(output, order)[0])
         out[f"{label}.hb_stable"] = bool(solved.stable[0])
     return out
-
-
-def dataclass_replace(obj, **changes):
-    """``dataclasses.replace`` (kept here so workers import one module)."""
-    import dataclasses
-
-    return dataclasses.replace(obj, **changes)
 
 
 # ----------------------------------------------------------------------------------- running
