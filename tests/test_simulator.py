@@ -248,14 +248,17 @@ def maps(tmp_path_factory):
     return maps_for(read_model("compact-fwd").engine, cache_dir=tmp_path_factory.mktemp("maps"))
 
 
-def test_modified_isolator_rattles_less_when_coasting_to_idle(maps):
-    # The paper's Fig. 16: coasting in 3rd gear down to idle speed control, the free gears of the
-    # original isolator rattle more than with the coast-side stage 2 added. Fuel resumes at
-    # 1200 rpm within the first second; the comparison is the settled phase (4-8 s), when each
-    # isolator rests at its coast knee (original −3.5°, modified −2.0°) under light load.
-    # Rattle is close to chaotic: single runs started 5 rpm apart give modified/original ratios
-    # from 0.74 to 1.05, so the effect is judged on the mean over five start speeds (measured:
-    # 13.7 vs 15.1 mW, ratio 0.91; gear 1 4.8 → 3.9 mW, gear 2 4.9 → 4.4, gears 4, 5 unchanged).
+def test_modified_isolator_reduces_driving_gear_rattle_when_fuel_resumes(maps):
+    # The paper's Fig. 16: coasting in 3rd gear into idle speed control, the T/M driving gear
+    # (the engaged 3rd-gear mesh) rattles less with the coast-side stage 2 added. When fuel
+    # resumes near 1200 rpm the coast load drops from engine braking (about −19 N·m, isolator
+    # in its main damper) to about −2 N·m: the isolator unloads through the coast knee into the
+    # pre-damper and overshoots to the drive side (the paper's "sudden transition from the
+    # negative main damper to the negative pre-damper"), and the shuffle that follows opens the
+    # loaded meshes. Afterwards each isolator rests at its coast knee (original −3.5°, modified
+    # −2.15°), held by its stage friction. Rattle is close to chaotic, so the claim is on an
+    # ensemble of five start speeds: the ranges of the two designs do not overlap (measured:
+    # original 1.16-1.38 mW, modified 0.67-1.03 mW; means 1.28 and 0.85 mW).
     from torsionkit.nonlinear.maneuvers import Maneuver
     from torsionkit.nonlinear.rattle import rattle_metrics
     from torsionkit.nonlinear.simulate import simulate
@@ -263,24 +266,23 @@ def test_modified_isolator_rattles_less_when_coasting_to_idle(maps):
 
     rpm = math.pi / 30
     index = {"compact-fwd": [], "compact-fwd-modified": []}
-    rest = {}
-    for start in (1250, 1255, 1260, 1265, 1270):
+    rest, overshoot = {}, {}
+    for start in (1240, 1250, 1260, 1270, 1280):
         coast = Maneuver(
             "coast-to-idle-3", 3, start * rpm, 8.0, (0.0,), (0.0,), idle_target=850 * rpm
         )
         for name in index:
             run = simulate(read_model(name), coast, maps=maps)
-            meshes = [n for n in run.lowered.names if n.startswith("gear") and n.endswith(".mesh")]
-            index[name].append(
-                sum(rattle_metrics(run, n, 8.0).rattle_index(4.0, 8.0) for n in meshes)
-            )
-            late = run.time > 4.0
-            rest.setdefault(name, []).append(
-                float(np.median(run.element_angle("isolator")[late])) * 180 / math.pi
-            )
-    assert np.array(rest["compact-fwd"]) == pytest.approx(-3.5, abs=0.1)
-    assert np.array(rest["compact-fwd-modified"]) == pytest.approx(-2.0, abs=0.3)
-    assert np.mean(index["compact-fwd-modified"]) < np.mean(index["compact-fwd"])
+            assert np.count_nonzero(np.diff(run.firing) != 0) == 1  # one resume
+            index[name].append(rattle_metrics(run, "gear3.mesh", 8.0).rattle_index(0.0, 8.0))
+            angle = run.element_angle("isolator") * 180 / math.pi
+            rest.setdefault(name, []).append(float(np.median(angle[run.time > 4.0])))
+            overshoot.setdefault(name, []).append(float(angle[run.time < 3.0].max()))
+    assert np.array(rest["compact-fwd"]) == pytest.approx(-3.5, abs=0.05)
+    assert np.array(rest["compact-fwd-modified"]) == pytest.approx(-2.15, abs=0.1)
+    for name in index:  # through the pre-damper to the drive side after the resume
+        assert min(overshoot[name]) > 0.0
+    assert max(index["compact-fwd-modified"]) < min(index["compact-fwd"])
 
 
 def test_cli_simulate_writes_summary_and_windows(tmp_path):
@@ -819,10 +821,10 @@ def test_coasting_with_idle_speed_control_trace(maps):
     assert r.firing[0] == 0.0  # fuel cut on overrun above 1200 rpm
     k = int(np.argmax(r.firing > 0.5))
     t_resume = r.time[k]
-    # The sheet's cut and resume speeds are equal (no hysteresis band): fuel may toggle near
-    # 1200 rpm, but stays on once the engine is clearly below it.
-    below = r.time > tr.time[np.argmax(rpm < 1150)]
-    assert np.all(r.firing[below] == 1.0)
+    # Fuel resumes once and stays on: the shuffle after the resume carries the speed back above
+    # 1200 rpm (the sheet's cut and resume speeds are equal), but the cut is re-armed only by
+    # the next request for torque.
+    assert np.count_nonzero(np.diff(r.firing) != 0) == 1
     # Resumes within one firing interval (25 ms, about 3 rpm of deceleration) below 1200 rpm.
     assert 1190 < np.interp(t_resume, tr.time, rpm) < 1200
     cut = tr.time < t_resume

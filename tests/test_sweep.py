@@ -209,7 +209,7 @@ def test_bundled_study_end_to_end_with_fast_settings(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert [v["name"] for v in summary["variants"]] == ["original", "modified"]
     for v in summary["variants"]:
-        assert len(v["targets"]) == 2
+        assert len(v["targets"]) == 3
         assert all(isinstance(t["passed"], bool) and t["where"] for t in v["targets"])
         assert v["flagged"]
         assert all(f["why"] for f in v["flagged"])
@@ -217,7 +217,29 @@ def test_bundled_study_end_to_end_with_fast_settings(tmp_path):
     assert summary["variants"][0]["validations"] == [
         {"test": "compact-fwd-runup-3.csv.gz", "passed": True}
     ]
+    # Harmonic balance on the flagged conditions: every flagged crossing with an operating
+    # point of its gear and load sign has its window, excited by all orders, and its HB peak
+    # is taken inside the window.
+    for v in summary["variants"]:
+        assessed = v["flagged_harmonic_balance"]
+        flags = {
+            (f["order"], round(f["rpm"], 6))
+            for f in v["flagged"]
+            if f["gear"] == "3" and f["condition"] in ("drive", "coast")
+        }
+        assert {(a["order"], round(a["rpm"], 6)) for a in assessed} == flags
+        for a in assessed:
+            lo, hi = a["window_rpm"]
+            assert lo <= a["rpm"] <= hi
+            assert lo <= a["hb_peak_rpm"] <= hi
+            assert a["ratio"] == pytest.approx(a["hb_peak_rad_s"] / a["linear_peak_rad_s"])
+    # the design comparison: one row per target, the baseline's change zero
+    assert [c["target"] for c in summary["comparison"]] == [
+        t["name"] for t in summary["variants"][0]["targets"]
+    ]
+    assert all(c["variants"][0]["change"] in (0.0, None) for c in summary["comparison"])
     page = (out / "report.html").read_text(encoding="utf-8")
+    assert "Flagged crossings by harmonic balance" in page
     assert 'id="verification"' in page
     assert 'id="rattle"' in page
     assert (out / "report.pdf").stat().st_size > 10_000
@@ -241,3 +263,48 @@ def test_jumps_and_unstable_branches_are_listed_for_verification():
         (200.0, "unstable branch (Hill)"),
     ]
     assert all(p[0] == "coast-3" and p[2] == 2.0 for p in points)
+
+
+def test_flag_windows_are_merged_per_operating_point_and_clipped():
+    from torsionkit.toolkit.study_run import flag_windows
+
+    points = [
+        ("drive-3", 1000 * RPM, 4.0, "a"),
+        ("drive-3", 2000 * RPM, 2.0, "b"),
+        ("coast-3", 1900 * RPM, 2.0, "c"),
+        ("drive-3", 1100 * RPM, 4.0, "d"),
+    ]
+    windows = flag_windows(points, 0.15, 800 * RPM, 2200 * RPM)
+    got = [
+        (op, round(a / RPM, 6), round(b / RPM, 6), [w for _, _, w in pts])
+        for op, a, b, pts in windows
+    ]
+    # ±15 %: 850-1150 and 935-1265 overlap and merge; 1700-2300 is clipped to the range's end
+    assert got == [
+        ("drive-3", 850.0, 1265.0, ["a", "d"]),
+        ("drive-3", 1700.0, 2200.0, ["b"]),
+        ("coast-3", 1615.0, 2185.0, ["c"]),
+    ]
+
+
+def test_design_comparison_says_whether_ensemble_ranges_separate():
+    from types import SimpleNamespace
+
+    from torsionkit.toolkit.study_run import TargetResult, compare_targets
+
+    target = SimpleNamespace(name="rattle")
+
+    def variant(name, value, spread):
+        return SimpleNamespace(
+            variant=SimpleNamespace(name=name),
+            targets=[TargetResult(target, value, 0.5, "", True, spread)],
+        )
+
+    base = variant("original", 2.5e-3, (2.3e-3, 2.8e-3))
+    apart = variant("modified", 1.6e-3, (1.3e-3, 1.9e-3))
+    overlapping = variant("other", 2.2e-3, (1.9e-3, 2.4e-3))
+    single = variant("single", 2.0e-3, None)
+    rows = compare_targets([base, apart, overlapping, single])[0]["variants"]
+    assert [r["separated"] for r in rows] == [None, True, False, None]
+    assert rows[1]["change"] == pytest.approx(1.6 / 2.5 - 1)
+    assert compare_targets([base]) == []

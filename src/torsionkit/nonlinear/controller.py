@@ -10,7 +10,8 @@ the full-load torque at that speed: brake torque rises monotonically with the re
 is full load.
 
 **Fuel cut** on overrun: with u = 0 and the speed above ``fuel_cut_above`` no cylinder fires;
-fuel resumes below ``fuel_resume_below``. **Idle speed control**: a PI loop on the torque request
+fuel resumes below ``fuel_resume_below`` and stays on until the driver asks for torque again.
+**Idle speed control**: a PI loop on the torque request
 with anti-windup (the integrator holds while the request is saturated in the direction the error
 drives it), active at or near idle.
 """
@@ -391,7 +392,13 @@ class IdleSpeedControl:
 
 @dataclass
 class FuelCut:
-    """Fuel cut on overrun with hysteresis: cut while u = 0 above ``cut_above``, resume below.
+    """Fuel cut on overrun: cut while the driver asks for nothing above ``cut_above``.
+
+    Fuel resumes below ``resume_below`` and then stays on (idle speed control takes over) until
+    the driver asks for torque again, which re-arms the cut for the next overrun. Without that
+    latch, a single threshold (the reference sheet's 1200 rpm for both) would chatter: the
+    driveline's shuffle after the resume carries the engine speed back above the threshold, and
+    each crossing would cut and resume again, pumping the shuffle.
 
     Parameters
     ----------
@@ -404,15 +411,22 @@ class FuelCut:
     cut_above: float
     resume_below: float
     active: bool = False
+    armed: bool = True
 
     def firing(self, speed: float, request: float) -> bool:
-        """Whether the cylinders fire at ``speed`` [rad/s] and request u [-]."""
+        """Whether the cylinders fire at ``speed`` [rad/s] and the driver's request u [-].
+
+        The request is the driver's (or the maneuver's), not idle speed control's.
+        """
         if request > 0.0:
             self.active = False
-        elif speed > self.cut_above:
+            self.armed = True
+        elif self.active:
+            if speed < self.resume_below:
+                self.active = False
+                self.armed = False
+        elif self.armed and speed > self.cut_above:
             self.active = True
-        elif speed < self.resume_below:
-            self.active = False
         return not self.active
 
 

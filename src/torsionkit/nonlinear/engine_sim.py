@@ -121,7 +121,7 @@ def simulate_engine(
         # a sample at a fixed crank angle would be biased by the firing-order fluctuation.
         u = request(t, measured) if request is not None else isc.request(measured, interval)
         omega = float(y[0])
-        fires = cut.firing(measured, u)
+        fires = cut.firing(measured, u if request is not None else 0.0)
         demand = maps.control(omega, u, fires).vector()
         acc = e.accessories
         ac_on = air_conditioning(t) if air_conditioning is not None else acc.air_conditioning_on

@@ -761,7 +761,6 @@ def simulate(
             isc.target = target
             isc.feedforward = maps.request_for(target, 0.0)
         u = isc.request(measured, interval) if idle else wanted
-        fuel = cut.firing(measured, u)
         acc = engine.accessories
         ac_on = man.air_conditioning_on_at is not None and t >= man.air_conditioning_on_at
         segment = kernel._replace(

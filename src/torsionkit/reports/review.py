@@ -19,7 +19,7 @@ import pandas as pd
 
 from torsionkit.reports import review_plots as plots
 from torsionkit.reports.content import Figure, Paragraph, Report, Section, Table, svg_of
-from torsionkit.toolkit.study_run import excited_orders
+from torsionkit.toolkit.study_run import compare_targets, excited_orders, flag_assessment
 
 RPM = math.pi / 30
 DEG = math.pi / 180
@@ -81,20 +81,43 @@ def cover(result) -> Section:
             status,
         )
     )
-    if len(result.variants) > 1 and result.variants[0].targets:
-        base = result.variants[0]
+    comparison = compare_targets(result.variants)
+    if comparison:
         names = [v.variant.name for v in result.variants]
         rows_c, data_c = [], []
-        for k, t in enumerate(base.targets):
-            unit, scale = _target_unit(t.target)
-            values = [v.targets[k].value for v in result.variants]
-            change = [f"{x / values[0] - 1:+.1%}" if values[0] else "–" for x in values[1:]]
-            rows_c.append([t.target.name, *[f"{x * scale:.4g} {unit}" for x in values], *change])
-            data_c.append({"target": t.target.name, **dict(zip(names, values, strict=True))})
+        for k, c in enumerate(comparison):
+            unit, scale = _target_unit(result.variants[0].targets[k].target)
+            cells, changes = [], []
+            for x in c["variants"]:
+                cell = f"{x['value_si'] * scale:.4g} {unit}"
+                if x["spread_si"]:
+                    lo, hi = x["spread_si"]
+                    cell += f" ({lo * scale:.3g}–{hi * scale:.3g} over the runs)"
+                cells.append(cell)
+            for x in c["variants"][1:]:
+                text = f"{x['change']:+.1%}" if x["change"] is not None else "–"
+                if x["separated"] is not None:
+                    text += (
+                        "; ranges apart" if x["separated"] else "; ranges overlap (not significant)"
+                    )
+                changes.append(text)
+            rows_c.append([c["target"], *cells, *changes])
+            data_c.append(
+                {
+                    "target": c["target"],
+                    **{x["name"]: x["value_si"] for x in c["variants"]},
+                    **{
+                        f"{x['name']}_{end}": (x["spread_si"] or [None, None])[i]
+                        for x in c["variants"]
+                        for i, end in enumerate(("min", "max"))
+                    },
+                }
+            )
         blocks.append(
             Table(
                 "comparison",
-                f"Design comparison: each target's value, and its change against {names[0]}",
+                f"Design comparison: each target's value (and its range over an ensemble's runs), "
+                f"and its change against {names[0]}",
                 ["target", *names, *[f"{n} vs {names[0]}" for n in names[1:]]],
                 rows_c,
                 pd.DataFrame(data_c),
@@ -481,6 +504,18 @@ def harmonic_balance(result) -> Section:
                     ", ".join(f"{j / RPM:.0f}" for j in hb.jump_speeds) or "none",
                 ]
             )
+    for v in result.variants:
+        for w in v.hb_flagged:
+            stable = [s for s in w.result.stable if s is not None]
+            rows.append(
+                [
+                    v.variant.name,
+                    f"{w.op} {w.low / RPM:.0f}-{w.high / RPM:.0f} rpm (flagged)",
+                    str(len(w.result.speeds)),
+                    str(sum(1 for s in stable if not s)),
+                    ", ".join(f"{j / RPM:.0f}" for j in w.result.jump_speeds) or "none",
+                ]
+            )
     blocks.append(
         Table(
             "hb-summary",
@@ -489,7 +524,83 @@ def harmonic_balance(result) -> Section:
             rows,
         )
     )
+    blocks.extend(_flagged_hb(result))
     return Section("harmonic-balance", "Harmonic balance per order", blocks)
+
+
+def _flagged_hb(result) -> list:
+    """Blocks for the flagged crossings by harmonic balance: HB windows against linear."""
+    rows, data = [], []
+    for v in result.variants:
+        for a in flag_assessment(v):
+            rows.append(
+                [
+                    v.variant.name,
+                    a["op"],
+                    f"{a['order']:g}",
+                    f"{a['rpm']:.0f}",
+                    _fmt(None if a["linear_peak_rad_s"] is None else a["linear_peak_rad_s"] / RPM),
+                    _fmt(None if a["hb_peak_rad_s"] is None else a["hb_peak_rad_s"] / RPM),
+                    _fmt(a["hb_peak_rpm"], 4) + (" (window edge)" if a["hb_peak_at_edge"] else ""),
+                    _fmt(a["ratio"], 3),
+                    str(a["unstable_points"]),
+                    ", ".join(f"{j:.0f}" for j in a["jumps_rpm"]) or "none",
+                ]
+            )
+            data.append({"variant": v.variant.name, **a})
+    if not rows:
+        return []
+    blocks = [
+        Paragraph(
+            "Around each flagged crossing the harmonic balance is solved with every engine "
+            "order exciting, the isolator's knees and hysteresis and the loaded contacts in, "
+            "over a window of the flagged speed. HB/linear compares the peak of the flagged "
+            "order at the input shaft with the linear order response's peak in the same "
+            "window: above 1 the nonlinearity amplifies the resonance, below 1 it detunes or "
+            "damps it (the linear model leaves the isolator's friction hysteresis out). A peak "
+            "at the window's edge means no resonance peak is left inside the window."
+        ),
+        Table(
+            "hb-flagged",
+            "Flagged crossings by harmonic balance (input-shaft speed, 0-peak rpm)",
+            [
+                "variant",
+                "op",
+                "order",
+                "flagged [rpm]",
+                "linear peak",
+                "HB peak",
+                "HB peak at [rpm]",
+                "HB/linear",
+                "unstable points",
+                "jumps [rpm]",
+            ],
+            rows,
+            pd.DataFrame(data).drop(columns=["window_rpm", "jumps_rpm"]),
+        ),
+    ]
+    keys = dict.fromkeys(
+        (w.op, float(o)) for v in result.variants for w in v.hb_flagged for _, o, _ in w.points
+    )
+    for op, order in keys:
+        items, colours = [], []
+        for k, v in enumerate(result.variants):
+            for w in v.hb_flagged:
+                if w.op == op and any(o == order for _, o, _ in w.points):
+                    label = f"{v.variant.name} ({w.low / RPM:.0f}-{w.high / RPM:.0f} rpm)"
+                    items.append((label, w.result))
+                    colours.append(k)
+        blocks.append(
+            _figure(
+                f"hb-flagged-{op}-order-{order:g}",
+                f"Harmonic balance around the flagged crossings of order {order:g} at {op} "
+                "(input shaft; × unstable, dotted: jumps)",
+                plots.hb_response(
+                    items, "input_shaft", order, f"{op}, order {order:g}", colours=colours
+                ),
+            )
+        )
+    return blocks
 
 
 def verification(result) -> Section:

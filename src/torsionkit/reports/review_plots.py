@@ -209,12 +209,16 @@ def order_lines(curves: list, ylabel: str, title: str, log: bool = False):
     return fig, pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
 
 
-def hb_response(results: list, dof: str, order: float, title: str):
-    """Harmonic-balance order amplitude vs speed, unstable points marked, jumps as lines."""
+def hb_response(results: list, dof: str, order: float, title: str, colours=None):
+    """Harmonic-balance order amplitude vs speed, unstable points marked, jumps as lines.
+
+    ``colours`` gives a colour index per result (default: one each).
+    """
     fig, axes = _fig()
     ax = axes[0, 0]
     rows = []
-    for k, (name, hb) in enumerate(results):
+    for i, (name, hb) in enumerate(results):
+        k = colours[i] if colours is not None else i
         rpm = hb.speeds / RPM
         amp = hb.dof_speed(dof, order) / RPM
         stable = np.array([s is not False for s in hb.stable])

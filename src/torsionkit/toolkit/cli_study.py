@@ -68,7 +68,9 @@ def add_verbs(verbs) -> None:
 
 
 def study_summary(result) -> dict:
-    """JSON-ready verdict per variant and target, and the flagged list."""
+    """JSON-ready verdict per variant and target, the flagged list and the design comparison."""
+    from torsionkit.toolkit.study_run import compare_targets, flag_assessment
+
     return {
         "study": result.study.name,
         "passed": all(v.passed for v in result.variants),
@@ -85,6 +87,7 @@ def study_summary(result) -> dict:
                         "limit_si": t.limit,
                         "where": t.where,
                         "passed": t.passed,
+                        "spread_si": list(t.spread) if t.spread else None,
                     }
                     for t in v.targets
                 ],
@@ -99,12 +102,14 @@ def study_summary(result) -> dict:
                     }
                     for r in v.flagged.itertuples()
                 ],
+                "flagged_harmonic_balance": flag_assessment(v),
                 "validations": [
                     {"test": Path(val.test).name, "passed": val.passed} for val in v.validations
                 ],
             }
             for v in result.variants
         ],
+        "comparison": compare_targets(result.variants),
     }
 
 
@@ -115,6 +120,7 @@ def run_report(args) -> int:
     from torsionkit.errors import ConfigurationError
     from torsionkit.reports.render import write_report
     from torsionkit.reports.review import build_report
+    from torsionkit.toolkit.modelfile import write_text_atomic
     from torsionkit.toolkit.study import fast_settings, read_study
     from torsionkit.toolkit.study_run import run_study
 
@@ -146,7 +152,7 @@ def run_report(args) -> int:
         "total_s": total,
         "per_variant_s": {v.variant.name: v.timings for v in result.variants},
     }
-    (Path(args.output) / "timings.json").write_text(json.dumps(timings, indent=2), "utf-8")
+    write_text_atomic(Path(args.output) / "timings.json", json.dumps(timings, indent=2))
     print(f"{study.name}: {report.verdict}")
     for v in summary["variants"]:
         for t in v["targets"]:

@@ -132,6 +132,20 @@ class HarmonicBalanceSpec(_Strict):
     stability: bool = True
 
 
+class FlaggedHarmonicBalance(_Strict):
+    """Harmonic balance around every flagged crossing, excited by all engine orders.
+
+    Each flagged speed gets a window of ± ``window`` of its speed (overlapping windows of one
+    operating point are merged), swept with ``points`` continuation points.
+    """
+
+    enabled: bool = True
+    window: float = Field(default=0.15, gt=0.0, lt=1.0)
+    harmonics: int = Field(default=24, ge=1, le=256)
+    points: int = Field(default=16, ge=5, le=1000)
+    stability: bool = True
+
+
 class ValidationSpec(_Strict):
     """Test data to validate a variant against, with the tolerances the user states."""
 
@@ -232,6 +246,7 @@ class Study(_Strict):
     variant: tuple[Variant, ...] = Field(min_length=1)
     maneuver: tuple[ManeuverSpec, ...] = ()
     harmonic_balance: tuple[HarmonicBalanceSpec, ...] = ()
+    flagged_harmonic_balance: FlaggedHarmonicBalance = FlaggedHarmonicBalance()
     validation: tuple[ValidationSpec, ...] = ()
     target: tuple[Target, ...] = ()
     sweep: Sweep | None = None
@@ -279,8 +294,9 @@ def target_elements(pattern: str, names: list[str]) -> list[str]:
 def fast_settings(study: Study) -> Study:
     """Return the study with fast settings (tests, previews): short runs, few points.
 
-    Maneuvers are cut to 0.6 s and their ensembles to one run; harmonic-balance sweeps to 8
-    harmonics and 8 points; linear sweeps to 15 speeds. Everything else is kept.
+    Maneuvers are cut to 0.6 s and their ensembles to one run; harmonic-balance sweeps (listed
+    and flagged) to 8 harmonics and 8 points; linear sweeps to 15 speeds. Everything else is
+    kept.
     """
     maneuvers = tuple(
         m.model_copy(
@@ -295,10 +311,15 @@ def fast_settings(study: Study) -> Study:
         h.model_copy(update={"harmonics": min(h.harmonics, 8), "points": min(h.points, 8)})
         for h in study.harmonic_balance
     )
+    flagged = study.flagged_harmonic_balance
+    flagged = flagged.model_copy(
+        update={"harmonics": min(flagged.harmonics, 8), "points": min(flagged.points, 8)}
+    )
     return study.model_copy(
         update={
             "maneuver": maneuvers,
             "harmonic_balance": hb,
+            "flagged_harmonic_balance": flagged,
             "speed_points": min(study.speed_points, 15),
         }
     )

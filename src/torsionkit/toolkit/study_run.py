@@ -44,6 +44,9 @@ class TargetResult:
         Where the value was taken (speed, phase).
     passed : bool
         ``value ≤ limit``.
+    spread : tuple of float, optional
+        Smallest and largest value over the runs of a maneuver ensemble (SI); None for one run
+        or a non-simulated metric.
     """
 
     target: Target
@@ -51,6 +54,30 @@ class TargetResult:
     limit: float
     where: str
     passed: bool
+    spread: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class FlaggedHB:
+    """Harmonic balance in a speed window around flagged crossings of one operating point.
+
+    Parameters
+    ----------
+    op : str
+        Operating point.
+    low, high : float
+        The window. [rad/s]
+    points : tuple
+        (speed [rad/s], order, why) of the flagged crossings inside it.
+    result : HBResult
+        The sweep, excited by all engine orders.
+    """
+
+    op: str
+    low: float
+    high: float
+    points: tuple
+    result: object
 
 
 @dataclass
@@ -84,6 +111,8 @@ class VariantResult:
     verifications : list
         :class:`~torsionkit.nonlinear.verification.Verification` of each flagged crossing, and
         of each harmonic-balance jump and unstable branch.
+    hb_flagged : list of FlaggedHB
+        Harmonic balance around the flagged crossings.
     hb_checks : list
         (op, speed [rad/s], order, why) of the jumps and unstable branches verified.
     simulations : dict
@@ -112,6 +141,7 @@ class VariantResult:
     orders: dict = field(default_factory=dict)
     engine: object = None
     hb: dict = field(default_factory=dict)
+    hb_flagged: list = field(default_factory=list)
     verifications: list = field(default_factory=list)
     hb_checks: list = field(default_factory=list)
     simulations: dict = field(default_factory=dict)
@@ -221,6 +251,88 @@ def flagged_points(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float
     return out
 
 
+def flag_windows(
+    points: list[tuple[str, float, float, str]], window: float, lo: float, hi: float
+) -> list[tuple[str, float, float, tuple]]:
+    """Speed windows for harmonic balance around flagged points, merged per operating point.
+
+    Parameters
+    ----------
+    points : list
+        (op, speed [rad/s], order, why) of the flagged crossings.
+    window : float
+        Half width of each window as a fraction of its speed. [-]
+    lo, hi : float
+        The study's speed range; windows are clipped to it. [rad/s]
+
+    Returns
+    -------
+    list of (op, low, high, ((speed, order, why), ...)), by operating point then speed.
+    """
+    out = []
+    for op in dict.fromkeys(p[0] for p in points):
+        mine = sorted((p for p in points if p[0] == op), key=lambda p: p[1])
+        merged: list[list] = []
+        for _, speed, order, why in mine:
+            a, b = max(lo, speed * (1 - window)), min(hi, speed * (1 + window))
+            if merged and a <= merged[-1][1]:
+                merged[-1][1] = max(merged[-1][1], b)
+                merged[-1][2].append((speed, order, why))
+            else:
+                merged.append([a, b, [(speed, order, why)]])
+        out.extend((op, a, b, tuple(inside)) for a, b, inside in merged)
+    return out
+
+
+def flag_assessment(r: VariantResult, dof: str = "input_shaft") -> list[dict]:
+    """Each flagged crossing once the nonlinearities are in: linear and HB peaks in its window.
+
+    The linear peak is the order response at the crossing's operating point; the HB peak is
+    the same order of the window's harmonic balance (all orders exciting, isolator knees and
+    hysteresis, loaded contacts). ``ratio`` is HB over linear (0-peak speed of ``dof``);
+    ``hb_peak_at_edge`` says the HB response has no peak inside the window (the resonance is
+    detuned out of it or damped away, e.g. an isolator held by its friction).
+    """
+    out = []
+    for w in r.hb_flagged:
+        speeds = np.asarray(w.result.speeds)
+        inside = (speeds >= w.low * (1 - 1e-9)) & (speeds <= w.high * (1 + 1e-9))
+        stable = [s for s, x in zip(w.result.stable, inside, strict=True) if x and s is not None]
+        for speed, order, why in w.points:
+            row = {
+                "op": w.op,
+                "order": float(order),
+                "rpm": speed / RPM,
+                "why": why,
+                "window_rpm": [w.low / RPM, w.high / RPM],
+                "dof": dof,
+                "hb_peak_rad_s": None,
+                "hb_peak_rpm": None,
+                "hb_peak_at_edge": None,
+                "linear_peak_rad_s": None,
+                "ratio": None,
+                "unstable_points": sum(1 for x in stable if not x),
+                "jumps_rpm": [j / RPM for j in w.result.jump_speeds],
+            }
+            if inside.any():
+                amp = np.asarray(w.result.dof_speed(dof, order))[inside]
+                k = int(np.nanargmax(amp))
+                row["hb_peak_rad_s"] = float(amp[k])
+                row["hb_peak_rpm"] = float(speeds[inside][k] / RPM)
+                row["hb_peak_at_edge"] = k in (0, amp.size - 1)  # no resonance peak inside
+            response = r.orders.get(w.op)
+            if response is not None and dof in response.outputs:
+                lin_speeds = np.asarray(response.speeds)
+                inside = (lin_speeds >= w.low) & (lin_speeds <= w.high)
+                if inside.any():
+                    lin = np.asarray(response.amplitude(dof, order))[inside]
+                    row["linear_peak_rad_s"] = float(np.nanmax(lin))
+            if row["hb_peak_rad_s"] is not None and row["linear_peak_rad_s"]:
+                row["ratio"] = row["hb_peak_rad_s"] / row["linear_peak_rad_s"]
+            out.append(row)
+    return out
+
+
 def ensemble_rattle(members: list[dict]) -> dict:
     """Mean rattle summary over the runs of an ensemble, with the spread of the rattle index."""
     out = {}
@@ -323,36 +435,77 @@ def evaluate_target(target: Target, result: VariantResult, folder: Path) -> Targ
         value = float(amp[k])
         where = f"{speeds[k] / RPM:.0f} rpm ({target.op}, {target.analysis})"
     else:
-        from torsionkit.toolkit.study import target_elements
-
         elements = result.rattle.get(target.maneuver, {})
-        names = target_elements(target.element, list(elements))
-        if not names:
-            raise ValueError(f"target {target.name!r}: no simulation of {target.maneuver}")
-        runs = elements[names[0]].get("runs", 1)
-        ensemble = f", mean of {runs} runs" if runs > 1 else ""
-        if target.metric == "impacts_per_second":
-            value = sum(elements[n]["impacts"] / elements[n]["duration_s"] for n in names)
-            where = f"{target.maneuver}, whole run{ensemble}"
-        elif target.phase is not None:
-            phases = [elements[n]["rattle_index_by_phase"] for n in names]
-            if target.phase not in phases[0]:  # a shortened run (--fast) ends before it
-                value = 0.0
-                where = f"{target.maneuver}: phase '{target.phase}' not reached in this run"
-            else:
-                value = sum(p[target.phase] for p in phases)
-                where = f"{target.maneuver}, phase '{target.phase}'{ensemble}"
-        else:
-            worst = {
-                n: max(elements[n]["rattle_index_by_phase"].items(), key=lambda kv: kv[1])
-                for n in names
-            }
-            value = sum(v for _, v in worst.values())
-            phases = sorted({p for p, _ in worst.values()})
-            where = f"{target.maneuver}, worst phase ({', '.join(phases)}){ensemble}"
-        if len(names) > 1:
-            where += f"; sum over {len(names)} elements ({target.element})"
+        value, where = _simulated_metric(target, elements)
+        members = result.ensembles.get(target.maneuver, [])
+        if len(members) > 1:
+            each = [_simulated_metric(target, m)[0] for m in members]
+            return TargetResult(target, value, limit, where, value <= limit, (min(each), max(each)))
     return TargetResult(target, value, limit, where, value <= limit)
+
+
+def compare_targets(variants: list) -> list[dict]:
+    """Each target's value per variant and its change against the first variant.
+
+    For a target taken on a maneuver ensemble, ``separated`` tells whether the ranges over the
+    runs of the first variant and the other do not overlap (a change larger than the run-to-run
+    scatter); None without ensembles.
+    """
+    if len(variants) < 2:
+        return []
+    base = variants[0]
+    out = []
+    for k, t in enumerate(base.targets):
+        row = {"target": t.target.name, "baseline": base.variant.name, "variants": []}
+        for v in variants:
+            other = v.targets[k]
+            separated = None
+            if v is not base and t.spread is not None and other.spread is not None:
+                separated = other.spread[1] < t.spread[0] or other.spread[0] > t.spread[1]
+            row["variants"].append(
+                {
+                    "name": v.variant.name,
+                    "value_si": other.value,
+                    "spread_si": list(other.spread) if other.spread else None,
+                    "change": (other.value / t.value - 1.0) if t.value else None,
+                    "separated": separated,
+                }
+            )
+        out.append(row)
+    return out
+
+
+def _simulated_metric(target: Target, elements: dict) -> tuple[float, str]:
+    """Evaluate a rattle or impact-rate target on one rattle summary (a run or a mean)."""
+    from torsionkit.toolkit.study import target_elements
+
+    names = target_elements(target.element, list(elements))
+    if not names:
+        raise ValueError(f"target {target.name!r}: no simulation of {target.maneuver}")
+    runs = elements[names[0]].get("runs", 1)
+    ensemble = f", mean of {runs} runs" if runs > 1 else ""
+    if target.metric == "impacts_per_second":
+        value = sum(elements[n]["impacts"] / elements[n]["duration_s"] for n in names)
+        where = f"{target.maneuver}, whole run{ensemble}"
+    elif target.phase is not None:
+        phases = [elements[n]["rattle_index_by_phase"] for n in names]
+        if target.phase not in phases[0]:  # a shortened run (--fast) ends before it
+            value = 0.0
+            where = f"{target.maneuver}: phase '{target.phase}' not reached in this run"
+        else:
+            value = sum(p[target.phase] for p in phases)
+            where = f"{target.maneuver}, phase '{target.phase}'{ensemble}"
+    else:
+        worst = {
+            n: max(elements[n]["rattle_index_by_phase"].items(), key=lambda kv: kv[1])
+            for n in names
+        }
+        value = sum(v for _, v in worst.values())
+        phases = sorted({p for p, _ in worst.values()})
+        where = f"{target.maneuver}, worst phase ({', '.join(phases)}){ensemble}"
+    if len(names) > 1:
+        where += f"; sum over {len(names)} elements ({target.element})"
+    return value, where
 
 
 def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> StudyResult:
@@ -395,8 +548,18 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             base = resolve_model_path(resolve(r.variant.model, folder)).parent
             _linear(study, r, base, say)
             _engine(study, r, folder, say)
+            ref = _job_model(r.variant, folder)
+            fhb = study.flagged_harmonic_balance
+            if fhb.enabled:
+                for op, a, b, inside in flag_windows(
+                    _flag_reasons(study, r.flagged), fhb.window, lo, hi
+                ):
+                    key = (r.variant.name, "hb-flag", (op, a, b, inside))
+                    args = (ref, op, fhb.harmonics, fhb.points, fhb.stability, a, b)
+                    jobs[key] = (_hb_job, args)
+                    if pool:
+                        futures[key] = pool.submit(_hb_job, *args)
             if study.verify_flagged:
-                ref = _job_model(r.variant, folder)
                 for op, speed, order in flagged_points(study, r.flagged):
                     key = (r.variant.name, "verify", (op, speed, order))
                     jobs[key] = (_verify_job, (ref, op, speed, order))
@@ -412,7 +575,15 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                 r.hb[which], wall = out
                 r.timings[f"harmonic balance {which}"] = wall
                 if study.verify_flagged:  # jumps and unstable branches: verified in time too
-                    _verify_hb(r, which, folder, pool)
+                    _verify_hb(r, which, r.hb[which], folder, pool)
+            elif what == "hb-flag":
+                op, a, b, inside = which
+                hb_result, wall = out
+                r.hb_flagged.append(FlaggedHB(op, a, b, inside, hb_result))
+                key_t = "harmonic balance at flagged crossings"
+                r.timings[key_t] = r.timings.get(key_t, 0.0) + wall
+                if study.verify_flagged:
+                    _verify_hb(r, op, hb_result, folder, pool)
             elif what == "verify":
                 verification, wall = out
                 r.verifications.append(verification)
@@ -428,6 +599,8 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                 r.timings[f"simulate {name_m}"] = r.timings.get(f"simulate {name_m}", 0.0) + wall
             if what == "verify":
                 label = f"{which[0]} {which[1] / RPM:.0f} rpm order {which[2]:g}"
+            elif what == "hb-flag":
+                label = f"{which[0]} {which[1] / RPM:.0f}-{which[2] / RPM:.0f} rpm"
             elif what == "simulate":
                 label = f"{which[0]} (run {which[1] + 1})"
             else:
@@ -470,11 +643,28 @@ def _validations(study: Study, r: VariantResult, folder: Path, say) -> None:
         say(f"{r.variant.name}: validated against {spec.test}")
 
 
-def _verify_hb(r: VariantResult, op: str, folder: Path, pool) -> None:
+def _flag_reasons(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float, float, str]]:
+    """(op, speed [rad/s], order, why) of the flagged crossings with an operating point."""
+    whys = {}
+    for row in flagged.itertuples():
+        whys.setdefault((str(row.gear), row.condition, float(row.order), float(row.rpm)), row.why)
+    out = []
+    for op, speed, order in flagged_points(study, flagged):
+        why = next(
+            (w for (g, c, k, rpm), w in whys.items() if k == order and rpm * RPM == speed),
+            "flagged crossing",
+        )
+        out.append((op, speed, order, why))
+    return out
+
+
+def _verify_hb(r: VariantResult, op: str, hb_result, folder: Path, pool) -> None:
     """Verify the jumps and unstable branches of one HB sweep in the time domain."""
     ref = _job_model(r.variant, folder)
     order = float(excited_orders(r.model)[0])
-    for point, speed, k, why in hb_points({op: r.hb[op]}, order):
+    for point, speed, k, why in hb_points({op: hb_result}, order):
+        if any(c[0] == point and abs(c[1] - speed) < 1e-6 for c in r.hb_checks):
+            continue  # the same jump found by a listed and a flagged sweep
         r.hb_checks.append((point, speed, k, why))
         job = pool.submit(_verify_job, ref, point, speed, k) if pool else None
         verification, seconds = job.result() if job else _verify_job(ref, point, speed, k)
