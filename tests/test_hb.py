@@ -476,6 +476,34 @@ def test_drivetrain_hb_against_the_simulator(op, rpm):
     np.testing.assert_allclose(check.hb_amplitude, check.td_amplitude, rtol=0.03)
 
 
+@pytest.mark.parametrize(("torque", "rpm"), [(60.0, 2190.0), (-25.0, 1973.0)])
+def test_multi_order_hb_against_the_simulator_with_its_own_engine(torque, rpm):
+    # The Campbell flags of compact-fwd in 3rd gear: drive-3 (60 N·m) at 2190 rpm and coast-3
+    # (engine braking with the fuel cut) at 1973 rpm, both the isolator mode with order 2. The
+    # simulator runs its own crank-angle resolved engine (fired at the request for 60 N·m, or
+    # motored) on a dyno that holds the speed; the HB (H = 32) is excited by all orders of the
+    # engine model's harmonics at the run's mean speed and torque. Dominant orders (at least a
+    # quarter of the largest) within 3 % (measured: order 2 within 0.5 %, drive's order 4
+    # within 0.9 %). Coast's order 4 is a twelfth of its order 2; the run's per-cycle values of
+    # it range over 12 % (free-gear rattle, the variable inertia's coupling of order 2), so it
+    # is held to 10 % (measured 3-6 %). With the fired closed-throttle engine's harmonics
+    # instead of the motored ones, coast's order 2 would be 9 % low and its order 4 half.
+    from torsionkit.nonlinear.hb_drivetrain import RPM
+    from torsionkit.nonlinear.verification import verify_with_engine
+    from torsionkit.toolkit import read_model
+
+    check = verify_with_engine(read_model("compact-fwd"), 3, rpm * RPM, torque)
+    assert check.fuel_cut == (torque < 0)
+    assert check.stable
+    assert check.speed == pytest.approx(rpm * RPM, rel=2e-3)  # the dyno holds the speed
+    largest = check.td_amplitude.max(axis=1, keepdims=True)
+    dominant = check.td_amplitude >= 0.25 * largest
+    assert dominant[:, 0].all()  # order 2 everywhere
+    assert np.abs(check.difference[dominant]).max() < 0.03
+    assert np.abs(check.difference[~dominant]).max(initial=0.0) < 0.10
+    assert (check.td_spread[:, 0] < 0.03).all()  # a steady state: order 2 steady per cycle
+
+
 def test_drivetrain_hb_small_excitation_is_the_linear_order_response():
     # Without isolator hysteresis and at 1e-3 of the engine's excitation nothing leaves its
     # operating state: the harmonic balance is the linear order response of the linearized
@@ -591,4 +619,37 @@ def test_cli_hb_json(tmp_path):
     )
     assert bad.returncode == 2
     assert "--rpm" in bad.stderr
+    assert "Traceback" not in bad.stderr
+
+
+def test_cli_hb_verify_at(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    def run(*extra):
+        return subprocess.run(
+            [sys.executable, "-m", "torsionkit", "hb", "compact-fwd", *extra],
+            capture_output=True,
+            text=True,
+            check=False,
+            timeout=600,
+        )
+
+    out = run("--op", "drive-3", "--rpm", "2100:2300", "--points", "5", "--verify-at", "2190")
+    assert out.returncode == 0, out.stderr
+    assert "verified against the simulator with its own engine at 2190 rpm" in out.stdout
+    out = run(
+        "--op", "drive-3", "--rpm", "2100:2300", "--points", "5", "--verify-at", "2190", "--json"
+    )
+    data = json.loads(out.stdout)
+    (check,) = data["verification"]
+    assert check["fuel_cut"] is False
+    order2 = [r for r in check["rows"] if r["order"] == 2.0]
+    assert order2
+    assert all(abs(r["difference"]) < 0.03 for r in order2)  # as the API test above
+    # coast-3's −25 N·m is engine braking, which the fuel cut gives only above 1200 rpm
+    bad = run("--op", "coast-3", "--rpm", "900:1100", "--points", "5", "--verify-at", "1000")
+    assert bad.returncode == 2
+    assert "fuel cut" in bad.stderr
     assert "Traceback" not in bad.stderr

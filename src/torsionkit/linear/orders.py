@@ -159,7 +159,9 @@ def engine_harmonics(
     Sources, in order: a harmonics ``table`` file (orders, amplitude, phase for one cylinder, the
     same at every speed); the engine's pressure trace (files relative to ``base_dir``, the model
     file's folder); the crank-angle resolved engine model with its controller maps, at the request
-    that gives ``engine_torque`` [N·m] at each speed (or at the fixed ``request`` when None).
+    that gives ``engine_torque`` [N·m] at each speed (or at the fixed ``request`` when None). A
+    torque below the fired engine's closed-throttle torque at that speed is engine braking with
+    the fuel cut: the harmonics are then the motored engine's.
     """
     from pathlib import Path
 
@@ -219,9 +221,12 @@ class _ModelHarmonics:
     request: float
 
     def __call__(self, speed: float) -> TorqueHarmonics:
-        u = (
-            self.request
-            if self.engine_torque is None
-            else self.maps.request_for(speed, self.engine_torque)
-        )
-        return self.engine_model.steady_state(speed, self.maps.control(speed, u)).harmonics
+        if self.engine_torque is None:
+            control = self.maps.control(speed, self.request)
+        elif self.engine_torque < self.maps.torque(speed, 0.0):
+            # Below the fired engine's closed-throttle torque only engine braking with the fuel
+            # cut reaches: the cylinders are motored (no combustion), as in the simulator.
+            control = self.maps.control(speed, 0.0, firing=False)
+        else:
+            control = self.maps.control(speed, self.maps.request_for(speed, self.engine_torque))
+        return self.engine_model.steady_state(speed, control).harmonics

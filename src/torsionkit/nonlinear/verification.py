@@ -10,6 +10,10 @@ same prescribed engine torque, its mean plus the one order at that speed and loa
 
 Agreement within a few percent confirms the periodic solution the screen relies on; a stable HB
 point the time domain does not settle on, or a large difference, is reported as such.
+
+:func:`verify_with_engine` goes one step further: the simulator runs its own crank-angle
+resolved engine (fired at a fixed request, or motored under the fuel cut) with the speed held
+on a dyno, against the HB excited by all orders of the engine model's harmonics.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from torsionkit.errors import ConfigurationError
 
 RPM = math.pi / 30
 
@@ -145,4 +151,192 @@ def verify_point(
         run.time[::step],
         run.dof_speed(dofs[-1])[::step],
         fit_start,
+    )
+
+
+@dataclass(frozen=True)
+class EngineVerification:
+    """Multi-order HB against the simulator with its own crank-angle resolved engine.
+
+    Parameters
+    ----------
+    gear : int
+        Gear. [-]
+    speed : float
+        Mean engine speed over the analysed window of the run (the HB is solved there). [rad/s]
+    engine_torque : float
+        Mean brake torque of the HB operating point: the request's, or the motored engine's
+        under fuel cut. [N·m]
+    fuel_cut : bool
+        Engine braking with the fuel cut (motored cylinders) rather than fired.
+    request : float
+        Torque request of the run. [-]
+    dofs : tuple of str
+        DOFs compared.
+    orders : tuple of float
+        Orders compared. [-]
+    hb_amplitude, td_amplitude : ndarray
+        0-peak speed fluctuation per DOF and order (shape dofs × orders), by HB and from the
+        run's crank-angle Fourier over the window. [rad/s]
+    td_spread : ndarray
+        Range of the run's per-cycle amplitudes over the window, relative to their mean. [-]
+    stable : bool or None
+        Hill stability of the HB point.
+    """
+
+    gear: int
+    speed: float
+    engine_torque: float
+    fuel_cut: bool
+    request: float
+    dofs: tuple[str, ...]
+    orders: tuple[float, ...]
+    hb_amplitude: NDArray
+    td_amplitude: NDArray
+    td_spread: NDArray
+    stable: bool | None
+
+    @property
+    def difference(self) -> NDArray:
+        """Relative difference HB/time domain − 1 per DOF and order. [-]"""
+        return self.hb_amplitude / self.td_amplitude - 1.0
+
+    def to_dict(self) -> dict:
+        """JSON-ready comparison (SI; speeds also in rpm)."""
+        rows = []
+        for i, d in enumerate(self.dofs):
+            for j, k in enumerate(self.orders):
+                rows.append(
+                    {
+                        "dof": d,
+                        "order": k,
+                        "hb_rad_s": float(self.hb_amplitude[i, j]),
+                        "td_rad_s": float(self.td_amplitude[i, j]),
+                        "difference": float(self.difference[i, j]),
+                        "td_spread": float(self.td_spread[i, j]),
+                    }
+                )
+        return {
+            "gear": self.gear,
+            "rpm": self.speed / RPM,
+            "engine_torque_nm": self.engine_torque,
+            "fuel_cut": self.fuel_cut,
+            "request": self.request,
+            "stable": self.stable,
+            "rows": rows,
+        }
+
+
+def held_speed_model(model, inertia: float = 1.0e5):
+    """Return ``model`` on a dyno: its first wheel's inertia raised to ``inertia`` [kg·m²].
+
+    The engine speed then stays put over a run (a flywheel of the dyno's size), without the
+    road load that a heavier vehicle mass would bring. Torsional modes above the driveline's
+    first one are unchanged: the vehicle is already their ground.
+    """
+    vehicle = next((c for c in model.components if c.type == "vehicle"), None)
+    if vehicle is None or not vehicle.wheels:
+        raise ConfigurationError(f"model {model.name!r} has no vehicle with wheels to hold")
+    wheel = vehicle.wheels[0]
+    components = tuple(
+        dataclasses.replace(c, inertia=inertia) if c.name == wheel else c for c in model.components
+    )
+    return dataclasses.replace(model, components=components)
+
+
+def verify_with_engine(
+    model,
+    gear: int,
+    speed: float,
+    engine_torque: float,
+    *,
+    dofs: tuple[str, ...] = ("engine", "hub", "input_shaft"),
+    orders: tuple[float, ...] = (2.0, 4.0),
+    harmonics: int = 32,
+    duration: float = 2.0,
+    window: float = 0.8,
+    maps=None,
+) -> EngineVerification:
+    """Verify the multi-order HB at (``gear``, ``speed`` [rad/s]) against the full simulator.
+
+    The model is put on a dyno (:func:`held_speed_model`) so that the speed holds. The
+    simulator runs its own crank-angle resolved engine from the quasi-static state at a fixed
+    request: the one that gives ``engine_torque`` [N·m], or, below the fired engine's
+    closed-throttle torque, request zero with the fuel cut (engine braking; the speed must be
+    above the fuel-cut speed). After a transient of ``duration − window`` [s], the orders'
+    per-cycle amplitudes over the last ``window`` [s] are averaged. The harmonic balance is
+    solved at the window's mean speed under the engine model's harmonics of all orders, at the
+    same mean torque, with the simulator's viscous structural damping.
+    """
+    from torsionkit.linear.operating_point import OperatingPoint
+    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.maneuvers import Maneuver
+    from torsionkit.nonlinear.simulate import simulate
+
+    if model.engine is None or model.engine.valves is None:
+        raise ConfigurationError("verify_with_engine needs a thermodynamic engine")
+    if not 0 < window < duration:
+        raise ConfigurationError(f"need 0 < window < duration (got {window}, {duration} s)")
+    held = held_speed_model(model)
+    maps = maps or maps_for(held.engine)
+    fuel_cut = engine_torque < maps.torque(speed, 0.0)
+    if fuel_cut:
+        if speed <= held.engine.control.fuel_cut_above:
+            raise ConfigurationError(
+                f"{engine_torque:.1f} N·m at {speed / RPM:.0f} rpm is engine braking with the fuel "
+                f"cut, which acts only above {held.engine.control.fuel_cut_above / RPM:.0f} rpm"
+            )
+        request = 0.0
+    else:
+        request = maps.request_for(speed, engine_torque)
+    man = Maneuver(
+        "held speed",
+        gear,
+        speed,
+        duration,
+        (0.0,),
+        (request,),
+        idle_target=held.engine.control.idle_speed_in_gear,
+        description="a fixed request on a dyno",
+    )
+    run = simulate(held, man, maps=maps, order_signals=tuple(dofs), orders=tuple(orders))
+    if fuel_cut and run.firing.max() > 0:
+        raise ConfigurationError(
+            f"the run left the fuel cut (the speed fell below "
+            f"{held.engine.control.fuel_resume_below / RPM:.0f} rpm)"
+        )
+    td = np.zeros((len(dofs), len(orders)))
+    spread = np.zeros_like(td)
+    mean_speed = None
+    for i, d in enumerate(dofs):
+        for j, k in enumerate(orders):
+            tracked = run.orders[(d, float(k))]
+            late = tracked.time > duration - window
+            if late.sum() < 3:
+                raise ConfigurationError(f"the window of {window} s holds fewer than 3 cycles")
+            td[i, j] = float(np.mean(tracked.amplitude[late]))
+            spread[i, j] = float(np.ptp(tracked.amplitude[late]) / td[i, j])
+            if mean_speed is None:
+                mean_speed = float(np.mean(run.orders[(dofs[0], float(k))].mean[late]))
+    if fuel_cut:
+        torque = float(np.interp(mean_speed, maps.speeds, maps.motored_torque))
+    else:
+        torque = maps.torque(mean_speed, request)
+    point = OperatingPoint("held speed", gear, mean_speed, torque)
+    hb = DrivetrainHB(held, point, harmonics=harmonics, structural="viscous")
+    solved = hb.solve_at([mean_speed])
+    ours = np.array([[solved.dof_speed(d, k)[0] for k in orders] for d in dofs])
+    return EngineVerification(
+        gear,
+        mean_speed,
+        torque,
+        fuel_cut,
+        request,
+        tuple(dofs),
+        tuple(float(k) for k in orders),
+        ours,
+        td,
+        spread,
+        solved.stable[0],
     )

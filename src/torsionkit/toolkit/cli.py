@@ -252,6 +252,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-stability", dest="stability", action="store_false", help="skip Hill's method"
     )
     p.add_argument("--dofs", help="comma-separated DOFs whose speed to report (default: engine)")
+    p.add_argument(
+        "--verify-at",
+        dest="verify_at",
+        help="comma-separated engine speeds [rpm] at which to verify the HB against the "
+        "simulator with its own engine, the speed held on a dyno",
+    )
     p.add_argument("-o", "--output-file", dest="output_file", help="write the points as CSV")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(run=_run_hb)
@@ -859,9 +865,24 @@ def _run_hb(args) -> int:
     dofs = args.dofs.split(",") if args.dofs else [hb.dt.engine_dofs[0]]
     for name in dofs:
         hb.dt.dof_index(name)
+    verify_at = []
+    if args.verify_at:
+        verify_at = [_float(x, "--verify-at") for x in args.verify_at.split(",")]
+        if not all(x > 0 for x in verify_at):
+            raise ConfigurationError(f"--verify-at speeds must be > 0 rpm (got {args.verify_at!r})")
     result = hb.sweep(start * RPM, stop * RPM, points=args.points, stability=args.stability)
     summary = result.to_dict(dofs=dofs)
     summary.update({"model": model.name, "op": args.op})
+    if verify_at:
+        from torsionkit.nonlinear.verification import verify_with_engine
+
+        checks = [
+            verify_with_engine(
+                model, point.gear, x * RPM, point.engine_torque, orders=hb.orders[:2]
+            )
+            for x in verify_at
+        ]
+        summary["verification"] = [c.to_dict() for c in checks]
     if args.output_file:
         rows = []
         for p in summary["points"]:
@@ -898,6 +919,18 @@ def _run_hb(args) -> int:
     for p in summary["points"][::step]:
         flag = "" if p["stable"] in (True, None) else "  unstable"
         print(f"    {p['rpm']:7.0f} rpm  {p['amplitudes'][name][order]:9.3f}{flag}")
+    for c in summary.get("verification", []):
+        how = "engine braking, fuel cut" if c["fuel_cut"] else f"request {c['request']:.3f}"
+        print(
+            f"  verified against the simulator with its own engine at {c['rpm']:.0f} rpm "
+            f"({c['engine_torque_nm']:.1f} N·m, {how}; speed held on a dyno), "
+            "speed fluctuation [rpm, 0-peak]:"
+        )
+        for row in c["rows"]:
+            print(
+                f"    {row['dof']:<12} order {row['order']:g}: HB {row['hb_rad_s'] / RPM:8.4f}"
+                f"  simulator {row['td_rad_s'] / RPM:8.4f}  ({row['difference']:+.2%})"
+            )
     return EXIT_OK
 
 

@@ -662,12 +662,15 @@ def _verify_hb(r: VariantResult, op: str, hb_result, folder: Path, pool) -> None
     """Verify the jumps and unstable branches of one HB sweep in the time domain."""
     ref = _job_model(r.variant, folder)
     order = float(excited_orders(r.model)[0])
+    todo = []
     for point, speed, k, why in hb_points({op: hb_result}, order):
         if any(c[0] == point and abs(c[1] - speed) < 1e-6 for c in r.hb_checks):
             continue  # the same jump found by a listed and a flagged sweep
         r.hb_checks.append((point, speed, k, why))
-        job = pool.submit(_verify_job, ref, point, speed, k) if pool else None
-        verification, seconds = job.result() if job else _verify_job(ref, point, speed, k)
+        args = (ref, point, speed, k)
+        todo.append(pool.submit(_verify_job, *args) if pool else args)
+    for job in todo:  # submitted together, collected in order
+        verification, seconds = job.result() if pool else _verify_job(*job)
         r.verifications.append(verification)
         key = "time-domain verification"
         r.timings[key] = r.timings.get(key, 0.0) + seconds
