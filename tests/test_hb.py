@@ -653,3 +653,51 @@ def test_cli_hb_verify_at(tmp_path):
     assert bad.returncode == 2
     assert "fuel cut" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_drivetrain_unstable_branch_is_left_by_the_time_domain():
+    # A drivetrain branch that Hill's method marks unstable, checked in the time domain.
+    # compact-fwd at coast-3 without isolator hysteresis, under 8 times the engine's order-2
+    # torque: the isolator swings ±2.9 deg about its −5 deg coast deflection, across the coast
+    # knee (−3.5 deg) to near the stop (−8 deg), and Hill finds a Neimark-Sacker bifurcation
+    # pair (1831 and 2051 rpm; between them |μ| up to 1.035 at ±74 deg). The free-gear drag is
+    # raised to 5 N·m so that the free gears stay on their flanks in the simulator, as the HB
+    # holds them. Started on the HB orbit with its speeds 1 % off, the simulator:
+    # - at 1940 rpm (unstable) leaves the orbit: the distance grows more than twentyfold, at
+    #   Hill's rate ln|μ|/T within 15 % (measured 1.16 vs 1.12 1/s; 1.05 with a 0.1 % start;
+    #   Hill's rate itself moves by 0.4 % from 2 to 8 stability harmonics and H = 16 to 24);
+    # - at 1700 and 2400 rpm (stable) stays on it, the distance at the start's level. (From
+    #   rest, at 2400 rpm, it settles on another attractor: the stable orbit is not the only
+    #   one there.)
+    from torsionkit.linear.operating_point import BUNDLED_POINTS
+    from torsionkit.linear.orders import engine_harmonics
+    from torsionkit.nonlinear.excitation import TorqueHarmonics
+    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.hb_stability import bifurcation_kind
+    from torsionkit.nonlinear.verification import orbit_departure
+    from torsionkit.toolkit.overrides import apply_overrides
+
+    overrides = {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
+    overrides["gearbox.free_gear_drag_coulomb"] = "5 N*m"
+    model = apply_overrides("compact-fwd", overrides)
+    point = BUNDLED_POINTS["coast-3"]
+    engine = engine_harmonics(model, engine_torque=point.engine_torque)
+
+    class Strong:
+        def __call__(self, speed):
+            h = engine(speed)
+            return TorqueHarmonics(h.orders, 8.0 * h.coefficients, h.mean, h.phases)
+
+    hb = DrivetrainHB(
+        model, point, harmonics=16, orders=(2.0,), excitation=Strong(), structural="viscous"
+    )
+    unstable = orbit_departure(hb, 1940 * RPM)
+    assert unstable.stable is False
+    assert bifurcation_kind(np.array([unstable.multiplier])) == "Neimark-Sacker"
+    assert unstable.departed
+    assert unstable.growth_td == pytest.approx(unstable.growth_hill, rel=0.15)
+    for rpm in (1700.0, 2400.0):
+        stable = orbit_departure(hb, rpm * RPM)
+        assert stable.stable is True
+        assert not stable.departed
+        assert stable.distance.max() < 2 * stable.distance[:10].mean()

@@ -340,3 +340,131 @@ def verify_with_engine(
         spread,
         solved.stable[0],
     )
+
+
+@dataclass(frozen=True)
+class OrbitDeparture:
+    """The simulator started on an HB periodic orbit: does it stay on it?
+
+    Parameters
+    ----------
+    speed : float
+        Engine speed. [rad/s]
+    stable : bool or None
+        Hill stability of the HB point.
+    multiplier : complex
+        Hill's Floquet multiplier of largest modulus.
+    growth_hill : float
+        ln|μ| over the base period: the growth rate of a perturbation by Hill. [1/s]
+    growth_td : float or None
+        The growth rate of the distance from the orbit in the time domain: its envelope (the
+        maximum over each beat at the multiplier's angle) fitted where it has grown out of the
+        start's level and before it saturates; None when it does not grow. [1/s]
+    time : ndarray
+        Start of each base period of the run. [s]
+    distance : ndarray
+        RMS over each base period of the element's angle minus the HB orbit's. [rad]
+    element : str
+        The element whose angle is compared.
+    """
+
+    speed: float
+    stable: bool | None
+    multiplier: complex
+    growth_hill: float
+    growth_td: float | None
+    time: NDArray
+    distance: NDArray
+    element: str
+
+    @property
+    def departed(self) -> bool:
+        """True when the distance from the orbit grew twentyfold over the run."""
+        return bool(self.distance.max() > 20 * self.distance[:10].mean())
+
+
+def orbit_departure(
+    hb,
+    speed: float,
+    *,
+    duration: float = 5.0,
+    perturbation: float = 0.01,
+    element: str = "isolator",
+) -> OrbitDeparture:
+    """Start the simulator on the HB orbit of ``hb`` at ``speed`` [rad/s] and follow it.
+
+    The initial state is the HB solution at the base period's start (the operating state plus
+    the recovered harmonics of every coordinate), its speeds scaled by 1 + ``perturbation``.
+    The simulator runs under the same prescribed torque (``hb`` must excite one order). On a
+    stable orbit the distance from it stays at the start's level; on an unstable one it grows
+    at about Hill's rate ln|μ|/T until the motion leaves for another attractor.
+    """
+    from torsionkit.nonlinear.hb_basis import aft
+    from torsionkit.nonlinear.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.simulate import run_free
+
+    if len(hb.orders) != 1:
+        raise ConfigurationError("orbit_departure needs a single-order harmonic balance")
+    if element not in hb.names:
+        raise ConfigurationError(f"{element!r} is not among the HB's elements {hb.names}")
+    solved = hb.solve_at([speed])
+    sol, b, s, xs, delta, _ = solved._point(0)
+    r, _, _, _ = aft(b, hb.residual_law(sol.p), sol.y, sol.omega, jacobian=False)
+    mean = np.real(s.compliance[0] @ (s.force[0] - s.g.T @ r[:, 0]))
+    j = np.arange(hb.harmonics + 1)[:, None]
+    x_start = mean + np.real(xs.sum(axis=0))
+    v_start = np.real((1j * j * sol.omega * xs).sum(axis=0))
+    state = hb.solver.solve(dataclasses.replace(hb.point, engine_speed=speed))
+    low = lower(hb.dt)
+    q0, v0 = static_coordinates(low, state)
+    cond = s.lin.condensation
+    h = hb.excitation(speed)
+    order = float(hb.orders[0])
+    c = h.total()[int(np.flatnonzero(np.isclose(h.orders, order))[0])]
+    run = run_free(
+        low,
+        q0 + cond @ x_start,
+        v0 + cond @ v_start * (1.0 + perturbation),
+        duration,
+        hb.dt.transform.T @ hb.dt.engine_input(),
+        (hb.point.engine_torque, abs(c), order * speed, math.atan2(c.imag, c.real)),
+    )
+    period = 2 * math.pi / sol.omega
+    orbit = delta[hb.names.index(element)]
+    phase = np.arange(orbit.size) / orbit.size * period
+    error = run.element_angle(element) - np.interp(
+        np.mod(run.time, period), phase, orbit, period=period
+    )
+    count = int(run.time[-1] / period)
+    starts = np.arange(count) * period
+    which = np.minimum((run.time / period).astype(int), count)
+    distance = np.sqrt(
+        np.bincount(which, error**2, minlength=count + 1)[:count]
+        / np.maximum(np.bincount(which, minlength=count + 1)[:count], 1)
+    )
+    mu = np.asarray(sol.multipliers)
+    top = complex(mu[int(np.argmax(np.abs(mu)))])
+    level = distance[:10].mean()
+    growth_td = None
+    if distance.max() > 20 * level:
+        # The distance beats at the multiplier's angle: its envelope is the maximum over one
+        # beat (2π/|arg μ| periods), fitted where it has grown out of the start's level and
+        # before it saturates.
+        beat = max(1, math.ceil(2 * math.pi / max(abs(np.angle(top)), 1e-9)))
+        beat = min(beat, max(1, count // 10))
+        n = count // beat
+        envelope = distance[: n * beat].reshape(n, beat).max(axis=1)
+        times = starts[: n * beat].reshape(n, beat)[:, 0]
+        grown = (envelope > 4 * level) & (envelope < 0.3 * envelope.max())
+        if grown.sum() >= 4:
+            growth_td = float(np.polyfit(times[grown], np.log(envelope[grown]), 1)[0])
+    return OrbitDeparture(
+        speed,
+        sol.stable,
+        top,
+        math.log(abs(top)) / period,
+        growth_td,
+        starts,
+        distance,
+        element,
+    )
