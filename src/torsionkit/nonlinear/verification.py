@@ -75,6 +75,23 @@ class Verification:
         return self.hb_amplitude / self.td_amplitude - 1.0
 
 
+def _run_single_order(hb, speed: float, order: float, q0: NDArray, v0: NDArray, duration: float):
+    """Simulate ``hb``'s drivetrain under the torque its HB sees: the mean plus one order."""
+    from torsionkit.nonlinear.lowering import lower
+    from torsionkit.nonlinear.simulate import run_free
+
+    h = hb.excitation(speed)
+    c = h.total()[int(np.flatnonzero(np.isclose(h.orders, order))[0])]
+    return run_free(
+        lower(hb.dt),
+        q0,
+        v0,
+        duration,
+        hb.dt.transform.T @ hb.dt.engine_input(),
+        (hb.point.engine_torque, abs(c), order * speed, math.atan2(c.imag, c.real)),
+    )
+
+
 def fit_amplitude(time: NDArray, signal: NDArray, omega: float, start: float) -> float:
     """0-peak amplitude at ``omega`` [rad/s] of ``signal`` after ``start`` [s] (least squares)."""
     keep = time > start
@@ -117,26 +134,15 @@ def verify_point(
     from torsionkit.linear.operating_point import operating_point
     from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
     from torsionkit.nonlinear.lowering import lower, static_coordinates
-    from torsionkit.nonlinear.simulate import run_free
 
     point = operating_point(op)
     hb = DrivetrainHB(model, point, harmonics=harmonics, orders=(order,), structural="viscous")
     dofs = tuple(d for d in dofs if d in hb.dt.dof_names)
     solved = hb.solve_at([speed])
     state = hb.solver.solve(dataclasses.replace(point, engine_speed=speed))
-    low = lower(hb.dt)
-    q0, v0 = static_coordinates(low, state)
-    h = hb.excitation(speed)
-    c = h.total()[int(np.flatnonzero(np.isclose(h.orders, order))[0])]
+    q0, v0 = static_coordinates(lower(hb.dt), state)
     omega = order * speed
-    run = run_free(
-        low,
-        q0,
-        v0,
-        duration,
-        hb.dt.transform.T @ hb.dt.engine_input(),
-        (point.engine_torque, abs(c), omega, math.atan2(c.imag, c.real)),
-    )
+    run = _run_single_order(hb, speed, order, q0, v0, duration)
     td = np.array([fit_amplitude(run.time, run.dof_speed(d), omega, fit_start) for d in dofs])
     ours = np.array([solved.dof_speed(d, order)[0] for d in dofs])
     step = max(1, run.time.size // 3000)
@@ -308,7 +314,6 @@ def verify_with_engine(
         )
     td = np.zeros((len(dofs), len(orders)))
     spread = np.zeros_like(td)
-    mean_speed = None
     for i, d in enumerate(dofs):
         for j, k in enumerate(orders):
             tracked = run.orders[(d, float(k))]
@@ -317,8 +322,8 @@ def verify_with_engine(
                 raise ConfigurationError(f"the window of {window} s holds fewer than 3 cycles")
             td[i, j] = float(np.mean(tracked.amplitude[late]))
             spread[i, j] = float(np.ptp(tracked.amplitude[late]) / td[i, j])
-            if mean_speed is None:
-                mean_speed = float(np.mean(run.orders[(dofs[0], float(k))].mean[late]))
+    first = run.orders[(dofs[0], float(orders[0]))]
+    mean_speed = float(np.mean(first.mean[first.time > duration - window]))
     if fuel_cut:
         torque = float(np.interp(mean_speed, maps.speeds, maps.motored_torque))
     else:
@@ -401,7 +406,6 @@ def orbit_departure(
     """
     from torsionkit.nonlinear.hb_basis import aft
     from torsionkit.nonlinear.lowering import lower, static_coordinates
-    from torsionkit.nonlinear.simulate import run_free
 
     if len(hb.orders) != 1:
         raise ConfigurationError("orbit_departure needs a single-order harmonic balance")
@@ -415,19 +419,15 @@ def orbit_departure(
     x_start = mean + np.real(xs.sum(axis=0))
     v_start = np.real((1j * j * sol.omega * xs).sum(axis=0))
     state = hb.solver.solve(dataclasses.replace(hb.point, engine_speed=speed))
-    low = lower(hb.dt)
-    q0, v0 = static_coordinates(low, state)
+    q0, v0 = static_coordinates(lower(hb.dt), state)
     cond = s.lin.condensation
-    h = hb.excitation(speed)
-    order = float(hb.orders[0])
-    c = h.total()[int(np.flatnonzero(np.isclose(h.orders, order))[0])]
-    run = run_free(
-        low,
+    run = _run_single_order(
+        hb,
+        speed,
+        float(hb.orders[0]),
         q0 + cond @ x_start,
         v0 + cond @ v_start * (1.0 + perturbation),
         duration,
-        hb.dt.transform.T @ hb.dt.engine_input(),
-        (hb.point.engine_torque, abs(c), order * speed, math.atan2(c.imag, c.real)),
     )
     period = 2 * math.pi / sol.omega
     orbit = delta[hb.names.index(element)]
