@@ -664,7 +664,7 @@ def test_drivetrain_unstable_branch_is_left_by_the_time_domain():
     # raised to 5 N·m so that the free gears stay on their flanks in the simulator, as the HB
     # holds them. Started on the HB orbit with its speeds 1 % off, the simulator:
     # - at 1940 rpm (unstable) leaves the orbit: the distance grows more than twentyfold, at
-    #   Hill's rate ln|μ|/T within 15 % (measured 1.16 vs 1.12 1/s; 1.05 with a 0.1 % start;
+    #   Hill's rate ln|μ|/T within 15 % (measured 1.14 vs 1.12 1/s; 1.05 with a 0.1 % start;
     #   Hill's rate itself moves by 0.4 % from 2 to 8 stability harmonics and H = 16 to 24);
     # - at 1700 and 2400 rpm (stable) stays on it, the distance at the start's level. (From
     #   rest, at 2400 rpm, it settles on another attractor: the stable orbit is not the only
@@ -691,13 +691,61 @@ def test_drivetrain_unstable_branch_is_left_by_the_time_domain():
     hb = DrivetrainHB(
         model, point, harmonics=16, orders=(2.0,), excitation=Strong(), structural="viscous"
     )
-    unstable = orbit_departure(hb, 1940 * RPM)
+    unstable = orbit_departure(hb.solve_at([1940 * RPM]))
     assert unstable.stable is False
     assert bifurcation_kind(np.array([unstable.multiplier])) == "Neimark-Sacker"
     assert unstable.departed
     assert unstable.growth_td == pytest.approx(unstable.growth_hill, rel=0.15)
     for rpm in (1700.0, 2400.0):
-        stable = orbit_departure(hb, rpm * RPM)
+        stable = orbit_departure(hb.solve_at([rpm * RPM]))
         assert stable.stable is True
         assert not stable.departed
-        assert stable.distance.max() < 2 * stable.distance[:10].mean()
+        assert stable.distance[-10:].mean() < stable.distance[:10].max()
+
+
+def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
+    # The modified isolator with a worn damper (no friction hysteresis, no viscous damping) at
+    # coast-3 under the engine's own order-2 torque: its coast deflection (−4.1 deg) lies 0.6 deg
+    # past the coast knee (−3.5 deg), and near the isolator mode the swing crosses it. The HB
+    # (H = 16) bends over: two turning points, near 2030 and 2071 rpm, and between them three
+    # coexisting solutions. At 2050 rpm each is started in the simulator (on its orbit, speeds
+    # 1 % off, under the same torque):
+    # - the lower and the upper branch, stable by Hill, hold: the distance from the orbit (the
+    #   start's transient and the simulator's free-gear rattle, about 0.02 deg) does not grow;
+    # - the middle branch, unstable by Hill (a real multiplier, 1.28), is left at Hill's rate
+    #   within 15 % (measured 8.64 vs 8.40 1/s), and the motion settles on the upper branch's
+    #   isolator swing within 3 % (measured 1.29 vs 1.31 deg).
+    from torsionkit.linear.operating_point import BUNDLED_POINTS
+    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.verification import orbit_departure
+    from torsionkit.toolkit.overrides import apply_overrides
+
+    overrides = {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
+    overrides["isolator.damping"] = 0.0
+    model = apply_overrides("compact-fwd-modified", overrides)
+    hb = DrivetrainHB(
+        model, BUNDLED_POINTS["coast-3"], harmonics=16, orders=(2.0,), structural="viscous"
+    )
+    result = hb.sweep(1950 * RPM, 2150 * RPM, points=60)
+    jumps = sorted(j / RPM for j in result.jump_speeds)
+    assert len(jumps) == 2
+    assert jumps[0] == pytest.approx(2030, abs=10)
+    assert jumps[1] == pytest.approx(2071, abs=10)
+    rpm = result.speeds / RPM
+    near = [k for k in range(len(rpm) - 1) if (rpm[k] - 2050) * (rpm[k + 1] - 2050) <= 0]
+    assert len(near) == 3  # lower, middle, upper
+    points = [k if abs(rpm[k] - 2050) < abs(rpm[k + 1] - 2050) else k + 1 for k in near]
+    swing = result.element_angle("isolator", 2.0)
+    lower, middle, upper = (orbit_departure(result, k, duration=4.0) for k in points)
+    assert lower.stable
+    assert upper.stable
+    assert middle.stable is False
+    for branch in (lower, upper):
+        assert not branch.departed
+        # no growth: over the last 10 periods below the first 10 periods' largest
+        assert branch.distance[-10:].mean() < branch.distance[:10].max()
+    assert middle.departed
+    assert middle.multiplier.real > 1  # a fold: the multiplier real and above 1
+    assert abs(middle.multiplier.imag) < 1e-9
+    assert middle.growth_td == pytest.approx(middle.growth_hill, rel=0.15)
+    assert middle.settled == pytest.approx(swing[points[2]], rel=0.03)

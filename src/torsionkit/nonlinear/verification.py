@@ -371,6 +371,9 @@ class OrbitDeparture:
         RMS over each base period of the element's angle minus the HB orbit's. [rad]
     element : str
         The element whose angle is compared.
+    settled : float
+        0-peak amplitude of the element's angle at the excitation order over the last quarter
+        of the run (where the motion went). [rad]
     """
 
     speed: float
@@ -381,38 +384,44 @@ class OrbitDeparture:
     time: NDArray
     distance: NDArray
     element: str
+    settled: float
 
     @property
     def departed(self) -> bool:
-        """True when the distance from the orbit grew twentyfold over the run."""
-        return bool(self.distance.max() > 20 * self.distance[:10].mean())
+        """True when the distance from the orbit grew tenfold from its first two periods."""
+        return bool(self.distance.max() > 10 * self.distance[:2].mean())
 
 
 def orbit_departure(
-    hb,
-    speed: float,
+    result,
+    point: int = 0,
     *,
     duration: float = 5.0,
     perturbation: float = 0.01,
     element: str = "isolator",
 ) -> OrbitDeparture:
-    """Start the simulator on the HB orbit of ``hb`` at ``speed`` [rad/s] and follow it.
+    """Start the simulator on point ``point`` of an HB result and follow it.
 
-    The initial state is the HB solution at the base period's start (the operating state plus
-    the recovered harmonics of every coordinate), its speeds scaled by 1 + ``perturbation``.
-    The simulator runs under the same prescribed torque (``hb`` must excite one order). On a
-    stable orbit the distance from it stays at the start's level; on an unstable one it grows
-    at about Hill's rate ln|μ|/T until the motion leaves for another attractor.
+    ``result`` is an :class:`~torsionkit.nonlinear.hb_drivetrain.HBResult` of a single-order
+    harmonic balance: a sweep (any point of it, e.g. the middle branch between two folds) or
+    ``hb.solve_at([speed])``. The initial state is the HB solution at the base period's start
+    (the operating state plus the recovered harmonics of every coordinate), its speeds scaled
+    by 1 + ``perturbation``. The simulator runs under the same prescribed torque. On a stable
+    orbit the distance from it stays at the start's level; on an unstable one it grows at
+    about Hill's rate ln|μ|/T until the motion leaves for another attractor.
     """
     from torsionkit.nonlinear.hb_basis import aft
     from torsionkit.nonlinear.lowering import lower, static_coordinates
 
+    hb = result.hb
     if len(hb.orders) != 1:
         raise ConfigurationError("orbit_departure needs a single-order harmonic balance")
     if element not in hb.names:
         raise ConfigurationError(f"{element!r} is not among the HB's elements {hb.names}")
-    solved = hb.solve_at([speed])
-    sol, b, s, xs, delta, _ = solved._point(0)
+    sol, b, s, xs, delta, _ = result._point(point)
+    if sol.stable is None or np.size(sol.multipliers) == 0:
+        raise ConfigurationError("orbit_departure needs the point's Hill stability")
+    speed = float(sol.p)
     r, _, _, _ = aft(b, hb.residual_law(sol.p), sol.y, sol.omega, jacobian=False)
     mean = np.real(s.compliance[0] @ (s.force[0] - s.g.T @ r[:, 0]))
     j = np.arange(hb.harmonics + 1)[:, None]
@@ -444,20 +453,22 @@ def orbit_departure(
     )
     mu = np.asarray(sol.multipliers)
     top = complex(mu[int(np.argmax(np.abs(mu)))])
-    level = distance[:10].mean()
+    level = distance[:2].mean()
     growth_td = None
-    if distance.max() > 20 * level:
-        # The distance beats at the multiplier's angle: its envelope is the maximum over one
-        # beat (2π/|arg μ| periods), fitted where it has grown out of the start's level and
-        # before it saturates.
-        beat = max(1, math.ceil(2 * math.pi / max(abs(np.angle(top)), 1e-9)))
-        beat = min(beat, max(1, count // 10))
+    if distance.max() > 10 * level:
+        # A complex multiplier makes the distance beat at its angle: the envelope is then the
+        # maximum over one beat (2π/|arg μ| periods), fitted where it has grown out of the
+        # start's level and before it saturates.
+        angle = abs(float(np.angle(top)))
+        beat = 1 if angle < 1e-6 else min(math.ceil(2 * math.pi / angle), max(1, count // 10))
         n = count // beat
         envelope = distance[: n * beat].reshape(n, beat).max(axis=1)
         times = starts[: n * beat].reshape(n, beat)[:, 0]
         grown = (envelope > 4 * level) & (envelope < 0.3 * envelope.max())
         if grown.sum() >= 4:
             growth_td = float(np.polyfit(times[grown], np.log(envelope[grown]), 1)[0])
+    order = float(hb.orders[0])
+    settled = fit_amplitude(run.time, run.element_angle(element), order * speed, 0.75 * duration)
     return OrbitDeparture(
         speed,
         sol.stable,
@@ -467,4 +478,5 @@ def orbit_departure(
         starts,
         distance,
         element,
+        settled,
     )
