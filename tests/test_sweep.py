@@ -308,3 +308,33 @@ def test_design_comparison_says_whether_ensemble_ranges_separate():
     assert [r["separated"] for r in rows] == [None, True, False, None]
     assert rows[1]["change"] == pytest.approx(1.6 / 2.5 - 1)
     assert compare_targets([base]) == []
+
+
+def test_screen_verifies_jumps_and_unstable_branches_in_time():
+    # The pipeline on a study whose harmonic balance jumps (the modified isolator with a worn
+    # damper at coast-3, all engine orders, H = 16): its turning points (near 2028 and
+    # 2070 rpm) are verified in time, and its run of Hill-unstable points is started on its
+    # orbit in the simulator, which leaves it at Hill's rate (within 15 %, as in
+    # tests/test_hb.py's worn-damper test).
+    from torsionkit.reports.content import Table
+    from torsionkit.reports.review import build_report
+    from torsionkit.toolkit.study_run import run_study
+
+    study, folder = read_study(FAST.parent / "worn-damper-study.toml")
+    result = run_study(study, folder, workers=2)
+    (v,) = result.variants
+    jumps = sorted(j / RPM for j in v.hb["coast-3"].jump_speeds)
+    assert len(jumps) == 2
+    assert jumps == pytest.approx([2028, 2070], abs=10)
+    assert any(why == "jump (turning point)" for _, _, _, why in v.hb_checks)
+    assert len(v.orbit_checks) == 1
+    op, (low, high), departure = v.orbit_checks[0]
+    assert op == "coast-3"
+    assert jumps[0] - 5 <= low / RPM <= high / RPM <= jumps[1] + 5
+    assert departure.stable is False
+    assert departure.departed
+    assert departure.growth_td == pytest.approx(departure.growth_hill, rel=0.15)
+    report = build_report(result, command="test")
+    section = next(s for s in report.sections if s.id == "verification")
+    table = next(b for b in section.blocks if isinstance(b, Table) and b.id == "orbit-checks")
+    assert [row[-1] for row in table.rows] == ["confirmed unstable"]

@@ -673,7 +673,82 @@ def verification(result) -> Section:
             status,
         ),
     ]
+    blocks.extend(_orbit_checks(result))
     return Section("verification", "Time-domain verification of flagged resonances", blocks)
+
+
+def _orbit_checks(result) -> list:
+    """Blocks for the unstable branches started on their orbit in the simulator."""
+    from torsionkit.nonlinear.hb_stability import bifurcation_kind
+
+    rows, data, status = [], [], []
+    for v in result.variants:
+        for op, (low, high), d in v.orbit_checks:
+            span = f"{low / RPM:.0f}-{high / RPM:.0f}"
+            if d is None:
+                rows.append([v.variant.name, op, span, "–", "–", "–", "–", "–", "not checked"])
+                status.append("fail")
+                data.append({"variant": v.variant.name, "op": op, "low_rpm": low / RPM})
+                continue
+            ok = d.stable is False and d.departed
+            rows.append(
+                [
+                    v.variant.name,
+                    op,
+                    span,
+                    f"{d.speed / RPM:.0f}",
+                    f"{abs(d.multiplier):.4g} ({bifurcation_kind(np.array([d.multiplier]))})",
+                    f"{d.growth_hill:.3g}",
+                    _fmt(d.growth_td, 3),
+                    _fmt(d.departed),
+                    "confirmed unstable" if ok else "NOT confirmed",
+                ]
+            )
+            status.append("pass" if ok else "fail")
+            data.append(
+                {
+                    "variant": v.variant.name,
+                    "op": op,
+                    "low_rpm": low / RPM,
+                    "high_rpm": high / RPM,
+                    "rpm": d.speed / RPM,
+                    "multiplier_abs": abs(d.multiplier),
+                    "growth_hill_per_s": d.growth_hill,
+                    "growth_td_per_s": d.growth_td,
+                    "departed": d.departed,
+                    "settled_rad": d.settled,
+                }
+            )
+    if not rows:
+        return []
+    return [
+        Paragraph(
+            "Each run of points that Hill's method marks unstable is checked by starting the "
+            "simulator on the unstable orbit (a single-order harmonic balance of the firing "
+            "order over the run, its speeds 1 % off) under the same torque. A run from rest "
+            "is no such test: it may settle on another attractor. Confirmed unstable: the "
+            "distance from the orbit grows tenfold; its rate is compared with Hill's "
+            "ln|μ|/T."
+        ),
+        Table(
+            "orbit-checks",
+            "Unstable branches started on their orbit",
+            [
+                "variant",
+                "op",
+                "unstable [rpm]",
+                "started at [rpm]",
+                "|μ| (kind)",
+                "growth by Hill [1/s]",
+                "growth in time [1/s]",
+                "left the orbit",
+                "verdict",
+            ],
+            rows,
+            pd.DataFrame(data),
+            status,
+        ),
+    ]
 
 
 def engine(result) -> Section:

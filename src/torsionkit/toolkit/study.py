@@ -67,7 +67,8 @@ def _positive_speed(value, name: str) -> float:
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # defaults pass the validators too (unit strings such as "2000 rpm" become SI numbers)
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
 class Variant(_Strict):

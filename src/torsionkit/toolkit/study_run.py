@@ -115,6 +115,10 @@ class VariantResult:
         Harmonic balance around the flagged crossings.
     hb_checks : list
         (op, speed [rad/s], order, why) of the jumps and unstable branches verified.
+    orbit_checks : list
+        (op, (low, high) [rad/s], OrbitDeparture or None) per run of Hill-unstable points: the
+        simulator started on the unstable orbit of a single-order HB of the first excited
+        order over that run (None: that HB found no unstable point there).
     simulations : dict
         Maneuver name → SimulationResult.
     rattle : dict
@@ -144,6 +148,7 @@ class VariantResult:
     hb_flagged: list = field(default_factory=list)
     verifications: list = field(default_factory=list)
     hb_checks: list = field(default_factory=list)
+    orbit_checks: list = field(default_factory=list)
     simulations: dict = field(default_factory=dict)
     rattle: dict = field(default_factory=dict)
     ensembles: dict = field(default_factory=dict)
@@ -220,6 +225,29 @@ def _hb_job(model_ref: tuple, op: str, harmonics: int, points: int, stability: b
     hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
     result = hb.sweep(lo, hi, points=points, stability=stability)
     return result, time.perf_counter() - t0
+
+
+def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float):
+    """Worker: start the simulator on the unstable orbit of a single-order HB in [low, high]."""
+    from torsionkit.linear import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.verification import orbit_departure
+
+    t0 = time.perf_counter()
+    hb = DrivetrainHB(
+        load_variant(*model_ref),
+        operating_point(op),
+        harmonics=16,
+        orders=(order,),
+        structural="viscous",
+    )
+    result = hb.sweep(0.97 * low, 1.03 * high, points=40)
+    unstable = [k for k, s in enumerate(result.stable) if s is False]
+    if not unstable:
+        return None, time.perf_counter() - t0
+    middle = 0.5 * (low + high)
+    k = min(unstable, key=lambda i: abs(result.speeds[i] - middle))
+    return orbit_departure(result, k, duration=3.0), time.perf_counter() - t0
 
 
 def _verify_job(model_ref: tuple, op: str, speed: float, order: float):
@@ -375,6 +403,21 @@ def hb_points(hb_results: dict, order: float, spacing: float = 50 * RPM) -> list
             if all(abs(speed - s) >= spacing for o, s, _, _ in out if o == op):
                 out.append((op, speed, order, why))
     return out
+
+
+def unstable_runs(hb_result) -> list[tuple[float, float]]:
+    """(lowest, highest speed) [rad/s] of each run of Hill-unstable points of a sweep."""
+    speeds = np.asarray(hb_result.speeds)
+    runs, current = [], []
+    for speed, stable in zip(speeds, hb_result.stable, strict=True):
+        if stable is False:
+            current.append(float(speed))
+        elif current:
+            runs.append((min(current), max(current)))
+            current = []
+    if current:
+        runs.append((min(current), max(current)))
+    return runs
 
 
 def excited_orders(model, top: float = 12.0) -> np.ndarray:
@@ -669,9 +712,20 @@ def _verify_hb(r: VariantResult, op: str, hb_result, folder: Path, pool) -> None
         r.hb_checks.append((point, speed, k, why))
         args = (ref, point, speed, k)
         todo.append(pool.submit(_verify_job, *args) if pool else args)
+    orbits = []
+    for low, high in unstable_runs(hb_result):
+        if any(c[0] == op and abs(c[1][0] - low) < 1e-6 for c in r.orbit_checks):
+            continue
+        args = (ref, op, order, low, high)
+        orbits.append(((low, high), pool.submit(_orbit_job, *args) if pool else args))
     for job in todo:  # submitted together, collected in order
         verification, seconds = job.result() if pool else _verify_job(*job)
         r.verifications.append(verification)
+        key = "time-domain verification"
+        r.timings[key] = r.timings.get(key, 0.0) + seconds
+    for span, job in orbits:
+        departure, seconds = job.result() if pool else _orbit_job(*job)
+        r.orbit_checks.append((op, span, departure))
         key = "time-domain verification"
         r.timings[key] = r.timings.get(key, 0.0) + seconds
 
