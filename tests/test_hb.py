@@ -749,3 +749,49 @@ def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
     assert abs(middle.multiplier.imag) < 1e-9
     assert middle.growth_td == pytest.approx(middle.growth_hill, rel=0.15)
     assert middle.settled == pytest.approx(swing[points[2]], rel=0.03)
+
+
+def test_free_gear_contact_margin_tells_rattle_from_a_closed_flank_in_the_time_domain():
+    # The HB holds each free gear on the flank its drag closes. Its contact margin (the least
+    # τ/τ_op over the period) says whether that holds: below 0 the flank would have to pull and
+    # the gear rattles. With the sheet's 0.010 N·m drag it is far below 0 at every speed
+    # (compact-fwd's free gears rattle wherever the engine fires). With 0.3 N·m, at drive-3
+    # under order 2, gear 2's margin is −0.22 at 1100 rpm and +0.63 at 2400 rpm. The simulator
+    # under the same torque: at 1100 rpm gear 2 rattles (40 mW, impacts at 0.58 rad/s); at
+    # 2400 rpm only a micro-bouncing on the closed flank is left, at the mesh's kilohertz contact
+    # mode beyond the HB's harmonics (0.06 mW, 0.03 rad/s; gear 1 at margin +0.11 and +0.73
+    # likewise). Held: rattle index above 1 mW where the margin is below −0.1, below 0.1 mW
+    # where it is above +0.1 (measured 40 and 0.03-0.07 mW).
+    import dataclasses
+
+    from torsionkit.linear.operating_point import BUNDLED_POINTS
+    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.verification import _run_single_order
+    from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.overrides import apply_overrides
+
+    point = BUNDLED_POINTS["drive-3"]
+    sheet = DrivetrainHB(read_model("compact-fwd"), point, harmonics=16, orders=(2.0,))
+    at_sheet = sheet.solve_at(np.array([1100.0, 2400.0]) * RPM, stability=False)
+    assert at_sheet.free_gear_meshes == ["gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"]
+    for name in at_sheet.free_gear_meshes:
+        assert (at_sheet.free_gear_margin(name) < -0.5).all()
+
+    model = apply_overrides("compact-fwd", {"gearbox.free_gear_drag_coulomb": "0.3 N*m"})
+    hb = DrivetrainHB(model, point, harmonics=16, orders=(2.0,), structural="viscous")
+    for rpm in (1100.0, 2400.0):
+        solved = hb.solve_at([rpm * RPM], stability=False)
+        state = hb.solver.solve(dataclasses.replace(point, engine_speed=rpm * RPM))
+        q0, v0 = static_coordinates(lower(hb.dt), state)
+        run = _run_single_order(hb, rpm * RPM, 2.0, q0, v0, 1.5)
+        for name in ("gear1.mesh", "gear2.mesh"):
+            margin = float(solved.free_gear_margin(name)[0])
+            index = rattle_metrics(run, name, 1.5).rattle_index(0.5, 1.5)
+            assert abs(margin) > 0.1  # the cases are clear of the threshold
+            if margin < 0:
+                assert index > 1e-3, (rpm, name, margin, index)
+            else:
+                assert index < 1e-4, (rpm, name, margin, index)
+    assert float(hb.solve_at([1100.0 * RPM], stability=False).free_gear_margin("gear2.mesh")[0]) < 0

@@ -546,6 +546,19 @@ class DrivetrainHB:
         return bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
 
 
+def _spans(x: NDArray, mask: NDArray) -> list[list[float]]:
+    """[first, last] of ``x`` over each run of True in ``mask``."""
+    out, start = [], None
+    for k, on in enumerate(mask):
+        if on and start is None:
+            start = k
+        if start is not None and (not on or k == len(mask) - 1):
+            end = k if on else k - 1
+            out.append([float(x[start]), float(x[end])])
+            start = None
+    return out
+
+
 def _block_diag(blocks: NDArray) -> NDArray:
     m, size, _ = blocks.shape
     out = np.zeros((m * size, m * size))
@@ -649,6 +662,51 @@ class HBResult:
             out.append(abs((k_e * (1 + 1j * eta) + 1j * j * sol.omega * c_e) * angle))
         return np.array(out)
 
+    @property
+    def free_gear_meshes(self) -> list[str]:
+        """Contacts held closed on their operating flank in the linear structure (free gears)."""
+        return [
+            e.name
+            for e in self.hb.dt.elements
+            if isinstance(e.law, ContactLaw) and e.name not in self.hb.names
+        ]
+
+    def free_gear_margin(self, name: str) -> NDArray:
+        """Contact margin of free-gear mesh ``name`` per point: min over the period of τ/τ_op.
+
+        A free-gear mesh is held on the flank its drag closes (τ_op, the drag's torque at the
+        operating point) and is linear in the structure. Over the periodic solution its torque
+        is τ_op plus the harmonics of its tangent law; the margin is the smallest ratio of the
+        two over the period. 1: no fluctuation; between 0 and 1: the flank stays closed and
+        the HB holds; below 0 the flank would have to pull: the gear lifts off and rattles,
+        and the HB's linear treatment of it is no longer valid (the simulator is then the tool).
+        [-]
+        """
+        from dataclasses import replace
+
+        if name not in self.free_gear_meshes:
+            raise ConfigurationError(
+                f"{name!r} is not a free-gear mesh of this harmonic balance "
+                f"(free gears: {', '.join(self.free_gear_meshes) or 'none'})"
+            )
+        e = self.hb.dt.element(name)
+        out = []
+        for k in range(len(self.branch.solutions)):
+            sol, b, s, xs, _, _ = self._point(k)
+            k_e, c_e, eta = s.lin.tangents[name]
+            state = self.hb.solver.solve(replace(self.hb.point, engine_speed=float(sol.p)))
+            tau_op = state.element(name).torque
+            if tau_op == 0.0:
+                raise ConfigurationError(f"{name!r} carries no torque at the operating point")
+            coef = np.zeros(b.size)
+            coef[0] = tau_op
+            for j in range(1, self.hb.harmonics + 1):
+                angle = (e.coupling @ s.lin.physical) @ xs[j]
+                t_j = (k_e * (1 + 1j * eta) + 1j * j * sol.omega * c_e) * angle
+                coef[2 * j - 1], coef[2 * j] = t_j.real, -t_j.imag
+            out.append(float(np.min(b.to_time(coef) / tau_op)))
+        return np.array(out)
+
     def element_angle(self, name: str, order: float) -> NDArray:
         """0-peak relative angle of nonlinear element ``name`` at ``order`` per point. [rad]"""
         j = self._harmonic(order)
@@ -702,6 +760,7 @@ class HBResult:
         dofs = list(dofs) if dofs is not None else [self.hb.dt.engine_dofs[0]]
         torques = {(n, o): self.element_torque(n, o) for n in elements for o in orders}
         speeds = {(n, o): self.dof_speed(n, o) for n in dofs for o in orders}
+        margins = {n: self.free_gear_margin(n) for n in self.free_gear_meshes}
         points = []
         for k, sol in enumerate(self.branch.solutions):
             points.append(
@@ -715,6 +774,7 @@ class HBResult:
                     "dof_speed_rad_s": {
                         n: {f"{o:g}": float(speeds[(n, o)][k]) for o in orders} for n in dofs
                     },
+                    "free_gear_margin": {n: float(m[k]) for n, m in margins.items()},
                 }
             )
         return {
@@ -723,6 +783,9 @@ class HBResult:
             "nonlinear_elements": list(self.hb.names),
             "base_frequency": f"crank / {self.hb.nu}",
             "jump_rpm": [p / RPM for p in self.jump_speeds],
+            "free_gear_contact_lost_rpm": {
+                n: _spans(self.speeds / RPM, m < 0.0) for n, m in margins.items()
+            },
             "failures": list(self.branch.failures),
             "points": points,
         }

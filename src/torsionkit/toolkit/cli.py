@@ -907,6 +907,13 @@ def _run_hb(args) -> int:
     )
     jumps = ", ".join(f"{x:.0f}" for x in summary["jump_rpm"]) or "none"
     print(f"  turning points (jumps) at rpm: {jumps}")
+    lost = summary["free_gear_contact_lost_rpm"]
+    if lost:
+        print("  free gears (held on their drag flank, linear): contact lost (rattle; the HB does")
+        print("  not hold for them there, simulate) at rpm:")
+        for name, spans in lost.items():
+            text = ", ".join(f"{a:.0f}-{b:.0f}" for a, b in spans) or "nowhere"
+            print(f"    {name:<12} {text}")
     if args.stability:
         print(f"  unstable points: {sum(1 for s in stable if s is False)}")
     for f in summary["failures"]:
