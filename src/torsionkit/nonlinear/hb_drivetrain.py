@@ -240,8 +240,20 @@ class DrivetrainHB:
                 "rate": np.array([float(e.coupling @ state.speeds) for e in self.elements]),
                 "k_t": k_t,
                 "c_t": np.array([lin.tangents[e.name][1] for e in self.elements]),
+                "free_tau": {
+                    e.name: state.element(e.name).torque
+                    for e in self.dt.elements
+                    if isinstance(e.law, ContactLaw) and e.name not in self.names
+                },
             }
         return self._nodes[node]
+
+    def free_gear_torque(self, name: str, speed: float) -> float:
+        """Operating torque of free-gear mesh ``name`` at ``speed`` [rad/s] (its drag). [N·m]"""
+        lo = int(speed // OPERATING_GRID)
+        frac = speed / OPERATING_GRID - lo
+        a, b = self._operating(lo)["free_tau"], self._operating(lo + 1)["free_tau"]
+        return (1 - frac) * a[name] + frac * b[name]
 
     def _build(self, speed: float) -> _Structure:
         # The operating state and the linearization vary slowly with speed (drag, road load):
@@ -682,8 +694,6 @@ class HBResult:
         and the HB's linear treatment of it is no longer valid (the simulator is then the tool).
         [-]
         """
-        from dataclasses import replace
-
         if name not in self.free_gear_meshes:
             raise ConfigurationError(
                 f"{name!r} is not a free-gear mesh of this harmonic balance "
@@ -694,8 +704,7 @@ class HBResult:
         for k in range(len(self.branch.solutions)):
             sol, b, s, xs, _, _ = self._point(k)
             k_e, c_e, eta = s.lin.tangents[name]
-            state = self.hb.solver.solve(replace(self.hb.point, engine_speed=float(sol.p)))
-            tau_op = state.element(name).torque
+            tau_op = self.hb.free_gear_torque(name, float(sol.p))
             if tau_op == 0.0:
                 raise ConfigurationError(f"{name!r} carries no torque at the operating point")
             coef = np.zeros(b.size)

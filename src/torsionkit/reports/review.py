@@ -493,39 +493,44 @@ def harmonic_balance(result) -> Section:
                     plots.hb_response(items, "input_shaft", float(order), f"{op}, order {order:g}"),
                 )
             )
-        for name, hb in items:
-            stable = [s for s in hb.stable if s is not None]
-            rows.append(
-                [
-                    name,
-                    op,
-                    str(len(hb.speeds)),
-                    str(sum(1 for s in stable if not s)),
-                    ", ".join(f"{j / RPM:.0f}" for j in hb.jump_speeds) or "none",
-                ]
-            )
+        rows.extend(_sweep_row(name, op, hb) for name, hb in items)
     for v in result.variants:
         for w in v.hb_flagged:
-            stable = [s for s in w.result.stable if s is not None]
-            rows.append(
-                [
-                    v.variant.name,
-                    f"{w.op} {w.low / RPM:.0f}-{w.high / RPM:.0f} rpm (flagged)",
-                    str(len(w.result.speeds)),
-                    str(sum(1 for s in stable if not s)),
-                    ", ".join(f"{j / RPM:.0f}" for j in w.result.jump_speeds) or "none",
-                ]
-            )
+            label = f"{w.op} {w.low / RPM:.0f}-{w.high / RPM:.0f} rpm (flagged)"
+            rows.append(_sweep_row(v.variant.name, label, w.result))
     blocks.append(
         Table(
             "hb-summary",
-            "Harmonic-balance sweeps",
-            ["variant", "op", "points", "unstable points", "jumps [rpm]"],
+            "Harmonic-balance sweeps. The free gears are held on their drag flank; where that "
+            "flank would have to pull (contact margin below 0) they rattle, and the HB does not "
+            "hold for them: the simulator's rattle metrics apply there",
+            [
+                "variant",
+                "op",
+                "points",
+                "unstable points",
+                "jumps [rpm]",
+                "free gears losing contact",
+            ],
             rows,
         )
     )
     blocks.extend(_flagged_hb(result))
     return Section("harmonic-balance", "Harmonic balance per order", blocks)
+
+
+def _sweep_row(variant: str, label: str, hb) -> list[str]:
+    """One row of the sweep summary: points, unstable points, jumps, free gears lifting off."""
+    stable = [s for s in hb.stable if s is not None]
+    lifting = [n for n in hb.free_gear_meshes if (hb.free_gear_margin(n) < 0).any()]
+    return [
+        variant,
+        label,
+        str(len(hb.speeds)),
+        str(sum(1 for s in stable if not s)),
+        ", ".join(f"{j / RPM:.0f}" for j in hb.jump_speeds) or "none",
+        ", ".join(lifting) or "none",
+    ]
 
 
 def _flagged_hb(result) -> list:
