@@ -795,3 +795,30 @@ def test_free_gear_contact_margin_tells_rattle_from_a_closed_flank_in_the_time_d
             else:
                 assert index < 1e-4, (rpm, name, margin, index)
     assert float(hb.solve_at([1100.0 * RPM], stability=False).free_gear_margin("gear2.mesh")[0]) < 0
+
+
+def test_continuation_reports_a_stall_and_goes_on_past_it():
+    # compact-fwd in 3rd at a light coast load (−1 N·m, the isolator in its coast pre-damper)
+    # with H = 32: the corrector stops converging at 1012.7 rpm. The sweep says where, with the
+    # residuals and what was tried (smaller steps, more AFT samples), restarts by the forcing
+    # homotopy further on (twice as far after each failed start) and reaches the end; the
+    # interval without a solution is recorded as a gap.
+    from torsionkit.linear.operating_point import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.toolkit import read_model
+
+    point = operating_point("gear=3,rpm=1500,torque=-1")
+    hb = DrivetrainHB(read_model("compact-fwd"), point, harmonics=32)
+    result = hb.sweep(990 * RPM, 1250 * RPM, points=10, stability=False)
+    assert result.speeds.max() >= 1250 * RPM  # past the stall to the end
+    (gap,) = result.gaps
+    assert gap[0] / RPM == pytest.approx(1012.7, abs=0.5)
+    assert gap[1] > gap[0]
+    inside = (result.speeds > gap[0] + 1e-9) & (result.speeds < gap[1] - 1e-9)
+    assert not inside.any()
+    text = " ".join(result.branch.failures)
+    assert "continuation stopped at 1012.7 rpm" in text
+    assert "relative residual" in text
+    assert "samples" in text  # what was tried
+    residuals = [s.residual for s in result.branch.solutions[1:]]
+    assert max(residuals) < 1e-6  # every kept point converged

@@ -496,30 +496,67 @@ class DrivetrainHB:
             Newton tolerance and the AFT doubling criterion, relative to the forcing. [-]
         """
         problem = self.problem()
-        b = self.basis0
-        y0, b = self.start(speed_start, tol=tol, aft_tol=aft_tol)
         hill = None
         if stability:
 
             def hill(prob, bas, sol):
                 return self.hill(sol, bas, stability_harmonics)
 
-        branch = continuation(
-            problem,
-            b,
-            y0,
-            speed_start,
-            speed_end,
-            0.5 / points,
-            max_points=max_points,
-            max_step=1.0 / points,
-            tol=tol,
-            aft_tol=aft_tol,
-            stability=hill,
-            callback=progress,
-            y_scale=50.0 * float(np.linalg.norm(y0)),
+        # Where the continuation stops short of the end (a corrector that no longer
+        # converges), it goes on past it: a fresh start by the forcing homotopy a little
+        # further on (twice as far after each start that fails), the gap recorded.
+        base_skip = max((speed_end - speed_start) / points, 0.01 * speed_start)
+        skip = base_skip
+        parts, failures, gaps = [], [], []
+        start = speed_start
+        while start < speed_end:
+            try:
+                y0, b = self.start(start, tol=tol, aft_tol=aft_tol)
+            except NumericalError as exc:
+                if not parts:
+                    raise
+                failures.append(f"no solution to restart from at {start / RPM:.1f} rpm: {exc}")
+                gaps[-1] = (gaps[-1][0], min(start + skip, speed_end))
+                start += skip
+                skip *= 2
+                continue
+            skip = base_skip
+            part = continuation(
+                problem,
+                b,
+                y0,
+                start,
+                speed_end,
+                0.5 / points,
+                max_points=max(max_points - sum(len(q.solutions) for q in parts), 2),
+                max_step=1.0 / points,
+                tol=tol,
+                aft_tol=aft_tol,
+                stability=hill,
+                callback=progress,
+                y_scale=50.0 * float(np.linalg.norm(y0)),
+            )
+            parts.append(part)
+            failures.extend(part.failures)
+            reached = max(x.p for x in part.solutions)
+            stalled = bool(part.failures) and part.failures[-1].startswith("stopped")
+            used = sum(len(q.solutions) for q in parts)
+            if not stalled or reached >= speed_end * (1 - 1e-9) or used >= max_points:
+                break
+            restart = reached + skip
+            failures.append(
+                f"continuation stopped at {reached / RPM:.1f} rpm; restarted at "
+                f"{min(restart, speed_end) / RPM:.1f} rpm"
+            )
+            gaps.append((reached, min(restart, speed_end)))
+            start = restart
+        branch = Branch(
+            [x for q in parts for x in q.solutions],
+            parts[-1].basis,
+            [f for q in parts for f in q.folds],
+            failures,
         )
-        return HBResult(self, branch)
+        return HBResult(self, branch, gaps=gaps)
 
     # ------------------------------------------------------------------ stability
     def hill(self, solution, b: FourierBasis, harmonics: int = 6):
@@ -599,10 +636,14 @@ class HBResult:
         The problem it solves.
     branch : Branch
         The continuation branch (points in arclength order).
+    gaps : list of (float, float)
+        Speed intervals skipped where the continuation stopped and was restarted further on.
+        [rad/s]
     """
 
     hb: DrivetrainHB
     branch: Branch
+    gaps: list = field(default_factory=list)
     _cache: dict = field(default_factory=dict)
 
     @property
@@ -796,5 +837,6 @@ class HBResult:
                 n: _spans(self.speeds / RPM, m < 0.0) for n, m in margins.items()
             },
             "failures": list(self.branch.failures),
+            "gaps_rpm": [[a / RPM, b / RPM] for a, b in self.gaps],
             "points": points,
         }

@@ -918,6 +918,8 @@ def _run_hb(args) -> int:
         print(f"  unstable points: {sum(1 for s in stable if s is False)}")
     for f in summary["failures"]:
         print(f"  not converged: {f}")
+    for a, b in summary["gaps_rpm"]:
+        print(f"  gap (no solution, continuation restarted past it): {a:.0f}-{b:.0f} rpm")
     first = summary["points"][0]["amplitudes"]
     order = next(iter(next(iter(first.values()))))
     name = summary["nonlinear_elements"][0]
