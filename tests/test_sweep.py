@@ -338,3 +338,36 @@ def test_screen_verifies_jumps_and_unstable_branches_in_time():
     section = next(s for s in report.sections if s.id == "verification")
     table = next(b for b in section.blocks if isinstance(b, Table) and b.id == "orbit-checks")
     assert [row[-1] for row in table.rows] == ["confirmed unstable"]
+
+
+def test_flag_assessment_of_a_window_holding_two_flags():
+    # Two flags in one merged window: each gets the HB peak of its own order inside the window
+    # and the linear peak of that order in the same window (the HB and linear grids differ).
+    from types import SimpleNamespace
+
+    from torsionkit.toolkit.study_run import FlaggedHB, flag_assessment
+
+    hb_speeds = np.array([90.0, 100.0, 110.0, 120.0, 130.0])
+    hb_amp = {2.0: np.array([1.0, 3.0, 2.0, 1.0, 0.5]), 4.0: np.array([0.1, 0.2, 0.3, 0.5, 0.4])}
+    result = SimpleNamespace(
+        speeds=hb_speeds,
+        stable=np.array([True, True, False, True, True], dtype=object),
+        jump_speeds=[],
+        dof_speed=lambda dof, order: hb_amp[order],
+    )
+    lin_speeds = np.linspace(80.0, 140.0, 7)  # 80, 90, ..., 140
+    lin_amp = {2.0: np.array([9, 8, 7, 6, 5, 4, 3.0]), 4.0: np.array([1, 2, 3, 4, 5, 6, 7.0])}
+    response = SimpleNamespace(
+        outputs=["input_shaft"],
+        speeds=lin_speeds,
+        amplitude=lambda dof, order: lin_amp[order],
+    )
+    window = FlaggedHB("drive-3", 90.0, 130.0, ((100.0, 2.0, "a"), (120.0, 4.0, "b")), result)
+    r = SimpleNamespace(hb_flagged=[window], orders={"drive-3": response})
+    first, second = flag_assessment(r)
+    assert (first["hb_peak_rad_s"], first["hb_peak_rpm"] * RPM) == (3.0, pytest.approx(100.0))
+    assert first["linear_peak_rad_s"] == 8.0  # 90-130: 8, 7, 6, 5, 4
+    assert first["hb_peak_at_edge"] is False
+    assert (second["hb_peak_rad_s"], second["hb_peak_rpm"] * RPM) == (0.5, pytest.approx(120.0))
+    assert second["linear_peak_rad_s"] == 6.0  # 90-130: 2, 3, 4, 5, 6
+    assert first["unstable_points"] == second["unstable_points"] == 1

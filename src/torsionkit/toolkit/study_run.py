@@ -351,9 +351,9 @@ def flag_assessment(r: VariantResult, dof: str = "input_shaft") -> list[dict]:
             response = r.orders.get(w.op)
             if response is not None and dof in response.outputs:
                 lin_speeds = np.asarray(response.speeds)
-                inside = (lin_speeds >= w.low) & (lin_speeds <= w.high)
-                if inside.any():
-                    lin = np.asarray(response.amplitude(dof, order))[inside]
+                lin_inside = (lin_speeds >= w.low) & (lin_speeds <= w.high)
+                if lin_inside.any():
+                    lin = np.asarray(response.amplitude(dof, order))[lin_inside]
                     row["linear_peak_rad_s"] = float(np.nanmax(lin))
             if row["hb_peak_rad_s"] is not None and row["linear_peak_rad_s"]:
                 row["ratio"] = row["hb_peak_rad_s"] / row["linear_peak_rad_s"]
@@ -689,16 +689,12 @@ def _validations(study: Study, r: VariantResult, folder: Path, say) -> None:
 def _flag_reasons(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float, float, str]]:
     """(op, speed [rad/s], order, why) of the flagged crossings with an operating point."""
     whys = {}
-    for row in flagged.itertuples():
-        whys.setdefault((str(row.gear), row.condition, float(row.order), float(row.rpm)), row.why)
-    out = []
-    for op, speed, order in flagged_points(study, flagged):
-        why = next(
-            (w for (g, c, k, rpm), w in whys.items() if k == order and rpm * RPM == speed),
-            "flagged crossing",
-        )
-        out.append((op, speed, order, why))
-    return out
+    for row in flagged.itertuples():  # keyed as flagged_points keys them
+        whys.setdefault((float(row.order), float(row.rpm) * RPM), row.why)
+    return [
+        (op, speed, order, whys.get((order, speed), "flagged crossing"))
+        for op, speed, order in flagged_points(study, flagged)
+    ]
 
 
 def _verify_hb(r: VariantResult, op: str, hb_result, folder: Path, pool) -> None:
