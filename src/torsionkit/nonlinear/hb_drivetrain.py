@@ -717,11 +717,20 @@ class HBResult:
 
     @property
     def free_gear_meshes(self) -> list[str]:
-        """Contacts held closed on their operating flank in the linear structure (free gears)."""
+        """Contacts held closed on their operating flank in the linear structure (free gears).
+
+        Contacts in lash at the operating point (no torque: nothing closes a flank) are not
+        among them.
+        """
+        if not self.branch.solutions:
+            return []
+        first = float(self.branch.solutions[0].p)
         return [
             e.name
             for e in self.hb.dt.elements
-            if isinstance(e.law, ContactLaw) and e.name not in self.hb.names
+            if isinstance(e.law, ContactLaw)
+            and e.name not in self.hb.names
+            and self.hb.free_gear_torque(e.name, first) != 0.0
         ]
 
     def free_gear_margin(self, name: str) -> NDArray:
