@@ -223,10 +223,8 @@ class _ModelHarmonics:
     def __call__(self, speed: float) -> TorqueHarmonics:
         if self.engine_torque is None:
             control = self.maps.control(speed, self.request)
-        elif self.engine_torque < self.maps.torque(speed, 0.0):
-            # Below the fired engine's closed-throttle torque only engine braking with the fuel
-            # cut reaches: the cylinders are motored (no combustion), as in the simulator.
-            control = self.maps.control(speed, 0.0, firing=False)
+        elif self.maps.braking(speed, self.engine_torque):
+            control = self.maps.control(speed, 0.0, firing=False)  # motored, as in the simulator
         else:
             control = self.maps.control(speed, self.maps.request_for(speed, self.engine_torque))
         return self.engine_model.steady_state(speed, control).harmonics

@@ -123,6 +123,18 @@ class ControllerMaps:
         """Steady brake torque for request u at ``speed`` [rad/s]. [N·m]"""
         return self._interp(self.brake_torque, speed, request)
 
+    def braking(self, speed: float, torque: float) -> bool:
+        """Whether brake ``torque`` [N·m] at ``speed`` [rad/s] needs the fuel cut.
+
+        Below the fired engine's closed-throttle torque only engine braking with the cylinders
+        motored reaches it (coast-3's −25 N·m: motored −23.9 N·m at 1500 rpm, fired −2.8).
+        """
+        return torque < self.torque(speed, 0.0)
+
+    def motored(self, speed: float) -> float:
+        """Brake torque with the fuel cut (cylinders motored) at ``speed`` [rad/s]. [N·m]"""
+        return float(np.interp(speed, self.speeds, self.motored_torque))
+
     def request_for(self, speed: float, torque: float) -> float:
         """Return the request giving brake ``torque`` [N·m] at ``speed`` (clipped to 0-1). [-]"""
         levels = np.array([self.torque(speed, u) for u in self.requests])

@@ -508,6 +508,7 @@ class DrivetrainHB:
         base_skip = max((speed_end - speed_start) / points, 0.01 * speed_start)
         skip = base_skip
         parts, failures, gaps = [], [], []
+        used = 0  # points so far
         start = speed_start
         while start < speed_end:
             try:
@@ -528,7 +529,7 @@ class DrivetrainHB:
                 start,
                 speed_end,
                 0.5 / points,
-                max_points=max(max_points - sum(len(q.solutions) for q in parts), 2),
+                max_points=max(max_points - used, 2),
                 max_step=1.0 / points,
                 tol=tol,
                 aft_tol=aft_tol,
@@ -540,7 +541,7 @@ class DrivetrainHB:
             failures.extend(part.failures)
             reached = max(x.p for x in part.solutions)
             stalled = bool(part.failures) and part.failures[-1].startswith("stopped")
-            used = sum(len(q.solutions) for q in parts)
+            used += len(part.solutions)
             if not stalled or reached >= speed_end * (1 - 1e-9) or used >= max_points:
                 break
             restart = reached + skip

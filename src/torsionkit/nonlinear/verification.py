@@ -286,7 +286,7 @@ def verify_with_engine(
         raise ConfigurationError(f"need 0 < window < duration (got {window}, {duration} s)")
     held = held_speed_model(model)
     maps = maps or maps_for(held.engine)
-    fuel_cut = engine_torque < maps.torque(speed, 0.0)
+    fuel_cut = maps.braking(speed, engine_torque)
     if fuel_cut:
         if speed <= held.engine.control.fuel_cut_above:
             raise ConfigurationError(
@@ -324,10 +324,7 @@ def verify_with_engine(
             spread[i, j] = float(np.ptp(tracked.amplitude[late]) / td[i, j])
     first = run.orders[(dofs[0], float(orders[0]))]
     mean_speed = float(np.mean(first.mean[first.time > duration - window]))
-    if fuel_cut:
-        torque = float(np.interp(mean_speed, maps.speeds, maps.motored_torque))
-    else:
-        torque = maps.torque(mean_speed, request)
+    torque = maps.motored(mean_speed) if fuel_cut else maps.torque(mean_speed, request)
     point = OperatingPoint("held speed", gear, mean_speed, torque)
     hb = DrivetrainHB(held, point, harmonics=harmonics, structural="viscous")
     solved = hb.solve_at([mean_speed])
