@@ -160,8 +160,19 @@ class DrivetrainHB:
             raise ConfigurationError(
                 f"no excitation order within {harmonics} harmonics of the base frequency"
             )
+        self.options = {
+            "harmonics": int(harmonics),
+            "samples": int(samples),
+            "excitation": excitation,
+            "orders": orders,
+            "friction_regularization": self.eps,
+            "subharmonic": int(subharmonic),
+            "speed_grid": self.speed_grid,
+            "structural": structural,
+        }
         self.basis0 = basis(self.harmonics, samples)
         self.elements = self._nonlinear_elements()
+        self.prescribed: dict[str, NDArray] = {}
         self.names = tuple(e.name for e in self.elements)
         self._excitation_cache: dict[int, NDArray] = {}
         self._nodes: dict[int, dict] = {}
@@ -176,6 +187,10 @@ class DrivetrainHB:
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._structure = functools.lru_cache(maxsize=8)(self._build)
+
+    def with_free_gears(self) -> DrivetrainHB:
+        """Return the same problem with the free-gear meshes among the nonlinear elements."""
+        return DrivetrainHB(self.model, self.point, free_gears=True, **self.options)
 
     def _nonlinear_elements(self):
         state = self.solver.solve(self.point)
@@ -240,6 +255,7 @@ class DrivetrainHB:
                 "rate": np.array([float(e.coupling @ state.speeds) for e in self.elements]),
                 "k_t": k_t,
                 "c_t": np.array([lin.tangents[e.name][1] for e in self.elements]),
+                "speeds": np.asarray(state.speeds, float),
                 "free_tau": {
                     e.name: state.element(e.name).torque
                     for e in self.dt.elements
@@ -254,6 +270,35 @@ class DrivetrainHB:
         frac = speed / OPERATING_GRID - lo
         a, b = self._operating(lo)["free_tau"], self._operating(lo + 1)["free_tau"]
         return (1 - frac) * a[name] + frac * b[name]
+
+    def operating_speeds(self, speed: float) -> NDArray:
+        """Mean speed of every physical DOF at engine speed ``speed`` [rad/s]. [rad/s]"""
+        lo = int(speed // OPERATING_GRID)
+        frac = speed / OPERATING_GRID - lo
+        a, b = self._operating(lo)["speeds"], self._operating(lo + 1)["speeds"]
+        return (1 - frac) * a + frac * b
+
+    def dof_harmonics(self, solution, b: FourierBasis) -> tuple[NDArray, NDArray]:
+        """Angle harmonics of the physical DOFs and the nonlinear elements' time signals.
+
+        Returns ``(theta, delta)``: θ(t) = Re Σ Θ_j·e^{i·j·ω·t}, Θ of shape (H, n_dofs) for
+        j = 1…H [rad], and the total relative angle of each nonlinear element over the AFT
+        samples (m, N) [rad].
+        """
+        s, xs, delta = self._recover(solution, b)
+        return (s.lin.physical @ xs[1:].T).T, delta
+
+    def _recover(self, solution, b: FourierBasis):
+        """Return the structure, the harmonics X_j (H+1, n) and the elements' δ(t)."""
+        s = self.structure(solution.p)
+        law = self.residual_law(solution.p)
+        r, _, _, (x, _, _) = aft(b, law, solution.y, solution.omega, jacobian=False)
+        # Full-coordinate harmonics X_j = H_j (F_j − Gᵀ R_j), j ≥ 1.
+        rc = r[:, 1::2] - 1j * r[:, 2::2]  # (m, H) complex coefficients of R
+        xs = np.zeros((self.harmonics + 1, s.lin.mass.shape[0]), complex)
+        for j in range(1, self.harmonics + 1):
+            xs[j] = s.compliance[j] @ (s.force[j] - s.g.T @ rc[:, j - 1])
+        return s, xs, s.delta_op[:, None] + x
 
     def _build(self, speed: float) -> _Structure:
         # The operating state and the linearization vary slowly with speed (drag, road load):
@@ -344,14 +389,28 @@ class DrivetrainHB:
         return hb_laws.drag(rate, law.coulomb, law.viscous, self.eps)
 
     def residual_law(self, speed: float):
-        """Return the residual laws r(Δ, Δ̇) at engine speed ``speed`` as one AFT callable."""
+        """Return the residual laws r(Δ, Δ̇) at engine speed ``speed`` as one AFT callable.
+
+        An element named in :attr:`prescribed` (complex torque harmonics T_j, j = 1…H, of
+        τ − τ_op [N·m]) has that torque in place of its law: the coupling of the free gears'
+        rattle (:mod:`torsionkit.nonlinear.hb_free_gears`).
+        """
         s = self.structure(speed)
+        given = {self.names.index(name): np.asarray(t) for name, t in self.prescribed.items()}
 
         def law(x, v):
             f = np.empty_like(x)
             dfx = np.empty_like(x)
             dfv = np.empty_like(x)
             for i in range(x.shape[0]):
+                if i in given:
+                    coef = np.zeros(2 * self.harmonics + 1)
+                    coef[1::2], coef[2::2] = given[i].real, -given[i].imag
+                    tau = basis(self.harmonics, x.shape[1]).to_time(coef)
+                    f[i] = tau - s.k_t[i] * x[i] - s.c_t[i] * v[i]
+                    dfx[i] = -s.k_t[i]
+                    dfv[i] = -s.c_t[i]
+                    continue
                 tau, dx, dv = self._law(i, s.delta_op[i] + x[i], s.rate_op[i] + v[i])
                 f[i] = tau - s.tau_op[i] - s.k_t[i] * x[i] - s.c_t[i] * v[i]
                 dfx[i] = dx - s.k_t[i]
@@ -666,15 +725,8 @@ class HBResult:
         if k not in self._cache:
             sol = self.branch.solutions[k]
             b = basis(self.hb.harmonics, sol.samples)
-            s = self.hb.structure(sol.p)
-            law = self.hb.residual_law(sol.p)
-            r, _, _, (x, v, _) = aft(b, law, sol.y, sol.omega, jacobian=False)
-            # Full-coordinate harmonics X_j = H_j (F_j − Gᵀ R_j), j ≥ 1.
-            rc = r[:, 1::2] - 1j * r[:, 2::2]  # (m, H) complex coefficients of R
-            xs = np.zeros((self.hb.harmonics + 1, s.lin.mass.shape[0]), complex)
-            for j in range(1, self.hb.harmonics + 1):
-                xs[j] = s.compliance[j] @ (s.force[j] - s.g.T @ rc[:, j - 1])
-            delta = s.delta_op[:, None] + x
+            s, xs, delta = self.hb._recover(sol, b)
+            v = sol.omega * b.to_time(sol.y @ b.derivative.T)
             tau = np.array(
                 [self.hb._law(i, delta[i], s.rate_op[i] + v[i])[0] for i in range(len(delta))]
             )

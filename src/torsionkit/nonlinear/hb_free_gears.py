@@ -1,0 +1,721 @@
+"""Free-gear rattle on the harmonic balance's shaft motion: periodic orbits by shooting.
+
+The harmonic balance holds a free gear's mesh on the flank its drag closes; where the shafts'
+torsional motion is strong enough to lift it off (:meth:`HBResult.free_gear_margin` < 0), the
+gear flies across its backlash and hits its flanks. Those impacts last about half a period of the
+mesh's contact mode (a few kilohertz: order 100-1000 of the base frequency), which a few tens of
+harmonics cannot resolve, so the free gears are not Fourier unknowns. A free gear's inertia is a
+small fraction of its shafts' (0.3-1.1e-3 against 3-4.5e-3 kg·m² on compact-fwd, reflected
+through the mesh ratio), so its rattle hardly moves them: each free gear is solved on its own,
+driven by the periodic motion of the shafts it meshes with and turns on, taken from the harmonic
+balance (one-way coupling; the tests check it against the simulator, which couples both ways).
+
+Per point and free gear: the state [δ, δ̇] of its mesh coordinate at the start of a base period is
+integrated with the exact piecewise-linear contact law of the simulator (impacts located, not
+smoothed; :mod:`torsionkit.nonlinear._rattle_kernels`) until it settles; a periodic orbit of up to
+``max_period`` base periods is then solved by Newton shooting on the Poincaré map, and its Floquet
+multipliers are the eigenvalues of the map's Jacobian (the monodromy matrix, by finite differences
+of the flow). Regimes: ``on flank`` (a periodic orbit without impacts), ``periodic`` (a stable
+periodic rattle orbit: period, impacts per period and rattle index are exact for it), ``irregular``
+(no stable orbit of up to ``max_period`` periods is reached: the rattle is not periodic, and the
+rattle index is the mean over ``sample`` periods with the range of its 5-period block means).
+The rattle index is the simulator's: the mean impact kinetic energy rate Σ ½·J_eq·δ̇² / time [W]
+(:mod:`torsionkit.nonlinear.rattle`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from torsionkit.errors import ConfigurationError, NumericalError
+from torsionkit.nonlinear import _rattle_kernels as rk
+from torsionkit.toolkit.topology import ContactLaw, DragLaw
+
+RPM = math.pi / 30.0
+REGIMES = ("on flank", "periodic", "irregular")
+CONTACT_STEPS = 32  # RK4 steps per period of the contact mode while in a flank's reach
+FLIGHT_STEPS = 8  # RK4 steps per period of the highest harmonic in flight (at least 256)
+TABLE_SAMPLES = 4096  # forcing table samples per base period (at least 64 per harmonic)
+BLOCK = 5  # base periods per block of the irregular regime's range
+_NO_BINS = np.zeros(0)
+
+
+@dataclass(frozen=True, eq=False)
+class FreeGearPlant:
+    """A free gear on its shaft, meshing with another: the data of its one-DOF equation.
+
+    Parameters
+    ----------
+    mesh, drag : str
+        Names of its mesh (a contact) and of its drag on its shaft.
+    dof : str
+        Its DOF.
+    inertia : float
+        The free gear's inertia. [kg·m²]
+    mesh_coupling, drag_coupling : ndarray
+        Couplings of the mesh and the drag over the physical DOFs. [rad/rad]
+    dof_index : int
+        Index of the free gear's DOF among the physical DOFs.
+    law : ContactLaw
+        The mesh's contact law (stiffness [N·m/rad], damping [N·m·s/rad], lash [rad]).
+    drag_law : DragLaw
+        The drag's Coulomb [N·m] and viscous [N·m·s/rad] parts.
+    ground_damping : float
+        The free gear's absolute viscous damping. [N·m·s/rad]
+    equivalent_inertia : float
+        The mesh's two-inertia equivalent J_eq for the impact energy ½·J_eq·δ̇². [kg·m²]
+    """
+
+    mesh: str
+    drag: str
+    dof: str
+    inertia: float
+    mesh_coupling: NDArray
+    drag_coupling: NDArray
+    dof_index: int
+    law: ContactLaw
+    drag_law: DragLaw
+    ground_damping: float
+    equivalent_inertia: float
+
+    @property
+    def contact_frequency(self) -> float:
+        """Angular frequency of the gear on its flank against a shaft held still. [rad/s]"""
+        a = self.mesh_coupling[self.dof_index] ** 2 / self.inertia
+        return math.sqrt(a * self.law.stiffness)
+
+
+def free_gear_plants(dt, meshes) -> list[FreeGearPlant]:
+    """Return the free-gear plant of each mesh in ``meshes`` of the assembled drivetrain ``dt``.
+
+    A free gear is a DOF of its own (an independent coordinate) that only its mesh and one drag
+    act on; a mesh without such a gear raises ConfigurationError.
+    """
+    from torsionkit.nonlinear.rattle import contact_inertia
+
+    plants = []
+    for name in meshes:
+        e = dt.element(name)
+        if not isinstance(e.law, ContactLaw):
+            raise ConfigurationError(f"{name!r} is not a contact")
+        found = None
+        for dof in (e.upstream, e.downstream):
+            if dof not in dt.dof_names or dof not in dt.coordinates:
+                continue
+            i = dt.dof_index(dof)
+            acting = [x for x in dt.elements if abs(x.coupling[i]) > 0.0]
+            drags = [x for x in acting if isinstance(x.law, DragLaw)]
+            if len(acting) == 2 and len(drags) == 1 and e in acting:
+                found = (dof, i, drags[0])
+        if found is None:
+            raise ConfigurationError(
+                f"{name!r}: neither {e.upstream!r} nor {e.downstream!r} is a free gear "
+                "(a DOF of its own that only this mesh and one drag act on)"
+            )
+        dof, i, drag = found
+        plants.append(
+            FreeGearPlant(
+                mesh=name,
+                drag=drag.name,
+                dof=dof,
+                inertia=dt.effective_inertia(dof),
+                mesh_coupling=np.asarray(e.coupling, float),
+                drag_coupling=np.asarray(drag.coupling, float),
+                dof_index=i,
+                law=e.law,
+                drag_law=drag.law,
+                ground_damping=float(dt.dofs[i].damping_to_ground),
+                equivalent_inertia=contact_inertia(dt, name),
+            )
+        )
+    return plants
+
+
+@dataclass(frozen=True, eq=False)
+class ShaftMotion:
+    """The prescribed motion a free gear sees over one base period.
+
+    Parameters
+    ----------
+    period : float
+        Base period. [s]
+    table : ndarray
+        (samples, 3): p̈ [rad/s²], ṗ [rad/s] (the other shaft's part of the mesh coordinate) and
+        ṙ [rad/s] (the own shaft's part of the drag's relative speed), fluctuations.
+    drag_rate : float
+        Mean speed of the gear relative to its shaft, ρ₀. [rad/s]
+    gear_speed : float
+        Mean absolute speed of the gear. [rad/s]
+    """
+
+    period: float
+    table: NDArray
+    drag_rate: float
+    gear_speed: float
+    harmonics: int
+
+
+def shaft_motion(
+    plant: FreeGearPlant,
+    omega: float,
+    harmonics: NDArray,
+    speeds: NDArray,
+    samples: int = TABLE_SAMPLES,
+) -> ShaftMotion:
+    """Return the shaft motion of ``plant`` from physical-DOF angle harmonics.
+
+    Parameters
+    ----------
+    omega : float
+        Base angular frequency. [rad/s]
+    harmonics : ndarray
+        (H, n_dofs) complex angle harmonics Θ_j, θ(t) = Re Σ Θ_j·e^{i·j·ω·t}, j = 1…H. [rad]
+    speeds : ndarray
+        Mean speed of every physical DOF. [rad/s]
+    samples : int
+        Table samples per base period. [-]
+    """
+    h = harmonics.shape[0]
+    if samples < 64 * h:
+        raise ConfigurationError(f"{samples} table samples are too few for {h} harmonics")
+    cm = plant.mesh_coupling.copy()
+    cd = plant.drag_coupling.copy()
+    cm[plant.dof_index] = 0.0
+    cd[plant.dof_index] = 0.0
+    jw = 1j * omega * np.arange(1, h + 1)
+    p = harmonics @ cm
+    r = harmonics @ cd
+
+    def series(coef):
+        spec = np.zeros(samples // 2 + 1, complex)
+        spec[1 : h + 1] = coef
+        return np.fft.irfft(spec, samples) * samples / 2.0
+
+    table = np.column_stack([series(jw * jw * p), series(jw * p), series(jw * r)])
+    return ShaftMotion(
+        period=2 * math.pi / omega,
+        table=np.ascontiguousarray(table),
+        drag_rate=float(plant.drag_coupling @ speeds),
+        gear_speed=float(speeds[plant.dof_index]),
+        harmonics=h,
+    )
+
+
+def _parameters(plant: FreeGearPlant, motion: ShaftMotion, eps: float) -> NDArray:
+    cg = plant.mesh_coupling[plant.dof_index]
+    cdg = plant.drag_coupling[plant.dof_index]
+    par = np.zeros(rk.N_PARAMS)
+    par[rk.P_A] = cg * cg / plant.inertia
+    par[rk.P_B] = cg * cdg / plant.inertia
+    par[rk.P_KAPPA] = cdg / cg
+    par[rk.P_K] = plant.law.stiffness
+    par[rk.P_C] = plant.law.damping
+    par[rk.P_LASH] = plant.law.lash
+    par[rk.P_COULOMB] = plant.drag_law.coulomb
+    par[rk.P_VISCOUS] = plant.drag_law.viscous
+    par[rk.P_EPS] = eps
+    par[rk.P_RHO0] = motion.drag_rate
+    par[rk.P_GROUND] = plant.ground_damping / plant.inertia
+    par[rk.P_W0] = cg * motion.gear_speed
+    par[rk.P_H_CONTACT] = 2 * math.pi / plant.contact_frequency / CONTACT_STEPS
+    par[rk.P_H_FLIGHT] = motion.period / max(256, FLIGHT_STEPS * motion.harmonics)
+    return par
+
+
+@dataclass(frozen=True, eq=False)
+class RattleOrbit:
+    """The settled motion of one free gear at one speed.
+
+    Parameters
+    ----------
+    regime : str
+        ``on flank``, ``periodic`` or ``irregular`` (see the module).
+    period : int
+        Base periods per orbit (0 when irregular). [-]
+    impacts_per_period : float
+        Impacts per base period. [-]
+    rattle_index : float
+        Mean impact kinetic energy rate. [W]
+    rattle_range : tuple of float
+        Lowest and highest 5-period block mean (irregular), else the index twice. [W]
+    rattle_error : float
+        Standard error of the irregular regime's mean (the block means' standard deviation over
+        the root of their number; 0 for an orbit). [W]
+    max_impact_speed : float
+        Largest |δ̇| at impact. [rad/s]
+    contact_fraction : float
+        Fraction of the time in a flank's reach (|δ| > lash/2). [-]
+    multipliers : ndarray
+        Floquet multipliers of the orbit (empty when irregular). [-]
+    torque : ndarray
+        Mesh torque per base period (the synchronous average over the orbit, or over the
+        ``sample`` periods when irregular) as complex harmonics T_j, τ(t) = Re Σ T_j·e^{i·j·ω·t},
+        j = 0…H. [N·m]
+    state : ndarray
+        [δ, δ̇] at the start of a base period: the orbit's, or the last one integrated. [rad],
+        [rad/s]
+    """
+
+    regime: str
+    period: int
+    impacts_per_period: float
+    rattle_index: float
+    rattle_range: tuple[float, float]
+    rattle_error: float
+    max_impact_speed: float
+    contact_fraction: float
+    multipliers: NDArray
+    torque: NDArray
+    state: NDArray
+
+    @property
+    def stable(self) -> bool | None:
+        """Whether the orbit is stable (None when irregular)."""
+        if self.multipliers.size == 0:
+            return None
+        return bool(np.max(np.abs(self.multipliers)) < 1.0)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary."""
+        return {
+            "regime": self.regime,
+            "period": self.period,
+            "impacts_per_period": self.impacts_per_period,
+            "rattle_index_w": self.rattle_index,
+            "rattle_range_w": list(self.rattle_range),
+            "rattle_error_w": self.rattle_error,
+            "max_impact_speed_rad_s": self.max_impact_speed,
+            "contact_fraction": self.contact_fraction,
+            "floquet_multipliers_abs": [float(abs(m)) for m in self.multipliers],
+        }
+
+
+@dataclass
+class _Flow:
+    """The compiled flow of one plant under one shaft motion."""
+
+    plant: FreeGearPlant
+    motion: ShaftMotion
+    par: NDArray
+    label: str
+
+    def run(self, y: NDArray, periods: int, bins: NDArray | None = None):
+        y = np.array(y, float)
+        stats = np.zeros(rk.N_STATS)
+        t = self.motion.period
+        bins = _NO_BINS if bins is None else bins
+        if rk.flow(y, 0.0, periods * t, t, self.motion.table, self.par, stats, bins) != 0:
+            raise NumericalError(
+                f"{self.label}: the free gear's integration diverged (state {y[0]:.3g} rad, "
+                f"{y[1]:.3g} rad/s)"
+            )
+        return y, stats
+
+
+def _scale(plant: FreeGearPlant, motion: ShaftMotion) -> NDArray:
+    """Scales of δ [rad] and δ̇ [rad/s] for convergence tests."""
+    return np.array([plant.law.lash, plant.law.lash * plant.contact_frequency])
+
+
+def rattle_orbit(
+    plant: FreeGearPlant,
+    motion: ShaftMotion,
+    start: NDArray,
+    *,
+    eps: float = 0.01,
+    settle: int = 40,
+    sample: int = 40,
+    max_period: int = 4,
+    tol: float = 1e-9,
+    harmonics: int = 32,
+    label: str = "free gear",
+) -> RattleOrbit:
+    """Return the settled motion of ``plant`` under ``motion`` from the state ``start``.
+
+    Parameters
+    ----------
+    start : ndarray
+        [δ, δ̇] to start from at t = 0. [rad], [rad/s]
+    eps : float
+        ε of the drag's F·tanh(ρ/ε) (the simulator's). [rad/s]
+    settle : int
+        Base periods integrated before an orbit is sought. [-]
+    sample : int
+        Base periods averaged when no stable orbit is found. [-]
+    max_period : int
+        Longest orbit sought, in base periods. [-]
+    tol : float
+        Newton tolerance on the Poincaré map, relative to the lash and the contact-mode speed
+        scale. [-]
+    harmonics : int
+        Harmonics of the base frequency in the mesh torque returned. [-]
+    """
+    flow = _Flow(plant, motion, _parameters(plant, motion, eps), label)
+    scale = _scale(plant, motion)
+    y = np.array(start, float)
+    sections = [y.copy()]
+    for _ in range(settle):
+        y, _ = flow.run(y, 1)
+        sections.append(y.copy())
+    sections = np.array(sections)
+    for q in range(1, max_period + 1):
+        if len(sections) <= 2 * q:
+            break
+        if np.max(np.abs(sections[-1] - sections[-1 - q]) / scale) > 1e-2:
+            continue
+        orbit = _shoot(flow, sections[-1], q, scale, tol)
+        if orbit is None:
+            continue
+        y0, mu = orbit
+        if np.max(np.abs(mu)) >= 1.0:
+            continue
+        bins = np.zeros(TABLE_SAMPLES)
+        _, stats = flow.run(y0, q, bins)
+        impacts = stats[rk.S_IMPACTS] / q
+        index = 0.5 * plant.equivalent_inertia * stats[rk.S_SPEED2] / (q * motion.period)
+        return RattleOrbit(
+            regime="on flank" if impacts == 0 else "periodic",
+            period=q,
+            impacts_per_period=float(impacts),
+            rattle_index=float(index),
+            rattle_range=(float(index), float(index)),
+            rattle_error=0.0,
+            max_impact_speed=float(stats[rk.S_MAX_SPEED]),
+            contact_fraction=float(stats[rk.S_CONTACT_TIME] / (q * motion.period)),
+            multipliers=mu,
+            torque=_harmonics(bins, q * motion.period / TABLE_SAMPLES, harmonics),
+            state=y0,
+        )
+    blocks = []
+    total = np.zeros(rk.N_STATS)
+    bins = np.zeros(TABLE_SAMPLES)
+    for _ in range(max(sample // BLOCK, 1)):
+        y, stats = flow.run(y, BLOCK, bins)
+        total += stats
+        blocks.append(0.5 * plant.equivalent_inertia * stats[rk.S_SPEED2] / (BLOCK * motion.period))
+    n = len(blocks) * BLOCK
+    return RattleOrbit(
+        regime="irregular",
+        period=0,
+        impacts_per_period=float(total[rk.S_IMPACTS] / n),
+        rattle_index=float(np.mean(blocks)),
+        rattle_range=(float(np.min(blocks)), float(np.max(blocks))),
+        rattle_error=float(np.std(blocks, ddof=1) / math.sqrt(len(blocks)))
+        if len(blocks) > 1
+        else 0.0,
+        max_impact_speed=float(total[rk.S_MAX_SPEED]),
+        contact_fraction=float(total[rk.S_CONTACT_TIME] / (n * motion.period)),
+        multipliers=np.zeros(0, complex),
+        torque=_harmonics(bins, n * motion.period / TABLE_SAMPLES, harmonics),
+        state=y,
+    )
+
+
+def _harmonics(bins: NDArray, width: float, harmonics: int) -> NDArray:
+    """Complex harmonics T_j (j = 0…H) of the bin means ∫τ dt / ``width`` (one base period)."""
+    mean = bins / width
+    spec = np.fft.rfft(mean) / mean.size
+    out = spec[: harmonics + 1].copy()
+    out[1:] *= 2.0
+    # The bin mean of harmonic j is sinc(j/N) times its value at the bin centre, half a bin
+    # after the bin start at which the FFT places it.
+    j = np.arange(harmonics + 1)
+    out *= np.exp(-1j * np.pi * j / mean.size) / np.sinc(j / mean.size)
+    return out
+
+
+def _shoot(flow: _Flow, y0: NDArray, q: int, scale: NDArray, tol: float):
+    """Newton on P^q(y) − y with the monodromy by central differences; None if it fails."""
+    y = np.array(y0, float)
+    for _ in range(8):
+        yq, _ = flow.run(y, q)
+        res = (yq - y) / scale
+        m = np.zeros((2, 2))
+        for c in range(2):
+            dy = np.zeros(2)
+            dy[c] = 1e-7 * scale[c]
+            plus, _ = flow.run(y + dy, q)
+            minus, _ = flow.run(y - dy, q)
+            m[:, c] = (plus - minus) / (2 * dy[c])
+        if np.max(np.abs(res)) < tol:
+            return y, np.linalg.eigvals(m)
+        jac = m - np.eye(2)
+        try:
+            step = np.linalg.solve(jac, -(yq - y))
+        except np.linalg.LinAlgError:
+            return None
+        # Safeguard: at most a tenth of the lash and of the speed scale per iteration.
+        limit = np.max(np.abs(step) / (0.1 * scale))
+        y = y + step / max(1.0, limit)
+    return None
+
+
+@dataclass(frozen=True, eq=False)
+class FreeGearRattle:
+    """Free-gear rattle along a harmonic balance sweep.
+
+    Parameters
+    ----------
+    speeds : ndarray
+        Engine speed per point. [rad/s]
+    dof_names : tuple of str
+        The drivetrain's physical DOFs (the columns of ``shaft_harmonics``).
+    nu : int
+        Base frequency = crank frequency / ν. [-]
+    orbits : dict
+        Mesh name → list of :class:`RattleOrbit`, one per point.
+    plants : dict
+        Mesh name → :class:`FreeGearPlant`.
+    coupling : str
+        ``one-way`` (the shafts move as the harmonic balance with the free gears held on their
+        flanks has them) or ``two-way`` (the rattling gears' mesh torques act back on the
+        shafts, see :func:`free_gear_rattle`).
+    coupling_change : ndarray
+        Per point, the largest relative change of a free gear's rattle index in the last
+        coupling update (0 one-way). [-]
+    shaft_harmonics : list of ndarray
+        Per point, the physical DOFs' angle harmonics (H, n_dofs) the free gears were last
+        driven by. [rad]
+    omegas : ndarray
+        Base angular frequency per point. [rad/s]
+    wall_time : float
+        Time the orbits took. [s]
+    """
+
+    speeds: NDArray
+    dof_names: tuple
+    nu: int
+    orbits: dict
+    plants: dict
+    coupling: str
+    coupling_change: NDArray
+    shaft_harmonics: list
+    omegas: NDArray
+    wall_time: float = 0.0
+
+    @property
+    def meshes(self) -> list[str]:
+        """The free-gear meshes."""
+        return list(self.orbits)
+
+    def _orbits(self, mesh: str) -> list[RattleOrbit]:
+        if mesh not in self.orbits:
+            raise ConfigurationError(
+                f"{mesh!r} is not a free gear of this sweep (free gears: "
+                f"{', '.join(self.orbits) or 'none'})"
+            )
+        return self.orbits[mesh]
+
+    def rattle_index(self, mesh: str) -> NDArray:
+        """Rattle index of ``mesh`` per point. [W]"""
+        return np.array([o.rattle_index for o in self._orbits(mesh)])
+
+    def regimes(self, mesh: str) -> list[str]:
+        """Regime of ``mesh`` per point."""
+        return [o.regime for o in self._orbits(mesh)]
+
+    def regime_spans(self, mesh: str) -> dict:
+        """Regime → [first, last] engine speed [rpm] of each run of points in it."""
+        from torsionkit.nonlinear.hb_drivetrain import _spans
+
+        reg = np.array(self.regimes(mesh))
+        return {r: _spans(self.speeds / RPM, reg == r) for r in REGIMES if np.any(reg == r)}
+
+    def dof_speed(self, name: str, order: float) -> NDArray:
+        """0-peak speed fluctuation of DOF ``name`` at ``order`` that drove the gears. [rad/s]"""
+        if name not in self.dof_names:
+            raise ConfigurationError(f"no DOF named {name!r}; DOFs: {', '.join(self.dof_names)}")
+        i = self.dof_names.index(name)
+        j = round(order * self.nu)
+        return np.array(
+            [
+                abs(1j * j * w * th[j - 1, i])
+                for w, th in zip(self.omegas, self.shaft_harmonics, strict=True)
+            ]
+        )
+
+    def to_dict(self) -> dict:
+        """JSON-ready: per mesh and point the orbit summary; regimes' speed spans."""
+        return {
+            "method": (
+                "free gears by shooting on the harmonic balance's shaft motion, exact contact "
+                f"law, {self.coupling} coupling"
+            ),
+            "rattle_index_unit": "W (mean impact kinetic-energy rate)",
+            "coupling": self.coupling,
+            "rpm": [float(x) for x in self.speeds / RPM],
+            "meshes": {
+                m: {
+                    "points": [o.to_dict() for o in orbits],
+                    "regimes_rpm": self.regime_spans(m),
+                }
+                for m, orbits in self.orbits.items()
+            },
+            "coupling_change": [float(x) for x in self.coupling_change],
+            "wall_time_s": self.wall_time,
+        }
+
+    def plot(self, ax=None, **options):
+        """Draw the rattle index along speed (:func:`torsionkit.reports.hb_plots.rattle`)."""
+        from torsionkit.reports import hb_plots
+
+        return hb_plots.rattle(self, ax=ax, **options)
+
+
+COUPLINGS = ("one-way", "two-way")
+
+
+def _drive(hb, plants, sol, theta, speeds, states, settle, label, options) -> dict:
+    """Orbits of every free gear under the shaft motion ``theta``; ``states`` updated."""
+    out = {}
+    for m, p in plants.items():
+        if m not in states:  # on its flank, held there by its operating (drag) torque
+            tau = hb.free_gear_torque(m, float(sol.p))
+            states[m] = np.array(
+                [math.copysign(0.5 * p.law.lash, tau) + tau / p.law.stiffness, 0.0]
+            )
+        out[m] = rattle_orbit(
+            p,
+            shaft_motion(p, sol.omega, theta, speeds),
+            states[m],
+            settle=settle,
+            label=f"{label}, {m}",
+            **options,
+        )
+        states[m] = out[m].state
+    return out
+
+
+def free_gear_rattle(
+    result,
+    meshes=None,
+    *,
+    coupling: str = "two-way",
+    updates: int = 2,
+    settle: int = 40,
+    resettle: int = 10,
+    sample: int = 60,
+    max_period: int = 4,
+    progress=None,
+) -> FreeGearRattle:
+    """Rattle of the free gears at every point of a harmonic balance sweep.
+
+    Parameters
+    ----------
+    result : HBResult
+        The sweep (free gears held on their flanks, the default).
+    meshes : sequence of str, optional
+        Free-gear meshes; default all of the sweep's (:attr:`HBResult.free_gear_meshes`).
+    coupling : {"two-way", "one-way"}
+        ``two-way``: at each point, the free gears' synchronous-average mesh torques replace
+        their held meshes in the harmonic balance (solved again at that speed), and the gears
+        are driven by the shafts' new motion; ``updates`` times. ``one-way``: the gears are
+        driven by the held sweep's shaft motion.
+    updates : int
+        Coupling updates per point (two-way). [-]
+    settle, resettle : int
+        Base periods integrated before an orbit is sought: at the first point, and at every
+        further point and update (each starts from the last state). [-]
+    sample : int
+        Base periods averaged when the rattle is irregular. [-]
+    max_period : int
+        Longest orbit sought, in base periods. [-]
+    progress : callable, optional
+        Called with the number of points done.
+    """
+    import time
+
+    from torsionkit.nonlinear.hb_basis import basis
+    from torsionkit.nonlinear.hb_solve import solve
+
+    if coupling not in COUPLINGS:
+        raise ConfigurationError(
+            f"coupling must be one of {', '.join(COUPLINGS)} (got {coupling!r})"
+        )
+    if updates < 1 or settle < 1 or resettle < 1 or sample < BLOCK or max_period < 1:
+        raise ConfigurationError(
+            "free-gear rattle needs updates, settle, resettle, max_period ≥ 1 and sample ≥ "
+            f"{BLOCK} base periods"
+        )
+    start_time = time.perf_counter()
+    hb = result.hb
+    if hb.prescribed or hb.free_gears:
+        raise ConfigurationError(
+            "free-gear rattle needs a sweep with the free gears held on their flanks"
+        )
+    meshes = list(result.free_gear_meshes if meshes is None else meshes)
+    for m in meshes:
+        if m not in result.free_gear_meshes:
+            raise ConfigurationError(
+                f"{m!r} is not a free-gear mesh of this sweep (free gears: "
+                f"{', '.join(result.free_gear_meshes) or 'none'})"
+            )
+    plants = {p.mesh: p for p in free_gear_plants(hb.dt, meshes)}
+    coupled = hb.with_free_gears() if coupling == "two-way" and plants else None
+    problem = coupled.problem() if coupled is not None else None
+    orbits = {m: [] for m in plants}
+    states: dict[str, NDArray] = {}
+    changes, shafts, omegas = [], [], []
+    for k, sol in enumerate(result.branch.solutions):
+        speed = float(sol.p)
+        label = f"free-gear rattle at {speed / RPM:.1f} rpm"
+        b = basis(hb.harmonics, sol.samples)
+        theta, _ = hb.dof_harmonics(sol, b)
+        speeds = hb.operating_speeds(speed)
+
+        opts = {"sample": sample, "max_period": max_period, "harmonics": hb.harmonics}
+        now = _drive(
+            hb, plants, sol, theta, speeds, states, settle if k == 0 else resettle, label, opts
+        )
+        change = 0.0
+        if coupled is not None:
+            y = np.zeros((len(coupled.names), b.size))
+            for i, name in enumerate(coupled.names):
+                if name in hb.names:
+                    y[i] = sol.y[hb.names.index(name)]
+            bc = b
+            for _ in range(updates):
+                coupled.prescribed = {m: o.torque[1:] for m, o in now.items()}
+                try:
+                    sc, bc = solve(problem, bc, y, speed)
+                except NumericalError as exc:
+                    raise NumericalError(
+                        f"{label}: the harmonic balance with the free gears' rattle torques "
+                        f"did not converge ({exc})"
+                    ) from None
+                finally:
+                    coupled.prescribed = {}
+                y = sc.y
+                coupled.prescribed = {m: o.torque[1:] for m, o in now.items()}
+                theta, _ = coupled.dof_harmonics(sc, bc)
+                coupled.prescribed = {}
+                before = now
+                now = _drive(hb, plants, sol, theta, speeds, states, resettle, label, opts)
+                change = max(
+                    abs(now[m].rattle_index - before[m].rattle_index)
+                    / max(before[m].rattle_index, now[m].rattle_index, 1e-300)
+                    for m in now
+                )
+        for m, o in now.items():
+            orbits[m].append(o)
+        changes.append(change)
+        shafts.append(theta)
+        omegas.append(sol.omega)
+        if progress is not None:
+            progress(k + 1)
+    return FreeGearRattle(
+        speeds=np.array([s.p for s in result.branch.solutions], float),
+        dof_names=hb.dt.dof_names,
+        nu=hb.nu,
+        orbits=orbits,
+        plants=plants,
+        coupling=coupling,
+        coupling_change=np.array(changes),
+        shaft_harmonics=shafts,
+        omegas=np.array(omegas),
+        wall_time=time.perf_counter() - start_time,
+    )

@@ -1,0 +1,280 @@
+"""Free-gear rattle orbits (shooting on the HB's shaft motion) against closed forms.
+
+The closed-form case: a free gear whose drag is a constant deceleration g and whose mesh partner
+moves as p(t) = a·sin(ωt) is the bouncing ball on a vibrating table (Holmes 1982, J. Sound Vib.
+84, 173). Its period-1 orbit (one impact per period T, rigid impacts of restitution e) has
+the impact speed g·T/(1 + e), independent of a, and exists from Γ = a·ω²/g = π(1 − e)/(1 + e).
+The reference below computes that orbit and its multipliers from the exact rigid impact map
+(flights in closed form, impact times by root finding: no numerical integration), and e of the
+simulator's contact law from one impact solved by scipy's solve_ivp (rtol 1e-11).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from torsionkit.errors import NumericalError
+from torsionkit.nonlinear import _rattle_kernels as rk
+from torsionkit.nonlinear import hb_free_gears as fg
+from torsionkit.toolkit.topology import ContactLaw, DragLaw
+
+J = 1.0e-3  # [kg·m²] gear inertia (mesh coefficient 1: δ is the gear's angle)
+G = 100.0  # [rad/s²] deceleration by the drag
+OMEGA = 2 * math.pi * 20.0  # [rad/s] base frequency: T = 50 ms
+OMEGA_C = 2 * math.pi * 4000.0  # [rad/s] contact mode: 1/400 of T in contact per impact
+ZETA = 0.05
+LASH = 2.0  # [rad] the far flank out of reach: only the drag flank is hit
+K = OMEGA_C**2 * J
+C = 2 * ZETA * math.sqrt(K * J)
+
+
+def _plant() -> fg.FreeGearPlant:
+    return fg.FreeGearPlant(
+        mesh="mesh",
+        drag="drag",
+        dof="gear",
+        inertia=J,
+        mesh_coupling=np.array([1.0]),
+        drag_coupling=np.array([1.0]),
+        dof_index=0,
+        law=ContactLaw(K, C, LASH),
+        drag_law=DragLaw(G * J, 0.0),
+        ground_damping=0.0,
+        equivalent_inertia=J,
+    )
+
+
+def _motion(a: float) -> fg.ShaftMotion:
+    """Return the partner's motion p(t) = a·sin(ωt): table columns p̈, ṗ, ṙ = 0."""
+    n = fg.TABLE_SAMPLES
+    t = np.arange(n) / n * 2 * math.pi / OMEGA
+    table = np.column_stack(
+        [-a * OMEGA**2 * np.sin(OMEGA * t), a * OMEGA * np.cos(OMEGA * t), np.zeros(n)]
+    )
+    # drag_rate: the gear spins against its shaft at 1e6 rad/s: tanh saturated, F·sign = +F.
+    return fg.ShaftMotion(2 * math.pi / OMEGA, np.ascontiguousarray(table), 1.0e6, 0.0, 1)
+
+
+def _restitution(duration: bool = False):
+    """Return the restitution of the simulator's contact law for one impact, by solve_ivp.
+
+    The law is the MSL ElastoBacklash's; with ``duration``, also the time in contact [s] and
+    the impulse's centroid in it [s].
+    """
+
+    def torque(x, v):
+        spring = K * x
+        damper = C * v
+        if spring + damper <= 0.0:
+            return 0.0
+        return spring + min(spring, damper)
+
+    def rhs(_, y):
+        return [y[1], -torque(y[0], y[1]) / J]
+
+    def leave(_, y):
+        return y[0] if y[1] < 0 else 1.0
+
+    leave.terminal, leave.direction = True, -1
+    sol = solve_ivp(
+        rhs, (0, 10 / OMEGA_C), [0.0, 1.0], events=leave, rtol=1e-11, atol=1e-14, dense_output=True
+    )
+    e = -float(sol.y_events[0][0][1])
+    if not duration:
+        return e
+    end = float(sol.t_events[0][0])
+    t = np.linspace(0.0, end, 20001)
+    force = np.array([torque(*sol.sol(x)) for x in t])
+    return e, end, float(np.trapezoid(force * t, t) / np.trapezoid(force, t))
+
+
+def _rigid_period1(a: float, e: float):
+    """Return the rigid-impact period-1 orbit.
+
+    Its impact time t0, impact speed, multipliers of the impact map, and the state [δ, δ̇] on
+    the orbit at t = 0 (the stroboscopic section).
+    """
+    period = 2 * math.pi / OMEGA
+
+    def pdot(t):
+        return a * OMEGA * math.cos(OMEGA * t)
+
+    def p(t):
+        return a * math.sin(OMEGA * t)
+
+    def impact_map(t0, u0):
+        # Flight from the flank at t0 with relative rate u0 > 0: δ − δ_flank =
+        # u0·s − g·s²/2 + p(t0 + s) − p(t0) − ṗ(t0)·s; the next zero is the impact.
+        def gap(s):
+            return u0 * s - 0.5 * G * s * s + p(t0 + s) - p(t0) - pdot(t0) * s
+
+        lo = 1e-6 * period
+        grid = np.linspace(lo, 3 * period, 3000)
+        vals = np.array([gap(s) for s in grid])
+        k = int(np.flatnonzero(vals < 0)[0])
+        s = brentq(gap, grid[k - 1], grid[k], xtol=1e-15)
+        before = u0 - G * s + pdot(t0 + s) - pdot(t0)
+        return t0 + s, -e * before, before
+
+    def step(z):
+        t, u = impact_map(z[0], z[1])[:2]
+        return np.array([t - period, u])
+
+    # ṗ(t0) = −g·T·(1 − e)/(2·(1 + e)): two impact phases; of the two orbits the one with the
+    # smaller largest multiplier (the other is a saddle).
+    c = -G * period * (1 - e) / (2 * (1 + e)) / (a * OMEGA)
+    best = None
+    for t0 in (math.acos(c) / OMEGA, 2 * math.pi / OMEGA - math.acos(c) / OMEGA):
+        u0 = G * period / 2 + pdot(t0)
+        t1, u1, before = impact_map(t0, u0)
+        assert abs(t1 - t0 - period) < 1e-9
+        assert abs(u1 - u0) < 1e-9
+        jac = np.zeros((2, 2))
+        z0 = np.array([t0, u0])
+        for i, h in enumerate((1e-7 * period, 1e-7 * u0)):
+            dz = np.zeros(2)
+            dz[i] = h
+            jac[:, i] = (step(z0 + dz) - step(z0 - dz)) / (2 * h)
+        mu = np.linalg.eigvals(jac)
+        # At t = 0 the gear is a flight of s = T − t0 past the impact at t0 − T.
+        s = period - t0
+        gap = u0 * s - 0.5 * G * s * s + p(t0 + s) - p(t0) - pdot(t0) * s
+        rate = u0 - G * s + pdot(t0 + s) - pdot(t0)
+        state = np.array([-0.5 * LASH + gap, rate])
+        if best is None or np.max(np.abs(mu)) < np.max(np.abs(best[2])):
+            best = (t0, abs(before), mu, state)
+    return best
+
+
+def _at_rest() -> np.ndarray:
+    """On the flank at t = 0, at rest under the drag."""
+    return np.array([-0.5 * LASH - G * J / K, 0.0])
+
+
+def test_restitution_of_the_contact_law():
+    e = _restitution()
+    # MSL cap: no damping while c·v > k·x at the start of compression, so e exceeds the
+    # Kelvin-Voigt exp(−ζπ/√(1−ζ²)) = 0.855.
+    assert 0.855 < e < 0.95
+
+
+@pytest.mark.parametrize("gamma_factor", [1.3, 1.6])
+def test_period_one_orbit_against_the_rigid_bouncing_ball(gamma_factor):
+    e = _restitution()
+    gamma1 = math.pi * (1 - e) / (1 + e)
+    a = gamma_factor * gamma1 * G / OMEGA**2
+    _, speed, mu_ref, on_orbit = _rigid_period1(a, e)
+    assert np.max(np.abs(mu_ref)) < 1  # the reference orbit is stable here
+    assert math.isclose(speed, G * 2 * math.pi / OMEGA / (1 + e), rel_tol=1e-9)
+    # Γ < 1: the table cannot lift a gear at rest; the orbit is reached from near it.
+    start = on_orbit * np.array([1.0, 0.9])
+    orbit = fg.rattle_orbit(_plant(), _motion(a), start, settle=150, harmonics=1)
+    assert orbit.regime == "periodic"
+    assert orbit.period == 1
+    assert orbit.impacts_per_period == 1
+    # The compliant contact lasts 1/800 of the period (contact time ÷ T): the rigid-impact
+    # reference holds to about that, and the impact is located to RK4 accuracy: 0.5 %.
+    assert orbit.max_impact_speed == pytest.approx(speed, rel=5e-3)
+    period = 2 * math.pi / OMEGA
+    assert orbit.rattle_index == pytest.approx(0.5 * J * speed**2 / period, rel=1e-2)
+    # Multipliers: the stroboscopic map and the impact map are conjugate; compliance moves them
+    # by about the same 1/800: compared to 0.02 in modulus.
+    got = np.sort(np.abs(orbit.multipliers))
+    ref = np.sort(np.abs(mu_ref))
+    np.testing.assert_allclose(got, ref, atol=2e-2)
+    assert orbit.stable
+
+
+def test_period_doubling_is_followed():
+    """Past the period-1 orbit's flip (a multiplier through −1), the period-2 orbit is found."""
+    e = _restitution()
+    gamma1 = math.pi * (1 - e) / (1 + e)
+    # Find Γ of the flip on the rigid reference: the smallest multiplier crosses −1.
+    factors = np.linspace(1.2, 6.0, 97)
+    flip = None
+    for f in factors:
+        _, _, mu, _ = _rigid_period1(f * gamma1 * G / OMEGA**2, e)
+        if np.min(mu.real) < -1 and np.all(np.abs(mu.imag) < 1e-9):
+            flip = f
+            break
+    assert flip is not None
+    # Below the flip the period-1 orbit is the one found, from near it.
+    a = (flip - 0.15) * gamma1 * G / OMEGA**2
+    near = _rigid_period1(a, e)[3] * np.array([1.0, 0.9])
+    below = fg.rattle_orbit(_plant(), _motion(a), near, settle=300, harmonics=1)
+    assert below.regime == "periodic"
+    assert below.period == 1
+    # Past it, from the same start, the period-2 orbit.
+    a = (flip + 0.1) * gamma1 * G / OMEGA**2
+    orbit = fg.rattle_orbit(_plant(), _motion(a), near, settle=300, harmonics=1)
+    assert orbit.regime == "periodic"
+    assert orbit.period == 2
+    assert orbit.stable
+    assert orbit.impacts_per_period == 1
+
+
+def test_on_flank_without_enough_excitation():
+    """Below lift-off (table acceleration a·ω² < g) the gear stays on its flank: no impacts."""
+    a = 0.8 * G / OMEGA**2
+    orbit = fg.rattle_orbit(_plant(), _motion(a), _at_rest(), settle=20, harmonics=1)
+    assert orbit.regime == "on flank"
+    assert orbit.impacts_per_period == 0
+    assert orbit.rattle_index == 0.0
+    a = 1.05 * G / OMEGA**2
+    lifted = fg.rattle_orbit(_plant(), _motion(a), _at_rest(), settle=20, harmonics=1)
+    assert lifted.impacts_per_period > 0
+
+
+def test_mesh_torque_harmonics_of_the_orbit():
+    """Check the synchronous-average mesh torque of a period-1 orbit.
+
+    Its mean is the drag's g·J; its harmonics are those of the impulse train J·Δv at the
+    impact phase (the contact is short).
+    """
+    e, contact, centroid = _restitution(duration=True)
+    gamma1 = math.pi * (1 - e) / (1 + e)
+    a = 1.3 * gamma1 * G / OMEGA**2
+    t0, speed, _, on_orbit = _rigid_period1(a, e)
+    orbit = fg.rattle_orbit(_plant(), _motion(a), on_orbit, settle=150, harmonics=4)
+    period = 2 * math.pi / OMEGA
+    assert orbit.torque[0].real == pytest.approx(-G * J, rel=5e-3)
+    # The flank pushes the gear up: τ of the mesh law is negative at the −b flank. Each impact
+    # is an impulse −J·(1 + e)·speed (per period) centred at t0 + its centroid in the contact,
+    # whose harmonic j is 2·impulse/T at phase −j·ω·(t0 + centroid). Amplitude: the impulse's
+    # spread over its 1/800 T changes harmonic 4 by (4·ω·duration)²/24 ≈ 1e-4 and the orbit's
+    # impact speed is off the rigid one by 0.06 % (the test above): held to 0.5 %. Phase: the
+    # compliant orbit's flight is shorter than T by up to the contact time, which moves its
+    # impact by up to that again: held to j·ω·2·contact time.
+    impulse = -J * (1 + e) * speed
+    for j in range(1, 5):
+        ref = 2 * impulse / period * np.exp(-1j * j * OMEGA * (t0 + centroid))
+        assert abs(orbit.torque[j]) == pytest.approx(abs(ref), rel=5e-3)
+        assert abs(np.angle(orbit.torque[j] / ref)) < j * OMEGA * 2 * contact
+
+
+def test_kernel_rejects_nothing_silently():
+    """A diverging state is reported by the kernel, not returned."""
+    par = np.zeros(rk.N_PARAMS)
+    par[rk.P_A] = 1.0
+    par[rk.P_K] = 1.0e6  # contact mode 1000 rad/s against a 1 s step: RK4 is unstable
+    par[rk.P_LASH] = 0.0
+    par[rk.P_EPS] = 1.0
+    par[rk.P_H_CONTACT] = 1.0
+    par[rk.P_H_FLIGHT] = 1.0
+    table = np.zeros((8, 3))
+    y = np.array([1.0, 0.0])
+    status = rk.flow(y, 0.0, 1e4, 1.0, table, par, np.zeros(rk.N_STATS), np.zeros(0))
+    assert status == -1
+
+
+def test_divergence_is_an_error_that_names_the_point():
+    plant = _plant()
+    motion = _motion(0.0)
+    # The step is set for the stated stiffness; a contact 10⁶ times faster cannot be held.
+    flow = fg._Flow(plant, motion, fg._parameters(plant, motion, 0.01), "at 1234 rpm")
+    flow.par[rk.P_K] = K * 1e12
+    with pytest.raises(NumericalError, match=r"at 1234 rpm.*diverged"):
+        flow.run(_at_rest(), 5)
