@@ -278,3 +278,119 @@ def test_divergence_is_an_error_that_names_the_point():
     flow.par[rk.P_K] = K * 1e12
     with pytest.raises(NumericalError, match=r"at 1234 rpm.*diverged"):
         flow.run(_at_rest(), 5)
+
+
+# ---------------------------------------------------------------------- against the simulator
+RPM = math.pi / 30.0
+
+
+@pytest.fixture(scope="module")
+def drive3_on_dyno():
+    """compact-fwd in 3rd at 60 N·m, 2000 rpm, on a dyno: a 3 s run and the HB at its speed."""
+    from torsionkit.datasets.registry import bundled_model_path
+    from torsionkit.linear.operating_point import OperatingPoint
+    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.maneuvers import Maneuver
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.verification import held_speed_model
+    from torsionkit.toolkit.modelfile import read_model
+
+    held = held_speed_model(read_model(bundled_model_path("compact-fwd")))
+    maps = maps_for(held.engine)
+    request = maps.request_for(2000 * RPM, 60.0)
+    man = Maneuver(
+        "held",
+        3,
+        2000 * RPM,
+        3.0,
+        (0.0,),
+        (request,),
+        idle_target=held.engine.control.idle_speed_in_gear,
+    )
+    run = simulate(held, man, maps=maps, order_signals=("engine",), orders=(2.0,))
+    tracked = run.orders[("engine", 2.0)]
+    speed = float(np.mean(tracked.mean[tracked.time > 1.0]))
+    point = OperatingPoint("held", 3, speed, maps.torque(speed, request))
+    hb = DrivetrainHB(held, point, harmonics=32, structural="viscous")
+    return run, hb.solve_at([speed], stability=False)
+
+
+def _td_index(run, mesh, start, end, block):
+    from torsionkit.nonlinear.rattle import rattle_metrics
+
+    m = rattle_metrics(run, mesh, end)
+    edges = start + block * np.arange(int((end - start) / block))
+    blocks = np.array([m.rattle_index(a, a + block) for a in edges])
+    return m.rattle_index(start, end), float(np.std(blocks, ddof=1) / math.sqrt(len(blocks)))
+
+
+def test_kernel_on_the_simulators_own_shaft_motion(drive3_on_dyno):
+    """Each free gear driven by the run's own shaft motion rattles as it does in the run.
+
+    The run's speeds of the other DOFs over its last 2 s (resampled at 2.5 µs, the mesh
+    partner's acceleration by differences) drive the one-DOF kernel from the run's own state at
+    the window's start. The motion is irregular, so the comparison is statistical: each rattle
+    index is a mean over 2 s with a standard error from its 5-period blocks (1-2 %); the two
+    are held within 3 combined standard errors plus 2 % for the gear's feedback on its own
+    shafts, which the kernel leaves out (its inertia is under a fifth of theirs).
+    """
+    run, hb_result = drive3_on_dyno
+    dt = hb_result.hb.dt
+    start, end = 1.0, 3.0
+    block = 5 * 2 * math.pi / hb_result.branch.solutions[0].omega
+    n = 800_000
+    t = np.linspace(start, end, n, endpoint=False)
+    speeds = np.column_stack([np.interp(t, run.time, run.dof_speed(d)) for d in dt.dof_names])
+    for plant in fg.free_gear_plants(dt, hb_result.free_gear_meshes):
+        cm = plant.mesh_coupling.copy()
+        cd = plant.drag_coupling.copy()
+        cm[plant.dof_index] = cd[plant.dof_index] = 0.0
+        p_rate, r_rate = speeds @ cm, speeds @ cd
+        table = np.column_stack(
+            [np.gradient(p_rate, t[1] - t[0]), p_rate - p_rate.mean(), r_rate - r_rate.mean()]
+        )
+        motion = fg.ShaftMotion(
+            end - start,
+            np.ascontiguousarray(table),
+            float(np.mean(speeds @ plant.drag_coupling)),
+            float(speeds[:, plant.dof_index].mean()),
+            32,
+        )
+        par = fg._parameters(plant, motion, 0.01)
+        par[rk.P_H_FLIGHT] = 1e-5
+        delta0 = float(np.interp(start, run.time, run.element_angle(plant.mesh)))
+        y = np.array([delta0, float(speeds[0] @ plant.mesh_coupling)])
+        bins = np.zeros(0)
+        stats = np.zeros(rk.N_STATS)
+        assert rk.flow(y, 0.0, end - start, end - start, motion.table, par, stats, bins) == 0
+        ours = 0.5 * plant.equivalent_inertia * stats[rk.S_SPEED2] / (end - start)
+        td, td_error = _td_index(run, plant.mesh, start, end, block)
+        assert ours == pytest.approx(td, rel=0.02 + 3 * math.sqrt(2) * td_error / td), plant.mesh
+
+
+def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
+    """The HB's free-gear rattle index against the run's, both couplings.
+
+    The free gears rattle irregularly here (no stable orbit of up to 4 periods). Model error
+    budget of the two-way coupling, measured: it feeds the synchronous average of each gear's
+    mesh torque back into the shafts but not the irregular rest, which in the run shifts the
+    shafts' orders 8-12 by 10-30 % and the gears' rattle by up to 16 % (the kernel
+    itself, on the run's own motion, agrees to 2 %: the test above). Each gear is held to 20 %
+    two-way; the one-way coupling (the shafts as with the gears held) is off by up to about
+    22 %, and on average over the gears the two-way one is closer.
+    """
+    run, hb_result = drive3_on_dyno
+    block = 5 * 2 * math.pi / hb_result.branch.solutions[0].omega
+    errors = {}
+    for coupling in ("one-way", "two-way"):
+        rattle = hb_result.free_gear_rattle(coupling=coupling, sample=100)
+        assert rattle.meshes == ["gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"]
+        errors[coupling] = []
+        for mesh in rattle.meshes:
+            orbit = rattle.orbits[mesh][0]
+            assert orbit.regime == "irregular"
+            td, _ = _td_index(run, mesh, 1.0, 3.0, block)
+            errors[coupling].append(orbit.rattle_index / td - 1)
+    assert max(abs(e) for e in errors["two-way"]) < 0.20, errors
+    assert np.mean(np.abs(errors["two-way"])) < np.mean(np.abs(errors["one-way"])), errors

@@ -819,6 +819,17 @@ class HBResult:
             out.append(float(np.min(b.to_time(coef) / tau_op)))
         return np.array(out)
 
+    def free_gear_rattle(self, meshes=None, **options):
+        """Rattle of the free gears at every point, by shooting on this sweep's shaft motion.
+
+        See :func:`torsionkit.nonlinear.hb_free_gears.free_gear_rattle` for the options
+        (``coupling``, ``updates``, ``settle``, ``sample``, ``max_period``); returns a
+        :class:`~torsionkit.nonlinear.hb_free_gears.FreeGearRattle`.
+        """
+        from torsionkit.nonlinear.hb_free_gears import free_gear_rattle
+
+        return free_gear_rattle(self, meshes, **options)
+
     def element_angle(self, name: str, order: float) -> NDArray:
         """0-peak relative angle of nonlinear element ``name`` at ``order`` per point. [rad]"""
         j = self._harmonic(order)
@@ -865,8 +876,12 @@ class HBResult:
             raise ConfigurationError(f"unknown plot {kind!r}; choose from {', '.join(drawers)}")
         return drawers[kind](self, ax=ax, **options)
 
-    def to_dict(self, orders=None, dofs=None) -> dict:
-        """JSON-ready summary: per point rpm, stable, per-order amplitudes by element and DOF."""
+    def to_dict(self, orders=None, dofs=None, rattle=None) -> dict:
+        """JSON-ready summary: per point rpm, stable, per-order amplitudes by element and DOF.
+
+        ``rattle``: the sweep's :meth:`free_gear_rattle`, added per point (rattle index [W]
+        and regime of each free gear) and as a whole (``free_gear_rattle``).
+        """
         orders = list(self.hb.orders if orders is None else orders)
         elements = [e.name for e in self.hb.dt.elements]
         dofs = list(dofs) if dofs is not None else [self.hb.dt.engine_dofs[0]]
@@ -889,6 +904,11 @@ class HBResult:
                     "free_gear_margin": {n: float(m[k]) for n, m in margins.items()},
                 }
             )
+            if rattle is not None:
+                points[-1]["free_gear_rattle_w"] = {
+                    n: o[k].rattle_index for n, o in rattle.orbits.items()
+                }
+                points[-1]["free_gear_regime"] = {n: o[k].regime for n, o in rattle.orbits.items()}
         return {
             "amplitude_convention": "0-peak; element torques [N·m], DOF speeds [rad/s]",
             "harmonics": self.hb.harmonics,
@@ -901,4 +921,5 @@ class HBResult:
             "failures": list(self.branch.failures),
             "gaps_rpm": [[a / RPM, b / RPM] for a, b in self.gaps],
             "points": points,
+            **({"free_gear_rattle": rattle.to_dict()} if rattle is not None else {}),
         }

@@ -188,6 +188,9 @@ class EngineVerification:
         Range of the run's per-cycle amplitudes over the window, relative to their mean. [-]
     stable : bool or None
         Hill stability of the HB point.
+    rattle : tuple of RattleCheck
+        Free-gear rattle, HB (shooting on its shaft motion) against the run (empty when not
+        asked).
     """
 
     gear: int
@@ -201,6 +204,7 @@ class EngineVerification:
     td_amplitude: NDArray
     td_spread: NDArray
     stable: bool | None
+    rattle: tuple = ()
 
     @property
     def difference(self) -> NDArray:
@@ -230,7 +234,82 @@ class EngineVerification:
             "request": self.request,
             "stable": self.stable,
             "rows": rows,
+            "rattle": [r.to_dict() for r in self.rattle],
         }
+
+
+@dataclass(frozen=True)
+class RattleCheck:
+    """One free gear's rattle index by the HB's shooting against the simulator's run.
+
+    Parameters
+    ----------
+    mesh : str
+        The free gear's mesh.
+    coupling : str
+        ``one-way`` or ``two-way`` (:func:`torsionkit.nonlinear.hb_free_gears.free_gear_rattle`).
+    regime : str
+        The HB side's regime (``on flank``, ``periodic``, ``irregular``).
+    hb, hb_error : float
+        Rattle index by the HB and the standard error of its mean (0 for an orbit). [W]
+    td, td_error : float
+        Rattle index of the run over the window and the standard error of its mean (from
+        its 5-base-period blocks). [W]
+    """
+
+    mesh: str
+    coupling: str
+    regime: str
+    hb: float
+    hb_error: float
+    td: float
+    td_error: float
+
+    @property
+    def difference(self) -> float:
+        """HB / simulator − 1 (0 when neither rattles). [-]"""
+        if self.td == 0.0:
+            return 0.0 if self.hb == 0.0 else math.inf
+        return self.hb / self.td - 1.0
+
+    def to_dict(self) -> dict:
+        """JSON-ready."""
+        return {
+            "mesh": self.mesh,
+            "coupling": self.coupling,
+            "regime": self.regime,
+            "hb_w": self.hb,
+            "hb_error_w": self.hb_error,
+            "td_w": self.td,
+            "td_error_w": self.td_error,
+            "difference": self.difference,
+        }
+
+
+def _rattle_checks(run, hb_result, coupling: str, duration: float, window: float, sample: int):
+    """Free-gear rattle of the HB point against the run's last ``window`` [s]."""
+    from torsionkit.nonlinear.hb_free_gears import BLOCK
+    from torsionkit.nonlinear.rattle import rattle_metrics
+
+    rattle = hb_result.free_gear_rattle(coupling=coupling, sample=sample)
+    period = 2 * math.pi / float(rattle.omegas[0])
+    block = BLOCK * period
+    starts = duration - window + block * np.arange(int(window / block))
+    out = []
+    for mesh in rattle.meshes:
+        metrics = rattle_metrics(run, mesh, duration)
+        blocks = np.array([metrics.rattle_index(a, a + block) for a in starts])
+        td = metrics.rattle_index(duration - window, duration)
+        td_error = (
+            float(np.std(blocks, ddof=1) / math.sqrt(len(blocks))) if len(blocks) > 1 else 0.0
+        )
+        orbit = rattle.orbits[mesh][0]
+        out.append(
+            RattleCheck(
+                mesh, coupling, orbit.regime, orbit.rattle_index, orbit.rattle_error, td, td_error
+            )
+        )
+    return tuple(out)
 
 
 def held_speed_model(model, inertia: float = 1.0e5):
@@ -262,6 +341,8 @@ def verify_with_engine(
     duration: float = 2.0,
     window: float = 0.8,
     maps=None,
+    rattle: str | None = None,
+    rattle_sample: int = 100,
 ) -> EngineVerification:
     """Verify the multi-order HB at (``gear``, ``speed`` [rad/s]) against the full simulator.
 
@@ -273,6 +354,10 @@ def verify_with_engine(
     per-cycle amplitudes over the last ``window`` [s] are averaged. The harmonic balance is
     solved at the window's mean speed under the engine model's harmonics of all orders, at the
     same mean torque, with the simulator's viscous structural damping.
+
+    ``rattle`` (``"two-way"`` or ``"one-way"``): also compare the free gears' rattle index by
+    shooting on the HB's shaft motion (``rattle_sample`` base periods averaged where it is
+    irregular) with the run's over the window.
     """
     from torsionkit.linear.operating_point import OperatingPoint
     from torsionkit.nonlinear.controller import maps_for
@@ -329,6 +414,9 @@ def verify_with_engine(
     hb = DrivetrainHB(held, point, harmonics=harmonics, structural="viscous")
     solved = hb.solve_at([mean_speed])
     ours = np.array([[solved.dof_speed(d, k)[0] for k in orders] for d in dofs])
+    checks = ()
+    if rattle is not None:
+        checks = _rattle_checks(run, solved, rattle, duration, window, rattle_sample)
     return EngineVerification(
         gear,
         mean_speed,
@@ -341,6 +429,7 @@ def verify_with_engine(
         td,
         spread,
         solved.stable[0],
+        checks,
     )
 
 

@@ -50,3 +50,31 @@ def contact(result, ax=None):
     ax.legend(loc="best", fontsize="small")
     ax.grid(True, alpha=0.3)
     return ax
+
+
+def rattle(rattle_result, meshes=None, ax=None):
+    """Free-gear rattle index vs engine speed, per free-gear mesh.
+
+    A line through the points; irregular points carry the range of their 5-period block
+    means as a bar, periodic orbits a filled marker, points on the flank none.
+    """
+    ax = axis(ax)
+    rpm = rattle_result.speeds / RPM
+    for mesh in rattle_result.meshes if meshes is None else meshes:
+        orbits = rattle_result.orbits[mesh]
+        index = 1e3 * rattle_result.rattle_index(mesh)
+        (line,) = ax.plot(rpm, index, lw=1.0, label=mesh)
+        lo = np.array([1e3 * o.rattle_range[0] for o in orbits])
+        hi = np.array([1e3 * o.rattle_range[1] for o in orbits])
+        irregular = np.array([o.regime == "irregular" for o in orbits])
+        periodic = np.array([o.regime == "periodic" for o in orbits])
+        if irregular.any():
+            ax.vlines(rpm[irregular], lo[irregular], hi[irregular], color=line.get_color(), lw=0.6)
+        if periodic.any():
+            ax.plot(rpm[periodic], index[periodic], "o", ms=3, color=line.get_color())
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("free-gear rattle index [mW]")
+    ax.set_ylim(bottom=0.0)
+    ax.legend(loc="best", fontsize="small", title=f"{rattle_result.coupling} coupling")
+    ax.grid(True, alpha=0.3)
+    return ax

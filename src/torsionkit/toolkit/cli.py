@@ -246,7 +246,22 @@ def build_parser() -> argparse.ArgumentParser:
         "--free-gears",
         dest="free_gears",
         action="store_true",
-        help="treat the free-gear meshes as nonlinear too",
+        help="treat the free-gear meshes as nonlinear too (Fourier unknowns; they converge only "
+        "where the free gears stay on their flanks)",
+    )
+    p.add_argument(
+        "--rattle",
+        action="store_true",
+        help="free-gear rattle at every point: each free gear on the sweep's shaft motion, "
+        "periodic orbits by shooting with the exact contact law, or the mean of irregular rattle",
+    )
+    p.add_argument(
+        "--rattle-coupling",
+        dest="rattle_coupling",
+        choices=("two-way", "one-way"),
+        default="two-way",
+        help="two-way: the rattling gears' mesh torques act back on the shafts (default); "
+        "one-way: the shafts move as with the gears held, about 2x faster",
     )
     p.add_argument(
         "--no-stability", dest="stability", action="store_false", help="skip Hill's method"
@@ -837,6 +852,13 @@ def _run_simulate(args) -> int:
     return EXIT_OK
 
 
+def _span_text(runs, limit: int = 4) -> str:
+    """Speed runs [[a, b], …] [rpm] as text, the first ``limit`` and a count of the rest."""
+    parts = [f"{a:.0f}" if abs(b - a) < 0.5 else f"{a:.0f}-{b:.0f}" for a, b in runs[:limit]]
+    more = f" (+{len(runs) - limit} more)" if len(runs) > limit else ""
+    return ", ".join(parts) + more
+
+
 def _run_hb(args) -> int:
     import numpy as np
     import pandas as pd
@@ -870,15 +892,26 @@ def _run_hb(args) -> int:
         verify_at = [_float(x, "--verify-at") for x in args.verify_at.split(",")]
         if not all(x > 0 for x in verify_at):
             raise ConfigurationError(f"--verify-at speeds must be > 0 rpm (got {args.verify_at!r})")
+    if args.rattle and args.free_gears:
+        raise ConfigurationError(
+            "--rattle solves the free gears on the sweep with them held on their flanks; "
+            "leave out --free-gears"
+        )
     result = hb.sweep(start * RPM, stop * RPM, points=args.points, stability=args.stability)
-    summary = result.to_dict(dofs=dofs)
+    rattle = result.free_gear_rattle(coupling=args.rattle_coupling) if args.rattle else None
+    summary = result.to_dict(dofs=dofs, rattle=rattle)
     summary.update({"model": model.name, "op": args.op})
     if verify_at:
         from torsionkit.nonlinear.verification import verify_with_engine
 
         checks = [
             verify_with_engine(
-                model, point.gear, x * RPM, point.engine_torque, orders=hb.orders[:2]
+                model,
+                point.gear,
+                x * RPM,
+                point.engine_torque,
+                orders=hb.orders[:2],
+                rattle=args.rattle_coupling if args.rattle else None,
             )
             for x in verify_at
         ]
@@ -893,6 +926,9 @@ def _run_hb(args) -> int:
             for name, per in p["dof_speed_rad_s"].items():
                 for order, value in per.items():
                     row[f"{name}_order{order}_rad_s"] = value
+            for name, value in p.get("free_gear_rattle_w", {}).items():
+                row[f"{name}_rattle_w"] = value
+                row[f"{name}_regime"] = p["free_gear_regime"][name]
             rows.append(row)
         write_text_atomic(Path(args.output_file), pd.DataFrame(rows).to_csv(index=False))
     if args.json:
@@ -914,6 +950,16 @@ def _run_hb(args) -> int:
         for name, spans in lost.items():
             text = ", ".join(f"{a:.0f}-{b:.0f}" for a, b in spans) or "nowhere"
             print(f"    {name:<12} {text}")
+    if rattle is not None:
+        print(
+            f"  free-gear rattle ({rattle.coupling} coupling, {rattle.wall_time:.1f} s), "
+            "rattle index [mW] min-max over the sweep, and where each regime holds [rpm]:"
+        )
+        for name in rattle.meshes:
+            index = rattle.rattle_index(name) * 1e3
+            spans = rattle.regime_spans(name)
+            text = "; ".join(f"{regime} {_span_text(runs)}" for regime, runs in spans.items())
+            print(f"    {name:<12} {index.min():8.2f}-{index.max():.2f}   {text}")
     if args.stability:
         print(f"  unstable points: {sum(1 for s in stable if s is False)}")
     for f in summary["failures"]:
@@ -940,6 +986,17 @@ def _run_hb(args) -> int:
                 f"    {row['dof']:<12} order {row['order']:g}: HB {row['hb_rad_s'] / RPM:8.4f}"
                 f"  simulator {row['td_rad_s'] / RPM:8.4f}  ({row['difference']:+.2%})"
             )
+        if c.get("rattle"):
+            print(
+                "    free-gear rattle index [mW] (mean ± standard error), HB "
+                f"({c['rattle'][0]['coupling']}) vs simulator:"
+            )
+            for row in c["rattle"]:
+                print(
+                    f"    {row['mesh']:<12} {row['regime']:<10} HB {row['hb_w'] * 1e3:7.2f}"
+                    f" ± {row['hb_error_w'] * 1e3:.2f}   simulator {row['td_w'] * 1e3:7.2f}"
+                    f" ± {row['td_error_w'] * 1e3:.2f}   ({row['difference']:+.1%})"
+                )
     return EXIT_OK
 
 
