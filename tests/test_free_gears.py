@@ -394,3 +394,54 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
             errors[coupling].append(orbit.rattle_index / td - 1)
     assert max(abs(e) for e in errors["two-way"]) < 0.20, errors
     assert np.mean(np.abs(errors["two-way"])) < np.mean(np.abs(errors["one-way"])), errors
+
+
+def test_cli_hb_rattle(tmp_path):
+    """Check ``torsionkit hb … --rattle``: text, JSON and CSV carry the free gears' rattle.
+
+    The numbers are the API's (the method is deterministic).
+    """
+    import json
+    import subprocess
+    import sys
+
+    from torsionkit.linear import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.toolkit.modelfile import read_model
+
+    def run(*extra):
+        return subprocess.run(
+            [sys.executable, "-m", "torsionkit", "hb", "compact-fwd", "--op", "drive-3", *extra],
+            capture_output=True,
+            text=True,
+            check=False,
+            timeout=600,
+        )
+
+    args = ("--rpm", "2100:2200", "--points", "3", "--no-stability", "--rattle")
+    out = run(*args, "--rattle-coupling", "one-way", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    rattle = data["free_gear_rattle"]
+    assert rattle["coupling"] == "one-way"
+    assert set(rattle["meshes"]) == {"gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"}
+    hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
+    api = hb.sweep(2100 * RPM, 2200 * RPM, points=3, stability=False).free_gear_rattle(
+        coupling="one-way"
+    )
+    assert [p["rpm"] for p in data["points"]] == pytest.approx(api.speeds / RPM)
+    for mesh in api.meshes:
+        got = [p["free_gear_rattle_w"][mesh] for p in data["points"]]
+        assert got == pytest.approx(api.rattle_index(mesh), rel=1e-12)
+        assert [p["free_gear_regime"][mesh] for p in data["points"]] == api.regimes(mesh)
+    csv = tmp_path / "points.csv"
+    out = run(*args, "-o", str(csv))
+    assert out.returncode == 0, out.stderr
+    assert "free-gear rattle (two-way coupling" in out.stdout
+    header = csv.read_text(encoding="utf-8").splitlines()[0].split(",")
+    assert "gear2.mesh_rattle_w" in header
+    assert "gear2.mesh_regime" in header
+    bad = run(*args, "--free-gears")
+    assert bad.returncode == 2
+    assert "leave out --free-gears" in bad.stderr
+    assert "Traceback" not in bad.stderr
