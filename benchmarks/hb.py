@@ -8,6 +8,12 @@
    scaled to the HB's number of points; both measured in this run.
 3. The Comparin-Singh clearance oscillator (ζ = 0.05, F_m = 0.1, F_a = 0.05), Ω 0.2-1.4, H = 15:
    points, wall time, with and without Hill's method.
+4. The free-gear backlashes: compact-fwd in drive-3 (60 N·m), 600-4000 rpm, about 200 points,
+   H = 32: the continuation, then the four free gears' rattle at every point by shooting on its
+   shaft motion (one-way and two-way coupling, 60 periods averaged where the rattle is
+   irregular); against reaching the same rattle statistics with the full simulator on a dyno
+   with its own engine (1 s of transient plus the same 60 periods per speed, at 6 speeds,
+   scaled to the sweep's points), both measured in this run.
 """
 
 import dataclasses
@@ -99,7 +105,58 @@ def clearance() -> None:
         )
 
 
+def free_gears() -> None:
+    from torsionkit.linear.operating_point import BUNDLED_POINTS
+    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.maneuvers import Maneuver
+    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.verification import held_speed_model
+    from torsionkit.toolkit import read_model
+
+    model = read_model("compact-fwd")
+    point = BUNDLED_POINTS["drive-3"]
+    hb = DrivetrainHB(model, point, harmonics=32)
+    warm = hb.sweep(2000 * RPM, 2010 * RPM, points=2, stability=False)
+    warm.free_gear_rattle(coupling="one-way", sample=5, settle=2)  # compile the kernel
+    start = time.perf_counter()
+    res = hb.sweep(600 * RPM, 4000 * RPM, points=200, stability=False)
+    wall_hb = time.perf_counter() - start
+    n = len(res.branch.solutions)
+    walls = {}
+    for coupling in ("one-way", "two-way"):
+        rattle = res.free_gear_rattle(coupling=coupling, sample=60)
+        walls[coupling] = rattle.wall_time
+        regimes = [r for m in rattle.meshes for r in rattle.regimes(m)]
+        print(
+            f"compact-fwd drive-3, H = 32, 600-4000 rpm: {n} points, continuation {wall_hb:.2f} s "
+            f"+ free-gear rattle ({coupling}) {rattle.wall_time:.1f} s = "
+            f"{wall_hb + rattle.wall_time:.1f} s; regimes over the 4 gears: "
+            + ", ".join(f"{k} {regimes.count(k)}" for k in ("on flank", "periodic", "irregular"))
+        )
+    held = held_speed_model(model)
+    maps = maps_for(held.engine)
+    speeds = np.linspace(700, 3900, 6) * RPM
+    simulate(held, Maneuver("warm", 3, 2000 * RPM, 0.05, (0.0,), (0.4,)), maps=maps)
+    wall_td = 0.0
+    for speed in speeds:
+        request = maps.request_for(speed, point.engine_torque)
+        duration = 1.0 + 60 * 2 * math.pi / speed  # transient + 60 base periods (crank)
+        man = Maneuver("held", 3, speed, duration, (0.0,), (request,))
+        start = time.perf_counter()
+        simulate(held, man, maps=maps)
+        wall_td += time.perf_counter() - start
+    wall_td = wall_td / len(speeds) * n
+    for coupling, wall in walls.items():
+        print(
+            f"free gears ({coupling}): HB + shooting {wall_hb + wall:.1f} s, simulator to the "
+            f"same rattle statistics {wall_td:.0f} s (6 speeds scaled): ratio "
+            f"{wall_td / (wall_hb + wall):.1f}x"
+        )
+
+
 if __name__ == "__main__":
     drivetrain()
     versus_time_integration()
     clearance()
+    free_gears()

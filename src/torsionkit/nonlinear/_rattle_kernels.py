@@ -38,34 +38,38 @@ P_GROUND, P_W0, P_H_CONTACT, P_H_FLIGHT = 10, 11, 12, 13
 N_PARAMS = 14
 S_IMPACTS, S_SPEED2, S_MAX_SPEED, S_CONTACT_TIME, S_STEPS = range(5)
 N_STATS = 5
+# The simulator's contact law itself, compiled inline here (one law, two call sites).
+_contact = njit(cache=True, inline="always")(contact_torque.py_func)
 MIN_STEP = 1e-12  # [s] shortest step cut at a crossing (time still advances in float64)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _forcing(table, period, t, out):
     n = table.shape[0]
-    x = (t / period) % 1.0 * n
+    u = t / period
+    x = (u - math.floor(u)) * n
     i = int(x)
     if i >= n:
         i = n - 1
     s = x - i
     j = i + 1 if i + 1 < n else 0
-    for c in range(3):
-        out[c] = (1.0 - s) * table[i, c] + s * table[j, c]
+    out[0] = (1.0 - s) * table[i, 0] + s * table[j, 0]
+    out[1] = (1.0 - s) * table[i, 1] + s * table[j, 1]
+    out[2] = (1.0 - s) * table[i, 2] + s * table[j, 2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def acceleration(t, d, v, par, table, period, work, flight):
     """δ̈ at time t [s] for δ [rad], δ̇ [rad/s]; the mesh left out in ``flight``. [rad/s²]"""
     _forcing(table, period, t, work)
-    tau_m = 0.0 if flight else contact_torque(d, v, par[P_K], par[P_C], par[P_LASH])
+    tau_m = 0.0 if flight else _contact(d, v, par[P_K], par[P_C], par[P_LASH])
     rho = par[P_RHO0] + par[P_KAPPA] * (v - work[1]) + work[2]
     tau_d = par[P_COULOMB] * math.tanh(rho / par[P_EPS]) + par[P_VISCOUS] * rho
     ground = par[P_GROUND] * (par[P_W0] + v - work[1])
     return -par[P_A] * tau_m - par[P_B] * tau_d - ground + work[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rk4(t, d, v, h, par, table, period, work, out, flight):
     k1d = v
     k1v = acceleration(t, d, v, par, table, period, work, flight)

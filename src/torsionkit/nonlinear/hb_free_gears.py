@@ -317,8 +317,11 @@ class _Flow:
 
 
 def _scale(plant: FreeGearPlant, motion: ShaftMotion) -> NDArray:
-    """Scales of δ [rad] and δ̇ [rad/s] for convergence tests."""
-    return np.array([plant.law.lash, plant.law.lash * plant.contact_frequency])
+    """Return the scales of δ [rad] and δ̇ [rad/s] for convergence tests.
+
+    The lash, and the speed of a flight across it in a tenth of the base period.
+    """
+    return np.array([plant.law.lash, 10.0 * plant.law.lash / motion.period])
 
 
 def rattle_orbit(
@@ -365,7 +368,7 @@ def rattle_orbit(
     for q in range(1, max_period + 1):
         if len(sections) <= 2 * q:
             break
-        if np.max(np.abs(sections[-1] - sections[-1 - q]) / scale) > 1e-2:
+        if np.max(np.abs(sections[-1] - sections[-1 - q]) / scale) > 1e-3:
             continue
         orbit = _shoot(flow, sections[-1], q, scale, tol)
         if orbit is None:
@@ -537,6 +540,20 @@ class FreeGearRattle:
                 for w, th in zip(self.omegas, self.shaft_harmonics, strict=True)
             ]
         )
+
+    def summary(self) -> dict:
+        """Per mesh: rattle index range and mean over the sweep [W], and the regimes' spans."""
+        out = {"coupling": self.coupling, "points": len(self.speeds), "meshes": {}}
+        for m in self.meshes:
+            index = self.rattle_index(m)
+            out["meshes"][m] = {
+                "rattle_index_min_w": float(index.min()),
+                "rattle_index_max_w": float(index.max()),
+                "rattle_index_mean_w": float(index.mean()),
+                "max_at_rpm": float(self.speeds[int(np.argmax(index))] / RPM),
+                "regimes_rpm": self.regime_spans(m),
+            }
+        return out
 
     def to_dict(self) -> dict:
         """JSON-ready: per mesh and point the orbit summary; regimes' speed spans."""

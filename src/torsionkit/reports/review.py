@@ -515,8 +515,76 @@ def harmonic_balance(result) -> Section:
             rows,
         )
     )
+    blocks.extend(_free_gear_rattle(result))
     blocks.extend(_flagged_hb(result))
     return Section("harmonic-balance", "Harmonic balance per order", blocks)
+
+
+def _free_gear_rattle(result) -> list:
+    """Blocks for the free gears' rattle along the HB sweeps that ask for it."""
+    ops = list(dict.fromkeys(op for v in result.variants for op in v.hb_rattle))
+    if not ops:
+        return []
+    blocks = [
+        Paragraph(
+            "Free-gear rattle by harmonic balance: each free gear on the sweep's shaft motion, "
+            "with the exact contact law, its periodic orbit solved by shooting where it has one "
+            "(regime periodic, or on flank without impacts) or the mean over many periods where "
+            "its rattle is irregular. The rattle index is the simulator's: impact kinetic "
+            "energy per second. With two-way coupling the gears' synchronous mesh torques act "
+            "back on the shafts, but not the irregular rest of that feedback; one-way coupling "
+            "drives the gears by the shafts' motion with the gears held. Against the simulator "
+            "at drive-3 2000 rpm on compact-fwd's four free gears: two-way −4 to +16 %, one-way "
+            "+2 to +21 %."
+        )
+    ]
+    rows = []
+    for op in ops:
+        items = [(v.variant.name, v.hb_rattle[op]) for v in result.variants if op in v.hb_rattle]
+        blocks.append(
+            _figure(
+                f"hb-rattle-{op}",
+                f"Free-gear rattle index by harmonic balance at {op} (bars: irregular, range "
+                "of 5-period means; dots: periodic orbits)",
+                plots.free_gear_rattle(items, op),
+            )
+        )
+        for name, fr in items:
+            for mesh, row in fr.summary()["meshes"].items():
+                regimes = "; ".join(
+                    f"{regime} {sum(1 for o in fr.orbits[mesh] if o.regime == regime)}"
+                    for regime in row["regimes_rpm"]
+                )
+                rows.append(
+                    [
+                        name,
+                        op,
+                        fr.coupling,
+                        mesh,
+                        _fmt(1e3 * row["rattle_index_min_w"], 3),
+                        _fmt(1e3 * row["rattle_index_max_w"], 3),
+                        f"{row['max_at_rpm']:.0f}",
+                        regimes,
+                    ]
+                )
+    blocks.append(
+        Table(
+            "hb-rattle",
+            "Free-gear rattle by harmonic balance along the sweeps (points per regime)",
+            [
+                "variant",
+                "op",
+                "coupling",
+                "mesh",
+                "index min [mW]",
+                "index max [mW]",
+                "max at [rpm]",
+                "points per regime",
+            ],
+            rows,
+        )
+    )
+    return blocks
 
 
 def _sweep_row(variant: str, label: str, hb) -> list[str]:

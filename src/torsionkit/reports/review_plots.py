@@ -240,6 +240,49 @@ def hb_response(results: list, dof: str, order: float, title: str, colours=None)
     return fig, pd.concat(rows, ignore_index=True)
 
 
+def free_gear_rattle(results: list, title: str):
+    """Free-gear rattle index vs speed per variant and free gear (the HB sweep's shooting)."""
+    fig, axes = _fig()
+    ax = axes[0, 0]
+    rows = []
+    styles = ("-", "--", ":", "-.")
+    for i, (name, fr) in enumerate(results):
+        rpm = fr.speeds / RPM
+        for k, mesh in enumerate(fr.meshes):
+            orbits = fr.orbits[mesh]
+            index = 1e3 * fr.rattle_index(mesh)
+            ax.plot(rpm, index, styles[k % 4], color=_colour(i), lw=1.0, label=f"{name} {mesh}")
+            lo = np.array([1e3 * o.rattle_range[0] for o in orbits])
+            hi = np.array([1e3 * o.rattle_range[1] for o in orbits])
+            regime = np.array([o.regime for o in orbits])
+            irr = regime == "irregular"
+            if irr.any():
+                ax.vlines(rpm[irr], lo[irr], hi[irr], color=_colour(i), lw=0.4, alpha=0.6)
+            per = regime == "periodic"
+            if per.any():
+                ax.plot(rpm[per], index[per], "o", ms=2.5, color=_colour(i))
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "variant": name,
+                        "mesh": mesh,
+                        "rpm": rpm,
+                        "rattle_index_mw": index,
+                        "range_low_mw": lo,
+                        "range_high_mw": hi,
+                        "regime": regime,
+                    }
+                )
+            )
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("free-gear rattle index [mW]")
+    ax.set_ylim(bottom=0.0)
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    return fig, pd.concat(rows, ignore_index=True)
+
+
 def engine_torque(state, title: str):
     """Crank torque over the cycle and its harmonics (the paper's Fig. 2)."""
     fig, axes = _fig(1, 2, width=7.5, height=3.0)

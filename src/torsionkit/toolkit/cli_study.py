@@ -103,6 +103,7 @@ def study_summary(result) -> dict:
                     for r in v.flagged.itertuples()
                 ],
                 "flagged_harmonic_balance": flag_assessment(v),
+                "free_gear_rattle_by_hb": {op: fr.summary() for op, fr in v.hb_rattle.items()},
                 "validations": [
                     {"test": Path(val.test).name, "passed": val.passed} for val in v.validations
                 ],

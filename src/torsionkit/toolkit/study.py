@@ -125,12 +125,19 @@ class ManeuverSpec(_Strict):
 
 
 class HarmonicBalanceSpec(_Strict):
-    """A harmonic-balance sweep at an operating point for every variant."""
+    """A harmonic-balance sweep at an operating point for every variant.
+
+    ``free_gear_rattle``: also the free gears' rattle at every point, by shooting on the
+    sweep's shaft motion (:func:`torsionkit.nonlinear.hb_free_gears.free_gear_rattle`) with
+    that coupling; ``rattle_periods`` base periods averaged where it is irregular.
+    """
 
     op: str = Field(min_length=1)
     harmonics: int = Field(default=32, ge=1, le=256)
     points: int = Field(default=120, ge=5, le=5000)
     stability: bool = True
+    free_gear_rattle: Literal["off", "one-way", "two-way"] = "off"
+    rattle_periods: int = Field(default=60, ge=5, le=2000)
 
 
 class FlaggedHarmonicBalance(_Strict):
@@ -309,7 +316,13 @@ def fast_settings(study: Study) -> Study:
         for m in study.maneuver
     )
     hb = tuple(
-        h.model_copy(update={"harmonics": min(h.harmonics, 8), "points": min(h.points, 8)})
+        h.model_copy(
+            update={
+                "harmonics": min(h.harmonics, 8),
+                "points": min(h.points, 8),
+                "rattle_periods": min(h.rattle_periods, 10),
+            }
+        )
         for h in study.harmonic_balance
     )
     flagged = study.flagged_harmonic_balance

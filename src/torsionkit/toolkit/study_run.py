@@ -108,6 +108,8 @@ class VariantResult:
         Engine steady state at the study's engine speed and load (torque trace, harmonics).
     hb : dict
         Operating point → HBResult.
+    hb_rattle : dict
+        Operating point → FreeGearRattle along that sweep (where the study asks for it).
     verifications : list
         :class:`~torsionkit.nonlinear.verification.Verification` of each flagged crossing, and
         of each harmonic-balance jump and unstable branch.
@@ -145,6 +147,7 @@ class VariantResult:
     orders: dict = field(default_factory=dict)
     engine: object = None
     hb: dict = field(default_factory=dict)
+    hb_rattle: dict = field(default_factory=dict)
     hb_flagged: list = field(default_factory=list)
     verifications: list = field(default_factory=list)
     hb_checks: list = field(default_factory=list)
@@ -216,15 +219,33 @@ def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=N
     return result, rattle_summary(result, man), time.perf_counter() - t0
 
 
-def _hb_job(model_ref: tuple, op: str, harmonics: int, points: int, stability: bool, lo, hi):
-    """Worker: one harmonic-balance sweep of one variant (top level: picklable)."""
+def _hb_job(
+    model_ref: tuple,
+    op: str,
+    harmonics: int,
+    points: int,
+    stability: bool,
+    lo,
+    hi,
+    rattle: str = "off",
+    rattle_periods: int = 60,
+):
+    """Worker: one harmonic-balance sweep of one variant (top level: picklable).
+
+    Returns the sweep and its wall time, and with ``rattle`` (a coupling) the free gears'
+    rattle along it and its wall time: ``(result, wall, (rattle_result, rattle_wall))``.
+    """
     from torsionkit.linear import operating_point
     from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
 
     t0 = time.perf_counter()
     hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
     result = hb.sweep(lo, hi, points=points, stability=stability)
-    return result, time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    if rattle == "off":
+        return result, wall, None
+    free = result.free_gear_rattle(coupling=rattle, sample=rattle_periods)
+    return result, wall, (free, free.wall_time)
 
 
 def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float):
@@ -578,7 +599,17 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     for r in results:  # the slow analyses, longest first, as jobs
         ref = _job_model(r.variant, folder)
         for h in study.harmonic_balance:
-            args = (ref, h.op, h.harmonics, h.points, h.stability, lo, hi)
+            args = (
+                ref,
+                h.op,
+                h.harmonics,
+                h.points,
+                h.stability,
+                lo,
+                hi,
+                h.free_gear_rattle,
+                h.rattle_periods,
+            )
             jobs[(r.variant.name, "hb", h.op)] = (_hb_job, args)
         for m in study.maneuver:
             for k, initial in enumerate(m.start_speeds or (None,)):
@@ -615,13 +646,15 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             r = next(x for x in results if x.variant.name == name)
             out = futures[key].result() if pool else fn(*args)
             if what == "hb":
-                r.hb[which], wall = out
+                r.hb[which], wall, rattle = out
                 r.timings[f"harmonic balance {which}"] = wall
+                if rattle is not None:
+                    r.hb_rattle[which], r.timings[f"free-gear rattle by HB {which}"] = rattle
                 if study.verify_flagged:  # jumps and unstable branches: verified in time too
                     _verify_hb(r, which, r.hb[which], folder, pool)
             elif what == "hb-flag":
                 op, a, b, inside = which
-                hb_result, wall = out
+                hb_result, wall, _ = out
                 r.hb_flagged.append(FlaggedHB(op, a, b, inside, hb_result))
                 key_t = "harmonic balance at flagged crossings"
                 r.timings[key_t] = r.timings.get(key_t, 0.0) + wall
