@@ -370,15 +370,16 @@ def test_kernel_on_the_simulators_own_shaft_motion(drive3_on_dyno):
 
 
 def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
-    """The HB's free-gear rattle index against the run's, both couplings.
+    """Check the HB's free-gear rattle index against the run's, both couplings.
 
     The free gears rattle irregularly here (no stable orbit of up to 4 periods). Model error
     budget of the two-way coupling, measured: it feeds the synchronous average of each gear's
     mesh torque back into the shafts but not the irregular rest, which in the run shifts the
-    shafts' orders 8-12 by 10-30 % and the gears' rattle by up to 16 % (the kernel
-    itself, on the run's own motion, agrees to 2 %: the test above). Each gear is held to 20 %
-    two-way; the one-way coupling (the shafts as with the gears held) is off by up to about
-    22 %, and on average over the gears the two-way one is closer.
+    shafts' orders 8-12 by 10-30 % and the gears' rattle by up to 12 % after one coupling
+    update (16 % after two; the kernel itself, on the run's own motion, agrees to 4 %: the
+    test above). Each gear is held to 20 % two-way; the one-way coupling (the shafts as with
+    the gears held) is off by up to about 21 %, and on average over the gears the two-way one
+    is closer.
     """
     run, hb_result = drive3_on_dyno
     block = 5 * 2 * math.pi / hb_result.branch.solutions[0].omega

@@ -612,7 +612,7 @@ def free_gear_rattle(
     meshes=None,
     *,
     coupling: str = "two-way",
-    updates: int = 2,
+    updates: int = 1,
     settle: int = 40,
     resettle: int = 10,
     sample: int = 60,

@@ -534,7 +534,7 @@ def _free_gear_rattle(result) -> list:
             "energy per second. With two-way coupling the gears' synchronous mesh torques act "
             "back on the shafts, but not the irregular rest of that feedback; one-way coupling "
             "drives the gears by the shafts' motion with the gears held. Against the simulator "
-            "at drive-3 2000 rpm on compact-fwd's four free gears: two-way −4 to +16 %, one-way "
+            "at drive-3 2000 rpm on compact-fwd's four free gears: two-way −3 to +12 %, one-way "
             "+2 to +21 %."
         )
     ]
