@@ -238,13 +238,13 @@ def test_bundled_study_end_to_end_with_fast_settings(tmp_path):
         t["name"] for t in summary["variants"][0]["targets"]
     ]
     assert all(c["variants"][0]["change"] in (0.0, None) for c in summary["comparison"])
-    # Free-gear rattle along the drive-3 sweep (the study asks for it there only): each free
+    # Free-gear rattle along the coast-3 sweep (the study asks for it there only): each free
     # gear's index range over the sweep, its maximum's speed inside the range, every point in
     # one regime.
     for v in summary["variants"]:
         rattle = v["free_gear_rattle_by_hb"]
-        assert list(rattle) == ["drive-3"]
-        sweep = rattle["drive-3"]
+        assert list(rattle) == ["coast-3"]
+        sweep = rattle["coast-3"]
         assert sweep["coupling"] == "one-way"
         assert set(sweep["meshes"]) == {"gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"}
         for m in sweep["meshes"].values():
