@@ -352,8 +352,8 @@ def rattle_orbit(
     max_period : int
         Longest orbit sought, in base periods. [-]
     tol : float
-        Newton tolerance on the Poincaré map, relative to the lash and the contact-mode speed
-        scale. [-]
+        Newton tolerance on the Poincaré map, relative to the lash and to the speed of a flight
+        across it in a tenth of the base period. [-]
     harmonics : int
         Harmonics of the base frequency in the mesh torque returned. [-]
     """
@@ -699,6 +699,7 @@ def free_gear_rattle(
                 coupled.prescribed = {m: o.torque[1:] for m, o in now.items()}
                 try:
                     sc, bc = solve(problem, bc, y, speed)
+                    theta, _ = coupled.dof_harmonics(sc, bc)
                 except NumericalError as exc:
                     raise NumericalError(
                         f"{label}: the harmonic balance with the free gears' rattle torques "
@@ -707,9 +708,6 @@ def free_gear_rattle(
                 finally:
                     coupled.prescribed = {}
                 y = sc.y
-                coupled.prescribed = {m: o.torque[1:] for m, o in now.items()}
-                theta, _ = coupled.dof_harmonics(sc, bc)
-                coupled.prescribed = {}
                 before = now
                 now = _drive(hb, plants, sol, theta, speeds, states, resettle, label, opts)
                 change = max(
