@@ -446,3 +446,25 @@ def test_cli_hb_rattle(tmp_path):
     assert bad.returncode == 2
     assert "leave out --free-gears" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_an_engaged_gear_held_at_light_load_is_not_a_free_gear():
+    """Leave the engaged gear out of the free gears at light load.
+
+    At −1 N·m in 3rd the engaged gear's mesh carries under 1 N·m and is held on its flank with
+    the free gears; the rattle by shooting takes the four free gears only, and names the
+    engaged one as no free gear when asked for it.
+    """
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.linear import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.toolkit.modelfile import read_model
+
+    point = operating_point("gear=3,rpm=1000,torque=-1")
+    hb = DrivetrainHB(read_model("compact-fwd"), point, harmonics=16)
+    result = hb.solve_at([1000 * RPM], stability=False)
+    assert "gear3.mesh" in result.free_gear_meshes
+    rattle = result.free_gear_rattle(coupling="one-way", sample=10, settle=5)
+    assert rattle.meshes == ["gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"]
+    with pytest.raises(ConfigurationError, match=r"gear3\.mesh.*free gear"):
+        result.free_gear_rattle(["gear3.mesh"], coupling="one-way")

@@ -89,6 +89,25 @@ class FreeGearPlant:
         return math.sqrt(a * self.law.stiffness)
 
 
+def _free_gear_dof(dt, e):
+    """(dof, index, drag) of the free gear on contact ``e``, or None (see free_gear_plants)."""
+    for dof in (e.upstream, e.downstream):
+        if dof not in dt.dof_names or dof not in dt.coordinates:
+            continue
+        i = dt.dof_index(dof)
+        acting = [x for x in dt.elements if abs(x.coupling[i]) > 0.0]
+        drags = [x for x in acting if isinstance(x.law, DragLaw)]
+        if len(acting) == 2 and len(drags) == 1 and e in acting:
+            return dof, i, drags[0]
+    return None
+
+
+def is_free_gear_mesh(dt, name: str) -> bool:
+    """Whether contact ``name`` of ``dt`` meshes a free gear (see :func:`free_gear_plants`)."""
+    e = dt.element(name)
+    return isinstance(e.law, ContactLaw) and _free_gear_dof(dt, e) is not None
+
+
 def free_gear_plants(dt, meshes) -> list[FreeGearPlant]:
     """Return the free-gear plant of each mesh in ``meshes`` of the assembled drivetrain ``dt``.
 
@@ -102,15 +121,7 @@ def free_gear_plants(dt, meshes) -> list[FreeGearPlant]:
         e = dt.element(name)
         if not isinstance(e.law, ContactLaw):
             raise ConfigurationError(f"{name!r} is not a contact")
-        found = None
-        for dof in (e.upstream, e.downstream):
-            if dof not in dt.dof_names or dof not in dt.coordinates:
-                continue
-            i = dt.dof_index(dof)
-            acting = [x for x in dt.elements if abs(x.coupling[i]) > 0.0]
-            drags = [x for x in acting if isinstance(x.law, DragLaw)]
-            if len(acting) == 2 and len(drags) == 1 and e in acting:
-                found = (dof, i, drags[0])
+        found = _free_gear_dof(dt, e)
         if found is None:
             raise ConfigurationError(
                 f"{name!r}: neither {e.upstream!r} nor {e.downstream!r} is a free gear "
@@ -626,7 +637,10 @@ def free_gear_rattle(
     result : HBResult
         The sweep (free gears held on their flanks, the default).
     meshes : sequence of str, optional
-        Free-gear meshes; default all of the sweep's (:attr:`HBResult.free_gear_meshes`).
+        Free-gear meshes; default all of the sweep's meshes held on their flanks
+        (:attr:`HBResult.free_gear_meshes`) that mesh a free gear (at a light load an engaged
+        gear's mesh can carry too little torque to be among the nonlinear elements; it is not a
+        free gear and is left out: its margin says whether it holds).
     coupling : {"two-way", "one-way"}
         ``two-way``: at each point, the free gears' synchronous-average mesh torques replace
         their held meshes in the harmonic balance (solved again at that speed), and the gears
@@ -664,7 +678,9 @@ def free_gear_rattle(
         raise ConfigurationError(
             "free-gear rattle needs a sweep with the free gears held on their flanks"
         )
-    meshes = list(result.free_gear_meshes if meshes is None else meshes)
+    if meshes is None:
+        meshes = [m for m in result.free_gear_meshes if is_free_gear_mesh(hb.dt, m)]
+    meshes = list(meshes)
     for m in meshes:
         if m not in result.free_gear_meshes:
             raise ConfigurationError(
