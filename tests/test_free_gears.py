@@ -284,9 +284,8 @@ def test_divergence_is_an_error_that_names_the_point():
 RPM = math.pi / 30.0
 
 
-@pytest.fixture(scope="module")
-def drive3_on_dyno():
-    """compact-fwd in 3rd at 60 N·m, 2000 rpm, on a dyno: a 3 s run and the HB at its speed."""
+def _on_dyno(rpm: float):
+    """compact-fwd in 3rd at 60 N·m on a dyno at ``rpm``: a 3 s run and the HB at its speed."""
     from torsionkit.datasets.registry import bundled_model_path
     from torsionkit.linear.operating_point import OperatingPoint
     from torsionkit.nonlinear.controller import maps_for
@@ -298,11 +297,11 @@ def drive3_on_dyno():
 
     held = held_speed_model(read_model(bundled_model_path("compact-fwd")))
     maps = maps_for(held.engine)
-    request = maps.request_for(2000 * RPM, 60.0)
+    request = maps.request_for(rpm * RPM, 60.0)
     man = Maneuver(
         "held",
         3,
-        2000 * RPM,
+        rpm * RPM,
         3.0,
         (0.0,),
         (request,),
@@ -314,6 +313,12 @@ def drive3_on_dyno():
     point = OperatingPoint("held", 3, speed, maps.torque(speed, request))
     hb = DrivetrainHB(held, point, harmonics=32, structural="viscous")
     return run, hb.solve_at([speed], stability=False)
+
+
+@pytest.fixture(scope="module")
+def drive3_on_dyno():
+    """2000 rpm: the free gears rattle irregularly."""
+    return _on_dyno(2000.0)
 
 
 def _td_index(run, mesh, start, end, block):
@@ -378,8 +383,8 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
     shafts' orders 8-12 by 10-30 % and the gears' rattle by up to 12 % after one coupling
     update (16 % after two; the kernel itself, on the run's own motion, agrees to 4 %: the
     test above). Each gear is held to 20 % two-way; the one-way coupling (the shafts as with
-    the gears held) is off by up to about 21 %, and on average over the gears the two-way one
-    is closer.
+    the gears held) is off by up to about 21 % (held to 25 %), and on average over the gears
+    the two-way one is closer.
     """
     run, hb_result = drive3_on_dyno
     block = 5 * 2 * math.pi / hb_result.branch.solutions[0].omega
@@ -393,8 +398,32 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
             assert orbit.regime == "irregular"
             td, _ = _td_index(run, mesh, 1.0, 3.0, block)
             errors[coupling].append(orbit.rattle_index / td - 1)
+    assert max(abs(e) for e in errors["one-way"]) < 0.25, errors
     assert max(abs(e) for e in errors["two-way"]) < 0.20, errors
     assert np.mean(np.abs(errors["two-way"])) < np.mean(np.abs(errors["one-way"])), errors
+
+
+def test_periodic_rattle_against_the_simulator():
+    """At 2610 rpm the run's free gears rattle periodically, 8 impacts per revolution each.
+
+    One-way shooting finds period-1 orbits with 8 impacts per period for all four gears; their
+    rattle index is held to 20 % of the run's (measured −16 to −1 %: the held shafts' motion
+    misses the gears' feedback, as at 2000 rpm).
+    """
+    run, hb_result = _on_dyno(2610.0)
+    period = 2 * math.pi / hb_result.branch.solutions[0].omega
+    rattle = hb_result.free_gear_rattle(sample=100)
+    for mesh in rattle.meshes:
+        orbit = rattle.orbits[mesh][0]
+        assert orbit.regime == "periodic", mesh
+        assert orbit.period == 1
+        assert orbit.impacts_per_period == 8
+        assert orbit.stable
+        impacts = run.impacts(mesh)[:, 0]
+        per_period = np.sum(impacts > 1.0) / (2.0 / period)
+        assert per_period == pytest.approx(8, abs=0.05)
+        td, _ = _td_index(run, mesh, 1.0, 3.0, 5 * period)
+        assert orbit.rattle_index == pytest.approx(td, rel=0.20), mesh
 
 
 def test_cli_hb_rattle(tmp_path):
@@ -438,7 +467,7 @@ def test_cli_hb_rattle(tmp_path):
     csv = tmp_path / "points.csv"
     out = run(*args, "-o", str(csv))
     assert out.returncode == 0, out.stderr
-    assert "free-gear rattle (two-way coupling" in out.stdout
+    assert "free-gear rattle (one-way coupling" in out.stdout
     header = csv.read_text(encoding="utf-8").splitlines()[0].split(",")
     assert "gear2.mesh_rattle_w" in header
     assert "gear2.mesh_regime" in header

@@ -622,7 +622,7 @@ def free_gear_rattle(
     result,
     meshes=None,
     *,
-    coupling: str = "two-way",
+    coupling: str = "one-way",
     updates: int = 1,
     settle: int = 40,
     resettle: int = 10,
@@ -641,11 +641,14 @@ def free_gear_rattle(
         (:attr:`HBResult.free_gear_meshes`) that mesh a free gear (at a light load an engaged
         gear's mesh can carry too little torque to be among the nonlinear elements; it is not a
         free gear and is left out: its margin says whether it holds).
-    coupling : {"two-way", "one-way"}
-        ``two-way``: at each point, the free gears' synchronous-average mesh torques replace
-        their held meshes in the harmonic balance (solved again at that speed), and the gears
-        are driven by the shafts' new motion; ``updates`` times. ``one-way``: the gears are
-        driven by the held sweep's shaft motion.
+    coupling : {"one-way", "two-way"}
+        ``one-way``: the gears are driven by the held sweep's shaft motion. ``two-way``: at
+        each point, the free gears' synchronous-average mesh torques replace their held meshes
+        in the harmonic balance (solved again at that speed), and the gears are driven by the
+        shafts' new motion; ``updates`` times. Two-way takes out the meshes' contact stiffness
+        and damping as well, and where the rattle is periodic its coherent torques can then
+        drive a shaft mode far above the simulator's level (drive-3 at 2610 rpm: the output
+        shaft's orders 24-28 ten times the simulator's); see docs/harmonic-balance.md.
     updates : int
         Coupling updates per point (two-way). [-]
     settle, resettle : int

@@ -534,8 +534,9 @@ def _free_gear_rattle(result) -> list:
             "energy per second. With two-way coupling the gears' synchronous mesh torques act "
             "back on the shafts, but not the irregular rest of that feedback; one-way coupling "
             "drives the gears by the shafts' motion with the gears held. Against the simulator "
-            "at drive-3 2000 rpm on compact-fwd's four free gears: two-way −3 to +12 %, one-way "
-            "+2 to +21 %."
+            "on compact-fwd's four free gears in drive-3: one-way +2 to +21 % at 2000 rpm "
+            "(irregular rattle) and −16 to −1 % at 2610 rpm (periodic); two-way −3 to +12 % at "
+            "2000 rpm, unreliable where the rattle is periodic."
         )
     ]
     rows = []

@@ -259,9 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--rattle-coupling",
         dest="rattle_coupling",
         choices=("two-way", "one-way"),
-        default="two-way",
-        help="two-way: the rattling gears' mesh torques act back on the shafts (default); "
-        "one-way: the shafts move as with the gears held, about 2x faster",
+        default="one-way",
+        help="one-way (default): the gears ride on the shafts' motion with the gears held; "
+        "two-way: the rattling gears' synchronous mesh torques act back on the shafts (closer "
+        "where the rattle is irregular, unreliable where it is periodic: docs)",
     )
     p.add_argument(
         "--no-stability", dest="stability", action="store_false", help="skip Hill's method"
