@@ -497,3 +497,20 @@ def test_an_engaged_gear_held_at_light_load_is_not_a_free_gear():
     assert rattle.meshes == ["gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"]
     with pytest.raises(ConfigurationError, match=r"gear3\.mesh.*free gear"):
         result.free_gear_rattle(["gear3.mesh"], coupling="one-way")
+
+
+def test_verify_with_engine_compares_the_free_gears():
+    """The public verification (``hb --verify-at … --rattle``) carries the same comparison."""
+    from torsionkit.nonlinear.verification import verify_with_engine
+    from torsionkit.toolkit.modelfile import read_model
+
+    check = verify_with_engine(
+        read_model("compact-fwd"), 3, 2000 * RPM, 60.0, rattle="one-way", duration=3.0, window=2.0
+    )
+    rows = check.to_dict()["rattle"]
+    assert [r["mesh"] for r in rows] == ["gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"]
+    for r in rows:
+        assert r["regime"] == "irregular"
+        assert 0 < r["td_error_w"] < 0.05 * r["td_w"]  # 2 s of blocks: a few per cent
+        assert 0 < r["hb_error_w"] < 0.05 * r["hb_w"]
+        assert abs(r["difference"]) < 0.25  # the one-way budget of the test above

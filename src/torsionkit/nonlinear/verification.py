@@ -282,7 +282,7 @@ class RattleCheck:
             "hb_error_w": self.hb_error,
             "td_w": self.td,
             "td_error_w": self.td_error,
-            "difference": self.difference,
+            "difference": self.difference if math.isfinite(self.difference) else None,
         }
 
 

@@ -946,8 +946,8 @@ def _run_hb(args) -> int:
     print(f"  turning points (jumps) at rpm: {jumps}")
     lost = summary["free_gear_contact_lost_rpm"]
     if lost:
-        print("  free gears (held on their drag flank, linear): contact lost (rattle; the HB does")
-        print("  not hold for them there, simulate) at rpm:")
+        print("  free gears (held on their drag flank, linear): contact lost (rattle; the held")
+        print("  flank does not hold there: --rattle solves them, or simulate) at rpm:")
         for name, spans in lost.items():
             text = ", ".join(f"{a:.0f}-{b:.0f}" for a, b in spans) or "nowhere"
             print(f"    {name:<12} {text}")
