@@ -742,6 +742,14 @@ class HBResult:
             )
         return int(j)
 
+    def dof_harmonics(self, k: int) -> NDArray:
+        """Angle harmonics Θ_j (j = 1…H) of every physical DOF at point ``k``, (H, n_dofs). [rad]
+
+        θ(t) = Re Σ Θ_j·e^{i·j·ω·t} (see :meth:`DrivetrainHB.dof_harmonics`; cached).
+        """
+        _, _, s, xs, _, _ = self._point(k)
+        return (s.lin.physical @ xs[1:].T).T
+
     def dof_speed(self, name: str, order: float) -> NDArray:
         """0-peak speed fluctuation of DOF ``name`` at ``order`` per point. [rad/s]"""
         j = self._harmonic(order)

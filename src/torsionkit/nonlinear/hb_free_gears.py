@@ -700,7 +700,7 @@ def free_gear_rattle(
         speed = float(sol.p)
         label = f"free-gear rattle at {speed / RPM:.1f} rpm"
         b = basis(hb.harmonics, sol.samples)
-        theta, _ = hb.dof_harmonics(sol, b)
+        theta = result.dof_harmonics(k)
         speeds = hb.operating_speeds(speed)
 
         opts = {"sample": sample, "max_period": max_period, "harmonics": hb.harmonics}
