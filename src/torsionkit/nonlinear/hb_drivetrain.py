@@ -172,7 +172,6 @@ class DrivetrainHB:
         }
         self.basis0 = basis(self.harmonics, samples)
         self.elements = self._nonlinear_elements()
-        self.prescribed: dict[str, NDArray] = {}
         self.names = tuple(e.name for e in self.elements)
         self._excitation_cache: dict[int, NDArray] = {}
         self._nodes: dict[int, dict] = {}
@@ -278,20 +277,18 @@ class DrivetrainHB:
         a, b = self._operating(lo)["speeds"], self._operating(lo + 1)["speeds"]
         return (1 - frac) * a + frac * b
 
-    def dof_harmonics(self, solution, b: FourierBasis) -> tuple[NDArray, NDArray]:
-        """Angle harmonics of the physical DOFs and the nonlinear elements' time signals.
+    def dof_harmonics(self, solution, b: FourierBasis, prescribed=None) -> NDArray:
+        """Angle harmonics Θ_j (j = 1…H) of the physical DOFs, shape (H, n_dofs). [rad]
 
-        Returns ``(theta, delta)``: θ(t) = Re Σ Θ_j·e^{i·j·ω·t}, Θ of shape (H, n_dofs) for
-        j = 1…H [rad], and the total relative angle of each nonlinear element over the AFT
-        samples (m, N) [rad].
+        θ(t) = Re Σ Θ_j·e^{i·j·ω·t}; ``prescribed`` as in :meth:`residual_law`.
         """
-        s, xs, delta = self._recover(solution, b)
-        return (s.lin.physical @ xs[1:].T).T, delta
+        s, xs, _ = self._recover(solution, b, prescribed)
+        return _physical(s, xs)
 
-    def _recover(self, solution, b: FourierBasis):
+    def _recover(self, solution, b: FourierBasis, prescribed=None):
         """Return the structure, the harmonics X_j (H+1, n) and the elements' δ(t)."""
         s = self.structure(solution.p)
-        law = self.residual_law(solution.p)
+        law = self.residual_law(solution.p, prescribed)
         r, _, _, (x, _, _) = aft(b, law, solution.y, solution.omega, jacobian=False)
         # Full-coordinate harmonics X_j = H_j (F_j − Gᵀ R_j), j ≥ 1.
         rc = r[:, 1::2] - 1j * r[:, 2::2]  # (m, H) complex coefficients of R
@@ -388,15 +385,19 @@ class DrivetrainHB:
             return hb_laws.contact(delta, rate, law.stiffness, law.damping, law.lash)
         return hb_laws.drag(rate, law.coulomb, law.viscous, self.eps)
 
-    def residual_law(self, speed: float):
+    def residual_law(self, speed: float, prescribed=None):
         """Return the residual laws r(Δ, Δ̇) at engine speed ``speed`` as one AFT callable.
 
-        An element named in :attr:`prescribed` (complex torque harmonics T_j, j = 1…H, of
-        τ − τ_op [N·m]) has that torque in place of its law: the coupling of the free gears'
-        rattle (:mod:`torsionkit.nonlinear.hb_free_gears`).
+        ``prescribed``: element name → complex torque harmonics T_j (j = 1…H) of τ − τ_op
+        [N·m]; those elements have that torque in place of their law (the coupling of the free
+        gears' rattle, :mod:`torsionkit.nonlinear.hb_free_gears`).
         """
         s = self.structure(speed)
-        given = {self.names.index(name): np.asarray(t) for name, t in self.prescribed.items()}
+        given = {}
+        for name, t in (prescribed or {}).items():
+            coef = np.zeros(2 * self.harmonics + 1)
+            coef[1::2], coef[2::2] = np.real(t), -np.imag(t)
+            given[self.names.index(name)] = coef
 
         def law(x, v):
             f = np.empty_like(x)
@@ -404,9 +405,7 @@ class DrivetrainHB:
             dfv = np.empty_like(x)
             for i in range(x.shape[0]):
                 if i in given:
-                    coef = np.zeros(2 * self.harmonics + 1)
-                    coef[1::2], coef[2::2] = given[i].real, -given[i].imag
-                    tau = basis(self.harmonics, x.shape[1]).to_time(coef)
+                    tau = basis(self.harmonics, x.shape[1]).to_time(given[i])
                     f[i] = tau - s.k_t[i] * x[i] - s.c_t[i] * v[i]
                     dfx[i] = -s.k_t[i]
                     dfv[i] = -s.c_t[i]
@@ -420,8 +419,11 @@ class DrivetrainHB:
         return law
 
     # ------------------------------------------------------------------ problem
-    def problem(self) -> HarmonicProblem:
-        """Return the condensed problem with the engine speed as parameter."""
+    def problem(self, prescribed=None) -> HarmonicProblem:
+        """Return the condensed problem with the engine speed as parameter.
+
+        ``prescribed``: torques in place of element laws, as in :meth:`residual_law`.
+        """
         m = len(self.elements)
 
         def stiffness(p, k):
@@ -460,7 +462,7 @@ class DrivetrainHB:
             None,
             forcing,
             self.base_omega,
-            law_at=self.residual_law,
+            law_at=lambda p: self.residual_law(p, prescribed),
             stiffness_all=stiffness_all,
         )
 
@@ -655,6 +657,11 @@ class DrivetrainHB:
         return bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
 
 
+def _physical(s: _Structure, xs: NDArray) -> NDArray:
+    """Physical-DOF harmonics (H, n_dofs) of the kept coordinates' X_j (H+1, n), j ≥ 1."""
+    return (s.lin.physical @ xs[1:].T).T
+
+
 def _spans(x: NDArray, mask: NDArray) -> list[list[float]]:
     """[first, last] of ``x`` over each run of True in ``mask``."""
     out, start = [], None
@@ -748,7 +755,7 @@ class HBResult:
         θ(t) = Re Σ Θ_j·e^{i·j·ω·t} (see :meth:`DrivetrainHB.dof_harmonics`; cached).
         """
         _, _, s, xs, _, _ = self._point(k)
-        return (s.lin.physical @ xs[1:].T).T
+        return _physical(s, xs)
 
     def dof_speed(self, name: str, order: float) -> NDArray:
         """0-peak speed fluctuation of DOF ``name`` at ``order`` per point. [rad/s]"""

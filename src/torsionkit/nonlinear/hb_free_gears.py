@@ -677,7 +677,7 @@ def free_gear_rattle(
         )
     start_time = time.perf_counter()
     hb = result.hb
-    if hb.prescribed or hb.free_gears:
+    if hb.free_gears:
         raise ConfigurationError(
             "free-gear rattle needs a sweep with the free gears held on their flanks"
         )
@@ -692,7 +692,6 @@ def free_gear_rattle(
             )
     plants = {p.mesh: p for p in free_gear_plants(hb.dt, meshes)}
     coupled = hb.with_free_gears() if coupling == "two-way" and plants else None
-    problem = coupled.problem() if coupled is not None else None
     orbits = {m: [] for m in plants}
     states: dict[str, NDArray] = {}
     changes, shafts, omegas = [], [], []
@@ -715,17 +714,15 @@ def free_gear_rattle(
                     y[i] = sol.y[hb.names.index(name)]
             bc = b
             for _ in range(updates):
-                coupled.prescribed = {m: o.torque[1:] for m, o in now.items()}
+                torques = {m: o.torque[1:] for m, o in now.items()}
                 try:
-                    sc, bc = solve(problem, bc, y, speed)
-                    theta, _ = coupled.dof_harmonics(sc, bc)
+                    sc, bc = solve(coupled.problem(torques), bc, y, speed)
                 except NumericalError as exc:
                     raise NumericalError(
                         f"{label}: the harmonic balance with the free gears' rattle torques "
                         f"did not converge ({exc})"
                     ) from None
-                finally:
-                    coupled.prescribed = {}
+                theta = coupled.dof_harmonics(sc, bc, torques)
                 y = sc.y
                 before = now
                 now = _drive(hb, plants, sol, theta, speeds, states, resettle, label, opts)
