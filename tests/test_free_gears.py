@@ -48,11 +48,19 @@ def _plant() -> fg.FreeGearPlant:
 
 
 def _motion(a: float) -> fg.ShaftMotion:
-    """Return the partner's motion p(t) = a·sin(ωt): table columns p̈, ṗ, ṙ = 0."""
+    """Return the partner's motion p(t) = a·sin(ωt): table columns p̈, ṗ, ṙ = 0, p, z = Z = 0."""
     n = fg.TABLE_SAMPLES
     t = np.arange(n) / n * 2 * math.pi / OMEGA
+    zero = np.zeros(n)
     table = np.column_stack(
-        [-a * OMEGA**2 * np.sin(OMEGA * t), a * OMEGA * np.cos(OMEGA * t), np.zeros(n)]
+        [
+            -a * OMEGA**2 * np.sin(OMEGA * t),
+            a * OMEGA * np.cos(OMEGA * t),
+            zero,
+            a * np.sin(OMEGA * t),
+            zero,
+            zero,
+        ]
     )
     # drag_rate: the gear spins against its shaft at 1e6 rad/s: tanh saturated, F·sign = +F.
     return fg.ShaftMotion(2 * math.pi / OMEGA, np.ascontiguousarray(table), 1.0e6, 0.0, 1)
@@ -264,7 +272,7 @@ def test_kernel_rejects_nothing_silently():
     par[rk.P_EPS] = 1.0
     par[rk.P_H_CONTACT] = 1.0
     par[rk.P_H_FLIGHT] = 1.0
-    table = np.zeros((8, 3))
+    table = np.zeros((8, rk.N_COLUMNS))
     y = np.array([1.0, 0.0])
     status = rk.flow(y, 0.0, 1e4, 1.0, table, par, np.zeros(rk.N_STATS), np.zeros(0))
     assert status == -1
@@ -352,12 +360,11 @@ def test_kernel_on_the_simulators_own_shaft_motion(drive3_on_dyno):
         cd = plant.drag_coupling.copy()
         cm[plant.dof_index] = cd[plant.dof_index] = 0.0
         p_rate, r_rate = speeds @ cm, speeds @ cd
-        table = np.column_stack(
-            [np.gradient(p_rate, t[1] - t[0]), p_rate - p_rate.mean(), r_rate - r_rate.mean()]
-        )
-        motion = fg.ShaftMotion(
+        motion = fg.sampled_motion(
+            plant,
             end - start,
-            np.ascontiguousarray(table),
+            p_rate - p_rate.mean(),
+            r_rate - r_rate.mean(),
             float(np.mean(speeds @ plant.drag_coupling)),
             float(speeds[:, plant.dof_index].mean()),
             32,
@@ -368,8 +375,9 @@ def test_kernel_on_the_simulators_own_shaft_motion(drive3_on_dyno):
         y = np.array([delta0, float(speeds[0] @ plant.mesh_coupling)])
         bins = np.zeros(0)
         stats = np.zeros(rk.N_STATS)
-        assert rk.flow(y, 0.0, end - start, end - start, motion.table, par, stats, bins) == 0
-        ours = 0.5 * plant.equivalent_inertia * stats[rk.S_SPEED2] / (end - start)
+        span = (end - start) * (n - 1) / n  # to the last sample: the record is not periodic
+        assert rk.flow(y, 0.0, span, end - start, motion.table, par, stats, bins) == 0
+        ours = 0.5 * plant.equivalent_inertia * stats[rk.S_SPEED2] / span
         td, td_error = _td_index(run, plant.mesh, start, end, block)
         assert ours == pytest.approx(td, rel=0.02 + 3 * math.sqrt(2) * td_error / td), plant.mesh
 

@@ -155,8 +155,10 @@ class ShaftMotion:
     period : float
         Base period. [s]
     table : ndarray
-        (samples, 3): p̈ [rad/s²], ṗ [rad/s] (the other shaft's part of the mesh coordinate) and
-        ṙ [rad/s] (the own shaft's part of the drag's relative speed), fluctuations.
+        (samples, 6): p̈ [rad/s²], ṗ [rad/s] (the other shaft's part of the mesh coordinate), ṙ
+        [rad/s] (the own shaft's part of the drag's relative speed), p [rad], and the flight's
+        z [rad] (periodic solution of ż + λ·z = ṙ, λ = :func:`flight_decay`) and its integral Z
+        [rad·s]; fluctuations (zero mean).
     drag_rate : float
         Mean speed of the gear relative to its shaft, ρ₀. [rad/s]
     gear_speed : float
@@ -168,6 +170,61 @@ class ShaftMotion:
     drag_rate: float
     gear_speed: float
     harmonics: int
+
+
+def flight_decay(plant: FreeGearPlant) -> float:
+    """Return λ, the decay rate of the gear's speed against its partner in flight. [1/s]
+
+    The drag's viscous part and the gear's own damping to ground: λ = (c_dg²·c_v + c_g)/J with
+    c_dg the drag's coupling on the gear, c_v its viscous coefficient and c_g the ground damping.
+    """
+    cdg = plant.drag_coupling[plant.dof_index]
+    return (cdg * cdg * plant.drag_law.viscous + plant.ground_damping) / plant.inertia
+
+
+def sampled_motion(
+    plant: FreeGearPlant,
+    duration: float,
+    p_rate: NDArray,
+    r_rate: NDArray,
+    drag_rate: float,
+    gear_speed: float,
+    harmonics: int,
+) -> ShaftMotion:
+    """Return the shaft motion of ``plant`` from uniformly sampled speeds (e.g. a simulator run).
+
+    Parameters
+    ----------
+    duration : float
+        Time the samples span (the table's period). [s]
+    p_rate, r_rate : ndarray
+        ṗ and ṙ at uniform samples over ``duration``, fluctuations (zero mean). [rad/s]
+    drag_rate, gear_speed : float
+        See :class:`ShaftMotion`. [rad/s]
+    harmonics : int
+        Harmonics the motion is taken to hold (sets the flight step). [-]
+
+    p̈ is the samples' central difference, p and Z their trapezoidal integrals and z the
+    exact exponential recursion of ż + λ·z = ṙ under linear ṙ between samples. The table is
+    read as periodic: a record that is not holds up to its last sample, at duration·(n − 1)/n.
+    """
+    from scipy.signal import lfilter
+
+    n = p_rate.size
+    dt = duration / n
+    lam = flight_decay(plant)
+
+    def integral(x):
+        return np.concatenate([[0.0], np.cumsum(0.5 * (x[1:] + x[:-1]) * dt)])
+
+    # z[i] = e^{−λ·dt}·z[i−1] + ∫ e^{−λ(t_i − τ)}·ṙ(τ) dτ over the sample, ṙ linear in it.
+    phi1, phi2 = rk.phi(lam * dt)
+    step = dt * (phi1 * r_rate[:-1] + phi2 * (r_rate[1:] - r_rate[:-1]))
+    z = lfilter([1.0], [1.0, -math.exp(-lam * dt)], np.concatenate([[0.0], step]))
+    table = np.column_stack(
+        [np.gradient(p_rate, dt), p_rate, r_rate, integral(p_rate), z, integral(z)]
+    )
+    return ShaftMotion(duration, np.ascontiguousarray(table), drag_rate, gear_speed, harmonics)
 
 
 def shaft_motion(
@@ -206,7 +263,11 @@ def shaft_motion(
         spec[1 : h + 1] = coef
         return np.fft.irfft(spec, samples) * samples / 2.0
 
-    table = np.column_stack([series(jw * jw * p), series(jw * p), series(jw * r)])
+    lam = flight_decay(plant)
+    z = jw * r / (lam + jw)
+    table = np.column_stack(
+        [series(jw * jw * p), series(jw * p), series(jw * r), series(p), series(z), series(z / jw)]
+    )
     return ShaftMotion(
         period=2 * math.pi / omega,
         table=np.ascontiguousarray(table),
@@ -234,6 +295,7 @@ def _parameters(plant: FreeGearPlant, motion: ShaftMotion, eps: float) -> NDArra
     par[rk.P_W0] = cg * motion.gear_speed
     par[rk.P_H_CONTACT] = 2 * math.pi / plant.contact_frequency / CONTACT_STEPS
     par[rk.P_H_FLIGHT] = motion.period / max(256, FLIGHT_STEPS * motion.harmonics)
+    par[rk.P_LAMBDA] = flight_decay(plant)
     return par
 
 
@@ -319,7 +381,13 @@ class _Flow:
         stats = np.zeros(rk.N_STATS)
         t = self.motion.period
         bins = _NO_BINS if bins is None else bins
-        if rk.flow(y, 0.0, periods * t, t, self.motion.table, self.par, stats, bins) != 0:
+        status = rk.flow(y, 0.0, periods * t, t, self.motion.table, self.par, stats, bins)
+        if status == -2:
+            raise NumericalError(
+                f"{self.label}: the free gear's integration stalled at {y[0]:.3g} rad, "
+                f"{y[1]:.3g} rad/s (its steps collapsed: is the shaft motion continuous?)"
+            )
+        if status != 0:
             raise NumericalError(
                 f"{self.label}: the free gear's integration diverged (state {y[0]:.3g} rad, "
                 f"{y[1]:.3g} rad/s)"
