@@ -48,22 +48,9 @@ def _plant() -> fg.FreeGearPlant:
 
 
 def _motion(a: float) -> fg.ShaftMotion:
-    """Return the partner's motion p(t) = a·sin(ωt): table columns p̈, ṗ, ṙ = 0, p, z = Z = 0."""
-    n = fg.TABLE_SAMPLES
-    t = np.arange(n) / n * 2 * math.pi / OMEGA
-    zero = np.zeros(n)
-    table = np.column_stack(
-        [
-            -a * OMEGA**2 * np.sin(OMEGA * t),
-            a * OMEGA * np.cos(OMEGA * t),
-            zero,
-            a * np.sin(OMEGA * t),
-            zero,
-            zero,
-        ]
-    )
+    """Return the partner's motion p(t) = a·sin(ωt), the own shaft still (r = 0)."""
     # drag_rate: the gear spins against its shaft at 1e6 rad/s: tanh saturated, F·sign = +F.
-    return fg.ShaftMotion(2 * math.pi / OMEGA, np.ascontiguousarray(table), 1.0e6, 0.0, 1)
+    return fg.harmonic_motion(_plant(), OMEGA, np.array([-1j * a]), np.zeros(1), 1.0e6, 0.0)
 
 
 def _restitution(duration: bool = False):
@@ -272,6 +259,7 @@ def test_kernel_rejects_nothing_silently():
     par[rk.P_EPS] = 1.0
     par[rk.P_H_CONTACT] = 1.0
     par[rk.P_H_FLIGHT] = 1.0
+    par[rk.P_H_SAMPLE] = 1.0
     table = np.zeros((8, rk.N_COLUMNS))
     y = np.array([1.0, 0.0])
     status = rk.flow(y, 0.0, 1e4, 1.0, table, par, np.zeros(rk.N_STATS), np.zeros(0))
@@ -281,8 +269,10 @@ def test_kernel_rejects_nothing_silently():
 def test_divergence_is_an_error_that_names_the_point():
     plant = _plant()
     motion = _motion(0.0)
-    # The step is set for the stated stiffness; a contact 10⁶ times faster cannot be held.
+    # The Runge-Kutta step (taken where the drag is unsaturated: here a drag whose tanh never
+    # saturates) is set for the stated stiffness; a contact 10⁶ times faster cannot be held.
     flow = fg._Flow(plant, motion, fg._parameters(plant, motion, 0.01), "at 1234 rpm")
+    flow.par[rk.P_EPS] = 1e30
     flow.par[rk.P_K] = K * 1e12
     with pytest.raises(NumericalError, match=r"at 1234 rpm.*diverged"):
         flow.run(_at_rest(), 5)

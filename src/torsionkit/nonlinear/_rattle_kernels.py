@@ -51,10 +51,17 @@ from numba import njit
 from torsionkit.nonlinear._sim_kernels import contact_torque
 
 P_A, P_B, P_KAPPA, P_K, P_C, P_LASH, P_COULOMB, P_VISCOUS, P_EPS, P_RHO0 = range(10)
-P_GROUND, P_W0, P_H_CONTACT, P_H_FLIGHT, P_LAMBDA = 10, 11, 12, 13, 14
-N_PARAMS = 15
+P_GROUND, P_W0, P_H_CONTACT, P_H_FLIGHT, P_LAMBDA, P_H_SAMPLE = 10, 11, 12, 13, 14, 15
+N_PARAMS = 16
 T_PDD, T_PD, T_RD, T_P, T_Z, T_ZI = range(6)
-N_COLUMNS = 6
+T_SOFT, T_STIFF = 6, 9  # each: P, Ṗ, Q of the contact mode's periodic solution
+N_COLUMNS = 12
+FLIGHT, RELEASED, SOFT, STIFF = range(4)  # the contact law's modes (ordered: see _fill)
+E_REACH, E_PEN, E_GRIP, E_CAP = range(4)  # their boundaries (see _event)
+A_MODE, A_SIDE, A_T0 = 0, 1, 2  # a segment's anchor: mode, side, start time, then
+A_D0, A_W0, A_C0, A_BETA, A_P0, A_ZI0 = 3, 4, 5, 6, 7, 8  # flight and released
+A_W2, A_ALPHA, A_XC, A_BASE, A_EX, A_EV = 3, 4, 5, 6, 7, 8  # soft and stiff contact
+N_ANCHOR = 9
 SATURATED = 20.0  # |ρ|/ε beyond which tanh(ρ/ε) is ±1 in float64 (1 − tanh(20) = 8e-18)
 S_IMPACTS, S_SPEED2, S_MAX_SPEED, S_CONTACT_TIME, S_STEPS = range(5)
 N_STATS = 5
@@ -62,6 +69,7 @@ N_STATS = 5
 _contact = njit(cache=True, inline="always")(contact_torque.py_func)
 _PHI1 = tuple(1.0 / math.factorial(k + 1) for k in range(10))
 _PHI2 = tuple(1.0 / math.factorial(k + 2) for k in range(10))
+BOUND = 1e100  # [rad/s] a mesh rate beyond it has diverged (NaN fails the test too)
 MIN_STEP = 1e-12  # [s] shortest step cut at a crossing (time still advances in float64)
 
 
@@ -157,58 +165,262 @@ def phi(x):
 
 
 @njit(cache=True, inline="always")
-def _flight_columns(table, period, t, out):
-    """Interpolate out = [p, p′, Z, Z′, ṙ] at t.
-
-    p and Z are the cubic Hermite interpolants of the table's p and Z with its ṗ and z as their
-    node derivatives (so that δ and δ̇ of the closed-form flight are one C¹ function), ṙ linear.
-    """
+def _cell(table, period, t):
+    """Return (i, j, s, dt): the table's cell holding t, its fraction s in it, its width [s]."""
     n = table.shape[0]
     u = t / period
     x = (u - math.floor(u)) * n
     i = int(x)
     if i >= n:
         i = n - 1
-    s = x - i
-    j = i + 1 if i + 1 < n else 0
-    dt = period / n
+    return i, (i + 1 if i + 1 < n else 0), x - i, period / n
+
+
+@njit(cache=True, inline="always")
+def _herm(table, i, j, s, dt, c, dc):
+    """Value and time derivative at s of the cubic Hermite of column c, node slopes column dc."""
     s2 = s * s
     s3 = s2 * s
-    h00 = 2 * s3 - 3 * s2 + 1
-    h10 = s3 - 2 * s2 + s
-    h01 = 3 * s2 - 2 * s3
-    h11 = s3 - s2
-    g0 = (6 * s2 - 6 * s) / dt  # d h00/dt = −d h01/dt
-    g10 = 3 * s2 - 4 * s + 1
-    g11 = 3 * s2 - 2 * s
-    pi, pj, di, dj = table[i, T_P], table[j, T_P], table[i, T_PD], table[j, T_PD]
-    out[0] = h00 * pi + h01 * pj + dt * (h10 * di + h11 * dj)
-    out[1] = g0 * (pi - pj) + g10 * di + g11 * dj
-    pi, pj, di, dj = table[i, T_ZI], table[j, T_ZI], table[i, T_Z], table[j, T_Z]
-    out[2] = h00 * pi + h01 * pj + dt * (h10 * di + h11 * dj)
-    out[3] = g0 * (pi - pj) + g10 * di + g11 * dj
-    out[4] = (1.0 - s) * table[i, T_RD] + s * table[j, T_RD]
+    yi, yj, di, dj = table[i, c], table[j, c], table[i, dc], table[j, dc]
+    value = (2 * s3 - 3 * s2 + 1) * yi + (3 * s2 - 2 * s3) * yj
+    value += dt * ((s3 - 2 * s2 + s) * di + (s3 - s2) * dj)
+    slope = (6 * s2 - 6 * s) / dt * (yi - yj) + (3 * s2 - 4 * s + 1) * di + (3 * s2 - 2 * s) * dj
+    return value, slope
 
 
-@njit(cache=True)
-def _flight_state(s, t0, anchor, par, table, period, col, state):
-    """Closed-form flight state at time s from ``anchor`` into state [δ, δ̇, ρ]."""
+@njit(cache=True, inline="always")
+def _lin(table, i, j, s, c):
+    return (1.0 - s) * table[i, c] + s * table[j, c]
+
+
+@njit(cache=True, inline="always")
+def _mode(d, v, k, c, half):
+    """Return (mode, side) of the contact law at δ, δ̇ (see ``FLIGHT`` … ``STIFF``)."""
+    if d > half:
+        x, w, side = d - half, v, 1.0
+    elif d < -half:
+        x, w, side = -d - half, -v, -1.0
+    else:
+        return FLIGHT, 1.0 if d >= 0.0 else -1.0
+    spring = k * x
+    damper = c * w
+    if spring + damper <= 0.0:
+        return RELEASED, side
+    if damper > spring:
+        return STIFF, side
+    return SOFT, side
+
+
+@njit(cache=True, inline="always")
+def _modes(par):
+    """Return ((ω², α) soft, (ω², α) stiff) of the contact modes (see ``_fill``)."""
+    a, k = par[P_A], par[P_K]
     lam = par[P_LAMBDA]
-    dt = s - t0
-    p1, p2 = phi(lam * dt)
-    _flight_columns(table, period, s, col)
-    w = anchor[1] * math.exp(-lam * dt) - anchor[2] * dt * p1
-    u = w - anchor[3] * col[3]
-    state[0] = (
-        anchor[0]
-        + col[0]
-        - anchor[4]
-        + anchor[1] * dt * p1
-        - anchor[2] * dt * dt * p2
-        - anchor[3] * (col[2] - anchor[5])
-    )
-    state[1] = col[1] + u
-    state[2] = par[P_RHO0] + par[P_KAPPA] * u + col[4]
+    return (a * k, 0.5 * (a * par[P_C] + lam)), (2.0 * a * k, 0.5 * lam)
+
+
+@njit(cache=True, inline="always")
+def _anchor(t, d, v, mode, side, sigma, par, table, period, anc):
+    """Set the segment ``anc`` of ``mode`` starting at (t, δ, δ̇); see :func:`_state`."""
+    beta = par[P_B] * par[P_VISCOUS]
+    c0 = par[P_B] * (par[P_COULOMB] * sigma + par[P_VISCOUS] * par[P_RHO0])
+    c0 += par[P_GROUND] * par[P_W0]
+    anc[A_MODE] = mode
+    anc[A_SIDE] = side
+    anc[A_T0] = t
+    i, j, s, dt = _cell(table, period, t)
+    if mode <= RELEASED:  # no mesh torque
+        p, pd = _herm(table, i, j, s, dt, T_P, T_PD)
+        zi, z = _herm(table, i, j, s, dt, T_ZI, T_Z)
+        anc[A_D0] = d
+        anc[A_W0] = v - pd + beta * z
+        anc[A_C0] = c0
+        anc[A_BETA] = beta
+        anc[A_P0] = p
+        anc[A_ZI0] = zi
+        return
+    (w_soft, a_soft), (w_stiff, a_stiff) = _modes(par)
+    if mode == SOFT:
+        w2, alpha, base = w_soft, a_soft, T_SOFT
+    else:
+        w2, alpha, base = w_stiff, a_stiff, T_STIFF
+    pp, ppd = _herm(table, i, j, s, dt, base, base + 1)
+    xc = -c0 / w2
+    anc[A_W2] = w2
+    anc[A_ALPHA] = alpha
+    anc[A_XC] = xc
+    anc[A_BASE] = base
+    anc[A_EX] = side * d - 0.5 * par[P_LASH] - side * (pp + xc)
+    anc[A_EV] = side * v - side * ppd
+
+
+@njit(cache=True, inline="always")
+def _propagator(w2, alpha, dt):
+    """Return e^{M·dt} of M = [[0, 1], [−ω², −2α]] as (m11, m12, m21, m22)."""
+    q = w2 - alpha * alpha
+    if q > 0.0:
+        wd = math.sqrt(q)
+        cs, sn = math.cos(wd * dt), math.sin(wd * dt) / wd
+    elif q < 0.0:
+        wd = math.sqrt(-q)
+        cs, sn = math.cosh(wd * dt), math.sinh(wd * dt) / wd
+    else:
+        cs, sn = 1.0, dt
+    e = math.exp(-alpha * dt)
+    return e * (cs + alpha * sn), e * sn, -e * w2 * sn, e * (cs - alpha * sn)
+
+
+@njit(cache=True, inline="always")
+def _fill(t, anc, par, table, period, out, xh, vh):
+    """Closed-form state at t of the segment ``anc`` into out = [δ, δ̇, ρ, x_h, v_h, Q, δ̈].
+
+    Flight and released (no mesh torque): the flight's closed form (module docstring).
+    Soft (τ = k·x + c·ẋ) and stiff (τ = 2k·x, the law's damper capped at its spring) contact,
+    x = side·δ − lash/2 the penetration: ẍ + 2α·ẋ + ω²·x = side·(f(t) − c₀),
+    f = p̈ + λ·ṗ − β·ṙ, solved as x = side·(P(t) − c₀/ω²) + x_h with P the table's periodic
+    solution for the mode and (x_h, v_h) = e^{MΔ}·(x_h, v_h)(t₀) the free part, given here;
+    Q = ∫P. δ̈ from the equation itself.
+    """
+    i, j, s, dt = _cell(table, period, t)
+    mode = anc[A_MODE]
+    side = anc[A_SIDE]
+    delta_t = t - anc[A_T0]
+    rd = _lin(table, i, j, s, T_RD)
+    pdd = _lin(table, i, j, s, T_PDD)
+    if mode <= RELEASED:  # no mesh torque
+        lam = par[P_LAMBDA]
+        p1, p2 = phi(lam * delta_t)
+        p, pd = _herm(table, i, j, s, dt, T_P, T_PD)
+        zi, z = _herm(table, i, j, s, dt, T_ZI, T_Z)
+        w = anc[A_W0] * math.exp(-lam * delta_t) - anc[A_C0] * delta_t * p1
+        u = w - anc[A_BETA] * z
+        out[0] = (
+            anc[A_D0]
+            + p
+            - anc[A_P0]
+            + anc[A_W0] * delta_t * p1
+            - anc[A_C0] * delta_t * delta_t * p2
+            - anc[A_BETA] * (zi - anc[A_ZI0])
+        )
+        out[1] = pd + u
+        out[2] = par[P_RHO0] + par[P_KAPPA] * u + rd
+        out[6] = pdd - lam * u - anc[A_C0] - anc[A_BETA] * rd
+        return
+    base = int(anc[A_BASE])
+    pp, ppd = _herm(table, i, j, s, dt, base, base + 1)
+    qq, _ = _herm(table, i, j, s, dt, base + 2, base)
+    w2, alpha = anc[A_W2], anc[A_ALPHA]
+    x = side * (pp + anc[A_XC]) + xh
+    xd = side * ppd + vh
+    pd = _lin(table, i, j, s, T_PD)
+    lam = par[P_LAMBDA]
+    force = pdd + lam * pd - par[P_B] * par[P_VISCOUS] * rd
+    out[0] = side * (x + 0.5 * par[P_LASH])
+    out[1] = side * xd
+    out[2] = par[P_RHO0] + par[P_KAPPA] * (out[1] - pd) + rd
+    out[3] = xh
+    out[4] = vh
+    out[5] = qq
+    out[6] = side * (side * (force + anc[A_XC] * w2) - w2 * x - 2.0 * alpha * xd)
+
+
+@njit(cache=True, inline="always")
+def _state(t, anc, par, table, period, out):
+    """Closed-form state at t of the segment ``anc`` (see :func:`_fill`)."""
+    xh, vh = 0.0, 0.0
+    if anc[A_MODE] >= SOFT:
+        m11, m12, m21, m22 = _propagator(anc[A_W2], anc[A_ALPHA], t - anc[A_T0])
+        xh = m11 * anc[A_EX] + m12 * anc[A_EV]
+        vh = m21 * anc[A_EX] + m22 * anc[A_EV]
+    _fill(t, anc, par, table, period, out, xh, vh)
+
+
+@njit(cache=True, inline="always")
+def _event(which, st, side, k, c, half):
+    """Return (g, ġ) of event function ``which`` at the state st = [δ, δ̇, …, δ̈] (index 6).
+
+    E_REACH: |δ| − lash/2; E_PEN: the penetration x = side·δ − lash/2; E_GRIP: k·x + c·ẋ, the
+    law's spring plus damper; E_CAP: c·ẋ − k·x.
+    """
+    d, v, acc = st[0], st[1], st[6]
+    if which == E_REACH:
+        return abs(d) - half, (v if d >= 0.0 else -v)
+    x = side * d - half
+    if which == E_PEN:
+        return x, side * v
+    if which == E_GRIP:
+        return k * x + c * side * v, side * (k * v + c * acc)
+    return c * side * v - k * x, side * (c * acc - k * v)
+
+
+@njit(cache=True, inline="always")
+def _left(mode, which, g):
+    """Whether event function ``which`` at value g has left ``mode``."""
+    if which == E_REACH:
+        return g > 0.0
+    if which == E_PEN:
+        return g <= 0.0
+    if which == E_GRIP:
+        return g > 0.0 if mode == RELEASED else g <= 0.0
+    return g > 0.0 if mode == SOFT else g <= 0.0
+
+
+@njit(cache=True, inline="always")
+def _locate(lo, hi, st_lo, st_hi, anc, par, table, period, tmp, tol):
+    """Return the first time in (lo, hi] at which the segment leaves its mode, to ``tol``.
+
+    At lo the segment is in its mode (state ``st_lo``), at hi not (``st_hi``). Each event
+    function of the mode that has left it at hi is located by Newton (its rate from the closed
+    form and the equation), kept in its bracket by bisection; the earliest is returned, a time
+    at which the mode has been left (the bracket's far end if a step past the root does not).
+    """
+    k, c, half = par[P_K], par[P_C], 0.5 * par[P_LASH]
+    mode = int(anc[A_MODE])
+    side = anc[A_SIDE]
+    best = hi
+    first = E_REACH if mode == FLIGHT else E_PEN
+    last = E_REACH if mode == FLIGHT else (E_GRIP if mode == RELEASED else E_CAP)
+    for which in range(first, last + 1):
+        if mode == STIFF and which == E_GRIP:
+            continue
+        g_b, _ = _event(which, st_hi, side, k, c, half)
+        if not _left(mode, which, g_b):
+            continue
+        a, b = lo, min(hi, best)
+        g_a, _ = _event(which, st_lo, side, k, c, half)
+        x = a + (b - a) * g_a / (g_a - g_b) if g_a != g_b else 0.5 * (a + b)
+        for _ in range(100):
+            if not (a < x < b):
+                x = 0.5 * (a + b)
+            _state(x, anc, par, table, period, tmp)
+            g, rate = _event(which, tmp, side, k, c, half)
+            left = _left(mode, which, g)
+            if left:
+                b = x
+            else:
+                a = x
+            if b - a <= tol:
+                break
+            step = -g / rate if rate != 0.0 else 0.0
+            if abs(step) <= tol:
+                if left:
+                    break  # the root is within the tolerance before x = b
+                # Not past a root: a point where g touches zero without crossing (e.g. the
+                # exit the segment started at), or one just before the root: step past it by
+                # the tolerance, else bisect.
+                x = x + tol if x + tol < b else 0.5 * (a + b)
+                _state(x, anc, par, table, period, tmp)
+                g, rate = _event(which, tmp, side, k, c, half)
+                if _left(mode, which, g):
+                    b = x
+                    break
+                a = x
+                x = 0.5 * (a + b)
+            else:
+                x = x + step
+        if b < best:
+            best = b
+    return best
 
 
 @njit(cache=True)
@@ -239,95 +451,120 @@ def _graze(d0, v0, d1, v1, h, half):
     return at
 
 
-@njit(cache=True)
-def _locate(lo, d_lo, hi, t0, anchor, par, table, period, col, state, h):
-    """Return the time just past the flank crossing in (lo, hi] of the closed-form flight.
-
-    At lo the flight is inside (δ = ``d_lo``), at hi past the flank. Newton on
-    g(t) = |δ(t)| − lash/2 with g′ = sign(δ)·δ̇ from the closed form, kept in the bracket
-    (bisection where a step leaves it), to 1e-10 of the flight step; the time returned is past
-    the flank, and ``state`` holds the flight state there.
-    """
-    half = 0.5 * par[P_LASH]
-    tol = 1e-10 * h
-    _flight_state(hi, t0, anchor, par, table, period, col, state)
-    g_lo = abs(d_lo) - half
-    g_hi = abs(state[0]) - half
-    x = lo + (hi - lo) * (-g_lo) / (g_hi - g_lo)
-    g = 0.0
-    for _ in range(60):
-        _flight_state(x, t0, anchor, par, table, period, col, state)
-        g = abs(state[0]) - half
-        if g > 0.0:
-            hi = x
-        else:
-            lo = x
-        slope = state[1] if state[0] > 0.0 else -state[1]
-        nxt = x - g / slope if slope != 0.0 else 0.5 * (lo + hi)
-        if not (lo < nxt < hi):
-            nxt = 0.5 * (lo + hi)
-        if hi - lo <= tol or abs(nxt - x) <= tol:
-            break
-        x = nxt
-    if g > 0.0:
-        return x
-    # Converged from inside: step out by growing margins, the bracket's far end at the latest.
-    m = tol
-    while x + m < hi:
-        _flight_state(x + m, t0, anchor, par, table, period, col, state)
-        if abs(state[0]) > half:
-            return x + m
-        m *= 10.0
-    _flight_state(hi, t0, anchor, par, table, period, col, state)
-    return hi
+@njit(cache=True, inline="always")
+def _deposit(bins, period, a, b, impulse):
+    """Spread ``impulse`` [N·m·s] over the bins [a, b] covers, in proportion to the overlap."""
+    nb = bins.size
+    width = period / nb
+    length = (b - a) / width
+    if length <= 0.0:
+        return
+    rate = impulse / length
+    x = (a / period - math.floor(a / period)) * nb
+    rest = length
+    while rest > 0.0:
+        i = int(x)
+        if i >= nb:
+            x -= nb
+            i = int(x)
+        take = min(i + 1.0 - x, rest)
+        bins[i] += rate * take
+        x += take
+        rest -= take
 
 
 @njit(cache=True)
-def _flight(t, d, v, t_end, par, table, period, col, state, anchor):
-    """Fly in closed form from (t, δ, δ̇) to a flank, to t_end, or until the drag unsaturates.
+def _exact(t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, cap):
+    """Integrate in closed form, segment by segment, to t_end or until the drag unsaturates.
 
-    Returns (status, t, δ, δ̇, samples): status 1 crossed (landed just past the flank), 0
-    reached t_end, 2 the drag is unsaturated after the returned time (integrate it).
+    Returns (status, t, δ, δ̇): status 0 at t_end, 2 the drag is unsaturated after t (take a
+    Runge-Kutta step), −2 the segments collapsed (more than ``cap``).
     """
-    half = 0.5 * par[P_LASH]
-    h = par[P_H_FLIGHT]
-    _flight_columns(table, period, t, col)
-    rho = par[P_RHO0] + par[P_KAPPA] * (v - col[1]) + col[4]
-    if abs(rho) <= SATURATED * par[P_EPS]:
-        return 2, t, d, v, 0
+    k, c, half = par[P_K], par[P_C], 0.5 * par[P_LASH]
+    sat = SATURATED * par[P_EPS]
+    i, j, s, _ = _cell(table, period, t)
+    rho = par[P_RHO0] + par[P_KAPPA] * (v - _lin(table, i, j, s, T_PD))
+    rho += _lin(table, i, j, s, T_RD)
+    if abs(rho) <= sat:
+        return 2, t, d, v
     sigma = 1.0 if rho > 0.0 else -1.0
-    beta = par[P_B] * par[P_VISCOUS]
-    anchor[0] = d
-    anchor[3] = beta
-    anchor[2] = (
-        par[P_B] * (par[P_COULOMB] * sigma + par[P_VISCOUS] * par[P_RHO0])
-        + par[P_GROUND] * par[P_W0]
-    )
-    anchor[1] = v - col[1] + beta * col[3]
-    anchor[4] = col[0]
-    anchor[5] = col[2]
-    t0 = t
-    n = 0
+    (w_soft, a_soft), (w_stiff, a_stiff) = _modes(par)
+    steps = np.empty(8)
+    steps[0], steps[1], steps[2], steps[3] = _propagator(w_soft, a_soft, par[P_H_SAMPLE])
+    steps[4], steps[5], steps[6], steps[7] = _propagator(w_stiff, a_stiff, par[P_H_SAMPLE])
+    mode, side = _mode(d, v, k, c, half)
+    _anchor(t, d, v, mode, side, sigma, par, table, period, anc)
+    _state(t, anc, par, table, period, st)
+    st[0], st[1] = d, v
+    nb = bins.size
+    count = 0
     while t < t_end - 1e-15:
-        s = min(t + h, t_end)
-        _flight_state(s, t0, anchor, par, table, period, col, state)
-        d1, v1, rho1 = state[0], state[1], state[2]
-        n += 1
-        if abs(rho1) <= SATURATED * par[P_EPS] or rho1 * sigma < 0.0:
-            return 2, t, d, v, n
-        crossed = abs(d1) > half
-        hit = s
-        if not crossed:
-            r = _graze(d, v, d1, v1, s - t, half)
+        count += 1
+        if count > cap:
+            return -2, t, st[0], st[1]
+        h = par[P_H_FLIGHT] if mode == FLIGHT else par[P_H_SAMPLE]
+        b = t + h
+        if b >= t_end:
+            b = t_end
+            _state(b, anc, par, table, period, sb)
+        elif mode >= SOFT:
+            # A full sample: the free part by the sample's propagator.
+            r = 0 if mode == SOFT else 4
+            xh = steps[r] * st[3] + steps[r + 1] * st[4]
+            vh = steps[r + 2] * st[3] + steps[r + 3] * st[4]
+            _fill(b, anc, par, table, period, sb, xh, vh)
+        else:
+            _state(b, anc, par, table, period, sb)
+        if abs(sb[2]) <= sat or sb[2] * sigma < 0.0:
+            return 2, t, st[0], st[1]
+        switched = _mode(sb[0], sb[1], k, c, half)[0] != mode
+        if not switched and mode == FLIGHT:
+            r = _graze(st[0], st[1], sb[0], sb[1], b - t, half)
             if r > 0.0:
-                hit = t + r * (s - t)
-                _flight_state(hit, t0, anchor, par, table, period, col, state)
-                crossed = abs(state[0]) > half
-        if crossed:
-            hi = _locate(t, d, hit, t0, anchor, par, table, period, col, state, h)
-            return 1, hi, state[0], state[1], n
-        t, d, v = s, d1, v1
-    return 0, t, d, v, n
+                _state(t + r * (b - t), anc, par, table, period, tmp)
+                if abs(tmp[0]) > half:
+                    b = t + r * (b - t)
+                    for q in range(7):
+                        sb[q] = tmp[q]
+                    switched = True
+        if switched:
+            b = _locate(t, b, st, sb, anc, par, table, period, tmp, 1e-10 * h)
+            _state(b, anc, par, table, period, sb)
+        if not (abs(sb[0]) < 10.0 * par[P_LASH] + 1.0 and abs(sb[1]) < BOUND):
+            return -1, b, sb[0], sb[1]
+        stats[S_STEPS] += 1.0
+        if mode != FLIGHT:
+            stats[S_CONTACT_TIME] += b - t
+        if nb > 0 and mode >= SOFT:
+            # ∫x dt: the periodic part side·(Q + x_c·t) and the free part M⁻¹·Δ(x_h, v_h).
+            w2, alpha = anc[A_W2], anc[A_ALPHA]
+            x_a = side * st[0] - half
+            x_b = side * sb[0] - half
+            integral = side * (sb[5] - st[5] + anc[A_XC] * (b - t))
+            integral -= (2.0 * alpha * (sb[3] - st[3]) + (sb[4] - st[4])) / w2
+            if mode == SOFT:
+                impulse = side * (k * integral + c * (x_b - x_a))
+            else:
+                impulse = side * 2.0 * k * integral
+            _deposit(bins, period, t, b, impulse)
+        t = b
+        for q in range(7):
+            st[q] = sb[q]
+        if switched:
+            new, new_side = _mode(st[0], st[1], k, c, half)
+            if new == mode:
+                continue  # located on the boundary itself: the next sample decides
+            if mode == FLIGHT:
+                stats[S_IMPACTS] += 1.0
+                stats[S_SPEED2] += st[1] * st[1]
+                if abs(st[1]) > stats[S_MAX_SPEED]:
+                    stats[S_MAX_SPEED] = abs(st[1])
+            mode, side = new, new_side
+            d0, v0 = st[0], st[1]
+            _anchor(t, d0, v0, mode, side, sigma, par, table, period, anc)
+            _state(t, anc, par, table, period, st)
+            st[0], st[1] = d0, v0
+    return 0, t, st[0], st[1]
 
 
 @njit(cache=True)
@@ -338,10 +575,14 @@ def flow(y, t0, duration, period, table, par, stats, bins):
     [rad²/s²], the largest |δ̇| at impact [rad/s], time in reach [s], steps; and into ``bins``
     (empty: not) the mesh torque's integral over each of ``bins.size`` equal parts of the base
     period (trapezoidal per step, to the part holding the step's middle) [N·m·s]. Returns 0,
-    −1 when the state is no longer finite, or −2 when the steps collapse (more than four times
+    −1 when the state is no longer finite or has left the mesh (|δ| beyond ten lashes plus
+    1 rad, or |δ̇| beyond ``BOUND``), −3 when a step is not positive, or −2 when the
+    steps collapse (more than four times
     the steps of a whole flow in reach, plus a million for crossings: a motion the table holds
     with a jump, e.g. a record read past its end).
     """
+    if not (par[P_H_CONTACT] > 0.0 and par[P_H_FLIGHT] > 0.0 and par[P_H_SAMPLE] > 0.0):
+        return -3
     work = np.empty(3)
     out = np.empty(3)
     half = 0.5 * par[P_LASH]
@@ -351,32 +592,29 @@ def flow(y, t0, duration, period, table, par, stats, bins):
     inside = 1 if abs(d) > half else 0
     nb = bins.size
     tau0 = contact_torque(d, v, par[P_K], par[P_C], par[P_LASH])
-    col = np.empty(5)
-    state = np.empty(3)
-    anchor = np.empty(6)
+    anc = np.empty(N_ANCHOR)
+    st = np.empty(7)
+    sb = np.empty(7)
+    tmp = np.empty(7)
     closed = True
-    cap = 4.0 * duration / min(par[P_H_CONTACT], par[P_H_FLIGHT]) + 1e6
+    cap = 4.0 * duration / min(par[P_H_CONTACT], par[P_H_FLIGHT], par[P_H_SAMPLE]) + 1e6
     count = 0.0
     while t < t_end - 1e-15:
         count += 1.0
         if count > cap:
             y[0], y[1] = d, v
             return -2
-        if inside == 0 and closed:
-            status, t, d, v, n = _flight(t, d, v, t_end, par, table, period, col, state, anchor)
-            stats[S_STEPS] += n
-            if status == 1:
-                inside = 1
-                stats[S_IMPACTS] += 1.0
-                stats[S_SPEED2] += v * v
-                if abs(v) > stats[S_MAX_SPEED]:
-                    stats[S_MAX_SPEED] = abs(v)
-                tau0 = contact_torque(d, v, par[P_K], par[P_C], par[P_LASH])
-            elif status == 2:
-                closed = False  # the drag is unsaturated: a Runge-Kutta step
-            if not (math.isfinite(d) and math.isfinite(v)):
+        if closed:
+            status, t, d, v = _exact(
+                t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, cap
+            )
+            if status < 0:
                 y[0], y[1] = d, v
-                return -1
+                return status
+            if status == 2:
+                closed = False  # the drag is unsaturated: a Runge-Kutta step
+            inside = 1 if abs(d) > half else 0
+            tau0 = contact_torque(d, v, par[P_K], par[P_C], par[P_LASH])
             continue
         closed = True
         h = par[P_H_CONTACT] if inside == 1 else par[P_H_FLIGHT]
@@ -423,8 +661,29 @@ def flow(y, t0, duration, period, table, par, stats, bins):
         t += h
         d, v = d1, v1
         stats[S_STEPS] += 1.0
-        if not (math.isfinite(d) and math.isfinite(v)):
+        if not (abs(d) < 10.0 * par[P_LASH] + 1.0 and abs(v) < BOUND):
             y[0], y[1] = d, v
             return -1
     y[0], y[1] = d, v
     return 0
+
+
+@njit(cache=True)
+def linear_response(phi_m, gamma0, gamma1, force):
+    """Return the states [x, ẋ] at the samples of x_{i+1} = Φ·x_i + Γ₀·f_i + Γ₁·(f_{i+1} − f_i).
+
+    From rest at the first sample: a linear system's exact response to a forcing linear between
+    its samples (Φ, Γ₀, Γ₁ of the first-order hold).
+    """
+    n = force.size
+    out = np.zeros((n, 2))
+    for i in range(n - 1):
+        df = force[i + 1] - force[i]
+        for r in range(2):
+            out[i + 1, r] = (
+                phi_m[r, 0] * out[i, 0]
+                + phi_m[r, 1] * out[i, 1]
+                + gamma0[r] * force[i]
+                + gamma1[r] * df
+            )
+    return out

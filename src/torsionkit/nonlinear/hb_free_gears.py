@@ -38,6 +38,7 @@ from torsionkit.toolkit.topology import ContactLaw, DragLaw
 RPM = math.pi / 30.0
 REGIMES = ("on flank", "periodic", "irregular")
 CONTACT_STEPS = 32  # RK4 steps per period of the contact mode while in a flank's reach
+CONTACT_SAMPLES = 16  # closed-form samples per contact-mode period, to detect its switches
 FLIGHT_STEPS = 8  # RK4 steps per period of the highest harmonic in flight (at least 256)
 TABLE_SAMPLES = 4096  # forcing table samples per base period (at least 64 per harmonic)
 BLOCK = 5  # base periods per block of the irregular regime's range
@@ -182,6 +183,81 @@ def flight_decay(plant: FreeGearPlant) -> float:
     return (cdg * cdg * plant.drag_law.viscous + plant.ground_damping) / plant.inertia
 
 
+def contact_modes(plant: FreeGearPlant) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Return (ω², α) of the soft and the stiff contact mode. [rad²/s²], [1/s]
+
+    In reach, the contact law's torque is k·x + c·ẋ (soft) or, while its damper would exceed
+    its spring, 2k·x (stiff); with the gear's own decay λ (:func:`flight_decay`) the
+    penetration x obeys ẍ + 2α·ẋ + ω²·x = forcing with ω² = a·k, 2α = a·c + λ (soft) and
+    ω² = 2a·k, 2α = λ (stiff), a = c_g²/J the mesh coupling over the inertia.
+    """
+    cg = plant.mesh_coupling[plant.dof_index]
+    a = cg * cg / plant.inertia
+    lam = flight_decay(plant)
+    k, c = plant.law.stiffness, plant.law.damping
+    return (a * k, 0.5 * (a * c + lam)), (2.0 * a * k, 0.5 * lam)
+
+
+def _drag_beta(plant: FreeGearPlant) -> float:
+    """β = c_g·c_dg·c_v/J: how the own shaft's speed ṙ enters the gear's equation. [1/s]"""
+    i = plant.dof_index
+    return plant.mesh_coupling[i] * plant.drag_coupling[i] * plant.drag_law.viscous / plant.inertia
+
+
+def harmonic_motion(
+    plant: FreeGearPlant,
+    omega: float,
+    p: NDArray,
+    r: NDArray,
+    drag_rate: float,
+    gear_speed: float,
+    samples: int = TABLE_SAMPLES,
+) -> ShaftMotion:
+    """Return the shaft motion of ``plant`` from the harmonics of p and r.
+
+    Parameters
+    ----------
+    omega : float
+        Base angular frequency. [rad/s]
+    p, r : ndarray
+        (H,) complex harmonics j = 1…H of p(t) (the other shaft's part of the mesh coordinate)
+        and r(t) (the own shaft's part of the drag's relative angle), x(t) = Re Σ X_j·e^{ijωt}.
+        [rad]
+    drag_rate, gear_speed : float
+        See :class:`ShaftMotion`. [rad/s]
+    samples : int
+        Table samples per base period. [-]
+
+    The flight's z and the contact modes' P (periodic solutions, :mod:`._rattle_kernels`) are
+    exact per harmonic.
+    """
+    h = p.size
+    if samples < 64 * h:
+        raise ConfigurationError(f"{samples} table samples are too few for {h} harmonics")
+    jw = 1j * omega * np.arange(1, h + 1)
+
+    def series(coef):
+        spec = np.zeros(samples // 2 + 1, complex)
+        spec[1 : h + 1] = coef
+        return np.fft.irfft(spec, samples) * samples / 2.0
+
+    lam = flight_decay(plant)
+    z = jw * r / (lam + jw)
+    force = jw * jw * p + lam * jw * p - _drag_beta(plant) * jw * r
+    columns = [series(jw * jw * p), series(jw * p), series(jw * r), series(p), series(z)]
+    columns.append(series(z / jw))
+    for w2, alpha in contact_modes(plant):
+        pp = force / (w2 + jw * jw + 2.0 * alpha * jw)
+        columns += [series(pp), series(jw * pp), series(pp / jw)]
+    return ShaftMotion(
+        period=2 * math.pi / omega,
+        table=np.ascontiguousarray(np.column_stack(columns)),
+        drag_rate=float(drag_rate),
+        gear_speed=float(gear_speed),
+        harmonics=h,
+    )
+
+
 def sampled_motion(
     plant: FreeGearPlant,
     duration: float,
@@ -204,10 +280,13 @@ def sampled_motion(
     harmonics : int
         Harmonics the motion is taken to hold (sets the flight step). [-]
 
-    p̈ is the samples' central difference, p and Z their trapezoidal integrals and z the
-    exact exponential recursion of ż + λ·z = ṙ under linear ṙ between samples. The table is
-    read as periodic: a record that is not holds up to its last sample, at duration·(n − 1)/n.
+    p̈ is the samples' central difference and p their trapezoidal integral; z and the contact
+    modes' P are solutions (from rest at the first sample) by exact recursions of their linear
+    equations under a forcing linear between samples, Z and Q their trapezoidal integrals. The
+    table is read as periodic: a record that is not holds up to its last sample, at
+    duration·(n − 1)/n.
     """
+    from scipy.linalg import expm
     from scipy.signal import lfilter
 
     n = p_rate.size
@@ -221,10 +300,20 @@ def sampled_motion(
     phi1, phi2 = rk.phi(lam * dt)
     step = dt * (phi1 * r_rate[:-1] + phi2 * (r_rate[1:] - r_rate[:-1]))
     z = lfilter([1.0], [1.0, -math.exp(-lam * dt)], np.concatenate([[0.0], step]))
-    table = np.column_stack(
-        [np.gradient(p_rate, dt), p_rate, r_rate, integral(p_rate), z, integral(z)]
-    )
-    return ShaftMotion(duration, np.ascontiguousarray(table), drag_rate, gear_speed, harmonics)
+    pdd = np.gradient(p_rate, dt)
+    columns = [pdd, p_rate, r_rate, integral(p_rate), z, integral(z)]
+    force = pdd + lam * p_rate - _drag_beta(plant) * r_rate
+    for w2, alpha in contact_modes(plant):
+        # [P, Ṗ] over a sample: e^{M·dt} and the first-order hold of the forcing, exactly.
+        aug = np.zeros((4, 4))
+        aug[:2, :2] = np.array([[0.0, 1.0], [-w2, -2.0 * alpha]]) * dt
+        aug[1, 2] = dt
+        aug[2, 3] = 1.0
+        e = expm(aug)
+        state = rk.linear_response(e[:2, :2].copy(), e[:2, 2].copy(), e[:2, 3].copy(), force)
+        columns += [state[:, 0], state[:, 1], integral(state[:, 0])]
+    table = np.ascontiguousarray(np.column_stack(columns))
+    return ShaftMotion(duration, table, drag_rate, gear_speed, harmonics)
 
 
 def shaft_motion(
@@ -247,33 +336,18 @@ def shaft_motion(
     samples : int
         Table samples per base period. [-]
     """
-    h = harmonics.shape[0]
-    if samples < 64 * h:
-        raise ConfigurationError(f"{samples} table samples are too few for {h} harmonics")
     cm = plant.mesh_coupling.copy()
     cd = plant.drag_coupling.copy()
     cm[plant.dof_index] = 0.0
     cd[plant.dof_index] = 0.0
-    jw = 1j * omega * np.arange(1, h + 1)
-    p = harmonics @ cm
-    r = harmonics @ cd
-
-    def series(coef):
-        spec = np.zeros(samples // 2 + 1, complex)
-        spec[1 : h + 1] = coef
-        return np.fft.irfft(spec, samples) * samples / 2.0
-
-    lam = flight_decay(plant)
-    z = jw * r / (lam + jw)
-    table = np.column_stack(
-        [series(jw * jw * p), series(jw * p), series(jw * r), series(p), series(z), series(z / jw)]
-    )
-    return ShaftMotion(
-        period=2 * math.pi / omega,
-        table=np.ascontiguousarray(table),
-        drag_rate=float(plant.drag_coupling @ speeds),
-        gear_speed=float(speeds[plant.dof_index]),
-        harmonics=h,
+    return harmonic_motion(
+        plant,
+        omega,
+        harmonics @ cm,
+        harmonics @ cd,
+        float(plant.drag_coupling @ speeds),
+        float(speeds[plant.dof_index]),
+        samples,
     )
 
 
@@ -296,6 +370,7 @@ def _parameters(plant: FreeGearPlant, motion: ShaftMotion, eps: float) -> NDArra
     par[rk.P_H_CONTACT] = 2 * math.pi / plant.contact_frequency / CONTACT_STEPS
     par[rk.P_H_FLIGHT] = motion.period / max(256, FLIGHT_STEPS * motion.harmonics)
     par[rk.P_LAMBDA] = flight_decay(plant)
+    par[rk.P_H_SAMPLE] = 2 * math.pi / plant.contact_frequency / CONTACT_SAMPLES
     return par
 
 
@@ -387,6 +462,8 @@ class _Flow:
                 f"{self.label}: the free gear's integration stalled at {y[0]:.3g} rad, "
                 f"{y[1]:.3g} rad/s (its steps collapsed: is the shaft motion continuous?)"
             )
+        if status == -3:
+            raise ConfigurationError(f"{self.label}: the free gear's steps must be positive")
         if status != 0:
             raise NumericalError(
                 f"{self.label}: the free gear's integration diverged (state {y[0]:.3g} rad, "
