@@ -388,7 +388,7 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
     block = 5 * 2 * math.pi / hb_result.branch.solutions[0].omega
     errors = {}
     for coupling in ("one-way", "two-way"):
-        rattle = hb_result.free_gear_rattle(coupling=coupling, sample=100)
+        rattle = hb_result.free_gear_rattle(coupling=coupling, sample=100, precision=0.0)
         assert rattle.meshes == ["gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"]
         errors[coupling] = []
         for mesh in rattle.meshes:
@@ -401,6 +401,30 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
     assert np.mean(np.abs(errors["two-way"])) < np.mean(np.abs(errors["one-way"])), errors
 
 
+def test_precision_stops_the_average_and_threads_change_nothing(drive3_on_dyno):
+    """The irregular average stops once its standard error is 3 % of it, not before 4 blocks.
+
+    The shortened average is the first blocks of the full one (the same deterministic run), so
+    it differs from it by its own sampling error: held to 3 of its standard errors. On one
+    thread or several, the numbers are the same to the last bit.
+    """
+    _, hb_result = drive3_on_dyno
+    full = hb_result.free_gear_rattle(sample=100, precision=0.0)
+    short = hb_result.free_gear_rattle(sample=100, precision=0.03, workers=1)
+    again = hb_result.free_gear_rattle(sample=100, precision=0.03, workers=4)
+    for mesh in full.meshes:
+        f, s, a = full.orbits[mesh][0], short.orbits[mesh][0], again.orbits[mesh][0]
+        assert f.periods == 100
+        assert fg.MIN_BLOCKS * fg.BLOCK <= s.periods < 100
+        assert s.rattle_error <= 0.03 * s.rattle_index
+        assert abs(s.rattle_index - f.rattle_index) < 3 * s.rattle_error, mesh
+        assert (a.rattle_index, a.periods, a.impacts_per_period) == (
+            s.rattle_index,
+            s.periods,
+            s.impacts_per_period,
+        )
+
+
 def test_periodic_rattle_against_the_simulator():
     """At 2610 rpm the run's free gears rattle periodically, 8 impacts per revolution each.
 
@@ -410,7 +434,7 @@ def test_periodic_rattle_against_the_simulator():
     """
     run, hb_result = _on_dyno(2610.0)
     period = 2 * math.pi / hb_result.branch.solutions[0].omega
-    rattle = hb_result.free_gear_rattle(sample=100)
+    rattle = hb_result.free_gear_rattle(sample=100, precision=0.0)
     for mesh in rattle.meshes:
         orbit = rattle.orbits[mesh][0]
         assert orbit.regime == "periodic", mesh

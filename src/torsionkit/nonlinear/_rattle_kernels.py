@@ -567,7 +567,7 @@ def _exact(t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, ca
     return 0, t, st[0], st[1]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def flow(y, t0, duration, period, table, par, stats, bins):
     """Integrate the state ``y`` = [δ, δ̇] in place from t0 over ``duration`` [s].
 

@@ -26,6 +26,8 @@ The rattle index is the simulator's: the mean impact kinetic energy rate Σ ½·
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +44,8 @@ CONTACT_SAMPLES = 16  # closed-form samples per contact-mode period, to detect i
 FLIGHT_STEPS = 8  # RK4 steps per period of the highest harmonic in flight (at least 256)
 TABLE_SAMPLES = 4096  # forcing table samples per base period (at least 64 per harmonic)
 BLOCK = 5  # base periods per block of the irregular regime's range
+MIN_BLOCKS = 4  # blocks averaged at least before the precision may stop it
+PRECISION = 0.03  # default: the irregular mean's standard error at most 3 % of it
 _NO_BINS = np.zeros(0)
 
 
@@ -399,6 +403,8 @@ class RattleOrbit:
         Fraction of the time in a flank's reach (|δ| > lash/2). [-]
     multipliers : ndarray
         Floquet multipliers of the orbit (empty when irregular). [-]
+    periods : int
+        Base periods the statistics are over: the orbit's, or those averaged. [-]
     torque : ndarray
         Mesh torque per base period (the synchronous average over the orbit, or over the
         ``sample`` periods when irregular) as complex harmonics T_j, τ(t) = Re Σ T_j·e^{i·j·ω·t},
@@ -417,6 +423,7 @@ class RattleOrbit:
     max_impact_speed: float
     contact_fraction: float
     multipliers: NDArray
+    periods: int
     torque: NDArray
     state: NDArray
 
@@ -439,6 +446,7 @@ class RattleOrbit:
             "max_impact_speed_rad_s": self.max_impact_speed,
             "contact_fraction": self.contact_fraction,
             "floquet_multipliers_abs": [float(abs(m)) for m in self.multipliers],
+            "periods": self.periods,
         }
 
 
@@ -488,6 +496,7 @@ def rattle_orbit(
     eps: float = 0.01,
     settle: int = 40,
     sample: int = 40,
+    precision: float = 0.0,
     max_period: int = 4,
     tol: float = 1e-9,
     harmonics: int = 32,
@@ -504,7 +513,10 @@ def rattle_orbit(
     settle : int
         Base periods integrated before an orbit is sought. [-]
     sample : int
-        Base periods averaged when no stable orbit is found. [-]
+        Most base periods averaged when no stable orbit is found. [-]
+    precision : float
+        Stop averaging, after at least ``MIN_BLOCKS`` blocks, once the mean's standard error is
+        at most this fraction of it (0: average all ``sample`` periods). [-]
     max_period : int
         Longest orbit sought, in base periods. [-]
     tol : float
@@ -546,6 +558,7 @@ def rattle_orbit(
             max_impact_speed=float(stats[rk.S_MAX_SPEED]),
             contact_fraction=float(stats[rk.S_CONTACT_TIME] / (q * motion.period)),
             multipliers=mu,
+            periods=q,
             torque=_harmonics(bins, q * motion.period / TABLE_SAMPLES, harmonics),
             state=y0,
         )
@@ -556,6 +569,10 @@ def rattle_orbit(
         y, stats = flow.run(y, BLOCK, bins)
         total += stats
         blocks.append(0.5 * plant.equivalent_inertia * stats[rk.S_SPEED2] / (BLOCK * motion.period))
+        if precision > 0.0 and len(blocks) >= MIN_BLOCKS:
+            mean = np.mean(blocks)
+            if np.std(blocks, ddof=1) / math.sqrt(len(blocks)) <= precision * mean:
+                break
     n = len(blocks) * BLOCK
     return RattleOrbit(
         regime="irregular",
@@ -569,6 +586,7 @@ def rattle_orbit(
         max_impact_speed=float(total[rk.S_MAX_SPEED]),
         contact_fraction=float(total[rk.S_CONTACT_TIME] / (n * motion.period)),
         multipliers=np.zeros(0, complex),
+        periods=n,
         torque=_harmonics(bins, n * motion.period / TABLE_SAMPLES, harmonics),
         state=y,
     )
@@ -742,16 +760,22 @@ class FreeGearRattle:
 COUPLINGS = ("one-way", "two-way")
 
 
-def _drive(hb, plants, sol, theta, speeds, states, settle, label, options) -> dict:
-    """Orbits of every free gear under the shaft motion ``theta``; ``states`` updated."""
-    out = {}
+def _drive(hb, plants, sol, theta, speeds, states, settle, label, options, pool) -> dict:
+    """Orbits of every free gear under the shaft motion ``theta``; ``states`` updated.
+
+    The gears are independent here (each driven by the given shaft motion): with ``pool`` (a
+    thread pool; the compiled flow releases the GIL) they are solved at once.
+    """
     for m, p in plants.items():
         if m not in states:  # on its flank, held there by its operating (drag) torque
             tau = hb.free_gear_torque(m, float(sol.p))
             states[m] = np.array(
                 [math.copysign(0.5 * p.law.lash, tau) + tau / p.law.stiffness, 0.0]
             )
-        out[m] = rattle_orbit(
+
+    def one(m):
+        p = plants[m]
+        return rattle_orbit(
             p,
             shaft_motion(p, sol.omega, theta, speeds),
             states[m],
@@ -759,7 +783,11 @@ def _drive(hb, plants, sol, theta, speeds, states, settle, label, options) -> di
             label=f"{label}, {m}",
             **options,
         )
-        states[m] = out[m].state
+
+    orbits = pool.map(one, plants) if pool is not None else map(one, plants)
+    out = dict(zip(plants, orbits, strict=True))
+    for m, o in out.items():
+        states[m] = o.state
     return out
 
 
@@ -772,7 +800,9 @@ def free_gear_rattle(
     settle: int = 40,
     resettle: int = 10,
     sample: int = 60,
+    precision: float = PRECISION,
     max_period: int = 4,
+    workers: int | None = None,
     progress=None,
 ) -> FreeGearRattle:
     """Rattle of the free gears at every point of a harmonic balance sweep.
@@ -800,9 +830,15 @@ def free_gear_rattle(
         Base periods integrated before an orbit is sought: at the first point, and at every
         further point and update (each starts from the last state). [-]
     sample : int
-        Base periods averaged when the rattle is irregular. [-]
+        Most base periods averaged when the rattle is irregular. [-]
+    precision : float
+        Averaging stops, after at least ``MIN_BLOCKS`` blocks of ``BLOCK`` periods, once the
+        mean's standard error is at most this fraction of it (0: all ``sample`` periods). [-]
     max_period : int
         Longest orbit sought, in base periods. [-]
+    workers : int, optional
+        Threads the gears of a point are solved on (default: one per gear, at most the
+        machine's cores; 1: in this thread). The result does not depend on it. [-]
     progress : callable, optional
         Called with the number of points done.
     """
@@ -819,6 +855,10 @@ def free_gear_rattle(
         raise ConfigurationError(
             "free-gear rattle needs updates, settle, resettle, max_period ≥ 1 and sample ≥ "
             f"{BLOCK} base periods"
+        )
+    if not 0.0 <= precision < 1.0 or (workers is not None and workers < 1):
+        raise ConfigurationError(
+            f"free-gear rattle needs 0 ≤ precision < 1 and workers ≥ 1 (got {precision}, {workers})"
         )
     start_time = time.perf_counter()
     hb = result.hb
@@ -840,49 +880,72 @@ def free_gear_rattle(
     orbits = {m: [] for m in plants}
     states: dict[str, NDArray] = {}
     changes, shafts, omegas = [], [], []
-    for k, sol in enumerate(result.branch.solutions):
-        speed = float(sol.p)
-        label = f"free-gear rattle at {speed / RPM:.1f} rpm"
-        b = basis(hb.harmonics, sol.samples)
-        theta = result.dof_harmonics(k)
-        speeds = hb.operating_speeds(speed)
+    n_workers = (os.cpu_count() or 1) if workers is None else workers
+    n_workers = min(n_workers, len(plants))
+    pool = ThreadPoolExecutor(n_workers) if n_workers > 1 else None
+    try:
+        for k, sol in enumerate(result.branch.solutions):
+            speed = float(sol.p)
+            label = f"free-gear rattle at {speed / RPM:.1f} rpm"
+            b = basis(hb.harmonics, sol.samples)
+            theta = result.dof_harmonics(k)
+            speeds = hb.operating_speeds(speed)
 
-        opts = {"sample": sample, "max_period": max_period, "harmonics": hb.harmonics}
-        now = _drive(
-            hb, plants, sol, theta, speeds, states, settle if k == 0 else resettle, label, opts
-        )
-        change = 0.0
-        if coupled is not None:
-            y = np.zeros((len(coupled.names), b.size))
-            for i, name in enumerate(coupled.names):
-                if name in hb.names:
-                    y[i] = sol.y[hb.names.index(name)]
-            bc = b
-            for _ in range(updates):
-                torques = {m: o.torque[1:] for m, o in now.items()}
-                try:
-                    sc, bc = solve(coupled.problem(torques), bc, y, speed)
-                except NumericalError as exc:
-                    raise NumericalError(
-                        f"{label}: the harmonic balance with the free gears' rattle torques "
-                        f"did not converge ({exc})"
-                    ) from None
-                theta = coupled.dof_harmonics(sc, bc, torques)
-                y = sc.y
-                before = now
-                now = _drive(hb, plants, sol, theta, speeds, states, resettle, label, opts)
-                change = max(
-                    abs(now[m].rattle_index - before[m].rattle_index)
-                    / max(before[m].rattle_index, now[m].rattle_index, 1e-300)
-                    for m in now
-                )
-        for m, o in now.items():
-            orbits[m].append(o)
-        changes.append(change)
-        shafts.append(theta)
-        omegas.append(sol.omega)
-        if progress is not None:
-            progress(k + 1)
+            opts = {
+                "sample": sample,
+                "precision": precision,
+                "max_period": max_period,
+                "harmonics": hb.harmonics,
+            }
+            now = _drive(
+                hb,
+                plants,
+                sol,
+                theta,
+                speeds,
+                states,
+                settle if k == 0 else resettle,
+                label,
+                opts,
+                pool,
+            )
+            change = 0.0
+            if coupled is not None:
+                y = np.zeros((len(coupled.names), b.size))
+                for i, name in enumerate(coupled.names):
+                    if name in hb.names:
+                        y[i] = sol.y[hb.names.index(name)]
+                bc = b
+                for _ in range(updates):
+                    torques = {m: o.torque[1:] for m, o in now.items()}
+                    try:
+                        sc, bc = solve(coupled.problem(torques), bc, y, speed)
+                    except NumericalError as exc:
+                        raise NumericalError(
+                            f"{label}: the harmonic balance with the free gears' rattle torques "
+                            f"did not converge ({exc})"
+                        ) from None
+                    theta = coupled.dof_harmonics(sc, bc, torques)
+                    y = sc.y
+                    before = now
+                    now = _drive(
+                        hb, plants, sol, theta, speeds, states, resettle, label, opts, pool
+                    )
+                    change = max(
+                        abs(now[m].rattle_index - before[m].rattle_index)
+                        / max(before[m].rattle_index, now[m].rattle_index, 1e-300)
+                        for m in now
+                    )
+            for m, o in now.items():
+                orbits[m].append(o)
+            changes.append(change)
+            shafts.append(theta)
+            omegas.append(sol.omega)
+            if progress is not None:
+                progress(k + 1)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return FreeGearRattle(
         speeds=np.array([s.p for s in result.branch.solutions], float),
         dof_names=hb.dt.dof_names,

@@ -291,7 +291,7 @@ def _rattle_checks(run, hb_result, coupling: str, duration: float, window: float
     from torsionkit.nonlinear.hb_free_gears import BLOCK
     from torsionkit.nonlinear.rattle import rattle_metrics
 
-    rattle = hb_result.free_gear_rattle(coupling=coupling, sample=sample)
+    rattle = hb_result.free_gear_rattle(coupling=coupling, sample=sample, precision=0.0)
     period = 2 * math.pi / float(rattle.omegas[0])
     block = BLOCK * period
     starts = duration - window + block * np.arange(int(window / block))
