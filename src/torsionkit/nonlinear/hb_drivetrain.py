@@ -530,6 +530,20 @@ class DrivetrainHB:
             y[:, 2 * j - 1], y[:, 2 * j] = d.real, -d.imag
         return y
 
+    def held_contacts(self, speed: float) -> list[str]:
+        """Contacts held closed on their operating flank at ``speed`` [rad/s] (free gears).
+
+        Contacts in lash at the operating point (no torque: nothing closes a flank) are not
+        among them, nor contacts that are nonlinear elements of the balance.
+        """
+        return [
+            e.name
+            for e in self.dt.elements
+            if isinstance(e.law, ContactLaw)
+            and e.name not in self.names
+            and self.free_gear_torque(e.name, speed) != 0.0
+        ]
+
     def sweep(
         self,
         speed_start: float,
@@ -792,14 +806,7 @@ class HBResult:
         """
         if not self.branch.solutions:
             return []
-        first = float(self.branch.solutions[0].p)
-        return [
-            e.name
-            for e in self.hb.dt.elements
-            if isinstance(e.law, ContactLaw)
-            and e.name not in self.hb.names
-            and self.hb.free_gear_torque(e.name, first) != 0.0
-        ]
+        return self.hb.held_contacts(float(self.branch.solutions[0].p))
 
     def free_gear_margin(self, name: str) -> NDArray:
         """Contact margin of free-gear mesh ``name`` per point: min over the period of τ/τ_op.

@@ -791,20 +791,155 @@ def _drive(hb, plants, sol, theta, speeds, states, settle, label, options, pool)
     return out
 
 
-def free_gear_rattle(
-    result,
-    meshes=None,
-    *,
-    coupling: str = "one-way",
-    updates: int = 1,
-    settle: int = 40,
-    resettle: int = 10,
-    sample: int = 60,
-    precision: float = PRECISION,
-    max_period: int = 4,
-    workers: int | None = None,
-    progress=None,
-) -> FreeGearRattle:
+class _Tracker:
+    """The free gears' rattle along a sweep, point by point (see :func:`free_gear_rattle`)."""
+
+    def __init__(
+        self,
+        hb,
+        held,
+        meshes,
+        *,
+        coupling: str = "one-way",
+        updates: int = 1,
+        settle: int = 40,
+        resettle: int = 10,
+        sample: int = 60,
+        precision: float = PRECISION,
+        max_period: int = 4,
+        workers: int | None = None,
+    ):
+        if coupling not in COUPLINGS:
+            raise ConfigurationError(
+                f"coupling must be one of {', '.join(COUPLINGS)} (got {coupling!r})"
+            )
+        if updates < 1 or settle < 1 or resettle < 1 or sample < BLOCK or max_period < 1:
+            raise ConfigurationError(
+                "free-gear rattle needs updates, settle, resettle, max_period ≥ 1 and sample ≥ "
+                f"{BLOCK} base periods"
+            )
+        if not 0.0 <= precision < 1.0 or (workers is not None and workers < 1):
+            raise ConfigurationError(
+                f"free-gear rattle needs 0 ≤ precision < 1 and workers ≥ 1 (got {precision}, "
+                f"{workers})"
+            )
+        if hb.free_gears:
+            raise ConfigurationError(
+                "free-gear rattle needs a sweep with the free gears held on their flanks"
+            )
+        if meshes is None:
+            meshes = [m for m in held if is_free_gear_mesh(hb.dt, m)]
+        meshes = list(meshes)
+        for m in meshes:
+            if m not in held:
+                raise ConfigurationError(
+                    f"{m!r} is not a free-gear mesh of this sweep (free gears: "
+                    f"{', '.join(held) or 'none'})"
+                )
+        self.hb = hb
+        self.coupling = coupling
+        self.updates = updates
+        self.settle, self.resettle = settle, resettle
+        self.options = {
+            "sample": sample,
+            "precision": precision,
+            "max_period": max_period,
+            "harmonics": hb.harmonics,
+        }
+        self.plants = {p.mesh: p for p in free_gear_plants(hb.dt, meshes)}
+        self.coupled = hb.with_free_gears() if coupling == "two-way" and self.plants else None
+        self.orbits = {m: [] for m in self.plants}
+        self.states: dict[str, NDArray] = {}
+        self.changes, self.shafts, self.omegas, self.speeds = [], [], [], []
+        n = (os.cpu_count() or 1) if workers is None else workers
+        n = min(n, len(self.plants))
+        self.pool = ThreadPoolExecutor(n) if n > 1 else None
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
+            self.pool = None
+
+    def point(self, sol, theta: NDArray) -> None:
+        """Add the point ``sol`` of the sweep, its physical-DOF angle harmonics ``theta``."""
+        from torsionkit.nonlinear.hb_basis import basis
+        from torsionkit.nonlinear.hb_solve import solve
+
+        hb = self.hb
+        speed = float(sol.p)
+        label = f"free-gear rattle at {speed / RPM:.1f} rpm"
+        speeds = hb.operating_speeds(speed)
+        first = not self.speeds
+        args = (hb, self.plants, sol)
+        now = _drive(
+            *args,
+            theta,
+            speeds,
+            self.states,
+            self.settle if first else self.resettle,
+            label,
+            self.options,
+            self.pool,
+        )
+        change = 0.0
+        if self.coupled is not None:
+            coupled = self.coupled
+            b = basis(hb.harmonics, sol.samples)
+            y = np.zeros((len(coupled.names), b.size))
+            for i, name in enumerate(coupled.names):
+                if name in hb.names:
+                    y[i] = sol.y[hb.names.index(name)]
+            bc = b
+            for _ in range(self.updates):
+                torques = {m: o.torque[1:] for m, o in now.items()}
+                try:
+                    sc, bc = solve(coupled.problem(torques), bc, y, speed)
+                except NumericalError as exc:
+                    raise NumericalError(
+                        f"{label}: the harmonic balance with the free gears' rattle torques "
+                        f"did not converge ({exc})"
+                    ) from None
+                theta = coupled.dof_harmonics(sc, bc, torques)
+                y = sc.y
+                before = now
+                now = _drive(
+                    *args,
+                    theta,
+                    speeds,
+                    self.states,
+                    self.resettle,
+                    label,
+                    self.options,
+                    self.pool,
+                )
+                change = max(
+                    abs(now[m].rattle_index - before[m].rattle_index)
+                    / max(before[m].rattle_index, now[m].rattle_index, 1e-300)
+                    for m in now
+                )
+        for m, o in now.items():
+            self.orbits[m].append(o)
+        self.changes.append(change)
+        self.shafts.append(theta)
+        self.omegas.append(sol.omega)
+        self.speeds.append(speed)
+
+    def result(self, wall_time: float) -> FreeGearRattle:
+        return FreeGearRattle(
+            speeds=np.array(self.speeds, float),
+            dof_names=self.hb.dt.dof_names,
+            nu=self.hb.nu,
+            orbits=self.orbits,
+            plants=self.plants,
+            coupling=self.coupling,
+            coupling_change=np.array(self.changes),
+            shaft_harmonics=self.shafts,
+            omegas=np.array(self.omegas),
+            wall_time=wall_time,
+        )
+
+
+def free_gear_rattle(result, meshes=None, *, progress=None, **options) -> FreeGearRattle:
     """Rattle of the free gears at every point of a harmonic balance sweep.
 
     Parameters
@@ -844,117 +979,15 @@ def free_gear_rattle(
     """
     import time
 
-    from torsionkit.nonlinear.hb_basis import basis
-    from torsionkit.nonlinear.hb_solve import solve
-
-    if coupling not in COUPLINGS:
-        raise ConfigurationError(
-            f"coupling must be one of {', '.join(COUPLINGS)} (got {coupling!r})"
-        )
-    if updates < 1 or settle < 1 or resettle < 1 or sample < BLOCK or max_period < 1:
-        raise ConfigurationError(
-            "free-gear rattle needs updates, settle, resettle, max_period ≥ 1 and sample ≥ "
-            f"{BLOCK} base periods"
-        )
-    if not 0.0 <= precision < 1.0 or (workers is not None and workers < 1):
-        raise ConfigurationError(
-            f"free-gear rattle needs 0 ≤ precision < 1 and workers ≥ 1 (got {precision}, {workers})"
-        )
     start_time = time.perf_counter()
-    hb = result.hb
-    if hb.free_gears:
-        raise ConfigurationError(
-            "free-gear rattle needs a sweep with the free gears held on their flanks"
-        )
-    if meshes is None:
-        meshes = [m for m in result.free_gear_meshes if is_free_gear_mesh(hb.dt, m)]
-    meshes = list(meshes)
-    for m in meshes:
-        if m not in result.free_gear_meshes:
-            raise ConfigurationError(
-                f"{m!r} is not a free-gear mesh of this sweep (free gears: "
-                f"{', '.join(result.free_gear_meshes) or 'none'})"
-            )
-    plants = {p.mesh: p for p in free_gear_plants(hb.dt, meshes)}
-    coupled = hb.with_free_gears() if coupling == "two-way" and plants else None
-    orbits = {m: [] for m in plants}
-    states: dict[str, NDArray] = {}
-    changes, shafts, omegas = [], [], []
-    n_workers = (os.cpu_count() or 1) if workers is None else workers
-    n_workers = min(n_workers, len(plants))
-    pool = ThreadPoolExecutor(n_workers) if n_workers > 1 else None
+    solutions = result.branch.solutions
+    held = result.free_gear_meshes
+    tracker = _Tracker(result.hb, held, meshes, **options)
     try:
-        for k, sol in enumerate(result.branch.solutions):
-            speed = float(sol.p)
-            label = f"free-gear rattle at {speed / RPM:.1f} rpm"
-            b = basis(hb.harmonics, sol.samples)
-            theta = result.dof_harmonics(k)
-            speeds = hb.operating_speeds(speed)
-
-            opts = {
-                "sample": sample,
-                "precision": precision,
-                "max_period": max_period,
-                "harmonics": hb.harmonics,
-            }
-            now = _drive(
-                hb,
-                plants,
-                sol,
-                theta,
-                speeds,
-                states,
-                settle if k == 0 else resettle,
-                label,
-                opts,
-                pool,
-            )
-            change = 0.0
-            if coupled is not None:
-                y = np.zeros((len(coupled.names), b.size))
-                for i, name in enumerate(coupled.names):
-                    if name in hb.names:
-                        y[i] = sol.y[hb.names.index(name)]
-                bc = b
-                for _ in range(updates):
-                    torques = {m: o.torque[1:] for m, o in now.items()}
-                    try:
-                        sc, bc = solve(coupled.problem(torques), bc, y, speed)
-                    except NumericalError as exc:
-                        raise NumericalError(
-                            f"{label}: the harmonic balance with the free gears' rattle torques "
-                            f"did not converge ({exc})"
-                        ) from None
-                    theta = coupled.dof_harmonics(sc, bc, torques)
-                    y = sc.y
-                    before = now
-                    now = _drive(
-                        hb, plants, sol, theta, speeds, states, resettle, label, opts, pool
-                    )
-                    change = max(
-                        abs(now[m].rattle_index - before[m].rattle_index)
-                        / max(before[m].rattle_index, now[m].rattle_index, 1e-300)
-                        for m in now
-                    )
-            for m, o in now.items():
-                orbits[m].append(o)
-            changes.append(change)
-            shafts.append(theta)
-            omegas.append(sol.omega)
+        for k, sol in enumerate(solutions):
+            tracker.point(sol, result.dof_harmonics(k))
             if progress is not None:
                 progress(k + 1)
     finally:
-        if pool is not None:
-            pool.shutdown()
-    return FreeGearRattle(
-        speeds=np.array([s.p for s in result.branch.solutions], float),
-        dof_names=hb.dt.dof_names,
-        nu=hb.nu,
-        orbits=orbits,
-        plants=plants,
-        coupling=coupling,
-        coupling_change=np.array(changes),
-        shaft_harmonics=shafts,
-        omegas=np.array(omegas),
-        wall_time=time.perf_counter() - start_time,
-    )
+        tracker.close()
+    return tracker.result(time.perf_counter() - start_time)
