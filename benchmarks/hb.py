@@ -10,10 +10,12 @@
    points, wall time, with and without Hill's method.
 4. The free-gear backlashes: compact-fwd in drive-3 (60 N·m), 600-4000 rpm, about 200 points,
    H = 32: the continuation, then the four free gears' rattle at every point by shooting on its
-   shaft motion (one-way and two-way coupling, 60 periods averaged where the rattle is
-   irregular); against reaching the same rattle statistics with the full simulator on a dyno
-   with its own engine (1 s of transient plus the same 60 periods per speed, at 6 speeds,
-   scaled to the sweep's points), both measured in this run.
+   shaft motion (one-way and two-way coupling; where the rattle is irregular, averaged until
+   the standard error is 3 % of the mean, 20-60 periods), on the machine's cores and on one;
+   against the full simulator on a dyno with its own engine run for 1 s of transient plus the
+   fewest periods the HB averages an irregular rattle over (20: a lower bound of what reaching
+   the same statistics takes), at 6 speeds, scaled to the sweep's points; both measured in
+   this run.
 """
 
 import dataclasses
@@ -109,6 +111,7 @@ def free_gears() -> None:
     from torsionkit.linear.operating_point import BUNDLED_POINTS
     from torsionkit.nonlinear.controller import maps_for
     from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.hb_free_gears import BLOCK, MIN_BLOCKS
     from torsionkit.nonlinear.maneuvers import Maneuver
     from torsionkit.nonlinear.simulate import simulate
     from torsionkit.nonlinear.verification import held_speed_model
@@ -124,15 +127,19 @@ def free_gears() -> None:
     wall_hb = time.perf_counter() - start
     n = len(res.branch.solutions)
     walls = {}
-    for coupling in ("one-way", "two-way"):
-        rattle = res.free_gear_rattle(coupling=coupling, sample=60)
-        walls[coupling] = rattle.wall_time
-        regimes = [r for m in rattle.meshes for r in rattle.regimes(m)]
+    for coupling, workers in (("one-way", None), ("one-way", 1), ("two-way", None)):
+        rattle = res.free_gear_rattle(coupling=coupling, sample=60, workers=workers)
+        label = coupling + (", 1 thread" if workers == 1 else "")
+        walls[label] = rattle.wall_time
+        orbits = [o for m in rattle.meshes for o in rattle.orbits[m]]
+        regimes = [o.regime for o in orbits]
+        total = wall_hb + rattle.wall_time
         print(
             f"compact-fwd drive-3, H = 32, 600-4000 rpm: {n} points, continuation {wall_hb:.2f} s "
-            f"+ free-gear rattle ({coupling}) {rattle.wall_time:.1f} s = "
-            f"{wall_hb + rattle.wall_time:.1f} s; regimes over the 4 gears: "
+            f"+ free-gear rattle ({label}) {rattle.wall_time:.2f} s = {total:.2f} s "
+            "(target < 5 s); regimes over the 4 gears: "
             + ", ".join(f"{k} {regimes.count(k)}" for k in ("on flank", "periodic", "irregular"))
+            + f"; periods averaged: mean {np.mean([o.periods for o in orbits]):.1f}"
         )
     held = held_speed_model(model)
     maps = maps_for(held.engine)
@@ -141,7 +148,8 @@ def free_gears() -> None:
     wall_td = 0.0
     for speed in speeds:
         request = maps.request_for(speed, point.engine_torque)
-        duration = 1.0 + 60 * 2 * math.pi / speed  # transient + 60 base periods (crank)
+        # transient + the fewest base periods (crank) the HB averages an irregular rattle over
+        duration = 1.0 + MIN_BLOCKS * BLOCK * 2 * math.pi / speed
         man = Maneuver("held", 3, speed, duration, (0.0,), (request,))
         start = time.perf_counter()
         simulate(held, man, maps=maps)

@@ -67,14 +67,42 @@ def test_vectorized_isolator_law_equals_the_table():
     table = IsolatorTable.from_component(read_model("compact-fwd").component("isolator"))
     delta = np.linspace(-0.3, 0.3, 4001)
     rate = np.linspace(-3.0, 3.0, 4001)
-    tau, k_t, _ = hb_laws.isolator(delta, rate, table, 0.01)
-    expected = (
-        table.elastic_torque(delta)
-        + table.damping * rate
-        + table.friction_torque(delta) * np.tanh(rate / 0.01)
-    )
+    delta[2000] = 0.0  # exactly at rest
+    tau, k_t, d_rate = hb_laws.isolator(delta, rate, table, 0.01)
+    friction = table.friction_torque(delta)
+    th = np.tanh(rate / 0.01)
+    expected = table.elastic_torque(delta) + table.damping * rate + friction * th
     np.testing.assert_allclose(tau, expected, atol=1e-12)
     np.testing.assert_allclose(k_t, table.tangent_stiffness(delta))
+    np.testing.assert_allclose(d_rate, table.damping + friction * (1 - th * th) / 0.01)
+
+
+def test_compiled_contact_law_is_the_simulators():
+    """The HB's contact law is the simulator's MSL law; its slopes are the law's own.
+
+    Slopes by central differences (step 1e-9 of the scale) away from the kinks, where the law
+    is linear: held to 1e-6.
+    """
+    from torsionkit.nonlinear import hb_laws
+    from torsionkit.nonlinear._sim_kernels import contact_torque
+
+    rng = np.random.default_rng(3)
+    k, c, lash = 5.0e4, 0.3, 2.0e-3
+    delta = rng.uniform(-2e-3, 2e-3, 5000)
+    rate = rng.uniform(-50.0, 50.0, 5000)
+    tau, d_delta, d_rate = hb_laws.contact(delta, rate, k, c, lash)
+    law = contact_torque.py_func
+    expected = [law(x, v, k, c, lash) for x, v in zip(delta, rate, strict=True)]
+    np.testing.assert_array_equal(tau, expected)
+    hx, hv = 1e-12, 1e-8
+    sample = (delta[:500], rate[:500], d_delta[:500], d_rate[:500])
+    for x, v, gx, gv in zip(*sample, strict=True):
+        up, down = law(x + hx, v, k, c, lash), law(x - hx, v, k, c, lash)
+        right, left = law(x, v + hv, k, c, lash), law(x, v - hv, k, c, lash)
+        if (up == 0.0) != (down == 0.0) or (right == 0.0) != (left == 0.0):
+            continue  # on a kink
+        assert (up - down) / (2 * hx) == pytest.approx(gx, rel=1e-6, abs=1e-3)
+        assert (right - left) / (2 * hv) == pytest.approx(gv, rel=1e-6, abs=1e-6)
 
 
 # ---------------------------------------------------------------- Duffing oscillator

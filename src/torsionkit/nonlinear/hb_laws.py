@@ -7,60 +7,123 @@ sample lies on. Dry friction is regularized as F·tanh(δ̇/ε), as in the simul
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from torsionkit.toolkit.laws import IsolatorTable
 
 
 def contact(delta: NDArray, rate: NDArray, k: float, c: float, lash: float):
-    """MSL ElastoBacklash contact: spring on the penetration, damping capped, push only."""
-    half = 0.5 * lash
-    pos = delta > half
-    neg = delta < -half
-    spring = np.where(pos, k * (delta - half), np.where(neg, k * (delta + half), 0.0))
-    damper = c * rate
-    total = spring + damper
-    # Positive side: τ = spring + min(spring, damper) while spring + damper > 0.
-    pos_on = pos & (total > 0.0)
-    neg_on = neg & (total < 0.0)
-    capped_pos = pos_on & (damper > spring)
-    capped_neg = neg_on & (damper < spring)
-    tau = np.where(pos_on, spring + np.minimum(spring, damper), 0.0)
-    tau = np.where(neg_on, spring + np.maximum(spring, damper), tau)
-    on = pos_on | neg_on
-    capped = capped_pos | capped_neg
-    d_delta = np.where(on, np.where(capped, 2.0 * k, k), 0.0)
-    d_rate = np.where(on & ~capped, c, 0.0)
+    """MSL ElastoBacklash contact: spring on the penetration, damping capped, push only.
+
+    Beyond ±lash/2 the torque is spring + min(spring, damper) on the positive side (spring +
+    max on the negative), zero once spring + damper no longer pushes; compiled.
+    """
+    d = np.ascontiguousarray(delta, dtype=float)
+    r = np.ascontiguousarray(np.broadcast_to(rate, d.shape), dtype=float)
+    tau = np.empty(d.shape)
+    d_delta = np.empty(d.shape)
+    d_rate = np.empty(d.shape)
+    _contact(
+        d.ravel(),
+        r.ravel(),
+        float(k),
+        float(c),
+        float(lash),
+        tau.reshape(-1),
+        d_delta.reshape(-1),
+        d_rate.reshape(-1),
+    )
     return tau, d_delta, d_rate
 
 
+@njit(cache=True)
+def _contact(d, rate, k, c, lash, tau, d_delta, d_rate):
+    half = 0.5 * lash
+    for i in range(d.size):
+        x = d[i]
+        tau[i] = d_delta[i] = d_rate[i] = 0.0
+        if x > half:
+            spring = k * (x - half)
+            damper = c * rate[i]
+            if spring + damper > 0.0:
+                if damper > spring:
+                    tau[i], d_delta[i] = 2.0 * spring, 2.0 * k
+                else:
+                    tau[i], d_delta[i], d_rate[i] = spring + damper, k, c
+        elif x < -half:
+            spring = k * (x + half)
+            damper = c * rate[i]
+            if spring + damper < 0.0:
+                if damper < spring:
+                    tau[i], d_delta[i] = 2.0 * spring, 2.0 * k
+                else:
+                    tau[i], d_delta[i], d_rate[i] = spring + damper, k, c
+
+
 def isolator(delta: NDArray, rate: NDArray, table: IsolatorTable, eps: float):
-    """Isolator: engaged stages, stops, viscous damping, regularized friction hysteresis."""
-    d = np.asarray(delta, float)
-    dd = d[..., None]
-    with np.errstate(invalid="ignore"):
-        drive = ~np.isnan(table.engage_drive) & (dd > table.engage_drive) & (dd > 0.0)
-        coast = ~np.isnan(table.engage_coast) & (dd < table.engage_coast) & (dd < 0.0)
-    at_zero = (dd == 0.0) & (table.engage_drive == 0.0) & (table.engage_coast == 0.0)
-    engaged = drive | coast | at_zero
-    engage = np.where(drive, table.engage_drive, np.where(coast, table.engage_coast, 0.0))
-    stiffness = np.where(drive | coast, table.stiffness, 0.0)
-    tau_el = (stiffness * (dd - engage)).sum(axis=-1)
-    beyond_d = d > table.stop_drive
-    beyond_c = d < table.stop_coast
-    tau_el += table.stop_stiffness * (
-        np.where(beyond_d, d - table.stop_drive, 0.0)
-        + np.where(beyond_c, d - table.stop_coast, 0.0)
+    """Isolator: engaged stages, stops, viscous damping, regularized friction hysteresis.
+
+    A stage engages on the drive side beyond its positive engagement angle and on the coast
+    side beyond its negative one (NaN: not on that side); a stage engaging at 0 on both sides
+    is engaged at δ = 0 too. Its friction F/2·tanh(δ̇/ε) acts while it is engaged; the stops
+    add their stiffness beyond their angles. Compiled (the AFT evaluates it at every sample of
+    every Newton iteration).
+    """
+    d = np.ascontiguousarray(delta, dtype=float)
+    r = np.ascontiguousarray(np.broadcast_to(rate, d.shape), dtype=float)
+    tau = np.empty(d.shape)
+    k_t = np.empty(d.shape)
+    d_rate = np.empty(d.shape)
+    _isolator(
+        d.ravel(),
+        r.ravel(),
+        np.asarray(table.stiffness, float),
+        np.asarray(table.engage_drive, float),
+        np.asarray(table.engage_coast, float),
+        np.asarray(table.hysteresis, float),
+        float(table.stop_drive),
+        float(table.stop_coast),
+        float(table.stop_stiffness),
+        float(table.damping),
+        float(eps),
+        tau.reshape(-1),
+        k_t.reshape(-1),
+        d_rate.reshape(-1),
     )
-    k_t = (engaged * table.stiffness).sum(axis=-1) + np.where(
-        beyond_d | beyond_c, table.stop_stiffness, 0.0
-    )
-    friction = 0.5 * (engaged * table.hysteresis).sum(axis=-1)
-    th = np.tanh(rate / eps)
-    tau = tau_el + table.damping * rate + friction * th
-    d_rate = table.damping + friction * (1.0 - th * th) / eps
     return tau, k_t, d_rate
+
+
+@njit(cache=True)
+def _isolator(d, rate, k, ed, ec, hyst, stop_d, stop_c, stop_k, damping, eps, tau, kt, dr):
+    for i in range(d.size):
+        x = d[i]
+        elastic = 0.0
+        tangent = 0.0
+        friction = 0.0
+        for s in range(k.size):
+            drive = (not math.isnan(ed[s])) and x > ed[s] and x > 0.0
+            coast = (not math.isnan(ec[s])) and x < ec[s] and x < 0.0
+            if drive:
+                elastic += k[s] * (x - ed[s])
+            elif coast:
+                elastic += k[s] * (x - ec[s])
+            if drive or coast or (x == 0.0 and ed[s] == 0.0 and ec[s] == 0.0):
+                tangent += k[s]
+                friction += 0.5 * hyst[s]
+        if x > stop_d:
+            elastic += stop_k * (x - stop_d)
+            tangent += stop_k
+        elif x < stop_c:
+            elastic += stop_k * (x - stop_c)
+            tangent += stop_k
+        th = math.tanh(rate[i] / eps)
+        tau[i] = elastic + damping * rate[i] + friction * th
+        kt[i] = tangent
+        dr[i] = damping + friction * (1.0 - th * th) / eps
 
 
 def drag(rate: NDArray, coulomb: float, viscous: float, eps: float):
