@@ -55,8 +55,11 @@ class _Structure:
     c_t: NDArray
     force: NDArray  # (H+1, n) complex generalized force per harmonic
     dforce: NDArray  # its derivative by the engine speed
-    compliance: NDArray  # (H+1, n, n) complex H_j
-    dcompliance: NDArray  # its derivative by the engine speed (through the base frequency)
+    flex0: NDArray  # (n, n) static flexibility on the elastic modes, H_0
+    x: NDArray  # (H+1, n, m) complex H_j·Gᵀ
+    y: NDArray  # (H+1, n) complex H_j·f_j (j ≥ 1)
+    fc: NDArray  # (H+1, m) complex condensed forcing Z_j·G·H_j·f_j
+    dfc: NDArray  # its derivative by the engine speed
     z: NDArray  # (H+1, m, m) complex condensed dynamic stiffness
     dz: NDArray
 
@@ -293,8 +296,7 @@ class DrivetrainHB:
         # Full-coordinate harmonics X_j = H_j (F_j − Gᵀ R_j), j ≥ 1.
         rc = r[:, 1::2] - 1j * r[:, 2::2]  # (m, H) complex coefficients of R
         xs = np.zeros((self.harmonics + 1, s.lin.mass.shape[0]), complex)
-        for j in range(1, self.harmonics + 1):
-            xs[j] = s.compliance[j] @ (s.force[j] - s.g.T @ rc[:, j - 1])
+        xs[1:] = s.y[1:] - np.einsum("hnm,mh->hn", s.x[1:], rc)
         return s, xs, s.delta_op[:, None] + x
 
     def _build(self, speed: float) -> _Structure:
@@ -328,10 +330,8 @@ class DrivetrainHB:
             j = round(order * self.nu)
             force[j] = inputs @ cyl[o]
             dforce[j] = inputs @ dcyl[o]
-        compliance = np.zeros((h + 1, n, n), complex)
-        z = np.zeros((h + 1, len(self.elements), len(self.elements)), complex)
-        dz = np.zeros_like(z)
-        compliance[0] = _inertia_relief_flexibility(stiffness, lin.mass)
+        m = len(self.elements)
+        flex0 = _inertia_relief_flexibility(stiffness, lin.mass)
         damping, structural, mass = mix("damping"), mix("structural"), lin.mass
         if self.structural == "viscous":
             damping = damping + structural / STRUCTURAL_FREQUENCY
@@ -339,19 +339,32 @@ class DrivetrainHB:
         jj = np.arange(1, h + 1)[:, None, None]
         wj = jj * w
         a = stiffness + 1j * structural - wj * wj * mass + 1j * wj * damping
-        compliance[1:] = np.linalg.inv(a)
-        wmat = g @ compliance @ g.T
+        # H_j·[Gᵀ, f_j] by one solve per harmonic (H_j is complex symmetric: G·H_j = (H_j·Gᵀ)ᵀ).
+        rhs = np.concatenate([np.broadcast_to(g.T, (h, n, m)), force[1:, :, None]], axis=2)
+        sol = np.linalg.solve(a, rhs)
+        x = np.zeros((h + 1, n, m), complex)
+        y = np.zeros((h + 1, n), complex)
+        x[0] = flex0 @ g.T
+        x[1:], y[1:] = sol[..., :m], sol[..., m]
+        wmat = np.swapaxes(x, 1, 2) @ g.T  # (G·H_j·Gᵀ)ᵀ = G·H_j·Gᵀ
         try:
-            z[:] = np.linalg.inv(wmat)
+            z = np.linalg.inv(wmat)
         except np.linalg.LinAlgError:
             raise NumericalError(
                 f"harmonic balance at {speed / RPM:.1f} rpm: the condensed compliance is singular "
                 "(nonlinear elements not independent)"
             ) from None
         da = (-2 * jj * jj * w * mass + 1j * jj * damping) * dw
-        dcompliance = np.zeros_like(compliance)
-        dcompliance[1:] = -compliance[1:] @ da @ compliance[1:]
-        dz[1:] = -z[1:] @ (g @ dcompliance[1:] @ g.T) @ z[1:]
+        xt = np.swapaxes(x[1:], 1, 2)
+        dz = np.zeros_like(z)
+        dz[1:] = z[1:] @ (xt @ da @ x[1:]) @ z[1:]  # −Z·dW·Z, dW = −Xᵀ·dA·X
+        # The condensed forcing c_j = Z_j·G·H_j·f_j and its derivative by the speed.
+        d = np.einsum("hnm,hn->hm", x[1:], force[1:])
+        dd = np.einsum("hnm,hn->hm", x[1:], dforce[1:] - np.einsum("hab,hb->ha", da, y[1:]))
+        fc = np.zeros((h + 1, m), complex)
+        dfc = np.zeros((h + 1, m), complex)
+        fc[1:] = np.einsum("hab,hb->ha", z[1:], d)
+        dfc[1:] = np.einsum("hab,hb->ha", dz[1:], d) + np.einsum("hab,hb->ha", z[1:], dd)
         return _Structure(
             speed,
             w,
@@ -365,8 +378,11 @@ class DrivetrainHB:
             c_t,
             force,
             dforce,
-            compliance,
-            dcompliance,
+            flex0,
+            x,
+            y,
+            fc,
+            dfc,
             z,
             dz,
         )
@@ -438,22 +454,8 @@ class DrivetrainHB:
             s = self.structure(p)
             f = np.zeros((m, b.size))
             df = np.zeros((m, b.size))
-            j = np.arange(1, self.harmonics + 1)
-            live = np.flatnonzero(np.any(s.force[1:] != 0, axis=1))
-            if live.size == 0:
-                return f, df
-            jl = j[live]
-            comp = s.compliance[1:][live]  # (live, n, n)
-            force = s.force[1:][live][..., None]
-            d = s.g @ (comp @ force)  # (live, m, 1)
-            z = s.z[1:][live]
-            c = (z @ d)[..., 0]
-            # derivative: the compliance's through the base frequency, the excitation's slope
-            dh = s.dcompliance[1:][live]
-            dd = s.g @ (dh @ force + comp @ s.dforce[1:][live][..., None])
-            dc = (s.dz[1:][live] @ d + z @ dd)[..., 0]
-            f[:, 2 * jl - 1], f[:, 2 * jl] = c.real.T, -c.imag.T
-            df[:, 2 * jl - 1], df[:, 2 * jl] = dc.real.T, -dc.imag.T
+            f[:, 1::2], f[:, 2::2] = s.fc[1:].real.T, -s.fc[1:].imag.T
+            df[:, 1::2], df[:, 2::2] = s.dfc[1:].real.T, -s.dfc[1:].imag.T
             return f, df
 
         return HarmonicProblem(
@@ -525,9 +527,8 @@ class DrivetrainHB:
         """Δ of the linear structure alone (R = 0) at ``speed``: the first continuation guess."""
         s = self.structure(speed)
         y = np.zeros((len(self.elements), b.size))
-        for j in range(1, self.harmonics + 1):
-            d = s.g @ s.compliance[j] @ s.force[j]
-            y[:, 2 * j - 1], y[:, 2 * j] = d.real, -d.imag
+        d = np.einsum("hnm,hn->hm", s.x[1:], s.force[1:])  # G·H_j·f_j
+        y[:, 1::2], y[:, 2::2] = d.real.T, -d.imag.T
         return y
 
     def held_contacts(self, speed: float) -> list[str]:

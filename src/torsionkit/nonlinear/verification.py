@@ -509,7 +509,7 @@ def orbit_departure(
         raise ConfigurationError("orbit_departure needs the point's Hill stability")
     speed = float(sol.p)
     r, _, _, _ = aft(b, hb.residual_law(sol.p), sol.y, sol.omega, jacobian=False)
-    mean = np.real(s.compliance[0] @ (s.force[0] - s.g.T @ r[:, 0]))
+    mean = np.real(s.flex0 @ (s.force[0] - s.g.T @ r[:, 0]))
     j = np.arange(hb.harmonics + 1)[:, None]
     x_start = mean + np.real(xs.sum(axis=0))
     v_start = np.real((1j * j * sol.omega * xs).sum(axis=0))
