@@ -425,6 +425,42 @@ def test_precision_stops_the_average_and_threads_change_nothing(drive3_on_dyno):
         )
 
 
+def test_closed_form_against_runge_kutta(drive3_on_dyno):
+    """The kernel's closed form against its second method, Runge-Kutta throughout.
+
+    Periodic (drive-3, 2600-2620 rpm, all four gears period-1 with 8 impacts): the rattle
+    index within 0.5 % (measured −0.17 to +0.02 %: Runge-Kutta lands up to 1e-3 of a step past
+    each crossing, 32 steps per contact period) and the largest multiplier within 0.02 in
+    modulus (Runge-Kutta's finite-difference monodromy jitters by 0.001 from speed to speed).
+    Irregular (2000 rpm, 100 periods): the two motions part, so their means are two samples
+    of the rattle: held to 3 combined standard errors.
+    """
+    from torsionkit.linear import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.toolkit.modelfile import read_model
+
+    hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
+    periodic = hb.sweep(2600 * RPM, 2620 * RPM, points=2, stability=False)
+    exact = periodic.free_gear_rattle(precision=0.0)
+    rk4 = periodic.free_gear_rattle(precision=0.0, method="runge-kutta")
+    for mesh in exact.meshes:
+        for a, b in zip(exact.orbits[mesh], rk4.orbits[mesh], strict=True):
+            assert (a.regime, a.period, a.impacts_per_period) == ("periodic", 1, 8.0)
+            assert (b.regime, b.period, b.impacts_per_period) == ("periodic", 1, 8.0)
+            assert a.rattle_index == pytest.approx(b.rattle_index, rel=5e-3), mesh
+            assert np.max(np.abs(a.multipliers)) == pytest.approx(
+                np.max(np.abs(b.multipliers)), abs=0.02
+            )
+    _, irregular = drive3_on_dyno
+    exact = irregular.free_gear_rattle(sample=100, precision=0.0)
+    rk4 = irregular.free_gear_rattle(sample=100, precision=0.0, method="runge-kutta")
+    for mesh in exact.meshes:
+        a, b = exact.orbits[mesh][0], rk4.orbits[mesh][0]
+        assert a.regime == b.regime == "irregular"
+        bound = 3 * math.hypot(a.rattle_error, b.rattle_error)
+        assert abs(a.rattle_index - b.rattle_index) < bound, mesh
+
+
 def test_periodic_rattle_against_the_simulator():
     """At 2610 rpm the run's free gears rattle periodically, 8 impacts per revolution each.
 

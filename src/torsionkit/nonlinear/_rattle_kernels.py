@@ -13,32 +13,40 @@ of δ the other shaft contributes and r(t) the part of ρ its own shaft contribu
 G the gear's own damping to ground over its inertia and w₀ its mean speed times its mesh
 coefficient.
 
-Flight (|δ| ≤ lash/2, no mesh torque) with the drag saturated (|ρ| > 20·ε, where tanh(ρ/ε) is
-±1 to the last bit) is linear with constant coefficients in u = δ̇ − ṗ:
+With the drag saturated (|ρ| > 20·ε, where tanh(ρ/ε) is ±1 to the last bit) each mode of the
+contact law is linear with constant coefficients, and is solved in closed form:
 
-    u̇ = −λ·u − c₀ − β·ṙ(t),   λ = B·c_v·κ + G,   β = B·c_v,   c₀ = B·(F·sign ρ + c_v·ρ₀) + G·w₀,
+- flight (|δ| ≤ lash/2) and released (in reach, the law's spring plus damper no longer
+  pushing): no mesh torque; u = δ̇ − ṗ obeys
 
-so it is solved in closed form: with z the periodic solution of ż + λ·z = ṙ and Z its integral
-(zero-mean), w = u + β·z obeys ẇ = −λ·w − c₀ and
+      u̇ = −λ·u − c₀ − β·ṙ(t),   λ = B·c_v·κ + G,   β = B·c_v,   c₀ = B·(F·sign ρ + c_v·ρ₀) + G·w₀,
 
-    u(t) = w₀·e^{−λΔ} − c₀·Δ·φ₁(λΔ) − β·z(t),
-    δ(t) = δ₀ + p(t) − p(t₀) + w₀·Δ·φ₁(λΔ) − c₀·Δ²·φ₂(λΔ) − β·(Z(t) − Z(t₀)),
+  and with z the periodic solution of ż + λ·z = ṙ and Z its integral, w = u + β·z obeys
+  ẇ = −λ·w − c₀:
 
-φ₁(x) = (1 − e^{−x})/x, φ₂(x) = (x − 1 + e^{−x})/x², Δ = t − t₀. The flight is sampled every
-``P_H_FLIGHT`` for a flank crossing (at a sample, or between two by the cubic through their δ
-and δ̇: a grazing flight), which is then located on the closed form itself; no step error
-accumulates in flight. Where the drag is not saturated, flight is integrated like contact.
+      u(t) = w₀·e^{−λΔ} − c₀·Δ·φ₁(λΔ) − β·z(t),
+      δ(t) = δ₀ + p(t) − p(t₀) + w₀·Δ·φ₁(λΔ) − c₀·Δ²·φ₂(λΔ) − β·(Z(t) − Z(t₀)),
+
+  φ₁(x) = (1 − e^{−x})/x, φ₂(x) = (x − 1 + e^{−x})/x², Δ = t − t₀;
+- soft contact (τ = k·x + c·ẋ, x = side·δ − lash/2 the penetration) and stiff contact
+  (τ = 2k·x while the law caps its damper at its spring, just after an impact): see
+  :func:`_fill`; the mode's periodic solution P is tabulated (exact per harmonic) and its
+  free oscillation propagated by e^{MΔ}.
+
+Each piece is sampled (``P_H_FLIGHT`` in flight, ``P_H_SAMPLE`` otherwise, with a cubic check
+between flight samples for a grazing flight) only to detect the next mode switch, which is
+then located by bracketed Newton on the closed form itself; no step error accumulates. Where
+the drag is not saturated (and throughout with ``P_RUNGE_KUTTA`` = 1, the second method the
+tests compare with), fixed-step classical Runge-Kutta: the step ``P_H_CONTACT`` in reach and
+``P_H_FLIGHT`` in flight, each crossing of a flank located on the step's cubic Hermite
+interpolant and the step redone to land just past it, as the simulator does (a step that
+starts in flight is taken without the mesh: its stages may reach past a flank, where the
+contact's stiffness would act over a step far longer than its contact mode allows).
 
 Conventions: float64 arrays, no Python objects. The forcing table holds one base period at
-``N`` uniform samples, columns [p̈, ṗ, ṙ, p, z, Z] (``T_*``), interpolated linearly
-(periodic). Parameter row: see the ``P_*`` indices. In a flank's reach (|δ| > lash/2), and in
-flight with the drag unsaturated, fixed-step classical Runge-Kutta, the step ``P_H_CONTACT``
-in reach and ``P_H_FLIGHT`` in flight; each crossing of a flank is located on the step's cubic
-Hermite interpolant and the step redone to land just past it (regula falsi on the steps
-themselves if the interpolant misses), as the simulator does, so that an impact's speed is an
-integrated state, not an interpolation. A step that starts in flight is taken without the mesh
-(its stages may reach past a flank, where the contact's stiffness would act over a step far
-longer than its contact mode allows). Statistics row: see the ``S_*`` indices.
+``N`` uniform samples, columns ``T_*`` [p̈, ṗ, ṙ, p, z, Z, then P, Ṗ, Q = ∫P of the soft and
+of the stiff contact], read periodically: linearly, p, Z, P and Q by cubic Hermite with their
+derivative columns. Parameter row: the ``P_*`` indices. Statistics row: the ``S_*`` indices.
 """
 
 from __future__ import annotations
@@ -52,7 +60,8 @@ from torsionkit.nonlinear._sim_kernels import contact_torque
 
 P_A, P_B, P_KAPPA, P_K, P_C, P_LASH, P_COULOMB, P_VISCOUS, P_EPS, P_RHO0 = range(10)
 P_GROUND, P_W0, P_H_CONTACT, P_H_FLIGHT, P_LAMBDA, P_H_SAMPLE = 10, 11, 12, 13, 14, 15
-N_PARAMS = 16
+P_RUNGE_KUTTA = 16  # 1: Runge-Kutta throughout (the second method, for checks), 0: closed form
+N_PARAMS = 17
 T_PDD, T_PD, T_RD, T_P, T_Z, T_ZI = range(6)
 T_SOFT, T_STIFF = 6, 9  # each: P, Ṗ, Q of the contact mode's periodic solution
 N_COLUMNS = 12
@@ -596,7 +605,8 @@ def flow(y, t0, duration, period, table, par, stats, bins):
     st = np.empty(7)
     sb = np.empty(7)
     tmp = np.empty(7)
-    closed = True
+    exact = par[P_RUNGE_KUTTA] == 0.0
+    closed = exact
     cap = 4.0 * duration / min(par[P_H_CONTACT], par[P_H_FLIGHT], par[P_H_SAMPLE]) + 1e6
     count = 0.0
     while t < t_end - 1e-15:
@@ -616,7 +626,7 @@ def flow(y, t0, duration, period, table, par, stats, bins):
             inside = 1 if abs(d) > half else 0
             tau0 = contact_torque(d, v, par[P_K], par[P_C], par[P_LASH])
             continue
-        closed = True
+        closed = exact
         h = par[P_H_CONTACT] if inside == 1 else par[P_H_FLIGHT]
         h = min(h, t_end - t)
         _rk4(t, d, v, h, par, table, period, work, out, inside == 0)

@@ -355,7 +355,12 @@ def shaft_motion(
     )
 
 
-def _parameters(plant: FreeGearPlant, motion: ShaftMotion, eps: float) -> NDArray:
+METHODS = ("closed-form", "runge-kutta")
+
+
+def _parameters(
+    plant: FreeGearPlant, motion: ShaftMotion, eps: float, method: str = "closed-form"
+) -> NDArray:
     cg = plant.mesh_coupling[plant.dof_index]
     cdg = plant.drag_coupling[plant.dof_index]
     par = np.zeros(rk.N_PARAMS)
@@ -375,6 +380,9 @@ def _parameters(plant: FreeGearPlant, motion: ShaftMotion, eps: float) -> NDArra
     par[rk.P_H_FLIGHT] = motion.period / max(256, FLIGHT_STEPS * motion.harmonics)
     par[rk.P_LAMBDA] = flight_decay(plant)
     par[rk.P_H_SAMPLE] = 2 * math.pi / plant.contact_frequency / CONTACT_SAMPLES
+    if method not in METHODS:
+        raise ConfigurationError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
+    par[rk.P_RUNGE_KUTTA] = 1.0 if method == "runge-kutta" else 0.0
     return par
 
 
@@ -500,6 +508,7 @@ def rattle_orbit(
     max_period: int = 4,
     tol: float = 1e-9,
     harmonics: int = 32,
+    method: str = "closed-form",
     label: str = "free gear",
 ) -> RattleOrbit:
     """Return the settled motion of ``plant`` under ``motion`` from the state ``start``.
@@ -524,8 +533,11 @@ def rattle_orbit(
         across it in a tenth of the base period. [-]
     harmonics : int
         Harmonics of the base frequency in the mesh torque returned. [-]
+    method : {"closed-form", "runge-kutta"}
+        The kernel's closed form of the contact law's modes (Runge-Kutta only where the drag is
+        unsaturated), or Runge-Kutta throughout (the second method, for checks). [-]
     """
-    flow = _Flow(plant, motion, _parameters(plant, motion, eps), label)
+    flow = _Flow(plant, motion, _parameters(plant, motion, eps, method), label)
     scale = _scale(plant, motion)
     y = np.array(start, float)
     sections = [y.copy()]
@@ -808,6 +820,7 @@ class _Tracker:
         precision: float = PRECISION,
         max_period: int = 4,
         workers: int | None = None,
+        method: str = "closed-form",
     ):
         if coupling not in COUPLINGS:
             raise ConfigurationError(
@@ -845,6 +858,7 @@ class _Tracker:
             "precision": precision,
             "max_period": max_period,
             "harmonics": hb.harmonics,
+            "method": method,
         }
         self.plants = {p.mesh: p for p in free_gear_plants(hb.dt, meshes)}
         self.coupled = hb.with_free_gears() if coupling == "two-way" and self.plants else None
@@ -974,6 +988,8 @@ def free_gear_rattle(result, meshes=None, *, progress=None, **options) -> FreeGe
     workers : int, optional
         Threads the gears of a point are solved on (default: one per gear, at most the
         machine's cores; 1: in this thread). The result does not depend on it. [-]
+    method : {"closed-form", "runge-kutta"}
+        The kernel's method (see :func:`rattle_orbit`). [-]
     progress : callable, optional
         Called with the number of points done.
     """
