@@ -129,7 +129,8 @@ class HarmonicBalanceSpec(_Strict):
 
     ``free_gear_rattle``: also the free gears' rattle at every point, by shooting on the
     sweep's shaft motion (:func:`torsionkit.nonlinear.hb_free_gears.free_gear_rattle`) with
-    that coupling; ``rattle_periods`` base periods averaged where it is irregular.
+    that coupling; ``rattle_periods`` base periods averaged at most where it is irregular (the
+    average stops once its standard error is 3 % of it).
     """
 
     op: str = Field(min_length=1)
