@@ -160,10 +160,12 @@ class ShaftMotion:
     period : float
         Base period. [s]
     table : ndarray
-        (samples, 6): p̈ [rad/s²], ṗ [rad/s] (the other shaft's part of the mesh coordinate), ṙ
-        [rad/s] (the own shaft's part of the drag's relative speed), p [rad], and the flight's
-        z [rad] (periodic solution of ż + λ·z = ṙ, λ = :func:`flight_decay`) and its integral Z
-        [rad·s]; fluctuations (zero mean).
+        (samples, 12): p̈ [rad/s²], ṗ [rad/s] (the other shaft's part of the mesh coordinate),
+        ṙ [rad/s] (the own shaft's part of the drag's relative speed), p [rad], the flight's z
+        [rad] (a solution of ż + λ·z = ṙ, λ = :func:`flight_decay`) and its integral Z [rad·s],
+        then for the soft and the stiff contact mode (:func:`contact_modes`) P [rad], Ṗ
+        [rad/s] and Q = ∫P [rad·s], a solution of its forced equation; fluctuations (zero mean
+        where periodic). Built by :func:`harmonic_motion` or :func:`sampled_motion`.
     drag_rate : float
         Mean speed of the gear relative to its shaft, ρ₀. [rad/s]
     gear_speed : float
