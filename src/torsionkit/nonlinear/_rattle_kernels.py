@@ -583,7 +583,8 @@ def flow(y, t0, duration, period, table, par, stats, bins):
     Accumulates into ``stats``: impacts (entries into a flank's reach), Σ δ̇² at impact
     [rad²/s²], the largest |δ̇| at impact [rad/s], time in reach [s], steps; and into ``bins``
     (empty: not) the mesh torque's integral over each of ``bins.size`` equal parts of the base
-    period (trapezoidal per step, to the part holding the step's middle) [N·m·s]. Returns 0,
+    period (exact per closed-form piece, spread over the parts it covers; trapezoidal per
+    Runge-Kutta step, to the part holding its middle) [N·m·s]. Returns 0,
     −1 when the state is no longer finite or has left the mesh (|δ| beyond ten lashes plus
     1 rad, or |δ̇| beyond ``BOUND``), −3 when a step is not positive, or −2 when the
     steps collapse (more than four times
