@@ -522,6 +522,17 @@ def test_cli_hb_rattle(tmp_path):
         got = [p["free_gear_rattle_w"][mesh] for p in data["points"]]
         assert got == pytest.approx(api.rattle_index(mesh), rel=1e-12)
         assert [p["free_gear_regime"][mesh] for p in data["points"]] == api.regimes(mesh)
+    for mesh in api.meshes:
+        for point in rattle["meshes"][mesh]["points"]:
+            if point["regime"] == "irregular":
+                assert 20 <= point["periods"] <= 60
+                if point["periods"] < 60:  # stopped by the precision, not at the most
+                    assert point["rattle_error_w"] <= 0.03 * point["rattle_index_w"]
+    bad = run(*args, "--rattle-precision", "1.5")
+    assert bad.returncode == 2
+    assert "--rattle-precision" in bad.stderr
+    assert "1.5" in bad.stderr
+    assert "Traceback" not in bad.stderr
     csv = tmp_path / "points.csv"
     out = run(*args, "-o", str(csv))
     assert out.returncode == 0, out.stderr

@@ -265,6 +265,14 @@ def build_parser() -> argparse.ArgumentParser:
         "where the rattle is irregular, unreliable where it is periodic: docs)",
     )
     p.add_argument(
+        "--rattle-precision",
+        dest="rattle_precision",
+        type=float,
+        default=0.03,
+        help="stop averaging an irregular rattle once the mean's standard error is this fraction "
+        "of it, after at least 20 periods (default 0.03; 0: all 60 periods)",
+    )
+    p.add_argument(
         "--no-stability", dest="stability", action="store_false", help="skip Hill's method"
     )
     p.add_argument("--dofs", help="comma-separated DOFs whose speed to report (default: engine)")
@@ -898,8 +906,16 @@ def _run_hb(args) -> int:
             "--rattle solves the free gears on the sweep with them held on their flanks; "
             "leave out --free-gears"
         )
+    if not 0.0 <= args.rattle_precision < 1.0:
+        raise ConfigurationError(
+            f"--rattle-precision must be at least 0 and below 1 (got {args.rattle_precision})"
+        )
     result = hb.sweep(start * RPM, stop * RPM, points=args.points, stability=args.stability)
-    rattle = result.free_gear_rattle(coupling=args.rattle_coupling) if args.rattle else None
+    rattle = None
+    if args.rattle:
+        rattle = result.free_gear_rattle(
+            coupling=args.rattle_coupling, precision=args.rattle_precision
+        )
     summary = result.to_dict(dofs=dofs, rattle=rattle)
     summary.update({"model": model.name, "op": args.op})
     if verify_at:

@@ -130,7 +130,7 @@ class HarmonicBalanceSpec(_Strict):
     ``free_gear_rattle``: also the free gears' rattle at every point, by shooting on the
     sweep's shaft motion (:func:`torsionkit.nonlinear.hb_free_gears.free_gear_rattle`) with
     that coupling; ``rattle_periods`` base periods averaged at most where it is irregular (the
-    average stops once its standard error is 3 % of it).
+    average stops once its standard error is ``rattle_precision`` of it [-]; 0: all).
     """
 
     op: str = Field(min_length=1)
@@ -139,6 +139,7 @@ class HarmonicBalanceSpec(_Strict):
     stability: bool = True
     free_gear_rattle: Literal["off", "one-way", "two-way"] = "off"
     rattle_periods: int = Field(default=60, ge=5, le=2000)
+    rattle_precision: float = Field(default=0.03, ge=0.0, lt=1.0)
 
 
 class FlaggedHarmonicBalance(_Strict):

@@ -229,6 +229,7 @@ def _hb_job(
     hi,
     rattle: str = "off",
     rattle_periods: int = 60,
+    rattle_precision: float = 0.03,
 ):
     """Worker: one harmonic-balance sweep of one variant (top level: picklable).
 
@@ -244,7 +245,9 @@ def _hb_job(
     wall = time.perf_counter() - t0
     if rattle == "off":
         return result, wall, None
-    free = result.free_gear_rattle(coupling=rattle, sample=rattle_periods)
+    free = result.free_gear_rattle(
+        coupling=rattle, sample=rattle_periods, precision=rattle_precision
+    )
     return result, wall, (free, free.wall_time)
 
 
@@ -609,6 +612,7 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                 hi,
                 h.free_gear_rattle,
                 h.rattle_periods,
+                h.rattle_precision,
             )
             jobs[(r.variant.name, "hb", h.op)] = (_hb_job, args)
         for m in study.maneuver:
