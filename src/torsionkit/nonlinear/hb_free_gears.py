@@ -11,14 +11,16 @@ driven by the periodic motion of the shafts it meshes with and turns on, taken f
 balance (one-way coupling; the tests check it against the simulator, which couples both ways).
 
 Per point and free gear: the state [δ, δ̇] of its mesh coordinate at the start of a base period is
-integrated with the exact piecewise-linear contact law of the simulator (impacts located, not
-smoothed; :mod:`torsionkit.nonlinear._rattle_kernels`) until it settles; a periodic orbit of up to
+carried forward with the exact piecewise-linear contact law of the simulator, each of its modes
+in closed form and every mode switch located (:mod:`torsionkit.nonlinear._rattle_kernels`), until
+it settles; a periodic orbit of up to
 ``max_period`` base periods is then solved by Newton shooting on the Poincaré map, and its Floquet
 multipliers are the eigenvalues of the map's Jacobian (the monodromy matrix, by finite differences
 of the flow). Regimes: ``on flank`` (a periodic orbit without impacts), ``periodic`` (a stable
 periodic rattle orbit: period, impacts per period and rattle index are exact for it), ``irregular``
 (no stable orbit of up to ``max_period`` periods is reached: the rattle is not periodic, and the
-rattle index is the mean over ``sample`` periods with the range of its 5-period block means).
+rattle index is the mean of 5-period blocks, until its standard error is ``precision`` of it or
+over ``sample`` periods, with the blocks' range).
 The rattle index is the simulator's: the mean impact kinetic energy rate Σ ½·J_eq·δ̇² / time [W]
 (:mod:`torsionkit.nonlinear.rattle`).
 """
