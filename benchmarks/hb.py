@@ -157,8 +157,8 @@ def free_gears() -> None:
     wall_td = wall_td / len(speeds) * n
     for coupling, wall in walls.items():
         print(
-            f"free gears ({coupling}): HB + shooting {wall_hb + wall:.1f} s, simulator to the "
-            f"same rattle statistics {wall_td:.0f} s (6 speeds scaled): ratio "
+            f"free gears ({coupling}): HB + shooting {wall_hb + wall:.1f} s, simulator for 1 s "
+            f"+ {MIN_BLOCKS * BLOCK} periods per speed {wall_td:.0f} s (6 speeds scaled): ratio "
             f"{wall_td / (wall_hb + wall):.1f}x"
         )
 
