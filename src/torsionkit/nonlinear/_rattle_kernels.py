@@ -84,17 +84,11 @@ MIN_STEP = 1e-12  # [s] shortest step cut at a crossing (time still advances in 
 
 @njit(cache=True, inline="always")
 def _forcing(table, period, t, out):
-    n = table.shape[0]
-    u = t / period
-    x = (u - math.floor(u)) * n
-    i = int(x)
-    if i >= n:
-        i = n - 1
-    s = x - i
-    j = i + 1 if i + 1 < n else 0
-    out[0] = (1.0 - s) * table[i, 0] + s * table[j, 0]
-    out[1] = (1.0 - s) * table[i, 1] + s * table[j, 1]
-    out[2] = (1.0 - s) * table[i, 2] + s * table[j, 2]
+    """Interpolate the table's p̈, ṗ, ṙ at t into out[0:3] (the Runge-Kutta path)."""
+    i, j, s, _ = _cell(table, period, t)
+    out[0] = _lin(table, i, j, s, T_PDD)
+    out[1] = _lin(table, i, j, s, T_PD)
+    out[2] = _lin(table, i, j, s, T_RD)
 
 
 @njit(cache=True, inline="always")

@@ -16,28 +16,28 @@ from numpy.typing import NDArray
 from torsionkit.toolkit.laws import IsolatorTable
 
 
+def _flat(delta, rate):
+    """Return flat float64 δ and δ̇ (δ̇ broadcast to δ's shape) and three outputs for a law."""
+    d = np.ascontiguousarray(delta, dtype=float).ravel()
+    r = np.ascontiguousarray(np.broadcast_to(rate, np.shape(delta)), dtype=float).ravel()
+    return d, r, (np.empty(d.size), np.empty(d.size), np.empty(d.size))
+
+
+def _shaped(out, delta):
+    """Return the law's (τ, ∂τ/∂δ, ∂τ/∂δ̇) in δ's shape."""
+    shape = np.shape(delta)
+    return tuple(o.reshape(shape) for o in out)
+
+
 def contact(delta: NDArray, rate: NDArray, k: float, c: float, lash: float):
     """MSL ElastoBacklash contact: spring on the penetration, damping capped, push only.
 
     Beyond ±lash/2 the torque is spring + min(spring, damper) on the positive side (spring +
     max on the negative), zero once spring + damper no longer pushes; compiled.
     """
-    d = np.ascontiguousarray(delta, dtype=float)
-    r = np.ascontiguousarray(np.broadcast_to(rate, d.shape), dtype=float)
-    tau = np.empty(d.shape)
-    d_delta = np.empty(d.shape)
-    d_rate = np.empty(d.shape)
-    _contact(
-        d.ravel(),
-        r.ravel(),
-        float(k),
-        float(c),
-        float(lash),
-        tau.reshape(-1),
-        d_delta.reshape(-1),
-        d_rate.reshape(-1),
-    )
-    return tau, d_delta, d_rate
+    d, r, out = _flat(delta, rate)
+    _contact(d, r, float(k), float(c), float(lash), *out)
+    return _shaped(out, delta)
 
 
 @njit(cache=True)
@@ -73,14 +73,10 @@ def isolator(delta: NDArray, rate: NDArray, table: IsolatorTable, eps: float):
     add their stiffness beyond their angles. Compiled (the AFT evaluates it at every sample of
     every Newton iteration).
     """
-    d = np.ascontiguousarray(delta, dtype=float)
-    r = np.ascontiguousarray(np.broadcast_to(rate, d.shape), dtype=float)
-    tau = np.empty(d.shape)
-    k_t = np.empty(d.shape)
-    d_rate = np.empty(d.shape)
+    d, r, out = _flat(delta, rate)
     _isolator(
-        d.ravel(),
-        r.ravel(),
+        d,
+        r,
         np.asarray(table.stiffness, float),
         np.asarray(table.engage_drive, float),
         np.asarray(table.engage_coast, float),
@@ -90,11 +86,9 @@ def isolator(delta: NDArray, rate: NDArray, table: IsolatorTable, eps: float):
         float(table.stop_stiffness),
         float(table.damping),
         float(eps),
-        tau.reshape(-1),
-        k_t.reshape(-1),
-        d_rate.reshape(-1),
+        *out,
     )
-    return tau, k_t, d_rate
+    return _shaped(out, delta)
 
 
 @njit(cache=True)
