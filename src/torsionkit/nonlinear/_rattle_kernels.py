@@ -61,7 +61,8 @@ from torsionkit.nonlinear._sim_kernels import contact_torque
 P_A, P_B, P_KAPPA, P_K, P_C, P_LASH, P_COULOMB, P_VISCOUS, P_EPS, P_RHO0 = range(10)
 P_GROUND, P_W0, P_H_CONTACT, P_H_FLIGHT, P_LAMBDA, P_H_SAMPLE = 10, 11, 12, 13, 14, 15
 P_RUNGE_KUTTA = 16  # 1: Runge-Kutta throughout (the second method, for checks), 0: closed form
-N_PARAMS = 17
+P_W2_SOFT, P_ALPHA_SOFT, P_W2_STIFF, P_ALPHA_STIFF = 17, 18, 19, 20  # the contact modes' ω², α
+N_PARAMS = 21
 T_PDD, T_PD, T_RD, T_P, T_Z, T_ZI = range(6)
 T_SOFT, T_STIFF = 6, 9  # each: P, Ṗ, Q of the contact mode's periodic solution
 N_COLUMNS = 12
@@ -216,10 +217,12 @@ def _mode(d, v, k, c, half):
 
 @njit(cache=True, inline="always")
 def _modes(par):
-    """Return ((ω², α) soft, (ω², α) stiff) of the contact modes (see ``_fill``)."""
-    a, k = par[P_A], par[P_K]
-    lam = par[P_LAMBDA]
-    return (a * k, 0.5 * (a * par[P_C] + lam)), (2.0 * a * k, 0.5 * lam)
+    """Return ((ω², α) soft, (ω², α) stiff) of the contact modes (see ``_fill``).
+
+    Given in the parameter row by the caller, from the same coefficients as the table's
+    periodic solutions P of the modes (:func:`torsionkit.nonlinear.hb_free_gears.contact_modes`).
+    """
+    return (par[P_W2_SOFT], par[P_ALPHA_SOFT]), (par[P_W2_STIFF], par[P_ALPHA_STIFF])
 
 
 @njit(cache=True, inline="always")
@@ -477,9 +480,10 @@ def _deposit(bins, period, a, b, impulse):
 
 
 @njit(cache=True)
-def _exact(t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, cap):
+def _exact(t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, cap, steps):
     """Integrate in closed form, segment by segment, to t_end or until the drag unsaturates.
 
+    ``steps``: e^{M·h} of the soft and the stiff mode over one sample h (flattened, 8).
     Returns (status, t, δ, δ̇): status 0 at t_end, 2 the drag is unsaturated after t (take a
     Runge-Kutta step), −2 the segments collapsed (more than ``cap``).
     """
@@ -491,10 +495,6 @@ def _exact(t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, ca
     if abs(rho) <= sat:
         return 2, t, d, v
     sigma = 1.0 if rho > 0.0 else -1.0
-    (w_soft, a_soft), (w_stiff, a_stiff) = _modes(par)
-    steps = np.empty(8)
-    steps[0], steps[1], steps[2], steps[3] = _propagator(w_soft, a_soft, par[P_H_SAMPLE])
-    steps[4], steps[5], steps[6], steps[7] = _propagator(w_stiff, a_stiff, par[P_H_SAMPLE])
     mode, side = _mode(d, v, k, c, half)
     _anchor(t, d, v, mode, side, sigma, par, table, period, anc)
     _state(t, anc, par, table, period, st)
@@ -596,6 +596,12 @@ def flow(y, t0, duration, period, table, par, stats, bins):
     inside = 1 if abs(d) > half else 0
     nb = bins.size
     tau0 = contact_torque(d, v, par[P_K], par[P_C], par[P_LASH])
+    # The free oscillation over one sample, per contact mode: once per flow (the Runge-Kutta
+    # fallback re-enters the closed form after every step).
+    (w_soft, a_soft), (w_stiff, a_stiff) = _modes(par)
+    steps = np.empty(8)
+    steps[0], steps[1], steps[2], steps[3] = _propagator(w_soft, a_soft, par[P_H_SAMPLE])
+    steps[4], steps[5], steps[6], steps[7] = _propagator(w_stiff, a_stiff, par[P_H_SAMPLE])
     anc = np.empty(N_ANCHOR)
     st = np.empty(7)
     sb = np.empty(7)
@@ -611,7 +617,7 @@ def flow(y, t0, duration, period, table, par, stats, bins):
             return -2
         if closed:
             status, t, d, v = _exact(
-                t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, cap
+                t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, cap, steps
             )
             if status < 0:
                 y[0], y[1] = d, v

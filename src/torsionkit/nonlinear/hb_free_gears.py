@@ -387,6 +387,9 @@ def _parameters(
     if method not in METHODS:
         raise ConfigurationError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
     par[rk.P_RUNGE_KUTTA] = 1.0 if method == "runge-kutta" else 0.0
+    (w_soft, a_soft), (w_stiff, a_stiff) = contact_modes(plant)
+    par[rk.P_W2_SOFT], par[rk.P_ALPHA_SOFT] = w_soft, a_soft
+    par[rk.P_W2_STIFF], par[rk.P_ALPHA_STIFF] = w_stiff, a_stiff
     return par
 
 
