@@ -404,9 +404,12 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
 def test_precision_stops_the_average_and_threads_change_nothing(drive3_on_dyno):
     """The irregular average stops once its standard error is 3 % of it, not before 4 blocks.
 
-    The shortened average is the first blocks of the full one (the same deterministic run), so
-    it differs from it by its own sampling error: held to 3 of its standard errors. On one
-    thread or several, the numbers are the same to the last bit.
+    The shortened average is the first k blocks of the full one's n (the same deterministic
+    run), so it differs from it by sampling error alone, of variance σ²·(1/k − 1/n) with σ the
+    blocks' spread: held to 3 of those standard deviations, σ estimated from the full run's n =
+    20 blocks (the short run's own estimate, from as few as 4 blocks, has 3 degrees of freedom:
+    its t-ratio exceeds 3 one time in 17 by chance alone). On one thread or several, the
+    numbers are the same to the last bit.
     """
     _, hb_result = drive3_on_dyno
     full = hb_result.free_gear_rattle(sample=100, precision=0.0)
@@ -417,7 +420,9 @@ def test_precision_stops_the_average_and_threads_change_nothing(drive3_on_dyno):
         assert f.periods == 100
         assert fg.MIN_BLOCKS * fg.BLOCK <= s.periods < 100
         assert s.rattle_error <= 0.03 * s.rattle_index
-        assert abs(s.rattle_index - f.rattle_index) < 3 * s.rattle_error, mesh
+        # f.rattle_error = σ/√n, so σ·√(1/k − 1/n) = f.rattle_error·√(n/k − 1), n/k = 100/periods
+        spread = f.rattle_error * math.sqrt(100 / s.periods - 1)
+        assert abs(s.rattle_index - f.rattle_index) < 3 * spread, mesh
         assert (a.rattle_index, a.periods, a.impacts_per_period) == (
             s.rattle_index,
             s.periods,

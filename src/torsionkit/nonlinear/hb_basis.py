@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 
@@ -61,26 +62,11 @@ class FourierBasis:
         sin-sin Re(G_{k−j} − G_{k+j}); exactly the sampled product's projection.
         """
         h = self.harmonics
-        spec = np.fft.fft(np.asarray(g, float), axis=-1) / self.samples
-        full = spec[..., np.arange(-2 * h, 2 * h + 1) % self.samples]  # aliased, as sampled
-        k = np.arange(1, h + 1)
-        diff = full[..., (k[:, None] - k[None, :]) + 2 * h]
-        summ = full[..., (k[:, None] + k[None, :]) + 2 * h]
-        s_ = diff + summ
-        d_ = diff - summ
-        out = np.empty((*full.shape[:-1], self.size, self.size))
-        g0 = full[..., 2 * h]
-        gk = full[..., 2 * h + 1 : 3 * h + 1]
-        out[..., 0, 0] = g0.real
-        out[..., 1::2, 0] = 2 * gk.real
-        out[..., 2::2, 0] = -2 * gk.imag
-        out[..., 0, 1::2] = gk.real
-        out[..., 0, 2::2] = -gk.imag
-        out[..., 1::2, 1::2] = s_.real
-        out[..., 2::2, 1::2] = -s_.imag
-        out[..., 1::2, 2::2] = d_.imag
-        out[..., 2::2, 2::2] = d_.real
-        return out
+        g = np.asarray(g, float)
+        spec = np.fft.rfft(g.reshape(-1, g.shape[-1]), axis=-1) / self.samples
+        out = np.empty((spec.shape[0], self.size, self.size))
+        _convolution(spec, h, self.samples, out)
+        return out.reshape(*g.shape[:-1], self.size, self.size)
 
     @cached_property
     def tau(self) -> NDArray:
@@ -181,8 +167,12 @@ def aft(basis: FourierBasis, law, u: NDArray, omega: float, jacobian: bool = Tru
     forces = basis.from_time(f)
     if not jacobian:
         return forces, None, None, (x, v, f)
-    jac_x = basis.multiplication(dfdx)
-    jac_v = basis.multiplication(dfdv) if np.any(dfdv) else np.zeros_like(jac_x)
+    if np.any(dfdv):
+        both = basis.multiplication(np.concatenate([dfdx, dfdv]))
+        jac_x, jac_v = both[:m], both[m:]
+    else:
+        jac_x = basis.multiplication(dfdx)
+        jac_v = np.zeros_like(jac_x)
     return forces, jac_x, jac_v, (x, v, f)
 
 
@@ -212,3 +202,36 @@ def extrema(basis: FourierBasis, coefficients: NDArray) -> tuple[float, float]:
         value = c[0] + np.sum(a * np.cos(k * t) + b * np.sin(k * t))
         out.append(float(value))
     return min(out[0], float(x.min())), max(out[1], float(x.max()))
+
+
+@njit(cache=True)
+def _spectrum(spec, n, samples):
+    """G_n of a real signal from its half spectrum ``spec`` (aliased, as sampled)."""
+    n %= samples
+    if n <= samples // 2:
+        return spec[n]
+    return np.conj(spec[samples - n])
+
+
+@njit(cache=True)
+def _convolution(spec, h, samples, out):
+    """Fill ``out`` (k, 2H+1, 2H+1) with the real-basis convolution matrices of ``spec``."""
+    for q in range(spec.shape[0]):
+        s = spec[q]
+        g0 = _spectrum(s, 0, samples)
+        out[q, 0, 0] = g0.real
+        for k in range(1, h + 1):
+            gk = _spectrum(s, k, samples)
+            out[q, 2 * k - 1, 0] = 2 * gk.real
+            out[q, 2 * k, 0] = -2 * gk.imag
+            out[q, 0, 2 * k - 1] = gk.real
+            out[q, 0, 2 * k] = -gk.imag
+            for j in range(1, h + 1):
+                diff = _spectrum(s, k - j, samples)
+                summ = _spectrum(s, k + j, samples)
+                a = diff + summ
+                b = diff - summ
+                out[q, 2 * k - 1, 2 * j - 1] = a.real
+                out[q, 2 * k, 2 * j - 1] = -a.imag
+                out[q, 2 * k - 1, 2 * j] = b.imag
+                out[q, 2 * k, 2 * j] = b.real

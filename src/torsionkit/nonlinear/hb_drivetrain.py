@@ -176,6 +176,7 @@ class DrivetrainHB:
         self.basis0 = basis(self.harmonics, samples)
         self.elements = self._nonlinear_elements()
         self.names = tuple(e.name for e in self.elements)
+        self.packed = hb_laws.PackedLaws.of([e.law for e in self.elements], self.eps)
         self._excitation_cache: dict[int, NDArray] = {}
         self._nodes: dict[int, dict] = {}
         self._structure = functools.lru_cache(maxsize=8)(self._build)
@@ -415,21 +416,16 @@ class DrivetrainHB:
             coef[1::2], coef[2::2] = np.real(t), -np.imag(t)
             given[self.names.index(name)] = coef
 
+        active = np.array([i not in given for i in range(len(self.elements))])
+        op = np.column_stack([s.delta_op, s.rate_op, s.tau_op, s.k_t, s.c_t])
+
         def law(x, v):
-            f = np.empty_like(x)
-            dfx = np.empty_like(x)
-            dfv = np.empty_like(x)
-            for i in range(x.shape[0]):
-                if i in given:
-                    tau = basis(self.harmonics, x.shape[1]).to_time(given[i])
-                    f[i] = tau - s.k_t[i] * x[i] - s.c_t[i] * v[i]
-                    dfx[i] = -s.k_t[i]
-                    dfv[i] = -s.c_t[i]
-                    continue
-                tau, dx, dv = self._law(i, s.delta_op[i] + x[i], s.rate_op[i] + v[i])
-                f[i] = tau - s.tau_op[i] - s.k_t[i] * x[i] - s.c_t[i] * v[i]
-                dfx[i] = dx - s.k_t[i]
-                dfv[i] = dv - s.c_t[i]
+            f, dfx, dfv = self.packed.residual(x, v, op, active)
+            for i, coef in given.items():
+                tau = basis(self.harmonics, x.shape[1]).to_time(coef)
+                f[i] = tau - s.k_t[i] * x[i] - s.c_t[i] * v[i]
+                dfx[i] = -s.k_t[i]
+                dfv[i] = -s.c_t[i]
             return f, dfx, dfv
 
         return law

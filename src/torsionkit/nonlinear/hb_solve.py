@@ -10,13 +10,28 @@ base frequency and the forcing are functions).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 
 from torsionkit.errors import NumericalError, TorsionkitError
 from torsionkit.nonlinear.hb_basis import FourierBasis, aft
+
+# The corrector holds p fixed where the unit tangent's p component (scaled) is at least this
+# (the branch within 60° of the p axis), else it corrects on the arclength hyperplane.
+STEEP = 0.5
+# A chord iteration that reduces the residual by less than this factor is followed by a Newton
+# step (the Jacobian renewed at the iterate).
+CHORD_CONTRACTION = 0.25
+# Corrections in at most this many iterations grow the next step; more than HARD_CORRECTION
+# reject the step (it may have jumped to another branch).
+EASY_CORRECTION = 5
+HARD_CORRECTION = 10
+# Points after a stall that doubled the samples before they may be halved again.
+HOLD_SAMPLES = 10
 
 
 @dataclass
@@ -292,9 +307,12 @@ def continuation(
     """Pseudo-arclength continuation from (y0, p0) towards p_end; passes turning points.
 
     The first point is solved by Newton at p0. Each step predicts along the tangent of
-    [dR/dy, dR/dp] (unit length in the scaled variables (y, p/p_scale)) and corrects on the
-    hyperplane orthogonal to it; the step grows after easy corrections and is halved after hard
-    or failed ones. A failed corrector is recorded and the step is retried smaller; below
+    [dR/dy, dR/dp] (unit length in the scaled variables (y, p/p_scale)) and corrects, where the
+    branch runs within 60° of the p axis at the predicted p, else on the hyperplane orthogonal to
+    the tangent (near turning points). The corrector is a chord method on the Jacobian of the
+    last point, renewed at the iterate whenever an iteration reduces the residual by less than
+    :data:`CHORD_CONTRACTION`. The step grows after easy corrections and is halved after hard or
+    failed ones. A failed corrector is recorded and the step is retried smaller; below
     ``min_step`` the continuation stops with that failure recorded.
 
     Parameters
@@ -313,6 +331,7 @@ def continuation(
         Most AFT samples per period (doubled on stalls and by the AFT check).
     """
     direction = 1.0 if p_end >= p0 else -1.0
+    floor = basis.samples  # the samples the branch may come back down to
     first, basis = solve(problem, basis, y0, p0, tol, aft_tol)
     y = first.y.ravel()
     scale_y = y_scale or max(float(np.linalg.norm(y)), 1e-12)
@@ -321,35 +340,25 @@ def continuation(
     max_step = max_step or step * 5
     branch = Branch([first], basis)
     _finish(problem, branch.basis, first, stability, callback)
-
-    def scaled_tangent(yv, pv, previous, linear=None):
-        # ``linear``: (J, dR/dp) at (yv, pv) when the corrector has just formed them
-        _, jac, drdp = (None, *linear) if linear else problem.residual(branch.basis, yv, pv)
-        # Null vector of [J, dR/dp] in scaled variables z = (y/scale_y, p/p_scale).
-        a = np.hstack([jac * scale_y, (drdp * p_scale)[:, None]])
-        rhs = np.zeros(a.shape[0] + 1)
-        rhs[-1] = 1.0
-        guess = previous if previous is not None else np.r_[np.zeros(a.shape[1] - 1), direction]
-        full = np.vstack([a, guess])
-        try:
-            t = np.linalg.solve(full, rhs)
-        except np.linalg.LinAlgError:
-            t = np.linalg.lstsq(full, rhs, rcond=None)[0]
-        t /= np.linalg.norm(t)
-        if previous is not None and t @ previous < 0:
-            t = -t
-        return t
-
-    tangent = scaled_tangent(y, p0, None)
+    scales = (scale_y, p_scale)
+    frame = _Frame.at(problem, branch.basis, y, p0, scales, None, direction)
     p = p0
     h = step
+    bend = None
+    hold = 0  # points to go before it may (after a stall that doubled them)
     while len(branch.solutions) < max_points:
         if (p - p_end) * direction >= 0:
             break
         z0 = np.r_[y / scale_y, p / p_scale]
-        zp = z0 + h * tangent
-        ok, z, it, why = _corrector(problem, branch.basis, zp, tangent, scale_y, p_scale, tol)
-        linear = _corrector.last if ok else None
+        run = h
+        if frame.fixed and (p + h * frame.tangent[-1] * p_scale - p_end) * direction > 0:
+            run = (p_end - p) / p_scale / frame.tangent[-1]  # the last step ends at p_end
+        zp = z0 + run * frame.tangent
+        if bend is not None:
+            zp += 0.5 * run * run * bend  # second order: the curvature from the last two tangents
+        if run < h:
+            zp[-1] = p_end / p_scale
+        ok, z, it, why = _correct(problem, branch.basis, zp, frame, scales, tol)
         if not ok and why.startswith("stalled") and branch.basis.samples < max_samples:
             # Newton stalls at a small residual when the samples resolve a kink or a sharp
             # friction transition too coarsely: retry the step with twice the samples.
@@ -358,6 +367,9 @@ def continuation(
                 f"{2 * branch.basis.samples} samples"
             )
             branch.basis = branch.basis.doubled()
+            bend = None
+            hold = HOLD_SAMPLES
+            frame = _Frame.at(problem, branch.basis, y, p, scales, frame.tangent, direction)
             continue
         if not ok:
             branch.failures.append(f"p = {zp[-1] * p_scale:.6g}, step {h:.2e}: {why}")
@@ -366,22 +378,32 @@ def continuation(
                 branch.failures.append(f"stopped: step below {min_step:.1e} at p = {p:.6g}")
                 break
             continue
-        y_new, p_new = z[:-1] * scale_y, z[-1] * p_scale
-        new_tangent = scaled_tangent(y_new, p_new, tangent, linear)
+        y_new, p_new = z[:-1] * scale_y, (p_end if run < h else z[-1] * p_scale)
+        new = _Frame.at(problem, branch.basis, y_new, p_new, scales, frame.tangent, direction)
         # Reject steps that cut a corner: a hard correction, a corrected point far from the
         # prediction or a tangent turned by more than 20° (the branch may have been switched).
         far = np.linalg.norm(z - zp) > 0.5 * h
-        turned = float(new_tangent @ tangent) < math.cos(math.radians(20.0))
-        if (it > 8 or far or turned) and h > min_step:
+        turned = float(new.tangent @ frame.tangent) < math.cos(math.radians(20.0))
+        if (it > HARD_CORRECTION or far or turned) and h > min_step:
             h *= 0.5
             continue
         basis_now = branch.basis
-        while not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
-            basis_now = basis_now.doubled()
-            y_new, _, _ = newton(problem, basis_now, y_new, p_new, tol)
+        if not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
+            while not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
+                basis_now = basis_now.doubled()
+                y_new, _, _ = newton(problem, basis_now, y_new, p_new, tol)
+            new = _Frame.at(problem, basis_now, y_new, p_new, scales, frame.tangent, direction)
         branch.basis = basis_now
-        if new_tangent[-1] * tangent[-1] < 0:  # dp/ds changed sign: a turning point
-            fold = _interpolate_fold(p, p_new, tangent[-1], new_tangent[-1])
+        hold -= 1
+        if basis_now.samples > floor and hold <= 0:
+            # Fewer samples where the branch no longer needs them: the next point at half the
+            # samples when they too reproduce this one's residual within half the criterion.
+            half = FourierBasis(basis_now.harmonics, basis_now.samples // 2)
+            r_half = problem.residual(half, y_new, p_new, jacobian=False)
+            if np.linalg.norm(r_half) <= 0.5 * aft_tol * _force_scale(problem, half, p_new):
+                branch.basis = half
+        if new.tangent[-1] * frame.tangent[-1] < 0:  # dp/ds changed sign: a turning point
+            fold = _interpolate_fold(p, p_new, frame.tangent[-1], new.tangent[-1])
             # Near a sharp turn dp/ds hovers about zero and may flip back and forth; two flips
             # at the same parameter (1e-4 relative) cancel, an odd number is one turning point.
             if branch.folds and abs(fold - branch.folds[-1]) <= 1e-4 * max(abs(fold), 1e-12):
@@ -389,17 +411,18 @@ def continuation(
             else:
                 branch.folds.append(fold)
         w, _ = problem.omega(p_new)
-        res = float(
-            np.linalg.norm(problem.residual(basis_now, y_new, p_new, jacobian=False))
-            / _force_scale(problem, basis_now, p_new)
-        )
+        res = new.residual / _force_scale(problem, basis_now, p_new)
         sol = Solution(
             p_new, w, y_new.reshape(problem.m, basis_now.size), res, it, basis_now.samples
         )
         _finish(problem, basis_now, sol, stability, callback)
         branch.solutions.append(sol)
-        y, p, tangent = y_new, p_new, new_tangent
-        h = min(h * 1.5, max_step) if it <= 4 else h
+        arc = float(np.linalg.norm(z - z0))
+        bend = (new.tangent - frame.tangent) / arc if arc > 0 else None
+        y, p, frame = y_new, p_new, new
+        if run < h:
+            break  # the step that ended at p_end
+        h = min(h * 1.5, max_step) if it <= EASY_CORRECTION else h
     return branch
 
 
@@ -415,40 +438,115 @@ def _interpolate_fold(p0, p1, t0, t1) -> float:
     return float(p0 + s * (p1 - p0))
 
 
-def _corrector(problem, basis, zp, tangent, scale_y, p_scale, tol, max_iter=15):
-    """Newton on [R(z); tangent·(z − zp)] = 0 in scaled variables.
+@dataclass
+class _Frame:
+    """The linearization at an accepted point: its unit tangent and the corrector's matrix.
 
-    On convergence ``_corrector.last`` holds (J, dR/dp) at the solution, for the next tangent.
+    ``fixed``: the corrector holds p at its prediction and ``lu`` factors J = dR/dy; else ``lu``
+    factors the bordered matrix [[J·s_y, dR/dp·s_p], [tangent]] of the scaled variables.
     """
+
+    tangent: NDArray
+    fixed: bool
+    lu: tuple
+    residual: float  # ‖R‖ at the point
+
+    @classmethod
+    def at(cls, problem, basis, y, p, scales, previous, direction) -> _Frame:
+        """Linearize at (y, p): the tangent oriented along ``previous`` (or ``direction``)."""
+        scale_y, p_scale = scales
+        r, jac, drdp = problem.residual(basis, y, p)
+        tangent, lu = None, None
+        if previous is None or abs(previous[-1]) >= STEEP:
+            # Along p: t ∝ [−J⁻¹·dR/dp·s_p/s_y, 1], from the factors the corrector uses.
+            lu = _factor(jac)
+            if lu is not None:
+                w = scipy.linalg.lu_solve(lu, drdp, check_finite=False) * (p_scale / scale_y)
+                if np.all(np.isfinite(w)):
+                    tangent = np.r_[-w, 1.0]
+        if tangent is None:
+            # Null vector of [J, dR/dp] in scaled variables with the previous tangent's row.
+            a = np.hstack([jac * scale_y, (drdp * p_scale)[:, None]])
+            guess = previous if previous is not None else np.r_[np.zeros(a.shape[0]), direction]
+            rhs = np.zeros(a.shape[0] + 1)
+            rhs[-1] = 1.0
+            full = np.vstack([a, guess])
+            try:
+                tangent = np.linalg.solve(full, rhs)
+            except np.linalg.LinAlgError:
+                tangent = np.linalg.lstsq(full, rhs, rcond=None)[0]
+        tangent /= np.linalg.norm(tangent)
+        reference = previous if previous is not None else np.r_[np.zeros(len(y)), direction]
+        if tangent @ reference < 0:
+            tangent = -tangent
+        fixed = abs(tangent[-1]) >= STEEP and lu is not None
+        if not fixed:
+            bordered = np.vstack([np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), tangent])
+            lu = _factor(bordered)
+        return cls(tangent, fixed, lu, float(np.linalg.norm(r)))
+
+
+def _factor(matrix: NDArray):
+    """Return the LU factors of ``matrix``, or None where it is singular."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", scipy.linalg.LinAlgWarning)
+        try:
+            lu = scipy.linalg.lu_factor(matrix, check_finite=False)
+        except (scipy.linalg.LinAlgWarning, ValueError, np.linalg.LinAlgError):
+            return None
+    return lu if np.all(np.isfinite(lu[0])) and np.all(np.diag(lu[0]) != 0) else None
+
+
+def _correct(problem, basis, zp, frame: _Frame, scales, tol, max_iter=15):
+    """Correct the prediction ``zp`` (scaled) onto the branch.
+
+    On the frame's constraint (p fixed, or the hyperplane through ``zp`` orthogonal to the
+    tangent), by chord iterations on the frame's factors, renewed at the iterate (a Newton step)
+    whenever an iteration reduces the residual by less than :data:`CHORD_CONTRACTION`.
+
+    Returns (converged, z, iterations, why not).
+    """
+    scale_y, p_scale = scales
     z = zp.copy()
+    lu, fixed = frame.lu, frame.fixed
+    if lu is None:
+        return False, z, 0, "singular Jacobian at the last point"
     force = _force_scale(problem, basis, zp[-1] * p_scale)
-    for it in range(1, max_iter + 1):
+    previous = math.inf
+    rel = math.inf
+    for it in range(max_iter + 1):
         y, p = z[:-1] * scale_y, z[-1] * p_scale
         try:
-            r, jac, drdp = problem.residual(basis, y, p)
+            r = problem.residual(basis, y, p, jacobian=False)
         except TorsionkitError as exc:  # the parameter left the model's domain
             return False, z, it, f"the corrector left the domain: {exc}"
-        g = tangent @ (z - zp)
-        if np.linalg.norm(r) <= tol * force and abs(g) < 1e-10:
-            _corrector.last = (jac, drdp)
-            return True, z, it - 1, ""
-        a = np.vstack([np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), tangent])
-        try:
-            dz = np.linalg.solve(a, -np.r_[r, g])
-        except np.linalg.LinAlgError:
-            return False, z, it, "singular augmented Jacobian"
-        z = z + dz
+        norm = float(np.linalg.norm(r))
+        g = 0.0 if fixed else float(frame.tangent @ (z - zp))
+        rel = norm / force
+        if norm <= tol * force and abs(g) < 1e-10:
+            return True, z, it, ""
+        if it == max_iter:
+            break
+        if norm > CHORD_CONTRACTION * previous:
+            # Slow contraction: a Newton step, on the Jacobian at this iterate.
+            r, jac, drdp = problem.residual(basis, y, p)
+            if fixed:
+                lu = _factor(jac)
+            else:
+                lu = _factor(
+                    np.vstack(
+                        [np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), frame.tangent]
+                    )
+                )
+            if lu is None:
+                return False, z, it, "singular " + ("Jacobian" if fixed else "augmented Jacobian")
+        previous = norm
+        if fixed:
+            z[:-1] -= scipy.linalg.lu_solve(lu, r, check_finite=False) / scale_y
+        else:
+            z -= scipy.linalg.lu_solve(lu, np.r_[r, g], check_finite=False)
         if not np.all(np.isfinite(z)):
             return False, z, it, "the corrector diverged (non-finite state)"
-    _corrector.last = None
-    y, p = z[:-1] * scale_y, z[-1] * p_scale
-    try:
-        r = problem.residual(basis, y, p, jacobian=False)
-    except TorsionkitError as exc:
-        return False, z, max_iter, f"the corrector left the domain: {exc}"
-    if np.linalg.norm(r) <= tol * force * 10:
-        return True, z, max_iter, ""
-    rel = np.linalg.norm(r) / force
     kind = "stalled" if rel < 1e-3 else "corrector did not converge"
     return False, z, max_iter, f"{kind} in {max_iter} iterations (relative residual {rel:.1e})"
 
