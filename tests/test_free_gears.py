@@ -430,6 +430,36 @@ def test_precision_stops_the_average_and_threads_change_nothing(drive3_on_dyno):
         )
 
 
+def test_gear_sweeps_on_threads_are_the_point_by_point_ones():
+    """One-way, each gear's whole sweep runs as one task on its thread: the same orbits.
+
+    drive-3 over 1990-2030 rpm (irregular rattle, each point started from the last): on one
+    thread point by point, and on threads gear by gear, every orbit's index, periods, impacts
+    and final state to the last bit; the progress counts every point once, in order.
+    """
+    from torsionkit.linear import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.toolkit.modelfile import read_model
+
+    hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
+    sweep = hb.sweep(1990 * RPM, 2030 * RPM, points=4, stability=False)
+    assert len(sweep.speeds) >= 4
+    serial = sweep.free_gear_rattle(sample=30, workers=1)
+    ticks = []
+    threaded = sweep.free_gear_rattle(sample=30, progress=ticks.append)
+    assert ticks == list(range(1, len(sweep.speeds) + 1))
+    assert "irregular" in {o.regime for m in serial.meshes for o in serial.orbits[m]}
+    for mesh in serial.meshes:
+        for a, b in zip(serial.orbits[mesh], threaded.orbits[mesh], strict=True):
+            assert (a.rattle_index, a.periods, a.impacts_per_period) == (
+                b.rattle_index,
+                b.periods,
+                b.impacts_per_period,
+            )
+            np.testing.assert_array_equal(a.state, b.state)
+            np.testing.assert_array_equal(a.torque, b.torque)
+
+
 def test_closed_form_against_runge_kutta(drive3_on_dyno):
     """The kernel's closed form against its second method, Runge-Kutta throughout.
 

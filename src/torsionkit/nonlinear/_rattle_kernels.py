@@ -62,7 +62,11 @@ P_A, P_B, P_KAPPA, P_K, P_C, P_LASH, P_COULOMB, P_VISCOUS, P_EPS, P_RHO0 = range
 P_GROUND, P_W0, P_H_CONTACT, P_H_FLIGHT, P_LAMBDA, P_H_SAMPLE = 10, 11, 12, 13, 14, 15
 P_RUNGE_KUTTA = 16  # 1: Runge-Kutta throughout (the second method, for checks), 0: closed form
 P_W2_SOFT, P_ALPHA_SOFT, P_W2_STIFF, P_ALPHA_STIFF = 17, 18, 19, 20  # the contact modes' ω², α
-N_PARAMS = 21
+# Bounds of the shaft motion over the table, |ṗ| [rad/s], |ṙ| [rad/s], |r̈| [rad/s²], and the
+# longest flight sample in units of P_H_FLIGHT (0: every flight sample P_H_FLIGHT); see
+# :func:`_flight_step`.
+P_PD_MAX, P_RD_MAX, P_RDD_MAX, P_LONG = 21, 22, 23, 24
+N_PARAMS = 25
 T_PDD, T_PD, T_RD, T_P, T_Z, T_ZI = range(6)
 T_SOFT, T_STIFF = 6, 9  # each: P, Ṗ, Q of the contact mode's periodic solution
 N_COLUMNS = 12
@@ -310,6 +314,7 @@ def _fill(t, anc, par, table, period, out, xh, vh):
         )
         out[1] = pd + u
         out[2] = par[P_RHO0] + par[P_KAPPA] * u + rd
+        out[3] = u  # (flight: u = δ̇ − ṗ in the free part's slot, for _flight_step)
         out[6] = pdd - lam * u - anc[A_C0] - anc[A_BETA] * rd
         return
     base = int(anc[A_BASE])
@@ -479,6 +484,35 @@ def _deposit(bins, period, a, b, impulse):
         rest -= take
 
 
+@njit(cache=True, inline="always")
+def _flight_step(st, anc, par, half, sat):
+    """Return the next flight sample: P_H_FLIGHT, longer where no switch can fall within it.
+
+    In flight u = δ̇ − ṗ obeys u̇ = −λ·u − c₀ − β·ṙ, so over Δ, |u| ≤ |u₀| + (|c₀| + β·R)·Δ
+    and |δ − δ₀| ≤ (V + |u₀|)·Δ + ½·(|c₀| + β·R)·Δ² (V, R, R' the bounds of |ṗ|, |ṙ|, |r̈|):
+    no flank is reached while that stays below lash/2 − |δ₀|; and |ρ − ρ₀| ≤ κ·(λ·U + |c₀| +
+    β·R)·Δ + R'·Δ, U the bound of |u|: the drag stays saturated while |ρ₀| minus that exceeds
+    20·ε. The sample is the shorter of the two (nine tenths of the first), at most P_LONG
+    flight samples and at least one.
+    """
+    h = par[P_H_FLIGHT]
+    longest = par[P_LONG] * h
+    if longest <= h:
+        return h
+    c0 = abs(anc[A_C0])
+    drive = c0 + abs(anc[A_BETA]) * par[P_RD_MAX]
+    u0 = abs(st[3])
+    room = half - abs(st[0])
+    b = par[P_PD_MAX] + u0
+    reach = 2.0 * room / (b + math.sqrt(b * b + 2.0 * drive * room))
+    rate = abs(par[P_KAPPA]) * (par[P_LAMBDA] * (u0 + drive * longest) + drive) + par[P_RDD_MAX]
+    margin = abs(st[2]) - sat
+    step = min(0.9 * reach, longest)
+    if rate > 0.0:
+        step = min(step, margin / rate)
+    return max(step, h)
+
+
 @njit(cache=True)
 def _exact(t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, cap, steps):
     """Integrate in closed form, segment by segment, to t_end or until the drag unsaturates.
@@ -505,7 +539,7 @@ def _exact(t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, ca
         count += 1
         if count > cap:
             return -2, t, st[0], st[1]
-        h = par[P_H_FLIGHT] if mode == FLIGHT else par[P_H_SAMPLE]
+        h = _flight_step(st, anc, par, half, sat) if mode == FLIGHT else par[P_H_SAMPLE]
         b = t + h
         if b >= t_end:
             b = t_end

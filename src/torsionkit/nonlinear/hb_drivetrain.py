@@ -248,8 +248,12 @@ class DrivetrainHB:
                     extra = 1e-3 * e.law.stiffness  # auxiliary: removed again in the law
                     stiffness += extra * np.outer(g[i], g[i])
                     k_t[i] = extra
+            cylinders = len(self.dt.engine_dofs)
             self._nodes[node] = {
                 "lin": lin,
+                "inputs": np.column_stack(
+                    [lin.input_vector(f"engine.cyl{j + 1}") for j in range(cylinders)]
+                ),
                 "g": g,
                 "stiffness": stiffness,
                 "damping": lin.damping,
@@ -322,9 +326,7 @@ class DrivetrainHB:
         w, dw = self.base_omega(speed)
         h = self.harmonics
         cyl, dcyl = self._cylinder_forces(speed)
-        inputs = np.column_stack(
-            [lin.input_vector(f"engine.cyl{j + 1}") for j in range(cyl.shape[1])]
-        )
+        inputs = a["inputs"] if frac < 0.5 else b["inputs"]
         force = np.zeros((h + 1, n), complex)
         dforce = np.zeros((h + 1, n), complex)
         for o, order in enumerate(self.orders):

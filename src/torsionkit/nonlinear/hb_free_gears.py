@@ -31,6 +31,7 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from threading import Lock
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +45,7 @@ REGIMES = ("on flank", "periodic", "irregular")
 CONTACT_STEPS = 32  # RK4 steps per period of the contact mode while in a flank's reach
 CONTACT_SAMPLES = 16  # closed-form samples per contact-mode period, to detect its switches
 FLIGHT_STEPS = 8  # RK4 steps per period of the highest harmonic in flight (at least 256)
+LONG_FLIGHT = 16  # longest flight sample, in FLIGHT_STEPS samples (where no switch can fall)
 TABLE_SAMPLES = 4096  # forcing table samples per base period (at least 64 per harmonic)
 BLOCK = 5  # base periods per block of the irregular regime's range
 MIN_BLOCKS = 4  # blocks averaged at least before the precision may stop it
@@ -243,23 +245,20 @@ def harmonic_motion(
     if samples < 64 * h:
         raise ConfigurationError(f"{samples} table samples are too few for {h} harmonics")
     jw = 1j * omega * np.arange(1, h + 1)
-
-    def series(coef):
-        spec = np.zeros(samples // 2 + 1, complex)
-        spec[1 : h + 1] = coef
-        return np.fft.irfft(spec, samples) * samples / 2.0
-
     lam = flight_decay(plant)
     z = jw * r / (lam + jw)
     force = jw * jw * p + lam * jw * p - _drag_beta(plant) * jw * r
-    columns = [series(jw * jw * p), series(jw * p), series(jw * r), series(p), series(z)]
-    columns.append(series(z / jw))
+    columns = [jw * jw * p, jw * p, jw * r, p, z, z / jw]
     for w2, alpha in contact_modes(plant):
         pp = force / (w2 + jw * jw + 2.0 * alpha * jw)
-        columns += [series(pp), series(jw * pp), series(pp / jw)]
+        columns += [pp, jw * pp, pp / jw]
+    # All columns' series x(t) = Re Σ X_j·e^{ijωt} at once: one inverse FFT of the table.
+    spec = np.zeros((len(columns), samples // 2 + 1), complex)
+    spec[:, 1 : h + 1] = columns
+    table = np.fft.irfft(spec, samples, axis=-1) * (samples / 2.0)
     return ShaftMotion(
         period=2 * math.pi / omega,
-        table=np.ascontiguousarray(np.column_stack(columns)),
+        table=np.ascontiguousarray(table.T),
         drag_rate=float(drag_rate),
         gear_speed=float(gear_speed),
         harmonics=h,
@@ -390,6 +389,16 @@ def _parameters(
     (w_soft, a_soft), (w_stiff, a_stiff) = contact_modes(plant)
     par[rk.P_W2_SOFT], par[rk.P_ALPHA_SOFT] = w_soft, a_soft
     par[rk.P_W2_STIFF], par[rk.P_ALPHA_STIFF] = w_stiff, a_stiff
+    # Bounds of the table's shaft motion for the flight's longer samples: |ṗ| and |ṙ| over the
+    # samples with a tenth for the interpolation between them, |r̈| the largest slope of ṙ's
+    # linear interpolation (exact).
+    table = motion.table
+    cell = motion.period / table.shape[0]
+    rd = table[:, rk.T_RD]
+    par[rk.P_PD_MAX] = 1.1 * float(np.max(np.abs(table[:, rk.T_PD])))
+    par[rk.P_RD_MAX] = 1.1 * float(np.max(np.abs(rd)))
+    par[rk.P_RDD_MAX] = float(np.max(np.abs(np.diff(rd, append=rd[0])))) / cell
+    par[rk.P_LONG] = LONG_FLIGHT
     return par
 
 
@@ -779,6 +788,15 @@ class FreeGearRattle:
 COUPLINGS = ("one-way", "two-way")
 
 
+def _flank_state(hb, plant: FreeGearPlant, mesh: str, speed: float, states: dict) -> None:
+    """Start ``mesh`` on its flank (held by its operating drag torque) unless it has a state."""
+    if mesh not in states:
+        tau = hb.free_gear_torque(mesh, speed)
+        states[mesh] = np.array(
+            [math.copysign(0.5 * plant.law.lash, tau) + tau / plant.law.stiffness, 0.0]
+        )
+
+
 def _drive(hb, plants, sol, theta, speeds, states, settle, label, options, pool) -> dict:
     """Orbits of every free gear under the shaft motion ``theta``; ``states`` updated.
 
@@ -786,11 +804,7 @@ def _drive(hb, plants, sol, theta, speeds, states, settle, label, options, pool)
     thread pool; the compiled flow releases the GIL) they are solved at once.
     """
     for m, p in plants.items():
-        if m not in states:  # on its flank, held there by its operating (drag) torque
-            tau = hb.free_gear_torque(m, float(sol.p))
-            states[m] = np.array(
-                [math.copysign(0.5 * p.law.lash, tau) + tau / p.law.stiffness, 0.0]
-            )
+        _flank_state(hb, p, m, float(sol.p), states)
 
     def one(m):
         p = plants[m]
@@ -872,6 +886,7 @@ class _Tracker:
         self.orbits = {m: [] for m in self.plants}
         self.states: dict[str, NDArray] = {}
         self.changes, self.shafts, self.omegas, self.speeds = [], [], [], []
+        self.workers = workers
         n = (os.cpu_count() or 1) if workers is None else workers
         n = min(n, len(self.plants))
         self.pool = ThreadPoolExecutor(n) if n > 1 else None
@@ -880,6 +895,54 @@ class _Tracker:
         if self.pool is not None:
             self.pool.shutdown()
             self.pool = None
+
+    def gear_sweeps(self, solutions, thetas, progress=None) -> None:
+        """All points at once, one-way: each gear's whole sweep is one task.
+
+        One-way, the gears are independent along the whole sweep (each point starts from the
+        gear's own state at the last), so their sweeps run on threads without waiting for each
+        other at every point: one thread per gear (the machine's cores shared among them),
+        unless ``workers`` says fewer. The orbits are those :meth:`point` gives, to the bit.
+        """
+        hb = self.hb
+        speeds = [float(sol.p) for sol in solutions]
+        dof_speeds = [hb.operating_speeds(x) for x in speeds]
+        for m in self.plants:
+            _flank_state(hb, self.plants[m], m, speeds[0], self.states)
+        lock = Lock()
+        done = dict.fromkeys(self.plants, 0)
+
+        def task(m):
+            p = self.plants[m]
+            out = []
+            for k, sol in enumerate(solutions):
+                o = rattle_orbit(
+                    p,
+                    shaft_motion(p, sol.omega, thetas[k], dof_speeds[k]),
+                    self.states[m],
+                    settle=self.settle if k == 0 and not self.speeds else self.resettle,
+                    label=f"free-gear rattle at {speeds[k] / RPM:.1f} rpm, {m}",
+                    **self.options,
+                )
+                self.states[m] = o.state
+                out.append(o)
+                if progress is not None:
+                    with lock:
+                        before = min(done.values())
+                        done[m] += 1
+                        if min(done.values()) > before:
+                            progress(min(done.values()))
+            return out
+
+        n = len(self.plants) if self.workers is None else min(self.workers, len(self.plants))
+        with ThreadPoolExecutor(max(n, 1)) as pool:
+            orbits = dict(zip(self.plants, pool.map(task, self.plants), strict=True))
+        for m, o in orbits.items():
+            self.orbits[m].extend(o)
+        self.changes.extend([0.0] * len(solutions))
+        self.shafts.extend(thetas)
+        self.omegas.extend(sol.omega for sol in solutions)
+        self.speeds.extend(speeds)
 
     def point(self, sol, theta: NDArray) -> None:
         """Add the point ``sol`` of the sweep, its physical-DOF angle harmonics ``theta``."""
@@ -1007,10 +1070,14 @@ def free_gear_rattle(result, meshes=None, *, progress=None, **options) -> FreeGe
     held = result.free_gear_meshes
     tracker = _Tracker(result.hb, held, meshes, **options)
     try:
-        for k, sol in enumerate(solutions):
-            tracker.point(sol, result.dof_harmonics(k))
-            if progress is not None:
-                progress(k + 1)
+        if tracker.coupled is None and tracker.pool is not None:
+            thetas = [result.dof_harmonics(k) for k in range(len(solutions))]
+            tracker.gear_sweeps(solutions, thetas, progress)
+        else:
+            for k, sol in enumerate(solutions):
+                tracker.point(sol, result.dof_harmonics(k))
+                if progress is not None:
+                    progress(k + 1)
     finally:
         tracker.close()
     return tracker.result(time.perf_counter() - start_time)

@@ -30,6 +30,8 @@ CHORD_CONTRACTION = 0.25
 # reject the step (it may have jumped to another branch).
 EASY_CORRECTION = 5
 HARD_CORRECTION = 10
+# The last step is cut to end at p_end where the tangent's p component is at least this.
+END_SLOPE = 0.05
 # Points after a stall that doubled the samples before they may be halved again.
 HOLD_SAMPLES = 10
 
@@ -351,14 +353,17 @@ def continuation(
             break
         z0 = np.r_[y / scale_y, p / p_scale]
         run = h
-        if frame.fixed and (p + h * frame.tangent[-1] * p_scale - p_end) * direction > 0:
-            run = (p_end - p) / p_scale / frame.tangent[-1]  # the last step ends at p_end
+        t_p = frame.tangent[-1]
+        if abs(t_p) >= END_SLOPE and (p + h * t_p * p_scale - p_end) * direction > 0:
+            run = (p_end - p) / p_scale / t_p  # the last step ends at p_end
         zp = z0 + run * frame.tangent
         if bend is not None:
             zp += 0.5 * run * run * bend  # second order: the curvature from the last two tangents
         if run < h:
             zp[-1] = p_end / p_scale
-        ok, z, it, why = _correct(problem, branch.basis, zp, frame, scales, tol)
+            ok, z, it, why = _end(problem, branch.basis, zp, frame, scales, tol)
+        else:
+            ok, z, it, why = _correct(problem, branch.basis, zp, frame, scales, tol)
         if not ok and why.startswith("stalled") and branch.basis.samples < max_samples:
             # Newton stalls at a small residual when the samples resolve a kink or a sharp
             # friction transition too coarsely: retry the step with twice the samples.
@@ -495,6 +500,21 @@ def _factor(matrix: NDArray):
         except (scipy.linalg.LinAlgWarning, ValueError, np.linalg.LinAlgError):
             return None
     return lu if np.all(np.isfinite(lu[0])) and np.all(np.diag(lu[0]) != 0) else None
+
+
+def _end(problem, basis, zp, frame: _Frame, scales, tol):
+    """Correct the last step's prediction ``zp`` at p_end itself (p held there).
+
+    On the frame's factors where they are the Jacobian's, else by Newton at p_end.
+    """
+    if frame.fixed:
+        return _correct(problem, basis, zp, frame, scales, tol)
+    scale_y, p_scale = scales
+    try:
+        y, _, it = newton(problem, basis, zp[:-1] * scale_y, zp[-1] * p_scale, tol, max_iter=15)
+    except TorsionkitError as exc:  # NumericalError, or the parameter left the domain
+        return False, zp, 15, f"corrector did not converge at the end of the range: {exc}"
+    return True, np.r_[y / scale_y, zp[-1]], it, ""
 
 
 def _correct(problem, basis, zp, frame: _Frame, scales, tol, max_iter=15):
