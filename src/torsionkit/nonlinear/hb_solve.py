@@ -394,9 +394,25 @@ def continuation(
             continue
         basis_now = branch.basis
         if not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
-            while not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
-                basis_now = basis_now.doubled()
-                y_new, _, _ = newton(problem, basis_now, y_new, p_new, tol)
+            try:
+                while not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
+                    basis_now = basis_now.doubled()
+                    y_new, _, _ = newton(problem, basis_now, y_new, p_new, tol)
+            except NumericalError as exc:
+                # Not solved with the samples the AFT check asks for: the step is retried
+                # smaller with them.
+                branch.failures.append(
+                    f"p = {p_new:.6g}, step {h:.2e}: with {basis_now.samples} AFT samples: {exc}"
+                )
+                branch.basis = basis_now
+                hold = HOLD_SAMPLES
+                bend = None
+                frame = _Frame.at(problem, basis_now, y, p, scales, frame.tangent, direction)
+                h *= 0.5
+                if h < min_step:
+                    branch.failures.append(f"stopped: step below {min_step:.1e} at p = {p:.6g}")
+                    break
+                continue
             new = _Frame.at(problem, basis_now, y_new, p_new, scales, frame.tangent, direction)
         branch.basis = basis_now
         hold -= 1
