@@ -26,6 +26,9 @@ STEEP = 0.5
 # A chord iteration that reduces the residual by less than this factor is followed by a Newton
 # step (the Jacobian renewed at the iterate).
 CHORD_CONTRACTION = 0.25
+# Problems of at most this many unknowns are corrected by Newton (the last point's factors for
+# the first step only): their Jacobian and its factors cost about what a residual does.
+CHORD_SIZE = 64
 # Corrections in at most this many iterations grow the next step; more than HARD_CORRECTION
 # reject the step (it may have jumped to another branch).
 EASY_CORRECTION = 5
@@ -550,10 +553,15 @@ def _correct(problem, basis, zp, frame: _Frame, scales, tol, max_iter=15):
     force = _force_scale(problem, basis, zp[-1] * p_scale)
     previous = math.inf
     rel = math.inf
+    newton_only = zp.size <= CHORD_SIZE  # small: a Jacobian costs about what a residual does
     for it in range(max_iter + 1):
         y, p = z[:-1] * scale_y, z[-1] * p_scale
+        newton_step = newton_only and it > 0
         try:
-            r = problem.residual(basis, y, p, jacobian=False)
+            if newton_step:
+                r, jac, drdp = problem.residual(basis, y, p)
+            else:
+                r = problem.residual(basis, y, p, jacobian=False)
         except TorsionkitError as exc:  # the parameter left the model's domain
             return False, z, it, f"the corrector left the domain: {exc}"
         norm = float(np.linalg.norm(r))
@@ -563,9 +571,10 @@ def _correct(problem, basis, zp, frame: _Frame, scales, tol, max_iter=15):
             return True, z, it, ""
         if it == max_iter:
             break
-        if norm > CHORD_CONTRACTION * previous:
-            # Slow contraction: a Newton step, on the Jacobian at this iterate.
-            r, jac, drdp = problem.residual(basis, y, p)
+        if newton_step or norm > CHORD_CONTRACTION * previous:
+            # A Newton step, on the Jacobian at this iterate (after a slow contraction).
+            if not newton_step:
+                r, jac, drdp = problem.residual(basis, y, p)
             if fixed:
                 lu = _factor(jac)
             else:
