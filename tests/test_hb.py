@@ -77,6 +77,44 @@ def test_vectorized_isolator_law_equals_the_table():
     np.testing.assert_allclose(d_rate, table.damping + friction * (1 - th * th) / 0.01)
 
 
+def test_packed_laws_are_the_element_laws():
+    """All elements' residual laws in one compiled call equal each law's own, to rounding.
+
+    compact-fwd's isolator, a contact and a drag about operating values (δ_op, δ̇_op, τ_op,
+    k_t, c_t): r = τ(δ_op + x, δ̇_op + v) − τ_op − k_t·x − c_t·v and its slopes, held to 1e-12
+    relative (the same arithmetic in another order); a row left inactive is not written.
+    """
+    from torsionkit.nonlinear import hb_laws
+    from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.laws import IsolatorTable
+    from torsionkit.toolkit.topology import ContactLaw, DragLaw
+
+    table = IsolatorTable.from_component(read_model("compact-fwd").component("isolator"))
+    contact = ContactLaw(5.0e4, 0.3, 2.0e-3)
+    drag = DragLaw(0.4, 0.002)
+    packed = hb_laws.PackedLaws.of([table, contact, drag], 0.01)
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-0.05, 0.05, (3, 2000))
+    v = rng.uniform(-4.0, 4.0, (3, 2000))
+    x[1] *= 0.05  # the contact's lash scale
+    op = np.array(
+        [[-0.06, 0.3, -20.0, 300.0, 0.5], [1.2e-3, 0.0, 10.0, 5e4, 0.3], [0.0, 2.0, 0.4, 0.0, 0.0]]
+    )
+    f, dfx, dfv = packed.residual(x, v, op, np.array([True, True, True]))
+    own = [
+        hb_laws.isolator(op[0, 0] + x[0], op[0, 1] + v[0], table, 0.01),
+        hb_laws.contact(op[1, 0] + x[1], op[1, 1] + v[1], 5.0e4, 0.3, 2.0e-3),
+        hb_laws.drag(op[2, 1] + v[2], 0.4, 0.002, 0.01),
+    ]
+    for i, (tau, dx, dv) in enumerate(own):
+        _, _, t0, kt, ct = op[i]
+        np.testing.assert_allclose(f[i], tau - t0 - kt * x[i] - ct * v[i], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(dfx[i], dx - kt, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(dfv[i], dv - ct, rtol=1e-12, atol=1e-9)
+    marked = packed.residual(x, v, op, np.array([True, False, True]))[0]
+    np.testing.assert_array_equal(marked[[0, 2]], f[[0, 2]])
+
+
 def test_compiled_contact_law_is_the_simulators():
     """The HB's contact law is the simulator's MSL law; its slopes are the law's own.
 

@@ -312,13 +312,16 @@ def continuation(
     """Pseudo-arclength continuation from (y0, p0) towards p_end; passes turning points.
 
     The first point is solved by Newton at p0. Each step predicts along the tangent of
-    [dR/dy, dR/dp] (unit length in the scaled variables (y, p/p_scale)) and corrects, where the
-    branch runs within 60° of the p axis at the predicted p, else on the hyperplane orthogonal to
-    the tangent (near turning points). The corrector is a chord method on the Jacobian of the
-    last point, renewed at the iterate whenever an iteration reduces the residual by less than
-    :data:`CHORD_CONTRACTION`. The step grows after easy corrections and is halved after hard or
-    failed ones. A failed corrector is recorded and the step is retried smaller; below
-    ``min_step`` the continuation stops with that failure recorded.
+    [dR/dy, dR/dp] (unit length in the scaled variables (y, p/p_scale)), to second order with
+    the curvature from the last two tangents, and corrects at the predicted p where the branch
+    runs within 60° of the p axis, else (near turning points) on the hyperplane orthogonal to
+    the tangent. The corrector is a chord method on the last point's factors, with a Newton step
+    whenever an iteration reduces the residual by less than :data:`CHORD_CONTRACTION` (Newton
+    throughout for problems of at most :data:`CHORD_SIZE` unknowns). The step grows after easy
+    corrections and is halved after hard or failed ones; the last one ends at p_end. A failed
+    corrector is recorded and the step is retried smaller; below ``min_step`` the continuation
+    stops with that failure recorded. The AFT samples are doubled where a point needs them and
+    halved again where the branch no longer does (not below the initial basis's).
 
     Parameters
     ----------
