@@ -33,9 +33,11 @@ contact law is linear with constant coefficients, and is solved in closed form:
   :func:`_fill`; the mode's periodic solution P is tabulated (exact per harmonic) and its
   free oscillation propagated by e^{MΔ}.
 
-Each piece is sampled (``P_H_FLIGHT`` in flight, ``P_H_SAMPLE`` otherwise, with a cubic check
-between flight samples for a grazing flight) only to detect the next mode switch, which is
-then located by bracketed Newton on the closed form itself; no step error accumulates. Where
+Each piece is sampled (``P_H_FLIGHT`` in flight, longer where a bound of the motion shows that
+no switch can fall within the sample, :func:`_flight_step`; ``P_H_SAMPLE`` otherwise; with a
+cubic check between flight samples for a grazing flight) only to detect the next mode switch,
+which is then located by bracketed Newton on the closed form itself; no step error
+accumulates. Where
 the drag is not saturated (and throughout with ``P_RUNGE_KUTTA`` = 1, the second method the
 tests compare with), fixed-step classical Runge-Kutta: the step ``P_H_CONTACT`` in reach and
 ``P_H_FLIGHT`` in flight, each crossing of a flank located on the step's cubic Hermite
