@@ -430,6 +430,46 @@ def test_precision_stops_the_average_and_threads_change_nothing(drive3_on_dyno):
         )
 
 
+def test_long_flight_samples_change_no_impact():
+    """The flight's longer samples (where a bound shows no switch can fall) change no impact.
+
+    drive-3 at 2000 rpm (irregular rattle), each gear over 3 base periods from the same state,
+    with every flight sample P_H_FLIGHT and with samples up to 16 times longer: the same
+    impacts, and Σ δ̇² at impact, time in reach and the final state equal to 1e-9 relative
+    (measured 2e-13 to 8e-12: either way the switches are located to 1e-10 of a sample, and
+    the irregular motion amplifies such differences over the periods), with fewer steps
+    (measured 600-913 against 969-1098).
+    """
+    from torsionkit.linear import operating_point
+    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.toolkit.modelfile import read_model
+
+    hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
+    sweep = hb.sweep(2000 * RPM, 2010 * RPM, points=2, stability=False)
+    rattle = sweep.free_gear_rattle(sample=20)
+    sol = sweep.branch.solutions[-1]
+    k = len(sweep.branch.solutions) - 1
+    speeds = hb.operating_speeds(sol.p)
+    for mesh, plant in rattle.plants.items():
+        motion = fg.shaft_motion(plant, sol.omega, sweep.dof_harmonics(k), speeds)
+        runs = []
+        for long in (0.0, fg.LONG_FLIGHT):
+            par = fg._parameters(plant, motion, 0.01)
+            par[rk.P_LONG] = long
+            y = rattle.orbits[mesh][-1].state.copy()
+            stats = np.zeros(rk.N_STATS)
+            t = motion.period
+            assert rk.flow(y, 0.0, 3 * t, t, motion.table, par, stats, np.zeros(0)) == 0
+            runs.append((y, stats))
+        (y0, s0), (y1, s1) = runs
+        assert s0[rk.S_IMPACTS] == s1[rk.S_IMPACTS] > 0, mesh
+        for q in (rk.S_SPEED2, rk.S_CONTACT_TIME):
+            assert s1[q] == pytest.approx(s0[q], rel=1e-9), mesh
+        scale = fg._scale(plant, motion)
+        assert np.max(np.abs(y1 - y0) / scale) < 1e-9, mesh
+        assert s1[rk.S_STEPS] < s0[rk.S_STEPS], mesh
+
+
 def test_gear_sweeps_on_threads_are_the_point_by_point_ones():
     """One-way, each gear's whole sweep runs as one task on its thread: the same orbits.
 
