@@ -62,6 +62,7 @@ class _Structure:
     dfc: NDArray  # its derivative by the engine speed
     z: NDArray  # (H+1, m, m) complex condensed dynamic stiffness
     dz: NDArray
+    op: NDArray  # (m, 5) δ_op, δ̇_op, τ_op, k_t, c_t: the residual laws' operating row
 
 
 class DrivetrainHB:
@@ -388,6 +389,7 @@ class DrivetrainHB:
             dfc,
             z,
             dz,
+            np.column_stack([delta, rate, tau, k_t, c_t]),
         )
 
     def structure(self, speed: float) -> _Structure:
@@ -419,10 +421,9 @@ class DrivetrainHB:
             given[self.names.index(name)] = coef
 
         active = np.array([i not in given for i in range(len(self.elements))])
-        op = np.column_stack([s.delta_op, s.rate_op, s.tau_op, s.k_t, s.c_t])
 
         def law(x, v):
-            f, dfx, dfv = self.packed.residual(x, v, op, active)
+            f, dfx, dfv = self.packed.residual(x, v, s.op, active)
             for i, coef in given.items():
                 tau = basis(self.harmonics, x.shape[1]).to_time(coef)
                 f[i] = tau - s.k_t[i] * x[i] - s.c_t[i] * v[i]
