@@ -44,7 +44,7 @@ def drivetrain() -> None:
         print(
             f"compact-fwd coast-3, H = 32, orders {hb.orders.min():g}-{hb.orders.max():g}, "
             f"600-4000 rpm: {len(res.branch.solutions)} points in {wall:.2f} s "
-            f"({'with' if stability else 'without'} Hill stability; target < 5 s); "
+            f"({'with' if stability else 'without'} Hill stability); "
             f"turning points {len(res.jump_speeds)}, unstable points {unstable}, "
             f"AFT samples up to {res.branch.basis.samples}"
         )
