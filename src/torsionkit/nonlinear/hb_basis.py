@@ -53,6 +53,10 @@ class FourierBasis:
         """Return the same harmonics at twice the samples."""
         return basis(self.harmonics, 2 * self.samples)
 
+    def halved(self) -> FourierBasis:
+        """Return the same harmonics at half the samples."""
+        return basis(self.harmonics, self.samples // 2)
+
     def multiplication(self, g: NDArray) -> NDArray:
         """Matrices P·diag(g)·T (…, 2H+1, 2H+1) of sampled functions g (…, N), by the FFT.
 

@@ -135,13 +135,23 @@ def _isolator(d, rate, k, ed, ec, hyst, stop_d, stop_c, stop_k, damping, eps, ta
 
 
 def drag(rate: NDArray, coulomb: float, viscous: float, eps: float):
-    """Coulomb (regularized) plus viscous drag."""
-    th = np.tanh(rate / eps)
-    return (
-        coulomb * th + viscous * rate,
-        np.zeros_like(rate),
-        coulomb * (1.0 - th * th) / eps + viscous,
-    )
+    """Coulomb (regularized) plus viscous drag; compiled. ∂τ/∂δ is zero."""
+    r, _, out = _flat(rate, rate)
+    _drag(r, float(coulomb), float(viscous), float(eps), *out)
+    return _shaped(out, rate)
+
+
+@njit(cache=True, inline="always")
+def _drag_point(rate, coulomb, viscous, eps):
+    """(τ, ∂τ/∂δ, ∂τ/∂δ̇) of the drag F·tanh(δ̇/ε) + c_v·δ̇ at one sample."""
+    th = math.tanh(rate / eps)
+    return coulomb * th + viscous * rate, 0.0, coulomb * (1.0 - th * th) / eps + viscous
+
+
+@njit(cache=True)
+def _drag(rate, coulomb, viscous, eps, tau, d_delta, d_rate):
+    for i in range(rate.size):
+        tau[i], d_delta[i], d_rate[i] = _drag_point(rate[i], coulomb, viscous, eps)
 
 
 ISOLATOR, CONTACT, DRAG = 0, 1, 2  # kinds of PackedLaws
@@ -239,8 +249,7 @@ def _residuals(x, v, kinds, scalars, stages, counts, op, active, f, dfx, dfv):
             elif kind == ISOLATOR:
                 tau, dd, dr = _isolator_point(d, r, k, ed, ec, hyst, counts[i], a, b, c, e, g)
             else:
-                th = math.tanh(r / c)
-                tau, dd, dr = a * th + b * r, 0.0, a * (1.0 - th * th) / c + b
+                tau, dd, dr = _drag_point(r, a, b, c)
             f[i, n] = tau - t0 - kt * x[i, n] - ct * v[i, n]
             dfx[i, n] = dd - kt
             dfv[i, n] = dr - ct

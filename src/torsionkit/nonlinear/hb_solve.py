@@ -425,7 +425,7 @@ def continuation(
         if basis_now.samples > floor and hold <= 0:
             # Fewer samples where the branch no longer needs them: the next point at half the
             # samples when they too reproduce this one's residual within half the criterion.
-            half = FourierBasis(basis_now.harmonics, basis_now.samples // 2)
+            half = basis_now.halved()
             r_half = problem.residual(half, y_new, p_new, jacobian=False)
             if np.linalg.norm(r_half) <= 0.5 * aft_tol * _force_scale(problem, half, p_new):
                 branch.basis = half
@@ -493,11 +493,10 @@ class _Frame:
                     tangent = np.r_[-w, 1.0]
         if tangent is None:
             # Null vector of [J, dR/dp] in scaled variables with the previous tangent's row.
-            a = np.hstack([jac * scale_y, (drdp * p_scale)[:, None]])
-            guess = previous if previous is not None else np.r_[np.zeros(a.shape[0]), direction]
-            rhs = np.zeros(a.shape[0] + 1)
+            guess = previous if previous is not None else np.r_[np.zeros(len(y)), direction]
+            full = _bordered(jac, drdp, scales, guess)
+            rhs = np.zeros(full.shape[0])
             rhs[-1] = 1.0
-            full = np.vstack([a, guess])
             try:
                 tangent = np.linalg.solve(full, rhs)
             except np.linalg.LinAlgError:
@@ -508,9 +507,14 @@ class _Frame:
             tangent = -tangent
         fixed = abs(tangent[-1]) >= STEEP and lu is not None
         if not fixed:
-            bordered = np.vstack([np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), tangent])
-            lu = _factor(bordered)
+            lu = _factor(_bordered(jac, drdp, scales, tangent))
         return cls(tangent, fixed, lu, float(np.linalg.norm(r)))
+
+
+def _bordered(jac: NDArray, drdp: NDArray, scales, row: NDArray) -> NDArray:
+    """Return [[J·s_y, dR/dp·s_p], [row]]: the Jacobian of the scaled variables, bordered."""
+    scale_y, p_scale = scales
+    return np.vstack([np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), row])
 
 
 def _factor(matrix: NDArray):
@@ -578,14 +582,7 @@ def _correct(problem, basis, zp, frame: _Frame, scales, tol, max_iter=15):
             # A Newton step, on the Jacobian at this iterate (after a slow contraction).
             if not newton_step:
                 r, jac, drdp = problem.residual(basis, y, p)
-            if fixed:
-                lu = _factor(jac)
-            else:
-                lu = _factor(
-                    np.vstack(
-                        [np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), frame.tangent]
-                    )
-                )
+            lu = _factor(jac if fixed else _bordered(jac, drdp, scales, frame.tangent))
             if lu is None:
                 return False, z, it, "singular " + ("Jacobian" if fixed else "augmented Jacobian")
         previous = norm
