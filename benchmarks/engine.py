@@ -14,9 +14,9 @@ import tempfile
 SCRIPT = """
 import json, math, sys, time
 from torsionkit.toolkit import read_model
-from torsionkit.nonlinear.controller import ControllerMaps
-from torsionkit.nonlinear.engine import EngineModel
-from torsionkit.nonlinear.engine_sim import simulate_engine
+from torsionkit.nonlinear.engine.controller import ControllerMaps
+from torsionkit.nonlinear.engine.model import EngineModel
+from torsionkit.nonlinear.engine.simulate import simulate_engine
 maps = ControllerMaps.load(sys.argv[1])
 duration = float(sys.argv[2])
 model = EngineModel(read_model("compact-fwd").engine)
@@ -50,7 +50,7 @@ def run(maps_path: str, duration: float, jit: bool) -> dict:
 
 
 def main() -> None:
-    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.toolkit import read_model
 
     maps = maps_for(read_model("compact-fwd").engine)

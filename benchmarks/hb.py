@@ -28,9 +28,9 @@ RPM = math.pi / 30
 
 
 def drivetrain() -> None:
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
 
     model = read_model("compact-fwd")
     point = BUNDLED_POINTS["coast-3"]
@@ -52,11 +52,11 @@ def drivetrain() -> None:
 
 
 def versus_time_integration() -> None:
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.lowering import lower, static_coordinates
-    from torsionkit.nonlinear.simulate import run_free
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.timedomain.simulate import run_free
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
 
     model = read_model("compact-fwd")
     point = BUNDLED_POINTS["coast-3"]
@@ -85,10 +85,10 @@ def versus_time_integration() -> None:
 
 
 def clearance() -> None:
-    from torsionkit.nonlinear.hb_basis import FourierBasis
-    from torsionkit.nonlinear.hb_examples import clearance_oscillator, in_contact_start
-    from torsionkit.nonlinear.hb_solve import continuation
-    from torsionkit.nonlinear.hb_stability import hill_stability
+    from torsionkit.nonlinear.harmonic.basis import FourierBasis
+    from torsionkit.nonlinear.harmonic.examples import clearance_oscillator, in_contact_start
+    from torsionkit.nonlinear.harmonic.solve import continuation
+    from torsionkit.nonlinear.harmonic.stability import hill_stability
 
     zeta, fm, fa = 0.05, 0.1, 0.05
     problem = clearance_oscillator(zeta, fm, fa)
@@ -108,14 +108,14 @@ def clearance() -> None:
 
 
 def free_gears() -> None:
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
-    from torsionkit.nonlinear.controller import maps_for
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.hb_free_gears import BLOCK, MIN_BLOCKS
-    from torsionkit.nonlinear.maneuvers import Maneuver
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.engine.controller import maps_for
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.free_gears import BLOCK, MIN_BLOCKS
+    from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.nonlinear.verification import held_speed_model
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
 
     model = read_model("compact-fwd")
     point = BUNDLED_POINTS["drive-3"]

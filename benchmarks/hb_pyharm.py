@@ -97,9 +97,9 @@ def pyharm_run(ds: float):
 
 
 def ours_run(step: float, stability):
-    from torsionkit.nonlinear.hb_basis import FourierBasis
-    from torsionkit.nonlinear.hb_examples import clearance_oscillator
-    from torsionkit.nonlinear.hb_solve import continuation
+    from torsionkit.nonlinear.harmonic.basis import FourierBasis
+    from torsionkit.nonlinear.harmonic.examples import clearance_oscillator
+    from torsionkit.nonlinear.harmonic.solve import continuation
 
     problem = clearance_oscillator(ZETA, FM, FA)
     basis = FourierBasis(15, 1024)
@@ -121,7 +121,7 @@ def ours_run(step: float, stability):
 
 
 if __name__ == "__main__":
-    from torsionkit.nonlinear.hb_stability import hill_stability
+    from torsionkit.nonlinear.harmonic.stability import hill_stability
 
     pyharm_run(0.02)  # warm-up: numba compilation of pyHarm-os's kernels
     ours_run(0.02, None)

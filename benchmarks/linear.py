@@ -30,7 +30,7 @@ def campbell_and_orders() -> tuple[int, int]:
     from torsionkit.linear.campbell import campbell
     from torsionkit.linear.orders import order_response
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.nonlinear.excitation import TorqueHarmonics
+    from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
 
     model = read_model("compact-fwd")
     speeds = np.linspace(800, 6000, 100) * np.pi / 30

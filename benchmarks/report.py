@@ -11,7 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from torsionkit.toolkit.cli import main
+from torsionkit.cli.main import main
 
 
 def run(out: Path) -> float:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from torsionkit.toolkit.cli import main
+from torsionkit.cli.main import main
 
 
 def run(out: Path, samples: int, workers: int) -> float:

@@ -24,9 +24,9 @@ RPM = math.pi / 30
 
 
 def coast() -> None:
-    from torsionkit.nonlinear.controller import maps_for
-    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.engine.controller import maps_for
+    from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
 
     model = read_model("compact-fwd")
@@ -46,10 +46,10 @@ def coast() -> None:
 
 def case():
     """Return the 0.5 s comparison case: drivetrain, initial state, forcing, tolerances."""
-    from torsionkit.linear.operating_point import solve_operating_point
-    from torsionkit.nonlinear.lowering import lower, static_coordinates
-    from torsionkit.nonlinear.simulate import Tolerances
+    from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.timedomain.simulate import Tolerances
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import solve_operating_point
 
     state = solve_operating_point(read_model("compact-fwd"), "gear=3,rpm=1500,torque=-25")
     dt = state.drivetrain
@@ -63,7 +63,7 @@ def case():
 
 def scipy_run(span: float):
     """Run scipy RK45 over ``span`` on the case; return (wall time, solution)."""
-    from torsionkit.nonlinear.simulate import python_rhs
+    from torsionkit.nonlinear.timedomain.simulate import python_rhs
 
     low, q0, v0, force, forcing, tol = case()
     n = low.n
@@ -82,7 +82,7 @@ def scipy_run(span: float):
 
 
 def versus_scipy() -> None:
-    from torsionkit.nonlinear.simulate import run_free
+    from torsionkit.nonlinear.timedomain.simulate import run_free
 
     low, q0, v0, force, forcing, tol = case()
     n = low.n
@@ -122,9 +122,9 @@ def shift() -> None:
     stick-slip topology with clutch and synchronizer stuck (constraints solved at every
     evaluation), measured in one run.
     """
-    from torsionkit.nonlinear.controller import maps_for
-    from torsionkit.nonlinear.maneuvers import Maneuver
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.engine.controller import maps_for
+    from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
 
     model = read_model("compact-fwd")

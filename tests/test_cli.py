@@ -146,7 +146,7 @@ def test_bad_maneuver_files(tmp_path, name, field, value):
 
 
 def test_maneuver_file_reads_as_the_table_says():
-    from torsionkit.nonlinear.maneuvers import RPM, maneuver
+    from torsionkit.nonlinear.timedomain.maneuvers import RPM, maneuver
 
     man = maneuver(str(Path(__file__).parent / "data" / "maneuvers" / "shift-3-4.toml"))
     assert man.gear == 3

@@ -9,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from torsionkit.nonlinear import _engine_kernels as kern
-from torsionkit.nonlinear.controller import maps_for
-from torsionkit.nonlinear.crank import piston_lever, piston_lever_derivative, piston_travel
-from torsionkit.nonlinear.engine import CylinderControl, EngineModel
-from torsionkit.nonlinear.engine_sim import mean_inertia, simulate_engine
-from torsionkit.nonlinear.fourier import angle_fourier
+from torsionkit.nonlinear.engine import _kernels as kern
+from torsionkit.nonlinear.engine.controller import maps_for
+from torsionkit.nonlinear.engine.crank import piston_lever, piston_lever_derivative, piston_travel
+from torsionkit.nonlinear.engine.model import CylinderControl, EngineModel
+from torsionkit.nonlinear.engine.simulate import mean_inertia, simulate_engine
+from torsionkit.nonlinear.signals.fourier import angle_fourier
 from torsionkit.toolkit import read_model
 
 RPM = math.pi / 30
@@ -235,7 +235,7 @@ def test_kernel_matches_pure_python_twin(model):
 def test_steady_state_without_jit_equals_compiled(model):
     code = (
         "import math; from torsionkit.toolkit import read_model;"
-        "from torsionkit.nonlinear.engine import EngineModel, CylinderControl;"
+        "from torsionkit.nonlinear.engine.model import EngineModel, CylinderControl;"
         "e = read_model('compact-fwd').engine;"
         "m = EngineModel(e, step=math.radians(2.0), cycles=2);"
         "print(repr(m.brake_torque(2000*math.pi/30, CylinderControl(0.6e5, 14.6, -0.35, 0.9))))"

@@ -17,8 +17,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from torsionkit.errors import NumericalError
-from torsionkit.nonlinear import _rattle_kernels as rk
-from torsionkit.nonlinear import hb_free_gears as fg
+from torsionkit.nonlinear.harmonic import _rattle_kernels as rk
+from torsionkit.nonlinear.harmonic import free_gears as fg
 from torsionkit.toolkit.topology import ContactLaw, DragLaw
 
 J = 1.0e-3  # [kg·m²] gear inertia (mesh coefficient 1: δ is the gear's angle)
@@ -285,13 +285,13 @@ RPM = math.pi / 30.0
 def _on_dyno(rpm: float):
     """compact-fwd in 3rd at 60 N·m on a dyno at ``rpm``: a 3 s run and the HB at its speed."""
     from torsionkit.datasets.registry import bundled_model_path
-    from torsionkit.linear.operating_point import OperatingPoint
-    from torsionkit.nonlinear.controller import maps_for
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.maneuvers import Maneuver
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.engine.controller import maps_for
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.nonlinear.verification import held_speed_model
     from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.operating_point import OperatingPoint
 
     held = held_speed_model(read_model(bundled_model_path("compact-fwd")))
     maps = maps_for(held.engine)
@@ -320,7 +320,7 @@ def drive3_on_dyno():
 
 
 def _td_index(run, mesh, start, end, block):
-    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
 
     m = rattle_metrics(run, mesh, end)
     edges = start + block * np.arange(int((end - start) / block))
@@ -440,8 +440,8 @@ def test_long_flight_samples_change_no_impact():
     the irregular motion amplifies such differences over the periods), with fewer steps
     (measured 600-913 against 969-1098).
     """
-    from torsionkit.linear import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
@@ -477,8 +477,8 @@ def test_gear_sweeps_on_threads_are_the_point_by_point_ones():
     thread point by point, and on threads gear by gear, every orbit's index, periods, impacts
     and final state to the last bit; the progress counts every point once, in order.
     """
-    from torsionkit.linear import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
@@ -510,8 +510,8 @@ def test_closed_form_against_runge_kutta(drive3_on_dyno):
     Irregular (2000 rpm, 100 periods): the two motions part, so their means are two samples
     of the rattle: held to 3 combined standard errors.
     """
-    from torsionkit.linear import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
@@ -568,8 +568,8 @@ def test_cli_hb_rattle(tmp_path):
     import subprocess
     import sys
 
-    from torsionkit.linear import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
 
     def run(*extra):
@@ -629,8 +629,8 @@ def test_an_engaged_gear_held_at_light_load_is_not_a_free_gear():
     engaged one as no free gear when asked for it.
     """
     from torsionkit.errors import ConfigurationError
-    from torsionkit.linear import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
 
     point = operating_point("gear=3,rpm=1000,torque=-1")

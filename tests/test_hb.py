@@ -7,14 +7,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from torsionkit.errors import NumericalError
-from torsionkit.nonlinear.hb_basis import FourierBasis, extrema
-from torsionkit.nonlinear.hb_examples import clearance_oscillator, duffing
-from torsionkit.nonlinear.hb_solve import (
+from torsionkit.nonlinear.harmonic.basis import FourierBasis, extrema
+from torsionkit.nonlinear.harmonic.examples import clearance_oscillator, duffing
+from torsionkit.nonlinear.harmonic.solve import (
     continuation,
     locate,
     newton,
 )
-from torsionkit.nonlinear.hb_stability import (
+from torsionkit.nonlinear.harmonic.stability import (
     bifurcation_kind,
     hill_exponents,
     hill_stability,
@@ -60,7 +60,7 @@ def test_fourier_basis_round_trip_and_derivative():
 
 
 def test_vectorized_isolator_law_equals_the_table():
-    from torsionkit.nonlinear import hb_laws
+    from torsionkit.nonlinear.harmonic import laws as hb_laws
     from torsionkit.toolkit import read_model
     from torsionkit.toolkit.laws import IsolatorTable
 
@@ -84,7 +84,7 @@ def test_packed_laws_are_the_element_laws():
     k_t, c_t): r = τ(δ_op + x, δ̇_op + v) − τ_op − k_t·x − c_t·v and its slopes, held to 1e-12
     relative (the same arithmetic in another order); a row left inactive is not written.
     """
-    from torsionkit.nonlinear import hb_laws
+    from torsionkit.nonlinear.harmonic import laws as hb_laws
     from torsionkit.toolkit import read_model
     from torsionkit.toolkit.laws import IsolatorTable
     from torsionkit.toolkit.topology import ContactLaw, DragLaw
@@ -121,8 +121,8 @@ def test_compiled_contact_law_is_the_simulators():
     Slopes by central differences (step 1e-9 of the scale) away from the kinks, where the law
     is linear: held to 1e-6.
     """
-    from torsionkit.nonlinear import hb_laws
-    from torsionkit.nonlinear._sim_kernels import contact_torque
+    from torsionkit.nonlinear.harmonic import laws as hb_laws
+    from torsionkit.nonlinear.timedomain._kernels import contact_torque
 
     rng = np.random.default_rng(3)
     k, c, lash = 5.0e4, 0.3, 2.0e-3
@@ -484,7 +484,7 @@ def test_clearance_oscillator_period_two_orbit():
     x_td = orbit.sol(2 * period * np.arange(half.samples) / half.samples)[0]
     # (the orbit starts at t = 400T, a whole number of forcing periods: phases line up)
     problem = clearance_oscillator(zeta, fm, fa, omega=lambda p: (p / 2, 0.5), forcing_harmonic=2)
-    from torsionkit.nonlinear.hb_solve import solve
+    from torsionkit.nonlinear.harmonic.solve import solve
 
     sol, used = solve(problem, half, half.from_time(x_td[None]), omega)
     x_hb = used.to_time(sol.y[0])
@@ -525,7 +525,7 @@ def test_drivetrain_hb_against_the_simulator(op, rpm):
     # speed fluctuation within 3 % (measured 0.9-1.2 %: the simulator's free gears rattle, HB
     # holds them on their drag flank); both points stable by Hill's method, as the time domain
     # settles on them.
-    from torsionkit.nonlinear.hb_drivetrain import RPM
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM
     from torsionkit.nonlinear.verification import verify_point
     from torsionkit.toolkit import read_model
 
@@ -554,7 +554,7 @@ def test_multi_order_hb_against_the_simulator_with_its_own_engine(torque, rpm):
     # it range over 12 % (free-gear rattle, the variable inertia's coupling of order 2), so it
     # is held to 10 % (measured 3-6 %). With the fired closed-throttle engine's harmonics
     # instead of the motored ones, coast's order 2 would be 9 % low and its order 4 half.
-    from torsionkit.nonlinear.hb_drivetrain import RPM
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM
     from torsionkit.nonlinear.verification import verify_with_engine
     from torsionkit.toolkit import read_model
 
@@ -577,11 +577,11 @@ def test_drivetrain_hb_small_excitation_is_the_linear_order_response():
     import dataclasses
 
     from torsionkit.linear.linearize import LinearBuilder
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
     from torsionkit.linear.orders import engine_harmonics, order_response
-    from torsionkit.nonlinear.excitation import TorqueHarmonics
-    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
 
     model = read_model("compact-fwd")
     iso = model.component("isolator")
@@ -622,9 +622,9 @@ def test_hb_result_plots(tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
-    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
 
     hb = DrivetrainHB(read_model("compact-fwd"), BUNDLED_POINTS["coast-3"], harmonics=8)
     result = hb.sweep(1400 * RPM, 1600 * RPM, points=10, stability=False)
@@ -735,13 +735,13 @@ def test_drivetrain_unstable_branch_is_left_by_the_time_domain():
     # - at 1700 and 2400 rpm (stable) stays on it, the distance at the start's level. (From
     #   rest, at 2400 rpm, it settles on another attractor: the stable orbit is not the only
     #   one there.)
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
     from torsionkit.linear.orders import engine_harmonics
-    from torsionkit.nonlinear.excitation import TorqueHarmonics
-    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
-    from torsionkit.nonlinear.hb_stability import bifurcation_kind
+    from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.harmonic.stability import bifurcation_kind
     from torsionkit.nonlinear.verification import orbit_departure
-    from torsionkit.toolkit.overrides import apply_overrides
+    from torsionkit.studies.overrides import apply_overrides
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
 
     overrides = {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
     overrides["gearbox.free_gear_drag_coulomb"] = "5 N*m"
@@ -781,10 +781,10 @@ def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
     # - the middle branch, unstable by Hill (a real multiplier, 1.28), is left at Hill's rate
     #   within 15 % (measured 8.64 vs 8.40 1/s), and the motion settles on the upper branch's
     #   isolator swing within 3 % (measured 1.29 vs 1.31 deg).
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
-    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.nonlinear.verification import orbit_departure
-    from torsionkit.toolkit.overrides import apply_overrides
+    from torsionkit.studies.overrides import apply_overrides
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
 
     overrides = {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
     overrides["isolator.damping"] = 0.0
@@ -830,13 +830,13 @@ def test_free_gear_contact_margin_tells_rattle_from_a_closed_flank_in_the_time_d
     # where it is above +0.1 (measured 40 and 0.03-0.07 mW).
     import dataclasses
 
-    from torsionkit.linear.operating_point import BUNDLED_POINTS
-    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
-    from torsionkit.nonlinear.lowering import lower, static_coordinates
-    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
     from torsionkit.nonlinear.verification import _run_single_order
+    from torsionkit.studies.overrides import apply_overrides
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.overrides import apply_overrides
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
 
     point = BUNDLED_POINTS["drive-3"]
     sheet = DrivetrainHB(read_model("compact-fwd"), point, harmonics=16, orders=(2.0,))
@@ -869,9 +869,9 @@ def test_continuation_reports_a_stall_and_goes_on_past_it():
     # residuals and what was tried (smaller steps, more AFT samples), restarts by the forcing
     # homotopy further on (twice as far after each failed start) and reaches the end; the
     # interval without a solution is recorded as a gap.
-    from torsionkit.linear.operating_point import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import operating_point
 
     point = operating_point("gear=3,rpm=1500,torque=-1")
     hb = DrivetrainHB(read_model("compact-fwd"), point, harmonics=32)

@@ -12,7 +12,7 @@ import pytest
 from torsionkit.datasets import read_friswell_reference
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.linear import frequency_response, linearize, modal_analysis, solve_operating_point
-from torsionkit.nonlinear.crank import mean_oscillating_inertia
+from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
 from torsionkit.toolkit import GearPair, Inertia, Shaft, VehicleModel, read_model
 
 DEG = math.pi / 180
@@ -257,7 +257,7 @@ def test_mwm_vibratory_torque_against_published(mwm, figure, shaft):
 
 def test_trace_harmonics_agree_with_an_independent_dft(mwm):
     from torsionkit.datasets import BUNDLED
-    from torsionkit.nonlinear.excitation import cylinder_torque, read_pressure_trace
+    from torsionkit.nonlinear.engine.excitation import cylinder_torque, read_pressure_trace
 
     model, harmonics = mwm
     engine = model.engine
@@ -307,8 +307,8 @@ def test_cli_orders_linear():
 def test_campbell_equals_pointwise_modal_analysis():
     import dataclasses
 
-    from torsionkit.linear import operating_point
     from torsionkit.linear.campbell import campbell
+    from torsionkit.toolkit import operating_point
 
     model = read_model("compact-fwd")
     speeds = np.array([1000.0, 2500.0, 4000.0]) * np.pi / 30
@@ -427,8 +427,8 @@ def test_balanced_truncation_meets_the_hankel_bound_and_keeps_rigid_body(drive_f
 def test_linear_sweep_equals_pointwise_linearization():
     import dataclasses
 
-    from torsionkit.linear import operating_point
     from torsionkit.linear.sweep import linear_sweep
+    from torsionkit.toolkit import operating_point
 
     model = read_model("compact-fwd")
     speeds = np.array([900.0, 2000.0, 5000.0]) * np.pi / 30

@@ -237,7 +237,7 @@ BAD_STUDIES = {
 
 @pytest.mark.parametrize("case", sorted(BAD_STUDIES))
 def test_bad_study_files_are_refused_before_computing(tmp_path, case):
-    from torsionkit.toolkit.study import read_study
+    from torsionkit.studies.study import read_study
 
     extra, where, what = BAD_STUDIES[case]
     base = 'name = "bad"\n'

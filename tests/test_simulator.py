@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from torsionkit.nonlinear import _sim_kernels as sk
-from torsionkit.nonlinear.lowering import lower
-from torsionkit.nonlinear.simulate import Tolerances, python_rhs, run_free
+from torsionkit.nonlinear.timedomain import _kernels as sk
+from torsionkit.nonlinear.timedomain.lowering import lower
+from torsionkit.nonlinear.timedomain.simulate import Tolerances, python_rhs, run_free
 from torsionkit.toolkit import (
     Backlash,
     Inertia,
@@ -172,9 +172,9 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(point):
     import dataclasses
 
     from torsionkit.linear.linearize import LinearBuilder
-    from torsionkit.linear.operating_point import solve_operating_point
-    from torsionkit.nonlinear.lowering import static_coordinates
+    from torsionkit.nonlinear.timedomain.lowering import static_coordinates
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import solve_operating_point
 
     # One source of truth (ARCHITECTURE decision 1). Dry friction is excluded: hysteresis does
     # not enter the linear model, and its regularized law is steep at zero relative speed.
@@ -242,7 +242,7 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(point):
 
 @pytest.fixture(scope="module")
 def maps(tmp_path_factory):
-    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.toolkit import read_model
 
     return maps_for(read_model("compact-fwd").engine, cache_dir=tmp_path_factory.mktemp("maps"))
@@ -259,9 +259,9 @@ def test_modified_isolator_reduces_driving_gear_rattle_when_fuel_resumes(maps):
     # −2.15°), held by its stage friction. Rattle is close to chaotic, so the claim is on an
     # ensemble of five start speeds: the ranges of the two designs do not overlap (measured:
     # original 1.16-1.38 mW, modified 0.67-1.03 mW; means 1.28 and 0.85 mW).
-    from torsionkit.nonlinear.maneuvers import Maneuver
-    from torsionkit.nonlinear.rattle import rattle_metrics
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+    from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
 
     rpm = math.pi / 30
@@ -426,8 +426,8 @@ def test_drive_sweep_transmission_resonance_against_the_linear_model(maps):
     # point that isolator hysteresis matters to this resonance.
 
     from torsionkit.linear.campbell import campbell
-    from torsionkit.nonlinear.maneuvers import Maneuver
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
 
     rpm = math.pi / 30
@@ -461,8 +461,8 @@ def test_idle_neutral_isolation_against_the_linear_model(maps):
     import dataclasses
 
     from torsionkit.linear import linearize, transmissibility
-    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
 
     model = read_model("compact-fwd")
@@ -534,8 +534,8 @@ def test_simulator_kernels_without_jit_equal_compiled(rattle):
     code = (
         "import math, sys, numpy as np; sys.path.insert(0, %r);"
         "import test_simulator as t; from torsionkit.toolkit import assemble;"
-        "from torsionkit.nonlinear.lowering import lower;"
-        "from torsionkit.nonlinear.simulate import Tolerances, run_free;"
+        "from torsionkit.nonlinear.timedomain.lowering import lower;"
+        "from torsionkit.nonlinear.timedomain.simulate import Tolerances, run_free;"
         "dt = assemble(t._rattle_model()); low = lower(dt);"
         "f = dt.transform.T @ np.eye(len(dt.dofs))[dt.dof_index('fly')];"
         "r = run_free(low, np.zeros(low.n), np.zeros(low.n), 0.02, f,"
@@ -565,8 +565,8 @@ def test_friction_regularization_does_not_change_the_result(maps):
     # loop stiffens the isolator (0.767 against 0.58 without friction). Measured: 0.2 % per halving.
     import dataclasses
 
-    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
 
     idle = dataclasses.replace(BUNDLED_MANEUVERS["idle-neutral"], duration=2.5)
@@ -582,9 +582,9 @@ def test_friction_regularization_does_not_change_the_result(maps):
 def test_result_save_and_load_round_trip(tmp_path, maps):
     import dataclasses
 
-    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
-    from torsionkit.nonlinear.rattle import rattle_metrics
-    from torsionkit.nonlinear.simulate import SimulationResult, simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
+    from torsionkit.nonlinear.timedomain.simulate import SimulationResult, simulate
     from torsionkit.toolkit import read_model
 
     man = dataclasses.replace(BUNDLED_MANEUVERS["coast-isc-3"], duration=0.2)
@@ -710,7 +710,7 @@ def test_stuck_clutch_and_synchronizer_equal_the_locked_drivetrain():
 
 @pytest.fixture(scope="module")
 def shift_run():
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit.modelfile import read_model
 
     return simulate(read_model("compact-fwd"), "shift-2-3")
@@ -764,7 +764,7 @@ def test_order_tracker_closed_form():
     # increasing crank angle, fed in uneven chunks. Linear interpolation between samples scales
     # an order-k coefficient by sinc²(kΔθ/2) ≈ 1 − (kΔθ)²/12: 1.2e-4 for k = 2 and 4.9e-4 for
     # k = 4 at Δθ = 1.1°, the tolerances below.
-    from torsionkit.nonlinear.fourier import OrderTracker
+    from torsionkit.nonlinear.signals.fourier import OrderTracker
 
     rng = np.random.default_rng(3)
     steps = np.radians(rng.uniform(0.9, 1.1, 20_000))
@@ -791,7 +791,7 @@ def test_order_tracker_closed_form():
 def test_on_the_fly_orders_equal_post_processing(shift_run):
     # The orders computed during the run equal the crank-angle Fourier of the stored history
     # (the post-processing interpolates to 2048 points a window: 1e-5 is its resolution).
-    from torsionkit.nonlinear.fourier import angle_fourier
+    from torsionkit.nonlinear.signals.fourier import angle_fourier
 
     r = shift_run
     theta = r.crank_angle()
@@ -810,8 +810,8 @@ def test_coasting_with_idle_speed_control_trace(maps):
     # resumes when the segment-mean speed falls below 1200 rpm, the car coasts on with the
     # throttle closed, and idle speed control catches the engine at 850 rpm. Measured: cut
     # −129 rpm/s, fueled −40 rpm/s, resume at 1196 rpm, dip to 826 rpm, 855 rpm at 12.9 s.
-    from torsionkit.nonlinear.maneuvers import RPM, Maneuver
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import RPM, Maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
 
     man = Maneuver("coast-isc-2", 2, 1300 * RPM, 13.0, (0.0,), (0.0,), idle_target=850 * RPM)
@@ -842,7 +842,7 @@ def test_plots_are_delegated_to_reports(shift_run, tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
 
     ax = shift_run.plot("speeds", dofs=["input_shaft"])
     assert [line.get_label() for line in ax.get_lines()] == [
@@ -864,10 +864,10 @@ def test_vehicle_speed_target_is_followed(maps):
     # A maneuver with a vehicle-speed target ramping 2 m/s over 4 s from the cruise speed of
     # 2000 rpm in 3rd: the driver controller (PI on the request, about 1 s loop) follows it, the
     # tracking error shrinks along the ramp (measured 0.44 m/s at 2 s, 0.24 m/s at 3.9 s).
-    from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
-    from torsionkit.nonlinear.maneuvers import RPM, Maneuver
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import RPM, Maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
 
     model = read_model("compact-fwd")
     dt = assemble(model, 3)

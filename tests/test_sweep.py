@@ -12,15 +12,15 @@ import pandas as pd
 import pytest
 
 from torsionkit.errors import ModelError
-from torsionkit.toolkit import sweep as sw
-from torsionkit.toolkit.study import read_study
+from torsionkit.studies import sweep as sw
+from torsionkit.studies.study import read_study
 
 FAST = Path(__file__).parent / "data" / "studies" / "fast-study.toml"
 RPM = math.pi / 30
 
 
 def _spec(study, folder):
-    from torsionkit.toolkit.study import resolve
+    from torsionkit.studies.study import resolve
 
     base = study.variant_named(study.sweep.base)
     points = tuple(
@@ -263,7 +263,7 @@ def test_bundled_study_end_to_end_with_fast_settings(tmp_path):
 def test_jumps_and_unstable_branches_are_listed_for_verification():
     from types import SimpleNamespace
 
-    from torsionkit.toolkit.study_run import hb_points
+    from torsionkit.studies.runner import hb_points
 
     speeds = np.linspace(100.0, 300.0, 21)
     stable = [True] * 10 + [False] * 4 + [True] * 7  # one unstable run from 200 rad/s
@@ -281,7 +281,7 @@ def test_jumps_and_unstable_branches_are_listed_for_verification():
 
 
 def test_flag_windows_are_merged_per_operating_point_and_clipped():
-    from torsionkit.toolkit.study_run import flag_windows
+    from torsionkit.studies.runner import flag_windows
 
     points = [
         ("drive-3", 1000 * RPM, 4.0, "a"),
@@ -305,7 +305,7 @@ def test_flag_windows_are_merged_per_operating_point_and_clipped():
 def test_design_comparison_says_whether_ensemble_ranges_separate():
     from types import SimpleNamespace
 
-    from torsionkit.toolkit.study_run import TargetResult, compare_targets
+    from torsionkit.studies.runner import TargetResult, compare_targets
 
     target = SimpleNamespace(name="rattle")
 
@@ -333,7 +333,7 @@ def test_screen_verifies_jumps_and_unstable_branches_in_time():
     # tests/test_hb.py's worn-damper test).
     from torsionkit.reports.content import Table
     from torsionkit.reports.review import build_report
-    from torsionkit.toolkit.study_run import run_study
+    from torsionkit.studies.runner import run_study
 
     study, folder = read_study(FAST.parent / "worn-damper-study.toml")
     result = run_study(study, folder, workers=2)
@@ -360,7 +360,7 @@ def test_flag_assessment_of_a_window_holding_two_flags():
     # and the linear peak of that order in the same window (the HB and linear grids differ).
     from types import SimpleNamespace
 
-    from torsionkit.toolkit.study_run import FlaggedHB, flag_assessment
+    from torsionkit.studies.runner import FlaggedHB, flag_assessment
 
     hb_speeds = np.array([90.0, 100.0, 110.0, 120.0, 130.0])
     hb_amp = {2.0: np.array([1.0, 3.0, 2.0, 1.0, 0.5]), 4.0: np.array([0.1, 0.2, 0.3, 0.5, 0.4])}

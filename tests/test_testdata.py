@@ -13,14 +13,14 @@ from torsionkit.datasets.csvfile import read_csv
 from torsionkit.datasets.readers import read_test_data, write_test_data
 from torsionkit.datasets.testdata import TestData
 from torsionkit.errors import DataError, NumericalError
-from torsionkit.nonlinear.encoder import (
+from torsionkit.nonlinear.signals.encoder import (
     ToothedWheel,
     edge_times,
     pitch_attenuation,
     wheel_angle,
     wheel_signal,
 )
-from torsionkit.nonlinear.order_tracking import (
+from torsionkit.nonlinear.signals.order_tracking import (
     cycle_orders,
     order_cut,
     order_map,

@@ -168,7 +168,7 @@ def test_time_history_validation_of_the_bundled_runup(tmp_path):
     assert metrics[("input_shaft_speed order 2", "amplitude_db")] < 0.3
     assert result.passed
     assert any("synthetic" in n for n in result.notes)
-    from torsionkit.toolkit.cli_testdata import write_validation
+    from torsionkit.cli.testdata import write_validation
 
     folder = write_validation(result, tmp_path / "val")
     assert {p.name for p in folder.iterdir()} == {

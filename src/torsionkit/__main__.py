@@ -2,6 +2,6 @@
 
 import sys
 
-from torsionkit.toolkit.cli import main
+from torsionkit.cli.main import main
 
 sys.exit(main())

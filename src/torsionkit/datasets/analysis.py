@@ -6,7 +6,7 @@ edges), a ``crank_angle`` channel, or the integrated ``engine_speed``. Each puls
 the metadata keys ``<channel>_teeth``, ``_missing``, ``_offset``, ``_threshold``,
 ``_hysteresis``). Time-sampled channels are resampled to crank angle with anti-aliasing, edge-timed
 speeds interpolated in crank angle and corrected for their pitch average (see
-:mod:`torsionkit.nonlinear.encoder`).
+:mod:`torsionkit.nonlinear.signals.encoder`).
 """
 
 from __future__ import annotations
@@ -21,15 +21,15 @@ from scipy.integrate import cumulative_trapezoid
 
 from torsionkit.datasets.testdata import TestData
 from torsionkit.errors import DataError, NumericalError, Problem, UnitError
-from torsionkit.nonlinear.encoder import (
+from torsionkit.nonlinear.signals.encoder import (
     ShaftAngle,
     ToothedWheel,
     edge_times,
     pitch_attenuation,
     wheel_angle,
 )
-from torsionkit.nonlinear.fourier import TrackedOrder
-from torsionkit.nonlinear.order_tracking import (
+from torsionkit.nonlinear.signals.fourier import TrackedOrder
+from torsionkit.nonlinear.signals.order_tracking import (
     AngleSignal,
     Convention,
     OrderCut,
@@ -82,7 +82,7 @@ class MeasuredOrders:
     Parameters
     ----------
     tracked : dict
-        (signal, order) → :class:`~torsionkit.nonlinear.fourier.TrackedOrder` (0-peak).
+        (signal, order) → :class:`~torsionkit.nonlinear.signals.fourier.TrackedOrder` (0-peak).
     reference : str
         Where the crank angle came from.
     speeds : dict

@@ -124,7 +124,7 @@ def generate(name: str) -> TestData:
     model = read_model(entry.model)
     if name == "compact-fwd-runup-3":
         from torsionkit.datasets.synthetic import measurement_from_simulation
-        from torsionkit.nonlinear.simulate import simulate
+        from torsionkit.nonlinear.timedomain.simulate import simulate
 
         result = simulate(model, "runup-3")
         return measurement_from_simulation(result, seed=1, metadata=base | {"maneuver": "runup-3"})

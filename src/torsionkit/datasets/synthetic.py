@@ -18,7 +18,7 @@ import pandas as pd
 from scipy.interpolate import CubicHermiteSpline
 
 from torsionkit.datasets.testdata import TestData
-from torsionkit.nonlinear.encoder import ToothedWheel, wheel_signal
+from torsionkit.nonlinear.signals.encoder import ToothedWheel, wheel_signal
 
 #: The sensors of the bundled demonstration measurements: DOF → wheel.
 DEMO_WHEELS: dict[str, ToothedWheel] = {
@@ -39,14 +39,17 @@ def measurement_from_simulation(
     seed: int = 0,
     metadata: dict[str, str] | None = None,
 ) -> TestData:
-    """Sample a :class:`~torsionkit.nonlinear.simulate.SimulationResult` like a test bench.
+    """Sample a simulation result like a test bench.
+
+    ``result`` is a :class:`~torsionkit.nonlinear.timedomain.simulate.SimulationResult`.
 
     Parameters
     ----------
     result : SimulationResult
         The simulated run.
     wheels : dict, optional
-        DOF → :class:`~torsionkit.nonlinear.encoder.ToothedWheel` (default :data:`DEMO_WHEELS`);
+        DOF → :class:`~torsionkit.nonlinear.signals.encoder.ToothedWheel` (default
+        :data:`DEMO_WHEELS`);
         the engine's wheel is on the crank (relative to the block), others relative to the housing.
     sample_rate : float
         Sampling rate. [Hz]

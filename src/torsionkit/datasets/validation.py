@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from torsionkit.datasets.analysis import measured_orders
 from torsionkit.datasets.testdata import TestData
 from torsionkit.errors import ConfigurationError, DataError, Problem, UnitError
-from torsionkit.nonlinear.order_tracking import OrderCut, order_cut
+from torsionkit.nonlinear.signals.order_tracking import OrderCut, order_cut
 from torsionkit.toolkit import units
 
 RPM = math.pi / 30
@@ -267,7 +267,7 @@ def _model_signal(name: str) -> str:
 
 
 def _resolve_maneuver(data: TestData):
-    from torsionkit.nonlinear.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
 
     name = data.metadata.get("maneuver")
     if not name:
@@ -297,7 +297,7 @@ def validate_time_history(
     model, data: TestData, orders=None, tol: Tolerances = Tolerances(), mounts=None, progress=None
 ) -> ValidationResult:
     """Simulate the test's maneuver and compare mean speeds and order cuts (see module doc)."""
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulate import simulate
 
     orders = tuple(float(k) for k in (orders or (2.0, 4.0)))
     measured = measured_orders(data, orders)
@@ -372,9 +372,10 @@ def validate_order_cut(
     model, data: TestData, tol: Tolerances = Tolerances(), model_folder: Path | None = None
 ) -> ValidationResult:
     """Compare a test order cut with the model's linear order response (see module doc)."""
-    from torsionkit.linear import linearize, operating_point
+    from torsionkit.linear import linearize
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
+    from torsionkit.toolkit import operating_point
 
     signal = data.metadata.get("signal") or str(data["signal"][0])
     output = _output_name(signal, data)

@@ -3,7 +3,7 @@
 from torsionkit.linear.frequency import FrequencyResponse, frequency_response, transmissibility
 from torsionkit.linear.linearize import LinearModel, linearize
 from torsionkit.linear.modes import ModalResult, Mode, modal_analysis
-from torsionkit.linear.operating_point import (
+from torsionkit.toolkit.operating_point import (
     BUNDLED_POINTS,
     OperatingPoint,
     OperatingState,

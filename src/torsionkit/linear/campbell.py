@@ -24,10 +24,10 @@ from scipy.optimize import linear_sum_assignment
 from torsionkit.errors import ConfigurationError
 from torsionkit.linear.frequency import frequency_response
 from torsionkit.linear.linearize import LinearBuilder
-from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
 from torsionkit.linear.sweep import linear_sweep
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.model import VehicleModel
+from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
 
 RPM = np.pi / 30.0
 

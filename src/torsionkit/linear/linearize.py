@@ -17,11 +17,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
-from torsionkit.linear.operating_point import OperatingState, solve_operating_point
-from torsionkit.nonlinear.crank import mean_oscillating_inertia
+from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
 from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import Vehicle
 from torsionkit.toolkit.model import VehicleModel
+from torsionkit.toolkit.operating_point import OperatingState, solve_operating_point
 
 
 @dataclass(frozen=True, eq=False)

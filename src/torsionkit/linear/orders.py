@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from torsionkit.nonlinear.excitation import TorqueHarmonics
+from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
 
 RPM = np.pi / 30.0
 
@@ -166,7 +166,7 @@ def engine_harmonics(
     from pathlib import Path
 
     from torsionkit.errors import ConfigurationError
-    from torsionkit.nonlinear.excitation import (
+    from torsionkit.nonlinear.engine.excitation import (
         read_harmonics_table,
         read_pressure_trace,
     )
@@ -181,8 +181,8 @@ def engine_harmonics(
             raise ConfigurationError("the pressure-trace files need the model file's folder")
         return _TraceHarmonics(engine, read_pressure_trace(engine, Path(base_dir)))
     if engine.valves is not None:
-        from torsionkit.nonlinear.controller import maps_for
-        from torsionkit.nonlinear.engine import EngineModel
+        from torsionkit.nonlinear.engine.controller import maps_for
+        from torsionkit.nonlinear.engine.model import EngineModel
 
         return _ModelHarmonics(EngineModel(engine), maps_for(engine), engine_torque, request)
     raise ConfigurationError(
@@ -208,7 +208,7 @@ class _TraceHarmonics:
     trace: object
 
     def __call__(self, speed: float) -> TorqueHarmonics:
-        from torsionkit.nonlinear.excitation import trace_harmonics
+        from torsionkit.nonlinear.engine.excitation import trace_harmonics
 
         return trace_harmonics(self.engine, self.trace, speed)
 

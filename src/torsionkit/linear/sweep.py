@@ -1,6 +1,6 @@
 """Linear models of one drivetrain over a speed sweep, assembled in batched form.
 
-One :class:`~torsionkit.linear.operating_point.StaticSweep` gives every element's tangent at every
+One :class:`~torsionkit.toolkit.operating_point.StaticSweep` gives every element's tangent at every
 speed; :func:`linear_sweep` turns them into stacked K and C (speed on the first axis), which the
 Campbell diagram and the linear order response consume without rebuilding anything per speed.
 """
@@ -14,9 +14,9 @@ from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.linear.linearize import LinearBuilder, LinearModel
-from torsionkit.linear.operating_point import OperatingPoint, StaticSolver, StaticSweep
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.model import VehicleModel
+from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver, StaticSweep
 
 
 @dataclass(frozen=True, eq=False)

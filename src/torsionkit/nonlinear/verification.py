@@ -77,8 +77,8 @@ class Verification:
 
 def _run_single_order(hb, speed: float, order: float, q0: NDArray, v0: NDArray, duration: float):
     """Simulate ``hb``'s drivetrain under the torque its HB sees: the mean plus one order."""
-    from torsionkit.nonlinear.lowering import lower
-    from torsionkit.nonlinear.simulate import run_free
+    from torsionkit.nonlinear.timedomain.lowering import lower
+    from torsionkit.nonlinear.timedomain.simulate import run_free
 
     h = hb.excitation(speed)
     c = h.total()[int(np.flatnonzero(np.isclose(h.orders, order))[0])]
@@ -131,9 +131,9 @@ def verify_point(
     duration, fit_start : float
         Simulated time and start of the fitted interval. [s]
     """
-    from torsionkit.linear.operating_point import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
+    from torsionkit.toolkit.operating_point import operating_point
 
     point = operating_point(op)
     hb = DrivetrainHB(model, point, harmonics=harmonics, orders=(order,), structural="viscous")
@@ -247,7 +247,8 @@ class RattleCheck:
     mesh : str
         The free gear's mesh.
     coupling : str
-        ``one-way`` or ``two-way`` (:func:`torsionkit.nonlinear.hb_free_gears.free_gear_rattle`).
+        ``one-way`` or ``two-way``
+        (:func:`torsionkit.nonlinear.harmonic.free_gears.free_gear_rattle`).
     regime : str
         The HB side's regime (``on flank``, ``periodic``, ``irregular``).
     hb, hb_error : float
@@ -288,8 +289,8 @@ class RattleCheck:
 
 def _rattle_checks(run, hb_result, coupling: str, duration: float, window: float, sample: int):
     """Free-gear rattle of the HB point against the run's last ``window`` [s]."""
-    from torsionkit.nonlinear.hb_free_gears import BLOCK
-    from torsionkit.nonlinear.rattle import rattle_metrics
+    from torsionkit.nonlinear.harmonic.free_gears import BLOCK
+    from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
 
     rattle = hb_result.free_gear_rattle(coupling=coupling, sample=sample, precision=0.0)
     period = 2 * math.pi / float(rattle.omegas[0])
@@ -359,11 +360,11 @@ def verify_with_engine(
     shooting on the HB's shaft motion (``rattle_sample`` base periods averaged where it is
     irregular) with the run's over the window.
     """
-    from torsionkit.linear.operating_point import OperatingPoint
-    from torsionkit.nonlinear.controller import maps_for
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.maneuvers import Maneuver
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.engine.controller import maps_for
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.toolkit.operating_point import OperatingPoint
 
     if model.engine is None or model.engine.valves is None:
         raise ConfigurationError("verify_with_engine needs a thermodynamic engine")
@@ -488,7 +489,7 @@ def orbit_departure(
 ) -> OrbitDeparture:
     """Start the simulator on point ``point`` of an HB result and follow it.
 
-    ``result`` is an :class:`~torsionkit.nonlinear.hb_drivetrain.HBResult` of a single-order
+    ``result`` is an :class:`~torsionkit.nonlinear.harmonic.drivetrain.HBResult` of a single-order
     harmonic balance: a sweep (any point of it, e.g. the middle branch between two folds) or
     ``hb.solve_at([speed])``. The initial state is the HB solution at the base period's start
     (the operating state plus the recovered harmonics of every coordinate), its speeds scaled
@@ -496,8 +497,8 @@ def orbit_departure(
     orbit the distance from it stays at the start's level; on an unstable one it grows at
     about Hill's rate ln|μ|/T until the motion leaves for another attractor.
     """
-    from torsionkit.nonlinear.hb_basis import aft
-    from torsionkit.nonlinear.lowering import lower, static_coordinates
+    from torsionkit.nonlinear.harmonic.basis import aft
+    from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
 
     hb = result.hb
     if len(hb.orders) != 1:

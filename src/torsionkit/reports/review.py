@@ -19,7 +19,7 @@ import pandas as pd
 
 from torsionkit.reports import review_plots as plots
 from torsionkit.reports.content import Figure, Paragraph, Report, Section, Table, svg_of
-from torsionkit.toolkit.study_run import compare_targets, excited_orders, flag_assessment
+from torsionkit.studies.runner import compare_targets, excited_orders, flag_assessment
 
 RPM = math.pi / 30
 DEG = math.pi / 180
@@ -753,7 +753,7 @@ def verification(result) -> Section:
 
 def _orbit_checks(result) -> list:
     """Blocks for the unstable branches started on their orbit in the simulator."""
-    from torsionkit.nonlinear.hb_stability import bifurcation_kind
+    from torsionkit.nonlinear.harmonic.stability import bifurcation_kind
 
     rows, data, status = [], [], []
     for v in result.variants:

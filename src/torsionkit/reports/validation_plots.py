@@ -78,7 +78,10 @@ def isolator_fit(fit, ax=None):
 
 
 def order_map_plot(order_map, ax=None, unit: str = "", scale: float = 1.0):
-    """Colour map of an :class:`~torsionkit.nonlinear.order_tracking.OrderMap`; return the axis."""
+    """Colour map of an order map; return the axis.
+
+    ``order_map`` is an :class:`~torsionkit.nonlinear.signals.order_tracking.OrderMap`.
+    """
     ax = axis(ax)
     rpm = order_map.speed * 30 / math.pi
     mesh = ax.pcolormesh(

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from torsionkit.toolkit.study import Study, Target, Variant, load_variant, resolve
+from torsionkit.studies.study import Study, Target, Variant, load_variant, resolve
 
 RPM = math.pi / 30
 
@@ -205,9 +205,9 @@ def _job_model(variant: Variant, folder: Path) -> tuple:
 
 def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=None):
     """Worker: simulate one variant through one maneuver (top level: picklable)."""
-    from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
-    from torsionkit.nonlinear.rattle import rattle_summary
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
+    from torsionkit.nonlinear.timedomain.rattle import rattle_summary
+    from torsionkit.nonlinear.timedomain.simulate import simulate
 
     man = get_maneuver(maneuver_ref)
     if duration is not None:
@@ -236,8 +236,8 @@ def _hb_job(
     Returns the sweep and its wall time, and with ``rattle`` (a coupling) the free gears'
     rattle along it and its wall time: ``(result, wall, (rattle_result, rattle_wall))``.
     """
-    from torsionkit.linear import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.toolkit import operating_point
 
     t0 = time.perf_counter()
     hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
@@ -253,9 +253,9 @@ def _hb_job(
 
 def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float):
     """Worker: start the simulator on the unstable orbit of a single-order HB in [low, high]."""
-    from torsionkit.linear import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.nonlinear.verification import orbit_departure
+    from torsionkit.toolkit import operating_point
 
     t0 = time.perf_counter()
     hb = DrivetrainHB(
@@ -288,7 +288,7 @@ def flagged_points(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float
     A crossing in gear g under drive (coast) is verified at the study's operating point in gear
     g with positive (negative) engine torque; crossings without one are not verified.
     """
-    from torsionkit.linear import operating_point
+    from torsionkit.toolkit import operating_point
 
     out = []
     for r in flagged.itertuples():
@@ -544,7 +544,7 @@ def compare_targets(variants: list) -> list[dict]:
 
 def _simulated_metric(target: Target, elements: dict) -> tuple[float, str]:
     """Evaluate a rattle or impact-rate target on one rattle summary (a run or a mean)."""
-    from torsionkit.toolkit.study import target_elements
+    from torsionkit.studies.study import target_elements
 
     names = target_elements(target.element, list(elements))
     if not names:
@@ -581,7 +581,7 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     Parameters
     ----------
     study : Study
-        The study (from :func:`~torsionkit.toolkit.study.read_study`).
+        The study (from :func:`~torsionkit.studies.study.read_study`).
     folder : Path
         Folder of the study file (relative references).
     workers : int
@@ -764,14 +764,15 @@ def _verify_hb(r: VariantResult, op: str, hb_result, folder: Path, pool) -> None
 
 
 def _linear(study: Study, r: VariantResult, folder: Path, say) -> None:
-    from torsionkit.linear import linearize, modal_analysis, operating_point
+    from torsionkit.linear import linearize, modal_analysis
     from torsionkit.linear.campbell import campbell
     from torsionkit.linear.frequency import frequency_response, transmissibility
-    from torsionkit.linear.operating_point import solve_operating_point
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
+    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.describe import drivetrain_summary
+    from torsionkit.toolkit.operating_point import solve_operating_point
 
     model = r.model
     lo, hi = study.speed_range
@@ -814,8 +815,8 @@ def _engine(study: Study, r: VariantResult, folder: Path, say) -> None:
         return
     with _timed(r.timings, "engine"):
         if engine.valves is not None:
-            from torsionkit.nonlinear.controller import maps_for
-            from torsionkit.nonlinear.engine import EngineModel
+            from torsionkit.nonlinear.engine.controller import maps_for
+            from torsionkit.nonlinear.engine.model import EngineModel
 
             maps = maps_for(engine)
             control = maps.control(study.engine_speed, study.engine_load)
@@ -823,8 +824,8 @@ def _engine(study: Study, r: VariantResult, folder: Path, say) -> None:
                 study.engine_speed, [control] * engine.cylinders
             )
         else:
-            from torsionkit.nonlinear.engine import steady_state_from_trace
-            from torsionkit.nonlinear.excitation import read_pressure_trace
+            from torsionkit.nonlinear.engine.excitation import read_pressure_trace
+            from torsionkit.nonlinear.engine.model import steady_state_from_trace
             from torsionkit.toolkit.modelfile import resolve_model_path
 
             base = resolve_model_path(resolve(r.variant.model, folder)).parent

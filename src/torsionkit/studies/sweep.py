@@ -125,7 +125,7 @@ def run_case(spec: CaseSpec, case: int, overrides: dict) -> dict:
     started = time.perf_counter()
     row: dict = {"case": case}
     try:
-        from torsionkit.toolkit.study import load_variant
+        from torsionkit.studies.study import load_variant
 
         model = load_variant(spec.model, overrides, f"case {case}")
         row.update(_screen(model, spec))
@@ -138,9 +138,10 @@ def run_case(spec: CaseSpec, case: int, overrides: dict) -> dict:
 
 
 def _screen(model, spec: CaseSpec) -> dict:
-    from torsionkit.linear import linearize, modal_analysis, operating_point
+    from torsionkit.linear import linearize, modal_analysis
     from torsionkit.linear.orders import engine_harmonics, order_response
-    from torsionkit.nonlinear.hb_drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.toolkit import operating_point
 
     out = {}
     for label, op, speed, order, output in spec.points:

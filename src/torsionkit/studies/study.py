@@ -75,7 +75,7 @@ class Variant(_Strict):
     """A design variant: a model (file or bundled name), optionally with parameter overrides.
 
     ``overrides`` maps paths such as ``isolator.stage[2].engage_coast`` to SI numbers or unit
-    strings (see :mod:`torsionkit.toolkit.overrides`).
+    strings (see :mod:`torsionkit.studies.overrides`).
     """
 
     name: str = Field(min_length=1)
@@ -86,8 +86,8 @@ class Variant(_Strict):
 
 def load_variant(model_ref: str, overrides: dict | None = None, name: str = ""):
     """Read a variant's model: the file or bundled name with its overrides applied."""
+    from torsionkit.studies.overrides import apply_overrides
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.overrides import apply_overrides
 
     if not overrides:
         return read_model(model_ref)
@@ -128,7 +128,7 @@ class HarmonicBalanceSpec(_Strict):
     """A harmonic-balance sweep at an operating point for every variant.
 
     ``free_gear_rattle``: also the free gears' rattle at every point, by shooting on the
-    sweep's shaft motion (:func:`torsionkit.nonlinear.hb_free_gears.free_gear_rattle`) with
+    sweep's shaft motion (:func:`torsionkit.nonlinear.harmonic.free_gears.free_gear_rattle`) with
     that coupling; ``rattle_periods`` base periods averaged at most where it is irregular (the
     average stops once its standard error is ``rattle_precision`` of it [-]; 0: all).
     """
@@ -387,9 +387,9 @@ def resolve(reference: str, folder: Path) -> str:
 def check_references(study: Study, folder: Path) -> list[Problem]:
     """Check that models, maneuvers, operating points, tests, outputs and elements exist."""
     from torsionkit.datasets.bundled_tests import resolve_test_data
-    from torsionkit.linear.operating_point import operating_point
-    from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
+    from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
     from torsionkit.toolkit.assembly import assemble
+    from torsionkit.toolkit.operating_point import operating_point
 
     problems: list[Problem] = []
     models = {}
@@ -473,8 +473,8 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
 
 def _check_sweep(study: Study, folder: Path) -> list[Problem]:
     """Check the sweep: parameters apply to the base model, points and outputs exist."""
-    from torsionkit.linear.operating_point import operating_point
-    from torsionkit.toolkit.sweep import _number_unit
+    from torsionkit.studies.sweep import _number_unit
+    from torsionkit.toolkit.operating_point import operating_point
 
     problems = []
     sweep = study.sweep

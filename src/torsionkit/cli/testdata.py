@@ -199,7 +199,7 @@ def run_orders_test(args) -> int:
     from torsionkit.datasets.analysis import measured_orders
     from torsionkit.datasets.bundled_tests import resolve_test_data
     from torsionkit.datasets.readers import read_test_data
-    from torsionkit.nonlinear.order_tracking import FROM_PEAK
+    from torsionkit.nonlinear.signals.order_tracking import FROM_PEAK
     from torsionkit.toolkit.modelfile import write_text_atomic
 
     if args.convention not in FROM_PEAK:

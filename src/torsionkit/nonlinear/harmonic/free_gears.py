@@ -12,7 +12,8 @@ balance (one-way coupling; the tests check it against the simulator, which coupl
 
 Per point and free gear: the state [δ, δ̇] of its mesh coordinate at the start of a base period is
 carried forward with the exact piecewise-linear contact law of the simulator, each of its modes
-in closed form and every mode switch located (:mod:`torsionkit.nonlinear._rattle_kernels`), until
+in closed form and every mode switch located
+(:mod:`torsionkit.nonlinear.harmonic._rattle_kernels`), until
 it settles; a periodic orbit of up to
 ``max_period`` base periods is then solved by Newton shooting on the Poincaré map, and its Floquet
 multipliers are the eigenvalues of the map's Jacobian (the monodromy matrix, by finite differences
@@ -22,7 +23,7 @@ periodic rattle orbit: period, impacts per period and rattle index are exact for
 rattle index is the mean of 5-period blocks, until its standard error is ``precision`` of it or
 over ``sample`` periods, with the blocks' range).
 The rattle index is the simulator's: the mean impact kinetic energy rate Σ ½·J_eq·δ̇² / time [W]
-(:mod:`torsionkit.nonlinear.rattle`).
+(:mod:`torsionkit.nonlinear.timedomain.rattle`).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
-from torsionkit.nonlinear import _rattle_kernels as rk
+from torsionkit.nonlinear.harmonic import _rattle_kernels as rk
 from torsionkit.toolkit.topology import ContactLaw, DragLaw
 
 RPM = math.pi / 30.0
@@ -123,7 +124,7 @@ def free_gear_plants(dt, meshes) -> list[FreeGearPlant]:
     A free gear is a DOF of its own (an independent coordinate) that only its mesh and one drag
     act on; a mesh without such a gear raises ConfigurationError.
     """
-    from torsionkit.nonlinear.rattle import contact_inertia
+    from torsionkit.nonlinear.timedomain.rattle import contact_inertia
 
     plants = []
     for name in meshes:
@@ -725,7 +726,7 @@ class FreeGearRattle:
 
     def regime_spans(self, mesh: str) -> dict:
         """Regime → [first, last] engine speed [rpm] of each run of points in it."""
-        from torsionkit.nonlinear.hb_drivetrain import _spans
+        from torsionkit.nonlinear.harmonic.drivetrain import _spans
 
         reg = np.array(self.regimes(mesh))
         return {r: _spans(self.speeds / RPM, reg == r) for r in REGIMES if np.any(reg == r)}
@@ -946,8 +947,8 @@ class _Tracker:
 
     def point(self, sol, theta: NDArray) -> None:
         """Add the point ``sol`` of the sweep, its physical-DOF angle harmonics ``theta``."""
-        from torsionkit.nonlinear.hb_basis import basis
-        from torsionkit.nonlinear.hb_solve import solve
+        from torsionkit.nonlinear.harmonic.basis import basis
+        from torsionkit.nonlinear.harmonic.solve import solve
 
         hb = self.hb
         speed = float(sol.p)

@@ -1,10 +1,10 @@
 """Computed order tracking of measured (or simulated) signals, in crank angle.
 
 Orders are the per-window crank-angle Fourier of the simulator's on-the-fly analysis
-(:mod:`torsionkit.nonlinear.fourier`): windows of one revolution for integer orders and two for
-half orders, A·cos(kθ + φ) with 0-peak A, each window reported at its mean crank speed (window
-angle over its duration), as :class:`~torsionkit.nonlinear.fourier.TrackedOrder`. Measured and
-simulated signals go through :func:`order_cut` alike, so they compare like with like.
+(:mod:`torsionkit.nonlinear.signals.fourier`): windows of one revolution for integer orders and
+two for half orders, A·cos(kθ + φ) with 0-peak A, each window reported at its mean crank speed
+(window angle over its duration), as :class:`~torsionkit.nonlinear.signals.fourier.TrackedOrder`.
+Measured and simulated signals go through :func:`order_cut` alike, so they compare like with like.
 
 Angular resampling of a signal sampled uniformly in time:
 
@@ -33,7 +33,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import firwin, kaiserord, resample_poly
 
 from torsionkit.errors import NumericalError
-from torsionkit.nonlinear.fourier import TrackedOrder, window_for
+from torsionkit.nonlinear.signals.fourier import TrackedOrder, window_for
 
 Convention = Literal["peak", "peak-peak", "rms"]
 

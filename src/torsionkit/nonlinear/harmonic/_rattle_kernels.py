@@ -7,7 +7,8 @@ on (a periodic table). The equation, with the shafts' motion known:
     δ̈ = −A·τ_mesh(δ, δ̇) − B·τ_drag(ρ) − G·(w₀ + δ̇ − ṗ(t)) + p̈(t),
     ρ = ρ₀ + κ·(δ̇ − ṗ(t)) + ṙ(t),
 
-τ_mesh the simulator's contact law (:func:`torsionkit.nonlinear._sim_kernels.contact_torque`),
+τ_mesh the simulator's contact law
+(:func:`torsionkit.nonlinear.timedomain._kernels.contact_torque`),
 τ_drag = F·tanh(ρ/ε) + c_v·ρ the drag on the gear's speed ρ relative to its shaft, p(t) the part
 of δ the other shaft contributes and r(t) the part of ρ its own shaft contributes (fluctuations),
 G the gear's own damping to ground over its inertia and w₀ its mean speed times its mesh
@@ -58,7 +59,7 @@ import math
 import numpy as np
 from numba import njit
 
-from torsionkit.nonlinear._sim_kernels import contact_torque
+from torsionkit.nonlinear.timedomain._kernels import contact_torque
 
 P_A, P_B, P_KAPPA, P_K, P_C, P_LASH, P_COULOMB, P_VISCOUS, P_EPS, P_RHO0 = range(10)
 P_GROUND, P_W0, P_H_CONTACT, P_H_FLIGHT, P_LAMBDA, P_H_SAMPLE = 10, 11, 12, 13, 14, 15
@@ -226,7 +227,8 @@ def _modes(par):
     """Return ((ω², α) soft, (ω², α) stiff) of the contact modes (see ``_fill``).
 
     Given in the parameter row by the caller, from the same coefficients as the table's
-    periodic solutions P of the modes (:func:`torsionkit.nonlinear.hb_free_gears.contact_modes`).
+    periodic solutions P of the modes
+    (:func:`torsionkit.nonlinear.harmonic.free_gears.contact_modes`).
     """
     return (par[P_W2_SOFT], par[P_ALPHA_SOFT]), (par[P_W2_STIFF], par[P_ALPHA_STIFF])
 

@@ -18,7 +18,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from torsionkit.errors import NumericalError, TorsionkitError
-from torsionkit.nonlinear.hb_basis import FourierBasis, aft
+from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft
 
 # The corrector holds p fixed where the unit tangent's p component (scaled) is at least this
 # (the branch within 60° of the p axis), else it corrects on the arclength hyperplane.

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from torsionkit.nonlinear.hb_solve import HarmonicProblem, frequency_parameter, second_order
+from torsionkit.nonlinear.harmonic.solve import HarmonicProblem, frequency_parameter, second_order
 
 
 def duffing(zeta: float, gamma: float, force: float) -> HarmonicProblem:

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from scipy import linalg
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.nonlinear.hb_basis import FourierBasis, aft
+from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft
 
 
 def hill_exponents(problem, basis: FourierBasis, solution) -> NDArray:

@@ -19,9 +19,9 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
-from torsionkit.nonlinear import _engine_kernels as ek
-from torsionkit.nonlinear import _sim_kernels as sk
-from torsionkit.nonlinear.lowering import LoweredDrivetrain, lower, static_coordinates
+from torsionkit.nonlinear.engine import _kernels as ek
+from torsionkit.nonlinear.timedomain import _kernels as sk
+from torsionkit.nonlinear.timedomain.lowering import LoweredDrivetrain, lower, static_coordinates
 
 RPM = math.pi / 30.0
 STATUS = {
@@ -96,7 +96,8 @@ class SimulationResult:
     firing : ndarray
         1 while the cylinders are fueled, 0 during fuel cut, per step (empty without an engine).
     orders : dict
-        (signal, order) → :class:`~torsionkit.nonlinear.fourier.TrackedOrder`: the on-the-fly
+        (signal, order) → :class:`~torsionkit.nonlinear.signals.fourier.TrackedOrder`: the
+        on-the-fly
         Fourier analysis over crank-angle windows computed during the run.
     """
 
@@ -189,7 +190,7 @@ class SimulationResult:
         Integrated in crank angle over whole windows (one revolution for integer orders, two for
         half orders); amplitudes 0-peak [rad/s], with each window's mean speed of ``dof``.
         """
-        from torsionkit.nonlinear.fourier import angle_fourier
+        from torsionkit.nonlinear.signals.fourier import angle_fourier
 
         theta = self.crank_angle()
         keep = np.concatenate([[True], np.diff(theta) > 0])
@@ -300,7 +301,7 @@ class SimulationResult:
 
 
 def _orders_from_table(table: pd.DataFrame) -> dict:
-    from torsionkit.nonlinear.fourier import TrackedOrder
+    from torsionkit.nonlinear.signals.fourier import TrackedOrder
 
     out = {}
     for (signal, order), g in table.groupby(["signal", "order"], sort=False):
@@ -550,7 +551,7 @@ def _check(status, t, lowered, rec_y, counters) -> None:
 
 def _order_tracker(low: LoweredDrivetrain, signals, orders, cylinders: int):
     """Return the on-the-fly Fourier analysis of ``signals`` at ``orders`` (see simulate)."""
-    from torsionkit.nonlinear.fourier import OrderTracker
+    from torsionkit.nonlinear.signals.fourier import OrderTracker
 
     dt = low.drivetrain
     n = low.n
@@ -663,7 +664,7 @@ def simulate(
     model : VehicleModel
         A model with a thermodynamic engine and a gearbox.
     maneuver : str or Maneuver
-        A bundled maneuver name or a :class:`~torsionkit.nonlinear.maneuvers.Maneuver`.
+        A bundled maneuver name or a :class:`~torsionkit.nonlinear.timedomain.maneuvers.Maneuver`.
     mounts : {"fixed", "flexible"}, optional
         Housing mounting.
     tolerances : Tolerances
@@ -684,11 +685,16 @@ def simulate(
     orders : tuple of float, optional
         Orders to track (default: the firing order and its double).
     """
-    from torsionkit.linear.operating_point import OperatingPoint, StaticSolver
-    from torsionkit.nonlinear.controller import FuelCut, IdleSpeedControl, SpeedDriver, maps_for
-    from torsionkit.nonlinear.engine import EngineModel
-    from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
+    from torsionkit.nonlinear.engine.controller import (
+        FuelCut,
+        IdleSpeedControl,
+        SpeedDriver,
+        maps_for,
+    )
+    from torsionkit.nonlinear.engine.model import EngineModel
+    from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
     from torsionkit.toolkit.assembly import assemble
+    from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
 
     man = get_maneuver(maneuver)
     engine = model.engine

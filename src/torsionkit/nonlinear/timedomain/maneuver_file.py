@@ -40,7 +40,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from torsionkit.errors import ConfigurationError, ModelError, Problem
-from torsionkit.nonlinear.maneuvers import Maneuver
+from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
 from torsionkit.toolkit.fields import quantity
 from torsionkit.toolkit.modelfile import _problems_from_validation, read_toml
 

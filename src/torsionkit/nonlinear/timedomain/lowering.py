@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.nonlinear import _sim_kernels as sk
+from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import Vehicle
 from torsionkit.toolkit.laws import IsolatorTable

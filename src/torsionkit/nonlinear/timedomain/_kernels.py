@@ -4,7 +4,8 @@ The right-hand side and the adaptive Dormand-Prince 5(4) integrator with contact
 
 Conventions: float64 arrays, no Python objects. The state is y = [q (n), v (n), m_cyl (c),
 T_cyl (c)]: reduced coordinates and speeds, then each cylinder's mass and temperature. Element
-tables (see :mod:`torsionkit.nonlinear.lowering`): kind per row (``SPRING`` rows are folded into
+tables (see :mod:`torsionkit.nonlinear.timedomain.lowering`): kind per row (``SPRING`` rows are
+folded into
 the constant K and C matrices and do not appear), reduced coupling rows ``g`` and parameter rows.
 Dry friction (drag, isolator hysteresis) is regularized, τ = F·tanh(δ̇/ε), ε in the last slot
 (``EPS``) of each element's parameter row (default ``V_EPS``)
@@ -18,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-from torsionkit.nonlinear._engine_kernels import (
+from torsionkit.nonlinear.engine._kernels import (
     M_OSC,
     _between,
     cylinder_rhs,

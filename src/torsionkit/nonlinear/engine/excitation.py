@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, ModelError, Problem
-from torsionkit.nonlinear.crank import piston_lever, piston_lever_derivative
+from torsionkit.nonlinear.engine.crank import piston_lever, piston_lever_derivative
 from torsionkit.toolkit.engine_spec import Engine
 
 SAMPLES = 7200

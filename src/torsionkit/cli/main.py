@@ -286,7 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(run=_run_hb)
 
-    from torsionkit.toolkit import cli_study, cli_testdata
+    from torsionkit.cli import study as cli_study
+    from torsionkit.cli import testdata as cli_testdata
 
     cli_testdata.add_verbs(verbs)
     cli_study.add_verbs(verbs)
@@ -542,15 +543,16 @@ def _run_orders(args) -> int:
     if args.test:
         if args.linear or args.model:
             raise ConfigurationError("orders: give either --test FILE or MODEL --linear")
-        from torsionkit.toolkit.cli_testdata import run_orders_test
+        from torsionkit.cli.testdata import run_orders_test
 
         return run_orders_test(args)
     if not (args.linear and args.model):
         raise ConfigurationError("orders: give MODEL --linear, or --test FILE")
 
-    from torsionkit.linear import linearize, operating_point
+    from torsionkit.linear import linearize
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
+    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
 
     model = read_model(args.model)
@@ -647,8 +649,8 @@ def _run_engine(args) -> int:
         if bad:
             raise ConfigurationError(f"--misfire: no cylinder {bad} (1-{engine.cylinders})")
     if engine.valves is not None:
-        from torsionkit.nonlinear.controller import ControllerMaps, maps_for
-        from torsionkit.nonlinear.engine import EngineModel
+        from torsionkit.nonlinear.engine.controller import ControllerMaps, maps_for
+        from torsionkit.nonlinear.engine.model import EngineModel
 
         if args.ac:
             engine = dataclasses.replace(
@@ -664,8 +666,8 @@ def _run_engine(args) -> int:
         state = EngineModel(engine).steady_state(speed, controls)
         source = "engine model"
     else:
-        from torsionkit.nonlinear.engine import steady_state_from_trace
-        from torsionkit.nonlinear.excitation import read_pressure_trace
+        from torsionkit.nonlinear.engine.excitation import read_pressure_trace
+        from torsionkit.nonlinear.engine.model import steady_state_from_trace
 
         trace = read_pressure_trace(engine, resolve_model_path(args.model).parent)
         state = steady_state_from_trace(engine, trace, speed)
@@ -731,7 +733,7 @@ def _run_engine(args) -> int:
 def _run_engine_map(args) -> int:
     import numpy as np
 
-    from torsionkit.nonlinear.controller import maps_for
+    from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.toolkit.modelfile import read_model
 
     model = read_model(args.model)
@@ -762,9 +764,9 @@ def _run_simulate(args) -> int:
     from tqdm import tqdm
 
     from torsionkit.errors import ConfigurationError
-    from torsionkit.nonlinear.maneuvers import maneuver as get_maneuver
-    from torsionkit.nonlinear.rattle import rattle_metrics, rattle_summary
-    from torsionkit.nonlinear.simulate import simulate
+    from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
+    from torsionkit.nonlinear.timedomain.rattle import rattle_metrics, rattle_summary
+    from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.modelfile import atomic_folder, read_model
 
@@ -792,7 +794,7 @@ def _run_simulate(args) -> int:
         bar.update(now - state["ms"])
         state["ms"] = now
 
-    from torsionkit.toolkit.cli_testdata import parse_orders
+    from torsionkit.cli.testdata import parse_orders
 
     orders = parse_orders(args.orders)
     order_signals = tuple(args.order_signals.split(",")) if args.order_signals else None
@@ -873,8 +875,8 @@ def _run_hb(args) -> int:
     import pandas as pd
 
     from torsionkit.errors import ConfigurationError
-    from torsionkit.linear import operating_point
-    from torsionkit.nonlinear.hb_drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
+    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model, write_text_atomic
 
     model = read_model(args.model)

@@ -69,7 +69,7 @@ def add_verbs(verbs) -> None:
 
 def study_summary(result) -> dict:
     """JSON-ready verdict per variant and target, the flagged list and the design comparison."""
-    from torsionkit.toolkit.study_run import compare_targets, flag_assessment
+    from torsionkit.studies.runner import compare_targets, flag_assessment
 
     return {
         "study": result.study.name,
@@ -121,9 +121,9 @@ def run_report(args) -> int:
     from torsionkit.errors import ConfigurationError
     from torsionkit.reports.render import write_report
     from torsionkit.reports.review import build_report
+    from torsionkit.studies.runner import run_study
+    from torsionkit.studies.study import fast_settings, read_study
     from torsionkit.toolkit.modelfile import write_text_atomic
-    from torsionkit.toolkit.study import fast_settings, read_study
-    from torsionkit.toolkit.study_run import run_study
 
     if args.workers < 1:
         raise ConfigurationError(f"--workers must be ≥ 1 (got {args.workers})")
@@ -176,8 +176,8 @@ def run_sweep_cli(args) -> int:
     from threadpoolctl import threadpool_limits
 
     from torsionkit.errors import ConfigurationError
-    from torsionkit.toolkit import sweep as sw
-    from torsionkit.toolkit.study import read_study, resolve
+    from torsionkit.studies import sweep as sw
+    from torsionkit.studies.study import read_study, resolve
 
     if args.workers < 1:
         raise ConfigurationError(f"--workers must be ≥ 1 (got {args.workers})")

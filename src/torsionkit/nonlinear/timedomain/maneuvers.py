@@ -5,7 +5,7 @@ time table of the normalized torque request (linear between points), or idle spe
 (``request = None``) with its target; optionally time tables of the gear (held from each time
 on), the clutch engagement (0 open … 1 clamped, linear), the idle-control engine-speed target and
 a vehicle-speed target (a driver controller then sets the request), an A/C schedule and a stop
-speed. Files in this form: :mod:`torsionkit.nonlinear.maneuver_file`.
+speed. Files in this form: :mod:`torsionkit.nonlinear.timedomain.maneuver_file`.
 """
 
 from __future__ import annotations
@@ -248,7 +248,7 @@ def maneuver(name: str | Maneuver) -> Maneuver:
     if isinstance(name, Maneuver):
         return name
     if str(name).endswith(".toml"):
-        from torsionkit.nonlinear.maneuver_file import read_maneuver
+        from torsionkit.nonlinear.timedomain.maneuver_file import read_maneuver
 
         return read_maneuver(name)
     try:

@@ -27,9 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
-from torsionkit.nonlinear import hb_laws
-from torsionkit.nonlinear.hb_basis import FourierBasis, aft, basis
-from torsionkit.nonlinear.hb_solve import Branch, HarmonicProblem, continuation
+from torsionkit.nonlinear.harmonic import laws as hb_laws
+from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft, basis
+from torsionkit.nonlinear.harmonic.solve import Branch, HarmonicProblem, continuation
 from torsionkit.toolkit.laws import IsolatorTable
 from torsionkit.toolkit.topology import ContactLaw, DragLaw
 
@@ -116,8 +116,8 @@ class DrivetrainHB:
         structural: str = "hysteretic",
     ):
         from torsionkit.linear.linearize import LinearBuilder
-        from torsionkit.linear.operating_point import StaticSolver
         from torsionkit.toolkit.assembly import assemble
+        from torsionkit.toolkit.operating_point import StaticSolver
 
         if not friction_regularization > 0:
             raise ConfigurationError("friction_regularization must be > 0 rad/s")
@@ -411,7 +411,7 @@ class DrivetrainHB:
 
         ``prescribed``: element name → complex torque harmonics T_j (j = 1…H) of τ − τ_op
         [N·m]; those elements have that torque in place of their law (the coupling of the free
-        gears' rattle, :mod:`torsionkit.nonlinear.hb_free_gears`).
+        gears' rattle, :mod:`torsionkit.nonlinear.harmonic.free_gears`).
         """
         s = self.structure(speed)
         given = {}
@@ -472,7 +472,7 @@ class DrivetrainHB:
 
         Returns (coefficients, basis).
         """
-        from torsionkit.nonlinear.hb_solve import forcing_homotopy, locate
+        from torsionkit.nonlinear.harmonic.solve import forcing_homotopy, locate
 
         problem = forcing_homotopy(self.problem(), speed)
         b = self.basis0
@@ -509,7 +509,7 @@ class DrivetrainHB:
 
     def solve_at(self, speeds, tol: float = 1e-8, aft_tol: float = 1e-5, stability=True):
         """Solve at each of ``speeds`` [rad/s] independently (forcing homotopy at each)."""
-        from torsionkit.nonlinear.hb_solve import Solution
+        from torsionkit.nonlinear.harmonic.solve import Solution
 
         sols = []
         b = self.basis0
@@ -641,7 +641,7 @@ class DrivetrainHB:
         The variational operator is the full solution's (law derivatives sampled on it),
         projected onto ``harmonics`` harmonics; structural damping enters as viscous at 100 Hz.
         """
-        from torsionkit.nonlinear.hb_stability import hill_from_matrices, multipliers
+        from torsionkit.nonlinear.harmonic.stability import hill_from_matrices, multipliers
 
         s = self.structure(solution.p)
         hs = min(harmonics, self.harmonics)
@@ -844,11 +844,11 @@ class HBResult:
     def free_gear_rattle(self, meshes=None, **options):
         """Rattle of the free gears at every point, by shooting on this sweep's shaft motion.
 
-        See :func:`torsionkit.nonlinear.hb_free_gears.free_gear_rattle` for the options
+        See :func:`torsionkit.nonlinear.harmonic.free_gears.free_gear_rattle` for the options
         (``coupling``, ``updates``, ``settle``, ``sample``, ``max_period``); returns a
-        :class:`~torsionkit.nonlinear.hb_free_gears.FreeGearRattle`.
+        :class:`~torsionkit.nonlinear.harmonic.free_gears.FreeGearRattle`.
         """
-        from torsionkit.nonlinear.hb_free_gears import free_gear_rattle
+        from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
 
         return free_gear_rattle(self, meshes, **options)
 

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.nonlinear.engine import CylinderControl, EngineModel
+from torsionkit.nonlinear.engine.model import CylinderControl, EngineModel
 from torsionkit.toolkit.engine_spec import Engine
 
 RPM = math.pi / 30.0

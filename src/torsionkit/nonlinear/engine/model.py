@@ -22,9 +22,9 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
-from torsionkit.nonlinear import _engine_kernels as kern
-from torsionkit.nonlinear.crank import piston_travel
-from torsionkit.nonlinear.excitation import (
+from torsionkit.nonlinear.engine import _kernels as kern
+from torsionkit.nonlinear.engine.crank import piston_travel
+from torsionkit.nonlinear.engine.excitation import (
     TorqueHarmonics,
     crank_torque_parts,
     cylinder_torque,

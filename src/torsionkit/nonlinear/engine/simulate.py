@@ -18,10 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import NumericalError
-from torsionkit.nonlinear import _engine_kernels as kern
-from torsionkit.nonlinear.controller import ControllerMaps, FuelCut, IdleSpeedControl
-from torsionkit.nonlinear.crank import mean_oscillating_inertia
-from torsionkit.nonlinear.engine import EngineModel
+from torsionkit.nonlinear.engine import _kernels as kern
+from torsionkit.nonlinear.engine.controller import ControllerMaps, FuelCut, IdleSpeedControl
+from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
+from torsionkit.nonlinear.engine.model import EngineModel
 
 RPM = math.pi / 30.0
 
@@ -76,7 +76,7 @@ def simulate_engine(
     model : EngineModel
         The engine.
     maps : ControllerMaps
-        Controller maps (see :func:`~torsionkit.nonlinear.controller.build_maps`).
+        Controller maps (see :func:`~torsionkit.nonlinear.engine.controller.build_maps`).
     duration : float
         Simulated time. [s]
     initial_speed : float

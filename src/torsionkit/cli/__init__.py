@@ -1,0 +1,1 @@
+"""The command line: ``torsionkit <verb>``, each verb parse → call the API → print."""

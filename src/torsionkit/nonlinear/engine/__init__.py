@@ -1,0 +1,1 @@
+"""The crank-angle resolved engine: kernels, model, controller maps, excitation."""

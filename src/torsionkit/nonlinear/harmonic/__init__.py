@@ -1,0 +1,1 @@
+"""Harmonic balance: Fourier basis and AFT, continuation, Hill stability, drivetrain HB."""

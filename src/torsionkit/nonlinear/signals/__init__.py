@@ -1,0 +1,1 @@
+"""Signal processing shared by simulations and measurements: Fourier, orders, encoders."""

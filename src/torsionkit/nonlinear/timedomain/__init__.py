@@ -1,0 +1,1 @@
+"""The compiled time-domain simulator of engine and drivetrain, maneuvers, rattle metrics."""

@@ -1,0 +1,1 @@
+"""Study files, the study runner, screening, sweeps and designs of experiments."""
