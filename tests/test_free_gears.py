@@ -19,7 +19,7 @@ from scipy.optimize import brentq
 from torsionkit.errors import NumericalError
 from torsionkit.nonlinear.harmonic import _rattle_kernels as rk
 from torsionkit.nonlinear.harmonic import free_gears as fg
-from torsionkit.toolkit.topology import ContactLaw, DragLaw
+from torsionkit.toolkit.laws import ContactLaw, DragLaw
 
 J = 1.0e-3  # [kg·m²] gear inertia (mesh coefficient 1: δ is the gear's angle)
 G = 100.0  # [rad/s²] deceleration by the drag

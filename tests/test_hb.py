@@ -60,15 +60,14 @@ def test_fourier_basis_round_trip_and_derivative():
 
 
 def test_vectorized_isolator_law_equals_the_table():
-    from torsionkit.nonlinear.harmonic import laws as hb_laws
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.laws import IsolatorTable
+    from torsionkit.toolkit.laws import IsolatorTable, evaluate
 
     table = IsolatorTable.from_component(read_model("compact-fwd").component("isolator"))
     delta = np.linspace(-0.3, 0.3, 4001)
     rate = np.linspace(-3.0, 3.0, 4001)
     delta[2000] = 0.0  # exactly at rest
-    tau, k_t, d_rate = hb_laws.isolator(delta, rate, table, 0.01)
+    tau, k_t, d_rate = evaluate(table, delta, rate, 0.01)
     friction = table.friction_torque(delta)
     th = np.tanh(rate / 0.01)
     expected = table.elastic_torque(delta) + table.damping * rate + friction * th
@@ -84,15 +83,14 @@ def test_packed_laws_are_the_element_laws():
     k_t, c_t): r = τ(δ_op + x, δ̇_op + v) − τ_op − k_t·x − c_t·v and its slopes, held to 1e-12
     relative (the same arithmetic in another order); a row left inactive is not written.
     """
-    from torsionkit.nonlinear.harmonic import laws as hb_laws
+    from torsionkit.nonlinear.harmonic.laws import PackedLaws
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.laws import IsolatorTable
-    from torsionkit.toolkit.topology import ContactLaw, DragLaw
+    from torsionkit.toolkit.laws import ContactLaw, DragLaw, IsolatorTable, evaluate
 
     table = IsolatorTable.from_component(read_model("compact-fwd").component("isolator"))
     contact = ContactLaw(5.0e4, 0.3, 2.0e-3)
     drag = DragLaw(0.4, 0.002)
-    packed = hb_laws.PackedLaws.of([table, contact, drag], 0.01)
+    packed = PackedLaws.of([table, contact, drag], 0.01)
     rng = np.random.default_rng(5)
     x = rng.uniform(-0.05, 0.05, (3, 2000))
     v = rng.uniform(-4.0, 4.0, (3, 2000))
@@ -102,9 +100,9 @@ def test_packed_laws_are_the_element_laws():
     )
     f, dfx, dfv = packed.residual(x, v, op, np.array([True, True, True]))
     own = [
-        hb_laws.isolator(op[0, 0] + x[0], op[0, 1] + v[0], table, 0.01),
-        hb_laws.contact(op[1, 0] + x[1], op[1, 1] + v[1], 5.0e4, 0.3, 2.0e-3),
-        hb_laws.drag(op[2, 1] + v[2], 0.4, 0.002, 0.01),
+        evaluate(table, op[0, 0] + x[0], op[0, 1] + v[0], 0.01),
+        evaluate(contact, op[1, 0] + x[1], op[1, 1] + v[1], 0.01),
+        evaluate(drag, op[2, 0] + x[2], op[2, 1] + v[2], 0.01),
     ]
     for i, (tau, dx, dv) in enumerate(own):
         _, _, t0, kt, ct = op[i]
@@ -113,34 +111,6 @@ def test_packed_laws_are_the_element_laws():
         np.testing.assert_allclose(dfv[i], dv - ct, rtol=1e-12, atol=1e-9)
     marked = packed.residual(x, v, op, np.array([True, False, True]))[0]
     np.testing.assert_array_equal(marked[[0, 2]], f[[0, 2]])
-
-
-def test_compiled_contact_law_is_the_simulators():
-    """The HB's contact law is the simulator's MSL law; its slopes are the law's own.
-
-    Slopes by central differences (step 1e-9 of the scale) away from the kinks, where the law
-    is linear: held to 1e-6.
-    """
-    from torsionkit.nonlinear.harmonic import laws as hb_laws
-    from torsionkit.nonlinear.timedomain._kernels import contact_torque
-
-    rng = np.random.default_rng(3)
-    k, c, lash = 5.0e4, 0.3, 2.0e-3
-    delta = rng.uniform(-2e-3, 2e-3, 5000)
-    rate = rng.uniform(-50.0, 50.0, 5000)
-    tau, d_delta, d_rate = hb_laws.contact(delta, rate, k, c, lash)
-    law = contact_torque.py_func
-    expected = [law(x, v, k, c, lash) for x, v in zip(delta, rate, strict=True)]
-    np.testing.assert_array_equal(tau, expected)
-    hx, hv = 1e-12, 1e-8
-    sample = (delta[:500], rate[:500], d_delta[:500], d_rate[:500])
-    for x, v, gx, gv in zip(*sample, strict=True):
-        up, down = law(x + hx, v, k, c, lash), law(x - hx, v, k, c, lash)
-        right, left = law(x, v + hv, k, c, lash), law(x, v - hv, k, c, lash)
-        if (up == 0.0) != (down == 0.0) or (right == 0.0) != (left == 0.0):
-            continue  # on a kink
-        assert (up - down) / (2 * hx) == pytest.approx(gx, rel=1e-6, abs=1e-3)
-        assert (right - left) / (2 * hv) == pytest.approx(gv, rel=1e-6, abs=1e-6)
 
 
 # ---------------------------------------------------------------- Duffing oscillator

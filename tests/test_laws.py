@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from torsionkit.toolkit import assemble, read_model
-from torsionkit.toolkit.laws import IsolatorTable, contact_tangent, contact_torque, drag_torque
+from torsionkit.toolkit.laws import ContactLaw, DragLaw, IsolatorTable, evaluate, tangent
+
+
+def contact_torque(delta, rate, k, c, lash):
+    return evaluate(ContactLaw(k, c, lash), delta, rate)[0]
+
+
+def drag_torque(rate, coulomb, viscous):
+    return evaluate(DragLaw(coulomb, viscous), 0.0, rate)[0]  # ε = 0: the exact sign
 
 DEG = math.pi / 180.0
 
@@ -84,7 +92,7 @@ def test_contact_tangent_equals_finite_difference():
             2 * h
         )
         fd_c = (contact_torque(d, 1e-6, k, c, lash) - contact_torque(d, -1e-6, k, c, lash)) / 2e-6
-        kt, ct = contact_tangent(d, k, c, lash)
+        kt, ct = tangent(ContactLaw(k, c, lash), d)
         assert kt == pytest.approx(fd_k, rel=1e-6, abs=1e-9)
         assert ct == pytest.approx(fd_c, rel=1e-6, abs=1e-9)
 

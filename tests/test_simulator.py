@@ -18,6 +18,7 @@ from torsionkit.toolkit import (
     VehicleModel,
     assemble,
 )
+from torsionkit.toolkit.laws import LawKind
 
 
 def _rattle_model():
@@ -689,7 +690,7 @@ def test_stuck_clutch_and_synchronizer_equal_the_locked_drivetrain():
     slip = lower(assemble(model, 3, slip=True))
     p = slip.params.copy()
     for k, name in enumerate(slip.names):
-        if slip.kinds[k] == sk.FRICTION:
+        if slip.kinds[k] == LawKind.FRICTION:
             on = name in ("clutch", "gear3.sync")
             p[k, sk.F_MODE] = 1.0 if on else 0.0
             p[k, sk.F_CAP] = math.inf if on else 0.0

@@ -21,8 +21,9 @@ from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, ModelError, Problem
 from torsionkit.toolkit.components import GROUND
+from torsionkit.toolkit.laws import ContactLaw
 from torsionkit.toolkit.model import VehicleModel
-from torsionkit.toolkit.topology import HOUSING, ContactLaw, Dof, Link, Topology, expand
+from torsionkit.toolkit.topology import HOUSING, Dof, Link, Topology, expand
 
 _TOL = 1e-12
 

@@ -9,8 +9,6 @@ import numpy as np
 
 from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.fields import field_kinds
-from torsionkit.toolkit.laws import IsolatorTable
-from torsionkit.toolkit.topology import ContactLaw, DragLaw, LinearLaw
 
 _DISPLAY = {"angle": ("deg", 180.0 / math.pi), "angular speed": ("rpm", 30.0 / math.pi)}
 
@@ -42,35 +40,6 @@ def _plain(value):
     if isinstance(value, np.floating):
         return float(value)
     return value
-
-
-def _law_parameters(law) -> dict:
-    if isinstance(law, LinearLaw):
-        return {
-            "stiffness_Nm_per_rad": law.stiffness,
-            "damping_Nms_per_rad": law.damping,
-            "loss_factor": law.loss_factor,
-        }
-    if isinstance(law, ContactLaw):
-        return {
-            "stiffness_Nm_per_rad": law.stiffness,
-            "damping_Nms_per_rad": law.damping,
-            "lash_rad": law.lash,
-        }
-    if isinstance(law, DragLaw):
-        return {"coulomb_Nm": law.coulomb, "viscous_Nms_per_rad": law.viscous}
-    if isinstance(law, IsolatorTable):
-        return {
-            "stage_stiffness_Nm_per_rad": law.stiffness.tolist(),
-            "engage_drive_rad": [None if np.isnan(v) else float(v) for v in law.engage_drive],
-            "engage_coast_rad": [None if np.isnan(v) else float(v) for v in law.engage_coast],
-            "hysteresis_Nm": law.hysteresis.tolist(),
-            "stop_drive_rad": law.stop_drive,
-            "stop_coast_rad": law.stop_coast,
-            "stop_stiffness_Nm_per_rad": law.stop_stiffness,
-            "damping_Nms_per_rad": law.damping,
-        }
-    return {}
 
 
 def drivetrain_summary(dt: Drivetrain) -> dict:
@@ -105,7 +74,7 @@ def drivetrain_summary(dt: Drivetrain) -> dict:
                 "upstream": e.upstream,
                 "downstream": e.downstream,
                 "ratio": e.ratio,
-                "parameters": _law_parameters(e.law),
+                "parameters": e.law.parameters(),
             }
             for e in dt.elements
         ],

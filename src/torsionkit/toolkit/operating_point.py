@@ -26,9 +26,8 @@ from scipy.linalg import null_space, qr
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.toolkit.assembly import Drivetrain, assemble
 from torsionkit.toolkit.components import Vehicle
-from torsionkit.toolkit.laws import IsolatorTable, drag_torque
+from torsionkit.toolkit.laws import BeyondStopError, evaluate, tangent
 from torsionkit.toolkit.model import VehicleModel
-from torsionkit.toolkit.topology import ContactLaw, LinearLaw
 from torsionkit.toolkit.units import to_si
 
 GRAVITY = 9.80665
@@ -241,8 +240,6 @@ class StaticSolver:
         self.modes = _group_modes(self.g, n)
         self.unit_speeds = _unit_speeds(dt, self.modes)
         self.drag_coupling = np.array([e.coupling for e in self.drags]).reshape(-1, len(dt.dofs))
-        self.drag_coulomb = np.array([e.law.coulomb for e in self.drags])
-        self.drag_viscous = np.array([e.law.viscous for e in self.drags])
         self.ground_damping = np.array([d.damping_to_ground for d in dt.dofs])
         self.unit_engine = dt.transform.T @ dt.engine_input() if dt.engine_dofs else np.zeros(n)
         self.vehicle = next((c for c in dt.model.components if isinstance(c, Vehicle)), None)
@@ -303,7 +300,9 @@ class StaticSolver:
             speeds_q += np.outer(w * per_engine + rolling * per_vehicle, psi)
         speeds = speeds_q @ dt.transform.T
         rates = speeds @ self.drag_coupling.T
-        drags = drag_torque(rates, self.drag_coulomb, self.drag_viscous)
+        drags = np.zeros((w.size, len(self.drags)))
+        for j, e in enumerate(self.drags):
+            drags[:, j] = evaluate(e.law, 0.0, rates[:, j])[0]  # the exact sign: ε = 0
         f = -self.ground_damping * speeds - drags @ self.drag_coupling
         if self.vehicle is not None:
             i = dt.dof_index(dt.vehicle)
@@ -345,7 +344,7 @@ class StaticSolver:
         for j, e in enumerate(self.drags):
             k = index[e.name]
             torque_all[:, k] = drags[:, j]
-            damping[:, k] = e.law.viscous
+            damping[:, k] = tangent(e.law, 0.0)[1]
         return StaticSweep(
             dt, w, speeds, torque, accelerations, torque_all, deflection, stiffness, damping, rates
         )
@@ -415,42 +414,23 @@ class StaticSweep:
 
 def _tangent(e, tau: NDArray, speeds: NDArray):
     """Deflection, tangent stiffness and damping of an elastic element for torques ``tau``."""
-    law = e.law
-    tol = 1e-9
-    if isinstance(law, LinearLaw):
-        return tau / law.stiffness, np.full(tau.size, law.stiffness), np.full(tau.size, law.damping)
-    if isinstance(law, ContactLaw):
-        closed = np.abs(tau) > tol
-        side = np.sign(tau)
-        deflection = np.where(closed, side * 0.5 * law.lash + tau / law.stiffness, 0.0)
-        return deflection, np.where(closed, law.stiffness, 0.0), np.where(closed, law.damping, 0.0)
-    if isinstance(law, IsolatorTable):
-        low, high = law.elastic_torque(law.stop_coast), law.elastic_torque(law.stop_drive)
-        bad = (tau < low) | (tau > high)
-        if np.any(bad):
-            k = int(np.flatnonzero(bad)[0])
-            limit = high if tau[k] > 0 else low
-            raise ConfigurationError(
-                f"element {e.name!r}: static torque {tau[k]:.4g} N·m at {speeds[k] / RPM:.0f} rpm "
-                f"is beyond the isolator stop (the stop is reached at {float(limit):.4g} N·m)"
-            )
-        deflection = law.elastic_angle(tau)
-        return deflection, law.tangent_stiffness(deflection), np.full(tau.size, law.damping)
-    raise ConfigurationError(f"element {e.name!r}: no static law for kind {e.kind!r}")
+    try:
+        deflection = e.law.deflection(tau)
+    except BeyondStopError as err:
+        raise ConfigurationError(
+            f"element {e.name!r}: static torque {err.torque:.4g} N·m at "
+            f"{speeds[err.index] / RPM:.0f} rpm is beyond the isolator stop (the stop is reached "
+            f"at {err.limit:.4g} N·m)"
+        ) from None
+    stiffness, damping = tangent(e.law, deflection)
+    return deflection, stiffness, damping
 
 
 def _state_label(e, sweep: StaticSweep, k: int) -> str:
-    law = e.law
     if e.kind == "drag":
         j = [d.name for d in sweep.drivetrain.elements if d.kind == "drag"].index(e.name)
-        return "slipping" if abs(sweep.slip[0, j]) > 1e-9 else "no slip"
-    if isinstance(law, LinearLaw):
-        return "linear"
-    if isinstance(law, ContactLaw):
-        tau = sweep.torque[0, k]
-        return "in lash" if abs(tau) <= 1e-9 else ("drive flank" if tau > 0 else "coast flank")
-    engaged = np.flatnonzero(law.engaged(sweep.deflection[0, k])) + 1
-    return "stages " + "+".join(map(str, engaged))
+        return e.law.state(sweep.slip[0, j])
+    return e.law.state(sweep.deflection[0, k], sweep.torque[0, k])
 
 
 def _check_speed_range(dt: Drivetrain, point: OperatingPoint) -> None:

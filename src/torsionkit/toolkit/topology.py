@@ -29,7 +29,7 @@ from torsionkit.toolkit.components import (
     Vehicle,
 )
 from torsionkit.toolkit.engine_spec import Engine
-from torsionkit.toolkit.laws import IsolatorTable
+from torsionkit.toolkit.laws import ContactLaw, DragLaw, FrictionLaw, IsolatorTable, LinearLaw
 from torsionkit.toolkit.model import VehicleModel
 
 HOUSING = "housing"
@@ -56,74 +56,6 @@ class Dof:
     inertia: float
     damping_to_ground: float
     component: str
-
-
-@dataclass(frozen=True)
-class LinearLaw:
-    """Parameters of a linear spring-damper law.
-
-    Parameters
-    ----------
-    stiffness : float
-        Stiffness. [N·m/rad]
-    damping : float
-        Viscous damping. [N·m·s/rad]
-    loss_factor : float
-        Structural damping loss factor. [-]
-    """
-
-    stiffness: float
-    damping: float = 0.0
-    loss_factor: float = 0.0
-
-
-@dataclass(frozen=True)
-class ContactLaw:
-    """Parameters of a backlash contact in the element's angle coordinate.
-
-    Parameters
-    ----------
-    stiffness : float
-        Contact stiffness. [N·m/rad]
-    damping : float
-        Contact damping, resolved from ``damping_ratio`` by the assembly when set. [N·m·s/rad]
-    lash : float
-        Total free play. [rad]
-    damping_ratio : float or None
-        Damping ratio on the contact's own two-inertia mode, if the damping derives from it. [-]
-    """
-
-    stiffness: float
-    damping: float
-    lash: float
-    damping_ratio: float | None = None
-
-
-@dataclass(frozen=True)
-class DragLaw:
-    """Parameters of Coulomb [N·m] plus viscous [N·m·s/rad] drag."""
-
-    coulomb: float
-    viscous: float
-
-
-@dataclass(frozen=True)
-class FrictionLaw:
-    """Parameters of a friction clutch or synchronizer cone (stick-slip in the simulator).
-
-    Parameters
-    ----------
-    capacity : float
-        Static torque capacity at full engagement. [N·m]
-    slip_speed : tuple of float
-        Slip speeds of the dynamic-friction table (increasing, from 0). [rad/s]
-    friction_ratio : tuple of float
-        Dynamic over static friction at each slip speed. [-]
-    """
-
-    capacity: float
-    slip_speed: tuple[float, ...] = (0.0,)
-    friction_ratio: tuple[float, ...] = (1.0,)
 
 
 @dataclass(frozen=True)

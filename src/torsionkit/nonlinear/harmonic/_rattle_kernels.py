@@ -7,12 +7,11 @@ on (a periodic table). The equation, with the shafts' motion known:
     δ̈ = −A·τ_mesh(δ, δ̇) − B·τ_drag(ρ) − G·(w₀ + δ̇ − ṗ(t)) + p̈(t),
     ρ = ρ₀ + κ·(δ̇ − ṗ(t)) + ṙ(t),
 
-τ_mesh the simulator's contact law
-(:func:`torsionkit.nonlinear.timedomain._kernels.contact_torque`),
-τ_drag = F·tanh(ρ/ε) + c_v·ρ the drag on the gear's speed ρ relative to its shaft, p(t) the part
-of δ the other shaft contributes and r(t) the part of ρ its own shaft contributes (fluctuations),
-G the gear's own damping to ground over its inertia and w₀ its mean speed times its mesh
-coefficient.
+τ_mesh the contact law (:func:`torsionkit.toolkit.laws.contact.torque`), τ_drag = F·tanh(ρ/ε) +
+c_v·ρ the drag law (:func:`torsionkit.toolkit.laws.drag.torque`) on the gear's speed ρ relative
+to its shaft, p(t) the part of δ the other shaft contributes and r(t) the part of ρ its own
+shaft contributes (fluctuations), G the gear's own damping to ground over its inertia and w₀ its
+mean speed times its mesh coefficient.
 
 With the drag saturated (|ρ| > 20·ε, where tanh(ρ/ε) is ±1 to the last bit) each mode of the
 contact law is linear with constant coefficients, and is solved in closed form:
@@ -59,7 +58,7 @@ import math
 import numpy as np
 from numba import njit
 
-from torsionkit.nonlinear.timedomain._kernels import contact_torque
+from torsionkit.toolkit.laws import contact, drag
 
 P_A, P_B, P_KAPPA, P_K, P_C, P_LASH, P_COULOMB, P_VISCOUS, P_EPS, P_RHO0 = range(10)
 P_GROUND, P_W0, P_H_CONTACT, P_H_FLIGHT, P_LAMBDA, P_H_SAMPLE = 10, 11, 12, 13, 14, 15
@@ -73,7 +72,8 @@ N_PARAMS = 25
 T_PDD, T_PD, T_RD, T_P, T_Z, T_ZI = range(6)
 T_SOFT, T_STIFF = 6, 9  # each: P, Ṗ, Q of the contact mode's periodic solution
 N_COLUMNS = 12
-FLIGHT, RELEASED, SOFT, STIFF = range(4)  # the contact law's modes (ordered: see _fill)
+# the contact law's modes (ordered: see _fill)
+FLIGHT, RELEASED, SOFT, STIFF = contact.GAP, contact.RELEASED, contact.SOFT, contact.STIFF
 E_REACH, E_PEN, E_GRIP, E_CAP = range(4)  # their boundaries (see _event)
 A_MODE, A_SIDE, A_T0 = 0, 1, 2  # a segment's anchor: mode, side, start time, then
 A_D0, A_W0, A_C0, A_BETA, A_P0, A_ZI0 = 3, 4, 5, 6, 7, 8  # flight and released
@@ -82,12 +82,16 @@ N_ANCHOR = 9
 SATURATED = 20.0  # |ρ|/ε beyond which tanh(ρ/ε) is ±1 in float64 (1 − tanh(20) = 8e-18)
 S_IMPACTS, S_SPEED2, S_MAX_SPEED, S_CONTACT_TIME, S_STEPS = range(5)
 N_STATS = 5
-# The simulator's contact law itself, compiled inline here (one law, two call sites).
-_contact = njit(cache=True, inline="always")(contact_torque.py_func)
 _PHI1 = tuple(1.0 / math.factorial(k + 1) for k in range(10))
 _PHI2 = tuple(1.0 / math.factorial(k + 2) for k in range(10))
 BOUND = 1e100  # [rad/s] a mesh rate beyond it has diverged (NaN fails the test too)
 MIN_STEP = 1e-12  # [s] shortest step cut at a crossing (time still advances in float64)
+
+
+@njit(cache=True, inline="always")
+def _mesh(d, v, par):
+    """Return the mesh torque by the element's contact law. [N·m]"""
+    return contact.torque(d, v, par[P_K], par[P_C], par[P_LASH])[0]
 
 
 @njit(cache=True, inline="always")
@@ -103,9 +107,9 @@ def _forcing(table, period, t, out):
 def acceleration(t, d, v, par, table, period, work, flight):
     """δ̈ at time t [s] for δ [rad], δ̇ [rad/s]; the mesh left out in ``flight``. [rad/s²]"""
     _forcing(table, period, t, work)
-    tau_m = 0.0 if flight else _contact(d, v, par[P_K], par[P_C], par[P_LASH])
+    tau_m = 0.0 if flight else _mesh(d, v, par)
     rho = par[P_RHO0] + par[P_KAPPA] * (v - work[1]) + work[2]
-    tau_d = par[P_COULOMB] * math.tanh(rho / par[P_EPS]) + par[P_VISCOUS] * rho
+    tau_d = drag.torque(rho, par[P_COULOMB], par[P_VISCOUS], par[P_EPS])[0]
     ground = par[P_GROUND] * (par[P_W0] + v - work[1])
     return -par[P_A] * tau_m - par[P_B] * tau_d - ground + work[0]
 
@@ -206,20 +210,11 @@ def _lin(table, i, j, s, c):
 
 @njit(cache=True, inline="always")
 def _mode(d, v, k, c, half):
-    """Return (mode, side) of the contact law at δ, δ̇ (see ``FLIGHT`` … ``STIFF``)."""
-    if d > half:
-        x, w, side = d - half, v, 1.0
-    elif d < -half:
-        x, w, side = -d - half, -v, -1.0
-    else:
-        return FLIGHT, 1.0 if d >= 0.0 else -1.0
-    spring = k * x
-    damper = c * w
-    if spring + damper <= 0.0:
-        return RELEASED, side
-    if damper > spring:
-        return STIFF, side
-    return SOFT, side
+    """Return (mode, side) of the contact law at δ, δ̇; ``half`` = lash/2.
+
+    The law's own pieces: :func:`torsionkit.toolkit.laws.contact.mode`.
+    """
+    return contact.mode(d, v, k, c, 2.0 * half)
 
 
 @njit(cache=True, inline="always")
@@ -633,7 +628,7 @@ def flow(y, t0, duration, period, table, par, stats, bins):
     d, v = y[0], y[1]
     inside = 1 if abs(d) > half else 0
     nb = bins.size
-    tau0 = contact_torque(d, v, par[P_K], par[P_C], par[P_LASH])
+    tau0 = _mesh(d, v, par)
     # The free oscillation over one sample, per contact mode: once per flow (the Runge-Kutta
     # fallback re-enters the closed form after every step).
     (w_soft, a_soft), (w_stiff, a_stiff) = _modes(par)
@@ -663,7 +658,7 @@ def flow(y, t0, duration, period, table, par, stats, bins):
             if status == 2:
                 closed = False  # the drag is unsaturated: a Runge-Kutta step
             inside = 1 if abs(d) > half else 0
-            tau0 = contact_torque(d, v, par[P_K], par[P_C], par[P_LASH])
+            tau0 = _mesh(d, v, par)
             continue
         closed = exact
         h = par[P_H_CONTACT] if inside == 1 else par[P_H_FLIGHT]
@@ -701,7 +696,7 @@ def flow(y, t0, duration, period, table, par, stats, bins):
             if abs(v1) > stats[S_MAX_SPEED]:
                 stats[S_MAX_SPEED] = abs(v1)
         if nb > 0:
-            tau1 = contact_torque(d1, v1, par[P_K], par[P_C], par[P_LASH])
+            tau1 = _mesh(d1, v1, par)
             if tau0 != 0.0 or tau1 != 0.0:
                 b = int(((t + 0.5 * h) / period) % 1.0 * nb)
                 bins[min(b, nb - 1)] += 0.5 * (tau0 + tau1) * h

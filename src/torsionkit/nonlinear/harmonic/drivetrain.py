@@ -27,11 +27,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
-from torsionkit.nonlinear.harmonic import laws as hb_laws
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft, basis
+from torsionkit.nonlinear.harmonic.laws import PackedLaws
 from torsionkit.nonlinear.harmonic.solve import Branch, HarmonicProblem, continuation
-from torsionkit.toolkit.laws import IsolatorTable
-from torsionkit.toolkit.topology import ContactLaw, DragLaw
+from torsionkit.toolkit.laws import ContactLaw, DragLaw, IsolatorTable, evaluate
 
 RPM = math.pi / 30.0
 STRUCTURAL_FREQUENCY = 2 * math.pi * 100.0  # structural damping as viscous in Hill's method
@@ -177,7 +176,7 @@ class DrivetrainHB:
         self.basis0 = basis(self.harmonics, samples)
         self.elements = self._nonlinear_elements()
         self.names = tuple(e.name for e in self.elements)
-        self.packed = hb_laws.PackedLaws.of([e.law for e in self.elements], self.eps)
+        self.packed = PackedLaws.of([e.law for e in self.elements], self.eps)
         self._excitation_cache: dict[int, NDArray] = {}
         self._nodes: dict[int, dict] = {}
         self._structure = functools.lru_cache(maxsize=8)(self._build)
@@ -398,13 +397,7 @@ class DrivetrainHB:
 
     # ------------------------------------------------------------------ laws
     def _law(self, i: int, delta: NDArray, rate: NDArray):
-        e = self.elements[i]
-        law = e.law
-        if isinstance(law, IsolatorTable):
-            return hb_laws.isolator(delta, rate, law, self.eps)
-        if isinstance(law, ContactLaw):
-            return hb_laws.contact(delta, rate, law.stiffness, law.damping, law.lash)
-        return hb_laws.drag(rate, law.coulomb, law.viscous, self.eps)
+        return evaluate(self.elements[i].law, delta, rate, self.eps)
 
     def residual_law(self, speed: float, prescribed=None):
         """Return the residual laws r(Δ, Δ̇) at engine speed ``speed`` as one AFT callable.

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic import _rattle_kernels as rk
-from torsionkit.toolkit.topology import ContactLaw, DragLaw
+from torsionkit.toolkit.laws import ContactLaw, DragLaw
 
 RPM = math.pi / 30.0
 REGIMES = ("on flank", "periodic", "irregular")
@@ -793,9 +793,7 @@ def _flank_state(hb, plant: FreeGearPlant, mesh: str, speed: float, states: dict
     """Start ``mesh`` on its flank (held by its operating drag torque) unless it has a state."""
     if mesh not in states:
         tau = hb.free_gear_torque(mesh, speed)
-        states[mesh] = np.array(
-            [math.copysign(0.5 * plant.law.lash, tau) + tau / plant.law.stiffness, 0.0]
-        )
+        states[mesh] = np.array([float(plant.law.deflection(tau)), 0.0])
 
 
 def _drive(hb, plants, sol, theta, speeds, states, settle, label, options, pool) -> dict:

@@ -4,12 +4,12 @@ The right-hand side and the adaptive Dormand-Prince 5(4) integrator with contact
 
 Conventions: float64 arrays, no Python objects. The state is y = [q (n), v (n), m_cyl (c),
 T_cyl (c)]: reduced coordinates and speeds, then each cylinder's mass and temperature. Element
-tables (see :mod:`torsionkit.nonlinear.timedomain.lowering`): kind per row (``SPRING`` rows are
-folded into
-the constant K and C matrices and do not appear), reduced coupling rows ``g`` and parameter rows.
-Dry friction (drag, isolator hysteresis) is regularized, τ = F·tanh(δ̇/ε), ε in the last slot
-(``EPS``) of each element's parameter row (default ``V_EPS``)
-[rad/s]; the tests show the regularization does not change the results they check.
+tables (see :mod:`torsionkit.nonlinear.timedomain.lowering`): the law kind per row (linear rows
+are folded into the constant K and C matrices and do not appear), reduced coupling rows ``g``
+and packed parameter rows; every element torque comes from
+:func:`~torsionkit.toolkit.laws.point.law_point`. Dry friction (drag, isolator hysteresis) is
+regularized, τ = F·tanh(δ̇/ε), ε packed into each such row (default ``V_EPS``) [rad/s]; the
+tests show the regularization does not change the results they check.
 """
 
 from __future__ import annotations
@@ -25,97 +25,28 @@ from torsionkit.nonlinear.engine._kernels import (
     cylinder_rhs,
     cylinder_volume,
 )
+from torsionkit.toolkit.laws import contact, friction
+from torsionkit.toolkit.laws.friction_sign import regularized_sign
+from torsionkit.toolkit.laws.point import CONTACT, FRICTION, law_point
 
-CONTACT, ISOLATOR, DRAG, FRICTION = 1, 2, 3, 4
-MAX_STAGES = 4
-# Isolator parameter row: damping, stop_drive, stop_coast, stop_stiffness, stages, then per stage
-# stiffness, engage_drive, engage_coast (NaN: absent), hysteresis.
-I_DAMP, I_STOP_D, I_STOP_C, I_STOP_K, I_N, I_STAGE = 0, 1, 2, 3, 4, 5
-EPS = I_STAGE + 4 * MAX_STAGES
-N_ELEMENT_PARAMS = EPS + 1
 V_EPS = 1e-2
-# Friction (clutch, synchronizer) parameter row: static capacity (may be inf: a dog engaged), mode
-# (1 stuck, 0 slipping), slip direction (±1, 0 while free), transmitted torque (written by the
-# right-hand side), table length, then (slip speed, dynamic/static ratio) pairs.
-F_CAP, F_MODE, F_DIR, F_TORQUE, F_N, F_TABLE = 0, 1, 2, 3, 4, 5
-MAX_FRICTION_TABLE = 7
-# Lock on sticking (a synchronizer whose dog teeth engage once synchronized: capacity → inf).
-F_LOCK = F_TABLE + 2 * MAX_FRICTION_TABLE
+"""Default regularization speed of dry friction in the simulator (drags, isolator hysteresis).
+[rad/s]"""
+# Friction (clutch, synchronizer) rows: the slots the integrator switches (see the friction law).
+F_CAP, F_MODE, F_DIR, F_TORQUE = (
+    friction.CAPACITY,
+    friction.MODE,
+    friction.DIRECTION,
+    friction.TORQUE,
+)
+F_LOCK = friction.LOCK
+LASH = contact.LASH
 # A stuck friction element is an exact constraint g·v̇ = −β·g·v (β damps the drift of the tiny
 # relative speed left by the integrator). [1/s]
 STICK_BETA = 100.0
 # Scratch layout: 11 cylinder slots, the oscillating inertia, then three work vectors of n.
 S_JOSC = 11
 S_WORK = 12
-
-
-@njit(cache=True)
-def contact_torque(delta, rate, k, c, lash):
-    """MSL ElastoBacklash torque (see :func:`torsionkit.toolkit.laws.contact_torque`). [N·m]"""
-    half = 0.5 * lash
-    if delta > half:
-        spring = k * (delta - half)
-        damper = c * rate
-        if spring + damper <= 0.0:
-            return 0.0
-        return spring + min(spring, damper)
-    if delta < -half:
-        spring = k * (delta + half)
-        damper = c * rate
-        if spring + damper >= 0.0:
-            return 0.0
-        return spring + max(spring, damper)
-    return 0.0
-
-
-@njit(cache=True)
-def isolator_torque(delta, rate, p):
-    """Isolator torque: engaged stages, stops, viscous damping, regularized hysteresis. [N·m]"""
-    torque = p[I_DAMP] * rate
-    friction = 0.0
-    for s in range(int(p[I_N])):
-        base = I_STAGE + 4 * s
-        k, ed, ec, h = p[base], p[base + 1], p[base + 2], p[base + 3]
-        if delta > 0.0 and not math.isnan(ed) and delta > ed:
-            torque += k * (delta - ed)
-            friction += 0.5 * h
-        elif delta < 0.0 and not math.isnan(ec) and delta < ec:
-            torque += k * (delta - ec)
-            friction += 0.5 * h
-        elif delta == 0.0 and ed == 0.0 and ec == 0.0:
-            friction += 0.5 * h
-    if delta > p[I_STOP_D]:
-        torque += p[I_STOP_K] * (delta - p[I_STOP_D])
-    elif delta < p[I_STOP_C]:
-        torque += p[I_STOP_K] * (delta - p[I_STOP_C])
-    return torque + friction * math.tanh(rate / p[EPS])
-
-
-@njit(cache=True)
-def slip_torque(rate, p):
-    """Torque of a slipping friction element: capacity · ratio(|slip speed|) · direction. [N·m]"""
-    cap = p[F_CAP]
-    if cap <= 0.0 or p[F_DIR] == 0.0:
-        return 0.0
-    nt = int(p[F_N])
-    ratio = 1.0
-    if nt > 1:
-        speed = abs(rate)
-        ratio = p[F_TABLE + 2 * nt - 1]
-        if speed <= p[F_TABLE]:
-            ratio = p[F_TABLE + 1]
-        else:
-            for k in range(nt - 1):
-                x0 = p[F_TABLE + 2 * k]
-                x1 = p[F_TABLE + 2 * k + 2]
-                if speed <= x1:
-                    y0 = p[F_TABLE + 2 * k + 1]
-                    y1 = p[F_TABLE + 2 * k + 3]
-                    ratio = y0 + (y1 - y0) * (speed - x0) / (x1 - x0)
-                    break
-    elif nt == 1:
-        ratio = p[F_TABLE + 1]
-    return cap * ratio * p[F_DIR]
 
 
 @njit(cache=True)
@@ -202,20 +133,6 @@ def _constrained(minv, engine_row, extra_inertia, eb, mb, g, stuck, m, v, a, bet
 
 
 @njit(cache=True)
-def element_torque(kind, delta, rate, p):
-    """Torque of one nonlinear element row (a stuck friction element's: by the caller). [N·m]"""
-    if kind == CONTACT:
-        return contact_torque(delta, rate, p[0], p[1], p[2])
-    if kind == ISOLATOR:
-        return isolator_torque(delta, rate, p)
-    if kind == DRAG:
-        return p[0] * math.tanh(rate / p[EPS]) + p[1] * rate
-    if kind == FRICTION:
-        return slip_torque(rate, p)
-    return 0.0
-
-
-@njit(cache=True)
 def rhs(
     t,
     y,
@@ -278,7 +195,7 @@ def rhs(
         for j in range(n):
             delta += g[e, j] * q[j]
             rate += g[e, j] * v[j]
-        tau = element_torque(kinds[e], delta, rate, ep[e])
+        tau = law_point(kinds[e], delta, rate, ep[e])[0]
         if kinds[e] == FRICTION:
             ep[e, F_TORQUE] = tau
         for j in range(n):
@@ -292,7 +209,7 @@ def rhs(
         load = (
             road[0]
             * road[5]
-            * (road[2] * math.cos(road[4]) * math.tanh(speed / 0.01) + math.sin(road[4]))
+            * (road[2] * math.cos(road[4]) * regularized_sign(speed, 0.01)[0] + math.sin(road[4]))
             + road[3] * speed * abs(speed)
         ) * road[1]
         for j in range(n):
@@ -572,7 +489,7 @@ def integrate(
             delta = 0.0
             for j in range(n):
                 delta += g[e, j] * y[j]
-            inside[e] = 1 if abs(delta) > 0.5 * ep[e, 2] else 0
+            inside[e] = 1 if abs(delta) > 0.5 * ep[e, LASH] else 0
     f(t, y, k[0])
     released = np.zeros(n_el, dtype=np.int64)
     nf = 0
@@ -648,7 +565,7 @@ def integrate(
             d1 = 0.0
             for j in range(n):
                 d1 += g[e, j] * y_new[j]
-            now = 1 if abs(d1) > 0.5 * ep[e, 2] else 0
+            now = 1 if abs(d1) > 0.5 * ep[e, LASH] else 0
             if now != inside[e]:
                 d0 = 0.0
                 r0 = 0.0
@@ -657,7 +574,7 @@ def integrate(
                     d0 += g[e, j] * y[j]
                     r0 += g[e, j] * y[n + j]
                     r1 += g[e, j] * y_new[n + j]
-                half = 0.5 * ep[e, 2]
+                half = 0.5 * ep[e, LASH]
                 lo, hi = 0.0, 1.0
                 for _ in range(60):
                     mid = 0.5 * (lo + hi)
@@ -804,7 +721,7 @@ def integrate(
             delta = 0.0
             for j in range(n):
                 delta += g[e, j] * y[j]
-            now = 1 if abs(delta) > 0.5 * ep[e, 2] else 0
+            now = 1 if abs(delta) > 0.5 * ep[e, LASH] else 0
             if now == inside[e]:
                 continue
             inside[e] = now
@@ -821,7 +738,7 @@ def integrate(
             ev[ne, 2] = 1.0 if now == 1 else -1.0
             ev[ne, 3] = rate
             ev[ne, 4] = accel
-            ev[ne, 5] = contact_torque(delta, rate, ep[e, 0], ep[e, 1], ep[e, 2])
+            ev[ne, 5] = law_point(CONTACT, delta, rate, ep[e])[0]
             counters[1] += 1
         crank_hit = False
         if ncyl > 0 and theta_end == theta_end:

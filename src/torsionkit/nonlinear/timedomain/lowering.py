@@ -19,8 +19,7 @@ from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import Vehicle
-from torsionkit.toolkit.laws import IsolatorTable
-from torsionkit.toolkit.topology import ContactLaw, DragLaw, FrictionLaw, LinearLaw
+from torsionkit.toolkit.laws import N_PARAMS, LawKind, LinearLaw
 
 GRAVITY = 9.80665
 
@@ -69,12 +68,14 @@ class LoweredDrivetrain:
         """Number of reduced coordinates."""
         return self.minv.shape[0]
 
+    def names_of(self, kind: LawKind) -> tuple[str, ...]:
+        """Names of the nonlinear elements whose law is of ``kind``, in element order."""
+        return tuple(n for n, k in zip(self.names, self.kinds, strict=True) if k == kind)
+
     @property
     def friction_names(self) -> tuple[str, ...]:
         """Names of the friction elements (clutches, synchronizers), in element order."""
-        return tuple(
-            name for name, kind in zip(self.names, self.kinds, strict=True) if kind == sk.FRICTION
-        )
+        return self.names_of(LawKind.FRICTION)
 
 
 def lower(
@@ -114,45 +115,12 @@ def lower(
             c = law.damping + law.loss_factor * law.stiffness / structural_frequency
             damping += c * np.outer(g, g)
             continue
-        row = np.zeros(sk.N_ELEMENT_PARAMS)
-        row[sk.EPS] = friction_regularization
-        if isinstance(law, ContactLaw):
-            kinds.append(sk.CONTACT)
-            row[:3] = (law.stiffness, law.damping, law.lash)
-        elif isinstance(law, IsolatorTable):
-            if law.stiffness.size > sk.MAX_STAGES:
-                raise ConfigurationError(
-                    f"isolator {e.name!r}: at most {sk.MAX_STAGES} stages in the simulator"
-                )
-            kinds.append(sk.ISOLATOR)
-            row[sk.I_DAMP] = law.damping
-            row[sk.I_STOP_D], row[sk.I_STOP_C] = law.stop_drive, law.stop_coast
-            row[sk.I_STOP_K] = law.stop_stiffness
-            row[sk.I_N] = law.stiffness.size
-            for s in range(law.stiffness.size):
-                base = sk.I_STAGE + 4 * s
-                row[base : base + 4] = (
-                    law.stiffness[s],
-                    law.engage_drive[s],
-                    law.engage_coast[s],
-                    law.hysteresis[s],
-                )
-        elif isinstance(law, DragLaw):
-            kinds.append(sk.DRAG)
-            row[:2] = (law.coulomb, law.viscous)
-        elif isinstance(law, FrictionLaw):
-            if len(law.slip_speed) > sk.MAX_FRICTION_TABLE:
-                raise ConfigurationError(
-                    f"friction element {e.name!r}: at most {sk.MAX_FRICTION_TABLE} points in its "
-                    "friction table in the simulator"
-                )
-            kinds.append(sk.FRICTION)
-            row[sk.F_CAP], row[sk.F_MODE], row[sk.F_DIR] = law.capacity, 1.0, 0.0
-            row[sk.F_N] = len(law.slip_speed)
-            for k, (w, r) in enumerate(zip(law.slip_speed, law.friction_ratio, strict=True)):
-                row[sk.F_TABLE + 2 * k : sk.F_TABLE + 2 * k + 2] = (w, r)
-        else:  # pragma: no cover - every law is handled above
-            raise ConfigurationError(f"element {e.name!r}: no simulator law for {e.kind!r}")
+        try:
+            row = law.pack(friction_regularization)
+        except ConfigurationError as err:
+            what = "isolator" if law.kind == LawKind.ISOLATOR else "friction element"
+            raise ConfigurationError(f"{what} {e.name!r}: {err} in the simulator") from None
+        kinds.append(int(law.kind))
         rows.append(g)
         params.append(row)
         names.append(e.name)
@@ -179,7 +147,7 @@ def lower(
         damping=damping,
         kinds=np.array(kinds, dtype=np.int64),
         coupling=np.array(rows).reshape(len(rows), n),
-        params=np.array(params).reshape(len(params), sk.N_ELEMENT_PARAMS),
+        params=np.array(params).reshape(len(params), N_PARAMS),
         names=tuple(names),
         road=road,
         road_row=road_row,

@@ -19,6 +19,8 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from torsionkit.toolkit.laws import LawKind
+
 WINDOW = 0.02
 """Metric window of the paper's instrumented backlash. [s]"""
 
@@ -133,9 +135,7 @@ def rattle_summary(result, maneuver) -> dict:
         ``rattle_index_by_phase`` [W], ``mean_impact_speed_rad_s`` [rad/s],
         ``equivalent_inertia_kgm2`` [kg·m²].
     """
-    contacts = [
-        n for n, k in zip(result.lowered.names, result.lowered.kinds, strict=True) if k == 1
-    ]
+    contacts = list(result.lowered.names_of(LawKind.CONTACT))
     duration = float(result.time[-1]) if result.time.size else 0.0
     phases = [(label, start) for label, start in maneuver.phases if start < duration]
     phases = [*phases, ("end", duration)]

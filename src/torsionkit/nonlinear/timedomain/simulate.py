@@ -22,6 +22,7 @@ from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.engine import _kernels as ek
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.nonlinear.timedomain.lowering import LoweredDrivetrain, lower, static_coordinates
+from torsionkit.toolkit.laws import LawKind
 
 RPM = math.pi / 30.0
 STATUS = {
@@ -522,7 +523,7 @@ def run_free(
     run = _Run(lowered, min(int(duration / tolerances.max_step * 1.2) + 1000, 2_000_000))
     # Friction elements start stuck where their two sides turn together, else slipping.
     for k, kind in enumerate(lowered.kinds):
-        if kind == sk.FRICTION:
+        if kind == LawKind.FRICTION:
             rate = float(lowered.coupling[k] @ v0)
             run.params[k, sk.F_MODE] = 1.0 if rate == 0.0 else 0.0
             run.params[k, sk.F_DIR] = float(np.sign(rate))
@@ -598,7 +599,7 @@ class _FrictionSchedule:
         self.man = man
         self.rows: list[tuple[int, str, int | None, float]] = []
         for k, (name, kind) in enumerate(zip(lowered.names, lowered.kinds, strict=True)):
-            if kind != sk.FRICTION:
+            if kind != LawKind.FRICTION:
                 continue
             e = lowered.drivetrain.element(name)
             capacity = float(lowered.params[k, sk.F_CAP])

@@ -1,0 +1,97 @@
+"""One compiled entry to every element law: the law of a kind at one state of its element.
+
+:func:`law_point` is what the simulator's right-hand side, the harmonic balance's AFT and, through
+:func:`evaluate`, the static solver and the linearization call: each law's formula is written once,
+in its own module.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+from torsionkit.toolkit.laws import contact, drag, friction, isolator, linear
+from torsionkit.toolkit.laws.kinds import LawKind
+
+LINEAR = int(LawKind.LINEAR)
+CONTACT = int(LawKind.CONTACT)
+ISOLATOR = int(LawKind.ISOLATOR)
+DRAG = int(LawKind.DRAG)
+FRICTION = int(LawKind.FRICTION)
+
+
+@njit(cache=True)
+def law_point(kind, delta, rate, p):
+    """Return (τ, ∂τ/∂δ, ∂τ/∂δ̇) of the law ``kind`` with packed row ``p`` at one state.
+
+    Parameters
+    ----------
+    kind : int
+        A :class:`~torsionkit.toolkit.laws.kinds.LawKind` value.
+    delta : float
+        Relative angle of the element. [rad]
+    rate : float
+        Relative speed of the element. [rad/s]
+    p : ndarray
+        The law's packed parameter row.
+
+    Returns
+    -------
+    tuple of float
+        Torque [N·m], its slopes in δ [N·m/rad] and in δ̇ [N·m·s/rad].
+    """
+    if kind == CONTACT:
+        return contact.point(delta, rate, p)
+    if kind == ISOLATOR:
+        return isolator.point(delta, rate, p)
+    if kind == DRAG:
+        return drag.point(delta, rate, p)
+    if kind == FRICTION:
+        return friction.point(delta, rate, p)
+    if kind == LINEAR:
+        return linear.point(delta, rate, p)
+    return math.nan, math.nan, math.nan
+
+
+@njit(cache=True)
+def _many(kind, p, delta, rate, tau, d_delta, d_rate):
+    for i in range(delta.size):
+        tau[i], d_delta[i], d_rate[i] = law_point(kind, delta[i], rate[i], p)
+
+
+def evaluate(
+    law, delta: ArrayLike, rate: ArrayLike, eps: float = 0.0
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Return (τ, ∂τ/∂δ, ∂τ/∂δ̇) of ``law`` at arrays of states (broadcast together).
+
+    Parameters
+    ----------
+    law : LinearLaw, ContactLaw, IsolatorTable, DragLaw or FrictionLaw
+        The element's law.
+    delta : array_like
+        Relative angle. [rad]
+    rate : array_like
+        Relative speed. [rad/s]
+    eps : float
+        Regularization speed of dry friction (0: the exact sign; ∞: left out). [rad/s]
+    """
+    d, r = np.broadcast_arrays(np.asarray(delta, float), np.asarray(rate, float))
+    shape = d.shape
+    d = np.ascontiguousarray(d).ravel()
+    r = np.ascontiguousarray(r).ravel()
+    out = tuple(np.empty(d.size) for _ in range(3))
+    _many(int(law.kind), law.pack(eps), d, r, *out)
+    return tuple(o.reshape(shape) for o in out)
+
+
+def tangent(law, deflection: ArrayLike) -> tuple[NDArray, NDArray]:
+    """Return the tangent (stiffness, damping) of ``law`` at rest at ``deflection`` [rad].
+
+    The slopes at δ̇ = 0 with dry friction left out (it has no tangent: it does not enter a
+    linear model). [N·m/rad], [N·m·s/rad]
+    """
+    _, k, c = evaluate(law, deflection, 0.0, eps=math.inf)
+    return k, c
