@@ -441,8 +441,8 @@ def test_long_flight_samples_change_no_impact():
     (measured 600-913 against 969-1098).
     """
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.operating_point import operating_point
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     sweep = hb.sweep(2000 * RPM, 2010 * RPM, points=2, stability=False)
@@ -478,8 +478,8 @@ def test_gear_sweeps_on_threads_are_the_point_by_point_ones():
     and final state to the last bit; the progress counts every point once, in order.
     """
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.operating_point import operating_point
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     sweep = hb.sweep(1990 * RPM, 2030 * RPM, points=4, stability=False)
@@ -511,8 +511,8 @@ def test_closed_form_against_runge_kutta(drive3_on_dyno):
     of the rattle: held to 3 combined standard errors.
     """
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.operating_point import operating_point
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     periodic = hb.sweep(2600 * RPM, 2620 * RPM, points=2, stability=False)
@@ -569,8 +569,8 @@ def test_cli_hb_rattle(tmp_path):
     import sys
 
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.operating_point import operating_point
 
     def run(*extra):
         return subprocess.run(
@@ -630,8 +630,8 @@ def test_an_engaged_gear_held_at_light_load_is_not_a_free_gear():
     """
     from torsionkit.errors import ConfigurationError
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.operating_point import operating_point
 
     point = operating_point("gear=3,rpm=1000,torque=-1")
     hb = DrivetrainHB(read_model("compact-fwd"), point, harmonics=16)

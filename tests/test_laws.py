@@ -16,6 +16,7 @@ def contact_torque(delta, rate, k, c, lash):
 def drag_torque(rate, coulomb, viscous):
     return evaluate(DragLaw(coulomb, viscous), 0.0, rate)[0]  # ε = 0: the exact sign
 
+
 DEG = math.pi / 180.0
 
 

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.nonlinear.timedomain.lowering import lower
-from torsionkit.nonlinear.timedomain.simulate import Tolerances, python_rhs, run_free
+from torsionkit.nonlinear.timedomain.simulate import Tolerances, plant_of, python_rhs, run_free
 from torsionkit.toolkit import (
     Backlash,
     Inertia,
@@ -195,33 +195,15 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(point):
     low = lower(dt)
     q0, v0 = static_coordinates(low, state)
     n = low.n
-    empty = np.zeros(0)
 
     def force(q, v):
         out = np.zeros(2 * n)
         sk.rhs(
             0.0,
             np.concatenate([q, v]),
-            n,
-            low.minv,
-            low.stiffness,
-            low.damping,
-            low.kinds,
-            low.coupling,
-            low.params,
-            low.road,
-            low.road_row,
-            np.zeros(n),
-            np.zeros(35),
-            empty,
-            np.zeros((0, 5)),
-            np.zeros((0, 4)),
-            np.array([0.0, 1e9]),
-            np.array([0.0, 0.0]),
-            0.0,
-            0.0,
-            np.zeros(n),
-            np.zeros(4),
+            plant_of(low),
+            sk.KernelEngine.none(),
+            sk.Prescribed(np.zeros(n), np.zeros(4)),
             out,
             np.zeros(11),
         )

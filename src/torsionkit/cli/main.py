@@ -552,8 +552,8 @@ def _run_orders(args) -> int:
     from torsionkit.linear import linearize
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
+    from torsionkit.toolkit.operating_point import operating_point
 
     model = read_model(args.model)
     speeds = _speed_range(args.rpm)
@@ -876,8 +876,8 @@ def _run_hb(args) -> int:
 
     from torsionkit.errors import ConfigurationError
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model, write_text_atomic
+    from torsionkit.toolkit.operating_point import operating_point
 
     model = read_model(args.model)
     point = operating_point(args.op)

@@ -375,7 +375,7 @@ def validate_order_cut(
     from torsionkit.linear import linearize
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit import operating_point
+    from torsionkit.toolkit.operating_point import operating_point
 
     signal = data.metadata.get("signal") or str(data["signal"][0])
     output = _output_name(signal, data)

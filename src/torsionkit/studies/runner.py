@@ -237,7 +237,7 @@ def _hb_job(
     rattle along it and its wall time: ``(result, wall, (rattle_result, rattle_wall))``.
     """
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
+    from torsionkit.toolkit.operating_point import operating_point
 
     t0 = time.perf_counter()
     hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
@@ -255,7 +255,7 @@ def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float)
     """Worker: start the simulator on the unstable orbit of a single-order HB in [low, high]."""
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.nonlinear.verification import orbit_departure
-    from torsionkit.toolkit import operating_point
+    from torsionkit.toolkit.operating_point import operating_point
 
     t0 = time.perf_counter()
     hb = DrivetrainHB(
@@ -288,7 +288,7 @@ def flagged_points(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float
     A crossing in gear g under drive (coast) is verified at the study's operating point in gear
     g with positive (negative) engine torque; crossings without one are not verified.
     """
-    from torsionkit.toolkit import operating_point
+    from torsionkit.toolkit.operating_point import operating_point
 
     out = []
     for r in flagged.itertuples():
@@ -769,10 +769,9 @@ def _linear(study: Study, r: VariantResult, folder: Path, say) -> None:
     from torsionkit.linear.frequency import frequency_response, transmissibility
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.describe import drivetrain_summary
-    from torsionkit.toolkit.operating_point import solve_operating_point
+    from torsionkit.toolkit.operating_point import operating_point, solve_operating_point
 
     model = r.model
     lo, hi = study.speed_range

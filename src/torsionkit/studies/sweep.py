@@ -141,7 +141,7 @@ def _screen(model, spec: CaseSpec) -> dict:
     from torsionkit.linear import linearize, modal_analysis
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
+    from torsionkit.toolkit.operating_point import operating_point
 
     out = {}
     for label, op, speed, order, output in spec.points:

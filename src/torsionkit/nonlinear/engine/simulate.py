@@ -4,8 +4,9 @@ The compiled kernels integrate crank angle by crank angle (RK4, fixed angle step
 speed with the variable inertia J(θ) = J₀ + Σ m·x′² and every cylinder's mass and temperature.
 The controller runs once per firing interval (as an engine control unit does): idle speed control
 or a torque-request schedule → maps → manifold pressure (acting at once) and the cylinder controls
-latched at each intake valve closing; fuel cut on overrun. The drivetrain-coupled simulator of
-issue 5 uses the same kernels.
+latched at each intake valve closing; fuel cut on overrun (the
+:class:`~torsionkit.nonlinear.engine.control_unit.EngineControlUnit`, which the drivetrain
+simulator steps too).
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ from numpy.typing import NDArray
 
 from torsionkit.errors import NumericalError
 from torsionkit.nonlinear.engine import _kernels as kern
-from torsionkit.nonlinear.engine.controller import ControllerMaps, FuelCut, IdleSpeedControl
+from torsionkit.nonlinear.engine.control_unit import EngineControlUnit
+from torsionkit.nonlinear.engine.controller import ControllerMaps
 from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
 from torsionkit.nonlinear.engine.model import EngineModel
 
@@ -100,16 +102,12 @@ def simulate_engine(
     n = e.cylinders
     params = model.params
     phases = np.array(e.phases, float)
-    control = e.control
-    target = idle_target if idle_target is not None else control.idle_speed
-    isc = IdleSpeedControl(target=target)
-    isc.feedforward = maps.request_for(target, 0.0)
-    cut = FuelCut(control.fuel_cut_above, control.fuel_resume_below)
+    ecu = EngineControlUnit.of(e, maps, idle_target, idle_at_zero_request=False)
     inertia0 = e.rigid_inertia + extra_inertia
     fric_w = np.array(e.friction.speed, float)
     fric_t = np.array(e.friction.torque, float)
     mask = np.array([0.0 if (j + 1) in misfire else 1.0 for j in range(n)])
-    u0 = request(0.0, initial_speed) if request is not None else isc.feedforward
+    u0 = request(0.0, initial_speed) if request is not None else ecu.idle.feedforward
     y, latch, residual, cyl_controls = _initial_state(model, maps, initial_speed, u0, phases, mask)
     span = 4 * math.pi / n
     segments = []
@@ -119,10 +117,9 @@ def simulate_engine(
     while t < duration:
         # The controller sees the segment-mean speed (angle over time, as an ECU measures it);
         # a sample at a fixed crank angle would be biased by the firing-order fluctuation.
-        u = request(t, measured) if request is not None else isc.request(measured, interval)
         omega = float(y[0])
-        fires = cut.firing(measured, u if request is not None else 0.0)
-        demand = maps.control(omega, u, fires).vector()
+        wanted = request(t, measured) if request is not None else None
+        u, fires, demand = ecu.step(measured, interval, wanted, map_speed=omega)
         acc = e.accessories
         ac_on = air_conditioning(t) if air_conditioning is not None else acc.air_conditioning_on
         external = acc.alternator + (acc.air_conditioning if ac_on else 0.0)

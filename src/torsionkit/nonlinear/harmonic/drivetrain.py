@@ -21,16 +21,29 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import eigh
 
 from torsionkit.errors import ConfigurationError, NumericalError
+from torsionkit.linear.linearize import LinearBuilder
+from torsionkit.linear.orders import engine_harmonics
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft, basis
 from torsionkit.nonlinear.harmonic.laws import PackedLaws
-from torsionkit.nonlinear.harmonic.solve import Branch, HarmonicProblem, continuation
+from torsionkit.nonlinear.harmonic.solve import (
+    Branch,
+    HarmonicProblem,
+    Solution,
+    continuation,
+    forcing_homotopy,
+    locate,
+)
+from torsionkit.nonlinear.harmonic.stability import hill_from_matrices, multipliers
+from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.laws import ContactLaw, DragLaw, IsolatorTable, evaluate
+from torsionkit.toolkit.operating_point import StaticSolver
 
 RPM = math.pi / 30.0
 STRUCTURAL_FREQUENCY = 2 * math.pi * 100.0  # structural damping as viscous in Hill's method
@@ -114,9 +127,6 @@ class DrivetrainHB:
         free_gears: bool = False,
         structural: str = "hysteretic",
     ):
-        from torsionkit.linear.linearize import LinearBuilder
-        from torsionkit.toolkit.assembly import assemble
-        from torsionkit.toolkit.operating_point import StaticSolver
 
         if not friction_regularization > 0:
             raise ConfigurationError("friction_regularization must be > 0 rad/s")
@@ -133,8 +143,6 @@ class DrivetrainHB:
             )
         self.structural = structural
         if excitation is None:
-            from torsionkit.linear.orders import engine_harmonics
-
             excitation = engine_harmonics(model, engine_torque=point.engine_torque)
         self.excitation = excitation
         self.speed_grid = float(speed_grid)
@@ -232,8 +240,6 @@ class DrivetrainHB:
 
     def _operating(self, node: int) -> dict:
         """Linearization at the grid speed ``node``·grid (cached): arrays to interpolate."""
-        from dataclasses import replace
-
         if node not in self._nodes:
             speed = node * OPERATING_GRID
             state = self.solver.solve(replace(self.point, engine_speed=float(speed)))
@@ -465,8 +471,6 @@ class DrivetrainHB:
 
         Returns (coefficients, basis).
         """
-        from torsionkit.nonlinear.harmonic.solve import forcing_homotopy, locate
-
         problem = forcing_homotopy(self.problem(), speed)
         b = self.basis0
         linear = self.linear_guess(speed, b)
@@ -502,8 +506,6 @@ class DrivetrainHB:
 
     def solve_at(self, speeds, tol: float = 1e-8, aft_tol: float = 1e-5, stability=True):
         """Solve at each of ``speeds`` [rad/s] independently (forcing homotopy at each)."""
-        from torsionkit.nonlinear.harmonic.solve import Solution
-
         sols = []
         b = self.basis0
         for speed in np.atleast_1d(speeds):
@@ -634,8 +636,6 @@ class DrivetrainHB:
         The variational operator is the full solution's (law derivatives sampled on it),
         projected onto ``harmonics`` harmonics; structural damping enters as viscous at 100 Hz.
         """
-        from torsionkit.nonlinear.harmonic.stability import hill_from_matrices, multipliers
-
         s = self.structure(solution.p)
         hs = min(harmonics, self.harmonics)
         small = basis(hs, b.samples)
@@ -692,8 +692,6 @@ def _block_diag(blocks: NDArray) -> NDArray:
 
 def _inertia_relief_flexibility(stiffness: NDArray, mass: NDArray) -> NDArray:
     """Return the static flexibility on the elastic modes only: Σ φ·φᵀ/ω² (unit modal mass)."""
-    from scipy.linalg import eigh
-
     w2, phi = eigh(stiffness, mass)
     scale = max(float(np.abs(w2).max()), 1.0)
     elastic = w2 > 1e-9 * scale

@@ -30,15 +30,21 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from threading import Lock
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import expm
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic import _rattle_kernels as rk
+from torsionkit.nonlinear.harmonic.basis import basis
+from torsionkit.nonlinear.harmonic.drivetrain import _spans
+from torsionkit.nonlinear.harmonic.solve import solve
+from torsionkit.nonlinear.timedomain.rattle import contact_inertia
 from torsionkit.toolkit.laws import ContactLaw, DragLaw
 
 RPM = math.pi / 30.0
@@ -124,8 +130,6 @@ def free_gear_plants(dt, meshes) -> list[FreeGearPlant]:
     A free gear is a DOF of its own (an independent coordinate) that only its mesh and one drag
     act on; a mesh without such a gear raises ConfigurationError.
     """
-    from torsionkit.nonlinear.timedomain.rattle import contact_inertia
-
     plants = []
     for name in meshes:
         e = dt.element(name)
@@ -294,7 +298,7 @@ def sampled_motion(
     table is read as periodic: a record that is not holds up to its last sample, at
     duration·(n − 1)/n.
     """
-    from scipy.linalg import expm
+    # deferred: scipy.signal takes a third of a second to import; only the table needs it
     from scipy.signal import lfilter
 
     n = p_rate.size
@@ -726,8 +730,6 @@ class FreeGearRattle:
 
     def regime_spans(self, mesh: str) -> dict:
         """Regime → [first, last] engine speed [rpm] of each run of points in it."""
-        from torsionkit.nonlinear.harmonic.drivetrain import _spans
-
         reg = np.array(self.regimes(mesh))
         return {r: _spans(self.speeds / RPM, reg == r) for r in REGIMES if np.any(reg == r)}
 
@@ -945,9 +947,6 @@ class _Tracker:
 
     def point(self, sol, theta: NDArray) -> None:
         """Add the point ``sol`` of the sweep, its physical-DOF angle harmonics ``theta``."""
-        from torsionkit.nonlinear.harmonic.basis import basis
-        from torsionkit.nonlinear.harmonic.solve import solve
-
         hb = self.hb
         speed = float(sol.p)
         label = f"free-gear rattle at {speed / RPM:.1f} rpm"
@@ -1062,8 +1061,6 @@ def free_gear_rattle(result, meshes=None, *, progress=None, **options) -> FreeGe
     progress : callable, optional
         Called with the number of points done.
     """
-    import time
-
     start_time = time.perf_counter()
     solutions = result.branch.solutions
     held = result.free_gear_meshes

@@ -15,6 +15,7 @@ tests show the regularization does not change the results they check.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -25,6 +26,7 @@ from torsionkit.nonlinear.engine._kernels import (
     cylinder_rhs,
     cylinder_volume,
 )
+from torsionkit.nonlinear.engine._kernels import N_PARAMS as ENGINE_PARAMS
 from torsionkit.toolkit.laws import contact, friction
 from torsionkit.toolkit.laws.friction_sign import regularized_sign
 from torsionkit.toolkit.laws.point import CONTACT, FRICTION, law_point
@@ -41,6 +43,119 @@ F_CAP, F_MODE, F_DIR, F_TORQUE = (
 )
 F_LOCK = friction.LOCK
 LASH = contact.LASH
+# Run statuses of :func:`integrate` (their meaning: timedomain.status.RunStatus).
+END, CRANK_TARGET, BUFFER_FULL, DIVERGED, STEP_UNDERFLOW = 0, 1, 2, -1, -2
+
+
+class Plant(NamedTuple):
+    """The lowered drivetrain as the kernels read it (``params`` is updated in place).
+
+    ``n`` reduced coordinates; ``minv`` the inverse rigid mass matrix [1/(kg·m²)];
+    ``stiffness``, ``damping`` the folded linear K [N·m/rad] and C [N·m·s/rad]; per nonlinear
+    element its ``kinds`` (LawKind), reduced ``coupling`` row and packed ``params`` row; ``road``
+    [mass, rolling radius, rolling resistance, ½ρ·CdA, grade, g] and ``road_row`` (the vehicle
+    coordinate's row); ``engine_row`` the crank angle's row relative to the block.
+    """
+
+    n: int
+    minv: np.ndarray
+    stiffness: np.ndarray
+    damping: np.ndarray
+    kinds: np.ndarray
+    coupling: np.ndarray
+    params: np.ndarray
+    road: np.ndarray
+    road_row: np.ndarray
+    engine_row: np.ndarray
+
+
+class KernelEngine(NamedTuple):
+    """The engine as the kernels read it (arrays are updated in place by the integrator).
+
+    ``params`` is the engine kernels' parameter array, ``controls`` [p_im, afr, start, duration,
+    firing] per cylinder, ``latch`` [fuel, p_ivc, V_ivc, T_ivc] per cylinder, ``residual`` the
+    residual mass per cylinder [kg], ``demand`` the controller's current controls, ``mask`` 0 for a
+    cylinder that never fires, ``friction_speed``/``friction_torque`` the friction table [rad/s],
+    [N·m], ``extra_torque`` the accessory pair torque [N·m], ``theta0`` the crank angle at q = 0
+    [rad], ``ivc``/``evc`` the valve-closing angles [rad].
+    """
+
+    params: np.ndarray
+    phases: np.ndarray
+    controls: np.ndarray
+    latch: np.ndarray
+    residual: np.ndarray
+    demand: np.ndarray
+    mask: np.ndarray
+    friction_speed: np.ndarray
+    friction_torque: np.ndarray
+    extra_torque: float
+    theta0: float
+    ivc: float
+    evc: float
+
+    @classmethod
+    def none(cls) -> KernelEngine:
+        """No engine (drivetrains under a prescribed torque)."""
+        empty = np.zeros(0)
+        return cls(
+            np.zeros(ENGINE_PARAMS),
+            empty,
+            np.zeros((0, 5)),
+            np.zeros((0, 4)),
+            empty,
+            np.zeros(5),
+            empty,
+            np.array([0.0, 1e9]),
+            np.array([0.0, 0.0]),
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
+
+
+class Prescribed(NamedTuple):
+    """A prescribed torque (mean + amplitude·cos(ωt + φ))·vector on the reduced coordinates.
+
+    ``vector`` the generalized force of the unit torque; ``terms`` [mean [N·m], amplitude [N·m],
+    ω [rad/s], φ [rad]].
+    """
+
+    vector: np.ndarray
+    terms: np.ndarray
+
+
+class Settings(NamedTuple):
+    """Integrator settings.
+
+    Relative tolerance of speeds and of the cylinder gas states, absolute tolerance of angles
+    [rad] and speeds [rad/s], longest step [s].
+    """
+
+    rtol: float
+    rtol_cylinder: float
+    atol_angle: float
+    atol_speed: float
+    max_step: float
+
+
+class Records(NamedTuple):
+    """Buffers the integrator records into.
+
+    Per accepted step ``time`` [s], ``state`` [q, v], ``crank`` speed [rad/s] and each friction
+    element's torque [N·m]; ``events`` rows [t, element, kind, δ̇, δ̈, τ]; ``counters``
+    [records, events, steps, rejected].
+    """
+
+    time: np.ndarray
+    state: np.ndarray
+    crank: np.ndarray
+    friction: np.ndarray
+    events: np.ndarray
+    counters: np.ndarray
+
+
 # A stuck friction element is an exact constraint g·v̇ = −β·g·v (β damps the drift of the tiny
 # relative speed left by the integrator). [1/s]
 STICK_BETA = 100.0
@@ -133,38 +248,21 @@ def _constrained(minv, engine_row, extra_inertia, eb, mb, g, stuck, m, v, a, bet
 
 
 @njit(cache=True)
-def rhs(
-    t,
-    y,
-    n,
-    minv,
-    k_lin,
-    c_lin,
-    kinds,
-    g,
-    ep,
-    road,
-    road_row,
-    engine_row,
-    eng_p,
-    phases,
-    controls,
-    latch,
-    fric_w,
-    fric_t,
-    extra_torque,
-    theta0,
-    forcing_vec,
-    forcing,
-    out,
-    scratch,
-):
+def rhs(t, y, plant, engine, prescribed, out, scratch):
     """Time derivative of the state ``y`` into ``out``; returns the crank speed.
 
-    ``engine_row`` is the reduced row of the crank angle relative to the block (zero without an
-    engine); ``theta0`` its value at q = 0. ``extra_torque`` is the constant engine-pair torque
-    (accessories and any external request torque, negative = load).
+    ``plant.engine_row`` is the reduced row of the crank angle relative to the block (zero
+    without an engine); ``engine.theta0`` its value at q = 0. ``engine.extra_torque`` is the
+    constant engine-pair torque (accessories and any external request torque, negative = load).
     """
+    n = plant.n
+    minv, k_lin, c_lin = plant.minv, plant.stiffness, plant.damping
+    kinds, g, ep = plant.kinds, plant.coupling, plant.params
+    road, road_row, engine_row = plant.road, plant.road_row, plant.engine_row
+    eng_p, phases, controls, latch = engine.params, engine.phases, engine.controls, engine.latch
+    fric_w, fric_t = engine.friction_speed, engine.friction_torque
+    extra_torque, theta0 = engine.extra_torque, engine.theta0
+    forcing_vec, forcing = prescribed.vector, prescribed.terms
     q = y[:n]
     v = y[n : 2 * n]
     # Workspace: past the cylinder slots of ``scratch`` when the caller made room (the integrator
@@ -385,99 +483,80 @@ def _hermite(y0, d0, y1, d1, h, s):
 
 
 @njit(cache=True)
-def integrate(
-    t,
-    y,
-    t_end,
-    theta_end,
-    n,
-    minv,
-    k_lin,
-    c_lin,
-    kinds,
-    g,
-    ep,
-    road,
-    road_row,
-    engine_row,
-    eng_p,
-    phases,
-    controls,
-    latch,
-    residual,
-    demand,
-    mask,
-    fric_w,
-    fric_t,
-    extra_torque,
-    theta0,
-    forcing_vec,
-    forcing,
-    ivc,
-    evc,
-    rtol,
-    rtol_cylinder,
-    atol_q,
-    atol_v,
-    h,
-    h_max,
-    rec_t,
-    rec_y,
-    rec_w,
-    rec_f,
-    ev,
-    counters,
+def dormand_prince_step(
+    t, y, h, k, plant, engine, prescribed, settings, scratch, tmp, y_new, y_err
 ):
-    """Integrate from t to ``t_end`` or until the crank angle reaches ``theta_end``.
+    """One Dormand-Prince 5(4) step of size ``h`` from (t, y), ``k[0]`` = f(t, y) given.
 
-    Adaptive Dormand-Prince 5(4); the angle error is controlled absolutely (``atol_q`` [rad]),
-    speeds relatively (``rtol``) and the cylinder gas states with their own ``rtol_cylinder``.
-    Contact entries and exits are located on a cubic Hermite interpolant of the step, and the step
-    is redone with its size cut to land just past them. Each cylinder latches its fuel and
-    the controller's ``demand`` at intake valve closing. Records every accepted step into
-    ``rec_*`` (``rec_f``: the torque of each friction element) and every event into ``ev`` rows
-    [t, element, kind, δ̇, δ̈, τ]: kind +1 contact entry, −1 exit, +2 friction sticks, −2 slips.
-    A friction element's breakaway (transmitted torque reaching the capacity) and sticking (slip
-    speed reaching zero) are located like contact events; its mode is switched at the state just
-    past them. ``counters`` = [records, events, steps, rejected] is updated in place.
-
-    Returns (status, t, h): status 0 reached t_end, 1 reached theta_end, 2 a buffer is full,
-    −1 the state became non-finite or non-physical, −2 the step size underflowed.
+    Fills the stages ``k[1:]``, the fifth-order solution ``y_new`` and its error estimate
+    ``y_err``; returns the error norm scaled by the tolerances (≤ 1: accepted). The last stage is
+    f(t + h, y_new) (first same as last).
     """
     size = y.size
+    n = plant.n
+    for s in range(1, 7):
+        for i in range(size):
+            acc = y[i]
+            for r in range(s):
+                acc += h * _A[s, r] * k[r, i]
+            tmp[i] = acc
+        rhs(t + _C[s] * h, tmp, plant, engine, prescribed, k[s], scratch)
+    err = 0.0
+    for i in range(size):
+        y5 = y[i]
+        y4 = y[i]
+        for r in range(7):
+            y5 += h * _B5[r] * k[r, i]
+            y4 += h * _B4[r] * k[r, i]
+        y_new[i] = y5
+        y_err[i] = y5 - y4
+        if i < n:
+            sc = settings.atol_angle
+        elif i < 2 * n:
+            sc = settings.atol_speed + settings.rtol * max(abs(y[i]), abs(y5))
+        else:
+            sc = settings.rtol_cylinder * max(abs(y[i]), abs(y5)) + 1e-300
+        err += (y_err[i] / sc) ** 2
+    return math.sqrt(err / size)
+
+
+@njit(cache=True)
+def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, rec):
+    """Integrate from t to ``t_end`` or until the crank angle reaches ``theta_end``.
+
+    Adaptive Dormand-Prince 5(4) (:func:`dormand_prince_step`); the angle error is controlled
+    absolutely (``settings.atol_angle`` [rad]), speeds relatively (``settings.rtol``) and the
+    cylinder gas states with their own ``settings.rtol_cylinder``. Contact entries and exits are
+    located on a cubic Hermite interpolant of the step, and the step is redone with its size cut
+    to land just past them. Each cylinder latches its fuel and the controller's ``demand`` at
+    intake valve closing. Records every accepted step into ``rec`` (``rec.friction``: the torque
+    of each friction element) and every event into ``rec.events`` rows [t, element, kind, δ̇, δ̈,
+    τ]: kind +1 contact entry, −1 exit, +2 friction sticks, −2 slips. A friction element's
+    breakaway (transmitted torque reaching the capacity) and sticking (slip speed reaching zero)
+    are located like contact events; its mode is switched at the state just past them.
+    ``rec.counters`` = [records, events, steps, rejected] is updated in place.
+
+    Returns (status, t, h): status ``END`` reached t_end, ``CRANK_TARGET`` reached theta_end,
+    ``BUFFER_FULL`` a buffer is full, ``DIVERGED`` the state became non-finite or non-physical,
+    ``STEP_UNDERFLOW`` the step size underflowed.
+    """
+    size = y.size
+    n = plant.n
+    minv, kinds, g, ep = plant.minv, plant.kinds, plant.coupling, plant.params
+    engine_row = plant.engine_row
+    eng_p, phases, controls, latch = engine.params, engine.phases, engine.controls, engine.latch
+    residual, demand, mask = engine.residual, engine.demand, engine.mask
+    theta0, ivc, evc = engine.theta0, engine.ivc, engine.evc
+    h_max = settings.max_step
+    rec_t, rec_y, rec_w, rec_f = rec.time, rec.state, rec.crank, rec.friction
+    ev, counters = rec.events, rec.counters
 
     ncyl = phases.size
     k = np.zeros((7, size))
     scratch = np.zeros(S_WORK + 3 * n)
 
     def f(tt, yy, out):
-        # the right-hand side of this call's model (one place for its long argument list)
-        return rhs(
-            tt,
-            yy,
-            n,
-            minv,
-            k_lin,
-            c_lin,
-            kinds,
-            g,
-            ep,
-            road,
-            road_row,
-            engine_row,
-            eng_p,
-            phases,
-            controls,
-            latch,
-            fric_w,
-            fric_t,
-            extra_torque,
-            theta0,
-            forcing_vec,
-            forcing,
-            out,
-            scratch,
-        )
+        return rhs(tt, yy, plant, engine, prescribed, out, scratch)
 
     y_new = np.zeros(size)
     y_err = np.zeros(size)
@@ -509,7 +588,7 @@ def integrate(
             t, y, n, kinds, g, ep, released, minv, engine_row, scratch[S_JOSC], k[0], ev, counters
         )
         if switched < 0:
-            return 2, t, h
+            return BUFFER_FULL, t, h
         if switched == 0:
             break
         f(t, y, k[0])
@@ -519,36 +598,15 @@ def integrate(
     retry = False
     while True:
         if t >= t_end:
-            return 0, t, h
+            return END, t, h
         h = min(h, h_max, t_end - t)
         if h < 1e-14:
-            return -2, t, h
-        for s in range(1, 7):
-            for i in range(size):
-                acc = y[i]
-                for r in range(s):
-                    acc += h * _A[s, r] * k[r, i]
-                tmp[i] = acc
-            f(t + _C[s] * h, tmp, k[s])
-        err = 0.0
-        for i in range(size):
-            y5 = y[i]
-            y4 = y[i]
-            for r in range(7):
-                y5 += h * _B5[r] * k[r, i]
-                y4 += h * _B4[r] * k[r, i]
-            y_new[i] = y5
-            y_err[i] = y5 - y4
-            if i < n:
-                sc = atol_q
-            elif i < 2 * n:
-                sc = atol_v + rtol * max(abs(y[i]), abs(y5))
-            else:
-                sc = rtol_cylinder * max(abs(y[i]), abs(y5)) + 1e-300
-            err += (y_err[i] / sc) ** 2
-        err = math.sqrt(err / size)
+            return STEP_UNDERFLOW, t, h
+        err = dormand_prince_step(
+            t, y, h, k, plant, engine, prescribed, settings, scratch, tmp, y_new, y_err
+        )
         if not math.isfinite(err):
-            return -1, t, h
+            return DIVERGED, t, h
         if err > 1.0:
             counters[3] += 1
             h *= max(0.2, 0.9 * err**-0.2)
@@ -673,10 +731,10 @@ def integrate(
         for i in range(size):
             y[i] = y_new[i]
             if not math.isfinite(y[i]):
-                return -1, t, h
+                return DIVERGED, t, h
         for c in range(ncyl):
             if not (y[2 * n + c] > 0.0 and y[2 * n + ncyl + c] > 0.0):
-                return -1, t, h
+                return DIVERGED, t, h
         t += h_used
         counters[2] += 1
         omega = f(t, y, k[0])
@@ -700,7 +758,7 @@ def integrate(
                     counters,
                 )
                 if switched < 0:
-                    return 2, t, h
+                    return BUFFER_FULL, t, h
                 if switched == 0:
                     break
                 omega = f(t, y, k[0])
@@ -727,7 +785,7 @@ def integrate(
             inside[e] = now
             ne = counters[1]
             if ne >= ev.shape[0]:
-                return 2, t, h
+                return BUFFER_FULL, t, h
             rate = 0.0
             accel = 0.0
             for j in range(n):
@@ -747,7 +805,7 @@ def integrate(
                 th += engine_row[j] * y[j]
             crank_hit = th >= theta_end
         if crank_hit:
-            return 1, t, h
+            return CRANK_TARGET, t, h
         if counters[0] >= rec_t.size:
-            return 2, t, h
+            return BUFFER_FULL, t, h
         h = h * min(5.0, max(0.2, 0.9 * max(err, 1e-10) ** -0.2))

@@ -12,7 +12,6 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -20,18 +19,20 @@ from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.engine import _kernels as ek
+from torsionkit.nonlinear.engine.control_unit import EngineControlUnit
+from torsionkit.nonlinear.engine.controller import SpeedDriver, maps_for
+from torsionkit.nonlinear.engine.model import EngineModel
+from torsionkit.nonlinear.signals.fourier import OrderTracker, TrackedOrder, angle_fourier
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.nonlinear.timedomain.lowering import LoweredDrivetrain, lower, static_coordinates
+from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
+from torsionkit.nonlinear.timedomain.status import RunStatus
+from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.laws import LawKind
+from torsionkit.toolkit.modelfile import atomic_folder, model_from_dict, model_to_dict
+from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
 
 RPM = math.pi / 30.0
-STATUS = {
-    0: "reached the end time",
-    1: "reached the crank-angle target",
-    2: "record buffer full",
-    -1: "the state became non-finite or non-physical (divergence)",
-    -2: "the step size underflowed (stiffness or a discontinuity the integrator cannot pass)",
-}
 
 
 @dataclass(frozen=True)
@@ -191,8 +192,6 @@ class SimulationResult:
         Integrated in crank angle over whole windows (one revolution for integer orders, two for
         half orders); amplitudes 0-peak [rad/s], with each window's mean speed of ``dof``.
         """
-        from torsionkit.nonlinear.signals.fourier import angle_fourier
-
         theta = self.crank_angle()
         keep = np.concatenate([[True], np.diff(theta) > 0])
         return angle_fourier(theta[keep], self.dof_speed(dof)[keep], order)
@@ -219,8 +218,6 @@ class SimulationResult:
     def save(self, folder: str | Path) -> Path:
         """Write the result to ``folder`` atomically (Parquet steps and events, JSON model)."""
         import json
-
-        from torsionkit.toolkit.modelfile import atomic_folder, model_to_dict
 
         target = Path(folder)
         dt = self.lowered.drivetrain
@@ -257,9 +254,6 @@ class SimulationResult:
     def load(cls, folder: str | Path) -> SimulationResult:
         """Read a result written by :meth:`save` (the model is rebuilt from the stored copy)."""
         import json
-
-        from torsionkit.toolkit.assembly import assemble
-        from torsionkit.toolkit.modelfile import model_from_dict
 
         folder = Path(folder)
         meta = json.loads((folder / "result.json").read_text(encoding="utf-8"))
@@ -302,7 +296,6 @@ class SimulationResult:
 
 
 def _orders_from_table(table: pd.DataFrame) -> dict:
-    from torsionkit.nonlinear.signals.fourier import TrackedOrder
 
     out = {}
     for (signal, order), g in table.groupby(["signal", "order"], sort=False):
@@ -319,52 +312,6 @@ def _orders_from_table(table: pd.DataFrame) -> dict:
     return out
 
 
-class KernelEngine(NamedTuple):
-    """The engine arguments of the compiled integrator (arrays are updated in place by it).
-
-    ``params`` is the engine kernels' parameter array, ``controls`` [p_im, afr, start, duration,
-    firing] per cylinder, ``latch`` [fuel, p_ivc, V_ivc, T_ivc] per cylinder, ``residual`` the
-    residual mass per cylinder [kg], ``demand`` the controller's current controls, ``mask`` 0 for a
-    cylinder that never fires, ``friction_speed``/``friction_torque`` the friction table [rad/s],
-    [N·m], ``extra_torque`` the accessory pair torque [N·m], ``theta0`` the crank angle at q = 0
-    [rad], ``ivc``/``evc`` the valve-closing angles [rad].
-    """
-
-    params: NDArray
-    phases: NDArray
-    controls: NDArray
-    latch: NDArray
-    residual: NDArray
-    demand: NDArray
-    mask: NDArray
-    friction_speed: NDArray
-    friction_torque: NDArray
-    extra_torque: float
-    theta0: float
-    ivc: float
-    evc: float
-
-    @classmethod
-    def none(cls) -> KernelEngine:
-        """No engine (drivetrains under a prescribed torque)."""
-        empty = np.zeros(0)
-        return cls(
-            np.zeros(ek.N_PARAMS),
-            empty,
-            np.zeros((0, 5)),
-            np.zeros((0, 4)),
-            empty,
-            np.zeros(5),
-            empty,
-            np.array([0.0, 1e9]),
-            np.array([0.0, 0.0]),
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-        )
-
-
 class _Run:
     """Record buffers of the compiled integrator, and the chunks collected from them."""
 
@@ -378,6 +325,10 @@ class _Run:
         self.params = lowered.params.copy()  # friction modes and capacities change in a run
         self.ev = np.zeros((events, 6))
         self.counters = np.zeros(4, dtype=np.int64)
+        self.plant = plant_of(lowered, self.params)
+        self.records = sk.Records(
+            self.rec_t, self.rec_y, self.rec_w, self.rec_f, self.ev, self.counters
+        )
         self.chunks: list[tuple] = []
         self.tracker = None  # an OrderTracker fed with every chunk, if set
         self.steps = self.rejected = 0
@@ -389,7 +340,7 @@ class _Run:
         y,
         t_end,
         theta_end,
-        engine: KernelEngine,
+        engine: sk.KernelEngine,
         forcing_vector,
         forcing,
         tol: Tolerances,
@@ -399,50 +350,18 @@ class _Run:
         firing: float = math.nan,
     ):
         """Run the compiled integrator once from ``t`` and keep what it recorded."""
-        low = self.lowered
         self.counters[:] = 0
         status, t, h = sk.integrate(
             t,
             y,
             t_end,
             theta_end,
-            low.n,
-            low.minv,
-            low.stiffness,
-            low.damping,
-            low.kinds,
-            low.coupling,
-            self.params,
-            low.road,
-            low.road_row,
-            low.engine_row,
-            engine.params,
-            engine.phases,
-            engine.controls,
-            engine.latch,
-            engine.residual,
-            engine.demand,
-            engine.mask,
-            engine.friction_speed,
-            engine.friction_torque,
-            engine.extra_torque,
-            engine.theta0,
-            forcing_vector,
-            forcing,
-            engine.ivc,
-            engine.evc,
-            tol.rtol,
-            tol.rtol_cylinder,
-            tol.atol_angle,
-            tol.atol_speed,
+            self.plant,
+            engine,
+            sk.Prescribed(np.asarray(forcing_vector, float), np.asarray(forcing, float)),
+            sk.Settings(tol.rtol, tol.rtol_cylinder, tol.atol_angle, tol.atol_speed, tol.max_step),
             h,
-            tol.max_step,
-            self.rec_t,
-            self.rec_y,
-            self.rec_w,
-            self.rec_f,
-            self.ev,
-            self.counters,
+            self.records,
         )
         r, ne = int(self.counters[0]), int(self.counters[1])
         self.chunks.append(
@@ -482,13 +401,32 @@ class _Run:
             self.steps,
             self.rejected,
             wall,
-            STATUS[max(status, 0)],
+            RunStatus(max(status, 0)).message,
             np.concatenate(requests) if with_request else np.zeros(0),
             np.concatenate(friction),
             np.concatenate(gears) if with_request else np.zeros(0),
             self.tracker.result() if self.tracker is not None else {},
             np.concatenate(firing) if with_request else np.zeros(0),
         )
+
+
+def plant_of(lowered: LoweredDrivetrain, params: NDArray | None = None) -> sk.Plant:
+    """Return the kernels' view of ``lowered``, with its own parameter rows ``params``.
+
+    Without an engine the crank row is zero (the prescribed-torque runs).
+    """
+    return sk.Plant(
+        lowered.n,
+        lowered.minv,
+        lowered.stiffness,
+        lowered.damping,
+        lowered.kinds,
+        lowered.coupling,
+        lowered.params if params is None else params,
+        lowered.road,
+        lowered.road_row,
+        lowered.engine_row,
+    )
 
 
 def run_free(
@@ -527,18 +465,18 @@ def run_free(
             rate = float(lowered.coupling[k] @ v0)
             run.params[k, sk.F_MODE] = 1.0 if rate == 0.0 else 0.0
             run.params[k, sk.F_DIR] = float(np.sign(rate))
-    engine = KernelEngine.none()
+    engine = sk.KernelEngine.none()
     t, h = 0.0, 1e-5
-    while True:  # a full record buffer (status 2) is emptied and the run goes on
+    while True:  # a full record buffer is emptied and the run goes on
         status, t, h = run.integrate(
             t, y, duration, math.nan, engine, vec, np.asarray(forcing, float), tolerances, h
         )
-        if status != 2:
+        if status != RunStatus.BUFFER_FULL:
             return run.result(status, t, with_request=False)
 
 
 def _check(status, t, lowered, rec_y, counters) -> None:
-    if status >= 0:
+    if RunStatus(status).ok:
         return
     # Name the element whose deformation is largest in the last recorded state.
     r = int(counters[0])
@@ -546,14 +484,14 @@ def _check(status, t, lowered, rec_y, counters) -> None:
     if r > 0 and lowered.coupling.size:
         q = rec_y[r - 1, : lowered.n]
         k = int(np.argmax(np.abs(lowered.coupling @ q)))
-        culprit = f"; largest deformation in element {lowered.names[k]!r}"
-    raise NumericalError(f"simulation stopped at t = {t:.6f} s: {STATUS[status]}{culprit}")
+        culprit = f" (largest deformation in element {lowered.names[k]!r})"
+    raise NumericalError(
+        f"simulation stopped at t = {t:.6f} s{culprit}: {RunStatus(status).message}"
+    )
 
 
 def _order_tracker(low: LoweredDrivetrain, signals, orders, cylinders: int):
     """Return the on-the-fly Fourier analysis of ``signals`` at ``orders`` (see simulate)."""
-    from torsionkit.nonlinear.signals.fourier import OrderTracker
-
     dt = low.drivetrain
     n = low.n
     if signals is None:
@@ -686,17 +624,6 @@ def simulate(
     orders : tuple of float, optional
         Orders to track (default: the firing order and its double).
     """
-    from torsionkit.nonlinear.engine.controller import (
-        FuelCut,
-        IdleSpeedControl,
-        SpeedDriver,
-        maps_for,
-    )
-    from torsionkit.nonlinear.engine.model import EngineModel
-    from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
-    from torsionkit.toolkit.assembly import assemble
-    from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
-
     man = get_maneuver(maneuver)
     engine = model.engine
     if engine is None or engine.valves is None:
@@ -724,7 +651,7 @@ def simulate(
     y = np.concatenate([q0, v0, mass, temperature])
     ivc = (emodel.params[ek.IV_OPEN] + emodel.params[ek.IV_DUR]) % (4 * math.pi)
     evc = (emodel.params[ek.EV_OPEN] + emodel.params[ek.EV_DUR]) % (4 * math.pi)
-    kernel = KernelEngine(
+    kernel = sk.KernelEngine(
         emodel.params,
         phases,
         controls,
@@ -739,11 +666,11 @@ def simulate(
         ivc,
         evc,
     )
-    isc = IdleSpeedControl(target=man.speed_target(0.0) or engine.control.idle_speed)
-    isc.feedforward = maps.request_for(isc.target, 0.0)
     v_target = man.vehicle_target(0.0)
     driver = None if v_target is None else SpeedDriver(target=v_target, feedforward=u_first)
-    cut = FuelCut(engine.control.fuel_cut_above, engine.control.fuel_resume_below)
+    ecu = EngineControlUnit.of(
+        engine, maps, man.speed_target(0.0) or engine.control.idle_speed, driver=driver
+    )
     span = 4 * math.pi / ncyl
     run = _Run(low, 400_000)
     run.tracker = _order_tracker(low, order_signals, orders, ncyl)
@@ -755,23 +682,19 @@ def simulate(
     theta_target = theta + span
     status = 0
     while t < man.duration:
-        wanted = man.request(t)
+        vehicle = None
         if driver is not None:
             driver.target = man.vehicle_target(t)
             vehicle = float(y[n : 2 * n] @ low.road_row) * low.road[1]
-            wanted = driver.request(vehicle, interval)
-        fuel = cut.firing(measured, 0.0 if wanted is None else wanted)
-        # Idle speed control when the driver asks for nothing, or for zero once fuel is back on.
-        idle = wanted is None or (wanted == 0.0 and fuel)
         target = man.speed_target(t)
-        if target is not None and target != isc.target:
-            isc.target = target
-            isc.feedforward = maps.request_for(target, 0.0)
-        u = isc.request(measured, interval) if idle else wanted
+        if target is not None:
+            ecu.set_idle_target(target)
+        # Idle speed control when the driver asks for nothing, or for zero once fuel is back on.
+        u, fuel, demand = ecu.step(measured, interval, man.request(t), vehicle_speed=vehicle)
         acc = engine.accessories
         ac_on = man.air_conditioning_on_at is not None and t >= man.air_conditioning_on_at
         segment = kernel._replace(
-            demand=maps.control(measured, u, fuel).vector(),
+            demand=demand,
             extra_torque=-(acc.alternator + (acc.air_conditioning if ac_on else 0.0)),
         )
         gear = frictions.update(run.params, t)
@@ -789,9 +712,9 @@ def simulate(
             gear=gear,
             firing=float(fuel),
         )
-        if status < 0:
+        if not RunStatus(status).ok:
             break
-        if status == 1:
+        if status == RunStatus.CRANK_TARGET:
             interval = t - t_start
             measured = span / interval if interval > 0 else measured
             theta_target += span
@@ -814,38 +737,16 @@ def python_rhs(
     n = lowered.n
     vec = np.zeros(n) if forcing_vector is None else np.asarray(forcing_vector, float)
     drive = np.asarray(forcing, float)
-    none = KernelEngine.none()
+    none = sk.KernelEngine.none()
     out = np.zeros(2 * n)
     scratch = np.zeros(sk.S_WORK + 3 * n)
     params = lowered.params.copy()
 
+    plant = plant_of(lowered, params)
+    prescribed = sk.Prescribed(vec, drive)
+
     def f(t, y):
-        sk.rhs(
-            t,
-            y,
-            n,
-            lowered.minv,
-            lowered.stiffness,
-            lowered.damping,
-            lowered.kinds,
-            lowered.coupling,
-            params,
-            lowered.road,
-            lowered.road_row,
-            np.zeros(n),
-            none.params,
-            none.phases,
-            none.controls,
-            none.latch,
-            none.friction_speed,
-            none.friction_torque,
-            0.0,
-            0.0,
-            vec,
-            drive,
-            out,
-            scratch,
-        )
+        sk.rhs(t, y, plant, none, prescribed, out, scratch)
         return out.copy()
 
     return f

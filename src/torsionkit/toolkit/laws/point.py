@@ -78,7 +78,10 @@ def evaluate(
     eps : float
         Regularization speed of dry friction (0: the exact sign; ∞: left out). [rad/s]
     """
-    d, r = np.broadcast_arrays(np.asarray(delta, float), np.asarray(rate, float))
+    d, r = np.asarray(delta, float), np.asarray(rate, float)
+    if d.shape != r.shape:
+        shape = np.broadcast_shapes(d.shape, r.shape)
+        d, r = np.broadcast_to(d, shape).copy(), np.broadcast_to(r, shape).copy()
     shape = d.shape
     d = np.ascontiguousarray(d).ravel()
     r = np.ascontiguousarray(r).ravel()
