@@ -101,6 +101,30 @@ class CampbellResult:
     branches: tuple[CampbellBranch, ...]
     crossings: pd.DataFrame
 
+    def to_dataframe(self) -> pd.DataFrame:
+        """Return the branches as a long table (the crossings are in :attr:`crossings`).
+
+        One row per branch, speed and mode: gear, condition, rpm, mode_index (the branch's
+        mode order), mode label, rigid_body, frequency_hz.
+        """
+        rows = []
+        for b in self.branches:
+            for r in range(b.frequencies.shape[1]):
+                rows.append(
+                    pd.DataFrame(
+                        {
+                            "gear": str(b.gear),
+                            "condition": b.condition,
+                            "rpm": b.speeds / RPM,
+                            "mode_index": r,
+                            "mode": b.labels[r],
+                            "rigid_body": bool(b.rigid[r]),
+                            "frequency_hz": b.frequencies[:, r],
+                        }
+                    )
+                )
+        return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
     def to_dict(self) -> dict:
         """JSON-ready data: branches (rpm, frequencies per mode) and the crossing table."""
         return {

@@ -15,10 +15,11 @@ from functools import cached_property
 import control
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import eigh
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
-from torsionkit.toolkit.assembly import Drivetrain
+from torsionkit.toolkit.assembly import Drivetrain, assemble
 from torsionkit.toolkit.components import Vehicle
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.operating_point import OperatingState, solve_operating_point
@@ -196,8 +197,6 @@ def linearize(
         (C = M Φ diag(2ζω) Φᵀ M, mass-normalized Φ). [-]
     """
     if point is None:
-        from torsionkit.toolkit.assembly import assemble
-
         return LinearBuilder(assemble(model, None, mounts)).build(None, modal_damping)
     state = solve_operating_point(model, point, mounts)
     return LinearBuilder(state.drivetrain).build(state, modal_damping)
@@ -331,7 +330,6 @@ def _condense(dt, m, c, k, h):
 
 
 def _modal_damping(m, k, zeta):
-    from scipy.linalg import eigh
 
     w2, phi = eigh(k, m)
     w = np.sqrt(np.clip(w2, 0.0, None))

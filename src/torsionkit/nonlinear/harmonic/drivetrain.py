@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 from scipy.linalg import eigh
 
@@ -627,7 +628,7 @@ class DrivetrainHB:
             [f for q in parts for f in q.folds],
             failures,
         )
-        return HBResult(self, branch, gaps=gaps)
+        return HBResult(self, branch, gaps=tuple(gaps))
 
     # ------------------------------------------------------------------ stability
     def hill(self, solution, b: FourierBasis, harmonics: int = 6):
@@ -698,7 +699,7 @@ def _inertia_relief_flexibility(stiffness: NDArray, mass: NDArray) -> NDArray:
     return (phi[:, elastic] / w2[elastic]) @ phi[:, elastic].T
 
 
-@dataclass(eq=False)
+@dataclass(frozen=True, eq=False)
 class HBResult:
     """A harmonic balance sweep of a drivetrain: per point the periodic solution and stability.
 
@@ -708,14 +709,14 @@ class HBResult:
         The problem it solves.
     branch : Branch
         The continuation branch (points in arclength order).
-    gaps : list of (float, float)
+    gaps : tuple of (float, float)
         Speed intervals skipped where the continuation stopped and was restarted further on.
         [rad/s]
     """
 
     hb: DrivetrainHB
     branch: Branch
-    gaps: list = field(default_factory=list)
+    gaps: tuple = ()
     _cache: dict = field(default_factory=dict)
 
     @property
@@ -888,6 +889,31 @@ class HBResult:
         if kind not in drawers:
             raise ConfigurationError(f"unknown plot {kind!r}; choose from {', '.join(drawers)}")
         return drawers[kind](self, ax=ax, **options)
+
+    def to_dataframe(self, orders=None, dofs=None) -> pd.DataFrame:
+        """Return the sweep as a long table, one row per point and order.
+
+        Columns: rpm, order, stable, each element's torque amplitude ``<name>_nm`` [N·m] and
+        each DOF's speed amplitude ``<dof>_rad_s`` [rad/s] (0-peak).
+
+        ``orders`` default: the excited orders; ``dofs`` default: the engine DOF.
+        """
+        orders = list(self.hb.orders if orders is None else orders)
+        elements = [e.name for e in self.hb.dt.elements]
+        dofs = list(dofs) if dofs is not None else [self.hb.dt.engine_dofs[0]]
+        frames = []
+        for order in orders:
+            columns = {
+                "rpm": self.speeds / RPM,
+                "order": np.full(self.speeds.size, float(order)),
+                "stable": self.stable,
+            }
+            for name in elements:
+                columns[f"{name}_nm"] = self.element_torque(name, order)
+            for name in dofs:
+                columns[f"{name}_rad_s"] = self.dof_speed(name, order)
+            frames.append(pd.DataFrame(columns))
+        return pd.concat(frames, ignore_index=True)
 
     def to_dict(self, orders=None, dofs=None, rattle=None) -> dict:
         """JSON-ready summary: per point rpm, stable, per-order amplitudes by element and DOF.

@@ -8,6 +8,7 @@ time, and between intervals the controller (maneuver request or idle speed contr
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -215,10 +216,34 @@ class SimulationResult:
             data[f"v_{name}"] = self.speeds[:, k]
         return pd.DataFrame(data)
 
+    def to_dict(self) -> dict:
+        """Return a JSON-ready summary of the run.
+
+        Model, gear, mounts, simulated duration [s], accepted and rejected steps, status, and
+        per nonlinear element its contact entries (events +1) and friction switches (±2).
+        """
+        dt = self.lowered.drivetrain
+        kinds = self.events[:, 2] if self.events.size else np.zeros(0)
+        index = self.events[:, 1] if self.events.size else np.zeros(0)
+        return {
+            "model": dt.model.name,
+            "gear": dt.gear,
+            "mounts": dt.mounts,
+            "duration_s": float(self.time[-1]) if self.time.size else 0.0,
+            "steps": self.steps,
+            "rejected_steps": self.rejected_steps,
+            "status": self.status,
+            "events": {
+                name: {
+                    "contact_entries": int(np.sum((index == k) & (kinds == 1))),
+                    "friction_switches": int(np.sum((index == k) & (np.abs(kinds) == 2))),
+                }
+                for k, name in enumerate(self.lowered.names)
+            },
+        }
+
     def save(self, folder: str | Path) -> Path:
         """Write the result to ``folder`` atomically (Parquet steps and events, JSON model)."""
-        import json
-
         target = Path(folder)
         dt = self.lowered.drivetrain
         meta = {
@@ -253,8 +278,6 @@ class SimulationResult:
     @classmethod
     def load(cls, folder: str | Path) -> SimulationResult:
         """Read a result written by :meth:`save` (the model is rebuilt from the stored copy)."""
-        import json
-
         folder = Path(folder)
         meta = json.loads((folder / "result.json").read_text(encoding="utf-8"))
         model = model_from_dict(meta["model"], source=str(folder / "result.json"))
