@@ -219,6 +219,7 @@ def _code(path: pathlib.Path) -> str:
         (r"spring \+ damper", "toolkit/laws/contact.py"),  # the MSL contact's damper cap
         (r"\btanh\(", "toolkit/laws/friction_sign.py"),  # regularized dry friction
         (r"\(y1 - y0\) \* \(speed - x0\)", "toolkit/laws/friction.py"),  # friction table
+        (r"\babs\([^()]*\) > (?:half|0\.5 \*)", "toolkit/laws/contact.py"),  # the free play
         (r"STOP_STIFFNESS\] \* \(delta", "toolkit/laws/isolator.py"),  # isolator stops
         (r"\(delta - p\[base \+ [12]\]\)", "toolkit/laws/isolator.py"),  # isolator stages
     ],

@@ -157,7 +157,7 @@ def _land_past(t, d, v, lo, hi, out, par, table, period, work, inside):
         if x >= hi:
             break
         _rk4(t, d, v, x, par, table, period, work, out, flight)
-        if (1 if abs(out[0]) > half else 0) != inside:
+        if (1 if _reach(out[0], half) else 0) != inside:
             return x
         m *= 10.0
     _rk4(t, d, v, hi, par, table, period, work, out, flight)
@@ -206,6 +206,12 @@ def _herm(table, i, j, s, dt, c, dc):
 @njit(cache=True, inline="always")
 def _lin(table, i, j, s, c):
     return (1.0 - s) * table[i, c] + s * table[j, c]
+
+
+@njit(cache=True, inline="always")
+def _reach(d, half):
+    """Return whether δ is beyond the free play (the contact law's ``in_reach``)."""
+    return contact.in_reach(d, 2.0 * half)
 
 
 @njit(cache=True, inline="always")
@@ -558,7 +564,7 @@ def _exact(t, d, v, t_end, par, table, period, stats, bins, anc, st, sb, tmp, ca
             r = _graze(st[0], st[1], sb[0], sb[1], b - t, half)
             if r > 0.0:
                 _state(t + r * (b - t), anc, par, table, period, tmp)
-                if abs(tmp[0]) > half:
+                if _reach(tmp[0], half):
                     b = t + r * (b - t)
                     for q in range(7):
                         sb[q] = tmp[q]
@@ -626,7 +632,7 @@ def flow(y, t0, duration, period, table, par, stats, bins):
     t = t0
     t_end = t0 + duration
     d, v = y[0], y[1]
-    inside = 1 if abs(d) > half else 0
+    inside = 1 if _reach(d, half) else 0
     nb = bins.size
     tau0 = _mesh(d, v, par)
     # The free oscillation over one sample, per contact mode: once per flow (the Runge-Kutta
@@ -657,7 +663,7 @@ def flow(y, t0, duration, period, table, par, stats, bins):
                 return status
             if status == 2:
                 closed = False  # the drag is unsaturated: a Runge-Kutta step
-            inside = 1 if abs(d) > half else 0
+            inside = 1 if _reach(d, half) else 0
             tau0 = _mesh(d, v, par)
             continue
         closed = exact
@@ -665,14 +671,14 @@ def flow(y, t0, duration, period, table, par, stats, bins):
         h = min(h, t_end - t)
         _rk4(t, d, v, h, par, table, period, work, out, inside == 0)
         d1, v1 = out[0], out[1]
-        now = 1 if abs(d1) > half else 0
+        now = 1 if _reach(d1, half) else 0
         if now != inside:
             # Locate the crossing on the Hermite interpolant; redo the step to just past it.
             lo, hi = 0.0, 1.0
             for _ in range(50):
                 mid = 0.5 * (lo + hi)
                 dm = _hermite(d, v, d1, v1, h, mid)
-                if (1 if abs(dm) > half else 0) == inside:
+                if (1 if _reach(dm, half) else 0) == inside:
                     lo = mid
                 else:
                     hi = mid
@@ -680,14 +686,14 @@ def flow(y, t0, duration, period, table, par, stats, bins):
                 full_d, full_v = d1, v1
                 hc = max(h * min(hi * (1.0 + 1e-9) + 1e-12, 1.0), MIN_STEP)
                 _rk4(t, d, v, hc, par, table, period, work, out, inside == 0)
-                if (1 if abs(out[0]) > half else 0) == inside:
+                if (1 if _reach(out[0], half) else 0) == inside:
                     # The interpolant was a little off: widen the margin on Runge-Kutta steps.
                     hc = _land_past(t, d, v, hc, h, out, par, table, period, work, inside)
                     if hc >= h:
                         out[0], out[1] = full_d, full_v
                 d1, v1 = out[0], out[1]
                 h = hc
-            now = 1 if abs(d1) > half else 0
+            now = 1 if _reach(d1, half) else 0
         if inside == 1:
             stats[S_CONTACT_TIME] += h
         if now == 1 and inside == 0:

@@ -859,10 +859,7 @@ class HBResult:
         if not isinstance(law, ContactLaw):
             raise ConfigurationError(f"{name!r} is not a contact")
         return np.array(
-            [
-                np.mean(np.abs(self._point(k)[4][i]) > 0.5 * law.lash)
-                for k in range(len(self.branch.solutions))
-            ]
+            [np.mean(law.in_reach(self._point(k)[4][i])) for k in range(len(self.branch.solutions))]
         )
 
     def stage_fractions(self, name: str) -> NDArray:

@@ -568,7 +568,7 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
             delta = 0.0
             for j in range(n):
                 delta += g[e, j] * y[j]
-            inside[e] = 1 if abs(delta) > 0.5 * ep[e, LASH] else 0
+            inside[e] = 1 if contact.in_reach(delta, ep[e, LASH]) else 0
     f(t, y, k[0])
     released = np.zeros(n_el, dtype=np.int64)
     nf = 0
@@ -623,7 +623,7 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
             d1 = 0.0
             for j in range(n):
                 d1 += g[e, j] * y_new[j]
-            now = 1 if abs(d1) > 0.5 * ep[e, LASH] else 0
+            now = 1 if contact.in_reach(d1, ep[e, LASH]) else 0
             if now != inside[e]:
                 d0 = 0.0
                 r0 = 0.0
@@ -632,12 +632,12 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
                     d0 += g[e, j] * y[j]
                     r0 += g[e, j] * y[n + j]
                     r1 += g[e, j] * y_new[n + j]
-                half = 0.5 * ep[e, LASH]
+                lash = ep[e, LASH]
                 lo, hi = 0.0, 1.0
                 for _ in range(60):
                     mid = 0.5 * (lo + hi)
                     dm = _hermite(d0, r0, d1, r1, h, mid)
-                    if (1 if abs(dm) > half else 0) == inside[e]:
+                    if (1 if contact.in_reach(dm, lash) else 0) == inside[e]:
                         lo = mid
                     else:
                         hi = mid
@@ -779,7 +779,7 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
             delta = 0.0
             for j in range(n):
                 delta += g[e, j] * y[j]
-            now = 1 if abs(delta) > 0.5 * ep[e, LASH] else 0
+            now = 1 if contact.in_reach(delta, ep[e, LASH]) else 0
             if now == inside[e]:
                 continue
             inside[e] = now

@@ -26,6 +26,12 @@ CLOSED = 1e-9
 
 
 @njit(cache=True, inline="always")
+def in_reach(delta, lash):
+    """Return whether the relative angle ``delta`` [rad] is beyond the free play ± ``lash``/2."""
+    return abs(delta) > 0.5 * lash
+
+
+@njit(cache=True, inline="always")
 def mode(delta, rate, k, c, lash):
     """Return (mode, side): which piece of the contact law acts at one state.
 
@@ -119,6 +125,10 @@ class ContactLaw:
             "damping_Nms_per_rad": self.damping,
             "lash_rad": self.lash,
         }
+
+    def in_reach(self, delta: ArrayLike) -> NDArray:
+        """Return where the relative angle ``delta`` [rad] is beyond the free play."""
+        return np.abs(np.asarray(delta, float)) > 0.5 * self.lash
 
     def deflection(self, torque: ArrayLike) -> NDArray:
         """Return the quasi-static deflection carrying ``torque`` [N·m]. [rad]
