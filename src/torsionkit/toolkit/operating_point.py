@@ -83,7 +83,7 @@ class OperatingPoint:
 
 RPM = np.pi / 30.0
 
-#: The operating points of the reference vehicle sheet.
+#: The operating points of the reference vehicle.
 BUNDLED_POINTS: dict[str, OperatingPoint] = {
     p.name: p
     for p in (

@@ -1,4 +1,4 @@
-"""Fourier analysis in crank angle (the paper's on-the-fly Fourier block, PHYSICS.md §6).
+"""Fourier analysis in crank angle (the paper's on-the-fly Fourier block).
 
 a_k, b_k = (2/Θ)∫ x·cos(kθ), x·sin(kθ) dθ over windows of crank angle Θ (one revolution for
 integer orders, two for half orders), integrated in **angle**, not time, so that a speed sweep

@@ -1,4 +1,4 @@
-"""Rattle metrics of backlash elements from the simulator's located impacts (PHYSICS.md §5).
+"""Rattle metrics of backlash elements from the simulator's located impacts.
 
 Per backlash element and 0.02 s window (the paper's instrumented backlash): collisions per second,
 and per collision the mean relative angular speed and relative angular acceleration at impact.
