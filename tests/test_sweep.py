@@ -342,10 +342,11 @@ def test_screen_verifies_jumps_and_unstable_branches_in_time():
     assert len(jumps) == 2
     assert jumps == pytest.approx([2028, 2070], abs=10)
     assert any(why == "jump (turning point)" for _, _, _, why in v.hb_checks)
-    assert len(v.orbit_checks) == 1
-    op, (low, high), departure = v.orbit_checks[0]
-    assert op == "coast-3"
-    assert jumps[0] - 5 <= low / RPM <= high / RPM <= jumps[1] + 5
+    (check,) = v.orbit_checks
+    assert check.op == "coast-3"
+    assert jumps[0] - 5 <= check.low / RPM <= check.high / RPM <= jumps[1] + 5
+    assert check.kind in ("fold", "period doubling", "Neimark-Sacker")
+    departure = check.departure
     assert departure.stable is False
     assert departure.departed
     assert departure.growth_td == pytest.approx(departure.growth_hill, rel=0.15)
@@ -386,3 +387,32 @@ def test_flag_assessment_of_a_window_holding_two_flags():
     assert (second["hb_peak_rad_s"], second["hb_peak_rpm"] * RPM) == (0.5, pytest.approx(120.0))
     assert second["linear_peak_rad_s"] == 6.0  # 90-130: 2, 3, 4, 5, 6
     assert first["unstable_points"] == second["unstable_points"] == 1
+
+
+def test_study_results_are_frozen_json_ready_and_picklable():
+    # The result objects are data: frozen, their summary JSON-ready, and they survive a pickle
+    # (as results handed between processes must).
+    import dataclasses
+    import json
+    import pickle
+    from types import SimpleNamespace
+
+    from torsionkit.studies.runner import StudyResult, TargetResult, VariantResult, compare_targets
+
+    study, folder = read_study(FAST)
+    target = study.target[0]
+
+    def variant(spec, value):
+        met = TargetResult(target, value, target.limit(), "somewhere", value <= target.limit())
+        return VariantResult(spec, SimpleNamespace(name=spec.model), targets=(met,))
+
+    variants = tuple(variant(s, (0.5 + k) * target.limit()) for k, s in enumerate(study.variant))
+    result = StudyResult(study, folder, variants, 1.0, tuple(compare_targets(variants)))
+    summary = result.to_dict()
+    assert json.loads(json.dumps(summary)) == summary
+    assert [v["passed"] for v in summary["variants"]] == [True, False]
+    assert summary["passed"] is result.passed is False
+    assert summary["comparison"][0]["variants"][-1]["change"] == pytest.approx(2.0)
+    assert pickle.loads(pickle.dumps(result)).to_dict() == summary
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        result.variants[0].targets = ()

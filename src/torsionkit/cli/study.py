@@ -69,49 +69,7 @@ def add_verbs(verbs) -> None:
 
 def study_summary(result) -> dict:
     """JSON-ready verdict per variant and target, the flagged list and the design comparison."""
-    from torsionkit.studies.runner import compare_targets, flag_assessment
-
-    return {
-        "study": result.study.name,
-        "passed": all(v.passed for v in result.variants),
-        "variants": [
-            {
-                "name": v.variant.name,
-                "model": v.model.name,
-                "passed": v.passed,
-                "targets": [
-                    {
-                        "name": t.target.name,
-                        "metric": t.target.metric,
-                        "value_si": t.value,
-                        "limit_si": t.limit,
-                        "where": t.where,
-                        "passed": t.passed,
-                        "spread_si": list(t.spread) if t.spread else None,
-                    }
-                    for t in v.targets
-                ],
-                "flagged": [
-                    {
-                        "gear": str(r.gear),
-                        "condition": r.condition,
-                        "order": float(r.order),
-                        "rpm": float(r.rpm),
-                        "frequency_hz": float(r.frequency_hz),
-                        "why": r.why,
-                    }
-                    for r in v.flagged.itertuples()
-                ],
-                "flagged_harmonic_balance": flag_assessment(v),
-                "free_gear_rattle_by_hb": {op: fr.summary() for op, fr in v.hb_rattle.items()},
-                "validations": [
-                    {"test": Path(val.test).name, "passed": val.passed} for val in v.validations
-                ],
-            }
-            for v in result.variants
-        ],
-        "comparison": compare_targets(result.variants),
-    }
+    return result.to_dict()
 
 
 def run_report(args) -> int:

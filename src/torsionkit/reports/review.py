@@ -1,7 +1,10 @@
 """The design-review report of a study: one builder per section, from result objects only.
 
-Each section appears when its analysis exists in the :class:`StudyResult`. Variants are shown
-side by side wherever it makes sense (same axes, same tables).
+Each section appears when its analysis exists in the study's result (``StudyResult``). The
+builders only read the result: every derived quantity they show (the design comparison, the
+flagged crossings' assessment, the excited orders, the free gears lifting off, the orbit
+checks' bifurcation kinds, the isolator's trajectory) is carried by it. Variants are shown side
+by side wherever it makes sense (same axes, same tables).
 """
 
 from __future__ import annotations
@@ -17,9 +20,11 @@ from importlib import metadata
 import numpy as np
 import pandas as pd
 
+from torsionkit import __version__
 from torsionkit.reports import review_plots as plots
 from torsionkit.reports.content import Figure, Paragraph, Report, Section, Table, svg_of
-from torsionkit.studies.runner import compare_targets, excited_orders, flag_assessment
+from torsionkit.reports.validation_plots import validation_plot
+from torsionkit.toolkit.modelfile import model_to_dict
 
 RPM = math.pi / 30
 DEG = math.pi / 180
@@ -81,7 +86,7 @@ def cover(result) -> Section:
             status,
         )
     )
-    comparison = compare_targets(result.variants)
+    comparison = result.comparison
     if comparison:
         names = [v.variant.name for v in result.variants]
         rows_c, data_c = [], []
@@ -484,7 +489,7 @@ def harmonic_balance(result) -> Section:
     rows = []
     for op in ops:
         items = [(v.variant.name, v.hb[op]) for v in result.variants if op in v.hb]
-        for order in excited_orders(result.variants[0].model)[:2]:  # the firing order, twice
+        for order in result.variants[0].excited_orders[:2]:  # the firing order, twice
             blocks.append(
                 _figure(
                     f"hb-{op}" if order == 2 else f"hb-{op}-order-{order:g}",
@@ -493,11 +498,15 @@ def harmonic_balance(result) -> Section:
                     plots.hb_response(items, "input_shaft", float(order), f"{op}, order {order:g}"),
                 )
             )
-        rows.extend(_sweep_row(name, op, hb) for name, hb in items)
+        rows.extend(
+            _sweep_row(v.variant.name, op, v.hb[op], v.hb_lifting.get(op, ()))
+            for v in result.variants
+            if op in v.hb
+        )
     for v in result.variants:
         for w in v.hb_flagged:
             label = f"{w.op} {w.low / RPM:.0f}-{w.high / RPM:.0f} rpm (flagged)"
-            rows.append(_sweep_row(v.variant.name, label, w.result))
+            rows.append(_sweep_row(v.variant.name, label, w.result, w.lifting))
     blocks.append(
         Table(
             "hb-summary",
@@ -588,10 +597,9 @@ def _free_gear_rattle(result) -> list:
     return blocks
 
 
-def _sweep_row(variant: str, label: str, hb) -> list[str]:
+def _sweep_row(variant: str, label: str, hb, lifting: tuple[str, ...]) -> list[str]:
     """One row of the sweep summary: points, unstable points, jumps, free gears lifting off."""
     stable = [s for s in hb.stable if s is not None]
-    lifting = [n for n in hb.free_gear_meshes if (hb.free_gear_margin(n) < 0).any()]
     return [
         variant,
         label,
@@ -606,7 +614,7 @@ def _flagged_hb(result) -> list:
     """Blocks for the flagged crossings by harmonic balance: HB windows against linear."""
     rows, data = [], []
     for v in result.variants:
-        for a in flag_assessment(v):
+        for a in v.flag_assessment:
             rows.append(
                 [
                     v.variant.name,
@@ -753,11 +761,10 @@ def verification(result) -> Section:
 
 def _orbit_checks(result) -> list:
     """Blocks for the unstable branches started on their orbit in the simulator."""
-    from torsionkit.nonlinear.harmonic.stability import bifurcation_kind
-
     rows, data, status = [], [], []
     for v in result.variants:
-        for op, (low, high), d in v.orbit_checks:
+        for check in v.orbit_checks:
+            op, low, high, d = check.op, check.low, check.high, check.departure
             span = f"{low / RPM:.0f}-{high / RPM:.0f}"
             if d is None:
                 rows.append([v.variant.name, op, span, "–", "–", "–", "–", "–", "not checked"])
@@ -771,7 +778,7 @@ def _orbit_checks(result) -> list:
                     op,
                     span,
                     f"{d.speed / RPM:.0f}",
-                    f"{abs(d.multiplier):.4g} ({bifurcation_kind(np.array([d.multiplier]))})",
+                    f"{abs(d.multiplier):.4g} ({check.kind})",
                     f"{d.growth_hill:.3g}",
                     _fmt(d.growth_td, 3),
                     _fmt(d.departed),
@@ -938,14 +945,9 @@ def isolator_curves(result) -> Section:
         if iso is None:
             continue
         variants.append((v.variant.name, iso))
-        sim = next(iter(v.simulations.values()), None)
-        if sim is not None:
-            from torsionkit.toolkit.laws import IsolatorTable
-
-            angle = sim.element_angle(iso.name)[::5]
-            trajectories.append(
-                (v.variant.name, angle, IsolatorTable.from_component(iso).elastic_torque(angle))
-            )
+        path = v.isolator_trajectory
+        if path is not None:  # every fifth output step drawn
+            trajectories.append((v.variant.name, path.angle[::5], path.torque[::5]))
     blocks = [
         _figure(
             "isolator",
@@ -985,8 +987,6 @@ def rattle(result) -> Section:
 
 def validation(result) -> Section:
     """Build the validation metrics and overlays per validation entry."""
-    from torsionkit.reports.validation_plots import validation_plot
-
     blocks = []
     for v in result.variants:
         for k, val in enumerate(v.validations):
@@ -1031,9 +1031,6 @@ def validation(result) -> Section:
 
 def reproducibility(result, command: str) -> Section:
     """Versions, model and study hashes, the command line, wall time per analysis."""
-    from torsionkit import __version__
-    from torsionkit.toolkit.modelfile import model_to_dict
-
     rows = [["torsionkit", __version__], ["python", platform.python_version()]]
     for pkg in (
         "numpy",
@@ -1120,7 +1117,7 @@ def build_report(result, command: str = "") -> Report:
         t0 = time.perf_counter()
         sections.append(_with_time(validation(result), time.perf_counter() - t0))
     sections.append(reproducibility(result, command or " ".join(sys.argv)))
-    passed = all(v.passed for v in result.variants)
+    passed = result.passed
     met = sum(t.passed for v in result.variants for t in v.targets)
     total = sum(len(v.targets) for v in result.variants)
     verdict = (

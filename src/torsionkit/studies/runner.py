@@ -8,7 +8,10 @@ The orchestration reads like the block diagram of the toolkit:
           → validation against test data → targets → verdict
 
 Simulations, the slow part, run in a process pool (``workers``); the rest runs meanwhile in the
-calling process. Results are plain result objects; reports consume them.
+calling process. The results are frozen result objects that carry every derived quantity a
+report shows (targets and their comparison across variants, the flagged crossings' assessment by
+harmonic balance, the free gears lifting off, the orbit checks' bifurcation kinds, the
+isolator's path on its torsion curve); reports only read them.
 """
 
 from __future__ import annotations
@@ -19,11 +22,30 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 
-from torsionkit.studies.study import Study, Target, Variant, load_variant, resolve
+from torsionkit.datasets.bundled_tests import resolve_test_data
+from torsionkit.datasets.readers import read_test_data
+from torsionkit.nonlinear.engine.excitation import read_pressure_trace
+from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
+from torsionkit.nonlinear.timedomain.rattle import rattle_summary
+from torsionkit.nonlinear.verification import orbit_departure, verify_point
+from torsionkit.studies.study import (
+    Study,
+    Target,
+    Variant,
+    load_variant,
+    resolve,
+    target_elements,
+)
+from torsionkit.toolkit.assembly import assemble
+from torsionkit.toolkit.describe import drivetrain_summary
+from torsionkit.toolkit.laws import IsolatorTable
+from torsionkit.toolkit.modelfile import resolve_model_path
+from torsionkit.toolkit.operating_point import operating_point, solve_operating_point
 
 RPM = math.pi / 30
 
@@ -56,6 +78,18 @@ class TargetResult:
     passed: bool
     spread: tuple[float, float] | None = None
 
+    def to_dict(self) -> dict:
+        """JSON-ready: name, metric, value and limit (SI), where, verdict and spread (SI)."""
+        return {
+            "name": self.target.name,
+            "metric": self.target.metric,
+            "value_si": self.value,
+            "limit_si": self.limit,
+            "where": self.where,
+            "passed": self.passed,
+            "spread_si": list(self.spread) if self.spread else None,
+        }
+
 
 @dataclass(frozen=True)
 class FlaggedHB:
@@ -71,6 +105,9 @@ class FlaggedHB:
         (speed [rad/s], order, why) of the flagged crossings inside it.
     result : HBResult
         The sweep, excited by all engine orders.
+    lifting : tuple of str
+        Free-gear meshes whose contact margin drops below 0 somewhere in the window: there the
+        drag flank would have to pull, the gear rattles and the HB does not hold for it.
     """
 
     op: str
@@ -78,9 +115,57 @@ class FlaggedHB:
     high: float
     points: tuple
     result: object
+    lifting: tuple[str, ...] = ()
 
 
-@dataclass
+@dataclass(frozen=True)
+class OrbitCheck:
+    """A run of Hill-unstable points of a sweep, checked by the simulator started on its orbit.
+
+    Parameters
+    ----------
+    op : str
+        Operating point of the sweep.
+    low, high : float
+        Lowest and highest speed of the run. [rad/s]
+    departure : OrbitDeparture or None
+        The simulator started on the unstable orbit of a single-order HB of the first excited
+        order over the run; None: that HB found no unstable point there.
+    kind : str or None
+        The loss of stability that the multiplier of largest modulus names (``fold``,
+        ``period doubling``, ``Neimark-Sacker``); None without a departure.
+    """
+
+    op: str
+    low: float
+    high: float
+    departure: object = None
+    kind: str | None = None
+
+
+@dataclass(frozen=True)
+class IsolatorTrajectory:
+    """An isolator's path on its elastic torsion curve through a simulated maneuver.
+
+    Parameters
+    ----------
+    element : str
+        The isolator.
+    maneuver : str
+        The maneuver simulated.
+    angle : numpy.ndarray
+        The isolator's deflection at each output step. [rad]
+    torque : numpy.ndarray
+        Its elastic (hysteresis-free) torque at that deflection. [N·m]
+    """
+
+    element: str
+    maneuver: str
+    angle: np.ndarray
+    torque: np.ndarray
+
+
+@dataclass(frozen=True)
 class VariantResult:
     """Everything computed for one variant (absent analyses stay empty).
 
@@ -92,6 +177,8 @@ class VariantResult:
         Its model.
     summary : dict
         Drivetrain summary in the model's default gear (DOFs, elements, parameters in SI).
+    excited_orders : tuple of float
+        Orders a healthy engine of this model excites, firing order first. [-]
     operating : dict
         Operating point name → OperatingState.
     modes : dict
@@ -108,19 +195,23 @@ class VariantResult:
         Engine steady state at the study's engine speed and load (torque trace, harmonics).
     hb : dict
         Operating point → HBResult.
+    hb_lifting : dict
+        Operating point → free-gear meshes whose contact margin drops below 0 somewhere along
+        that sweep (they rattle there; the HB does not hold for them).
     hb_rattle : dict
         Operating point → FreeGearRattle along that sweep (where the study asks for it).
-    verifications : list
+    hb_flagged : tuple of FlaggedHB
+        Harmonic balance around the flagged crossings.
+    flag_assessment : tuple of dict
+        Each flagged crossing with the linear and HB peaks in its window (see
+        :func:`flag_assessment`: speeds in [rad/s] and [rpm] as the keys say).
+    verifications : tuple
         :class:`~torsionkit.nonlinear.verification.Verification` of each flagged crossing, and
         of each harmonic-balance jump and unstable branch.
-    hb_flagged : list of FlaggedHB
-        Harmonic balance around the flagged crossings.
-    hb_checks : list
+    hb_checks : tuple
         (op, speed [rad/s], order, why) of the jumps and unstable branches verified.
-    orbit_checks : list
-        (op, (low, high) [rad/s], OrbitDeparture or None) per run of Hill-unstable points: the
-        simulator started on the unstable orbit of a single-order HB of the first excited
-        order over that run (None: that HB found no unstable point there).
+    orbit_checks : tuple of OrbitCheck
+        Each run of Hill-unstable points, started on its orbit in the simulator.
     simulations : dict
         Maneuver name → SimulationResult.
     rattle : dict
@@ -128,9 +219,11 @@ class VariantResult:
         over the maneuver's ensemble, with ``runs`` and the ``rattle_index_min``/``_max``.
     ensembles : dict
         Maneuver name → the rattle summary of every run of its ensemble.
-    validations : list
+    isolator_trajectory : IsolatorTrajectory or None
+        The isolator on its elastic curve through the first simulated maneuver.
+    validations : tuple
         ValidationResult per validation entry of this variant.
-    targets : list of TargetResult
+    targets : tuple of TargetResult
         Targets evaluated.
     timings : dict
         Wall time per analysis. [s]
@@ -139,6 +232,7 @@ class VariantResult:
     variant: Variant
     model: object
     summary: dict = field(default_factory=dict)
+    excited_orders: tuple[float, ...] = ()
     operating: dict = field(default_factory=dict)
     modes: dict = field(default_factory=dict)
     campbell: object = None
@@ -147,16 +241,19 @@ class VariantResult:
     orders: dict = field(default_factory=dict)
     engine: object = None
     hb: dict = field(default_factory=dict)
+    hb_lifting: dict = field(default_factory=dict)
     hb_rattle: dict = field(default_factory=dict)
-    hb_flagged: list = field(default_factory=list)
-    verifications: list = field(default_factory=list)
-    hb_checks: list = field(default_factory=list)
-    orbit_checks: list = field(default_factory=list)
+    hb_flagged: tuple[FlaggedHB, ...] = ()
+    flag_assessment: tuple[dict, ...] = ()
+    verifications: tuple = ()
+    hb_checks: tuple = ()
+    orbit_checks: tuple[OrbitCheck, ...] = ()
     simulations: dict = field(default_factory=dict)
     rattle: dict = field(default_factory=dict)
     ensembles: dict = field(default_factory=dict)
-    validations: list = field(default_factory=list)
-    targets: list = field(default_factory=list)
+    isolator_trajectory: IsolatorTrajectory | None = None
+    validations: tuple = ()
+    targets: tuple[TargetResult, ...] = ()
     timings: dict = field(default_factory=dict)
 
     @property
@@ -164,8 +261,37 @@ class VariantResult:
         """True when every target of this variant is met."""
         return all(t.passed for t in self.targets)
 
+    def to_dict(self) -> dict:
+        """JSON-ready verdict: targets, flagged crossings and their HB assessment, validations.
 
-@dataclass
+        Speeds in [rpm] and SI values as the keys say; the free gears' rattle by HB per
+        operating point is :meth:`FreeGearRattle.summary` (rattle index in [W]).
+        """
+        return {
+            "name": self.variant.name,
+            "model": self.model.name,
+            "passed": self.passed,
+            "targets": [t.to_dict() for t in self.targets],
+            "flagged": [
+                {
+                    "gear": str(r.gear),
+                    "condition": r.condition,
+                    "order": float(r.order),
+                    "rpm": float(r.rpm),
+                    "frequency_hz": float(r.frequency_hz),
+                    "why": r.why,
+                }
+                for r in self.flagged.itertuples()
+            ],
+            "flagged_harmonic_balance": [dict(a) for a in self.flag_assessment],
+            "free_gear_rattle_by_hb": {op: fr.summary() for op, fr in self.hb_rattle.items()},
+            "validations": [
+                {"test": Path(val.test).name, "passed": val.passed} for val in self.validations
+            ],
+        }
+
+
+@dataclass(frozen=True)
 class StudyResult:
     """The result of :func:`run_study`.
 
@@ -175,16 +301,34 @@ class StudyResult:
         The study.
     folder : Path
         The study file's folder.
-    variants : list of VariantResult
+    variants : tuple of VariantResult
         Per variant.
     wall_time : float
         Total wall time. [s]
+    comparison : tuple of dict
+        Each target's value per variant (SI) and its change against the first variant [-]
+        (see :func:`compare_targets`); empty for one variant.
     """
 
     study: Study
     folder: Path
-    variants: list[VariantResult]
+    variants: tuple[VariantResult, ...]
     wall_time: float = 0.0
+    comparison: tuple[dict, ...] = ()
+
+    @property
+    def passed(self) -> bool:
+        """True when every variant meets every target."""
+        return all(v.passed for v in self.variants)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary: verdict per variant and target, flagged list, design comparison."""
+        return {
+            "study": self.study.name,
+            "passed": self.passed,
+            "variants": [v.to_dict() for v in self.variants],
+            "comparison": [dict(c) for c in self.comparison],
+        }
 
 
 def _timed(timings: dict, key: str):
@@ -205,8 +349,7 @@ def _job_model(variant: Variant, folder: Path) -> tuple:
 
 def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=None):
     """Worker: simulate one variant through one maneuver (top level: picklable)."""
-    from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
-    from torsionkit.nonlinear.timedomain.rattle import rattle_summary
+    # deferred: the simulator's kernels are numba-compiled
     from torsionkit.nonlinear.timedomain.simulate import simulate
 
     man = get_maneuver(maneuver_ref)
@@ -233,29 +376,43 @@ def _hb_job(
 ):
     """Worker: one harmonic-balance sweep of one variant (top level: picklable).
 
-    Returns the sweep and its wall time, and with ``rattle`` (a coupling) the free gears'
-    rattle along it and its wall time: ``(result, wall, (rattle_result, rattle_wall))``.
+    Returns the sweep, its wall time and the free gears lifting off along it (see
+    :func:`free_gears_lifting`), and with ``rattle`` (a coupling) the free gears' rattle along
+    it and its wall time: ``(result, wall, lifting, (rattle_result, rattle_wall))``.
     """
+    # deferred: the harmonic balance's laws are numba-compiled
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
 
     t0 = time.perf_counter()
     hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
     result = hb.sweep(lo, hi, points=points, stability=stability)
     wall = time.perf_counter() - t0
+    lifting = free_gears_lifting(result)
     if rattle == "off":
-        return result, wall, None
+        return result, wall, lifting, None
     free = result.free_gear_rattle(
         coupling=rattle, sample=rattle_periods, precision=rattle_precision
     )
-    return result, wall, (free, free.wall_time)
+    return result, wall, lifting, (free, free.wall_time)
+
+
+def free_gears_lifting(hb_result) -> tuple[str, ...]:
+    """Free-gear meshes of a sweep whose contact margin drops below 0 at some point. [-]
+
+    There the drag flank would have to pull: the gear lifts off and rattles, and the harmonic
+    balance's treatment of it does not hold (the simulator's rattle metrics apply).
+    """
+    return tuple(n for n in hb_result.free_gear_meshes if (hb_result.free_gear_margin(n) < 0).any())
 
 
 def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float):
-    """Worker: start the simulator on the unstable orbit of a single-order HB in [low, high]."""
+    """Worker: start the simulator on the unstable orbit of a single-order HB in [low, high].
+
+    Returns ``(OrbitCheck, wall time [s])``.
+    """
+    # deferred: the harmonic balance's laws are numba-compiled
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.verification import orbit_departure
-    from torsionkit.toolkit import operating_point
+    from torsionkit.nonlinear.harmonic.stability import bifurcation_kind
 
     t0 = time.perf_counter()
     hb = DrivetrainHB(
@@ -268,16 +425,16 @@ def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float)
     result = hb.sweep(0.97 * low, 1.03 * high, points=40)
     unstable = [k for k, s in enumerate(result.stable) if s is False]
     if not unstable:
-        return None, time.perf_counter() - t0
+        return OrbitCheck(op, low, high), time.perf_counter() - t0
     middle = 0.5 * (low + high)
     k = min(unstable, key=lambda i: abs(result.speeds[i] - middle))
-    return orbit_departure(result, k, duration=3.0), time.perf_counter() - t0
+    departure = orbit_departure(result, k, duration=3.0)
+    kind = bifurcation_kind(np.array([departure.multiplier]))
+    return OrbitCheck(op, low, high, departure, kind), time.perf_counter() - t0
 
 
 def _verify_job(model_ref: tuple, op: str, speed: float, order: float):
     """Worker: time-domain verification of one flagged point (top level: picklable)."""
-    from torsionkit.nonlinear.verification import verify_point
-
     t0 = time.perf_counter()
     return verify_point(load_variant(*model_ref), op, speed, order), time.perf_counter() - t0
 
@@ -288,8 +445,6 @@ def flagged_points(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float
     A crossing in gear g under drive (coast) is verified at the study's operating point in gear
     g with positive (negative) engine torque; crossings without one are not verified.
     """
-    from torsionkit.toolkit import operating_point
-
     out = []
     for r in flagged.itertuples():
         for name in study.operating_points:
@@ -344,6 +499,22 @@ def flag_assessment(r: VariantResult, dof: str = "input_shaft") -> list[dict]:
     hysteresis, loaded contacts). ``ratio`` is HB over linear (0-peak speed of ``dof``);
     ``hb_peak_at_edge`` says the HB response has no peak inside the window (the resonance is
     detuned out of it or damped away, e.g. an isolator held by its friction).
+
+    Parameters
+    ----------
+    r : VariantResult
+        The variant, read for its ``hb_flagged`` windows and linear ``orders``.
+    dof : str
+        The DOF whose speed is compared.
+
+    Returns
+    -------
+    list of dict
+        Per flagged crossing: ``op``, ``order`` [-], ``rpm`` (the crossing) [rpm], ``why``,
+        ``window_rpm`` (low, high) [rpm], ``dof``, ``hb_peak_rad_s`` [rad/s], ``hb_peak_rpm``
+        [rpm], ``hb_peak_at_edge``, ``linear_peak_rad_s`` [rad/s], ``ratio`` [-],
+        ``unstable_points`` in the window and ``jumps_rpm`` of its sweep [rpm]; a peak not
+        found is None.
     """
     out = []
     for w in r.hb_flagged:
@@ -451,6 +622,30 @@ def excited_orders(model, top: float = 12.0) -> np.ndarray:
     return np.arange(step, top + 1e-9, step)
 
 
+def isolator_trajectory(model, simulations: dict) -> IsolatorTrajectory | None:
+    """Follow the model's first isolator on its elastic curve through the first maneuver.
+
+    Parameters
+    ----------
+    model : VehicleModel
+        The model simulated.
+    simulations : dict
+        Maneuver name → SimulationResult, in the study's order.
+
+    Returns
+    -------
+    IsolatorTrajectory or None
+        None without an isolator or a simulation.
+    """
+    iso = next((c for c in model.components if getattr(c, "type", "") == "isolator"), None)
+    if iso is None or not simulations:
+        return None
+    maneuver, sim = next(iter(simulations.items()))
+    angle = np.asarray(sim.element_angle(iso.name))
+    torque = IsolatorTable.from_component(iso).elastic_torque(angle)
+    return IsolatorTrajectory(iso.name, maneuver, angle, torque)
+
+
 def flag_crossings(model, crossings: pd.DataFrame, lo: float, hi: float, threshold: float):
     """Campbell crossings of excited orders within [lo, hi] [rad/s] amplifying ≥ ``threshold``."""
     if crossings is None or crossings.empty:
@@ -517,6 +712,13 @@ def compare_targets(variants: list) -> list[dict]:
     For a target taken on a maneuver ensemble, ``separated`` tells whether the ranges over the
     runs of the first variant and the other do not overlap (a change larger than the run-to-run
     scatter); None without ensembles.
+
+    Returns
+    -------
+    list of dict
+        Per target: ``target``, ``baseline`` (the first variant's name) and ``variants``, each
+        with ``name``, ``value_si`` (SI), ``spread_si`` (SI, or None), ``change`` against the
+        baseline [-] and ``separated``; empty for fewer than two variants.
     """
     if len(variants) < 2:
         return []
@@ -544,8 +746,6 @@ def compare_targets(variants: list) -> list[dict]:
 
 def _simulated_metric(target: Target, elements: dict) -> tuple[float, str]:
     """Evaluate a rattle or impact-rate target on one rattle summary (a run or a mean)."""
-    from torsionkit.studies.study import target_elements
-
     names = target_elements(target.element, list(elements))
     if not names:
         raise ValueError(f"target {target.name!r}: no simulation of {target.maneuver}")
@@ -589,14 +789,12 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     progress : callable, optional
         Called with a short text as each analysis finishes.
     """
-    from torsionkit.toolkit.modelfile import resolve_model_path
-
     say = progress or (lambda text: None)
     start = time.perf_counter()
     results = []
     for v in study.variant:
         ref = resolve(v.model, folder)
-        results.append(VariantResult(v, load_variant(ref, v.overrides, v.name)))
+        results.append(_draft(v, load_variant(ref, v.overrides, v.name)))
     lo, hi = study.speed_range
     jobs: dict[tuple, tuple] = {}
     for r in results:  # the slow analyses, longest first, as jobs
@@ -650,7 +848,7 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             r = next(x for x in results if x.variant.name == name)
             out = futures[key].result() if pool else fn(*args)
             if what == "hb":
-                r.hb[which], wall, rattle = out
+                r.hb[which], wall, r.hb_lifting[which], rattle = out
                 r.timings[f"harmonic balance {which}"] = wall
                 if rattle is not None:
                     r.hb_rattle[which], r.timings[f"free-gear rattle by HB {which}"] = rattle
@@ -658,8 +856,8 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                     _verify_hb(r, which, r.hb[which], folder, pool)
             elif what == "hb-flag":
                 op, a, b, inside = which
-                hb_result, wall, _ = out
-                r.hb_flagged.append(FlaggedHB(op, a, b, inside, hb_result))
+                hb_result, wall, lifting, _ = out
+                r.hb_flagged.append(FlaggedHB(op, a, b, inside, hb_result, lifting))
                 key_t = "harmonic balance at flagged crossings"
                 r.timings[key_t] = r.timings.get(key_t, 0.0) + wall
                 if study.verify_flagged:
@@ -689,19 +887,42 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     finally:
         if pool is not None:
             pool.shutdown()
-    for r in results:
-        r.rattle = {name: ensemble_rattle(members) for name, members in r.ensembles.items()}
-    for r in results:
-        r.targets = [evaluate_target(t, r, folder) for t in study.target]
-    return StudyResult(study, folder, results, time.perf_counter() - start)
+    variants = tuple(_finished(study, r, folder) for r in results)
+    return StudyResult(
+        study, folder, variants, time.perf_counter() - start, tuple(compare_targets(variants))
+    )
 
 
-def _validations(study: Study, r: VariantResult, folder: Path, say) -> None:
+def _draft(variant: Variant, model) -> SimpleNamespace:
+    """Start a variant's results: the fields of VariantResult, sequences as lists to fill."""
+    draft = SimpleNamespace(variant=variant, model=model)
+    for f in dataclasses.fields(VariantResult):
+        if f.name in ("variant", "model"):
+            continue
+        value = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+        setattr(draft, f.name, list(value) if isinstance(value, tuple) else value)
+    draft.excited_orders = tuple(float(k) for k in excited_orders(model))
+    return draft
+
+
+def _finished(study: Study, draft: SimpleNamespace, folder: Path) -> VariantResult:
+    """Freeze a variant's results once its analyses are in; add ensembles, targets, flags."""
+    draft.rattle = {name: ensemble_rattle(members) for name, members in draft.ensembles.items()}
+    draft.isolator_trajectory = isolator_trajectory(draft.model, draft.simulations)
+    result = VariantResult(
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in vars(draft).items()}
+    )
+    return dataclasses.replace(
+        result,
+        targets=tuple(evaluate_target(t, result, folder) for t in study.target),
+        flag_assessment=tuple(flag_assessment(result)),
+    )
+
+
+def _validations(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
     """Validate a variant against the study's test data (in this process, while jobs run)."""
-    from torsionkit.datasets.bundled_tests import resolve_test_data
-    from torsionkit.datasets.readers import read_test_data
+    # deferred: validation loads scipy.signal and scipy.integrate (seconds), for test data only
     from torsionkit.datasets.validation import Tolerances, validate
-    from torsionkit.toolkit.modelfile import resolve_model_path
 
     for spec in study.validation:
         if spec.variant != r.variant.name:
@@ -734,10 +955,10 @@ def _flag_reasons(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float,
     ]
 
 
-def _verify_hb(r: VariantResult, op: str, hb_result, folder: Path, pool) -> None:
+def _verify_hb(r: SimpleNamespace, op: str, hb_result, folder: Path, pool) -> None:
     """Verify the jumps and unstable branches of one HB sweep in the time domain."""
     ref = _job_model(r.variant, folder)
-    order = float(excited_orders(r.model)[0])
+    order = r.excited_orders[0]
     todo = []
     for point, speed, k, why in hb_points({op: hb_result}, order):
         if any(c[0] == point and abs(c[1] - speed) < 1e-6 for c in r.hb_checks):
@@ -747,32 +968,29 @@ def _verify_hb(r: VariantResult, op: str, hb_result, folder: Path, pool) -> None
         todo.append(pool.submit(_verify_job, *args) if pool else args)
     orbits = []
     for low, high in unstable_runs(hb_result):
-        if any(c[0] == op and abs(c[1][0] - low) < 1e-6 for c in r.orbit_checks):
+        if any(c.op == op and abs(c.low - low) < 1e-6 for c in r.orbit_checks):
             continue
         args = (ref, op, order, low, high)
-        orbits.append(((low, high), pool.submit(_orbit_job, *args) if pool else args))
+        orbits.append(pool.submit(_orbit_job, *args) if pool else args)
     for job in todo:  # submitted together, collected in order
         verification, seconds = job.result() if pool else _verify_job(*job)
         r.verifications.append(verification)
         key = "time-domain verification"
         r.timings[key] = r.timings.get(key, 0.0) + seconds
-    for span, job in orbits:
-        departure, seconds = job.result() if pool else _orbit_job(*job)
-        r.orbit_checks.append((op, span, departure))
+    for job in orbits:
+        check, seconds = job.result() if pool else _orbit_job(*job)
+        r.orbit_checks.append(check)
         key = "time-domain verification"
         r.timings[key] = r.timings.get(key, 0.0) + seconds
 
 
-def _linear(study: Study, r: VariantResult, folder: Path, say) -> None:
+def _linear(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
+    # deferred: the linear analyses load python-control and matplotlib (seconds at import)
     from torsionkit.linear import linearize, modal_analysis
     from torsionkit.linear.campbell import campbell
     from torsionkit.linear.frequency import frequency_response, transmissibility
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit import operating_point
-    from torsionkit.toolkit.assembly import assemble
-    from torsionkit.toolkit.describe import drivetrain_summary
-    from torsionkit.toolkit.operating_point import solve_operating_point
 
     model = r.model
     lo, hi = study.speed_range
@@ -809,25 +1027,22 @@ def _linear(study: Study, r: VariantResult, folder: Path, say) -> None:
     say(f"{r.variant.name}: linear analyses done")
 
 
-def _engine(study: Study, r: VariantResult, folder: Path, say) -> None:
+def _engine(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
     engine = r.model.engine
     if engine is None:
         return
+    # deferred: the engine model's kernels are numba-compiled
+    from torsionkit.nonlinear.engine.controller import maps_for
+    from torsionkit.nonlinear.engine.model import EngineModel, steady_state_from_trace
+
     with _timed(r.timings, "engine"):
         if engine.valves is not None:
-            from torsionkit.nonlinear.engine.controller import maps_for
-            from torsionkit.nonlinear.engine.model import EngineModel
-
             maps = maps_for(engine)
             control = maps.control(study.engine_speed, study.engine_load)
             r.engine = EngineModel(engine).steady_state(
                 study.engine_speed, [control] * engine.cylinders
             )
         else:
-            from torsionkit.nonlinear.engine.excitation import read_pressure_trace
-            from torsionkit.nonlinear.engine.model import steady_state_from_trace
-            from torsionkit.toolkit.modelfile import resolve_model_path
-
             base = resolve_model_path(resolve(r.variant.model, folder)).parent
             r.engine = steady_state_from_trace(
                 engine, read_pressure_trace(engine, base), study.engine_speed
