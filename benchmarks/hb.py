@@ -110,7 +110,7 @@ def clearance() -> None:
 def free_gears() -> None:
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.harmonic.free_gears import BLOCK, MIN_BLOCKS
+    from torsionkit.nonlinear.harmonic.free_gears import BLOCK, MIN_BLOCKS, free_gear_rattle
     from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
     from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.nonlinear.verification import held_speed_model
@@ -121,14 +121,14 @@ def free_gears() -> None:
     point = BUNDLED_POINTS["drive-3"]
     hb = DrivetrainHB(model, point, harmonics=32)
     warm = hb.sweep(2000 * RPM, 2010 * RPM, points=2, stability=False)
-    warm.free_gear_rattle(coupling="one-way", sample=5, settle=2)  # compile the kernel
+    free_gear_rattle(warm, coupling="one-way", sample=5, settle=2)  # compile the kernel
     start = time.perf_counter()
     res = hb.sweep(600 * RPM, 4000 * RPM, points=200, stability=False)
     wall_hb = time.perf_counter() - start
     n = len(res.branch.solutions)
     walls = {}
     for coupling, workers in (("one-way", None), ("one-way", 1), ("two-way", None)):
-        rattle = res.free_gear_rattle(coupling=coupling, sample=60, workers=workers)
+        rattle = free_gear_rattle(res, coupling=coupling, sample=60, workers=workers)
         label = coupling + (", 1 thread" if workers == 1 else "")
         walls[label] = rattle.wall_time
         orbits = [o for m in rattle.meshes for o in rattle.orbits[m]]

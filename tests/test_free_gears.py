@@ -388,7 +388,7 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
     block = 5 * 2 * math.pi / hb_result.branch.solutions[0].omega
     errors = {}
     for coupling in ("one-way", "two-way"):
-        rattle = hb_result.free_gear_rattle(coupling=coupling, sample=100, precision=0.0)
+        rattle = fg.free_gear_rattle(hb_result, coupling=coupling, sample=100, precision=0.0)
         assert rattle.meshes == ["gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"]
         errors[coupling] = []
         for mesh in rattle.meshes:
@@ -412,9 +412,9 @@ def test_precision_stops_the_average_and_threads_change_nothing(drive3_on_dyno):
     numbers are the same to the last bit.
     """
     _, hb_result = drive3_on_dyno
-    full = hb_result.free_gear_rattle(sample=100, precision=0.0)
-    short = hb_result.free_gear_rattle(sample=100, precision=0.03, workers=1)
-    again = hb_result.free_gear_rattle(sample=100, precision=0.03, workers=4)
+    full = fg.free_gear_rattle(hb_result, sample=100, precision=0.0)
+    short = fg.free_gear_rattle(hb_result, sample=100, precision=0.03, workers=1)
+    again = fg.free_gear_rattle(hb_result, sample=100, precision=0.03, workers=4)
     for mesh in full.meshes:
         f, s, a = full.orbits[mesh][0], short.orbits[mesh][0], again.orbits[mesh][0]
         assert f.periods == 100
@@ -446,7 +446,7 @@ def test_long_flight_samples_change_no_impact():
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     sweep = hb.sweep(2000 * RPM, 2010 * RPM, points=2, stability=False)
-    rattle = sweep.free_gear_rattle(sample=20)
+    rattle = fg.free_gear_rattle(sweep, sample=20)
     sol = sweep.branch.solutions[-1]
     k = len(sweep.branch.solutions) - 1
     speeds = hb.operating_speeds(sol.p)
@@ -484,9 +484,9 @@ def test_gear_sweeps_on_threads_are_the_point_by_point_ones():
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     sweep = hb.sweep(1990 * RPM, 2030 * RPM, points=4, stability=False)
     assert len(sweep.speeds) >= 4
-    serial = sweep.free_gear_rattle(sample=30, workers=1)
+    serial = fg.free_gear_rattle(sweep, sample=30, workers=1)
     ticks = []
-    threaded = sweep.free_gear_rattle(sample=30, progress=ticks.append)
+    threaded = fg.free_gear_rattle(sweep, sample=30, progress=ticks.append)
     assert ticks == list(range(1, len(sweep.speeds) + 1))
     assert "irregular" in {o.regime for m in serial.meshes for o in serial.orbits[m]}
     for mesh in serial.meshes:
@@ -516,8 +516,8 @@ def test_closed_form_against_runge_kutta(drive3_on_dyno):
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     periodic = hb.sweep(2600 * RPM, 2620 * RPM, points=2, stability=False)
-    exact = periodic.free_gear_rattle(precision=0.0)
-    rk4 = periodic.free_gear_rattle(precision=0.0, method="runge-kutta")
+    exact = fg.free_gear_rattle(periodic, precision=0.0)
+    rk4 = fg.free_gear_rattle(periodic, precision=0.0, method="runge-kutta")
     for mesh in exact.meshes:
         for a, b in zip(exact.orbits[mesh], rk4.orbits[mesh], strict=True):
             assert (a.regime, a.period, a.impacts_per_period) == ("periodic", 1, 8.0)
@@ -527,8 +527,8 @@ def test_closed_form_against_runge_kutta(drive3_on_dyno):
                 np.max(np.abs(b.multipliers)), abs=0.02
             )
     _, irregular = drive3_on_dyno
-    exact = irregular.free_gear_rattle(sample=100, precision=0.0)
-    rk4 = irregular.free_gear_rattle(sample=100, precision=0.0, method="runge-kutta")
+    exact = fg.free_gear_rattle(irregular, sample=100, precision=0.0)
+    rk4 = fg.free_gear_rattle(irregular, sample=100, precision=0.0, method="runge-kutta")
     for mesh in exact.meshes:
         a, b = exact.orbits[mesh][0], rk4.orbits[mesh][0]
         assert a.regime == b.regime == "irregular"
@@ -545,7 +545,7 @@ def test_periodic_rattle_against_the_simulator():
     """
     run, hb_result = _on_dyno(2610.0)
     period = 2 * math.pi / hb_result.branch.solutions[0].omega
-    rattle = hb_result.free_gear_rattle(sample=100, precision=0.0)
+    rattle = fg.free_gear_rattle(hb_result, sample=100, precision=0.0)
     for mesh in rattle.meshes:
         orbit = rattle.orbits[mesh][0]
         assert orbit.regime == "periodic", mesh
@@ -589,8 +589,8 @@ def test_cli_hb_rattle(tmp_path):
     assert rattle["coupling"] == "one-way"
     assert set(rattle["meshes"]) == {"gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"}
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
-    api = hb.sweep(2100 * RPM, 2200 * RPM, points=3, stability=False).free_gear_rattle(
-        coupling="one-way"
+    api = fg.free_gear_rattle(
+        hb.sweep(2100 * RPM, 2200 * RPM, points=3, stability=False), coupling="one-way"
     )
     assert [p["rpm"] for p in data["points"]] == pytest.approx(api.speeds / RPM)
     for mesh in api.meshes:
@@ -637,10 +637,10 @@ def test_an_engaged_gear_held_at_light_load_is_not_a_free_gear():
     hb = DrivetrainHB(read_model("compact-fwd"), point, harmonics=16)
     result = hb.solve_at([1000 * RPM], stability=False)
     assert "gear3.mesh" in result.free_gear_meshes
-    rattle = result.free_gear_rattle(coupling="one-way", sample=10, settle=5)
+    rattle = fg.free_gear_rattle(result, coupling="one-way", sample=10, settle=5)
     assert rattle.meshes == ["gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"]
     with pytest.raises(ConfigurationError, match=r"gear3\.mesh.*free gear"):
-        result.free_gear_rattle(["gear3.mesh"], coupling="one-way")
+        fg.free_gear_rattle(result, ["gear3.mesh"], coupling="one-way")
 
 
 def test_verify_with_engine_compares_the_free_gears():

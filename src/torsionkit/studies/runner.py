@@ -382,6 +382,7 @@ def _hb_job(
     """
     # deferred: the harmonic balance's laws are numba-compiled
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
 
     t0 = time.perf_counter()
     hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
@@ -390,8 +391,8 @@ def _hb_job(
     lifting = free_gears_lifting(result)
     if rattle == "off":
         return result, wall, lifting, None
-    free = result.free_gear_rattle(
-        coupling=rattle, sample=rattle_periods, precision=rattle_precision
+    free = free_gear_rattle(
+        result, coupling=rattle, sample=rattle_periods, precision=rattle_precision
     )
     return result, wall, lifting, (free, free.wall_time)
 
