@@ -2,8 +2,8 @@
 
 1. compact-fwd, gears 1-5 in drive and coast plus neutral, 100 speeds each: Campbell diagram
    (modes, MAC tracking, crossings) plus the linear order response of every DOF at orders 2, 4, 6.
-   The engine model (issue 4) does not exist yet, so the order response uses a fixed harmonics
-   table; its values do not change the cost.
+   The order response uses a fixed table of excitation harmonics (not the engine model): its
+   values do not change the cost.
 2. FRF over 2000 frequencies: batched solve vs one python-control call vs a per-frequency loop.
 """
 

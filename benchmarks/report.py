@@ -2,8 +2,8 @@
 
 Runs ``torsionkit report compact-fwd-study`` (2 worker processes for harmonic balance and
 simulations) twice: the first run includes loading the compiled kernels' cache and building the
-controller maps when they are not cached yet; the second is the steady figure. Target (issue 7):
-under 60 s on this machine.
+controller maps when they are not cached yet; the second is the steady figure. Target: under 60 s on
+this machine.
 """
 
 import json

@@ -5,7 +5,7 @@ Latin hypercube) evaluated at its 3 points (coast-3 at the isolator-mode crossin
 1500 rpm, drive-3 at 2190 rpm; order 2): per case a linearization, modes and the linear order
 response, and the harmonic-balance solution with Hill stability, at each point.
 
-1. 1000 variants on 2 worker processes (the issue's benchmark): wall time.
+1. 1000 variants on 2 worker processes (the target case): wall time.
 2. The speed-up of 2 workers over 1, measured on the first 200 of the same cases in this run.
 """
 

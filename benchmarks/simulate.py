@@ -7,7 +7,7 @@
    right-hand side (``python_rhs``), at the same tolerances, with the end states' deviation to show
    matched accuracy: once with the compiled right-hand side called from Python (scipy's best
    case), once with the right-hand side in pure Python (NUMBA_DISABLE_JIT=1, in a subprocess over
-   a shorter span scaled to 0.5 s), the issue's baseline.
+   a shorter span scaled to 0.5 s), the baseline.
 """
 
 import dataclasses
