@@ -91,6 +91,11 @@ def bundled_model_path(name: str) -> Path:
         ) from None
 
 
+def bundled_model_files() -> dict[str, Path]:
+    """Return name → model file of every bundled model (the ``torsionkit.models`` entry point)."""
+    return {name: b.file for name, b in BUNDLED.items()}
+
+
 def _read_pairs(path: Path, separator: str, header: bool) -> NDArray:
     data = np.loadtxt(path, delimiter=separator, skiprows=1 if header else 0, ndmin=2)
     return data

@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from torsionkit.errors import ConfigurationError, ModelError, Problem
+from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.components import (
     GROUND,
     Backlash,
@@ -177,8 +178,6 @@ def _file_problems(model: VehicleModel, base_dir: Path | None) -> list[Problem]:
 
 
 def _configuration_problems(model: VehicleModel) -> list[Problem]:
-    from torsionkit.toolkit.assembly import assemble
-
     box = model.gearbox
     gears: list = ["neutral", *(g.number for g in box.gears)] if box else [None]
     numbers = [g.number for g in box.gears] if box else []

@@ -23,7 +23,9 @@ import tomli_w
 from pydantic import TypeAdapter, ValidationError
 
 from torsionkit.errors import ModelError, Problem
+from torsionkit.toolkit.checks import check_model
 from torsionkit.toolkit.model import COMPONENT_TYPES, VehicleModel
+from torsionkit.toolkit.registry import registered_model_path
 
 _ADAPTER = TypeAdapter(VehicleModel)
 
@@ -52,8 +54,6 @@ def model_from_dict(
         model = _ADAPTER.validate_python(data)
     except ValidationError as exc:
         raise ModelError(source, _problems_from_validation(exc, data)) from None
-    from torsionkit.toolkit.checks import check_model
-
     problems = check_model(model, base_dir=base_dir)
     if problems:
         raise ModelError(source, problems)
@@ -61,12 +61,10 @@ def model_from_dict(
 
 
 def resolve_model_path(path: str | os.PathLike) -> Path:
-    """Return the file a model path or bundled name refers to."""
+    """Return the file a model path or bundled name refers to (names: :mod:`.registry`)."""
     file = Path(str(path))
     if not file.suffix and not file.exists():
-        from torsionkit.datasets import bundled_model_path
-
-        return bundled_model_path(str(path))
+        return registered_model_path(str(path))
     return file
 
 
