@@ -13,7 +13,7 @@ import pytest
 
 from torsionkit.errors import ModelError
 from torsionkit.studies import sweep as sw
-from torsionkit.studies.study import read_study
+from torsionkit.studies.study import number_unit, read_study
 
 FAST = Path(__file__).parent / "data" / "studies" / "fast-study.toml"
 RPM = math.pi / 30
@@ -40,8 +40,8 @@ def test_designs_are_seeded_and_cover_the_ranges():
     pd.testing.assert_frame_equal(lhs, sw.design(study.sweep, 8))  # the seed fixes it
     # Latin hypercube: one sample in each of the 8 equal strata of every parameter
     for p in study.sweep.parameter:
-        lo, _ = sw._number_unit(p.low)
-        hi, _ = sw._number_unit(p.high)
+        lo, _ = number_unit(p.low)
+        hi, _ = number_unit(p.high)
         strata = np.floor((lhs[p.path] - lo) / (hi - lo) * 8).astype(int)
         assert sorted(strata) == list(range(8))
     grid = sw.design(study.sweep.model_copy(update={"method": "grid"}))

@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from torsionkit.datasets.readers import write_test_data
 from torsionkit.datasets.registry import _DATA, read_mwm_vibratory_torque
 from torsionkit.datasets.testdata import TestData
+from torsionkit.toolkit.modelfile import read_model
 
 
 @dataclass(frozen=True)
@@ -119,16 +121,16 @@ def generate(name: str) -> TestData:
         return TestData(
             "order-cut", frame, {"speed": "rad/s", "amplitude": "N*m", "order": ""}, meta, name
         )
-    from torsionkit.toolkit.modelfile import read_model
-
     model = read_model(entry.model)
     if name == "compact-fwd-runup-3":
+        # deferred: the simulator loads numba kernels, the synthetic data scipy.interpolate
         from torsionkit.datasets.synthetic import measurement_from_simulation
         from torsionkit.nonlinear.timedomain.simulate import simulate
 
         result = simulate(model, "runup-3")
         return measurement_from_simulation(result, seed=1, metadata=base | {"maneuver": "runup-3"})
     if name == "compact-fwd-torsion-curve":
+        # deferred: the synthetic data load scipy.interpolate; resolving test names needs none
         from torsionkit.datasets.synthetic import torsion_curve
 
         isolator = next(c for c in model.components if getattr(c, "type", "") == "isolator")
@@ -143,6 +145,7 @@ def generate(name: str) -> TestData:
             metadata=base | {"element": isolator.name},
         )
     if name == "compact-fwd-frf-drive-3":
+        # deferred: torsionkit.linear loads python-control and matplotlib
         from torsionkit.linear import linearize
         from torsionkit.linear.frequency import frequency_response
 
@@ -158,8 +161,6 @@ def generate(name: str) -> TestData:
 
 def main(argv: list[str] | None = None) -> int:
     """Regenerate the bundled test-data files (all, or those named)."""
-    from torsionkit.datasets.readers import write_test_data
-
     names = (argv if argv is not None else sys.argv[1:]) or list(BUNDLED_TESTS)
     for name in names:
         entry = BUNDLED_TESTS[name]

@@ -239,6 +239,7 @@ def _split(x: NDArray, nd: int, nc: int):
 
 
 def _sparse_select(angle, torque, sign, grid_d, grid_c, weight):
+    # deferred: cvxpy loads only to identify an isolator
     import cvxpy as cp
 
     a = _design(angle, sign, grid_d, grid_c)
@@ -431,6 +432,7 @@ def identify_isolator(
 
 def _final_fit(angle, torque, sign, drive_a, coast_a):
     """Constrained least squares (cvxpy) of the stage parameters at fixed, ordered angles."""
+    # deferred: cvxpy loads only to identify an isolator
     import cvxpy as cp
 
     a = _design(angle, sign, drive_a, coast_a)

@@ -19,6 +19,7 @@ from scipy.interpolate import CubicHermiteSpline
 
 from torsionkit.datasets.testdata import TestData
 from torsionkit.nonlinear.signals.encoder import ToothedWheel, wheel_signal
+from torsionkit.toolkit.laws import IsolatorTable
 
 #: The sensors of the bundled demonstration measurements: DOF → wheel.
 DEMO_WHEELS: dict[str, ToothedWheel] = {
@@ -135,8 +136,6 @@ def torsion_curve(
     metadata : dict, optional
         Extra metadata.
     """
-    from torsionkit.toolkit.laws import IsolatorTable
-
     table = IsolatorTable.from_component(isolator)
     rng = np.random.default_rng(seed)
     half = samples // 2

@@ -33,10 +33,15 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from torsionkit.datasets.analysis import measured_orders
+from torsionkit.datasets.registry import BUNDLED
 from torsionkit.datasets.testdata import TestData
 from torsionkit.errors import ConfigurationError, DataError, Problem, UnitError
 from torsionkit.nonlinear.signals.order_tracking import OrderCut, order_cut
+from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
 from torsionkit.toolkit import units
+from torsionkit.toolkit.laws import IsolatorTable
+from torsionkit.toolkit.modelfile import read_model, resolve_model_path
+from torsionkit.toolkit.operating_point import operating_point
 
 RPM = math.pi / 30
 
@@ -267,8 +272,6 @@ def _model_signal(name: str) -> str:
 
 
 def _resolve_maneuver(data: TestData):
-    from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
-
     name = data.metadata.get("maneuver")
     if not name:
         raise DataError(
@@ -297,6 +300,7 @@ def validate_time_history(
     model, data: TestData, orders=None, tol: Tolerances = Tolerances(), mounts=None, progress=None
 ) -> ValidationResult:
     """Simulate the test's maneuver and compare mean speeds and order cuts (see module doc)."""
+    # deferred: the simulator loads numba kernels; the other kinds of test data need none
     from torsionkit.nonlinear.timedomain.simulate import simulate
 
     orders = tuple(float(k) for k in (orders or (2.0, 4.0)))
@@ -372,10 +376,10 @@ def validate_order_cut(
     model, data: TestData, tol: Tolerances = Tolerances(), model_folder: Path | None = None
 ) -> ValidationResult:
     """Compare a test order cut with the model's linear order response (see module doc)."""
+    # deferred: torsionkit.linear loads python-control and matplotlib; other test data need none
     from torsionkit.linear import linearize
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit import operating_point
 
     signal = data.metadata.get("signal") or str(data["signal"][0])
     output = _output_name(signal, data)
@@ -439,8 +443,6 @@ def validate_torsion_curve(
     model, data: TestData, tol: Tolerances = Tolerances()
 ) -> ValidationResult:
     """Compare a measured torsion curve with the model's isolator law (see module doc)."""
-    from torsionkit.toolkit.laws import IsolatorTable
-
     name = data.metadata.get("element")
     isolators = [c for c in model.components if getattr(c, "type", "") == "isolator"]
     chosen = [c for c in isolators if name in (None, c.name)]
@@ -497,6 +499,7 @@ def validate_torsion_curve(
 
 def validate_frf(model, data: TestData, tol: Tolerances = Tolerances()) -> ValidationResult:
     """Compare a measured FRF with the model's linear FRF at the operating point ``op``."""
+    # deferred: torsionkit.linear loads python-control and matplotlib; other test data need none
     from torsionkit.linear import linearize
     from torsionkit.linear.frequency import frequency_response
 
@@ -562,9 +565,6 @@ def validate(
     progress : callable, optional
         Passed to the simulator.
     """
-    from torsionkit.datasets.registry import BUNDLED
-    from torsionkit.toolkit.modelfile import read_model, resolve_model_path
-
     if isinstance(model, str | Path):
         model_folder = model_folder or resolve_model_path(model).parent
         model = read_model(model)

@@ -9,12 +9,20 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
+from torsionkit.errors import ConfigurationError
+from torsionkit.linear.sweep import LinearSweep
+from torsionkit.nonlinear.engine.excitation import (
+    TorqueHarmonics,
+    read_harmonics_table,
+    read_pressure_trace,
+    trace_harmonics,
+)
 
 RPM = np.pi / 30.0
 
@@ -100,8 +108,6 @@ def order_response(
     orders : ndarray, optional
         Orders to keep (default: all of the harmonics).
     """
-    from torsionkit.linear.sweep import LinearSweep
-
     if isinstance(linear, LinearSweep):
         lin = linear.reference
         speeds = linear.speeds
@@ -163,14 +169,6 @@ def engine_harmonics(
     torque below the fired engine's closed-throttle torque at that speed is engine braking with
     the fuel cut: the harmonics are then the motored engine's.
     """
-    from pathlib import Path
-
-    from torsionkit.errors import ConfigurationError
-    from torsionkit.nonlinear.engine.excitation import (
-        read_harmonics_table,
-        read_pressure_trace,
-    )
-
     engine = model.engine
     if engine is None:
         raise ConfigurationError(f"model {model.name!r} has no engine to excite it")
@@ -181,6 +179,7 @@ def engine_harmonics(
             raise ConfigurationError("the pressure-trace files need the model file's folder")
         return _TraceHarmonics(engine, read_pressure_trace(engine, Path(base_dir)))
     if engine.valves is not None:
+        # deferred: the engine model loads numba kernels; tables and pressure traces need none
         from torsionkit.nonlinear.engine.controller import maps_for
         from torsionkit.nonlinear.engine.model import EngineModel
 
@@ -208,8 +207,6 @@ class _TraceHarmonics:
     trace: object
 
     def __call__(self, speed: float) -> TorqueHarmonics:
-        from torsionkit.nonlinear.engine.excitation import trace_harmonics
-
         return trace_harmonics(self.engine, self.trace, speed)
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import cholesky, schur, solve_continuous_lyapunov, solve_sylvester, svd
+from scipy.linalg import cholesky, eigh, schur, solve_continuous_lyapunov, solve_sylvester, svd
 
 from torsionkit.errors import NumericalError
 from torsionkit.linear.linearize import LinearModel
@@ -60,8 +60,6 @@ def modal_truncation(
     band: tuple[float, float] = (1.0, 1000.0),
 ) -> ReducedModel:
     """Keep the rigid-body modes and the ``modes`` lowest flexible modes (second-order form)."""
-    from scipy.linalg import eigh
-
     w2, phi = eigh(lin.stiffness, lin.mass)
     flexible = modal_analysis(lin).modes
     rigid = sum(m.rigid_body for m in flexible)

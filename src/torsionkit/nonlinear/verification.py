@@ -26,6 +26,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
+from torsionkit.nonlinear.engine.controller import maps_for
+from torsionkit.nonlinear.harmonic.basis import aft
+from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+from torsionkit.nonlinear.harmonic.free_gears import BLOCK
+from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
+from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
+from torsionkit.nonlinear.timedomain.simulate import run_free, simulate
+from torsionkit.toolkit.operating_point import OperatingPoint, operating_point
 
 RPM = math.pi / 30
 
@@ -77,9 +86,6 @@ class Verification:
 
 def _run_single_order(hb, speed: float, order: float, q0: NDArray, v0: NDArray, duration: float):
     """Simulate ``hb``'s drivetrain under the torque its HB sees: the mean plus one order."""
-    from torsionkit.nonlinear.timedomain.lowering import lower
-    from torsionkit.nonlinear.timedomain.simulate import run_free
-
     h = hb.excitation(speed)
     c = h.total()[int(np.flatnonzero(np.isclose(h.orders, order))[0])]
     return run_free(
@@ -131,10 +137,6 @@ def verify_point(
     duration, fit_start : float
         Simulated time and start of the fitted interval. [s]
     """
-    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
-    from torsionkit.toolkit.operating_point import operating_point
-
     point = operating_point(op)
     hb = DrivetrainHB(model, point, harmonics=harmonics, orders=(order,), structural="viscous")
     dofs = tuple(d for d in dofs if d in hb.dt.dof_names)
@@ -289,9 +291,6 @@ class RattleCheck:
 
 def _rattle_checks(run, hb_result, coupling: str, duration: float, window: float, sample: int):
     """Free-gear rattle of the HB point against the run's last ``window`` [s]."""
-    from torsionkit.nonlinear.harmonic.free_gears import BLOCK
-    from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
-
     rattle = hb_result.free_gear_rattle(coupling=coupling, sample=sample, precision=0.0)
     period = 2 * math.pi / float(rattle.omegas[0])
     block = BLOCK * period
@@ -360,12 +359,6 @@ def verify_with_engine(
     shooting on the HB's shaft motion (``rattle_sample`` base periods averaged where it is
     irregular) with the run's over the window.
     """
-    from torsionkit.nonlinear.engine.controller import maps_for
-    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
-    from torsionkit.toolkit.operating_point import OperatingPoint
-
     if model.engine is None or model.engine.valves is None:
         raise ConfigurationError("verify_with_engine needs a thermodynamic engine")
     if not 0 < window < duration:
@@ -497,9 +490,6 @@ def orbit_departure(
     orbit the distance from it stays at the start's level; on an unstable one it grows at
     about Hill's rate ln|μ|/T until the motion leaves for another attractor.
     """
-    from torsionkit.nonlinear.harmonic.basis import aft
-    from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
-
     hb = result.hb
     if len(hb.orders) != 1:
         raise ConfigurationError("orbit_departure needs a single-order harmonic balance")

@@ -141,6 +141,7 @@ class Report:
 
 def svg_of(fig) -> str:
     """Render a matplotlib figure to deterministic SVG text (and close it)."""
+    # deferred: matplotlib loads only to draw; rendering a built report needs none of it
     import matplotlib
     import matplotlib.pyplot as plt
 

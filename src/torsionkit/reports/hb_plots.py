@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from torsionkit.reports._axes import axis
+from torsionkit.toolkit.topology import ContactLaw
 
 RPM = math.pi / 30.0
 
@@ -37,8 +38,6 @@ def response(result, name: str, orders=None, ax=None):
 
 def contact(result, ax=None):
     """Fraction of each period in contact, per loaded contact, vs engine speed."""
-    from torsionkit.toolkit.topology import ContactLaw
-
     ax = axis(ax)
     rpm = result.speeds / RPM
     for e in result.hb.elements:

@@ -13,9 +13,13 @@ import time
 from importlib.resources import files
 from pathlib import Path
 
+import jinja2
+import pandas as pd
 from markupsafe import Markup
 
+from torsionkit import __version__
 from torsionkit.reports.content import Figure, Paragraph, Report, Table
+from torsionkit.toolkit.modelfile import atomic_folder
 
 
 def _blocks(section):
@@ -31,10 +35,6 @@ def _blocks(section):
 
 def render_html(report: Report) -> str:
     """Return the report as one self-contained HTML document."""
-    import jinja2
-
-    from torsionkit import __version__
-
     templates = files("torsionkit.reports") / "templates"
     env = jinja2.Environment(
         autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True
@@ -54,6 +54,7 @@ def render_html(report: Report) -> str:
 
 def render_pdf(html: str) -> bytes:
     """Return the PDF of ``html`` (WeasyPrint; no network: only inline content)."""
+    # deferred: weasyprint (pango, cairo, fonts) loads only to write the PDF
     import weasyprint
 
     def no_fetch(url, *args, **kwargs):
@@ -65,8 +66,6 @@ def render_pdf(html: str) -> bytes:
 
 def write_report(report: Report, folder: Path, summary: dict | None = None) -> dict[str, float]:
     """Write the report into ``folder`` atomically; return the seconds per rendering step."""
-    from torsionkit.toolkit.modelfile import atomic_folder
-
     seconds = {}
     with atomic_folder(Path(folder)) as tmp:
         t0 = time.perf_counter()
@@ -82,8 +81,6 @@ def write_report(report: Report, folder: Path, summary: dict | None = None) -> d
         for table in report.tables():
             frame = table.data
             if frame.empty:
-                import pandas as pd
-
                 frame = pd.DataFrame(table.rows, columns=table.columns)
             frame.to_csv(tmp / "data" / f"table-{table.id}.csv", index=False)
         if summary is not None:

@@ -8,16 +8,18 @@ from __future__ import annotations
 
 import math
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.patches import FancyBboxPatch
+
+from torsionkit.toolkit.laws import IsolatorTable
 
 RPM = math.pi / 30
 DEG = math.pi / 180
 
 
 def _fig(rows: int = 1, cols: int = 1, width: float = 7.5, height: float = 3.4):
-    import matplotlib.pyplot as plt
-
     fig, axes = plt.subplots(rows, cols, figsize=(width, height), squeeze=False)
     return fig, axes
 
@@ -66,8 +68,6 @@ def topology(summary: dict):
 
 
 def _box(k: float):
-    from matplotlib.patches import FancyBboxPatch
-
     return FancyBboxPatch(
         (k - 0.3, -0.3), 0.6, 0.6, boxstyle="round,pad=0.02", fc="#eef3f8", ec="#34577a", lw=0.8
     )
@@ -334,8 +334,6 @@ def time_signals(results: list, title: str):
 
 def torsion_curves(variants: list, trajectories: list, title: str):
     """Isolator torsion curves of the variants (elastic ± friction) with run trajectories."""
-    from torsionkit.toolkit.laws import IsolatorTable
-
     fig, axes = _fig(height=3.4)
     ax = axes[0, 0]
     rows = []

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from torsionkit.errors import ConfigurationError
 from torsionkit.reports._axes import axis
 
 RPM = math.pi / 30.0
@@ -33,8 +34,6 @@ def orders(result, signal="crank", order=None, ax=None, versus="time"):
     ax = axis(ax)
     keys = [k for k in result.orders if k[0] == signal and (order is None or k[1] == order)]
     if not keys:
-        from torsionkit.errors import ConfigurationError
-
         raise ConfigurationError(
             f"no tracked order of {signal!r}; tracked: "
             + ", ".join(f"{s}:{k:g}" for s, k in result.orders)

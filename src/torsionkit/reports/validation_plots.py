@@ -14,6 +14,7 @@ def validation_plot(result, columns: int = 2):
 
     Test in black, model in colour; the title carries the verdict. Returns the figure.
     """
+    # deferred: pyplot loads only to make a new figure; the panels draw on given axes without it
     import matplotlib.pyplot as plt
 
     count = max(1, len(result.overlays))

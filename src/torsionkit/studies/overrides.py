@@ -14,6 +14,8 @@ import re
 from pathlib import Path
 
 from torsionkit.errors import ModelError, Problem
+from torsionkit.toolkit import model as model_module
+from torsionkit.toolkit.modelfile import model_from_dict, read_toml, resolve_model_path
 
 _STEP = re.compile(r"^(?P<name>[A-Za-z_][A-Za-z0-9_\-]*)(?:\[(?P<index>\d+)\])?$")
 _LISTS = {"stage": "stages", "gear": "gears"}
@@ -36,8 +38,6 @@ def parse_path(path: str) -> tuple[str, list[tuple[str, int | None]]]:
 
 def _component_fields(component_type: str, nested: list[str]) -> set[str] | None:
     """Field names of a component type (or of its nested table along ``nested``)."""
-    from torsionkit.toolkit import model as model_module
-
     for cls in model_module.Component.__args__[0].__args__:
         default = cls.model_fields.get("type") if hasattr(cls, "model_fields") else None
         if default is None:
@@ -79,8 +79,6 @@ def apply_overrides(model_ref: str, overrides: dict[str, object], source: str = 
         An unknown component or field, a list index out of range, or a changed model that is not
         valid; each names the override path and value.
     """
-    from torsionkit.toolkit.modelfile import model_from_dict, read_toml, resolve_model_path
-
     file = resolve_model_path(model_ref)
     data = copy.deepcopy(read_toml(file, shown=str(model_ref)))
     shown = source or f"{model_ref} with overrides"

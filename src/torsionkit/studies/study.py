@@ -36,16 +36,26 @@ computed.
 
 from __future__ import annotations
 
+import fnmatch
 import math
+import re
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from torsionkit.datasets.bundled_studies import bundled_study_path
+from torsionkit.datasets.bundled_tests import resolve_test_data
 from torsionkit.errors import ModelError, Problem, UnitError
+from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
+from torsionkit.studies.overrides import apply_overrides
 from torsionkit.toolkit import units
+from torsionkit.toolkit.assembly import assemble
+from torsionkit.toolkit.modelfile import read_model, read_toml
+from torsionkit.toolkit.operating_point import operating_point
 
 RPM = math.pi / 30
+_VALUE = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
 
 #: Target metrics, their quantity kind and what they measure.
 TARGET_METRICS: dict[str, tuple[str, str]] = {
@@ -86,9 +96,6 @@ class Variant(_Strict):
 
 def load_variant(model_ref: str, overrides: dict | None = None, name: str = ""):
     """Read a variant's model: the file or bundled name with its overrides applied."""
-    from torsionkit.studies.overrides import apply_overrides
-    from torsionkit.toolkit.modelfile import read_model
-
     if not overrides:
         return read_model(model_ref)
     return apply_overrides(model_ref, dict(overrides), source=f"variant {name or model_ref!r}")
@@ -296,8 +303,6 @@ class Study(_Strict):
 
 def target_elements(pattern: str, names: list[str]) -> list[str]:
     """Element names a target's ``element`` names: one name, or a pattern like ``gear*.mesh``."""
-    import fnmatch
-
     return [n for n in names if fnmatch.fnmatchcase(n, pattern)]
 
 
@@ -350,9 +355,6 @@ def read_study(path: str | Path) -> tuple[Study, Path]:
         Every problem: TOML syntax, unknown or missing fields, bad values, unknown models,
         maneuvers, operating points, test files, outputs or elements, each with its field path.
     """
-    from torsionkit.datasets.bundled_studies import bundled_study_path
-    from torsionkit.toolkit.modelfile import read_toml
-
     file = bundled_study_path(str(path)) or Path(path)
     shown = str(path)
     data = read_toml(file, shown)
@@ -386,11 +388,6 @@ def resolve(reference: str, folder: Path) -> str:
 
 def check_references(study: Study, folder: Path) -> list[Problem]:
     """Check that models, maneuvers, operating points, tests, outputs and elements exist."""
-    from torsionkit.datasets.bundled_tests import resolve_test_data
-    from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
-    from torsionkit.toolkit.assembly import assemble
-    from torsionkit.toolkit.operating_point import operating_point
-
     problems: list[Problem] = []
     models = {}
     for k, v in enumerate(study.variant):
@@ -417,6 +414,7 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
         if not Path(resolve_test_data(resolve(spec.test, folder))).exists():
             problems.append(Problem(f"validation[{k}] > test", "no such test file", spec.test))
         for key in spec.tolerances:
+            # deferred: the validation module loads scipy's signal tools; only tolerances need it
             from torsionkit.datasets.validation import Tolerances
 
             if key not in Tolerances.__dataclass_fields__:
@@ -431,6 +429,7 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
         for name, model in models.items():
             if t.metric == "order_amplitude":
                 try:
+                    # deferred: torsionkit.linear loads python-control and matplotlib
                     from torsionkit.linear import linearize
 
                     linearize(model, t.op).output_row(t.output)
@@ -471,18 +470,31 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
     return problems
 
 
+def number_unit(value) -> tuple[float, str]:
+    """Split a sweep bound such as ``"-2.5 deg"`` into its number and its unit text.
+
+    Raises
+    ------
+    ValueError
+        The value is not a number followed by an optional unit.
+    """
+    if isinstance(value, int | float):
+        return float(value), ""
+    match = _VALUE.match(str(value))
+    if match is None:
+        raise ValueError(f"cannot read {value!r} as '<number> <unit>'")
+    return float(match.group(1)), match.group(2)
+
+
 def _check_sweep(study: Study, folder: Path) -> list[Problem]:
     """Check the sweep: parameters apply to the base model, points and outputs exist."""
-    from torsionkit.studies.sweep import _number_unit
-    from torsionkit.toolkit.operating_point import operating_point
-
     problems = []
     sweep = study.sweep
     base = study.variant_named(sweep.base)
     for k, p in enumerate(sweep.parameter):
         try:
-            lo, unit_lo = _number_unit(p.low)
-            hi, unit_hi = _number_unit(p.high)
+            lo, unit_lo = number_unit(p.low)
+            hi, unit_hi = number_unit(p.high)
         except ValueError as exc:
             problems.append(Problem(f"sweep > parameter[{k}]", str(exc), p.low))
             continue
@@ -512,8 +524,6 @@ def _check_sweep(study: Study, folder: Path) -> list[Problem]:
         except Exception as exc:
             problems.append(Problem(f"sweep > point[{k}] > op", str(exc), pt.op))
             continue
-        from torsionkit.toolkit.assembly import assemble
-
         dt = assemble(model, point.gear, study.mounts)
         if pt.output not in dt.dof_names:
             problems.append(

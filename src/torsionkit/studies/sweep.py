@@ -22,26 +22,23 @@ import dataclasses
 import itertools
 import json
 import math
-import re
 import time
 import traceback
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import as_completed as pool_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.stats import qmc, spearmanr
+from tqdm import tqdm
+
+from torsionkit.studies.study import load_variant, number_unit
+from torsionkit.toolkit.modelfile import write_bytes_atomic, write_text_atomic
+from torsionkit.toolkit.operating_point import operating_point
 
 RPM = math.pi / 30
-_VALUE = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
-
-
-def _number_unit(value) -> tuple[float, str]:
-    if isinstance(value, int | float):
-        return float(value), ""
-    match = _VALUE.match(str(value))
-    if match is None:
-        raise ValueError(f"cannot read {value!r} as '<number> <unit>'")
-    return float(match.group(1)), match.group(2)
 
 
 def design(sweep, samples: int | None = None) -> pd.DataFrame:
@@ -54,12 +51,10 @@ def design(sweep, samples: int | None = None) -> pd.DataFrame:
     samples : int, optional
         Number of cases for ``lhs`` and ``monte-carlo`` (default the sweep's own).
     """
-    from scipy.stats import qmc
-
     lows, highs, names = [], [], []
     for p in sweep.parameter:
-        lo, unit_lo = _number_unit(p.low)
-        hi, unit_hi = _number_unit(p.high)
+        lo, unit_lo = number_unit(p.low)
+        hi, unit_hi = number_unit(p.high)
         if unit_lo != unit_hi:
             raise ValueError(f"{p.path}: low and high need the same unit ({p.low!r}, {p.high!r})")
         lows.append(lo)
@@ -86,7 +81,7 @@ def design(sweep, samples: int | None = None) -> pd.DataFrame:
 
 def units_of(sweep) -> dict[str, str]:
     """Return the unit each parameter's numbers are in."""
-    return {p.path: _number_unit(p.low)[1] for p in sweep.parameter}
+    return {p.path: number_unit(p.low)[1] for p in sweep.parameter}
 
 
 def case_overrides(row: pd.Series, units: dict[str, str], base: dict) -> dict:
@@ -125,8 +120,6 @@ def run_case(spec: CaseSpec, case: int, overrides: dict) -> dict:
     started = time.perf_counter()
     row: dict = {"case": case}
     try:
-        from torsionkit.studies.study import load_variant
-
         model = load_variant(spec.model, overrides, f"case {case}")
         row.update(_screen(model, spec))
         row["error"] = ""
@@ -138,10 +131,10 @@ def run_case(spec: CaseSpec, case: int, overrides: dict) -> dict:
 
 
 def _screen(model, spec: CaseSpec) -> dict:
+    # deferred: python-control, matplotlib and the numba kernels load in the processes that screen
     from torsionkit.linear import linearize, modal_analysis
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit import operating_point
 
     out = {}
     for label, op, speed, order, output in spec.points:
@@ -170,8 +163,6 @@ def _case_file(folder: Path, case: int) -> Path:
 
 
 def _write_case(folder: Path, row: dict) -> None:
-    from torsionkit.toolkit.modelfile import write_bytes_atomic
-
     frame = pd.DataFrame([row])
     buffer = frame.to_parquet(index=False)
     write_bytes_atomic(_case_file(folder, int(row["case"])), buffer)
@@ -189,6 +180,7 @@ def finished_cases(folder: Path) -> dict[int, dict]:
 def executor_for(kind: str, workers: int, scheduler: str | None = None):
     """Return (submit, as_completed, close) for ``process``, ``dask-local`` or a scheduler."""
     if scheduler or kind == "dask-local":
+        # deferred: dask.distributed loads only for a dask executor
         from distributed import Client, LocalCluster
         from distributed import as_completed as dask_completed
 
@@ -210,9 +202,6 @@ def executor_for(kind: str, workers: int, scheduler: str | None = None):
             return client.submit(fn, *args, pure=False)
 
         return submit, dask_completed, close
-    from concurrent.futures import ProcessPoolExecutor
-    from concurrent.futures import as_completed as pool_completed
-
     pool = ProcessPoolExecutor(workers)
     return pool.submit, pool_completed, pool.shutdown
 
@@ -234,8 +223,6 @@ def run_sweep(
     The design is written to ``folder/design.csv`` first; a resumed sweep must have the same
     design (else a ``ValueError`` says so).
     """
-    from tqdm import tqdm
-
     folder = Path(folder)
     (folder / "cases").mkdir(parents=True, exist_ok=True)
     design_file = folder / "design.csv"
@@ -245,8 +232,6 @@ def run_sweep(
             f"{folder}: holds a different sweep (design.csv differs); use a new output folder"
         )
     if not design_file.exists():
-        from torsionkit.toolkit.modelfile import write_text_atomic
-
         write_text_atomic(design_file, text)
     done = finished_cases(folder)
     pending = [i for i in table.index if int(i) not in done]
@@ -287,8 +272,6 @@ def run_sweep(
 
 def sensitivity(results: pd.DataFrame, parameters: list[str]) -> pd.DataFrame:
     """Spearman rank correlation and standardized regression coefficient of metric vs parameter."""
-    from scipy.stats import spearmanr
-
     ok = results[results["error"] == ""] if "error" in results else results
     metrics = [
         c
@@ -319,8 +302,6 @@ def sensitivity(results: pd.DataFrame, parameters: list[str]) -> pd.DataFrame:
 
 def write_results(folder: Path, results: pd.DataFrame, sens: pd.DataFrame, meta: dict) -> None:
     """Write results.parquet/.csv, sensitivity.csv and sweep.json (each atomically)."""
-    from torsionkit.toolkit.modelfile import write_bytes_atomic, write_text_atomic
-
     folder = Path(folder)
     write_bytes_atomic(folder / "results.parquet", results.reset_index().to_parquet(index=False))
     write_text_atomic(folder / "results.csv", results.to_csv())

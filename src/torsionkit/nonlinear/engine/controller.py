@@ -20,8 +20,11 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import dataclasses
+import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +34,7 @@ from numpy.typing import NDArray
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.engine.model import CylinderControl, EngineModel
 from torsionkit.toolkit.engine_spec import Engine
+from torsionkit.toolkit.modelfile import write_text_atomic
 
 RPM = math.pi / 30.0
 WIEBE_CA50 = 0.518
@@ -158,8 +162,6 @@ class ControllerMaps:
 
     def save(self, path: str | Path) -> Path:
         """Write the maps as JSON, atomically."""
-        from torsionkit.toolkit.modelfile import write_text_atomic
-
         return write_text_atomic(Path(path), json.dumps(self.to_dict(), indent=1))
 
     @classmethod
@@ -347,10 +349,6 @@ def maps_for(engine: Engine, cache_dir: str | Path | None = None) -> ControllerM
 
     The cache folder is ``cache_dir``, else ``$TORSIONKIT_CACHE``, else ``~/.cache/torsionkit``.
     """
-    import dataclasses
-    import hashlib
-    import os
-
     payload = json.dumps([MAPS_VERSION, dataclasses.asdict(engine)], sort_keys=True, default=str)
     key = hashlib.sha256(payload.encode()).hexdigest()[:16]
     folder = Path(

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, ModelError, Problem
@@ -245,8 +246,6 @@ def trace_harmonics(
 
 def read_harmonics_table(path: Path, engine: Engine) -> TorqueHarmonics:
     """Read one cylinder's harmonics from CSV columns ``order, amplitude [N*m], phase [deg]``."""
-    import pandas as pd
-
     try:
         table = pd.read_csv(path)
     except (OSError, ValueError, UnicodeDecodeError) as exc:

@@ -97,6 +97,7 @@ def monodromy_multipliers(rhs, y0: NDArray, period: float, rtol: float = 1e-11) 
     The flow's Jacobian is formed by central differences of solutions of scipy's DOP853 started
     at perturbed initial states (relative perturbation 1e-6). The cross-check of Hill's method.
     """
+    # deferred: scipy.integrate loads only for this time-domain cross-check of Hill's method
     from scipy.integrate import solve_ivp
 
     y0 = np.asarray(y0, float)

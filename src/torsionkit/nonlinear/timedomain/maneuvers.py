@@ -248,6 +248,7 @@ def maneuver(name: str | Maneuver) -> Maneuver:
     if isinstance(name, Maneuver):
         return name
     if str(name).endswith(".toml"):
+        # deferred: maneuver files load pydantic and pint; maneuver_file imports Maneuver from here
         from torsionkit.nonlinear.timedomain.maneuver_file import read_maneuver
 
         return read_maneuver(name)
