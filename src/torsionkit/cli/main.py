@@ -7,14 +7,18 @@ Errors caused by input print one clear message and exit with status 2, without a
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import sys
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from torsionkit import __version__
-from torsionkit.errors import ModelError, TorsionkitError
+from torsionkit.cli import study as cli_study
+from torsionkit.cli import testdata as cli_testdata
+from torsionkit.errors import ConfigurationError, ModelError, TorsionkitError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
 
@@ -286,9 +290,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(run=_run_hb)
 
-    from torsionkit.cli import study as cli_study
-    from torsionkit.cli import testdata as cli_testdata
-
     cli_testdata.add_verbs(verbs)
     cli_study.add_verbs(verbs)
 
@@ -308,6 +309,7 @@ def _print_json(data) -> None:
 
 
 def _run_info(args) -> int:
+    # deferred: the model files load pydantic, pint and scipy; --version starts without them
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.describe import drivetrain_summary, format_summary
     from torsionkit.toolkit.modelfile import read_model
@@ -322,6 +324,7 @@ def _run_info(args) -> int:
 
 
 def _run_check(args) -> int:
+    # deferred: the model files load pydantic, pint and scipy; --version starts without them
     from torsionkit.toolkit.modelfile import read_model
 
     results = []
@@ -355,13 +358,12 @@ def _jsonable(value):
 
 
 def _linear_model(args):
+    # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import linearize
     from torsionkit.toolkit.modelfile import read_model
 
     model = read_model(args.model)
     if args.op is None and (model.engine is not None or model.gearbox is not None):
-        from torsionkit.errors import ConfigurationError
-
         raise ConfigurationError(
             "this model needs an operating point: --op idle-neutral|drive-3|..."
         )
@@ -369,6 +371,7 @@ def _linear_model(args):
 
 
 def _run_modes(args) -> int:
+    # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import modal_analysis
     from torsionkit.toolkit.modelfile import write_text_atomic
 
@@ -400,9 +403,10 @@ def _run_modes(args) -> int:
 
 
 def _run_bode(args) -> int:
+    # deferred: numpy loads with the verbs that compute; --version and help start without it
     import numpy as np
 
-    from torsionkit.errors import ConfigurationError
+    # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import frequency_response
     from torsionkit.toolkit.modelfile import write_text_atomic
 
@@ -444,9 +448,8 @@ def _run_bode(args) -> int:
 
 
 def _speed_range(text: str):
+    # deferred: numpy loads with the verbs that compute; --version and help start without it
     import numpy as np
-
-    from torsionkit.errors import ConfigurationError
 
     try:
         start, stop, count = text.split(":")
@@ -459,8 +462,10 @@ def _speed_range(text: str):
 
 
 def _run_campbell(args) -> int:
+    # deferred: numpy loads with the verbs that compute; --version and help start without it
     import numpy as np
 
+    # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear.campbell import campbell, default_orders
     from torsionkit.toolkit.modelfile import read_model, write_text_atomic
 
@@ -473,8 +478,6 @@ def _run_campbell(args) -> int:
     else:
         orders = default_orders(model, args.half_orders) if model.engine else None
     if orders is None:
-        from torsionkit.errors import ConfigurationError
-
         raise ConfigurationError("the model has no engine: give --orders")
     conditions = {"drive": args.drive_torque, "coast": args.coast_torque}
     result = campbell(
@@ -518,8 +521,6 @@ def _run_campbell(args) -> int:
 
 
 def _int(text: str, option: str) -> int:
-    from torsionkit.errors import ConfigurationError
-
     try:
         return int(text)
     except ValueError:
@@ -527,8 +528,6 @@ def _int(text: str, option: str) -> int:
 
 
 def _float(text: str, option: str) -> float:
-    from torsionkit.errors import ConfigurationError
-
     try:
         return float(text)
     except ValueError:
@@ -536,24 +535,22 @@ def _float(text: str, option: str) -> float:
 
 
 def _run_orders(args) -> int:
-    import numpy as np
-
-    from torsionkit.errors import ConfigurationError
-
     if args.test:
         if args.linear or args.model:
             raise ConfigurationError("orders: give either --test FILE or MODEL --linear")
-        from torsionkit.cli.testdata import run_orders_test
-
-        return run_orders_test(args)
+        return cli_testdata.run_orders_test(args)
     if not (args.linear and args.model):
         raise ConfigurationError("orders: give MODEL --linear, or --test FILE")
 
+    # deferred: numpy loads with the verbs that compute; --version and help start without it
+    import numpy as np
+
+    # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import linearize
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
+    from torsionkit.toolkit.operating_point import operating_point
 
     model = read_model(args.model)
     speeds = _speed_range(args.rpm)
@@ -619,20 +616,19 @@ def _run_orders(args) -> int:
 
 
 def _engine_of(model):
-    from torsionkit.errors import ConfigurationError
-
     if model.engine is None:
         raise ConfigurationError(f"model {model.name!r} has no engine")
     return model.engine
 
 
 def _run_engine(args) -> int:
-    import dataclasses
-    import math
-
+    # deferred: numpy loads with the verbs that compute; --version and help start without it
     import numpy as np
 
-    from torsionkit.errors import ConfigurationError
+    # deferred: the engine model loads numba kernels; other verbs start without it
+    from torsionkit.nonlinear.engine.controller import ControllerMaps, maps_for
+    from torsionkit.nonlinear.engine.excitation import read_pressure_trace
+    from torsionkit.nonlinear.engine.model import EngineModel, steady_state_from_trace
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
 
     model = read_model(args.model)
@@ -649,9 +645,6 @@ def _run_engine(args) -> int:
         if bad:
             raise ConfigurationError(f"--misfire: no cylinder {bad} (1-{engine.cylinders})")
     if engine.valves is not None:
-        from torsionkit.nonlinear.engine.controller import ControllerMaps, maps_for
-        from torsionkit.nonlinear.engine.model import EngineModel
-
         if args.ac:
             engine = dataclasses.replace(
                 engine,
@@ -666,9 +659,6 @@ def _run_engine(args) -> int:
         state = EngineModel(engine).steady_state(speed, controls)
         source = "engine model"
     else:
-        from torsionkit.nonlinear.engine.excitation import read_pressure_trace
-        from torsionkit.nonlinear.engine.model import steady_state_from_trace
-
         trace = read_pressure_trace(engine, resolve_model_path(args.model).parent)
         state = steady_state_from_trace(engine, trace, speed)
         source = "measured pressure trace"
@@ -731,8 +721,10 @@ def _run_engine(args) -> int:
 
 
 def _run_engine_map(args) -> int:
+    # deferred: numpy loads with the verbs that compute; --version and help start without it
     import numpy as np
 
+    # deferred: the engine model loads numba kernels; other verbs start without it
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.toolkit.modelfile import read_model
 
@@ -757,13 +749,12 @@ def _run_engine_map(args) -> int:
 
 
 def _run_simulate(args) -> int:
-    import dataclasses
-
+    # deferred: numpy, pandas and tqdm load with this verb only; --version starts without them
     import numpy as np
     import pandas as pd
     from tqdm import tqdm
 
-    from torsionkit.errors import ConfigurationError
+    # deferred: the simulator loads numba kernels; other verbs start without it
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
     from torsionkit.nonlinear.timedomain.rattle import rattle_metrics, rattle_summary
     from torsionkit.nonlinear.timedomain.simulate import simulate
@@ -794,9 +785,7 @@ def _run_simulate(args) -> int:
         bar.update(now - state["ms"])
         state["ms"] = now
 
-    from torsionkit.cli.testdata import parse_orders
-
-    orders = parse_orders(args.orders)
+    orders = cli_testdata.parse_orders(args.orders)
     order_signals = tuple(args.order_signals.split(",")) if args.order_signals else None
     try:
         result = simulate(
@@ -871,13 +860,14 @@ def _span_text(runs, limit: int = 4) -> str:
 
 
 def _run_hb(args) -> int:
+    # deferred: numpy and pandas load with this verb only; --version starts without them
     import numpy as np
     import pandas as pd
 
-    from torsionkit.errors import ConfigurationError
+    # deferred: harmonic balance loads numba kernels; other verbs start without it
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
-    from torsionkit.toolkit import operating_point
     from torsionkit.toolkit.modelfile import read_model, write_text_atomic
+    from torsionkit.toolkit.operating_point import operating_point
 
     model = read_model(args.model)
     point = operating_point(args.op)
@@ -921,6 +911,7 @@ def _run_hb(args) -> int:
     summary = result.to_dict(dofs=dofs, rattle=rattle)
     summary.update({"model": model.name, "op": args.op})
     if verify_at:
+        # deferred: the simulator and the engine model load only to verify (--verify-at)
         from torsionkit.nonlinear.verification import verify_with_engine
 
         checks = [
@@ -1021,6 +1012,7 @@ def _run_hb(args) -> int:
 
 def _friction_summary(result) -> dict:
     """Per clutch and synchronizer: slip and stick events, slip time, dissipated energy."""
+    # deferred: numpy loads with the verbs that compute; --version and help start without it
     import numpy as np
 
     low = result.lowered
@@ -1043,6 +1035,7 @@ def _friction_summary(result) -> dict:
 
 
 def _run_examples(args) -> int:
+    # deferred: the bundled-model registry loads numpy; --version starts without it
     from torsionkit.datasets import BUNDLED
 
     if args.json:

@@ -7,6 +7,8 @@ import math
 import time
 from pathlib import Path
 
+from torsionkit.errors import ConfigurationError
+
 EXIT_OK = 0
 RPM = math.pi / 30
 
@@ -69,6 +71,7 @@ def add_verbs(verbs) -> None:
 
 def study_summary(result) -> dict:
     """JSON-ready verdict per variant and target, the flagged list and the design comparison."""
+    # deferred: the study runner loads pandas and the toolkit; --version starts without them
     from torsionkit.studies.runner import compare_targets, flag_assessment
 
     return {
@@ -116,9 +119,10 @@ def study_summary(result) -> dict:
 
 def run_report(args) -> int:
     """Run ``torsionkit report``."""
+    # deferred: threadpoolctl loads with the study verbs only; --version starts without it
     from threadpoolctl import threadpool_limits
 
-    from torsionkit.errors import ConfigurationError
+    # deferred: the analyses load numba, scipy and python-control, the reports matplotlib
     from torsionkit.reports.render import write_report
     from torsionkit.reports.review import build_report
     from torsionkit.studies.runner import run_study
@@ -173,9 +177,10 @@ def run_report(args) -> int:
 
 def run_sweep_cli(args) -> int:
     """Run ``torsionkit sweep``."""
+    # deferred: threadpoolctl loads with the study verbs only; --version starts without it
     from threadpoolctl import threadpool_limits
 
-    from torsionkit.errors import ConfigurationError
+    # deferred: the sweeps load pandas, scipy and the toolkit; --version starts without them
     from torsionkit.studies import sweep as sw
     from torsionkit.studies.study import read_study, resolve
 

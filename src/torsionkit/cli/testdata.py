@@ -82,6 +82,7 @@ def _plain(value):
 
 def run_validate(args) -> int:
     """Run ``torsionkit validate``."""
+    # deferred: test-data readers and validation load pandas, scipy; other verbs start without them
     from torsionkit.datasets.bundled_tests import resolve_test_data
     from torsionkit.datasets.readers import read_test_data
     from torsionkit.datasets.validation import Tolerances, validate
@@ -120,13 +121,14 @@ def run_validate(args) -> int:
 
 def write_validation(result, folder: Path) -> Path:
     """Write metrics.csv, summary.json, overlays.csv and validation.png to ``folder`` atomically."""
+    # deferred: matplotlib and pandas load only to write a validation
     import matplotlib
-
-    matplotlib.use("Agg")
     import pandas as pd
 
+    # deferred: the model files load pydantic, pint and scipy; --version starts without them
     from torsionkit.toolkit.modelfile import atomic_folder
 
+    matplotlib.use("Agg")
     with atomic_folder(folder) as tmp:
         result.to_dataframe().to_csv(tmp / "metrics.csv", index=False)
         (tmp / "summary.json").write_text(
@@ -140,6 +142,7 @@ def write_validation(result, folder: Path) -> Path:
             pd.concat(rows, ignore_index=True).to_csv(tmp / "overlays.csv", index=False)
         fig = result.plot()
         fig.savefig(tmp / "validation.png", dpi=110)
+        # deferred: pyplot loads after matplotlib.use("Agg") has chosen its backend
         import matplotlib.pyplot as plt
 
         plt.close(fig)
@@ -148,6 +151,7 @@ def write_validation(result, folder: Path) -> Path:
 
 def run_identify(args) -> int:
     """Run ``torsionkit identify-isolator``."""
+    # deferred: the identification loads scipy, pandas and pint; other verbs start without them
     from torsionkit.datasets.bundled_tests import resolve_test_data
     from torsionkit.datasets.identification import identify_isolator
     from torsionkit.datasets.readers import read_test_data
@@ -193,9 +197,11 @@ def run_identify(args) -> int:
 
 def run_orders_test(args) -> int:
     """Run ``torsionkit orders --test FILE``: order analysis of a measurement alone."""
+    # deferred: numpy and pandas load with this verb only; --version starts without them
     import numpy as np
     import pandas as pd
 
+    # deferred: the order tracking loads scipy and pandas; other verbs start without them
     from torsionkit.datasets.analysis import measured_orders
     from torsionkit.datasets.bundled_tests import resolve_test_data
     from torsionkit.datasets.readers import read_test_data
