@@ -308,7 +308,7 @@ def test_campbell_equals_pointwise_modal_analysis():
     import dataclasses
 
     from torsionkit.linear.campbell import campbell
-    from torsionkit.toolkit import operating_point
+    from torsionkit.toolkit.operating_point import operating_point
 
     model = read_model("compact-fwd")
     speeds = np.array([1000.0, 2500.0, 4000.0]) * np.pi / 30
@@ -428,7 +428,7 @@ def test_linear_sweep_equals_pointwise_linearization():
     import dataclasses
 
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit import operating_point
+    from torsionkit.toolkit.operating_point import operating_point
 
     model = read_model("compact-fwd")
     speeds = np.array([900.0, 2000.0, 5000.0]) * np.pi / 30
