@@ -7,6 +7,8 @@ import math
 import time
 from pathlib import Path
 
+from torsionkit.errors import ConfigurationError
+
 EXIT_OK = 0
 RPM = math.pi / 30
 
@@ -74,9 +76,10 @@ def study_summary(result) -> dict:
 
 def run_report(args) -> int:
     """Run ``torsionkit report``."""
+    # deferred: threadpoolctl loads with the study verbs only; --version starts without it
     from threadpoolctl import threadpool_limits
 
-    from torsionkit.errors import ConfigurationError
+    # deferred: the analyses load numba, scipy and python-control, the reports matplotlib
     from torsionkit.reports.render import write_report
     from torsionkit.reports.review import build_report
     from torsionkit.studies.runner import run_study
@@ -131,9 +134,10 @@ def run_report(args) -> int:
 
 def run_sweep_cli(args) -> int:
     """Run ``torsionkit sweep``."""
+    # deferred: threadpoolctl loads with the study verbs only; --version starts without it
     from threadpoolctl import threadpool_limits
 
-    from torsionkit.errors import ConfigurationError
+    # deferred: the sweeps load pandas, scipy and the toolkit; --version starts without them
     from torsionkit.studies import sweep as sw
     from torsionkit.studies.study import read_study, resolve
 
