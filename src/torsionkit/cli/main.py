@@ -759,6 +759,7 @@ def _run_simulate(args) -> int:
     from torsionkit.nonlinear.timedomain.rattle import rattle_metrics, rattle_summary
     from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit.assembly import assemble
+    from torsionkit.toolkit.laws import LawKind
     from torsionkit.toolkit.modelfile import atomic_folder, read_model
 
     model = read_model(args.model)
@@ -799,9 +800,7 @@ def _run_simulate(args) -> int:
     finally:
         bar.close()
     dt = result.lowered.drivetrain
-    contacts = [
-        n for n, k in zip(result.lowered.names, result.lowered.kinds, strict=True) if k == 1
-    ]
+    contacts = result.lowered.names_of(LawKind.CONTACT)
     metrics = {n: rattle_metrics(result, n, man.duration) for n in contacts}
     summary = {
         "model": model.name,
@@ -866,6 +865,7 @@ def _run_hb(args) -> int:
 
     # deferred: harmonic balance loads numba kernels; other verbs start without it
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
+    from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
     from torsionkit.toolkit.modelfile import read_model, write_text_atomic
     from torsionkit.toolkit.operating_point import operating_point
 
@@ -905,8 +905,8 @@ def _run_hb(args) -> int:
     result = hb.sweep(start * RPM, stop * RPM, points=args.points, stability=args.stability)
     rattle = None
     if args.rattle:
-        rattle = result.free_gear_rattle(
-            coupling=args.rattle_coupling, precision=args.rattle_precision
+        rattle = free_gear_rattle(
+            result, coupling=args.rattle_coupling, precision=args.rattle_precision
         )
     summary = result.to_dict(dofs=dofs, rattle=rattle)
     summary.update({"model": model.name, "op": args.op})

@@ -29,7 +29,7 @@ from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.engine.controller import maps_for
 from torsionkit.nonlinear.harmonic.basis import aft
 from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-from torsionkit.nonlinear.harmonic.free_gears import BLOCK
+from torsionkit.nonlinear.harmonic.free_gears import BLOCK, free_gear_rattle
 from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
 from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
 from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
@@ -291,7 +291,7 @@ class RattleCheck:
 
 def _rattle_checks(run, hb_result, coupling: str, duration: float, window: float, sample: int):
     """Free-gear rattle of the HB point against the run's last ``window`` [s]."""
-    rattle = hb_result.free_gear_rattle(coupling=coupling, sample=sample, precision=0.0)
+    rattle = free_gear_rattle(hb_result, coupling=coupling, sample=sample, precision=0.0)
     period = 2 * math.pi / float(rattle.omegas[0])
     block = BLOCK * period
     starts = duration - window + block * np.arange(int(window / block))

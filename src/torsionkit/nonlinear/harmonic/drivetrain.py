@@ -833,17 +833,6 @@ class HBResult:
             out.append(float(np.min(b.to_time(coef) / tau_op)))
         return np.array(out)
 
-    def free_gear_rattle(self, meshes=None, **options):
-        """Rattle of the free gears at every point, by shooting on this sweep's shaft motion.
-
-        See :func:`torsionkit.nonlinear.harmonic.free_gears.free_gear_rattle` for the options
-        (``coupling``, ``updates``, ``settle``, ``sample``, ``max_period``); returns a
-        :class:`~torsionkit.nonlinear.harmonic.free_gears.FreeGearRattle`.
-        """
-        from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
-
-        return free_gear_rattle(self, meshes, **options)
-
     def element_angle(self, name: str, order: float) -> NDArray:
         """0-peak relative angle of nonlinear element ``name`` at ``order`` per point. [rad]"""
         j = self._harmonic(order)
