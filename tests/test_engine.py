@@ -1,4 +1,4 @@
-"""Engine model: PHYSICS.md check values, closed forms, misfire, Fig. 9 trend, idle control."""
+"""Engine model: check values, closed forms, misfire, Fig. 9 trend, idle control."""
 
 import dataclasses
 import math
@@ -37,7 +37,7 @@ def maps(engine, tmp_path_factory):
     return maps_for(engine, cache_dir=tmp_path_factory.mktemp("maps"))
 
 
-# ---------------------------------------------------------------- crank train (PHYSICS.md §1)
+# ---------------------------------------------------------------- crank train
 
 
 def test_crank_kinematics_check_values():
@@ -62,10 +62,10 @@ def test_crank_kinematics_check_values():
 
 @pytest.mark.parametrize("lam", [0.2, 0.3, 0.35])
 def test_inertia_torque_order_two_coefficient(lam):
-    """PHYSICS.md: −½·m r² ω² within 0.1 % for λ ≤ 0.35.
+    """The slider-crank series: −½·m r² ω² within 0.1 % for λ ≤ 0.35.
 
     The exact coefficient is ½·m r² ω²·(1 + λ⁴/16 + O(λ⁶)): 0.056 % off at λ = 0.3 but 0.107 %
-    at λ = 0.35, so the sheet's bound is held where it is true, and the series everywhere.
+    at λ = 0.35, so the reference's bound is held where it is true, and the series everywhere.
     """
     r, m, w = 0.04, 0.5, 300.0
     theta = np.linspace(0, 2 * math.pi, 4096, endpoint=False)
@@ -91,7 +91,7 @@ def test_inline_four_inertia_orders():
     assert abs(spectrum[6]) < 1e-9 * scale  # order 3 cancels
 
 
-# ---------------------------------------------------------------- check values (PHYSICS.md §2)
+# ---------------------------------------------------------------- check values
 
 
 def test_woschni_check_value():

@@ -790,7 +790,7 @@ def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
 def test_free_gear_contact_margin_tells_rattle_from_a_closed_flank_in_the_time_domain():
     # The HB holds each free gear on the flank its drag closes. Its contact margin (the least
     # τ/τ_op over the period) says whether that holds: below 0 the flank would have to pull and
-    # the gear rattles. With the sheet's 0.010 N·m drag it is far below 0 at every speed
+    # the gear rattles. With the reference vehicle's 0.010 N·m drag it is far below 0 at every speed
     # (compact-fwd's free gears rattle wherever the engine fires). With 0.3 N·m, at drive-3
     # under order 2, gear 2's margin is −0.22 at 1100 rpm and +0.63 at 2400 rpm. The simulator
     # under the same torque: at 1100 rpm gear 2 rattles (40 mW, impacts at 0.58 rad/s); at

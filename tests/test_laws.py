@@ -32,7 +32,8 @@ def isolators():
 def test_isolator_curve_matches_sheet(isolators):
     iso = isolators["compact-fwd"]
     k1, k2, k3 = 0.6 / DEG, 6.0 / DEG, 15.0 / DEG
-    # Hand values from the sheet's stage table (N·m/deg × deg): exact piecewise-linear sums.
+    # Hand values from the reference vehicle's stage table (N·m/deg × deg): exact piecewise-linear
+    # sums.
     assert iso.elastic_torque(2.0 * DEG) == pytest.approx(k1 * 2 * DEG, rel=1e-12)
     assert iso.elastic_torque(5.0 * DEG) == pytest.approx(0.6 * 5 + 6.0 * 2, rel=1e-12)
     assert iso.elastic_torque(10.0 * DEG) == pytest.approx(0.6 * 10 + 6.0 * 7 + 15.0 * 3, rel=1e-12)

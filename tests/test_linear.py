@@ -154,7 +154,7 @@ def test_operating_points_match_hand_statics():
     # Engine at 60 N·m accelerates the whole car: the isolator carries 60 − J_engine·α.
     alpha = drive.acceleration["engine"]
     assert iso.torque == pytest.approx(60.0 - 0.150 * alpha, rel=1e-9)
-    # Its angle satisfies the stage sum of the sheet (all three stages engaged).
+    # Its angle satisfies the stage sum of the reference vehicle (all three stages engaged).
     d = iso.deflection / DEG
     assert 0.6 * d + 6.0 * (d - 3) + 15.0 * (d - 7) == pytest.approx(iso.torque, rel=1e-9)
     assert iso.state == "stages 1+2+3"
@@ -172,7 +172,7 @@ def test_engine_inertia_includes_oscillating_mass():
     engine = read_model("compact-fwd").engine
     osc = 4 * mean_oscillating_inertia(0.5, engine.crank_radius, engine.rod_ratio)
     assert osc == pytest.approx(0.00170, abs=5e-6)  # sheet: ≈ 0.00170 kg·m²
-    lam = engine.rod_ratio  # PHYSICS.md: close to n·m r²(½ + λ²/8)
+    lam = engine.rod_ratio  # the slider-crank mean: n·m r²(½ + λ²/8)
     assert osc == pytest.approx(4 * 0.5 * engine.crank_radius**2 * (0.5 + lam**2 / 8), rel=2e-3)
 
 
@@ -248,7 +248,7 @@ def test_mwm_vibratory_torque_against_published(mwm, figure, shaft):
     ours = result.order_sum(shaft)
     speed_ref, torque_ref = read_mwm_vibratory_torque(figure)
     k, kp = int(np.argmax(ours)), int(np.argmax(torque_ref))
-    # Tolerances of issue 3 for digitized published curves: peak 5 %, its speed 2 %, median 10 %.
+    # Tolerances for digitized published curves: peak 5 %, its speed 2 %, median 10 %.
     assert ours[k] == pytest.approx(torque_ref[kp], rel=0.05)
     assert speeds[k] == pytest.approx(speed_ref[kp], rel=0.02)
     deviation = np.abs(np.interp(speed_ref, speeds, ours) - torque_ref) / torque_ref

@@ -30,7 +30,7 @@ def test_compact_fwd_values_from_sheet():
     assert e.total_displacement == pytest.approx(1.598e-3, rel=5e-4)  # sheet: 1.598 L
     assert [p / DEG for p in e.phases] == pytest.approx([0, 540, 180, 360])
     # Sheet: crank 0.035 + flywheel with disc facings 0.115; the file splits the facings off
-    # (0.003 on the clutch disc) so that the clutch can slip; the sum is the sheet's.
+    # (0.003 on the clutch disc) so that the clutch can slip; the sum is the reference vehicle's.
     assert e.rigid_inertia + m.component("clutch_disc").inertia == pytest.approx(0.150)
     assert e.valves.intake_window[0] / DEG == pytest.approx(348.0)
     assert e.valves.intake_window[1] / DEG == pytest.approx(588.0)

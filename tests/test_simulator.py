@@ -177,7 +177,7 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(point):
     from torsionkit.toolkit import read_model
     from torsionkit.toolkit.operating_point import solve_operating_point
 
-    # One source of truth (ARCHITECTURE decision 1). Dry friction is excluded: hysteresis does
+    # One source of truth: the element laws. Dry friction is excluded: hysteresis does
     # not enter the linear model, and its regularized law is steep at zero relative speed.
     model = read_model("compact-fwd")
     iso = model.component("isolator")
@@ -404,7 +404,8 @@ def test_isolator_torsion_curve_under_slow_torque():
 def test_drive_sweep_transmission_resonance_against_the_linear_model(maps):
     # Fig. 14: sweeping 3rd gear through the isolator mode, the transmission input's order-2
     # speed fluctuation overshoots the engine's. Without hysteresis the simulator must find the
-    # linear model's resonance (the Campbell crossing of drive-3); with the sheet's hysteresis
+    # linear model's resonance (the Campbell crossing of drive-3); with the reference vehicle's
+    # hysteresis
     # (±5.2 N·m of friction on stages 1-3) the friction damps the isolator mode away, the paper's
     # point that isolator hysteresis matters to this resonance.
 
@@ -433,13 +434,14 @@ def test_drive_sweep_transmission_resonance_against_the_linear_model(maps):
     # about 2 s to cross its bandwidth): the peak speed within 3 %, the peak within 10 %.
     assert at == pytest.approx(crossing["rpm"], rel=0.03)
     assert peak == pytest.approx(crossing["amplification"], rel=0.10)
-    assert ratios["sheet"][0] < 1.2  # no overshoot with the sheet's hysteresis
+    assert ratios["sheet"][0] < 1.2  # no overshoot with the reference vehicle's hysteresis
 
 
 def test_idle_neutral_isolation_against_the_linear_model(maps):
     # Fig. 12: at idle in neutral the pre-damper isolates the transmission input from the
     # engine's order 2 (800 rpm, 26.7 Hz, above the 14 Hz first-stage mode). Without hysteresis
-    # the simulated transmissibility equals the linear model's; the sheet's 0.4 N·m loop of
+    # the simulated transmissibility equals the linear model's; the reference vehicle's 0.4 N·m
+    # loop of
     # stage 1 stiffens the isolator somewhat, and it still isolates.
     import dataclasses
 
@@ -788,7 +790,8 @@ def test_on_the_fly_orders_equal_post_processing(shift_run):
 
 
 def test_coasting_with_idle_speed_control_trace(maps):
-    # The paper's Fig. 10: coasting in gear (2nd here: the sheet's car takes over 20 s in 3rd)
+    # The paper's Fig. 10: coasting in gear (2nd here: the reference vehicle's car takes over 20 s
+    # in 3rd)
     # from above the fuel-cut speed with the request at zero. Fuel is cut (engine braking), fuel
     # resumes when the segment-mean speed falls below 1200 rpm, the car coasts on with the
     # throttle closed, and idle speed control catches the engine at 850 rpm. Measured: cut
@@ -805,7 +808,8 @@ def test_coasting_with_idle_speed_control_trace(maps):
     k = int(np.argmax(r.firing > 0.5))
     t_resume = r.time[k]
     # Fuel resumes once and stays on: the shuffle after the resume carries the speed back above
-    # 1200 rpm (the sheet's cut and resume speeds are equal), but the cut is re-armed only by
+    # 1200 rpm (the reference vehicle's cut and resume speeds are equal), but the cut is re-armed
+    # only by
     # the next request for torque.
     assert np.count_nonzero(np.diff(r.firing) != 0) == 1
     # Resumes within one firing interval (25 ms, about 3 rpm of deceleration) below 1200 rpm.

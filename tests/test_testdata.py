@@ -314,8 +314,8 @@ def test_synthetic_runup_orders_are_recovered():
     o4 = result.tracked[("crank_torque", 4.0)]
     err2 = 20 * np.log10(o2.amplitude / a2(o2.speed))
     near = np.abs(o2.speed / wres - 1) < 0.1
-    # issue 6: within 0.2 dB on steady segments and 1 dB near resonance (the window averages
-    # a changing amplitude over one revolution there)
+    # Validation targets: within 0.2 dB on steady segments and 1 dB near resonance (the window
+    # averages a changing amplitude over one revolution there)
     assert np.max(np.abs(err2[~near])) < 0.2
     assert np.max(np.abs(err2[near])) < 1.0
     # order 4 is steady, but around the order-2 resonance the fast-changing order 2 (25 times

@@ -54,8 +54,8 @@ def test_identification_recovers_the_stages_from_a_noisy_curve(model):
     truth = _side_stages(iso)
     assert [f[0] for f in found] == [t[0] for t in truth]
     for (_, angle, k, h), (_, angle0, k0, h0) in zip(found, truth, strict=True):
-        # issue 6: stiffness within 2 %, engagement angles within 0.1 deg, loop widths within 5 %
-        # (0.1 N·m torque noise, 4000 samples: the fit's own scatter is several times smaller)
+        # Identification targets: stiffness within 2 %, engagement angles within 0.1 deg, loop
+        # widths within 5 % (0.1 N·m torque noise, 4000 samples: the fit's own scatter is several times smaller)
         assert k == pytest.approx(k0, rel=0.02)
         assert abs(angle - angle0) < 0.1 * DEG
         assert h == pytest.approx(h0, rel=0.05)
@@ -130,7 +130,7 @@ def test_order_cut_validation_equals_a_direct_comparison():
     k, kt = int(np.argmax(ours)), int(np.argmax(torque))
     assert metrics["peak_speed"].value == pytest.approx((speed[k] - speed[kt]) / RPM, rel=1e-9)
     assert metrics["peak_amplitude"].value == pytest.approx(ours[k] / torque[kt] - 1, rel=1e-9)
-    # and the published agreement of issue 3 holds through this path: peak within 5 %
+    # and the published agreement (peak, its speed, median) holds through this path: peak within 5 %
     assert abs(metrics["peak_amplitude"].value) < 0.05
     assert result.passed
 

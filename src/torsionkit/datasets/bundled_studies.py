@@ -10,7 +10,7 @@ from torsionkit.datasets.registry import _DATA
 BUNDLED_STUDIES: dict[str, tuple[str, str]] = {
     "compact-fwd-study": (
         "studies/compact-fwd-study.toml",
-        "original vs modified isolator over the sheet's maneuvers: coast rattle and its fix",
+        "original vs modified isolator over the reference maneuvers: coast rattle and its fix",
     ),
 }
 

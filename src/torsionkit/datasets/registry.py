@@ -52,14 +52,14 @@ BUNDLED: dict[str, BundledModel] = {
             "compact-fwd",
             "vehicles/compact-fwd.toml",
             "Reference compact FWD car, 1.6 L I4 SI, original three-stage isolator",
-            "torsionkit reference vehicle sheet (values typical of the class, not one real car)",
+            "torsionkit reference vehicle (values typical of the class, not one real car)",
             "CC0-1.0",
         ),
         BundledModel(
             "compact-fwd-modified",
             "vehicles/compact-fwd-modified.toml",
             "compact-fwd with the modified isolator: coast-side stage 2 at -2.0 deg (paper §6)",
-            "torsionkit reference vehicle sheet",
+            "torsionkit reference vehicle",
             "CC0-1.0",
         ),
         BundledModel(

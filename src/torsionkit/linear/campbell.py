@@ -31,7 +31,8 @@ from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
 
 RPM = np.pi / 30.0
 
-#: Default operating conditions: mean engine torque [N·m] (the sheet's drive-3 and coast-3).
+#: Default operating conditions: mean engine torque [N·m] (the reference vehicle's drive-3 and
+# coast-3).
 DEFAULT_CONDITIONS = {"drive": 60.0, "coast": -25.0}
 
 

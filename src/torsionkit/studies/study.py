@@ -1,6 +1,6 @@
 """Study files: design variants, operating range, analyses, validation data and targets (TOML).
 
-A study says what to analyse and what counts as good (docs/study-format.md)::
+A study says what to analyse and what counts as good (docs/reports.md, study files)::
 
     name = "compact-fwd isolator review"
     speed_range = ["800 rpm", "4500 rpm"]

@@ -38,7 +38,7 @@ from torsionkit.toolkit.modelfile import write_text_atomic
 
 RPM = math.pi / 30.0
 WIEBE_CA50 = 0.518
-"""CA50 as a fraction of the burn duration for a = 5, exponent 3 (PHYSICS.md §2). [-]"""
+"""CA50 as a fraction of the burn duration for a = 5, exponent 3 (the Wiebe function). [-]"""
 
 
 def burn_duration(speed: float, intake_pressure: float) -> float:
@@ -406,7 +406,7 @@ class FuelCut:
 
     Fuel resumes below ``resume_below`` and then stays on (idle speed control takes over) until
     the driver asks for torque again, which re-arms the cut for the next overrun. Without that
-    latch, a single threshold (the reference sheet's 1200 rpm for both) would chatter: the
+    latch, a single threshold (the reference vehicle's 1200 rpm for both) would chatter: the
     driveline's shuffle after the resume carries the engine speed back above the threshold, and
     each crossing would cut and resume again, pumping the shuffle.
 

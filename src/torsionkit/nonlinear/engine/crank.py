@@ -1,4 +1,4 @@
-"""Exact slider-crank kinematics (PHYSICS.md §1), pure functions of the crank angle.
+"""Exact slider-crank kinematics, pure functions of the crank angle.
 
 θ is the crank angle from TDC [rad], r the crank radius [m], λ = r/l the rod ratio [-].
 """

@@ -9,7 +9,8 @@ Sources with one interface, :class:`TorqueHarmonics`:
 - a measured cylinder pressure trace (e.g. the MWM data): gas torque (p − p_crankcase)·A·x′ plus
   the oscillating-mass inertia torque −m·x′·x″·ω² at constant speed;
 - a table of harmonics (order, amplitude, phase) for one cylinder;
-- the crank-angle resolved engine model (issue 4) once it exists.
+- the crank-angle resolved engine model (:mod:`torsionkit.nonlinear.engine.model`, through
+  :func:`torsionkit.linear.orders.engine_harmonics`).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Maneuvers of the reference vehicle sheet and user-defined ones.
+"""Maneuvers of the reference vehicle and user-defined ones.
 
 A maneuver names the gear, the initial engine speed, the duration, and what the driver does: a
 time table of the normalized torque request (linear between points), or idle speed control
@@ -163,7 +163,7 @@ class Maneuver:
         return name
 
 
-#: The sheet's maneuvers (shared/reference/compact_fwd_vehicle.md).
+#: The reference vehicle's maneuvers, and torsionkit's own.
 BUNDLED_MANEUVERS: dict[str, Maneuver] = {
     m.name: m
     for m in (
@@ -197,9 +197,10 @@ BUNDLED_MANEUVERS: dict[str, Maneuver] = {
             idle_target=850 * RPM,
             phases=(("engine braking", 0.0),),
         ),
-        # torsionkit's own (not in the sheet): the end of coast-isc-3, where fuel resumes and idle
-        # speed control takes over in gear, at light coast load on the isolator (the rattle case
-        # of the paper's section 6, which the sheet's vehicle reaches only after 12 s).
+        # torsionkit's own (not in the reference data): the end of coast-isc-3, where fuel
+        # resumes and idle speed control takes over in gear, at light coast load on the isolator
+        # (the rattle case of the paper's section 6, which the reference vehicle reaches only
+        # after 12 s).
         Maneuver(
             "coast-idle-3",
             3,
