@@ -55,7 +55,8 @@ def test_identification_recovers_the_stages_from_a_noisy_curve(model):
     assert [f[0] for f in found] == [t[0] for t in truth]
     for (_, angle, k, h), (_, angle0, k0, h0) in zip(found, truth, strict=True):
         # Identification targets: stiffness within 2 %, engagement angles within 0.1 deg, loop
-        # widths within 5 % (0.1 N·m torque noise, 4000 samples: the fit's own scatter is several times smaller)
+        # widths within 5 % (0.1 N·m torque noise, 4000 samples: the fit's own scatter is
+        # several times smaller)
         assert k == pytest.approx(k0, rel=0.02)
         assert abs(angle - angle0) < 0.1 * DEG
         assert h == pytest.approx(h0, rel=0.05)
