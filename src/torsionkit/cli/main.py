@@ -373,7 +373,7 @@ def _linear_model(args):
 def _run_modes(args) -> int:
     # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import modal_analysis
-    from torsionkit.toolkit.modelfile import write_text_atomic
+    from torsionkit.toolkit.outputs import write_text_atomic
 
     result = modal_analysis(_linear_model(args))
     if args.output:
@@ -408,7 +408,7 @@ def _run_bode(args) -> int:
 
     # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import frequency_response
-    from torsionkit.toolkit.modelfile import write_text_atomic
+    from torsionkit.toolkit.outputs import write_text_atomic
 
     if not 0 < args.fmin < args.fmax or args.points < 2:
         raise ConfigurationError("need 0 < --fmin < --fmax and --points ≥ 2")
@@ -467,7 +467,8 @@ def _run_campbell(args) -> int:
 
     # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear.campbell import campbell, default_orders
-    from torsionkit.toolkit.modelfile import read_model, write_text_atomic
+    from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.outputs import write_text_atomic
 
     model = read_model(args.model)
     gears = None
@@ -549,8 +550,9 @@ def _run_orders(args) -> int:
     from torsionkit.linear import linearize
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
+    from torsionkit.toolkit.modelfile import read_model, resolve_model_path
     from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.outputs import write_text_atomic
 
     model = read_model(args.model)
     speeds = _speed_range(args.rpm)
@@ -629,7 +631,8 @@ def _run_engine(args) -> int:
     from torsionkit.nonlinear.engine.controller import ControllerMaps, maps_for
     from torsionkit.nonlinear.engine.excitation import read_pressure_trace
     from torsionkit.nonlinear.engine.model import EngineModel, steady_state_from_trace
-    from torsionkit.toolkit.modelfile import read_model, resolve_model_path, write_text_atomic
+    from torsionkit.toolkit.modelfile import read_model, resolve_model_path
+    from torsionkit.toolkit.outputs import write_text_atomic
 
     model = read_model(args.model)
     engine = _engine_of(model)
@@ -760,8 +763,10 @@ def _run_simulate(args) -> int:
     from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.laws import LawKind
-    from torsionkit.toolkit.modelfile import atomic_folder, read_model
+    from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.outputs import atomic_folder, prepare_folder
 
+    prepare_folder(args.output_dir, "-o")  # before any work: not a file, a writable parent
     model = read_model(args.model)
     man = get_maneuver(args.maneuver)
     if args.duration is not None:
@@ -866,8 +871,9 @@ def _run_hb(args) -> int:
     # deferred: harmonic balance loads numba kernels; other verbs start without it
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
-    from torsionkit.toolkit.modelfile import read_model, write_text_atomic
+    from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.outputs import write_text_atomic
 
     model = read_model(args.model)
     point = operating_point(args.op)

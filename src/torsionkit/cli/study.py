@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -84,10 +83,11 @@ def run_report(args) -> int:
     from torsionkit.reports.review import build_report
     from torsionkit.studies.runner import run_study
     from torsionkit.studies.study import fast_settings, read_study
-    from torsionkit.toolkit.modelfile import write_text_atomic
+    from torsionkit.toolkit.outputs import prepare_folder
 
     if args.workers < 1:
         raise ConfigurationError(f"--workers must be ≥ 1 (got {args.workers})")
+    prepare_folder(args.output, "-o")  # before the analyses: not a file, a writable parent
     t0 = time.perf_counter()
     study, folder = read_study(args.study)
     if args.fast:
@@ -103,18 +103,20 @@ def run_report(args) -> int:
         report = build_report(result, command=command)
         t2 = time.perf_counter()
         summary = study_summary(result)
-        seconds = write_report(report, Path(args.output), summary)
+
+        def timings(seconds: dict) -> dict:
+            return {
+                "analyses_s": t1 - t0,
+                "sections_s": {s.id: s.seconds for s in report.sections},
+                "figures_and_tables_s": t2 - t1,
+                "html_s": seconds["html"],
+                "pdf_s": seconds["pdf"],
+                "total_s": time.perf_counter() - t0,
+                "per_variant_s": {v.variant.name: v.timings for v in result.variants},
+            }
+
+        seconds = write_report(report, Path(args.output), summary, timings=timings)
     total = time.perf_counter() - t0
-    timings = {
-        "analyses_s": t1 - t0,
-        "sections_s": {s.id: s.seconds for s in report.sections},
-        "figures_and_tables_s": t2 - t1,
-        "html_s": seconds["html"],
-        "pdf_s": seconds["pdf"],
-        "total_s": total,
-        "per_variant_s": {v.variant.name: v.timings for v in result.variants},
-    }
-    write_text_atomic(Path(args.output) / "timings.json", json.dumps(timings, indent=2))
     print(f"{study.name}: {report.verdict}")
     for v in summary["variants"]:
         for t in v["targets"]:
@@ -140,6 +142,9 @@ def run_sweep_cli(args) -> int:
     # deferred: the sweeps load pandas, scipy and the toolkit; --version starts without them
     from torsionkit.studies import sweep as sw
     from torsionkit.studies.study import read_study, resolve
+    from torsionkit.toolkit.outputs import prepare_folder
+
+    prepare_folder(args.output, "-o")  # a checkpoint folder (resumed), not a file
 
     if args.workers < 1:
         raise ConfigurationError(f"--workers must be ≥ 1 (got {args.workers})")

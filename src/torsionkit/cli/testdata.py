@@ -87,8 +87,11 @@ def run_validate(args) -> int:
     from torsionkit.datasets.readers import read_test_data
     from torsionkit.datasets.validation import Tolerances, validate
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path
+    from torsionkit.toolkit.outputs import prepare_folder
 
     tolerances = Tolerances.parse(args.tol)
+    if args.output:
+        prepare_folder(args.output, "-o")  # before the run: not a file, a writable parent
     model = read_model(args.model)
     data = read_test_data(resolve_test_data(args.test))
     result = validate(
@@ -126,7 +129,7 @@ def write_validation(result, folder: Path) -> Path:
     import pandas as pd
 
     # deferred: the model files load pydantic, pint and scipy; --version starts without them
-    from torsionkit.toolkit.modelfile import atomic_folder
+    from torsionkit.toolkit.outputs import atomic_folder
 
     matplotlib.use("Agg")
     with atomic_folder(folder) as tmp:
@@ -156,7 +159,7 @@ def run_identify(args) -> int:
     from torsionkit.datasets.identification import identify_isolator
     from torsionkit.datasets.readers import read_test_data
     from torsionkit.toolkit import units
-    from torsionkit.toolkit.modelfile import write_text_atomic
+    from torsionkit.toolkit.outputs import write_text_atomic
 
     try:
         grid = units.to_si(args.grid, "angle")
@@ -206,7 +209,7 @@ def run_orders_test(args) -> int:
     from torsionkit.datasets.bundled_tests import resolve_test_data
     from torsionkit.datasets.readers import read_test_data
     from torsionkit.nonlinear.signals.order_tracking import FROM_PEAK
-    from torsionkit.toolkit.modelfile import write_text_atomic
+    from torsionkit.toolkit.outputs import write_text_atomic
 
     if args.convention not in FROM_PEAK:
         raise ConfigurationError(f"--convention: one of {list(FROM_PEAK)}")

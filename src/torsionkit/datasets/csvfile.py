@@ -25,7 +25,7 @@ from torsionkit.datasets import channels
 from torsionkit.datasets.testdata import RawColumn, TestData, build_test_data
 from torsionkit.errors import DataError, Problem
 from torsionkit.toolkit import units
-from torsionkit.toolkit.modelfile import write_bytes_atomic
+from torsionkit.toolkit.outputs import write_bytes_atomic
 
 
 def _read_bytes(path: Path, shown: str) -> bytes:

@@ -19,7 +19,7 @@ from markupsafe import Markup
 
 from torsionkit import __version__
 from torsionkit.reports.content import Figure, Paragraph, Report, Table
-from torsionkit.toolkit.modelfile import atomic_folder
+from torsionkit.toolkit.outputs import atomic_folder
 
 
 def _blocks(section):
@@ -64,8 +64,14 @@ def render_pdf(html: str) -> bytes:
     return document.write_pdf(pdf_identifier=b"torsionkit-report", uncompressed_pdf=False)
 
 
-def write_report(report: Report, folder: Path, summary: dict | None = None) -> dict[str, float]:
-    """Write the report into ``folder`` atomically; return the seconds per rendering step."""
+def write_report(
+    report: Report, folder: Path, summary: dict | None = None, timings=None
+) -> dict[str, float]:
+    """Write the report into ``folder`` atomically; return the seconds per rendering step.
+
+    ``summary`` is written as ``summary.json``; ``timings``, a callable given the rendering
+    seconds, returns what is written as ``timings.json``, inside the same atomic write.
+    """
     seconds = {}
     with atomic_folder(Path(folder)) as tmp:
         t0 = time.perf_counter()
@@ -90,4 +96,8 @@ def write_report(report: Report, folder: Path, summary: dict | None = None) -> d
         t0 = time.perf_counter()
         (tmp / "report.pdf").write_bytes(render_pdf(html))
         seconds["pdf"] = time.perf_counter() - t0
+        if timings is not None:
+            (tmp / "timings.json").write_text(
+                json.dumps(timings(seconds), indent=2), encoding="utf-8"
+            )
     return seconds

@@ -35,8 +35,8 @@ from scipy.stats import qmc, spearmanr
 from tqdm import tqdm
 
 from torsionkit.studies.study import load_variant, number_unit
-from torsionkit.toolkit.modelfile import write_bytes_atomic, write_text_atomic
 from torsionkit.toolkit.operating_point import operating_point
+from torsionkit.toolkit.outputs import write_bytes_atomic, write_text_atomic
 
 RPM = math.pi / 30
 

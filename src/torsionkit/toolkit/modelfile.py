@@ -8,13 +8,10 @@ equal model.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import difflib
 import math
 import os
-import shutil
-import tempfile
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -25,6 +22,7 @@ from pydantic import TypeAdapter, ValidationError
 from torsionkit.errors import ModelError, Problem
 from torsionkit.toolkit.checks import check_model
 from torsionkit.toolkit.model import COMPONENT_TYPES, VehicleModel
+from torsionkit.toolkit.outputs import write_text_atomic
 from torsionkit.toolkit.registry import registered_model_path
 
 _ADAPTER = TypeAdapter(VehicleModel)
@@ -118,65 +116,6 @@ def write_model(model: VehicleModel, path: str | os.PathLike) -> Path:
         "(see docs/model-format.md)\n" + tomli_w.dumps(model_to_dict(model))
     )
     return write_text_atomic(Path(path), text)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-#: Mode of written files: what a plain open() would give (mkstemp's default is 0600).
-_FILE_MODE = 0o666 & ~_umask()
-
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and an atomic rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, _FILE_MODE)
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and an atomic rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, _FILE_MODE)
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-@contextlib.contextmanager
-def atomic_folder(target: Path):
-    """Yield a scratch folder beside ``target`` that replaces it when the block succeeds.
-
-    On any error the scratch folder is removed and ``target`` is left as it was.
-    """
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
-    try:
-        yield scratch
-        if target.exists():
-            shutil.rmtree(target)
-        scratch.rename(target)
-    except BaseException:
-        shutil.rmtree(scratch, ignore_errors=True)
-        raise
 
 
 def _drop_none(value: Any) -> Any:

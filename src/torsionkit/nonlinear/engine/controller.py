@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.engine.model import CylinderControl, EngineModel
 from torsionkit.toolkit.engine_spec import Engine
-from torsionkit.toolkit.modelfile import write_text_atomic
+from torsionkit.toolkit.outputs import write_text_atomic
 
 RPM = math.pi / 30.0
 WIEBE_CA50 = 0.518

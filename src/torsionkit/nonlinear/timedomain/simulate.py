@@ -30,8 +30,9 @@ from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.status import RunStatus
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.laws import LawKind
-from torsionkit.toolkit.modelfile import atomic_folder, model_from_dict, model_to_dict
+from torsionkit.toolkit.modelfile import model_from_dict, model_to_dict
 from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
+from torsionkit.toolkit.outputs import atomic_folder
 
 RPM = math.pi / 30.0
 

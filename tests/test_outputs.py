@@ -1,0 +1,162 @@
+"""Output folders and files: replaced whole, safe against a killed writer and two writers."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from torsionkit.errors import ConfigurationError
+from torsionkit.toolkit.outputs import SCRATCH, atomic_folder, write_text_atomic
+
+FILES = 20  # files per generation of an output folder
+
+
+def _scratch(parent: Path) -> list[str]:
+    return sorted(p.name for p in parent.iterdir() if SCRATCH in p.name)
+
+
+def _write_generation(target: Path, label: str) -> None:
+    with atomic_folder(target) as scratch:
+        for k in range(FILES):
+            (scratch / f"part{k:02d}.txt").write_text(label)
+        (scratch / "complete").write_text(label)
+
+
+def test_a_folder_is_replaced_whole_with_the_umasks_mode(tmp_path):
+    target = tmp_path / "out"
+    old = os.umask(0o027)
+    try:
+        _write_generation(target, "first")
+        _write_generation(target, "second")
+    finally:
+        os.umask(old)
+    assert {p.read_text() for p in target.iterdir()} == {"second"}
+    assert len(list(target.iterdir())) == FILES + 1
+    assert target.stat().st_mode & 0o777 == 0o750
+    assert _scratch(tmp_path) == []
+
+
+def test_a_failure_leaves_the_old_folder_and_no_scratch(tmp_path):
+    target = tmp_path / "out"
+    _write_generation(target, "first")
+
+    class StopError(Exception):
+        pass
+
+    def half_written():
+        with atomic_folder(target) as scratch:
+            (scratch / "part00.txt").write_text("half")
+            raise StopError
+
+    with pytest.raises(StopError):
+        half_written()
+    assert {p.read_text() for p in target.iterdir()} == {"first"}
+    assert _scratch(tmp_path) == []
+
+
+def test_a_file_in_the_folders_place_is_refused_by_name(tmp_path):
+    target = tmp_path / "out"
+    target.write_text("a file")
+    with pytest.raises(ConfigurationError, match="exists and is not a folder") as err:
+        _write_generation(target, "x")
+    assert str(target) in str(err.value)
+    assert target.read_text() == "a file"
+    with pytest.raises(ConfigurationError, match="is not a folder"):
+        _write_generation(target / "below", "x")
+
+
+_KILLED = """
+import os, signal, sys
+from torsionkit.toolkit.outputs import atomic_folder
+with atomic_folder(sys.argv[1]) as scratch:
+    (scratch / "part00.txt").write_text("killed")
+    os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+def test_the_scratch_of_a_killed_writer_is_removed_by_the_next(tmp_path):
+    target = tmp_path / "out"
+    _write_generation(target, "first")
+    run = subprocess.run([sys.executable, "-c", _KILLED, str(target)], check=False)
+    assert run.returncode == -signal.SIGKILL
+    assert len(_scratch(tmp_path)) == 1  # what the killed writer left
+    assert {p.read_text() for p in target.iterdir()} == {"first"}  # the old output is intact
+    _write_generation(target, "second")
+    assert _scratch(tmp_path) == []
+    assert {p.read_text() for p in target.iterdir()} == {"second"}
+
+
+def _writer(target: str, label: str, rounds: int, errors) -> None:
+    try:
+        for k in range(rounds):
+            _write_generation(Path(target), f"{label}-{k}")
+    except BaseException as err:  # reported to the parent
+        errors.put(repr(err))
+
+
+def test_two_writers_of_one_folder_do_not_fail_each_other(tmp_path):
+    target = tmp_path / "out"
+    errors = multiprocessing.get_context("fork").Queue()
+    context = multiprocessing.get_context("fork")
+    writers = [
+        context.Process(target=_writer, args=(str(target), name, 40, errors)) for name in "ab"
+    ]
+    for w in writers:
+        w.start()
+    for w in writers:
+        w.join(120)
+    assert all(w.exitcode == 0 for w in writers)
+    assert errors.empty()
+    labels = {p.read_text() for p in target.iterdir()}
+    assert len(labels) == 1  # one generation, whole
+    assert len(list(target.iterdir())) == FILES + 1
+    assert _scratch(tmp_path) == []
+
+
+def test_a_file_is_written_whole_with_the_umasks_mode(tmp_path):
+    path = tmp_path / "table.csv"
+    old = os.umask(0o022)
+    try:
+        write_text_atomic(path, "a,b\n1,2\n")
+    finally:
+        os.umask(old)
+    assert path.read_text() == "a,b\n1,2\n"
+    assert path.stat().st_mode & 0o777 == 0o644
+    stale = tmp_path / f".table.csv{SCRATCH}999999999-deadbeef.x"
+    stale.write_text("left by a killed writer")
+    write_text_atomic(path, "c\n")
+    assert not stale.exists()
+    assert _scratch(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    "verb",
+    [
+        ["simulate", "compact-fwd", "--maneuver", "coast-idle-3", "--no-progress", "-o"],
+        ["report", "compact-fwd-study", "-o"],
+        ["sweep", "compact-fwd-study", "--samples", "2", "--no-progress", "-o"],
+        ["validate", "compact-fwd", "--test", "compact-fwd-runup-3", "-o"],
+    ],
+    ids=lambda v: v[0],
+)
+def test_an_output_that_is_a_file_is_refused_before_any_work(tmp_path, verb):
+    target = tmp_path / "taken"
+    target.write_text("keep me")
+    run = subprocess.run(
+        [sys.executable, "-m", "torsionkit", *verb, str(target)],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert run.returncode == 2, run.stderr
+    assert str(target) in run.stderr
+    assert "exists and is not a folder" in run.stderr
+    assert "Traceback" not in run.stderr
+    assert target.read_text() == "keep me"
