@@ -166,20 +166,57 @@ class ControllerMaps:
 
     @classmethod
     def load(cls, path: str | Path) -> ControllerMaps:
-        """Read maps written by :meth:`save`."""
-        d = json.loads(Path(path).read_text(encoding="utf-8"))
-        return cls(
-            speeds=np.array(d["speeds_rad_s"]),
-            requests=np.array(d["requests"]),
-            intake_pressure=np.array(d["intake_pressure_pa"]),
-            air_fuel_ratio=np.array(d["air_fuel_ratio"]),
-            combustion_start=np.array(d["combustion_start_rad"]),
-            burn_duration=np.array(d["burn_duration_rad"]),
-            brake_torque=np.array(d["brake_torque_nm"]),
-            motored_torque=np.array(d["motored_torque_nm"]),
-            engine=d.get("engine", ""),
-            meta=d.get("meta", {}),
-        )
+        """Read maps written by :meth:`save`, checked: a ValueError says what is wrong.
+
+        The grids must be increasing and finite, every map of their shape and finite.
+        """
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ValueError(f"{path}: not a maps file ({err})") from None
+        if not isinstance(d, dict):
+            raise ValueError(f"{path}: not a maps file (a JSON {type(d).__name__})")
+        fields = {}
+        for name, key in _MAP_KEYS.items():
+            if key not in d:
+                raise ValueError(f"{path}: no {key!r}")
+            try:
+                fields[name] = np.asarray(d[key], dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{path}: {key!r} is not an array of numbers") from None
+        speeds, requests = fields["speeds"], fields["requests"]
+        for name in ("speeds", "requests"):
+            grid = fields[name]
+            if grid.ndim != 1 or grid.size < 2 or not np.all(np.diff(grid) > 0):
+                raise ValueError(f"{path}: {_MAP_KEYS[name]!r} is not an increasing grid")
+        shapes = {"motored_torque": (speeds.size,)}
+        for name, values in fields.items():
+            want = shapes.get(name, (speeds.size, requests.size))
+            if name not in ("speeds", "requests") and values.shape != want:
+                raise ValueError(
+                    f"{path}: {_MAP_KEYS[name]!r} has shape {values.shape}, the grids give {want}"
+                )
+            if not np.all(np.isfinite(values)):
+                raise ValueError(f"{path}: {_MAP_KEYS[name]!r} holds non-finite values")
+        meta = d.get("meta", {})
+        engine = d.get("engine", "")
+        if not isinstance(meta, dict) or not isinstance(engine, str):
+            raise ValueError(f"{path}: 'meta' or 'engine' of the wrong type")
+        return cls(**fields, engine=engine, meta=meta)
+
+
+_MAP_KEYS = {
+    "speeds": "speeds_rad_s",
+    "requests": "requests",
+    "intake_pressure": "intake_pressure_pa",
+    "air_fuel_ratio": "air_fuel_ratio",
+    "combustion_start": "combustion_start_rad",
+    "burn_duration": "burn_duration_rad",
+    "brake_torque": "brake_torque_nm",
+    "motored_torque": "motored_torque_nm",
+}
+"""Field → key of the maps file."""
 
 
 MBT_SEARCH_DEG = (0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 24.0)
@@ -357,10 +394,14 @@ def maps_for(engine: Engine, cache_dir: str | Path | None = None) -> ControllerM
     path = folder / f"maps-{engine.name}-{key}.json"
     if path.is_file():
         try:
-            return ControllerMaps.load(path)
-        except (ValueError, KeyError, OSError):
-            path.unlink(missing_ok=True)  # a damaged cache file is rebuilt
+            maps = ControllerMaps.load(path)
+        except (ValueError, OSError):
+            maps = None
+        if maps is not None and maps.meta.get("cache_key") == key:
+            return maps
+        path.unlink(missing_ok=True)  # a damaged, foreign or older cache file is rebuilt
     maps = build_maps(engine)
+    maps = dataclasses.replace(maps, meta={**maps.meta, "cache_key": key})
     with contextlib.suppress(OSError):  # a read-only home is no reason to fail
         maps.save(path)
     return maps
