@@ -416,3 +416,86 @@ def test_study_results_are_frozen_json_ready_and_picklable():
     assert pickle.loads(pickle.dumps(result)).to_dict() == summary
     with pytest.raises(dataclasses.FrozenInstanceError):
         result.variants[0].targets = ()
+
+
+def _failing_table(n=2):
+    # engaging stage 2 at -5 deg, before stage 3: every case fails at once, in the model check
+    return pd.DataFrame(
+        {"isolator.stage[2].engage_coast": [-5.0] * n}, index=pd.RangeIndex(n, name="case")
+    )
+
+
+def test_a_checkpoint_of_other_settings_is_refused_by_what_changed(tmp_path):
+    import dataclasses
+
+    from torsionkit.errors import ConfigurationError
+
+    study, folder = read_study(FAST)
+    spec, base = _spec(study, folder)
+    units = {"isolator.stage[2].engage_coast": "deg"}
+    sw.run_sweep(spec, _failing_table(), units, base, tmp_path, workers=1, progress=False)
+    other = dataclasses.replace(spec, harmonics=spec.harmonics + 2)
+    with pytest.raises(ConfigurationError, match=r"harmonics changed.*--restart"):
+        sw.run_sweep(other, _failing_table(), units, base, tmp_path, workers=1, progress=False)
+    with pytest.raises(ConfigurationError, match="design_sha256 changed"):
+        sw.run_sweep(spec, _failing_table(3), units, base, tmp_path, workers=1, progress=False)
+    again = sw.run_sweep(
+        other, _failing_table(3), units, base, tmp_path, workers=1, progress=False, restart=True
+    )
+    assert len(again) == 3
+    assert len(list((tmp_path / "cases").glob("*.parquet"))) == 3
+
+
+def test_an_empty_or_damaged_checkpoint_is_computed_again(tmp_path):
+    study, folder = read_study(FAST)
+    spec, base = _spec(study, folder)
+    units = {"isolator.stage[2].engage_coast": "deg"}
+    sw.run_sweep(spec, _failing_table(), units, base, tmp_path, workers=1, progress=False)
+    first = tmp_path / "cases" / "case-00000.parquet"
+    second = tmp_path / "cases" / "case-00001.parquet"
+    first.write_bytes(b"")
+    second.write_bytes(b"PAR1 not a parquet file")
+    results = sw.run_sweep(spec, _failing_table(), units, base, tmp_path, workers=1, progress=False)
+    assert list(results.index) == [0, 1]
+    assert all("engages before stage" in e for e in results["error"])
+    assert first.stat().st_size > 100
+    assert second.stat().st_size > 100
+
+
+_ORPHANS = """
+import os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+from torsionkit.studies.workers import die_with_parent
+
+pool = ProcessPoolExecutor(2, initializer=die_with_parent)
+futures = [pool.submit(time.sleep, 600) for _ in range(2)]
+time.sleep(1.0)
+print(" ".join(str(p) for p in pool._processes), flush=True)
+time.sleep(600)
+"""
+
+
+def test_pool_workers_end_when_their_parent_is_killed(tmp_path):
+    script = tmp_path / "orphans.py"
+    script.write_text(_ORPHANS)
+    parent = subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.PIPE, text=True, cwd=tmp_path
+    )
+    workers = [int(p) for p in parent.stdout.readline().split()]
+    assert len(workers) == 2
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    deadline = time.time() + 10
+    alive = workers
+    while alive and time.time() < deadline:
+        time.sleep(0.1)
+        alive = [p for p in workers if _running(p)]
+    assert alive == []
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False

@@ -60,6 +60,11 @@ def add_verbs(verbs) -> None:
     p.add_argument("study", help="study file (TOML) or bundled study name")
     p.add_argument("-o", "--output", required=True, help="output folder (resumed if it exists)")
     p.add_argument("--samples", type=int, help="cases (lhs, monte-carlo); default the study's")
+    p.add_argument(
+        "--restart",
+        action="store_true",
+        help="discard the output folder's checkpoints (else a folder of other settings is refused)",
+    )
     p.add_argument("--workers", type=int, default=2, help="worker processes")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--dask", choices=["local"], help="run on a dask LocalCluster")
@@ -176,6 +181,7 @@ def run_sweep_cli(args) -> int:
                 executor=executor,
                 scheduler=args.scheduler,
                 progress=not args.no_progress,
+                restart=args.restart,
             )
     except ValueError as exc:
         raise ConfigurationError(str(exc)) from None

@@ -41,6 +41,7 @@ from torsionkit.studies.study import (
     resolve,
     target_elements,
 )
+from torsionkit.studies.workers import die_with_parent
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.describe import drivetrain_summary
 from torsionkit.toolkit.laws import IsolatorTable
@@ -818,7 +819,9 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             for k, initial in enumerate(m.start_speeds or (None,)):
                 args = (ref, resolve(m.name, folder), m.duration, study.mounts, initial)
                 jobs[(r.variant.name, "simulate", (m.name, k))] = (_simulate_job, args)
-    pool = ProcessPoolExecutor(workers) if workers > 1 and jobs else None
+    pool = (
+        ProcessPoolExecutor(workers, initializer=die_with_parent) if workers > 1 and jobs else None
+    )
     try:
         futures = {key: pool.submit(fn, *args) for key, (fn, args) in jobs.items()} if pool else {}
         for r in results:

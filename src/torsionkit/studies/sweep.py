@@ -19,9 +19,11 @@ standardized regression coefficients) comes with the results.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
 import json
 import math
+import shutil
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor
@@ -34,7 +36,9 @@ import pandas as pd
 from scipy.stats import qmc, spearmanr
 from tqdm import tqdm
 
+from torsionkit.errors import ConfigurationError
 from torsionkit.studies.study import load_variant, number_unit
+from torsionkit.studies.workers import die_with_parent
 from torsionkit.toolkit.operating_point import operating_point
 from torsionkit.toolkit.outputs import write_bytes_atomic, write_text_atomic
 
@@ -169,12 +173,70 @@ def _write_case(folder: Path, row: dict) -> None:
 
 
 def finished_cases(folder: Path) -> dict[int, dict]:
-    """Cases already checkpointed in ``folder`` (a resumed sweep skips them)."""
+    """Cases already checkpointed in ``folder`` (a resumed sweep skips them).
+
+    An empty or unreadable checkpoint (a case killed while it was written on a file system
+    without atomic renames, or damaged since) is removed: its case is computed again.
+    """
     out = {}
     for path in sorted((folder / "cases").glob("case-*.parquet")):
-        row = pd.read_parquet(path).iloc[0].to_dict()
-        out[int(row["case"])] = row
+        try:
+            frame = pd.read_parquet(path)
+            row = frame.iloc[0].to_dict()
+            case = int(row["case"])
+        except Exception:  # any damage: the case is recomputed
+            path.unlink(missing_ok=True)
+            continue
+        if path != _case_file(folder, case):
+            path.unlink(missing_ok=True)
+            continue
+        out[case] = row
     return out
+
+
+def settings_of(spec: CaseSpec, table: pd.DataFrame, units: dict, base_overrides: dict) -> dict:
+    """Return the settings a sweep's results depend on, as JSON-ready data (its key)."""
+    return {
+        "model": spec.model,
+        "points": [list(p) for p in spec.points],
+        "harmonics": spec.harmonics,
+        "mounts": spec.mounts,
+        "units": dict(units),
+        "base_overrides": {k: str(v) for k, v in sorted(base_overrides.items())},
+        "design_sha256": hashlib.sha256(table.to_csv().encode()).hexdigest(),
+    }
+
+
+def _check_settings(folder: Path, settings: dict, restart: bool) -> None:
+    """Refuse to resume a checkpoint folder made with other settings (``restart`` clears it)."""
+    path = folder / "settings.json"
+    if restart:
+        shutil.rmtree(folder / "cases", ignore_errors=True)
+        path.unlink(missing_ok=True)
+        (folder / "design.csv").unlink(missing_ok=True)
+    (folder / "cases").mkdir(parents=True, exist_ok=True)
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            old = None
+        if not isinstance(old, dict):
+            raise ConfigurationError(
+                f"{folder}: its settings.json is damaged; use --restart or a new output folder"
+            )
+        changed = [key for key in settings if old.get(key) != settings[key]]
+        if changed:
+            raise ConfigurationError(
+                f"{folder}: holds a sweep with other settings ({', '.join(changed)} changed); "
+                "use --restart to discard it, or a new output folder"
+            )
+    elif any((folder / "cases").iterdir()) or (folder / "design.csv").exists():
+        raise ConfigurationError(
+            f"{folder}: holds checkpoints without their settings; use --restart or a new "
+            "output folder"
+        )
+    else:
+        write_text_atomic(path, json.dumps(settings, indent=1))
 
 
 def executor_for(kind: str, workers: int, scheduler: str | None = None):
@@ -202,7 +264,7 @@ def executor_for(kind: str, workers: int, scheduler: str | None = None):
             return client.submit(fn, *args, pure=False)
 
         return submit, dask_completed, close
-    pool = ProcessPoolExecutor(workers)
+    pool = ProcessPoolExecutor(workers, initializer=die_with_parent)
     return pool.submit, pool_completed, pool.shutdown
 
 
@@ -217,14 +279,16 @@ def run_sweep(
     executor: str = "process",
     scheduler: str | None = None,
     progress: bool = True,
+    restart: bool = False,
 ) -> pd.DataFrame:
     """Run every case of ``table`` not yet checkpointed in ``folder``; return all results.
 
-    The design is written to ``folder/design.csv`` first; a resumed sweep must have the same
-    design (else a ``ValueError`` says so).
+    The settings (:func:`settings_of`) and the design are written to ``folder`` first; a
+    resumed sweep must have the same (else a ``ConfigurationError`` names what changed);
+    ``restart`` discards the folder's checkpoints instead.
     """
     folder = Path(folder)
-    (folder / "cases").mkdir(parents=True, exist_ok=True)
+    _check_settings(folder, settings_of(spec, table, units, base_overrides), restart)
     design_file = folder / "design.csv"
     text = table.to_csv()
     if design_file.exists() and design_file.read_text() != text:
