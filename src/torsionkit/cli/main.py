@@ -20,7 +20,7 @@ from torsionkit.cli import study as cli_study
 from torsionkit.cli import testdata as cli_testdata
 from torsionkit.errors import ConfigurationError, ModelError, TorsionkitError
 
-EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
 
 _EPILOG = """examples:
   torsionkit examples                          list the bundled models
@@ -455,9 +455,13 @@ def _speed_range(text: str):
         start, stop, count = text.split(":")
         start, stop, count = float(start), float(stop), int(count)
     except ValueError:
-        raise ConfigurationError(f"--rpm must be START:STOP:COUNT (got {text!r})") from None
-    if not 0 < start < stop or count < 2:
-        raise ConfigurationError(f"--rpm needs 0 < START < STOP and COUNT ≥ 2 (got {text!r})")
+        raise ConfigurationError(f"--rpm must be START:STOP:COUNT (got {_quoted(text)})") from None
+    for value in (start, stop):
+        _rpm(value)
+    if not start < stop or not 2 <= count <= MAX_POINTS:
+        raise ConfigurationError(
+            f"--rpm needs START < STOP and 2 ≤ COUNT ≤ {MAX_POINTS} (got {_quoted(text)})"
+        )
     return np.linspace(start, stop, count) * np.pi / 30.0
 
 
@@ -521,18 +525,45 @@ def _run_campbell(args) -> int:
     return EXIT_OK
 
 
+MAX_RPM = 30_000.0
+"""Highest engine speed any verb accepts (a limit that protects the machine). [rpm]"""
+MAX_DURATION = 600.0
+"""Longest simulated time ``simulate --duration`` accepts. [s]"""
+MAX_POINTS = 100_000
+"""Most speeds of a ``--rpm`` range or ``--points`` of a sweep."""
+
+
+def _quoted(value) -> str:
+    """``repr`` of a user's value, shortened when it is long (a 300-digit number)."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def _int(text: str, option: str) -> int:
     try:
         return int(text)
     except ValueError:
-        raise ConfigurationError(f"{option}: {text!r} is not a whole number") from None
+        raise ConfigurationError(f"{option}: {_quoted(text)} is not a whole number") from None
 
 
 def _float(text: str, option: str) -> float:
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
-        raise ConfigurationError(f"{option}: {text!r} is not a number") from None
+        raise ConfigurationError(f"{option}: {_quoted(text)} is not a number") from None
+    if not math.isfinite(value):
+        raise ConfigurationError(f"{option}: {_quoted(text)} is not a finite number")
+    return value
+
+
+def _rpm(value: float, option: str = "--rpm") -> float:
+    """Check an engine speed given in rpm: finite, positive, at most :data:`MAX_RPM`."""
+    if not (math.isfinite(value) and 0.0 < value <= MAX_RPM):
+        raise ConfigurationError(
+            f"{option} must be an engine speed above 0 and at most {MAX_RPM:.0f} rpm "
+            f"(got {_quoted(value)})"
+        )
+    return value
 
 
 def _run_orders(args) -> int:
@@ -636,10 +667,15 @@ def _run_engine(args) -> int:
 
     model = read_model(args.model)
     engine = _engine_of(model)
-    if not args.rpm > 0:
-        raise ConfigurationError(f"--rpm must be > 0 (got {args.rpm!r})")
+    _rpm(args.rpm)
+    if engine.friction is not None and args.rpm * math.pi / 30 > 1.25 * max(engine.friction.speed):
+        top = 1.25 * max(engine.friction.speed) * 30 / math.pi
+        raise ConfigurationError(
+            f"--rpm {args.rpm:.0f} exceeds the engine's range ({top:.0f} rpm: 1.25 × the top of "
+            "its friction table)"
+        )
     if not 0.0 <= args.load <= 1.0:
-        raise ConfigurationError(f"--load must lie in 0..1 (got {args.load!r})")
+        raise ConfigurationError(f"--load must lie in 0..1 (got {_quoted(args.load)})")
     speed = args.rpm * math.pi / 30
     misfire = set()
     if args.misfire:
@@ -770,8 +806,11 @@ def _run_simulate(args) -> int:
     model = read_model(args.model)
     man = get_maneuver(args.maneuver)
     if args.duration is not None:
-        if not args.duration > 0:
-            raise ConfigurationError(f"--duration must be > 0 (got {args.duration!r})")
+        if not 0 < args.duration <= MAX_DURATION:
+            raise ConfigurationError(
+                f"--duration must be above 0 and at most {MAX_DURATION:.0f} s "
+                f"(got {_quoted(args.duration)})"
+            )
         man = dataclasses.replace(man, duration=args.duration)
     known = assemble(model, man.gear, args.mounts)
     signals = args.signals.split(",") if args.signals else list(known.dof_names)
@@ -880,11 +919,16 @@ def _run_hb(args) -> int:
     try:
         start, stop = (float(x) for x in args.rpm.split(":"))
     except ValueError:
-        raise ConfigurationError(f"--rpm must be START:STOP (got {args.rpm!r})") from None
-    if not 0 < start < stop:
-        raise ConfigurationError(f"--rpm needs 0 < START < STOP (got {args.rpm!r})")
-    if args.harmonics < 1 or args.points < 2:
-        raise ConfigurationError("--harmonics must be ≥ 1 and --points ≥ 2")
+        raise ConfigurationError(f"--rpm must be START:STOP (got {_quoted(args.rpm)})") from None
+    for value in (start, stop):
+        _rpm(value)
+    if not start < stop:
+        raise ConfigurationError(f"--rpm needs START < STOP (got {_quoted(args.rpm)})")
+    if not 1 <= args.harmonics <= 512 or not 2 <= args.points <= MAX_POINTS:
+        raise ConfigurationError(
+            f"--harmonics must lie in 1..512 and --points in 2..{MAX_POINTS} "
+            f"(got {args.harmonics}, {args.points})"
+        )
     orders = None
     if args.orders:
         orders = [_float(x, "--orders") for x in args.orders.split(",")]
@@ -947,9 +991,18 @@ def _run_hb(args) -> int:
                 row[f"{name}_regime"] = p["free_gear_regime"][name]
             rows.append(row)
         write_text_atomic(Path(args.output_file), pd.DataFrame(rows).to_csv(index=False))
+    # A sweep with gaps (speeds without a solution) wrote what it found; its status says so.
+    status = EXIT_INCOMPLETE if summary["gaps_rpm"] else EXIT_OK
+    if status == EXIT_INCOMPLETE:
+        gaps = ", ".join(f"{lo:.0f}-{hi:.0f}" for lo, hi in summary["gaps_rpm"])
+        print(
+            f"torsionkit hb: incomplete: no solution at {gaps} rpm; the other points are written "
+            f"(exit status {EXIT_INCOMPLETE})",
+            file=sys.stderr,
+        )
     if args.json:
         _print_json(summary)
-        return EXIT_OK
+        return status
     rpm = np.array([p["rpm"] for p in summary["points"]])
     stable = [p["stable"] for p in summary["points"]]
     print(
@@ -1013,7 +1066,7 @@ def _run_hb(args) -> int:
                     f" ± {row['hb_error_w'] * 1e3:.2f}   simulator {row['td_w'] * 1e3:7.2f}"
                     f" ± {row['td_error_w'] * 1e3:.2f}   ({row['difference']:+.1%})"
                 )
-    return EXIT_OK
+    return status
 
 
 def _friction_summary(result) -> dict:
