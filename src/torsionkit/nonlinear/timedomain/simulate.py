@@ -29,7 +29,7 @@ from torsionkit.nonlinear.timedomain.lowering import LoweredDrivetrain, lower, s
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.status import RunStatus
 from torsionkit.toolkit.assembly import assemble
-from torsionkit.toolkit.laws import LawKind
+from torsionkit.toolkit.laws import LawKind, evaluate
 from torsionkit.toolkit.modelfile import model_from_dict, model_to_dict
 from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
 from torsionkit.toolkit.outputs import atomic_folder
@@ -502,16 +502,50 @@ def run_free(
 def _check(status, t, lowered, rec_y, counters) -> None:
     if RunStatus(status).ok:
         return
-    # Name the element whose deformation is largest in the last recorded state.
     r = int(counters[0])
     culprit = ""
-    if r > 0 and lowered.coupling.size:
-        q = rec_y[r - 1, : lowered.n]
-        k = int(np.argmax(np.abs(lowered.coupling @ q)))
-        culprit = f" (largest deformation in element {lowered.names[k]!r})"
+    if r > 0:
+        culprit = _culprit(lowered, rec_y[r - 1, : lowered.n], rec_y[r - 1, lowered.n :])
     raise NumericalError(
         f"simulation stopped at t = {t:.6f} s{culprit}: {RunStatus(status).message}"
     )
+
+
+def _stiffness_scale(law) -> float:
+    """Return the largest stiffness a law can present. [N·m/rad]"""
+    if law.kind == LawKind.ISOLATOR:
+        return float(np.sum(law.stiffness) + law.stop_stiffness)
+    return float(getattr(law, "stiffness", 0.0))
+
+
+def _culprit(lowered: LoweredDrivetrain, q: NDArray, v: NDArray) -> str:
+    """Name the suspects of a failed run, as a parenthesis for its message.
+
+    The stiffest element for its inertia, with its own frequency √(k·g·M⁻¹·gᵀ)/2π (a stiffness
+    out of proportion makes the integrator unstable), and the element carrying the largest
+    torque in the last recorded state (q, v).
+    """
+    dt = lowered.drivetrain
+    stiffest, top = None, -1.0
+    loaded, worst = None, -1.0
+    for e in dt.elements:
+        if e.law.kind == LawKind.FRICTION:
+            continue
+        g = dt.reduced_coupling(e)
+        own = math.sqrt(max(_stiffness_scale(e.law) * float(g @ lowered.minv @ g), 0.0))
+        if own / (2 * math.pi) > top:
+            stiffest, top = e.name, own / (2 * math.pi)
+        tau = abs(float(evaluate(e.law, float(g @ q), float(g @ v))[0]))
+        if not math.isfinite(tau):
+            tau = math.inf
+        if tau > worst:
+            loaded, worst = e.name, tau
+    parts = []
+    if stiffest is not None:
+        parts.append(f"stiffest for its inertia: {stiffest!r}, its own frequency {top:.3g} Hz")
+    if loaded is not None:
+        parts.append(f"largest torque: {loaded!r}, {worst:.3g} N·m")
+    return f" ({'; '.join(parts)})" if parts else ""
 
 
 def _order_tracker(low: LoweredDrivetrain, signals, orders, cylinders: int):
