@@ -26,6 +26,7 @@ from torsionkit.errors import ConfigurationError
 from torsionkit.toolkit.components import Isolator
 from torsionkit.toolkit.laws.friction_sign import regularized_sign
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
+from torsionkit.toolkit.laws.rows import packed
 
 DAMPING, STOP_DRIVE, STOP_COAST, STOP_STIFFNESS, STAGES, STAGE = 0, 1, 2, 3, 4, 5
 MAX_STAGES = 4
@@ -192,7 +193,7 @@ class IsolatorTable:
         flat = np.ascontiguousarray(d).ravel()
         out = [np.empty(flat.size) for _ in range(3)]
         engaged = np.zeros((flat.size, self.stiffness.size), dtype=np.bool_)
-        _parts_many(flat, self.pack(math.inf), *out, engaged)
+        _parts_many(flat, packed(self, math.inf), *out, engaged)
         shape = d.shape
         return (*(o.reshape(shape) for o in out), engaged.reshape((*shape, self.stiffness.size)))
 

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from torsionkit.toolkit.laws import contact, drag, friction, isolator, linear
 from torsionkit.toolkit.laws.kinds import LawKind
+from torsionkit.toolkit.laws.rows import packed
 
 LINEAR = int(LawKind.LINEAR)
 CONTACT = int(LawKind.CONTACT)
@@ -57,9 +58,9 @@ def law_point(kind, delta, rate, p):
 
 
 @njit(cache=True)
-def _many(kind, p, delta, rate, tau, d_delta, d_rate):
+def _many(kind, p, delta, rate, out):
     for i in range(delta.size):
-        tau[i], d_delta[i], d_rate[i] = law_point(kind, delta[i], rate[i], p)
+        out[0, i], out[1, i], out[2, i] = law_point(kind, delta[i], rate[i], p)
 
 
 def evaluate(
@@ -80,14 +81,17 @@ def evaluate(
     """
     d, r = np.asarray(delta, float), np.asarray(rate, float)
     if d.shape != r.shape:
-        shape = np.broadcast_shapes(d.shape, r.shape)
-        d, r = np.broadcast_to(d, shape).copy(), np.broadcast_to(r, shape).copy()
+        if r.ndim == 0:
+            r = np.full(d.shape, float(r))
+        elif d.ndim == 0:
+            d = np.full(r.shape, float(d))
+        else:
+            shape = np.broadcast_shapes(d.shape, r.shape)
+            d, r = np.broadcast_to(d, shape).copy(), np.broadcast_to(r, shape).copy()
     shape = d.shape
-    d = np.ascontiguousarray(d).ravel()
-    r = np.ascontiguousarray(r).ravel()
-    out = tuple(np.empty(d.size) for _ in range(3))
-    _many(int(law.kind), law.pack(eps), d, r, *out)
-    return tuple(o.reshape(shape) for o in out)
+    out = np.empty((3, d.size))
+    _many(int(law.kind), packed(law, eps), np.ascontiguousarray(d).ravel(), r.ravel(), out)
+    return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)
 
 
 def tangent(law, deflection: ArrayLike) -> tuple[NDArray, NDArray]:
