@@ -416,6 +416,9 @@ def test_study_results_are_frozen_json_ready_and_picklable():
     assert pickle.loads(pickle.dumps(result)).to_dict() == summary
     with pytest.raises(dataclasses.FrozenInstanceError):
         result.variants[0].targets = ()
+    table = result.to_dataframe()
+    assert list(table["passed"]) == [v["targets"][0]["passed"] for v in summary["variants"]]
+    assert list(table["value_si"]) == [v["targets"][0]["value_si"] for v in summary["variants"]]
 
 
 def _failing_table(n=2):

@@ -322,6 +322,24 @@ class StudyResult:
         """True when every variant meets every target."""
         return all(v.passed for v in self.variants)
 
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per variant and target: the metric, its value and limit (SI), pass/fail."""
+        rows = [
+            {
+                "variant": v.variant.name,
+                "target": t.target.name,
+                "metric": t.target.metric,
+                "value_si": t.value,
+                "limit_si": t.limit,
+                "where": t.where,
+                "passed": t.passed,
+            }
+            for v in self.variants
+            for t in v.targets
+        ]
+        columns = ["variant", "target", "metric", "value_si", "limit_si", "where", "passed"]
+        return pd.DataFrame(rows, columns=columns)
+
     def to_dict(self) -> dict:
         """JSON-ready summary: verdict per variant and target, flagged list, design comparison."""
         return {
