@@ -24,7 +24,7 @@ DRAG = int(LawKind.DRAG)
 FRICTION = int(LawKind.FRICTION)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def law_point(kind, delta, rate, p):
     """Return (τ, ∂τ/∂δ, ∂τ/∂δ̇) of the law ``kind`` with packed row ``p`` at one state.
 
