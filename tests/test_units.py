@@ -1,6 +1,8 @@
 """Unit parsing of model-file values: exact conversions, dimension checks, property tests."""
 
 import math
+import re
+import time
 
 import pytest
 from hypothesis import given
@@ -82,3 +84,102 @@ def test_round_trip_through_display_unit(x, unit):
 def test_wrong_dimension_always_raises(x, unit):
     with pytest.raises(UnitError):
         to_si(f"{x!r} {unit}", "rotational stiffness")
+
+
+@pytest.mark.parametrize(
+    ("text", "kind"),
+    [
+        ("13333 mHz", "angular speed"),
+        ("1 kHz", "angular speed"),
+        ("2 GHz", "angular speed"),
+        ("3 µHz", "angular speed"),
+        ("1 megahertz", "angular speed"),
+        ("5 hertz", "angular speed"),
+        ("5 1/s", "angular speed"),
+        ("5 s**-1", "angular speed"),
+        ("3 Hz/s", "angular acceleration"),
+    ],
+)
+def test_every_frequency_is_ambiguous_for_an_angular_rate(text, kind):
+    # Pint would read each as rad/s (rad/s²) without the factor 2π.
+    with pytest.raises(UnitError, match="ambiguous"):
+        to_si(text, kind)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("1 cycle/s", 2 * math.pi),
+        ("1 revolution/s", 2 * math.pi),
+        ("1 turn/s", 2 * math.pi),
+        ("60 rpm", 2 * math.pi),
+        ("360 deg/s", 2 * math.pi),
+        ("2 rad/s", 2.0),
+        ("2", 2.0),
+    ],
+)
+def test_angular_speeds_carry_an_angle(text, expected):
+    assert to_si(text, "angular speed") == pytest.approx(expected, rel=1e-12)
+
+
+def test_frequencies_count_cycles_and_refuse_angular_units():
+    assert to_si("5 Hz", "frequency") == 5.0
+    assert to_si("5 1/s", "frequency") == 5.0
+    assert to_si("2 kHz", "frequency") == 2000.0
+    for text in ("1 rad/s", "60 rpm", "1 deg/s"):
+        with pytest.raises(UnitError, match="not a frequency"):
+            to_si(text, "frequency")
+
+
+@pytest.mark.parametrize(
+    ("text", "kind"),
+    [
+        ("209.44 N*m", "rotational stiffness"),
+        ("2 N*m*s", "rotational damping"),
+        ("3 J", "rotational stiffness"),
+    ],
+)
+def test_a_stiffness_needs_an_angle_in_its_denominator(text, kind):
+    with pytest.raises(UnitError, match="no angle in its denominator"):
+        to_si(text, kind)
+    assert to_si(text.split()[0], kind) == float(text.split()[0])  # a plain number is SI
+
+
+def test_an_angle_where_none_belongs_is_refused():
+    with pytest.raises(UnitError, match="angle to the power -1"):
+        to_si("5 N*m/rad", "torque")
+
+
+@pytest.mark.parametrize(
+    "value",
+    [
+        10**400,
+        -(10**400),
+        "1e999 N*m",
+        "-1e999",
+        "1e308 kN*m",
+        "1 N*m*(Ym/m)**12*(Ym/m)**12",
+        "1e300 N*m*(Ym/m)**2",
+    ],
+)
+def test_beyond_the_float_range_is_not_a_finite_number(value):
+    with pytest.raises(UnitError, match="not a finite number"):
+        to_si(value, "torque")
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("1 m**9**9**9", "a power to a power"),
+        ("1 (m)**2**3**4", "a power to a power"),
+        ("1 m**(9**9)", "a power to a power"),
+        ("1 (km/m)**99999", "the exponent 99999"),
+        ("1 m**1e300", "the exponent 1e300"),
+        ("1 " + "m*" * 150 + "m", "at most 200 characters"),
+    ],
+)
+def test_unit_strings_that_pint_would_compute_for_long_are_refused(text, fragment):
+    start = time.perf_counter()
+    with pytest.raises(UnitError, match=re.escape(fragment)):
+        to_si(text, "length")
+    assert time.perf_counter() - start < 1.0

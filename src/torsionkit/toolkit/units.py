@@ -3,8 +3,17 @@
 A value in a model file is either a number, taken as SI, or a string ``"<number> <unit>"`` such as
 ``"8 N*m/deg"``, ``"0.25 deg"``, ``"800 rpm"`` or ``"0.06 mm"``, parsed with pint and converted to
 the SI unit of the field's kind. A unit of the wrong dimension (``"5 kg"`` for a stiffness) is an
-error. Because pint treats the radian as dimensionless, ``Hz`` would silently convert to ``rad/s``
-without the factor 2π; it is therefore refused for angular speeds (use ``rpm`` or ``rad/s``).
+error, and so is a value that is not a finite number (``"1e999 N*m"``, an integer beyond the float
+range).
+
+Pint treats the radian as dimensionless, so dimensions alone would let ``"50 Hz"`` pass as 50 rad/s
+(without the factor 2π) and ``"209 N*m"`` as a stiffness of 209 N·m/rad. A unit string must
+therefore also carry the angle to the power the kind's SI unit does (the power of the radian in
+its root units, after expanding ``rpm``, ``deg``, ``revolution``, ``cycle``…): an angular speed
+needs an angle per time (``rpm``, ``rad/s``, ``deg/s``), so every frequency in hertz (``Hz``,
+``mHz``, ``kHz``, ``megahertz``…) and ``1/s`` are refused; a rotational stiffness or damping needs
+an angle in its denominator (``N*m/rad``, ``N*m/deg``); a **frequency** counts cycles per second
+[Hz] and refuses angular units (``rad/s``, ``rpm``). Plain numbers are SI and need no angle.
 """
 
 from __future__ import annotations
@@ -12,7 +21,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 
 import pint
 
@@ -32,7 +41,8 @@ class Kind:
     label : str
         The SI unit as printed in tables and docs.
     angular_rate : bool
-        True for angular speeds, which refuse ``Hz`` (ambiguous by 2π).
+        True for angular speeds and accelerations, which refuse frequencies in hertz (ambiguous by
+        2π).
     """
 
     name: str
@@ -70,7 +80,15 @@ KINDS: dict[str, Kind] = {
 }
 
 _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
-_FREQUENCY_UNITS = re.compile(r"\b(Hz|hertz|kHz|MHz)\b")
+# An exponent whose base is itself a power (``m**2**3``, ``m**(9**9)``): pint would evaluate it.
+_EXPONENT_CHAIN = re.compile(r"(?:\*\*|\^)[^*/^]*(?:\*\*|\^)")
+_EXPONENT = re.compile(r"(?:\*\*|\^)\s*\(?\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
+
+MAX_TEXT = 200
+"""Longest value string read. [characters]"""
+
+MAX_EXPONENT = 12
+"""Largest magnitude of an exponent in a unit string (``m**3``, ``s^-2``). [-]"""
 
 
 @cache
@@ -105,14 +123,17 @@ def to_si(value: object, kind_name: str) -> float:
     Raises
     ------
     UnitError
-        The value is not a number, the unit is unknown or of the wrong dimension, or the result is
-        not finite.
+        The value is not a number, the unit is unknown, of the wrong dimension or without the
+        angle the kind needs, or the result is not a finite number.
     """
     k = kind(kind_name)
     if isinstance(value, bool):
         raise UnitError(f"expected a {k.name} [{k.label}], not a boolean")
     if isinstance(value, int | float):
-        result = float(value)
+        try:
+            result = float(value)
+        except OverflowError:
+            raise UnitError(_not_finite(k)) from None
     elif isinstance(value, str):
         result = _parse_string(value, k)
     else:
@@ -121,35 +142,101 @@ def to_si(value: object, kind_name: str) -> float:
             f"not {type(value).__name__}"
         )
     if not math.isfinite(result):
-        raise UnitError(f"{k.name} must be finite")
+        raise UnitError(_not_finite(k))
     return result
 
 
+def _not_finite(k: Kind) -> str:
+    return f"not a finite number (expected {_a(k.name)} [{k.label}])"
+
+
+def _a(name: str) -> str:
+    return f"an {name}" if name[:1] in "aeiou" else f"a {name}"
+
+
 def _parse_string(text: str, k: Kind) -> float:
+    if len(text) > MAX_TEXT:
+        raise UnitError(f"a value string is at most {MAX_TEXT} characters long (got {len(text)})")
     match = _NUMBER.match(text)
     if match is None:
         raise UnitError(f"cannot read {text!r} as '<number> <unit>' for a {k.name} [{k.label}]")
     number, unit = float(match.group(1)), match.group(2)
     if not unit:
         return number
-    if k.angular_rate and _FREQUENCY_UNITS.search(unit):
-        raise UnitError(
-            f"'{unit}' is ambiguous for an angular speed (cycles or radians per second?): "
-            "use rpm, rad/s or deg/s"
-        )
+    _check_exponents(unit, text)
     ureg = registry()
     try:
         quantity = ureg.Quantity(number, unit)
     except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, AttributeError):
         raise UnitError(f"unknown unit {unit!r} in {text!r}") from None
+    except OverflowError:
+        raise UnitError(_not_finite(k)) from None
     except Exception as exc:  # pint raises assorted parser errors for malformed expressions
         raise UnitError(f"cannot parse unit {unit!r} in {text!r}: {exc}") from None
     try:
-        return float(quantity.to(k.si or "dimensionless").magnitude)
+        result = float(quantity.to(k.si or "dimensionless").magnitude)
     except pint.errors.DimensionalityError:
         raise UnitError(
             f"unit {unit!r} is not a {k.name} (expected something convertible to {k.label})"
         ) from None
+    except (OverflowError, ZeroDivisionError):
+        raise UnitError(_not_finite(k)) from None
+    except Exception as exc:  # e.g. logarithmic units, which have no plain conversion factor
+        raise UnitError(f"cannot convert {unit!r} to {k.label}: {exc}") from None
+    _check_angle(quantity, unit, k)
+    return result
+
+
+def _check_exponents(unit: str, text: str) -> None:
+    if _EXPONENT_CHAIN.search(unit):
+        raise UnitError(f"unit {unit!r} in {text!r} raises a power to a power: write one exponent")
+    for match in _EXPONENT.finditer(unit):
+        if not abs(float(match.group(1))) <= MAX_EXPONENT:
+            raise UnitError(
+                f"unit {unit!r} in {text!r} has the exponent {match.group(1)}: at most "
+                f"{MAX_EXPONENT} in magnitude"
+            )
+
+
+@lru_cache(maxsize=1024)
+def angle_power(unit: str) -> float | None:
+    """Power of the angle in ``unit``'s root units: 1 for rpm or deg/s, −1 for N·m/deg, 0 for Hz.
+
+    Returns None for a unit without a plain conversion factor (logarithmic units).
+    """
+    try:
+        root = registry().Quantity(1.0, unit or "dimensionless").to_root_units()
+    except Exception:  # logarithmic and other units without a plain factor
+        return None
+    return float(dict(root.unit_items()).get("radian", 0))
+
+
+def _check_angle(quantity, unit: str, k: Kind) -> None:
+    expected = angle_power(k.si)
+    given = angle_power(str(quantity.units))
+    if expected is None or given is None or given == expected:
+        return
+    if k.angular_rate and given == 0:
+        examples = "rpm, rad/s or deg/s" if k.name == "angular speed" else "rad/s**2 or rpm/s"
+        raise UnitError(
+            f"'{unit}' is ambiguous for {_a(k.name)} (cycles or radians per second?): "
+            f"use {examples}"
+        )
+    if k.name == "frequency":
+        raise UnitError(
+            f"unit {unit!r} is an angular unit, not a frequency: a frequency counts cycles per "
+            "second [Hz]; write Hz or 1/s (1 rpm is 1/60 Hz, 1 rad/s is 1/(2π) Hz)"
+        )
+    if expected == -1 and given == 0:
+        raise UnitError(
+            f"unit {unit!r} has no angle in its denominator, so it is not {_a(k.name)} [{k.label}] "
+            "(pint takes the radian as dimensionless): write e.g. "
+            f"{k.label.replace('·', '*').replace('rad', 'deg')} or {k.label.replace('·', '*')}"
+        )
+    raise UnitError(
+        f"unit {unit!r} has the angle to the power {given:g}, {_a(k.name)} [{k.label}] to the "
+        f"power {expected:g} (pint takes the radian as dimensionless)"
+    )
 
 
 def from_si(value: float, kind_name: str, unit: str) -> float:
