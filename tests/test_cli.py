@@ -73,6 +73,26 @@ CORPUS = [
     ("unknown_gear.toml", "gear", "7", "no such gear"),
     ("valve_closes_before_open.toml", "valves", "-10 deg", "closes before it opens"),
     ("binary.toml", "binary.toml", "", "not a UTF-8 text file"),
+    ("deep_arrays.toml", "deep_arrays.toml", "", "nested deeper than 16 levels"),
+    ("deep_tables.toml", "deep_tables.toml", "", "nested deeper than 16 levels"),
+    ("huge_integer.toml", "component 'a' > inertia", "401 digits", "not a finite number"),
+    (
+        "overflowing_unit.toml",
+        "component 'shaft_ab' > stiffness",
+        "'1e999 N*m/rad'",
+        "not a finite number",
+    ),
+    ("huge_inertia.toml", "component 'a' > inertia", "1e+308", "must lie within ±1e+20 kg·m²"),
+    (
+        "torque_as_stiffness.toml",
+        "component 'shaft_ab' > stiffness",
+        "'209.44 N*m'",
+        "no angle in its denominator",
+    ),
+    ("millihertz_for_speed.toml", "slip_speed[2]", "'13333 mHz'", "ambiguous"),
+    ("shaft_to_itself.toml", "component 'loop' > downstream", "'hub'", "upstream and downstream"),
+    ("conrod_too_short.toml", "component 'engine' > conrod", "'30 mm'", "crank radius"),
+    ("too_many_dofs.toml", "component", "5001", "at most 5000"),
 ]
 
 
@@ -128,9 +148,53 @@ def test_bad_arguments_exit_2():
     assert "Traceback" not in out.stderr
 
 
+def test_implausible_values_warn_and_strict_refuses(tmp_path):
+    # A valid model with an implausible value: a warning naming the file, field, range and value,
+    # exit 0; with --strict the same as an error, exit 2.
+    path = Path(__file__).parent / "data" / "implausible" / "oscillating_mass_500_kg.toml"
+    out = run("check", str(path))
+    assert out.returncode == 0, out.stderr
+    assert "1 warning" in out.stdout
+    (line,) = out.stderr.splitlines()
+    assert line.startswith(f"{path}: warning: component 'engine' > oscillating_mass: ")
+    assert "0.02-50 kg" in line
+    assert "'500 kg'" in line
+    data = json.loads(run("check", str(path), "--json").stdout)
+    assert data["ok"]
+    assert [w["field"] for w in data["models"][0]["warnings"]] == [
+        "component 'engine' > oscillating_mass"
+    ]
+    out = run("check", str(path), "--strict")
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert "1 problem found" in out.stderr
+    assert "component 'engine' > oscillating_mass" in out.stderr
+    assert "'500 kg'" in out.stderr
+
+
+def test_a_file_too_large_is_refused_before_parsing(tmp_path):
+    # 316,607 inertias (about 50 MB): refused by its size at once, not parsed or assembled.
+    path = tmp_path / "huge.toml"
+    line = '[[component]]\ntype = "inertia"\nname = "inertia_{:06d}"\ninertia = 1.0e-3\n\n'
+    with path.open("w") as f:
+        f.write('name = "huge"\n' + "".join(line.format(k) for k in range(316_607)))
+    assert path.stat().st_size > 16 * 2**20
+    out = run("check", str(path))
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert f"{path}: the file is larger than 16 MiB" in out.stderr
+
+
 @pytest.mark.parametrize(
     ("name", "field", "value"),
-    [("bad_clutch.toml", "initial_speed", "40 Hz"), ("bad_times.toml", "request", "0.5 s")],
+    [
+        ("bad_clutch.toml", "initial_speed", "40 Hz"),
+        ("bad_times.toml", "request", "0.5 s"),
+        ("shift_into_gear_9.toml", "gear_schedule > value[3]", "gear 9 does not exist"),
+        ("clutch_open_at_start.toml", "clutch > value[1]", "clamped (1) at t = 0"),
+        ("gear_zero.toml", "gear", "a gear is a gear number"),
+        ("infinite_duration.toml", "duration", "not a finite number"),
+    ],
 )
 def test_bad_maneuver_files(tmp_path, name, field, value):
     # A malformed maneuver file: exit 2, the file, the field and the value named, no traceback,
@@ -156,3 +220,58 @@ def test_maneuver_file_reads_as_the_table_says():
     assert man.clutch_at(0.6) == pytest.approx(0.5)
     assert man.request(1.45) == pytest.approx(0.25)
     assert man.shifts
+
+
+BAD_STUDIES = Path(__file__).parent / "data" / "bad-studies"
+
+# Each broken study: (file, field path, value fragment, message fragment).
+STUDY_CORPUS = [
+    ("negative_seed.toml", "sweep > seed", "(got -1)", "greater than or equal to 0"),
+    ("variant_name_with_slash.toml", "variant[0] > name", "'baseline/2024'", "file names"),
+    ("reversed_speed_range.toml", "speed_range[1]", "'800 rpm'", "must increase"),
+    ("infinite_speed_range.toml", "speed_range[1]", "'1e999 rpm'", "not a finite number"),
+    ("hertz_engine_speed.toml", "engine_speed", "'33 Hz'", "ambiguous"),
+    ("negative_speed_points.toml", "speed_points", "(got -5)", "greater than or equal to 5"),
+    ("zero_harmonics.toml", "harmonic_balance[0] > harmonics", "(got 0)", "greater than or equal"),
+    ("campbell_gear_9.toml", "campbell_gears[0]", "(got 9)", "gear 9 does not exist"),
+    ("operating_point_gear_7.toml", "operating_points[1]", "(got 7)", "gear 7 does not exist"),
+    ("maneuver_in_a_folder.toml", "maneuver[0] > name", "'maneuvers/shift-3-4.toml'", "'/'"),
+    ("infinite_flag_amplification.toml", "flag_amplification", "(got inf)", "finite number"),
+    ("grid_too_large.toml", "sweep > parameter", "1000000000 cases", "at most 1000000"),
+    ("negative_target_order.toml", "target[0] > order", "(got -2)", "greater than 0"),
+    ("nan_validation_order.toml", "validation[0] > orders[1]", "(got nan)", "finite number"),
+    ("deep_nesting.toml", "", "", "nested deeper than 16 levels"),  # the whole file
+]
+
+
+@pytest.mark.parametrize(("name", "field", "value", "message"), STUDY_CORPUS)
+def test_bad_study_corpus(tmp_path, capsys, name, field, value, message):
+    # `torsionkit report STUDY -o DIR` as the command line runs it (in this process: the report
+    # verb's imports once): exit 2 before any analysis, one problem naming the file, the field
+    # and the value, nothing written.
+    from torsionkit.cli.main import main
+
+    path = BAD_STUDIES / name
+    assert main(["report", str(path), "-o", str(tmp_path / "report")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert "internal error" not in err
+    assert "1 problem found" in err
+    (line,) = [ln for ln in err.splitlines() if "problem found" not in ln]
+    assert line.startswith(f"{path}: {field}")
+    assert value in line
+    assert message in line
+    assert not (tmp_path / "report").exists()
+
+
+def test_every_bad_study_is_tested():
+    assert {p.name for p in BAD_STUDIES.iterdir()} == {c[0] for c in STUDY_CORPUS}
+
+
+def test_a_bad_study_exits_2_from_the_shell(tmp_path):
+    path = BAD_STUDIES / "variant_name_with_slash.toml"
+    out = run("report", str(path), "-o", str(tmp_path / "report"))
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert f"{path}: variant[0] > name" in out.stderr
+    assert not (tmp_path / "report").exists()

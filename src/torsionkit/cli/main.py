@@ -67,11 +67,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = verbs.add_parser(
         "check",
         help="check models and report every problem found",
-        description="Check model files in every gear and mounting; exit 2 if any has problems.",
-        epilog="example: torsionkit check compact-fwd my_vehicle.toml",
+        description="Check model files in every gear and mounting; exit 2 if any has problems. "
+        "Values outside their plausible range are warnings (errors with --strict).",
+        epilog="example: torsionkit check compact-fwd my_vehicle.toml --strict",
     )
     p.add_argument("models", nargs="+", help="model files (TOML) or bundled names")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument(
+        "--strict", action="store_true", help="implausible values are errors, not warnings"
+    )
     p.set_defaults(run=_run_check)
 
     p = verbs.add_parser(
@@ -324,28 +328,57 @@ def _run_info(args) -> int:
 
 
 def _run_check(args) -> int:
+    import warnings
+
     # deferred: the model files load pydantic, pint and scipy; --version starts without them
     from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.plausibility import PlausibilityWarning
+
+    def listed(problems):
+        return [
+            {"field": p.field, "message": p.message, "value": _jsonable(p.value)} for p in problems
+        ]
 
     results = []
     for name in args.models:
-        try:
-            model = read_model(name)
-            results.append({"model": name, "name": model.name, "ok": True, "problems": []})
-        except ModelError as exc:
-            problems = [
-                {"field": p.field, "message": p.message, "value": _jsonable(p.value)}
-                for p in exc.problems
-            ]
-            results.append({"model": name, "source": exc.source, "ok": False, "problems": problems})
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PlausibilityWarning)
+            try:
+                model, failure = read_model(name, strict=args.strict), None
+            except ModelError as exc:
+                model, failure = None, exc
+        found = [w.message for w in caught if isinstance(w.message, PlausibilityWarning)]
+        for w in caught:
+            if not isinstance(w.message, PlausibilityWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        if failure is not None:
+            problems = listed(failure.problems)
+            results.append(
+                {"model": name, "source": failure.source, "ok": False, "problems": problems}
+            )
             if not args.json:
-                print(exc.format(), file=sys.stderr)
+                print(failure.format(), file=sys.stderr)
+            continue
+        results.append(
+            {
+                "model": name,
+                "name": model.name,
+                "ok": True,
+                "problems": [],
+                "warnings": listed(w.problem for w in found),
+            }
+        )
+        if not args.json:
+            for w in found:
+                print(f"{w.source}: warning: {w.problem.format()}", file=sys.stderr)
     if args.json:
         _print_json({"ok": all(r["ok"] for r in results), "models": results})
     else:
         for r in results:
             if r["ok"]:
-                print(f"{r['model']}: ok ({r['name']}, every gear and mounting)")
+                n = len(r["warnings"])
+                note = f"; {n} warning{'s' if n != 1 else ''}" if n else ""
+                print(f"{r['model']}: ok ({r['name']}, every gear and mounting{note})")
     return EXIT_OK if all(r["ok"] for r in results) else EXIT_INPUT
 
 

@@ -31,7 +31,10 @@ A study says what to analyse and what counts as good (docs/reports.md, study fil
 
 Models, maneuver files and test files are looked up by bundled name or relative to the study
 file. Every problem is reported with the file, the field path and the value, before anything is
-computed.
+computed: besides the fields themselves, the models of the variants, the maneuvers, operating
+points and Campbell gears against every variant's gearbox, test files, outputs and elements.
+Numbers must be finite; names that become parts of file names (variants, maneuvers, operating
+points) must be safe there.
 """
 
 from __future__ import annotations
@@ -40,21 +43,34 @@ import fnmatch
 import math
 import re
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from torsionkit.datasets.bundled_studies import bundled_study_path
 from torsionkit.datasets.bundled_tests import resolve_test_data
-from torsionkit.errors import ModelError, Problem, UnitError
+from torsionkit.errors import ConfigurationError, ModelError, Problem, UnitError
+from torsionkit.nonlinear.timedomain.maneuvers import gear_problems, gear_value
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.studies.overrides import apply_overrides
 from torsionkit.toolkit import units
 from torsionkit.toolkit.assembly import assemble
-from torsionkit.toolkit.modelfile import read_model, read_toml
+from torsionkit.toolkit.fields import FieldError
+from torsionkit.toolkit.modelfile import read_model, read_toml, shorten
 from torsionkit.toolkit.operating_point import operating_point
 
 RPM = math.pi / 30
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_.+-]+$")
+MAX_GRID_CASES = 1_000_000
+"""Most cases of a grid sweep (the product of the parameters' levels)."""
 _VALUE = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
 
 #: Target metrics, their quantity kind and what they measure.
@@ -68,17 +84,47 @@ TARGET_METRICS: dict[str, tuple[str, str]] = {
 }
 
 
+def _safe_name(value: str, what: str) -> str:
+    """Refuse a name that cannot be part of a file name (it names figure and data files)."""
+    if not _SAFE_NAME.match(value) or set(value) == {"."}:
+        raise ValueError(
+            f"{what} becomes part of file names (figures, data): use letters, digits and "
+            "'-', '_', '.', '+' only"
+        )
+    return value
+
+
+def _no_folders(value: str, what: str) -> str:
+    """Refuse a name with a path separator (it names figure and data files)."""
+    if "/" in value or "\\" in value or "\0" in value:
+        raise ValueError(
+            f"{what} becomes part of figure and data file names and must not hold '/' or '\\'"
+            + (": put the maneuver file next to the study" if what.startswith("a maneuver") else "")
+        )
+    return value
+
+
+def _speed_at(values, k: int, name: str) -> float:
+    """Return the positive angular speed ``values[k]`` in SI, naming the entry if bad. [rad/s]"""
+    try:
+        return _positive_speed(values[k], name)
+    except ValueError as exc:
+        raise FieldError((k,), str(exc)) from None
+
+
 def _positive_speed(value, name: str) -> float:
     """Return an angular speed of a study file in SI; it must be positive. [rad/s]"""
     speed = units.to_si(value, "angular speed")
     if not speed > 0:
-        raise ValueError(f"{name} must be positive (got {value!r})")
+        raise ValueError(f"{name} must be positive")
     return speed
 
 
 class _Strict(BaseModel):
     # defaults pass the validators too (unit strings such as "2000 rpm" become SI numbers)
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False
+    )
 
 
 class Variant(_Strict):
@@ -92,6 +138,11 @@ class Variant(_Strict):
     model: str = Field(min_length=1)
     description: str = ""
     overrides: dict[str, float | str] = Field(default_factory=dict)
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value):
+        return _safe_name(value, "a variant name")
 
 
 def load_variant(model_ref: str, overrides: dict | None = None, name: str = ""):
@@ -112,13 +163,15 @@ class ManeuverSpec(_Strict):
     duration: float | str | None = None
     start_speeds: tuple[float | str, ...] = ()
 
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value):
+        return _no_folders(value, "a maneuver name")
+
     @field_validator("start_speeds")
     @classmethod
     def _starts(cls, value):
-        speeds = tuple(units.to_si(v, "angular speed") for v in value)
-        if any(not x > 0 for x in speeds):
-            raise ValueError(f"start speeds must be positive (got {value!r})")
-        return speeds
+        return tuple(_speed_at(value, k, "start speeds") for k in range(len(value)))
 
     @field_validator("duration")
     @classmethod
@@ -148,6 +201,11 @@ class HarmonicBalanceSpec(_Strict):
     rattle_periods: int = Field(default=60, ge=5, le=2000)
     rattle_precision: float = Field(default=0.03, ge=0.0, lt=1.0)
 
+    @field_validator("op")
+    @classmethod
+    def _op(cls, value):
+        return _no_folders(value, "an operating point")
+
 
 class FlaggedHarmonicBalance(_Strict):
     """Harmonic balance around every flagged crossing, excited by all engine orders.
@@ -168,7 +226,7 @@ class ValidationSpec(_Strict):
 
     variant: str
     test: str
-    orders: tuple[float, ...] | None = None
+    orders: tuple[Annotated[float, Field(gt=0.0)], ...] | None = None
     tolerances: dict[str, str | float] = Field(default_factory=dict)
 
 
@@ -180,7 +238,7 @@ class Target(_Strict):
     maximum: float | str
     # order_amplitude
     output: str | None = None
-    order: float | None = None
+    order: float | None = Field(default=None, gt=0.0)
     op: str | None = None
     analysis: Literal["linear", "harmonic_balance"] = "linear"
     # rattle metrics
@@ -193,11 +251,13 @@ class Target(_Strict):
         if self.metric == "order_amplitude":
             missing = [k for k in ("output", "order", "op") if getattr(self, k) is None]
             if missing:
-                raise ValueError(f"an order_amplitude target needs {', '.join(missing)}")
+                raise FieldError(
+                    missing[0], f"an order_amplitude target needs {', '.join(missing)}"
+                )
         else:
             missing = [k for k in ("maneuver", "element") if getattr(self, k) is None]
             if missing:
-                raise ValueError(f"a {self.metric} target needs {', '.join(missing)}")
+                raise FieldError(missing[0], f"a {self.metric} target needs {', '.join(missing)}")
         return self
 
     def limit(self) -> float:
@@ -240,10 +300,22 @@ class Sweep(_Strict):
     base: str
     method: Literal["grid", "lhs", "monte-carlo"] = "lhs"
     samples: int = Field(default=50, ge=1, le=1_000_000)
-    seed: int = 0
+    seed: int = Field(default=0, ge=0)
     harmonics: int = Field(default=16, ge=1, le=128)
     parameter: tuple[SweepParameter, ...] = Field(min_length=1)
     point: tuple[SweepPoint, ...] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _grid(self):
+        if self.method == "grid":
+            cases = math.prod(p.levels for p in self.parameter)
+            if cases > MAX_GRID_CASES:
+                raise FieldError(
+                    "parameter",
+                    f"the grid has {cases} cases (the product of the levels): at most "
+                    f"{MAX_GRID_CASES}",
+                )
+        return self
 
 
 class Study(_Strict):
@@ -254,7 +326,10 @@ class Study(_Strict):
     speed_range: tuple[float | str, float | str] = ("800 rpm", "4500 rpm")
     speed_points: int = Field(default=120, ge=5, le=5000)
     operating_points: tuple[str, ...] = ("idle-neutral", "drive-3", "coast-3")
-    campbell_gears: tuple[int | str, ...] = (3, "neutral")
+    campbell_gears: tuple[Annotated[int | Literal["neutral"], PlainValidator(gear_value)], ...] = (
+        3,
+        "neutral",
+    )
     engine_speed: float | str = "2000 rpm"
     engine_load: float = Field(default=0.5, ge=0.0, le=1.0)
     mounts: Literal["fixed", "flexible"] | None = None
@@ -271,9 +346,9 @@ class Study(_Strict):
     @field_validator("speed_range")
     @classmethod
     def _range(cls, value):
-        lo, hi = (units.to_si(v, "angular speed") for v in value)
-        if not 0 < lo < hi:
-            raise ValueError(f"speed_range must be increasing and positive (got {value!r})")
+        lo, hi = (_speed_at(value, k, "speed_range") for k in range(2))
+        if not lo < hi:
+            raise FieldError((1,), f"speed_range must increase: the end is not above {value[0]!r}")
         return (lo, hi)
 
     @field_validator("engine_speed")
@@ -281,19 +356,36 @@ class Study(_Strict):
     def _speed(cls, value):
         return _positive_speed(value, "engine_speed")
 
+    @field_validator("operating_points")
+    @classmethod
+    def _points(cls, value):
+        for name in value:
+            _no_folders(name, f"an operating point ({name!r})")
+        return value
+
     @model_validator(mode="after")
     def _names(self):
         names = [v.name for v in self.variant]
-        dup = {n for n in names if names.count(n) > 1}
-        if dup:
-            raise ValueError(f"variant names must be unique (repeated: {sorted(dup)})")
-        for v in self.validation:
+        for k, name in enumerate(names):
+            if name in names[:k]:
+                raise FieldError(
+                    ("variant", k, "name"), f"variant names must be unique (repeated: {name!r})"
+                )
+        for k, v in enumerate(self.validation):
             if v.variant not in names:
-                raise ValueError(f"validation names variant {v.variant!r}; variants: {names}")
+                raise FieldError(
+                    ("validation", k, "variant"),
+                    f"validation names variant {v.variant!r}; variants: {names}",
+                )
         if self.sweep is not None and self.sweep.base not in names:
-            raise ValueError(f"sweep base {self.sweep.base!r} is not a variant; variants: {names}")
+            raise FieldError(
+                ("sweep", "base"),
+                f"sweep base {self.sweep.base!r} is not a variant; variants: {names}",
+            )
         if not self.operating_points:
-            raise ValueError("the operating grid is empty: give at least one operating point")
+            raise FieldError(
+                "operating_points", "the operating grid is empty: give at least one operating point"
+            )
         return self
 
     def variant_named(self, name: str) -> Variant:
@@ -370,14 +462,48 @@ def read_study(path: str | Path) -> tuple[Study, Path]:
 
 def _problems(exc: ValidationError) -> list[Problem]:
     out = []
-    for err in exc.errors():
-        loc = " > ".join(str(x) for x in err["loc"]) or "study"
+    errors = exc.errors()
+    for err in errors:
+        loc = tuple(err["loc"])
+        if err["type"] == "too_short" and any(
+            len(e["loc"]) > len(loc) and tuple(e["loc"][: len(loc)]) == loc for e in errors
+        ):
+            continue  # a list whose items failed is not also too short
+        value = err.get("input") if err["type"] != "missing" else None
+        cause = (err.get("ctx") or {}).get("error")
+        if isinstance(cause, FieldError):  # a check across fields that names its field
+            loc = (*loc, *cause.field)
+            value = _dig(value, cause.field)
         message = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             message = "unknown field"
-        value = err.get("input") if err["type"] != "missing" else None
-        out.append(Problem(loc, message, value if not isinstance(value, dict) else None))
+        if isinstance(value, dict | list | tuple):
+            value = None
+        out.append(Problem(_path(loc), message, shorten(value)))
     return out
+
+
+def _path(loc: tuple) -> str:
+    """Return a field path as the study's messages write it: ``variant[0] > name``."""
+    parts: list[str] = []
+    for part in loc:
+        if isinstance(part, int) and parts:
+            parts[-1] = f"{parts[-1]}[{part}]"
+        else:
+            parts.append(str(part))
+    return " > ".join(parts) or "study"
+
+
+def _dig(value, path: tuple):
+    """Return the raw value at ``path`` (keys and list indices) inside ``value``, or None."""
+    for part in path:
+        if isinstance(part, int) and isinstance(value, list | tuple) and 0 <= part < len(value):
+            value = value[part]
+        elif isinstance(part, str) and isinstance(value, dict):
+            value = value.get(part)
+        else:
+            return None
+    return value
 
 
 def resolve(reference: str, folder: Path) -> str:
@@ -419,6 +545,8 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
 
             if key not in Tolerances.__dataclass_fields__:
                 problems.append(Problem(f"validation[{k}] > tolerances", "unknown tolerance", key))
+    for name, model in models.items():
+        problems += _gear_problems(study, folder, name, model)
     if study.sweep is not None:
         problems += _check_sweep(study, folder)
     for k, t in enumerate(study.target):
@@ -468,6 +596,59 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
                         Problem(f"target[{k}] > element", f"variant {name!r}: {exc}", t.element)
                     )
     return problems
+
+
+def _gear_problems(study: Study, folder: Path, variant: str, model) -> list[Problem]:
+    """Check the gears the study selects (Campbell gears, operating points, maneuvers)."""
+    box = model.gearbox
+    numbers = [g.number for g in box.gears] if box is not None else []
+    known = ", ".join(str(n) for n in numbers)
+    where = f"gears of {box.name!r}: {known} or 'neutral'" if box else "the model has no gearbox"
+
+    def lacks(gear) -> bool:
+        return _gear_number(gear) not in (None, "neutral", *numbers)
+
+    def problem(field: str, gear) -> Problem:
+        gear = _gear_number(gear)
+        return Problem(
+            field, f"variant {variant!r}: gear {gear!r} does not exist ({where})", shorten(gear)
+        )
+
+    problems = [
+        problem(f"campbell_gears[{k}]", g) for k, g in enumerate(study.campbell_gears) if lacks(g)
+    ]
+    points = [(f"operating_points[{k}]", n) for k, n in enumerate(study.operating_points)]
+    points += [(f"harmonic_balance[{k}] > op", h.op) for k, h in enumerate(study.harmonic_balance)]
+    points += [(f"target[{k}] > op", t.op) for k, t in enumerate(study.target) if t.op]
+    if study.sweep is not None:
+        points += [(f"sweep > point[{k}] > op", p.op) for k, p in enumerate(study.sweep.point)]
+    for field, name in points:
+        try:
+            gear = operating_point(name).gear
+        except Exception:  # an unknown operating point is reported on its own
+            continue
+        if lacks(gear):
+            problems.append(problem(f"{field} ({name})", gear))
+    maneuvers = [(f"maneuver[{k}] > name", m.name) for k, m in enumerate(study.maneuver)]
+    maneuvers += [(f"target[{k}] > maneuver", t.maneuver) for k, t in enumerate(study.target)]
+    for field, name in maneuvers:
+        if name is None:
+            continue
+        try:
+            man = get_maneuver(resolve(name, folder))
+        except Exception:  # an unreadable maneuver is reported on its own
+            continue
+        for p in gear_problems(man, model):
+            shown = f"{man.source}: {p.field}" if man.source else p.field
+            problems.append(
+                Problem(f"{field} ({shown})", f"variant {variant!r}: {p.message}", p.value)
+            )
+    return problems
+
+
+def _gear_number(gear):
+    """Return a gear of an operating point as a number where it is one (``"7"`` → 7)."""
+    return int(gear) if isinstance(gear, str) and gear.strip().isdigit() else gear
 
 
 def number_unit(value) -> tuple[float, str]:
@@ -524,7 +705,10 @@ def _check_sweep(study: Study, folder: Path) -> list[Problem]:
         except Exception as exc:
             problems.append(Problem(f"sweep > point[{k}] > op", str(exc), pt.op))
             continue
-        dt = assemble(model, point.gear, study.mounts)
+        try:
+            dt = assemble(model, point.gear, study.mounts)
+        except ConfigurationError:  # a gear the model lacks: reported by _gear_problems
+            continue
         if pt.output not in dt.dof_names:
             problems.append(
                 Problem(

@@ -2,10 +2,15 @@
 
 :func:`check_model` returns every problem found; it assembles the model in every gear (and
 neutral) with fixed and flexible mounts, so a fault that shows in one configuration only is found.
+A model beyond :data:`~torsionkit.toolkit.plausibility.MAX_DOFS` is refused before any assembly.
+:func:`check` returns these errors alongside the warnings of values outside their plausible
+ranges (:mod:`torsionkit.toolkit.plausibility`).
 """
 
 from __future__ import annotations
 
+import itertools
+from dataclasses import dataclass
 from pathlib import Path
 
 from torsionkit.errors import ConfigurationError, ModelError, Problem
@@ -26,8 +31,55 @@ from torsionkit.toolkit.components import (
 )
 from torsionkit.toolkit.engine_spec import Engine
 from torsionkit.toolkit.model import VehicleModel
+from torsionkit.toolkit.plausibility import MAX_DOFS, plausibility_problems
 
 _SINGLETONS = (Engine, Gearbox, Vehicle, Housing)
+
+
+@dataclass(frozen=True)
+class Checked:
+    """What :func:`check` found.
+
+    Parameters
+    ----------
+    errors : list of Problem
+        Problems that make the model invalid.
+    warnings : list of Problem
+        Values outside their plausible range (:data:`~torsionkit.toolkit.plausibility.RANGES`).
+    """
+
+    errors: list[Problem]
+    warnings: list[Problem]
+
+
+def check(model: VehicleModel, base_dir: Path | None = None) -> Checked:
+    """Return the errors (:func:`check_model`) and the plausibility warnings of a model."""
+    return Checked(check_model(model, base_dir), plausibility_problems(model))
+
+
+def count_dofs(components: list) -> int:
+    """DOFs that the raw component tables of a model file create (before validation)."""
+    dofs = 0
+    for item in components:
+        if not isinstance(item, dict):
+            continue
+        kind = item.get("type")
+        rigid_engine = kind == "engine" and item.get("cylinder_nodes") is None
+        if kind in ("inertia", "vehicle", "housing") or rigid_engine:
+            dofs += 1
+        elif kind == "gearbox":
+            gears = item.get("gears", item.get("gear"))
+            dofs += len(gears) if isinstance(gears, list) else 0
+    return dofs
+
+
+def dof_limit_problem(dofs: int) -> Problem:
+    """Return the problem of a model with more than :data:`~.plausibility.MAX_DOFS` DOFs."""
+    return Problem(
+        "component",
+        f"the model has {dofs} degrees of freedom: at most {MAX_DOFS} are supported, as the "
+        "analyses' matrices grow with their square (docs/model-format.md, limits)",
+    )
 
 
 def dof_names(model: VehicleModel) -> list[str]:
@@ -78,10 +130,14 @@ def _references(c) -> list[tuple[str, str]]:
 
 def check_model(model: VehicleModel, base_dir: Path | None = None) -> list[Problem]:
     """Return every problem of a field-validated model (empty list: the model is sound)."""
+    dofs = len(dof_names(model))
+    if dofs > MAX_DOFS:
+        return [dof_limit_problem(dofs)]
     problems: list[Problem] = []
     problems += _name_problems(model)
     problems += _singleton_problems(model)
     problems += _reference_problems(model)
+    problems += _self_connections(model)
     problems += _file_problems(model, base_dir)
     if problems:
         return problems
@@ -160,6 +216,37 @@ def _reference_problems(model: VehicleModel) -> list[Problem]:
             problems.append(
                 Problem(f"component '{c.name}'", "this inertia is not connected to anything")
             )
+    return problems
+
+
+def _self_connections(model: VehicleModel) -> list[Problem]:
+    """Elements whose two ends are one node, and lists naming one node twice."""
+    problems = []
+    for c in model.components:
+        refs = _references(c)
+        if isinstance(c, Engine | Vehicle):
+            seen: dict[str, str] = {}
+            for field, target in refs:
+                if isinstance(c, Vehicle) and target in seen:
+                    problems.append(
+                        Problem(
+                            f"component '{c.name}' > {field}",
+                            f"the wheel {target!r} is listed twice (also {seen[target]})",
+                            target,
+                        )
+                    )
+                seen.setdefault(target, field)
+            continue
+        for (field_a, a), (field_b, b) in itertools.combinations(refs, 2):
+            if a == b:
+                problems.append(
+                    Problem(
+                        f"component '{c.name}' > {field_b}",
+                        f"{field_a} and {field_b} are both {a!r}: a {c.type} cannot connect a "
+                        "node to itself",
+                        b,
+                    )
+                )
     return problems
 
 

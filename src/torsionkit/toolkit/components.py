@@ -22,6 +22,7 @@ from torsionkit.toolkit.fields import (
     Area,
     Damping,
     Density,
+    FieldError,
     Length,
     LinearStiffness,
     NonNegativeTorque,
@@ -35,6 +36,7 @@ from torsionkit.toolkit.fields import (
     quantity,
 )
 from torsionkit.toolkit.fields import Inertia as InertiaValue
+from torsionkit.toolkit.plausibility import MAX_GEAR_NUMBER, MAX_TEETH, SMALLEST
 
 GROUND = "ground"
 """Name of the fixed reference (chassis and road frame); not a DOF."""
@@ -116,11 +118,18 @@ class IsolatorStage:
     @model_validator(mode="after")
     def _sides(self):
         if self.engage_drive is None and self.engage_coast is None:
-            raise ValueError("a stage must engage on at least one side (engage_drive/engage_coast)")
+            raise FieldError(
+                "engage_drive",
+                "a stage must engage on at least one side (engage_drive/engage_coast)",
+            )
         if self.engage_drive is not None and self.engage_drive < 0.0:
-            raise ValueError(f"engage_drive must be ≥ 0 rad (got {self.engage_drive!r})")
+            raise FieldError(
+                "engage_drive", f"engage_drive must be ≥ 0 rad (got {self.engage_drive!r})"
+            )
         if self.engage_coast is not None and self.engage_coast > 0.0:
-            raise ValueError(f"engage_coast must be ≤ 0 rad (got {self.engage_coast!r})")
+            raise FieldError(
+                "engage_coast", f"engage_coast must be ≤ 0 rad (got {self.engage_coast!r})"
+            )
         return self
 
 
@@ -159,9 +168,9 @@ class Isolator:
     @model_validator(mode="after")
     def _order(self):
         if not self.stop_drive > 0.0:
-            raise ValueError(f"stop_drive must be > 0 rad (got {self.stop_drive!r})")
+            raise FieldError("stop_drive", f"stop_drive must be > 0 rad (got {self.stop_drive!r})")
         if not self.stop_coast < 0.0:
-            raise ValueError(f"stop_coast must be < 0 rad (got {self.stop_coast!r})")
+            raise FieldError("stop_coast", f"stop_coast must be < 0 rad (got {self.stop_coast!r})")
         _check_engagement_order(self.stages, "engage_drive", self.stop_drive, +1)
         _check_engagement_order(self.stages, "engage_coast", self.stop_coast, -1)
         return self
@@ -174,15 +183,17 @@ def _check_engagement_order(stages, side: str, stop: float, sign: int) -> None:
         if angle is None:
             continue
         if previous is not None and sign * angle < sign * previous:
-            raise ValueError(
+            raise FieldError(
+                ("stages", index - 1, side),
                 f"stage {index} {side} = {math.degrees(angle):.4g} deg engages before stage "
                 f"{previous_index} ({math.degrees(previous):.4g} deg): stages must be listed in "
-                "order of engagement"
+                "order of engagement",
             )
         if sign * angle >= sign * stop:
-            raise ValueError(
+            raise FieldError(
+                ("stages", index - 1, side),
                 f"stage {index} {side} = {math.degrees(angle):.4g} deg lies beyond the stop "
-                f"({math.degrees(stop):.4g} deg)"
+                f"({math.degrees(stop):.4g} deg)",
             )
         previous, previous_index = angle, index
 
@@ -249,8 +260,8 @@ class GearPair:
     name: Name
     drive: Name
     driven: Name
-    teeth_drive: int | None = Field(default=None, gt=0)
-    teeth_driven: int | None = Field(default=None, gt=0)
+    teeth_drive: int | None = Field(default=None, gt=0, le=MAX_TEETH)
+    teeth_driven: int | None = Field(default=None, gt=0, le=MAX_TEETH)
     ratio: PositiveRatio | None = None
     pitch_radius_drive: PositiveLength | None = None
     pitch_radius_driven: PositiveLength | None = None
@@ -264,18 +275,22 @@ class GearPair:
     def _consistent(self):
         teeth = (self.teeth_drive, self.teeth_driven)
         if self.ratio is None and None in teeth:
-            raise ValueError("give teeth_drive and teeth_driven, or ratio")
+            missing = "teeth_drive" if self.teeth_drive is None else "teeth_driven"
+            raise FieldError(missing, "give teeth_drive and teeth_driven, or ratio")
         if self.ratio is not None and None not in teeth:
             from_teeth = self.teeth_driven / self.teeth_drive
             if abs(from_teeth - self.ratio) > 1e-9 * from_teeth:
-                raise ValueError(
-                    f"ratio {self.ratio!r} contradicts the tooth counts ({from_teeth:.6g})"
+                raise FieldError(
+                    "ratio", f"ratio {self.ratio!r} contradicts the tooth counts ({from_teeth:.6g})"
                 )
         if self.mesh == "compliant":
             if self.mesh_stiffness is None:
-                raise ValueError("a compliant mesh needs mesh_stiffness [N/m]")
+                raise FieldError("mesh_stiffness", "a compliant mesh needs mesh_stiffness [N/m]")
             if self.pitch_radius_drive is None and self.pitch_radius_driven is None:
-                raise ValueError("a compliant mesh needs pitch_radius_drive or pitch_radius_driven")
+                raise FieldError(
+                    "pitch_radius_drive",
+                    "a compliant mesh needs pitch_radius_drive or pitch_radius_driven",
+                )
         return self
 
     @property
@@ -314,9 +329,9 @@ class GearboxGear:
         Overrides of the gearbox's mesh values. [N/m], [m], [-]
     """
 
-    number: int = Field(gt=0)
-    teeth_drive: int = Field(gt=0)
-    teeth_driven: int = Field(gt=0)
+    number: int = Field(gt=0, le=MAX_GEAR_NUMBER)
+    teeth_drive: int = Field(gt=0, le=MAX_TEETH)
+    teeth_driven: int = Field(gt=0, le=MAX_TEETH)
     free: Literal["drive", "driven"]
     free_inertia: quantity("inertia", gt=0.0)
     mesh_stiffness: LinearStiffness | None = None
@@ -382,11 +397,24 @@ class Gearbox:
         numbers = [g.number for g in self.gears]
         duplicates = sorted({n for n in numbers if numbers.count(n) > 1})
         if duplicates:
-            raise ValueError(f"gear numbers must be unique, repeated: {duplicates}")
+            second = [k for k, n in enumerate(numbers) if n == duplicates[0]][1]
+            raise FieldError(
+                ("gears", second, "number"), f"gear numbers must be unique, repeated: {duplicates}"
+            )
+        for k, g in enumerate(self.gears):
+            radius = self.center_distance * min(1.0, g.ratio) / (1.0 + g.ratio)
+            if not radius >= SMALLEST:
+                raise FieldError(
+                    ("gears", k, "teeth_driven"),
+                    f"gear {g.number}: a pitch radius of {radius:.3g} m (from center_distance and "
+                    f"the ratio {g.ratio:.3g}) is no machine's",
+                )
         if self.mesh == "compliant" and self.mesh_stiffness is None:
             missing = [g.number for g in self.gears if g.mesh_stiffness is None]
             if missing:
-                raise ValueError(f"compliant meshes need mesh_stiffness (gears {missing})")
+                raise FieldError(
+                    "mesh_stiffness", f"compliant meshes need mesh_stiffness (gears {missing})"
+                )
         return self
 
     def gear(self, number: int) -> GearboxGear:
@@ -460,12 +488,14 @@ class Clutch:
 
 def _check_table(x, y, x_name: str, y_name: str) -> None:
     if len(x) != len(y):
-        raise ValueError(f"{x_name} and {y_name} must have the same length ({len(x)} ≠ {len(y)})")
+        raise FieldError(
+            y_name, f"{x_name} and {y_name} must have the same length ({len(x)} ≠ {len(y)})"
+        )
     if len(x) == 0:
-        raise ValueError(f"{x_name} must not be empty")
-    for a, b in itertools.pairwise(x):
+        raise FieldError(x_name, f"{x_name} must not be empty")
+    for k, (a, b) in enumerate(itertools.pairwise(x), start=1):
         if not b > a:
-            raise ValueError(f"{x_name} must increase strictly ({a!r} then {b!r})")
+            raise FieldError((x_name, k), f"{x_name} must increase strictly ({a!r} then {b!r})")
 
 
 @component
@@ -541,7 +571,7 @@ class Vehicle:
     @model_validator(mode="after")
     def _tyre(self):
         if self.tyre == "compliant" and not self.tyre_stiffness:
-            raise ValueError("compliant tyres need tyre_stiffness > 0 [N·m/rad]")
+            raise FieldError("tyre_stiffness", "compliant tyres need tyre_stiffness > 0 [N·m/rad]")
         return self
 
     @property

@@ -23,6 +23,7 @@ from torsionkit.toolkit.components import _check_table
 from torsionkit.toolkit.fields import (
     Angle,
     Damping,
+    FieldError,
     Fraction,
     Inertia,
     NonNegativeTorque,
@@ -31,6 +32,7 @@ from torsionkit.toolkit.fields import (
     Temperature,
     quantity,
 )
+from torsionkit.toolkit.plausibility import MAX_VALVES
 
 _Length = quantity("length", gt=0.0)
 _Mass = quantity("mass", ge=0.0)
@@ -60,12 +62,12 @@ class ValveTrain:
         Discharge coefficient referred to the curtain area π·d·lift, capped at the port area. [-]
     """
 
-    intake_count: int = Field(default=2, gt=0)
+    intake_count: int = Field(default=2, gt=0, le=MAX_VALVES)
     intake_diameter: _Length
     intake_max_lift: _Length
     intake_opens_btdc: Angle
     intake_closes_abdc: Angle
-    exhaust_count: int = Field(default=2, gt=0)
+    exhaust_count: int = Field(default=2, gt=0, le=MAX_VALVES)
     exhaust_diameter: _Length
     exhaust_max_lift: _Length
     exhaust_opens_bbdc: Angle
@@ -79,9 +81,11 @@ class ValveTrain:
             ("exhaust", self.exhaust_duration),
         ):
             if not 0.0 < duration < 2.0 * math.pi:
-                raise ValueError(
+                closes = "intake_closes_abdc" if valve == "intake" else "exhaust_closes_atdc"
+                raise FieldError(
+                    closes,
                     f"the {valve} valve closes before it opens or stays open a whole revolution: "
-                    f"open duration {math.degrees(duration):.4g} deg (must lie in 0-360 deg)"
+                    f"open duration {math.degrees(duration):.4g} deg (must lie in 0-360 deg)",
                 )
         return self
 
@@ -133,7 +137,9 @@ class Manifolds:
     @model_validator(mode="after")
     def _range(self):
         if not self.intake_pressure_min < self.intake_pressure_max:
-            raise ValueError("intake_pressure_min must be below intake_pressure_max")
+            raise FieldError(
+                "intake_pressure_min", "intake_pressure_min must be below intake_pressure_max"
+            )
         return self
 
 
@@ -279,9 +285,11 @@ class EngineControl:
     @model_validator(mode="after")
     def _speeds(self):
         if self.fuel_resume_below > self.fuel_cut_above:
-            raise ValueError("fuel_resume_below must not exceed fuel_cut_above")
+            raise FieldError(
+                "fuel_resume_below", "fuel_resume_below must not exceed fuel_cut_above"
+            )
         if self.idle_speed >= self.fuel_resume_below:
-            raise ValueError("idle_speed must lie below fuel_resume_below")
+            raise FieldError("idle_speed", "idle_speed must lie below fuel_resume_below")
         return self
 
 
@@ -405,26 +413,46 @@ class Engine:
     def _consistent(self):
         n = self.cylinders
         if sorted(self.firing_order) != list(range(1, n + 1)):
-            raise ValueError(
+            raise FieldError(
+                "firing_order",
                 f"firing_order must list each of the cylinders 1-{n} once "
-                f"(got {list(self.firing_order)})"
+                f"(got {list(self.firing_order)})",
             )
         if self.firing_angles is not None and len(self.firing_angles) != n:
-            raise ValueError(f"firing_angles must have {n} entries, one per cylinder")
+            raise FieldError(
+                "firing_angles", f"firing_angles must have {n} entries, one per cylinder"
+            )
         if self.cylinder_nodes is not None and len(self.cylinder_nodes) != n:
-            raise ValueError(f"cylinder_nodes must have {n} entries, one per cylinder")
+            raise FieldError(
+                "cylinder_nodes", f"cylinder_nodes must have {n} entries, one per cylinder"
+            )
         if self.crank_radius >= self.conrod:
-            raise ValueError("the con-rod must be longer than the crank radius (stroke/2)")
+            raise FieldError(
+                "conrod",
+                "the con-rod must be longer than the crank radius "
+                f"(stroke/2 = {self.crank_radius * 1e3:.4g} mm)",
+            )
         if self.cylinder_nodes is None and self.rotating_inertia + self.flywheel_inertia <= 0.0:
-            raise ValueError("a rigid crankshaft needs rotating_inertia + flywheel_inertia > 0")
+            raise FieldError(
+                "rotating_inertia",
+                "a rigid crankshaft needs rotating_inertia + flywheel_inertia > 0",
+            )
         thermo = (self.valves, self.manifolds, self.combustion, self.fuel)
         if self.excitation is None and any(part is None for part in thermo):
-            raise ValueError(
+            missing = next(
+                name
+                for name, part in zip(
+                    ("valves", "manifolds", "combustion", "fuel"), thermo, strict=True
+                )
+                if part is None
+            )
+            raise FieldError(
+                missing,
                 "an engine needs an excitation: either valves, manifolds, combustion and fuel "
-                "(the thermodynamic model), or a measured excitation"
+                "(the thermodynamic model), or a measured excitation",
             )
         if self.valves is not None and self.compression_ratio is None:
-            raise ValueError("the thermodynamic model needs compression_ratio")
+            raise FieldError("compression_ratio", "the thermodynamic model needs compression_ratio")
         return self
 
     @property

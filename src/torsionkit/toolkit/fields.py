@@ -2,7 +2,15 @@
 
 Each factory returns an ``Annotated[float, ...]`` type for pydantic dataclasses. The validators
 raise pydantic custom errors whose messages name the unit, so a loader can report
-``component 'hub' > inertia: must be > 0 kg·m² (got -0.1)``.
+``component 'hub' > inertia: must be > 0 kg·m² (got -0.1)``. Every quantity field also refuses
+magnitudes beyond :data:`~torsionkit.toolkit.plausibility.LIMIT` and nonzero ones below
+:data:`~torsionkit.toolkit.plausibility.SMALLEST` (no machine's values; they overflow the analyses).
+
+Kinds name what a number counts: an ``"angular speed"`` is radians per second [rad/s] (from
+``rpm``, ``rad/s``, ``deg/s``), a ``"frequency"`` cycles per second [Hz]; the converter refuses the
+one for the other (see :mod:`torsionkit.toolkit.units`).
+
+A check across fields (a model validator) raises :class:`FieldError` to name the field at fault.
 """
 
 from __future__ import annotations
@@ -15,7 +23,25 @@ from pydantic import AfterValidator, BeforeValidator
 from pydantic_core import PydanticCustomError
 
 from torsionkit.errors import UnitError
+from torsionkit.toolkit.plausibility import LIMIT, SMALLEST
 from torsionkit.toolkit.units import kind, to_si
+
+
+class FieldError(ValueError):
+    """A problem found by a check across fields, naming the field at fault.
+
+    Parameters
+    ----------
+    field : str or tuple
+        The field, or its path inside the component (``("stages", 2, "engage_drive")``, list
+        indices counted from 0).
+    message : str
+        What is wrong.
+    """
+
+    def __init__(self, field: str | tuple, message: str):
+        super().__init__(message)
+        self.field = (field,) if isinstance(field, str) else tuple(field)
 
 
 def _before(kind_name: str):
@@ -39,6 +65,18 @@ def _after(kind_name: str, ge: float | None, gt: float | None, le: float | None)
             raise PydanticCustomError("bound", f"must be ≥ {ge:g}{unit}")
         if le is not None and not value <= le:
             raise PydanticCustomError("bound", f"must be ≤ {le:g}{unit}")
+        if abs(value) > LIMIT:
+            raise PydanticCustomError(
+                "bound",
+                f"must lie within ±{LIMIT:g}{unit}: no machine has such a value, and it would "
+                "overflow the analyses",
+            )
+        if value != 0.0 and abs(value) < SMALLEST:
+            raise PydanticCustomError(
+                "bound",
+                f"must be 0 or at least {SMALLEST:g}{unit} in magnitude: no machine has such a "
+                "value, and its inverse would overflow the analyses",
+            )
         return value
 
     return check

@@ -2,17 +2,21 @@
 
 Reading goes TOML → pydantic validation (units, bounds, fields) → topology checks of every gear.
 Every problem is collected into one :class:`~torsionkit.errors.ModelError` that names the file,
-the field path and the value. Writing gives plain SI numbers; reading what was written gives an
-equal model.
+the field path and the value. Values outside their plausible range
+(:mod:`~torsionkit.toolkit.plausibility`) give a
+:class:`~torsionkit.toolkit.plausibility.PlausibilityWarning` each, or errors with ``strict``.
+Files beyond the limits of :mod:`~torsionkit.toolkit.plausibility` (size, nesting, components,
+DOFs) are refused before any validation. Writing gives plain SI numbers; reading what was written
+gives an equal model.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
-import math
 import os
 import tomllib
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -20,16 +24,24 @@ import tomli_w
 from pydantic import TypeAdapter, ValidationError
 
 from torsionkit.errors import ModelError, Problem
-from torsionkit.toolkit.checks import check_model
+from torsionkit.toolkit.checks import check, count_dofs, dof_limit_problem
+from torsionkit.toolkit.fields import FieldError
 from torsionkit.toolkit.model import COMPONENT_TYPES, VehicleModel
 from torsionkit.toolkit.outputs import write_text_atomic
+from torsionkit.toolkit.plausibility import (
+    MAX_COMPONENTS,
+    MAX_DOFS,
+    MAX_FILE_BYTES,
+    MAX_NESTING,
+    PlausibilityWarning,
+)
 from torsionkit.toolkit.registry import registered_model_path
 
 _ADAPTER = TypeAdapter(VehicleModel)
 
 
 def model_from_dict(
-    data: dict, source: str = "<dict>", base_dir: Path | None = None
+    data: dict, source: str = "<dict>", base_dir: Path | None = None, strict: bool = False
 ) -> VehicleModel:
     """Validate a model given as a dictionary (the parsed TOML) and check its topology.
 
@@ -41,20 +53,36 @@ def model_from_dict(
         Name used in error messages (a file path or bundled name).
     base_dir : pathlib.Path, optional
         Directory that relative data-file paths are resolved against.
+    strict : bool
+        Refuse values outside their plausible range (errors instead of warnings).
 
     Raises
     ------
     ModelError
         With every problem found.
+
+    Warns
+    -----
+    PlausibilityWarning
+        One per value outside its plausible range (unless ``strict``).
     """
     data = _rename_component_list(data)
+    size = _size_problems(data)
+    if size:
+        raise ModelError(source, size)
     try:
         model = _ADAPTER.validate_python(data)
     except ValidationError as exc:
         raise ModelError(source, _problems_from_validation(exc, data)) from None
-    problems = check_model(model, base_dir=base_dir)
-    if problems:
-        raise ModelError(source, problems)
+    found = check(model, base_dir=base_dir)
+    if found.errors:
+        raise ModelError(source, found.errors)
+    if strict and found.warnings:
+        raise ModelError(source, found.warnings)
+    for problem in found.warnings:
+        warnings.warn_explicit(
+            PlausibilityWarning(source, problem), PlausibilityWarning, source, 0, "torsionkit"
+        )
     return model
 
 
@@ -66,40 +94,120 @@ def resolve_model_path(path: str | os.PathLike) -> Path:
     return file
 
 
-def read_model(path: str | os.PathLike) -> VehicleModel:
+def read_model(path: str | os.PathLike, strict: bool = False) -> VehicleModel:
     """Read a model file, or a bundled model by name (see ``torsionkit examples``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The model file or a bundled name.
+    strict : bool
+        Refuse values outside their plausible range (errors instead of warnings).
 
     Raises
     ------
     ModelError
-        The file is missing, is not valid TOML, or its content is invalid (all problems listed).
+        The file is missing, is not valid TOML, is beyond the limits, or its content is invalid
+        (all problems listed).
+
+    Warns
+    -----
+    PlausibilityWarning
+        One per value outside its plausible range (unless ``strict``).
     """
     file = resolve_model_path(path)
     data = read_toml(file, shown=str(path))
-    return model_from_dict(data, source=str(file), base_dir=file.parent)
+    return model_from_dict(data, source=str(file), base_dir=file.parent, strict=strict)
 
 
 def read_toml(file: Path, shown: str | None = None) -> dict:
-    """Read a TOML file; a missing, unreadable or malformed file is a ModelError naming it.
+    """Read a TOML file; a missing, unreadable, malformed or oversized file is a ModelError.
 
-    ``shown`` is the path as the user gave it (for a missing file).
+    ``shown`` is the path as the user gave it (for a missing file). Files larger than
+    :data:`~torsionkit.toolkit.plausibility.MAX_FILE_BYTES` or nested deeper than
+    :data:`~torsionkit.toolkit.plausibility.MAX_NESTING` are refused.
     """
     try:
-        raw = file.read_bytes()
+        with file.open("rb") as stream:
+            raw = stream.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ModelError(shown or str(file), [Problem("", "no such file")]) from None
     except OSError as exc:
         raise ModelError(
             shown or str(file), [Problem("", f"cannot read the file: {exc.strerror}")]
         ) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ModelError(
+            str(file),
+            [
+                Problem(
+                    "",
+                    f"the file is larger than {MAX_FILE_BYTES // 2**20} MiB, the most torsionkit "
+                    "reads (docs/model-format.md, limits)",
+                )
+            ],
+        )
     try:
-        return tomllib.loads(raw.decode("utf-8"))
+        data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise ModelError(
             str(file), [Problem("", f"not a UTF-8 text file (byte {exc.start})")]
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(str(file), [Problem("", f"TOML syntax error: {exc}")]) from None
+    except RecursionError:
+        raise ModelError(str(file), [_nesting_problem()]) from None
+    except ValueError as exc:  # integers of more digits than Python converts
+        raise ModelError(str(file), [Problem("", f"TOML value error: {exc}")]) from None
+    if _depth(data) > MAX_NESTING:
+        raise ModelError(str(file), [_nesting_problem()])
+    return data
+
+
+def _nesting_problem() -> Problem:
+    return Problem(
+        "",
+        f"tables and arrays are nested deeper than {MAX_NESTING} levels, the most torsionkit "
+        "reads (a model needs 5; docs/model-format.md, limits)",
+    )
+
+
+def _depth(value: Any) -> int:
+    """Nesting depth of tables and arrays (a flat table: 1), without recursion."""
+    deepest = 0
+    stack = [(value, 1)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, dict):
+            children = item.values()
+        elif isinstance(item, list):
+            children = item
+        else:
+            continue
+        deepest = max(deepest, level)
+        if deepest > MAX_NESTING:
+            return deepest
+        stack.extend((child, level + 1) for child in children)
+    return deepest
+
+
+def _size_problems(data: Any) -> list[Problem]:
+    """Check the limits on components and DOFs on the raw data, before any validation."""
+    if not isinstance(data, dict) or not isinstance(data.get("components"), list):
+        return []
+    components = data["components"]
+    if len(components) > MAX_COMPONENTS:
+        return [
+            Problem(
+                "component",
+                f"{len(components)} components: at most {MAX_COMPONENTS} are read "
+                "(docs/model-format.md, limits)",
+            )
+        ]
+    dofs = count_dofs(components)
+    if dofs > MAX_DOFS:
+        return [dof_limit_problem(dofs)]
+    return []
 
 
 def model_to_dict(model: VehicleModel) -> dict:
@@ -154,6 +262,10 @@ def _problems_from_validation(exc: ValidationError, data: dict) -> list[Problem]
     errors = []
     for error in exc.errors(include_url=False):
         loc = _strip_union_tags(tuple(error.get("loc", ())))
+        cause = (error.get("ctx") or {}).get("error")
+        if isinstance(cause, FieldError):  # a check across fields that names its field
+            error = {**error, "input": _dig(error.get("input"), cause.field)}
+            loc = (*loc, *cause.field)
         errors.append((loc, error))
     # A misspelled field shows as an unknown field plus a missing one: report it once, with a hint.
     unknown = {loc[:-1]: loc[-1] for loc, e in errors if e.get("type") in _UNKNOWN and loc}
@@ -176,6 +288,21 @@ def _problems_from_validation(exc: ValidationError, data: dict) -> list[Problem]
             message = f"unknown field; did you mean '{missing[loc[:-1]]}'?"
         problems.append(Problem(_field_path(loc, data), message, _value(error)))
     return problems
+
+
+def _dig(value: Any, path: tuple) -> Any:
+    """Return the raw value at ``path`` (keys and list indices) inside ``value``, or None."""
+    for part in path:
+        if isinstance(part, int) and isinstance(value, list) and 0 <= part < len(value):
+            value = value[part]
+        elif isinstance(part, str) and isinstance(value, dict):
+            value = value.get(part, value.get(_SINGULAR.get(part, part)))
+        else:
+            return None
+    return value
+
+
+_SINGULAR = {"stages": "stage", "gears": "gear"}
 
 
 def _similar(a: object, b: object) -> bool:
@@ -252,6 +379,15 @@ def _value(error: dict) -> object:
         if error.get("type") == "union_tag_invalid" and isinstance(value, dict):
             return value.get("type")
         return None
-    if isinstance(value, float) and not math.isfinite(value):
-        return value
+    return shorten(value)
+
+
+def shorten(value: object) -> object:
+    """Return a value as shown in a problem: huge integers and long strings abbreviated."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**15:
+        digits = str(abs(value))
+        sign = "-" if value < 0 else ""
+        return f"{sign}{digits[:6]}… (an integer of {len(digits)} digits)"
+    if isinstance(value, str) and len(value) > 80:
+        return f"{value[:60]}… ({len(value)} characters)"
     return value

@@ -32,16 +32,24 @@ e.g. "50 km/h"). Optional scalars: ``description``, ``air_conditioning_on_at``, 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import os
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    ValidationError,
+    model_validator,
+)
 
 from torsionkit.errors import ConfigurationError, ModelError, Problem
-from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
-from torsionkit.toolkit.fields import quantity
+from torsionkit.nonlinear.timedomain.maneuvers import Maneuver, gear_value
+from torsionkit.toolkit.fields import FieldError, quantity
 from torsionkit.toolkit.modelfile import _problems_from_validation, read_toml
 
 Time = quantity("time", ge=0.0)
@@ -50,8 +58,11 @@ Speed = quantity("angular speed", gt=0.0)
 VehicleSpeed = quantity("velocity", ge=0.0)
 
 
+Gear = Annotated[int | Literal["neutral"], PlainValidator(gear_value)]
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class _Table(_Strict):
@@ -61,12 +72,13 @@ class _Table(_Strict):
     def _shape(self):
         values = getattr(self, "value")  # noqa: B009 - every subclass defines it
         if len(values) != len(self.time):
-            raise ValueError(
-                f"time has {len(self.time)} entries and value {len(values)}; they must match"
+            raise FieldError(
+                "value",
+                f"time has {len(self.time)} entries and value {len(values)}; they must match",
             )
-        for a, b in itertools.pairwise(self.time):
+        for k, (a, b) in enumerate(itertools.pairwise(self.time), start=1):
             if b < a:
-                raise ValueError(f"time must not decrease: {b} s follows {a} s")
+                raise FieldError(("time", k), f"time must not decrease: {b} s follows {a} s")
         return self
 
 
@@ -75,14 +87,15 @@ class _Fractions(_Table):
 
     @model_validator(mode="after")
     def _range(self):
-        bad = [v for v in self.value if not 0.0 <= v <= 1.0]
+        bad = [k for k, v in enumerate(self.value) if not 0.0 <= v <= 1.0]
         if bad:
-            raise ValueError(f"values must lie in [0, 1]: {bad}")
+            values = [self.value[k] for k in bad]
+            raise FieldError(("value", bad[0]), f"values must lie in [0, 1]: {values}")
         return self
 
 
 class _Gears(_Table):
-    value: tuple[int | Literal["neutral"], ...] = Field(min_length=1)
+    value: tuple[Gear, ...] = Field(min_length=1)
 
 
 class _Speeds(_Table):
@@ -103,7 +116,7 @@ class ManeuverFile(_Strict):
 
     name: str = Field(min_length=1)
     description: str = ""
-    gear: int | Literal["neutral"] | None = None
+    gear: Gear | None = None
     initial_speed: Speed
     duration: PositiveTime
     idle_target: Speed | None = None
@@ -120,7 +133,25 @@ class ManeuverFile(_Strict):
     @model_validator(mode="after")
     def _gear(self):
         if self.gear is None and self.gear_schedule is None:
-            raise ValueError("give the gear, or a [gear_schedule] table")
+            raise FieldError("gear", "give the gear, or a [gear_schedule] table")
+        schedule = self.gear_schedule
+        if self.gear is not None and schedule is not None:
+            first = [k for k, t in enumerate(schedule.time) if t <= 0.0]
+            if first and schedule.value[first[-1]] != self.gear:
+                raise FieldError(
+                    ("gear_schedule", "value", first[-1]),
+                    f"the gear schedule starts in {schedule.value[first[-1]]!r}, the maneuver's "
+                    f"gear is {self.gear!r}",
+                )
+        clutch = self.clutch
+        if clutch is not None:
+            at_start = max((k for k, t in enumerate(clutch.time) if t <= 0.0), default=0)
+            if clutch.value[at_start] != 1.0:
+                raise FieldError(
+                    ("clutch", "value", at_start),
+                    "the clutch must be clamped (1) at t = 0: the run starts from the static "
+                    "equilibrium of its first instant",
+                )
         return self
 
     def maneuver(self) -> Maneuver:
@@ -163,6 +194,9 @@ class ManeuverFile(_Strict):
 def maneuver_from_dict(data: dict, source: str = "<maneuver>") -> Maneuver:
     """Validate a maneuver description (a TOML table) and return the :class:`Maneuver`.
 
+    The maneuver's gears are checked against a model when a simulation starts
+    (:func:`~torsionkit.nonlinear.timedomain.maneuvers.check_gears`).
+
     Raises
     ------
     ModelError
@@ -173,7 +207,7 @@ def maneuver_from_dict(data: dict, source: str = "<maneuver>") -> Maneuver:
     except ValidationError as exc:
         raise ModelError(source, _problems_from_validation(exc, data)) from None
     try:
-        return spec.maneuver()
+        return dataclasses.replace(spec.maneuver(), source=source)
     except ConfigurationError as exc:
         raise ModelError(source, [Problem("", str(exc))]) from None
 

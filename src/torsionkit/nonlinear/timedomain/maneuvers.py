@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from torsionkit.errors import ConfigurationError
+from torsionkit.errors import ConfigurationError, ModelError, Problem
 
 RPM = math.pi / 30.0
 
@@ -60,6 +60,8 @@ class Maneuver:
         [m/s]
     description : str
         What the maneuver does.
+    source : str
+        The maneuver file it was read from (empty for a bundled maneuver).
     """
 
     name: str
@@ -82,6 +84,7 @@ class Maneuver:
     vehicle_target_times: tuple[float, ...] = ()
     vehicle_target_values: tuple[float, ...] = ()
     description: str = ""
+    source: str = ""
 
     def __post_init__(self):
         tables = {
@@ -242,6 +245,56 @@ BUNDLED_MANEUVERS: dict[str, Maneuver] = {
         ),
     )
 }
+
+
+def gear_value(value: object) -> int | str:
+    """Return a gear as given in a file: a gear number (1, 2, …; digits too) or ``"neutral"``.
+
+    Raises
+    ------
+    ValueError
+        Anything else.
+    """
+    if isinstance(value, str) and value.strip().isdigit():
+        value = int(value)
+    if value == "neutral" or (isinstance(value, int) and not isinstance(value, bool) and value > 0):
+        return value
+    raise ValueError("a gear is a gear number (1, 2, …) or 'neutral'")
+
+
+def gear_problems(man: Maneuver, model) -> list[Problem]:
+    """Return a problem for every gear of ``man`` that ``model``'s gearbox does not have.
+
+    The fields are named as in a maneuver file: ``gear`` and ``gear_schedule > value[k]``.
+    """
+    box = model.gearbox
+    numbers = [g.number for g in box.gears] if box is not None else []
+    known = ", ".join(str(n) for n in numbers)
+    where = f"gears of {box.name!r}: {known} or 'neutral'" if box else "the model has no gearbox"
+    fields = [("gear", man.gear)] + [
+        (f"gear_schedule > value[{k}]", g) for k, g in enumerate(man.gear_values, start=1)
+    ]
+    problems = []
+    for field, gear in fields:
+        if gear == "neutral" or gear in numbers:
+            continue
+        problems.append(
+            Problem(field, f"gear {gear!r} does not exist in model {model.name!r} ({where})", gear)
+        )
+    return problems
+
+
+def check_gears(man: Maneuver, model) -> None:
+    """Raise a ModelError naming the maneuver's file and field if ``model`` lacks one of its gears.
+
+    Raises
+    ------
+    ModelError
+        Every gear of the maneuver (``gear``, the gear schedule) the model's gearbox does not have.
+    """
+    problems = gear_problems(man, model)
+    if problems:
+        raise ModelError(man.source or f"maneuver {man.name!r}", problems)
 
 
 def maneuver(name: str | Maneuver) -> Maneuver:

@@ -26,6 +26,7 @@ from torsionkit.nonlinear.engine.model import EngineModel
 from torsionkit.nonlinear.signals.fourier import OrderTracker, TrackedOrder, angle_fourier
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.nonlinear.timedomain.lowering import LoweredDrivetrain, lower, static_coordinates
+from torsionkit.nonlinear.timedomain.maneuvers import check_gears
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.status import RunStatus
 from torsionkit.toolkit.assembly import assemble
@@ -649,6 +650,7 @@ def simulate(
         Orders to track (default: the firing order and its double).
     """
     man = get_maneuver(maneuver)
+    check_gears(man, model)
     engine = model.engine
     if engine is None or engine.valves is None:
         raise ConfigurationError("simulate needs a model whose engine has a thermodynamic model")
