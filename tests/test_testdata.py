@@ -1,8 +1,11 @@
 """Test data: readers and writers, bad files, pulse-channel speed and computed order tracking."""
 
+import gzip
 import math
 import subprocess
 import sys
+import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +15,7 @@ import pytest
 from torsionkit.datasets.csvfile import read_csv
 from torsionkit.datasets.readers import read_test_data, write_test_data
 from torsionkit.datasets.testdata import TestData
-from torsionkit.errors import DataError, NumericalError
+from torsionkit.errors import ConfigurationError, DataError, NumericalError
 from torsionkit.nonlinear.signals.encoder import (
     ToothedWheel,
     edge_times,
@@ -118,18 +121,31 @@ def test_frf_round_trip(tmp_path, suffix):
     assert (back.metadata["input"], back.metadata["output"]) == ("engine", "input_shaft.speed")
 
 
-def test_order_cut_and_torsion_curve_round_trip(tmp_path):
+@pytest.mark.parametrize("suffix", ["csv", "tdms"])
+def test_order_cut_and_torsion_curve_round_trip(tmp_path, suffix):
     from torsionkit.datasets.bundled_tests import BUNDLED_TESTS
 
     for name in ("mwm-fig31", "compact-fwd-torsion-curve"):
         data = read_test_data(BUNDLED_TESTS[name].file)
-        back = read_test_data(write_test_data(data, tmp_path / f"{name}.csv"))
+        back = read_test_data(write_test_data(data, tmp_path / f"{name}.{suffix}"))
         assert back.kind == data.kind
         for column in data.table.columns:
             if data.units[column] is None:
                 assert list(back[column]) == list(data[column])
-            else:
+            else:  # CSV: shortest round-trip repr, TDMS: float64; the sum order is NaN
                 np.testing.assert_allclose(back[column], data[column], rtol=1e-15, atol=0)
+
+
+def test_temperature_scales_convert_with_their_offset_and_trailing_blank_lines_are_no_rows(
+    tmp_path,
+):
+    path = tmp_path / "oil.csv"
+    path.write_text("time [s],oil_temp [degC],coolant [degF]\n0,20,32\n0.1,25,212\n\n\n")
+    data = read_csv(path)
+    assert data.units["oil_temp"] == "K"
+    np.testing.assert_allclose(data["oil_temp"], [293.15, 298.15], rtol=1e-15)
+    np.testing.assert_allclose(data["coolant"], [273.15, 373.15], rtol=1e-14)
+    assert len(data.table) == 2
 
 
 BAD_FILES = {
@@ -142,10 +158,25 @@ BAD_FILES = {
     "no_unit.csv": ("column 'engine_speed'", "no unit"),
     "empty.csv": ("", "empty"),
     "header_only.csv": ("", "no header"),
-    "binary.csv": ("", "binary"),
+    "binary.csv": ("encoding", "binary"),
     "not_a_number.csv": ("column 'engine_speed' line 3", "not a number"),
     "no_convention.csv": ("metadata 'amplitude'", "amplitude convention"),
     "bad_branch.csv": ("column 'branch' line 3", "loading"),
+    "blank_after_header.csv": ("column 'time' line 2", "missing or non-finite"),
+    "unknown_unit.csv": ("column 'engine_speed'", "unknown unit 'wdgt'"),
+    "offset_unit.csv": ("column 'crank_torque'", "unit 'degC' is not a torque"),
+    "offset_amplitude.csv": ("column 'amplitude'", "unit 'degC' has an offset"),
+    "log_unit.csv": ("column 'magnitude'", "unit 'dB' is not linear"),
+    "inf_value.csv": ("column 'engine_speed' line 3", "non-finite"),
+    "overflow.csv": ("column 'gap' line 4", "too large to convert from km"),
+    "one_row.csv": ("column 'time'", "one row only"),
+    "one_sample_time.csv": ("column 'time'", "one row only"),
+    "channel_twice.csv": ("column 'Engine Speed'", "same channel 'engine_speed' as column 2"),
+    "unnamed_column.csv": ("column 2", "has no name"),
+    "ragged_row.csv": ("line 3", "3 fields, where the rows before have 2"),
+    "open_quote.csv": ("line 3", "quoted field"),
+    "latin1.csv": ("line 3", "not UTF-8 text (byte 0xE9"),
+    "negative_order.csv": ("metadata 'order'", "'-2'"),
 }
 
 
@@ -156,21 +187,115 @@ def test_bad_files_name_file_column_and_line(name):
         read_test_data(BAD / name)
     text = str(info.value)
     assert str(BAD / name) in text
-    assert where in text
+    assert not where or f"{where}: " in text
     assert what in text
 
 
-def test_bad_file_at_the_command_line_exits_2_without_traceback(tmp_path):
-    out = subprocess.run(
-        [sys.executable, "-m", "torsionkit", "orders", "--test", str(BAD / "time_decreases.csv")],
+def test_the_corpus_table_lists_every_bad_file():
+    assert sorted(p.name for p in BAD.iterdir()) == sorted(BAD_FILES)
+
+
+_GOOD_TEXT = "time [s],engine_speed [rpm]\n" + "".join(
+    f"{i / 1000},{1000 + i}\n" for i in range(50)
+)
+
+
+def _written(suffix: str) -> bytes:
+    """Return a small time history as written in the format ``suffix``."""
+    with tempfile.TemporaryDirectory() as folder:
+        return write_test_data(_time_history(), Path(folder) / f"run.{suffix}").read_bytes()
+
+
+#: Binary bad files, made here rather than kept: name → (content, field, message).
+GENERATED = {
+    "truncated.csv.gz": (
+        lambda: gzip.compress(_GOOD_TEXT.encode())[:120],
+        "gzip",
+        "truncated",
+    ),
+    "garbage.csv.gz": (lambda: b"\x1f\x8b\x08\x00" + b"garbage" * 20, "gzip", "damaged"),
+    "plain.csv.gz": (lambda: _GOOD_TEXT.encode(), "", "not a gzip file"),
+    "utf16.csv": (lambda: _GOOD_TEXT.encode("utf-16"), "encoding", "UTF-16 text"),
+    "utf16_no_bom.csv": (lambda: _GOOD_TEXT.encode("utf-16-le"), "encoding", "UTF-16 text"),
+    "binary.csv.gz": (lambda: gzip.compress(bytes(range(256))), "encoding", "binary"),
+    "empty.mf4": (lambda: b"", "", "the file is empty"),
+    "empty.tdms": (lambda: b"", "", "the file is empty"),
+    "empty.uff": (lambda: b"", "", "the file is empty"),
+    "truncated.mf4": (lambda: _written("mf4")[:3000], "", "not a readable MDF file"),
+    "garbage.tdms": (lambda: b"garbage" * 50, "", "not a readable TDMS file"),
+    "truncated.tdms": (lambda: _written("tdms")[:2000], "column", "samples where column"),
+    "garbage.uff": (lambda: b"garbage" * 50, "", "no UFF 58"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(GENERATED))
+def test_generated_bad_files_name_file_and_field(tmp_path, name):
+    content, where, what = GENERATED[name]
+    path = tmp_path / name
+    path.write_bytes(content())
+    with pytest.raises(DataError) as info:
+        read_test_data(path)
+    text = str(info.value)
+    assert str(path) in text
+    assert not where or f"{where}" in text
+    assert what in text
+
+
+def _corpus(folder: Path) -> list[Path]:
+    """Every bad file: the kept ones and the generated ones written to ``folder``."""
+    paths = sorted(BAD.iterdir())
+    for name, (content, _, _) in GENERATED.items():
+        (folder / name).write_bytes(content())
+        paths.append(folder / name)
+    return paths
+
+
+def test_every_bad_file_is_exit_2_in_every_verb_that_reads_test_data(tmp_path, capsys):
+    from torsionkit.cli.main import main
+
+    for path in _corpus(tmp_path):
+        for argv in (
+            ["orders", "--test", str(path)],
+            ["validate", "compact-fwd", "--test", str(path)],
+            ["identify-isolator", str(path)],
+        ):
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", RuntimeWarning)
+                status = main(argv)
+            err = capsys.readouterr().err
+            assert status == 2, (argv, err)
+            assert str(path) in err, (argv, err)
+            assert "internal error" not in err
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-W", "error::RuntimeWarning", "-m", "torsionkit", *args],
         capture_output=True,
         text=True,
         check=False,
+        cwd=cwd,
     )
-    assert out.returncode == 2
+
+
+@pytest.mark.parametrize(
+    ("args", "name", "said"),
+    [
+        (("orders", "--test"), "time_decreases.csv", "line 4"),
+        (("orders", "--test"), "truncated.csv.gz", "gzip: the compressed data end early"),
+        (("validate", "compact-fwd", "--test"), "channel_twice.csv", "column 'Engine Speed'"),
+        (("identify-isolator",), "truncated.mf4", "not a readable MDF file"),
+    ],
+)
+def test_bad_file_at_the_command_line_exits_2_without_traceback(tmp_path, args, name, said):
+    path = BAD / name if (BAD / name).exists() else tmp_path / name
+    if name in GENERATED:
+        path.write_bytes(GENERATED[name][0]())
+    out = _cli(*args, str(path))
+    assert out.returncode == 2, out.stderr
     assert "Traceback" not in out.stderr
-    assert "time_decreases.csv" in out.stderr
-    assert "line 4" in out.stderr
+    assert str(path) in out.stderr
+    assert said in out.stderr
 
 
 def test_unknown_format_and_missing_file():
@@ -178,6 +303,30 @@ def test_unknown_format_and_missing_file():
         read_test_data("run.xlsx")
     with pytest.raises(DataError, match="no such file"):
         read_test_data("does-not-exist.csv")
+    for suffix in ("mf4", "tdms", "uff"):
+        with pytest.raises(DataError, match="no such file"):
+            read_test_data(f"does-not-exist.{suffix}")
+    with pytest.raises(DataError, match=r"nor bundled test data .*\(did you mean 'mwm-fig31'"):
+        read_test_data("mwm-fig-31")
+
+
+@pytest.mark.parametrize("text", ["0", "-2", "nan", "inf", "2,1e400", "1.25", "2,,4", ""])
+def test_orders_option_refuses_non_positive_non_finite_and_fractional_orders(text):
+    from torsionkit.cli.testdata import parse_orders
+
+    with pytest.raises(ConfigurationError, match="--orders") as info:
+        parse_orders(text)
+    assert repr(text) in str(info.value)
+    assert parse_orders("2,4,0.5") == (2.0, 4.0, 0.5)
+    assert parse_orders(None) is None
+
+
+def test_order_analysis_refuses_bad_orders():
+    from torsionkit.datasets.analysis import measured_orders
+
+    for orders in ((0.0,), (math.nan,), (math.inf,), (-2.0,), ()):
+        with pytest.raises(ConfigurationError, match="orders"):
+            measured_orders(_time_history(), orders)
 
 
 # ---------------------------------------------------------------------------- pulse channels
@@ -366,3 +515,74 @@ def test_order_map_peaks_at_the_orders_with_their_amplitudes():
         # exact bin (an integer number of periods per block): Hann amplitude correction exact
         np.testing.assert_allclose(omap.amplitude[:, k], amplitude, rtol=1e-3)
     assert omap.speed[0] < omap.speed[-1]
+
+
+def _encoder_at_the_end(edges: int) -> TestData:
+    """2000 samples at 10 kHz whose 4-tooth encoder pulses only in the last samples."""
+    t = np.arange(2000) * 1e-4
+    volts = np.zeros(t.size)
+    volts[-2 * edges + 1 :: 2] = 5.0
+    frame = pd.DataFrame({"time": t, "engine_encoder": volts, "x_torque": np.sin(t)})
+    units = {"time": "s", "engine_encoder": "V", "x_torque": "N*m"}
+    meta = {"engine_encoder_teeth": "4"}
+    return TestData("time-history", frame, units, meta, "tail.csv")
+
+
+def test_a_reference_that_does_not_cover_the_signal_names_file_and_channel():
+    from torsionkit.datasets.analysis import measured_orders
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        # 4 edges: the crank angle is known over 6 of the 2000 samples only
+        with pytest.raises(DataError) as info:
+            measured_orders(_encoder_at_the_end(4), (2.0,), signals=("x_torque",))
+        text = str(info.value)
+        assert text.startswith("tail.csv: ")
+        assert "channel 'x_torque': the crank-angle reference does not cover the signal" in text
+        assert "6 of its 2000 samples" in text
+        assert "crank angle from engine_encoder" in text
+        # the encoder's own speed: 3 intervals
+        with pytest.raises(DataError, match=r"channel 'engine_encoder': 3 edge intervals"):
+            measured_orders(_encoder_at_the_end(4), (2.0,))
+
+
+@pytest.mark.parametrize(
+    ("rows", "said"),
+    [
+        ([(0, 1000), (0.001, 1000), (0.002, 1000)], "3 samples; order tracking needs at least 8"),
+        ([(i * 1e-3, 1000) for i in range(40)], "at least one whole revolution"),
+        ([(i * 1e-3, 1e300) for i in range(100)], "exceed 33554432 angle samples"),
+        ([(i * 1e-3 + (i > 50), 1000) for i in range(100)], "not sampled uniformly"),
+    ],
+)
+def test_order_tracking_faults_name_file_and_channel_without_warnings(tmp_path, rows, said):
+    from torsionkit.datasets.analysis import measured_orders
+
+    path = tmp_path / "short.csv"
+    path.write_text("time [s],engine_speed [rpm]\n" + "".join(f"{t!r},{n!r}\n" for t, n in rows))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(DataError) as info:
+            measured_orders(read_test_data(path), (2.0,))
+    assert f"{path}: channel 'engine_speed': " in str(info.value)
+    assert said in str(info.value)
+
+
+def test_wheel_metadata_problems_name_the_key_and_value():
+    from torsionkit.datasets.analysis import wheel_from_metadata
+
+    data = _encoder_at_the_end(4)
+    for key, value, said in (
+        ("teeth", "60.5", "a whole number"),
+        ("teeth", "1", "at least 2"),
+        ("missing", "3", "from 0 to teeth - 2"),
+        ("hysteresis", "-1 V", "≥ 0 V"),
+        ("threshold", "2 kg", "not a voltage"),
+    ):
+        meta = data.metadata | {f"engine_encoder_{key}": value}
+        bad = TestData(data.kind, data.table, data.units, meta, data.source)
+        with pytest.raises(DataError) as info:
+            wheel_from_metadata(bad, "engine_encoder")
+        assert f"tail.csv: metadata 'engine_encoder_{key}': " in str(info.value)
+        assert said in str(info.value)
+        assert repr(value) in str(info.value)

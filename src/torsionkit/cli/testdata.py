@@ -58,16 +58,22 @@ def add_verbs(verbs) -> None:
 
 def parse_orders(text: str | None) -> tuple[float, ...] | None:
     """Parse ``--orders 2,4``: positive multiples of 0.5; ``None`` when not given."""
-    if not text:
+    if text is None:
         return None
     try:
         values = tuple(float(x) for x in text.split(","))
     except ValueError:
         raise ConfigurationError(f"--orders: expected numbers like 2,4 (got {text!r})") from None
-    bad = [k for k in values if not (k > 0 and float(2 * k).is_integer())]
+    bad = [x.strip() for x, k in zip(text.split(","), values, strict=True) if not _order(k)]
     if bad:
-        raise ConfigurationError(f"--orders: orders are positive multiples of 0.5 (got {bad})")
+        raise ConfigurationError(
+            f"--orders: orders are positive multiples of 0.5 (got {', '.join(bad)} in {text!r})"
+        )
     return values
+
+
+def _order(k: float) -> bool:
+    return math.isfinite(k) and k > 0 and float(2 * k).is_integer()
 
 
 def _print_json(data) -> None:
@@ -89,7 +95,10 @@ def run_validate(args) -> int:
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path
     from torsionkit.toolkit.outputs import prepare_folder
 
-    tolerances = Tolerances.parse(args.tol)
+    try:
+        tolerances = Tolerances.parse(args.tol)
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"--tol: {exc}") from None
     if args.output:
         prepare_folder(args.output, "-o")  # before the run: not a file, a writable parent
     model = read_model(args.model)

@@ -12,7 +12,8 @@ speeds interpolated in crank angle and corrected for their pitch average (see
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -20,7 +21,7 @@ from numpy.typing import NDArray
 from scipy.integrate import cumulative_trapezoid
 
 from torsionkit.datasets.testdata import TestData
-from torsionkit.errors import DataError, NumericalError, Problem, UnitError
+from torsionkit.errors import ConfigurationError, DataError, NumericalError, Problem, UnitError
 from torsionkit.nonlinear.signals.encoder import (
     ShaftAngle,
     ToothedWheel,
@@ -59,20 +60,26 @@ def wheel_from_metadata(data: TestData, channel: str) -> ToothedWheel:
         try:
             return int(text) if kind is None else units.to_si(text, kind)
         except (ValueError, UnitError) as exc:
+            why = "a whole number" if kind is None else str(exc)
             raise DataError(
-                data.source, [Problem(f"metadata '{channel}_{key}'", str(exc), text)]
+                data.source, [Problem(f"metadata '{channel}_{key}'", why, text)]
             ) from None
 
-    try:
-        return ToothedWheel(
-            teeth=get("teeth", None, None),
-            missing=get("missing", None, 0),
-            offset=get("offset", "angle", 0.0),
-            threshold=get("threshold", "voltage", 2.5),
-            hysteresis=get("hysteresis", "voltage", 1.0),
-        )
-    except ValueError as exc:
-        raise DataError(data.source, [Problem(f"metadata '{channel}_*'", str(exc))]) from None
+    teeth, missing = get("teeth", None, None), get("missing", None, 0)
+    offset = get("offset", "angle", 0.0)
+    threshold, hysteresis = get("threshold", "voltage", 2.5), get("hysteresis", "voltage", 1.0)
+    limits = (
+        ("teeth", teeth >= 2, "at least 2 (the missing ones included)"),
+        ("missing", 0 <= missing < teeth - 1, "from 0 to teeth - 2"),
+        ("hysteresis", hysteresis >= 0, "≥ 0 V"),
+    )
+    for key, ok, why in limits:
+        if not ok:
+            raise DataError(
+                data.source,
+                [Problem(f"metadata '{channel}_{key}'", why, meta.get(f"{channel}_{key}"))],
+            )
+    return ToothedWheel(teeth, missing, offset, threshold, hysteresis)
 
 
 @dataclass(frozen=True)
@@ -166,10 +173,10 @@ def _monotone_maps(t, theta, name, source):
     step = np.diff(theta)
     if np.any(step <= 0):
         i = int(np.flatnonzero(step <= 0)[0]) + 1
-        raise DataError(
-            source,
-            [Problem(f"column {name!r} sample {i}", "the crank angle does not increase there")],
-        )
+        why = "the crank angle does not increase there"
+        if name == "engine_speed":
+            why = "the crank angle integrated from the speed does not increase there (speed ≤ 0)"
+        raise DataError(source, [Problem(f"column {name!r} sample {i}", why)])
 
     def theta_of(tt):
         return np.interp(tt, t, theta, left=np.nan, right=np.nan)
@@ -182,10 +189,20 @@ def _monotone_maps(t, theta, name, source):
 
 def _shaft(data: TestData, channel: str, wheel: ToothedWheel) -> ShaftAngle:
     edges = edge_times(data["time"], data[channel], wheel.threshold, wheel.hysteresis)
+    with _as_data_error(data.source, channel):
+        return wheel_angle(edges, wheel, name=channel)
+
+
+@contextmanager
+def _as_data_error(source: str, channel: str, reference: str | None = None):
+    """Turn a :class:`NumericalError` of channel ``channel`` into a DataError naming the file."""
     try:
-        return wheel_angle(edges, wheel, name=f"{data.source}: channel {channel!r}")
+        yield
     except NumericalError as exc:
-        raise DataError(data.source, [Problem(f"channel {channel!r}", str(exc))]) from None
+        why = str(exc).removeprefix(f"{channel}: ")
+        if reference is not None and reference != channel:
+            why += f" (crank angle from {reference})"
+        raise DataError(source, [Problem(f"channel {channel!r}", why)]) from None
 
 
 def measured_orders(
@@ -212,6 +229,9 @@ def measured_orders(
         raise DataError(
             data.source, [Problem("", f"order analysis needs a time history, not {data.kind}")]
         )
+    bad = [k for k in orders if not (math.isfinite(k) and k > 0 and float(2 * k).is_integer())]
+    if bad or not orders:
+        raise ConfigurationError(f"orders: positive multiples of 0.5 (got {list(orders)})")
     theta_of, time_of, reference, notes = _reference(data)
     t = data["time"]
     angle_signals: dict[str, AngleSignal] = {}
@@ -230,9 +250,16 @@ def measured_orders(
             speeds[name] = (t_mid, speed)
             theta_mid = theta_of(t_mid)
             ok = np.isfinite(theta_mid)
-            angle_signals[name] = interpolate_to_angle(
-                name, theta_mid[ok], speed[ok], time_of, max(64, _pow2(4 * max(orders)))
-            )
+            with _as_data_error(data.source, column, reference):
+                if ok.sum() < 4:
+                    raise NumericalError(
+                        f"{ok.sum()} edge intervals (of {ok.size}) within the crank-angle "
+                        "reference; its speed needs at least 4"
+                    )
+                angle_signals[name] = interpolate_to_angle(
+                    column, theta_mid[ok], speed[ok], time_of, max(64, _pow2(4 * max(orders)))
+                )
+            angle_signals[name] = replace(angle_signals[name], name=name)
             ratio = float(np.mean(speed[ok]) / np.mean(np.diff(theta_mid[ok]) / np.diff(t_mid[ok])))
             corrections[name] = ratio
             sig_units[name] = "rad/s"
@@ -250,9 +277,10 @@ def measured_orders(
         if column in angle_signals:
             notes.append(f"{column}: the channel is ignored; its pulse channel's speed is used")
             continue
-        angle_signals[column] = resample_to_angle(
-            column, t, data[column], theta_of, time_of, samples_per_rev
-        )
+        with _as_data_error(data.source, column, reference):
+            angle_signals[column] = resample_to_angle(
+                column, t, data[column], theta_of, time_of, samples_per_rev
+            )
         sig_units[column] = data.units[column] or ""
     if signals is not None:
         missing = [s for s in signals if s not in angle_signals]
@@ -263,7 +291,10 @@ def measured_orders(
             )
     tracked: dict[tuple[str, float], TrackedOrder] = {}
     for name, sig in angle_signals.items():
-        for order, tr in cycle_orders(sig, tuple(orders)).items():
+        channel = _pulse_channel(data, name) if name in corrections else name
+        with _as_data_error(data.source, channel, reference):
+            per_order = cycle_orders(sig, tuple(orders))
+        for order, tr in per_order.items():
             if name in corrections:
                 wheel = wheel_from_metadata(data, _pulse_channel(data, name))
                 gain = pitch_attenuation(order / corrections[name], wheel)

@@ -10,13 +10,18 @@ properties, and in the UFF 58 records' ID lines 2-5 (80 characters each, so long
 
 from __future__ import annotations
 
+import gc
 import importlib
+import math
 import os
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
+from torsionkit.datasets.channels import canonical, kind_of
 from torsionkit.datasets.testdata import RawColumn, TestData, build_test_data
 from torsionkit.errors import DataError, Problem
 
@@ -50,13 +55,48 @@ def _metadata_lines(text: str) -> dict[str, str]:
 
 
 def _time_columns(time, channels: list[tuple[str, str, np.ndarray]]) -> list[RawColumn]:
-    raw = [RawColumn("time", "s", np.asarray(time, float))]
-    raw += [RawColumn(name, unit, np.asarray(values, float)) for name, unit, values in channels]
+    raw = [_column("time", "s", time)]
+    raw += [_column(name, unit, values) for name, unit, values in channels]
     return raw
 
 
+def _column(name: str, unit: str, values) -> RawColumn:
+    """Return a channel as a raw column: text, or numbers (the unreadable entries noted)."""
+    values = np.asarray(values)
+    if kind_of(canonical(name)) is None:
+        return RawColumn(name, unit, np.array([str(v) for v in values], dtype=object))
+    if values.dtype.kind in "biuf":
+        return RawColumn(name, unit, values.astype(float))
+    text = pd.Series(values.astype(str), dtype=object).str.strip()
+    numbers = pd.to_numeric(text.where(text != "", "nan"), errors="coerce").to_numpy(float)
+    bad = np.flatnonzero(np.isnan(numbers) & ~text.str.lower().isin(["", "nan"]).to_numpy())
+    return RawColumn(name, unit, numbers if bad.size == 0 else text.to_numpy(object), bad)
+
+
 def _unreadable(source: str, what: str, exc: Exception) -> DataError:
-    return DataError(source, [Problem("", f"not a readable {what} file ({type(exc).__name__})")])
+    detail = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ""
+    why = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
+    return DataError(source, [Problem("", f"not a readable {what} file ({why})")])
+
+
+def _collect_quietly() -> None:
+    """Collect the garbage of a failed read; asammdf's ``__del__`` of a half-opened file raises."""
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _: None
+    try:
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+
+
+def _check_file(path: str | Path, source: str) -> None:
+    path = Path(path)
+    if not path.exists():
+        raise DataError(source, [Problem("", "no such file")])
+    if not path.is_file():
+        raise DataError(source, [Problem("", "not a file (a directory?)")])
+    if path.stat().st_size == 0:
+        raise DataError(source, [Problem("", "the file is empty")])
 
 
 # --------------------------------------------------------------------------------------- MDF4
@@ -64,12 +104,16 @@ def read_mdf(path: str | Path) -> TestData:
     """Read an ASAM MDF4 file (asammdf): every channel on the densest group's time base."""
     source = str(path)
     asammdf = _require("asammdf", source)
-    if not Path(path).is_file():
-        raise DataError(source, [Problem("", "no such file")])
+    _check_file(path, source)
     try:
         mdf = asammdf.MDF(str(path))
     except Exception as exc:
-        raise _unreadable(source, "MDF", exc) from None
+        failed = _unreadable(source, "MDF", exc)
+    else:
+        failed = None
+    if failed is not None:
+        _collect_quietly()
+        raise failed
     try:
         comment = mdf.header.comment or ""
         try:
@@ -77,10 +121,27 @@ def read_mdf(path: str | Path) -> TestData:
         except ET.ParseError:
             text = comment
         signals = [s for s in mdf.iter_channels() if s.samples.dtype.kind in "fiu"]
+    except Exception as exc:  # asammdf's assorted errors of damaged blocks
+        raise _unreadable(source, "MDF", exc) from None
     finally:
         mdf.close()
     if not signals:
         raise DataError(source, [Problem("", "no numeric channels")])
+    problems = []
+    for s in signals:
+        if s.samples.ndim != 1 or s.timestamps.shape != s.samples.shape:
+            problems.append(
+                Problem(f"channel {s.name!r}", "not one value per time stamp", s.samples.shape)
+            )
+        elif s.samples.size == 0:
+            problems.append(Problem(f"channel {s.name!r}", "no samples"))
+        elif not np.all(np.diff(s.timestamps) > 0):
+            i = int(np.flatnonzero(np.diff(s.timestamps) <= 0)[0]) + 1
+            problems.append(
+                Problem(f"channel {s.name!r} sample {i}", "time stamps must increase strictly")
+            )
+    if problems:
+        raise DataError(source, problems)
     base = max(signals, key=lambda s: s.timestamps.size).timestamps
     channels = []
     for s in signals:
@@ -115,35 +176,46 @@ def read_tdms(path: str | Path) -> TestData:
     """
     source = str(path)
     nptdms = _require("nptdms", source)
-    if not Path(path).is_file():
-        raise DataError(source, [Problem("", "no such file")])
+    _check_file(path, source)
     try:
         tdms = nptdms.TdmsFile.read(str(path))
-    except Exception as exc:
+        meta = {str(k): str(v) for k, v in tdms.properties.items() if k != "name"}
+        groups = tdms.groups()
+        columns = groups[0].channels() if groups else []
+        found = [
+            (c.name, str(c.properties.get("unit_string", "")), c[:], dict(c.properties))
+            for c in columns
+        ]
+    except Exception as exc:  # npTDMS's assorted errors of damaged segments
         raise _unreadable(source, "TDMS", exc) from None
-    meta = {str(k): str(v) for k, v in tdms.properties.items() if k != "name"}
-    groups = tdms.groups()
-    if not groups or not groups[0].channels():
+    if not found:
         raise DataError(source, [Problem("", "no channels")])
-    raw = []
-    columns = groups[0].channels()
-    names = [c.name for c in columns]
-    for c in columns:
-        unit = str(c.properties.get("unit_string", ""))
-        raw.append(RawColumn(c.name, unit, np.asarray(c[:], float)))
+    raw = [_column(name, unit, values) for name, unit, values, _ in found]
+    names = [name for name, *_ in found]
     time_history = meta.get("kind", "time-history") == "time-history" and not (
         {n.lower() for n in names} & {"frequency", "angle", "speed"}
     )
     if time_history and "time" not in {n.lower() for n in names}:
-        first = columns[0]
-        if "wf_increment" not in first.properties:
+        first, _, values, props = found[0]
+        if "wf_increment" not in props:
             raise DataError(
                 source,
                 [Problem("channels", "no 'time' channel and no waveform timing (wf_increment)")],
             )
-        dt = float(first.properties["wf_increment"])
-        t0 = float(first.properties.get("wf_start_offset", 0.0))
-        raw.insert(0, RawColumn("time", "s", t0 + dt * np.arange(len(first))))
+        timing = []
+        for key, default in (("wf_increment", None), ("wf_start_offset", 0.0)):
+            text = props.get(key, default)
+            try:
+                timing.append(float(text))
+            except (TypeError, ValueError):
+                timing.append(math.nan)
+            if not math.isfinite(timing[-1]) or (key == "wf_increment" and timing[-1] <= 0):
+                raise DataError(
+                    source,
+                    [Problem(f"channel {first!r} property {key!r}", "not a valid time", text)],
+                )
+        dt, t0 = timing
+        raw.insert(0, RawColumn("time", "s", t0 + dt * np.arange(len(values))))
     return build_test_data(raw, meta, source)
 
 
@@ -152,7 +224,10 @@ def write_tdms(data: TestData, path: str | Path) -> Path:
     nptdms = _require("nptdms", str(path))
     meta = {k: str(v) for k, v in _with_kind(data).items()}
     objects = [nptdms.RootObject(properties=meta), nptdms.GroupObject("data")]
+    skip = {"order"} if data.kind == "order-cut" and data.metadata.get("order") else set()
     for name, label, values in data.columns_for_writing():
+        if name in skip:  # the order given once in the metadata
+            continue
         if label is None:
             values = values.astype(str)
         props = {} if label is None else {"unit_string": label}
@@ -178,35 +253,48 @@ def read_uff(path: str | Path) -> TestData:
     """
     source = str(path)
     pyuff = _require("pyuff", source)
-    if not Path(path).is_file():
-        raise DataError(source, [Problem("", "no such file")])
+    _check_file(path, source)
     try:
         sets = pyuff.UFF(str(path)).read_sets()
-    except Exception as exc:
+        sets = [sets] if isinstance(sets, dict) else list(sets)
+        records = [s for s in sets if s.get("type") == 58]
+        for rec in records:
+            rec["x"] = np.asarray(rec["x"], float).ravel()
+            rec["data"] = np.asarray(rec["data"]).ravel()
+    except Exception as exc:  # pyuff's assorted errors of damaged records
         raise _unreadable(source, "UFF", exc) from None
-    sets = [sets] if isinstance(sets, dict) else list(sets)
-    records = [s for s in sets if s.get("type") == 58]
     if not records:
         raise DataError(source, [Problem("", "no UFF 58 (function) records")])
     meta: dict[str, str] = {}
-    for line in (records[0].get(f"id{k}", "") for k in (2, 3, 4, 5)):
+    for line in (str(records[0].get(f"id{k}", "")) for k in (2, 3, 4, 5)):
         if "=" in line:
             key, value = line.split("=", 1)
             meta[key.strip().lower()] = value.strip()
-    func = int(records[0].get("func_type", 1))
-    kind = _FUNC_KIND.get(func)
+    func = records[0].get("func_type", 1)
+    kind = _FUNC_KIND.get(func) if isinstance(func, int | float | np.number) else None
     if kind is None:
         raise DataError(
             source, [Problem("record 1 > func_type", "only types 1 (time) and 4 (FRF)", func)]
         )
     meta.setdefault("kind", kind)
     first = records[0]
-    x = np.asarray(first["x"], float)
+    x = first["x"]
+    for k, rec in enumerate(records, start=1):
+        if rec["x"].size == 0 or rec["x"].size != rec["data"].size:
+            raise DataError(
+                source,
+                [
+                    Problem(
+                        f"record {k} ({rec.get('id1')})",
+                        f"{rec['x'].size} abscissae for {rec['data'].size} values",
+                    )
+                ],
+            )
     if kind == "frf":
         output, _, inp = str(first.get("id1", "")).partition("/")
         meta.setdefault("output", output.strip())
         meta.setdefault("input", inp.strip())
-        data = np.asarray(first["data"], complex)
+        data = first["data"].astype(complex)
         unit = str(first.get("ordinate_axis_units_lab", "")).strip()
         raw = [
             RawColumn("frequency", "Hz", x),
@@ -215,11 +303,17 @@ def read_uff(path: str | Path) -> TestData:
         ]
         return build_test_data(raw, meta, source)
     channels = []
+    scale = max(1.0, float(np.max(np.abs(x)))) if np.all(np.isfinite(x)) else 1.0
     for k, rec in enumerate(records, start=1):
-        xr = np.asarray(rec["x"], float)
-        if xr.size != x.size or not np.allclose(xr, x, rtol=0, atol=1e-12 * max(1.0, x[-1])):
+        xr = rec["x"]
+        if xr.size != x.size or not np.allclose(xr, x, rtol=0, atol=1e-12 * scale):
             raise DataError(
                 source, [Problem(f"record {k} ({rec.get('id1')})", "not on record 1's time base")]
+            )
+        if rec["data"].dtype.kind == "c":
+            raise DataError(
+                source,
+                [Problem(f"record {k} ({rec.get('id1')})", "complex values in a time response")],
             )
         unit = str(rec.get("ordinate_axis_units_lab", "")).strip()
         channels.append((str(rec.get("id1", f"channel_{k}")).strip(), unit, rec["data"]))

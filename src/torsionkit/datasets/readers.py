@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from torsionkit.datasets import csvfile, formats
+from torsionkit.datasets import channels, csvfile, formats
 from torsionkit.datasets.testdata import TestData
 from torsionkit.errors import DataError, Problem
 
@@ -40,6 +40,21 @@ def read_test_data(path: str | Path) -> TestData:
     path = Path(path)
     reader = _READERS.get(_suffix(path))
     if reader is None:
+        if not path.suffix and not path.exists():
+            # deferred: the bundled test data import this module
+            from torsionkit.datasets.bundled_tests import BUNDLED_TESTS
+
+            names = sorted(BUNDLED_TESTS)
+            raise DataError(
+                str(path),
+                [
+                    Problem(
+                        "",
+                        f"no such file, nor bundled test data (one of {', '.join(names)})"
+                        + channels.suggestion(str(path), names),
+                    )
+                ],
+            )
         raise DataError(
             str(path),
             [Problem("", f"unknown test-data format; use one of {sorted(_READERS)}", path.suffix)],

@@ -45,6 +45,13 @@ AMPLITUDE_CONVENTIONS: dict[str, float] = {
     "rms": math.sqrt(2.0),
 }
 
+_KIND_WORDS = {
+    "time-history": "a time history",
+    "order-cut": "an order cut",
+    "torsion-curve": "a torsion curve",
+    "frf": "an FRF",
+}
+
 _REQUIRED: dict[str, tuple[str, ...]] = {
     "time-history": ("time",),
     "order-cut": ("speed", "order", "amplitude"),
@@ -168,19 +175,59 @@ def _runs(mask: NDArray) -> list[tuple[int, int]]:
 def unit_factor(unit: str, kind: str) -> tuple[float, str]:
     """Factor from ``unit`` to SI for a channel of ``kind`` and the SI label.
 
-    For kind ``""`` (the unit decides) the unit is converted to pint's SI base units.
+    For kind ``""`` (the unit decides) the unit is converted to pint's SI base units. Units
+    with an offset (``degC``) or a logarithmic scale (``dB``) have no factor: refused.
+    """
+    factor, offset, label = unit_conversion(unit, kind)
+    if offset:
+        raise UnitError(
+            f"unit {unit!r} has an offset (an absolute temperature scale), not a factor to SI: "
+            "use K, or delta_degC for a difference"
+        )
+    return factor, label
+
+
+def unit_conversion(unit: str, kind: str) -> tuple[float, float, str]:
+    """``(factor, offset, label)``: SI = factor·value + offset for a channel of ``kind``.
+
+    The offset is non-zero only for temperature scales such as ``degC``; logarithmic units
+    (``dB``), units of zero or non-finite scale and unknown units raise :class:`UnitError`.
     """
     if kind:
         k = units.kind(kind)
-        return units.to_si(f"1 {unit}" if unit else 1.0, kind), k.si
-    if not unit:
-        return 1.0, ""
-    ureg = units.registry()
+        label = k.si
+
+        def si(x: float) -> float:
+            return units.to_si(f"{x:g} {unit}" if unit else x, kind)
+
+    else:
+        if not unit:
+            return 1.0, 0.0, ""
+        ureg = units.registry()
+        try:
+            quantity = ureg.Quantity(1.0, unit).to_base_units()
+            label = f"{quantity.units:~}"
+        except Exception:
+            raise UnitError(f"unknown unit {unit!r}") from None
+
+        def si(x: float) -> float:
+            return float(ureg.Quantity(x, unit).to_base_units().magnitude)
+
     try:
-        quantity = ureg.Quantity(1.0, unit).to_base_units()
-    except Exception:
-        raise UnitError(f"unknown unit {unit!r}") from None
-    return float(quantity.magnitude), f"{quantity.units:~}"
+        one, zero, two = si(1.0), si(0.0), si(2.0)
+    except UnitError:
+        raise
+    except Exception as exc:  # pint's assorted errors of odd units (offsets in products, ...)
+        raise UnitError(f"cannot convert unit {unit!r} to SI ({exc})") from None
+    factor = one - zero
+    if not (math.isfinite(factor) and math.isfinite(zero) and factor != 0):
+        raise UnitError(f"unit {unit!r} is not a usable scale (1 {unit} = {one!r} {label})")
+    if not math.isclose(two - zero, 2 * factor, rel_tol=1e-9):
+        raise UnitError(
+            f"unit {unit!r} is not linear (a logarithmic unit?): give the values as plain "
+            "numbers of a linear unit"
+        )
+    return factor, zero, label
 
 
 def detect_kind(names: list[str], metadata: dict[str, str]) -> str | None:
@@ -230,18 +277,35 @@ def build_test_data(
     problems: list[Problem] = []
     metadata = {str(k).strip().lower(): str(v).strip() for k, v in metadata.items()}
     names = [channels.canonical(c.header) for c in raw]
-    seen: dict[str, str] = {}
-    for name, col in zip(names, raw, strict=True):
+    seen: dict[str, int] = {}
+    for k, (name, col) in enumerate(zip(names, raw, strict=True)):
+        if not name:
+            problems.append(Problem(f"column {k + 1}", "has no name"))
+            continue
         if name in seen:
+            j = seen[name]
+            same = "" if raw[j].header == col.header else f" ({raw[j].header!r})"
             problems.append(
                 Problem(
                     f"column {col.header!r}",
-                    f"names the same channel {name!r} as column {seen[name]!r}",
+                    f"names the same channel {name!r} as column {j + 1}{same}: "
+                    f"columns {j + 1} and {k + 1}",
                 )
             )
-        seen.setdefault(name, col.header)
+        seen.setdefault(name, k)
     if not raw or len(raw[0].values) == 0:
         raise DataError(source, [Problem("", "no data rows")])
+    lengths = [len(c.values) for c in raw]
+    for col, n in zip(raw, lengths, strict=True):
+        if n != lengths[0]:
+            problems.append(
+                Problem(
+                    f"column {col.header!r}",
+                    f"{n} samples where column {raw[0].header!r} has {lengths[0]}",
+                )
+            )
+    if problems:
+        raise DataError(source, problems)
     kind = detect_kind(names, metadata)
     if kind is None or kind not in KINDS:
         field_name = "metadata 'kind'" if kind else "columns"
@@ -335,24 +399,45 @@ def build_test_data(
         if ckind == "" and name == "amplitude":
             ckind = signal_kind
         if ckind and ckind != "dimensionless" and not col.unit:
+            what = units.kind(ckind).name
             problems.append(
                 Problem(
                     where,
                     f"no unit: write the header as '{col.header} [unit]' "
-                    f"(a {units.kind(ckind).name}, e.g. {units.kind(ckind).label})",
+                    f"({_article(what)} {what}, e.g. {units.kind(ckind).label})",
                 )
             )
             continue
         try:
-            factor, label = unit_factor(col.unit, ckind)
+            factor, offset, label = unit_conversion(col.unit, ckind)
+            if offset and name in channels.FIXED:  # amplitudes, FRF parts: differences, ratios
+                factor, label = unit_factor(col.unit, ckind)
         except UnitError as exc:
             problems.append(Problem(where, str(exc), col.unit))
             continue
-        values = values * factor
-        if name == "amplitude":
-            values = values * amplitude_factor
+        with np.errstate(over="ignore"):
+            values = values * factor
+            if name == "amplitude":
+                values = values * amplitude_factor
+            if offset:
+                values = values + offset
+        if not np.all(np.isfinite(values)):
+            i = int(np.flatnonzero(~np.isfinite(values))[0])
+            problems.append(
+                Problem(
+                    f"{where} {_locate(i, first_line)}",
+                    f"too large to convert from {col.unit} to SI ({label or '-'})",
+                    float(col.values[i]),
+                )
+            )
+            continue
         table[name] = values
         unit_labels[name] = label
+    if lengths[0] < 2:
+        axis = _REQUIRED[kind][0]
+        where = f"column {raw[names.index(axis)].header!r}" if axis in names else ""
+        one = "sample" if first_line is None else "row"
+        problems.append(Problem(where, f"one {one} only: {_KIND_WORDS[kind]} needs at least two"))
     if problems:
         raise DataError(source, problems)
     if kind == "order-cut" and "order" not in table:
@@ -360,12 +445,15 @@ def build_test_data(
             table["order"] = np.full(len(next(iter(table.values()))), np.nan)
         else:
             try:
-                table["order"] = np.full(len(next(iter(table.values()))), float(order_given))
+                order = float(order_given)
             except ValueError:
+                order = math.nan
+            if not (math.isfinite(order) and order > 0):
                 raise DataError(
                     source,
-                    [Problem("metadata 'order'", "an order number or 'sum'", order_given)],
-                ) from None
+                    [Problem("metadata 'order'", "a positive order number or 'sum'", order_given)],
+                )
+            table["order"] = np.full(len(next(iter(table.values()))), order)
         unit_labels["order"] = ""
     _check_abscissa(kind, table, source, first_line)
     if kind == "torsion-curve":
@@ -411,11 +499,28 @@ def _check_abscissa(kind: str, table: dict, source: str, first_line: int | None)
             source,
             [Problem(f"column 'frequency' {_locate(i, first_line)}", "must increase strictly")],
         )
-    if kind == "order-cut" and np.any(table["speed"] <= 0):
-        i = int(np.flatnonzero(table["speed"] <= 0)[0])
-        raise DataError(
-            source, [Problem(f"column 'speed' {_locate(i, first_line)}", "must be positive")]
-        )
+    if kind == "order-cut":
+        for name, bad, must in (
+            ("speed", table["speed"] <= 0, "must be positive"),
+            ("order", table["order"] <= 0, "must be positive"),
+            ("amplitude", table["amplitude"] < 0, "must not be negative"),
+        ):
+            if np.any(bad):
+                i = int(np.flatnonzero(bad)[0])
+                raise DataError(
+                    source,
+                    [
+                        Problem(
+                            f"column {name!r} {_locate(i, first_line)}",
+                            must,
+                            float(table[name][i]),
+                        )
+                    ],
+                )
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1].lower() in "aeiou" else "a"
 
 
 _BRANCH_WORDS = {

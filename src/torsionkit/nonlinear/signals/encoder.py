@@ -50,7 +50,13 @@ class ToothedWheel:
 
     def __post_init__(self):
         if self.teeth < 2 or self.missing < 0 or self.missing >= self.teeth - 1:
-            raise ValueError(f"a wheel needs teeth ≥ 2 and 0 ≤ missing < teeth - 1 ({self})")
+            raise ValueError(
+                "a wheel needs teeth ≥ 2 and 0 ≤ missing < teeth - 1 "
+                f"(got teeth {self.teeth}, missing {self.missing})"
+            )
+        for name in ("offset", "threshold", "hysteresis"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite (got {getattr(self, name)})")
         if self.hysteresis < 0:
             raise ValueError(f"hysteresis must be ≥ 0 V (got {self.hysteresis})")
 

@@ -66,28 +66,50 @@ class AngleSignal:
     samples_per_rev: int
 
 
+#: Most points of an angle grid (2**25: 268 MB per array of float64).
+MAX_GRID_POINTS = 2**25
+
+
 def angle_grid(
     theta_of_time,
     time_of_theta,
     t_start: float,
     t_end: float,
     samples_per_rev: int,
+    name: str = "order tracking",
 ) -> tuple[NDArray, NDArray]:
     """Uniform crank-angle grid over whole revolutions within [t_start, t_end].
 
     Returns the angles [rad] and their times [s] (from the inverse map ``time_of_theta``).
+    ``name`` (the signal) begins the messages of the :class:`NumericalError` raised when the
+    record holds no whole revolution or its grid would exceed :data:`MAX_GRID_POINTS`.
     """
     a0, a1 = float(theta_of_time(t_start)), float(theta_of_time(t_end))
+    if not (math.isfinite(a0) and math.isfinite(a1)):
+        raise NumericalError(
+            f"{name}: the crank angle is not known at t = {t_start:.6g} s to {t_end:.6g} s "
+            f"(got {a0:.6g} rad to {a1:.6g} rad)"
+        )
     rev = 2 * math.pi
     first = math.ceil(a0 / rev - 1e-12) * rev
     revs = math.floor((a1 - first) / rev + 1e-12)
     if revs < 1:
         raise NumericalError(
-            f"order tracking needs at least one whole revolution (the record spans "
+            f"{name}: order tracking needs at least one whole revolution (the record spans "
             f"{(a1 - a0) / rev:.3g})"
         )
+    _check_grid_size(name, revs, samples_per_rev)
     theta = first + np.arange(revs * samples_per_rev + 1) * (rev / samples_per_rev)
     return theta, np.asarray(time_of_theta(theta), float)
+
+
+def _check_grid_size(name: str, revs: float, samples_per_rev: int) -> None:
+    if revs * samples_per_rev > MAX_GRID_POINTS:
+        raise NumericalError(
+            f"{name}: {revs:.4g} revolutions at {samples_per_rev} samples per revolution exceed "
+            f"{MAX_GRID_POINTS} angle samples (a crank speed far below the rest of the record, "
+            "or one implausibly high?)"
+        )
 
 
 @cache
@@ -117,9 +139,10 @@ def resample_to_angle(
     name : str
         Signal name.
     time : array_like
-        Sample times, uniform. [s]
+        Sample times, uniform: a step over twice the median (a gap) or not increasing raises
+        :class:`~torsionkit.errors.NumericalError`. [s]
     values : array_like
-        The signal.
+        The signal, finite.
     theta_of_time, time_of_theta : callable
         Crank angle at a time [rad] and its inverse [s].
     samples_per_rev : int
@@ -128,21 +151,49 @@ def resample_to_angle(
     """
     t = np.asarray(time, float)
     x = np.asarray(values, float)
-    dt = float(np.median(np.diff(t)))
-    theta_t = np.asarray(theta_of_time(t), float)
+    if t.shape != x.shape or t.ndim != 1:
+        raise NumericalError(f"{name}: {x.shape} values at {t.shape} times")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+        i = int(np.flatnonzero(~(np.isfinite(t) & np.isfinite(x)))[0])
+        raise NumericalError(f"{name}: not finite at sample {i} (t = {t[i]:.6g} s: {x[i]:.6g})")
+    theta_t = np.asarray(theta_of_time(t), float) if t.size else t
     ok = np.isfinite(theta_t)
-    if ok.sum() < 8:
-        raise NumericalError(f"{name}: the crank-angle reference does not cover the signal")
+    covered = int(ok.sum())
+    if t.size < 8:
+        raise NumericalError(f"{name}: {t.size} samples; order tracking needs at least 8")
+    if covered < 8:
+        where = f"t = {t[ok][0]:.6g} s to {t[ok][-1]:.6g} s" if covered else "none"
+        raise NumericalError(
+            f"{name}: the crank-angle reference does not cover the signal: it covers {where} "
+            f"({covered} of its {t.size} samples, t = {t[0]:.6g} s to {t[-1]:.6g} s); order "
+            "tracking needs at least 8 samples"
+        )
     t, x, theta_t = t[ok], x[ok], theta_t[ok]
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    gaps = np.flatnonzero(~(steps > 0) | (steps > 2 * dt))
+    if gaps.size:
+        i = int(gaps[0]) + 1
+        raise NumericalError(
+            f"{name}: not sampled uniformly in time: the step to sample {i} (t = {t[i]:.6g} s) "
+            f"is {steps[i - 1]:.6g} s, the median step {dt:.6g} s"
+        )
     speed_min = float(np.min(np.diff(theta_t)) / dt)
-    if speed_min <= 0:
+    if not speed_min > 0:
         raise NumericalError(f"{name}: the crank angle does not increase (engine stopped?)")
     rev = 2 * math.pi
-    dense = max(samples_per_rev, int(2 ** math.ceil(math.log2(rev / (speed_min * dt)))))
+    with np.errstate(over="ignore", divide="ignore"):
+        per_rev = rev / (speed_min * dt)  # time samples per revolution at the lowest speed
+    if not per_rev <= MAX_GRID_POINTS:
+        raise NumericalError(
+            f"{name}: the crank speed falls to {speed_min:.3g} rad/s: {per_rev:.3g} time "
+            f"samples per revolution there, more than {MAX_GRID_POINTS}"
+        )
+    dense = max(samples_per_rev, int(2 ** math.ceil(math.log2(per_rev))))
     factor = max(1, dense // samples_per_rev)
     dense = factor * samples_per_rev
     theta, grid_time = angle_grid(
-        lambda tt: np.interp(tt, t, theta_t), time_of_theta, t[0], t[-1], dense
+        lambda tt: np.interp(tt, t, theta_t), time_of_theta, t[0], t[-1], dense, name
     )
     upsampled = CubicSpline(t, x)(grid_time)
     if factor > 1:
@@ -173,11 +224,20 @@ def interpolate_to_angle(
     """
     th = np.asarray(theta_samples, float)
     x = np.asarray(values, float)
+    if th.shape != x.shape or th.ndim != 1 or th.size < 4:
+        raise NumericalError(f"{name}: {x.size} values at {th.size} crank angles (at least 4)")
+    if not (np.all(np.isfinite(th)) and np.all(np.isfinite(x))):
+        i = int(np.flatnonzero(~(np.isfinite(th) & np.isfinite(x)))[0])
+        raise NumericalError(f"{name}: not finite at sample {i} ({th[i]:.6g} rad: {x[i]:.6g})")
+    if np.any(np.diff(th) <= 0):
+        i = int(np.flatnonzero(np.diff(th) <= 0)[0]) + 1
+        raise NumericalError(f"{name}: the crank angle does not increase at sample {i}")
     rev = 2 * math.pi
     first = math.ceil(th[0] / rev - 1e-12) * rev
     revs = math.floor((th[-1] - first) / rev + 1e-12)
     if revs < 1:
         raise NumericalError(f"{name}: less than one whole revolution of samples")
+    _check_grid_size(name, revs, samples_per_rev)
     theta = first + np.arange(revs * samples_per_rev + 1) * (rev / samples_per_rev)
     return AngleSignal(
         name,
@@ -197,6 +257,8 @@ def cycle_orders(signal: AngleSignal, orders: tuple[float, ...]) -> dict[float, 
     out = {}
     spr = signal.samples_per_rev
     for order in orders:
+        if not (math.isfinite(order) and order > 0):
+            raise ValueError(f"orders must be positive and finite (got {order!r})")
         span = window_for(order)
         per = round(spr * span / (2 * math.pi))
         count = (signal.theta.size - 1) // per
