@@ -4,6 +4,7 @@ import json
 import math
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from torsionkit.datasets.identification import identify_isolator
 from torsionkit.datasets.readers import read_test_data
 from torsionkit.datasets.synthetic import torsion_curve
 from torsionkit.datasets.validation import Tolerances, validate
-from torsionkit.errors import ConfigurationError
+from torsionkit.errors import ConfigurationError, DataError
 from torsionkit.toolkit import read_model
 
 DEG = math.pi / 180
@@ -111,6 +112,69 @@ def test_tolerances_parse_units_and_reject_unknown_keys():
         Tolerances.parse(["amplitude=3"])
     with pytest.raises(ConfigurationError, match="peak_speed"):
         Tolerances.parse(["peak_speed=3 kg"])
+
+
+@pytest.mark.parametrize(
+    "item", ["amplitude_db=-3", "amplitude_db=0", "peak_speed=-50 rpm", "frf_db=inf", "frf_db=nan"]
+)
+def test_tolerances_must_be_positive_and_finite(item):
+    with pytest.raises(ConfigurationError) as info:
+        Tolerances.parse([item])
+    assert f"tolerance {item!r}" in str(info.value)
+
+
+def test_tolerances_refuse_a_key_given_twice_and_bad_values_in_code():
+    with pytest.raises(ConfigurationError, match="amplitude_db is given twice"):
+        Tolerances.parse(["amplitude_db=3", "amplitude_db=4"])
+    for value in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ConfigurationError, match="tolerance resonance: must be a positive"):
+            Tolerances(resonance=value)
+
+
+def test_cli_validate_refuses_a_negative_tolerance_naming_option_and_value():
+    out = run("validate", "compact-fwd", "--test", "mwm-fig31", "--tol", "amplitude_db=-3")
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert "--tol: tolerance 'amplitude_db=-3': must be positive" in out.stderr
+
+
+@pytest.mark.parametrize(
+    ("lines", "where"),
+    [
+        # no operating point: the model's isolator has none to be linearized at
+        ("# signal: crank_torque\n# amplitude: peak\n", "metadata 'op'"),
+        ("# signal: crank_torque\n# amplitude: peak\n# op: nonsense\n", "metadata 'op'"),
+        ("# signal: nothing_torque\n# amplitude: peak\n# op: drive-3\n", "metadata 'signal'"),
+        # zero amplitudes: no ratio in dB anywhere
+        (
+            "# signal: isolator_torque\n# amplitude: peak\n# op: drive-3\n",
+            "isolator_torque order 2 > amplitude: no common speed bin",
+        ),
+    ],
+)
+def test_order_cut_metadata_the_model_cannot_follow_names_the_file(tmp_path, lines, where):
+    path = tmp_path / "cut.csv"
+    scale = 0 if "isolator_torque" in lines else 1
+    rows = "".join(f"{1000 + 100 * k},2,{scale * (1 + k)}\n" for k in range(4))
+    path.write_text(lines + "speed [rpm],order,amplitude [N*m]\n" + rows)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(DataError) as info:
+            validate("compact-fwd", read_test_data(path))
+    assert f"{path}: " in str(info.value)
+    assert where in str(info.value)
+
+
+def test_frf_of_zero_magnitude_is_refused_naming_the_sample(tmp_path):
+    path = tmp_path / "frf.csv"
+    path.write_text(
+        "# input: engine\n# output: input_shaft.speed\n# op: drive-3\n"
+        "frequency [Hz],real,imag\n10,1,0\n20,0,0\n30,1,0\n"
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(DataError, match=r"column 'frequency' sample 1: the test's FRF is zero"):
+            validate("compact-fwd", read_test_data(path))
 
 
 def test_order_cut_validation_equals_a_direct_comparison():

@@ -25,6 +25,7 @@ user states (:class:`Tolerances`); the verdict is pass only when every metric pa
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -86,9 +87,20 @@ class Tolerances:
         "resonance": "dimensionless",
     }
 
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ConfigurationError(
+                    f"tolerance {f.name}: must be a positive finite number (got {value!r})"
+                )
+
     @classmethod
     def parse(cls, items: list[str] | None) -> Tolerances:
-        """Build from ``KEY=VALUE`` strings (``peak_speed=50 rpm``, ``amplitude_db=3``)."""
+        """Build from ``KEY=VALUE`` strings (``peak_speed=50 rpm``, ``amplitude_db=3``).
+
+        Every tolerance is positive and finite; a key given twice is refused.
+        """
         values = {}
         known = [f.name for f in fields(cls)]
         for item in items or []:
@@ -98,10 +110,17 @@ class Tolerances:
                 raise ConfigurationError(
                     f"tolerance {item!r}: use KEY=VALUE with KEY one of {', '.join(known)}"
                 )
+            if key in values:
+                raise ConfigurationError(f"tolerance {item!r}: {key} is given twice")
             try:
-                values[key] = units.to_si(text.strip(), cls._KINDS[key])
+                value = units.to_si(text.strip(), cls._KINDS[key])
             except UnitError as exc:
-                raise ConfigurationError(f"tolerance {key}: {exc}") from None
+                raise ConfigurationError(f"tolerance {item!r}: {exc}") from None
+            if not value > 0:
+                raise ConfigurationError(
+                    f"tolerance {item!r}: must be positive (got {text.strip()!r})"
+                )
+            values[key] = value
         return cls(**values)
 
 
@@ -220,19 +239,39 @@ class ValidationResult:
 
 
 # ----------------------------------------------------------------------------------- metrics
-def compare_cuts(test: OrderCut, model: OrderCut, tol: Tolerances, item: str) -> list[Metric]:
-    """Metrics of two order cuts on the same speed bins (only the bins both have count)."""
+def compare_cuts(
+    test: OrderCut, model: OrderCut, tol: Tolerances, item: str, source: str | None = None
+) -> list[Metric]:
+    """Metrics of two order cuts on the same speed bins (only the bins both have count).
+
+    A :class:`DataError` (of ``source``, the test file, when given) says when they share fewer
+    than two bins or no bin where both amplitudes are positive.
+    """
+    where, prefix = (source, f"{item} > ") if source else (item, "")
     key_t = np.round(test.speed, 6)
     key_m = np.round(model.speed, 6)
     common = np.intersect1d(key_t, key_m)
     if common.size < 2:
-        raise DataError(item, [Problem("speed", "test and model share fewer than two speed bins")])
+        raise DataError(
+            where, [Problem(f"{prefix}speed", "test and model share fewer than two speed bins")]
+        )
     at = test.amplitude[np.isin(key_t, common)]
     am = model.amplitude[np.isin(key_m, common)]
     speed = test.speed[np.isin(key_t, common)]
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
         db = 20 * np.log10(am / at)
     db = db[np.isfinite(db)]
+    if db.size == 0:
+        raise DataError(
+            where,
+            [
+                Problem(
+                    f"{prefix}amplitude",
+                    "no common speed bin where both the test's and the model's amplitude are "
+                    "positive: no ratio in dB",
+                )
+            ],
+        )
     rms_db = float(np.sqrt(np.mean(db**2)))
     kt, km = int(np.argmax(at)), int(np.argmax(am))
     dspeed = float(speed[km] - speed[kt])
@@ -331,6 +370,18 @@ def validate_time_history(
         model_first = result.orders[(sim, orders[0])]
         model_mean = np.interp(first.time, model_first.time, model_first.mean)
         inside = (first.time >= model_first.time[0]) & (first.time <= model_first.time[-1])
+        if not inside.any():
+            raise DataError(
+                data.source,
+                [
+                    Problem(
+                        "column 'time'",
+                        f"the test's windows (t = {first.time[0]:.6g} s to {first.time[-1]:.6g} s)"
+                        f" lie outside the simulated maneuver (t = {model_first.time[0]:.6g} s to "
+                        f"{model_first.time[-1]:.6g} s)",
+                    )
+                ],
+            )
         err = model_mean[inside] - first.mean[inside]
         rel = float(np.sqrt(np.mean(err**2)) / np.mean(np.abs(first.mean[inside])))
         metrics.append(
@@ -355,7 +406,7 @@ def validate_time_history(
             test_cut = order_cut(tracked, edges=edges, unit="rad/s")
             model_cut = order_cut(simulated, edges=edges, unit="rad/s")
             item = f"{signal} order {order:g}"
-            metrics += compare_cuts(test_cut, model_cut, tol, item)
+            metrics += compare_cuts(test_cut, model_cut, tol, item, data.source)
             overlays.append(
                 Overlay(
                     item + " (0-peak)",
@@ -386,16 +437,18 @@ def validate_order_cut(
     speed = data["speed"]
     order = data["order"]
     op = data.metadata.get("op")
-    base = operating_point(op) if op else None
+    with _metadata_error(data, "op"):
+        base = operating_point(op) if op else None
     harmonics = engine_harmonics(
         model, model_folder or Path("."), None, base.engine_torque if base else None, 0.5
     )
-    if base is None:
-        linear = linearize(model, None)
-        response = order_response(linear, harmonics, speed, [output])
-    else:
-        linear = linear_sweep(model, base.gear, base.engine_torque, speed, base.mounts)
-        response = order_response(linear, harmonics, None, [output])
+    with _metadata_error(data, "op"):
+        if base is None:
+            linear = linearize(model, None)
+        else:
+            linear = linear_sweep(model, base.gear, base.engine_torque, speed, base.mounts)
+    with _metadata_error(data, "signal"):
+        response = order_response(linear, harmonics, speed if base is None else None, [output])
     metrics, overlays = [], []
     unit = data.units.get("amplitude") or ""
     for k in np.unique(order[np.isfinite(order)]).tolist() + (
@@ -411,7 +464,7 @@ def validate_order_cut(
             signal, math.nan, speed[sel], data["amplitude"][sel], np.ones(sel.sum())
         )
         model_cut = OrderCut(signal, math.nan, speed[sel], model_amp, np.ones(sel.sum()))
-        metrics += compare_cuts(test_cut, model_cut, tol, f"{signal} {label}")
+        metrics += compare_cuts(test_cut, model_cut, tol, f"{signal} {label}", data.source)
         overlays.append(
             Overlay(
                 f"{signal} {label} (0-peak)",
@@ -427,6 +480,17 @@ def validate_order_cut(
         )
     notes = [f"model: linear order response at {op or 'no operating point (bare crankshaft)'}"]
     return ValidationResult(model.name, data.source, data.kind, metrics, overlays, notes)
+
+
+@contextmanager
+def _metadata_error(data: TestData, *keys: str):
+    """Turn a ConfigurationError caused by the metadata ``keys`` into a DataError of the file."""
+    try:
+        yield
+    except ConfigurationError as exc:
+        field = " / ".join(f"metadata {k!r}" for k in keys)
+        value = data.metadata.get(keys[0]) if len(keys) == 1 else None
+        raise DataError(data.source, [Problem(field, str(exc), value)]) from None
 
 
 def _output_name(signal: str, data: TestData) -> str:
@@ -504,13 +568,28 @@ def validate_frf(model, data: TestData, tol: Tolerances = Tolerances()) -> Valid
     from torsionkit.linear.frequency import frequency_response
 
     op = data.metadata.get("op")
-    lin = linearize(model, op)
-    frf = frequency_response(
-        lin, [data.metadata["input"]], [data.metadata["output"]], data["frequency"]
-    )
+    with _metadata_error(data, "op"):
+        lin = linearize(model, op)
+    with _metadata_error(data, "input", "output"):
+        frf = frequency_response(
+            lin, [data.metadata["input"]], [data.metadata["output"]], data["frequency"]
+        )
     model_h = frf.response[0, 0]
     test_h = data["response"]
-    db = 20 * np.log10(np.abs(model_h) / np.abs(test_h))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        db = 20 * np.log10(np.abs(model_h) / np.abs(test_h))
+    if not np.all(np.isfinite(db)):
+        i = int(np.flatnonzero(~np.isfinite(db))[0])
+        who = "test's" if not np.abs(test_h[i]) > 0 else "model's"
+        raise DataError(
+            data.source,
+            [
+                Problem(
+                    f"column 'frequency' sample {i}",
+                    f"the {who} FRF is zero at {data['frequency'][i]:.6g} Hz: no ratio in dB",
+                )
+            ],
+        )
     rms = float(np.sqrt(np.mean(db**2)))
     f = data["frequency"]
     df = float(f[np.argmax(np.abs(model_h))] / f[np.argmax(np.abs(test_h))] - 1.0)
