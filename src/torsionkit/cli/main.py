@@ -12,6 +12,7 @@ import json
 import math
 import sys
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -328,8 +329,6 @@ def _run_info(args) -> int:
 
 
 def _run_check(args) -> int:
-    import warnings
-
     # deferred: the model files load pydantic, pint and scipy; --version starts without them
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.plausibility import PlausibilityWarning
