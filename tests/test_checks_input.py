@@ -18,7 +18,13 @@ from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS, check_g
 from torsionkit.toolkit.checks import check, check_model, count_dofs
 from torsionkit.toolkit.components import Inertia, Shaft
 from torsionkit.toolkit.model import VehicleModel
-from torsionkit.toolkit.modelfile import model_from_dict, read_model, read_toml, resolve_model_path
+from torsionkit.toolkit.modelfile import (
+    model_from_dict,
+    read_model,
+    read_model_checked,
+    read_toml,
+    resolve_model_path,
+)
 from torsionkit.toolkit.plausibility import (
     LIMIT,
     MAX_DOFS,
@@ -104,6 +110,14 @@ def test_an_implausible_value_warns_with_file_field_range_and_value():
     assert w.message.problem.field == "component 'engine' > oscillating_mass"
     assert w.message.problem.value == "500 kg"
     assert "oscillating mass per cylinder, 0.02-50 kg" in str(w.message)
+
+
+def test_the_checked_reader_returns_the_warnings_instead_of_warning():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PlausibilityWarning)
+        model, found = read_model_checked(IMPLAUSIBLE)
+    assert model.name == "oscillating-mass-500-kg"
+    assert [p.field for p in found] == ["component 'engine' > oscillating_mass"]
 
 
 def test_strict_makes_warnings_errors():

@@ -228,7 +228,7 @@ BAD_STUDIES = Path(__file__).parent / "data" / "bad-studies"
 STUDY_CORPUS = [
     ("negative_seed.toml", "sweep > seed", "(got -1)", "greater than or equal to 0"),
     ("variant_name_with_slash.toml", "variant[0] > name", "'baseline/2024'", "file names"),
-    ("reversed_speed_range.toml", "speed_range[1]", "'800 rpm'", "must increase"),
+    ("reversed_speed_range.toml", "speed_range[1]", "'800 rpm'", "must be increasing"),
     ("infinite_speed_range.toml", "speed_range[1]", "'1e999 rpm'", "not a finite number"),
     ("hertz_engine_speed.toml", "engine_speed", "'33 Hz'", "ambiguous"),
     ("negative_speed_points.toml", "speed_points", "(got -5)", "greater than or equal to 5"),

@@ -328,11 +328,8 @@ def _run_info(args) -> int:
 
 
 def _run_check(args) -> int:
-    import warnings
-
     # deferred: the model files load pydantic, pint and scipy; --version starts without them
-    from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.plausibility import PlausibilityWarning
+    from torsionkit.toolkit.modelfile import read_model_checked, resolve_model_path
 
     def listed(problems):
         return [
@@ -341,23 +338,13 @@ def _run_check(args) -> int:
 
     results = []
     for name in args.models:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", PlausibilityWarning)
-            try:
-                model, failure = read_model(name, strict=args.strict), None
-            except ModelError as exc:
-                model, failure = None, exc
-        found = [w.message for w in caught if isinstance(w.message, PlausibilityWarning)]
-        for w in caught:
-            if not isinstance(w.message, PlausibilityWarning):
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-        if failure is not None:
-            problems = listed(failure.problems)
-            results.append(
-                {"model": name, "source": failure.source, "ok": False, "problems": problems}
-            )
+        try:
+            model, found = read_model_checked(name, strict=args.strict)
+        except ModelError as exc:
+            problems = listed(exc.problems)
+            results.append({"model": name, "source": exc.source, "ok": False, "problems": problems})
             if not args.json:
-                print(failure.format(), file=sys.stderr)
+                print(exc.format(), file=sys.stderr)
             continue
         results.append(
             {
@@ -365,12 +352,13 @@ def _run_check(args) -> int:
                 "name": model.name,
                 "ok": True,
                 "problems": [],
-                "warnings": listed(w.problem for w in found),
+                "warnings": listed(found),
             }
         )
         if not args.json:
-            for w in found:
-                print(f"{w.source}: warning: {w.problem.format()}", file=sys.stderr)
+            source = resolve_model_path(name)
+            for p in found:
+                print(f"{source}: warning: {p.format()}", file=sys.stderr)
     if args.json:
         _print_json({"ok": all(r["ok"] for r in results), "models": results})
     else:

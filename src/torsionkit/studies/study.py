@@ -348,7 +348,9 @@ class Study(_Strict):
     def _range(cls, value):
         lo, hi = (_speed_at(value, k, "speed_range") for k in range(2))
         if not lo < hi:
-            raise FieldError((1,), f"speed_range must increase: the end is not above {value[0]!r}")
+            raise FieldError(
+                (1,), f"speed_range must be increasing: the end is not above {value[0]!r}"
+            )
         return (lo, hi)
 
     @field_validator("engine_speed")

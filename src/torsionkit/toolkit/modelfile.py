@@ -66,6 +66,15 @@ def model_from_dict(
     PlausibilityWarning
         One per value outside its plausible range (unless ``strict``).
     """
+    model, found = _validate(data, source, base_dir, strict)
+    _warn(source, found)
+    return model
+
+
+def _validate(
+    data: dict, source: str, base_dir: Path | None, strict: bool
+) -> tuple[VehicleModel, list[Problem]]:
+    """Validate and check a model; return it with its plausibility warnings."""
     data = _rename_component_list(data)
     size = _size_problems(data)
     if size:
@@ -79,11 +88,14 @@ def model_from_dict(
         raise ModelError(source, found.errors)
     if strict and found.warnings:
         raise ModelError(source, found.warnings)
-    for problem in found.warnings:
+    return model, found.warnings
+
+
+def _warn(source: str, problems: list[Problem]) -> None:
+    for problem in problems:
         warnings.warn_explicit(
             PlausibilityWarning(source, problem), PlausibilityWarning, source, 0, "torsionkit"
         )
-    return model
 
 
 def resolve_model_path(path: str | os.PathLike) -> Path:
@@ -115,9 +127,36 @@ def read_model(path: str | os.PathLike, strict: bool = False) -> VehicleModel:
     PlausibilityWarning
         One per value outside its plausible range (unless ``strict``).
     """
+    model, found = read_model_checked(path, strict=strict)
+    _warn(str(resolve_model_path(path)), found)
+    return model
+
+
+def read_model_checked(
+    path: str | os.PathLike, strict: bool = False
+) -> tuple[VehicleModel, list[Problem]]:
+    """Read a model like :func:`read_model`; return it with its warnings instead of warning.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The model file or a bundled name.
+    strict : bool
+        Refuse values outside their plausible range (errors instead of warnings).
+
+    Returns
+    -------
+    tuple of VehicleModel and list of Problem
+        The model and a problem per value outside its plausible range (empty with ``strict``).
+
+    Raises
+    ------
+    ModelError
+        As :func:`read_model`.
+    """
     file = resolve_model_path(path)
     data = read_toml(file, shown=str(path))
-    return model_from_dict(data, source=str(file), base_dir=file.parent, strict=strict)
+    return _validate(data, str(file), file.parent, strict)
 
 
 def read_toml(file: Path, shown: str | None = None) -> dict:
