@@ -12,7 +12,6 @@ import json
 import math
 import sys
 import traceback
-import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
