@@ -815,6 +815,7 @@ def _run_simulate(args) -> int:
     from tqdm import tqdm
 
     # deferred: the simulator loads numba kernels; other verbs start without it
+    from torsionkit.nonlinear.timedomain.maneuvers import check_gears
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
     from torsionkit.nonlinear.timedomain.rattle import rattle_metrics, rattle_summary
     from torsionkit.nonlinear.timedomain.simulate import simulate
@@ -826,6 +827,7 @@ def _run_simulate(args) -> int:
     prepare_folder(args.output_dir, "-o")  # before any work: not a file, a writable parent
     model = read_model(args.model)
     man = get_maneuver(args.maneuver)
+    check_gears(man, model)  # the file and field of a gear the model lacks, before assembly
     if args.duration is not None:
         if not 0 < args.duration <= MAX_DURATION:
             raise ConfigurationError(
