@@ -468,18 +468,30 @@ def _run_bode(args) -> int:
     return EXIT_OK
 
 
+def _rpm_span(text: str, form: str = "START:STOP") -> tuple[float, float]:
+    """Parse ``START:STOP`` engine speeds [rpm], each checked by :func:`_rpm`, START < STOP."""
+    try:
+        start, stop = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ConfigurationError(f"--rpm must be {form} (got {_quoted(text)})") from None
+    for value in (start, stop):
+        _rpm(value)
+    if not start < stop:
+        raise ConfigurationError(f"--rpm needs START < STOP (got {_quoted(text)})")
+    return start, stop
+
+
 def _speed_range(text: str):
     # deferred: numpy loads with the verbs that compute; --version and help start without it
     import numpy as np
 
+    span, _, count = text.rpartition(":")
     try:
-        start, stop, count = text.split(":")
-        start, stop, count = float(start), float(stop), int(count)
+        count = int(count)
     except ValueError:
         raise ConfigurationError(f"--rpm must be START:STOP:COUNT (got {_quoted(text)})") from None
-    for value in (start, stop):
-        _rpm(value)
-    if not start < stop or not 2 <= count <= MAX_POINTS:
+    start, stop = _rpm_span(span, "START:STOP:COUNT")
+    if not 2 <= count <= MAX_POINTS:
         raise ConfigurationError(
             f"--rpm needs START < STOP and 2 ≤ COUNT ≤ {MAX_POINTS} (got {_quoted(text)})"
         )
@@ -939,14 +951,7 @@ def _run_hb(args) -> int:
 
     model = read_model(args.model)
     point = operating_point(args.op)
-    try:
-        start, stop = (float(x) for x in args.rpm.split(":"))
-    except ValueError:
-        raise ConfigurationError(f"--rpm must be START:STOP (got {_quoted(args.rpm)})") from None
-    for value in (start, stop):
-        _rpm(value)
-    if not start < stop:
-        raise ConfigurationError(f"--rpm needs START < STOP (got {_quoted(args.rpm)})")
+    start, stop = _rpm_span(args.rpm)
     if not 1 <= args.harmonics <= 512 or not 2 <= args.points <= MAX_POINTS:
         raise ConfigurationError(
             f"--harmonics must lie in 1..512 and --points in 2..{MAX_POINTS} "

@@ -253,7 +253,7 @@ class IsolatorTable:
             When a torque exceeds what the law carries at its stops.
         """
         tau = np.asarray(torque, float)
-        low, high = self.elastic_torque(self.stop_coast), self.elastic_torque(self.stop_drive)
+        low, high = self.elastic_torque(np.array([self.stop_coast, self.stop_drive]))
         bad = (tau < low) | (tau > high)
         if np.any(bad):
             k = int(np.flatnonzero(np.atleast_1d(bad))[0])
