@@ -27,6 +27,7 @@ from torsionkit.toolkit.laws import (
     ContactLaw,
     DragLaw,
     FrictionLaw,
+    IsolatorHysteresis,
     IsolatorTable,
     LawKind,
     LinearLaw,
@@ -51,12 +52,16 @@ def _laws():
         LawKind.ISOLATOR: (_isolator(), 0.25, 3.0),
         LawKind.DRAG: (DragLaw(0.4, 0.002), 1.0, 0.05),
         LawKind.FRICTION: (FrictionLaw(150.0, (0.0, 5.0, 20.0), (1.0, 0.85, 0.8)), 1.0, 30.0),
+        LawKind.HYSTERESIS: (IsolatorHysteresis(_isolator()), 0.25, 3.0),
     }
+
+
+STICK_SLIP = (LawKind.FRICTION, LawKind.HYSTERESIS)  # rows with a mode the simulator switches
 
 
 def _row(law, eps: float) -> np.ndarray:
     row = law.pack(eps)
-    if law.kind == LawKind.FRICTION:
+    if law.kind in STICK_SLIP:
         row[friction_row.MODE] = 0.0  # slipping
         row[friction_row.DIRECTION] = 1.0
     return row
@@ -73,7 +78,7 @@ def _simulator_torque(law, delta, rate, eps=EPS) -> np.ndarray:
         sk.rhs.py_func(
             0.0,
             y,
-            sk.Plant(
+            sk.plant(
                 n,
                 np.eye(n),
                 np.zeros((n, n)),
@@ -88,7 +93,7 @@ def _simulator_torque(law, delta, rate, eps=EPS) -> np.ndarray:
             sk.KernelEngine.none(),
             sk.Prescribed(np.zeros(n), np.zeros(4)),
             out,
-            np.zeros(sk.S_WORK + 3 * n),
+            np.zeros(sk.scratch_size(n, 1)),
         )
         tau[i] = -out[n]
     return tau
@@ -96,7 +101,7 @@ def _simulator_torque(law, delta, rate, eps=EPS) -> np.ndarray:
 
 def _packed_torque(law, delta, rate, eps=EPS):
     packed = PackedLaws.of([law], eps)
-    if law.kind == LawKind.FRICTION:
+    if law.kind in STICK_SLIP:
         packed.rows[:] = _row(law, eps)
     op = np.zeros((1, 5))
     f, dfx, dfv = packed.residual(delta[None, :], rate[None, :], op, np.array([True]))
@@ -104,7 +109,7 @@ def _packed_torque(law, delta, rate, eps=EPS):
 
 
 def _evaluated(law, delta, rate, eps=EPS):
-    if law.kind == LawKind.FRICTION:
+    if law.kind in STICK_SLIP:
         from torsionkit.toolkit.laws.point import law_point
 
         row = _row(law, eps)
@@ -121,7 +126,7 @@ def test_simulator_harmonic_balance_and_evaluation_share_one_law(kind):
     rng = np.random.default_rng(int(kind) + 11)
     delta = rng.uniform(-1.5, 1.5, 400) * scale_x
     rate = rng.uniform(-1.5, 1.5, 400) * scale_v
-    if kind == LawKind.FRICTION:
+    if kind in STICK_SLIP:
         rate = np.abs(rate)  # slipping in its direction
     tau_sim = _simulator_torque(law, delta, rate)
     tau_hb, dx_hb, dv_hb = _packed_torque(law, delta, rate)
@@ -146,7 +151,7 @@ def test_each_laws_slopes_are_its_differences(kind):
     rng = np.random.default_rng(int(kind) + 23)
     delta = rng.uniform(-1.5, 1.5, 300) * scale_x
     rate = rng.uniform(-1.5, 1.5, 300) * scale_v
-    if kind == LawKind.FRICTION:
+    if kind in STICK_SLIP:
         rate = np.abs(rate) + 0.1
     _, dx, dv = _evaluated(law, delta, rate)
     hx, hv = 1e-7 * scale_x, 1e-7 * scale_v

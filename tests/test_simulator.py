@@ -73,8 +73,9 @@ def _without_hysteresis(model):
 
 @pytest.fixture(scope="module")
 def rattle():
+    # Regularized dry friction: scipy's integrators have no stick-slip state machine.
     dt = assemble(_rattle_model())
-    low = lower(dt)
+    low = lower(dt, friction_regularization=sk.V_EPS)
     force = dt.transform.T @ np.eye(len(dt.dofs))[dt.dof_index("fly")]
     return low, force
 
@@ -192,7 +193,7 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(point):
     model = dataclasses.replace(model, components=parts)
     state = solve_operating_point(model, point)
     dt = state.drivetrain
-    low = lower(dt)
+    low = lower(dt, friction_regularization=math.inf)  # the drags' dry friction left out
     q0, v0 = static_coordinates(low, state)
     n = low.n
 
@@ -508,11 +509,14 @@ def test_small_excitation_in_contact_reproduces_the_linear_frf():
 
 
 def test_simulator_kernels_without_jit_equal_compiled(rattle):
+    # With exact stick-slip of the isolator's friction: the state machine runs in both.
     import os
     import subprocess
     import sys
 
-    low, force = rattle
+    _, force = rattle
+    low = lower(assemble(_rattle_model()))
+    assert low.stick_slip_rows
     forcing = (0.0, 20.0, 2 * math.pi * 30, 0.0)
     tol = Tolerances(rtol=1e-8, atol_angle=1e-10, atol_speed=1e-8, max_step=1e-4)
     ours = run_free(low, np.zeros(low.n), np.zeros(low.n), 0.02, force, forcing, tol)
@@ -544,10 +548,67 @@ def test_simulator_kernels_without_jit_equal_compiled(rattle):
     assert python_state == pytest.approx(compiled, rel=1e-9, abs=1e-12)
 
 
-def test_friction_regularization_does_not_change_the_result(maps):
-    # Dry friction is regularized (tanh, ε = 0.01 rad/s). Halving ε must leave a result that hangs
-    # on the friction unchanged: the idle isolation of Fig. 12, where the pre-damper's 0.4 N·m
-    # loop stiffens the isolator (0.767 against 0.58 without friction). Measured: 0.2 % per halving.
+def _coulomb_oscillator(friction: float, stiffness: float, inertia: float):
+    """Return a flywheel on a one-stage isolator to ground (spring and dry friction in parallel)."""
+    return VehicleModel(
+        name="coulomb-oscillator",
+        mounts="fixed",
+        components=(
+            Inertia(name="fly", inertia=inertia),
+            Isolator(
+                name="iso",
+                upstream="fly",
+                downstream="ground",
+                stop_drive=1.0,
+                stop_coast=-1.0,
+                stop_stiffness=1e4,
+                damping=0.0,
+                stages=(
+                    IsolatorStage(
+                        stiffness=stiffness,
+                        engage_drive=0,
+                        engage_coast=0,
+                        hysteresis=2 * friction,
+                    ),
+                ),
+            ),
+        ),
+    )
+
+
+def test_exact_stick_slip_of_the_isolator_friction_closed_form():
+    # Free vibration of J on a spring k with Coulomb friction F in parallel (the isolator's
+    # hysteresis, loop width 2F): each half period π·√(J/k) the motion is a cosine about ±F/k, so
+    # the turning angles fall by 2F/k per half period, x0 = 0.0325 → −0.0225 → 0.0125 → −0.0025
+    # rad, and at −0.0025 rad the spring torque k·|x| = 0.25 N·m is below F = 0.5 N·m: it sticks
+    # there for good at t = 3·π·√(J/k). Between turning points the motion is smooth (a stick and a
+    # breakaway at the same instant at each reversal), so the integrator is accurate to its
+    # tolerance: turning times to 1e-7 s, angles to 1e-8 rad (a thousandth of F/k).
+    j, k, f = 0.01, 100.0, 0.5
+    low = lower(assemble(_coulomb_oscillator(f, k, j)))
+    assert low.stick_slip_rows
+    half = math.pi * math.sqrt(j / k)
+    tol = Tolerances(rtol=1e-10, atol_angle=1e-12, atol_speed=1e-10, max_step=1e-4)
+    run = run_free(low, np.array([0.0325]), np.zeros(1), 6 * half, tolerances=tol)
+    events = run.friction_events("iso")
+    sticks = events[events[:, 1] == 2]
+    slips = events[events[:, 1] == -2]
+    np.testing.assert_allclose(sticks[:, 0], half * np.arange(1, 4), atol=1e-7)
+    np.testing.assert_allclose(slips[:, 0], half * np.arange(0, 3), atol=1e-7)
+    angle = run.coordinates[:, 0]
+    turning = [np.interp(t, run.time, angle) for t in sticks[:, 0]]
+    np.testing.assert_allclose(turning, [-0.0225, 0.0125, -0.0025], atol=1e-8)
+    # Stuck for good: the angle stays, the friction holds the spring's 0.25 N·m.
+    after = run.time > sticks[-1, 0] + 1e-6
+    np.testing.assert_allclose(angle[after], -0.0025, atol=1e-8)
+    np.testing.assert_allclose(np.abs(run.speeds[after, 0]), 0.0, atol=1e-9)
+
+
+def test_exact_stick_slip_agrees_with_regularized_friction(maps):
+    # The idle isolation of Fig. 12 hangs on the pre-damper's 0.4 N·m loop (0.767 against 0.58
+    # without friction). With dry friction regularized as tanh(δ̇/ε) the ratio moves by about
+    # 0.2 % per halving of ε; exact stick-slip (the default) must agree with ε = 0.01 and
+    # 0.005 rad/s within that (measured: 0.05 % and 0.08 %).
     import dataclasses
 
     from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
@@ -556,12 +617,15 @@ def test_friction_regularization_does_not_change_the_result(maps):
 
     idle = dataclasses.replace(BUNDLED_MANEUVERS["idle-neutral"], duration=2.5)
     ratios = []
-    for eps in (1e-2, 5e-3):
+    for eps in (None, 1e-2, 5e-3):
         run = simulate(read_model("compact-fwd"), idle, maps=maps, friction_regularization=eps)
         engine, hub = run.order_windows("engine", 2.0), run.order_windows("hub", 2.0)
         settled = slice(len(engine.amplitude) // 3, None)
         ratios.append(float(np.median(hub.amplitude[settled] / engine.amplitude[settled])))
-    assert ratios[1] == pytest.approx(ratios[0], rel=5e-3)
+    exact, *regularized = ratios
+    assert exact == pytest.approx(0.767, abs=0.01)
+    for r in regularized:
+        assert r == pytest.approx(exact, rel=2e-3)
 
 
 def test_result_save_and_load_round_trip(tmp_path, maps):
@@ -670,12 +734,13 @@ def test_stuck_clutch_and_synchronizer_equal_the_locked_drivetrain():
     from torsionkit.toolkit.modelfile import read_model
 
     model = read_model("compact-fwd")
-    locked = lower(assemble(model, 3))
-    slip = lower(assemble(model, 3, slip=True))
+    eps = sk.V_EPS  # the drags and the isolator's friction regularized alike in both
+    locked = lower(assemble(model, 3), friction_regularization=eps)
+    slip = lower(assemble(model, 3, slip=True), friction_regularization=eps)
     p = slip.params.copy()
-    for k, name in enumerate(slip.names):
+    for k in slip.friction_rows:
         if slip.kinds[k] == LawKind.FRICTION:
-            on = name in ("clutch", "gear3.sync")
+            on = slip.names[k] in ("clutch", "gear3.sync")
             p[k, sk.F_MODE] = 1.0 if on else 0.0
             p[k, sk.F_CAP] = math.inf if on else 0.0
     slip = dataclasses.replace(slip, params=p)

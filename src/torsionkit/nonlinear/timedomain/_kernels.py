@@ -27,13 +27,13 @@ from torsionkit.nonlinear.engine._kernels import (
     cylinder_volume,
 )
 from torsionkit.nonlinear.engine._kernels import N_PARAMS as ENGINE_PARAMS
-from torsionkit.toolkit.laws import contact, friction
+from torsionkit.toolkit.laws import contact, friction, hysteresis
 from torsionkit.toolkit.laws.friction_sign import regularized_sign
-from torsionkit.toolkit.laws.point import CONTACT, FRICTION, law_point
+from torsionkit.toolkit.laws.point import CONTACT, FRICTION, HYSTERESIS, law_point
 
 V_EPS = 1e-2
-"""Default regularization speed of dry friction in the simulator (drags, isolator hysteresis).
-[rad/s]"""
+"""A regularization speed of dry friction when the simulator is asked to regularize it (drags,
+isolator hysteresis); by default it is exact stick-slip. [rad/s]"""
 # Friction (clutch, synchronizer) rows: the slots the integrator switches (see the friction law).
 F_CAP, F_MODE, F_DIR, F_TORQUE = (
     friction.CAPACITY,
@@ -54,7 +54,13 @@ class Plant(NamedTuple):
     ``stiffness``, ``damping`` the folded linear K [N·m/rad] and C [N·m·s/rad]; per nonlinear
     element its ``kinds`` (LawKind), reduced ``coupling`` row and packed ``params`` row; ``road``
     [mass, rolling radius, rolling resistance, ½ρ·CdA, grade, g] and ``road_row`` (the vehicle
-    coordinate's row); ``engine_row`` the crank angle's row relative to the block.
+    coordinate's row); ``engine_row`` b, the crank angle's row relative to the block.
+
+    The rest is derived by :func:`plant` and is what the right-hand side loops over: the
+    coupling rows as ``nnz`` entries per row at ``cols`` with ``vals``; K and C on their common
+    sparsity pattern (``lin_i``, ``lin_j``, ``lin_k``, ``lin_c``) and M⁻¹ on its own (``m_i``,
+    ``m_j``, ``m_v``); ``minv_b`` = M⁻¹·b and ``b_minv_b`` = bᵀ·M⁻¹·b; per element
+    ``minv_g`` = M⁻¹·g and ``b_minv_g`` = bᵀ·M⁻¹·g.
     """
 
     n: int
@@ -67,6 +73,65 @@ class Plant(NamedTuple):
     road: np.ndarray
     road_row: np.ndarray
     engine_row: np.ndarray
+    nnz: np.ndarray
+    cols: np.ndarray
+    vals: np.ndarray
+    lin_i: np.ndarray
+    lin_j: np.ndarray
+    lin_k: np.ndarray
+    lin_c: np.ndarray
+    m_i: np.ndarray
+    m_j: np.ndarray
+    m_v: np.ndarray
+    minv_b: np.ndarray
+    b_minv_b: float
+    minv_g: np.ndarray
+    b_minv_g: np.ndarray
+
+
+def plant(n, minv, stiffness, damping, kinds, coupling, params, road, road_row, engine_row):
+    """Return the :class:`Plant` of these arrays, with its sparse and precomputed parts."""
+    minv = np.ascontiguousarray(minv, dtype=float)
+    coupling = np.ascontiguousarray(coupling, dtype=float).reshape(len(kinds), n)
+    engine_row = np.ascontiguousarray(engine_row, dtype=float)
+    nnz = np.count_nonzero(coupling, axis=1).astype(np.int64)
+    width = max(int(nnz.max()) if nnz.size else 0, 1)
+    cols = np.zeros((len(kinds), width), dtype=np.int64)
+    vals = np.zeros((len(kinds), width))
+    for e, row in enumerate(coupling):
+        (where,) = np.nonzero(row)
+        cols[e, : where.size] = where
+        vals[e, : where.size] = row[where]
+    lin_i, lin_j = np.nonzero((np.asarray(stiffness) != 0) | (np.asarray(damping) != 0))
+    m_i, m_j = np.nonzero(minv)
+    minv_b = minv @ engine_row
+    minv_g = np.ascontiguousarray(coupling @ minv.T)
+    return Plant(
+        n,
+        minv,
+        stiffness,
+        damping,
+        np.asarray(kinds, dtype=np.int64),
+        coupling,
+        params,
+        road,
+        road_row,
+        engine_row,
+        nnz,
+        cols,
+        vals,
+        lin_i.astype(np.int64),
+        lin_j.astype(np.int64),
+        np.asarray(stiffness, float)[lin_i, lin_j],
+        np.asarray(damping, float)[lin_i, lin_j],
+        m_i.astype(np.int64),
+        m_j.astype(np.int64),
+        minv[m_i, m_j],
+        minv_b,
+        float(engine_row @ minv_b),
+        minv_g,
+        minv_g @ engine_row,
+    )
 
 
 class KernelEngine(NamedTuple):
@@ -143,15 +208,16 @@ class Settings(NamedTuple):
 class Records(NamedTuple):
     """Buffers the integrator records into.
 
-    Per accepted step ``time`` [s], ``state`` [q, v], ``crank`` speed [rad/s] and each friction
-    element's torque [N·m]; ``events`` rows [t, element, kind, δ̇, δ̈, τ]; ``counters``
-    [records, events, steps, rejected].
+    Per accepted step ``time`` [s], ``state`` [q, v], ``crank`` speed [rad/s] and the torque
+    [N·m] of each element of ``friction_rows`` (int64 element indices); ``events`` rows
+    [t, element, kind, δ̇, δ̈, τ]; ``counters`` [records, events, steps, rejected].
     """
 
     time: np.ndarray
     state: np.ndarray
     crank: np.ndarray
     friction: np.ndarray
+    friction_rows: np.ndarray
     events: np.ndarray
     counters: np.ndarray
 
@@ -164,35 +230,56 @@ S_JOSC = 11
 S_WORK = 12
 
 
+@njit(cache=True, inline="always")
+def _sherman_morrison(plant, extra_inertia):
+    """Return the factor s of M(θ)⁻¹·x = M⁻¹·x − M⁻¹·b·s·(bᵀ·M⁻¹·x), M(θ) = M + J_osc·b·bᵀ."""
+    return extra_inertia / (1.0 + extra_inertia * plant.b_minv_b)
+
+
 @njit(cache=True)
-def _mass_solve(minv, engine_row, extra_inertia, eb, mb, x, out):
-    """Set out = M(θ)⁻¹·x, M(θ) = M_base + J_osc·b·bᵀ (Sherman-Morrison; mb = M_base⁻¹·b)."""
+def _mass_solve(plant, extra_inertia, x, out):
+    """Set out = M(θ)⁻¹·x, M(θ) = M_base + J_osc·b·bᵀ (Sherman-Morrison on the sparse M_base⁻¹)."""
     n = x.size
     for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += minv[i, j] * x[j]
-        out[i] = acc
+        out[i] = 0.0
+    m_i, m_j, m_v = plant.m_i, plant.m_j, plant.m_v
+    for k in range(m_v.size):
+        out[m_i[k]] += m_v[k] * x[m_j[k]]
     if extra_inertia > 0.0:
+        b = plant.engine_row
         ea = 0.0
         for i in range(n):
-            ea += engine_row[i] * out[i]
-        shift = extra_inertia * ea / (1.0 + extra_inertia * eb)
+            ea += b[i] * out[i]
+        shift = _sherman_morrison(plant, extra_inertia) * ea
         for i in range(n):
-            out[i] -= mb[i] * shift
+            out[i] -= plant.minv_b[i] * shift
 
 
 @njit(cache=True)
 def _solve_small(a, b):
-    """Solve a·x = b in place (b becomes x) by Gaussian elimination; False when singular."""
+    """Solve a·x = b in place (b becomes x) by Gaussian elimination; False when not finite.
+
+    An unknown whose column has no pivot left (below 1e-12 of the largest diagonal entry) is
+    redundant, as two stuck friction elements on one coupling are: it is set to zero and its
+    equation, dependent on the others, is dropped, so the others carry the torque.
+    """
     m = b.size
+    scale = 0.0
+    for c in range(m):
+        scale = max(scale, abs(a[c, c]))
+    if not (scale > 0.0 and math.isfinite(scale)):
+        return False
     for c in range(m):
         piv = c
         for r in range(c + 1, m):
             if abs(a[r, c]) > abs(a[piv, c]):
                 piv = r
-        if not abs(a[piv, c]) > 1e-300:
-            return False
+        if not abs(a[piv, c]) > 1e-12 * scale:
+            for k in range(m):
+                a[c, k] = 0.0
+            a[c, c] = 1.0
+            b[c] = 0.0
+            continue
         if piv != c:
             for k in range(m):
                 a[c, k], a[piv, k] = a[piv, k], a[c, k]
@@ -210,34 +297,40 @@ def _solve_small(a, b):
     return True
 
 
-@njit(cache=True)
-def _constrained(minv, engine_row, extra_inertia, eb, mb, g, stuck, m, v, a, beta):
-    """Impose the stuck friction elements on accelerations ``a``; return their torques.
+@njit(cache=True, inline="always")
+def _dot_row(plant, e, x):
+    """Return g_e · x over the row's non-zero entries."""
+    acc = 0.0
+    for k in range(plant.nnz[e]):
+        acc += plant.vals[e, k] * x[plant.cols[e, k]]
+    return acc
 
-    Solves (G·M⁻¹·Gᵀ)·λ = G·a + β·G·v and sets a ← a − M⁻¹·Gᵀ·λ, so that G·a = −β·G·v. The torques
-    λ are NaN when the stuck set is singular (redundant locks).
+
+@njit(cache=True)
+def _constrained(plant, extra_inertia, m, v, a, beta, work):
+    """Impose the m stuck friction elements on accelerations ``a``; return their torques.
+
+    The stuck rows are ``work[:m]`` (as floats). Solves (G·M⁻¹·Gᵀ)·λ = G·a + β·G·v and sets
+    a ← a − M⁻¹·Gᵀ·λ, so that G·a = −β·G·v. The torques λ (a view into ``work``, of at least
+    m·(n + m + 2) entries) are NaN when the system is not finite; of redundant stuck elements
+    (parallel on one coupling) the first carries the torque.
     """
     n = a.size
-    bcols = np.zeros((m, n))
-    smat = np.zeros((m, m))
-    lam = np.zeros(m)
-    col = np.zeros(n)
+    stuck = work[:m]
+    bcols = work[m : m + m * n].reshape((m, n))
+    smat = work[m + m * n : m + m * n + m * m].reshape((m, m))
+    lam = work[m + m * n + m * m : 2 * m + m * n + m * m]
+    scale = _sherman_morrison(plant, extra_inertia) if extra_inertia > 0.0 else 0.0
     for k in range(m):
+        e = int(stuck[k])
+        shift = scale * plant.b_minv_g[e]
         for j in range(n):
-            col[j] = g[stuck[k], j]
-        _mass_solve(minv, engine_row, extra_inertia, eb, mb, col, bcols[k])
+            bcols[k, j] = plant.minv_g[e, j] - plant.minv_b[j] * shift
     for r in range(m):
-        acc = 0.0
-        rate = 0.0
-        for j in range(n):
-            acc += g[stuck[r], j] * a[j]
-            rate += g[stuck[r], j] * v[j]
-        lam[r] = acc + beta * rate
+        e = int(stuck[r])
+        lam[r] = _dot_row(plant, e, a) + beta * _dot_row(plant, e, v)
         for k in range(m):
-            acc = 0.0
-            for j in range(n):
-                acc += g[stuck[r], j] * bcols[k, j]
-            smat[r, k] = acc
+            smat[r, k] = _dot_row(plant, e, bcols[k])
     if not _solve_small(smat, lam):
         lam[:] = np.nan
         return lam
@@ -245,6 +338,29 @@ def _constrained(minv, engine_row, extra_inertia, eb, mb, g, stuck, m, v, a, bet
         for j in range(n):
             a[j] -= bcols[k, j] * lam[k]
     return lam
+
+
+@njit(cache=True, inline="always")
+def stick_slip(kind):
+    """Return True for a law the integrator switches between stuck and slipping."""
+    return kind in (FRICTION, HYSTERESIS)
+
+
+@njit(cache=True)
+def scratch_size(n, n_elements):
+    """Length of the integrator's scratch for ``n`` coordinates and ``n_elements`` rows."""
+    return S_WORK + 3 * n + n_elements * (n + n_elements + 2)
+
+
+@njit(cache=True)
+def _stuck_rows(kinds, ep, work):
+    """Write the rows of the stuck stick-slip elements into ``work`` (as floats); return m."""
+    m = 0
+    for e in range(kinds.size):
+        if stick_slip(kinds[e]) and ep[e, F_MODE] > 0.5:
+            work[m] = e
+            m += 1
+    return m
 
 
 @njit(cache=True)
@@ -256,8 +372,7 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
     constant engine-pair torque (accessories and any external request torque, negative = load).
     """
     n = plant.n
-    minv, k_lin, c_lin = plant.minv, plant.stiffness, plant.damping
-    kinds, g, ep = plant.kinds, plant.coupling, plant.params
+    kinds, ep = plant.kinds, plant.params
     road, road_row, engine_row = plant.road, plant.road_row, plant.engine_row
     eng_p, phases, controls, latch = engine.params, engine.phases, engine.controls, engine.latch
     fric_w, fric_t = engine.friction_speed, engine.friction_torque
@@ -265,39 +380,42 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
     forcing_vec, forcing = prescribed.vector, prescribed.terms
     q = y[:n]
     v = y[n : 2 * n]
+    n_el = kinds.size
     # Workspace: past the cylinder slots of ``scratch`` when the caller made room (the integrator
     # does), else fresh arrays.
-    if scratch.size >= S_WORK + 3 * n:
+    if scratch.size >= scratch_size(n, n_el):
         f = scratch[S_WORK : S_WORK + n]
         a = scratch[S_WORK + n : S_WORK + 2 * n]
-        mb = scratch[S_WORK + 2 * n : S_WORK + 3 * n]
+        work = scratch[S_WORK + 3 * n :]
     else:
         f = np.zeros(n)
         a = np.zeros(n)
-        mb = np.zeros(n)
-    # Linear elements folded into matrices, and the prescribed forcing.
+        work = np.zeros(n_el * (n + n_el + 2))
+    # Linear elements folded into matrices (on their sparsity pattern), the prescribed forcing.
     drive = forcing[0] + forcing[1] * math.cos(forcing[2] * t + forcing[3])
     for i in range(n):
-        acc = forcing_vec[i] * drive
-        for j in range(n):
-            acc -= k_lin[i, j] * q[j] + c_lin[i, j] * v[j]
-        f[i] = acc
+        f[i] = forcing_vec[i] * drive
+    lin_i, lin_j, lin_k, lin_c = plant.lin_i, plant.lin_j, plant.lin_k, plant.lin_c
+    for k in range(lin_k.size):
+        f[lin_i[k]] -= lin_k[k] * q[lin_j[k]] + lin_c[k] * v[lin_j[k]]
     # Nonlinear elements; stuck friction elements are constraints, imposed after the mass solve.
     n_stuck = 0
-    for e in range(kinds.size):
-        if kinds[e] == FRICTION and ep[e, F_MODE] > 0.5:
+    for e in range(n_el):
+        slips = stick_slip(kinds[e])
+        if slips and ep[e, F_MODE] > 0.5:
             n_stuck += 1
             continue
         delta = 0.0
         rate = 0.0
-        for j in range(n):
-            delta += g[e, j] * q[j]
-            rate += g[e, j] * v[j]
+        for k in range(plant.nnz[e]):
+            j = plant.cols[e, k]
+            delta += plant.vals[e, k] * q[j]
+            rate += plant.vals[e, k] * v[j]
         tau = law_point(kinds[e], delta, rate, ep[e])[0]
-        if kinds[e] == FRICTION:
+        if slips:
             ep[e, F_TORQUE] = tau
-        for j in range(n):
-            f[j] -= g[e, j] * tau
+        for k in range(plant.nnz[e]):
+            f[plant.cols[e, k]] -= plant.vals[e, k] * tau
     # Road load on the vehicle coordinate.
     if road[0] > 0.0:
         w = 0.0
@@ -336,29 +454,14 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
         for j in range(n):
             f[j] += engine_row[j] * torque
     # Accelerations: M(θ) = M_base + J_osc(θ)·b·bᵀ, solved by Sherman-Morrison on M_base⁻¹.
-    eb = 0.0
-    if extra_inertia > 0.0:
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += minv[i, j] * engine_row[j]
-            mb[i] = acc
-            eb += engine_row[i] * acc
     if scratch.size > S_JOSC:
         scratch[S_JOSC] = extra_inertia
-    _mass_solve(minv, engine_row, extra_inertia, eb, mb, f, a)
+    _mass_solve(plant, extra_inertia, f, a)
     if n_stuck > 0:
-        stuck = np.zeros(n_stuck, dtype=np.int64)
-        m = 0
-        for e in range(kinds.size):
-            if kinds[e] == FRICTION and ep[e, F_MODE] > 0.5:
-                stuck[m] = e
-                m += 1
-        lam = _constrained(
-            minv, engine_row, extra_inertia, eb, mb, g, stuck, n_stuck, v, a, STICK_BETA
-        )
+        _stuck_rows(kinds, ep, work)
+        lam = _constrained(plant, extra_inertia, n_stuck, v, a, STICK_BETA, work)
         for k in range(n_stuck):
-            ep[stuck[k], F_TORQUE] = lam[k]
+            ep[int(work[k]), F_TORQUE] = lam[k]
     for i in range(n):
         out[i] = v[i]
         out[n + i] = a[i]
@@ -366,59 +469,51 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
 
 
 @njit(cache=True)
-def _project_stuck(n, minv, engine_row, extra_inertia, kinds, g, ep, y):
+def _project_stuck(plant, extra_inertia, y):
     """Remove the relative speed of every stuck friction element.
 
     A momentum-conserving plastic impulse, v ← v − M⁻¹·Gᵀ·μ with G·v = 0 after it.
     """
-    m = 0
-    for e in range(kinds.size):
-        if kinds[e] == FRICTION and ep[e, F_MODE] > 0.5:
-            m += 1
+    n = plant.n
+    n_el = plant.kinds.size
+    work = np.zeros(n_el * (n + n_el + 2))
+    m = _stuck_rows(plant.kinds, plant.params, work)
     if m == 0:
         return
-    stuck = np.zeros(m, dtype=np.int64)
-    m = 0
-    for e in range(kinds.size):
-        if kinds[e] == FRICTION and ep[e, F_MODE] > 0.5:
-            stuck[m] = e
-            m += 1
-    mb = np.zeros(n)
-    eb = 0.0
-    if extra_inertia > 0.0:
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += minv[i, j] * engine_row[j]
-            mb[i] = acc
-            eb += engine_row[i] * acc
     v = y[n : 2 * n].copy()
-    _constrained(minv, engine_row, extra_inertia, eb, mb, g, stuck, m, np.zeros(n), v, 0.0)
+    _constrained(plant, extra_inertia, m, np.zeros(n), v, 0.0, work)
     for j in range(n):
         y[n + j] = v[j]
 
 
 @njit(cache=True)
-def _friction_update(
-    t, y, n, kinds, g, ep, fresh, minv, engine_row, extra_inertia, dy, ev, counters
-):
+def _friction_update(t, y, plant, fresh, extra_inertia, dy, ev, counters):
     """Switch friction elements between stuck and slipping at the state ``y`` (derivative ``dy``).
 
     Stuck → slipping when the transmitted torque exceeds the capacity (direction: its sign);
     slipping → stuck when the slip speed has reached zero (its relative speed is then removed);
-    an element released or freed in this pass (``fresh`` = 1) does not stick again in it.
-    Records events [t, element, +2 stick / −2 slip, δ̇, δ̈, τ]. Returns the number of switches,
-    or −1 when the event buffer is full.
+    an element released or freed in this pass (``fresh`` = 1) does not stick again in it. An
+    isolator's stage friction takes its capacity F(δ) at the present angle; where no stage with
+    friction is engaged (F = 0) its direction follows the relative speed. Records events
+    [t, element, +2 stick / −2 slip, δ̇, δ̈, τ]. Returns the number of switches, or −1 when the
+    event buffer is full.
     """
+    n, kinds, g, ep = plant.n, plant.kinds, plant.coupling, plant.params
     changed = 0
     for e in range(kinds.size):
-        if kinds[e] != FRICTION:
+        if not stick_slip(kinds[e]):
             continue
         rate = 0.0
         accel = 0.0
         for j in range(n):
             rate += g[e, j] * y[n + j]
             accel += g[e, j] * dy[n + j]
+        staged = kinds[e] == HYSTERESIS
+        if staged:
+            delta = 0.0
+            for j in range(n):
+                delta += g[e, j] * y[j]
+            ep[e, F_CAP] = hysteresis.capacity(delta, ep[e])
         cap = ep[e, F_CAP]
         kind = 0.0
         if ep[e, F_MODE] > 0.5:
@@ -429,16 +524,18 @@ def _friction_update(
                 fresh[e] = 1
                 kind = -2.0
         elif cap <= 0.0:
-            ep[e, F_DIR] = 0.0  # free: no direction until a capacity is applied again
+            # free: a clutch has no direction until a capacity is applied again; an isolator's
+            # friction follows its relative speed
+            ep[e, F_DIR] = (1.0 if rate > 0.0 else (-1.0 if rate < 0.0 else 0.0)) if staged else 0.0
         elif fresh[e] == 0:
             if ep[e, F_DIR] == 0.0 and rate != 0.0:
                 ep[e, F_DIR] = 1.0 if rate > 0.0 else -1.0  # capacity applied while slipping
                 changed += 1
             elif ep[e, F_DIR] * rate <= 0.0:
                 ep[e, F_MODE] = 1.0
-                if ep[e, F_LOCK] > 0.5:
+                if not staged and ep[e, F_LOCK] > 0.5:
                     ep[e, F_CAP] = math.inf
-                _project_stuck(n, minv, engine_row, extra_inertia, kinds, g, ep, y)
+                _project_stuck(plant, extra_inertia, y)
                 kind = 2.0
         if kind != 0.0:
             changed += 1
@@ -453,6 +550,20 @@ def _friction_update(
             ev[ne, 5] = ep[e, F_TORQUE]
             counters[1] += 1
     return changed
+
+
+# Step-size control (Hairer, Nørsett & Wanner, Solving ODEs I, §II.4, as in DOPRI5): the
+# proportional-integral controller h_new = h·0.9·err^-(0.2 − 0.75β)·err_old^β, β = 0.04, growth
+# within [0.2, 5], and no growth right after a rejection.
+SAFETY = 0.9
+CONTROL_BETA = 0.04
+CONTROL_I = 0.2 - 0.75 * CONTROL_BETA
+
+
+@njit(cache=True, inline="always")
+def _growth(err, err_old):
+    """Factor of the next step after an accepted step of scaled error ``err`` (≤ 1)."""
+    return min(5.0, max(0.2, SAFETY * max(err, 1e-10) ** -CONTROL_I * err_old**CONTROL_BETA))
 
 
 # Dormand-Prince 5(4) tableau.
@@ -474,11 +585,16 @@ _B4 = np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 /
 
 @njit(cache=True)
 def _hermite(y0, d0, y1, d1, h, s):
-    """Cubic Hermite interpolation at fraction s of a step h."""
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
+    """Cubic Hermite interpolation at fraction s of a step h.
+
+    Powers as products: compiled and plain Python then round alike (``**`` does not).
+    """
+    s2 = s * s
+    s3 = s2 * s
+    h00 = 2 * s3 - 3 * s2 + 1
+    h10 = s3 - 2 * s2 + s
+    h01 = -2 * s3 + 3 * s2
+    h11 = s3 - s2
     return h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1
 
 
@@ -542,18 +658,19 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
     """
     size = y.size
     n = plant.n
-    minv, kinds, g, ep = plant.minv, plant.kinds, plant.coupling, plant.params
+    kinds, g, ep = plant.kinds, plant.coupling, plant.params
     engine_row = plant.engine_row
     eng_p, phases, controls, latch = engine.params, engine.phases, engine.controls, engine.latch
     residual, demand, mask = engine.residual, engine.demand, engine.mask
     theta0, ivc, evc = engine.theta0, engine.ivc, engine.evc
     h_max = settings.max_step
     rec_t, rec_y, rec_w, rec_f = rec.time, rec.state, rec.crank, rec.friction
+    fric = rec.friction_rows
     ev, counters = rec.events, rec.counters
 
     ncyl = phases.size
     k = np.zeros((7, size))
-    scratch = np.zeros(S_WORK + 3 * n)
+    scratch = np.zeros(scratch_size(n, kinds.size))
 
     def f(tt, yy, out):
         return rhs(tt, yy, plant, engine, prescribed, out, scratch)
@@ -573,20 +690,12 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
     released = np.zeros(n_el, dtype=np.int64)
     nf = 0
     for e in range(n_el):
-        if kinds[e] == FRICTION:
-            nf += 1
-    fric = np.zeros(nf, dtype=np.int64)
-    nf = 0
-    for e in range(n_el):
-        if kinds[e] == FRICTION:
-            fric[nf] = e
+        if stick_slip(kinds[e]):
             nf += 1
     for _ in range(2 * n_el + 1):
         if nf == 0:
             break
-        switched = _friction_update(
-            t, y, n, kinds, g, ep, released, minv, engine_row, scratch[S_JOSC], k[0], ev, counters
-        )
+        switched = _friction_update(t, y, plant, released, scratch[S_JOSC], k[0], ev, counters)
         if switched < 0:
             return BUFFER_FULL, t, h
         if switched == 0:
@@ -596,8 +705,11 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
     for e in range(n_el):
         lam0[e] = ep[e, F_TORQUE]
     retry = False
+    h_resume = 0.0  # after landing on an event, the step the cut step's error test allowed
+    err_old = 1e-4  # the last accepted step's error (the controller's memory)
+    rejected = False
     while True:
-        if t >= t_end:
+        if t_end - t <= 1e-13 * max(1.0, abs(t)):  # reached, but for the rounding of t + h
             return END, t, h
         h = min(h, h_max, t_end - t)
         if h < 1e-14:
@@ -609,8 +721,9 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
             return DIVERGED, t, h
         if err > 1.0:
             counters[3] += 1
-            h *= max(0.2, 0.9 * err**-0.2)
+            h *= max(0.2, SAFETY * err**-CONTROL_I)
             retry = False  # the shorter step no longer reaches the crossing
+            rejected = True
             continue
         # Accepted by the error test. A contact boundary or the crank-angle target crossed inside
         # the step is located on the Hermite interpolant, and the step is redone with its size cut
@@ -644,7 +757,7 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
                 cut = min(cut, hi)
         for e in range(n_el):
             cap = ep[e, F_CAP]
-            if kinds[e] != FRICTION or cap <= 0.0:
+            if not stick_slip(kinds[e]) or (kinds[e] == FRICTION and cap <= 0.0):
                 continue
             if ep[e, F_MODE] > 0.5:
                 lam1 = ep[e, F_TORQUE]  # the last stage is evaluated at the step's end
@@ -694,13 +807,18 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
                 cut = min(cut, hi)
         if cut < 1.0 - 1e-9 and not retry:
             # Land just past the crossing: a relative margin, and a floor of 1e-11 s so that a
-            # crossing found at the very start of a step is still passed.
+            # crossing found at the very start of a step is still passed. The step after it
+            # resumes at what the uncut step's error allowed.
+            h_resume = h * _growth(err, err_old)
             h = max(cut * h * (1.0 + 1e-7), 1e-11)
             retry = True
             continue
+        landed = retry
         retry = False
         h_used = h
-        # Cylinder valve events latch fuel and controls (end-of-step state).
+        # Cylinder valve events latch fuel and controls (end-of-step state); the last stage is
+        # the derivative at the step's end (first same as last) unless they changed.
+        stale = False
         if ncyl > 0:
             th0 = theta0
             th1 = theta0
@@ -726,8 +844,11 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
                     controls[c, 2] = demand[2]
                     controls[c, 3] = demand[3]
                     controls[c, 4] = demand[4] * mask[c]
+                    stale = True
             for c in range(ncyl):
-                controls[c, 0] = demand[0]
+                if controls[c, 0] != demand[0]:
+                    controls[c, 0] = demand[0]
+                    stale = True
         for i in range(size):
             y[i] = y_new[i]
             if not math.isfinite(y[i]):
@@ -737,25 +858,21 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
                 return DIVERGED, t, h
         t += h_used
         counters[2] += 1
-        omega = f(t, y, k[0])
+        if stale:
+            omega = f(t, y, k[0])
+        else:
+            omega = 0.0
+            if ncyl > 0:
+                for j in range(n):
+                    omega += engine_row[j] * y[n + j]
+            for i in range(size):
+                k[0, i] = k[6, i]
         if nf > 0:
             for e in range(n_el):
                 released[e] = 0
             for _ in range(2 * n_el + 1):
                 switched = _friction_update(
-                    t,
-                    y,
-                    n,
-                    kinds,
-                    g,
-                    ep,
-                    released,
-                    minv,
-                    engine_row,
-                    scratch[S_JOSC],
-                    k[0],
-                    ev,
-                    counters,
+                    t, y, plant, released, scratch[S_JOSC], k[0], ev, counters
                 )
                 if switched < 0:
                     return BUFFER_FULL, t, h
@@ -771,7 +888,7 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
                 rec_y[r, i] = y[i]
             rec_w[r] = omega
             counters[0] += 1
-            for k_f in range(nf):
+            for k_f in range(fric.size):
                 rec_f[r, k_f] = ep[fric[k_f], F_TORQUE]
         for e in range(n_el):
             if kinds[e] != CONTACT:
@@ -808,4 +925,9 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
             return CRANK_TARGET, t, h
         if counters[0] >= rec_t.size:
             return BUFFER_FULL, t, h
-        h = h * min(5.0, max(0.2, 0.9 * max(err, 1e-10) ** -0.2))
+        grown = h * _growth(err, err_old)
+        h = min(grown, h) if rejected else grown
+        if landed:
+            h = max(h, h_resume)
+        err_old = max(err, 1e-4)
+        rejected = False

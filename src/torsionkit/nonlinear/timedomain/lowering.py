@@ -2,9 +2,14 @@
 
 Linear elements (shafts, half shafts, mounts, compliant tyres) and DOF damping to ground are
 folded into constant K and C matrices; contacts (backlash, gear meshes), isolators and drags form
-the nonlinear element table. The mass matrix holds the rigid inertias only; the engine's
-oscillating inertia J_osc(θ) = Σ m·x′² is added exactly at every evaluation (rank one). The initial
-state is the quasi-static state of the first instant: element deflections and mean speeds.
+the nonlinear element table. Dry friction is exact stick-slip by default: an isolator becomes two
+rows on its coupling, its elastic-viscous law and its stages' friction
+(:class:`~torsionkit.toolkit.laws.IsolatorHysteresis`); a drag becomes a friction element of its
+Coulomb torque, its viscous part folded into C. With a regularization speed ε each dry friction
+is F·tanh(δ̇/ε) in its law's one row instead. The mass matrix holds the rigid inertias only; the
+engine's oscillating inertia J_osc(θ) = Σ m·x′² is added exactly at every evaluation (rank one).
+The initial state is the quasi-static state of the first instant: element deflections and mean
+speeds.
 """
 
 from __future__ import annotations
@@ -16,10 +21,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import Vehicle
-from torsionkit.toolkit.laws import N_PARAMS, LawKind, LinearLaw
+from torsionkit.toolkit.laws import (
+    N_PARAMS,
+    FrictionLaw,
+    IsolatorHysteresis,
+    LawKind,
+    LinearLaw,
+)
 
 GRAVITY = 9.80665
 
@@ -43,12 +53,16 @@ class LoweredDrivetrain:
     params : ndarray
         Parameter row of each nonlinear element.
     names : tuple of str
-        Names of the nonlinear elements.
+        Names of the nonlinear elements (an element lowered to two rows appears twice).
+    origins : tuple of LawKind
+        The kind of each row's source element law (an isolator's friction row: ISOLATOR).
     road, road_row : ndarray
         Road-load parameters [mass, rolling radius, rolling resistance, ½ρ·CdA, grade, g] and the
         vehicle coordinate's row (zeros without a vehicle).
     engine_row : ndarray
         Reduced row of the crank angle relative to the block (zeros without an engine).
+    friction_regularization : float, optional
+        None: exact stick-slip dry friction; else its regularization speed ε. [rad/s]
     """
 
     drivetrain: Drivetrain
@@ -59,9 +73,11 @@ class LoweredDrivetrain:
     coupling: NDArray
     params: NDArray
     names: tuple[str, ...]
+    origins: tuple[LawKind, ...]
     road: NDArray
     road_row: NDArray
     engine_row: NDArray
+    friction_regularization: float | None = None
 
     @property
     def n(self) -> int:
@@ -73,15 +89,34 @@ class LoweredDrivetrain:
         return tuple(n for n, k in zip(self.names, self.kinds, strict=True) if k == kind)
 
     @property
+    def friction_rows(self) -> tuple[int, ...]:
+        """Rows of the friction elements (clutches, synchronizers), in element order."""
+        return tuple(
+            k
+            for k, (kind, origin) in enumerate(zip(self.kinds, self.origins, strict=True))
+            if kind == LawKind.FRICTION and origin == LawKind.FRICTION
+        )
+
+    @property
     def friction_names(self) -> tuple[str, ...]:
         """Names of the friction elements (clutches, synchronizers), in element order."""
-        return self.names_of(LawKind.FRICTION)
+        return tuple(self.names[k] for k in self.friction_rows)
+
+    @property
+    def stick_slip_rows(self) -> tuple[int, ...]:
+        """Rows the simulator switches between stuck and slipping (every exact dry friction)."""
+        slip = (LawKind.FRICTION, LawKind.HYSTERESIS)
+        return tuple(k for k, kind in enumerate(self.kinds) if kind in slip)
+
+    def element_row(self, name: str) -> int:
+        """Row of element ``name``: its elastic (first) row when it has two."""
+        return self.names.index(name)
 
 
 def lower(
     dt: Drivetrain,
     structural_frequency: float = 2 * math.pi * 100.0,
-    friction_regularization: float = sk.V_EPS,
+    friction_regularization: float | None = None,
 ) -> LoweredDrivetrain:
     """Lower ``dt`` into the simulator's arrays.
 
@@ -91,10 +126,12 @@ def lower(
         The assembled drivetrain.
     structural_frequency : float
         Structural damping becomes viscous η·k/ω at this frequency. [rad/s]
-    friction_regularization : float
-        ε of the regularized dry friction F·tanh(δ̇/ε) (drags, isolator hysteresis). [rad/s]
+    friction_regularization : float, optional
+        None (default): exact stick-slip of every dry friction (drags, isolator hysteresis);
+        else ε of the regularized friction F·tanh(δ̇/ε) instead. [rad/s]
     """
-    if not friction_regularization > 0:
+    exact = friction_regularization is None
+    if not exact and not friction_regularization > 0:
         raise ConfigurationError("friction_regularization must be > 0 rad/s")
     if dt.massless:
         raise ConfigurationError(
@@ -106,7 +143,7 @@ def lower(
     minv = np.linalg.inv(mass)
     stiffness = np.zeros((n, n))
     damping = t.T @ (np.array([d.damping_to_ground for d in dt.dofs])[:, None] * t)
-    kinds, rows, params, names = [], [], [], []
+    kinds, rows, params, names, origins = [], [], [], [], []
     for e in dt.elements:
         g = dt.reduced_coupling(e)
         law = e.law
@@ -115,15 +152,23 @@ def lower(
             c = law.damping + law.loss_factor * law.stiffness / structural_frequency
             damping += c * np.outer(g, g)
             continue
-        try:
-            row = law.pack(friction_regularization)
-        except ConfigurationError as err:
-            what = "isolator" if law.kind == LawKind.ISOLATOR else "friction element"
-            raise ConfigurationError(f"{what} {e.name!r}: {err} in the simulator") from None
-        kinds.append(int(law.kind))
-        rows.append(g)
-        params.append(row)
-        names.append(e.name)
+        parts = [law]
+        if exact and law.kind == LawKind.ISOLATOR and np.any(law.hysteresis > 0):
+            parts.append(IsolatorHysteresis(law))
+        elif exact and law.kind == LawKind.DRAG:
+            damping += law.viscous * np.outer(g, g)  # the viscous part is linear
+            parts = [FrictionLaw(law.coulomb)] if law.coulomb > 0 else []
+        for part in parts:
+            try:
+                row = part.pack(math.inf if exact else friction_regularization)
+            except ConfigurationError as err:
+                what = "isolator" if law.kind == LawKind.ISOLATOR else "friction element"
+                raise ConfigurationError(f"{what} {e.name!r}: {err} in the simulator") from None
+            kinds.append(int(part.kind))
+            rows.append(g)
+            params.append(row)
+            names.append(e.name)
+            origins.append(law.kind)
     road = np.zeros(6)
     road_row = np.zeros(n)
     if dt.vehicle is not None:
@@ -149,9 +194,11 @@ def lower(
         coupling=np.array(rows).reshape(len(rows), n),
         params=np.array(params).reshape(len(params), N_PARAMS),
         names=tuple(names),
+        origins=tuple(origins),
         road=road,
         road_row=road_row,
         engine_row=engine_row,
+        friction_regularization=None if exact else float(friction_regularization),
     )
 
 

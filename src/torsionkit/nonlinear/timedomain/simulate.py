@@ -36,6 +36,8 @@ from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
 from torsionkit.toolkit.outputs import atomic_folder
 
 RPM = math.pi / 30.0
+RAMP_STEP = 1e-3
+"""Longest time between two settings of a friction capacity along a clutch ramp. [s]"""
 
 
 @dataclass(frozen=True)
@@ -237,10 +239,12 @@ class SimulationResult:
             "status": self.status,
             "events": {
                 name: {
-                    "contact_entries": int(np.sum((index == k) & (kinds == 1))),
-                    "friction_switches": int(np.sum((index == k) & (np.abs(kinds) == 2))),
+                    "contact_entries": int(np.sum(np.isin(index, self._rows(name)) & (kinds == 1))),
+                    "friction_switches": int(
+                        np.sum(np.isin(index, self._rows(name)) & (np.abs(kinds) == 2))
+                    ),
                 }
-                for k, name in enumerate(self.lowered.names)
+                for name in dict.fromkeys(self.lowered.names)
             },
         }
 
@@ -254,6 +258,7 @@ class SimulationResult:
             "gear": dt.gear,
             "mounts": dt.mounts,
             "slip": dt.slip,
+            "friction_regularization": self.lowered.friction_regularization,
             "steps": self.steps,
             "rejected_steps": self.rejected_steps,
             "wall_time_s": self.wall_time,
@@ -283,7 +288,10 @@ class SimulationResult:
         folder = Path(folder)
         meta = json.loads((folder / "result.json").read_text(encoding="utf-8"))
         model = model_from_dict(meta["model"], source=str(folder / "result.json"))
-        low = lower(assemble(model, meta["gear"], meta["mounts"], slip=meta.get("slip", False)))
+        low = lower(
+            assemble(model, meta["gear"], meta["mounts"], slip=meta.get("slip", False)),
+            friction_regularization=meta.get("friction_regularization"),
+        )
         steps = pd.read_parquet(folder / "steps.parquet")
         events = pd.read_parquet(folder / "events.parquet").to_numpy()
         names = low.drivetrain.coordinates
@@ -309,15 +317,21 @@ class SimulationResult:
 
     def impacts(self, element: str) -> NDArray:
         """Contact entries of ``element``: rows [t, δ̇, δ̈, τ]."""
-        k = self.lowered.names.index(element)
-        rows = self.events[(self.events[:, 1] == k) & (self.events[:, 2] == 1)]
+        rows = self.events[(self.events[:, 1] == self._rows(element)[0]) & (self.events[:, 2] == 1)]
         return rows[:, [0, 3, 4, 5]]
 
     def friction_events(self, element: str) -> NDArray:
         """Stick (+2) and slip (−2) events of friction element ``element``: rows [t, kind, τ]."""
-        k = self.lowered.names.index(element)
-        rows = self.events[(self.events[:, 1] == k) & (np.abs(self.events[:, 2]) == 2)]
+        mine = np.isin(self.events[:, 1], self._rows(element))
+        rows = self.events[mine & (np.abs(self.events[:, 2]) == 2)]
         return rows[:, [0, 2, 5]]
+
+    def _rows(self, element: str) -> list[int]:
+        rows = [k for k, name in enumerate(self.lowered.names) if name == element]
+        if not rows:
+            known = ", ".join(dict.fromkeys(self.lowered.names))
+            raise ConfigurationError(f"no nonlinear element {element!r}; there are {known}")
+        return rows
 
 
 def _orders_from_table(table: pd.DataFrame) -> dict:
@@ -352,7 +366,13 @@ class _Run:
         self.counters = np.zeros(4, dtype=np.int64)
         self.plant = plant_of(lowered, self.params)
         self.records = sk.Records(
-            self.rec_t, self.rec_y, self.rec_w, self.rec_f, self.ev, self.counters
+            self.rec_t,
+            self.rec_y,
+            self.rec_w,
+            self.rec_f,
+            np.array(lowered.friction_rows, dtype=np.int64),
+            self.ev,
+            self.counters,
         )
         self.chunks: list[tuple] = []
         self.tracker = None  # an OrderTracker fed with every chunk, if set
@@ -440,7 +460,7 @@ def plant_of(lowered: LoweredDrivetrain, params: NDArray | None = None) -> sk.Pl
 
     Without an engine the crank row is zero (the prescribed-torque runs).
     """
-    return sk.Plant(
+    return sk.plant(
         lowered.n,
         lowered.minv,
         lowered.stiffness,
@@ -484,12 +504,7 @@ def run_free(
     y = np.concatenate([q0, v0]).astype(float)
     vec = np.zeros(n) if forcing_vector is None else np.asarray(forcing_vector, float)
     run = _Run(lowered, min(int(duration / tolerances.max_step * 1.2) + 1000, 2_000_000))
-    # Friction elements start stuck where their two sides turn together, else slipping.
-    for k, kind in enumerate(lowered.kinds):
-        if kind == LawKind.FRICTION:
-            rate = float(lowered.coupling[k] @ v0)
-            run.params[k, sk.F_MODE] = 1.0 if rate == 0.0 else 0.0
-            run.params[k, sk.F_DIR] = float(np.sign(rate))
+    _start_dry_friction(lowered, run.params, v0, lowered.stick_slip_rows)
     engine = sk.KernelEngine.none()
     t, h = 0.0, 1e-5
     while True:  # a full record buffer is emptied and the run goes on
@@ -498,6 +513,14 @@ def run_free(
         )
         if status != RunStatus.BUFFER_FULL:
             return run.result(status, t, with_request=False)
+
+
+def _start_dry_friction(lowered: LoweredDrivetrain, params: NDArray, v0: NDArray, rows) -> None:
+    """Start the dry friction of ``rows`` stuck where its two sides turn together, else slipping."""
+    for k in rows:
+        rate = float(lowered.coupling[k] @ v0)
+        params[k, sk.F_MODE] = 1.0 if rate == 0.0 else 0.0
+        params[k, sk.F_DIR] = float(np.sign(rate))
 
 
 def _check(status, t, lowered, rec_y, counters) -> None:
@@ -595,9 +618,8 @@ class _FrictionSchedule:
     def __init__(self, lowered: LoweredDrivetrain, man):
         self.man = man
         self.rows: list[tuple[int, str, int | None, float]] = []
-        for k, (name, kind) in enumerate(zip(lowered.names, lowered.kinds, strict=True)):
-            if kind != LawKind.FRICTION:
-                continue
+        for k in lowered.friction_rows:
+            name = lowered.names[k]
             e = lowered.drivetrain.element(name)
             capacity = float(lowered.params[k, sk.F_CAP])
             if e.kind == "friction" and name.endswith(".sync"):
@@ -612,6 +634,20 @@ class _FrictionSchedule:
                         f"maneuver {man.name!r} shifts into gear {gear} at {start} s, but the "
                         "gearbox has no synchronizer_capacity"
                     )
+
+    def next_update(self, t: float) -> float:
+        """Return the time after ``t`` [s] at which the capacities are to be set again. [s]
+
+        The next gear or clutch breakpoint, and every ``RAMP_STEP`` along a clutch ramp, so that
+        the capacity follows the ramp within that time.
+        """
+        times = self.man.clutch_times
+        values = self.man.clutch_values
+        later = [x for x in (*self.man.gear_times, *times) if x > t + RAMP_STEP * 1e-6]
+        for k in range(len(times) - 1):
+            if times[k] <= t < times[k + 1] and values[k] != values[k + 1]:
+                later.append(t + RAMP_STEP)
+        return min(later, default=math.inf)
 
     def initial(self, params: NDArray) -> None:
         """Set the modes of the first instant: clutch clamped, the maneuver's gear engaged."""
@@ -646,7 +682,7 @@ def simulate(
     tolerances: Tolerances = Tolerances(),
     maps=None,
     progress=None,
-    friction_regularization: float = sk.V_EPS,
+    friction_regularization: float | None = None,
     slip: bool = False,
     order_signals: tuple[str, ...] | None = None,
     orders: tuple[float, ...] | None = None,
@@ -671,8 +707,9 @@ def simulate(
         Controller maps (default: built once and cached).
     progress : callable, optional
         Called with the simulated time after each firing interval.
-    friction_regularization : float
-        ε of the regularized dry friction F·tanh(δ̇/ε). [rad/s]
+    friction_regularization : float, optional
+        None (default): every dry friction (isolator hysteresis, drags) is exact stick-slip;
+        else ε of the regularized friction F·tanh(δ̇/ε) instead. [rad/s]
     slip : bool
         Model the clutch and synchronizers as stick-slip friction elements even when the
         maneuver neither shifts nor declutches (always so when it does).
@@ -735,6 +772,8 @@ def simulate(
     run = _Run(low, 400_000)
     run.tracker = _order_tracker(low, order_signals, orders, ncyl)
     frictions.initial(run.params)
+    clutches = set(low.friction_rows)
+    _start_dry_friction(low, run.params, v0, [k for k in low.stick_slip_rows if k not in clutches])
     no_forcing = (np.zeros(n), np.zeros(4))
     t, h = 0.0, 1e-5
     measured = float(man.initial_speed)
@@ -757,22 +796,28 @@ def simulate(
             demand=demand,
             extra_torque=-(acc.alternator + (acc.air_conditioning if ac_on else 0.0)),
         )
-        gear = frictions.update(run.params, t)
         t_start = t
-        status, t, h = run.integrate(
-            t,
-            y,
-            man.duration,
-            theta_target,
-            segment,
-            *no_forcing,
-            tolerances,
-            h,
-            request=u,
-            gear=gear,
-            firing=float(fuel),
-        )
-        if not RunStatus(status).ok:
+        while True:  # one firing interval, in pieces where the friction capacities change
+            gear = frictions.update(run.params, t)
+            t_stop = min(man.duration, frictions.next_update(t))
+            status, t, h = run.integrate(
+                t,
+                y,
+                t_stop,
+                theta_target,
+                segment,
+                *no_forcing,
+                tolerances,
+                h,
+                request=u,
+                gear=gear,
+                firing=float(fuel),
+            )
+            if status == RunStatus.BUFFER_FULL:  # the chunk is kept; the interval goes on
+                continue
+            if status != RunStatus.END or t_stop >= man.duration:
+                break
+        if not RunStatus(status).ok or status == RunStatus.END:
             break
         if status == RunStatus.CRANK_TARGET:
             interval = t - t_start
@@ -792,14 +837,17 @@ def python_rhs(
 ):
     """Return the simulator's right-hand side as f(t, y), for scipy ``solve_ivp`` and others.
 
-    Drivetrain without engine under the prescribed torque of :func:`run_free`; y = [q, v].
+    Drivetrain without engine under the prescribed torque of :func:`run_free`; y = [q, v]. An
+    integrator without the stick-slip state machine needs a lowering with regularized dry
+    friction (``lower(..., friction_regularization=ε)``); stick-slip rows stay in their
+    initial mode.
     """
     n = lowered.n
     vec = np.zeros(n) if forcing_vector is None else np.asarray(forcing_vector, float)
     drive = np.asarray(forcing, float)
     none = sk.KernelEngine.none()
     out = np.zeros(2 * n)
-    scratch = np.zeros(sk.S_WORK + 3 * n)
+    scratch = np.zeros(sk.scratch_size(n, len(lowered.kinds)))
     params = lowered.params.copy()
 
     plant = plant_of(lowered, params)

@@ -18,12 +18,13 @@ simulator call it in their compiled loops. Adding a law type is one module like 
 from torsionkit.toolkit.laws.contact import ContactLaw
 from torsionkit.toolkit.laws.drag import DragLaw
 from torsionkit.toolkit.laws.friction import FrictionLaw
+from torsionkit.toolkit.laws.hysteresis import IsolatorHysteresis
 from torsionkit.toolkit.laws.isolator import BeyondStopError, IsolatorTable
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 from torsionkit.toolkit.laws.linear import LinearLaw
 from torsionkit.toolkit.laws.point import evaluate, law_point, tangent
 
-LAWS = (LinearLaw, ContactLaw, IsolatorTable, DragLaw, FrictionLaw)
+LAWS = (LinearLaw, ContactLaw, IsolatorTable, DragLaw, FrictionLaw, IsolatorHysteresis)
 """Every law type, in :class:`LawKind` order."""
 
 __all__ = [
@@ -33,6 +34,7 @@ __all__ = [
     "ContactLaw",
     "DragLaw",
     "FrictionLaw",
+    "IsolatorHysteresis",
     "IsolatorTable",
     "LawKind",
     "LinearLaw",

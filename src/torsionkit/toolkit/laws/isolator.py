@@ -51,6 +51,19 @@ def stage_engaged(delta, p, s):
 
 
 @njit(cache=True, inline="always")
+def stage_friction(delta, p):
+    """Return the dry friction of the stages engaged at ``delta`` [rad]: half their loop widths.
+
+    Reads the stage block only, so that it serves any row with the isolator's stage slots. [N·m]
+    """
+    friction = 0.0
+    for s in range(int(p[STAGES])):
+        if stage_engaged(delta, p, s)[0]:
+            friction += 0.5 * p[STAGE + 4 * s + 3]
+    return friction
+
+
+@njit(cache=True, inline="always")
 def parts(delta, rate, p):
     """Return (elastic + viscous torque, tangent stiffness, friction magnitude) at one state.
 
@@ -59,7 +72,6 @@ def parts(delta, rate, p):
     """
     torque = p[DAMPING] * rate
     tangent = 0.0
-    friction = 0.0
     for s in range(int(p[STAGES])):
         engaged, side = stage_engaged(delta, p, s)
         if engaged:
@@ -69,14 +81,13 @@ def parts(delta, rate, p):
             elif side < 0:
                 torque += p[base] * (delta - p[base + 2])
             tangent += p[base]
-            friction += 0.5 * p[base + 3]
     if delta > p[STOP_DRIVE]:
         torque += p[STOP_STIFFNESS] * (delta - p[STOP_DRIVE])
         tangent += p[STOP_STIFFNESS]
     elif delta < p[STOP_COAST]:
         torque += p[STOP_STIFFNESS] * (delta - p[STOP_COAST])
         tangent += p[STOP_STIFFNESS]
-    return torque, tangent, friction
+    return torque, tangent, stage_friction(delta, p)
 
 
 @njit(cache=True, inline="always")

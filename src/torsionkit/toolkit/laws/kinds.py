@@ -18,6 +18,8 @@ class LawKind(IntEnum):
     """Coulomb plus viscous drag (free gears on their shafts, bearings)."""
     FRICTION = 4
     """Slipping friction clutch or synchronizer cone (stick-slip in the simulator)."""
+    HYSTERESIS = 5
+    """An isolator's stage friction as a stick-slip element (the simulator's exact hysteresis)."""
 
 
 N_PARAMS = 22

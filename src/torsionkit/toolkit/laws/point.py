@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from torsionkit.toolkit.laws import contact, drag, friction, isolator, linear
+from torsionkit.toolkit.laws import contact, drag, friction, hysteresis, isolator, linear
 from torsionkit.toolkit.laws.kinds import LawKind
 from torsionkit.toolkit.laws.rows import packed
 
@@ -22,6 +22,7 @@ CONTACT = int(LawKind.CONTACT)
 ISOLATOR = int(LawKind.ISOLATOR)
 DRAG = int(LawKind.DRAG)
 FRICTION = int(LawKind.FRICTION)
+HYSTERESIS = int(LawKind.HYSTERESIS)
 
 
 @njit(cache=True, inline="always")
@@ -54,6 +55,8 @@ def law_point(kind, delta, rate, p):
         return friction.point(delta, rate, p)
     if kind == LINEAR:
         return linear.point(delta, rate, p)
+    if kind == HYSTERESIS:
+        return hysteresis.point(delta, rate, p)
     return math.nan, math.nan, math.nan
 
 
@@ -70,7 +73,7 @@ def evaluate(
 
     Parameters
     ----------
-    law : LinearLaw, ContactLaw, IsolatorTable, DragLaw or FrictionLaw
+    law : LinearLaw, ContactLaw, IsolatorTable, DragLaw, FrictionLaw or IsolatorHysteresis
         The element's law.
     delta : array_like
         Relative angle. [rad]
