@@ -1,51 +1,141 @@
-"""Simulator speed: the coast-isc-3 maneuver, and the integrator against scipy's RK45.
+"""Simulator speed against the previous kernel, measured in the same run, and against scipy.
 
-1. compact-fwd, coast-isc-3 (12 s): wall time, real-time factor, steps; the first (JIT) call
-   reported apart.
-2. The drivetrain of compact-fwd in 3rd gear driven by a prescribed coast torque plus order 2
-   over 0.5 s: our compiled Dormand-Prince integrator vs scipy ``solve_ivp`` (RK45) on the same
-   right-hand side (``python_rhs``), at the same tolerances, with the end states' deviation to show
-   matched accuracy: once with the compiled right-hand side called from Python (scipy's best
-   case), once with the right-hand side in pure Python (NUMBA_DISABLE_JIT=1, in a subprocess over
-   a shorter span scaled to 0.5 s), the baseline.
+1. compact-fwd, coast-isc-3 (12 s simulated, warm caches): the compiled integration (the time
+   inside the kernel's ``integrate`` calls), the whole ``simulate`` call, steps and rejected
+   steps, for this tree and for a baseline commit (``--baseline``, default ``HEAD~1``: checked
+   out into a temporary git worktree and run in a subprocess with its own numba cache), and the
+   ratio. The whole ``torsionkit simulate`` process (imports, run, writing the outputs) of both.
+2. shift-2-3 with clutch and synchronizer stick-slip, and the cost of the stick-slip topology.
+3. The drivetrain of compact-fwd in 3rd gear driven by a prescribed coast torque plus order 2
+   over 0.5 s, dry friction regularized (ε = 0.01 rad/s, so that scipy solves the same
+   problem): our compiled integrator vs scipy ``solve_ivp`` (RK45) on the same right-hand side
+   (``python_rhs``) at the same tolerances, with the end states' deviation to show matched
+   accuracy: once with the compiled right-hand side called from Python, once in pure Python
+   (NUMBA_DISABLE_JIT=1, in a subprocess over a shorter span scaled to 0.5 s), the baseline.
 """
 
+import argparse
+import contextlib
 import dataclasses
+import json
 import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 RPM = math.pi / 30
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 
 
-def coast() -> None:
+def coast_figures() -> dict:
+    """Run coast-isc-3 twice (the first warms the caches); return the second run's figures."""
     from torsionkit.nonlinear.engine.controller import maps_for
+    from torsionkit.nonlinear.timedomain import _kernels as sk
     from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
     from torsionkit.nonlinear.timedomain.simulate import simulate
     from torsionkit.toolkit import read_model
 
+    inside = [0.0]
+    integrate = sk.integrate
+
+    def timed(*args):
+        start = time.perf_counter()
+        out = integrate(*args)
+        inside[0] += time.perf_counter() - start
+        return out
+
+    sk.integrate = timed
     model = read_model("compact-fwd")
     maps = maps_for(model.engine)
     start = time.perf_counter()
     simulate(model, dataclasses.replace(BUNDLED_MANEUVERS["coast-isc-3"], duration=0.01), maps=maps)
     first = time.perf_counter() - start
+    inside[0] = 0.0
     run = simulate(model, "coast-isc-3", maps=maps)
-    simulated = float(run.time[-1])
-    print(f"first call (JIT compile or cache load + 0.01 s run): {first:.2f} s")
+    return {
+        "first_call_s": first,
+        "kernel_s": inside[0],
+        "simulate_s": run.wall_time,
+        "simulated_s": float(run.time[-1]),
+        "steps": run.steps,
+        "rejected": run.rejected_steps,
+        "events": len(run.events),
+    }
+
+
+def process_time(python: str, env: dict, out: Path) -> float:
+    """Return the wall time of one ``torsionkit simulate`` process on coast-isc-3. [s]"""
+    command = [python, "-m", "torsionkit", "simulate", "compact-fwd", "--maneuver", "coast-isc-3"]
+    start = time.perf_counter()
+    subprocess.run(
+        [*command, "-o", str(out), "--no-progress"], env=env, check=True, capture_output=True
+    )
+    return time.perf_counter() - start
+
+
+@contextlib.contextmanager
+def baseline_tree(revision: str):
+    """Check ``revision`` out into a temporary worktree; yield its ``src`` folder."""
+    folder = Path(tempfile.mkdtemp(prefix="tk-baseline-"))
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(folder), revision],
+        check=True,
+        capture_output=True,
+    )
+    try:
+        yield folder / "src"
+    finally:
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(folder)],
+            check=False,
+            capture_output=True,
+        )
+
+
+def versus_baseline(revision: str) -> None:
+    with baseline_tree(revision) as src:
+        env = dict(os.environ, PYTHONPATH=str(src))
+        code = (
+            f"import sys, json; sys.path.insert(0, {str(HERE)!r}); import simulate as b; "
+            "print(json.dumps(b.coast_figures()))"
+        )
+        old = json.loads(
+            subprocess.run(
+                [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
+            ).stdout.splitlines()[-1]
+        )
+        new = coast_figures()
+        with tempfile.TemporaryDirectory() as tmp:
+            # warm both trees' caches for the command line, then time one process each
+            process_time(sys.executable, env, Path(tmp) / "old")
+            process_time(sys.executable, os.environ.copy(), Path(tmp) / "new")
+            old["process_s"] = process_time(sys.executable, env, Path(tmp) / "old")
+            new["process_s"] = process_time(sys.executable, os.environ.copy(), Path(tmp) / "new")
+    print(f"coast-isc-3, {new['simulated_s']:.1f} s simulated; baseline {revision} | this tree:")
+    for key, label in (
+        ("kernel_s", "compiled integration [s]"),
+        ("simulate_s", "simulate() call [s]"),
+        ("process_s", "torsionkit simulate process [s]"),
+    ):
+        print(f"  {label:34s} {old[key]:7.2f} | {new[key]:7.2f}   ratio {old[key] / new[key]:.2f}x")
+    for key in ("steps", "rejected", "events"):
+        print(f"  {key:34s} {old[key]:7d} | {new[key]:7d}")
     print(
-        f"coast-isc-3: {simulated:.2f} s simulated in {run.wall_time:.2f} s wall "
-        f"(target < 10 s), real-time factor {simulated / run.wall_time:.2f}, "
-        f"{run.steps} steps, {run.rejected_steps} rejected, {len(run.events)} contact events"
+        f"  first call (JIT or cache load) [s] {old['first_call_s']:7.2f} | "
+        f"{new['first_call_s']:7.2f}"
     )
 
 
 def case():
     """Return the 0.5 s comparison case: drivetrain, initial state, forcing, tolerances."""
+    from torsionkit.nonlinear.timedomain import _kernels as sk
     from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
     from torsionkit.nonlinear.timedomain.simulate import Tolerances
     from torsionkit.toolkit import read_model
@@ -53,7 +143,7 @@ def case():
 
     state = solve_operating_point(read_model("compact-fwd"), "gear=3,rpm=1500,torque=-25")
     dt = state.drivetrain
-    low = lower(dt)
+    low = lower(dt, friction_regularization=sk.V_EPS)
     q0, v0 = static_coordinates(low, state)
     force = dt.transform.T @ dt.engine_input()
     forcing = (-25.0, 40.0, 2 * 1500 * RPM, 0.0)  # mean coast torque plus order 2
@@ -101,8 +191,8 @@ def versus_scipy() -> None:
     span = 0.02
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     code = (
-        f"import sys; sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r}); "
-        f"import simulate as b; print(b.scipy_run({span})[0])"
+        f"import sys; sys.path.insert(0, {str(HERE)!r}); import simulate as b; "
+        f"print(b.scipy_run({span})[0])"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
@@ -111,7 +201,7 @@ def versus_scipy() -> None:
     print(
         f"scipy RK45 with the same right-hand side in pure Python (NUMBA_DISABLE_JIT=1, "
         f"{span} s scaled to 0.5 s): {python_wall:.0f} s: ratio "
-        f"{python_wall / ours.wall_time:.0f}x (target ≥ 50x)"
+        f"{python_wall / ours.wall_time:.0f}x (target ≥ 400x)"
     )
 
 
@@ -147,6 +237,9 @@ def shift() -> None:
 
 
 if __name__ == "__main__":
-    coast()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", default="HEAD~1", help="git revision of the baseline")
+    args = parser.parse_args()
+    versus_baseline(args.baseline)
     shift()
     versus_scipy()

@@ -305,7 +305,16 @@ def _on_dyno(rpm: float):
         (request,),
         idle_target=held.engine.control.idle_speed_in_gear,
     )
-    run = simulate(held, man, maps=maps, order_signals=("engine",), orders=(2.0,))
+    # Dry friction regularized as in the HB and its free-gear kernel (ε = 0.01 rad/s): the
+    # comparisons below hold two solutions of one model.
+    run = simulate(
+        held,
+        man,
+        maps=maps,
+        order_signals=("engine",),
+        orders=(2.0,),
+        friction_regularization=0.01,
+    )
     tracked = run.orders[("engine", 2.0)]
     speed = float(np.mean(tracked.mean[tracked.time > 1.0]))
     point = OperatingPoint("held", 3, speed, maps.torque(speed, request))

@@ -3,7 +3,8 @@
 Each element's law is its own compiled point function
 (:func:`~torsionkit.toolkit.laws.point.law_point`); this module only packs m elements' rows
 and evaluates their residual laws at every sample in one call. Piecewise-linear laws are exact
-(no smoothing); dry friction is regularized as F·tanh(δ̇/ε), as in the simulator.
+(no smoothing); dry friction is regularized as F·tanh(δ̇/ε) (the simulator's option; its
+default is exact stick-slip).
 """
 
 from __future__ import annotations

@@ -7,9 +7,10 @@ T_cyl (c)]: reduced coordinates and speeds, then each cylinder's mass and temper
 tables (see :mod:`torsionkit.nonlinear.timedomain.lowering`): the law kind per row (linear rows
 are folded into the constant K and C matrices and do not appear), reduced coupling rows ``g``
 and packed parameter rows; every element torque comes from
-:func:`~torsionkit.toolkit.laws.point.law_point`. Dry friction (drag, isolator hysteresis) is
-regularized, τ = F·tanh(δ̇/ε), ε packed into each such row (default ``V_EPS``) [rad/s]; the
-tests show the regularization does not change the results they check.
+:func:`~torsionkit.toolkit.laws.point.law_point`. Dry friction (clutches, synchronizers, drags,
+the isolator's stage friction) is exact stick-slip: rows of kind FRICTION or HYSTERESIS are
+switched between slipping (their law's torque) and stuck (a constraint whose torque is solved
+for); a lowering with regularized friction has none of them.
 """
 
 from __future__ import annotations
