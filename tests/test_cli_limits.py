@@ -96,3 +96,111 @@ def test_a_sweep_with_gaps_exits_3_and_writes_what_it_found(tmp_path):
     assert summary["gaps_rpm"]
     assert out.exists()
     assert len(summary["points"]) > 2
+
+
+# Each bad --orders value with what the message says of it; every verb that takes engine orders.
+BAD_ORDERS = [
+    ("0", "'0'"),
+    ("-2", "'-2'"),
+    ("-0", "'-0'"),
+    ("nan", "'nan'"),
+    ("inf", "'inf'"),
+    ("2,1e400", "'1e400'"),
+    ("2,,4", "'2,,4'"),
+    ("two", "'two'"),
+    ("", "''"),
+]
+ORDER_VERBS = {
+    "orders --linear": [
+        "orders",
+        "compact-fwd",
+        "--linear",
+        "--op",
+        "drive-3",
+        "--rpm",
+        "1000:2000:3",
+    ],
+    "campbell": ["campbell", "compact-fwd", "--gears", "3", "--rpm", "1000:2000:3"],
+    "hb": ["hb", "compact-fwd", "--op", "drive-3", "--rpm", "1000:2000", "--points", "5"],
+    "orders --test": ["orders", "--test", "compact-fwd-runup-3"],
+    "validate": ["validate", "compact-fwd", "--test", "compact-fwd-runup-3"],
+    "simulate": ["simulate", "compact-fwd", "--maneuver", "coast-idle-3", "--no-progress", "-o"],
+}
+
+
+@pytest.mark.parametrize("verb", sorted(ORDER_VERBS))
+@pytest.mark.parametrize(("value", "shown"), BAD_ORDERS, ids=[v for v, _ in BAD_ORDERS])
+def test_bad_orders_exit_2_naming_the_option_and_value(tmp_path, capsys, verb, value, shown):
+    # As the command line runs them (in this process: each verb's imports once). Refused before
+    # any work: one line naming --orders and the value, no output written.
+    from torsionkit.cli.main import main
+
+    argv = list(ORDER_VERBS[verb])
+    if argv[-1] == "-o":
+        argv.append(str(tmp_path / "run"))
+    assert main([*argv, "--orders", value]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert "internal error" not in err
+    (line,) = err.splitlines()
+    assert line.startswith(f"torsionkit {verb.split()[0]}: --orders")
+    assert shown in line
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("verb", "value", "says"),
+    [
+        ("orders --linear", "0.3", "positive multiples of 0.5 (got '0.3'"),
+        ("orders --linear", "2,50", "--orders '2,50': no torque harmonic of order 50"),
+        ("hb", "1.25", "positive multiples of 0.5 (got '1.25'"),
+        ("simulate", "2,0.7", "positive multiples of 0.5 (got '0.7' in '2,0.7')"),
+    ],
+)
+def test_orders_an_engine_cannot_excite_exit_2(tmp_path, capsys, verb, value, says):
+    from torsionkit.cli.main import main
+
+    argv = list(ORDER_VERBS[verb])
+    if argv[-1] == "-o":
+        argv.append(str(tmp_path / "run"))
+    assert main([*argv, "--orders", value]) == 2
+    err = capsys.readouterr().err
+    assert says in err, err
+    assert "internal error" not in err
+
+
+def test_a_campbell_diagram_draws_any_positive_order():
+    # Order lines need not be engine orders (a mesh order of a tooth count): 0.3 is drawn.
+    from torsionkit.cli.main import main
+
+    assert (
+        main(
+            [
+                "campbell",
+                "compact-fwd",
+                "--gears",
+                "3",
+                "--rpm",
+                "1000:2000:3",
+                "--orders",
+                "0.3,2",
+                "--json",
+            ]
+        )
+        == 0
+    )
+
+
+def test_bad_orders_from_the_shell_exit_2_without_traceback():
+    for args, value in (
+        (["orders", "compact-fwd", "--linear", "--op", "drive-3", "--orders", "-2"], "-2"),
+        (["campbell", "compact-fwd", "--orders", "2,0"], "0"),
+    ):
+        run = _run(*args, timeout=120)
+        assert run.returncode == 2, run.stderr
+        assert "Traceback" not in run.stderr
+        assert run.stderr == (
+            f"torsionkit {args[0]}: --orders: orders are positive "
+            f"{'multiples of 0.5' if args[0] == 'orders' else 'finite numbers'} "
+            f"(got '{value}' in {args[-1]!r})\n"
+        )

@@ -312,7 +312,7 @@ def test_unknown_format_and_missing_file():
 
 @pytest.mark.parametrize("text", ["0", "-2", "nan", "inf", "2,1e400", "1.25", "2,,4", ""])
 def test_orders_option_refuses_non_positive_non_finite_and_fractional_orders(text):
-    from torsionkit.cli.testdata import parse_orders
+    from torsionkit.cli.arguments import parse_orders
 
     with pytest.raises(ConfigurationError, match="--orders") as info:
         parse_orders(text)

@@ -18,6 +18,8 @@ from pathlib import Path
 from torsionkit import __version__
 from torsionkit.cli import study as cli_study
 from torsionkit.cli import testdata as cli_testdata
+from torsionkit.cli.arguments import parse_orders
+from torsionkit.cli.arguments import quoted as _quoted
 from torsionkit.errors import ConfigurationError, ModelError, TorsionkitError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
@@ -507,12 +509,13 @@ def _run_campbell(args) -> int:
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.outputs import write_text_atomic
 
+    given = parse_orders(args.orders, half_orders=False)
     model = read_model(args.model)
     gears = None
     if args.gears:
         gears = [g if g == "neutral" else _int(g, "--gears") for g in args.gears.split(",")]
-    if args.orders:
-        orders = np.array([_float(x, "--orders") for x in args.orders.split(",")])
+    if given is not None:
+        orders = np.array(given)
     else:
         orders = default_orders(model, args.half_orders) if model.engine else None
     if orders is None:
@@ -566,12 +569,6 @@ MAX_POINTS = 100_000
 """Most speeds of a ``--rpm`` range or ``--points`` of a sweep."""
 
 
-def _quoted(value) -> str:
-    """``repr`` of a user's value, shortened when it is long (a 300-digit number)."""
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
 def _int(text: str, option: str) -> int:
     try:
         return int(text)
@@ -612,12 +609,13 @@ def _run_orders(args) -> int:
 
     # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import linearize
-    from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.linear.orders import check_orders, engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path
     from torsionkit.toolkit.operating_point import operating_point
     from torsionkit.toolkit.outputs import write_text_atomic
 
+    given = parse_orders(args.orders)
     model = read_model(args.model)
     speeds = _speed_range(args.rpm)
     torque = operating_point(args.op).engine_torque if args.op else None
@@ -634,8 +632,12 @@ def _run_orders(args) -> int:
         probe, at = linear.reference, None
     outputs = args.output or list(probe.dof_names)
     orders = None
-    if args.orders is not None:
-        orders = np.array([_float(x, "--orders") for x in args.orders.split(",")])
+    if given is not None:
+        orders = np.array(given)
+        try:
+            check_orders(harmonics(float(speeds[0])), given)
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"--orders {_quoted(args.orders)}: {exc}") from None
     result = order_response(linear, harmonics, at, outputs, orders)
     table = result.to_dataframe()
     if args.output_file:
@@ -865,7 +867,7 @@ def _run_simulate(args) -> int:
         bar.update(now - state["ms"])
         state["ms"] = now
 
-    orders = cli_testdata.parse_orders(args.orders)
+    orders = parse_orders(args.orders)
     order_signals = tuple(args.order_signals.split(",")) if args.order_signals else None
     try:
         result = simulate(
@@ -957,9 +959,7 @@ def _run_hb(args) -> int:
             f"--harmonics must lie in 1..512 and --points in 2..{MAX_POINTS} "
             f"(got {args.harmonics}, {args.points})"
         )
-    orders = None
-    if args.orders:
-        orders = [_float(x, "--orders") for x in args.orders.split(",")]
+    orders = parse_orders(args.orders)
     hb = DrivetrainHB(
         model, point, harmonics=args.harmonics, orders=orders, free_gears=args.free_gears
     )

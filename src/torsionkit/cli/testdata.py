@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+from torsionkit.cli.arguments import parse_orders
 from torsionkit.errors import ConfigurationError
 
 EXIT_OK, EXIT_FAILED = 0, 3
@@ -56,26 +57,6 @@ def add_verbs(verbs) -> None:
     p.set_defaults(run=run_identify)
 
 
-def parse_orders(text: str | None) -> tuple[float, ...] | None:
-    """Parse ``--orders 2,4``: positive multiples of 0.5; ``None`` when not given."""
-    if text is None:
-        return None
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise ConfigurationError(f"--orders: expected numbers like 2,4 (got {text!r})") from None
-    bad = [x.strip() for x, k in zip(text.split(","), values, strict=True) if not _order(k)]
-    if bad:
-        raise ConfigurationError(
-            f"--orders: orders are positive multiples of 0.5 (got {', '.join(bad)} in {text!r})"
-        )
-    return values
-
-
-def _order(k: float) -> bool:
-    return math.isfinite(k) and k > 0 and float(2 * k).is_integer()
-
-
 def _print_json(data) -> None:
     print(json.dumps(data, indent=2, allow_nan=False, default=_plain))
 
@@ -99,6 +80,7 @@ def run_validate(args) -> int:
         tolerances = Tolerances.parse(args.tol)
     except ConfigurationError as exc:
         raise ConfigurationError(f"--tol: {exc}") from None
+    orders = parse_orders(args.orders)
     if args.output:
         prepare_folder(args.output, "-o")  # before the run: not a file, a writable parent
     model = read_model(args.model)
@@ -106,7 +88,7 @@ def run_validate(args) -> int:
     result = validate(
         model,
         data,
-        orders=parse_orders(args.orders),
+        orders=orders,
         tolerances=tolerances,
         mounts=args.mounts,
         model_folder=resolve_model_path(args.model).parent,
@@ -222,8 +204,8 @@ def run_orders_test(args) -> int:
 
     if args.convention not in FROM_PEAK:
         raise ConfigurationError(f"--convention: one of {list(FROM_PEAK)}")
-    data = read_test_data(resolve_test_data(args.test))
     orders = parse_orders(args.orders) or (2.0, 4.0)
+    data = read_test_data(resolve_test_data(args.test))
     analysis = measured_orders(data, orders, signals=tuple(args.output) if args.output else None)
     cuts = analysis.cuts(convention=args.convention)
     table = pd.concat([c.to_dataframe() for c in cuts], ignore_index=True)

@@ -84,6 +84,30 @@ class OrderResponse:
         return pd.concat(frames, ignore_index=True)
 
 
+def check_orders(harmonics: TorqueHarmonics, orders) -> None:
+    """Refuse orders that ``harmonics`` do not hold.
+
+    Parameters
+    ----------
+    harmonics : TorqueHarmonics
+        The torque harmonics of one cylinder (at any speed: their orders do not change).
+    orders : sequence of float
+        Engine orders asked for. [-]
+
+    Raises
+    ------
+    ConfigurationError
+        Naming the orders missing and the orders held.
+    """
+    held = np.asarray(harmonics.orders, float)
+    missing = [float(k) for k in orders if not np.any(np.isclose(held, k))]
+    if missing:
+        raise ConfigurationError(
+            f"no torque harmonic of order {', '.join(f'{k:g}' for k in missing)} (the harmonics "
+            f"hold {held.size} orders, {held.min():g} to {held.max():g})"
+        )
+
+
 def order_response(
     linear,
     harmonics: Callable[[float], TorqueHarmonics],
@@ -106,7 +130,12 @@ def order_response(
         DOF names (speed fluctuation), ``<dof>.acceleration``, ``<dof>.angle``, element names
         (torque).
     orders : ndarray, optional
-        Orders to keep (default: all of the harmonics).
+        Orders to keep (default: all of the harmonics). [-]
+
+    Raises
+    ------
+    ConfigurationError
+        An order the harmonics do not hold.
     """
     if isinstance(linear, LinearSweep):
         lin = linear.reference
@@ -120,6 +149,7 @@ def order_response(
         structural = np.broadcast_to(lin.structural, (len(speeds), *lin.structural.shape))
     first = harmonics(float(speeds[0]))
     orders = first.orders if orders is None else np.asarray(orders, float)
+    check_orders(first, orders)
     n_cyl = len(lin.drivetrain.engine_dofs)
     inputs = np.column_stack([lin.input_vector(f"engine.cyl{j + 1}") for j in range(n_cyl)])
     forces = np.empty((len(speeds), len(orders), inputs.shape[0]), complex)

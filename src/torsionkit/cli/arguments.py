@@ -1,0 +1,71 @@
+"""Parsers of command-line values shared by the verbs: one message style, the option named.
+
+Each parser raises :class:`~torsionkit.errors.ConfigurationError` naming the option and the value
+as the user typed it (shortened when long); the command line turns it into exit status 2.
+"""
+
+from __future__ import annotations
+
+import math
+
+from torsionkit.errors import ConfigurationError
+
+
+def quoted(value) -> str:
+    """Return the ``repr`` of a user's value, shortened when it is long (a 300-digit number)."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def parse_orders(
+    text: str | None, option: str = "--orders", half_orders: bool = True
+) -> tuple[float, ...] | None:
+    """Parse a comma-separated list of engine orders such as ``2,4`` or ``1.5,3``.
+
+    Parameters
+    ----------
+    text : str or None
+        The option's value as typed; ``None`` when the option was not given.
+    option : str
+        The option's name, as shown in messages.
+    half_orders : bool
+        True: orders are multiples of 0.5, the orders a four-stroke engine's cycle holds (the
+        torque harmonics and the order tracking have no others); False: any positive order (an
+        order line of a Campbell diagram). [-]
+
+    Returns
+    -------
+    tuple of float or None
+        The orders, in the order given; ``None`` when ``text`` is ``None``. [-]
+
+    Raises
+    ------
+    ConfigurationError
+        An entry that is not a number, or an order that is zero, negative, not finite (``nan``,
+        ``inf``, ``1e400``) or, with ``half_orders``, not a multiple of 0.5.
+    """
+    if text is None:
+        return None
+    entries = text.split(",")
+    try:
+        values = tuple(float(x) for x in entries)
+    except ValueError:
+        raise ConfigurationError(
+            f"{option}: expected numbers like 2,4 (got {quoted(text)})"
+        ) from None
+    bad = [
+        quoted(x.strip())
+        for x, k in zip(entries, values, strict=True)
+        if not _order(k, half_orders)
+    ]
+    if bad:
+        what = "positive multiples of 0.5" if half_orders else "positive finite numbers"
+        raise ConfigurationError(
+            f"{option}: orders are {what} (got {', '.join(bad)} in {quoted(text)})"
+        )
+    return values
+
+
+def _order(k: float, half_orders: bool) -> bool:
+    ok = math.isfinite(k) and k > 0
+    return ok and (not half_orders or float(2 * k).is_integer())
