@@ -172,6 +172,84 @@ def test_implausible_values_warn_and_strict_refuses(tmp_path):
     assert "'500 kg'" in out.stderr
 
 
+DRAG_WARNING = (
+    "warning: component 'vehicle' > drag_area: outside the plausible range of a drag area, "
+    "0.01-30 m² (docs/model-format.md, plausibility) (got '45 m²')"
+)
+
+
+def _large_drag_area(folder: Path) -> Path:
+    """Write compact-fwd with a drag area of 45 m² (plausible: 0.01-30 m²), valid otherwise."""
+    text = BUNDLED["compact-fwd"].file.read_text(encoding="utf-8")
+    assert 'drag_area = "0.62 m^2"' in text
+    path = folder / "large-drag.toml"
+    path.write_text(text.replace('drag_area = "0.62 m^2"', 'drag_area = "45 m^2"'), "utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["info"],
+        ["modes", "--op", "drive-3"],
+        [
+            "bode",
+            "--op",
+            "drive-3",
+            "--input",
+            "engine",
+            "--output",
+            "input_shaft",
+            "--points",
+            "5",
+        ],
+        ["campbell", "--gears", "3", "--rpm", "1000:2000:3"],
+        ["orders", "--linear", "--op", "drive-3", "--rpm", "1000:2000:3"],
+        ["engine", "--rpm", "2000"],
+        ["hb", "--op", "drive-3", "--rpm", "1500:1600", "--harmonics", "4", "--points", "5"],
+        ["simulate", "--maneuver", "coast-idle-3", "--duration", "0.02", "--no-progress", "-o"],
+    ],
+    ids=lambda argv: argv[0],
+)
+def test_every_verb_prints_a_plausibility_warning_once_as_check_does(tmp_path, capsys, argv):
+    # The one-line style of `check` (file: warning: field: what (got value)) on stderr, once,
+    # not Python's "file:0: PlausibilityWarning: ..." format.
+    from torsionkit.cli.main import main
+
+    model = _large_drag_area(tmp_path)
+    argv = [argv[0], str(model), *argv[1:]] + ([str(tmp_path / "run")] if argv[-1] == "-o" else [])
+    assert main(argv) in (0, 3)  # 3: a harmonic-balance sweep with gaps
+    err = capsys.readouterr().err
+    warned = [line for line in err.splitlines() if "warning" in line.lower()]
+    assert warned == [f"{model}: {DRAG_WARNING}"]
+
+
+def test_a_study_prints_each_plausibility_warning_once_over_its_variants_and_workers(tmp_path):
+    # Two variants of one implausible model, read by the study's checks, by the runner and by the
+    # forked worker that simulates: one line.
+    _large_drag_area(tmp_path)
+    study = tmp_path / "study.toml"
+    study.write_text(
+        'name = "warned"\nspeed_range = ["1500 rpm", "2600 rpm"]\nspeed_points = 5\n'
+        'operating_points = ["drive-3"]\ncampbell_gears = [3]\nverify_flagged = false\n'
+        "[flagged_harmonic_balance]\nenabled = false\n"
+        '[[variant]]\nname = "a"\nmodel = "large-drag.toml"\n'
+        '[[variant]]\nname = "b"\nmodel = "large-drag.toml"\n'
+        '[[maneuver]]\nname = "coast-idle-3"\nduration = "0.02 s"\n',
+        encoding="utf-8",
+    )
+    out = subprocess.run(
+        [sys.executable, "-m", "torsionkit", "report", "study.toml", "-o", "out", "--quiet"],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 0, out.stderr
+    warned = [line for line in out.stderr.splitlines() if "warning" in line.lower()]
+    assert warned == [f"large-drag.toml: {DRAG_WARNING}"]
+
+
 def test_a_file_too_large_is_refused_before_parsing(tmp_path):
     # 316,607 inertias (about 50 MB): refused by its size at once, not parsed or assembled.
     path = tmp_path / "huge.toml"

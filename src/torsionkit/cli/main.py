@@ -20,6 +20,7 @@ from torsionkit.cli import study as cli_study
 from torsionkit.cli import testdata as cli_testdata
 from torsionkit.cli.arguments import parse_orders
 from torsionkit.cli.arguments import quoted as _quoted
+from torsionkit.cli.messages import plausibility_warnings, warning_line
 from torsionkit.errors import ConfigurationError, ModelError, TorsionkitError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
@@ -360,7 +361,7 @@ def _run_check(args) -> int:
         if not args.json:
             source = resolve_model_path(name)
             for p in found:
-                print(f"{source}: warning: {p.format()}", file=sys.stderr)
+                print(warning_line(str(source), p), file=sys.stderr)
     if args.json:
         _print_json({"ok": all(r["ok"] for r in results), "models": results})
     else:
@@ -1154,7 +1155,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INPUT
     run: Callable = args.run
     try:
-        return run(args)
+        with plausibility_warnings():
+            return run(args)
     except TorsionkitError as exc:
         if args.debug:
             traceback.print_exc()
