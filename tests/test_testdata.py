@@ -310,6 +310,65 @@ def test_unknown_format_and_missing_file():
         read_test_data("mwm-fig-31")
 
 
+def _bomb(size: int, tail: bytes = b"") -> bytes:
+    """Return gzip members of zeros decompressing to more than ``size`` bytes, then ``tail``."""
+    block = min(size + 1, 2**24)
+    member = gzip.compress(bytes(block), mtime=0)  # 16 MiB of zeros: 16 kB compressed
+    return member * (size // block + 1) + tail
+
+
+def test_a_gzip_within_the_limit_is_read_and_one_byte_more_is_refused(tmp_path, monkeypatch):
+    from torsionkit.datasets import csvfile
+
+    path = tmp_path / "run.csv.gz"
+    text = _GOOD_TEXT.encode()
+    path.write_bytes(gzip.compress(text[:100]) + gzip.compress(text[100:]))  # two members
+    monkeypatch.setattr(csvfile, "MAX_DECOMPRESSED_BYTES", len(text))
+    assert len(read_test_data(path).table) == 50
+    monkeypatch.setattr(csvfile, "MAX_DECOMPRESSED_BYTES", len(text) - 1)
+    with pytest.raises(DataError) as info:
+        read_test_data(path)
+    assert str(info.value) == (
+        f"{path}: 1 problem found\n{path}: gzip: decompresses to more than {len(text) - 1} "
+        "bytes, the most a .csv.gz file may hold (docs/test-data.md)"
+    )
+
+
+def test_a_gzip_bomb_is_refused_as_it_is_decompressed(tmp_path, monkeypatch):
+    # Members of zeros past the limit, then a truncated member: a reader that decompressed the
+    # whole file first would find the truncation (or run out of memory); this one stops at the
+    # limit, 1 MiB here (the limit monkeypatched lower; the real one at the command line below).
+    from torsionkit.datasets import csvfile
+
+    monkeypatch.setattr(csvfile, "MAX_DECOMPRESSED_BYTES", 2**20)
+    path = tmp_path / "bomb.csv.gz"
+    path.write_bytes(_bomb(64 * 2**20, tail=gzip.compress(_GOOD_TEXT.encode())[:120]))
+    assert path.stat().st_size < 100_000
+    with pytest.raises(DataError) as info:
+        read_test_data(path)
+    assert str(path) in str(info.value)
+    assert "gzip: decompresses to more than 1 MiB" in str(info.value)
+    path.write_bytes(gzip.compress(bytes(1000)) + gzip.compress(_GOOD_TEXT.encode())[:120])
+    with pytest.raises(DataError, match="the compressed data end early"):
+        read_test_data(path)  # the same truncation within the limit is found
+
+
+def test_a_gzip_bomb_past_the_real_limit_exits_2_at_the_command_line(tmp_path):
+    from torsionkit.datasets.csvfile import MAX_DECOMPRESSED_BYTES
+
+    assert MAX_DECOMPRESSED_BYTES == 512 * 2**20  # as docs/test-data.md states
+    path = tmp_path / "bomb.csv.gz"
+    path.write_bytes(_bomb(MAX_DECOMPRESSED_BYTES, tail=gzip.compress(_GOOD_TEXT.encode())[:120]))
+    assert path.stat().st_size < 1_000_000
+    out = _cli("orders", "--test", str(path))
+    assert out.returncode == 2, out.stderr
+    assert "Traceback" not in out.stderr
+    assert out.stderr == (
+        f"torsionkit orders: {path}: 1 problem found\n{path}: gzip: decompresses to more than "
+        "512 MiB, the most a .csv.gz file may hold (docs/test-data.md)\n"
+    )
+
+
 @pytest.mark.parametrize("text", ["0", "-2", "nan", "inf", "2,1e400", "1.25", "2,,4", ""])
 def test_orders_option_refuses_non_positive_non_finite_and_fractional_orders(text):
     from torsionkit.cli.arguments import parse_orders

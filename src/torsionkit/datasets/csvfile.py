@@ -21,6 +21,7 @@ import io
 import re
 import zlib
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import pandas as pd
@@ -32,6 +33,11 @@ from torsionkit.toolkit import units
 from torsionkit.toolkit.outputs import write_bytes_atomic
 
 _GZIP_MAGIC = b"\x1f\x8b"
+_CHUNK = 2**20
+"""Bytes decompressed at a time from a ``.csv.gz`` file. [bytes]"""
+
+MAX_DECOMPRESSED_BYTES = 512 * 2**20
+"""Most bytes a ``.csv.gz`` file may decompress to; checked as it is decompressed. [bytes]"""
 
 #: Byte-order marks of the Unicode encodings other than UTF-8, longest first.
 _BOMS = (
@@ -44,21 +50,35 @@ _BOMS = (
 
 def _read_bytes(path: Path, shown: str) -> bytes:
     try:
-        data = path.read_bytes()
+        with path.open("rb") as handle:
+            if path.name.endswith(".gz"):
+                return _gunzip(handle, shown)
+            return handle.read()
     except FileNotFoundError:
         raise DataError(shown, [Problem("", "no such file")]) from None
     except OSError as exc:
         raise DataError(shown, [Problem("", f"cannot read the file: {exc.strerror}")]) from None
-    if path.name.endswith(".gz"):
-        data = _gunzip(data, shown)
-    return data
 
 
-def _gunzip(data: bytes, shown: str) -> bytes:
-    if not data.startswith(_GZIP_MAGIC):
+def _gunzip(handle: BinaryIO, shown: str) -> bytes:
+    """Decompress a gzip file (every member) as it is read, refusing more than the limit."""
+    if handle.read(len(_GZIP_MAGIC)) != _GZIP_MAGIC:
         raise DataError(shown, [Problem("", "not a gzip file (the name ends in .gz)")])
+    handle.seek(0)
+    data = bytearray()
     try:
-        return gzip.decompress(data)
+        with gzip.GzipFile(fileobj=handle, mode="rb") as stream:
+            while chunk := stream.read(_CHUNK):
+                data += chunk
+                if len(data) > MAX_DECOMPRESSED_BYTES:
+                    limit = MAX_DECOMPRESSED_BYTES
+                    size = f"{limit // 2**20} MiB" if limit % 2**20 == 0 else f"{limit} bytes"
+                    why = (
+                        f"decompresses to more than {size}, the most a .csv.gz file may hold "
+                        "(docs/test-data.md)"
+                    )
+                    raise DataError(shown, [Problem("gzip", why)])
+        return bytes(data)
     except EOFError:
         why = "the compressed data end early: the file is truncated"
     except (OSError, zlib.error) as exc:  # gzip.BadGzipFile is an OSError
