@@ -154,7 +154,7 @@ BAD_FILES = {
     "time_decreases.csv": ("column 'time' line 4", "decreases"),
     "time_repeats.csv": ("column 'time' line 4", "repeats"),
     "nan_run.csv": ("column 'engine_speed' lines 3-5", "missing or non-finite"),
-    "wrong_unit.csv": ("column 'engine_speed'", "not a angular speed"),
+    "wrong_unit.csv": ("column 'engine_speed'", "not an angular speed"),
     "no_unit.csv": ("column 'engine_speed'", "no unit"),
     "empty.csv": ("", "empty"),
     "header_only.csv": ("", "no header"),

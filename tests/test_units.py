@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from torsionkit.errors import UnitError
-from torsionkit.toolkit.units import from_si, to_si
+from torsionkit.toolkit.units import KINDS, from_si, to_si
 
 # Conversion factors from their definitions (exact in SI).
 DEG = math.pi / 180.0
@@ -183,3 +183,54 @@ def test_unit_strings_that_pint_would_compute_for_long_are_refused(text, fragmen
     with pytest.raises(UnitError, match=re.escape(fragment)):
         to_si(text, "length")
     assert time.perf_counter() - start < 1.0
+
+
+@pytest.mark.parametrize(
+    ("noun", "expected"),
+    [
+        ("angular speed", "an angular speed"),
+        ("angular acceleration", "an angular acceleration"),
+        ("inertia", "an inertia"),
+        ("area", "an area"),
+        ("torque", "a torque"),
+        ("rotational stiffness", "a rotational stiffness"),
+        ("isolator", "an isolator"),
+        ("engine", "an engine"),
+        ("order_amplitude", "an order_amplitude"),
+        ("rattle_index", "a rattle_index"),
+        ("unit", "a unit"),
+        ("one-way coupling", "a one-way coupling"),
+        ("frf", "an frf"),
+        ("FRF file", "an FRF file"),
+        ("MDF4 file", "an MDF4 file"),
+        ("TDMS file", "a TDMS file"),
+    ],
+)
+def test_nouns_get_the_article_of_their_first_sound(noun, expected):
+    from torsionkit.toolkit.wording import with_article
+
+    assert with_article(noun) == expected
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_unit_errors_name_every_kind_with_its_article(kind):
+    # A unit of another dimension for each kind: "is not an angular speed", "is not a torque".
+    wrong = "V" if kind != "voltage" else "kg"
+    with pytest.raises(UnitError) as info:
+        to_si(f"5 {wrong}", kind)
+    text = str(info.value)
+    article = "an" if kind[0] in "aeiou" else "a"
+    assert f"is not {article} {kind} " in text
+    assert not re.search(r"\ba [aeiou]", text), text
+
+
+@pytest.mark.parametrize(
+    ("override", "says"),
+    [("isolator.stifness", "no field 'stifness' in an isolator"), ("engine.bor", "in an engine")],
+)
+def test_messages_naming_a_component_type_use_its_article(override, says):
+    from torsionkit.errors import ModelError
+    from torsionkit.studies.overrides import apply_overrides
+
+    with pytest.raises(ModelError, match=says):
+        apply_overrides("compact-fwd", {override: 1.0})

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from torsionkit.datasets import channels
 from torsionkit.errors import DataError, Problem, UnitError
 from torsionkit.toolkit import units
+from torsionkit.toolkit.wording import with_article
 
 DataKind = Literal["time-history", "order-cut", "torsion-curve", "frf"]
 KINDS: tuple[str, ...] = ("time-history", "order-cut", "torsion-curve", "frf")
@@ -325,7 +326,7 @@ def build_test_data(
             problems.append(
                 Problem(
                     f"column {need!r}",
-                    f"missing (required in a {kind} file; columns are "
+                    f"missing (required in {with_article(kind)} file; columns are "
                     f"{[c.header for c in raw]})" + channels.suggestion(need, names),
                 )
             )

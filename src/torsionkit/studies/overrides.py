@@ -16,6 +16,7 @@ from pathlib import Path
 from torsionkit.errors import ModelError, Problem
 from torsionkit.toolkit import model as model_module
 from torsionkit.toolkit.modelfile import model_from_dict, read_toml, resolve_model_path
+from torsionkit.toolkit.wording import with_article
 
 _STEP = re.compile(r"^(?P<name>[A-Za-z_][A-Za-z0-9_\-]*)(?:\[(?P<index>\d+)\])?$")
 _LISTS = {"stage": "stages", "gear": "gears"}
@@ -112,7 +113,7 @@ def apply_overrides(model_ref: str, overrides: dict[str, object], source: str = 
                 problems.append(
                     Problem(
                         where,
-                        f"no field {field!r} in a {target.get('type')} "
+                        f"no field {field!r} in {with_article(str(target.get('type')))} "
                         f"(fields: {sorted(allowed - {'type'})})",
                         value,
                     )

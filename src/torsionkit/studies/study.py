@@ -66,6 +66,7 @@ from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.fields import FieldError
 from torsionkit.toolkit.modelfile import read_model, read_toml, shorten
 from torsionkit.toolkit.operating_point import operating_point
+from torsionkit.toolkit.wording import with_article
 
 RPM = math.pi / 30
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_.+-]+$")
@@ -257,7 +258,9 @@ class Target(_Strict):
         else:
             missing = [k for k in ("maneuver", "element") if getattr(self, k) is None]
             if missing:
-                raise FieldError(missing[0], f"a {self.metric} target needs {', '.join(missing)}")
+                raise FieldError(
+                    missing[0], f"{with_article(self.metric)} target needs {', '.join(missing)}"
+                )
         return self
 
     def limit(self) -> float:
@@ -580,7 +583,8 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
                             problems.append(
                                 Problem(
                                     f"target[{k}] > element",
-                                    f"{name_e} is a {element.kind}, not a backlash or gear mesh",
+                                    f"{name_e} is {with_article(element.kind)}, not a backlash "
+                                    "or gear mesh",
                                     t.element,
                                 )
                             )

@@ -32,6 +32,7 @@ from torsionkit.toolkit.components import (
 from torsionkit.toolkit.engine_spec import Engine
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.plausibility import MAX_DOFS, plausibility_problems
+from torsionkit.toolkit.wording import with_article
 
 _SINGLETONS = (Engine, Gearbox, Vehicle, Housing)
 
@@ -242,8 +243,8 @@ def _self_connections(model: VehicleModel) -> list[Problem]:
                 problems.append(
                     Problem(
                         f"component '{c.name}' > {field_b}",
-                        f"{field_a} and {field_b} are both {a!r}: a {c.type} cannot connect a "
-                        "node to itself",
+                        f"{field_a} and {field_b} are both {a!r}: {with_article(c.type)} "
+                        "cannot connect a node to itself",
                         b,
                     )
                 )

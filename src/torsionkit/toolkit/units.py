@@ -26,6 +26,7 @@ from functools import cache, lru_cache
 import pint
 
 from torsionkit.errors import UnitError
+from torsionkit.toolkit.wording import with_article
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,7 @@ def to_si(value: object, kind_name: str) -> float:
     """
     k = kind(kind_name)
     if isinstance(value, bool):
-        raise UnitError(f"expected a {k.name} [{k.label}], not a boolean")
+        raise UnitError(f"expected {with_article(k.name)} [{k.label}], not a boolean")
     if isinstance(value, int | float):
         try:
             result = float(value)
@@ -138,7 +139,7 @@ def to_si(value: object, kind_name: str) -> float:
         result = _parse_string(value, k)
     else:
         raise UnitError(
-            f"expected a {k.name} as a number [{k.label}] or a string with a unit, "
+            f"expected {with_article(k.name)} as a number [{k.label}] or a string with a unit, "
             f"not {type(value).__name__}"
         )
     if not math.isfinite(result):
@@ -147,11 +148,7 @@ def to_si(value: object, kind_name: str) -> float:
 
 
 def _not_finite(k: Kind) -> str:
-    return f"not a finite number (expected {_a(k.name)} [{k.label}])"
-
-
-def _a(name: str) -> str:
-    return f"an {name}" if name[:1] in "aeiou" else f"a {name}"
+    return f"not a finite number (expected {with_article(k.name)} [{k.label}])"
 
 
 def _parse_string(text: str, k: Kind) -> float:
@@ -159,7 +156,9 @@ def _parse_string(text: str, k: Kind) -> float:
         raise UnitError(f"a value string is at most {MAX_TEXT} characters long (got {len(text)})")
     match = _NUMBER.match(text)
     if match is None:
-        raise UnitError(f"cannot read {text!r} as '<number> <unit>' for a {k.name} [{k.label}]")
+        raise UnitError(
+            f"cannot read {text!r} as '<number> <unit>' for {with_article(k.name)} [{k.label}]"
+        )
     number, unit = float(match.group(1)), match.group(2)
     if not unit:
         return number
@@ -177,7 +176,8 @@ def _parse_string(text: str, k: Kind) -> float:
         result = float(quantity.to(k.si or "dimensionless").magnitude)
     except pint.errors.DimensionalityError:
         raise UnitError(
-            f"unit {unit!r} is not a {k.name} (expected something convertible to {k.label})"
+            f"unit {unit!r} is not {with_article(k.name)} (expected something convertible to "
+            f"{k.label})"
         ) from None
     except (OverflowError, ZeroDivisionError):
         raise UnitError(_not_finite(k)) from None
@@ -219,7 +219,7 @@ def _check_angle(quantity, unit: str, k: Kind) -> None:
     if k.angular_rate and given == 0:
         examples = "rpm, rad/s or deg/s" if k.name == "angular speed" else "rad/s**2 or rpm/s"
         raise UnitError(
-            f"'{unit}' is ambiguous for {_a(k.name)} (cycles or radians per second?): "
+            f"'{unit}' is ambiguous for {with_article(k.name)} (cycles or radians per second?): "
             f"use {examples}"
         )
     if k.name == "frequency":
@@ -229,13 +229,14 @@ def _check_angle(quantity, unit: str, k: Kind) -> None:
         )
     if expected == -1 and given == 0:
         raise UnitError(
-            f"unit {unit!r} has no angle in its denominator, so it is not {_a(k.name)} [{k.label}] "
-            "(pint takes the radian as dimensionless): write e.g. "
+            f"unit {unit!r} has no angle in its denominator, so it is not "
+            f"{with_article(k.name)} [{k.label}] (pint takes the radian as dimensionless): "
+            "write e.g. "
             f"{k.label.replace('·', '*').replace('rad', 'deg')} or {k.label.replace('·', '*')}"
         )
     raise UnitError(
-        f"unit {unit!r} has the angle to the power {given:g}, {_a(k.name)} [{k.label}] to the "
-        f"power {expected:g} (pint takes the radian as dimensionless)"
+        f"unit {unit!r} has the angle to the power {given:g}, {with_article(k.name)} "
+        f"[{k.label}] to the power {expected:g} (pint takes the radian as dimensionless)"
     )
 
 
