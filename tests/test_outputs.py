@@ -160,3 +160,45 @@ def test_an_output_that_is_a_file_is_refused_before_any_work(tmp_path, verb):
     assert "exists and is not a folder" in run.stderr
     assert "Traceback" not in run.stderr
     assert target.read_text() == "keep me"
+
+
+UNWRITABLE = "/proc/torsionkit-test-out"
+"""An output folder whose parent no one can create a folder in, root included (procfs)."""
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_a_parent_that_cannot_hold_a_folder_is_refused_even_for_root():
+    # Permission bits let root write in /proc (os.access says yes); creating a folder there
+    # fails all the same. prepare_folder tries it.
+    from torsionkit.toolkit.outputs import prepare_folder
+
+    with pytest.raises(ConfigurationError) as err:
+        prepare_folder(UNWRITABLE, "-o")
+    assert str(err.value).startswith(f"-o {UNWRITABLE!r}: '/proc' is not writable")
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+@pytest.mark.parametrize(
+    "verb",
+    [
+        ["simulate", "no-such-model", "--maneuver", "coast-idle-3", "--no-progress", "-o"],
+        ["report", "no-such-study", "-o"],
+        ["screen", "no-such-study", "-o"],
+        ["sweep", "no-such-study", "--samples", "2", "--no-progress", "-o"],
+        ["validate", "no-such-model", "--test", "compact-fwd-runup-3", "-o"],
+    ],
+    ids=lambda v: v[0],
+)
+def test_an_unwritable_parent_of_the_output_is_refused_before_any_work(verb):
+    # The model or study does not exist: the message about -o shows that -o is checked first.
+    run = subprocess.run(
+        [sys.executable, "-m", "torsionkit", *verb, UNWRITABLE],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert run.returncode == 2, run.stderr
+    assert run.stdout == ""
+    (line,) = run.stderr.splitlines()
+    assert line.startswith(f"torsionkit {verb[0]}: -o {UNWRITABLE!r}: '/proc' is not writable")

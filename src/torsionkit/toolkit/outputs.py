@@ -134,8 +134,10 @@ def _check_target(target: Path, what: str) -> None:
 def prepare_folder(target: str | Path, what: str = "output folder") -> Path:
     """Check that ``target`` can be written as a folder, before any work starts.
 
-    Creates its parent; refuses an existing file in its place or an unwritable parent with a
-    :class:`~torsionkit.errors.ConfigurationError` naming the path.
+    Creates its parent; refuses an existing file in its place or a parent that a folder cannot
+    be created in with a :class:`~torsionkit.errors.ConfigurationError` naming the path. The
+    parent is tried by creating and removing a scratch folder in it: permission bits do not tell
+    (root may write anywhere they allow, yet not in ``/proc`` or on a read-only mount).
     """
     target = Path(target)
     _check_target(target, what)
@@ -145,8 +147,15 @@ def prepare_folder(target: str | Path, what: str = "output folder") -> Path:
         raise ConfigurationError(
             f"{what} {str(target)!r}: cannot create {str(target.parent)!r} ({err.strerror})"
         ) from None
-    if not os.access(target.parent, os.W_OK | os.X_OK):
-        raise ConfigurationError(f"{what} {str(target)!r}: {str(target.parent)!r} is not writable")
+    probe = target.parent / _scratch_name(target)
+    try:
+        probe.mkdir(mode=0o700)
+    except OSError as err:
+        raise ConfigurationError(
+            f"{what} {str(target)!r}: {str(target.parent)!r} is not writable (creating a folder "
+            f"in it failed: {err.strerror})"
+        ) from None
+    probe.rmdir()
     return target
 
 
