@@ -272,3 +272,62 @@ def test_bad_study_at_the_command_line(tmp_path):
     assert out.returncode == 2
     assert "Traceback" not in out.stderr
     assert not (tmp_path / "o").exists()  # nothing half-written
+
+
+#: Variant names no study file allows, as a report built in Python may still carry them.
+HOSTILE_NAMES = [
+    "../../etc/passwd",
+    "a/b",
+    "a b",
+    "Ölpumpe ☃",
+    "..",
+    ".hidden",
+    "-rf",
+    "变体",
+    "x" * 300,
+    "",
+    "tab\tand\nnewline",
+    "nul\0",
+    "back\\slash",
+]
+
+
+def test_figure_ids_of_hostile_variant_names_are_safe_distinct_file_names(tmp_path):
+    # Through the review's figure naming (modes-<variant>-<op>), then written: every file lands
+    # in figures/ and data/ under its id, and nothing beside or above the report folder.
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from torsionkit.reports import review
+    from torsionkit.reports.content import Report, Section, Table
+    from torsionkit.reports.render import write_report
+
+    figures = []
+    for name in HOSTILE_NAMES:
+        fig, ax = plt.subplots()
+        ax.plot([0.0, 1.0], [0.0, 1.0])
+        made = (fig, pd.DataFrame({"x": [0.0, 1.0]}))
+        figures.append(review._figure(f"modes-{name}-drive-3", f"variant {name!r}", made))
+    ids = [f.id for f in figures]
+    assert len(set(ids)) == len(HOSTILE_NAMES)  # distinct names keep distinct files
+    for id_ in ids:
+        assert re.fullmatch(r"[A-Za-z0-9_+](?:[A-Za-z0-9_.+-]*[A-Za-z0-9_+])?", id_), id_
+        assert ".." not in id_
+        assert len(id_) <= review.MAX_ID + 9
+        assert review.file_id(id_) == id_
+    assert review.file_id("modes-original-drive-3") == "modes-original-drive-3"  # kept as is
+    assert review.file_id("modes-Ölpumpe-drive-3").startswith("modes-Olpumpe-drive-3-")
+    table = Table("crossings-a/b", "crossings", ["x"], [["1"]])
+    section = review._safe_ids(Section("coasting-my maneuver", "Coasting", [*figures, table]))
+    assert section.id == review.file_id("coasting-my maneuver") != "coasting-my maneuver"
+    out = tmp_path / "parent" / "report"
+    write_report(Report("hostile", "names", "verdict", True, [section]), out)
+    assert sorted(p.name for p in (out / "figures").iterdir()) == sorted(f"{i}.svg" for i in ids)
+    tables = [f"table-{review.file_id('crossings-a/b')}.csv"]
+    data = sorted([*(f"figure-{i}.csv" for i in ids), *tables])
+    assert sorted(p.name for p in (out / "data").iterdir()) == data
+    assert sorted(p.name for p in (tmp_path / "parent").iterdir()) == [".report.lock", "report"]
+    assert [p.name for p in tmp_path.iterdir()] == ["parent"]

@@ -9,12 +9,15 @@ by side wherever it makes sense (same axes, same tables).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
 import platform
+import re
 import sys
 import time
+import unicodedata
 from importlib import metadata
 
 import numpy as np
@@ -30,9 +33,58 @@ RPM = math.pi / 30
 DEG = math.pi / 180
 
 
+MAX_ID = 100
+"""Longest figure, table or section id, before the suffix of a changed one. [characters]"""
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.+-]+")
+_SAFE_ID = re.compile(r"[A-Za-z0-9_+](?:[A-Za-z0-9_.+-]*[A-Za-z0-9_+])?")
+
+
+def file_id(text: str) -> str:
+    """Return ``text`` made safe as a file name and an HTML anchor (figure, table, section ids).
+
+    Ids hold variant, maneuver and operating-point names, which are the user's. The id keeps
+    letters, digits and ``_ . + -``: accents are dropped (``Ö`` → ``O``), any other run of
+    characters (``/``, spaces, other scripts, control characters) becomes ``-``, a run of dots
+    one dot (no ``..``), and the id neither starts nor ends with ``.`` or ``-`` (no hidden files,
+    nothing read as an option); it is cut to ``MAX_ID`` characters. An id that is safe already
+    (at most ``MAX_ID`` + 9 characters) is returned as it is; a changed one gets ``-`` and the
+    first 8 hexadecimal digits of the SHA-256 of ``text``, so that names that differ keep ids
+    that differ, and the function applied twice gives what it gave once.
+
+    Parameters
+    ----------
+    text : str
+        The id as the report builds it, e.g. ``modes-<variant>-<operating point>``.
+
+    Returns
+    -------
+    str
+        The safe id: 1 to ``MAX_ID`` + 9 characters of ``[A-Za-z0-9_.+-]``, starting and
+        ending with neither ``.`` nor ``-``.
+    """
+    if len(text) <= MAX_ID + 9 and _SAFE_ID.fullmatch(text) and ".." not in text:
+        return text
+    ascii_text = unicodedata.normalize("NFKD", text).encode("ascii", "ignore").decode("ascii")
+    safe = _UNSAFE.sub("-", ascii_text)
+    safe = re.sub(r"\.{2,}", ".", safe)
+    safe = re.sub(r"-{2,}", "-", safe).strip(".-")[:MAX_ID].rstrip(".-")
+    digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    return f"{safe}-{digest}" if safe else digest
+
+
 def _figure(id_: str, caption: str, made) -> Figure:
     fig, data = made
-    return Figure(id_, caption, svg_of(fig), data)
+    return Figure(file_id(id_), caption, svg_of(fig), data)
+
+
+def _safe_ids(section: Section) -> Section:
+    """Return ``section`` with its id and the ids of its tables and figures made safe."""
+    blocks = [
+        dataclasses.replace(b, id=file_id(b.id)) if isinstance(b, Table | Figure) else b
+        for b in section.blocks
+    ]
+    return Section(file_id(section.id), section.title, blocks, section.seconds)
 
 
 def _fmt(value, digits: int = 4) -> str:
@@ -1125,6 +1177,7 @@ def build_report(result, command: str = "") -> Report:
         f"{sum(len(v.flagged) for v in result.variants)} flagged resonances"
     )
     subtitle = " vs ".join(f"{v.variant.name} ({v.model.name})" for v in result.variants)
+    sections = [_safe_ids(s) for s in sections]
     return Report(result.study.name, subtitle, verdict, passed, sections)
 
 
