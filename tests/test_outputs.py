@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import os
+import random
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -202,3 +205,134 @@ def test_an_unwritable_parent_of_the_output_is_refused_before_any_work(verb):
     assert run.stdout == ""
     (line,) = run.stderr.splitlines()
     assert line.startswith(f"torsionkit {verb[0]}: -o {UNWRITABLE!r}: '/proc' is not writable")
+
+
+# ---------------------------------------------------------------- verbs killed while they write
+
+#: The old output a killed run must leave as it was, unless the new one replaced it whole.
+OLD = {f"old-{k}.txt": f"old output {k}" for k in range(5)} | {"old/nested.txt": "nested"}
+
+#: A study as cheap as a report gets: one variant, one short maneuver (so that pool workers
+#: run it), no harmonic balance, no verification.
+CHEAP_STUDY = """name = "cheap"
+speed_range = ["1500 rpm", "2600 rpm"]
+speed_points = 5
+operating_points = ["drive-3"]
+campbell_gears = [3]
+verify_flagged = false
+
+[flagged_harmonic_balance]
+enabled = false
+
+[[variant]]
+name = "original"
+model = "compact-fwd"
+
+[[maneuver]]
+name = "coast-idle-3"
+duration = "0.05 s"
+"""
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    """Every file below ``folder``: relative path → content."""
+    return {
+        p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()
+    }
+
+
+def _processes() -> list[tuple[int, str, int, int]]:
+    """Return (pid, state, parent pid, process group) of every process, from /proc."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:  # ended meanwhile
+            continue
+        state, ppid, pgrp = stat[stat.rindex(")") + 2 :].split()[:3]
+        found.append((int(entry.name), state, int(ppid), int(pgrp)))
+    return found
+
+
+def _process_group(group: int) -> list[int]:
+    """Return the living processes (zombies aside) of the process group ``group``."""
+    return [pid for pid, state, _, pgrp in _processes() if pgrp == group and state != "Z"]
+
+
+def _children(parent: int) -> list[int]:
+    """Return the processes whose parent is ``parent``."""
+    return [pid for pid, _, ppid, _ in _processes() if ppid == parent]
+
+
+def _kill_and_rerun(command: list[str], cwd: Path, sig: int, delay: float, after_children: bool):
+    """Run ``command`` writing ``cwd/out`` over an old output, kill it, check, rerun it, check.
+
+    The kill comes ``delay`` seconds after the start, or with ``after_children`` that long after
+    the command has started its first child process (pool workers).
+    """
+    out = cwd / "out"
+    for name, text in OLD.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(text)
+    old = _tree(out)
+    proc = subprocess.Popen(
+        command,
+        cwd=cwd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its own process group: every descendant is found by it
+    )
+    try:
+        if after_children:
+            deadline = time.monotonic() + 120
+            while proc.poll() is None and not _children(proc.pid) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert _children(proc.pid), "the run started no worker process"
+        time.sleep(delay)
+        proc.send_signal(sig)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    deadline = time.monotonic() + 10  # children end on their parent's death (die_with_parent)
+    while _process_group(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = _process_group(proc.pid)
+    for pid in left:  # end what a failing run leaves, then fail
+        os.kill(pid, signal.SIGKILL)
+    assert left == []  # no orphan of the killed run
+    killed = _tree(out)
+    subprocess.run(command, cwd=cwd, capture_output=True, check=True, timeout=300)
+    new = _tree(out)
+    assert set(new) != set(old)
+    # The killed run left the old output as it was, or the new one whole: never a mix.
+    assert killed == old or set(killed) == set(new), sorted(killed)
+    for name, content in killed.items():
+        if name.endswith(".json"):
+            json.loads(content)  # a file of the new output is whole
+    # The rerun removed what the killed run left beside the output (its scratch folder).
+    assert [p.name for p in cwd.iterdir() if SCRATCH in p.name] == []
+    assert sorted(p.name for p in cwd.iterdir() if p.name.startswith(".")) == [".out.lock"]
+    return proc.returncode
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+@pytest.mark.parametrize(("sig", "seed"), [(signal.SIGKILL, 1), (signal.SIGTERM, 2)])
+def test_a_killed_simulate_leaves_the_old_output_or_the_new_one_whole(tmp_path, sig, seed):
+    command = [sys.executable, "-m", "torsionkit", "simulate", "compact-fwd"]
+    command += ["--maneuver", "coast-idle-3", "--duration", "0.1", "--no-progress", "-o", "out"]
+    delay = random.Random(seed).uniform(0.5, 3.0)  # start-up, the run and the writing: ~3 s
+    status = _kill_and_rerun(command, tmp_path, sig, delay, after_children=False)
+    assert status in (-sig, 0)  # killed, or done before the signal came
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_a_killed_report_leaves_the_old_output_or_the_new_one_whole_and_no_workers(tmp_path):
+    (tmp_path / "study.toml").write_text(CHEAP_STUDY, encoding="utf-8")
+    command = [sys.executable, "-m", "torsionkit", "report", "study.toml", "--workers", "2"]
+    command += ["--fast", "--quiet", "-o", "out"]
+    delay = random.Random(3).uniform(0.0, 0.5)  # while the pool's workers simulate
+    status = _kill_and_rerun(command, tmp_path, signal.SIGKILL, delay, after_children=True)
+    assert status == -signal.SIGKILL
