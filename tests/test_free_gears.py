@@ -390,7 +390,8 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
     shafts' orders 8-12 by 10-30 % and the gears' rattle by up to 12 % after one coupling
     update (16 % after two; the kernel itself, on the run's own motion, agrees to 4 %: the
     test above). Each gear is held to 20 % two-way; the one-way coupling (the shafts as with
-    the gears held) is off by up to about 21 % (held to 25 %), and on average over the gears
+    the gears held) is off by up to about 21 %, held to that plus 3 combined standard errors of
+    the two irregular averages (the run's blocks, 1-2 %, for each); on average over the gears
     the two-way one is closer.
     """
     run, hb_result = drive3_on_dyno
@@ -403,9 +404,11 @@ def test_rattle_by_shooting_on_the_hb_against_the_simulator(drive3_on_dyno):
         for mesh in rattle.meshes:
             orbit = rattle.orbits[mesh][0]
             assert orbit.regime == "irregular"
-            td, _ = _td_index(run, mesh, 1.0, 3.0, block)
+            td, td_error = _td_index(run, mesh, 1.0, 3.0, block)
             errors[coupling].append(orbit.rattle_index / td - 1)
-    assert max(abs(e) for e in errors["one-way"]) < 0.25, errors
+            if coupling == "one-way":
+                bound = 0.21 + 3 * math.sqrt(2) * td_error / td
+                assert abs(errors[coupling][-1]) < bound, (mesh, errors, bound)
     assert max(abs(e) for e in errors["two-way"]) < 0.20, errors
     assert np.mean(np.abs(errors["two-way"])) < np.mean(np.abs(errors["one-way"])), errors
 

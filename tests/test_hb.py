@@ -747,7 +747,9 @@ def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
     # coexisting solutions. At 2050 rpm each is started in the simulator (on its orbit, speeds
     # 1 % off, under the same torque):
     # - the lower and the upper branch, stable by Hill, hold: the distance from the orbit (the
-    #   start's transient and the simulator's free-gear rattle, about 0.02 deg) does not grow;
+    #   start's transient rising to the simulator's free-gear rattle, about 0.02 deg, which the
+    #   HB leaves out) does not grow: over the run's second half its fitted growth rate is below
+    #   a tenth of the rate at which the middle branch departs;
     # - the middle branch, unstable by Hill (a real multiplier, 1.28), is left at Hill's rate
     #   within 15 % (measured 8.64 vs 8.40 1/s), and the motion settles on the upper branch's
     #   isolator swing within 3 % (measured 1.29 vs 1.31 deg).
@@ -778,8 +780,9 @@ def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
     assert middle.stable is False
     for branch in (lower, upper):
         assert not branch.departed
-        # no growth: over the last 10 periods below the first 10 periods' largest
-        assert branch.distance[-10:].mean() < branch.distance[:10].max()
+        late = branch.time >= branch.time[len(branch.time) // 2]
+        rate = np.polyfit(branch.time[late], np.log(branch.distance[late]), 1)[0]
+        assert rate < 0.1 * middle.growth_hill
     assert middle.departed
     assert middle.multiplier.real > 1  # a fold: the multiplier real and above 1
     assert abs(middle.multiplier.imag) < 1e-9

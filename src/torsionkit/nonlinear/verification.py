@@ -85,11 +85,14 @@ class Verification:
 
 
 def _run_single_order(hb, speed: float, order: float, q0: NDArray, v0: NDArray, duration: float):
-    """Simulate ``hb``'s drivetrain under the torque its HB sees: the mean plus one order."""
+    """Simulate ``hb``'s drivetrain under the torque its HB sees: the mean plus one order.
+
+    Dry friction is regularized as in the HB (its ε): the run solves the HB's own model.
+    """
     h = hb.excitation(speed)
     c = h.total()[int(np.flatnonzero(np.isclose(h.orders, order))[0])]
     return run_free(
-        lower(hb.dt),
+        lower(hb.dt, friction_regularization=hb.eps),
         q0,
         v0,
         duration,
