@@ -9,24 +9,33 @@ found in three steps:
 2. **Loads.** Engine torque with its housing reaction, drag at the relative speeds (Coulomb with
    the sign of the slip, plus viscous), road load at the vehicle speed. Each kinematic group takes
    the quasi-static (uniform) acceleration its net load gives; d'Alembert forces balance it.
-3. **Element torques and deflections.** The element torques follow from equilibrium (the bundled
-   drivetrains are statically determinate); each nonlinear element's deflection comes from
-   inverting its law: which isolator stages are engaged, which flank of each contact is closed or
-   whether it is in lash (no preload: decoupled, drag-coupled only).
+3. **Element torques and deflections.** The element torques follow from equilibrium; each
+   nonlinear element's deflection comes from inverting its law: which isolator stages are
+   engaged, which flank of each contact is closed or whether it is in lash (no preload:
+   decoupled, drag-coupled only). Where elements form parallel load paths (a locked
+   differential's two half shafts between the case and the road), equilibrium leaves
+   self-equilibrated torque states N·z free (N spans the null space of the equilibrium operator
+   gᵀ); compatibility fixes them (the force method): the deflections δ(τ) must be those of a
+   motion, Nᵀ·δ(τ_p + N·z) = 0. With linear elements in the loops this is one linear solve,
+   z = −(Nᵀ·F·N)⁻¹·Nᵀ·F·τ_p with F the diagonal of the flexibilities 1/k, exact. With nonlinear
+   elements in a loop it is solved by Newton's method on z with the tangent flexibilities; a loop
+   it does not converge on is refused, naming its elements.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import null_space, qr
+from scipy.optimize import brentq
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.toolkit.assembly import Drivetrain, assemble
 from torsionkit.toolkit.components import Vehicle
-from torsionkit.toolkit.laws import BeyondStopError, evaluate, tangent
+from torsionkit.toolkit.laws import BeyondStopError, ContactLaw, LinearLaw, evaluate, tangent
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.units import to_si
 
@@ -246,6 +255,13 @@ class StaticSolver:
         self._operator = self.g.T  # generalized force of unit element torques is −g
         self._rank = np.linalg.matrix_rank(self._operator) if self.elastic else 0
         self._pinv = np.linalg.pinv(self._operator) if self.elastic else np.zeros((0, n))
+        self._self_stress = _self_stress(self._operator)
+        self._loop = [
+            e
+            for e, row in zip(self.elastic, self._self_stress, strict=True)
+            if np.abs(row).max(initial=0.0) > 0.0
+        ]
+        self._compatibility = _linear_compatibility(self.elastic, self._self_stress)
 
     def solve(self, point: OperatingPoint) -> OperatingState:
         """Quasi-static state at ``point`` (its gear and mounts must be this drivetrain's)."""
@@ -350,14 +366,13 @@ class StaticSolver:
         )
 
     def _element_torques(self, effective: NDArray) -> NDArray:
-        """Solve equilibrium Σ −g_e·τ_e + f = 0 for the element torques (rows: speeds)."""
+        """Solve equilibrium Σ −g_e·τ_e + f = 0 for the element torques (rows: speeds).
+
+        A particular solution from the pseudo-inverse, plus the self-equilibrated states that make
+        the deflections compatible where the network has parallel load paths.
+        """
         if not self.elastic:
             return np.zeros((effective.shape[0], 0))
-        if self._rank < len(self.elastic):
-            raise NumericalError(
-                "the elastic network is statically indeterminate (parallel load paths); "
-                "its static deflection needs a nonlinear stiffness solve, which is not available"
-            )
         torques = effective @ self._pinv.T
         residual = torques @ self._operator.T - effective
         scale = max(float(np.abs(effective).max()), 1.0)
@@ -366,7 +381,120 @@ class StaticSolver:
                 "quasi-static equilibrium has no exact solution: "
                 f"residual {np.abs(residual).max():.3g} N·m at the loads given"
             )
-        return torques
+        if self._self_stress.shape[1] == 0:
+            return torques
+        if self._compatibility is not None:
+            return torques @ self._compatibility
+        return np.array([self._compatible(row) for row in torques]).reshape(torques.shape)
+
+    def _compatible(self, torques: NDArray) -> NDArray:
+        """Self-stress amplitudes z making nonlinear loops compatible: Nᵀ·δ(τ_p + N·z) = 0.
+
+        One loop: the mismatch is monotone in z (every law's deflection rises with its torque),
+        so its root is bracketed and found by Brent's method, also where it is a jump (a contact
+        that rests in its lash: no torque, any angle within the lash). Several loops: Newton's
+        method with the tangent flexibilities.
+        """
+        nullspace = self._self_stress
+        scale = max(float(np.abs(torques).max()), 1.0)
+        if nullspace.shape[1] == 1:
+            z = self._bracketed_root(torques, nullspace[:, 0], scale)
+            if z is not None:
+                return torques + nullspace[:, 0] * z
+        else:
+            z = np.zeros(nullspace.shape[1])
+            for _ in range(_NEWTON_ITERATIONS):
+                tau = torques + nullspace @ z
+                delta, flexibility = _deflections(self.elastic, tau)
+                jacobian = nullspace.T @ (flexibility[:, None] * nullspace)
+                try:
+                    step = np.linalg.solve(jacobian, -(nullspace.T @ delta))
+                except np.linalg.LinAlgError:
+                    break
+                if not np.all(np.isfinite(step)):
+                    break
+                z = z + step
+                if np.abs(nullspace @ step).max() <= 1e-12 * scale:
+                    return torques + nullspace @ z
+        names = ", ".join(repr(e.name) for e in self._loop)
+        raise NumericalError(
+            "the elastic network is statically indeterminate (parallel load paths through "
+            f"{names}) and its nonlinear compatibility does not converge: the deflections of "
+            "these elements cannot be made those of one motion at the loads given"
+        )
+
+    def _bracketed_root(self, torques: NDArray, mode: NDArray, scale: float) -> float | None:
+        """Root z of the one loop's monotone mismatch mode · δ(τ_p + mode·z), or None."""
+
+        def mismatch(z: float) -> float:
+            return float(mode @ _deflections(self.elastic, torques + mode * z)[0])
+
+        low, high = -scale, scale
+        for _ in range(80):
+            if mismatch(low) <= 0.0 <= mismatch(high):
+                break
+            low, high = 2.0 * low, 2.0 * high
+        else:
+            return None
+        z = brentq(mismatch, low, high, xtol=1e-13 * scale, rtol=4.0 * np.finfo(float).eps)
+        # A contact resting in its lash carries no torque: where the root is its jump, put it
+        # exactly there (the bracket resolves it only to within the tolerance).
+        for j, e in enumerate(self.elastic):
+            if isinstance(e.law, ContactLaw) and mode[j] != 0.0:
+                at_jump = -torques[j] / mode[j]
+                if abs(at_jump - z) <= 1e-9 * scale:
+                    z = at_jump
+        return z
+
+
+_NEWTON_ITERATIONS = 60
+
+
+def _self_stress(operator: NDArray) -> NDArray:
+    """Self-equilibrated element torque states: an orthonormal basis of the null space of gᵀ."""
+    m = operator.shape[1]
+    if m == 0:
+        return np.zeros((0, 0))
+    basis = null_space(operator)
+    basis[np.abs(basis) < 1e-12] = 0.0
+    return basis
+
+
+def _linear_compatibility(elastic, nullspace: NDArray) -> NDArray | None:
+    """Return the map τ_p ↦ τ (rows) making linear loops compatible, I − F·N·(Nᵀ·F·N)⁻¹·Nᵀ.
+
+    None when a nonlinear element takes part in a loop (its compatibility needs iteration).
+    """
+    if nullspace.shape[1] == 0:
+        return np.eye(len(elastic))
+    flexibility = np.zeros(len(elastic))
+    for j, (e, row) in enumerate(zip(elastic, nullspace, strict=True)):
+        if np.abs(row).max(initial=0.0) == 0.0:
+            continue
+        if not isinstance(e.law, LinearLaw):
+            return None
+        flexibility[j] = 1.0 / e.law.stiffness
+    fn = flexibility[:, None] * nullspace
+    return np.eye(len(elastic)) - fn @ np.linalg.solve(nullspace.T @ fn, nullspace.T)
+
+
+def _deflections(elastic, tau: NDArray) -> tuple[NDArray, NDArray]:
+    """Return static deflections [rad] and tangent flexibilities [rad/(N·m)] at torques."""
+    delta = np.zeros(len(elastic))
+    flexibility = np.zeros(len(elastic))
+    for j, e in enumerate(elastic):
+        try:
+            delta[j] = float(e.law.deflection(tau[j]))
+        except BeyondStopError:
+            delta[j] = math.copysign(math.inf, tau[j])
+            continue
+        stiffness = float(tangent(e.law, delta[j])[0])
+        flexibility[j] = 1.0 / stiffness if stiffness > 0.0 else 1.0 / _SOFTEST
+    return delta, flexibility
+
+
+_SOFTEST = 1e-6
+"""Tangent stiffness taken for an element with none (a contact in lash) in Newton. [N·m/rad]"""
 
 
 @dataclass(frozen=True, eq=False)
