@@ -23,7 +23,7 @@ from scipy.optimize import linear_sum_assignment
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.linear.frequency import frequency_response
-from torsionkit.linear.linearize import LinearBuilder
+from torsionkit.linear.linearize import LinearBuilder, flexible_mode_ratios
 from torsionkit.linear.sweep import linear_sweep
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.model import VehicleModel
@@ -259,6 +259,7 @@ def _branch(model, gear, condition, torque, speeds, mounts, rigid_tolerance):
     shapes = np.einsum("ij,sjm->sim", inv.T, vectors)  # mass-normalized, (S, n, modes)
     modal_c = np.einsum("sim,sij,sjm->sm", shapes, damping, shapes)
     zeta = np.where(omega > 0, modal_c / (2 * np.where(omega > 0, omega, 1.0)), 0.0)
+    zeta = zeta + flexible_mode_ratios(model.damping, omega)
     g = np.array([dt.reduced_coupling(e) for e in dt.elements])
     strain = k_e[:, :, None] * np.einsum("ei,sim->sem", g, shapes) ** 2
     total = strain.sum(axis=1, keepdims=True)

@@ -20,7 +20,7 @@ from scipy.linalg import eigh
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
 from torsionkit.toolkit.assembly import Drivetrain, assemble
-from torsionkit.toolkit.components import Vehicle
+from torsionkit.toolkit.components import ModelDamping, Vehicle
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.operating_point import OperatingState, solve_operating_point
 
@@ -193,8 +193,8 @@ def linearize(
     mounts : {"fixed", "flexible"}, optional
         Override the mounting.
     modal_damping : float, optional
-        Replace the damping by classical modal damping of this ratio on every flexible mode
-        (C = M Φ diag(2ζω) Φᵀ M, mass-normalized Φ). [-]
+        Classical modal damping of this ratio on every flexible mode (C = M Φ diag(2ζω) Φᵀ M,
+        mass-normalized Φ), added to the model's damping like its ``[damping] modal_ratio``. [-]
     """
     if point is None:
         return LinearBuilder(assemble(model, None, mounts)).build(None, modal_damping)
@@ -279,9 +279,9 @@ class LinearBuilder:
         c = self.damping(c_e, speed)
         h = self.stiffness(k_e * self.loss)
         m, c, k, h, kept, cond = _condense(dt, self.mass, c, k, h)
+        c = c + added_damping(m, k, dt.model.damping)
         if modal_damping is not None:
-            c = _modal_damping(m, k, modal_damping)
-            h = np.zeros_like(h)
+            c = c + _modal_damping(m, k, lambda count: (modal_damping,) * count)
         return LinearModel(dt, state, m, c, k, h, kept, cond, table)
 
 
@@ -329,10 +329,45 @@ def _condense(dt, m, c, k, h):
     return (cond.T @ m @ cond, cond.T @ c @ cond, cond.T @ k @ cond, cond.T @ h @ cond, kept, cond)
 
 
-def _modal_damping(m, k, zeta):
+def added_damping(m: NDArray, k: NDArray, damping: ModelDamping | None) -> NDArray:
+    """Modal plus Rayleigh damping of a model's ``[damping]`` on (M, K). [N·m·s/rad]
 
+    Added to the explicit dampers' C: M·Φ·diag(2ζ_r·ω_r)·Φᵀ·M over the flexible undamped modes
+    (mass-normalized Φ, rigid-body modes undamped) plus α·M + β·K.
+    """
+    if damping is None:
+        return np.zeros_like(m)
+    out = damping.rayleigh_mass * m + damping.rayleigh_stiffness * k
+    if damping.modal_ratio:
+        out = out + _modal_damping(m, k, damping.ratios)
+    return out
+
+
+def flexible_mode_ratios(damping: ModelDamping | None, omega: NDArray) -> NDArray:
+    """Damping ratio that a model's ``[damping]`` adds to each mode of frequency ``omega``. [-]
+
+    ``omega`` [rad/s] (..., modes); ζ_r + α/(2ω_r) + β·ω_r/2 for a flexible mode, the r-th by
+    increasing frequency along the last axis, and 0 for a rigid-body mode (ω = 0).
+    """
+    omega = np.asarray(omega, float)
+    if damping is None:
+        return np.zeros_like(omega)
+    flexible = omega > 0.0
+    rank = np.argsort(np.argsort(np.where(flexible, omega, -1.0), axis=-1), axis=-1)
+    rank = rank - (~flexible).sum(axis=-1, keepdims=True)
+    ratios = np.array(damping.ratios(max(omega.shape[-1], 1)))
+    modal = np.where(flexible, ratios[np.clip(rank, 0, None)], 0.0) if damping.modal_ratio else 0.0
+    safe = np.where(flexible, omega, 1.0)
+    rayleigh = damping.rayleigh_mass / (2.0 * safe) + damping.rayleigh_stiffness * safe / 2.0
+    return np.where(flexible, modal + rayleigh, 0.0)
+
+
+def _modal_damping(m, k, ratios):
+    """M·Φ·diag(2ζ_r·ω_r)·Φᵀ·M with ``ratios(count)`` the ζ of the flexible modes by frequency."""
     w2, phi = eigh(k, m)
     w = np.sqrt(np.clip(w2, 0.0, None))
     rigid = w < 1e-6 * max(w.max(), 1.0)
+    zeta = np.zeros(w.size)
+    zeta[~rigid] = ratios(int((~rigid).sum()))
     gains = np.where(rigid, 0.0, 2.0 * zeta * w)
     return m @ phi @ np.diag(gains) @ phi.T @ m

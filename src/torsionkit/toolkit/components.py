@@ -581,6 +581,44 @@ class Vehicle:
 
 
 @component
+class ModelDamping:
+    """Damping given for the whole drivetrain, added to the explicit dampers in the linear model.
+
+    The linear model's damping matrix at an operating point is the explicit dampers' C plus
+    modal damping M·Φ·diag(2ζ_r·ω_r)·Φᵀ·M over the undamped flexible modes of (M, K) at that point
+    (Φ mass-normalized, rigid-body modes undamped) plus Rayleigh damping α·M + β·K. The mode r of
+    a mass-normalized shape φ_r then has the damping ratio φ_rᵀ·C·φ_r/(2ω_r) = (that of the
+    explicit dampers) + ζ_r + α/(2ω_r) + β·ω_r/2.
+
+    Parameters
+    ----------
+    modal_ratio : float or tuple of float
+        Modal damping ratio ζ of every flexible mode, or one per flexible mode in order of
+        increasing natural frequency (the last one applies to every higher mode). [-]
+    rayleigh_mass : float
+        Mass-proportional coefficient α of α·M + β·K. [1/s]
+    rayleigh_stiffness : float
+        Stiffness-proportional coefficient β of α·M + β·K (on the tangent stiffness at the
+        operating point). [s]
+    """
+
+    modal_ratio: Ratio | tuple[Ratio, ...] = 0.0
+    rayleigh_mass: quantity("inverse time", ge=0.0) = 0.0
+    rayleigh_stiffness: quantity("time", ge=0.0) = 0.0
+
+    @model_validator(mode="after")
+    def _ratios(self):
+        if isinstance(self.modal_ratio, tuple) and not self.modal_ratio:
+            raise FieldError("modal_ratio", "modal_ratio must hold at least one ratio")
+        return self
+
+    def ratios(self, count: int) -> tuple[float, ...]:
+        """Modal damping ratios of ``count`` flexible modes in order of frequency. [-]"""
+        given = self.modal_ratio if isinstance(self.modal_ratio, tuple) else (self.modal_ratio,)
+        return tuple(given[min(r, len(given) - 1)] for r in range(count))
+
+
+@component
 class Housing:
     """The powertrain body (engine block and transaxle housing) rotating about its roll axis.
 
@@ -624,6 +662,7 @@ __all__ = [
     "Inertia",
     "Isolator",
     "IsolatorStage",
+    "ModelDamping",
     "Shaft",
     "Vehicle",
 ]

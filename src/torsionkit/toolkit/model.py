@@ -21,6 +21,7 @@ from torsionkit.toolkit.components import (
     Housing,
     Inertia,
     Isolator,
+    ModelDamping,
     Shaft,
     Vehicle,
 )
@@ -80,6 +81,8 @@ class VehicleModel:
         Default selected gear of the gearbox (None when there is no gearbox).
     mounts : {"fixed", "flexible"}
         Default mounting of the housing.
+    damping : ModelDamping or None
+        Modal and Rayleigh damping added to the explicit dampers in the linear model.
     components : tuple of Component
         The components.
     """
@@ -90,6 +93,7 @@ class VehicleModel:
     license: str = ""
     gear: Gear | None = None
     mounts: Mounts = "flexible"
+    damping: ModelDamping | None = None
     components: tuple[Component, ...] = Field(min_length=1)
 
     def component(self, name: str):

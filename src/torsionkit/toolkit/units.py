@@ -71,6 +71,7 @@ KINDS: dict[str, Kind] = {
         Kind("specific energy", "J/kg", "J/kg"),
         Kind("density", "kg/m**3", "kg/m³"),
         Kind("time", "s", "s"),
+        Kind("inverse time", "1/s", "1/s"),
         Kind("velocity", "m/s", "m/s"),
         Kind("frequency", "Hz", "Hz"),
         Kind("angular acceleration", "rad/s**2", "rad/s²", angular_rate=True),
