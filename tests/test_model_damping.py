@@ -108,3 +108,28 @@ def test_damping_table_round_trips_and_is_validated():
         text = str(info.value)
         assert "axle.toml" in text
         assert fragment in text
+
+
+def test_speed_sweeps_carry_the_models_damping_as_each_linear_model_does():
+    # The order response's speed sweep builds its matrices apart from `linearize`: at each speed
+    # its damping must be the linear model's, [damping] included (equal but for rounding).
+    import dataclasses
+
+    from torsionkit.linear.sweep import linear_sweep
+    from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.components import ModelDamping
+    from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
+
+    base = read_model("compact-fwd")
+    model = dataclasses.replace(
+        base, damping=ModelDamping(modal_ratio=(0.02,), rayleigh_mass=1.5, rayleigh_stiffness=1e-5)
+    )
+    speeds = np.array([1500.0, 3000.0]) * math.pi / 30
+    sweep = linear_sweep(model, 3, 60.0, speeds)
+    plain = linear_sweep(base, 3, 60.0, speeds)
+    for i, w in enumerate(speeds):
+        state = StaticSolver(sweep.builder.drivetrain).solve(OperatingPoint("x", 3, w, 60.0))
+        lin = sweep.builder.build(state)
+        scale = np.abs(lin.damping).max()
+        np.testing.assert_allclose(sweep.damping[i], lin.damping, atol=1e-9 * scale)
+        assert np.abs(sweep.damping[i] - plain.damping[i]).max() > 0.01 * scale

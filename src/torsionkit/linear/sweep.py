@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.linear.linearize import LinearBuilder, LinearModel
+from torsionkit.linear.linearize import LinearBuilder, LinearModel, added_damping
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver, StaticSweep
@@ -81,6 +81,10 @@ def linear_sweep(
     statics = StaticSolver(dt).sweep(np.asarray(speeds, float), engine_torque)
     stiffness = builder.stiffness(statics.stiffness)
     damping = builder.damping(statics.damping, statics.vehicle_speed())
+    if model.damping is not None:  # the model's modal and Rayleigh damping, at each speed's K
+        damping = damping + np.array(
+            [added_damping(builder.mass, k, model.damping) for k in stiffness]
+        )
     structural = builder.stiffness(statics.stiffness * builder.loss)
     point = OperatingPoint("sweep", gear, float(statics.engine_speed[0]), engine_torque)
     reference = builder.build(StaticSolver(dt).solve(point))
