@@ -18,6 +18,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m torsionkit.nonlinear.warmup  # compile every kernel once (numba cache)
 	@touch $(STAMP)
 
 demo: $(STAMP) system-deps

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import ast
 import pathlib
+import subprocess
+import sys
 
 import pytest
 
@@ -149,3 +151,27 @@ def test_imports_inside_functions_say_why_they_are_deferred():
 )
 def test_the_rule_itself(source, target, allowed):
     assert _allowed(source, target, None) is allowed
+
+
+SIMULATE_VERB = """
+import sys
+from torsionkit.cli.main import main
+status = main(["simulate", "compact-fwd", "--maneuver", "coast-isc-3", "--duration", "0.002",
+               "--no-progress", "-o", sys.argv[1]])
+heavy = ("control", "scipy.signal", "matplotlib")
+print("status", status, "loaded", *sorted(m for m in heavy if m in sys.modules))
+"""
+
+
+def test_the_simulate_verb_loads_neither_python_control_nor_scipy_signal(tmp_path):
+    # the whole verb, from its imports to the files written, on 2 ms of simulated time
+    run = subprocess.run(
+        [sys.executable, "-c", SIMULATE_VERB, str(tmp_path / "run")],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=900,
+    )
+    assert run.returncode == 0, run.stderr
+    last = run.stdout.splitlines()[-1]
+    assert last.split() == ["status", "0", "loaded"], last  # none of the heavy modules

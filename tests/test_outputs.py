@@ -9,10 +9,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
+import pyarrow.csv as pa_csv
 import pytest
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.toolkit.outputs import SCRATCH, atomic_folder, write_text_atomic
+from torsionkit.toolkit.outputs import SCRATCH, atomic_folder, write_table, write_text_atomic
 
 FILES = 20  # files per generation of an output folder
 
@@ -132,6 +135,48 @@ def test_a_file_is_written_whole_with_the_umasks_mode(tmp_path):
     stale.write_text("left by a killed writer")
     write_text_atomic(path, "c\n")
     assert not stale.exists()
+    assert _scratch(tmp_path) == []
+
+
+def _awkward_columns() -> dict:
+    rng = np.random.default_rng(7)
+    values = rng.standard_normal(5000) * 10.0 ** rng.integers(-300, 300, 5000)
+    special = [0.0, -0.0, 5e-324, -2.2250738585072014e-308, 1.7976931348623157e308, 0.1, 1 / 3]
+    return {
+        "time_s": np.linspace(0.0, 12.0, values.size + len(special)),
+        "x.speed_rad_s": np.concatenate([values, special]),
+        "wide, quoted [-]": np.concatenate([rng.random(values.size) * 1e-5, special]),
+        "count": np.arange(values.size + len(special)),
+    }
+
+
+def test_a_csv_table_reads_back_bit_for_bit(tmp_path):
+    columns = _awkward_columns()
+    path = write_table(tmp_path / "signals.csv", columns)
+    header = path.read_text().splitlines()[0]
+    assert header == 'time_s,x.speed_rad_s,"wide, quoted [-]",count'  # quoted where needed
+    for read in (pd.read_csv(path), pa_csv.read_csv(path).to_pandas()):
+        assert list(read.columns) == list(columns)
+        for name, values in columns.items():
+            got = read[name].to_numpy()
+            assert got.dtype == values.dtype
+            assert np.array_equal(got, values)  # exact: shortest round-trip decimals
+            assert np.array_equal(np.signbit(got), np.signbit(values))  # -0.0 stays -0.0
+    assert _scratch(tmp_path) == []
+
+
+def test_non_finite_values_and_parquet_read_back(tmp_path):
+    columns = {"a": np.array([np.nan, np.inf, -np.inf, 1.5]), "b": np.arange(4.0)}
+    csv = write_table(tmp_path / "t.csv", columns)
+    assert csv.read_text().splitlines()[1:] == ["nan,0", "inf,1", "-inf,2", "1.5,3"]
+    back = pd.read_csv(csv)
+    np.testing.assert_array_equal(back["a"].to_numpy(), columns["a"])
+    columns = _awkward_columns()
+    frame = pd.read_parquet(write_table(tmp_path / "t.parquet", columns))
+    for name, values in columns.items():
+        assert np.array_equal(frame[name].to_numpy(), values)
+    with pytest.raises(ConfigurationError, match=r"\.csv or \.parquet"):
+        write_table(tmp_path / "t.txt", columns)
     assert _scratch(tmp_path) == []
 
 

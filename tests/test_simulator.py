@@ -268,6 +268,31 @@ def test_modified_isolator_reduces_driving_gear_rattle_when_fuel_resumes(maps):
     assert max(index["compact-fwd-modified"]) < min(index["compact-fwd"])
 
 
+def test_cli_signals_read_back_equal_to_the_simulation(tmp_path):
+    """signals.csv and signals.parquet hold the run's float64 values exactly."""
+    import dataclasses
+
+    import pandas as pd
+
+    from torsionkit.cli.main import main
+    from torsionkit.nonlinear.timedomain.maneuvers import maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.toolkit import read_model
+
+    out = tmp_path / "run"
+    args = ["simulate", "compact-fwd", "--maneuver", "coast-isc-3", "--duration", "0.05"]
+    assert main([*args, "-o", str(out), "--no-progress"]) == 0
+    model = read_model("compact-fwd")
+    run = simulate(model, dataclasses.replace(maneuver("coast-isc-3"), duration=0.05))
+    expected = {"time_s": run.time, "crank_speed_rpm": run.crank_speed * 30 / np.pi}
+    for name in run.lowered.drivetrain.dof_names:
+        expected[f"{name}_speed_rad_s"] = run.dof_speed(name)
+    for table in (pd.read_csv(out / "signals.csv"), pd.read_parquet(out / "signals.parquet")):
+        assert list(table.columns) == list(expected)
+        for name, values in expected.items():
+            assert np.array_equal(table[name].to_numpy(), values), name
+
+
 def test_cli_simulate_writes_summary_and_windows(tmp_path):
     import json
     import os

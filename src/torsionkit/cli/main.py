@@ -208,7 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
         "simulate",
         help="time-domain simulation of a maneuver: rattle metrics, signals, summary",
         description="Compiled crank-angle resolved simulation of engine and drivetrain through a "
-        "maneuver; writes summary.json, rattle_windows.csv and signals.csv into the output folder.",
+        "maneuver; writes summary.json, rattle_windows.csv, orders.csv, signals.csv and "
+        "signals.parquet into the output folder.",
         epilog="example: torsionkit simulate compact-fwd --maneuver coast-isc-3 -o run/",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
@@ -834,7 +835,7 @@ def _run_simulate(args) -> int:
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.laws import LawKind
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.outputs import atomic_folder, prepare_folder
+    from torsionkit.toolkit.outputs import atomic_folder, prepare_folder, write_table
 
     prepare_folder(args.output_dir, "-o")  # before any work: not a file, a writable parent
     model = read_model(args.model)
@@ -907,8 +908,8 @@ def _run_simulate(args) -> int:
     with atomic_folder(target) as scratch:
         (scratch / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
         windows.to_csv(scratch / "rattle_windows.csv", index=False)
-        pd.DataFrame(table).to_csv(scratch / "signals.csv", index=False)
-        pd.DataFrame(table).to_parquet(scratch / "signals.parquet", index=False)
+        write_table(scratch / "signals.csv", table)
+        write_table(scratch / "signals.parquet", table)
         result.orders_table().to_csv(scratch / "orders.csv", index=False)
     print(
         f"{model.name}, {man.name}: {summary['duration_s']:.2f} s simulated in "

@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
@@ -33,6 +32,7 @@ from torsionkit.nonlinear.engine.excitation import read_pressure_trace
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.rattle import rattle_summary
 from torsionkit.nonlinear.verification import orbit_departure, verify_point
+from torsionkit.nonlinear.warmup import wait_for
 from torsionkit.studies.study import (
     Study,
     Target,
@@ -41,7 +41,7 @@ from torsionkit.studies.study import (
     resolve,
     target_elements,
 )
-from torsionkit.studies.workers import die_with_parent
+from torsionkit.studies.workers import process_pool
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.describe import drivetrain_summary
 from torsionkit.toolkit.laws import IsolatorTable
@@ -371,6 +371,7 @@ def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=N
     # deferred: the simulator's kernels are numba-compiled
     from torsionkit.nonlinear.timedomain.simulate import simulate
 
+    wait_for("simulator")  # a warm-up compiling the kernels: theirs, once for all
     man = get_maneuver(maneuver_ref)
     if duration is not None:
         man = dataclasses.replace(man, duration=min(duration, man.duration))
@@ -403,6 +404,7 @@ def _hb_job(
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
 
+    wait_for("harmonic")
     t0 = time.perf_counter()
     hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
     result = hb.sweep(lo, hi, points=points, stability=stability)
@@ -410,6 +412,7 @@ def _hb_job(
     lifting = free_gears_lifting(result)
     if rattle == "off":
         return result, wall, lifting, None
+    wait_for("rattle")
     free = free_gear_rattle(
         result, coupling=rattle, sample=rattle_periods, precision=rattle_precision
     )
@@ -434,6 +437,7 @@ def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float)
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.nonlinear.harmonic.stability import bifurcation_kind
 
+    wait_for("harmonic", "simulator")
     t0 = time.perf_counter()
     hb = DrivetrainHB(
         load_variant(*model_ref),
@@ -455,6 +459,7 @@ def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float)
 
 def _verify_job(model_ref: tuple, op: str, speed: float, order: float):
     """Worker: time-domain verification of one flagged point (top level: picklable)."""
+    wait_for("harmonic", "simulator")
     t0 = time.perf_counter()
     return verify_point(load_variant(*model_ref), op, speed, order), time.perf_counter() - t0
 
@@ -837,9 +842,7 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             for k, initial in enumerate(m.start_speeds or (None,)):
                 args = (ref, resolve(m.name, folder), m.duration, study.mounts, initial)
                 jobs[(r.variant.name, "simulate", (m.name, k))] = (_simulate_job, args)
-    pool = (
-        ProcessPoolExecutor(workers, initializer=die_with_parent) if workers > 1 and jobs else None
-    )
+    pool = process_pool(workers, say) if workers > 1 and jobs else None
     try:
         futures = {key: pool.submit(fn, *args) for key, (fn, args) in jobs.items()} if pool else {}
         for r in results:
@@ -946,6 +949,7 @@ def _validations(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
     # deferred: validation loads scipy.signal and scipy.integrate (seconds), for test data only
     from torsionkit.datasets.validation import Tolerances, validate
 
+    wait_for("simulator")
     for spec in study.validation:
         if spec.variant != r.variant.name:
             continue
@@ -1014,6 +1018,7 @@ def _linear(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
 
+    wait_for("harmonic")  # the laws' and the engine's kernels (the HB's warm-up case has them)
     model = r.model
     lo, hi = study.speed_range
     speeds = np.linspace(lo, hi, study.speed_points)
@@ -1057,6 +1062,7 @@ def _engine(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.engine.model import EngineModel, steady_state_from_trace
 
+    wait_for("harmonic")  # the engine's kernels (the HB's warm-up case has them)
     with _timed(r.timings, "engine"):
         if engine.valves is not None:
             maps = maps_for(engine)

@@ -26,7 +26,6 @@ import math
 import shutil
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import as_completed as pool_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,8 +36,9 @@ from scipy.stats import qmc, spearmanr
 from tqdm import tqdm
 
 from torsionkit.errors import ConfigurationError
+from torsionkit.nonlinear.warmup import ensure_compiled, wait_for
 from torsionkit.studies.study import load_variant, number_unit
-from torsionkit.studies.workers import die_with_parent
+from torsionkit.studies.workers import process_pool
 from torsionkit.toolkit.operating_point import operating_point
 from torsionkit.toolkit.outputs import write_bytes_atomic, write_text_atomic
 
@@ -140,6 +140,7 @@ def _screen(model, spec: CaseSpec) -> dict:
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
 
+    wait_for("harmonic")  # a warm-up compiling these kernels (its case: the laws', the engine's)
     out = {}
     for label, op, speed, order, output in spec.points:
         base = operating_point(op)
@@ -239,8 +240,15 @@ def _check_settings(folder: Path, settings: dict, restart: bool) -> None:
         write_text_atomic(path, json.dumps(settings, indent=1))
 
 
-def executor_for(kind: str, workers: int, scheduler: str | None = None):
-    """Return (submit, as_completed, close) for ``process``, ``dask-local`` or a scheduler."""
+def executor_for(kind: str, workers: int, scheduler: str | None = None, progress=None):
+    """Return (submit, as_completed, close) for ``process``, ``dask-local`` or a scheduler.
+
+    For local workers (a process pool, a LocalCluster) the kernels not yet compiled start
+    compiling once, for all, first (``progress`` is told when they do; each case waits for
+    them); a scheduler's workers have their own.
+    """
+    if kind == "dask-local" and not scheduler:
+        ensure_compiled(progress, wait=False)
     if scheduler or kind == "dask-local":
         # deferred: dask.distributed loads only for a dask executor
         from distributed import Client, LocalCluster
@@ -264,7 +272,7 @@ def executor_for(kind: str, workers: int, scheduler: str | None = None):
             return client.submit(fn, *args, pure=False)
 
         return submit, dask_completed, close
-    pool = ProcessPoolExecutor(workers, initializer=die_with_parent)
+    pool = process_pool(workers, progress)
     return pool.submit, pool_completed, pool.shutdown
 
 
@@ -314,7 +322,8 @@ def run_sweep(
                 done[int(i)] = row
                 bar.update(1)
         else:
-            submit, completed, close = executor_for(executor, workers, scheduler)
+            say = bar.write if progress else None
+            submit, completed, close = executor_for(executor, workers, scheduler, say)
             try:
                 futures = [
                     submit(

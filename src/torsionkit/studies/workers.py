@@ -1,9 +1,11 @@
-"""Worker processes that end with the process that started them.
+"""Worker processes that end with the process that started them, and find the kernels compiled.
 
 A pool's workers otherwise outlive a parent killed by SIGKILL and sit idle. Each worker runs
 :func:`die_with_parent` first: on Linux the kernel sends it SIGTERM when its parent dies
 (``prctl(PR_SET_PDEATHSIG)``); elsewhere a daemon thread polls the parent's id and ends the
-worker once it changes.
+worker once it changes. :func:`process_pool` starts compiling the kernels once, for all, before
+its workers start (:func:`~torsionkit.nonlinear.warmup.ensure_compiled`), so that they load them
+from numba's cache instead of each compiling them.
 """
 
 from __future__ import annotations
@@ -14,6 +16,10 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+
+from torsionkit.nonlinear.warmup import ensure_compiled
 
 _PR_SET_PDEATHSIG = 1
 POLL = 1.0
@@ -41,3 +47,14 @@ def die_with_parent() -> None:
         threading.Thread(target=_watch, args=(parent,), daemon=True).start()
     if os.getppid() != parent:  # the parent died before the signal was armed
         os._exit(1)
+
+
+def process_pool(workers: int, progress: Callable[[str], None] | None = None):
+    """Return a process pool of ``workers`` that end with this process.
+
+    The kernels not yet compiled start compiling first, once for all (its jobs wait for the
+    stages they need: :func:`~torsionkit.nonlinear.warmup.wait_for`); ``progress`` is told
+    when they do (a cold cache).
+    """
+    ensure_compiled(progress, wait=False)
+    return ProcessPoolExecutor(workers, initializer=die_with_parent)

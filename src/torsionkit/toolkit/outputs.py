@@ -12,17 +12,23 @@ modes of the user's umask, as a plain ``open()`` or ``mkdir()`` would.
 from __future__ import annotations
 
 import contextlib
+import csv
 import ctypes
 import ctypes.util
 import fcntl
+import io
 import os
 import shutil
 import tempfile
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from torsionkit.errors import ConfigurationError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 SCRATCH = ".tk-"
 """Marker in the names of scratch folders and files: ``.<target>.tk-<pid>-<random>``."""
@@ -180,18 +186,24 @@ def atomic_folder(target: str | Path, what: str = "output folder") -> Iterator[P
         raise
 
 
-def _write_atomic(path: Path, data: bytes) -> Path:
+@contextlib.contextmanager
+def _scratch_file(path: Path) -> Iterator[tuple[int, str]]:
+    """Yield (descriptor, name) of a scratch file beside ``path`` that replaces it on success."""
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_scratch(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_scratch_name(path) + ".")
     try:
         os.chmod(tmp, file_mode())
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
+        yield fd, tmp
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _write_atomic(path: Path, data: bytes) -> Path:
+    with _scratch_file(path) as (fd, _), os.fdopen(fd, "wb") as handle:
+        handle.write(data)
     return path
 
 
@@ -203,3 +215,40 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` via a scratch file beside it and an atomic rename."""
     return _write_atomic(Path(path), data)
+
+
+def write_table(path: str | Path, columns: Mapping[str, ArrayLike]) -> Path:
+    """Write equal-length columns to ``path`` atomically, as CSV or Parquet by its suffix.
+
+    CSV (``.csv``): a header of the column names (quoted only where they need it), then one row
+    per sample. Each float64 is written as the shortest decimal that reads back to the same
+    float64 (exact round trip with a correctly rounding reader: Python's ``float``, numpy,
+    pandas, pyarrow), integers as integers, non-finite values as ``nan``, ``inf``, ``-inf``.
+    Parquet (``.parquet``): the columns with their types, as written (floating-point columns
+    without dictionary encoding).
+    """
+    # deferred: numpy and pyarrow load with the verbs that write tables, not with every output
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in {".csv", ".parquet"}:
+        raise ConfigurationError(f"{str(path)!r}: tables are written as .csv or .parquet")
+    names = list(columns)
+    table = pa.table({name: np.ascontiguousarray(columns[name]) for name in names})
+    with _scratch_file(path) as (fd, tmp):
+        os.close(fd)
+        if suffix == ".parquet":
+            # dictionary encoding only pays off for repeated values (not for float signals)
+            repeated = [f.name for f in table.schema if not pa.types.is_floating(f.type)]
+            pq.write_table(table, tmp, use_dictionary=repeated or False)
+        else:
+            header = io.StringIO()
+            csv.writer(header, lineterminator="\n").writerow(names)
+            with pa.OSFile(tmp, "wb") as sink:
+                sink.write(header.getvalue().encode("utf-8"))
+                pa_csv.write_csv(table, sink, pa_csv.WriteOptions(include_header=False))
+    return path

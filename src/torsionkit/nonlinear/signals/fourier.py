@@ -7,6 +7,7 @@ does not bias the result. Amplitudes are 0-peak; the phase is that of x = A·cos
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -182,32 +183,54 @@ class OrderTracker:
             xx = np.column_stack([np.interp(th, theta, x[:, j]) for j in range(x.shape[1])])
         else:
             th, tt, xx = theta, time, x
-        a, b = th[:-1], th[1:]
-        width = b - a
+        width = th[1:] - th[:-1]
         keep = width > 0
-        a, b, x0, x1 = a[keep], b[keep], xx[:-1][keep], xx[1:][keep]
-        t_a = tt[:-1][keep]
+        if keep.all():
+
+            def kept(values):
+                return values
+
+        else:
+
+            def kept(values):
+                return values[keep]
+
+        a, b, x0, x1 = kept(th[:-1]), kept(th[1:]), kept(xx[:-1]), kept(xx[1:])
+        t_a, width = kept(tt[:-1]), kept(width)
         index = np.floor((0.5 * (a + b)) / span).astype(np.int64)
-        slope = (x1 - x0) / (b - a)[:, None]
-        for w in np.unique(index):
-            sel = index == w
+        slope = (x1 - x0) / width[:, None]
+        # Each segment's share of the window integrals, then their sums per window: the windows
+        # are runs of consecutive segments (the crank angle increases in a run).
+        mean = 0.5 * (x0 + x1) * width[:, None]
+        terms = []
+        for j, k in enumerate(self.orders):
+            if window_for(k) != span:
+                continue
+            angle = k * th
+            cos, sin = np.cos(angle), np.sin(angle)
+            ca, cb = kept(cos[:-1])[:, None], kept(cos[1:])[:, None]
+            sa, sb = kept(sin[:-1])[:, None], kept(sin[1:])[:, None]
+            c = (x1 * sb - x0 * sa) / k + slope * (cb - ca) / k**2
+            s = -(x1 * cb - x0 * ca) / k + slope * (sb - sa) / k**2
+            terms.append((j, c, s))
+        steps = np.diff(index)
+        if np.any(steps < 0):  # the angle went back: windows as sets of segments
+            runs = [np.flatnonzero(index == w) for w in np.unique(index)]
+        else:
+            cuts = [0, *(np.flatnonzero(steps) + 1).tolist(), index.size]
+            runs = [slice(lo, hi) for lo, hi in itertools.pairwise(cuts) if hi > lo]
+        for run in runs:
+            w = int(index[run][0])
+            start_time = float(t_a[run][0])
             if st["index"] is None:
-                st["index"], st["t0"] = int(w), float(t_a[sel][0])
+                st["index"], st["t0"] = w, start_time
             if w != st["index"]:
-                self._close(span, tt_end=float(t_a[sel][0]))
-                st["index"], st["t0"] = int(w), float(t_a[sel][0])
-            aa, bb = a[sel], b[sel]
-            xa, xb, m = x0[sel], x1[sel], slope[sel]
-            st["mean"] += np.sum(0.5 * (xa + xb) * (bb - aa)[:, None], axis=0)
-            for j, k in enumerate(self.orders):
-                if window_for(k) != span:
-                    continue
-                ca, cb = np.cos(k * aa)[:, None], np.cos(k * bb)[:, None]
-                sa, sb = np.sin(k * aa)[:, None], np.sin(k * bb)[:, None]
-                c = (xb * sb - xa * sa) / k + m * (cb - ca) / k**2
-                s = -(xb * cb - xa * ca) / k + m * (sb - sa) / k**2
-                st["acc"][:, j, 0] += c.sum(axis=0)
-                st["acc"][:, j, 1] += s.sum(axis=0)
+                self._close(span, tt_end=start_time)
+                st["index"], st["t0"] = w, start_time
+            st["mean"] += np.sum(mean[run], axis=0)
+            for j, c, s in terms:
+                st["acc"][:, j, 0] += c[run].sum(axis=0)
+                st["acc"][:, j, 1] += s[run].sum(axis=0)
 
     def _close(self, span, tt_end: float) -> None:
         st = self.state[span]

@@ -13,8 +13,13 @@ it resists a positive δ, i.e. it acts as −τ on the upstream side. Each law t
 linearization use it through :func:`evaluate` and :func:`tangent`, the harmonic balance and the
 simulator call it in their compiled loops. Adding a law type is one module like these plus its
 :class:`LawKind` member and its branch in ``law_point`` (docs/element-laws.md shows how).
+
+Importing the laws (every analysis does, before it calls a kernel) installs the check of the
+kernels' on-disk cache: a damaged entry is compiled again instead of failing
+(:func:`~torsionkit.toolkit.jit.guard_cache`).
 """
 
+from torsionkit.toolkit.jit import guard_cache
 from torsionkit.toolkit.laws.contact import ContactLaw
 from torsionkit.toolkit.laws.drag import DragLaw
 from torsionkit.toolkit.laws.friction import FrictionLaw
@@ -22,6 +27,8 @@ from torsionkit.toolkit.laws.isolator import BeyondStopError, IsolatorTable
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 from torsionkit.toolkit.laws.linear import LinearLaw
 from torsionkit.toolkit.laws.point import evaluate, law_point, tangent
+
+guard_cache()
 
 LAWS = (LinearLaw, ContactLaw, IsolatorTable, DragLaw, FrictionLaw)
 """Every law type, in :class:`LawKind` order."""

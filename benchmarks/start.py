@@ -1,0 +1,207 @@
+"""Process start and cold start: the ``simulate`` process by phase, a cold against a warm screen.
+
+1. ``torsionkit simulate compact-fwd --maneuver coast-isc-3`` (12 s simulated) as one process,
+   by phase: the verb's imports, the compiled integrator (every ``integrate`` call), the rest of
+   ``simulate()`` (set-up, controller, order tracking, collecting the records), writing the
+   output folder, and the whole process as the shell sees it. Best of ``--repeats`` warm runs.
+2. ``torsionkit screen compact-fwd-study`` with numba's cache deleted (cold), then again (warm),
+   each a process of its own; ``cold / warm`` is the cost of compiling. The cold run includes
+   whatever compiling it does itself (here: the warm-up before the process pool starts).
+
+Both are measured for this tree's code and, with ``--base SRC`` (default ``/tmp/startbase/src``
+if it exists: a worktree of the previous commit), for that code in the same run, each with its
+own numba cache folder (``NUMBA_CACHE_DIR`` under a scratch folder), alternating.
+"""
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parents[1] / "src"
+
+# The simulate verb, run in the process it is timed in: its phases from wrapped functions.
+PHASES = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import numpy, pandas, tqdm
+import torsionkit.cli.main as cli
+from torsionkit.nonlinear.timedomain import _kernels as sk
+from torsionkit.nonlinear.timedomain import simulate as sim
+from torsionkit.nonlinear.timedomain import maneuvers, rattle
+from torsionkit.toolkit import assembly, laws, modelfile, outputs
+imports = time.perf_counter() - t0
+spent = {"kernel": 0.0, "simulate": 0.0, "write": 0.0}
+integrate, simulate, atomic_folder = sk.integrate, sim.simulate, outputs.atomic_folder
+
+def timed_integrate(*args):
+    s = time.perf_counter()
+    try:
+        return integrate(*args)
+    finally:
+        spent["kernel"] += time.perf_counter() - s
+
+def timed_simulate(*args, **kwargs):
+    s = time.perf_counter()
+    try:
+        return simulate(*args, **kwargs)
+    finally:
+        spent["simulate"] += time.perf_counter() - s
+
+class TimedFolder:
+    def __init__(self, *args, **kwargs):
+        self.inner = atomic_folder(*args, **kwargs)
+    def __enter__(self):
+        self.start = time.perf_counter()
+        return self.inner.__enter__()
+    def __exit__(self, *exc):
+        try:
+            return self.inner.__exit__(*exc)
+        finally:
+            spent["write"] += time.perf_counter() - self.start
+
+sk.integrate, sim.simulate, outputs.atomic_folder = timed_integrate, timed_simulate, TimedFolder
+status = cli.main(sys.argv[1:])
+spent["imports"] = imports
+spent["in_process"] = time.perf_counter() - t0
+spent["modules"] = sorted(m for m in ("control", "scipy.signal", "matplotlib") if m in sys.modules)
+print("PHASES " + json.dumps(spent))
+sys.exit(status)
+"""
+
+
+def env_for(src: Path, numba_cache: Path) -> dict:
+    """Return the environment of one tree's runs: its code, numba cache and toolkit cache."""
+    env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(numba_cache))
+    env["TORSIONKIT_CACHE"] = str(numba_cache.with_name(numba_cache.name + "-toolkit"))
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    return env
+
+
+def seed_toolkit_cache(numba_cache: Path) -> None:
+    """Copy the controller maps already built into a tree's toolkit cache (cold = numba only)."""
+    folder = numba_cache.with_name(numba_cache.name + "-toolkit")
+    folder.mkdir(parents=True, exist_ok=True)
+    home = Path(os.environ.get("TORSIONKIT_CACHE") or Path.home() / ".cache" / "torsionkit")
+    for maps in home.glob("maps-*.json"):
+        shutil.copy2(maps, folder / maps.name)
+
+
+def simulate_phases(src: Path, numba_cache: Path, out: Path) -> dict:
+    args = ["simulate", "compact-fwd", "--maneuver", "coast-isc-3", "-o", str(out)]
+    t0 = time.perf_counter()
+    run = subprocess.run(
+        [sys.executable, "-c", PHASES, *args, "--no-progress"],
+        env=env_for(src, numba_cache),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    wall = time.perf_counter() - t0
+    if run.returncode != 0:
+        raise SystemExit(f"simulate failed ({src}):\n{run.stderr}")
+    line = next(x for x in run.stdout.splitlines() if x.startswith("PHASES "))
+    phases = json.loads(line.removeprefix("PHASES "))
+    phases["process"] = wall
+    phases["loop"] = phases["simulate"] - phases["kernel"]
+    return phases
+
+
+def screen(src: Path, numba_cache: Path, out: Path) -> tuple[float, int]:
+    """Run a screen; return its wall time and the kernels its processes compiled themselves.
+
+    numba's cache log (``NUMBA_DEBUG_CACHE``) says "data saved" for each kernel compiled (the
+    warm-up's own processes are silent).
+    """
+    t0 = time.perf_counter()
+    run = subprocess.run(
+        [sys.executable, "-m", "torsionkit", "screen", "compact-fwd-study", "-o", str(out)],
+        env=dict(env_for(src, numba_cache), NUMBA_DEBUG_CACHE="1"),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if run.returncode != 0:
+        raise SystemExit(f"screen failed ({src}):\n{run.stderr[-3000:]}")
+    return time.perf_counter() - t0, run.stdout.count("data saved to")
+
+
+def _row(label: str, new: float, old: float | None) -> str:
+    ratio = f"   {old / new:5.2f}x faster" if old else ""
+    before = f"{old:8.2f} s" if old is not None else " " * 10
+    return f"  {label:<34} {before}  {new:8.2f} s{ratio}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    default_base = Path("/tmp/startbase/src")
+    parser.add_argument(
+        "--base",
+        type=Path,
+        default=default_base if default_base.is_dir() else None,
+        help="src folder of the code to compare against (default /tmp/startbase/src)",
+    )
+    parser.add_argument("--repeats", type=int, default=2, help="warm simulate runs per tree")
+    parser.add_argument("--no-screen", action="store_true", help="skip the cold/warm screen")
+    args = parser.parse_args()
+    trees = {"new": HERE}
+    if args.base is not None:
+        trees["old"] = args.base.resolve()
+    with tempfile.TemporaryDirectory(prefix="tk-start-") as tmp:
+        scratch = Path(tmp)
+        caches = {name: scratch / f"numba-{name}" for name in trees}
+        for cache in caches.values():
+            seed_toolkit_cache(cache)
+        screens: dict[str, tuple] = {}
+        if not args.no_screen:
+            for name, src in trees.items():
+                shutil.rmtree(caches[name], ignore_errors=True)  # cold: no compiled kernels
+                cold = screen(src, caches[name], scratch / f"screen-{name}-cold")
+                warm = screen(src, caches[name], scratch / f"screen-{name}-warm")
+                screens[name] = (*cold, *warm)
+                print(f"screen ({name}): cold {cold[0]:.1f} s, warm {warm[0]:.1f} s", flush=True)
+        best: dict[str, dict] = {}
+        for name, src in trees.items():  # load (or compile) the kernels once, uncounted
+            simulate_phases(src, caches[name], scratch / f"sim-{name}")
+        for k in range(args.repeats):
+            for name, src in trees.items():
+                p = simulate_phases(src, caches[name], scratch / f"sim-{name}-{k}")
+                if name not in best or p["process"] < best[name]["process"]:
+                    best[name] = p
+    new, old = best["new"], best.get("old")
+    print("\nsimulate compact-fwd --maneuver coast-isc-3 (12 s simulated), best of warm runs:")
+    print(f"  {'phase':<34} {'old' if old else '':>10}  {'new':>10}")
+    for key, label in (
+        ("process", "whole process"),
+        ("imports", "imports of the verb"),
+        ("kernel", "compiled integrator"),
+        ("loop", "simulate() besides the integrator"),
+        ("write", "writing the output folder"),
+    ):
+        print(_row(label, new[key], old[key] if old else None))
+    none = "none of control, scipy.signal, matplotlib"
+    print(f"  modules loaded (new): {new['modules'] or none}")
+    if old:
+        print(f"  modules loaded (old): {old['modules'] or none}")
+    if screens:
+        print("\nscreen compact-fwd-study, numba cache deleted (cold) then again (warm):")
+        for name, (cold, cold_built, warm, warm_built) in screens.items():
+            print(
+                f"  {name}: cold {cold:6.1f} s, warm {warm:6.1f} s, cold/warm {cold / warm:.2f}; "
+                f"kernels compiled by the screen's own processes: cold {cold_built}, "
+                f"warm {warm_built}"
+            )
+        if "old" in screens:
+            print(
+                f"  cold new/old {screens['new'][0] / screens['old'][0]:.2f}, "
+                f"warm new/old {screens['new'][1] / screens['old'][1]:.2f}"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,294 @@
+"""The compiled kernels' on-disk cache (numba, ``cache=True``): checked on load, stamped once built.
+
+numba keeps each compiled kernel in an index file (``*.nbi``) and one data file per signature
+(``*.nbc``), in ``__pycache__`` beside the source (or under ``NUMBA_CACHE_DIR``). It drops entries
+whose source changed, but a damaged file (truncated, overwritten) makes it raise on load, and
+again in every later process. :func:`guard_cache` makes a failed load of a torsionkit kernel a
+cache miss instead: the kernel's index and data files are removed, a
+:class:`DamagedCacheWarning` names them, and the kernel is compiled and saved again.
+
+A **stamp** records the cache files (size and modification time) and the kernel sources once
+every kernel is compiled (:func:`write_stamp`); :func:`stamp_holds` tells from file metadata
+alone, without importing numba, whether the cache is still complete. It lives in the
+toolkit's cache folder (``$TORSIONKIT_CACHE``, else ``~/.cache/torsionkit``), one per
+installation, host and numba cache folder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import platform
+import sys
+import warnings
+from collections.abc import Iterable, Iterator
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from torsionkit.toolkit.outputs import write_text_atomic
+
+STAMP_VERSION = 1
+"""Bumped whenever the stamp's content changes meaning."""
+
+PACKAGE = Path(__file__).resolve().parents[1]
+"""The torsionkit package folder whose kernels the stamp describes."""
+
+
+class DamagedCacheWarning(RuntimeWarning):
+    """A compiled kernel's cache files could not be loaded; they were removed and recompiled."""
+
+
+def cache_folder() -> Path:
+    """Return the toolkit's cache folder: ``$TORSIONKIT_CACHE``, else ``~/.cache/torsionkit``."""
+    return Path(os.environ.get("TORSIONKIT_CACHE") or Path.home() / ".cache" / "torsionkit")
+
+
+def _numba_version() -> str:
+    try:
+        return version("numba")
+    except PackageNotFoundError:  # pragma: no cover - numba is a dependency
+        return "unknown"
+
+
+def _key() -> str:
+    """Identity of this installation, host and numba cache folder (the stamp's file name)."""
+    where = os.environ.get("NUMBA_CACHE_DIR", "")
+    text = json.dumps([str(PACKAGE), platform.node(), platform.machine(), sys.version, where])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def stamp_path() -> Path:
+    """Where the stamp of this installation and host is kept."""
+    return cache_folder() / f"jit-{_key()}.json"
+
+
+def _environment() -> dict:
+    return {
+        "numba": _numba_version(),
+        "python": sys.version,
+        "machine": platform.machine(),
+        "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", ""),
+        "disable_jit": os.environ.get("NUMBA_DISABLE_JIT", ""),
+    }
+
+
+def _described(paths: Iterable[Path]) -> dict[str, list[int]]:
+    """Path → [size, modification time in ns] of each file (missing files left out)."""
+    out = {}
+    for path in sorted({Path(p) for p in paths}):
+        try:
+            st = path.stat()
+        except OSError:
+            continue
+        out[str(path)] = [st.st_size, st.st_mtime_ns]
+    return out
+
+
+def dispatchers(modules: Iterable | None = None) -> list:
+    """Return the cached numba kernels defined in ``modules`` (default: torsionkit's loaded)."""
+    # deferred: numba loads where kernels are checked or compiled, not with the stamp's check
+    from numba.core.caching import FunctionCache
+    from numba.core.registry import CPUDispatcher
+
+    chosen = (
+        modules
+        if modules is not None
+        else [m for name, m in list(sys.modules.items()) if name.startswith("torsionkit.")]
+    )
+    found = []
+    for module in chosen:
+        for value in vars(module).values():
+            if (
+                isinstance(value, CPUDispatcher)
+                and value.__module__ == module.__name__
+                and isinstance(getattr(value, "_cache", None), FunctionCache)
+            ):
+                found.append(value)
+    return found
+
+
+def _entries(cache) -> list[Path]:
+    """Return the index file of a kernel's cache and its data files."""
+    index = Path(cache._cache_file._index_path)
+    stem = index.name.removesuffix(".nbi")
+    return [index, *sorted(index.parent.glob(f"{stem}.*.nbc"))]
+
+
+def cache_files(kernels: Iterable) -> list[Path]:
+    """Every existing index and data file of the given kernels' caches."""
+    return [p for d in kernels for p in _entries(d._cache) if p.exists()]
+
+
+def write_stamp(kernels: Iterable) -> Path:
+    """Record the caches of ``kernels`` and their sources as complete (see :func:`stamp_holds`)."""
+    kernels = list(kernels)
+    sources = {Path(d.py_func.__code__.co_filename) for d in kernels}
+    data = {
+        "version": STAMP_VERSION,
+        "package": str(PACKAGE),
+        "environment": _environment(),
+        "sources": _described(sources),
+        "cache": _described(cache_files(kernels)),
+    }
+    path = stamp_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_text_atomic(path, json.dumps(data, indent=1))
+
+
+def stamp_holds() -> bool:
+    """Return whether the stamp describes the cache files and sources as they are now."""
+    try:
+        data = json.loads(stamp_path().read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    if not isinstance(data, dict) or data.get("version") != STAMP_VERSION:
+        return False
+    if data.get("package") != str(PACKAGE) or data.get("environment") != _environment():
+        return False
+    recorded = {**data.get("sources", {}), **data.get("cache", {})}
+    if not recorded or not data.get("cache"):
+        return False
+    return _described(Path(p) for p in recorded) == recorded
+
+
+def forget_stamp() -> None:
+    """Remove the stamp (the next :func:`stamp_holds` is False)."""
+    stamp_path().unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def building_lock() -> Iterator[None]:
+    """Hold the lock of this installation's stamp: its writers and readers take turns."""
+    fd = _open_lock("building")
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+def _lock_path(stage: str) -> Path:
+    return stamp_path().with_suffix(f".{stage}.lock")
+
+
+def _open_lock(stage: str) -> int:
+    path = _lock_path(stage)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+
+
+def claim(stage: str) -> int | None:
+    """Lock ``stage`` for compiling it; return the locked descriptor (None: another has it).
+
+    The lock lasts while the descriptor (or a copy a child process inherited) is open, or
+    until :func:`release`; :func:`wait_for` waits for it.
+    """
+    fd = _open_lock(stage)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def release(fd: int) -> None:
+    """Release a stage claimed with :func:`claim` (others waiting for it go on)."""
+    with contextlib.suppress(OSError):
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    with contextlib.suppress(OSError):
+        os.close(fd)
+
+
+def busy(stage: str) -> bool:
+    """Return whether a process is compiling ``stage`` now."""
+    fd = _open_lock(stage)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
+def _done_path(stage: str) -> Path:
+    return stamp_path().with_suffix(f".{stage}.done")
+
+
+def mark_done(stage: str, done: bool = True) -> None:
+    """Record that ``stage``'s kernels were compiled (or, ``done=False``, forget it)."""
+    path = _done_path(stage)
+    if done:
+        write_text_atomic(path, "compiled\n")
+    else:
+        path.unlink(missing_ok=True)
+
+
+def is_done(stage: str) -> bool:
+    """Return whether ``stage``'s kernels were compiled since it was last claimed."""
+    return _done_path(stage).exists()
+
+
+def wait_for(*stages: str) -> None:
+    """Wait until no process is compiling any of ``stages`` (at once if none is)."""
+    for stage in stages:
+        if not _lock_path(stage).exists():
+            continue
+        fd = _open_lock(stage)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH)
+        finally:
+            os.close(fd)
+
+
+def _ours(cache) -> bool:
+    try:
+        module = cache._py_func.__module__ or ""
+    except AttributeError:
+        return False
+    return module == "torsionkit" or module.startswith("torsionkit.")
+
+
+def guard_cache() -> None:
+    """Make a damaged cache entry of a torsionkit kernel a cache miss (see the module docstring).
+
+    Installed once per process (further calls do nothing); other packages' kernels keep numba's
+    own behaviour.
+    """
+    # deferred: numba loads with the compiled laws; this module's stamp check runs without it
+    from numba.core import caching
+
+    load = caching.Cache.load_overload
+    if getattr(load, "torsionkit_guard", False):
+        return
+
+    def load_overload(self, sig, target_context):
+        try:
+            return load(self, sig, target_context)
+        except Exception as exc:  # any failure to read or rebuild the entry: compile it again
+            if not _ours(self):
+                raise
+            removed = []
+            for path in _entries(self):
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                    removed.append(path.name)
+            folder = Path(self._cache_file._index_path).parent
+            message = (
+                f"the compiled-kernel cache of {self._py_func.__qualname__} in {folder} could "
+                f"not be loaded ({type(exc).__name__}: {exc}); removed "
+                f"{', '.join(removed) or 'nothing'} and compiling it again"
+            )
+            source = self._py_func.__code__.co_filename
+            line = self._py_func.__code__.co_firstlineno
+            warnings.warn_explicit(message, DamagedCacheWarning, source, line, "torsionkit")
+            forget_stamp()
+            return None
+
+    load_overload.torsionkit_guard = True
+    caching.Cache.load_overload = load_overload
