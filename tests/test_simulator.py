@@ -840,7 +840,7 @@ def test_order_tracker_closed_form():
 
 def test_on_the_fly_orders_equal_post_processing(shift_run):
     # The orders computed during the run equal the crank-angle Fourier of the stored history
-    # (the post-processing interpolates to 2048 points a window: 1e-5 is its resolution).
+    # (both integrate the linear interpolant between the steps exactly: round-off apart).
     from torsionkit.nonlinear.signals.fourier import angle_fourier
 
     r = shift_run
@@ -850,8 +850,8 @@ def test_on_the_fly_orders_equal_post_processing(shift_run):
     live = r.orders[("crank", 2.0)]
     n = min(post.amplitude.size, live.amplitude.size)
     assert n > 80
-    np.testing.assert_allclose(live.amplitude[:n], post.amplitude[:n], rtol=1e-5)
-    np.testing.assert_allclose(live.mean[:n], post.mean[:n], rtol=1e-7)
+    np.testing.assert_allclose(live.amplitude[:n], post.amplitude[:n], rtol=1e-9)
+    np.testing.assert_allclose(live.mean[:n], post.mean[:n], rtol=1e-12)
 
 
 def test_coasting_with_idle_speed_control_trace(maps):

@@ -3,6 +3,20 @@
 a_k, b_k = (2/Θ)∫ x·cos(kθ), x·sin(kθ) dθ over windows of crank angle Θ (one revolution for
 integer orders, two for half orders), integrated in **angle**, not time, so that a speed sweep
 does not bias the result. Amplitudes are 0-peak; the phase is that of x = A·cos(kθ + φ).
+
+**The mean's trend.** During a run-up the signal's mean (the mean speed, a mean torque) rises
+within each window. A ramp s·u (u = θ − window middle) projects onto the sine of every order:
+b_k gains −2s/k, a false order component (at 200 rpm/s and 1000 rpm, order 2 of the engine speed
+gains 1.9 rpm). Every per-window analysis here therefore removes the mean's trend first: the
+trend is the quadratic whose window averages are the means of the window and its two neighbours
+(:func:`mean_trend`), and its projection onto cos kθ and sin kθ, integrated by the same rule as
+the signal's, is subtracted (:func:`trend_projections`). Window means over whole windows are
+orthogonal to every order the window resolves (all integer orders over one revolution, all
+multiples of 0.5 over two), so orders that are not tracked do not enter the trend; a per-window
+least-squares fit of mean, slope and the tracked orders only would let an untracked order j
+leak into the slope and from there into order k by 6·B_j/(π²·j·k) of its sine amplitude B_j.
+What is left is the trend's third derivative, and an amplitude that changes within the window
+(a resonance passed quickly).
 """
 
 from __future__ import annotations
@@ -44,8 +58,108 @@ def window_for(order: float) -> float:
     return 2 * math.pi if float(order).is_integer() else 4 * math.pi
 
 
+#: Windows whose means define the trend at each window: a polynomial of degree one less.
+TREND_WINDOWS = 5
+
+#: Highest power of the trend polynomial within a window.
+TREND_DEGREE = TREND_WINDOWS - 1
+
+
+def mean_trend(start: ArrayLike, mean: ArrayLike, span: float) -> NDArray:
+    """Polynomial trend of the signal's mean around each window's middle, from the window means.
+
+    Within window w the trend is ``Σ_n p_wn·uⁿ`` (n = 0 … :data:`TREND_DEGREE`, u = θ − window
+    middle): the polynomial whose averages over the :data:`TREND_WINDOWS` consecutive windows
+    nearest to w (w in the middle where it can be) are their means, so exact for a trend of that
+    degree. A run of fewer consecutive windows takes a polynomial of lower degree; a lone window
+    a constant.
+
+    Parameters
+    ----------
+    start : array_like
+        Crank angle at each window's start, increasing; consecutive windows are ``span`` apart.
+        [rad]
+    mean : array_like
+        Window mean of the signal (unit of the signal).
+    span : float
+        Window angle Θ. [rad]
+
+    Returns
+    -------
+    ndarray
+        Coefficients p_wn, windows × (TREND_DEGREE + 1) [unit/radⁿ].
+    """
+    start = np.asarray(start, float)
+    m = np.asarray(mean, float)
+    coef = np.zeros((m.size, TREND_DEGREE + 1))
+    if m.size == 0:
+        return coef
+    coef[:, 0] = m
+    breaks = np.flatnonzero(np.abs(np.diff(start) - span) > 1e-9 * span) + 1
+    for run in np.split(np.arange(m.size), breaks):
+        size = min(TREND_WINDOWS, run.size)
+        powers = np.arange(size)
+        scale = span ** powers.astype(float)
+        w = np.arange(run.size)
+        first = np.clip(w - size // 2, 0, run.size - size)  # the stencil's first window
+        for offset in np.unique(first - w):
+            centre = offset + powers  # the stencil's window middles, in spans from w's
+            # averages of uⁿ over each window (u in spans): ((c + ½)ⁿ⁺¹ − (c − ½)ⁿ⁺¹)/(n + 1)
+            hi = (centre[:, None] + 0.5) ** (powers + 1)
+            lo = (centre[:, None] - 0.5) ** (powers + 1)
+            weights = np.linalg.inv((hi - lo) / (powers + 1))
+            sel = w[first - w == offset]
+            means = m[run[first[sel, None] + powers]]
+            coef[run[sel], :size] = means @ weights.T / scale
+    return coef
+
+
+def trend_projections(start: ArrayLike, span: float, order: float) -> NDArray:
+    """Projections (2/Θ)∫ uⁿ·{cos kθ, sin kθ} dθ over whole windows, exact. [radⁿ]
+
+    u = θ − window middle, n = 0 … :data:`TREND_DEGREE`. Returns an array windows × (degree + 1)
+    × 2 (cosine, sine).
+    """
+    a = np.asarray(start, float)
+    half = 0.5 * span
+    k = float(order)
+    out = np.zeros((a.size, TREND_DEGREE + 1, 2))
+    for theta, u, sign in ((a + span, half, 1.0), (a, -half, -1.0)):
+        # ∫ uⁿ e^{ikθ} dθ by parts: e^{ikθ} Σ_j (−1)^j n!/(n−j)! u^{n−j} / (ik)^{j+1}
+        e = np.exp(1j * k * theta)
+        for n in range(TREND_DEGREE + 1):
+            total = np.zeros(a.size, complex)
+            factor = 1.0
+            for j in range(n + 1):
+                total += (-1) ** j * factor * u ** (n - j) / (1j * k) ** (j + 1)
+                factor *= n - j
+            value = e * total
+            out[:, n, 0] += sign * value.real
+            out[:, n, 1] += sign * value.imag
+    return out * (2 / span)
+
+
+def remove_trend(
+    a: NDArray, b: NDArray, trend: NDArray, projections: NDArray
+) -> tuple[NDArray, NDArray]:
+    """Cosine and sine coefficients with the trend's projections subtracted (see module doc).
+
+    ``trend`` from :func:`mean_trend`, ``projections`` (windows × powers × 2) of the powers of
+    u onto cos kθ and sin kθ by the rule that gave ``a`` and ``b``.
+    """
+    n = min(trend.shape[1], projections.shape[1])
+    return (
+        a - np.sum(trend[:, :n] * projections[:, :n, 0], axis=1),
+        b - np.sum(trend[:, :n] * projections[:, :n, 1], axis=1),
+    )
+
+
 def angle_fourier(theta: ArrayLike, signal: ArrayLike, order: float) -> OrderWindows:
     """Order ``order`` of ``signal`` over consecutive whole windows of crank angle.
+
+    The signal is taken linear in crank angle between samples and integrated exactly, as by
+    :class:`OrderTracker` (the two agree to round-off on the same samples); the mean's trend is
+    removed per window (see the module docstring).
 
     Parameters
     ----------
@@ -64,19 +178,37 @@ def angle_fourier(theta: ArrayLike, signal: ArrayLike, order: float) -> OrderWin
         raise ValueError("crank angle must increase monotonically")
     span = window_for(order)
     first = math.ceil(theta[0] / span - 1e-9) * span
-    count = int((theta[-1] - first) // span + 1e-9)
-    starts, amps, phases, means = [], [], [], []
-    for w in range(count):
-        a0 = first + w * span
-        grid = np.linspace(a0, a0 + span, 2049)
-        values = np.interp(grid, theta, x)
-        c = np.trapezoid(values * np.cos(order * grid), grid) * 2 / span
-        s = np.trapezoid(values * np.sin(order * grid), grid) * 2 / span
-        starts.append(a0)
-        amps.append(math.hypot(c, s))
-        phases.append(math.atan2(-s, c))
-        means.append(np.trapezoid(values, grid) / span)
-    return OrderWindows(order, np.array(starts), np.array(amps), np.array(phases), np.array(means))
+    count = max(int((theta[-1] - first) // span + 1e-9), 0)
+    starts = first + span * np.arange(count)
+    if count == 0:
+        empty = np.zeros(0)
+        return OrderWindows(order, starts, empty, empty, empty)
+    # the linear interpolant between the samples, split at the window bounds, integrated
+    # exactly (as the on-the-fly OrderTracker integrates it)
+    bounds = first + span * np.arange(count + 1)
+    inner = theta[(theta > bounds[0]) & (theta < bounds[-1])]
+    th = np.sort(np.concatenate([bounds, inner]))
+    xx = np.interp(th, theta, x)
+    a, b, xa, xb = th[:-1], th[1:], xx[:-1], xx[1:]
+    window = np.minimum(((0.5 * (a + b) - first) // span).astype(np.int64), count - 1)
+    c, s = _linear_segment_integrals(a, b, xa, xb, order)
+    total = np.bincount(window, 0.5 * (xa + xb) * (b - a), minlength=count)
+    c = np.bincount(window, c, minlength=count) * 2 / span
+    s = np.bincount(window, s, minlength=count) * 2 / span
+    means = total / span
+    c, s = remove_trend(
+        c, s, mean_trend(starts, means, span), trend_projections(starts, span, order)
+    )
+    return OrderWindows(order, starts, np.hypot(c, s), np.arctan2(-s, c), means)
+
+
+def _linear_segment_integrals(a, b, xa, xb, k: float):
+    """∫ x·cos kθ and ∫ x·sin kθ over [a, b] for x linear from xa to xb (exact)."""
+    m = (xb - xa) / (b - a)
+    ca, cb, sa, sb = np.cos(k * a), np.cos(k * b), np.sin(k * a), np.sin(k * b)
+    c = (xb * sb - xa * sa) / k + m * (cb - ca) / k**2
+    s = -(xb * cb - xa * ca) / k + m * (sb - sa) / k**2
+    return c, s
 
 
 @dataclass(frozen=True)
@@ -188,7 +320,6 @@ class OrderTracker:
         a, b, x0, x1 = a[keep], b[keep], xx[:-1][keep], xx[1:][keep]
         t_a = tt[:-1][keep]
         index = np.floor((0.5 * (a + b)) / span).astype(np.int64)
-        slope = (x1 - x0) / (b - a)[:, None]
         for w in np.unique(index):
             sel = index == w
             if st["index"] is None:
@@ -196,16 +327,13 @@ class OrderTracker:
             if w != st["index"]:
                 self._close(span, tt_end=float(t_a[sel][0]))
                 st["index"], st["t0"] = int(w), float(t_a[sel][0])
-            aa, bb = a[sel], b[sel]
-            xa, xb, m = x0[sel], x1[sel], slope[sel]
-            st["mean"] += np.sum(0.5 * (xa + xb) * (bb - aa)[:, None], axis=0)
+            aa, bb = a[sel][:, None], b[sel][:, None]
+            xa, xb = x0[sel], x1[sel]
+            st["mean"] += np.sum(0.5 * (xa + xb) * (bb - aa), axis=0)
             for j, k in enumerate(self.orders):
                 if window_for(k) != span:
                     continue
-                ca, cb = np.cos(k * aa)[:, None], np.cos(k * bb)[:, None]
-                sa, sb = np.sin(k * aa)[:, None], np.sin(k * bb)[:, None]
-                c = (xb * sb - xa * sa) / k + m * (cb - ca) / k**2
-                s = -(xb * cb - xa * ca) / k + m * (sb - sa) / k**2
+                c, s = _linear_segment_integrals(aa, bb, xa, xb, k)
                 st["acc"][:, j, 0] += c.sum(axis=0)
                 st["acc"][:, j, 1] += s.sum(axis=0)
 
@@ -218,17 +346,23 @@ class OrderTracker:
         st["mean"][:] = 0.0
 
     def result(self) -> dict[tuple[str, float], TrackedOrder]:
-        """Completed windows per (signal, order); the first and the open last window dropped."""
+        """Completed windows per (signal, order); the first and the open last window dropped.
+
+        The mean's trend is removed per window (see the module docstring).
+        """
         out = {}
         for j, k in enumerate(self.orders):
             span = window_for(k)
             rows = self.done[span][1:]  # the first window started mid-way
-            start = np.array([r[0] for r in rows])
+            start = np.array([r[0] for r in rows], float)
             t0 = np.array([r[1] for r in rows])
             t1 = np.array([r[2] for r in rows])
+            ramps = trend_projections(start, span, k)
             for i, name in enumerate(self.names):
                 c = np.array([r[3][i, j, 0] for r in rows]) * 2 / span
                 s = np.array([r[3][i, j, 1] for r in rows]) * 2 / span
+                mean = np.array([r[4][i] for r in rows]) / span
+                c, s = remove_trend(c, s, mean_trend(start, mean, span), ramps)
                 out[(name, k)] = TrackedOrder(
                     name,
                     k,
@@ -237,6 +371,6 @@ class OrderTracker:
                     span / np.maximum(t1 - t0, 1e-300) if rows else np.zeros(0),
                     np.hypot(c, s),
                     np.arctan2(-s, c),
-                    np.array([r[4][i] for r in rows]) / span,
+                    mean,
                 )
         return out

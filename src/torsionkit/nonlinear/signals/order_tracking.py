@@ -16,7 +16,8 @@ Angular resampling of a signal sampled uniformly in time:
    0.4 × ``samples_per_rev`` orders, 100 dB down from 0.6 ×) decimates to ``samples_per_rev``
    with ``scipy.signal.resample_poly``: nothing folds onto the orders that are kept;
 4. the per-window Fourier on the uniform grid is a rectangle rule, exact for the band-limited
-   result.
+   result; the mean's trend is removed per window (:mod:`torsionkit.nonlinear.signals.fourier`),
+   in order cuts and waterfalls alike.
 """
 
 from __future__ import annotations
@@ -33,9 +34,17 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import firwin, kaiserord, resample_poly
 
 from torsionkit.errors import NumericalError
-from torsionkit.nonlinear.signals.fourier import TrackedOrder, window_for
+from torsionkit.nonlinear.signals.fourier import (
+    TREND_DEGREE,
+    TrackedOrder,
+    mean_trend,
+    remove_trend,
+    window_for,
+)
 
 Convention = Literal["peak", "peak-peak", "rms"]
+
+_POWERS = np.arange(TREND_DEGREE + 1)
 
 #: Factor from a 0-peak amplitude to each convention.
 FROM_PEAK: dict[str, float] = {"peak": 1.0, "peak-peak": 2.0, "rms": 1 / math.sqrt(2.0)}
@@ -252,7 +261,8 @@ def cycle_orders(signal: AngleSignal, orders: tuple[float, ...]) -> dict[float, 
     """Per-window crank-angle Fourier of ``signal`` at each of ``orders`` (0-peak, A·cos(kθ+φ)).
 
     Windows are one revolution (integer orders) or two (half orders), from the grid's first
-    whole revolution; each is reported at its middle time and mean crank speed.
+    whole revolution; each is reported at its middle time and mean crank speed. The mean's trend
+    is removed per window (:mod:`torsionkit.nonlinear.signals.fourier`).
     """
     out = {}
     spr = signal.samples_per_rev
@@ -267,8 +277,19 @@ def cycle_orders(signal: AngleSignal, orders: tuple[float, ...]) -> dict[float, 
         n = count * per
         theta = signal.theta[:n].reshape(count, per)
         x = signal.values[:n].reshape(count, per)
-        a = 2.0 / per * np.sum(x * np.cos(order * theta), axis=1)
-        b = 2.0 / per * np.sum(x * np.sin(order * theta), axis=1)
+        cos, sin = np.cos(order * theta), np.sin(order * theta)
+        a = 2.0 / per * np.sum(x * cos, axis=1)
+        b = 2.0 / per * np.sum(x * sin, axis=1)
+        # the trend's projections by the same (rectangle) rule as the signal's
+        # (the grid is uniform: u = θ − window middle is the same in every window)
+        u = (np.arange(per) * (span / per) - 0.5 * span)[:, None] ** _POWERS
+        ramps = np.stack([cos @ u, sin @ u], axis=-1) * (2.0 / per)
+        # window means by the trapezoid rule over the closed window: exact for a polynomial
+        # trend of degree ≤ 1 plus a band-limited periodic part (the rectangle rule errs by
+        # half a sample of the trend's slope)
+        ends = signal.values[per : n + 1 : per]
+        mean = x.mean(axis=1) + 0.5 * (ends - x[:, 0]) / per
+        a, b = remove_trend(a, b, mean_trend(theta[:, 0], mean, span), ramps)
         t_start = signal.time[0:n:per]
         t_end = signal.time[per : n + 1 : per]
         out[order] = TrackedOrder(
@@ -279,7 +300,7 @@ def cycle_orders(signal: AngleSignal, orders: tuple[float, ...]) -> dict[float, 
             speed=span / (t_end - t_start),
             amplitude=np.hypot(a, b),
             phase=np.arctan2(-b, a),
-            mean=x.mean(axis=1),
+            mean=mean,
         )
     return out
 
@@ -381,6 +402,28 @@ def order_cut(
     )
 
 
+def trend_curve(signal: AngleSignal, span: float = 4 * math.pi) -> NDArray:
+    """Return the mean's trend at every sample of ``signal`` (unit of the signal).
+
+    Window means over ``span`` (default two revolutions: orthogonal to every multiple of order
+    0.5) give the trend polynomial of each window (``fourier.mean_trend``); the samples after
+    the last whole window take the last window's polynomial.
+    """
+    spr = signal.samples_per_rev
+    per = round(spr * span / (2 * math.pi))
+    count = (signal.values.size - 1) // per
+    if count < 1:
+        return np.full(signal.values.size, float(np.mean(signal.values)))
+    n = count * per
+    x = signal.values[:n].reshape(count, per)
+    mean = x.mean(axis=1) + 0.5 * (signal.values[per : n + 1 : per] - x[:, 0]) / per
+    coef = mean_trend(signal.theta[:n:per], mean, span)
+    u = np.arange(signal.values.size - (count - 1) * per) * (span / per) - 0.5 * span
+    powers = u[None, :] ** _POWERS[:, None]
+    trend = (coef[:-1] @ powers[:, :per]).ravel()
+    return np.concatenate([trend, coef[-1] @ powers])
+
+
 @dataclass(frozen=True)
 class OrderMap:
     """Order spectra vs crank speed (a waterfall / rpm-order map).
@@ -430,6 +473,9 @@ def order_map(
         Amplitude convention.
     max_order : float, optional
         Highest order kept (default: 0.4 × samples per revolution). [-]
+
+    The mean's trend (:func:`trend_curve`) is subtracted before the blocks are windowed, as the
+    order cuts remove it per window: a ramp under the Hann window leaks into the low orders.
     """
     spr = signal.samples_per_rev
     n = revolutions * spr
@@ -438,7 +484,8 @@ def order_map(
     if starts.size == 0:
         raise NumericalError(f"{signal.name}: shorter than one block of {revolutions} revolutions")
     window = np.hanning(n + 1)[:-1]
-    blocks = np.stack([signal.values[s : s + n] for s in starts])
+    values = signal.values - trend_curve(signal)
+    blocks = np.stack([values[s : s + n] for s in starts])
     blocks = blocks - blocks.mean(axis=1, keepdims=True)
     spectrum = np.abs(np.fft.rfft(blocks * window, axis=1)) * 2 / window.sum()
     orders = np.arange(spectrum.shape[1]) / revolutions
