@@ -142,7 +142,8 @@ def test_temperature_scales_convert_with_their_offset_and_trailing_blank_lines_a
     path = tmp_path / "oil.csv"
     path.write_text("time [s],oil_temp [degC],coolant [degF]\n0,20,32\n0.1,25,212\n\n\n")
     data = read_csv(path)
-    assert data.units["oil_temp"] == "K"
+    # temperatures are no torsional quantities: extra channels, in SI
+    assert data.extra_units["oil_temp"] == "K"
     np.testing.assert_allclose(data["oil_temp"], [293.15, 298.15], rtol=1e-15)
     np.testing.assert_allclose(data["coolant"], [273.15, 373.15], rtol=1e-14)
     assert len(data.table) == 2
@@ -175,7 +176,8 @@ BAD_FILES = {
     "unnamed_column.csv": ("column 2", "has no name"),
     "ragged_row.csv": ("line 3", "3 fields, where the rows before have 2"),
     "open_quote.csv": ("line 3", "quoted field"),
-    "latin1.csv": ("line 3", "not UTF-8 text (byte 0xE9"),
+    # not UTF-8: read as Windows-1252, so the text in a number is shown as written
+    "latin1.csv": ("column 'engine_speed' line 3", "not a number (1 such entry) (got '1001 café')"),
     "negative_order.csv": ("metadata 'order'", "'-2'"),
 }
 

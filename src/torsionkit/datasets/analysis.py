@@ -221,7 +221,7 @@ def measured_orders(
         Engine orders (multiples of 0.5). [-]
     signals : tuple of str, optional
         Signals to analyse (default: every speed, including those from pulse channels, and every
-        torque, angle and acceleration channel).
+        torque, angle and acceleration channel); an extra channel only when named here.
     samples_per_rev : int
         Angular samples per revolution after resampling; orders up to 0.4 times this pass. [-]
     """
@@ -267,12 +267,18 @@ def measured_orders(
                 f"{name}: from {column} edges ({wheel.teeth}-{wheel.missing} wheel), "
                 f"pitch average corrected (shaft/crank speed ratio {ratio:.4g})"
             )
-    for column in data.channels:
+    named_extras = [
+        c
+        for c in (signals or ())
+        if c in data.extra.columns and data.extra_units.get(c) is not None
+    ]
+    sig_units.update({c: data.extra_units[c] or "" for c in named_extras})
+    for column in [*data.channels, *named_extras]:
         if column.endswith(_PULSES) or column == "crank_angle":
             continue
         if signals is not None and column not in signals:
             continue
-        if data.units.get(column) is None:
+        if column not in sig_units and data.units.get(column) is None:
             continue
         if column in angle_signals:
             notes.append(f"{column}: the channel is ignored; its pulse channel's speed is used")
@@ -281,7 +287,7 @@ def measured_orders(
             angle_signals[column] = resample_to_angle(
                 column, t, data[column], theta_of, time_of, samples_per_rev
             )
-        sig_units[column] = data.units[column] or ""
+        sig_units[column] = sig_units.get(column) or data.units.get(column) or ""
     if signals is not None:
         missing = [s for s in signals if s not in angle_signals]
         if missing:
@@ -309,7 +315,7 @@ def measured_orders(
                     tr.mean,
                 )
             tracked[(name, float(order))] = tr
-    return MeasuredOrders(tracked, reference, speeds, sig_units, notes)
+    return MeasuredOrders(tracked, reference, speeds, sig_units, [*data.notes, *notes])
 
 
 def _pulse_channel(data: TestData, speed_name: str) -> str:

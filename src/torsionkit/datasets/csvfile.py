@@ -9,24 +9,36 @@ Example (docs/test-data.md)::
     0.000,1000.2,1001.0
 
 Commas, semicolons or tabs separate the fields; ``.csv.gz`` files are read and written gzipped.
-The text is UTF-8 (a byte-order mark allowed); blank lines at the end are ignored, a blank line
-among the rows is a row of missing values.
+Blank lines at the end are ignored, a blank line among the rows is a row of missing values.
+
+As test systems write them:
+
+- **encoding**: UTF-8 (a byte-order mark allowed), else Windows-1252 (a superset of Latin-1's
+  printable characters), else Latin-1; or as given (``encoding=``, or a ``# encoding: ...`` line);
+  UTF-16/32 and binary content are refused;
+- **numbers**: a decimal comma (``0,5``) and thousands separators (``1.000,5``, ``1,000.5``,
+  ``1 000``, ``1'000``) are detected from the file's numbers, or given (``decimal=``,
+  ``thousands=``, or ``# decimal: ,`` / ``# thousands: .`` lines);
+- **units**: ``name [unit]`` or ``name (unit)`` headers, or a row of units under a header of
+  names only.
 """
 
 from __future__ import annotations
 
+import codecs
 import csv
 import gzip
 import io
 import re
 import zlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from torsionkit.datasets import channels
-from torsionkit.datasets.testdata import RawColumn, TestData, build_test_data
+from torsionkit.datasets.testdata import RawColumn, TestData, build_test_data, test_system_unit
 from torsionkit.errors import DataError, Problem
 from torsionkit.toolkit import units
 from torsionkit.toolkit.outputs import write_bytes_atomic
@@ -66,16 +78,38 @@ def _gunzip(data: bytes, shown: str) -> bytes:
     raise DataError(shown, [Problem("gzip", why)]) from None
 
 
-def _decode(data: bytes, shown: str) -> str:
-    """Return the text of a UTF-8 file (without a byte-order mark); refuse other encodings."""
-    for bom, encoding in _BOMS:
+_DECLARED_ENCODING = re.compile(rb"^\s*#\s*encoding\s*[:=]\s*([A-Za-z0-9_.:-]+)", re.MULTILINE)
+
+#: Control characters that plain text does not hold (tab, line feed, carriage return, form feed
+#: and Ctrl-Z, an old end-of-file mark, are allowed).
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0e-\x19\x1b-\x1f\x7f]")
+
+
+def _decode(data: bytes, shown: str, encoding: str | None = None) -> tuple[str, str]:
+    """Return the text of a file and its encoding; see the module docstring.
+
+    UTF-8 (without its byte-order mark), else Windows-1252, else Latin-1, unless ``encoding``
+    (or a ``# encoding:`` line) names one; UTF-16/32 and binary content are refused.
+    """
+    declared = _DECLARED_ENCODING.search(data[:4096])
+    if encoding is None and declared:
+        encoding = declared.group(1).decode("ascii")
+    if encoding is not None:
+        try:
+            codecs.lookup(encoding)
+        except LookupError:
+            where = "option 'encoding'" if not declared else "metadata 'encoding'"
+            raise DataError(shown, [Problem(where, "unknown encoding", encoding)]) from None
+        if codecs.lookup(encoding).name == "utf-8":
+            encoding = "utf-8-sig"
+    for bom, name in _BOMS:
         if data.startswith(bom):
             raise DataError(
                 shown,
                 [
                     Problem(
                         "encoding",
-                        f"{encoding} text (byte-order mark {bom.hex(' ').upper()}); "
+                        f"{name} text (byte-order mark {bom.hex(' ').upper()}); "
                         "save the file as UTF-8",
                     )
                 ],
@@ -89,25 +123,62 @@ def _decode(data: bytes, shown: str) -> str:
         else:
             what = "binary content, not a text CSV file"
         raise DataError(shown, [Problem("encoding", what)])
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
-        byte = data[exc.start : exc.start + 1].hex().upper()
-        raise DataError(
-            shown,
-            [
-                Problem(
-                    f"line {line}",
-                    f"not UTF-8 text (byte 0x{byte} at offset {exc.start}): binary, or another "
-                    "encoding such as Latin-1; save the file as UTF-8",
-                )
-            ],
-        ) from None
+    tried = [encoding] if encoding else ["utf-8-sig", "cp1252", "latin-1"]
+    for name in tried:
+        try:
+            text = data.decode(name)
+        except UnicodeDecodeError as exc:
+            if name != tried[-1]:
+                continue
+            line = data[: exc.start].count(b"\n") + 1
+            byte = data[exc.start : exc.start + 1].hex().upper()
+            shown_name = "UTF-8" if name == "utf-8-sig" else name
+            raise DataError(
+                shown,
+                [
+                    Problem(
+                        f"line {line}",
+                        f"not {shown_name} text (byte 0x{byte} at offset {exc.start}): binary, "
+                        "or another encoding (give it: encoding=...)",
+                    )
+                ],
+            ) from None
+        control = _CONTROL.search(text)
+        if control is not None:
+            line = text[: control.start()].count("\n") + 1
+            raise DataError(
+                shown,
+                [
+                    Problem(
+                        "encoding",
+                        f"binary content, not a text CSV file (control character "
+                        f"{control.group()!r} on line {line})",
+                    )
+                ],
+            )
+        return text, name
+    raise AssertionError("unreachable")  # pragma: no cover - the last codec decides
 
 
-def read_csv(path: str | Path) -> TestData:
+def read_csv(
+    path: str | Path,
+    encoding: str | None = None,
+    decimal: str | None = None,
+    thousands: str | None = None,
+) -> TestData:
     """Read a CSV test-data file (see the module docstring) into :class:`TestData`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    encoding : str, optional
+        Text encoding (default: detected, see the module docstring).
+    decimal : {".", ","}, optional
+        Decimal separator (default: detected).
+    thousands : str, optional
+        Thousands separator (``"."``, ``","``, ``" "``, ``"'"``; ``""`` for none; default:
+        detected).
 
     Raises
     ------
@@ -120,7 +191,8 @@ def read_csv(path: str | Path) -> TestData:
     data = _read_bytes(path, shown)
     if not data.strip():
         raise DataError(shown, [Problem("", "the file is empty")])
-    text = _decode(data, shown)
+    text, used = _decode(data, shown, encoding)
+    notes = [] if used == "utf-8-sig" else [f"text decoded as {used}"]
     lines = text.splitlines()
     metadata: dict[str, str] = {}
     header_index = None
@@ -157,7 +229,7 @@ def read_csv(path: str | Path) -> TestData:
     problems = []
     for h in headers:
         try:
-            parsed.append(channels.split_header(h))
+            parsed.append(_paren_unit(*channels.split_header(h)))
         except ValueError as exc:
             problems.append(Problem(f"header line {header_line}", str(exc), h))
     if problems:
@@ -166,20 +238,168 @@ def read_csv(path: str | Path) -> TestData:
     while rows and not rows[-1].strip():  # blank lines at the end are no rows
         rows.pop()
     first_line = header_index + 2
+    if rows and _is_unit_row(rows[0], delimiter, parsed):
+        unit_cells = next(csv.reader([rows[0]], delimiter=delimiter))
+        pairs = zip(parsed, unit_cells, strict=True)
+        parsed = [(name, u.strip().strip("[]()").strip()) for (name, _), u in pairs]
+        notes.append(f"units from line {first_line}, under the header")
+        rows = rows[1:]
+        first_line += 1
     if not rows:
         raise DataError(shown, [Problem("", "no data rows after the header")])
     frame = _read_rows(rows, delimiter, len(headers), shown, first_line)
+    numeric = [
+        k
+        for k, (name, _) in enumerate(parsed)
+        if channels.kind_of(channels.canonical(name)) is not None
+    ]
+    cells = [frame.iloc[:, k].fillna("").str.strip() for k in range(frame.shape[1])]
+    style = _number_style(
+        [cells[k] for k in numeric], delimiter, metadata, decimal, thousands, shown
+    )
+    if style != (".", ""):
+        notes.append(
+            f"numbers with decimal {style[0]!r}"
+            + (f" and thousands separator {style[1]!r}" if style[1] else "")
+        )
+        metadata = {key: _metadata_number(value, style) for key, value in metadata.items()}
     raw = []
     for k, (name, unit) in enumerate(parsed):
-        column = frame.iloc[:, k].fillna("").str.strip()
-        if channels.kind_of(channels.canonical(name)) is None:
+        column = cells[k]
+        if k not in numeric:
             raw.append(RawColumn(name, unit, column.to_numpy(dtype=object)))
             continue
-        numbers = pd.to_numeric(column.where(column != "", "nan"), errors="coerce").to_numpy(float)
-        bad = np.flatnonzero(np.isnan(numbers) & ~column.str.lower().isin(["", "nan"]).to_numpy())
+        plain = _plain_numbers(column, style)
+        numbers = pd.to_numeric(plain.where(plain != "", "nan"), errors="coerce").to_numpy(float)
+        bad = np.flatnonzero(np.isnan(numbers) & ~plain.str.lower().isin(["", "nan"]).to_numpy())
         values = numbers if bad.size == 0 else column.to_numpy(dtype=object)
         raw.append(RawColumn(name, unit, values, bad))
-    return build_test_data(raw, metadata, shown, first_line)
+    data = build_test_data(raw, metadata, shown, first_line)
+    return replace(data, notes=(*notes, *data.notes))
+
+
+_PAREN = re.compile(r"^(?P<name>.*?)\s*\((?P<unit>[^()]*)\)\s*$")
+
+
+def _paren_unit(name: str, unit: str) -> tuple[str, str]:
+    """Return ``("Zeit", "s")`` for a header ``Zeit (s)``: a unit in parentheses, if it is one."""
+    match = _PAREN.match(name)
+    if unit or match is None or not match.group("name"):
+        return name, unit
+    candidate = test_system_unit(match.group("unit"))
+    if not candidate.strip():
+        return match.group("name"), ""
+    try:
+        units.registry().Quantity(1.0, candidate)
+    except Exception:  # not a unit: the parentheses belong to the name
+        return name, unit
+    return match.group("name"), match.group("unit").strip()
+
+
+_THOUSANDS = (".", ",", " ", "\u00a0", "\u202f", "'", "")
+
+
+def _number_style(
+    columns: list[pd.Series],
+    delimiter: str,
+    metadata: dict[str, str],
+    decimal: str | None,
+    thousands: str | None,
+    shown: str,
+) -> tuple[str, str]:
+    """Decimal and thousands separators: given (option, metadata) or told by the numbers.
+
+    Told: a cell with both a point and a comma has its decimal separator last (``1.000,5``); in
+    a file separated by commas the decimal is a point; else any comma in a number makes it a
+    decimal comma (``0,5``; ``1,000`` too: test systems that separate by semicolons or tabs
+    write decimal commas), and so does a point grouping thousands twice (``1.000.000``). The
+    thousands separator is one that groups digits by three before the decimal in some cell.
+    """
+    given = {"decimal": decimal, "thousands": thousands}
+    for key in given:
+        if given[key] is None and key in metadata:
+            word = metadata[key].strip().strip("'\"")
+            named = {"comma": ",", "point": ".", "dot": ".", "space": " ", "none": ""}
+            given[key] = named.get(word.lower(), word)
+    dec, sep = given["decimal"], given["thousands"]
+    where = "option" if decimal is not None else "metadata"
+    if dec not in (None, ".", ","):
+        raise DataError(shown, [Problem(f"{where} 'decimal'", "'.' or ','", dec)])
+    where = "option" if thousands is not None else "metadata"
+    if sep not in (None, *_THOUSANDS) or (sep and sep == dec):
+        raise DataError(
+            shown,
+            [Problem(f"{where} 'thousands'", f"one of {list(_THOUSANDS)}, not the decimal", sep)],
+        )
+    text = pd.concat(columns, ignore_index=True) if columns else pd.Series([], dtype=object)
+    text = text[text.str.contains(r"\d", regex=True)]
+    if dec is None:
+        both = text[text.str.contains(",", regex=False) & text.str.contains(".", regex=False)]
+        if sep in (".", ","):
+            dec = "," if sep == "." else "."
+        elif len(both):
+            first = both.iloc[0]
+            dec = "," if first.rfind(",") > first.rfind(".") else "."
+        elif delimiter == ",":
+            dec = "."
+        else:
+            comma = text.str.contains(",", regex=False).any()
+            millions = text.str.match(r"^[+-]?\d{1,3}(?:\.\d{3}){2,}$").any()
+            dec = "," if comma or millions else "."
+    if sep is None:
+        sep = ""
+        for candidate in _THOUSANDS[:-1]:
+            if candidate == dec or (candidate == "." and dec != ","):
+                continue
+            grouped = rf"^[+-]?\d{{1,3}}(?:{re.escape(candidate)}\d{{3}})+(?:{re.escape(dec)}\d*)?$"
+            if text.str.match(grouped).any():
+                sep = candidate
+                break
+    return dec, sep
+
+
+def _number_pattern(style: tuple[str, str]) -> re.Pattern:
+    dec, sep = (re.escape(c) for c in style)
+    whole = rf"\d{{1,3}}(?:{sep}\d{{3}})+|\d+" if sep else r"\d+"
+    return re.compile(rf"^[+-]?(?:(?:{whole})(?:{dec}\d*)?|{dec}\d+)(?:[eE][+-]?\d+)?$")
+
+
+def _plain_numbers(column: pd.Series, style: tuple[str, str]) -> pd.Series:
+    """Cells with the file's separators rewritten as plain numbers (others left to be refused)."""
+    dec, sep = style
+    if style == (".", ""):
+        return column
+    ok = column.str.match(_number_pattern(style))
+    plain = column.where(~ok, column.str.replace(sep, "", regex=False) if sep else column)
+    plain = plain.where(~ok, plain.str.replace(dec, ".", regex=False))
+    if dec == ",":  # a point in a decimal-comma file that is no thousands separator: refused
+        plain = plain.where(ok | ~column.str.contains(".", regex=False), "not a number")
+    return plain
+
+
+def _metadata_number(value: str, style: tuple[str, str]) -> str:
+    """Return a metadata value ``<number> [unit]`` in the file's number style as plain."""
+    number, _, rest = value.partition(" ")
+    if _number_pattern(style).match(number):
+        plain = number.replace(style[1], "") if style[1] else number
+        return (plain.replace(style[0], ".") + " " + rest).strip()
+    return value
+
+
+_UNIT_CELL = re.compile(r"^[\[(]?\s*[^\d\s\[\]()][^\[\]()]*[\])]?$|^$")
+
+
+def _is_unit_row(row: str, delimiter: str, parsed: list[tuple[str, str]]) -> bool:
+    """Return whether ``row``, under a header of names only, is a row of units."""
+    if any(unit for _, unit in parsed):
+        return False
+    try:
+        cells = next(csv.reader([row], delimiter=delimiter))
+    except (csv.Error, StopIteration):
+        return False
+    if len(cells) != len(parsed) or not any(c.strip() for c in cells):
+        return False
+    return all(_UNIT_CELL.match(c.strip()) for c in cells)
 
 
 def _read_rows(
@@ -263,8 +483,11 @@ def write_csv(data: TestData, path: str | Path, units_as: dict[str, str] | None 
             columns[name] = values.astype(str)
             continue
         unit = units_as.get(name, label)
-        if unit != label:
-            values = values * float(units.registry().Quantity(1.0, label).to(unit).magnitude)
+        if unit != label:  # a temperature scale has an offset: value = factor·SI + zero
+            quantity = units.registry().Quantity
+            zero = float(quantity(0.0, label).to(unit).magnitude)
+            factor = float(quantity(1.0, label).to(unit).magnitude) - zero
+            values = values * factor + zero
         columns[f"{name} [{unit}]" if unit else name] = values.astype(float)
     pd.DataFrame(columns).to_csv(out, index=False, lineterminator="\n")
     raw = out.getvalue().encode("utf-8")

@@ -16,13 +16,14 @@ import math
 import os
 import sys
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from torsionkit.datasets.channels import canonical, kind_of
-from torsionkit.datasets.testdata import RawColumn, TestData, build_test_data
+from torsionkit.datasets.channels import canonical, kind_of, suggestion
+from torsionkit.datasets.testdata import RawColumn, TestData, build_test_data, is_extra_channel
 from torsionkit.errors import DataError, Problem
 
 _EXTRA = {"asammdf": "asammdf", "pyuff": "pyuff", "nptdms": "npTDMS"}
@@ -99,9 +100,33 @@ def _check_file(path: str | Path, source: str) -> None:
         raise DataError(source, [Problem("", "the file is empty")])
 
 
-# --------------------------------------------------------------------------------------- MDF4
+# --------------------------------------------------------------------------------------- MDF
+#: Channel names of ASAM MDF4 bus logging's raw frames (decoded signals are in their own groups).
+_BUS_FRAMES = ("CAN_DataFrame", "CAN_RemoteFrame", "CAN_ErrorFrame", "LIN_Frame", "FLX_Frame",
+               "ETH_Frame", "MOST_")  # fmt: skip
+
+
+@dataclass
+class _Channel:
+    """A channel with its own time stamps, before it goes onto the common time base."""
+
+    name: str
+    unit: str
+    time: np.ndarray
+    values: np.ndarray
+    group: object
+    extra: bool
+
+
 def read_mdf(path: str | Path) -> TestData:
-    """Read an ASAM MDF4 file (asammdf): every channel on the densest group's time base."""
+    """Read an ASAM MDF4 or MDF3 file (asammdf), every group onto one time base.
+
+    The time base is the fastest group holding a torsional channel; other groups are
+    interpolated onto it (extra channels: linearly, integers and text held from their last
+    sample, missing outside their own time span). Raw values are converted by the file's
+    conversions (physical values); value-to-text conversions give text channels. The raw frames
+    of bus logging (``CAN_DataFrame`` ...) and array channels are skipped, and said so.
+    """
     source = str(path)
     asammdf = _require("asammdf", source)
     _check_file(path, source)
@@ -120,36 +145,123 @@ def read_mdf(path: str | Path) -> TestData:
             text = ET.fromstring(comment).findtext("TX") or ""
         except ET.ParseError:
             text = comment
-        signals = [s for s in mdf.iter_channels() if s.samples.dtype.kind in "fiu"]
+        signals = list(mdf.iter_channels())
     except Exception as exc:  # asammdf's assorted errors of damaged blocks
         raise _unreadable(source, "MDF", exc) from None
     finally:
         mdf.close()
-    if not signals:
-        raise DataError(source, [Problem("", "no numeric channels")])
-    problems = []
+    meta = _metadata_lines(text)
+    found, skipped = [], []
     for s in signals:
-        if s.samples.ndim != 1 or s.timestamps.shape != s.samples.shape:
+        samples = np.asarray(s.samples)
+        if s.name.startswith(_BUS_FRAMES) or samples.dtype.kind not in "fiuSUO":
+            skipped.append(s.name)
+            continue
+        if samples.ndim != 1:
+            skipped.append(f"{s.name} (an array per time stamp)")
+            continue
+        if samples.dtype.kind in "SO":
+            samples = np.array([_text(v) for v in samples], dtype=object)
+        unit = s.unit or ""
+        extra = is_extra_channel(s.name, unit, meta)
+        group = getattr(s, "group_index", None)
+        found.append(_Channel(s.name, unit, np.asarray(s.timestamps, float), samples, group, extra))
+    if not any(c.values.dtype.kind in "fiu" for c in found):
+        raise DataError(source, [Problem("", "no numeric channels")])
+    notes = (
+        [f"skipped (bus frames or arrays, not signals): {', '.join(skipped)}"] if skipped else []
+    )
+    return _on_one_time_base(found, meta, source, notes)
+
+
+def _text(value) -> str:
+    return value.decode("latin-1").strip("\0 ") if isinstance(value, bytes) else str(value)
+
+
+def _on_one_time_base(
+    found: list[_Channel], meta: dict[str, str], source: str, notes: list[str]
+) -> TestData:
+    """Check each channel's time stamps, put every channel on one time base, build the data.
+
+    Torsional channels need strictly increasing time stamps; an extra channel's repeated or
+    decreasing stamps are dropped (bus signals), and said so.
+    """
+    problems = []
+    kept = []
+    for c in found:
+        if c.time.shape != c.values.shape:
             problems.append(
-                Problem(f"channel {s.name!r}", "not one value per time stamp", s.samples.shape)
+                Problem(f"channel {c.name!r}", "not one value per time stamp", c.values.shape)
             )
-        elif s.samples.size == 0:
-            problems.append(Problem(f"channel {s.name!r}", "no samples"))
-        elif not np.all(np.diff(s.timestamps) > 0):
-            i = int(np.flatnonzero(np.diff(s.timestamps) <= 0)[0]) + 1
-            problems.append(
-                Problem(f"channel {s.name!r} sample {i}", "time stamps must increase strictly")
+            continue
+        if c.values.size == 0:
+            if not c.extra:
+                problems.append(Problem(f"channel {c.name!r}", "no samples"))
+            continue
+        steps = np.diff(c.time)
+        if not np.all(steps > 0):
+            if not c.extra or not np.all(np.isfinite(c.time)):
+                i = int(np.flatnonzero(~(steps > 0))[0]) + 1
+                problems.append(
+                    Problem(f"channel {c.name!r} sample {i}", "time stamps must increase strictly")
+                )
+                continue
+            keep = np.concatenate([[True], c.time[1:] > np.maximum.accumulate(c.time[:-1])])
+            notes.append(
+                f"channel {c.name!r}: {int((~keep).sum())} samples out of time order dropped"
             )
+            c = _Channel(c.name, c.unit, c.time[keep], c.values[keep], c.group, c.extra)
+        kept.append(c)
     if problems:
         raise DataError(source, problems)
-    base = max(signals, key=lambda s: s.timestamps.size).timestamps
-    channels = []
-    for s in signals:
-        values = s.samples.astype(float)
-        if s.timestamps.size != base.size or not np.array_equal(s.timestamps, base):
-            values = np.interp(base, s.timestamps, values)
-        channels.append((s.name, s.unit or "", values))
-    return build_test_data(_time_columns(base, channels), _metadata_lines(text), source)
+    candidates = [c for c in kept if not c.extra and c.values.dtype.kind in "fiu"] or [
+        c for c in kept if c.values.dtype.kind in "fiu"
+    ]
+    if not candidates:
+        raise DataError(source, [Problem("", "no numeric channels with samples")])
+    base_channel = max(candidates, key=lambda c: (_rate(c.time), c.time.size))
+    base = base_channel.time
+    names: dict[str, int] = {}
+    columns = []
+    resampled = []
+    for c in kept:
+        name = c.name
+        if name in names and c.extra:  # the same signal name in two groups (bus messages)
+            names[name] += 1
+            name = f"{name}_{names[name]}"
+            notes.append(f"channel {c.name!r} of group {c.group} renamed {name!r} (name taken)")
+        names.setdefault(name, 1)
+        same = c.time.size == base.size and np.array_equal(c.time, base)
+        values = c.values if same else _resample(c, base)
+        if not same:
+            resampled.append(name)
+        columns.append((name, c.unit, values))
+    if resampled:
+        notes.append(
+            f"on the time base of channel {base_channel.name!r} ({_rate(base):.6g} Hz), "
+            f"interpolated: {', '.join(resampled)}"
+        )
+    data = build_test_data(_time_columns(base, columns), meta, source)
+    return replace(data, notes=(*notes, *data.notes))
+
+
+def _rate(time: np.ndarray) -> float:
+    span = float(time[-1] - time[0]) if time.size > 1 else 0.0
+    return (time.size - 1) / span if span > 0 else 0.0
+
+
+def _resample(c: _Channel, base: np.ndarray) -> np.ndarray:
+    """Channel ``c`` at the times ``base``: linear (held at the ends for torsional channels)."""
+    if not c.extra:
+        return np.interp(base, c.time, c.values.astype(float))
+    inside = (base >= c.time[0]) & (base <= c.time[-1])
+    if c.values.dtype.kind in "iuO":  # integers (states, counters) and text: held
+        index = np.clip(np.searchsorted(c.time, base, side="right") - 1, 0, c.time.size - 1)
+        held = c.values[index]
+        if held.dtype == object:
+            return np.where(inside, held, "").astype(object)
+        return np.where(inside, held.astype(float), np.nan)
+    return np.where(inside, np.interp(base, c.time, c.values.astype(float)), np.nan)
 
 
 def write_mdf(data: TestData, path: str | Path) -> Path:
@@ -159,8 +271,8 @@ def write_mdf(data: TestData, path: str | Path) -> Path:
     mdf = asammdf.MDF(version="4.10")
     time = data["time"]
     signals = [
-        asammdf.Signal(samples=data[c], timestamps=time, name=c, unit=data.units[c] or "")
-        for c in data.channels
+        asammdf.Signal(samples=data[c], timestamps=time, name=c, unit=unit or "")
+        for c, unit in _numeric_channels(data)
     ]
     mdf.append(signals, comment="torsionkit test data")
     mdf.header.comment = "\n".join(f"{k}: {v}" for k, v in _with_kind(data).items())
@@ -168,11 +280,14 @@ def write_mdf(data: TestData, path: str | Path) -> Path:
 
 
 # --------------------------------------------------------------------------------------- TDMS
-def read_tdms(path: str | Path) -> TestData:
-    """Read an NI TDMS file (npTDMS): the first group's channels.
+def read_tdms(path: str | Path, group: str | None = None) -> TestData:
+    """Read an NI TDMS file (npTDMS): the channels of one group.
 
-    Time comes from a ``time`` channel or the waveform properties ``wf_start_offset`` and
-    ``wf_increment``.
+    The group is ``group`` (its name), else the first group with channels. Time comes from a
+    ``time`` channel (seconds, or time stamps: seconds from the first) or each channel's
+    waveform properties ``wf_start_offset`` and ``wf_increment``; channels of different timing
+    go onto the fastest torsional channel's time base (see :func:`read_mdf`). Metadata: the root
+    object's properties, then the group's.
     """
     source = str(path)
     nptdms = _require("nptdms", source)
@@ -181,42 +296,96 @@ def read_tdms(path: str | Path) -> TestData:
         tdms = nptdms.TdmsFile.read(str(path))
         meta = {str(k): str(v) for k, v in tdms.properties.items() if k != "name"}
         groups = tdms.groups()
-        columns = groups[0].channels() if groups else []
+        names = [g.name for g in groups]
+        if group is not None:
+            if group not in names:
+                raise DataError(
+                    source,
+                    [
+                        Problem(
+                            "option 'group'",
+                            f"no such group; the file's groups are {names}"
+                            + suggestion(group, names),
+                            group,
+                        )
+                    ],
+                )
+            chosen = groups[names.index(group)]
+        else:
+            chosen = next((g for g in groups if g.channels()), groups[0] if groups else None)
+        notes = []
+        if chosen is not None:
+            meta.update({str(k): str(v) for k, v in chosen.properties.items() if k != "name"})
+            if len(groups) > 1:
+                notes.append(f"group {chosen.name!r} of the file's groups {names}")
+        columns = chosen.channels() if chosen is not None else []
         found = [
             (c.name, str(c.properties.get("unit_string", "")), c[:], dict(c.properties))
             for c in columns
         ]
+    except DataError:
+        raise
     except Exception as exc:  # npTDMS's assorted errors of damaged segments
         raise _unreadable(source, "TDMS", exc) from None
     if not found:
         raise DataError(source, [Problem("", "no channels")])
-    raw = [_column(name, unit, values) for name, unit, values, _ in found]
     names = [name for name, *_ in found]
+    lower = {n.lower() for n in names}
     time_history = meta.get("kind", "time-history") == "time-history" and not (
-        {n.lower() for n in names} & {"frequency", "angle", "speed"}
+        lower & {"frequency", "angle", "speed"}
     )
-    if time_history and "time" not in {n.lower() for n in names}:
-        first, _, values, props = found[0]
-        if "wf_increment" not in props:
+    if not time_history:
+        raw = [_column(name, unit, values) for name, unit, values, _ in found]
+        return _with_notes(build_test_data(raw, meta, source), notes)
+    if "time" in lower:
+        k = [n.lower() for n in names].index("time")
+        name, unit, values, _ = found.pop(k)
+        if np.asarray(values).dtype.kind == "M":  # time stamps: seconds from the first
+            stamps = np.asarray(values).astype("datetime64[ns]").astype(np.int64)
+            values, unit = (stamps - stamps[0]) * 1e-9, "s"
+        raw = [_column("time", unit, values)]
+        raw += [_column(n, u, v) for n, u, v, _ in found]
+        return _with_notes(build_test_data(raw, meta, source), notes)
+    channels = []
+    first = _waveform_timing(source, found[0][0], found[0][3])
+    for name, unit, values, props in found:  # a channel without timing: the first one's
+        dt, t0 = _waveform_timing(source, name, props) if "wf_increment" in props else first
+        values = np.asarray(values)
+        if values.dtype.kind not in "fiu":
+            values = np.array([_text(v) for v in values], dtype=object)
+        extra = is_extra_channel(name, unit, meta)
+        channels.append(_Channel(name, unit, t0 + dt * np.arange(values.size), values, None, extra))
+    timing = {(c.time.size, c.time[0] if c.time.size else 0.0, _rate(c.time)) for c in channels}
+    if len(timing) == 1:  # one waveform timing: no resampling
+        raw = [RawColumn("time", "s", channels[0].time)]
+        raw += [_column(c.name, c.unit, c.values) for c in channels]
+        return _with_notes(build_test_data(raw, meta, source), notes)
+    return _on_one_time_base(channels, meta, source, notes)
+
+
+def _waveform_timing(source: str, name: str, props: dict) -> tuple[float, float]:
+    """``wf_increment`` [s] and ``wf_start_offset`` [s] of channel ``name``."""
+    if "wf_increment" not in props:
+        raise DataError(
+            source,
+            [Problem("channels", "no 'time' channel and no waveform timing (wf_increment)")],
+        )
+    timing = []
+    for key, default in (("wf_increment", None), ("wf_start_offset", 0.0)):
+        text = props.get(key, default)
+        try:
+            timing.append(float(text))
+        except (TypeError, ValueError):
+            timing.append(math.nan)
+        if not math.isfinite(timing[-1]) or (key == "wf_increment" and timing[-1] <= 0):
             raise DataError(
-                source,
-                [Problem("channels", "no 'time' channel and no waveform timing (wf_increment)")],
+                source, [Problem(f"channel {name!r} property {key!r}", "not a valid time", text)]
             )
-        timing = []
-        for key, default in (("wf_increment", None), ("wf_start_offset", 0.0)):
-            text = props.get(key, default)
-            try:
-                timing.append(float(text))
-            except (TypeError, ValueError):
-                timing.append(math.nan)
-            if not math.isfinite(timing[-1]) or (key == "wf_increment" and timing[-1] <= 0):
-                raise DataError(
-                    source,
-                    [Problem(f"channel {first!r} property {key!r}", "not a valid time", text)],
-                )
-        dt, t0 = timing
-        raw.insert(0, RawColumn("time", "s", t0 + dt * np.arange(len(values))))
-    return build_test_data(raw, meta, source)
+    return timing[0], timing[1]
+
+
+def _with_notes(data: TestData, notes: list[str]) -> TestData:
+    return replace(data, notes=(*notes, *data.notes)) if notes else data
 
 
 def write_tdms(data: TestData, path: str | Path) -> Path:
@@ -321,7 +490,7 @@ def read_uff(path: str | Path) -> TestData:
 
 
 def write_uff(data: TestData, path: str | Path) -> Path:
-    """Write a time history (one record per channel) or an FRF as binary UFF 58, atomically."""
+    """Write a time history (one record per channel) or an FRF as ASCII UFF 58, atomically."""
     pyuff = _require("pyuff", str(path))
     meta = [f"{k}={v}"[:80] for k, v in _with_kind(data).items()][:4]
     ids = {f"id{k}": (meta[k - 2] if k - 2 < len(meta) else "") for k in (2, 3, 4, 5)}
@@ -373,8 +542,8 @@ def write_uff(data: TestData, path: str | Path) -> Path:
     else:
         _need_time_history(data, path)
         sets = [
-            record(c, data.units[c], data[c].astype(float), data["time"], False)
-            for c in data.channels
+            record(c, unit, data[c].astype(float), data["time"], False)
+            for c, unit in _numeric_channels(data)
         ]
     return _save_via_scratch(path, lambda tmp: pyuff.UFF(tmp).write_sets(sets, mode="overwrite"))
 
@@ -384,6 +553,12 @@ def _with_kind(data: TestData) -> dict[str, str]:
     meta = {"kind": data.kind}
     meta.update({k: v for k, v in data.metadata.items() if k != "kind"})
     return meta
+
+
+def _numeric_channels(data: TestData) -> list[tuple[str, str | None]]:
+    """(name, SI unit) of the channels of a time history with numbers, the extra ones last."""
+    out = [(c, data.units[c]) for c in data.channels if data.units[c] is not None]
+    return out + [(c, u) for c, u in data.extra_units.items() if u is not None]
 
 
 def _need_time_history(data: TestData, path) -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from torsionkit.datasets import channels, csvfile, formats
 from torsionkit.datasets.testdata import TestData
-from torsionkit.errors import DataError, Problem
+from torsionkit.errors import ConfigurationError, DataError, Problem
 
 _READERS = {
     ".csv": csvfile.read_csv,
@@ -14,6 +14,7 @@ _READERS = {
     ".gz": csvfile.read_csv,
     ".mf4": formats.read_mdf,
     ".mdf": formats.read_mdf,
+    ".dat": formats.read_mdf,
     ".tdms": formats.read_tdms,
     ".uff": formats.read_uff,
     ".unv": formats.read_uff,
@@ -32,12 +33,30 @@ def _suffix(path: Path) -> str:
     return path.suffix.lower()
 
 
-def read_test_data(path: str | Path) -> TestData:
-    """Read a test-data file: CSV (``.csv``, ``.csv.gz``), MDF4 (``.mf4``), TDMS, UFF 58.
+#: Options of each reader (keyword arguments of :func:`read_test_data`).
+OPTIONS: dict[str, tuple[str, ...]] = {
+    "CSV": ("encoding", "decimal", "thousands"),
+    "MDF": (),
+    "TDMS": ("group",),
+    "UFF": (),
+}
+
+
+def read_test_data(path: str | Path, **options) -> TestData:
+    """Read a test-data file: CSV (``.csv``, ``.csv.gz``), MDF4/MDF3, TDMS, UFF 58 (58b).
 
     Columns are renamed into the nomenclature and converted to SI; see docs/test-data.md.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    **options
+        Reader options, per format (:data:`OPTIONS`): CSV ``encoding``, ``decimal``,
+        ``thousands``; TDMS ``group`` (the group's name). ``None`` values are ignored.
     """
     path = Path(path)
+    options = {k: v for k, v in options.items() if v is not None}
     reader = _READERS.get(_suffix(path))
     if reader is None:
         if not path.suffix and not path.exists():
@@ -59,7 +78,22 @@ def read_test_data(path: str | Path) -> TestData:
             str(path),
             [Problem("", f"unknown test-data format; use one of {sorted(_READERS)}", path.suffix)],
         )
-    return reader(path)
+    fmt = _FORMAT_OF[reader]
+    unknown = sorted(set(options) - set(OPTIONS[fmt]))
+    if unknown:
+        known = ", ".join(OPTIONS[fmt]) or "none"
+        raise ConfigurationError(
+            f"read_test_data: option {unknown[0]!r} is not one of the {fmt} reader's ({known})"
+        )
+    return reader(path, **options)
+
+
+_FORMAT_OF = {
+    csvfile.read_csv: "CSV",
+    formats.read_mdf: "MDF",
+    formats.read_tdms: "TDMS",
+    formats.read_uff: "UFF",
+}
 
 
 def write_test_data(data: TestData, path: str | Path, **options) -> Path:

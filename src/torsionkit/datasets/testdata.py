@@ -23,6 +23,7 @@ Every reader ends in :func:`build_test_data`, which checks the columns and retur
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -99,7 +100,16 @@ class TestData:
     source : str
         File the data came from.
     original : dict
-        Canonical name → (header, unit) as written in the file.
+        Canonical name → (header, unit) as written in the file (extra channels included).
+    extra : pandas.DataFrame, optional
+        Channels that are not torsional quantities (a vehicle speed, temperatures, pressures,
+        bus signals), one row per row of ``table``: in SI where their unit is known (NaN where a
+        value is missing), text where they hold text. Not analysed unless asked for by name.
+    extra_units : dict, optional
+        Unit label of each extra channel: SI, the file's own when unknown, ``None`` for text.
+    notes : tuple of str, optional
+        What the reader detected or assumed (encoding, decimal comma, unit conventions, extra
+        and skipped channels).
     """
 
     __test__ = False  # not a pytest class
@@ -110,15 +120,20 @@ class TestData:
     metadata: dict[str, str]
     source: str
     original: dict[str, tuple[str, str]] = field(default_factory=dict)
+    extra: pd.DataFrame = field(default_factory=pd.DataFrame)
+    extra_units: dict[str, str | None] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
 
     def __getitem__(self, name: str) -> NDArray:
-        """Column ``name`` in SI."""
-        if name not in self.table.columns:
-            raise KeyError(
-                f"{self.source}: no column {name!r}; it has {list(self.table.columns)}"
-                + channels.suggestion(name, list(self.table.columns))
-            )
-        return self.table[name].to_numpy()
+        """Column ``name`` in SI (a channel of :attr:`table`, else of :attr:`extra`)."""
+        if name in self.table.columns:
+            return self.table[name].to_numpy()
+        if name in self.extra.columns:
+            return self.extra[name].to_numpy()
+        known = list(self.table.columns) + list(self.extra.columns)
+        raise KeyError(
+            f"{self.source}: no column {name!r}; it has {known}" + channels.suggestion(name, known)
+        )
 
     @property
     def channels(self) -> list[str]:
@@ -138,7 +153,8 @@ class TestData:
     def columns_for_writing(self) -> list[tuple[str, str | None, NDArray]]:
         """(name, SI unit or None for text, values) per column as files store them.
 
-        An FRF's complex ``response`` becomes ``real`` and ``imag`` in the response's unit.
+        An FRF's complex ``response`` becomes ``real`` and ``imag`` in the response's unit; the
+        extra channels follow the table's.
         """
         out = []
         for name in self.table.columns:
@@ -148,6 +164,8 @@ class TestData:
                 out += [("real", unit, values.real), ("imag", unit, values.imag)]
             else:
                 out.append((name, self.units.get(name), values))
+        for name in self.extra.columns:
+            out.append((name, self.extra_units.get(name), self.extra[name].to_numpy()))
         return out
 
 
@@ -228,6 +246,175 @@ def unit_conversion(unit: str, kind: str) -> tuple[float, float, str]:
             "numbers of a linear unit"
         )
     return factor, zero, label
+
+
+#: How a speed channel in a unit of frequency (``1/min``, ``1/s``, ``Hz``) is read (metadata
+#: ``frequency_as_speed``): counting revolutions (the rotational frequency n of DIN 1301, as test
+#: systems write ``1/min`` for rpm), counting radians, or refused as ambiguous.
+FREQUENCY_AS_SPEED = ("revolutions", "radians", "refuse")
+
+#: Test-system spellings of units, word by word → pint (see :func:`test_system_unit`).
+UNIT_WORDS: dict[str, str] = {
+    "Nm": "N*m",
+    "kNm": "kN*m",
+    "daNm": "daN*m",
+    "mNm": "mN*m",
+    "Nmm": "N*mm",
+    "Ncm": "N*cm",
+    "lbft": "lbf*ft",
+    "lbfft": "lbf*ft",
+    "ftlb": "ft*lbf",
+    "ftlbf": "ft*lbf",
+    "inlb": "in*lbf",
+    "lbin": "lbf*in",
+    "U": "revolution",
+    "Umdr": "revolution",
+    "rev": "revolution",
+    "revs": "revolution",
+    "r": "revolution",
+    "tr": "revolution",
+    "Upm": "revolution/minute",
+    "UpM": "revolution/minute",
+    "UPM": "revolution/minute",
+    "RPM": "rpm",
+    "Rpm": "rpm",
+    "kph": "km/h",
+    "kmh": "km/h",
+    "sec": "s",
+    "msec": "ms",
+    "°KW": "deg",
+    "°CA": "deg",
+    "degCA": "deg",
+    "CAD": "deg",
+    "°": "deg",
+    "°C": "degC",
+    "°F": "degF",
+}
+
+#: Spellings of "no unit" (dimensionless).
+NO_UNIT = frozenset({"-", "–", "—", "1", "none", "n/a", "na", "()", "[]", "ratio", "dimensionless"})
+
+_UNIT_TOKEN = re.compile(r"[A-Za-zµμ°]+")
+_SUPERSCRIPTS = str.maketrans({"²": "**2", "³": "**3", "·": "*", "×": "*", "⋅": "*"})
+
+
+def test_system_unit(unit: str) -> str:
+    """Return a unit as test systems write it in pint's syntax (``Nm`` → ``N*m``).
+
+    Word by word through :data:`UNIT_WORDS` (``U/min`` → ``revolution/minute``, ``°KW`` →
+    ``deg``); ``N.m`` and ``N-m`` are products, ``min-1`` and ``min⁻¹`` powers, ``° C`` is
+    ``degC``; the spellings of :data:`NO_UNIT` are ``""``.
+    """
+    text = unit.strip()
+    if text.lower() in NO_UNIT:
+        return ""
+    text = text.replace("⁻¹", "**-1").replace("⁻²", "**-2").translate(_SUPERSCRIPTS)
+    text = re.sub(r"(?:°|\bdeg)\s+([CF])\b", r"deg\1", text)
+    text = re.sub(r"(?<=[A-Za-z°])-(?=\d)", "**-", text)  # min-1, s-2
+    text = re.sub(r"(?<=[A-Za-z])[.\-](?=[A-Za-z])", "*", text)  # N.m, N-m, lbf.ft
+    return _UNIT_TOKEN.sub(lambda m: UNIT_WORDS.get(m.group(), m.group()), text)
+
+
+test_system_unit.__test__ = False  # not a pytest function
+
+
+def _dimensionality(unit: str):
+    try:
+        return units.registry().Quantity(1.0, unit or "dimensionless").dimensionality
+    except Exception:  # pint's assorted errors of unknown or malformed units
+        return None
+
+
+def _count_rotations(unit: str, kind: str, mode: str) -> str:
+    """Return ``unit`` × revolution (or radian) for a rotational rate given as a frequency."""
+    if not kind or mode == "refuse" or not units.kind(kind).angular_rate or not unit:
+        return unit
+    si = units.kind(kind).si
+    if units.angle_power(unit) != 0 or _dimensionality(unit) != _dimensionality(si):
+        return unit
+    return f"{'revolution' if mode == 'revolutions' else 'radian'}*({unit})"
+
+
+#: Kinds of suffix channels whose linear counterpart is another machine's quantity (a vehicle
+#: speed in km/h, a belt's acceleration in m/s²): such channels are extra channels.
+_LINEAR_COUNTERPARTS = {
+    "angular speed": "m/s",
+    "angular acceleration": "m/s**2",
+}
+
+
+def _is_extra(name: str, kind: str, unit: str) -> bool:
+    """Return whether channel ``name`` of ``kind`` in ``unit`` is not a torsional quantity."""
+    if name in channels.FIXED:
+        return False
+    if kind == "":
+        return True
+    linear = _LINEAR_COUNTERPARTS.get(kind)
+    if linear is None or not unit:
+        return False
+    return _dimensionality(unit) == _dimensionality(linear)
+
+
+def is_extra_channel(header: str, unit: str, metadata: dict[str, str]) -> bool:
+    """Return whether a file's channel ``header`` in ``unit`` is an extra (not torsional) one.
+
+    Extra: a name with no torsional kind (temperatures, pressures, bus signals: the unit
+    decides), a speed or acceleration in a linear unit (km/h, m/s²), or a name listed in the
+    metadata ``extra_channels``.
+    """
+    name = channels.canonical(header)
+    declared = {
+        channels.canonical(n) for n in metadata.get("extra_channels", "").split(",") if n.strip()
+    }
+    kind = channels.kind_of(name)
+    if kind is None:
+        return False
+    return name in declared or _is_extra(name, kind, test_system_unit(unit))
+
+
+def _extra_channel(
+    col: RawColumn,
+    unit: str,
+    where: str,
+    first_line: int | None,
+    problems: list[Problem],
+    notes: list[str],
+) -> tuple[NDArray, str | None] | None:
+    """Values and unit label of an extra channel: text, or numbers in SI (missing: NaN)."""
+    values = col.values
+    if col.bad.size:
+        text = np.array([str(v).strip() for v in values], dtype=object)
+        if col.bad.size == np.count_nonzero(text != ""):  # text throughout: a text channel
+            return text, None
+        i = int(col.bad[0])
+        problems.append(
+            Problem(
+                f"{where} {_locate(i, first_line)}",
+                f"not a number ({col.bad.size} such entr{'y' if col.bad.size == 1 else 'ies'})",
+                values[i] if values.dtype == object else None,
+            )
+        )
+        return None
+    values = np.asarray(values, float)
+    try:
+        factor, offset, label = unit_conversion(unit, "")
+    except UnitError as exc:
+        notes.append(f"{where}: kept as written, not in SI ({exc})")
+        return values, col.unit
+    with np.errstate(over="ignore", invalid="ignore"):
+        converted = values * factor + offset
+    bad = np.isfinite(values) & ~np.isfinite(converted)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        problems.append(
+            Problem(
+                f"{where} {_locate(i, first_line)}",
+                f"too large to convert from {col.unit} to SI ({label or '-'})",
+                float(values[i]),
+            )
+        )
+        return None
+    return converted, label
 
 
 def detect_kind(names: list[str], metadata: dict[str, str]) -> str | None:
@@ -364,6 +551,22 @@ def build_test_data(
     table: dict[str, NDArray] = {}
     unit_labels: dict[str, str | None] = {}
     original: dict[str, tuple[str, str]] = {}
+    extra: dict[str, NDArray] = {}
+    extra_units: dict[str, str | None] = {}
+    notes: list[str] = []
+    mode = metadata.get("frequency_as_speed", "revolutions").lower()
+    if mode not in FREQUENCY_AS_SPEED:
+        problems.append(
+            Problem(
+                "metadata 'frequency_as_speed'",
+                f"one of {list(FREQUENCY_AS_SPEED)}",
+                metadata.get("frequency_as_speed"),
+            )
+        )
+        mode = "refuse"
+    declared = {
+        channels.canonical(n) for n in metadata.get("extra_channels", "").split(",") if n.strip()
+    }
     for name, col in zip(names, raw, strict=True):
         original[name] = (col.header, col.unit)
         where = f"column {col.header!r}"
@@ -371,6 +574,12 @@ def build_test_data(
         if ckind is None:
             table[name] = np.array([str(v).strip().lower() for v in col.values], dtype=object)
             unit_labels[name] = None
+            continue
+        unit = test_system_unit(col.unit)
+        if name in declared or _is_extra(name, ckind, unit):
+            found = _extra_channel(col, unit, where, first_line, problems, notes)
+            if found is not None:
+                extra[name], extra_units[name] = found
             continue
         if col.bad.size:
             i = int(col.bad[0])
@@ -408,12 +617,19 @@ def build_test_data(
                 )
             )
             continue
+        counted = _count_rotations(unit, ckind, mode)
+        if counted != unit:
+            notes.append(
+                f"{where}: {col.unit!r} read as {counted} (a rotational frequency counts "
+                f"{mode}; metadata 'frequency_as_speed' to change)"
+            )
         try:
-            factor, offset, label = unit_conversion(col.unit, ckind)
+            factor, offset, label = unit_conversion(counted, ckind)
             if offset and name in channels.FIXED:  # amplitudes, FRF parts: differences, ratios
-                factor, label = unit_factor(col.unit, ckind)
+                factor, label = unit_factor(counted, ckind)
         except UnitError as exc:
-            problems.append(Problem(where, str(exc), col.unit))
+            message = str(exc).replace(repr(counted), repr(col.unit))
+            problems.append(Problem(where, message, col.unit))
             continue
         with np.errstate(over="ignore"):
             values = values * factor
@@ -433,6 +649,10 @@ def build_test_data(
             continue
         table[name] = values
         unit_labels[name] = label
+    if extra:
+        notes.append(
+            "extra channels (not torsional quantities, kept, not analysed): " + ", ".join(extra)
+        )
     if lengths[0] < 2:
         axis = _REQUIRED[kind][0]
         where = f"column {raw[names.index(axis)].header!r}" if axis in names else ""
@@ -471,7 +691,10 @@ def build_test_data(
             unit_labels.pop(key, None)
         table["response"] = response
     frame = pd.DataFrame(table)
-    return TestData(kind, frame, unit_labels, metadata, source, original)
+    extra_frame = pd.DataFrame(extra, index=frame.index)
+    return TestData(
+        kind, frame, unit_labels, metadata, source, original, extra_frame, extra_units, tuple(notes)
+    )
 
 
 def _check_abscissa(kind: str, table: dict, source: str, first_line: int | None) -> None:
