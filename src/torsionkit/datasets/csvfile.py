@@ -386,11 +386,8 @@ def _metadata_number(value: str, style: tuple[str, str]) -> str:
     return value
 
 
-_UNIT_CELL = re.compile(r"^[\[(]?\s*[^\d\s\[\]()][^\[\]()]*[\])]?$|^$")
-
-
 def _is_unit_row(row: str, delimiter: str, parsed: list[tuple[str, str]]) -> bool:
-    """Return whether ``row``, under a header of names only, is a row of units."""
+    """Return whether ``row``, under a header of names only, is a row of units: no numbers."""
     if any(unit for _, unit in parsed):
         return False
     try:
@@ -399,7 +396,16 @@ def _is_unit_row(row: str, delimiter: str, parsed: list[tuple[str, str]]) -> boo
         return False
     if len(cells) != len(parsed) or not any(c.strip() for c in cells):
         return False
-    return all(_UNIT_CELL.match(c.strip()) for c in cells)
+    return not any(_is_number(c) for c in cells)
+
+
+def _is_number(cell: str) -> bool:
+    text = cell.strip().replace(",", ".")
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _read_rows(

@@ -61,18 +61,22 @@ def window_for(order: float) -> float:
 #: Windows whose means define the trend at each window: a polynomial of degree one less.
 TREND_WINDOWS = 5
 
-#: Highest power of the trend polynomial within a window.
-TREND_DEGREE = TREND_WINDOWS - 1
+#: Pairs of consecutive windows whose means define the trend of one-revolution windows.
+TREND_PAIRS = 6
+
+#: Highest power of a trend polynomial within a window.
+TREND_DEGREE = max(TREND_WINDOWS, TREND_PAIRS) - 1
 
 
-def mean_trend(start: ArrayLike, mean: ArrayLike, span: float) -> NDArray:
+def mean_trend(start: ArrayLike, mean: ArrayLike, span: float, pairs: bool = False) -> NDArray:
     """Polynomial trend of the signal's mean around each window's middle, from the window means.
 
-    Within window w the trend is ``Σ_n p_wn·uⁿ`` (n = 0 … :data:`TREND_DEGREE`, u = θ − window
-    middle): the polynomial whose averages over the :data:`TREND_WINDOWS` consecutive windows
-    nearest to w (w in the middle where it can be) are their means, so exact for a trend of that
-    degree. A run of fewer consecutive windows takes a polynomial of lower degree; a lone window
-    a constant.
+    Within window w the trend is ``Σ_n p_wn·uⁿ`` (u = θ − window middle): the polynomial whose
+    averages over the windows nearest to w (w in the middle where it can be) are their means,
+    so exact for a trend of its degree: :data:`TREND_WINDOWS` windows (degree 4). With ``pairs``
+    the averages are those of two consecutive windows, :data:`TREND_PAIRS` of them (degree 5):
+    a window of one revolution is not orthogonal to the half orders, two are. A run of fewer
+    consecutive windows takes a polynomial of lower degree; a lone window (or pair) a constant.
 
     Parameters
     ----------
@@ -83,6 +87,8 @@ def mean_trend(start: ArrayLike, mean: ArrayLike, span: float) -> NDArray:
         Window mean of the signal (unit of the signal).
     span : float
         Window angle Θ. [rad]
+    pairs : bool
+        Fit the means of pairs of consecutive windows.
 
     Returns
     -------
@@ -92,25 +98,29 @@ def mean_trend(start: ArrayLike, mean: ArrayLike, span: float) -> NDArray:
     start = np.asarray(start, float)
     m = np.asarray(mean, float)
     coef = np.zeros((m.size, TREND_DEGREE + 1))
+    coef[:, 0] = m
     if m.size == 0:
         return coef
-    coef[:, 0] = m
     breaks = np.flatnonzero(np.abs(np.diff(start) - span) > 1e-9 * span) + 1
     for run in np.split(np.arange(m.size), breaks):
-        size = min(TREND_WINDOWS, run.size)
+        if pairs and run.size > 1:  # centred between their windows, two spans wide
+            values, shift, half = 0.5 * (m[run[:-1]] + m[run[1:]]), 0.5, 1.0
+            size = min(TREND_PAIRS, values.size)
+        else:
+            values, shift, half = m[run], 0.0, 0.5
+            size = min(TREND_WINDOWS, values.size)
         powers = np.arange(size)
         scale = span ** powers.astype(float)
         w = np.arange(run.size)
-        first = np.clip(w - size // 2, 0, run.size - size)  # the stencil's first window
+        first = np.clip(w - size // 2, 0, values.size - size)  # the stencil's first average
         for offset in np.unique(first - w):
-            centre = offset + powers  # the stencil's window middles, in spans from w's
-            # averages of uⁿ over each window (u in spans): ((c + ½)ⁿ⁺¹ − (c − ½)ⁿ⁺¹)/(n + 1)
-            hi = (centre[:, None] + 0.5) ** (powers + 1)
-            lo = (centre[:, None] - 0.5) ** (powers + 1)
-            weights = np.linalg.inv((hi - lo) / (powers + 1))
+            centre = offset + shift + powers  # the averages' middles, in spans from w's middle
+            # averages of uⁿ (u in spans) over [c − h, c + h]: ((c + h)ⁿ⁺¹ − (c − h)ⁿ⁺¹)/(2h(n + 1))
+            hi = (centre[:, None] + half) ** (powers + 1)
+            lo = (centre[:, None] - half) ** (powers + 1)
+            weights = np.linalg.inv((hi - lo) / (2 * half * (powers + 1)))
             sel = w[first - w == offset]
-            means = m[run[first[sel, None] + powers]]
-            coef[run[sel], :size] = means @ weights.T / scale
+            coef[run[sel], :size] = values[first[sel, None] + powers] @ weights.T / scale
     return coef
 
 
@@ -196,9 +206,8 @@ def angle_fourier(theta: ArrayLike, signal: ArrayLike, order: float) -> OrderWin
     c = np.bincount(window, c, minlength=count) * 2 / span
     s = np.bincount(window, s, minlength=count) * 2 / span
     means = total / span
-    c, s = remove_trend(
-        c, s, mean_trend(starts, means, span), trend_projections(starts, span, order)
-    )
+    trend = mean_trend(starts, means, span, span < 4 * math.pi)
+    c, s = remove_trend(c, s, trend, trend_projections(starts, span, order))
     return OrderWindows(order, starts, np.hypot(c, s), np.arctan2(-s, c), means)
 
 
@@ -362,7 +371,7 @@ class OrderTracker:
                 c = np.array([r[3][i, j, 0] for r in rows]) * 2 / span
                 s = np.array([r[3][i, j, 1] for r in rows]) * 2 / span
                 mean = np.array([r[4][i] for r in rows]) / span
-                c, s = remove_trend(c, s, mean_trend(start, mean, span), ramps)
+                c, s = remove_trend(c, s, mean_trend(start, mean, span, span < 4 * math.pi), ramps)
                 out[(name, k)] = TrackedOrder(
                     name,
                     k,

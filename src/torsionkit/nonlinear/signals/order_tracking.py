@@ -289,7 +289,8 @@ def cycle_orders(signal: AngleSignal, orders: tuple[float, ...]) -> dict[float, 
         # half a sample of the trend's slope)
         ends = signal.values[per : n + 1 : per]
         mean = x.mean(axis=1) + 0.5 * (ends - x[:, 0]) / per
-        a, b = remove_trend(a, b, mean_trend(theta[:, 0], mean, span), ramps)
+        trend = mean_trend(theta[:, 0], mean, span, pairs=span < 4 * math.pi)
+        a, b = remove_trend(a, b, trend, ramps)
         t_start = signal.time[0:n:per]
         t_end = signal.time[per : n + 1 : per]
         out[order] = TrackedOrder(
