@@ -285,7 +285,7 @@ def test_channels_that_are_no_torsional_quantities_are_kept_as_extra(tmp_path):
     assert set(measured_orders(_speed_data(1000), (2.0,)).units) == {"engine_speed"}
     # a torsional channel in a unit of another quantity is still refused
     path.write_text("time [s],engine_speed [km]\n0,1\n0.1,2\n")
-    with pytest.raises(DataError, match=r"column 'engine_speed': unit 'km' is not a angular"):
+    with pytest.raises(DataError, match=r"column 'engine_speed': unit 'km' is not an angular"):
         read_test_data(path)
 
 
