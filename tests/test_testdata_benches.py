@@ -45,7 +45,7 @@ UNTRACKED = ((1.0, 3.0, 0.4), (6.0, 4.0, 0.2))
 
 #: Documented amplitude accuracy of a 2 kHz speed channel, by ramp rate [rpm/s] (relative).
 #: What is left at ≤ 1000 rpm/s is the cubic resampling of order 4 at 3000 rpm (10 samples a
-#: period: 7e-4); at 3000 rpm/s the trend's sixth derivative in the first windows (2e-3).
+#: period: 4e-4); at 3000 rpm/s the trend's higher derivatives in the first windows (2e-3).
 ACCURACY = {200: 1e-3, 1000: 1e-3, -1000: 1e-3, 3000: 5e-3}
 
 
@@ -224,7 +224,7 @@ UNIT_ROWS = [
 
 
 @pytest.mark.parametrize(("header", "unit", "value", "si", "where"), UNIT_ROWS)
-def test_test_system_units(tmp_path, header, unit, value, si, where):
+def test_bench_units(tmp_path, header, unit, value, si, where):
     path = tmp_path / "units.csv"
     path.write_text(f"time [s],{header} [{unit}]\n0,{value}\n0.1,{value}\n", encoding="utf-8")
     data = read_test_data(path)

@@ -42,25 +42,30 @@ NAMES = [
     "torque", "moment", "branch", "direction", "frequency", "f", "real", "imag", "magnitude",
     "crank_angle", "engine_encoder", "gear_tacho", "crank_torque", "isolator_angle",
     "oil_temp", "signal", "coherence", "", " ", "tme", "x.y-z", "é", "a b",
+    "Vehicle Speed", "Zeit", "Drehzahl Motor", "Zeit (s)", "n_mot (1/min)",
 ]  # fmt: skip
 UNITS = [
     None, "", "s", "ms", "rpm", "rad/s", "deg", "rad", "N*m", "N·m", "Hz", "V", "mV", "degC",
     "degF", "delta_degC", "K", "dB", "kg", "furlong", "1/0", "rpm**", "%", "percent", "()",
     "nan", "3", "m/s", "1/min", "kN*m", "1e300 N*m", "0*V", "degC/s", "µs", " rpm ",
+    "Nm", "U/min", "min-1", "°C", "° C", "km/h", "-", "°KW", "N.m", "1/s",
 ]  # fmt: skip
 NUMBERS = [
     "0", "1", "-1", "0.5", "1000", "1e3", "1e-300", "1e300", "1e400", "-1e400", "nan", "NaN",
     "inf", "-inf", "", " ", "abc", "1,5", "0x10", "loading", "unloading", "up", "sideways",
     '"', '"1"', "'", "#", "1 000", "٣", "1e", "--1", "+2", ".5", "5.", "1_000",
+    "1.234,5", "1,234.5", "0,5", "1'000", ",5", "1.000.000", "N",
 ]  # fmt: skip
 META_KEYS = [
     "kind", "amplitude", "signal", "order", "input", "output", "provenance", "maneuver",
     "engine_encoder_teeth", "engine_encoder_missing", "engine_encoder_hysteresis", "op",
+    "decimal", "thousands", "encoding", "frequency_as_speed", "extra_channels",
 ]  # fmt: skip
 META_VALUES = [
     "time-history", "order-cut", "torsion-curve", "frf", "nonsense", "peak", "rms",
     "peak-peak", "sum", "2", "0", "-1", "nan", "inf", "engine_speed", "crank_torque", "60",
-    "2.5", "-1 V", "", "synthetic", "engine", "input_shaft.speed",
+    "2.5", "-1 V", "", "synthetic", "engine", "input_shaft.speed", ",", ".", "latin-1",
+    "klingon", "radians", "refuse", "engine_speed, oil_temp", "2,5 V",
 ]  # fmt: skip
 
 
@@ -177,10 +182,13 @@ def test_random_bytes_are_read_or_refused(content, suffix):
 
 
 @settings(FUZZ, max_examples=400)
-@given(text=csv_texts(), encoding=st.sampled_from(["utf-8"] * 6 + ["utf-8-sig", "utf-16"]))
+@given(
+    text=csv_texts(),
+    encoding=st.sampled_from(["utf-8"] * 6 + ["utf-8-sig", "utf-16", "cp1252", "latin-1"]),
+)
 def test_grammar_csv_is_read_or_refused(text, encoding):
     with tempfile.TemporaryDirectory() as folder:
-        _assert_read_or_refused(_write(folder, "grammar.csv", text.encode(encoding)))
+        _assert_read_or_refused(_write(folder, "grammar.csv", text.encode(encoding, "replace")))
 
 
 @settings(FUZZ, max_examples=150)

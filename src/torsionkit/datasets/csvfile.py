@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from torsionkit.datasets import channels
-from torsionkit.datasets.testdata import RawColumn, TestData, build_test_data, test_system_unit
+from torsionkit.datasets.testdata import RawColumn, TestData, bench_unit, build_test_data
 from torsionkit.errors import DataError, Problem
 from torsionkit.toolkit import units
 from torsionkit.toolkit.outputs import write_bytes_atomic
@@ -286,7 +286,7 @@ def _paren_unit(name: str, unit: str) -> tuple[str, str]:
     match = _PAREN.match(name)
     if unit or match is None or not match.group("name"):
         return name, unit
-    candidate = test_system_unit(match.group("unit"))
+    candidate = bench_unit(match.group("unit"))
     if not candidate.strip():
         return match.group("name"), ""
     try:
@@ -350,6 +350,8 @@ def _number_style(
         sep = ""
         for candidate in _THOUSANDS[:-1]:
             if candidate == dec or (candidate == "." and dec != ","):
+                continue
+            if not text.str.contains(candidate, regex=False).any():
                 continue
             grouped = rf"^[+-]?\d{{1,3}}(?:{re.escape(candidate)}\d{{3}})+(?:{re.escape(dec)}\d*)?$"
             if text.str.match(grouped).any():

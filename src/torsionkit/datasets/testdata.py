@@ -253,7 +253,7 @@ def unit_conversion(unit: str, kind: str) -> tuple[float, float, str]:
 #: systems write ``1/min`` for rpm), counting radians, or refused as ambiguous.
 FREQUENCY_AS_SPEED = ("revolutions", "radians", "refuse")
 
-#: Test-system spellings of units, word by word → pint (see :func:`test_system_unit`).
+#: Test-system spellings of units, word by word → pint (see :func:`bench_unit`).
 UNIT_WORDS: dict[str, str] = {
     "Nm": "N*m",
     "kNm": "kN*m",
@@ -298,7 +298,7 @@ _UNIT_TOKEN = re.compile(r"[A-Za-zµμ°]+")
 _SUPERSCRIPTS = str.maketrans({"²": "**2", "³": "**3", "·": "*", "×": "*", "⋅": "*"})
 
 
-def test_system_unit(unit: str) -> str:
+def bench_unit(unit: str) -> str:
     """Return a unit as test systems write it in pint's syntax (``Nm`` → ``N*m``).
 
     Word by word through :data:`UNIT_WORDS` (``U/min`` → ``revolution/minute``, ``°KW`` →
@@ -313,9 +313,6 @@ def test_system_unit(unit: str) -> str:
     text = re.sub(r"(?<=[A-Za-z°])-(?=\d)", "**-", text)  # min-1, s-2
     text = re.sub(r"(?<=[A-Za-z])[.\-](?=[A-Za-z])", "*", text)  # N.m, N-m, lbf.ft
     return _UNIT_TOKEN.sub(lambda m: UNIT_WORDS.get(m.group(), m.group()), text)
-
-
-test_system_unit.__test__ = False  # not a pytest function
 
 
 def _dimensionality(unit: str):
@@ -369,7 +366,7 @@ def is_extra_channel(header: str, unit: str, metadata: dict[str, str]) -> bool:
     kind = channels.kind_of(name)
     if kind is None:
         return False
-    return name in declared or _is_extra(name, kind, test_system_unit(unit))
+    return name in declared or _is_extra(name, kind, bench_unit(unit))
 
 
 def _extra_channel(
@@ -575,7 +572,7 @@ def build_test_data(
             table[name] = np.array([str(v).strip().lower() for v in col.values], dtype=object)
             unit_labels[name] = None
             continue
-        unit = test_system_unit(col.unit)
+        unit = bench_unit(col.unit)
         if name in declared or _is_extra(name, ckind, unit):
             found = _extra_channel(col, unit, where, first_line, problems, notes)
             if found is not None:

@@ -8,14 +8,16 @@ does not bias the result. Amplitudes are 0-peak; the phase is that of x = A·cos
 within each window. A ramp s·u (u = θ − window middle) projects onto the sine of every order:
 b_k gains −2s/k, a false order component (at 200 rpm/s and 1000 rpm, order 2 of the engine speed
 gains 1.9 rpm). Every per-window analysis here therefore removes the mean's trend first: the
-trend is the quadratic whose window averages are the means of the window and its two neighbours
-(:func:`mean_trend`), and its projection onto cos kθ and sin kθ, integrated by the same rule as
-the signal's, is subtracted (:func:`trend_projections`). Window means over whole windows are
+trend is the polynomial whose averages over the neighbouring windows are their means
+(:func:`mean_trend`: degree 4 from five windows; for one-revolution windows degree 5 from six
+means of two consecutive revolutions, which the half orders do not touch), and its projection
+onto cos kθ and sin kθ, integrated by the same rule as the signal's, is subtracted
+(:func:`trend_projections`, :func:`remove_trend`). Window means over whole windows are
 orthogonal to every order the window resolves (all integer orders over one revolution, all
 multiples of 0.5 over two), so orders that are not tracked do not enter the trend; a per-window
 least-squares fit of mean, slope and the tracked orders only would let an untracked order j
 leak into the slope and from there into order k by 6·B_j/(π²·j·k) of its sine amplitude B_j.
-What is left is the trend's third derivative, and an amplitude that changes within the window
+What is left is the trend's higher derivatives, and an amplitude that changes within the window
 (a resonance passed quickly).
 """
 
