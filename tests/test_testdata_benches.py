@@ -634,3 +634,11 @@ def test_frf_validation_tells_a_20_percent_stiffness_change(tmp_path):
     # within one frequency step (1.2 %) of the test's, inside the 3 % resonance tolerance
     assert list(failed) == ["frf_db"]
     assert failed["frf_db"] > 2 * tol.frf_db
+
+
+def test_the_file_variants_table_names_tests_that_exist():
+    text = DOCS.read_text(encoding="utf-8")
+    table = text.split("### Files as test systems write them")[1].split("\n\n")[2]
+    named = set(re.findall(r"`(test_\w+)", table))
+    assert len(named) >= 9  # one per variant row, the CSV-by-pandas test twice
+    assert named <= {n for n in globals() if n.startswith("test_")}
