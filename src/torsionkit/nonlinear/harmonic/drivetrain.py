@@ -41,13 +41,20 @@ from torsionkit.nonlinear.harmonic.solve import (
     forcing_homotopy,
     locate,
 )
-from torsionkit.nonlinear.harmonic.stability import hill_from_matrices, multipliers
+from torsionkit.nonlinear.harmonic.stability import (
+    METHODS,
+    MIN_SAMPLES,
+    floquet_multipliers,
+    hill_from_matrices,
+    law_derivatives,
+    multipliers,
+)
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.laws import ContactLaw, DragLaw, IsolatorTable, evaluate
 from torsionkit.toolkit.operating_point import StaticSolver
 
 RPM = math.pi / 30.0
-STRUCTURAL_FREQUENCY = 2 * math.pi * 100.0  # structural damping as viscous in Hill's method
+STRUCTURAL_FREQUENCY = 2 * math.pi * 100.0  # structural damping as viscous in the stability
 OPERATING_GRID = 25 * RPM  # [rad/s] grid of the operating states (interpolated between)
 LOADED_CONTACT = 1.0  # [N·m]: contacts carrying less at the operating point are free-gear meshes
 
@@ -505,8 +512,20 @@ class DrivetrainHB:
             )
         return last.y, basis(self.harmonics, last.samples)
 
-    def solve_at(self, speeds, tol: float = 1e-8, aft_tol: float = 1e-5, stability=True):
-        """Solve at each of ``speeds`` [rad/s] independently (forcing homotopy at each)."""
+    def solve_at(
+        self,
+        speeds,
+        tol: float = 1e-8,
+        aft_tol: float = 1e-5,
+        stability=True,
+        stability_method: str = "monodromy",
+    ):
+        """Solve at each of ``speeds`` [rad/s] independently (forcing homotopy at each).
+
+        ``stability``: the Floquet multipliers of each point by ``stability_method`` (see
+        :meth:`floquet`; Hill's method on 6 harmonics).
+        """
+        _check_method(stability_method)
         sols = []
         b = self.basis0
         for speed in np.atleast_1d(speeds):
@@ -514,7 +533,7 @@ class DrivetrainHB:
             w, _ = self.base_omega(float(speed))
             sol = Solution(float(speed), w, y, 0.0, 0, b.samples)
             if stability:
-                sol.stable, sol.multipliers = self.hill(sol, b)
+                sol.stable, sol.multipliers = self.floquet(sol, b, stability_method, 6)
             sols.append(sol)
         return HBResult(self, Branch(sols, b))
 
@@ -549,6 +568,7 @@ class DrivetrainHB:
         max_points: int = 5000,
         stability: bool = True,
         stability_harmonics: int = 4,
+        stability_method: str = "monodromy",
         tol: float = 1e-8,
         aft_tol: float = 1e-5,
         progress=None,
@@ -562,16 +582,19 @@ class DrivetrainHB:
             in scaled units (coefficients by the first solution's norm), smaller where the branch
             bends. [-]
         stability : bool
-            Hill's method at every point, on ``stability_harmonics`` harmonics.
+            The Floquet multipliers of every point, by ``stability_method``: ``monodromy``
+            (default) or ``hill`` (Hill's method on ``stability_harmonics`` harmonics); see
+            :meth:`floquet`.
         tol, aft_tol : float
             Newton tolerance and the AFT doubling criterion, relative to the forcing. [-]
         """
+        _check_method(stability_method)
         problem = self.problem()
-        hill = None
+        floquet = None
         if stability:
 
-            def hill(prob, bas, sol):
-                return self.hill(sol, bas, stability_harmonics)
+            def floquet(prob, bas, sol):
+                return self.floquet(sol, bas, stability_method, stability_harmonics)
 
         # Where the continuation stops short of the end (a corrector that no longer
         # converges), it goes on past it: a fresh start by the forcing homotopy a little
@@ -604,7 +627,7 @@ class DrivetrainHB:
                 max_step=1.0 / points,
                 tol=tol,
                 aft_tol=aft_tol,
-                stability=hill,
+                stability=floquet,
                 callback=progress,
                 y_scale=50.0 * float(np.linalg.norm(y0)),
             )
@@ -631,6 +654,31 @@ class DrivetrainHB:
         return HBResult(self, branch, gaps=tuple(gaps))
 
     # ------------------------------------------------------------------ stability
+    def floquet(self, solution, b: FourierBasis, method: str = "monodromy", harmonics: int = 4):
+        """``(stable, multipliers)`` of a point: by its monodromy (default) or by Hill's method.
+
+        Both linearize the full linear structure about the solution (the law derivatives at
+        its AFT samples; structural damping as viscous at 100 Hz). ``monodromy``: the 2n
+        multipliers of the fundamental matrix over one base period
+        (:func:`~torsionkit.nonlinear.harmonic.stability.floquet_multipliers`); ``hill``:
+        :meth:`hill` on ``harmonics`` harmonics. |μ| ≤ 1 + 10⁻⁶ is stable.
+        """
+        _check_method(method)
+        if method == "hill":
+            return self.hill(solution, b, harmonics)
+        return self.monodromy(solution, b)
+
+    def monodromy(self, solution, b: FourierBasis):
+        """``(stable, multipliers)`` by the monodromy of the full linear structure."""
+        s = self.structure(solution.p)
+        law = self.residual_law(solution.p)
+        dfx, dfv = law_derivatives(b, law, solution.y, solution.omega, MIN_SAMPLES)
+        damping = s.lin.damping + s.lin.structural / STRUCTURAL_FREQUENCY
+        mu = floquet_multipliers(
+            s.lin.mass, damping, s.stiffness, dfx, dfv, solution.omega, coupling=s.g
+        )
+        return bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
+
     def hill(self, solution, b: FourierBasis, harmonics: int = 6):
         """``(stable, multipliers)`` by Hill's method on the full linear structure.
 
@@ -663,6 +711,11 @@ class DrivetrainHB:
         lam = hill_from_matrices(d0, d1, d2, n, size)
         mu = multipliers(lam, w)
         return bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
+
+
+def _check_method(method: str) -> None:
+    if method not in METHODS:
+        raise ConfigurationError(f"unknown stability method {method!r}; choose from {METHODS}")
 
 
 def _physical(s: _Structure, xs: NDArray) -> NDArray:

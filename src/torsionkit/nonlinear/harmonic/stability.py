@@ -1,12 +1,32 @@
-"""Stability of harmonic balance solutions: Hill's method, and monodromy by time integration.
+"""Stability of harmonic balance solutions: Floquet multipliers by the monodromy or by Hill.
 
-Hill's method perturbs the periodic solution by e^{λt}·p(τ) with p expanded on the same basis;
-for Z(s) = K + s·C + s²·M this is the quadratic eigenproblem (λ²·Δ2 + λ·Δ1 + Δ0)·P = 0, Δ0 the
-harmonic balance Jacobian. Its 2m(2H+1) eigenvalues are the 2m Floquet exponents, each repeated
-with shifts i·k·ω. One exponent per multiplier is kept: the one whose eigenvector is most
-centred on the harmonic index (the centroid of its energy over k = −H…H closest to 0). Sorting
-by the imaginary part instead would mis-select the exponents of a period doubling, whose two
-most central replicas sit at ±ω/2.
+The linearization about a periodic solution is the linear periodic system
+
+    M·q̈ + C·q̇ + K·q + Gᵀ·(a(t)·G·q + b(t)·G·q̇) = 0,
+
+a, b the nonlinear laws' derivatives along the orbit, at the AFT's N samples of the period.
+
+**Monodromy** (:func:`floquet_multipliers`, the default): the fundamental matrix of that system
+over one period, with the law derivatives held constant over each sample's interval (the
+linearization the AFT samples), its eigenvalues the 2n multipliers, one per state. Each law
+derivative is split into a constant part (its median over the period) and the departure from
+it; in the eigenvectors of the constant part's state matrix the constant part is propagated
+exactly (e^{Λh}: stiff modes at any step), and the departures, which act only on the nonlinear
+elements' coordinates and rates, by exponential collocation at two Gauss nodes per block of
+samples (:mod:`torsionkit.nonlinear.harmonic._floquet_kernels`). A run of samples where no
+departure acts is one exact step; elsewhere a block holds at most N/``BLOCKS`` samples, over
+which each departure is a straight line within ``LINE_TOL`` of its range (down to single
+samples at kinks and at the narrow peaks of regularized friction). The multipliers converge to
+those of the continuous linearization as N grows (the error of holding the samples).
+
+**Hill's method** (:func:`hill_exponents`): the periodic solution perturbed by e^{λt}·p(τ), p
+expanded on the same basis; for Z(s) = K + s·C + s²·M this is the quadratic eigenproblem
+(λ²·Δ2 + λ·Δ1 + Δ0)·P = 0, Δ0 the harmonic balance Jacobian. Its 2m(2H+1) eigenvalues are the
+2m Floquet exponents, each repeated with shifts i·k·ω. One exponent per multiplier is kept: the
+one whose eigenvector is most centred on the harmonic index (the centroid of its energy over
+k = −H…H closest to 0). Sorting by the imaginary part instead would mis-select the exponents of
+a period doubling, whose two most central replicas sit at ±ω/2. Truncated to a few harmonics it
+smears the law derivatives' kinks and peaks: its multipliers converge slowly with the harmonics.
 """
 
 from __future__ import annotations
@@ -17,8 +37,25 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg
 
-from torsionkit.errors import ConfigurationError
+from torsionkit.errors import ConfigurationError, NumericalError
+from torsionkit.nonlinear.harmonic import _floquet_kernels as kernels
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft
+from torsionkit.nonlinear.harmonic.basis import basis as fourier_basis
+
+METHODS = ("monodromy", "hill")
+# The monodromy holds the law derivatives at no fewer samples of the period than this.
+MIN_SAMPLES = 1024
+# Most blocks of samples of the monodromy where the law derivatives depart from their constant
+# part: a block holds at most N/BLOCKS samples.
+BLOCKS = 32
+# Over a block each departure is a straight line within this fraction of its range.
+LINE_TOL = 0.01
+# The most (frequency a departure of a coordinate imposes) × (duration) of a block.
+REACH = 0.25
+# A departure below this fraction of its range is zero (that sample's block is exact).
+ZERO_TOL = 1e-9
+# Condition number of the constant part's eigenvectors beyond which they are not a basis.
+MAX_CONDITION = 1e10
 
 
 def hill_exponents(problem, basis: FourierBasis, solution) -> NDArray:
@@ -76,6 +113,173 @@ def hill_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6)
     """``(stable, multipliers)`` of a solution by Hill's method (|μ| ≤ 1 + margin is stable)."""
     mu = multipliers(hill_exponents(problem, basis, solution), solution.omega)
     return bool(np.all(np.abs(mu) <= 1 + margin)), mu
+
+
+def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
+    """``(stable, multipliers)`` of a solution by its monodromy (|μ| ≤ 1 + margin is stable).
+
+    For problems with constant mass and damping, Z(s) = K + s·C + s²·M: K is Z(0), checked
+    against Z(ω) = K − ω²·M + i·ω·C.
+    """
+    if problem.mass is None or problem.damping is None:
+        raise ConfigurationError("the monodromy needs a problem with constant mass and damping")
+    w, p = solution.omega, solution.p
+    mass = np.atleast_2d(np.asarray(problem.mass, float))
+    damping = np.atleast_2d(np.asarray(problem.damping, float))
+    z0 = np.atleast_2d(problem.stiffness(p, 0)[0])
+    z1 = np.atleast_2d(problem.stiffness(p, 1)[0])
+    stiffness = np.real(z0)
+    second = stiffness - w * w * mass + 1j * w * damping
+    if np.abs(z1 - second).max() > 1e-9 * max(float(np.abs(z1).max()), 1e-300) or np.any(
+        np.imag(z0) != 0
+    ):
+        raise ConfigurationError(
+            "the monodromy needs Z(s) = K + s·C + s²·M: the problem's dynamic stiffness is not "
+            "that of its mass and damping"
+        )
+    dfx, dfv = law_derivatives(basis, problem.law_for(p), solution.y, w, MIN_SAMPLES)
+    mu = floquet_multipliers(mass, damping, stiffness, dfx, dfv, w)
+    return bool(np.all(np.abs(mu) <= 1 + margin)), mu
+
+
+def stability(problem, basis: FourierBasis, solution, method: str = "monodromy", margin=1e-6):
+    """``(stable, multipliers)`` by ``method``: ``monodromy`` (default) or ``hill``."""
+    if method == "monodromy":
+        return monodromy_stability(problem, basis, solution, margin)
+    if method == "hill":
+        return hill_stability(problem, basis, solution, margin)
+    raise ConfigurationError(f"unknown stability method {method!r}; choose from {METHODS}")
+
+
+def law_derivatives(basis: FourierBasis, law, u: NDArray, omega: float, samples: int = 0):
+    """Return the laws' derivatives ∂f/∂x, ∂f/∂v along coefficients ``u``, (m, N) each.
+
+    ``u`` (m, 2H+1); ``omega`` the base frequency [rad/s]. At the basis's N samples, or at
+    ``samples`` when that is more (the series sampled finer: the held samples of the monodromy
+    converge to the continuous linearization as their number grows). [-]
+    """
+    u = np.atleast_2d(u)
+    if samples > basis.samples:
+        basis = fourier_basis(basis.harmonics, samples)
+    both = basis.to_time(np.concatenate([u, u @ basis.derivative.T]))
+    m = u.shape[0]
+    _, dfx, dfv = law(both[:m], omega * both[m:])
+    return np.atleast_2d(dfx), np.atleast_2d(dfv)
+
+
+def floquet_multipliers(
+    mass: NDArray,
+    damping: NDArray,
+    stiffness: NDArray,
+    dfx: NDArray,
+    dfv: NDArray,
+    omega: float,
+    coupling: NDArray | None = None,
+) -> NDArray:
+    """Floquet multipliers of M·q̈ + C·q̇ + K·q + Gᵀ·(a(t)·G·q + b(t)·G·q̇) = 0 by its monodromy.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : ndarray
+        M [kg·m²], C [N·m·s/rad], K [N·m/rad] of the n coordinates, (n, n).
+    dfx, dfv : ndarray
+        a(t) [N·m/rad] and b(t) [N·m·s/rad]: the derivatives of the m element laws by their
+        coordinate and rate at N uniform samples of the period, (m, N); held over each sample.
+    omega : float
+        Base angular frequency: the period is 2π/ω. [rad/s]
+    coupling : ndarray, optional
+        G (m, n): each element's coordinate as a combination of the n coordinates [rad/rad]
+        (default the identity: the elements act on the coordinates themselves).
+
+    Returns
+    -------
+    ndarray
+        The 2n multipliers (complex), by decreasing modulus. [-]
+
+    Raises
+    ------
+    NumericalError
+        A singular mass matrix, a linearization that is not finite, a constant part without a
+        basis of eigenvectors (e.g. a free rigid-body mode without damping to ground), a
+        singular collocation step or a monodromy that is not finite.
+
+    Notes
+    -----
+    The constant part of a(t) is its median, that of b(t) its minimum: the departures of the
+    rates then only add damping to the exactly propagated part (a block of samples longer than
+    the time constant of damping the exact part applies could not take it away again). The
+    departures of the coordinates impose a frequency √(|Δa|·κ) (κ = G·M⁻¹·Gᵀ of the element),
+    and a block is at most ``REACH`` / that frequency long.
+    """
+    mass = np.atleast_2d(np.asarray(mass, float))
+    stiffness = np.atleast_2d(np.asarray(stiffness, float))
+    damping = np.atleast_2d(np.asarray(damping, float))
+    n = mass.shape[0]
+    g = np.eye(n) if coupling is None else np.atleast_2d(np.asarray(coupling, float))
+    a = np.ascontiguousarray(np.atleast_2d(dfx), dtype=float)
+    b = np.ascontiguousarray(np.atleast_2d(dfv), dtype=float)
+    samples = a.shape[1]
+    try:
+        minv = np.linalg.inv(mass)
+    except np.linalg.LinAlgError:
+        raise NumericalError("monodromy: the mass matrix is singular") from None
+    gm = g @ minv
+    # The constant parts, and the departures from them: the channels (an element's coordinate
+    # or rate) where one acts at all, each fed back into its element's torque.
+    split = kernels.split(
+        a,
+        b,
+        np.abs(np.sum((g @ stiffness) * g, axis=1)),
+        np.abs(np.sum((g @ damping) * g, axis=1)),
+        np.sum(gm * g, axis=1),  # G·M⁻¹·Gᵀ per element [1/(kg·m²)]
+        ZERO_TOL,
+    )
+    if split is None:
+        raise NumericalError("monodromy: the law derivatives are not finite")
+    base_a, base_b, gains, element, coordinate, rate, zero, scale = split
+    state = np.zeros((2 * n, 2 * n))
+    state[:n, n:] = np.eye(n)
+    state[n:, :n] = -minv @ (stiffness + g.T @ (base_a[:, None] * g))
+    state[n:, n:] = -minv @ (damping + g.T @ (base_b[:, None] * g))
+    if not np.all(np.isfinite(state)):
+        raise NumericalError("monodromy: the linearization is not finite")
+    lam, vec = np.linalg.eig(state)
+    lam, vec = lam.astype(complex, copy=False), vec.astype(complex, copy=False)
+    try:
+        inv_vec = np.linalg.inv(vec)
+    except np.linalg.LinAlgError:
+        inv_vec = np.full_like(vec, np.inf)
+    condition = np.linalg.norm(vec, 1) * np.linalg.norm(inv_vec, 1)
+    if not condition <= MAX_CONDITION:
+        raise NumericalError(
+            f"monodromy: the eigenvectors of the constant part are not a basis (condition "
+            f"{condition:.1e}: a defective mode, e.g. a free rigid-body mode without damping to "
+            "ground); Hill's method (method='hill') does not need them"
+        )
+    dt = 2 * math.pi / omega / samples
+    mono = kernels.monodromy(
+        lam,
+        vec,
+        inv_vec,
+        np.ascontiguousarray(g),
+        np.ascontiguousarray(gm),
+        element,
+        coordinate,
+        gains,
+        rate,
+        zero,
+        scale,
+        dt,
+        max(samples // BLOCKS, 1),
+        LINE_TOL,
+        REACH,
+    )
+    if mono is None:
+        raise NumericalError("monodromy: a singular collocation step (law derivatives too large)")
+    if not np.all(np.isfinite(mono)):
+        raise NumericalError("monodromy: the fundamental matrix is not finite")
+    mu = np.linalg.eigvals(mono).astype(complex, copy=False)
+    return mu[np.argsort(-np.abs(mu), kind="stable")]
 
 
 def bifurcation_kind(mu: NDArray) -> str:
