@@ -64,35 +64,68 @@ def _phi12(z):
 
 
 @njit(cache=True, nogil=True)
-def split(a, b, stiff, damp, kappa, zero_tol):
-    """Split the law derivatives into constant parts and departures; None if not finite.
+def prepare(mass, damping, stiffness, g, a, b, zero_tol):
+    """Return the state matrix of the constant part and the departures' channels.
 
-    ``a``, ``b`` (m, N): the derivatives by the coordinate [N·m/rad] and the rate
-    [N·m·s/rad]; ``stiff``, ``damp``, ``kappa`` (m,): the linear part's stiffness and damping
-    and G·M⁻¹·Gᵀ at each element. The constant part of ``a`` is its median, that of ``b`` its
-    minimum. A channel acts where its departure exceeds 1e-12 of the derivative's scale; a
-    departure below ``zero_tol`` of the channel's largest is zero. Returns (base_a, base_b,
-    gains (ro, N), element (ro,), coordinate (ro,) bool, rate (N,) [1/s], zero (N,) bool,
-    scale (ro,)): the rate the coordinate departures impose, √(|Δa|·κ).
+    ``mass``, ``damping``, ``stiffness`` (n, n); ``g`` (m, n) the couplings;
+    ``a``, ``b`` (m, N): the law derivatives by the coordinate [N·m/rad] and the rate
+    [N·m·s/rad]. The constant part of ``a`` is its median, that of ``b`` its minimum. A
+    channel acts where its departure exceeds 1e-12 of the derivative's scale; a departure
+    below ``zero_tol`` of the channel's largest is zero. Returns (1 if a derivative or the
+    state matrix is not finite else 0, state (2n, 2n), g, G·M⁻¹ (m, n), gains (ro, N),
+    element (ro,), coordinate (ro,) bool, rate (N,) [1/s]: √(|Δa|·κ) of the coordinate
+    departures, κ = G·M⁻¹·Gᵀ, zero (N,) bool, scale (ro,)).
     """
     m, n = a.shape
+    dofs = mass.shape[0]
+    minv = np.linalg.inv(mass)
+    gm = g @ minv
     base_a = np.empty(m)
     base_b = np.empty(m)
     on = np.zeros(2 * m, np.bool_)
+    bad = 0
     for e in range(m):
         for k in range(n):
             if not (np.isfinite(a[e, k]) and np.isfinite(b[e, k])):
-                return None
+                bad = 1
+        if bad:
+            break
         base_a[e] = np.median(a[e])
         base_b[e] = b[e].min()
+        stiff = 0.0
+        damp = 0.0
+        for i in range(dofs):
+            for j in range(dofs):
+                stiff += g[e, i] * stiffness[i, j] * g[e, j]
+                damp += g[e, i] * damping[i, j] * g[e, j]
         top_a, top_b, dev_a, dev_b = 0.0, 0.0, 0.0, 0.0
         for k in range(n):
             top_a = max(top_a, abs(a[e, k]))
             top_b = max(top_b, abs(b[e, k]))
             dev_a = max(dev_a, abs(a[e, k] - base_a[e]))
             dev_b = max(dev_b, b[e, k] - base_b[e])
-        on[e] = dev_a > 1e-12 * (top_a + stiff[e])
-        on[m + e] = dev_b > 1e-12 * (top_b + damp[e])
+        on[e] = dev_a > 1e-12 * (top_a + abs(stiff))
+        on[m + e] = dev_b > 1e-12 * (top_b + abs(damp))
+    state = np.zeros((2 * dofs, 2 * dofs))
+    if bad:
+        on[:] = False
+    else:
+        k_base = stiffness.copy()
+        c_base = damping.copy()
+        for e in range(m):
+            for i in range(dofs):
+                for j in range(dofs):
+                    k_base[i, j] += g[e, i] * base_a[e] * g[e, j]
+                    c_base[i, j] += g[e, i] * base_b[e] * g[e, j]
+        mk = minv @ k_base
+        mc = minv @ c_base
+        for i in range(dofs):
+            state[i, dofs + i] = 1.0
+            for j in range(dofs):
+                state[dofs + i, j] = -mk[i, j]
+                state[dofs + i, dofs + j] = -mc[i, j]
+                if not (np.isfinite(mk[i, j]) and np.isfinite(mc[i, j])):
+                    bad = 1
     ro = 0
     for c in range(2 * m):
         ro += on[c]
@@ -108,19 +141,22 @@ def split(a, b, stiff, damp, kappa, zero_tol):
         e = c % m
         element[o] = e
         coordinate[o] = c < m
+        kappa = 0.0
+        for i in range(dofs):
+            kappa += gm[e, i] * g[e, i]
         for k in range(n):
-            g = a[e, k] - base_a[e] if c < m else b[e, k] - base_b[e]
-            gains[o, k] = g
-            scale[o] = max(scale[o], abs(g))
+            v = a[e, k] - base_a[e] if c < m else b[e, k] - base_b[e]
+            gains[o, k] = v
+            scale[o] = max(scale[o], abs(v))
             if c < m:
-                rate[k] = max(rate[k], math.sqrt(abs(g) * kappa[e]))
+                rate[k] = max(rate[k], math.sqrt(abs(v) * kappa))
         o += 1
     zero = np.ones(n, np.bool_)
     for o in range(ro):
         for k in range(n):
             if abs(gains[o, k]) > zero_tol * scale[o]:
                 zero[k] = False
-    return base_a, base_b, gains, element, coordinate, rate, zero, scale
+    return bad, state, g, gm, element, coordinate, gains, rate, zero, scale
 
 
 @njit(cache=True, nogil=True)
@@ -219,76 +255,118 @@ def _line(gains, o, k0, k1, theta):
 
 
 @njit(cache=True, nogil=True)
+def _step(lam, weight, bt, ct, h, e_end, qb, wc, kk):
+    """Fill the coefficients of a step of duration ``h`` [s].
+
+    e^{Λh}, Q_j(h)·B̃, the node rows w·C̃·e^{Λ c_i h} and the collocation's
+    Re(w·C̃·Q_j(c_i h)·B̃) (outputs × inputs, per node i and polynomial j).
+    """
+    nk = lam.size
+    ri = bt.shape[1]
+    ro = ct.shape[0]
+    nodes = (C1, C2)
+    # ℓ_j(θ) = α_j + β_j·θ through the nodes
+    alpha = (-C2 / (C1 - C2), -C1 / (C2 - C1))
+    beta = (1.0 / (C1 - C2), 1.0 / (C2 - C1))
+    for i in range(2):
+        for j in range(2):
+            for o in range(ro):
+                for bb in range(ri):
+                    kk[i, j, o, bb] = 0.0
+    for n in range(nk):
+        e_end[n] = np.exp(lam[n] * h)
+        p1, p2 = _phi12(lam[n] * h)
+        for j in range(2):
+            qj = alpha[j] * h * p1 + beta[j] * h * p2
+            for bb in range(ri):
+                qb[n, j * ri + bb] = qj * bt[n, bb]
+        for i in range(2):
+            t = nodes[i] * h
+            zz = lam[n] * t
+            en = np.exp(zz)
+            p1, p2 = _phi12(zz)
+            for o in range(ro):
+                wo = weight[n] * ct[o, n]
+                wc[i, o, n] = wo * en
+                for j in range(2):
+                    q = alpha[j] * t * p1 + beta[j] / h * t * t * p2
+                    for bb in range(ri):
+                        kk[i, j, o, bb] += (wo * q * bt[n, bb]).real
+
+
+@njit(cache=True, nogil=True)
 def propagate(lam, weight, z, bt, ct, route, gains, blocks, dt):
     """Propagate the modal states ``z`` (nk, ns) over the blocks; 1 on a singular step, else 0.
 
     ``lam`` (nk,) the propagated modes' eigenvalues [1/s] and ``weight`` (nk,) their weights
     (2 for a pair, 1 for a real mode); ``bt`` (nk, ri) and ``ct`` (ro, nk) the modal input and
     output matrices; ``route`` (ro,) each output's input; ``gains`` (ro, N) the gains' samples;
-    ``blocks`` from :func:`plan`; ``dt`` a sample's duration [s].
+    ``blocks`` from :func:`plan`; ``dt`` a sample's duration [s]. A step's coefficients are
+    formed once per duration (most blocks share a few).
     """
     nk, ns = z.shape
     ri = bt.shape[1]
     ro = ct.shape[0]
     size = 2 * ri
-    nodes = (C1, C2)
-    # ℓ_j(θ) = α_j + β_j·θ through the nodes
-    alpha = (-C2 / (C1 - C2), -C1 / (C2 - C1))
-    beta = (1.0 / (C1 - C2), 1.0 / (C2 - C1))
-    e_end = np.empty(nk, np.complex128)
-    e_node = np.empty((2, nk), np.complex128)
-    q_node = np.empty((2, 2, nk), np.complex128)  # Q_j(c_i·h): [i, j]
-    qb = np.empty((nk, size), np.complex128)  # Q_j(h)·B̃: column j·ri + b
-    wc = np.empty((2, ro, nk), np.complex128)  # w_n·C̃_on·e^{λ_n c_i h}
+    n_samples = gains.shape[1]
+    # One slot per distinct step duration: n samples in one step (key n), or one sample in
+    # s substeps (key N + s).
+    slot = np.full(2 * n_samples + 2, -1, np.int64)
+    count = 0
+    for b in range(blocks.shape[0]):
+        if blocks[b, 2] == 0:
+            continue
+        key = blocks[b, 1] - blocks[b, 0] + 1 if blocks[b, 2] == 1 else n_samples + blocks[b, 2]
+        key = min(key, slot.size - 1)
+        if slot[key] < 0:
+            slot[key] = count
+            count += 1
+    e_end = np.empty((count, nk), np.complex128)
+    qb = np.empty((count, nk, size), np.complex128)  # Q_j(h)·B̃: column j·ri + b
+    wc = np.empty((count, 2, ro, nk), np.complex128)  # w_n·C̃_on·e^{λ_n c_i h}
+    kk = np.empty((count, 2, 2, ro, ri))
+    done = np.zeros(count, np.bool_)
     g = np.empty((2, ro))
     s = np.empty((size, size))
     s0 = np.empty((size, size))
     u = np.empty((size, ns))
+    zr = np.empty((nk, ns))  # z held as its real and imaginary parts
+    zi = np.empty((nk, ns))
+    for n in range(nk):
+        for c in range(ns):
+            zr[n, c] = z[n, c].real
+            zi[n, c] = z[n, c].imag
     for b in range(blocks.shape[0]):
         k0, k1, steps = blocks[b, 0], blocks[b, 1], blocks[b, 2]
         if steps == 0:
             h = (k1 - k0 + 1) * dt
             for n in range(nk):
                 en = np.exp(lam[n] * h)
+                er, ei = en.real, en.imag
                 for c in range(ns):
-                    z[n, c] *= en
+                    a_r, a_i = zr[n, c], zi[n, c]
+                    zr[n, c] = er * a_r - ei * a_i
+                    zi[n, c] = er * a_i + ei * a_r
             continue
-        h = (k1 - k0 + 1) * dt / steps
-        for n in range(nk):
-            e_end[n] = np.exp(lam[n] * h)
-            for i in range(2):
-                t = nodes[i] * h
-                zz = lam[n] * t
-                e_node[i, n] = np.exp(zz)
-                p1, p2 = _phi12(zz)
-                for j in range(2):
-                    q_node[i, j, n] = alpha[j] * t * p1 + beta[j] / h * t * t * p2
-            p1, p2 = _phi12(lam[n] * h)
-            for j in range(2):
-                qj = alpha[j] * h * p1 + beta[j] * h * p2
-                for bb in range(ri):
-                    qb[n, j * ri + bb] = qj * bt[n, bb]
-        for i in range(2):
-            for o in range(ro):
-                g[i, o] = _line(gains, o, k0, k1, nodes[i])
-                for n in range(nk):
-                    wc[i, o, n] = weight[n] * ct[o, n] * e_node[i, n]
+        key = k1 - k0 + 1 if steps == 1 else n_samples + steps
+        q = slot[min(key, slot.size - 1)]
+        if not done[q]:
+            h = (k1 - k0 + 1) * dt / steps
+            _step(lam, weight, bt, ct, h, e_end[q], qb[q], wc[q], kk[q])
+            done[q] = True
+        for o in range(ro):
+            g[0, o] = _line(gains, o, k0, k1, C1)
+            g[1, o] = _line(gains, o, k0, k1, C2)
         # Collocation: u_i − g_i·Σ_j Re(w·C̃·Q_j(c_i h)·B̃)·u_j = g_i·Re(w·C̃·e^{Λ c_i h}·ξ₀).
         for r in range(size):
             for c in range(size):
                 s0[r, c] = 1.0 if r == c else 0.0
         for i in range(2):
             for o in range(ro):
-                gi = g[i, o]
-                if gi == 0.0:
-                    continue
-                a = route[o]
+                a = i * ri + route[o]
                 for j in range(2):
                     for bb in range(ri):
-                        acc = 0.0
-                        for n in range(nk):
-                            acc += (weight[n] * ct[o, n] * q_node[i, j, n] * bt[n, bb]).real
-                        s0[i * ri + a, j * ri + bb] -= gi * acc
+                        s0[a, j * ri + bb] -= g[i, o] * kk[q, i, j, o, bb]
         for _ in range(steps):
             for r in range(size):
                 for c in range(ns):
@@ -302,35 +380,91 @@ def propagate(lam, weight, z, bt, ct, route, gains, blocks, dt):
                         continue
                     r = i * ri + route[o]
                     for n in range(nk):
-                        w = gi * wc[i, o, n]
-                        wr, wi = w.real, w.imag
+                        w = gi * wc[q, i, o, n]
+                        wr, wi = w.real, -w.imag
                         for c in range(ns):
-                            zc = z[n, c]
-                            u[r, c] += wr * zc.real - wi * zc.imag
+                            u[r, c] += wr * zr[n, c] + wi * zi[n, c]
             if not _solve(s, u):
                 return 1
             # ξ(h) = e^{Λh}·ξ₀ + Σ_j Q_j(h)·B̃·u_j
             for n in range(nk):
-                en = e_end[n]
+                er, ei = e_end[q, n].real, e_end[q, n].imag
                 for c in range(ns):
-                    acc = en * z[n, c]
-                    for r in range(size):
-                        acc += qb[n, r] * u[r, c]
-                    z[n, c] = acc
+                    a_r, a_i = zr[n, c], zi[n, c]
+                    zr[n, c] = er * a_r - ei * a_i
+                    zi[n, c] = er * a_i + ei * a_r
+                for r in range(size):
+                    qr, qi = qb[q, n, r].real, qb[q, n, r].imag
+                    for c in range(ns):
+                        zr[n, c] += qr * u[r, c]
+                        zi[n, c] += qi * u[r, c]
+    for n in range(nk):
+        for c in range(ns):
+            z[n, c] = complex(zr[n, c], zi[n, c])
     return 0
 
 
 @njit(cache=True, nogil=True)
-def monodromy(
-    lam, vec, inv_vec, g, gm, element, coordinate, gains, rate, zero, scale, dt, longest, tol, reach
+def finish(
+    wr,
+    wi,
+    vr,
+    g,
+    gm,
+    element,
+    coordinate,
+    gains,
+    rate,
+    zero,
+    scale,
+    dt,
+    longest,
+    tol,
+    reach,
+    max_condition,
 ):
-    """Return the monodromy (ns, ns) in the physical states, or None (a singular step).
+    """Return (code, condition, monodromy (ns, ns) in the physical states).
 
-    ``lam``, ``vec``, ``inv_vec``: the constant part's eigenvalues [1/s], eigenvectors and
-    their inverse (ns = 2n); ``g`` (m, n) the couplings, ``gm`` = G·M⁻¹; the channels and
-    their gains from :func:`split`; ``dt`` a sample's duration [s]; ``longest``, ``tol``,
-    ``reach`` as in :func:`plan`.
+    ``wr``, ``wi``, ``vr``: the constant part's eigenvalues [1/s] and right eigenvectors as
+    LAPACK's dgeev returns them (a complex pair in two columns, the real and the imaginary
+    part of the first); the rest from :func:`prepare`; ``dt`` a sample's duration [s];
+    ``longest``, ``tol``, ``reach`` as in :func:`plan`. The condition is that of the
+    eigenvectors in the 1-norm (the monodromy is not formed beyond ``max_condition``); code 1
+    is a singular collocation step, 2 a monodromy that is not finite.
     """
+    ns = wr.size
+    lam = np.empty(ns, np.complex128)
+    vec = np.empty((ns, ns), np.complex128)
+    j = 0
+    while j < ns:
+        if wi[j] == 0.0 or j == ns - 1:
+            lam[j] = wr[j]
+            for r in range(ns):
+                vec[r, j] = vr[r, j]
+            j += 1
+        else:
+            lam[j] = complex(wr[j], wi[j])
+            lam[j + 1] = complex(wr[j + 1], wi[j + 1])
+            for r in range(ns):
+                vec[r, j] = complex(vr[r, j], vr[r, j + 1])
+                vec[r, j + 1] = complex(vr[r, j], -vr[r, j + 1])
+            j += 2
+    inv_vec = np.linalg.inv(vec)
+    ns = lam.size
+    mono = np.zeros((ns, ns))
+    n1 = 0.0
+    n2 = 0.0
+    for c in range(ns):
+        s1 = 0.0
+        s2 = 0.0
+        for r in range(ns):
+            s1 += abs(vec[r, c])
+            s2 += abs(inv_vec[r, c])
+        n1 = max(n1, s1)
+        n2 = max(n2, s2)
+    condition = n1 * n2
+    if not condition <= max_condition:
+        return 0, condition, mono
     ns = lam.size
     n = ns // 2
     ro = element.size
@@ -347,8 +481,8 @@ def monodromy(
     route = np.empty(ro, np.int64)
     for o in range(ro):
         route[o] = index[element[o]]
-    # Of each conjugate pair of modes the one of positive imaginary part (LAPACK's dgeev
-    # returns the eigenvectors of a pair as exact conjugates).
+    # Of each conjugate pair of modes the one of positive imaginary part (the other its
+    # conjugate).
     nk = 0
     for i in range(ns):
         nk += lam[i].imag >= 0
@@ -384,15 +518,18 @@ def monodromy(
             ct[o, j] = acc
     blocks = plan(gains, rate, zero, dt, longest, tol, scale, reach)
     if propagate(lk, weight, z, bt, ct, route, gains, blocks, dt):
-        return None
-    mono = np.zeros((ns, ns))
+        return 1, condition, mono
     for j in range(nk):
         i = keep[j]
         for r in range(ns):
             v = weight[j] * vec[r, i]
             for c in range(ns):
                 mono[r, c] += (v * z[j, c]).real
-    return mono
+    for r in range(ns):
+        for c in range(ns):
+            if not np.isfinite(mono[r, c]):
+                return 2, condition, mono
+    return 0, condition, mono
 
 
 @njit(cache=True, nogil=True)

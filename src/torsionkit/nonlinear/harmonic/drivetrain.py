@@ -594,7 +594,7 @@ class DrivetrainHB:
         if stability:
 
             def floquet(prob, bas, sol):
-                return self.floquet(sol, bas, stability_method, stability_harmonics)
+                return self.floquet(sol, bas, stability_method, stability_harmonics, prob)
 
         # Where the continuation stops short of the end (a corrector that no longer
         # converges), it goes on past it: a fresh start by the forcing homotopy a little
@@ -654,25 +654,39 @@ class DrivetrainHB:
         return HBResult(self, branch, gaps=tuple(gaps))
 
     # ------------------------------------------------------------------ stability
-    def floquet(self, solution, b: FourierBasis, method: str = "monodromy", harmonics: int = 4):
+    def floquet(
+        self,
+        solution,
+        b: FourierBasis,
+        method: str = "monodromy",
+        harmonics: int = 4,
+        problem: HarmonicProblem | None = None,
+    ):
         """``(stable, multipliers)`` of a point: by its monodromy (default) or by Hill's method.
 
         Both linearize the full linear structure about the solution (the law derivatives at
         its AFT samples; structural damping as viscous at 100 Hz). ``monodromy``: the 2n
         multipliers of the fundamental matrix over one base period
         (:func:`~torsionkit.nonlinear.harmonic.stability.floquet_multipliers`); ``hill``:
-        :meth:`hill` on ``harmonics`` harmonics. |μ| ≤ 1 + 10⁻⁶ is stable.
+        :meth:`hill` on ``harmonics`` harmonics. |μ| ≤ 1 + 10⁻⁶ is stable. ``problem``: the
+        :meth:`problem` the solution is a point of (its last Jacobian's law derivatives are
+        reused where they are the solution's).
         """
         _check_method(method)
         if method == "hill":
             return self.hill(solution, b, harmonics)
-        return self.monodromy(solution, b)
+        return self.monodromy(solution, b, problem)
 
-    def monodromy(self, solution, b: FourierBasis):
+    def monodromy(self, solution, b: FourierBasis, problem: HarmonicProblem | None = None):
         """``(stable, multipliers)`` by the monodromy of the full linear structure."""
         s = self.structure(solution.p)
-        law = self.residual_law(solution.p)
-        dfx, dfv = law_derivatives(b, law, solution.y, solution.omega, MIN_SAMPLES)
+        last = None
+        if problem is not None and b.samples >= MIN_SAMPLES:
+            last = problem.derivatives_at(b, solution.y, solution.p)
+        if last is None:
+            law = self.residual_law(solution.p)
+            last = law_derivatives(b, law, solution.y, solution.omega, MIN_SAMPLES)
+        dfx, dfv = last
         damping = s.lin.damping + s.lin.structural / STRUCTURAL_FREQUENCY
         mu = floquet_multipliers(
             s.lin.mass, damping, s.stiffness, dfx, dfv, solution.omega, coupling=s.g

@@ -75,6 +75,7 @@ class HarmonicProblem:
     law_at: object = None
     stiffness_all: object = None
     _memo: dict = field(default_factory=dict, repr=False)
+    _derivatives: tuple | None = field(default=None, repr=False)  # of the last Jacobian
 
     def _cached(self, key, make):
         """Memoize per-parameter quantities (the corrector revisits each p several times)."""
@@ -121,6 +122,19 @@ class HarmonicProblem:
             out.append(big.reshape(m * size, m * size))
         return out[0], out[1]
 
+    def derivatives_at(self, basis: FourierBasis, y: NDArray, p: float):
+        """Return the last Jacobian's law derivatives (∂f/∂x, ∂f/∂v), (m, N) each, if at ``y``.
+
+        None unless the last Jacobian was formed at exactly these coefficients, parameter and
+        samples (the stability of a continuation point reuses its last Jacobian's samples).
+        """
+        last = self._derivatives
+        if last is None or last[0] != basis.samples or last[1] != p:
+            return None
+        if not np.array_equal(last[2], np.ravel(y)):
+            return None
+        return last[3], last[4]
+
     def residual(self, basis: FourierBasis, y: NDArray, p: float, jacobian: bool = True):
         """Residual R (flat), and if asked dR/dU and dR/dp, at coefficients y (flat) and p."""
         size = basis.size
@@ -128,7 +142,20 @@ class HarmonicProblem:
         w, dw = self.omega(p)
         z, dz = self.linear_operator(basis, p)
         fext, dfext = self.external_force(basis, p)
-        fnl, jx, jv, _ = aft(basis, self.law_for(p), u, w, jacobian)
+        law = self.law_for(p)
+        if jacobian:
+            seen = []
+
+            def watched(x, v):
+                out = law(x, v)
+                seen.append(out)
+                return out
+
+            fnl, jx, jv, _ = aft(basis, watched, u, w, jacobian)
+            _, dfx, dfv = seen[0]
+            self._derivatives = (basis.samples, p, y.copy(), np.array(dfx), np.array(dfv))
+        else:
+            fnl, jx, jv, _ = aft(basis, law, u, w, jacobian)
         r = z @ y + fnl.ravel() - np.asarray(fext).ravel()
         if not jacobian:
             return r

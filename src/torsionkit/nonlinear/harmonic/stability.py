@@ -36,6 +36,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg
+from scipy.linalg import lapack
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic import _floquet_kernels as kernels
@@ -118,28 +119,30 @@ def hill_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6)
 def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
     """``(stable, multipliers)`` of a solution by its monodromy (|μ| ≤ 1 + margin is stable).
 
-    For problems with constant mass and damping, Z(s) = K + s·C + s²·M: K is Z(0), checked
-    against Z(ω) = K − ω²·M + i·ω·C.
+    For problems with constant mass and damping, Z(s) = K + s·C + s²·M: K is Z(0) (checked
+    once per problem against Z(ω) = K − ω²·M + i·ω·C).
     """
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("the monodromy needs a problem with constant mass and damping")
     w, p = solution.omega, solution.p
-    mass = np.atleast_2d(np.asarray(problem.mass, float))
-    damping = np.atleast_2d(np.asarray(problem.damping, float))
+    mass, damping = problem.mass, problem.damping
     z0 = np.atleast_2d(problem.stiffness(p, 0)[0])
-    z1 = np.atleast_2d(problem.stiffness(p, 1)[0])
-    stiffness = np.real(z0)
-    second = stiffness - w * w * mass + 1j * w * damping
-    if np.abs(z1 - second).max() > 1e-9 * max(float(np.abs(z1).max()), 1e-300) or np.any(
-        np.imag(z0) != 0
-    ):
+    if not problem._cached(("second order",), lambda: _second_order(problem, z0, p, w)):
         raise ConfigurationError(
             "the monodromy needs Z(s) = K + s·C + s²·M: the problem's dynamic stiffness is not "
             "that of its mass and damping"
         )
-    dfx, dfv = law_derivatives(basis, problem.law_for(p), solution.y, w, MIN_SAMPLES)
-    mu = floquet_multipliers(mass, damping, stiffness, dfx, dfv, w)
+    dfx, dfv = _derivatives(problem, basis, solution)
+    mu = floquet_multipliers(mass, damping, np.real(z0), dfx, dfv, w)
     return bool(np.all(np.abs(mu) <= 1 + margin)), mu
+
+
+def _second_order(problem, z0: NDArray, p: float, w: float) -> bool:
+    """Whether Z(ω) at ``p`` is Z(0) − ω²·M + i·ω·C with Z(0) real."""
+    z1 = np.atleast_2d(problem.stiffness(p, 1)[0])
+    second = np.real(z0) - w * w * np.asarray(problem.mass) + 1j * w * np.asarray(problem.damping)
+    scale = max(float(np.abs(z1).max()), 1e-300)
+    return bool(np.abs(z1 - second).max() <= 1e-9 * scale and not np.any(np.imag(z0)))
 
 
 def stability(problem, basis: FourierBasis, solution, method: str = "monodromy", margin=1e-6):
@@ -149,6 +152,19 @@ def stability(problem, basis: FourierBasis, solution, method: str = "monodromy",
     if method == "hill":
         return hill_stability(problem, basis, solution, margin)
     raise ConfigurationError(f"unknown stability method {method!r}; choose from {METHODS}")
+
+
+def _derivatives(problem, basis: FourierBasis, solution):
+    """Return the law derivatives along a solution at ``MIN_SAMPLES`` or more samples.
+
+    Those of the problem's last Jacobian where it was at the solution (a continuation point).
+    """
+    if basis.samples >= MIN_SAMPLES:
+        last = problem.derivatives_at(basis, solution.y, solution.p)
+        if last is not None:
+            return last
+    law = problem.law_for(solution.p)
+    return law_derivatives(basis, law, solution.y, solution.omega, MIN_SAMPLES)
 
 
 def law_derivatives(basis: FourierBasis, law, u: NDArray, omega: float, samples: int = 0):
@@ -211,74 +227,59 @@ def floquet_multipliers(
     departures of the coordinates impose a frequency √(|Δa|·κ) (κ = G·M⁻¹·Gᵀ of the element),
     and a block is at most ``REACH`` / that frequency long.
     """
-    mass = np.atleast_2d(np.asarray(mass, float))
-    stiffness = np.atleast_2d(np.asarray(stiffness, float))
-    damping = np.atleast_2d(np.asarray(damping, float))
+    mass = np.ascontiguousarray(np.atleast_2d(mass), dtype=float)
     n = mass.shape[0]
     g = np.eye(n) if coupling is None else np.atleast_2d(np.asarray(coupling, float))
     a = np.ascontiguousarray(np.atleast_2d(dfx), dtype=float)
     b = np.ascontiguousarray(np.atleast_2d(dfv), dtype=float)
-    samples = a.shape[1]
-    try:
-        minv = np.linalg.inv(mass)
-    except np.linalg.LinAlgError:
-        raise NumericalError("monodromy: the mass matrix is singular") from None
-    gm = g @ minv
     # The constant parts, and the departures from them: the channels (an element's coordinate
     # or rate) where one acts at all, each fed back into its element's torque.
-    split = kernels.split(
-        a,
-        b,
-        np.abs(np.sum((g @ stiffness) * g, axis=1)),
-        np.abs(np.sum((g @ damping) * g, axis=1)),
-        np.sum(gm * g, axis=1),  # G·M⁻¹·Gᵀ per element [1/(kg·m²)]
-        ZERO_TOL,
-    )
-    if split is None:
-        raise NumericalError("monodromy: the law derivatives are not finite")
-    base_a, base_b, gains, element, coordinate, rate, zero, scale = split
-    state = np.zeros((2 * n, 2 * n))
-    state[:n, n:] = np.eye(n)
-    state[n:, :n] = -minv @ (stiffness + g.T @ (base_a[:, None] * g))
-    state[n:, n:] = -minv @ (damping + g.T @ (base_b[:, None] * g))
-    if not np.all(np.isfinite(state)):
-        raise NumericalError("monodromy: the linearization is not finite")
-    lam, vec = np.linalg.eig(state)
-    lam, vec = lam.astype(complex, copy=False), vec.astype(complex, copy=False)
     try:
-        inv_vec = np.linalg.inv(vec)
+        parts = kernels.prepare(
+            mass,
+            np.ascontiguousarray(np.atleast_2d(damping), dtype=float),
+            np.ascontiguousarray(np.atleast_2d(stiffness), dtype=float),
+            np.ascontiguousarray(g),
+            a,
+            b,
+            ZERO_TOL,
+        )
     except np.linalg.LinAlgError:
-        inv_vec = np.full_like(vec, np.inf)
-    condition = np.linalg.norm(vec, 1) * np.linalg.norm(inv_vec, 1)
+        raise NumericalError("monodromy: the mass matrix is singular") from None
+    if parts[0]:
+        raise NumericalError("monodromy: the linearization is not finite")
+    wr, wi, _, vr, info = lapack.dgeev(parts[1], compute_vl=0)
+    if info != 0:
+        raise NumericalError("monodromy: the eigenvalues of the constant part did not converge")
+    samples = a.shape[1]
+    try:
+        code, condition, mono = kernels.finish(
+            wr,
+            wi,
+            vr,
+            *parts[2:],
+            2 * math.pi / omega / samples,
+            max(samples // BLOCKS, 1),
+            LINE_TOL,
+            REACH,
+            MAX_CONDITION,
+        )
+    except np.linalg.LinAlgError:
+        code, condition, mono = 0, math.inf, None
     if not condition <= MAX_CONDITION:
         raise NumericalError(
             f"monodromy: the eigenvectors of the constant part are not a basis (condition "
             f"{condition:.1e}: a defective mode, e.g. a free rigid-body mode without damping to "
             "ground); Hill's method (method='hill') does not need them"
         )
-    dt = 2 * math.pi / omega / samples
-    mono = kernels.monodromy(
-        lam,
-        vec,
-        inv_vec,
-        np.ascontiguousarray(g),
-        np.ascontiguousarray(gm),
-        element,
-        coordinate,
-        gains,
-        rate,
-        zero,
-        scale,
-        dt,
-        max(samples // BLOCKS, 1),
-        LINE_TOL,
-        REACH,
-    )
-    if mono is None:
+    if code == 1:
         raise NumericalError("monodromy: a singular collocation step (law derivatives too large)")
-    if not np.all(np.isfinite(mono)):
+    if code == 2:
         raise NumericalError("monodromy: the fundamental matrix is not finite")
-    mu = np.linalg.eigvals(mono).astype(complex, copy=False)
+    wr, wi, _, _, info = lapack.dgeev(mono, compute_vl=0, compute_vr=0)
+    if info != 0:
+        raise NumericalError("monodromy: the multipliers did not converge")
+    mu = wr + 1j * wi
     return mu[np.argsort(-np.abs(mu), kind="stable")]
 
 
