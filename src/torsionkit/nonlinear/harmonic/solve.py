@@ -9,13 +9,13 @@ base frequency and the forcing are functions).
 
 from __future__ import annotations
 
+import functools
 import math
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 from torsionkit.errors import NumericalError, TorsionkitError
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft
@@ -37,6 +37,7 @@ HARD_CORRECTION = 10
 END_SLOPE = 0.05
 # Points after a stall that doubled the samples before they may be halved again.
 HOLD_SAMPLES = 10
+_getrf, _getrs = lapack.dgetrf, lapack.dgetrs
 
 
 @dataclass
@@ -110,15 +111,11 @@ class HarmonicProblem:
             z = np.array([np.atleast_2d(a) for a, _ in pairs]).reshape(h + 1, m, m)
             dz = np.array([np.atleast_2d(b) for _, b in pairs]).reshape(h + 1, m, m)
         out = []
-        ia = np.arange(1, 2 * h, 2)
-        ib = ia + 1
+        where = _operator_places(m, h)
         for mat in (z, dz):
-            big = np.zeros((m, size, m, size))
-            big[:, 0, :, 0] = mat[0].real
-            big[:, ia, :, ia] = mat[1:].real
-            big[:, ia, :, ib] = mat[1:].imag
-            big[:, ib, :, ia] = -mat[1:].imag
-            big[:, ib, :, ib] = mat[1:].real
+            re, im = mat[1:].real.ravel(), mat[1:].imag.ravel()
+            big = np.zeros(m * size * m * size)
+            big[where] = np.concatenate([mat[0].real.ravel(), re, im, -im, re])
             out.append(big.reshape(m * size, m * size))
         return out[0], out[1]
 
@@ -164,9 +161,33 @@ class HarmonicProblem:
         dr_dp = dz @ y - np.asarray(dfext).ravel()
         for e in range(self.m):
             sl = slice(e * size, (e + 1) * size)
-            jac[sl, sl] += jx[e] + w * jv[e] @ d
-            dr_dp[sl] += dw * (jv[e] @ (d @ u[e]))
+            if jv[e].any():
+                jac[sl, sl] += jx[e] + w * jv[e] @ d
+                dr_dp[sl] += dw * (jv[e] @ (d @ u[e]))
+            else:  # no rate dependence: the same sums without their zero terms
+                jac[sl, sl] += jx[e]
         return r, jac, dr_dp
+
+
+@functools.lru_cache(maxsize=32)
+def _operator_places(m: int, h: int) -> NDArray:
+    """Flat places in the real operator (m·(2H+1))² of Re Z_0, Re Z_j, Im Z_j, −Im Z_j, Re Z_j.
+
+    In that order, each over (j, e, f) in C order: the cos-cos, cos-sin, sin-cos and sin-sin
+    entries of harmonic j between coordinates e and f.
+    """
+    size = 2 * h + 1
+    e, f = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+    k = np.arange(h)[:, None, None]
+    ia, ib = 2 * k + 1, 2 * k + 2
+
+    def place(row, col):
+        return (((e * size + row) * m + f) * size + col).ravel()
+
+    zero = np.zeros((1, 1, 1), int)
+    return np.concatenate(
+        [place(zero, zero), place(ia, ia), place(ia, ib), place(ib, ia), place(ib, ib)]
+    )
 
 
 @dataclass
@@ -218,7 +239,7 @@ def newton(
     scale = _force_scale(problem, basis, p)
     y = np.array(y0, float).ravel()
     r, jac, _ = problem.residual(basis, y, p)
-    norm = np.linalg.norm(r)
+    norm = _norm(r)
     for it in range(1, max_iter + 1):
         if norm <= tol * scale:
             return y, norm / scale, it - 1
@@ -232,12 +253,12 @@ def newton(
         while alpha > 1e-4:
             trial = y + alpha * step
             r_new = problem.residual(basis, trial, p, jacobian=False)
-            if np.linalg.norm(r_new) < (1 - 1e-4 * alpha) * norm or alpha < 2e-4:
+            if _norm(r_new) < (1 - 1e-4 * alpha) * norm or alpha < 2e-4:
                 break
             alpha *= 0.5
         y = trial
         r, jac, _ = problem.residual(basis, y, p)
-        norm = np.linalg.norm(r)
+        norm = _norm(r)
     if norm <= tol * scale:
         return y, norm / scale, max_iter
     raise NumericalError(
@@ -247,8 +268,11 @@ def newton(
 
 
 def _force_scale(problem: HarmonicProblem, basis: FourierBasis, p: float) -> float:
-    f, _ = problem.external_force(basis, p)
-    return max(float(np.linalg.norm(f)), 1e-300)
+    def scale():
+        f, _ = problem.external_force(basis, p)
+        return max(float(np.linalg.norm(f)), 1e-300)
+
+    return problem._cached(("|F|", basis.harmonics, p), scale)
 
 
 def aft_converged(
@@ -256,7 +280,7 @@ def aft_converged(
 ) -> bool:
     """Whether doubling the AFT samples leaves the residual of ``y`` within ``tol`` (relative)."""
     r = problem.residual(basis.doubled(), y, p, jacobian=False)
-    return bool(np.linalg.norm(r) <= tol * _force_scale(problem, basis, p))
+    return bool(_norm(r) <= tol * _force_scale(problem, basis, p))
 
 
 def solve(
@@ -384,7 +408,7 @@ def continuation(
     while len(branch.solutions) < max_points:
         if (p - p_end) * direction >= 0:
             break
-        z0 = np.r_[y / scale_y, p / p_scale]
+        z0 = np.append(y / scale_y, p / p_scale)
         run = h
         t_p = frame.tangent[-1]
         if abs(t_p) >= END_SLOPE and (p + h * t_p * p_scale - p_end) * direction > 0:
@@ -420,7 +444,7 @@ def continuation(
         new = _Frame.at(problem, branch.basis, y_new, p_new, scales, frame.tangent, direction)
         # Reject steps that cut a corner: a hard correction, a corrected point far from the
         # prediction or a tangent turned by more than 20° (the branch may have been switched).
-        far = np.linalg.norm(z - zp) > 0.5 * h
+        far = _norm(z - zp) > 0.5 * h
         turned = float(new.tangent @ frame.tangent) < math.cos(math.radians(20.0))
         if (it > HARD_CORRECTION or far or turned) and h > min_step:
             h *= 0.5
@@ -454,7 +478,7 @@ def continuation(
             # samples when they too reproduce this one's residual within half the criterion.
             half = basis_now.halved()
             r_half = problem.residual(half, y_new, p_new, jacobian=False)
-            if np.linalg.norm(r_half) <= 0.5 * aft_tol * _force_scale(problem, half, p_new):
+            if _norm(r_half) <= 0.5 * aft_tol * _force_scale(problem, half, p_new):
                 branch.basis = half
         if new.tangent[-1] * frame.tangent[-1] < 0:  # dp/ds changed sign: a turning point
             fold = _interpolate_fold(p, p_new, frame.tangent[-1], new.tangent[-1])
@@ -471,7 +495,7 @@ def continuation(
         )
         _finish(problem, basis_now, sol, stability, callback)
         branch.solutions.append(sol)
-        arc = float(np.linalg.norm(z - z0))
+        arc = _norm(z - z0)
         bend = (new.tangent - frame.tangent) / arc if arc > 0 else None
         y, p, frame = y_new, p_new, new
         if run < h:
@@ -515,12 +539,12 @@ class _Frame:
             # Along p: t ∝ [−J⁻¹·dR/dp·s_p/s_y, 1], from the factors the corrector uses.
             lu = _factor(jac)
             if lu is not None:
-                w = scipy.linalg.lu_solve(lu, drdp, check_finite=False) * (p_scale / scale_y)
+                w = _lu_solve(lu, drdp) * (p_scale / scale_y)
                 if np.all(np.isfinite(w)):
-                    tangent = np.r_[-w, 1.0]
+                    tangent = np.append(-w, 1.0)
         if tangent is None:
             # Null vector of [J, dR/dp] in scaled variables with the previous tangent's row.
-            guess = previous if previous is not None else np.r_[np.zeros(len(y)), direction]
+            guess = previous if previous is not None else np.append(np.zeros(len(y)), direction)
             full = _bordered(jac, drdp, scales, guess)
             rhs = np.zeros(full.shape[0])
             rhs[-1] = 1.0
@@ -528,31 +552,46 @@ class _Frame:
                 tangent = np.linalg.solve(full, rhs)
             except np.linalg.LinAlgError:
                 tangent = np.linalg.lstsq(full, rhs, rcond=None)[0]
-        tangent /= np.linalg.norm(tangent)
-        reference = previous if previous is not None else np.r_[np.zeros(len(y)), direction]
+        tangent /= _norm(tangent)
+        reference = previous if previous is not None else np.append(np.zeros(len(y)), direction)
         if tangent @ reference < 0:
             tangent = -tangent
         fixed = abs(tangent[-1]) >= STEEP and lu is not None
         if not fixed:
             lu = _factor(_bordered(jac, drdp, scales, tangent))
-        return cls(tangent, fixed, lu, float(np.linalg.norm(r)))
+        return cls(tangent, fixed, lu, _norm(r))
 
 
 def _bordered(jac: NDArray, drdp: NDArray, scales, row: NDArray) -> NDArray:
     """Return [[J·s_y, dR/dp·s_p], [row]]: the Jacobian of the scaled variables, bordered."""
     scale_y, p_scale = scales
-    return np.vstack([np.hstack([jac * scale_y, (drdp * p_scale)[:, None]]), row])
+    n = jac.shape[0]
+    out = np.empty((n + 1, n + 1))
+    np.multiply(jac, scale_y, out=out[:n, :n])
+    np.multiply(drdp, p_scale, out=out[:n, n])
+    out[n] = row
+    return out
 
 
 def _factor(matrix: NDArray):
-    """Return the LU factors of ``matrix``, or None where it is singular."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", scipy.linalg.LinAlgWarning)
-        try:
-            lu = scipy.linalg.lu_factor(matrix, check_finite=False)
-        except (scipy.linalg.LinAlgWarning, ValueError, np.linalg.LinAlgError):
-            return None
-    return lu if np.all(np.isfinite(lu[0])) and np.all(np.diag(lu[0]) != 0) else None
+    """Return the LU factors of ``matrix`` (LAPACK's getrf), or None where it is singular."""
+    lu, piv, info = _getrf(matrix)
+    if info != 0:  # > 0: an exactly zero pivot
+        return None
+    return (lu, piv) if np.all(np.isfinite(lu)) and np.all(np.diag(lu) != 0) else None
+
+
+def _norm(v: NDArray) -> float:
+    """‖v‖ of a 1-D real vector: √(v·v), as numpy's norm forms it."""
+    return math.sqrt(v @ v)
+
+
+def _lu_solve(lu, b: NDArray) -> NDArray:
+    """Solve with the factors of :func:`_factor` (LAPACK's getrs)."""
+    x, info = _getrs(lu[0], lu[1], b)
+    if info != 0:
+        raise ValueError(f"illegal value in argument {-info} of getrs")
+    return x
 
 
 def _end(problem, basis, zp, frame: _Frame, scales, tol):
@@ -567,7 +606,7 @@ def _end(problem, basis, zp, frame: _Frame, scales, tol):
         y, _, it = newton(problem, basis, zp[:-1] * scale_y, zp[-1] * p_scale, tol, max_iter=15)
     except TorsionkitError as exc:  # NumericalError, or the parameter left the domain
         return False, zp, 15, f"corrector did not converge at the end of the range: {exc}"
-    return True, np.r_[y / scale_y, zp[-1]], it, ""
+    return True, np.append(y / scale_y, zp[-1]), it, ""
 
 
 def _correct(problem, basis, zp, frame: _Frame, scales, tol, max_iter=15):
@@ -598,7 +637,7 @@ def _correct(problem, basis, zp, frame: _Frame, scales, tol, max_iter=15):
                 r = problem.residual(basis, y, p, jacobian=False)
         except TorsionkitError as exc:  # the parameter left the model's domain
             return False, z, it, f"the corrector left the domain: {exc}"
-        norm = float(np.linalg.norm(r))
+        norm = _norm(r)
         g = 0.0 if fixed else float(frame.tangent @ (z - zp))
         rel = norm / force
         if norm <= tol * force and abs(g) < 1e-10:
@@ -614,9 +653,9 @@ def _correct(problem, basis, zp, frame: _Frame, scales, tol, max_iter=15):
                 return False, z, it, "singular " + ("Jacobian" if fixed else "augmented Jacobian")
         previous = norm
         if fixed:
-            z[:-1] -= scipy.linalg.lu_solve(lu, r, check_finite=False) / scale_y
+            z[:-1] -= _lu_solve(lu, r) / scale_y
         else:
-            z -= scipy.linalg.lu_solve(lu, np.r_[r, g], check_finite=False)
+            z -= _lu_solve(lu, np.append(r, g))
         if not np.all(np.isfinite(z)):
             return False, z, it, "the corrector diverged (non-finite state)"
     kind = "stalled" if rel < 1e-3 else "corrector did not converge"
