@@ -1,13 +1,15 @@
 """Harmonic balance speed: the drivetrain continuation, time integration, clearance oscillator.
 
 1. compact-fwd in coast-3, H = 32, all engine orders, 600-4000 rpm, about 200 points: wall time
-   without and with Hill's stability at every point.
+   without stability, with the Floquet multipliers at every point by the monodromy (the
+   default) and by Hill's method (``stability_method="hill"``, the previous default), each the
+   best of 3 runs; the stability's cost per point and the ratio of the two sweeps.
 2. The same continuation with single-order (order 2) excitation against reaching the same
    steady states by time integration (the compiled simulator under the prescribed torque,
    1 s of transient and 0.3 s to fit the order): the time integration is run at 6 speeds and
    scaled to the HB's number of points; both measured in this run.
 3. The Comparin-Singh clearance oscillator (ζ = 0.05, F_m = 0.1, F_a = 0.05), Ω 0.2-1.4, H = 15:
-   points, wall time, with and without Hill's method.
+   points, wall time, without stability, with the monodromy and with Hill's method.
 4. The free-gear backlashes: compact-fwd in drive-3 (60 N·m), 600-4000 rpm, about 200 points,
    H = 32: the continuation, then the four free gears' rattle at every point by shooting on its
    shaft motion (one-way and two-way coupling; where the rattle is irregular, averaged until
@@ -16,6 +18,11 @@
    fewest periods the HB averages an irregular rattle over (20: a lower bound of what reaching
    the same statistics takes), at 6 speeds, scaled to the sweep's points; both measured in
    this run.
+
+``--baseline DIR``: also run parts 1 and 3 with an earlier torsionkit's sources (``DIR/src``,
+e.g. a git worktree of an earlier commit) in a subprocess, without and with its stability (its
+``sweep(stability=True)``, Hill's method before the monodromy), and print the ratios of this
+tree's timings to those. ``--only stability`` runs parts 1 and 3 only.
 """
 
 import dataclasses
@@ -27,7 +34,31 @@ import numpy as np
 RPM = math.pi / 30
 
 
-def drivetrain() -> None:
+def _best(run, repeat: int = 3):
+    """Return the best wall time of ``repeat`` calls of ``run`` [s] and the last result."""
+    best, out = math.inf, None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        out = run()
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def _methods():
+    """Return the stability methods of this tree's sweep: (label, keyword arguments)."""
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+
+    if "stability_method" in DrivetrainHB.sweep.__code__.co_varnames:
+        return [
+            ("none", {"stability": False}),
+            ("monodromy", {"stability": True, "stability_method": "monodromy"}),
+            ("hill", {"stability": True, "stability_method": "hill"}),
+        ]
+    return [("none", {"stability": False}), ("hill", {"stability": True})]
+
+
+def drivetrain_walls() -> dict:
+    """Best-of-3 wall times of the coast-3 sweep per stability method, and its points. [s]"""
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit import read_model
     from torsionkit.toolkit.operating_point import BUNDLED_POINTS
@@ -35,20 +66,89 @@ def drivetrain() -> None:
     model = read_model("compact-fwd")
     point = BUNDLED_POINTS["coast-3"]
     hb = DrivetrainHB(model, point, harmonics=32)
-    hb.sweep(1500 * RPM, 1510 * RPM, points=2, stability=False)  # excitation grid warm-up
-    for stability in (False, True):
-        start = time.perf_counter()
-        res = hb.sweep(600 * RPM, 4000 * RPM, points=200, stability=stability)
-        wall = time.perf_counter() - start
+    hb.sweep(600 * RPM, 4000 * RPM, points=200, stability=False)  # excitation grid warm-up
+    out = {}
+    for label, options in _methods():
+        wall, res = _best(lambda o=options: hb.sweep(600 * RPM, 4000 * RPM, points=200, **o))
         unstable = int(np.sum(res.stable == False))  # noqa: E712 - object array of bools
-        print(
-            f"compact-fwd coast-3, H = 32, orders {hb.orders.min():g}-{hb.orders.max():g}, "
-            f"600-4000 rpm: {len(res.branch.solutions)} points in {wall:.2f} s "
-            f"({'with' if stability else 'without'} Hill stability); "
-            f"turning points {len(res.jump_speeds)}, unstable points {unstable}, "
-            f"AFT samples up to {res.branch.basis.samples}"
+        out[label] = {
+            "wall": wall,
+            "points": len(res.branch.solutions),
+            "unstable": unstable,
+            "folds": len(res.jump_speeds),
+            "samples": res.branch.basis.samples,
+            "orders": [float(hb.orders.min()), float(hb.orders.max())],
+        }
+    return out
+
+
+def clearance_walls() -> dict:
+    """Best-of-3 wall times of the clearance oscillator's sweep per stability method. [s]"""
+    from torsionkit.nonlinear.harmonic import stability as st
+    from torsionkit.nonlinear.harmonic.basis import FourierBasis
+    from torsionkit.nonlinear.harmonic.examples import clearance_oscillator, in_contact_start
+    from torsionkit.nonlinear.harmonic.solve import continuation
+
+    zeta, fm, fa = 0.05, 0.1, 0.05
+    problem = clearance_oscillator(zeta, fm, fa)
+    basis = FourierBasis(15, 1024)
+    y0 = in_contact_start(zeta, fm, fa, 0.2, basis.size)
+    methods = [("none", None), ("hill", st.hill_stability)]
+    if hasattr(st, "monodromy_stability"):
+        methods.insert(1, ("monodromy", st.monodromy_stability))
+    out = {}
+    for label, stability in methods:
+        wall, branch = _best(
+            lambda s=stability: continuation(
+                problem, basis, y0, 0.2, 1.4, 0.003, max_step=0.003, stability=s
+            )
         )
-    return hb
+        out[label] = {"wall": wall, "points": len(branch.solutions), "folds": branch.folds}
+    return out
+
+
+def _baseline(directory: str) -> dict:
+    """Parts 1 and 3 run with the sources in ``directory``/src, in a subprocess."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=os.path.join(directory, "src"))
+    done = subprocess.run(
+        [sys.executable, __file__, "--walls"], env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def drivetrain(walls: dict, baseline: dict | None = None) -> None:
+    for label, w in walls.items():
+        what = "without stability" if label == "none" else f"stability by {label} at every point"
+        print(
+            f"compact-fwd coast-3, H = 32, orders {w['orders'][0]:g}-{w['orders'][1]:g}, "
+            f"600-4000 rpm: {w['points']} points in {w['wall']:.2f} s ({what}; best of 3); "
+            f"turning points {w['folds']}, unstable points {w['unstable']}, "
+            f"AFT samples up to {w['samples']}"
+        )
+    if "monodromy" in walls:
+        n = walls["none"]["points"]
+        cost = {
+            k: (walls[k]["wall"] - walls["none"]["wall"]) / n * 1e3 for k in ("monodromy", "hill")
+        }
+        print(
+            f"coast-3 sweep with stability: monodromy {walls['monodromy']['wall']:.2f} s "
+            f"(target <= 2.5 s), Hill {walls['hill']['wall']:.2f} s: "
+            f"{walls['hill']['wall'] / walls['monodromy']['wall']:.1f}x; the stability's cost "
+            f"per point {cost['monodromy']:.2f} ms against {cost['hill']:.2f} ms"
+        )
+    if baseline is not None:
+        old = baseline["drivetrain"]
+        print(
+            f"against the baseline tree: without stability {old['none']['wall']:.2f} s -> "
+            f"{walls['none']['wall']:.2f} s ({old['none']['wall'] / walls['none']['wall']:.2f}x); "
+            f"with stability {old['hill']['wall']:.2f} s -> {walls['monodromy']['wall']:.2f} s "
+            f"({old['hill']['wall'] / walls['monodromy']['wall']:.1f}x)"
+        )
 
 
 def versus_time_integration() -> None:
@@ -84,26 +184,20 @@ def versus_time_integration() -> None:
     )
 
 
-def clearance() -> None:
-    from torsionkit.nonlinear.harmonic.basis import FourierBasis
-    from torsionkit.nonlinear.harmonic.examples import clearance_oscillator, in_contact_start
-    from torsionkit.nonlinear.harmonic.solve import continuation
-    from torsionkit.nonlinear.harmonic.stability import hill_stability
-
-    zeta, fm, fa = 0.05, 0.1, 0.05
-    problem = clearance_oscillator(zeta, fm, fa)
-    basis = FourierBasis(15, 1024)
-    y0 = in_contact_start(zeta, fm, fa, 0.2, basis.size)
-    for stability in (None, hill_stability):
-        start = time.perf_counter()
-        branch = continuation(
-            problem, basis, y0, 0.2, 1.4, 0.003, max_step=0.003, stability=stability
-        )
-        wall = time.perf_counter() - start
+def clearance(walls: dict, baseline: dict | None = None) -> None:
+    for label, w in walls.items():
+        what = "without stability" if label == "none" else f"with {label} at every point"
         print(
-            f"clearance oscillator Ω 0.2-1.4, H = 15: {len(branch.solutions)} points in "
-            f"{wall:.2f} s ({'with' if stability else 'without'} Hill stability), folds at "
-            + ", ".join(f"{f:.4f}" for f in branch.folds)
+            f"clearance oscillator Ω 0.2-1.4, H = 15: {w['points']} points in {w['wall']:.2f} s "
+            f"({what}; best of 3), folds at " + ", ".join(f"{f:.4f}" for f in w["folds"])
+        )
+    if baseline is not None:
+        old = baseline["clearance"]
+        new = walls.get("monodromy", walls["hill"])
+        print(
+            f"against the baseline tree: without stability {old['none']['wall']:.2f} s -> "
+            f"{walls['none']['wall']:.2f} s; with stability {old['hill']['wall']:.2f} s -> "
+            f"{new['wall']:.2f} s ({old['hill']['wall'] / new['wall']:.1f}x)"
         )
 
 
@@ -164,7 +258,21 @@ def free_gears() -> None:
 
 
 if __name__ == "__main__":
-    drivetrain()
-    versus_time_integration()
-    clearance()
-    free_gears()
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", help="an earlier torsionkit source tree to compare with")
+    parser.add_argument("--only", choices=["stability"], help="run parts 1 and 3 only")
+    parser.add_argument("--walls", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.walls:  # the baseline's subprocess: its timings as one JSON line
+        print(json.dumps({"drivetrain": drivetrain_walls(), "clearance": clearance_walls()}))
+    else:
+        old = _baseline(args.baseline) if args.baseline else None
+        drivetrain(drivetrain_walls(), old)
+        if args.only is None:
+            versus_time_integration()
+        clearance(clearance_walls(), old)
+        if args.only is None:
+            free_gears()

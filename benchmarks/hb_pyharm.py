@@ -5,8 +5,14 @@ F_a = 0.05, f the dead-zone spring of unit half-gap), Ω 0.2-1.4, H = 15, N = 10
 both started from the same in-contact solution at Ω = 0.2 and stepped to about 400 points; both
 measured in this run (pyHarm-os after a warm-up run that compiles its kernels). Equal accuracy:
 the same basis and samples; the largest first-harmonic amplitude and the fold frequencies of
-both are printed side by side. Run with ``make bench`` (it installs pyHarm-os into
-``.venv-bench``).
+both are printed side by side. Ours without stability, with the Floquet multipliers at every
+point by the monodromy (the default) and by Hill's method (the previous default), each the best
+of 3 runs; the per-point ratios to pyHarm-os without stability. Run with ``make bench`` (it
+installs pyHarm-os into ``.venv-bench``).
+
+``--baseline DIR``: also time ours with an earlier torsionkit's sources (``DIR/src``, e.g. a git
+worktree of an earlier commit) in a subprocess, without and with its stability (Hill's method
+before the monodromy), and print the ratios.
 """
 
 import math
@@ -120,22 +126,86 @@ def ours_run(step: float, stability):
     return wall, len(branch.solutions), amp, np.array(branch.folds)
 
 
-if __name__ == "__main__":
-    from torsionkit.nonlinear.harmonic.stability import hill_stability
+def _best(step: float, stability, repeat: int = 3):
+    """Return the best of ``repeat`` :func:`ours_run` (its wall time the least)."""
+    return min((ours_run(step, stability) for _ in range(repeat)), key=lambda r: r[0])
 
+
+def _ours() -> dict:
+    """Best-of-3 wall times [s] and points of ours per stability method of this tree."""
+    from torsionkit.nonlinear.harmonic import stability as st
+
+    methods = [("none", None), ("hill", st.hill_stability)]
+    if hasattr(st, "monodromy_stability"):
+        methods.insert(1, ("monodromy", st.monodromy_stability))
+    for _, stability in methods:
+        ours_run(0.02, stability)  # warm-up: compilation
+    out = {}
+    for label, stability in methods:
+        wall, n, amp, folds = _best(0.0040, stability)
+        out[label] = {"wall": wall, "points": n, "amp": amp, "folds": folds.tolist()}
+    return out
+
+
+def _baseline(directory: str) -> dict:
+    """:func:`_ours` with the sources in ``directory``/src, in a subprocess."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=os.path.join(directory, "src"))
+    done = subprocess.run(
+        [sys.executable, __file__, "--ours"], env=env, capture_output=True, text=True, check=True
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", help="an earlier torsionkit source tree to compare with")
+    parser.add_argument("--ours", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.ours:  # the baseline's subprocess: its timings as one JSON line
+        print(json.dumps(_ours()))
+        raise SystemExit
+    old = _baseline(args.baseline) if args.baseline else None
     pyharm_run(0.02)  # warm-up: numba compilation of pyHarm-os's kernels
-    ours_run(0.02, None)
     wall_p, n_p, amp_p, folds_p = pyharm_run(0.00345)
-    wall_o, n_o, amp_o, folds_o = ours_run(0.0040, None)
-    wall_s, n_s, _, _ = ours_run(0.0040, hill_stability)
+    ours = _ours()
+    per_p = wall_p / n_p
     print(
-        f"pyHarm-os: {n_p} points in {wall_p:.2f} s ({1e3 * wall_p / n_p:.2f} ms/point), "
-        f"max amplitude {amp_p:.6f}, turning points {np.round(folds_p, 4).tolist()}"
+        f"pyHarm-os: {n_p} points in {wall_p:.2f} s ({1e3 * per_p:.2f} ms/point, without "
+        f"stability), max amplitude {amp_p:.6f}, turning points {np.round(folds_p, 4).tolist()}"
     )
-    print(
-        f"torsionkit: {n_o} points in {wall_o:.2f} s ({1e3 * wall_o / n_o:.2f} ms/point), "
-        f"max amplitude {amp_o:.6f}, folds {np.round(folds_o, 4).tolist()}; with Hill "
-        f"stability {n_s} points in {wall_s:.2f} s"
-    )
-    ratio = (wall_p / n_p) / (wall_o / n_o)
-    print(f"per-point ratio pyHarm-os / torsionkit: {ratio:.1f}x (target ≥ 2x)")
+    for label, o in ours.items():
+        per = o["wall"] / o["points"]
+        what = "without stability" if label == "none" else f"stability by {label} at every point"
+        print(
+            f"torsionkit ({what}; best of 3): {o['points']} points in {o['wall']:.2f} s "
+            f"({1e3 * per:.2f} ms/point), max amplitude {o['amp']:.6f}, folds "
+            f"{np.round(o['folds'], 4).tolist()}: per-point ratio pyHarm-os / torsionkit "
+            f"{per_p / per:.1f}x" + (" (target ≥ 3x)" if label == "monodromy" else "")
+        )
+    if "monodromy" in ours:
+        n = ours["none"]["points"]
+        cost = {
+            k: (ours[k]["wall"] - ours["none"]["wall"]) / n * 1e3 for k in ("monodromy", "hill")
+        }
+        print(
+            f"the stability's cost per point: monodromy {cost['monodromy']:.2f} ms, Hill "
+            f"{cost['hill']:.2f} ms; with stability Hill / monodromy "
+            f"{ours['hill']['wall'] / ours['monodromy']['wall']:.1f}x"
+        )
+    if old is not None:
+        new = ours.get("monodromy", ours["hill"])
+        for label, o in (("without stability", ours["none"]), ("with stability", new)):
+            b = old["none" if label == "without stability" else "hill"]
+            ratio = (b["wall"] / b["points"]) / (o["wall"] / o["points"])
+            print(
+                f"against the baseline tree, {label}: {1e3 * b['wall'] / b['points']:.2f} -> "
+                f"{1e3 * o['wall'] / o['points']:.2f} ms/point ({ratio:.1f}x)"
+            )

@@ -1,4 +1,7 @@
-"""Harmonic balance machinery against closed forms, time integration and Hill vs monodromy."""
+"""Harmonic balance machinery against closed forms, time integration and Hill vs monodromy.
+
+The monodromy method of the stability against references and Hill: tests/test_floquet.py.
+"""
 
 import math
 
@@ -493,8 +496,8 @@ def test_drivetrain_hb_against_the_simulator(op, rpm):
     # speed and load, structural damping as the simulator's) against the compiled simulator
     # under the same prescribed torque (mean + order 2) after 1 s of transient. Engine and hub
     # speed fluctuation within 3 % (measured 0.9-1.2 %: the simulator's free gears rattle, HB
-    # holds them on their drag flank); both points stable by Hill's method, as the time domain
-    # settles on them.
+    # holds them on their drag flank); both points stable (by the monodromy, the default), as
+    # the time domain settles on them.
     from torsionkit.nonlinear.harmonic.drivetrain import RPM
     from torsionkit.nonlinear.verification import verify_point
     from torsionkit.toolkit import read_model
@@ -692,16 +695,19 @@ def test_cli_hb_verify_at(tmp_path):
 
 
 def test_drivetrain_unstable_branch_is_left_by_the_time_domain():
-    # A drivetrain branch that Hill's method marks unstable, checked in the time domain.
+    # A drivetrain branch that the stability marks unstable, checked in the time domain.
     # compact-fwd at coast-3 without isolator hysteresis, under 8 times the engine's order-2
     # torque: the isolator swings ±2.9 deg about its −5 deg coast deflection, across the coast
-    # knee (−3.5 deg) to near the stop (−8 deg), and Hill finds a Neimark-Sacker bifurcation
-    # pair (1831 and 2051 rpm; between them |μ| up to 1.035 at ±74 deg). The free-gear drag is
-    # raised to 5 N·m so that the free gears stay on their flanks in the simulator, as the HB
-    # holds them. Started on the HB orbit with its speeds 1 % off, the simulator:
+    # knee (−3.5 deg) to near the stop (−8 deg), and Hill's method finds a Neimark-Sacker
+    # bifurcation pair (1831 and 2051 rpm; between them |μ| up to 1.035 at ±74 deg); at 1940 rpm
+    # the monodromy (the default) finds the pair at |μ| = 1.03502 (Hill 1.03517). The
+    # free-gear drag is raised to 5 N·m so that the free gears stay on their flanks in the
+    # simulator, as the HB holds them. Started on the HB orbit with its speeds 1 % off, the
+    # simulator:
     # - at 1940 rpm (unstable) leaves the orbit: the distance grows more than twentyfold, at
-    #   Hill's rate ln|μ|/T within 15 % (measured 1.14 vs 1.12 1/s; 1.05 with a 0.1 % start;
-    #   Hill's rate itself moves by 0.4 % from 2 to 8 stability harmonics and H = 16 to 24);
+    #   the rate ln|μ|/T within 15 % (measured 1.14 against 1.11 1/s by the monodromy, 1.12 by
+    #   Hill; 1.05 with a 0.1 % start; Hill's rate moves by 0.4 % from 2 to 8 stability
+    #   harmonics and H = 16 to 24);
     # - at 1700 and 2400 rpm (stable) stays on it, the distance at the start's level. (From
     #   rest, at 2400 rpm, it settles on another attractor: the stable orbit is not the only
     #   one there.)
@@ -746,13 +752,15 @@ def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
     # (H = 16) bends over: two turning points, near 2030 and 2071 rpm, and between them three
     # coexisting solutions. At 2050 rpm each is started in the simulator (on its orbit, speeds
     # 1 % off, under the same torque):
-    # - the lower and the upper branch, stable by Hill, hold: the distance from the orbit (the
-    #   start's transient rising to the simulator's free-gear rattle, about 0.02 deg, which the
-    #   HB leaves out) does not grow: over the run's second half its fitted growth rate is below
-    #   a tenth of the rate at which the middle branch departs;
-    # - the middle branch, unstable by Hill (a real multiplier, 1.28), is left at Hill's rate
-    #   within 15 % (measured 8.64 vs 8.40 1/s), and the motion settles on the upper branch's
-    #   isolator swing within 3 % (measured 1.29 vs 1.31 deg).
+    # - the lower and the upper branch, stable (by the monodromy, the default), hold: the
+    #   distance from the orbit (the start's transient rising to the simulator's free-gear
+    #   rattle, about 0.02 deg, which the HB leaves out) does not grow: over the run's second
+    #   half its fitted growth rate is below a tenth of the rate at which the middle branch
+    #   departs;
+    # - the middle branch, unstable (a real multiplier, 1.288 by the monodromy, 1.280 by Hill),
+    #   is left at the rate ln|μ|/T within 15 % (measured 8.53 against 8.65 1/s by the
+    #   monodromy, 8.44 by Hill), and the motion settles on the upper branch's isolator swing
+    #   within 3 % (measured 1.29 vs 1.31 deg).
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.nonlinear.verification import orbit_departure
     from torsionkit.studies.overrides import apply_overrides

@@ -3,8 +3,8 @@
 At a flagged (operating point, engine speed, order) the drivetrain is solved twice under the
 same prescribed engine torque, its mean plus the one order at that speed and load:
 
-- by harmonic balance (``structural="viscous"``, the simulator's damping model), with Hill
-  stability;
+- by harmonic balance (``structural="viscous"``, the simulator's damping model), with its
+  Floquet stability (the monodromy, :meth:`DrivetrainHB.floquet`);
 - by the compiled simulator from the quasi-static state, after a transient, the order's
   amplitude fitted by least squares (mean, trend, cos, sin) over the last part of the run.
 
@@ -58,7 +58,7 @@ class Verification:
     td_amplitude : ndarray
         0-peak speed fluctuation fitted to the simulation per DOF. [rad/s]
     stable : bool or None
-        Hill stability of the HB point.
+        Floquet stability of the HB point.
     time : ndarray
         Time of the simulated trace (thinned). [s]
     trace : ndarray
@@ -192,7 +192,7 @@ class EngineVerification:
     td_spread : ndarray
         Range of the run's per-cycle amplitudes over the window, relative to their mean. [-]
     stable : bool or None
-        Hill stability of the HB point.
+        Floquet stability of the HB point.
     rattle : tuple of RattleCheck
         Free-gear rattle, HB (shooting on its shaft motion) against the run (empty when not
         asked).
@@ -439,11 +439,12 @@ class OrbitDeparture:
     speed : float
         Engine speed. [rad/s]
     stable : bool or None
-        Hill stability of the HB point.
+        Floquet stability of the HB point (its sweep's or ``solve_at``'s stability method).
     multiplier : complex
-        Hill's Floquet multiplier of largest modulus.
+        The point's Floquet multiplier of largest modulus.
     growth_hill : float
-        ln|μ| over the base period: the growth rate of a perturbation by Hill. [1/s]
+        ln|μ| over the base period: the growth rate of a perturbation by the multiplier (the
+        name from Hill's method, which gave it before the monodromy). [1/s]
     growth_td : float or None
         The growth rate of the distance from the orbit in the time domain: its envelope (the
         maximum over each beat at the multiplier's angle) fitted where it has grown out of the
@@ -491,7 +492,8 @@ def orbit_departure(
     (the operating state plus the recovered harmonics of every coordinate), its speeds scaled
     by 1 + ``perturbation``. The simulator runs under the same prescribed torque. On a stable
     orbit the distance from it stays at the start's level; on an unstable one it grows at
-    about Hill's rate ln|μ|/T until the motion leaves for another attractor.
+    about the rate ln|μ|/T of its largest multiplier until the motion leaves for another
+    attractor.
     """
     hb = result.hb
     if len(hb.orders) != 1:
@@ -500,7 +502,7 @@ def orbit_departure(
         raise ConfigurationError(f"{element!r} is not among the HB's elements {hb.names}")
     sol, b, s, xs, delta, _ = result._point(point)
     if sol.stable is None or np.size(sol.multipliers) == 0:
-        raise ConfigurationError("orbit_departure needs the point's Hill stability")
+        raise ConfigurationError("orbit_departure needs the point's Floquet stability")
     speed = float(sol.p)
     r, _, _, _ = aft(b, hb.residual_law(sol.p), sol.y, sol.omega, jacobian=False)
     mean = np.real(s.flex0 @ (s.force[0] - s.g.T @ r[:, 0]))

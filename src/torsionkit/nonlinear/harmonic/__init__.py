@@ -1,1 +1,1 @@
-"""Harmonic balance: Fourier basis and AFT, continuation, Hill stability, drivetrain HB."""
+"""Harmonic balance: Fourier basis and AFT, continuation, Floquet stability, drivetrain HB."""

@@ -106,14 +106,16 @@ class FourierBasis:
     def to_time(self, coefficients: NDArray) -> NDArray:
         """Return samples (…, N) of signals given by coefficients (…, 2H+1)."""
         c = np.asarray(coefficients, float)
-        spec = np.zeros((*c.shape[:-1], self.samples // 2 + 1), complex)
-        spec[..., 0] = c[..., 0]
-        spec[..., 1 : self.harmonics + 1] = 0.5 * (c[..., 1::2] - 1j * c[..., 2::2])
-        return np.fft.irfft(spec * self.samples, n=self.samples, axis=-1)
+        n = self.samples
+        spec = np.zeros((*c.shape[:-1], n // 2 + 1), complex)
+        spec[..., 0] = c[..., 0] * n
+        spec[..., 1 : self.harmonics + 1] = 0.5 * (c[..., 1::2] - 1j * c[..., 2::2]) * n
+        return np.fft.irfft(spec, n=n, axis=-1)
 
     def from_time(self, samples: NDArray) -> NDArray:
         """Coefficients (…, 2H+1) of the first H harmonics of samples (…, N)."""
-        spec = np.fft.rfft(np.asarray(samples, float), axis=-1) / self.samples
+        h = self.harmonics
+        spec = np.fft.rfft(np.asarray(samples, float), axis=-1)[..., : h + 1] / self.samples
         out = np.empty((*spec.shape[:-1], self.size))
         out[..., 0] = spec[..., 0].real
         out[..., 1::2] = 2 * spec[..., 1 : self.harmonics + 1].real

@@ -5,9 +5,9 @@
   x'' + 2ζx' + f(x) = F_m + F_a·cos(Ωτ), f the dead-zone spring of unit half-gap. The unit
   stiffness is kept in the linear part; the law is f(x) − x.
 
-Both have constant mass and damping (Hill's method applies) and the base frequency as
-parameter, unless ``omega`` says otherwise (e.g. Ω/2 for period-2 orbits, with the forcing on
-harmonic ``forcing_harmonic``).
+Both have constant mass and damping (the monodromy and Hill's method apply) and the base
+frequency as parameter, unless ``omega`` says otherwise (e.g. Ω/2 for period-2 orbits, with the
+forcing on harmonic ``forcing_harmonic``).
 """
 
 from __future__ import annotations
@@ -42,9 +42,12 @@ def duffing(zeta: float, gamma: float, force: float) -> HarmonicProblem:
 
 
 def dead_zone(x, v):
-    """Evaluate the clearance oscillator's law f(x) − x (unit half-gap) and its derivatives."""
-    f = np.where(x > 1, -1.0, np.where(x < -1, 1.0, -x))
-    return f, np.where(np.abs(x) > 1, 0.0, -1.0), np.zeros_like(v)
+    """Evaluate the clearance oscillator's law f(x) − x (unit half-gap) and its derivatives.
+
+    f(x) − x is −1 beyond the gap (x > 1), +1 below it and −x within: −clip(x, −1, 1).
+    """
+    inside = np.abs(x) <= 1
+    return -np.clip(x, -1.0, 1.0), -inside.astype(float), np.zeros_like(v)
 
 
 def clearance_oscillator(

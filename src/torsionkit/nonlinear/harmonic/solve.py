@@ -59,7 +59,8 @@ class HarmonicProblem:
     omega : callable
         ``omega(p) -> (ω, dω/dp)``: base angular frequency at parameter p [rad/s].
     mass, damping : ndarray, optional
-        M and C when Z(s) = K + s·C + s²·M with constant matrices (enables Hill's method).
+        M and C when Z(s) = K + s·C + s²·M with constant matrices (enables the stability by the
+        monodromy and by Hill's method).
     law_at : callable, optional
         ``law_at(p) -> law`` when the laws depend on the parameter (replaces ``law``).
     stiffness_all : callable, optional
@@ -77,6 +78,7 @@ class HarmonicProblem:
     stiffness_all: object = None
     _memo: dict = field(default_factory=dict, repr=False)
     _derivatives: tuple | None = field(default=None, repr=False)  # of the last Jacobian
+    _jacobian: tuple | None = field(default=None, repr=False)  # the last Jacobian, with its R
 
     def _cached(self, key, make):
         """Memoize per-parameter quantities (the corrector revisits each p several times)."""
@@ -133,7 +135,26 @@ class HarmonicProblem:
         return last[3], last[4]
 
     def residual(self, basis: FourierBasis, y: NDArray, p: float, jacobian: bool = True):
-        """Residual R (flat), and if asked dR/dU and dR/dp, at coefficients y (flat) and p."""
+        """Residual R (flat), and if asked dR/dU and dR/dp, at coefficients y (flat) and p.
+
+        The last Jacobian is kept: asked again at the same coefficients, parameter and basis
+        (a corrector's converged iterate, then the point's linearization), it is not formed
+        again (copies are returned).
+        """
+        if jacobian:
+            last = self._jacobian
+            if (
+                last is not None
+                and last[0] == (basis.harmonics, basis.samples, p)
+                and np.array_equal(last[1], y)
+            ):
+                return last[2].copy(), last[3].copy(), last[4].copy()
+            out = self._residual(basis, y, p, True)
+            self._jacobian = ((basis.harmonics, basis.samples, p), np.array(y), *out)
+            return out[0].copy(), out[1].copy(), out[2].copy()
+        return self._residual(basis, y, p, False)
+
+    def _residual(self, basis: FourierBasis, y: NDArray, p: float, jacobian: bool):
         size = basis.size
         u = y.reshape(self.m, size)
         w, dw = self.omega(p)

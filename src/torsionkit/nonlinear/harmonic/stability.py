@@ -119,26 +119,28 @@ def hill_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6)
 def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
     """``(stable, multipliers)`` of a solution by its monodromy (|μ| ≤ 1 + margin is stable).
 
-    For problems with constant mass and damping, Z(s) = K + s·C + s²·M: K is Z(0) (checked
-    once per problem against Z(ω) = K − ω²·M + i·ω·C).
+    For problems with constant mass and damping, Z(s) = K + s·C + s²·M: K is Z(0) (Z checked
+    against K − ω²·M + i·ω·C once per problem).
     """
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("the monodromy needs a problem with constant mass and damping")
     w, p = solution.omega, solution.p
-    mass, damping = problem.mass, problem.damping
-    z0 = np.atleast_2d(problem.stiffness(p, 0)[0])
-    if not problem._cached(("second order",), lambda: _second_order(problem, z0, p, w)):
+    if not problem._cached(("second order",), lambda: _second_order(problem, p, w)):
         raise ConfigurationError(
             "the monodromy needs Z(s) = K + s·C + s²·M: the problem's dynamic stiffness is not "
             "that of its mass and damping"
         )
+    # K = Re Z(0): the cos-cos entries of the real operator's harmonic 0 (memoized at p).
+    size = basis.size
+    stiffness = problem.linear_operator(basis, p)[0][::size, ::size]
     dfx, dfv = _derivatives(problem, basis, solution)
-    mu = floquet_multipliers(mass, damping, np.real(z0), dfx, dfv, w)
+    mu = floquet_multipliers(problem.mass, problem.damping, stiffness, dfx, dfv, w)
     return bool(np.all(np.abs(mu) <= 1 + margin)), mu
 
 
-def _second_order(problem, z0: NDArray, p: float, w: float) -> bool:
+def _second_order(problem, p: float, w: float) -> bool:
     """Whether Z(ω) at ``p`` is Z(0) − ω²·M + i·ω·C with Z(0) real."""
+    z0 = np.atleast_2d(problem.stiffness(p, 0)[0])
     z1 = np.atleast_2d(problem.stiffness(p, 1)[0])
     second = np.real(z0) - w * w * np.asarray(problem.mass) + 1j * w * np.asarray(problem.damping)
     scale = max(float(np.abs(z1).max()), 1e-300)
