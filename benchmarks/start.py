@@ -6,7 +6,8 @@
    output folder, and the whole process as the shell sees it. Best of ``--repeats`` warm runs.
 2. ``torsionkit screen compact-fwd-study`` with numba's cache deleted (cold), then again (warm),
    each a process of its own; ``cold / warm`` is the cost of compiling. The cold run includes
-   whatever compiling it does itself (here: the warm-up before the process pool starts).
+   whatever compiling it does itself (here: the warm-up it starts before its process pool).
+   The trees alternate (cold, cold, warm, warm) so that both see the machine's load alike.
 
 Both are measured for this tree's code and, with ``--base SRC`` (default ``/tmp/startbase/src``
 if it exists: a worktree of the previous commit), for that code in the same run, each with its
@@ -157,14 +158,16 @@ def main() -> None:
         caches = {name: scratch / f"numba-{name}" for name in trees}
         for cache in caches.values():
             seed_toolkit_cache(cache)
-        screens: dict[str, tuple] = {}
-        if not args.no_screen:
-            for name, src in trees.items():
-                shutil.rmtree(caches[name], ignore_errors=True)  # cold: no compiled kernels
-                cold = screen(src, caches[name], scratch / f"screen-{name}-cold")
-                warm = screen(src, caches[name], scratch / f"screen-{name}-warm")
-                screens[name] = (*cold, *warm)
-                print(f"screen ({name}): cold {cold[0]:.1f} s, warm {warm[0]:.1f} s", flush=True)
+        screens: dict[str, tuple] = dict.fromkeys(trees, ())
+        if not args.no_screen:  # the trees alternate, so that both see the same machine load
+            for phase in ("cold", "warm"):
+                for name, src in trees.items():
+                    if phase == "cold":
+                        shutil.rmtree(caches[name], ignore_errors=True)  # no compiled kernels
+                    took = screen(src, caches[name], scratch / f"screen-{name}-{phase}")
+                    screens[name] += took
+                    load = os.getloadavg()[0]  # other processes on the machine count too
+                    print(f"screen ({name}, {phase}): {took[0]:.1f} s, load {load:.1f}", flush=True)
         best: dict[str, dict] = {}
         for name, src in trees.items():  # load (or compile) the kernels once, uncounted
             simulate_phases(src, caches[name], scratch / f"sim-{name}")
@@ -188,7 +191,7 @@ def main() -> None:
     print(f"  modules loaded (new): {new['modules'] or none}")
     if old:
         print(f"  modules loaded (old): {old['modules'] or none}")
-    if screens:
+    if not args.no_screen:
         print("\nscreen compact-fwd-study, numba cache deleted (cold) then again (warm):")
         for name, (cold, cold_built, warm, warm_built) in screens.items():
             print(
@@ -196,10 +199,10 @@ def main() -> None:
                 f"kernels compiled by the screen's own processes: cold {cold_built}, "
                 f"warm {warm_built}"
             )
-        if "old" in screens:
+        if "old" in trees:
             print(
                 f"  cold new/old {screens['new'][0] / screens['old'][0]:.2f}, "
-                f"warm new/old {screens['new'][1] / screens['old'][1]:.2f}"
+                f"warm new/old {screens['new'][2] / screens['old'][2]:.2f}"
             )
 
 

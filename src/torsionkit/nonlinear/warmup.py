@@ -9,16 +9,18 @@ file sizes and times (a few milliseconds, without importing numba).
 
 The cases are in **stages**, each compiled by one process while it holds the stage's lock:
 
+- ``base``: a quasi-static operating point and one engine cycle (the laws' and the engine's
+  kernels, which every analysis calls);
 - ``simulator``: 5 ms of a coast and of a shift with the engine and controller, a
-  prescribed-torque run and the engine alone (the simulator's, the engine's and the laws'
-  kernels);
-- ``harmonic``: a harmonic-balance solution with Hill stability (its process then goes on with)
+  prescribed-torque run and the engine alone;
+- ``harmonic``: a harmonic-balance solution with Hill stability;
 - ``rattle``: the free gears' rattle at that solution.
 
-The two processes (simulator; harmonic then rattle) run at once. A caller that does not wait
-(``wait=False``: the study runner and the sweeps, before their process pools start) goes on at
-once, and each job waits only for the stages it needs (:func:`wait_for`): a simulation does not
-wait for the rattle kernels. ``make venv`` runs it after installing, and waits::
+Two processes run at once: one compiles base then simulator, the other harmonic (once base is
+done) then rattle. A caller that does not wait (``wait=False``: the study runner and the sweeps,
+before their process pools start) goes on at once, and each job waits only for the stages it
+needs (:func:`wait_for`): a simulation does not wait for the rattle kernels. ``make venv`` runs
+it after installing, and waits::
 
     python -m torsionkit.nonlinear.warmup
 
@@ -41,14 +43,31 @@ from torsionkit.toolkit import jit
 
 RPM = math.pi / 30
 
-STAGES = ("simulator", "harmonic", "rattle")
+STAGES = ("base", "simulator", "harmonic", "rattle")
 """The stages of the warm-up cases, in the order their kernels are compiled."""
 
 GROUPS: dict[str, tuple[str, ...]] = {
-    "simulator": ("simulator",),
+    "simulator": ("base", "simulator"),
     "harmonic": ("harmonic", "rattle"),
 }
 """The stages each warm-up process compiles, in order (the rattle case needs the HB's)."""
+
+NEEDS: dict[str, tuple[str, ...]] = {"harmonic": ("base",)}
+"""Stages of another process a stage waits for first (their kernels are compiled once)."""
+
+
+def _base_cases(shared: dict) -> None:
+    """Solve a quasi-static operating point and run one engine cycle (laws, engine kernels)."""
+    # deferred: the laws' and the engine's modules load their kernels
+    from torsionkit.nonlinear.engine.model import CylinderControl, EngineModel
+    from torsionkit.toolkit.assembly import assemble
+    from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.operating_point import StaticSolver, operating_point
+
+    model = read_model("compact-fwd")
+    StaticSolver(assemble(model, 3)).solve(operating_point("drive-3"))
+    control = CylinderControl(60e3, 14.7, math.radians(-20.0), math.radians(50.0))
+    EngineModel(model.engine).cylinder_cycle(control, 2000 * RPM)
 
 
 def _simulator_cases(shared: dict) -> None:
@@ -56,7 +75,7 @@ def _simulator_cases(shared: dict) -> None:
     # deferred: numpy loads with the cases only; the stamp check starts without it
     import numpy as np
 
-    # deferred: the simulator's modules load its kernels, the engine's and the laws'
+    # deferred: the simulator's modules load its kernels
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.engine.model import EngineModel
     from torsionkit.nonlinear.engine.simulate import simulate_engine
@@ -97,6 +116,7 @@ def _rattle_cases(shared: dict) -> None:
 
 
 _CASES: dict[str, Callable[[dict], None]] = {
+    "base": _base_cases,
     "simulator": _simulator_cases,
     "harmonic": _harmonic_cases,
     "rattle": _rattle_cases,
@@ -239,6 +259,7 @@ def _compile_stages(stages: tuple[str, ...], fds: list[int]) -> None:
     locks = dict(zip(stages, fds, strict=False))
     try:
         for stage in stages:
+            jit.wait_for(*(s for s in NEEDS.get(stage, ()) if s not in stages))
             _CASES[stage](shared)
             jit.mark_done(stage)
             if stage in locks:

@@ -32,7 +32,7 @@ from torsionkit.nonlinear.engine.excitation import read_pressure_trace
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.rattle import rattle_summary
 from torsionkit.nonlinear.verification import orbit_departure, verify_point
-from torsionkit.nonlinear.warmup import wait_for
+from torsionkit.nonlinear.warmup import ensure_compiled, wait_for
 from torsionkit.studies.study import (
     Study,
     Target,
@@ -816,6 +816,9 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     """
     say = progress or (lambda text: None)
     start = time.perf_counter()
+    if workers > 1 and (study.harmonic_balance or study.maneuver):  # jobs for a process pool
+        ensure_compiled(say, wait=False)  # kernels not yet compiled: once, for all processes
+        wait_for("base")  # the laws' and the engine's, which checking the variants calls
     results = []
     for v in study.variant:
         ref = resolve(v.model, folder)
@@ -1018,7 +1021,7 @@ def _linear(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
 
-    wait_for("harmonic")  # the laws' and the engine's kernels (the HB's warm-up case has them)
+    wait_for("base")  # the laws' and the engine's kernels
     model = r.model
     lo, hi = study.speed_range
     speeds = np.linspace(lo, hi, study.speed_points)
@@ -1062,7 +1065,7 @@ def _engine(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.engine.model import EngineModel, steady_state_from_trace
 
-    wait_for("harmonic")  # the engine's kernels (the HB's warm-up case has them)
+    wait_for("base")  # the engine's kernels
     with _timed(r.timings, "engine"):
         if engine.valves is not None:
             maps = maps_for(engine)

@@ -121,6 +121,7 @@ class CaseSpec:
 
 def run_case(spec: CaseSpec, case: int, overrides: dict) -> dict:
     """Screen one case at every point; never raises: a failure is returned as ``error``."""
+    wait_for("harmonic")  # a warm-up compiling these kernels (and, before, the laws' and engine's)
     started = time.perf_counter()
     row: dict = {"case": case}
     try:
@@ -140,7 +141,6 @@ def _screen(model, spec: CaseSpec) -> dict:
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
 
-    wait_for("harmonic")  # a warm-up compiling these kernels (its case: the laws', the engine's)
     out = {}
     for label, op, speed, order, output in spec.points:
         base = operating_point(op)

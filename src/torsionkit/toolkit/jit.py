@@ -148,9 +148,9 @@ def stamp_holds() -> bool:
         return False
     if data.get("package") != str(PACKAGE) or data.get("environment") != _environment():
         return False
-    recorded = {**data.get("sources", {}), **data.get("cache", {})}
-    if not recorded or not data.get("cache"):
+    if not data.get("sources"):
         return False
+    recorded = {**data["sources"], **data.get("cache", {})}  # no cache files: none writable
     return _described(Path(p) for p in recorded) == recorded
 
 
