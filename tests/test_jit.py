@@ -191,3 +191,50 @@ def test_without_the_jit_there_is_nothing_to_warm_up(tmp_path, monkeypatch):
     done = warmup.ensure_compiled()
     assert not done.built
     assert not jit.stamp_path().exists()
+
+
+LAW = """
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def law(x):
+    return {factor} * x
+"""
+CALLER = """
+from numba import njit
+
+from {law_module} import law
+
+
+@njit(cache=True)
+def caller(x):
+    return law(x)
+"""
+
+
+@pytest.mark.parametrize("ours", [True, False], ids=["torsionkit", "other package"])
+def test_an_entry_older_than_an_inlined_kernel_is_compiled_again(tmp_path, monkeypatch, ours):
+    # numba checks only the caller's own module: after the inlined law changes, a cached caller
+    # from another package still returns the old law's value (the control); a torsionkit kernel
+    # older than the newest kernel module is compiled again and returns the new one.
+    monkeypatch.setenv("TORSIONKIT_CACHE", str(tmp_path / "toolkit-cache"))
+    prefix = "torsionkit._test_" if ours else "elsewhere_test_"
+    law_name, caller_name = prefix + "law", prefix + "caller"
+    law_path, caller_path = tmp_path / "law.py", tmp_path / "caller.py"
+    law_path.write_text(LAW.format(factor=2.0))
+    caller_path.write_text(CALLER.format(law_module=law_name))
+    jit.guard_cache()
+    try:
+        _fresh(law_path, law_name)
+        assert _fresh(caller_path, caller_name).caller(3.0) == 6.0
+        law_path.write_text(LAW.format(factor=3.0))
+        newer = law_path.stat().st_mtime_ns + 10**9
+        os.utime(law_path, ns=(newer, newer))
+        monkeypatch.setattr(jit, "_NEWEST_SOURCE", [newer])  # the package's newest kernel module
+        _fresh(law_path, law_name)
+        value = _fresh(caller_path, caller_name).caller(3.0)
+        assert value == (9.0 if ours else 6.0)
+    finally:
+        sys.modules.pop(law_name, None)
+        sys.modules.pop(caller_name, None)

@@ -7,6 +7,11 @@ again in every later process. :func:`guard_cache` makes a failed load of a torsi
 cache miss instead: the kernel's index and data files are removed, a
 :class:`DamagedCacheWarning` names them, and the kernel is compiled and saved again.
 
+An entry older than any torsionkit module with compiled kernels is a cache miss too: numba
+checks only the kernel's own module, while a kernel inlines the compiled functions it calls from
+others (the element laws), so an older entry may hold an old copy of them
+(:func:`newest_kernel_source`).
+
 A **stamp** records the cache files (size and modification time) and the kernel sources once
 every kernel is compiled (:func:`write_stamp`); :func:`stamp_holds` tells from file metadata
 alone, without importing numba, whether the cache is still complete. It lives in the
@@ -246,6 +251,35 @@ def wait_for(*stages: str) -> None:
             os.close(fd)
 
 
+_NEWEST_SOURCE: list[int] = []
+
+
+def newest_kernel_source() -> int:
+    """Return the latest modification time of a torsionkit module with compiled kernels. [ns]
+
+    numba invalidates a cache entry only when its own module changes, but a kernel inlines the
+    compiled functions it calls from other modules (the element laws into the simulator and the
+    harmonic balance): an entry older than any kernel module may hold an old copy of them.
+    Measured once per process.
+    """
+    if not _NEWEST_SOURCE:
+        newest = 0
+        for path in PACKAGE.rglob("*.py"):
+            with contextlib.suppress(OSError):
+                if "njit" in path.read_text(encoding="utf-8"):
+                    newest = max(newest, path.stat().st_mtime_ns)
+        _NEWEST_SOURCE.append(newest)
+    return _NEWEST_SOURCE[0]
+
+
+def _older_than_kernel_sources(cache) -> bool:
+    try:
+        index = Path(cache._cache_file._index_path)
+        return index.exists() and index.stat().st_mtime_ns < newest_kernel_source()
+    except (AttributeError, OSError):
+        return False
+
+
 def _ours(cache) -> bool:
     try:
         module = cache._py_func.__module__ or ""
@@ -268,6 +302,8 @@ def guard_cache() -> None:
         return
 
     def load_overload(self, sig, target_context):
+        if _ours(self) and _older_than_kernel_sources(self):
+            return None  # compiled before a kernel it may inline changed: compile it again
         try:
             return load(self, sig, target_context)
         except Exception as exc:  # any failure to read or rebuild the entry: compile it again
