@@ -149,6 +149,7 @@ def main() -> None:
     )
     parser.add_argument("--repeats", type=int, default=2, help="warm simulate runs per tree")
     parser.add_argument("--no-screen", action="store_true", help="skip the cold/warm screen")
+    parser.add_argument("--rounds", type=int, default=1, help="cold/warm screen pairs per tree")
     args = parser.parse_args()
     trees = {"new": HERE}
     if args.base is not None:
@@ -158,16 +159,19 @@ def main() -> None:
         caches = {name: scratch / f"numba-{name}" for name in trees}
         for cache in caches.values():
             seed_toolkit_cache(cache)
-        screens: dict[str, tuple] = dict.fromkeys(trees, ())
-        if not args.no_screen:  # the trees alternate, so that both see the same machine load
-            for phase in ("cold", "warm"):
+        screens: dict[str, list] = {name: [] for name in trees}  # per round: cold, warm
+        for k in range(0 if args.no_screen else args.rounds):
+            rows = dict.fromkeys(trees, ())
+            for phase in ("cold", "warm"):  # the trees alternate: both see the machine's load
                 for name, src in trees.items():
                     if phase == "cold":
                         shutil.rmtree(caches[name], ignore_errors=True)  # no compiled kernels
-                    took = screen(src, caches[name], scratch / f"screen-{name}-{phase}")
-                    screens[name] += took
+                    took = screen(src, caches[name], scratch / f"screen-{name}-{phase}-{k}")
+                    rows[name] += took
                     load = os.getloadavg()[0]  # other processes on the machine count too
                     print(f"screen ({name}, {phase}): {took[0]:.1f} s, load {load:.1f}", flush=True)
+            for name in trees:
+                screens[name].append(rows[name])
         best: dict[str, dict] = {}
         for name, src in trees.items():  # load (or compile) the kernels once, uncounted
             simulate_phases(src, caches[name], scratch / f"sim-{name}")
@@ -193,17 +197,20 @@ def main() -> None:
         print(f"  modules loaded (old): {old['modules'] or none}")
     if not args.no_screen:
         print("\nscreen compact-fwd-study, numba cache deleted (cold) then again (warm):")
-        for name, (cold, cold_built, warm, warm_built) in screens.items():
-            print(
-                f"  {name}: cold {cold:6.1f} s, warm {warm:6.1f} s, cold/warm {cold / warm:.2f}; "
-                f"kernels compiled by the screen's own processes: cold {cold_built}, "
-                f"warm {warm_built}"
-            )
-        if "old" in trees:
-            print(
-                f"  cold new/old {screens['new'][0] / screens['old'][0]:.2f}, "
-                f"warm new/old {screens['new'][2] / screens['old'][2]:.2f}"
-            )
+        for k in range(args.rounds):
+            for name in trees:
+                cold, cold_built, warm, warm_built = screens[name][k]
+                print(
+                    f"  {name}: cold {cold:6.1f} s, warm {warm:6.1f} s, cold/warm "
+                    f"{cold / warm:.2f}; kernels compiled by the screen's own processes: "
+                    f"cold {cold_built}, warm {warm_built}"
+                )
+            if "old" in trees:
+                new_k, old_k = screens["new"][k], screens["old"][k]
+                print(
+                    f"  cold new/old {new_k[0] / old_k[0]:.2f}, "
+                    f"warm new/old {new_k[2] / old_k[2]:.2f}"
+                )
 
 
 if __name__ == "__main__":

@@ -144,10 +144,11 @@ class Count(event.Listener):
     def on_start(self, event):
         pass
 
-    def on_end(self, event):
-        Count.n += 1
+    def on_end(self, event):  # torsionkit's kernels (numba's own overloads compile anyway)
+        if event.data["dispatcher"].py_func.__module__.startswith("torsionkit"):
+            Count.n += 1
 
-event.install_listener("numba:compile", Count())
+event.register("numba:compile", Count())
 from torsionkit.nonlinear import warmup
 warmup.run_cases()
 print("compiled", Count.n)
@@ -157,7 +158,7 @@ print("compiled", Count.n)
 def test_after_the_warm_up_its_cases_compile_nothing(tmp_path, monkeypatch):
     monkeypatch.setenv("TORSIONKIT_CACHE", str(tmp_path / "toolkit-cache"))
     done = warmup.ensure_compiled()
-    assert done.started == warmup.STAGES
+    assert sorted(done.started) == sorted(warmup.STAGES)
     assert jit.stamp_holds()
     data = json.loads(jit.stamp_path().read_text())
     assert len(data["cache"]) > 20  # index and data files of the kernels
@@ -173,7 +174,7 @@ def test_after_the_warm_up_its_cases_compile_nothing(tmp_path, monkeypatch):
 def test_callers_that_do_not_wait_wait_for_each_stage(tmp_path, monkeypatch):
     monkeypatch.setenv("TORSIONKIT_CACHE", str(tmp_path / "toolkit-cache"))
     first = warmup.ensure_compiled(wait=False)
-    assert first.started == warmup.STAGES
+    assert sorted(first.started) == sorted(warmup.STAGES)
     second = warmup.ensure_compiled(wait=False)  # the stages are claimed: nothing more starts
     assert second.started == ()
     warmup.wait_for("simulator")

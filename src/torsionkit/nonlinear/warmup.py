@@ -11,16 +11,17 @@ The cases are in **stages**, each compiled by one process while it holds the sta
 
 - ``base``: a quasi-static operating point and one engine cycle (the laws' and the engine's
   kernels, which every analysis calls);
+- ``harmonic``: a harmonic-balance solution with Hill stability;
 - ``simulator``: 5 ms of a coast and of a shift with the engine and controller, a
   prescribed-torque run and the engine alone;
-- ``harmonic``: a harmonic-balance solution with Hill stability;
-- ``rattle``: the free gears' rattle at that solution.
+- ``rattle``: a free gear's rattle under a prescribed shaft motion (its kernel takes the
+  longest to compile, and needs none of the others).
 
-Two processes run at once: one compiles base then simulator, the other harmonic (once base is
-done) then rattle. A caller that does not wait (``wait=False``: the study runner and the sweeps,
-before their process pools start) goes on at once, and each job waits only for the stages it
-needs (:func:`wait_for`): a simulation does not wait for the rattle kernels. ``make venv`` runs
-it after installing, and waits::
+Two processes run at once: one compiles base, harmonic and simulator in turn, the other rattle.
+A caller that does not wait (``wait=False``: the study runner and the sweeps, before their
+process pools start) goes on at once, and each job waits only for the stages it needs
+(:func:`wait_for`): a simulation does not wait for the rattle kernels. ``make venv`` runs it
+after installing, and waits::
 
     python -m torsionkit.nonlinear.warmup
 
@@ -43,20 +44,17 @@ from torsionkit.toolkit import jit
 
 RPM = math.pi / 30
 
-STAGES = ("base", "simulator", "harmonic", "rattle")
-"""The stages of the warm-up cases, in the order their kernels are compiled."""
+STAGES = ("base", "harmonic", "simulator", "rattle")
+"""The stages of the warm-up cases."""
 
 GROUPS: dict[str, tuple[str, ...]] = {
-    "simulator": ("base", "simulator"),
-    "harmonic": ("harmonic", "rattle"),
+    "rattle": ("rattle",),
+    "main": ("base", "harmonic", "simulator"),
 }
-"""The stages each warm-up process compiles, in order (the rattle case needs the HB's)."""
-
-NEEDS: dict[str, tuple[str, ...]] = {"harmonic": ("base",)}
-"""Stages of another process a stage waits for first (their kernels are compiled once)."""
+"""The stages each warm-up process compiles, in turn (the rattle process starts first)."""
 
 
-def _base_cases(shared: dict) -> None:
+def _base_cases() -> None:
     """Solve a quasi-static operating point and run one engine cycle (laws, engine kernels)."""
     # deferred: the laws' and the engine's modules load their kernels
     from torsionkit.nonlinear.engine.model import CylinderControl, EngineModel
@@ -70,7 +68,7 @@ def _base_cases(shared: dict) -> None:
     EngineModel(model.engine).cylinder_cycle(control, 2000 * RPM)
 
 
-def _simulator_cases(shared: dict) -> None:
+def _simulator_cases() -> None:
     """Simulate 5 ms of a coast and of a shift, a prescribed-torque run and the engine alone."""
     # deferred: numpy loads with the cases only; the stamp check starts without it
     import numpy as np
@@ -94,28 +92,39 @@ def _simulator_cases(shared: dict) -> None:
     simulate_engine(EngineModel(engine), maps_for(engine), 0.005, initial_speed=800 * RPM)
 
 
-def _harmonic_cases(shared: dict) -> None:
-    """Solve a harmonic balance at one speed with Hill stability (kept for the rattle case)."""
+def _harmonic_cases() -> None:
+    """Solve a harmonic balance at one speed with Hill stability."""
     # deferred: the harmonic balance's modules load its kernels, in the warm-up's process only
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.operating_point import operating_point
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("coast-3"), harmonics=4)
-    shared["hb"] = hb.solve_at([1500 * RPM])  # the kernels of a sweep's points, and Hill's
+    hb.solve_at([1500 * RPM])  # the kernels of a sweep's points, and Hill's
 
 
-def _rattle_cases(shared: dict) -> None:
-    """Follow the free gears' rattle at the harmonic-balance solution (one-way, closed form)."""
+def _rattle_cases() -> None:
+    """Follow a free gear's rattle (1st gear's, in 3rd) under a prescribed shaft motion."""
+    # deferred: numpy loads with the cases only; the stamp check starts without it
+    import numpy as np
+
     # deferred: the rattle kernels load in the warm-up's process only
-    from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
+    from torsionkit.nonlinear.harmonic.free_gears import (
+        free_gear_plants,
+        harmonic_motion,
+        rattle_orbit,
+    )
+    from torsionkit.toolkit.assembly import assemble
+    from torsionkit.toolkit.modelfile import read_model
 
-    if "hb" not in shared:
-        _harmonic_cases(shared)
-    free_gear_rattle(shared["hb"], settle=2, resettle=1, sample=8, workers=1)
+    (plant,) = free_gear_plants(assemble(read_model("compact-fwd"), 3), ["gear1.mesh"])
+    p = np.zeros(4, complex)
+    p[1] = 2e-4  # order 2 of the shaft's speed at 1500 rpm [rad]
+    motion = harmonic_motion(plant, 1500 * RPM, p, np.zeros(4, complex), 50.0, 150.0)
+    rattle_orbit(plant, motion, np.zeros(2), settle=2, sample=8)
 
 
-_CASES: dict[str, Callable[[dict], None]] = {
+_CASES: dict[str, Callable[[], None]] = {
     "base": _base_cases,
     "simulator": _simulator_cases,
     "harmonic": _harmonic_cases,
@@ -172,9 +181,8 @@ def _kernel_modules() -> list:
 
 def run_cases(stages: tuple[str, ...] = STAGES) -> None:
     """Run the warm-up cases of ``stages`` in this process (compiling what is not cached)."""
-    shared: dict = {}
     for stage in stages:
-        _CASES[stage](shared)
+        _CASES[stage]()
 
 
 def _jit_disabled() -> bool:
@@ -184,6 +192,11 @@ def _jit_disabled() -> bool:
 def wait_for(*stages: str) -> None:
     """Wait until the kernels of ``stages`` are compiled, if a warm-up is compiling them now."""
     jit.wait_for(*stages)
+
+
+def compiling(stage: str) -> bool:
+    """Return whether a warm-up is compiling the kernels of ``stage`` now."""
+    return jit.busy(stage)
 
 
 def stamp_if_complete() -> bool:
@@ -255,12 +268,10 @@ def ensure_compiled(progress: Callable[[str], None] | None = None, *, wait: bool
 
 def _compile_stages(stages: tuple[str, ...], fds: list[int]) -> None:
     """Run ``stages`` in order, releasing each one's lock (``fds``) once its kernels are done."""
-    shared: dict = {}
     locks = dict(zip(stages, fds, strict=False))
     try:
         for stage in stages:
-            jit.wait_for(*(s for s in NEEDS.get(stage, ()) if s not in stages))
-            _CASES[stage](shared)
+            _CASES[stage]()
             jit.mark_done(stage)
             if stage in locks:
                 jit.release(locks.pop(stage))

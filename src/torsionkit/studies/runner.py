@@ -32,7 +32,7 @@ from torsionkit.nonlinear.engine.excitation import read_pressure_trace
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.rattle import rattle_summary
 from torsionkit.nonlinear.verification import orbit_departure, verify_point
-from torsionkit.nonlinear.warmup import ensure_compiled, wait_for
+from torsionkit.nonlinear.warmup import compiling, ensure_compiled, wait_for
 from torsionkit.studies.study import (
     Study,
     Target,
@@ -380,6 +380,12 @@ def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=N
     t0 = time.perf_counter()
     result = simulate(load_variant(*model_ref), man)
     return result, rattle_summary(result, man), time.perf_counter() - t0
+
+
+def _needs_rattle(job: tuple) -> bool:
+    """Return whether a job (function, arguments) follows the free gears' rattle."""
+    fn, args = job
+    return fn is _hb_job and len(args) > 7 and args[7] != "off"
 
 
 def _hb_job(
@@ -846,8 +852,11 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                 args = (ref, resolve(m.name, folder), m.duration, study.mounts, initial)
                 jobs[(r.variant.name, "simulate", (m.name, k))] = (_simulate_job, args)
     pool = process_pool(workers, say) if workers > 1 and jobs else None
+    queue = list(jobs)  # results are taken in the jobs' order, whatever the order they run in
+    if pool and compiling("rattle"):  # sweeps with free-gear rattle last: no worker waits long
+        queue.sort(key=lambda key: _needs_rattle(jobs[key]))
     try:
-        futures = {key: pool.submit(fn, *args) for key, (fn, args) in jobs.items()} if pool else {}
+        futures = {key: pool.submit(jobs[key][0], *jobs[key][1]) for key in queue} if pool else {}
         for r in results:
             base = resolve_model_path(resolve(r.variant.model, folder)).parent
             _linear(study, r, base, say)
