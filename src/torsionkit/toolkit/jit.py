@@ -33,7 +33,7 @@ from collections.abc import Iterable, Iterator
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from torsionkit.toolkit.outputs import write_text_atomic
+from torsionkit.toolkit.outputs import exclusive_lock, write_text_atomic
 
 STAMP_VERSION = 1
 """Bumped whenever the stamp's content changes meaning."""
@@ -167,13 +167,10 @@ def forget_stamp() -> None:
 @contextlib.contextmanager
 def building_lock() -> Iterator[None]:
     """Hold the lock of this installation's stamp: its writers and readers take turns."""
-    fd = _open_lock("building")
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+    path = _lock_path("building")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with exclusive_lock(path):
         yield
-    finally:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        os.close(fd)
 
 
 def _lock_path(stage: str) -> Path:

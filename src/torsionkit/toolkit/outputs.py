@@ -97,8 +97,14 @@ def remove_stale_scratch(target: Path) -> list[Path]:
 @contextlib.contextmanager
 def _locked(target: Path) -> Iterator[None]:
     """Hold an exclusive lock on ``.<target>.lock`` beside ``target``."""
-    path = target.parent / f".{target.name}.lock"
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, file_mode())
+    with exclusive_lock(target.parent / f".{target.name}.lock", file_mode()):
+        yield
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: Path, mode: int = 0o666) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the file ``path`` (created with ``mode``), waiting for it."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, mode)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         yield

@@ -239,12 +239,11 @@ class SimulationResult:
             "status": self.status,
             "events": {
                 name: {
-                    "contact_entries": int(np.sum(np.isin(index, self._rows(name)) & (kinds == 1))),
-                    "friction_switches": int(
-                        np.sum(np.isin(index, self._rows(name)) & (np.abs(kinds) == 2))
-                    ),
+                    "contact_entries": int(np.sum(mine & (kinds == 1))),
+                    "friction_switches": int(np.sum(mine & (np.abs(kinds) == 2))),
                 }
                 for name in dict.fromkeys(self.lowered.names)
+                for mine in [np.isin(index, self._rows(name))]
             },
         }
 
