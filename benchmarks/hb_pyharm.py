@@ -6,9 +6,9 @@ both started from the same in-contact solution at Ω = 0.2 and stepped to about 
 measured in this run (pyHarm-os after a warm-up run that compiles its kernels). Equal accuracy:
 the same basis and samples; the largest first-harmonic amplitude and the fold frequencies of
 both are printed side by side. Ours without stability, with the Floquet multipliers at every
-point by the monodromy (the default) and by Hill's method (the previous default), each the best
-of 3 runs; the per-point ratios to pyHarm-os without stability. Run with ``make bench`` (it
-installs pyHarm-os into ``.venv-bench``).
+point by the monodromy (the default) and by Hill's method (the previous default); each timing
+(pyHarm-os's too) the best of 3 runs; the per-point ratios to pyHarm-os without stability. Run
+with ``make bench`` (it installs pyHarm-os into ``.venv-bench``).
 
 ``--baseline DIR``: also time ours with an earlier torsionkit's sources (``DIR/src``, e.g. a git
 worktree of an earlier commit) in a subprocess, without and with its stability (Hill's method
@@ -174,12 +174,13 @@ if __name__ == "__main__":
         raise SystemExit
     old = _baseline(args.baseline) if args.baseline else None
     pyharm_run(0.02)  # warm-up: numba compilation of pyHarm-os's kernels
-    wall_p, n_p, amp_p, folds_p = pyharm_run(0.00345)
+    wall_p, n_p, amp_p, folds_p = min((pyharm_run(0.00345) for _ in range(3)), key=lambda r: r[0])
     ours = _ours()
     per_p = wall_p / n_p
     print(
         f"pyHarm-os: {n_p} points in {wall_p:.2f} s ({1e3 * per_p:.2f} ms/point, without "
-        f"stability), max amplitude {amp_p:.6f}, turning points {np.round(folds_p, 4).tolist()}"
+        f"stability; best of 3), max amplitude {amp_p:.6f}, turning points "
+        f"{np.round(folds_p, 4).tolist()}"
     )
     for label, o in ours.items():
         per = o["wall"] / o["points"]

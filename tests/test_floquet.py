@@ -98,6 +98,34 @@ def test_mathieu_multipliers_against_time_integration(delta, eps, kind):
         assert bifurcation_kind(mu) == kind
 
 
+@pytest.mark.parametrize(
+    ("delta", "eps", "zeta", "samples", "measured"),
+    [
+        (1.0, 0.5, 0.02, 64, 3.2e-6),  # a fold
+        (0.3, 0.2, 0.01, 64, 2.7e-7),  # a period doubling
+        (100.0, 80.0, 0.02, 64, 8.1e-5),  # stiff: √ε·dt = 0.88, each sample in 4 substeps
+        (25.0, 20.0, 0.0, 128, 6.0e-7),  # undamped, a period doubling, √ε·dt = 0.22
+    ],
+)
+def test_meissner_square_wave_against_its_exact_monodromy(delta, eps, zeta, samples, measured):
+    # x'' + 2ζx' + (δ ± ε)·x = 0, the stiffness a square wave of the period 2π held exactly by
+    # the samples (+ε over the first and last quarter of them): the monodromy is the product of
+    # the two halves' exponentials. The only error is the collocation's over the blocks (each
+    # half a run of constant departure: blocks of 1/32 period or shorter where √ε·duration
+    # exceeds the reach 0.25): measured 2.7e-7 to 8.1e-5 (the stiff case): held to 3 times that
+    # plus 1e-9.
+    k = np.arange(samples)
+    a = np.where((k < samples // 4) | (k >= 3 * samples // 4), eps, -eps)[None].astype(float)
+
+    def state(stiff):
+        return np.array([[0.0, 1.0], [-(delta + stiff), -2 * zeta]])
+
+    ref = np.linalg.eigvals(expm(state(-eps) * math.pi) @ expm(state(eps) * math.pi))
+    mu = floquet_multipliers([[1.0]], [[2 * zeta]], [[delta]], a, np.zeros_like(a), 1.0)
+    np.testing.assert_allclose(_matched(mu, ref), ref, atol=3 * measured + 1e-9)
+    assert np.abs(mu).max() > 1  # each case unstable
+
+
 # ---------------------------------------------------------------- Duffing
 
 ZETA, GAMMA, FORCE = 0.05, 0.1, 0.3  # x'' + 2ζx' + x + γx³ = F·cos(Ωt), as in test_hb

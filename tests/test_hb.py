@@ -758,7 +758,7 @@ def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
     #   half its fitted growth rate is below a tenth of the rate at which the middle branch
     #   departs;
     # - the middle branch, unstable (a real multiplier, 1.288 by the monodromy, 1.280 by Hill),
-    #   is left at the rate ln|μ|/T within 15 % (measured 8.53 against 8.65 1/s by the
+    #   is left at the rate ln|μ|/T within 15 % (measured 8.65 against 8.65 1/s by the
     #   monodromy, 8.44 by Hill), and the motion settles on the upper branch's isolator swing
     #   within 3 % (measured 1.29 vs 1.31 deg).
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB

@@ -311,13 +311,15 @@ def propagate(lam, weight, z, bt, ct, route, gains, blocks, dt):
     n_samples = gains.shape[1]
     # One slot per distinct step duration: n samples in one step (key n), or one sample in
     # s substeps (key N + s).
-    slot = np.full(2 * n_samples + 2, -1, np.int64)
+    most = 1
+    for b in range(blocks.shape[0]):
+        most = max(most, blocks[b, 2])
+    slot = np.full(n_samples + most + 1, -1, np.int64)
     count = 0
     for b in range(blocks.shape[0]):
         if blocks[b, 2] == 0:
             continue
         key = blocks[b, 1] - blocks[b, 0] + 1 if blocks[b, 2] == 1 else n_samples + blocks[b, 2]
-        key = min(key, slot.size - 1)
         if slot[key] < 0:
             slot[key] = count
             count += 1
@@ -348,8 +350,7 @@ def propagate(lam, weight, z, bt, ct, route, gains, blocks, dt):
                     zr[n, c] = er * a_r - ei * a_i
                     zi[n, c] = er * a_i + ei * a_r
             continue
-        key = k1 - k0 + 1 if steps == 1 else n_samples + steps
-        q = slot[min(key, slot.size - 1)]
+        q = slot[k1 - k0 + 1 if steps == 1 else n_samples + steps]
         if not done[q]:
             h = (k1 - k0 + 1) * dt / steps
             _step(lam, weight, bt, ct, h, e_end[q], qb[q], wc[q], kk[q])
