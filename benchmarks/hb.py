@@ -35,13 +35,17 @@ RPM = math.pi / 30
 
 
 def _best(run, repeat: int = 3):
-    """Return the best wall time of ``repeat`` calls of ``run`` [s] and the last result."""
-    best, out = math.inf, None
+    """Return the best wall and CPU times of ``repeat`` calls of ``run`` [s], the last result.
+
+    The CPU time (this process's) is the less sensitive to other loads on the machine.
+    """
+    best, cpu, out = math.inf, math.inf, None
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, clock = time.perf_counter(), time.process_time()
         out = run()
         best = min(best, time.perf_counter() - start)
-    return best, out
+        cpu = min(cpu, time.process_time() - clock)
+    return (best, cpu), out
 
 
 def _methods():
@@ -69,10 +73,11 @@ def drivetrain_walls() -> dict:
     hb.sweep(600 * RPM, 4000 * RPM, points=200, stability=False)  # excitation grid warm-up
     out = {}
     for label, options in _methods():
-        wall, res = _best(lambda o=options: hb.sweep(600 * RPM, 4000 * RPM, points=200, **o))
+        (wall, cpu), res = _best(lambda o=options: hb.sweep(600 * RPM, 4000 * RPM, points=200, **o))
         unstable = int(np.sum(res.stable == False))  # noqa: E712 - object array of bools
         out[label] = {
             "wall": wall,
+            "cpu": cpu,
             "points": len(res.branch.solutions),
             "unstable": unstable,
             "folds": len(res.jump_speeds),
@@ -98,12 +103,17 @@ def clearance_walls() -> dict:
         methods.insert(1, ("monodromy", st.monodromy_stability))
     out = {}
     for label, stability in methods:
-        wall, branch = _best(
+        (wall, cpu), branch = _best(
             lambda s=stability: continuation(
                 problem, basis, y0, 0.2, 1.4, 0.003, max_step=0.003, stability=s
             )
         )
-        out[label] = {"wall": wall, "points": len(branch.solutions), "folds": branch.folds}
+        out[label] = {
+            "wall": wall,
+            "cpu": cpu,
+            "points": len(branch.solutions),
+            "folds": branch.folds,
+        }
     return out
 
 
@@ -126,7 +136,8 @@ def drivetrain(walls: dict, baseline: dict | None = None) -> None:
         what = "without stability" if label == "none" else f"stability by {label} at every point"
         print(
             f"compact-fwd coast-3, H = 32, orders {w['orders'][0]:g}-{w['orders'][1]:g}, "
-            f"600-4000 rpm: {w['points']} points in {w['wall']:.2f} s ({what}; best of 3); "
+            f"600-4000 rpm: {w['points']} points in {w['wall']:.2f} s, CPU {w['cpu']:.2f} s "
+            f"({what}; best of 3); "
             f"turning points {w['folds']}, unstable points {w['unstable']}, "
             f"AFT samples up to {w['samples']}"
         )
@@ -138,7 +149,8 @@ def drivetrain(walls: dict, baseline: dict | None = None) -> None:
         print(
             f"coast-3 sweep with stability: monodromy {walls['monodromy']['wall']:.2f} s "
             f"(target <= 2.5 s), Hill {walls['hill']['wall']:.2f} s: "
-            f"{walls['hill']['wall'] / walls['monodromy']['wall']:.1f}x; the stability's cost "
+            f"{walls['hill']['wall'] / walls['monodromy']['wall']:.1f}x (CPU "
+            f"{walls['hill']['cpu'] / walls['monodromy']['cpu']:.1f}x); the stability's cost "
             f"per point {cost['monodromy']:.2f} ms against {cost['hill']:.2f} ms"
         )
     if baseline is not None:
@@ -147,7 +159,8 @@ def drivetrain(walls: dict, baseline: dict | None = None) -> None:
             f"against the baseline tree: without stability {old['none']['wall']:.2f} s -> "
             f"{walls['none']['wall']:.2f} s ({old['none']['wall'] / walls['none']['wall']:.2f}x); "
             f"with stability {old['hill']['wall']:.2f} s -> {walls['monodromy']['wall']:.2f} s "
-            f"({old['hill']['wall'] / walls['monodromy']['wall']:.1f}x)"
+            f"({old['hill']['wall'] / walls['monodromy']['wall']:.1f}x; CPU "
+            f"{old['hill'].get('cpu', math.nan) / walls['monodromy']['cpu']:.1f}x)"
         )
 
 
@@ -188,8 +201,9 @@ def clearance(walls: dict, baseline: dict | None = None) -> None:
     for label, w in walls.items():
         what = "without stability" if label == "none" else f"with {label} at every point"
         print(
-            f"clearance oscillator Ω 0.2-1.4, H = 15: {w['points']} points in {w['wall']:.2f} s "
-            f"({what}; best of 3), folds at " + ", ".join(f"{f:.4f}" for f in w["folds"])
+            f"clearance oscillator Ω 0.2-1.4, H = 15: {w['points']} points in {w['wall']:.2f} s, "
+            f"CPU {w['cpu']:.2f} s ({what}; best of 3), folds at "
+            + ", ".join(f"{f:.4f}" for f in w["folds"])
         )
     if baseline is not None:
         old = baseline["clearance"]
