@@ -8,16 +8,19 @@ a, b the nonlinear laws' derivatives along the orbit, at the AFT's N samples of 
 
 **Monodromy** (:func:`floquet_multipliers`, the default): the fundamental matrix of that system
 over one period, with the law derivatives held constant over each sample's interval (the
-linearization the AFT samples), its eigenvalues the 2n multipliers, one per state. Each law
-derivative is split into a constant part (its median over the period) and the departure from
+linearization the AFT samples; at least ``MIN_SAMPLES`` of them, the series sampled finer where
+the basis has fewer), its eigenvalues the 2n multipliers, one per state. Each law derivative
+is split into a constant part (the median of a(t), the minimum of b(t)) and the departure from
 it; in the eigenvectors of the constant part's state matrix the constant part is propagated
 exactly (e^{Λh}: stiff modes at any step), and the departures, which act only on the nonlinear
 elements' coordinates and rates, by exponential collocation at two Gauss nodes per block of
 samples (:mod:`torsionkit.nonlinear.harmonic._floquet_kernels`). A run of samples where no
 departure acts is one exact step; elsewhere a block holds at most N/``BLOCKS`` samples, over
-which each departure is a straight line within ``LINE_TOL`` of its range (down to single
-samples at kinks and at the narrow peaks of regularized friction). The multipliers converge to
-those of the continuous linearization as N grows (the error of holding the samples).
+which each departure is a straight line within ``LINE_TOL`` of its range, and lasts at most
+``REACH`` over the frequency a coordinate's departure imposes (down to single samples at kinks
+and at the narrow peaks of regularized friction, and substeps of a sample beyond). The
+multipliers converge to those of the continuous linearization as N grows (the error of holding
+the samples: O(1/N²) where the derivatives are smooth, O(1/N) at their jumps).
 
 **Hill's method** (:func:`hill_exponents`): the periodic solution perturbed by e^{λt}·p(τ), p
 expanded on the same basis; for Z(s) = K + s·C + s²·M this is the quadratic eigenproblem
