@@ -17,6 +17,7 @@ own numba cache folder (``NUMBA_CACHE_DIR`` under a scratch folder), alternating
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -37,8 +38,17 @@ from torsionkit.nonlinear.timedomain import simulate as sim
 from torsionkit.nonlinear.timedomain import maneuvers, rattle
 from torsionkit.toolkit import assembly, laws, modelfile, outputs
 imports = time.perf_counter() - t0
-spent = {"kernel": 0.0, "simulate": 0.0, "write": 0.0}
+from torsionkit.nonlinear.signals import fourier
+spent = {"kernel": 0.0, "simulate": 0.0, "write": 0.0, "tracking": 0.0}
 integrate, simulate, atomic_folder = sk.integrate, sim.simulate, outputs.atomic_folder
+feed = fourier.OrderTracker.feed
+
+def timed_feed(self, *args):
+    s = time.perf_counter()
+    try:
+        return feed(self, *args)
+    finally:
+        spent["tracking"] += time.perf_counter() - s
 
 def timed_integrate(*args):
     s = time.perf_counter()
@@ -67,6 +77,7 @@ class TimedFolder:
             spent["write"] += time.perf_counter() - self.start
 
 sk.integrate, sim.simulate, outputs.atomic_folder = timed_integrate, timed_simulate, TimedFolder
+fourier.OrderTracker.feed = timed_feed
 status = cli.main(sys.argv[1:])
 spent["imports"] = imports
 spent["in_process"] = time.perf_counter() - t0
@@ -113,13 +124,16 @@ def simulate_phases(src: Path, numba_cache: Path, out: Path) -> dict:
     return phases
 
 
-def screen(src: Path, numba_cache: Path, out: Path) -> tuple[float, int]:
-    """Run a screen; return its wall time and the kernels its processes compiled themselves.
+def screen(src: Path, numba_cache: Path, out: Path) -> tuple[float, float, int]:
+    """Run a screen; return its wall time, CPU time and the kernels its processes compiled.
 
-    numba's cache log (``NUMBA_DEBUG_CACHE``) says "data saved" for each kernel compiled (the
-    warm-up's own processes are silent).
+    The CPU time is its processes' (user and system, those it waited for: its pool's workers
+    and the warm-up's processes). numba's cache log (``NUMBA_DEBUG_CACHE``) says "data saved"
+    for each kernel compiled; the warm-up's own processes are silent, so the count is of the
+    kernels the screen's processes compiled themselves.
     """
     t0 = time.perf_counter()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     run = subprocess.run(
         [sys.executable, "-m", "torsionkit", "screen", "compact-fwd-study", "-o", str(out)],
         env=dict(env_for(src, numba_cache), NUMBA_DEBUG_CACHE="1"),
@@ -127,9 +141,12 @@ def screen(src: Path, numba_cache: Path, out: Path) -> tuple[float, int]:
         text=True,
         check=False,
     )
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
     if run.returncode != 0:
         raise SystemExit(f"screen failed ({src}):\n{run.stderr[-3000:]}")
-    return time.perf_counter() - t0, run.stdout.count("data saved to")
+    return wall, cpu, run.stdout.count("data saved to")
 
 
 def _row(label: str, new: float, old: float | None) -> str:
@@ -169,7 +186,11 @@ def main() -> None:
                     took = screen(src, caches[name], scratch / f"screen-{name}-{phase}-{k}")
                     rows[name] += took
                     load = os.getloadavg()[0]  # other processes on the machine count too
-                    print(f"screen ({name}, {phase}): {took[0]:.1f} s, load {load:.1f}", flush=True)
+                    print(
+                        f"screen ({name}, {phase}): {took[0]:.1f} s, CPU {took[1]:.1f} s, "
+                        f"load {load:.1f}",
+                        flush=True,
+                    )
             for name in trees:
                 screens[name].append(rows[name])
         best: dict[str, dict] = {}
@@ -188,6 +209,7 @@ def main() -> None:
         ("imports", "imports of the verb"),
         ("kernel", "compiled integrator"),
         ("loop", "simulate() besides the integrator"),
+        ("tracking", "  of which order tracking"),
         ("write", "writing the output folder"),
     ):
         print(_row(label, new[key], old[key] if old else None))
@@ -199,17 +221,17 @@ def main() -> None:
         print("\nscreen compact-fwd-study, numba cache deleted (cold) then again (warm):")
         for k in range(args.rounds):
             for name in trees:
-                cold, cold_built, warm, warm_built = screens[name][k]
+                cold, cold_cpu, cold_built, warm, warm_cpu, warm_built = screens[name][k]
                 print(
-                    f"  {name}: cold {cold:6.1f} s, warm {warm:6.1f} s, cold/warm "
-                    f"{cold / warm:.2f}; kernels compiled by the screen's own processes: "
-                    f"cold {cold_built}, warm {warm_built}"
+                    f"  {name}: cold {cold:6.1f} s, warm {warm:6.1f} s, cold/warm {cold / warm:.2f}"
+                    f" (CPU {cold_cpu:.0f} s / {warm_cpu:.0f} s = {cold_cpu / warm_cpu:.2f}); "
+                    f"kernels compiled by its own processes: cold {cold_built}, warm {warm_built}"
                 )
             if "old" in trees:
                 new_k, old_k = screens["new"][k], screens["old"][k]
                 print(
-                    f"  cold new/old {new_k[0] / old_k[0]:.2f}, "
-                    f"warm new/old {new_k[2] / old_k[2]:.2f}"
+                    f"  cold new/old {new_k[0] / old_k[0]:.2f} (CPU {new_k[1] / old_k[1]:.2f}), "
+                    f"warm new/old {new_k[3] / old_k[3]:.2f} (CPU {new_k[4] / old_k[4]:.2f})"
                 )
 
 

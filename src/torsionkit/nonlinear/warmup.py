@@ -31,6 +31,7 @@ Under ``NUMBA_DISABLE_JIT=1`` there is nothing to compile and it does nothing.
 from __future__ import annotations
 
 import argparse
+import atexit
 import dataclasses
 import math
 import os
@@ -209,6 +210,15 @@ def stamp_if_complete() -> bool:
 
 
 _RUNNING: list[subprocess.Popen] = []
+"""The warm-up processes this process started (reaped as they end)."""
+
+
+def _reap() -> None:
+    """Collect the warm-up processes that have ended (the others go on on their own)."""
+    _RUNNING[:] = [proc for proc in _RUNNING if proc.poll() is None]
+
+
+atexit.register(_reap)
 
 
 def _start(group: str, fds: list[int]) -> subprocess.Popen:
@@ -223,6 +233,7 @@ def _start(group: str, fds: list[int]) -> subprocess.Popen:
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, env=env, pass_fds=fds)
     for fd in fds:  # the child holds the locks now, through its copies
         os.close(fd)
+    _reap()
     _RUNNING.append(proc)
     return proc
 
