@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 import warnings
 
 import pytest
@@ -228,14 +229,22 @@ def test_an_entry_older_than_an_inlined_kernel_is_compiled_again(tmp_path, monke
     jit.guard_cache()
     try:
         _fresh(law_path, law_name)
-        assert _fresh(caller_path, caller_name).caller(3.0) == 6.0
+        first = _fresh(caller_path, caller_name).caller
+        assert first(3.0) == 6.0
         law_path.write_text(LAW.format(factor=3.0))
-        newer = law_path.stat().st_mtime_ns + 10**9
+        newer = time.time_ns()
         os.utime(law_path, ns=(newer, newer))
+        for path in jit._entries(first._cache):  # the caller's entry was written before the law
+            os.utime(path, ns=(newer - 10**10, newer - 10**10))
         monkeypatch.setattr(jit, "_NEWEST_SOURCE", [newer])  # the package's newest kernel module
         _fresh(law_path, law_name)
         value = _fresh(caller_path, caller_name).caller(3.0)
         assert value == (9.0 if ours else 6.0)
+        # the entry compiled again is newer than the law: the next process loads it
+        again = _fresh(caller_path, caller_name).caller
+        assert again(3.0) == value
+        assert sum(again.stats.cache_hits.values()) == 1
+        assert sum(again.stats.cache_misses.values()) == 0
     finally:
         sys.modules.pop(law_name, None)
         sys.modules.pop(caller_name, None)

@@ -269,10 +269,19 @@ def newest_kernel_source() -> int:
     return _NEWEST_SOURCE[0]
 
 
-def _older_than_kernel_sources(cache) -> bool:
+def _older_than_kernel_sources(cache, sig, target_context) -> bool:
+    """Whether the cached entry of one signature was written before the newest kernel module.
+
+    numba rewrites a signature's data file when it compiles it again, and its index only when a
+    signature is new, so the data file's time is the entry's.
+    """
     try:
-        index = Path(cache._cache_file._index_path)
-        return index.exists() and index.stat().st_mtime_ns < newest_kernel_source()
+        key = cache._index_key(sig, target_context.codegen())
+        name = cache._cache_file._load_index().get(key)
+        if name is None:
+            return False
+        data = Path(cache._cache_file._data_path(name))
+        return data.exists() and data.stat().st_mtime_ns < newest_kernel_source()
     except (AttributeError, OSError):
         return False
 
@@ -299,7 +308,7 @@ def guard_cache() -> None:
         return
 
     def load_overload(self, sig, target_context):
-        if _ours(self) and _older_than_kernel_sources(self):
+        if _ours(self) and _older_than_kernel_sources(self, sig, target_context):
             return None  # compiled before a kernel it may inline changed: compile it again
         try:
             return load(self, sig, target_context)
