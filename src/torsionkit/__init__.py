@@ -12,6 +12,21 @@ datasets
     Bundled vehicles, reference cases and test-data readers.
 reports
     Figures and design-review reports.
+studies
+    Study files, the study runner, screening and sweeps.
+
+The everyday API is at the top level and loads on first use (``import torsionkit`` itself loads
+none of numpy, pint or numba)::
+
+    import torsionkit as tk
+
+    model = tk.read_model("compact-fwd")
+    lin = tk.linearize(model, "drive-3")
+    modes = tk.modes(lin)
+    diagram = tk.campbell(model, [800, 6000] * tk.units.rpm)
+
+``tk.units`` is the toolkit's pint unit registry: quantities of it (or unit strings such as
+``"800 rpm"``) are accepted wherever a function takes a physical value.
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -21,4 +36,45 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+# name: (module, attribute); attribute None: the module's value is a call (see __getattr__)
+_API: dict[str, tuple[str, str]] = {
+    "read_model": ("torsionkit.toolkit.modelfile", "read_model"),
+    "write_model": ("torsionkit.toolkit.modelfile", "write_model"),
+    "assemble": ("torsionkit.toolkit.assembly", "assemble"),
+    "operating_point": ("torsionkit.toolkit.operating_point", "operating_point"),
+    "linearize": ("torsionkit.linear.linearize", "linearize"),
+    "modes": ("torsionkit.linear.modes", "modal_analysis"),
+    "frequency_response": ("torsionkit.linear.frequency", "frequency_response"),
+    "campbell": ("torsionkit.linear.campbell", "campbell"),
+    "order_response": ("torsionkit.linear.orders", "order_response"),
+    "engine_harmonics": ("torsionkit.linear.orders", "engine_harmonics"),
+    "linear_sweep": ("torsionkit.linear.sweep", "linear_sweep"),
+    "harmonic_balance": ("torsionkit.nonlinear.harmonic.response", "harmonic_balance"),
+    "simulate": ("torsionkit.nonlinear.timedomain.simulate", "simulate"),
+    "maneuver": ("torsionkit.nonlinear.timedomain.maneuvers", "maneuver"),
+    "read_test_data": ("torsionkit.datasets.readers", "read_test_data"),
+    "validate": ("torsionkit.datasets.validation", "validate"),
+    "read_study": ("torsionkit.studies.study", "read_study"),
+    "run_study": ("torsionkit.studies.runner", "run_study"),
+}
+
+__all__ = ["__version__", "units", *_API]
+
+
+def __getattr__(name: str):
+    """Load the everyday API on first use (PEP 562)."""
+    import importlib
+
+    if name == "units":
+        value = importlib.import_module("torsionkit.toolkit.units").registry()
+    elif name in _API:
+        module, attribute = _API[name]
+        value = getattr(importlib.import_module(module), attribute)
+    else:
+        raise AttributeError(f"module 'torsionkit' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

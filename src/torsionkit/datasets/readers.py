@@ -42,6 +42,13 @@ OPTIONS: dict[str, tuple[str, ...]] = {
 }
 
 
+def _bundled_names() -> set[str]:
+    # deferred: the bundled test data import this module
+    from torsionkit.datasets.bundled_tests import BUNDLED_TESTS
+
+    return set(BUNDLED_TESTS)
+
+
 def read_test_data(path: str | Path, **options) -> TestData:
     """Read a test-data file: CSV (``.csv``, ``.csv.gz``), MDF4/MDF3, TDMS, UFF 58 (58b).
 
@@ -50,13 +57,18 @@ def read_test_data(path: str | Path, **options) -> TestData:
     Parameters
     ----------
     path : str or Path
-        The file.
+        The file, or the name of bundled test data (``torsionkit examples``).
     **options
         Reader options, per format (:data:`OPTIONS`): CSV ``encoding``, ``decimal``,
         ``thousands``; TDMS ``group`` (the group's name). ``None`` values are ignored.
     """
     path = Path(path)
     options = {k: v for k, v in options.items() if v is not None}
+    if not path.exists() and str(path) in _bundled_names():
+        # deferred: the bundled test data import this module
+        from torsionkit.datasets.bundled_tests import resolve_test_data
+
+        path = resolve_test_data(str(path))
     reader = _READERS.get(_suffix(path))
     if reader is None:
         if not path.suffix and not path.exists():

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from torsionkit.datasets import channels
 from torsionkit.errors import DataError, Problem, UnitError
 from torsionkit.toolkit import units
+from torsionkit.toolkit.display import Summary, listing, shows_summary
 from torsionkit.toolkit.wording import with_article
 
 DataKind = Literal["time-history", "order-cut", "torsion-curve", "frf"]
@@ -84,6 +85,7 @@ class RawColumn:
     bad: NDArray = field(default_factory=lambda: np.zeros(0, int))
 
 
+@shows_summary
 @dataclass(frozen=True)
 class TestData:
     """A measurement in the toolkit's nomenclature and in SI.
@@ -124,6 +126,25 @@ class TestData:
     extra: pd.DataFrame = field(default_factory=pd.DataFrame)
     extra_units: dict[str, str | None] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+
+    def overview(self) -> Summary:
+        """Return the kind, source, rows and channels with their units."""
+        rows = [
+            ("kind", self.kind),
+            ("source", self.source),
+            ("rows", str(len(self.table))),
+            (
+                "channels",
+                listing(
+                    self.table.columns,
+                    8,
+                    lambda c: f"{c} [{self.units.get(c)}]" if self.units.get(c) else str(c),
+                ),
+            ),
+        ]
+        extra = [(k, str(v)) for k, v in self.metadata.items() if k not in ("kind", "source")]
+        rows += extra[:4]
+        return Summary("Test data", rows, self.table)
 
     def __getitem__(self, name: str) -> NDArray:
         """Column ``name`` in SI (a channel of :attr:`table`, else of :attr:`extra`)."""

@@ -40,6 +40,7 @@ from torsionkit.errors import ConfigurationError, DataError, Problem, UnitError
 from torsionkit.nonlinear.signals.order_tracking import OrderCut, order_cut
 from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
 from torsionkit.toolkit import units
+from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.laws import IsolatorTable
 from torsionkit.toolkit.modelfile import read_model, resolve_model_path
 from torsionkit.toolkit.operating_point import operating_point
@@ -151,6 +152,11 @@ class Metric:
     tolerance: float
     passed: bool
 
+    def text(self) -> str:
+        """Return the value against its tolerance and the verdict, as a line of text."""
+        verdict = "pass" if self.passed else "FAIL"
+        return f"{self.value:.4g} {self.unit} (tolerance {self.tolerance:.4g}): {verdict}"
+
 
 @dataclass(frozen=True)
 class Overlay:
@@ -184,6 +190,7 @@ class Overlay:
     log: bool = False
 
 
+@shows_summary
 @dataclass(frozen=True)
 class ValidationResult:
     """Metrics, verdict and overlays of one model against one test file.
@@ -210,6 +217,12 @@ class ValidationResult:
     metrics: list[Metric]
     overlays: list[Overlay] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+
+    def overview(self) -> Summary:
+        """Return the model and test, and each metric with its value and limit."""
+        rows = [("model", self.model), ("test", f"{self.test} ({self.kind})")]
+        rows += [(f"{m.item}: {m.metric}", m.text()) for m in self.metrics]
+        return Summary("Validation", rows)
 
     @property
     def passed(self) -> bool:

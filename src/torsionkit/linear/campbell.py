@@ -26,8 +26,10 @@ from torsionkit.linear.frequency import frequency_response
 from torsionkit.linear.linearize import LinearBuilder, flexible_mode_ratios
 from torsionkit.linear.sweep import linear_sweep
 from torsionkit.toolkit.assembly import assemble
+from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
+from torsionkit.toolkit.units import si_values
 
 RPM = np.pi / 30.0
 
@@ -76,6 +78,7 @@ class CampbellBranch:
     rigid: NDArray
 
 
+@shows_summary
 @dataclass(frozen=True, eq=False)
 class CampbellResult:
     """A Campbell diagram of a model: branches per gear and condition, orders, crossings.
@@ -101,6 +104,21 @@ class CampbellResult:
     orders: NDArray
     branches: tuple[CampbellBranch, ...]
     crossings: pd.DataFrame
+
+    def overview(self) -> Summary:
+        """Return the branches (gear, condition), speed range, orders and crossings."""
+        rows = [("orders", ", ".join(f"{o:g}" for o in self.orders)), ("mounts", self.mounts)]
+        for b in self.branches:
+            flexible = [lab for lab, rigid in zip(b.labels, b.rigid, strict=True) if not rigid]
+            rows.append(
+                (
+                    f"gear {b.gear}, {b.condition}",
+                    f"{b.speeds[0] * 30 / np.pi:.0f}-{b.speeds[-1] * 30 / np.pi:.0f} rpm, "
+                    f"{len(flexible)} modes",
+                )
+            )
+        rows.append(("crossings", str(len(self.crossings))))
+        return Summary(f"Campbell diagram of {self.model}", rows, self.crossings)
 
     def to_dataframe(self) -> pd.DataFrame:
         """Return the branches as a long table (the crossings are in :attr:`crossings`).
@@ -195,7 +213,7 @@ def campbell(
     rigid_tolerance : float
         Modes below this frequency are rigid-body modes. [Hz]
     """
-    speeds = np.asarray(speeds, float)
+    speeds = si_values(speeds, "angular speed", "speeds")
     conditions = DEFAULT_CONDITIONS if conditions is None else conditions
     orders = default_orders(model) if orders is None else np.asarray(orders, float)
     box = model.gearbox

@@ -9,6 +9,8 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from torsionkit.linear.linearize import LinearModel
+from torsionkit.toolkit.display import Summary, listing, shows_summary, span
+from torsionkit.toolkit.units import si_values
 
 _UNITS = {
     "angle": "rad/(N·m)",
@@ -18,6 +20,7 @@ _UNITS = {
 }
 
 
+@shows_summary
 @dataclass(frozen=True, eq=False)
 class FrequencyResponse:
     """Complex frequency response H[output, input, frequency].
@@ -39,6 +42,16 @@ class FrequencyResponse:
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     units: tuple[str, ...]
+
+    def overview(self) -> Summary:
+        """Return the inputs, outputs and the frequency range."""
+        f = self.frequencies
+        rows = [
+            ("inputs", listing(self.inputs)),
+            ("outputs", listing(self.outputs)),
+            ("frequencies", span(f, "Hz")),
+        ]
+        return Summary("Frequency response", rows)
 
     def magnitude(self, output: str, input: str) -> NDArray:
         """|H| of one pair (units in ``units``)."""
@@ -77,7 +90,7 @@ def frequency_response(
     Z(ω) = K + i·H − ω²M + iωC is assembled once per frequency as one stacked array and solved
     in one batched call; structural damping H enters exactly.
     """
-    f = np.asarray(frequencies, float)
+    f = si_values(frequencies, "frequency", "frequencies")
     w = 2 * np.pi * f
     z = (
         lin.stiffness[None]
@@ -108,12 +121,13 @@ def frequency_response_loop(
     lin: LinearModel, inputs: list[str], outputs: list[str], frequencies: NDArray
 ) -> FrequencyResponse:
     """Compute :func:`frequency_response` with one solve per frequency (benchmark baseline)."""
+    frequencies = si_values(frequencies, "frequency", "frequencies")
     responses = [
         frequency_response(lin, inputs, outputs, np.array([fk])).response[..., 0]
-        for fk in np.asarray(frequencies, float)
+        for fk in frequencies
     ]
     return FrequencyResponse(
-        np.asarray(frequencies, float),
+        frequencies,
         np.stack(responses, axis=-1),
         tuple(inputs),
         tuple(outputs),

@@ -21,10 +21,12 @@ from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
 from torsionkit.toolkit.assembly import Drivetrain, assemble
 from torsionkit.toolkit.components import ModelDamping, Vehicle
+from torsionkit.toolkit.display import Summary, listing, shows_summary
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.operating_point import OperatingState, solve_operating_point
 
 
+@shows_summary
 @dataclass(frozen=True, eq=False)
 class LinearModel:
     """Second-order linear model M q̈ + C q̇ + K q = B u in independent coordinates.
@@ -59,6 +61,16 @@ class LinearModel:
     condensation: NDArray
     tangents: dict
     reference_frequency: float = 2 * np.pi * 100.0
+
+    def overview(self) -> Summary:
+        """Return the model, gear and operating point and the size of the linear system."""
+        dt = self.drivetrain
+        rows = [
+            ("operating point", where(self)),
+            ("coordinates", f"{len(self.coordinates)} ({listing(self.coordinates, 4)})"),
+            ("mounts", dt.mounts),
+        ]
+        return Summary(f"Linear model of {dt.model.name}", rows)
 
     @cached_property
     def physical(self) -> NDArray:
@@ -169,6 +181,15 @@ class LinearModel:
             inputs=[_label(x) for x in inputs],
             outputs=[_label(x) for x in outputs],
         )
+
+
+def where(lin: LinearModel) -> str:
+    """Return the operating point of a linear model as a line of text."""
+    dt = lin.drivetrain
+    if lin.state is None:
+        return f"gear {dt.gear}"
+    p = lin.state.point
+    return f"{p.name}: gear {dt.gear}, {p.engine_speed * 30 / np.pi:.0f} rpm"
 
 
 def _label(name: str) -> str:

@@ -9,9 +9,11 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy.linalg import eig, eigh
 
-from torsionkit.linear.linearize import LinearModel
+from torsionkit.linear.linearize import LinearModel, where
+from torsionkit.toolkit.display import Summary, shows_summary
 
 
+@shows_summary
 @dataclass(frozen=True)
 class Mode:
     """One mode.
@@ -42,7 +44,18 @@ class Mode:
     kinetic_energy: dict
     strain_energy: dict
 
+    def overview(self) -> Summary:
+        """Return the mode's frequency, damping and where its strain energy is."""
+        energy = sorted(self.strain_energy.items(), key=lambda kv: -kv[1])[:3]
+        rows = [
+            ("frequency", f"{self.frequency:.4g} Hz (damped {self.damped_frequency:.4g} Hz)"),
+            ("damping ratio", f"{self.damping_ratio:.3g}"),
+            ("strain energy", ", ".join(f"{k} {v:.0%}" for k, v in energy) or "-"),
+        ]
+        return Summary("Rigid-body mode" if self.rigid_body else "Mode", rows)
 
+
+@shows_summary
 @dataclass(frozen=True, eq=False)
 class ModalResult:
     """Modes of a linear model at its operating point.
@@ -61,6 +74,20 @@ class ModalResult:
     model: LinearModel
     modes: tuple[Mode, ...]
     decoupled: tuple[str, ...]
+
+    def overview(self) -> Summary:
+        """Return the operating point and the flexible modes."""
+        flexible = [m for m in self.modes if not m.rigid_body]
+        rows = [
+            ("operating point", where(self.model)),
+            ("modes", f"{len(flexible)} flexible, {len(self.modes) - len(flexible)} rigid-body"),
+        ]
+        for i, m in enumerate(flexible):
+            top = max(m.strain_energy, key=m.strain_energy.get) if m.strain_energy else "-"
+            rows.append(
+                (f"mode {i + 1}", f"{m.frequency:.4g} Hz, ζ = {m.damping_ratio:.3g}, in {top}")
+            )
+        return Summary(f"Modes of {self.model.drivetrain.model.name}", rows)
 
     @property
     def frequencies(self) -> NDArray:

@@ -23,10 +23,13 @@ from torsionkit.nonlinear.engine.excitation import (
     read_pressure_trace,
     trace_harmonics,
 )
+from torsionkit.toolkit.display import Summary, listing, shows_summary, span
+from torsionkit.toolkit.units import si_values
 
 RPM = np.pi / 30.0
 
 
+@shows_summary
 @dataclass(frozen=True, eq=False)
 class OrderResponse:
     """Complex response per output, order and engine speed (0-peak amplitudes).
@@ -50,6 +53,15 @@ class OrderResponse:
     outputs: tuple[str, ...]
     response: NDArray
     units: tuple[str, ...]
+
+    def overview(self) -> Summary:
+        """Return the outputs, orders and the speed range."""
+        rows = [
+            ("outputs", listing(self.outputs)),
+            ("orders", listing(self.orders, 8, lambda o: f"{o:g}")),
+            ("speeds", span(self.speeds, "rpm", 30 / np.pi)),
+        ]
+        return Summary("Linear order response", rows)
 
     def amplitude(self, output: str, order: float) -> NDArray:
         """0-peak amplitude of ``output`` at ``order`` vs speed (unit in ``units``)."""
@@ -143,7 +155,7 @@ def order_response(
         stiffness, damping, structural = linear.stiffness, linear.damping, linear.structural
     else:
         lin = linear
-        speeds = np.asarray(speeds, float)
+        speeds = si_values(speeds, "angular speed", "speeds")
         stiffness = np.broadcast_to(lin.stiffness, (len(speeds), *lin.stiffness.shape))
         damping = np.broadcast_to(lin.damping, (len(speeds), *lin.damping.shape))
         structural = np.broadcast_to(lin.structural, (len(speeds), *lin.structural.shape))

@@ -17,6 +17,7 @@ from torsionkit.linear.linearize import LinearBuilder, LinearModel, added_dampin
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver, StaticSweep
+from torsionkit.toolkit.units import si_values
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,7 +79,8 @@ def linear_sweep(
             f"{', '.join(dt.massless)}"
         )
     builder = LinearBuilder(dt)
-    statics = StaticSolver(dt).sweep(np.asarray(speeds, float), engine_torque)
+    speeds = si_values(speeds, "angular speed", "speeds")
+    statics = StaticSolver(dt).sweep(speeds, engine_torque)
     stiffness = builder.stiffness(statics.stiffness)
     damping = builder.damping(statics.damping, statics.vehicle_speed())
     if model.damping is not None:  # the model's modal and Rayleigh damping, at each speed's K

@@ -44,6 +44,7 @@ from torsionkit.studies.study import (
 from torsionkit.studies.workers import process_pool
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.describe import drivetrain_summary
+from torsionkit.toolkit.display import Summary, listing, shows_summary
 from torsionkit.toolkit.laws import IsolatorTable
 from torsionkit.toolkit.modelfile import resolve_model_path
 from torsionkit.toolkit.operating_point import operating_point, solve_operating_point
@@ -292,6 +293,7 @@ class VariantResult:
         }
 
 
+@shows_summary
 @dataclass(frozen=True)
 class StudyResult:
     """The result of :func:`run_study`.
@@ -316,6 +318,21 @@ class StudyResult:
     variants: tuple[VariantResult, ...]
     wall_time: float = 0.0
     comparison: tuple[dict, ...] = ()
+
+    def overview(self) -> Summary:
+        """Return the verdict per variant and target."""
+        rows = [("verdict", "all targets met" if self.passed else "targets missed")]
+        for v in self.variants:
+            missed = [t.target.name for t in v.targets if not t.passed]
+            rows.append(
+                (
+                    v.variant.name,
+                    f"{len(v.targets) - len(missed)} of {len(v.targets)} targets met"
+                    + (f" (missed: {listing(missed, 3)})" if missed else ""),
+                )
+            )
+        rows.append(("wall time", f"{self.wall_time:.3g} s"))
+        return Summary(f"Study {self.study.name}", rows, self.to_dataframe())
 
     @property
     def passed(self) -> bool:

@@ -35,6 +35,7 @@ from scipy.optimize import brentq
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.toolkit.assembly import Drivetrain, assemble
 from torsionkit.toolkit.components import Vehicle
+from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.laws import BeyondStopError, ContactLaw, LinearLaw, evaluate, tangent
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.units import to_si
@@ -179,6 +180,7 @@ class ElementState:
     state: str
 
 
+@shows_summary
 @dataclass(frozen=True, eq=False)
 class OperatingState:
     """A drivetrain at an operating point: mean speeds, loads, element states.
@@ -205,6 +207,17 @@ class OperatingState:
     engine_torque: float
     acceleration: dict
     elements: tuple[ElementState, ...] = field(default_factory=tuple)
+
+    def overview(self) -> Summary:
+        """Return the point, the engine speed and torque, and the element states."""
+        p = self.point
+        rows = [
+            ("point", f"{p.name}: gear {p.gear}"),
+            ("engine speed", f"{p.engine_speed * 30 / math.pi:.0f} rpm"),
+            ("engine torque", f"{self.engine_torque:.4g} N·m"),
+            ("elements", str(len(self.elements))),
+        ]
+        return Summary(f"Operating state of {self.drivetrain.model.name}", rows)
 
     def element(self, name: str) -> ElementState:
         """Return the state of element ``name``."""

@@ -23,7 +23,9 @@ import re
 from dataclasses import dataclass
 from functools import cache, lru_cache
 
+import numpy as np
 import pint
+from numpy.typing import NDArray
 
 from torsionkit.errors import UnitError
 from torsionkit.toolkit.wording import with_article
@@ -138,10 +140,15 @@ def to_si(value: object, kind_name: str) -> float:
             raise UnitError(_not_finite(k)) from None
     elif isinstance(value, str):
         result = _parse_string(value, k)
+    elif _is_quantity(value):
+        magnitude = value.magnitude
+        if np.ndim(magnitude) != 0:
+            raise UnitError(f"expected one {k.name} [{k.label}], got an array quantity")
+        result = _convert(float(magnitude), str(value.units), str(value), k)
     else:
         raise UnitError(
-            f"expected {with_article(k.name)} as a number [{k.label}] or a string with a unit, "
-            f"not {type(value).__name__}"
+            f"expected {with_article(k.name)} as a number [{k.label}], a string with a unit or "
+            f"a pint quantity, not {type(value).__name__}"
         )
     if not math.isfinite(result):
         raise UnitError(_not_finite(k))
@@ -163,6 +170,11 @@ def _parse_string(text: str, k: Kind) -> float:
     number, unit = float(match.group(1)), match.group(2)
     if not unit:
         return number
+    return _convert(number, unit, text, k)
+
+
+def _convert(number: float, unit: str, text: str, k: Kind) -> float:
+    """Convert ``number`` in ``unit`` (as written in ``text``) to the SI unit of ``k``."""
     _check_exponents(unit, text)
     ureg = registry()
     try:
@@ -239,6 +251,61 @@ def _check_angle(quantity, unit: str, k: Kind) -> None:
         f"unit {unit!r} has the angle to the power {given:g}, {with_article(k.name)} "
         f"[{k.label}] to the power {expected:g} (pint takes the radian as dimensionless)"
     )
+
+
+def _is_quantity(value: object) -> bool:
+    """Whether ``value`` is a pint quantity (of any registry)."""
+    return isinstance(value, pint.Quantity) or (
+        hasattr(value, "magnitude") and hasattr(value, "units") and hasattr(value, "to")
+    )
+
+
+def si_values(value: object, kind_name: str, name: str) -> NDArray:
+    """Convert the values of an argument ``name`` to a float array in the SI unit of a kind.
+
+    Parameters
+    ----------
+    value : number, array, pint quantity, str or sequence of str
+        Plain numbers and arrays are SI; a pint quantity (scalar or array, of any registry) and
+        strings ``"<number> <unit>"`` are converted, with the same checks as model files (the
+        dimension and the angle: ``rpm`` is an angular speed, ``Hz`` is not).
+    kind_name : str
+        Name of the expected kind, a key of :data:`KINDS`.
+    name : str
+        The argument's name, for messages.
+
+    Raises
+    ------
+    UnitError
+        A unit of the wrong dimension or angle, a value that is not a finite number.
+    """
+    k = kind(kind_name)
+    try:
+        if _is_quantity(value):
+            magnitude = np.asarray(value.magnitude, dtype=float)
+            unit = str(value.units)
+            factor = _convert(1.0, unit, f"{unit}", k)
+            # pint converts offset units (degC) by an offset, not a factor
+            offset = _convert(0.0, unit, f"{unit}", k)
+            out = offset + (factor - offset) * magnitude
+        elif isinstance(value, str):
+            out = np.asarray(to_si(value, kind_name), dtype=float)
+        else:
+            items = np.asarray(value, dtype=object)
+            if items.dtype == object and any(
+                isinstance(x, str) or _is_quantity(x) for x in items.ravel()
+            ):
+                flat = [to_si(x, kind_name) for x in items.ravel()]
+                out = np.asarray(flat, dtype=float).reshape(items.shape)
+            else:
+                out = np.asarray(value, dtype=float)
+    except UnitError as exc:
+        raise UnitError(f"{name}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise UnitError(f"{name}: expected numbers [{k.label}] ({exc})") from None
+    if not np.all(np.isfinite(out)):
+        raise UnitError(f"{name}: {_not_finite(k)}")
+    return out
 
 
 def from_si(value: float, kind_name: str, unit: str) -> float:

@@ -50,6 +50,7 @@ from torsionkit.nonlinear.harmonic.stability import (
     multipliers,
 )
 from torsionkit.toolkit.assembly import assemble
+from torsionkit.toolkit.display import Summary, listing, shows_summary, span
 from torsionkit.toolkit.laws import ContactLaw, DragLaw, IsolatorTable, evaluate
 from torsionkit.toolkit.operating_point import StaticSolver
 
@@ -766,6 +767,7 @@ def _inertia_relief_flexibility(stiffness: NDArray, mass: NDArray) -> NDArray:
     return (phi[:, elastic] / w2[elastic]) @ phi[:, elastic].T
 
 
+@shows_summary
 @dataclass(frozen=True, eq=False)
 class HBResult:
     """A harmonic balance sweep of a drivetrain: per point the periodic solution and stability.
@@ -785,6 +787,27 @@ class HBResult:
     branch: Branch
     gaps: tuple = ()
     _cache: dict = field(default_factory=dict)
+
+    def overview(self) -> Summary:
+        """Return the operating point, harmonics, orders, speed range and stability found."""
+        hb = self.hb
+        stable = [s for s in self.stable if s is not None]
+        rows = [
+            ("operating point", f"{hb.point.name} (gear {hb.point.gear})"),
+            ("harmonics", f"{hb.harmonics} of the base frequency (ν = {hb.nu})"),
+            ("orders", listing(hb.orders, 8, lambda o: f"{o:g}")),
+            ("speeds", span(self.speeds, "rpm", 30 / np.pi)),
+            ("nonlinear elements", listing(hb.names, 4)),
+            (
+                "stability",
+                f"{sum(not s for s in stable)} of {len(stable)} points unstable"
+                if stable
+                else "not computed",
+            ),
+        ]
+        if self.gaps:
+            rows.append(("gaps", str(len(self.gaps))))
+        return Summary(f"Harmonic balance of {hb.model.name}", rows)
 
     @property
     def speeds(self) -> NDArray:

@@ -30,6 +30,7 @@ from torsionkit.nonlinear.timedomain.maneuvers import check_gears
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.status import RunStatus
 from torsionkit.toolkit.assembly import assemble
+from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.laws import LawKind, evaluate
 from torsionkit.toolkit.modelfile import model_from_dict, model_to_dict
 from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
@@ -69,6 +70,7 @@ class Tolerances:
     rtol_cylinder: float = 1e-4
 
 
+@shows_summary
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
     """Time histories and events of one run.
@@ -107,6 +109,20 @@ class SimulationResult:
         on-the-fly
         Fourier analysis over crank-angle windows computed during the run.
     """
+
+    def overview(self) -> Summary:
+        """Return the run's span, steps, status and events."""
+        t = self.time
+        contacts = int(np.sum(self.events[:, 2] == 1)) if self.events.size else 0
+        rows = [
+            ("time", f"{t[0]:.4g} … {t[-1]:.4g} s" if t.size else "no steps"),
+            ("steps", f"{self.steps} accepted, {self.rejected_steps} rejected"),
+            ("status", self.status),
+            ("coordinates", str(self.coordinates.shape[1] if self.coordinates.ndim == 2 else 0)),
+            ("contact entries", str(contacts)),
+            ("wall time", f"{self.wall_time:.3g} s"),
+        ]
+        return Summary(f"Simulation of {self.lowered.drivetrain.model.name}", rows)
 
     def plot(self, kind: str = "speeds", ax=None, **options):
         """Draw the result with :mod:`torsionkit.reports.simulation_plots` and return the axis.

@@ -1,0 +1,200 @@
+"""The notebook door: one lazy import, units at the door, results that show themselves."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pint
+import pytest
+
+import torsionkit as tk
+from torsionkit.errors import UnitError
+from torsionkit.toolkit.components import Shaft
+from torsionkit.toolkit.units import si_values, to_si
+
+RPM = math.pi / 30
+
+
+def test_importing_the_package_loads_no_numerics():
+    code = (
+        "import sys, json, torsionkit as tk; "
+        "print(json.dumps([m for m in ('numpy', 'pint', 'numba', 'pandas') if m in sys.modules]))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(run.stdout) == []
+
+
+@pytest.mark.parametrize("name", sorted(tk._API))
+def test_every_name_of_the_namespace_is_a_function_not_a_module(name):
+    value = getattr(tk, name)
+    assert callable(value)
+    assert not isinstance(value, type(sys))  # no module in place of a function
+    assert name in dir(tk)
+
+
+def test_an_unknown_name_is_an_attribute_error():
+    with pytest.raises(AttributeError, match="no attribute 'modal'"):
+        _ = tk.modal
+
+
+def test_the_package_is_typed():
+    from importlib.resources import files
+
+    assert files("torsionkit").joinpath("py.typed").is_file()
+
+
+def test_units_is_the_toolkits_registry():
+    assert isinstance(tk.units, pint.UnitRegistry)
+    assert (1 * tk.units.rpm).to("rad/s").magnitude == pytest.approx(RPM, rel=1e-15)
+
+
+# ---------------------------------------------------------------- units at the door
+
+
+@pytest.mark.parametrize(
+    ("value", "kind", "expected"),
+    [
+        (pint.UnitRegistry().Quantity(500, "N*m/deg"), "rotational stiffness", 500 * 180 / math.pi),
+        (pint.UnitRegistry().Quantity(800, "rpm"), "angular speed", 800 * RPM),
+        (pint.UnitRegistry().Quantity(0.25, "deg"), "angle", 0.25 * math.pi / 180),
+        (pint.UnitRegistry().Quantity(88, "degC"), "temperature", 361.15),
+    ],
+    ids=["stiffness", "speed", "angle", "offset unit"],
+)
+def test_quantities_of_any_registry_convert_like_strings(value, kind, expected):
+    # the same conversion as the model files' unit strings, whose factors test_units holds
+    assert to_si(value, kind) == pytest.approx(expected, rel=1e-12)
+    assert to_si(value, kind) == pytest.approx(to_si(f"{value.magnitude} {value.units}", kind))
+
+
+@pytest.mark.parametrize(
+    ("value", "kind", "fragment"),
+    [
+        (tk.units.Quantity(209.44, "N*m"), "rotational stiffness", "no angle in its denominator"),
+        (tk.units.Quantity(50, "Hz"), "angular speed", "ambiguous"),
+        (tk.units.Quantity(1, "kHz"), "angular speed", "ambiguous"),
+        (tk.units.Quantity(3, "mHz"), "angular speed", "ambiguous"),
+        (tk.units.Quantity(1, "rad/s"), "frequency", "not a frequency"),
+        (tk.units.Quantity(5, "kg"), "rotational stiffness", "not a rotational stiffness"),
+    ],
+)
+def test_quantities_of_the_wrong_dimension_or_angle_are_refused(value, kind, fragment):
+    with pytest.raises(UnitError, match=fragment):
+        to_si(value, kind)
+
+
+def test_a_component_takes_a_quantity():
+    shaft = Shaft(
+        name="s", upstream="a", downstream="b", stiffness=tk.units.Quantity(500, "N*m/deg")
+    )
+    assert shaft.stiffness == pytest.approx(500 * 180 / math.pi, rel=1e-12)
+    with pytest.raises(ValueError, match="no angle in its denominator"):
+        Shaft(name="s", upstream="a", downstream="b", stiffness=tk.units.Quantity(500, "N*m"))
+
+
+def test_arrays_convert_as_quantities_strings_or_si_numbers():
+    rpm = np.linspace(100, 700, 7)
+    expected = rpm * RPM
+    np.testing.assert_allclose(si_values(rpm * tk.units.rpm, "angular speed", "s"), expected)
+    np.testing.assert_allclose(
+        si_values([f"{x} rpm" for x in rpm], "angular speed", "s"), expected, rtol=1e-15
+    )
+    np.testing.assert_array_equal(si_values(expected, "angular speed", "s"), expected)
+    with pytest.raises(UnitError, match=r"speeds: .*ambiguous"):
+        si_values(np.ones(3) * tk.units.Hz, "angular speed", "speeds")
+    with pytest.raises(UnitError, match="speeds: not a finite number"):
+        si_values([1.0, math.nan], "angular speed", "speeds")
+
+
+@pytest.fixture(scope="module")
+def model():
+    return tk.read_model("compact-fwd")
+
+
+def test_campbell_takes_speeds_in_rpm(model):
+    rpm = np.linspace(1000, 3000, 5)
+    with_units = tk.campbell(model, rpm * tk.units.rpm, gears=[3])
+    in_si = tk.campbell(model, rpm * RPM, gears=[3])
+    np.testing.assert_allclose(with_units.branches[0].speeds, rpm * RPM, rtol=1e-15)
+    np.testing.assert_array_equal(with_units.branches[0].frequencies, in_si.branches[0].frequencies)
+    with pytest.raises(UnitError, match="speeds"):
+        tk.campbell(model, rpm * tk.units.Hz, gears=[3])
+
+
+def test_frequency_response_takes_hertz_and_refuses_an_angular_speed(model):
+    lin = tk.linearize(model, "drive-3")
+    a = tk.frequency_response(lin, ["engine"], ["hub"], [10, 100] * tk.units.Hz)
+    b = tk.frequency_response(lin, ["engine"], ["hub"], np.array([10.0, 100.0]))
+    np.testing.assert_array_equal(a.response, b.response)
+    with pytest.raises(UnitError, match="not a frequency"):
+        tk.frequency_response(lin, ["engine"], ["hub"], [10, 100] * tk.units.rpm)
+
+
+def test_harmonic_balance_is_the_sweep_of_the_command_line(model):
+    # the one-call door gives the sweep DrivetrainHB gives with the same settings
+    from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.toolkit.operating_point import operating_point
+
+    result = tk.harmonic_balance(
+        model, "drive-3", ("1500 rpm", "2000 rpm"), harmonics=8, points=10, stability=False
+    )
+    direct = DrivetrainHB(model, operating_point("drive-3"), harmonics=8).sweep(
+        1500 * RPM, 2000 * RPM, points=10, stability=False
+    )
+    np.testing.assert_array_equal(result.speeds, direct.speeds)
+    text = repr(result)
+    assert "1500 … 2000 rpm" in text
+    assert "drive-3" in text
+    assert len(text.splitlines()) <= 14
+    with pytest.raises(UnitError, match="ambiguous"):
+        tk.harmonic_balance(model, "drive-3", [25, 30] * tk.units.Hz, harmonics=8)
+
+
+# ---------------------------------------------------------------- results show themselves
+
+
+def test_results_show_a_few_lines_and_a_table(model):
+    lin = tk.linearize(model, "drive-3")
+    results = {
+        "linear model": lin,
+        "modes": tk.modes(lin),
+        "campbell": tk.campbell(model, [1000, 3000] * tk.units.rpm, gears=[3]),
+        "frequency response": tk.frequency_response(lin, ["engine"], ["hub"], [10, 100]),
+        "operating state": lin.state,
+    }
+    for name, result in results.items():
+        text = repr(result)
+        assert 2 <= len(text.splitlines()) <= 14, name
+        assert len(text) < 1500, name
+        html = result._repr_html_()
+        assert html.startswith("<div>"), name
+        assert "<table>" in html, name
+    modes = results["modes"]
+    flexible = [m for m in modes.modes if not m.rigid_body]
+    assert f"{flexible[0].frequency:.4g} Hz" in repr(modes)  # the key figures, not the arrays
+    assert "drive-3" in repr(modes)
+
+
+def test_the_html_view_escapes_names():
+    from torsionkit.toolkit.display import Summary, to_html
+
+    html = to_html(Summary("<script>alert(1)</script>", [("a<b", "<img src=x>")]))
+    assert "<script>" not in html
+    assert "<img" not in html
+    assert "&lt;script&gt;" in html
+
+
+def test_test_data_are_read_by_their_bundled_name_and_show_their_channels():
+    from torsionkit.datasets.bundled_tests import resolve_test_data
+
+    by_name = tk.read_test_data("compact-fwd-runup-3")
+    by_path = tk.read_test_data(resolve_test_data("compact-fwd-runup-3"))
+    assert by_name.table.equals(by_path.table)
+    text = repr(by_name)
+    assert "engine_encoder [V]" in text
+    assert f"{len(by_name.table)}" in text
+    assert len(text.splitlines()) <= 14
