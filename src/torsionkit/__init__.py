@@ -29,6 +29,7 @@ none of numpy, pint or numba)::
 ``"800 rpm"``) are accepted wherever a function takes a physical value.
 """
 
+import importlib
 from importlib.metadata import PackageNotFoundError, version
 
 try:
@@ -63,8 +64,6 @@ __all__ = ["__version__", "units", *_API]
 
 def __getattr__(name: str):
     """Load the everyday API on first use (PEP 562)."""
-    import importlib
-
     if name == "units":
         value = importlib.import_module("torsionkit.toolkit.units").registry()
     elif name in _API:
