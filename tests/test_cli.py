@@ -198,7 +198,7 @@ def _large_drag_area(folder: Path) -> Path:
             "drive-3",
             "--input",
             "engine",
-            "--output",
+            "--response",
             "input_shaft",
             "--points",
             "5",

@@ -287,7 +287,7 @@ def test_cli_orders_linear():
             "--linear",
             "--rpm",
             "2000:2300:31",
-            "--output",
+            "--response",
             "throw6-flywheel",
             "--orders",
             "6",

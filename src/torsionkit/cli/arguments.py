@@ -6,7 +6,9 @@ as the user typed it (shortened when long); the command line turns it into exit 
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 
 from torsionkit.errors import ConfigurationError
 
@@ -69,3 +71,27 @@ def parse_orders(
 def _order(k: float, half_orders: bool) -> bool:
     ok = math.isfinite(k) and k > 0
     return ok and (not half_orders or float(2 * k).is_integer())
+
+
+class Renamed(argparse.Action):
+    """An option's old spelling: accepted for one release, with a notice on standard error.
+
+    Appends to the new option's list (``dest``) as ``action="append"`` does.
+    """
+
+    def __init__(self, option_strings, dest, new: str, **kwargs):
+        super().__init__(option_strings, dest, **kwargs)
+        self.new = new
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        """Append the value to the new option's list; say once that the spelling changed."""
+        items = list(getattr(namespace, self.dest) or [])
+        items.append(values)
+        setattr(namespace, self.dest, items)
+        if not getattr(namespace, "_renamed_notice", False):
+            print(
+                f"torsionkit: notice: {option_string} is now {self.new}; the old spelling is "
+                "accepted in this release only",
+                file=sys.stderr,
+            )
+            namespace._renamed_notice = True

@@ -18,9 +18,10 @@ from pathlib import Path
 from torsionkit import __version__
 from torsionkit.cli import study as cli_study
 from torsionkit.cli import testdata as cli_testdata
-from torsionkit.cli.arguments import parse_orders
+from torsionkit.cli.arguments import Renamed, parse_orders
 from torsionkit.cli.arguments import quoted as _quoted
 from torsionkit.cli.messages import plausibility_warnings, warning_line
+from torsionkit.cli.outputs import table_on_stdout, to_stdout, write_output
 from torsionkit.errors import ConfigurationError, ModelError, TorsionkitError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
@@ -33,7 +34,7 @@ _EPILOG = """examples:
   torsionkit engine compact-fwd --rpm 2000 --load 0.5 -o torque.csv
   torsionkit engine-map compact-fwd -o maps.json
   torsionkit modes compact-fwd --op drive-3 --mounts fixed --json
-  torsionkit bode compact-fwd --op drive-3 --input engine --output input_shaft -o frf.csv
+  torsionkit bode compact-fwd --op drive-3 --input engine --response input_shaft -o frf.csv
 """
 
 
@@ -95,7 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    p.add_argument("-o", "--output", help="write the mode table as CSV")
+    p.add_argument(
+        "-o",
+        "--output-file",
+        "--output",
+        dest="output_file",
+        help="write the mode table as CSV ('-': standard output)",
+    )
     p.set_defaults(run=_run_modes)
 
     p = verbs.add_parser(
@@ -103,17 +110,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="frequency response from an input torque to an output",
         description="Frequency response of the linearized drivetrain (one batched solve).",
         epilog="example: torsionkit bode compact-fwd --op drive-3 --input engine "
-        "--output input_shaft --output isolator.torque",
+        "--response input_shaft --response isolator.torque",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument("--op", help="operating point (see 'modes')")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
     p.add_argument("--input", action="append", required=True, help="engine, road, a DOF or element")
     p.add_argument(
-        "--output",
+        "--response",
         action="append",
-        required=True,
-        help="a DOF (.angle/.speed/.acceleration) or element (.torque/.angle)",
+        help="a DOF (.angle/.speed/.acceleration) or element (.torque/.angle); repeatable",
+    )
+    p.add_argument(
+        "--output", action=Renamed, dest="response", new="--response", help=argparse.SUPPRESS
     )
     p.add_argument("--fmin", type=float, default=1.0, help="lowest frequency [Hz]")
     p.add_argument("--fmax", type=float, default=1000.0, help="highest frequency [Hz]")
@@ -147,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Linear order response of a model to the engine's torque harmonics (0-peak "
         "amplitudes), or computed order tracking of a measurement (--test).",
         epilog="examples: torsionkit orders mwm-6cyl --linear --rpm 1000:2600:161 "
-        "--output throw6-flywheel --sum\n"
+        "--response throw6-flywheel --sum\n"
         "          torsionkit orders --test compact-fwd-runup-3 --orders 2,4 -o cuts.csv",
     )
     p.add_argument("model", nargs="?", help="model file (TOML) or bundled name (with --linear)")
@@ -165,7 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
     p.add_argument("--rpm", default="1000:4000:61", help="START:STOP:COUNT engine speeds [rpm]")
     p.add_argument("--orders", help="comma-separated orders (default: all, 0.5 to 12)")
-    p.add_argument("--output", action="append", help="DOF or element (default: every DOF)")
+    p.add_argument(
+        "--response", action="append", help="DOF or element (default: every DOF); repeatable"
+    )
+    p.add_argument(
+        "--output", action=Renamed, dest="response", new="--response", help=argparse.SUPPRESS
+    )
     p.add_argument("--harmonics", help="CSV of one cylinder: order, amplitude [N*m], phase [deg]")
     p.add_argument(
         "--load",
@@ -398,11 +412,10 @@ def _linear_model(args):
 def _run_modes(args) -> int:
     # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import modal_analysis
-    from torsionkit.toolkit.outputs import write_text_atomic
 
     result = modal_analysis(_linear_model(args))
-    if args.output:
-        write_text_atomic(Path(args.output), result.to_dataframe().to_csv(index=False))
+    if args.output_file:
+        write_output(args.output_file, result.to_dataframe().to_csv(index=False))
     if args.json:
         _print_json(result.to_dict())
         return EXIT_OK
@@ -433,16 +446,17 @@ def _run_bode(args) -> int:
 
     # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear import frequency_response
-    from torsionkit.toolkit.outputs import write_text_atomic
 
     if not 0 < args.fmin < args.fmax or args.points < 2:
         raise ConfigurationError("need 0 < --fmin < --fmax and --points ≥ 2")
     lin = _linear_model(args)
     freqs = np.geomspace(args.fmin, args.fmax, args.points)
-    fr = frequency_response(lin, args.input, args.output, freqs)
+    if not args.response:
+        raise ConfigurationError("bode needs at least one --response (a DOF or element)")
+    fr = frequency_response(lin, args.input, args.response, freqs)
     table = fr.to_dataframe()
     if args.output_file:
-        write_text_atomic(Path(args.output_file), table.to_csv(index=False))
+        write_output(args.output_file, table.to_csv(index=False))
     if args.json:
         _print_json(
             {
@@ -509,7 +523,6 @@ def _run_campbell(args) -> int:
     # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
     from torsionkit.linear.campbell import campbell, default_orders
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.outputs import write_text_atomic
 
     given = parse_orders(args.orders, half_orders=False)
     model = read_model(args.model)
@@ -533,7 +546,7 @@ def _run_campbell(args) -> int:
     )
     table = result.crossings
     if args.output_file:
-        write_text_atomic(Path(args.output_file), table.to_csv(index=False))
+        write_output(args.output_file, table.to_csv(index=False))
     if args.json:
         _print_json(result.to_dict())
         return EXIT_OK
@@ -615,7 +628,6 @@ def _run_orders(args) -> int:
     from torsionkit.linear.sweep import linear_sweep
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path
     from torsionkit.toolkit.operating_point import operating_point
-    from torsionkit.toolkit.outputs import write_text_atomic
 
     given = parse_orders(args.orders)
     model = read_model(args.model)
@@ -632,7 +644,7 @@ def _run_orders(args) -> int:
         mounts = args.mounts or base.mounts
         linear = linear_sweep(model, base.gear, base.engine_torque, speeds, mounts)
         probe, at = linear.reference, None
-    outputs = args.output or list(probe.dof_names)
+    outputs = args.response or list(probe.dof_names)
     orders = None
     if given is not None:
         orders = np.array(given)
@@ -643,7 +655,7 @@ def _run_orders(args) -> int:
     result = order_response(linear, harmonics, at, outputs, orders)
     table = result.to_dataframe()
     if args.output_file:
-        write_text_atomic(Path(args.output_file), table.to_csv(index=False))
+        write_output(args.output_file, table.to_csv(index=False))
     if args.json:
         _print_json(
             {
@@ -700,7 +712,6 @@ def _run_engine(args) -> int:
     from torsionkit.nonlinear.engine.excitation import read_pressure_trace
     from torsionkit.nonlinear.engine.model import EngineModel, steady_state_from_trace
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path
-    from torsionkit.toolkit.outputs import write_text_atomic
 
     model = read_model(args.model)
     engine = _engine_of(model)
@@ -739,7 +750,7 @@ def _run_engine(args) -> int:
         state = steady_state_from_trace(engine, trace, speed)
         source = "measured pressure trace"
     if args.output_file:
-        write_text_atomic(Path(args.output_file), state.to_dataframe().to_csv(index=False))
+        write_output(args.output_file, state.to_dataframe().to_csv(index=False))
     orders = np.arange(1, len(state.total_harmonics) + 1) / 2.0
     harmonics = [
         {
@@ -807,7 +818,7 @@ def _run_engine_map(args) -> int:
     model = read_model(args.model)
     maps = maps_for(_engine_of(model))
     if args.output_file:
-        maps.save(args.output_file)
+        write_output(args.output_file, json.dumps(maps.to_dict(), indent=1))
     if args.json:
         _print_json(maps.to_dict())
         return EXIT_OK
@@ -819,7 +830,7 @@ def _run_engine_map(args) -> int:
             f"  {n:5.0f}  {maps.brake_torque[k, -1]:15.1f}  {maps.brake_torque[k, 0]:21.1f}  "
             f"{maps.motored_torque[k]:13.1f}"
         )
-    if args.output_file:
+    if args.output_file and not to_stdout(args):
         print(f"written: {args.output_file}")
     return EXIT_OK
 
@@ -951,7 +962,6 @@ def _run_hb(args) -> int:
     from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.operating_point import operating_point
-    from torsionkit.toolkit.outputs import write_text_atomic
 
     model = read_model(args.model)
     point = operating_point(args.op)
@@ -1020,7 +1030,7 @@ def _run_hb(args) -> int:
                 row[f"{name}_rattle_w"] = value
                 row[f"{name}_regime"] = p["free_gear_regime"][name]
             rows.append(row)
-        write_text_atomic(Path(args.output_file), pd.DataFrame(rows).to_csv(index=False))
+        write_output(args.output_file, pd.DataFrame(rows).to_csv(index=False))
     # A sweep with gaps (speeds without a solution) wrote what it found; its status says so.
     status = EXIT_INCOMPLETE if summary["gaps_rpm"] else EXIT_OK
     if status == EXIT_INCOMPLETE:
@@ -1157,11 +1167,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     run: Callable = args.run
     try:
         with plausibility_warnings():
+            if to_stdout(args):
+                with table_on_stdout():
+                    return run(args)
             return run(args)
     except TorsionkitError as exc:
         if args.debug:
             traceback.print_exc()
-        print(f"torsionkit {args.verb}: {exc}", file=sys.stderr)
+        _report_error(args, exc, EXIT_INPUT)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("torsionkit: interrupted", file=sys.stderr)
@@ -1171,12 +1184,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # a bug: say so plainly, never a raw traceback unless asked
         if args.debug:
             traceback.print_exc()
-        print(
-            f"torsionkit {args.verb}: internal error ({type(exc).__name__}: {exc}); "
-            "rerun with --debug and report it",
-            file=sys.stderr,
-        )
+        _report_error(args, exc, EXIT_INTERNAL)
         return EXIT_INTERNAL
+
+
+def _report_error(args, exc: BaseException, status: int) -> None:
+    """Print an error on standard error: a line of text, or one JSON object with ``--json``.
+
+    The JSON object is ``{"error": {"verb", "kind", "message", "exit_status"}}``; ``kind`` is
+    the error's class (``ModelError``, ``DataError``, ``ConfigurationError``, ``UnitError``,
+    ``NumericalError``, or ``internal`` for a bug).
+    """
+    internal = status == EXIT_INTERNAL
+    message = str(exc)
+    if internal:
+        message = f"internal error ({type(exc).__name__}: {exc}); rerun with --debug and report it"
+    if getattr(args, "json", False):
+        error = {
+            "verb": args.verb,
+            "kind": "internal" if internal else type(exc).__name__,
+            "message": message,
+            "exit_status": status,
+        }
+        print(json.dumps({"error": error}), file=sys.stderr)
+        return
+    print(f"torsionkit {args.verb}: {message}", file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -206,7 +206,9 @@ def run_orders_test(args) -> int:
         raise ConfigurationError(f"--convention: one of {list(FROM_PEAK)}")
     orders = parse_orders(args.orders) or (2.0, 4.0)
     data = read_test_data(resolve_test_data(args.test))
-    analysis = measured_orders(data, orders, signals=tuple(args.output) if args.output else None)
+    analysis = measured_orders(
+        data, orders, signals=tuple(args.response) if args.response else None
+    )
     cuts = analysis.cuts(convention=args.convention)
     table = pd.concat([c.to_dataframe() for c in cuts], ignore_index=True)
     table["convention"] = args.convention

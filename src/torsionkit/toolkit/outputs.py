@@ -151,6 +151,10 @@ def prepare_folder(target: str | Path, what: str = "output folder") -> Path:
     parent is tried by creating and removing a scratch folder in it: permission bits do not tell
     (root may write anywhere they allow, yet not in ``/proc`` or on a read-only mount).
     """
+    if str(target) == "-":
+        raise ConfigurationError(
+            f"{what} '-': a folder of files cannot go to standard output; give a folder name"
+        )
     target = Path(target)
     _check_target(target, what)
     try:
