@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pint
@@ -198,3 +199,37 @@ def test_test_data_are_read_by_their_bundled_name_and_show_their_channels():
     assert "engine_encoder [V]" in text
     assert f"{len(by_name.table)}" in text
     assert len(text.splitlines()) <= 14
+
+
+DOCS = Path(__file__).resolve().parents[1]
+
+
+def _blocks(path: Path, language: str) -> list[str]:
+    """Return the fenced code blocks of a Markdown file whose info string is ``language``."""
+    blocks, current, info = [], None, None
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.startswith("```"):
+            if current is None:
+                current, info = [], line[3:].strip()
+            else:
+                if info == language:
+                    blocks.append("\n".join(current))
+                current = None
+        elif current is not None:
+            current.append(line)
+    return blocks
+
+
+def test_the_readme_python_block_runs():
+    (block,) = [b for b in _blocks(DOCS / "README.md", "python") if "import torsionkit as tk" in b]
+    namespace: dict = {}
+    exec(compile(block, "README.md", "exec"), namespace)
+    assert namespace["hb"].speeds[0] == pytest.approx(1500 * RPM, rel=1e-12)
+    assert len(namespace["cb"].crossings) > 0
+
+
+def test_the_docs_show_the_repr_of_the_modes_as_it_is(model):
+    (shown,) = [b for b in _blocks(DOCS / "docs" / "python-api.md", "") if "Modes of" in b]
+    lines = [line for line in shown.splitlines() if line.strip() != "…"]
+    actual = repr(tk.modes(tk.linearize(model, "drive-3"))).splitlines()
+    assert actual[: len(lines)] == lines
