@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -233,3 +234,30 @@ def test_the_docs_show_the_repr_of_the_modes_as_it_is(model):
     lines = [line for line in shown.splitlines() if line.strip() != "…"]
     actual = repr(tk.modes(tk.linearize(model, "drive-3"))).splitlines()
     assert actual[: len(lines)] == lines
+
+
+REGISTRY = (
+    "from torsionkit.toolkit.units import registry, to_si; registry(); "
+    "print(to_si('800 rpm', 'angular speed'))"
+)
+
+
+def test_the_unit_registry_cache_is_built_once_and_survives_damage(tmp_path):
+    env = {**os.environ, "TORSIONKIT_CACHE": str(tmp_path)}
+
+    def convert():
+        run = subprocess.run(
+            [sys.executable, "-c", REGISTRY], capture_output=True, text=True, check=True, env=env
+        )
+        return float(run.stdout)
+
+    assert convert() == pytest.approx(800 * RPM, rel=1e-15)
+    (folder,) = tmp_path.glob("pint-*")
+    files = sorted(folder.iterdir())
+    assert any(f.suffix == ".pickle" for f in files)
+    assert not list(tmp_path.glob(".pint-*"))  # no scratch left
+    for f in files:  # truncate every cached file: the next process rebuilds the cache
+        f.write_bytes(f.read_bytes()[:10])
+    assert convert() == pytest.approx(800 * RPM, rel=1e-15)
+    assert convert() == pytest.approx(800 * RPM, rel=1e-15)
+    assert all(f.stat().st_size > 10 for f in folder.iterdir() if f.suffix == ".pickle")

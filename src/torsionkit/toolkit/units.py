@@ -19,9 +19,12 @@ an angle in its denominator (``N*m/rad``, ``N*m/deg``); a **frequency** counts c
 from __future__ import annotations
 
 import math
+import os
 import re
+import shutil
 from dataclasses import dataclass
 from functools import cache, lru_cache
+from pathlib import Path
 
 import numpy as np
 import pint
@@ -97,8 +100,44 @@ MAX_EXPONENT = 12
 
 @cache
 def registry() -> pint.UnitRegistry:
-    """Return the shared pint unit registry (created on first use)."""
+    """Return the shared pint unit registry (created on first use).
+
+    Parsing pint's definitions takes most of a second; pint keeps the parsed form in a cache
+    folder (``pint-<version>`` in the toolkit's cache folder,
+    :func:`torsionkit.toolkit.jit.cache_folder`), which a process builds in a scratch folder of
+    its own and renames into place whole, so that no process reads a half-written one. A cache
+    that cannot be read or written costs only the time: the registry is then built without it
+    (and a damaged folder is removed).
+    """
+    folder = _registry_cache()
+    if folder is not None and folder.is_dir():
+        try:
+            return pint.UnitRegistry(autoconvert_offset_to_baseunit=True, cache_folder=folder)
+        except Exception:  # a damaged cache (truncated pickle, foreign files): build it anew
+            shutil.rmtree(folder, ignore_errors=True)
+    if folder is not None:
+        scratch = folder.with_name(f".{folder.name}.{os.getpid()}.tmp")
+        try:
+            scratch.mkdir(parents=True)
+            built = pint.UnitRegistry(autoconvert_offset_to_baseunit=True, cache_folder=scratch)
+            scratch.rename(folder)  # fails if another process put one in place first: fine
+            return built
+        except OSError:
+            pass
+        finally:
+            shutil.rmtree(scratch, ignore_errors=True)
     return pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
+
+
+def _registry_cache() -> Path | None:
+    """Return the folder of pint's parsed definitions, or None where there is no cache folder."""
+    # deferred: the kernels' cache module is this module's neighbour, not needed to parse units
+    from torsionkit.toolkit.jit import cache_folder
+
+    try:
+        return cache_folder() / f"pint-{pint.__version__}"
+    except (OSError, RuntimeError):  # no home folder
+        return None
 
 
 def kind(name: str) -> Kind:
