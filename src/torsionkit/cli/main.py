@@ -226,7 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="time-domain simulation of a maneuver: rattle metrics, signals, summary",
         description="Compiled crank-angle resolved simulation of engine and drivetrain through a "
         "maneuver; writes summary.json, rattle_windows.csv, orders.csv, signals.csv and "
-        "signals.parquet into the output folder.",
+        "signals.parquet (and signals.mf4 with --mdf) into the output folder.",
         epilog="example: torsionkit simulate compact-fwd --maneuver coast-isc-3 -o run/",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
@@ -240,6 +240,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the maneuver's duration [s]")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
     p.add_argument("--signals", help="comma-separated DOFs whose speed to store (default: all)")
+    p.add_argument(
+        "--mdf",
+        action="store_true",
+        help="also write signals.mf4 (ASAM MDF4: the run as test data, readable by validate)",
+    )
     p.add_argument(
         "--orders", help="comma-separated engine orders to track on the fly (default: 2,4 for I4)"
     )
@@ -925,6 +930,11 @@ def _run_simulate(args) -> int:
         write_table(scratch / "signals.csv", table)
         write_table(scratch / "signals.parquet", table)
         result.orders_table().to_csv(scratch / "orders.csv", index=False)
+        if args.mdf:
+            # deferred: asammdf loads only when an MDF file is written
+            from torsionkit.datasets.simulated import write_run
+
+            write_run(result, scratch / "signals.mf4", signals=signals, maneuver=man.name)
     print(
         f"{model.name}, {man.name}: {summary['duration_s']:.2f} s simulated in "
         f"{result.wall_time:.1f} s ({result.steps} steps, {result.rejected_steps} rejected)"
@@ -940,7 +950,7 @@ def _run_simulate(args) -> int:
         )
     print(
         f"written: {target}/summary.json, rattle_windows.csv, orders.csv, signals.csv, "
-        "signals.parquet"
+        "signals.parquet" + (", signals.mf4" if args.mdf else "")
     )
     return EXIT_OK
 
