@@ -41,6 +41,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
 _API: dict[str, tuple[str, str]] = {
     "read_model": ("torsionkit.toolkit.modelfile", "read_model"),
     "write_model": ("torsionkit.toolkit.modelfile", "write_model"),
+    "model_schema": ("torsionkit.toolkit.schema", "model_schema"),
     "assemble": ("torsionkit.toolkit.assembly", "assemble"),
     "operating_point": ("torsionkit.toolkit.operating_point", "operating_point"),
     "linearize": ("torsionkit.linear.linearize", "linearize"),

@@ -328,6 +328,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(run=_run_examples)
+
+    p = verbs.add_parser(
+        "schema",
+        help="the JSON Schema of model files, for editors",
+        description="Print (or write) the JSON Schema of model files: every field with its "
+        "kind and SI unit; quantities as SI numbers or strings with a unit.",
+        epilog="example: torsionkit schema -o torsionkit-model.schema.json",
+    )
+    p.add_argument(
+        "-o", "--output-file", dest="output_file", help="write the schema ('-': standard output)"
+    )
+    p.set_defaults(run=_run_schema)
     return parser
 
 
@@ -1141,6 +1153,20 @@ def _friction_summary(result) -> dict:
             else 0.0,
         }
     return out
+
+
+def _run_schema(args) -> int:
+    # deferred: the schema loads the model's pydantic classes; --version starts without them
+    from torsionkit.toolkit.schema import model_schema
+
+    text = json.dumps(model_schema(), indent=1) + "\n"
+    if args.output_file:
+        write_output(args.output_file, text)
+        if not to_stdout(args):
+            print(f"written: {args.output_file}")
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
 
 
 def _run_examples(args) -> int:

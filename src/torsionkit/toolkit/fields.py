@@ -19,7 +19,7 @@ import typing
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BeforeValidator
+from pydantic import AfterValidator, BeforeValidator, WithJsonSchema
 from pydantic_core import PydanticCustomError
 
 from torsionkit.errors import UnitError
@@ -132,7 +132,31 @@ def quantity(
         QuantityKind(kind_name),
         BeforeValidator(_before(kind_name)),
         AfterValidator(_after(kind_name, ge, gt, le)),
+        WithJsonSchema(_json_schema(kind_name, ge, gt, le)),
     ]
+
+
+VALUE_PATTERN = r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(\s*\S.*)?$"
+"""A value string of a model file: a number and an optional unit (``"8 N*m/deg"``)."""
+
+
+def _json_schema(kind_name: str, ge: float | None, gt: float | None, le: float | None) -> dict:
+    """JSON Schema of a quantity field: an SI number (with its bounds) or a value string."""
+    k = kind(kind_name)
+    number: dict[str, Any] = {"type": "number"}
+    if ge is not None:
+        number["minimum"] = ge
+    if gt is not None:
+        number["exclusiveMinimum"] = gt
+    if le is not None:
+        number["maximum"] = le
+    text = {"type": "string", "pattern": VALUE_PATTERN}
+    return {
+        "anyOf": [number, text],
+        "description": f"{k.name} [{k.label}]: an SI number or a string with a unit",
+        "x-kind": k.name,
+        "x-si-unit": k.label,
+    }
 
 
 Angle = quantity("angle")

@@ -40,6 +40,11 @@ from torsionkit.toolkit.registry import registered_model_path
 _ADAPTER = TypeAdapter(VehicleModel)
 
 
+def model_adapter() -> TypeAdapter:
+    """Return the pydantic adapter that validates a model (for its JSON Schema)."""
+    return _ADAPTER
+
+
 def model_from_dict(
     data: dict, source: str = "<dict>", base_dir: Path | None = None, strict: bool = False
 ) -> VehicleModel:
