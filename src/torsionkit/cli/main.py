@@ -340,6 +340,15 @@ def build_parser() -> argparse.ArgumentParser:
         "-o", "--output-file", dest="output_file", help="write the schema ('-': standard output)"
     )
     p.set_defaults(run=_run_schema)
+
+    p = verbs.add_parser(
+        "completion",
+        help="print a shell completion script (bash or zsh)",
+        description="Print a script that completes verbs, options, choices and bundled names.",
+        epilog="example: source <(torsionkit completion bash)",
+    )
+    p.add_argument("shell", choices=["bash", "zsh"], help="the shell")
+    p.set_defaults(run=_run_completion)
     return parser
 
 
@@ -1153,6 +1162,20 @@ def _friction_summary(result) -> dict:
             else 0.0,
         }
     return out
+
+
+def _run_completion(args) -> int:
+    # deferred: the bundled names load the registry (numpy); --version starts without it
+    from torsionkit.cli.completion import bash_script, zsh_script
+    from torsionkit.datasets import BUNDLED
+    from torsionkit.datasets.bundled_studies import BUNDLED_STUDIES
+    from torsionkit.datasets.bundled_tests import BUNDLED_TESTS
+    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+
+    names = sorted({*BUNDLED, *BUNDLED_STUDIES, *BUNDLED_TESTS})
+    script = bash_script if args.shell == "bash" else zsh_script
+    sys.stdout.write(script(build_parser(), names, sorted(BUNDLED_POINTS)))
+    return EXIT_OK
 
 
 def _run_schema(args) -> int:
