@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import eigh
@@ -24,6 +24,9 @@ from torsionkit.toolkit.components import ModelDamping, Vehicle
 from torsionkit.toolkit.display import Summary, listing, shows_summary
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.operating_point import OperatingState, solve_operating_point
+
+if TYPE_CHECKING:
+    import control
 
 
 @shows_summary
@@ -172,6 +175,9 @@ class LinearModel:
             c_rows.append(c_row)
             d_rows.append(d_row)
         states = [f"{c}.angle" for c in self.coordinates] + [f"{c}.speed" for c in self.coordinates]
+        # deferred: python-control loads matplotlib and scipy.signal (3 s); only this needs it
+        import control
+
         return control.ss(
             a,
             b,
