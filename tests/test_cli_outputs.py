@@ -5,6 +5,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -94,3 +95,48 @@ def test_without_json_errors_stay_one_line_of_text():
     out = run("modes", "no-such-model")
     assert out.returncode == 2
     assert out.stderr.startswith("torsionkit modes: ")
+
+
+@pytest.fixture
+def bench_csv(tmp_path):
+    # a test bench's CSV: German headers, semicolons, decimal commas, cp1252 (Excel on Windows)
+    t = np.arange(0.0, 2.0, 1 / 2000)
+    theta = 1500 * np.pi / 30 * t
+    n = 1500 + 20 * np.cos(2 * theta) + 5 * np.cos(0.5 * theta + 0.3)
+    frame = pd.DataFrame({"Zeit [s]": t, "Motordrehzahl [U/min]": n, "Öltemperatur [°C]": 88.0})
+    path = tmp_path / "bench.csv"
+    frame.to_csv(path, sep=";", decimal=",", encoding="cp1252", index=False)
+    return path
+
+
+def test_reader_options_reach_the_reader(bench_csv):
+    detected = run("orders", "--test", str(bench_csv), "--orders", "2", "-o", "-")
+    given = run(
+        "orders", "--test", str(bench_csv), "--orders", "2", "--encoding", "cp1252",
+        "--decimal", ",", "-o", "-",
+    )  # fmt: skip
+    assert detected.returncode == 0, detected.stderr
+    assert given.stdout == detected.stdout
+    wrong = run("orders", "--test", str(bench_csv), "--encoding", "utf-8")
+    assert wrong.returncode == 2
+    assert "not UTF-8 text" in wrong.stderr
+    foreign = run("orders", "--test", str(bench_csv), "--group", "g1")
+    assert foreign.returncode == 2
+    assert "'group' is not one of the CSV reader's" in foreign.stderr
+
+
+def test_cycle_windows_from_the_command_line(bench_csv):
+    from torsionkit.datasets.analysis import measured_orders
+
+    out = run("orders", "--test", str(bench_csv), "--orders", "2", "--cycle-windows", "-o", "-")
+    assert out.returncode == 0, out.stderr
+    table = pd.read_csv(io.StringIO(out.stdout))
+    data = tk.read_test_data(bench_csv)
+    cut = measured_orders(data, (2.0,), cycle_windows=True).cuts()[0].to_dataframe()
+    np.testing.assert_allclose(table["amplitude"], cut["amplitude"], rtol=1e-12)
+    # order 2 of 20 rpm, free of the order 0.5 (5 rpm) that one-revolution windows leak in:
+    # within the documented accuracy of a 2 kHz speed channel (1e-3, docs/test-data.md)
+    np.testing.assert_allclose(table["amplitude"], 20 * np.pi / 30, rtol=1e-3)
+    single = run("orders", "--test", str(bench_csv), "--orders", "2", "-o", "-")
+    leaked = pd.read_csv(io.StringIO(single.stdout))["amplitude"]
+    assert np.max(np.abs(leaked / (20 * np.pi / 30) - 1)) > 1e-2

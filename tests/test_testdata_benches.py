@@ -119,11 +119,12 @@ def _maps(t, theta):
     return theta_of, time_of
 
 
-def test_cuts_waterfalls_and_the_simulators_tracker_agree():
+@pytest.mark.parametrize("cycle", [False, True], ids=["revolution windows", "cycle windows"])
+def test_cuts_waterfalls_and_the_simulators_tracker_agree(cycle):
     rate = 1000
     t, n, theta, time, dense = _runup(rate)
     # order cuts of the measured channel (25 rpm bins)
-    result = measured_orders(_speed_data(rate), (2.0, 4.0))
+    result = measured_orders(_speed_data(rate), (2.0, 4.0), cycle_windows=cycle)
     for k, a, _ in ORDERS:
         cut = order_cut(result.tracked[("engine_speed", k)])
         np.testing.assert_allclose(cut.amplitude, a * RPM, rtol=ACCURACY[rate])
@@ -136,7 +137,9 @@ def test_cuts_waterfalls_and_the_simulators_tracker_agree():
     # the simulator's on-the-fly Fourier fed with the signal in uneven chunks of steps; it takes
     # the signal linear between steps: order k scaled by sinc²(kΔθ/2), 1.3e-5 at 2048 a
     # revolution, within the accuracy
-    tracker = OrderTracker({"n": np.array([0.0, 1.0])}, np.array([1.0, 0.0]), (2.0, 4.0))
+    tracker = OrderTracker(
+        {"n": np.array([0.0, 1.0])}, np.array([1.0, 0.0]), (2.0, 4.0), cycle=cycle
+    )
     states = np.column_stack([theta, dense])
     cuts = np.sort(np.random.default_rng(7).choice(np.arange(1, theta.size), 50, replace=False))
     for chunk in np.split(np.arange(theta.size), cuts):
@@ -147,7 +150,7 @@ def test_cuts_waterfalls_and_the_simulators_tracker_agree():
     # the three windows at each end, whose trend sees which windows each has there: the
     # post-processing keeps the first whole window, the tracker drops the one it started in
     for k in (2.0, 4.0):
-        post = angle_fourier(theta, dense, k)
+        post = angle_fourier(theta, dense, k, cycle=cycle)
         size = live[("n", k)].amplitude.size
         ours = live[("n", k)].amplitude[3 : size - 3]
         np.testing.assert_allclose(post.amplitude[4 : size - 2], ours, rtol=1e-9)
@@ -177,6 +180,48 @@ def test_half_orders_do_not_enter_the_trend_of_one_revolution_windows():
     z = _plain_fourier(signal, 4.0, complex_=True)
     a, b = remove_trend(z.real, -z.imag, single, trend_projections(start, 2 * math.pi, 4.0))
     assert np.max(np.abs(np.hypot(a, b) / np.abs(z) - 1)) > 0.1
+
+
+HALF_ORDERS = ((0.5, 5.0, 0.3), (1.5, 3.0, 1.0))
+
+
+@pytest.mark.parametrize("rate", [0, 1000])
+def test_cycle_windows_keep_half_orders_out_of_the_integer_orders(rate):
+    # cylinder-to-cylinder differences put orders 0.5 and 1.5 into the speed: over one
+    # revolution they leak into orders 2 and 4 (14 % and 33 % here, as docs/test-data.md says);
+    # over an engine cycle (two revolutions) every multiple of 0.5 is orthogonal, and the
+    # amplitudes come back within the accuracy of the run-up case (ACCURACY; steady: 1e-4, the
+    # cubic resampling at 128 samples a revolution)
+    fs = 20_000.0
+    if rate == 0:
+        t = np.arange(0.0, 2.0, 1 / fs)
+        theta = 1500 * RPM * t
+    else:
+        t = np.arange(0.0, 1.5, 1 / fs)
+        theta = 1500 * RPM * t + 0.5 * rate * RPM * t**2
+    parts = (*HALF_ORDERS, *((k, a, p) for k, a, p in ORDERS))
+    mean = np.gradient(theta, t)
+    x = mean + sum(a * RPM * np.cos(k * theta + p) for k, a, p in parts)
+    data = TestData(
+        "time-history",
+        pd.DataFrame({"time": t, "crank_angle": theta, "engine_speed": x}),
+        {"time": "s", "crank_angle": "rad", "engine_speed": "rad/s"},
+        {"kind": "time-history"},
+        "half orders",
+    )
+    accuracy = 1e-4 if rate == 0 else ACCURACY[1000]
+    cycle = measured_orders(data, (2.0, 4.0), signals=("engine_speed",), cycle_windows=True)
+    single = measured_orders(data, (2.0, 4.0), signals=("engine_speed",))
+    for k, amplitude, _ in ORDERS:
+        found = cycle.tracked[("engine_speed", k)].amplitude[1:-1] / RPM
+        np.testing.assert_allclose(found, amplitude, rtol=accuracy)
+        leaked = single.tracked[("engine_speed", k)].amplitude[1:-1] / RPM
+        assert np.max(np.abs(leaked / amplitude - 1)) > 0.1  # the one-revolution windows leak
+    # the simulator's on-the-fly tracker takes the same windows (two revolutions each); samples
+    # fall exactly on window bounds here (θ = 4π at t = 0.08 s), which split no segment
+    windows = angle_fourier(theta, x, 2.0, cycle=True)
+    assert np.all(np.diff(windows.start) == pytest.approx(4 * math.pi))
+    np.testing.assert_allclose(windows.amplitude[1:-1] / RPM, 20.0, rtol=accuracy)
 
 
 # ------------------------------------------------------------------------- units and files

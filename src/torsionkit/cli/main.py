@@ -190,6 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sum", action="store_true", help="also report the sum over orders")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.add_argument("-o", "--output-file", dest="output_file", help="write the long table as CSV")
+    cli_testdata.add_cycle_windows(p)
+    cli_testdata.add_reader_options(p)
     p.set_defaults(run=_run_orders)
 
     p = verbs.add_parser(

@@ -8,10 +8,40 @@ import sys
 from pathlib import Path
 
 from torsionkit.cli.arguments import parse_orders
+from torsionkit.cli.outputs import write_output
 from torsionkit.errors import ConfigurationError
 
 EXIT_OK, EXIT_FAILED = 0, 3
 RPM = math.pi / 30
+
+
+def add_reader_options(p) -> None:
+    """Add the test-data reader's options (see :data:`torsionkit.datasets.readers.OPTIONS`)."""
+    group = p.add_argument_group("reading the test data (default: detected)")
+    group.add_argument("--encoding", help="CSV text encoding, e.g. utf-8, cp1252, latin-1")
+    group.add_argument("--decimal", help="CSV decimal separator: '.' or ','")
+    group.add_argument("--thousands", help="CSV thousands separator, e.g. '.' or ' '")
+    group.add_argument("--group", help="TDMS group to read (default: the first with channels)")
+
+
+def reader_options(args) -> dict:
+    """Return the reader options given on the command line (the others stay detected)."""
+    return {
+        key: getattr(args, key)
+        for key in ("encoding", "decimal", "thousands", "group")
+        if getattr(args, key, None) is not None
+    }
+
+
+def add_cycle_windows(p) -> None:
+    """Add ``--cycle-windows``: order tracking over engine cycles (two revolutions)."""
+    p.add_argument(
+        "--cycle-windows",
+        dest="cycle_windows",
+        action="store_true",
+        help="track every order over engine cycles (two revolutions): half orders from "
+        "cylinder differences then do not leak into the integer orders",
+    )
 
 
 def add_verbs(verbs) -> None:
@@ -36,6 +66,8 @@ def add_verbs(verbs) -> None:
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
     p.add_argument("-o", "--output", help="folder for metrics.csv, summary.json, overlays, figure")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    add_cycle_windows(p)
+    add_reader_options(p)
     p.set_defaults(run=run_validate)
 
     p = verbs.add_parser(
@@ -54,6 +86,7 @@ def add_verbs(verbs) -> None:
     p.add_argument("--downstream", default="hub", help="downstream inertia name")
     p.add_argument("-o", "--output", help="write the model-file block (TOML)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    add_reader_options(p)
     p.set_defaults(run=run_identify)
 
 
@@ -84,7 +117,7 @@ def run_validate(args) -> int:
     if args.output:
         prepare_folder(args.output, "-o")  # before the run: not a file, a writable parent
     model = read_model(args.model)
-    data = read_test_data(resolve_test_data(args.test))
+    data = read_test_data(resolve_test_data(args.test), **reader_options(args))
     result = validate(
         model,
         data,
@@ -92,6 +125,7 @@ def run_validate(args) -> int:
         tolerances=tolerances,
         mounts=args.mounts,
         model_folder=resolve_model_path(args.model).parent,
+        cycle_windows=args.cycle_windows,
     )
     if args.output:
         write_validation(result, Path(args.output))
@@ -158,7 +192,7 @@ def run_identify(args) -> int:
         raise ConfigurationError(f"--grid: {exc}") from None
     if not grid > 0:
         raise ConfigurationError(f"--grid must be positive (got {args.grid!r})")
-    data = read_test_data(resolve_test_data(args.curve))
+    data = read_test_data(resolve_test_data(args.curve), **reader_options(args))
     fit = identify_isolator(data, grid=grid, sparsity=args.sparsity)
     block = fit.to_toml(args.name, args.upstream, args.downstream)
     if args.output:
@@ -200,20 +234,22 @@ def run_orders_test(args) -> int:
     from torsionkit.datasets.bundled_tests import resolve_test_data
     from torsionkit.datasets.readers import read_test_data
     from torsionkit.nonlinear.signals.order_tracking import FROM_PEAK
-    from torsionkit.toolkit.outputs import write_text_atomic
 
     if args.convention not in FROM_PEAK:
         raise ConfigurationError(f"--convention: one of {list(FROM_PEAK)}")
     orders = parse_orders(args.orders) or (2.0, 4.0)
-    data = read_test_data(resolve_test_data(args.test))
+    data = read_test_data(resolve_test_data(args.test), **reader_options(args))
     analysis = measured_orders(
-        data, orders, signals=tuple(args.response) if args.response else None
+        data,
+        orders,
+        signals=tuple(args.response) if args.response else None,
+        cycle_windows=args.cycle_windows,
     )
     cuts = analysis.cuts(convention=args.convention)
     table = pd.concat([c.to_dataframe() for c in cuts], ignore_index=True)
     table["convention"] = args.convention
     if args.output_file:
-        write_text_atomic(Path(args.output_file), table.to_csv(index=False))
+        write_output(args.output_file, table.to_csv(index=False))
     if args.json:
         _print_json(
             {

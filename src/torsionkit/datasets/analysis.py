@@ -210,6 +210,7 @@ def measured_orders(
     orders: tuple[float, ...] = (2.0, 4.0),
     signals: tuple[str, ...] | None = None,
     samples_per_rev: int = 128,
+    cycle_windows: bool = False,
 ) -> MeasuredOrders:
     """Track ``orders`` of the speeds and other channels of a time history, in crank angle.
 
@@ -224,6 +225,10 @@ def measured_orders(
         torque, angle and acceleration channel); an extra channel only when named here.
     samples_per_rev : int
         Angular samples per revolution after resampling; orders up to 0.4 times this pass. [-]
+    cycle_windows : bool
+        Windows of an engine cycle (two revolutions) for every order: the half orders of
+        cylinder-to-cylinder differences then do not leak into the integer orders, at half the
+        time resolution (:func:`~torsionkit.nonlinear.signals.fourier.window_for`).
     """
     if data.kind != "time-history":
         raise DataError(
@@ -299,7 +304,7 @@ def measured_orders(
     for name, sig in angle_signals.items():
         channel = _pulse_channel(data, name) if name in corrections else name
         with _as_data_error(data.source, channel, reference):
-            per_order = cycle_orders(sig, tuple(orders))
+            per_order = cycle_orders(sig, tuple(orders), cycle_windows)
         for order, tr in per_order.items():
             if name in corrections:
                 wheel = wheel_from_metadata(data, _pulse_channel(data, name))

@@ -349,14 +349,24 @@ def _resolve_maneuver(data: TestData):
 
 
 def validate_time_history(
-    model, data: TestData, orders=None, tol: Tolerances = Tolerances(), mounts=None, progress=None
+    model,
+    data: TestData,
+    orders=None,
+    tol: Tolerances = Tolerances(),
+    mounts=None,
+    progress=None,
+    cycle_windows: bool = False,
 ) -> ValidationResult:
-    """Simulate the test's maneuver and compare mean speeds and order cuts (see module doc)."""
+    """Simulate the test's maneuver and compare mean speeds and order cuts (see module doc).
+
+    ``cycle_windows``: both the test and the simulation tracked over engine cycles (see
+    :func:`~torsionkit.datasets.analysis.measured_orders`).
+    """
     # deferred: the simulator loads numba kernels; the other kinds of test data need none
     from torsionkit.nonlinear.timedomain.simulate import simulate
 
     orders = tuple(float(k) for k in (orders or (2.0, 4.0)))
-    measured = measured_orders(data, orders)
+    measured = measured_orders(data, orders, cycle_windows=cycle_windows)
     speed_signals = sorted({s for (s, _) in measured.tracked if s.endswith("_speed")})
     if not speed_signals:
         raise DataError(data.source, [Problem("channels", "no speed or pulse channel to compare")])
@@ -368,6 +378,7 @@ def validate_time_history(
         order_signals=tuple(dofs.values()),
         orders=orders,
         progress=progress,
+        cycle_windows=cycle_windows,
     )
     metrics, overlays = [], []
     notes = list(measured.notes)
@@ -637,6 +648,7 @@ def validate(
     mounts: str | None = None,
     model_folder: Path | None = None,
     progress=None,
+    cycle_windows: bool = False,
 ) -> ValidationResult:
     """Validate ``model`` against ``data`` (any kind; see the module docstring).
 
@@ -656,6 +668,9 @@ def validate(
         Folder of the model file (for its pressure trace; found for bundled models).
     progress : callable, optional
         Passed to the simulator.
+    cycle_windows : bool
+        Time histories: track the orders of test and model over engine cycles (two
+        revolutions), so that half orders do not leak into the integer orders.
     """
     if isinstance(model, str | Path):
         model_folder = model_folder or resolve_model_path(model).parent
@@ -663,7 +678,9 @@ def validate(
     elif model_folder is None and model.name in BUNDLED:
         model_folder = BUNDLED[model.name].file.parent
     if data.kind == "time-history":
-        return validate_time_history(model, data, orders, tolerances, mounts, progress)
+        return validate_time_history(
+            model, data, orders, tolerances, mounts, progress, cycle_windows
+        )
     if data.kind == "order-cut":
         return validate_order_cut(model, data, tolerances, model_folder)
     if data.kind == "torsion-curve":

@@ -56,9 +56,14 @@ class OrderWindows:
     mean: NDArray
 
 
-def window_for(order: float) -> float:
-    """Crank-angle window for an order: 2π for integer orders, 4π for half orders. [rad]"""
-    return 2 * math.pi if float(order).is_integer() else 4 * math.pi
+def window_for(order: float, cycle: bool = False) -> float:
+    """Crank-angle window for an order: 2π for integer orders, 4π for half orders. [rad]
+
+    ``cycle``: 4π (a four-stroke engine's cycle) for every order, orthogonal to every multiple
+    of order 0.5, so that half orders (cylinder-to-cylinder differences) do not leak into the
+    integer orders, at half the time resolution.
+    """
+    return 4 * math.pi if cycle or not float(order).is_integer() else 2 * math.pi
 
 
 #: Windows whose means define the trend at each window: a polynomial of degree one less.
@@ -167,7 +172,9 @@ def remove_trend(
     )
 
 
-def angle_fourier(theta: ArrayLike, signal: ArrayLike, order: float) -> OrderWindows:
+def angle_fourier(
+    theta: ArrayLike, signal: ArrayLike, order: float, cycle: bool = False
+) -> OrderWindows:
     """Order ``order`` of ``signal`` over consecutive whole windows of crank angle.
 
     The signal is taken linear in crank angle between samples and integrated exactly, as by
@@ -182,6 +189,8 @@ def angle_fourier(theta: ArrayLike, signal: ArrayLike, order: float) -> OrderWin
         The signal at those angles.
     order : float
         Engine order (multiples of 0.5). [-]
+    cycle : bool
+        Windows of an engine cycle (4π) for every order (see :func:`window_for`).
     """
     theta = np.asarray(theta, float)
     x = np.asarray(signal, float)
@@ -189,7 +198,7 @@ def angle_fourier(theta: ArrayLike, signal: ArrayLike, order: float) -> OrderWin
         raise ValueError("theta and signal must have the same length (at least 4 samples)")
     if np.any(np.diff(theta) <= 0):
         raise ValueError("crank angle must increase monotonically")
-    span = window_for(order)
+    span = window_for(order, cycle)
     first = math.ceil(theta[0] / span - 1e-9) * span
     count = max(int((theta[-1] - first) // span + 1e-9), 0)
     starts = first + span * np.arange(count)
@@ -200,7 +209,7 @@ def angle_fourier(theta: ArrayLike, signal: ArrayLike, order: float) -> OrderWin
     # exactly (as the on-the-fly OrderTracker integrates it)
     bounds = first + span * np.arange(count + 1)
     inner = theta[(theta > bounds[0]) & (theta < bounds[-1])]
-    th = np.sort(np.concatenate([bounds, inner]))
+    th = np.unique(np.concatenate([bounds, inner]))  # a sample on a bound: one point
     xx = np.interp(th, theta, x)
     a, b, xa, xb = th[:-1], th[1:], xx[:-1], xx[1:]
     window = np.minimum(((0.5 * (a + b) - first) // span).astype(np.int64), count - 1)
@@ -273,14 +282,17 @@ class OrderTracker:
         Row of the crank angle over the state vector (angle relative to the block). [rad/rad]
     orders : sequence of float
         Orders to track for every signal (multiples of 0.5). [-]
+    cycle : bool
+        Windows of an engine cycle (4π) for every order (see :func:`window_for`).
     """
 
-    def __init__(self, rows: dict[str, NDArray], crank_row: NDArray, orders):
+    def __init__(self, rows: dict[str, NDArray], crank_row: NDArray, orders, cycle: bool = False):
+        self.cycle = bool(cycle)
         self.names = list(rows)
         self.rows = np.array([rows[n] for n in self.names]).reshape(len(rows), -1)
         self.crank_row = np.asarray(crank_row, float)
         self.orders = [float(k) for k in orders]
-        self.spans = sorted({window_for(k) for k in self.orders})
+        self.spans = sorted({window_for(k, self.cycle) for k in self.orders})
         self.last: tuple[float, float, NDArray] | None = None
         # per span: current window index, its start time, accumulators per (signal, order)
         self.state = {
@@ -346,7 +358,7 @@ class OrderTracker:
         mean = 0.5 * (x0 + x1) * width[:, None]
         terms = []
         for j, k in enumerate(self.orders):
-            if window_for(k) != span:
+            if window_for(k, self.cycle) != span:
                 continue
             c, s = _linear_segment_integrals(a[:, None], b[:, None], x0, x1, k)
             terms.append((j, c, s))
@@ -384,7 +396,7 @@ class OrderTracker:
         """
         out = {}
         for j, k in enumerate(self.orders):
-            span = window_for(k)
+            span = window_for(k, self.cycle)
             rows = self.done[span][1:]  # the first window started mid-way
             start = np.array([r[0] for r in rows], float)
             t0 = np.array([r[1] for r in rows])

@@ -257,19 +257,22 @@ def interpolate_to_angle(
     )
 
 
-def cycle_orders(signal: AngleSignal, orders: tuple[float, ...]) -> dict[float, TrackedOrder]:
+def cycle_orders(
+    signal: AngleSignal, orders: tuple[float, ...], cycle: bool = False
+) -> dict[float, TrackedOrder]:
     """Per-window crank-angle Fourier of ``signal`` at each of ``orders`` (0-peak, A·cos(kθ+φ)).
 
-    Windows are one revolution (integer orders) or two (half orders), from the grid's first
-    whole revolution; each is reported at its middle time and mean crank speed. The mean's trend
-    is removed per window (:mod:`torsionkit.nonlinear.signals.fourier`).
+    Windows are one revolution (integer orders) or two (half orders, and every order with
+    ``cycle``: see :func:`~torsionkit.nonlinear.signals.fourier.window_for`), from the grid's
+    first whole revolution; each is reported at its middle time and mean crank speed. The mean's
+    trend is removed per window (:mod:`torsionkit.nonlinear.signals.fourier`).
     """
     out = {}
     spr = signal.samples_per_rev
     for order in orders:
         if not (math.isfinite(order) and order > 0):
             raise ValueError(f"orders must be positive and finite (got {order!r})")
-        span = window_for(order)
+        span = window_for(order, cycle)
         per = round(spr * span / (2 * math.pi))
         count = (signal.theta.size - 1) // per
         if count < 1:

@@ -587,7 +587,9 @@ def _culprit(lowered: LoweredDrivetrain, q: NDArray, v: NDArray) -> str:
     return f" ({'; '.join(parts)})" if parts else ""
 
 
-def _order_tracker(low: LoweredDrivetrain, signals, orders, cylinders: int):
+def _order_tracker(
+    low: LoweredDrivetrain, signals, orders, cylinders: int, cycle_windows: bool = False
+):
     """Return the on-the-fly Fourier analysis of ``signals`` at ``orders`` (see simulate)."""
     dt = low.drivetrain
     n = low.n
@@ -619,7 +621,7 @@ def _order_tracker(low: LoweredDrivetrain, signals, orders, cylinders: int):
         rows[name] = row
     crank = np.zeros(2 * n)
     crank[:n] = low.engine_row
-    return OrderTracker(rows, crank, orders)
+    return OrderTracker(rows, crank, orders, cycle_windows)
 
 
 class _FrictionSchedule:
@@ -701,6 +703,7 @@ def simulate(
     slip: bool = False,
     order_signals: tuple[str, ...] | None = None,
     orders: tuple[float, ...] | None = None,
+    cycle_windows: bool = False,
 ) -> SimulationResult:
     """Simulate ``model`` (with its engine and controller) through a maneuver.
 
@@ -734,6 +737,10 @@ def simulate(
         engine and the DOF after the isolator.
     orders : tuple of float, optional
         Orders to track (default: the firing order and its double).
+    cycle_windows : bool
+        Track every order over windows of an engine cycle (two revolutions), so that half
+        orders do not leak into the integer orders (see
+        :func:`~torsionkit.nonlinear.signals.fourier.window_for`).
     """
     man = get_maneuver(maneuver)
     check_gears(man, model)
@@ -785,7 +792,7 @@ def simulate(
     )
     span = 4 * math.pi / ncyl
     run = _Run(low, 400_000)
-    run.tracker = _order_tracker(low, order_signals, orders, ncyl)
+    run.tracker = _order_tracker(low, order_signals, orders, ncyl, cycle_windows)
     frictions.initial(run.params)
     clutches = set(low.friction_rows)
     _start_dry_friction(low, run.params, v0, [k for k in low.stick_slip_rows if k not in clutches])
