@@ -246,6 +246,17 @@ def test_time_history_validation_of_the_bundled_runup(tmp_path):
     assert summary["passed"] is True
 
 
+def test_time_history_validation_over_engine_cycles():
+    # test and simulation both tracked over two revolutions: the same model passes with the
+    # same margins (the run's engine has identical cylinders: no half orders to remove)
+    data = read_test_data(BUNDLED_TESTS["compact-fwd-runup-3"].file)
+    result = validate(read_model("compact-fwd"), data, orders=(2.0,), cycle_windows=True)
+    metrics = {(m.item, m.metric): m.value for m in result.metrics}
+    assert metrics[("engine_speed order 2", "amplitude_db")] < 0.3
+    assert metrics[("input_shaft_speed order 2", "amplitude_db")] < 0.3
+    assert result.passed
+
+
 # ---------------------------------------------------------------------------- bundled + CLI
 @pytest.mark.parametrize("name", list(BUNDLED_TESTS))
 def test_bundled_test_data_regenerate_identically(tmp_path, name):
