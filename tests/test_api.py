@@ -14,7 +14,7 @@ import pint
 import pytest
 
 import torsionkit as tk
-from torsionkit.errors import UnitError
+from torsionkit.errors import ConfigurationError, UnitError
 from torsionkit.toolkit.components import Shaft
 from torsionkit.toolkit.units import si_values, to_si
 
@@ -261,3 +261,29 @@ def test_the_unit_registry_cache_is_built_once_and_survives_damage(tmp_path):
     assert convert() == pytest.approx(800 * RPM, rel=1e-15)
     assert convert() == pytest.approx(800 * RPM, rel=1e-15)
     assert all(f.stat().st_size > 10 for f in folder.iterdir() if f.suffix == ".pickle")
+
+
+def test_linear_results_plot_their_data(model, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    lin = tk.linearize(model, "drive-3")
+    fr = tk.frequency_response(lin, ["engine"], ["hub", "input_shaft"], np.geomspace(1, 500, 50))
+    mag, ph = fr.plot()
+    lines = mag.get_lines()
+    assert len(lines) == 2
+    np.testing.assert_array_equal(lines[1].get_ydata(), np.abs(fr.response[1, 0]))
+    np.testing.assert_allclose(
+        ph.get_lines()[0].get_ydata(), np.degrees(np.angle(fr.response[0, 0]))
+    )
+    modes = tk.modes(lin)
+    ax = modes.plot("shapes")
+    flexible = [m for m in modes.modes if not m.rigid_body and m.frequency < 300]
+    assert len(ax.get_lines()) == len(flexible) + 1  # and the zero line
+    bars = modes.plot("energy")
+    assert bars.patches  # the energy shares
+    path = tmp_path / "modes.png"
+    ax.figure.savefig(path)
+    assert path.stat().st_size > 10_000
+    with pytest.raises(ConfigurationError, match="unknown plot"):
+        modes.plot("waterfall")

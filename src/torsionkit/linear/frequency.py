@@ -61,6 +61,13 @@ class FrequencyResponse:
         """Phase of one pair. [rad]"""
         return np.angle(self.response[self.outputs.index(output), self.inputs.index(input)])
 
+    def plot(self, ax=None, *, phase: bool = True):
+        """Draw the Bode diagram (:func:`torsionkit.reports.linear_plots.bode`); return its axes."""
+        # deferred: the figures load matplotlib; the analysis needs none of it
+        from torsionkit.reports import linear_plots
+
+        return linear_plots.bode(self, ax=ax, phase=phase)
+
     def to_dataframe(self) -> pd.DataFrame:
         """Long table: frequency_hz, input, output, magnitude, phase_deg, unit."""
         rows = []

@@ -9,6 +9,7 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy.linalg import eig, eigh
 
+from torsionkit.errors import ConfigurationError
 from torsionkit.linear.linearize import LinearModel, where
 from torsionkit.toolkit.display import Summary, shows_summary
 
@@ -88,6 +89,20 @@ class ModalResult:
                 (f"mode {i + 1}", f"{m.frequency:.4g} Hz, ζ = {m.damping_ratio:.3g}, in {top}")
             )
         return Summary(f"Modes of {self.model.drivetrain.model.name}", rows)
+
+    def plot(self, kind: str = "shapes", ax=None, **options):
+        """Draw the mode shapes (``kind="shapes"``) or their strain energy (``"energy"``).
+
+        Drawn by :mod:`torsionkit.reports.linear_plots` (options ``below`` [Hz], ``count``);
+        returns the axis.
+        """
+        # deferred: the figures load matplotlib; the analysis needs none of it
+        from torsionkit.reports import linear_plots
+
+        drawers = {"shapes": linear_plots.mode_shapes, "energy": linear_plots.modal_energy}
+        if kind not in drawers:
+            raise ConfigurationError(f"unknown plot {kind!r}; choose from {', '.join(drawers)}")
+        return drawers[kind](self, ax=ax, **options)
 
     @property
     def frequencies(self) -> NDArray:
