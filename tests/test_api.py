@@ -167,6 +167,7 @@ def test_results_show_a_few_lines_and_a_table(model):
         "campbell": tk.campbell(model, [1000, 3000] * tk.units.rpm, gears=[3]),
         "frequency response": tk.frequency_response(lin, ["engine"], ["hub"], [10, 100]),
         "operating state": lin.state,
+        "vehicle model": model,
     }
     for name, result in results.items():
         text = repr(result)

@@ -25,6 +25,7 @@ from torsionkit.toolkit.components import (
     Shaft,
     Vehicle,
 )
+from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.engine_spec import Engine
 
 Component = Annotated[
@@ -63,6 +64,7 @@ Gear = int | Literal["neutral"]
 Mounts = Literal["fixed", "flexible"]
 
 
+@shows_summary
 @component
 class VehicleModel:
     """A drivetrain model: components connected by name, and its default configuration.
@@ -95,6 +97,19 @@ class VehicleModel:
     mounts: Mounts = "flexible"
     damping: ModelDamping | None = None
     components: tuple[Component, ...] = Field(min_length=1)
+
+    def overview(self) -> Summary:
+        """Return the name, description and the components by type."""
+        kinds: dict[str, int] = {}
+        for c in self.components:
+            kinds[c.type] = kinds.get(c.type, 0) + 1
+        rows = [
+            ("description", self.description or "-"),
+            ("components", ", ".join(f"{n} {k}" for k, n in kinds.items())),
+            ("default", f"gear {self.gear}, mounts {self.mounts}"),
+            ("source", self.source or "-"),
+        ]
+        return Summary(f"Vehicle model {self.name}", rows)
 
     def component(self, name: str):
         """Return the component called ``name``; raise ``KeyError`` if there is none."""
