@@ -9,7 +9,7 @@ export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 export PYTHONHASHSEED := 0
 
-.PHONY: demo test lint bench clean venv system-deps
+.PHONY: demo test lint docs bench clean venv system-deps
 
 venv: $(STAMP)
 
@@ -37,8 +37,14 @@ demo: $(STAMP) system-deps
 	$(BIN)/torsionkit screen compact-fwd-study -o out/screen
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks tools
+	$(BIN)/ruff format --check src tests benchmarks tools
+
+# The docs site (mkdocs, API reference by mkdocstrings, the gallery drawn on the bundled
+# vehicles) in build/site; any warning is an error.
+docs: $(STAMP)
+	$(BIN)/python tools/gallery.py docs/gallery
+	$(BIN)/mkdocs build --strict --quiet
 
 # The report tests open the HTML in Debian's chromium and render the PDF with pdftoppm; WeasyPrint
 # needs pango. Installed here when missing (as root, or with passwordless sudo).
@@ -52,7 +58,7 @@ system-deps:
 	    || echo "make: could not install chromium/poppler-utils; those tests will skip" >&2; \
 	fi
 
-test: lint system-deps
+test: lint system-deps docs
 	$(BIN)/python -m pytest -q
 
 BENCH_VENV := .venv-bench

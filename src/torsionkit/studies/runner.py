@@ -695,7 +695,10 @@ def isolator_trajectory(model, simulations: dict) -> IsolatorTrajectory | None:
 
 
 def flag_crossings(model, crossings: pd.DataFrame, lo: float, hi: float, threshold: float):
-    """Campbell crossings of excited orders within [lo, hi] [rad/s] amplifying ≥ ``threshold``."""
+    """Return the Campbell crossings to verify: excited orders amplifying ≥ ``threshold``.
+
+    Only crossings from engine speed ``lo`` to ``hi`` [rad/s] count.
+    """
     if crossings is None or crossings.empty:
         return pd.DataFrame()
     orders = excited_orders(model)
