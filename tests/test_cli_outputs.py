@@ -1,25 +1,34 @@
 """Output conventions of the command line: ``-o -``, one meaning of ``--output``, JSON errors."""
 
+import contextlib
 import io
 import json
+import os
 import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
 import pytest
 
 import torsionkit as tk
+from torsionkit.cli.main import main
 
 
 def run(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "torsionkit", *args],
-        capture_output=True,
-        text=True,
-        check=False,
-        cwd=cwd,
-    )
+    """Run the command line in this process (as its entry point does); return what it wrote."""
+    out, err = io.StringIO(), io.StringIO()
+    before = os.getcwd()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                status = main([str(a) for a in args])
+            except SystemExit as exc:  # argparse's usage errors
+                status = exc.code
+    finally:
+        os.chdir(before)
+    return subprocess.CompletedProcess(args, status, out.getvalue(), err.getvalue())
 
 
 def test_a_table_goes_to_standard_output_alone_with_dash(tmp_path):
