@@ -63,6 +63,13 @@ BUNDLED: dict[str, BundledModel] = {
             "CC0-1.0",
         ),
         BundledModel(
+            "compact-fwd-dmf",
+            "vehicles/compact-fwd-dmf.toml",
+            "compact-fwd with a dual-mass flywheel in place of the flywheel and clutch isolator",
+            "torsionkit bundled vehicle (values typical of the class, not one real car)",
+            "CC0-1.0",
+        ),
+        BundledModel(
             "friswell-5",
             "cases/friswell_5/model.toml",
             "Free-free chain of 5 inertias, reference natural frequencies and forced responses",

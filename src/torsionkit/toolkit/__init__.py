@@ -3,10 +3,12 @@
 from torsionkit.toolkit.assembly import Constraint, Drivetrain, Element, assemble
 from torsionkit.toolkit.components import (
     GROUND,
+    ArcSpringStage,
     Backlash,
     Clutch,
     Differential,
     Drag,
+    DualMassFlywheel,
     Gearbox,
     GearboxGear,
     GearPair,
@@ -23,12 +25,14 @@ from torsionkit.toolkit.modelfile import model_from_dict, model_to_dict, read_mo
 
 __all__ = [
     "GROUND",
+    "ArcSpringStage",
     "Backlash",
     "Clutch",
     "Constraint",
     "Differential",
     "Drag",
     "Drivetrain",
+    "DualMassFlywheel",
     "Element",
     "Engine",
     "GearPair",

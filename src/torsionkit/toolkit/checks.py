@@ -21,6 +21,7 @@ from torsionkit.toolkit.components import (
     Clutch,
     Differential,
     Drag,
+    DualMassFlywheel,
     Gearbox,
     GearPair,
     Housing,
@@ -112,7 +113,7 @@ def _generated_names(c) -> list[str]:
 
 def _references(c) -> list[tuple[str, str]]:
     """(field, referenced name) pairs of a component."""
-    if isinstance(c, Shaft | Isolator | Backlash | Clutch):
+    if isinstance(c, Shaft | Isolator | DualMassFlywheel | Backlash | Clutch):
         return [("upstream", c.upstream), ("downstream", c.downstream)]
     if isinstance(c, GearPair):
         return [("drive", c.drive), ("driven", c.driven)]

@@ -199,6 +199,116 @@ def _check_engagement_order(stages, side: str, stop: float, sign: int) -> None:
 
 
 @component
+class ArcSpringStage:
+    """One stage of a dual-mass flywheel's arc springs; stages act in parallel.
+
+    Parameters
+    ----------
+    stiffness : float
+        Stage stiffness while engaged. [N·m/rad]
+    engage_drive : float
+        Relative angle at which the stage engages on the drive side (≥ 0). [rad]
+    engage_coast : float
+        Relative angle at which the stage engages on the coast side (≤ 0). [rad]
+    """
+
+    stiffness: PositiveStiffness
+    engage_drive: Angle = 0.0
+    engage_coast: Angle = 0.0
+
+    @model_validator(mode="after")
+    def _sides(self):
+        if self.engage_drive < 0.0:
+            raise FieldError(
+                "engage_drive", f"engage_drive must be ≥ 0 rad (got {self.engage_drive!r})"
+            )
+        if self.engage_coast > 0.0:
+            raise FieldError(
+                "engage_coast", f"engage_coast must be ≤ 0 rad (got {self.engage_coast!r})"
+            )
+        return self
+
+
+@component
+class DualMassFlywheel:
+    """The arc springs of a dual-mass flywheel between its primary and secondary flywheels.
+
+    The primary (``upstream``, bolted to the crankshaft) and the secondary (``downstream``,
+    carrying the clutch) are inertias of the model. Between them act the arc-spring stages, the
+    stops and the friction of the arc springs on their channel: pressed outwards by their
+    centrifugal force, they rub with the friction torque
+
+        T_f(Ω) = T_0 + μ·m·r²·Ω²
+
+    at primary speed Ω (T_0 the base friction, μ the friction coefficient, m the mass of the arc
+    springs, r their pitch radius), so that the hysteresis loop, 2·T_f wide, widens with speed and
+    the springs stick (lock up) once the torque fluctuation no longer overcomes T_f.
+
+    Parameters
+    ----------
+    name : str
+        Element name.
+    upstream, downstream : str
+        Names of the primary and the secondary flywheel inertias.
+    stages : tuple of ArcSpringStage
+        One or two stages in order of engagement; the first acts from zero on both sides.
+    stop_drive : float
+        Relative angle of the drive-side stop (> 0). [rad]
+    stop_coast : float
+        Relative angle of the coast-side stop (< 0). [rad]
+    stop_stiffness : float
+        Stiffness of the stops beyond their angles, added to the engaged stages. [N·m/rad]
+    damping : float
+        Viscous damping of the arc springs (grease). [N·m·s/rad]
+    base_friction : float
+        Friction torque T_0 at rest, half the loop width. [N·m]
+    friction_coefficient : float
+        Coefficient μ of the arc springs' friction on their channel. [-]
+    spring_mass : float
+        Mass m of all arc springs together. [kg]
+    spring_radius : float
+        Pitch radius r of the arc springs. [m]
+    """
+
+    type: Literal["dual_mass_flywheel"] = "dual_mass_flywheel"
+    name: Name
+    upstream: Name
+    downstream: Name
+    stages: tuple[ArcSpringStage, ...] = Field(min_length=1, max_length=2)
+    stop_drive: Angle
+    stop_coast: Angle
+    stop_stiffness: PositiveStiffness
+    damping: Damping = 0.0
+    base_friction: NonNegativeTorque = 0.0
+    friction_coefficient: Ratio = 0.0
+    spring_mass: quantity("mass", ge=0.0) = 0.0
+    spring_radius: Length = 0.0
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.stop_drive > 0.0:
+            raise FieldError("stop_drive", f"stop_drive must be > 0 rad (got {self.stop_drive!r})")
+        if not self.stop_coast < 0.0:
+            raise FieldError("stop_coast", f"stop_coast must be < 0 rad (got {self.stop_coast!r})")
+        first = self.stages[0]
+        for side in ("engage_drive", "engage_coast"):
+            if getattr(first, side) != 0.0:
+                raise FieldError(
+                    ("stages", 0, side),
+                    f"stage 1 {side} = {math.degrees(getattr(first, side)):.4g} deg: the first "
+                    "arc-spring stage acts from zero on both sides",
+                )
+        _check_engagement_order(self.stages, "engage_drive", self.stop_drive, +1)
+        _check_engagement_order(self.stages, "engage_coast", self.stop_coast, -1)
+        return self
+
+    @property
+    def centrifugal_friction(self) -> float:
+        """The friction torque's growth with the square of the speed, μ·m·r². [N·m·s²/rad²]"""
+        return self.friction_coefficient * self.spring_mass * self.spring_radius**2
+
+
+@component
 class Backlash:
     """Backlash contact (after MSL ``ElastoBacklash``), e.g. a spline, with optional rigid bypass.
 
@@ -651,10 +761,12 @@ class Housing:
 
 __all__ = [
     "GROUND",
+    "ArcSpringStage",
     "Backlash",
     "Clutch",
     "Differential",
     "Drag",
+    "DualMassFlywheel",
     "GearPair",
     "Gearbox",
     "GearboxGear",

@@ -16,6 +16,7 @@ from torsionkit.toolkit.components import (
     Clutch,
     Differential,
     Drag,
+    DualMassFlywheel,
     Gearbox,
     GearPair,
     Housing,
@@ -31,6 +32,7 @@ Component = Annotated[
     Inertia
     | Shaft
     | Isolator
+    | DualMassFlywheel
     | Backlash
     | GearPair
     | Gearbox
@@ -48,6 +50,7 @@ COMPONENT_TYPES: tuple[str, ...] = (
     "inertia",
     "shaft",
     "isolator",
+    "dual_mass_flywheel",
     "backlash",
     "gear_pair",
     "gearbox",

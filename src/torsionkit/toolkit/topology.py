@@ -20,6 +20,7 @@ from torsionkit.toolkit.components import (
     Clutch,
     Differential,
     Drag,
+    DualMassFlywheel,
     Gearbox,
     GearPair,
     Housing,
@@ -29,7 +30,14 @@ from torsionkit.toolkit.components import (
     Vehicle,
 )
 from torsionkit.toolkit.engine_spec import Engine
-from torsionkit.toolkit.laws import ContactLaw, DragLaw, FrictionLaw, IsolatorTable, LinearLaw
+from torsionkit.toolkit.laws import (
+    ContactLaw,
+    DragLaw,
+    DualMassTable,
+    FrictionLaw,
+    IsolatorTable,
+    LinearLaw,
+)
 from torsionkit.toolkit.model import VehicleModel
 
 HOUSING = "housing"
@@ -239,8 +247,11 @@ def expand(
             links.append(
                 Link(c.name, "element", "spring", (c.upstream, c.downstream), c.name, law=law)
             )
-        elif isinstance(c, Isolator):
-            law = IsolatorTable.from_component(c)
+        elif isinstance(c, Isolator | DualMassFlywheel):
+            if isinstance(c, Isolator):
+                law = IsolatorTable.from_component(c)
+            else:
+                law = DualMassTable.from_component(c)
             links.append(
                 Link(c.name, "element", "isolator", (c.upstream, c.downstream), c.name, law=law)
             )

@@ -22,6 +22,7 @@ kernels' on-disk cache: a damaged entry is compiled again instead of failing
 from torsionkit.toolkit.jit import guard_cache
 from torsionkit.toolkit.laws.contact import ContactLaw
 from torsionkit.toolkit.laws.drag import DragLaw
+from torsionkit.toolkit.laws.dual_mass import DualMassTable, at_speed
 from torsionkit.toolkit.laws.friction import FrictionLaw
 from torsionkit.toolkit.laws.hysteresis import IsolatorHysteresis
 from torsionkit.toolkit.laws.isolator import BeyondStopError, IsolatorTable
@@ -40,11 +41,13 @@ __all__ = [
     "BeyondStopError",
     "ContactLaw",
     "DragLaw",
+    "DualMassTable",
     "FrictionLaw",
     "IsolatorHysteresis",
     "IsolatorTable",
     "LawKind",
     "LinearLaw",
+    "at_speed",
     "evaluate",
     "law_point",
     "tangent",
