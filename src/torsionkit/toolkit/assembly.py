@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, ModelError, Problem
 from torsionkit.toolkit.components import GROUND
-from torsionkit.toolkit.laws import ContactLaw
+from torsionkit.toolkit.laws import ContactLaw, at_speed, speed_dependent
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.topology import HOUSING, Dof, Link, Topology, expand
 
@@ -172,6 +172,25 @@ class Drivetrain:
             f"no element named {name!r} in gear {self.gear}; elements: "
             + ", ".join(e.name for e in self.elements)
         )
+
+    def at_speeds(self, speeds: NDArray) -> Drivetrain:
+        """Return the drivetrain with its speed-dependent laws at the mean speeds ``speeds``.
+
+        A law that depends on its carrier's speed (a dual-mass flywheel's arc-spring friction)
+        takes the speed of its upstream DOF; the other laws are kept.
+
+        Parameters
+        ----------
+        speeds : ndarray
+            Mean speed of every physical DOF (an operating state's ``speeds``). [rad/s]
+        """
+        elements = tuple(
+            dataclasses.replace(e, law=at_speed(e.law, float(speeds[self.dof_index(e.upstream)])))
+            if speed_dependent(e.law)
+            else e
+            for e in self.elements
+        )
+        return dataclasses.replace(self, elements=elements)
 
     @cached_property
     def inertias(self) -> NDArray:

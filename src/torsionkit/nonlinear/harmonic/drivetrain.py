@@ -50,7 +50,14 @@ from torsionkit.nonlinear.harmonic.stability import (
     multipliers,
 )
 from torsionkit.toolkit.assembly import assemble
-from torsionkit.toolkit.laws import ContactLaw, DragLaw, IsolatorTable, evaluate
+from torsionkit.toolkit.laws import (
+    ContactLaw,
+    DragLaw,
+    DualMassTable,
+    IsolatorTable,
+    at_speed,
+    evaluate,
+)
 from torsionkit.toolkit.operating_point import StaticSolver
 
 RPM = math.pi / 30.0
@@ -193,6 +200,8 @@ class DrivetrainHB:
         self.elements = self._nonlinear_elements()
         self.names = tuple(e.name for e in self.elements)
         self.packed = PackedLaws.of([e.law for e in self.elements], self.eps)
+        self._speed_dependent = any(isinstance(e.law, DualMassTable) for e in self.elements)
+        self._packed_speeds: dict[float, PackedLaws] = {}
         self._excitation_cache: dict[int, NDArray] = {}
         self._nodes: dict[int, dict] = {}
         self._structure = functools.lru_cache(maxsize=8)(self._build)
@@ -335,7 +344,10 @@ class DrivetrainHB:
         stiffness = mix("stiffness")
         delta, rate, k_t, c_t = mix("delta"), mix("rate"), mix("k_t"), mix("c_t")
         tau = np.array(
-            [self._law(i, delta[i : i + 1], rate[i : i + 1])[0][0] for i in range(len(delta))]
+            [
+                self._law(i, delta[i : i + 1], rate[i : i + 1], speed)[0][0]
+                for i in range(len(delta))
+            ]
         )
         w, dw = self.base_omega(speed)
         h = self.harmonics
@@ -410,8 +422,33 @@ class DrivetrainHB:
         return self._structure(float(speed))
 
     # ------------------------------------------------------------------ laws
-    def _law(self, i: int, delta: NDArray, rate: NDArray):
-        return evaluate(self.elements[i].law, delta, rate, self.eps)
+    def laws_at(self, speed: float) -> list:
+        """Return the nonlinear elements' laws at engine speed ``speed`` [rad/s].
+
+        A law that depends on its carrier's speed (a dual-mass flywheel's arc-spring friction)
+        is taken at the mean speed of its upstream DOF at that engine speed.
+        """
+        if not self._speed_dependent:
+            return [e.law for e in self.elements]
+        dof = self.operating_speeds(speed)
+        return [at_speed(e.law, float(dof[self.dt.dof_index(e.upstream)])) for e in self.elements]
+
+    def packed_at(self, speed: float) -> PackedLaws:
+        """Return the nonlinear elements' laws packed at engine speed ``speed`` [rad/s]."""
+        if not self._speed_dependent:
+            return self.packed
+        key = float(speed)
+        if key not in self._packed_speeds:
+            if len(self._packed_speeds) > 256:
+                self._packed_speeds.clear()
+            self._packed_speeds[key] = PackedLaws.of(self.laws_at(key), self.eps)
+        return self._packed_speeds[key]
+
+    def _law(self, i: int, delta: NDArray, rate: NDArray, speed: float):
+        law = self.elements[i].law
+        if self._speed_dependent:
+            law = self.laws_at(speed)[i]
+        return evaluate(law, delta, rate, self.eps)
 
     def residual_law(self, speed: float, prescribed=None):
         """Return the residual laws r(Δ, Δ̇) at engine speed ``speed`` as one AFT callable.
@@ -421,6 +458,7 @@ class DrivetrainHB:
         gears' rattle, :mod:`torsionkit.nonlinear.harmonic.free_gears`).
         """
         s = self.structure(speed)
+        packed = self.packed_at(speed)
         given = {}
         for name, t in (prescribed or {}).items():
             coef = np.zeros(2 * self.harmonics + 1)
@@ -430,7 +468,7 @@ class DrivetrainHB:
         active = np.array([i not in given for i in range(len(self.elements))])
 
         def law(x, v):
-            f, dfx, dfv = self.packed.residual(x, v, s.op, active)
+            f, dfx, dfv = packed.residual(x, v, s.op, active)
             for i, coef in given.items():
                 tau = basis(self.harmonics, x.shape[1]).to_time(coef)
                 f[i] = tau - s.k_t[i] * x[i] - s.c_t[i] * v[i]
@@ -808,7 +846,10 @@ class HBResult:
             s, xs, delta = self.hb._recover(sol, b)
             v = sol.omega * b.to_time(sol.y @ b.derivative.T)
             tau = np.array(
-                [self.hb._law(i, delta[i], s.rate_op[i] + v[i])[0] for i in range(len(delta))]
+                [
+                    self.hb._law(i, delta[i], s.rate_op[i] + v[i], sol.p)[0]
+                    for i in range(len(delta))
+                ]
             )
             self._cache[k] = (sol, b, s, xs, delta, tau)
         return self._cache[k]

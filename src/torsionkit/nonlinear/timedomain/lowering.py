@@ -9,7 +9,9 @@ Coulomb torque, its viscous part folded into C. With a regularization speed ε e
 is F·tanh(δ̇/ε) in its law's one row instead. The mass matrix holds the rigid inertias only; the
 engine's oscillating inertia J_osc(θ) = Σ m·x′² is added exactly at every evaluation (rank one).
 The initial state is the quasi-static state of the first instant: element deflections and mean
-speeds.
+speeds. A law that depends on its carrier's speed (a dual-mass flywheel's arc-spring friction)
+is lowered with the friction slot of its rows rewritten by :func:`set_carrier_speeds` as the
+speeds change (the simulator does it once per firing interval).
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ from torsionkit.toolkit.laws import (
     IsolatorHysteresis,
     LawKind,
     LinearLaw,
+    speed_dependent,
 )
+from torsionkit.toolkit.laws.dual_mass import LOOP_WIDTH
 
 GRAVITY = 9.80665
 
@@ -153,7 +157,8 @@ def lower(
             damping += c * np.outer(g, g)
             continue
         parts = [law]
-        if exact and law.kind == LawKind.ISOLATOR and np.any(law.hysteresis > 0):
+        rubs = speed_dependent(law) and (law.base_friction > 0 or law.centrifugal_friction > 0)
+        if exact and law.kind == LawKind.ISOLATOR and (np.any(law.hysteresis > 0) or rubs):
             parts.append(IsolatorHysteresis(law))
         elif exact and law.kind == LawKind.DRAG:
             damping += law.viscous * np.outer(g, g)  # the viscous part is linear
@@ -200,6 +205,26 @@ def lower(
         engine_row=engine_row,
         friction_regularization=None if exact else float(friction_regularization),
     )
+
+
+def set_carrier_speeds(lowered: LoweredDrivetrain, params: NDArray, v: NDArray) -> None:
+    """Write into ``params`` the friction of the speed-dependent laws at the speeds ``v``.
+
+    Parameters
+    ----------
+    lowered : LoweredDrivetrain
+        The drivetrain.
+    params : ndarray
+        Its parameter rows (a run's copy), changed in place.
+    v : ndarray
+        Reduced speeds. [rad/s]
+    """
+    dt = lowered.drivetrain
+    for k, name in enumerate(lowered.names):
+        e = dt.element(name)
+        if speed_dependent(e.law):
+            speed = float(dt.transform[dt.dof_index(e.upstream)] @ v)
+            params[k, LOOP_WIDTH] = 2.0 * float(e.law.friction(speed))
 
 
 def static_coordinates(lowered: LoweredDrivetrain, state) -> tuple[NDArray, NDArray]:

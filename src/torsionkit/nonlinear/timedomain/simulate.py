@@ -25,7 +25,12 @@ from torsionkit.nonlinear.engine.controller import SpeedDriver, maps_for
 from torsionkit.nonlinear.engine.model import EngineModel
 from torsionkit.nonlinear.signals.fourier import OrderTracker, TrackedOrder, angle_fourier
 from torsionkit.nonlinear.timedomain import _kernels as sk
-from torsionkit.nonlinear.timedomain.lowering import LoweredDrivetrain, lower, static_coordinates
+from torsionkit.nonlinear.timedomain.lowering import (
+    LoweredDrivetrain,
+    lower,
+    set_carrier_speeds,
+    static_coordinates,
+)
 from torsionkit.nonlinear.timedomain.maneuvers import check_gears
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.status import RunStatus
@@ -484,6 +489,8 @@ def run_free(
 ) -> SimulationResult:
     """Integrate a drivetrain without engine under the torque (mean + amplitude·cos(ωt + φ))·vector.
 
+    A speed-dependent friction (a dual-mass flywheel's) is held at the initial speeds ``v0``.
+
     Parameters
     ----------
     lowered : LoweredDrivetrain
@@ -503,6 +510,7 @@ def run_free(
     y = np.concatenate([q0, v0]).astype(float)
     vec = np.zeros(n) if forcing_vector is None else np.asarray(forcing_vector, float)
     run = _Run(lowered, min(int(duration / tolerances.max_step * 1.2) + 1000, 2_000_000))
+    set_carrier_speeds(lowered, run.params, v0)
     _start_dry_friction(lowered, run.params, v0, lowered.stick_slip_rows)
     engine = sk.KernelEngine.none()
     t, h = 0.0, 1e-5
@@ -771,6 +779,7 @@ def simulate(
     run = _Run(low, 400_000)
     run.tracker = _order_tracker(low, order_signals, orders, ncyl)
     frictions.initial(run.params)
+    set_carrier_speeds(low, run.params, v0)
     clutches = set(low.friction_rows)
     _start_dry_friction(low, run.params, v0, [k for k in low.stick_slip_rows if k not in clutches])
     no_forcing = (np.zeros(n), np.zeros(4))
@@ -796,6 +805,7 @@ def simulate(
             extra_torque=-(acc.alternator + (acc.air_conditioning if ac_on else 0.0)),
         )
         t_start = t
+        set_carrier_speeds(low, run.params, y[n : 2 * n])
         while True:  # one firing interval, in pieces where the friction capacities change
             gear = frictions.update(run.params, t)
             t_stop = min(man.duration, frictions.next_update(t))

@@ -22,7 +22,7 @@ kernels' on-disk cache: a damaged entry is compiled again instead of failing
 from torsionkit.toolkit.jit import guard_cache
 from torsionkit.toolkit.laws.contact import ContactLaw
 from torsionkit.toolkit.laws.drag import DragLaw
-from torsionkit.toolkit.laws.dual_mass import DualMassTable, at_speed
+from torsionkit.toolkit.laws.dual_mass import DualMassTable, at_speed, speed_dependent
 from torsionkit.toolkit.laws.friction import FrictionLaw
 from torsionkit.toolkit.laws.hysteresis import IsolatorHysteresis
 from torsionkit.toolkit.laws.isolator import BeyondStopError, IsolatorTable
@@ -50,5 +50,6 @@ __all__ = [
     "at_speed",
     "evaluate",
     "law_point",
+    "speed_dependent",
     "tangent",
 ]

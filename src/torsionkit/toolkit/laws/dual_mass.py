@@ -102,6 +102,11 @@ class DualMassTable(IsolatorTable):
         }
 
 
+def speed_dependent(law) -> bool:
+    """Return whether ``law`` depends on the speed of its element's upstream DOF."""
+    return isinstance(law, DualMassTable)
+
+
 def at_speed(law, speed: float):
     """Return ``law`` at primary speed ``speed`` [rad/s]: a speed-dependent law's, else itself."""
-    return law.at_speed(speed) if isinstance(law, DualMassTable) else law
+    return law.at_speed(speed) if speed_dependent(law) else law

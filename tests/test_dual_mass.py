@@ -1,0 +1,118 @@
+"""Dual-mass flywheel: model file, closed-form modes, the friction law in the simulator, HB."""
+
+import math
+
+import numpy as np
+import pytest
+
+from torsionkit.errors import ModelError
+from torsionkit.linear import linearize, modal_analysis
+from torsionkit.toolkit import model_from_dict, read_model
+from torsionkit.toolkit.laws import DualMassTable, evaluate, tangent
+from torsionkit.toolkit.operating_point import OperatingPoint
+
+DEG = math.pi / 180.0
+RPM = math.pi / 30.0
+
+
+def dmf_dict(primary=0.14, secondary=0.06, **dmf) -> dict:
+    """Return a free two-inertia model: primary and secondary joined by a DMF."""
+    fields = {
+        "type": "dual_mass_flywheel",
+        "name": "dmf",
+        "upstream": "primary",
+        "downstream": "secondary",
+        "stop_drive": "38 deg",
+        "stop_coast": "-30 deg",
+        "stop_stiffness": "50000 N*m/rad",
+        "base_friction": "3 N*m",
+        "friction_coefficient": 0.06,
+        "spring_mass": "0.4 kg",
+        "spring_radius": "90 mm",
+        "stage": [
+            {"stiffness": "4 N*m/deg"},
+            {"stiffness": "12 N*m/deg", "engage_drive": "25 deg", "engage_coast": "-20 deg"},
+        ],
+    }
+    fields.update(dmf)
+    return {
+        "name": "dmf-pair",
+        "mounts": "fixed",
+        "component": [
+            {"type": "inertia", "name": "primary", "inertia": primary},
+            {"type": "inertia", "name": "secondary", "inertia": secondary},
+            fields,
+        ],
+    }
+
+
+def test_model_file_units_and_the_law():
+    model = model_from_dict(dmf_dict())
+    dmf = next(c for c in model.components if c.type == "dual_mass_flywheel")
+    assert dmf.stages[0].stiffness == pytest.approx(4.0 / DEG, rel=1e-14)
+    assert dmf.stages[1].engage_drive == pytest.approx(25 * DEG, rel=1e-14)
+    assert dmf.spring_radius == pytest.approx(0.09, rel=1e-14)
+    assert dmf.centrifugal_friction == pytest.approx(0.06 * 0.4 * 0.09**2, rel=1e-14)
+    law = DualMassTable.from_component(dmf)
+    # the elastic law: stage 1 to 25 deg, then both stages; the tangent is theirs
+    delta = np.array([10.0, 30.0, -25.0]) * DEG
+    k1, k2 = 4.0 / DEG, 12.0 / DEG
+    expected = [k1 * 10 * DEG, k1 * 30 * DEG + k2 * 5 * DEG, k1 * -25 * DEG + k2 * -5 * DEG]
+    np.testing.assert_allclose(law.elastic_torque(delta), expected, rtol=1e-13)
+    np.testing.assert_allclose(tangent(law, delta)[0], [k1, k1 + k2, k1 + k2], rtol=1e-13)
+    np.testing.assert_allclose(law.deflection(np.array(expected)), delta, rtol=1e-12)
+
+
+@pytest.mark.parametrize("rpm", [0.0, 1000.0, 3000.0])
+def test_loop_width_is_twice_the_centrifugal_friction(rpm):
+    # The law's torque sliding forward minus sliding backward at one angle is the loop width,
+    # 2·(T_0 + μ·m·r²·Ω²) at the primary speed Ω, written out here by hand.
+    law = DualMassTable.from_component(
+        next(c for c in model_from_dict(dmf_dict()).components if c.type == "dual_mass_flywheel")
+    ).at_speed(rpm * RPM)
+    up = evaluate(law, 5 * DEG, 1.0)[0]
+    down = evaluate(law, 5 * DEG, -1.0)[0]
+    damping = 0.0  # the model has none
+    width = 2.0 * (3.0 + 0.06 * 0.4 * 0.09**2 * (rpm * RPM) ** 2)
+    assert up - down - 2 * damping == pytest.approx(width, rel=1e-13)
+
+
+@pytest.mark.parametrize(
+    ("change", "field", "value"),
+    [
+        ({"stage": [{"stiffness": "4 N*m/deg", "engage_drive": "2 deg"}]}, "engage_drive", "2"),
+        (
+            {"stage": [{"stiffness": "4 N*m/deg"}, {"stiffness": 1e3, "engage_drive": "40 deg"}]},
+            "engage_drive",
+            "40",
+        ),
+        ({"stop_coast": "5 deg"}, "stop_coast", "0.0872"),
+        ({"spring_mass": "-1 kg"}, "spring_mass", "-1"),
+        ({"stiffness": 5.0}, "stiffness", ""),
+    ],
+)
+def test_bad_parameters_name_file_field_and_value(change, field, value):
+    with pytest.raises(ModelError) as info:
+        model_from_dict(dmf_dict(**change), source="dmf.toml")
+    text = str(info.value)
+    assert "dmf.toml" in text
+    assert field in text
+    assert value in text
+
+
+def test_two_mass_natural_frequency_on_the_first_stage():
+    # Free primary and secondary on the first arc-spring stage: ω² = k1·(J1 + J2)/(J1·J2)
+    # (the two-inertia closed form; exact to rounding).
+    j1, j2, k1 = 0.14, 0.06, 4.0 / DEG
+    at_rest = OperatingPoint("free", None, 100.0, 0.0)
+    f = modal_analysis(linearize(model_from_dict(dmf_dict(j1, j2)), at_rest)).frequencies
+    assert f[1] == pytest.approx(math.sqrt(k1 * (j1 + j2) / (j1 * j2)) / (2 * math.pi), rel=1e-12)
+
+
+def test_bundled_dmf_isolation_mode_below_idle_firing():
+    # compact-fwd-dmf at idle in neutral: the DMF mode (the mode with most of its strain
+    # energy in the arc springs) lies below order 2 of the idle speed (800 rpm: 26.7 Hz).
+    result = modal_analysis(linearize(read_model("compact-fwd-dmf"), "idle-neutral"))
+    dmf_mode = max(result.modes, key=lambda m: m.strain_energy.get("dmf", 0.0))
+    assert dmf_mode.strain_energy["dmf"] > 0.9
+    assert dmf_mode.frequency < 2 * 800 / 60
