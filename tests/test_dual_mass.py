@@ -80,15 +80,15 @@ def test_loop_width_is_twice_the_centrifugal_friction(rpm):
 @pytest.mark.parametrize(
     ("change", "field", "value"),
     [
-        ({"stage": [{"stiffness": "4 N*m/deg", "engage_drive": "2 deg"}]}, "engage_drive", "2"),
+        ({"stage": [{"stiffness": "4 N*m/deg", "engage_drive": "2 deg"}]}, "engage_drive", "2 deg"),
         (
             {"stage": [{"stiffness": "4 N*m/deg"}, {"stiffness": 1e3, "engage_drive": "40 deg"}]},
             "engage_drive",
-            "40",
+            "40 deg",
         ),
-        ({"stop_coast": "5 deg"}, "stop_coast", "0.0872"),
-        ({"spring_mass": "-1 kg"}, "spring_mass", "-1"),
-        ({"stiffness": 5.0}, "stiffness", ""),
+        ({"stop_coast": "5 deg"}, "stop_coast", "5 deg"),
+        ({"spring_mass": "-1 kg"}, "spring_mass", "-1 kg"),
+        ({"stiffness": 5.0}, "unknown field", "5.0"),
     ],
 )
 def test_bad_parameters_name_file_field_and_value(change, field, value):
@@ -116,3 +116,44 @@ def test_bundled_dmf_isolation_mode_below_idle_firing():
     dmf_mode = max(result.modes, key=lambda m: m.strain_energy.get("dmf", 0.0))
     assert dmf_mode.strain_energy["dmf"] > 0.9
     assert dmf_mode.frequency < 2 * 800 / 60
+
+
+def _crossing_torques(time, delta, torque):
+    """Torques where ``delta`` crosses zero rising and falling (linear interpolation)."""
+    rising, falling = [], []
+    for i in np.flatnonzero(np.sign(delta[1:]) != np.sign(delta[:-1])):
+        x = delta[i] / (delta[i] - delta[i + 1])
+        value = torque[i] + x * (torque[i + 1] - torque[i])
+        (rising if delta[i + 1] > delta[i] else falling).append(value)
+    return np.array(rising), np.array(falling)
+
+
+@pytest.mark.parametrize("rpm", [1000.0, 3000.0])
+def test_simulated_loop_width_follows_the_centrifugal_formula(rpm):
+    # The simulator's exact stick-slip: the primary (10⁴ kg·m², its speed held) turns at Ω, the
+    # secondary is driven by 60 N·m at 0.5 Hz, far below the DMF mode, so the springs slide to
+    # and fro. The arc-spring torque on the secondary, τ = J2·θ̈2 − T(t), where the relative
+    # angle crosses zero is ±T_f: the loop is 2·(T_0 + μ·m·r²·Ω²) wide (10.3 N·m at 1000 rpm,
+    # 44.4 N·m at 3000 rpm). Within 1e-3 (measured 3e-6: the recorded speed differentiated
+    # numerically, the crossing interpolated).
+    from torsionkit.nonlinear.timedomain.lowering import lower
+    from torsionkit.nonlinear.timedomain.simulate import run_free
+    from torsionkit.toolkit import assemble
+
+    j2, amplitude, f = 0.06, 60.0, 0.5
+    dt = assemble(model_from_dict(dmf_dict(primary=1.0e4, secondary=j2)), None, None)
+    low = lower(dt)
+    speed = rpm * RPM
+    force = dt.transform.T @ np.array([0.0, 1.0])
+    run = run_free(
+        low, np.zeros(low.n), np.full(low.n, speed), 8.5, force, (0.0, amplitude, 2 * np.pi * f, 0)
+    )
+    t = run.time
+    torque = j2 * np.gradient(run.dof_speed("secondary"), t) - amplitude * np.cos(2 * np.pi * f * t)
+    later = t > 2.0
+    rising, falling = _crossing_torques(t[later], run.element_angle("dmf")[later], torque[later])
+    assert rising.size >= 3
+    assert falling.size >= 3
+    width = 2.0 * (3.0 + 0.06 * 0.4 * 0.09**2 * speed**2)
+    assert rising.mean() - falling.mean() == pytest.approx(width, rel=1e-3)
+    assert np.ptp(rising) < 1e-3 * width  # the same loop every period
