@@ -157,3 +157,44 @@ def test_simulated_loop_width_follows_the_centrifugal_formula(rpm):
     width = 2.0 * (3.0 + 0.06 * 0.4 * 0.09**2 * speed**2)
     assert rising.mean() - falling.mean() == pytest.approx(width, rel=1e-3)
     assert np.ptp(rising) < 1e-3 * width  # the same loop every period
+
+
+def test_bundled_dmf_isolates_order_2_at_the_transmission_input():
+    # Linear order response at drive-3 (60 N·m, 3rd gear), order 2 of the engine model's
+    # harmonics: the transmission input's speed fluctuation of compact-fwd-dmf is at least 3×
+    # below compact-fwd's (single-mass flywheel, clutch isolator) at every speed of 1200-4000
+    # rpm (measured: 9.1× at 1200 rpm, 194× at the single-mass isolator resonance near 2200 rpm).
+    from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.linear.sweep import linear_sweep
+
+    speeds = np.arange(1200.0, 4001.0, 100.0) * RPM
+    amplitude = {}
+    for name in ("compact-fwd", "compact-fwd-dmf"):
+        model = read_model(name)
+        sweep = linear_sweep(model, 3, 60.0, speeds)
+        harmonics = engine_harmonics(model, engine_torque=60.0)
+        response = order_response(sweep, harmonics, None, ["input_shaft"], np.array([2.0]))
+        amplitude[name] = np.abs(response.amplitude("input_shaft", 2.0))
+    assert (amplitude["compact-fwd"] >= 3.0 * amplitude["compact-fwd-dmf"]).all()
+
+
+def test_bundled_dmf_hb_against_the_simulator():
+    # compact-fwd-dmf at drive-3, 1500 rpm, order 2: HB (H = 16, the arc-spring friction
+    # regularized, at the primary's mean speed: 3 + 4.8 N·m) against the compiled simulator
+    # under the same torque with the same friction, after 1 s of transient. The springs slide
+    # (the secondary's fluctuation is a quarter of the engine's). Within 3 % as the single-mass
+    # vehicle's check (measured: engine 1.3 %, secondary and input shaft 0.6 %).
+    from torsionkit.nonlinear.verification import verify_point
+
+    check = verify_point(
+        read_model("compact-fwd-dmf"),
+        "drive-3",
+        1500 * RPM,
+        2.0,
+        dofs=("engine", "secondary", "input_shaft"),
+        duration=1.5,
+        fit_start=1.0,
+    )
+    assert check.stable
+    assert check.hb_amplitude[1] < 0.3 * check.hb_amplitude[0]
+    np.testing.assert_allclose(check.hb_amplitude, check.td_amplitude, rtol=0.03)
