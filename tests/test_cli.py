@@ -60,7 +60,7 @@ def test_info_text_and_json():
 # Each broken file: (file, field path fragment, value fragment, message fragment).
 CORPUS = [
     ("syntax_error.toml", "TOML syntax error", "line 5", "column"),
-    ("unknown_type.toml", "component 'dmf'", "dual_mass_flywheel", "unknown component type"),
+    ("unknown_type.toml", "component 'converter'", "torque_converter", "unknown component type"),
     ("missing_field.toml", "component 'shaft_ab' > stiffness", "", "required field is missing"),
     ("wrong_dimension.toml", "component 'shaft_ab' > stiffness", "'5 kg'", "not a rotational"),
     ("negative_inertia.toml", "component 'a' > inertia", "-0.1 kg*m^2", "must be ≥ 0"),
