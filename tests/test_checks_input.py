@@ -88,6 +88,7 @@ def test_bundled_models_give_no_warnings(name):
     "path",
     [
         "compact-fwd-study",
+        "compact-fwd-isolation-study",
         DATA / "studies" / "fast-study.toml",
         DATA / "studies" / "worn-damper-study.toml",
     ],

@@ -12,6 +12,10 @@ BUNDLED_STUDIES: dict[str, tuple[str, str]] = {
         "studies/compact-fwd-study.toml",
         "original vs modified isolator over the reference maneuvers: coast rattle and its fix",
     ),
+    "compact-fwd-isolation-study": (
+        "studies/compact-fwd-isolation-study.toml",
+        "single-mass flywheel and isolator vs dual-mass flywheel: order 2 isolation, rattle",
+    ),
 }
 
 

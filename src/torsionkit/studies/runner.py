@@ -44,7 +44,7 @@ from torsionkit.studies.study import (
 from torsionkit.studies.workers import process_pool
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.describe import drivetrain_summary
-from torsionkit.toolkit.laws import IsolatorTable
+from torsionkit.toolkit.laws import DualMassTable, IsolatorTable
 from torsionkit.toolkit.modelfile import resolve_model_path
 from torsionkit.toolkit.operating_point import operating_point, solve_operating_point
 
@@ -654,7 +654,7 @@ def excited_orders(model, top: float = 12.0) -> np.ndarray:
 
 
 def isolator_trajectory(model, simulations: dict) -> IsolatorTrajectory | None:
-    """Follow the model's first isolator on its elastic curve through the first maneuver.
+    """Follow the model's first isolator or dual-mass flywheel on its elastic curve.
 
     Parameters
     ----------
@@ -668,12 +668,13 @@ def isolator_trajectory(model, simulations: dict) -> IsolatorTrajectory | None:
     IsolatorTrajectory or None
         None without an isolator or a simulation.
     """
-    iso = next((c for c in model.components if getattr(c, "type", "") == "isolator"), None)
+    kinds = {"isolator": IsolatorTable, "dual_mass_flywheel": DualMassTable}
+    iso = next((c for c in model.components if getattr(c, "type", "") in kinds), None)
     if iso is None or not simulations:
         return None
     maneuver, sim = next(iter(simulations.items()))
     angle = np.asarray(sim.element_angle(iso.name))
-    torque = IsolatorTable.from_component(iso).elastic_torque(angle)
+    torque = kinds[iso.type].from_component(iso).elastic_torque(angle)
     return IsolatorTrajectory(iso.name, maneuver, angle, torque)
 
 
