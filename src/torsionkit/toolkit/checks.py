@@ -27,6 +27,7 @@ from torsionkit.toolkit.components import (
     Housing,
     Inertia,
     Isolator,
+    PendulumAbsorber,
     Shaft,
     Vehicle,
 )
@@ -67,7 +68,7 @@ def count_dofs(components: list) -> int:
             continue
         kind = item.get("type")
         rigid_engine = kind == "engine" and item.get("cylinder_nodes") is None
-        if kind in ("inertia", "vehicle", "housing") or rigid_engine:
+        if kind in ("inertia", "vehicle", "housing", "pendulum_absorber") or rigid_engine:
             dofs += 1
         elif kind == "gearbox":
             gears = item.get("gears", item.get("gear"))
@@ -88,7 +89,7 @@ def dof_names(model: VehicleModel) -> list[str]:
     """Names of all DOFs the model's components create, in any configuration."""
     names: list[str] = []
     for c in model.components:
-        if isinstance(c, Inertia | Vehicle | Housing) or (
+        if isinstance(c, Inertia | Vehicle | Housing | PendulumAbsorber) or (
             isinstance(c, Engine) and c.cylinder_nodes is None
         ):
             names.append(c.name)
@@ -98,6 +99,8 @@ def dof_names(model: VehicleModel) -> list[str]:
 
 
 def _generated_names(c) -> list[str]:
+    if isinstance(c, PendulumAbsorber):
+        return [f"{c.name}.swing"]
     if isinstance(c, Gearbox):
         out = []
         for g in c.gears:
@@ -117,6 +120,8 @@ def _references(c) -> list[tuple[str, str]]:
         return [("upstream", c.upstream), ("downstream", c.downstream)]
     if isinstance(c, GearPair):
         return [("drive", c.drive), ("driven", c.driven)]
+    if isinstance(c, PendulumAbsorber):
+        return [("carrier", c.carrier)]
     if isinstance(c, Gearbox):
         return [("input_shaft", c.input_shaft), ("output_shaft", c.output_shaft)]
     if isinstance(c, Drag):

@@ -309,6 +309,56 @@ class DualMassFlywheel:
 
 
 @component
+class PendulumAbsorber:
+    """Centrifugal pendulum absorber: ``count`` pendulums on circular paths on a carrier.
+
+    Each pendulum of mass m swings on a circular path of radius r whose centre is at radius R
+    from the axis; at carrier speed Ω its small swings have the natural frequency n·Ω, tuned to
+    the order n = √(R/r). Linearized (small swing φ about the path's lowest point), the
+    pendulums are one inertia J_p = count·m·(R + r)² (the DOF ``name``, their angle about the
+    axis, θ + r·φ/(R + r)) joined to the carrier by the element ``<name>.swing``, a spring of
+    stiffness J_p·n²·Ω² (it scales with the square of the carrier's mean speed) and the viscous
+    damping ``damping``.
+
+    Parameters
+    ----------
+    name : str
+        DOF name of the pendulums.
+    carrier : str
+        Name of the inertia that carries them (a dual-mass flywheel's secondary, a clutch).
+    count : int
+        Number of pendulums. [-]
+    mass : float
+        Mass of one pendulum. [kg]
+    path_centre_radius : float
+        Radius R of the centre of each pendulum's circular path. [m]
+    path_radius : float
+        Radius r of the path. [m]
+    damping : float
+        Viscous damping on the pendulums' angle relative to the carrier. [N·m·s/rad]
+    """
+
+    type: Literal["pendulum_absorber"] = "pendulum_absorber"
+    name: Name
+    carrier: Name
+    count: int = Field(ge=1, le=16)
+    mass: PositiveMass
+    path_centre_radius: PositiveLength
+    path_radius: PositiveLength
+    damping: Damping = 0.0
+
+    @property
+    def tuning_order(self) -> float:
+        """Order n = √(R/r) the pendulums are tuned to. [-]"""
+        return math.sqrt(self.path_centre_radius / self.path_radius)
+
+    @property
+    def inertia(self) -> float:
+        """Inertia of the pendulums about the axis, count·m·(R + r)². [kg·m²]"""
+        return self.count * self.mass * (self.path_centre_radius + self.path_radius) ** 2
+
+
+@component
 class Backlash:
     """Backlash contact (after MSL ``ElastoBacklash``), e.g. a spline, with optional rigid bypass.
 
@@ -775,6 +825,7 @@ __all__ = [
     "Isolator",
     "IsolatorStage",
     "ModelDamping",
+    "PendulumAbsorber",
     "Shaft",
     "Vehicle",
 ]

@@ -23,6 +23,7 @@ from torsionkit.toolkit.components import (
     Inertia,
     Isolator,
     ModelDamping,
+    PendulumAbsorber,
     Shaft,
     Vehicle,
 )
@@ -33,6 +34,7 @@ Component = Annotated[
     | Shaft
     | Isolator
     | DualMassFlywheel
+    | PendulumAbsorber
     | Backlash
     | GearPair
     | Gearbox
@@ -51,6 +53,7 @@ COMPONENT_TYPES: tuple[str, ...] = (
     "shaft",
     "isolator",
     "dual_mass_flywheel",
+    "pendulum_absorber",
     "backlash",
     "gear_pair",
     "gearbox",

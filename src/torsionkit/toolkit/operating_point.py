@@ -24,6 +24,7 @@ found in three steps:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -35,14 +36,22 @@ from scipy.optimize import brentq
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.toolkit.assembly import Drivetrain, assemble
 from torsionkit.toolkit.components import Vehicle
-from torsionkit.toolkit.laws import BeyondStopError, ContactLaw, LinearLaw, evaluate, tangent
+from torsionkit.toolkit.laws import (
+    BeyondStopError,
+    ContactLaw,
+    LinearLaw,
+    at_speed,
+    evaluate,
+    speed_dependent,
+    tangent,
+)
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.units import to_si
 
 GRAVITY = 9.80665
 """Standard gravity. [m/s²]"""
 
-ELASTIC_KINDS = ("spring", "isolator", "contact", "mesh", "mount", "tyre")
+ELASTIC_KINDS = ("spring", "isolator", "contact", "mesh", "mount", "tyre", "absorber")
 
 
 @dataclass(frozen=True)
@@ -356,7 +365,14 @@ class StaticSolver:
             k = index[e.name]
             tau = elastic_torque[:, j]
             torque_all[:, k] = tau
-            deflection[:, k], stiffness[:, k], damping[:, k] = _tangent(e, tau, w)
+            if speed_dependent(e.law):  # its law at the mean speed of its upstream DOF
+                carrier = speeds[:, dt.dof_index(e.upstream)]
+                for s in range(w.size):
+                    at = dataclasses.replace(e, law=at_speed(e.law, float(carrier[s])))
+                    state = _tangent(at, tau[s : s + 1], w[s : s + 1])
+                    deflection[s, k], stiffness[s, k], damping[s, k] = (x[0] for x in state)
+            else:
+                deflection[:, k], stiffness[:, k], damping[:, k] = _tangent(e, tau, w)
         for j, e in enumerate(self.drags):
             k = index[e.name]
             torque_all[:, k] = drags[:, j]

@@ -26,6 +26,7 @@ from torsionkit.toolkit.components import (
     Housing,
     Inertia,
     Isolator,
+    PendulumAbsorber,
     Shaft,
     Vehicle,
 )
@@ -37,6 +38,7 @@ from torsionkit.toolkit.laws import (
     FrictionLaw,
     IsolatorTable,
     LinearLaw,
+    PendulumLaw,
 )
 from torsionkit.toolkit.model import VehicleModel
 
@@ -247,6 +249,11 @@ def expand(
             links.append(
                 Link(c.name, "element", "spring", (c.upstream, c.downstream), c.name, law=law)
             )
+        elif isinstance(c, PendulumAbsorber):
+            dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
+            law = PendulumLaw.from_component(c)
+            nodes = (c.carrier, c.name)
+            links.append(Link(f"{c.name}.swing", "element", "absorber", nodes, c.name, law=law))
         elif isinstance(c, Isolator | DualMassFlywheel):
             if isinstance(c, Isolator):
                 law = IsolatorTable.from_component(c)

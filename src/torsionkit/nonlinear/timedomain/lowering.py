@@ -27,11 +27,12 @@ from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import Vehicle
 from torsionkit.toolkit.laws import (
     N_PARAMS,
+    DualMassTable,
     FrictionLaw,
     IsolatorHysteresis,
     LawKind,
     LinearLaw,
-    speed_dependent,
+    PendulumLaw,
 )
 from torsionkit.toolkit.laws.dual_mass import LOOP_WIDTH
 
@@ -151,13 +152,21 @@ def lower(
     for e in dt.elements:
         g = dt.reduced_coupling(e)
         law = e.law
+        if isinstance(law, PendulumLaw):
+            raise ConfigurationError(
+                f"pendulum absorber {e.component!r}: the simulator does not model pendulum "
+                "absorbers (their law is linearized about the carrier's speed); analyse the "
+                "model with modes, campbell, orders --linear or hb"
+            )
         if isinstance(law, LinearLaw):
             stiffness += law.stiffness * np.outer(g, g)
             c = law.damping + law.loss_factor * law.stiffness / structural_frequency
             damping += c * np.outer(g, g)
             continue
         parts = [law]
-        rubs = speed_dependent(law) and (law.base_friction > 0 or law.centrifugal_friction > 0)
+        rubs = isinstance(law, DualMassTable) and (
+            law.base_friction > 0 or law.centrifugal_friction > 0
+        )
         if exact and law.kind == LawKind.ISOLATOR and (np.any(law.hysteresis > 0) or rubs):
             parts.append(IsolatorHysteresis(law))
         elif exact and law.kind == LawKind.DRAG:
@@ -222,7 +231,7 @@ def set_carrier_speeds(lowered: LoweredDrivetrain, params: NDArray, v: NDArray) 
     dt = lowered.drivetrain
     for k, name in enumerate(lowered.names):
         e = dt.element(name)
-        if speed_dependent(e.law):
+        if isinstance(e.law, DualMassTable):
             speed = float(dt.transform[dt.dof_index(e.upstream)] @ v)
             params[k, LOOP_WIDTH] = 2.0 * float(e.law.friction(speed))
 

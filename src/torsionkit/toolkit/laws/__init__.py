@@ -28,6 +28,7 @@ from torsionkit.toolkit.laws.hysteresis import IsolatorHysteresis
 from torsionkit.toolkit.laws.isolator import BeyondStopError, IsolatorTable
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 from torsionkit.toolkit.laws.linear import LinearLaw
+from torsionkit.toolkit.laws.pendulum import PendulumLaw
 from torsionkit.toolkit.laws.point import evaluate, law_point, tangent
 
 guard_cache()
@@ -47,6 +48,7 @@ __all__ = [
     "IsolatorTable",
     "LawKind",
     "LinearLaw",
+    "PendulumLaw",
     "at_speed",
     "evaluate",
     "law_point",

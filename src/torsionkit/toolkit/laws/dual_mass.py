@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from torsionkit.toolkit.components import DualMassFlywheel
 from torsionkit.toolkit.laws.isolator import STAGE, IsolatorTable
+from torsionkit.toolkit.laws.pendulum import PendulumLaw
 
 LOOP_WIDTH = STAGE + 3
 """Slot of the first stage's loop width in the packed row: 2·T_f(Ω). [N·m]"""
@@ -104,7 +105,7 @@ class DualMassTable(IsolatorTable):
 
 def speed_dependent(law) -> bool:
     """Return whether ``law`` depends on the speed of its element's upstream DOF."""
-    return isinstance(law, DualMassTable)
+    return isinstance(law, DualMassTable | PendulumLaw)
 
 
 def at_speed(law, speed: float):
