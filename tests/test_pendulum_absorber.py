@@ -90,3 +90,34 @@ def test_the_simulator_refuses_the_linearized_absorber():
 
     with pytest.raises(ConfigurationError, match="pendulum absorber 'cpa'"):
         lower(assemble(model_from_dict(rotor()), None, None))
+
+
+def test_bundled_absorber_lowers_order_2_at_the_transmission_input():
+    # compact-fwd-dmf-cpa (the pendulums on the secondary, order 2.05) against compact-fwd-dmf
+    # in the linear order response at drive-3 (60 N·m, 3rd gear): order 2 at the transmission
+    # input at least 3× lower at every speed of 1200-4000 rpm (measured 4.7-5.7×); and the
+    # pendulums' mode runs on an order line: its frequency over the engine speed is the same at
+    # 1500 and 3500 rpm to 1 % (measured 2.24 and 2.22 per rev, 0.8 % apart: the carrier and
+    # the drivetrain, whose modes do not scale with speed, couple it a little).
+    from torsionkit.linear.orders import engine_harmonics, order_response
+    from torsionkit.linear.sweep import linear_sweep
+    from torsionkit.toolkit import read_model
+
+    speeds = np.arange(1200.0, 4001.0, 100.0) * RPM
+    amplitude = {}
+    for name in ("compact-fwd-dmf", "compact-fwd-dmf-cpa"):
+        model = read_model(name)
+        sweep = linear_sweep(model, 3, 60.0, speeds)
+        harmonics = engine_harmonics(model, engine_torque=60.0)
+        response = order_response(sweep, harmonics, None, ["input_shaft"], np.array([2.0]))
+        amplitude[name] = np.abs(response.amplitude("input_shaft", 2.0))
+    assert (amplitude["compact-fwd-dmf"] >= 3.0 * amplitude["compact-fwd-dmf-cpa"]).all()
+    model = read_model("compact-fwd-dmf-cpa")
+    per_rpm = []
+    for rpm in (1500.0, 3500.0):
+        point = OperatingPoint("drive", 3, rpm * RPM, 60.0)
+        modes = modal_analysis(linearize(model, point)).modes
+        swing = max(modes, key=lambda m: m.strain_energy.get("cpa.swing", 0.0))
+        per_rpm.append(swing.frequency * 60.0 / rpm)
+    assert per_rpm[0] == pytest.approx(per_rpm[1], rel=0.01)
+    assert per_rpm[0] > 2.05  # above the tuning order: the carrier moves with the pendulums

@@ -70,6 +70,13 @@ BUNDLED: dict[str, BundledModel] = {
             "CC0-1.0",
         ),
         BundledModel(
+            "compact-fwd-dmf-cpa",
+            "vehicles/compact-fwd-dmf-cpa.toml",
+            "compact-fwd-dmf with a centrifugal pendulum absorber on the secondary (order 2.05)",
+            "torsionkit bundled vehicle (values typical of the class, not one real car)",
+            "CC0-1.0",
+        ),
+        BundledModel(
             "friswell-5",
             "cases/friswell_5/model.toml",
             "Free-free chain of 5 inertias, reference natural frequencies and forced responses",
