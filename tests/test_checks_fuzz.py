@@ -107,6 +107,8 @@ CLASSES = {
     "inertia": components.Inertia,
     "shaft": components.Shaft,
     "isolator": components.Isolator,
+    "dual_mass_flywheel": components.DualMassFlywheel,
+    "pendulum_absorber": components.PendulumAbsorber,
     "backlash": components.Backlash,
     "gear_pair": components.GearPair,
     "gearbox": components.Gearbox,
