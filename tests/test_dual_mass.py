@@ -198,3 +198,38 @@ def test_bundled_dmf_hb_against_the_simulator():
     assert check.stable
     assert check.hb_amplitude[1] < 0.3 * check.hb_amplitude[0]
     np.testing.assert_allclose(check.hb_amplitude, check.td_amplitude, rtol=0.03)
+
+
+def test_two_mass_transmissibility_closed_form():
+    # The free primary J1 driven by a torque, the secondary J2 on the first stage k1 with the
+    # arc springs' grease c: the secondary's motion over the primary's is
+    # (k1 + iωc)/(k1 + iωc − ω²·J2), the two-mass transmissibility (exact to rounding); it is
+    # below 1 beyond √2 times the secondary's own frequency √(k1/J2).
+    j1, j2, k1, c = 0.14, 0.06, 4.0 / DEG, 0.1
+    from torsionkit.linear.frequency import transmissibility
+
+    model = model_from_dict(dmf_dict(j1, j2, damping=c))
+    lin = linearize(model, OperatingPoint("free", None, 100.0, 0.0))
+    f = np.array([1.0, 5.0, 20.0, 60.0])
+    w = 2 * np.pi * f
+    ours = transmissibility(lin, "primary", "secondary", f, excitation="primary")
+    expected = (k1 + 1j * w * c) / (k1 + 1j * w * c - w**2 * j2)
+    np.testing.assert_allclose(ours, expected, rtol=1e-10)
+    assert abs(ours[w > np.sqrt(2 * k1 / j2)]).max() < 1.0
+
+
+def test_the_simulator_rows_take_the_friction_at_the_primary_speed():
+    # Lowered with exact stick-slip the DMF has two rows (its springs with the friction left
+    # out, its stick-slip friction); both carry the loop width 2·T_f(Ω) at the primary speed
+    # set, here 2500 rpm written out by hand.
+    from torsionkit.nonlinear.timedomain.lowering import lower, set_carrier_speeds
+    from torsionkit.toolkit import assemble
+    from torsionkit.toolkit.laws.dual_mass import LOOP_WIDTH
+
+    low = lower(assemble(model_from_dict(dmf_dict()), None, None))
+    rows = [k for k, name in enumerate(low.names) if name == "dmf"]
+    assert len(rows) == 2
+    params = low.params.copy()
+    set_carrier_speeds(low, params, np.full(low.n, 2500 * RPM))
+    width = 2.0 * (3.0 + 0.06 * 0.4 * 0.09**2 * (2500 * RPM) ** 2)
+    np.testing.assert_allclose(params[rows, LOOP_WIDTH], width, rtol=1e-13)
