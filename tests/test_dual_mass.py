@@ -233,3 +233,30 @@ def test_the_simulator_rows_take_the_friction_at_the_primary_speed():
     set_carrier_speeds(low, params, np.full(low.n, 2500 * RPM))
     width = 2.0 * (3.0 + 0.06 * 0.4 * 0.09**2 * (2500 * RPM) ** 2)
     np.testing.assert_allclose(params[rows, LOOP_WIDTH], width, rtol=1e-13)
+
+
+def test_friction_table_as_suppliers_state_it():
+    # The friction torque given against speed (rpm and N·m in the file) in place of the formula:
+    # linear between the points (1500 rpm: halfway between 5 and 11 N·m), constant beyond; the
+    # law's loop width is twice that (to 1e-13). Beside the formula's fields it is an error.
+    table = {
+        "base_friction": 0.0,
+        "friction_coefficient": 0.0,
+        "spring_mass": 0.0,
+        "spring_radius": 0.0,
+        "friction_speed": ["1000 rpm", "2000 rpm", "4000 rpm"],
+        "friction_torque": ["5 N*m", "11 N*m", "30 N*m"],
+    }
+    model = model_from_dict(dmf_dict(**table))
+    dmf = next(c for c in model.components if c.type == "dual_mass_flywheel")
+    law = DualMassTable.from_component(dmf)
+    np.testing.assert_allclose(
+        law.friction(np.array([500.0, 1500.0, 3000.0, 5000.0]) * RPM), [5, 8, 20.5, 30], rtol=1e-13
+    )
+    at = law.at_speed(1500 * RPM)
+    width = evaluate(at, 0.1, 1.0)[0] - evaluate(at, 0.1, -1.0)[0]
+    assert width == pytest.approx(16.0, rel=1e-13)
+    with pytest.raises(ModelError) as info:
+        model_from_dict(dmf_dict(**{**table, "spring_mass": "0.4 kg"}), source="dmf.toml")
+    assert "spring_mass" in str(info.value)
+    assert "friction table" in str(info.value)

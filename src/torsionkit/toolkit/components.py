@@ -268,6 +268,12 @@ class DualMassFlywheel:
         Mass m of all arc springs together. [kg]
     spring_radius : float
         Pitch radius r of the arc springs. [m]
+    friction_speed : tuple of float
+        Primary speeds of a friction table, as suppliers measure it, in place of the formula
+        (then ``base_friction`` and the centrifugal fields stay 0). [rad/s]
+    friction_torque : tuple of float
+        The friction torque T_f, half the loop width, at each ``friction_speed``; linear between
+        them, constant beyond. [N·m]
     """
 
     type: Literal["dual_mass_flywheel"] = "dual_mass_flywheel"
@@ -283,6 +289,8 @@ class DualMassFlywheel:
     friction_coefficient: Ratio = 0.0
     spring_mass: quantity("mass", ge=0.0) = 0.0
     spring_radius: Length = 0.0
+    friction_speed: tuple[quantity("angular speed", ge=0.0), ...] = ()
+    friction_torque: tuple[NonNegativeTorque, ...] = ()
 
     @model_validator(mode="after")
     def _order(self):
@@ -300,6 +308,17 @@ class DualMassFlywheel:
                 )
         _check_engagement_order(self.stages, "engage_drive", self.stop_drive, +1)
         _check_engagement_order(self.stages, "engage_coast", self.stop_coast, -1)
+        if self.friction_speed or self.friction_torque:
+            _check_table(
+                self.friction_speed, self.friction_torque, "friction_speed", "friction_torque"
+            )
+            for name in ("base_friction", "friction_coefficient", "spring_mass", "spring_radius"):
+                if getattr(self, name) != 0.0:
+                    raise FieldError(
+                        name,
+                        f"{name} = {getattr(self, name)!r} beside a friction table: give the "
+                        "friction either as friction_speed/friction_torque or by the formula",
+                    )
         return self
 
     @property

@@ -16,7 +16,7 @@ the isolator's; its first stage's loop width slot (:data:`LOOP_WIDTH`) holds 2·
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,6 +56,9 @@ class DualMassTable(IsolatorTable):
         Growth of the friction torque with the square of the speed, μ·m·r². [N·m·s²/rad²]
     speed : float
         Primary speed at which ``hysteresis`` holds the friction. [rad/s]
+    friction_speeds, friction_torques : ndarray
+        A table of the friction torque [N·m] against primary speed [rad/s] in place of the
+        formula (empty: the formula); linear between its points, constant beyond.
 
     The other fields are :class:`~torsionkit.toolkit.laws.isolator.IsolatorTable`'s; its
     ``hysteresis`` is 2·T_f(speed) on the first stage and zero on the others.
@@ -64,6 +67,8 @@ class DualMassTable(IsolatorTable):
     base_friction: float = 0.0
     centrifugal_friction: float = 0.0
     speed: float = 0.0
+    friction_speeds: NDArray = field(default_factory=lambda: np.zeros(0))
+    friction_torques: NDArray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def from_component(cls, dmf: DualMassFlywheel, speed: float = 0.0) -> DualMassTable:
@@ -80,11 +85,15 @@ class DualMassTable(IsolatorTable):
             damping=dmf.damping,
             base_friction=dmf.base_friction,
             centrifugal_friction=dmf.centrifugal_friction,
+            friction_speeds=np.array(dmf.friction_speed, float),
+            friction_torques=np.array(dmf.friction_torque, float),
         )
         return table.at_speed(speed)
 
     def friction(self, speed: ArrayLike) -> NDArray:
         """Friction torque T_f at primary speed ``speed`` [rad/s], half the loop width. [N·m]"""
+        if self.friction_speeds.size:
+            return np.interp(np.abs(speed), self.friction_speeds, self.friction_torques)
         return friction_torque(speed, self.base_friction, self.centrifugal_friction)
 
     def at_speed(self, speed: float) -> DualMassTable:
@@ -100,6 +109,8 @@ class DualMassTable(IsolatorTable):
             "base_friction_Nm": self.base_friction,
             "centrifugal_friction_Nms2_per_rad2": self.centrifugal_friction,
             "speed_rad_s": self.speed,
+            "friction_speed_rad_s": self.friction_speeds.tolist(),
+            "friction_torque_Nm": self.friction_torques.tolist(),
         }
 
 
