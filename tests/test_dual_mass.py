@@ -260,3 +260,31 @@ def test_friction_table_as_suppliers_state_it():
         model_from_dict(dmf_dict(**{**table, "spring_mass": "0.4 kg"}), source="dmf.toml")
     assert "spring_mass" in str(info.value)
     assert "friction table" in str(info.value)
+
+
+def test_the_command_line_runs_the_bundled_dmf_vehicle(tmp_path):
+    # check, modes, campbell, hb and simulate on compact-fwd-dmf: each succeeds and names the
+    # DMF (its isolation mode, its torque, its secondary among the tracked signals).
+    import json
+    import subprocess
+    import sys
+
+    def run(*args):
+        cmd = [sys.executable, "-m", "torsionkit", *args]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        assert out.returncode == 0, out.stderr
+        assert "Traceback" not in out.stderr
+        return out.stdout
+
+    assert ": ok" in run("check", "compact-fwd-dmf")
+    modes = json.loads(run("modes", "compact-fwd-dmf", "--op", "idle-neutral", "--json"))
+    assert "dmf" in json.dumps(modes)
+    assert "dmf" in run("campbell", "compact-fwd-dmf", "--gear", "3")
+    hb = run("hb", "compact-fwd-dmf", "--op", "drive-3", "--rpm", "1400:1600", "--orders", "2")
+    assert "dmf torque, order 2" in hb
+    run(
+        "simulate", "compact-fwd-dmf", "--maneuver", "drive-sweep-3", "--duration", "0.3",
+        "-o", str(tmp_path / "sim"), "--no-progress",
+    )  # fmt: skip
+    summary = json.loads((tmp_path / "sim" / "summary.json").read_text(encoding="utf-8"))
+    assert "secondary" in json.dumps(summary)
