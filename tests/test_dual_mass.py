@@ -288,3 +288,19 @@ def test_the_command_line_runs_the_bundled_dmf_vehicle(tmp_path):
     )  # fmt: skip
     summary = json.loads((tmp_path / "sim" / "summary.json").read_text(encoding="utf-8"))
     assert "secondary" in json.dumps(summary)
+
+
+def test_the_drivetrain_at_speeds_takes_each_law_at_its_upstream_speed():
+    # Drivetrain.at_speeds: the DMF's law at its primary's speed (the loop width 2·T_f there),
+    # every other law kept as it is.
+    from torsionkit.toolkit import assemble
+
+    dt = assemble(read_model("compact-fwd-dmf"), 3, None)
+    speeds = np.full(len(dt.dofs), 1.0)
+    speeds[dt.dof_index("engine")] = 3000 * RPM
+    at = dt.at_speeds(speeds)
+    width = 2.0 * (3.0 + 0.06 * 0.4 * 0.09**2 * (3000 * RPM) ** 2)
+    assert at.element("dmf").law.hysteresis[0] == pytest.approx(width, rel=1e-13)
+    assert at.element("dmf").law.speed == 3000 * RPM
+    kept = [e.name for e, f in zip(dt.elements, at.elements, strict=True) if e.law is f.law]
+    assert kept == [e.name for e in dt.elements if e.name != "dmf"]
