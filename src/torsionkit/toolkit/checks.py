@@ -21,11 +21,13 @@ from torsionkit.toolkit.components import (
     Clutch,
     Differential,
     Drag,
+    DualMassFlywheel,
     Gearbox,
     GearPair,
     Housing,
     Inertia,
     Isolator,
+    PendulumAbsorber,
     Shaft,
     Vehicle,
 )
@@ -66,7 +68,7 @@ def count_dofs(components: list) -> int:
             continue
         kind = item.get("type")
         rigid_engine = kind == "engine" and item.get("cylinder_nodes") is None
-        if kind in ("inertia", "vehicle", "housing") or rigid_engine:
+        if kind in ("inertia", "vehicle", "housing", "pendulum_absorber") or rigid_engine:
             dofs += 1
         elif kind == "gearbox":
             gears = item.get("gears", item.get("gear"))
@@ -87,7 +89,7 @@ def dof_names(model: VehicleModel) -> list[str]:
     """Names of all DOFs the model's components create, in any configuration."""
     names: list[str] = []
     for c in model.components:
-        if isinstance(c, Inertia | Vehicle | Housing) or (
+        if isinstance(c, Inertia | Vehicle | Housing | PendulumAbsorber) or (
             isinstance(c, Engine) and c.cylinder_nodes is None
         ):
             names.append(c.name)
@@ -97,6 +99,8 @@ def dof_names(model: VehicleModel) -> list[str]:
 
 
 def _generated_names(c) -> list[str]:
+    if isinstance(c, PendulumAbsorber):
+        return [f"{c.name}.swing"]
     if isinstance(c, Gearbox):
         out = []
         for g in c.gears:
@@ -112,10 +116,12 @@ def _generated_names(c) -> list[str]:
 
 def _references(c) -> list[tuple[str, str]]:
     """(field, referenced name) pairs of a component."""
-    if isinstance(c, Shaft | Isolator | Backlash | Clutch):
+    if isinstance(c, Shaft | Isolator | DualMassFlywheel | Backlash | Clutch):
         return [("upstream", c.upstream), ("downstream", c.downstream)]
     if isinstance(c, GearPair):
         return [("drive", c.drive), ("driven", c.driven)]
+    if isinstance(c, PendulumAbsorber):
+        return [("carrier", c.carrier)]
     if isinstance(c, Gearbox):
         return [("input_shaft", c.input_shaft), ("output_shaft", c.output_shaft)]
     if isinstance(c, Drag):

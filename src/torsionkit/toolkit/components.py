@@ -199,6 +199,185 @@ def _check_engagement_order(stages, side: str, stop: float, sign: int) -> None:
 
 
 @component
+class ArcSpringStage:
+    """One stage of a dual-mass flywheel's arc springs; stages act in parallel.
+
+    Parameters
+    ----------
+    stiffness : float
+        Stage stiffness while engaged. [N·m/rad]
+    engage_drive : float
+        Relative angle at which the stage engages on the drive side (≥ 0). [rad]
+    engage_coast : float
+        Relative angle at which the stage engages on the coast side (≤ 0). [rad]
+    """
+
+    stiffness: PositiveStiffness
+    engage_drive: Angle = 0.0
+    engage_coast: Angle = 0.0
+
+    @model_validator(mode="after")
+    def _sides(self):
+        if self.engage_drive < 0.0:
+            raise FieldError(
+                "engage_drive", f"engage_drive must be ≥ 0 rad (got {self.engage_drive!r})"
+            )
+        if self.engage_coast > 0.0:
+            raise FieldError(
+                "engage_coast", f"engage_coast must be ≤ 0 rad (got {self.engage_coast!r})"
+            )
+        return self
+
+
+@component
+class DualMassFlywheel:
+    """The arc springs of a dual-mass flywheel between its primary and secondary flywheels.
+
+    The primary (``upstream``, bolted to the crankshaft) and the secondary (``downstream``,
+    carrying the clutch) are inertias of the model. Between them act the arc-spring stages, the
+    stops and the friction of the arc springs on their channel: pressed outwards by their
+    centrifugal force, they rub with the friction torque
+
+        T_f(Ω) = T_0 + μ·m·r²·Ω²
+
+    at primary speed Ω (T_0 the base friction, μ the friction coefficient, m the mass of the arc
+    springs, r their pitch radius), so that the hysteresis loop, 2·T_f wide, widens with speed and
+    the springs stick (lock up) once the torque fluctuation no longer overcomes T_f.
+
+    Parameters
+    ----------
+    name : str
+        Element name.
+    upstream, downstream : str
+        Names of the primary and the secondary flywheel inertias.
+    stages : tuple of ArcSpringStage
+        One or two stages in order of engagement; the first acts from zero on both sides.
+    stop_drive : float
+        Relative angle of the drive-side stop (> 0). [rad]
+    stop_coast : float
+        Relative angle of the coast-side stop (< 0). [rad]
+    stop_stiffness : float
+        Stiffness of the stops beyond their angles, added to the engaged stages. [N·m/rad]
+    damping : float
+        Viscous damping of the arc springs (grease). [N·m·s/rad]
+    base_friction : float
+        Friction torque T_0 at rest, half the loop width. [N·m]
+    friction_coefficient : float
+        Coefficient μ of the arc springs' friction on their channel. [-]
+    spring_mass : float
+        Mass m of all arc springs together. [kg]
+    spring_radius : float
+        Pitch radius r of the arc springs. [m]
+    friction_speed : tuple of float
+        Primary speeds of a friction table, as suppliers measure it, in place of the formula
+        (then ``base_friction`` and the centrifugal fields stay 0). [rad/s]
+    friction_torque : tuple of float
+        The friction torque T_f, half the loop width, at each ``friction_speed``; linear between
+        them, constant beyond. [N·m]
+    """
+
+    type: Literal["dual_mass_flywheel"] = "dual_mass_flywheel"
+    name: Name
+    upstream: Name
+    downstream: Name
+    stages: tuple[ArcSpringStage, ...] = Field(min_length=1, max_length=2)
+    stop_drive: Angle
+    stop_coast: Angle
+    stop_stiffness: PositiveStiffness
+    damping: Damping = 0.0
+    base_friction: NonNegativeTorque = 0.0
+    friction_coefficient: Ratio = 0.0
+    spring_mass: quantity("mass", ge=0.0) = 0.0
+    spring_radius: Length = 0.0
+    friction_speed: tuple[quantity("angular speed", ge=0.0), ...] = ()
+    friction_torque: tuple[NonNegativeTorque, ...] = ()
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.stop_drive > 0.0:
+            raise FieldError("stop_drive", f"stop_drive must be > 0 rad (got {self.stop_drive!r})")
+        if not self.stop_coast < 0.0:
+            raise FieldError("stop_coast", f"stop_coast must be < 0 rad (got {self.stop_coast!r})")
+        first = self.stages[0]
+        for side in ("engage_drive", "engage_coast"):
+            if getattr(first, side) != 0.0:
+                raise FieldError(
+                    ("stages", 0, side),
+                    f"stage 1 {side} = {math.degrees(getattr(first, side)):.4g} deg: the first "
+                    "arc-spring stage acts from zero on both sides",
+                )
+        _check_engagement_order(self.stages, "engage_drive", self.stop_drive, +1)
+        _check_engagement_order(self.stages, "engage_coast", self.stop_coast, -1)
+        if self.friction_speed or self.friction_torque:
+            _check_table(
+                self.friction_speed, self.friction_torque, "friction_speed", "friction_torque"
+            )
+            for name in ("base_friction", "friction_coefficient", "spring_mass", "spring_radius"):
+                if getattr(self, name) != 0.0:
+                    raise FieldError(
+                        name,
+                        f"{name} = {getattr(self, name)!r} beside a friction table: give the "
+                        "friction either as friction_speed/friction_torque or by the formula",
+                    )
+        return self
+
+    @property
+    def centrifugal_friction(self) -> float:
+        """The friction torque's growth with the square of the speed, μ·m·r². [N·m·s²/rad²]"""
+        return self.friction_coefficient * self.spring_mass * self.spring_radius**2
+
+
+@component
+class PendulumAbsorber:
+    """Centrifugal pendulum absorber: ``count`` pendulums on circular paths on a carrier.
+
+    Each pendulum of mass m swings on a circular path of radius r whose centre is at radius R
+    from the axis; at carrier speed Ω its small swings have the natural frequency n·Ω, tuned to
+    the order n = √(R/r). Linearized (small swing φ about the path's lowest point), the
+    pendulums are one inertia J_p = count·m·(R + r)² (the DOF ``name``, their angle about the
+    axis, θ + r·φ/(R + r)) joined to the carrier by the element ``<name>.swing``, a spring of
+    stiffness J_p·n²·Ω² (it scales with the square of the carrier's mean speed) and the viscous
+    damping ``damping``.
+
+    Parameters
+    ----------
+    name : str
+        DOF name of the pendulums.
+    carrier : str
+        Name of the inertia that carries them (a dual-mass flywheel's secondary, a clutch).
+    count : int
+        Number of pendulums. [-]
+    mass : float
+        Mass of one pendulum. [kg]
+    path_centre_radius : float
+        Radius R of the centre of each pendulum's circular path. [m]
+    path_radius : float
+        Radius r of the path. [m]
+    damping : float
+        Viscous damping on the pendulums' angle relative to the carrier. [N·m·s/rad]
+    """
+
+    type: Literal["pendulum_absorber"] = "pendulum_absorber"
+    name: Name
+    carrier: Name
+    count: int = Field(ge=1, le=16)
+    mass: PositiveMass
+    path_centre_radius: PositiveLength
+    path_radius: PositiveLength
+    damping: Damping = 0.0
+
+    @property
+    def tuning_order(self) -> float:
+        """Order n = √(R/r) the pendulums are tuned to. [-]"""
+        return math.sqrt(self.path_centre_radius / self.path_radius)
+
+    @property
+    def inertia(self) -> float:
+        """Inertia of the pendulums about the axis, count·m·(R + r)². [kg·m²]"""
+        return self.count * self.mass * (self.path_centre_radius + self.path_radius) ** 2
+
+
+@component
 class Backlash:
     """Backlash contact (after MSL ``ElastoBacklash``), e.g. a spline, with optional rigid bypass.
 
@@ -651,10 +830,12 @@ class Housing:
 
 __all__ = [
     "GROUND",
+    "ArcSpringStage",
     "Backlash",
     "Clutch",
     "Differential",
     "Drag",
+    "DualMassFlywheel",
     "GearPair",
     "Gearbox",
     "GearboxGear",
@@ -663,6 +844,7 @@ __all__ = [
     "Isolator",
     "IsolatorStage",
     "ModelDamping",
+    "PendulumAbsorber",
     "Shaft",
     "Vehicle",
 ]

@@ -16,12 +16,14 @@ from torsionkit.toolkit.components import (
     Clutch,
     Differential,
     Drag,
+    DualMassFlywheel,
     Gearbox,
     GearPair,
     Housing,
     Inertia,
     Isolator,
     ModelDamping,
+    PendulumAbsorber,
     Shaft,
     Vehicle,
 )
@@ -32,6 +34,8 @@ Component = Annotated[
     Inertia
     | Shaft
     | Isolator
+    | DualMassFlywheel
+    | PendulumAbsorber
     | Backlash
     | GearPair
     | Gearbox
@@ -49,6 +53,8 @@ COMPONENT_TYPES: tuple[str, ...] = (
     "inertia",
     "shaft",
     "isolator",
+    "dual_mass_flywheel",
+    "pendulum_absorber",
     "backlash",
     "gear_pair",
     "gearbox",

@@ -20,16 +20,26 @@ from torsionkit.toolkit.components import (
     Clutch,
     Differential,
     Drag,
+    DualMassFlywheel,
     Gearbox,
     GearPair,
     Housing,
     Inertia,
     Isolator,
+    PendulumAbsorber,
     Shaft,
     Vehicle,
 )
 from torsionkit.toolkit.engine_spec import Engine
-from torsionkit.toolkit.laws import ContactLaw, DragLaw, FrictionLaw, IsolatorTable, LinearLaw
+from torsionkit.toolkit.laws import (
+    ContactLaw,
+    DragLaw,
+    DualMassTable,
+    FrictionLaw,
+    IsolatorTable,
+    LinearLaw,
+    PendulumLaw,
+)
 from torsionkit.toolkit.model import VehicleModel
 
 HOUSING = "housing"
@@ -239,8 +249,16 @@ def expand(
             links.append(
                 Link(c.name, "element", "spring", (c.upstream, c.downstream), c.name, law=law)
             )
-        elif isinstance(c, Isolator):
-            law = IsolatorTable.from_component(c)
+        elif isinstance(c, PendulumAbsorber):
+            dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
+            law = PendulumLaw.from_component(c)
+            nodes = (c.carrier, c.name)
+            links.append(Link(f"{c.name}.swing", "element", "absorber", nodes, c.name, law=law))
+        elif isinstance(c, Isolator | DualMassFlywheel):
+            if isinstance(c, Isolator):
+                law = IsolatorTable.from_component(c)
+            else:
+                law = DualMassTable.from_component(c)
             links.append(
                 Link(c.name, "element", "isolator", (c.upstream, c.downstream), c.name, law=law)
             )

@@ -9,7 +9,9 @@ Coulomb torque, its viscous part folded into C. With a regularization speed ε e
 is F·tanh(δ̇/ε) in its law's one row instead. The mass matrix holds the rigid inertias only; the
 engine's oscillating inertia J_osc(θ) = Σ m·x′² is added exactly at every evaluation (rank one).
 The initial state is the quasi-static state of the first instant: element deflections and mean
-speeds.
+speeds. A law that depends on its carrier's speed (a dual-mass flywheel's arc-spring friction)
+is lowered with the friction slot of its rows rewritten by :func:`set_carrier_speeds` as the
+speeds change (the simulator does it once per firing interval).
 """
 
 from __future__ import annotations
@@ -25,11 +27,14 @@ from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import Vehicle
 from torsionkit.toolkit.laws import (
     N_PARAMS,
+    DualMassTable,
     FrictionLaw,
     IsolatorHysteresis,
     LawKind,
     LinearLaw,
+    PendulumLaw,
 )
+from torsionkit.toolkit.laws.dual_mass import LOOP_WIDTH
 
 GRAVITY = 9.80665
 
@@ -147,13 +152,22 @@ def lower(
     for e in dt.elements:
         g = dt.reduced_coupling(e)
         law = e.law
+        if isinstance(law, PendulumLaw):
+            raise ConfigurationError(
+                f"pendulum absorber {e.component!r}: the simulator does not model pendulum "
+                "absorbers (their law is linearized about the carrier's speed); analyse the "
+                "model with modes, campbell, orders --linear or hb"
+            )
         if isinstance(law, LinearLaw):
             stiffness += law.stiffness * np.outer(g, g)
             c = law.damping + law.loss_factor * law.stiffness / structural_frequency
             damping += c * np.outer(g, g)
             continue
         parts = [law]
-        if exact and law.kind == LawKind.ISOLATOR and np.any(law.hysteresis > 0):
+        rubs = isinstance(law, DualMassTable) and (
+            law.base_friction > 0 or law.centrifugal_friction > 0
+        )
+        if exact and law.kind == LawKind.ISOLATOR and (np.any(law.hysteresis > 0) or rubs):
             parts.append(IsolatorHysteresis(law))
         elif exact and law.kind == LawKind.DRAG:
             damping += law.viscous * np.outer(g, g)  # the viscous part is linear
@@ -200,6 +214,26 @@ def lower(
         engine_row=engine_row,
         friction_regularization=None if exact else float(friction_regularization),
     )
+
+
+def set_carrier_speeds(lowered: LoweredDrivetrain, params: NDArray, v: NDArray) -> None:
+    """Write into ``params`` the friction of the speed-dependent laws at the speeds ``v``.
+
+    Parameters
+    ----------
+    lowered : LoweredDrivetrain
+        The drivetrain.
+    params : ndarray
+        Its parameter rows (a run's copy), changed in place.
+    v : ndarray
+        Reduced speeds. [rad/s]
+    """
+    dt = lowered.drivetrain
+    for k, name in enumerate(lowered.names):
+        e = dt.element(name)
+        if isinstance(e.law, DualMassTable):
+            speed = float(dt.transform[dt.dof_index(e.upstream)] @ v)
+            params[k, LOOP_WIDTH] = 2.0 * float(e.law.friction(speed))
 
 
 def static_coordinates(lowered: LoweredDrivetrain, state) -> tuple[NDArray, NDArray]:

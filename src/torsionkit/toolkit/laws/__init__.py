@@ -22,11 +22,13 @@ kernels' on-disk cache: a damaged entry is compiled again instead of failing
 from torsionkit.toolkit.jit import guard_cache
 from torsionkit.toolkit.laws.contact import ContactLaw
 from torsionkit.toolkit.laws.drag import DragLaw
+from torsionkit.toolkit.laws.dual_mass import DualMassTable, at_speed, speed_dependent
 from torsionkit.toolkit.laws.friction import FrictionLaw
 from torsionkit.toolkit.laws.hysteresis import IsolatorHysteresis
 from torsionkit.toolkit.laws.isolator import BeyondStopError, IsolatorTable
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 from torsionkit.toolkit.laws.linear import LinearLaw
+from torsionkit.toolkit.laws.pendulum import PendulumLaw
 from torsionkit.toolkit.laws.point import evaluate, law_point, tangent
 
 guard_cache()
@@ -40,12 +42,16 @@ __all__ = [
     "BeyondStopError",
     "ContactLaw",
     "DragLaw",
+    "DualMassTable",
     "FrictionLaw",
     "IsolatorHysteresis",
     "IsolatorTable",
     "LawKind",
     "LinearLaw",
+    "PendulumLaw",
+    "at_speed",
     "evaluate",
     "law_point",
+    "speed_dependent",
     "tangent",
 ]
