@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from figure_ink import chromium_figure_ink, not_alike, pdf_figure_ink
 from torsionkit.errors import ModelError
 
 STUDIES = Path(__file__).parent / "data" / "studies"
@@ -152,6 +153,59 @@ def test_pdf_pages_are_not_blank_and_hold_the_key_numbers(built, tmp_path):
             assert f"{f['rpm']:.0f}" in text
     assert "Verdict" in text
     assert "Reproducibility" in text
+
+
+def test_every_figure_is_drawn_in_the_pdf_as_in_chromium(built, tmp_path):
+    _, out, _ = built
+    html = (out / "report.html").read_text(encoding="utf-8")
+    pdf = pdf_figure_ink(html, out / "report.pdf", tmp_path)
+    browser = chromium_figure_ink(out / "report.html")
+    figures = {p.stem for p in (out / "figures").glob("*.svg")}
+    assert set(pdf) == set(browser) == figures
+    assert "time-coast-idle-3" in figures  # the speed traces (drawn blank by WeasyPrint before)
+    assert not_alike(pdf, browser) == {}
+
+
+def test_the_figure_check_fails_on_a_blank_plot_frame(tmp_path):
+    # The same figure twice; in the PDF the second one's lines are gone (its frame, ticks and
+    # labels kept), as WeasyPrint left an SVG it failed to draw: the check names that figure.
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from torsionkit.reports.content import Figure, Report, Section, svg_of
+    from torsionkit.reports.render import render_html, render_pdf
+
+    def figure(id_):
+        fig, ax = plt.subplots(figsize=(7.5, 3.2))
+        t = np.linspace(0.0, 1.0, 500)
+        ax.plot(t, 800 + 100 * np.sin(30 * t), lw=0.8, gid="trace-1")
+        ax.plot(t, 700 + 100 * np.sin(30 * t), lw=0.6, ls="--", gid="trace-2")
+        ax.set_xlabel("time [s]")
+        return Figure(id_, id_, svg_of(fig))
+
+    drawn, blank = figure("drawn"), figure("blank")
+    report = Report("check", "", "", True, [Section("s", "S", [drawn, blank])])
+    html = render_html(report)
+    (tmp_path / "report.html").write_text(html, encoding="utf-8")
+    frame = re.sub(r'<g id="trace-\d">.*?</g>', "", blank.svg, flags=re.S)
+    assert frame != blank.svg
+    stripped = Report(
+        "check", "", "", True, [Section("s", "S", [drawn, Figure("blank", "blank", frame)])]
+    )
+    (tmp_path / "report.pdf").write_bytes(render_pdf(render_html(stripped)))
+    pdf = pdf_figure_ink(html, tmp_path / "report.pdf", tmp_path)
+    browser = chromium_figure_ink(tmp_path / "report.html")
+    assert list(not_alike(pdf, browser)) == ["blank"]
+
+
+def test_pdf_rendering_reads_nothing_outside_the_document():
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.reports.render import render_pdf
+
+    with pytest.raises(ConfigurationError, match="fetches nothing"):
+        render_pdf('<html><body><img src="file:///etc/hostname"></body></html>')
 
 
 def test_html_in_headless_chromium(built):

@@ -1,7 +1,8 @@
 """Render a :class:`~torsionkit.reports.content.Report` as self-contained HTML and as PDF.
 
 HTML: one jinja2 template with autoescaping (every user-supplied string is escaped), the
-stylesheet inlined, figures as inline SVG, no network access. PDF: WeasyPrint from the same HTML.
+stylesheet inlined, figures as inline vector SVG, no network access. PDF: WeasyPrint from the same
+HTML; it reads nothing but the document's own inline content.
 :func:`write_report` writes ``report.html``, ``report.pdf``, ``figures/*.svg`` and ``data/*``
 (CSV of every table and figure, ``summary.json``) into a folder atomically.
 """
@@ -9,6 +10,7 @@ stylesheet inlined, figures as inline SVG, no network access. PDF: WeasyPrint fr
 from __future__ import annotations
 
 import json
+import logging
 import time
 from importlib.resources import files
 from pathlib import Path
@@ -18,6 +20,7 @@ import pandas as pd
 from markupsafe import Markup
 
 from torsionkit import __version__
+from torsionkit.errors import ConfigurationError
 from torsionkit.reports.content import Figure, Paragraph, Report, Table
 from torsionkit.toolkit.outputs import atomic_folder
 
@@ -52,16 +55,55 @@ def render_html(report: Report) -> str:
     return template.render(report=view, css=Markup(css), version=__version__)
 
 
-def render_pdf(html: str) -> bytes:
-    """Return the PDF of ``html`` (WeasyPrint; no network: only inline content)."""
+def layout_pdf(html: str):
+    """Return WeasyPrint's laid-out document of ``html`` (pages and boxes, before writing).
+
+    Only inline ``data:`` resources are read; any other URL stops the rendering with an error
+    (a fetcher that merely refused would leave the figure holding it silently undrawn).
+    """
     # deferred: weasyprint (pango, cairo, fonts) loads only to write the PDF
     import weasyprint
+    from weasyprint.urls import URLFetcher
 
-    def no_fetch(url, *args, **kwargs):
-        raise ValueError(f"the report fetches nothing ({url})")
+    fetcher = URLFetcher(allowed_protocols={"data"}, fail_on_errors=True)
+    return weasyprint.HTML(string=html, url_fetcher=fetcher).render()
 
-    document = weasyprint.HTML(string=html, url_fetcher=no_fetch)
-    return document.write_pdf(pdf_identifier=b"torsionkit-report", uncompressed_pdf=False)
+
+class _Errors(logging.Handler):
+    """Collects WeasyPrint's error records (e.g. an SVG it failed to draw)."""
+
+    def __init__(self):
+        super().__init__(logging.ERROR)
+        self.messages: list[str] = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
+
+
+def render_pdf(html: str) -> bytes:
+    """Return the PDF of ``html`` (WeasyPrint; no network: only inline content).
+
+    Raises
+    ------
+    ConfigurationError
+        A resource outside the document, or an error WeasyPrint reported (a figure it could
+        not draw would be left blank).
+    """
+    from weasyprint.urls import FatalURLFetchingError
+
+    errors = _Errors()
+    logger = logging.getLogger("weasyprint")
+    logger.addHandler(errors)
+    try:
+        document = layout_pdf(html)
+        pdf = document.write_pdf(pdf_identifier=b"torsionkit-report", uncompressed_pdf=False)
+    except FatalURLFetchingError as error:
+        raise ConfigurationError(f"the report fetches nothing: {error}") from None
+    finally:
+        logger.removeHandler(errors)
+    if errors.messages:
+        raise ConfigurationError("the PDF renderer failed: " + "; ".join(errors.messages))
+    return pdf
 
 
 def write_report(

@@ -315,7 +315,7 @@ def time_signals(results: list, title: str):
     rows = []
     for k, (name, sim) in enumerate(results):
         t, crank = _thin(sim.time, sim.crank_speed / RPM)
-        ax.plot(t, crank, color=_colour(k), lw=0.8, label=f"{name}: crank", rasterized=True)
+        ax.plot(t, crank, color=_colour(k), lw=0.8, label=f"{name}: crank")
         row = {"variant": name, "time_s": t, "crank_speed_rpm": crank}
         if "input_shaft" in sim.lowered.drivetrain.dof_names:
             (shaft,) = _thin(sim.dof_speed("input_shaft") / RPM)
