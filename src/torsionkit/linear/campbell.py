@@ -102,6 +102,17 @@ class CampbellResult:
     branches: tuple[CampbellBranch, ...]
     crossings: pd.DataFrame
 
+    def plot(self, ax=None, speed_range=None, flagged=None):
+        """Draw the diagram (:func:`torsionkit.reports.linear_plots.campbell`); return the axis.
+
+        Order lines of :attr:`orders`; the frequency axis up to the modes they meet in
+        ``speed_range`` [rad/s] (default: the branches' speeds); ``flagged`` crossings
+        (``rpm``, ``frequency_hz``) circled.
+        """
+        from torsionkit.reports import linear_plots
+
+        return linear_plots.campbell(self, ax=ax, speed_range=speed_range, flagged=flagged)
+
     def to_dataframe(self) -> pd.DataFrame:
         """Return the branches as a long table (the crossings are in :attr:`crossings`).
 

@@ -56,6 +56,16 @@ class OrderResponse:
         k = int(np.flatnonzero(np.isclose(self.orders, order))[0])
         return np.abs(self.response[self.outputs.index(output), k])
 
+    def plot(self, output: str, orders=None, ax=None, log: bool = False, label=None):
+        """Draw ``output`` per order vs speed; return the axis.
+
+        :func:`torsionkit.reports.linear_plots.order_response`; ``orders`` [-] default to every
+        order of the result; ``label`` prefixes the legend entries.
+        """
+        from torsionkit.reports import linear_plots
+
+        return linear_plots.order_response(self, output, orders=orders, ax=ax, log=log, label=label)
+
     def order_sum(self, output: str) -> NDArray:
         """Sum over orders of the amplitudes (the worst-case "vibratory" value) vs speed."""
         return np.abs(self.response[self.outputs.index(output)]).sum(axis=0)

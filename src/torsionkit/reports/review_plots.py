@@ -74,48 +74,23 @@ def _box(k: float):
 
 
 def campbell(result, flagged: pd.DataFrame, speed_range):
-    """Modal frequencies vs engine speed per branch with the engine order lines and crossings."""
+    """Campbell diagram (:meth:`CampbellResult.plot`) with the data of the modes drawn."""
     fig, axes = _fig(height=3.8)
-    ax = axes[0, 0]
-    rows = []
-    for k, branch in enumerate(result.branches):
-        rpm = branch.speeds / RPM
-        for m in range(branch.frequencies.shape[1]):
-            f = branch.frequencies[:, m]
-            if np.nanmax(f) > 300:
-                continue
-            label = f"gear {branch.gear} {branch.condition}" if m == 0 else None
-            ax.plot(rpm, f, color=_colour(k), lw=1.0, label=label)
-            rows.append(
-                pd.DataFrame(
-                    {
-                        "branch": f"{branch.gear} {branch.condition}",
-                        "mode": m,
-                        "rpm": rpm,
-                        "frequency_hz": f,
-                    }
-                )
-            )
-    lo, hi = speed_range[0] / RPM, speed_range[1] / RPM
-    for order in (1, 2, 4, 6):
-        ax.plot([lo, hi], [order * lo / 60, order * hi / 60], color="0.6", lw=0.7, ls="--")
-        ax.text(hi, order * hi / 60, f" {order}", fontsize=7, color="0.4", va="center")
-    if not flagged.empty:
-        ax.plot(
-            flagged["rpm"],
-            flagged["frequency_hz"],
-            "o",
-            mfc="none",
-            mec="C3",
-            ms=7,
-            label="flagged crossing",
+    result.plot(ax=axes[0, 0], speed_range=speed_range, flagged=flagged)
+    top = axes[0, 0].get_ylim()[1]
+    rows = [
+        pd.DataFrame(
+            {
+                "branch": f"{branch.gear} {branch.condition}",
+                "mode": m,
+                "rpm": branch.speeds / RPM,
+                "frequency_hz": branch.frequencies[:, m],
+            }
         )
-    ax.set_xlim(lo, hi)
-    ax.set_ylim(0, 160)
-    ax.set_xlabel("engine speed [rpm]")
-    ax.set_ylabel("frequency [Hz]")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+        for branch in result.branches
+        for m in range(branch.frequencies.shape[1])
+        if not branch.rigid[m] and np.nanmin(branch.frequencies[:, m]) <= top
+    ]
     return fig, pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
 
 
@@ -189,6 +164,27 @@ def frf(variants: list, op: str):
     fig.suptitle(f"frequency response at {op}", fontsize=9)
     fig.tight_layout()
     return fig, pd.concat(rows, ignore_index=True)
+
+
+def linear_orders(items: list, output: str, title: str):
+    """Linear order response of ``output`` per (variant, OrderResponse, orders), overlaid."""
+    fig, axes = _fig()
+    ax = axes[0, 0]
+    rows = []
+    for name, response, orders in items:
+        response.plot(output, orders=orders, ax=ax, label=name)
+        for order in orders:
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "curve": f"{name} order {order:g}",
+                        "rpm": response.speeds / RPM,
+                        "amplitude_si": response.amplitude(output, order),
+                    }
+                )
+            )
+    ax.set_title(title, fontsize=9)
+    return fig, pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
 
 
 def order_lines(curves: list, ylabel: str, title: str, log: bool = False):
