@@ -95,6 +95,21 @@ def _is_svg(box) -> bool:
     return str(getattr(box, "element_tag", "")).endswith("}svg")
 
 
+def script_ran(page_path: Path) -> bool:
+    """Whether a script of ``page_path`` ran in Chromium: one that sets ``window.alerted``."""
+    from playwright.sync_api import sync_playwright
+
+    chromium = require("chromium")
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
+        page = browser.new_page()
+        page.goto(page_path.as_uri())
+        page.wait_for_load_state("load")
+        ran = page.evaluate("typeof window.alerted !== 'undefined'")
+        browser.close()
+    return bool(ran)
+
+
 def chromium_figure_ink(page_path: Path) -> dict[str, float]:
     """Ink of each figure's SVG as Chromium draws ``page_path`` (element screenshots)."""
     import matplotlib.image as mpimg

@@ -2,7 +2,6 @@
 
 import html as html_lib
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -10,12 +9,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from figure_ink import chromium_figure_ink, not_alike, pdf_figure_ink
+from figure_ink import (
+    CHROMIUM_ARGS,
+    chromium_figure_ink,
+    not_alike,
+    pdf_figure_ink,
+    require,
+    script_ran,
+)
+from prose_numbers import held_values, prose, unheld
 from torsionkit.errors import ModelError
 
 STUDIES = Path(__file__).parent / "data" / "studies"
 ARTIFACTS = Path(__file__).parents[1] / "test-artifacts"
-NASTY = "<script>alert(1)</script>"
+NASTY = "<script>window.alerted = 1</script>"
 
 
 def _study_with_a_nasty_name(folder: Path) -> Path:
@@ -93,6 +100,32 @@ def test_report_folder_and_sections(built):
     assert "time per section" not in proc.stdout  # --quiet
 
 
+def test_findings_first_figures_next_parameters_in_the_appendix(built):
+    import json
+
+    from pypdf import PdfReader
+
+    _, out, _ = built
+    page = (out / "report.html").read_text(encoding="utf-8")
+    order = re.findall(r'<section id="([^"]+)"', page)
+    assert order[0] == "verdict"
+    assert order[-3:] == ["model", "operating-points", "reproducibility"]
+    # the verdict holds the comparison, the flagged resonances and what to do about them
+    verdict = page[page.index('<section id="verdict"') : page.index("</section>")]
+    for table in ("targets", "comparison", "flagged", "remedies"):
+        assert f'id="table-{table}"' in verdict
+    summary = json.loads((out / "summary.json").read_text())
+    flagged = [f for v in summary["variants"] for f in v["flagged"]]
+    remedies = verdict[verdict.index('id="table-remedies"') :]
+    remedies = remedies[remedies.index("<tbody>") : remedies.index("</tbody>")]
+    assert remedies.count("<tr") == len(flagged) > 0
+    # in the PDF: the verdict on the first page, every figure before the parameter tables
+    pages = [p.extract_text() for p in PdfReader(out / "report.pdf").pages]
+    assert "Targets per variant" in pages[0]
+    first_parameters = next(k for k, t in enumerate(pages) if "All component parameters" in t)
+    assert first_parameters > next(k for k, t in enumerate(pages) if "Campbell diagram," in t)
+
+
 def test_user_strings_are_escaped_in_html_and_intact_in_pdf(built):
     from pypdf import PdfReader
 
@@ -125,8 +158,7 @@ def test_pdf_pages_are_not_blank_and_hold_the_key_numbers(built, tmp_path):
     from pypdf import PdfReader
 
     _, out, _ = built
-    if shutil.which("pdftoppm") is None:
-        pytest.skip("pdftoppm (poppler-utils) is not installed: make test installs it")
+    require("pdftoppm")
     reader = PdfReader(out / "report.pdf")
     pages = len(reader.pages)
     assert pages >= 5
@@ -152,7 +184,7 @@ def test_pdf_pages_are_not_blank_and_hold_the_key_numbers(built, tmp_path):
         for f in v["flagged"]:
             assert f"{f['rpm']:.0f}" in text
     assert "Verdict" in text
-    assert "Reproducibility" in text
+    assert "reproducibility" in text
 
 
 def test_every_figure_is_drawn_in_the_pdf_as_in_chromium(built, tmp_path):
@@ -200,6 +232,18 @@ def test_the_figure_check_fails_on_a_blank_plot_frame(tmp_path):
     assert list(not_alike(pdf, browser)) == ["blank"]
 
 
+def test_every_number_of_the_prose_is_one_of_the_studys_results(built):
+    _, out, _ = built
+    page = (out / "report.html").read_text(encoding="utf-8")
+    texts = prose(page)
+    assert any("Brake torque" in t for t in texts)  # paragraphs with numbers are read
+    values = held_values(out)
+    assert unheld(texts, values) == []
+    # prose written for one vehicle (compact-fwd, drive-3) is caught in another study's report
+    stale = "one-way +2 to +21 % at 2000 rpm and −16 to −1 % at 2610 rpm"
+    assert ("2610", stale) in unheld([stale], values)
+
+
 def test_pdf_rendering_reads_nothing_outside_the_document():
     from torsionkit.errors import ConfigurationError
     from torsionkit.reports.render import render_pdf
@@ -209,27 +253,14 @@ def test_pdf_rendering_reads_nothing_outside_the_document():
 
 
 def test_html_in_headless_chromium(built):
-    chromium = shutil.which("chromium")
-    if chromium is None:
-        pytest.skip("chromium is not installed: make test installs Debian's chromium")
+    chromium = require("chromium")
     from playwright.sync_api import sync_playwright
 
     _, out, _ = built
     errors = []
     ARTIFACTS.mkdir(exist_ok=True)
     with sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=chromium,
-            args=[
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-quic",
-                "--no-first-run",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-            ],
-        )
+        browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1200, "height": 1600})
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.on("pageerror", lambda e: errors.append(str(e)))
@@ -244,16 +275,23 @@ def test_html_in_headless_chromium(built):
             "Array.from(document.querySelectorAll('figure svg'))"
             ".filter(s => s.getBoundingClientRect().height < 20).length"
         )
-        alerted = page.evaluate("typeof window.alerted === 'undefined'")
         page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=False)
         browser.close()
     assert errors == []
     assert broken == 0
     assert empty_svgs == 0
-    assert alerted
     for section in EXPECTED_SECTIONS:
         assert section in sections
     assert (ARTIFACTS / "report.png").stat().st_size > 10_000
+    assert not script_ran(out / "report.html")  # the script in a variant's name is text
+
+
+def test_the_script_check_fails_on_an_unescaped_page(built, tmp_path):
+    _, out, _ = built
+    page = (out / "report.html").read_text(encoding="utf-8")
+    raw = tmp_path / "unescaped.html"
+    raw.write_text(page.replace(html_lib.escape(NASTY), NASTY, 1), encoding="utf-8")
+    assert script_ran(raw)
 
 
 def test_reports_are_deterministic(built, tmp_path):

@@ -214,9 +214,9 @@ def test_bundled_study_end_to_end_with_fast_settings(tmp_path):
         assert v["flagged"]
         assert all(f["why"] for f in v["flagged"])
         assert isinstance(v["passed"], bool)
-    assert summary["variants"][0]["validations"] == [
-        {"test": "compact-fwd-runup-3.csv.gz", "passed": True}
-    ]
+    validations = summary["variants"][0]["validations"]
+    assert [(x["test"], x["passed"]) for x in validations] == [("compact-fwd-runup-3.csv.gz", True)]
+    assert validations[0]["metrics_passed"] == validations[0]["metrics"] > 0
     # Harmonic balance on the flagged conditions: every flagged crossing with an operating
     # point of its gear and load sign has its window, excited by all orders, and its HB peak
     # is taken inside the window.

@@ -145,7 +145,8 @@ def _reference(data: TestData) -> tuple[object, object, str, list[str]]:
         notes = []
         if shaft.wheel.missing:
             notes.append(
-                "crank angle from the engine encoder's gap: the 720° cycle phase is not known "
+                "crank angle from the engine encoder's gap: the phase in the two-revolution "
+                "cycle is not known "
                 "(half-order phases refer to an arbitrary revolution)"
             )
         return shaft.angle_at, shaft.time_at, "engine_encoder", notes

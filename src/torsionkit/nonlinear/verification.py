@@ -38,6 +38,9 @@ from torsionkit.toolkit.operating_point import OperatingPoint, operating_point
 
 RPM = math.pi / 30
 
+TOLERANCE = 0.03
+"""Largest relative difference of the HB from the simulator that confirms a point. [-]"""
+
 
 @dataclass(frozen=True)
 class Verification:
@@ -82,6 +85,17 @@ class Verification:
     def difference(self) -> NDArray:
         """Relative difference HB/time domain − 1 per DOF. [-]"""
         return self.hb_amplitude / self.td_amplitude - 1.0
+
+    def confirmed(self, tolerance: float | None = None) -> NDArray:
+        """Per DOF: the HB is within ``tolerance`` of the simulator and not unstable.
+
+        Parameters
+        ----------
+        tolerance : float, optional
+            Largest relative difference (default :data:`TOLERANCE`). [-]
+        """
+        tol = TOLERANCE if tolerance is None else tolerance
+        return (np.abs(self.difference) <= tol) & (self.stable is not False)
 
 
 def _run_single_order(hb, speed: float, order: float, q0: NDArray, v0: NDArray, duration: float):

@@ -89,6 +89,7 @@ def render_pdf(html: str) -> bytes:
         A resource outside the document, or an error WeasyPrint reported (a figure it could
         not draw would be left blank).
     """
+    # deferred: weasyprint (pango, cairo, fonts) loads only to write the PDF
     from weasyprint.urls import FatalURLFetchingError
 
     errors = _Errors()

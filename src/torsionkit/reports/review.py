@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from torsionkit import __version__
+from torsionkit.nonlinear.verification import TOLERANCE as VERIFICATION_TOLERANCE
 from torsionkit.reports import review_plots as plots
 from torsionkit.reports.content import Figure, Paragraph, Report, Section, Table, svg_of
 from torsionkit.reports.validation_plots import validation_plot
@@ -205,6 +206,7 @@ def cover(result) -> Section:
                 pd.DataFrame(flag_data),
             )
         )
+        blocks.append(_remedies(result))
     else:
         blocks.append(
             Paragraph(
@@ -223,6 +225,55 @@ def cover(result) -> Section:
                 )
             )
     return Section("verdict", "Verdict", blocks)
+
+
+def _remedies(result) -> Table:
+    """Tabulate for each flagged resonance the speeds to avoid and the parameter moving it.
+
+    The speeds to avoid are the mode's half-power band met by the order, the crossing speed
+    × (1 ± ζ) (the excitation frequency is proportional to the speed). The element holding the
+    largest share e of the mode's strain energy moves it most: a relative stiffness change
+    Δk/k of that element shifts the frequency by about (e/2)·Δk/k (first-order sensitivity
+    of ω² to k, mass-normalized modes).
+    """
+    rows, data = [], []
+    for v in result.variants:
+        for r in v.flagged.itertuples():
+            energy = r.energy if isinstance(r.energy, dict) else {}
+            element, share = max(energy.items(), key=lambda kv: kv[1], default=("–", 0.0))
+            zeta = float(r.damping_ratio)
+            low, high = r.rpm * (1.0 - zeta), r.rpm * (1.0 + zeta)
+            rows.append(
+                [
+                    v.variant.name,
+                    f"{r.order:g}",
+                    f"{r.frequency_hz:.1f}",
+                    f"{low:.0f}-{high:.0f}",
+                    f"{element} ({share:.0%})",
+                    f"{share / 2:.2f}",
+                ]
+            )
+            data.append(
+                {
+                    "variant": v.variant.name,
+                    "order": r.order,
+                    "frequency_hz": r.frequency_hz,
+                    "avoid_low_rpm": low,
+                    "avoid_high_rpm": high,
+                    "element": element,
+                    "energy_share": share,
+                    "frequency_per_stiffness": share / 2,
+                }
+            )
+    return Table(
+        "remedies",
+        "What to do about each flagged resonance: the engine speeds to avoid (the mode's "
+        "half-power band, crossing speed × (1 ± ζ)) and the element whose stiffness moves the "
+        "mode most (its strain-energy share e; Δf/f ≈ (e/2)·Δk/k)",
+        ["variant", "order", "mode [Hz]", "avoid [rpm]", "stiffness to change", "Δf/f per Δk/k"],
+        rows,
+        pd.DataFrame(data),
+    )
 
 
 def _short(path: str) -> str:
@@ -296,7 +347,7 @@ def model_summary(result) -> Section:
             pd.DataFrame(data),
         )
     )
-    return Section("model", "Model", blocks)
+    return Section("model", "Appendix: model and parameters", blocks)
 
 
 def _flat(params: dict, prefix: str = "") -> dict:
@@ -390,7 +441,9 @@ def operating_points(result) -> Section:
         rows,
         pd.DataFrame(data),
     )
-    return Section("operating-points", "Operating points", [*head, *points, table])
+    return Section(
+        "operating-points", "Appendix: element states per operating point", [*head, *points, table]
+    )
 
 
 def modes(result) -> Section:
@@ -508,27 +561,21 @@ def linear_orders(result) -> Section:
     blocks = []
     ops = list(dict.fromkeys(op for v in result.variants for op in v.orders))
     for op in ops:
-        curves = []
+        items = []
         for v in result.variants:
             resp = v.orders.get(op)
             if resp is None or "input_shaft" not in resp.outputs:
                 continue
-            for k in (2.0, 4.0):
-                if k in resp.orders:
-                    curves.append(
-                        (
-                            f"{v.variant.name} order {k:g}",
-                            resp.speeds,
-                            resp.amplitude("input_shaft", k) / RPM,
-                            None,
-                        )
-                    )
-        if curves:
+            # the firing order and twice it
+            orders = [k for k in v.excited_orders[:2] if np.any(np.isclose(resp.orders, k))]
+            if orders:
+                items.append((v.variant.name, resp, orders))
+        if items:
             blocks.append(
                 _figure(
                     f"orders-{op}",
                     f"Linear order response of the input-shaft speed at {op} (0-peak)",
-                    plots.order_lines(curves, "input-shaft speed [rpm, 0-peak]", op),
+                    plots.linear_orders(items, "input_shaft", op),
                 )
             )
     return Section("linear-orders", "Linear order response", blocks)
@@ -594,10 +641,8 @@ def _free_gear_rattle(result) -> list:
             "its rattle is irregular. The rattle index is the simulator's: impact kinetic "
             "energy per second. With two-way coupling the gears' synchronous mesh torques act "
             "back on the shafts, but not the irregular rest of that feedback; one-way coupling "
-            "drives the gears by the shafts' motion with the gears held. Against the simulator "
-            "on compact-fwd's four free gears in drive-3: one-way +2 to +21 % at 2000 rpm "
-            "(irregular rattle) and −16 to −1 % at 2610 rpm (periodic); two-way −3 to +12 % at "
-            "2000 rpm, unreliable where the rattle is periodic."
+            "drives the gears by the shafts' motion with the gears held. Where the rattle is "
+            "irregular the index is a mean and needs the simulator's rattle metrics beside it."
         )
     ]
     rows = []
@@ -746,7 +791,7 @@ def verification(result) -> Section:
             why = reasons.get((ver.op, round(ver.speed, 6), ver.order), "flagged crossing")
             for k, dof in enumerate(ver.dofs):
                 diff = float(ver.difference[k])
-                ok = abs(diff) <= 0.03 and ver.stable is not False
+                ok = bool(ver.confirmed()[k])
                 rows.append(
                     [
                         v.variant.name,
@@ -783,7 +828,7 @@ def verification(result) -> Section:
             "structural damping, Hill stability) and the compiled simulator run under the "
             "same prescribed torque: its mean plus the order at that speed and load. The "
             "simulated order amplitude is fitted after the transient. Confirmed: within "
-            "3 % and stable."
+            f"{VERIFICATION_TOLERANCE:.0%} and not unstable."
         ),
         Table(
             "verification",
@@ -858,7 +903,7 @@ def _orbit_checks(result) -> list:
         Paragraph(
             "Each run of points that Hill's method marks unstable is checked by starting the "
             "simulator on the unstable orbit (a single-order harmonic balance of the firing "
-            "order over the run, its speeds 1 % off) under the same torque. A run from rest "
+            "order over the run) under the same torque. A run from rest "
             "is no such test: it may settle on another attractor. Confirmed unstable: the "
             "distance from the orbit grows tenfold; its rate is compared with Hill's "
             "ln|μ|/T."
@@ -970,7 +1015,8 @@ def maneuvers(result) -> list[Section]:
                 sim = v.simulations.get(name)
                 if sim is None:
                     continue
-                key = next((k for k in sim.orders if k[1] == 2.0 and k[0] != "crank"), None)
+                firing = v.excited_orders[0]
+                key = next((k for k in sim.orders if k[1] == firing and k[0] != "crank"), None)
                 if key:
                     tr = sim.orders[key]
                     curves.append(
@@ -980,9 +1026,9 @@ def maneuvers(result) -> list[Section]:
                 blocks.append(
                     _figure(
                         f"orders-{name}",
-                        f"Order 2 of the {key[0]} speed over the "
+                        f"Order {key[1]:g} of the {key[0]} speed over the "
                         f"run, {name} (on-the-fly crank-angle Fourier, 0-peak)",
-                        plots.order_lines(curves, "order-2 speed [rpm, 0-peak]", name),
+                        plots.order_lines(curves, f"order-{key[1]:g} speed [rpm, 0-peak]", name),
                     )
                 )
         out.append(Section(f"{sid}-{name}", title, blocks))
@@ -1109,7 +1155,7 @@ def reproducibility(result, command: str) -> Section:
         )
     return Section(
         "reproducibility",
-        "Reproducibility",
+        "Appendix: reproducibility",
         [
             Paragraph(f"Command: {command}"),
             Paragraph(
@@ -1133,11 +1179,17 @@ def _study_hash(result) -> str:
 
 
 def build_report(result, command: str = "") -> Report:
-    """Assemble every section whose analysis exists; time each (printed by the CLI)."""
-    builders = [cover, model_summary]
+    """Assemble every section whose analysis exists; time each (printed by the CLI).
+
+    The findings first (the verdict, the design comparison, the flagged resonances and what
+    to do about them), then the figures by analysis level (engine excitation, linear, harmonic
+    balance, time-domain verification, maneuvers, validation), then the appendix (model
+    parameters, element states per operating point, reproducibility).
+    """
+    builders = [cover]
     first = result.variants[0]
-    if first.operating:
-        builders.append(operating_points)
+    if first.engine is not None:
+        builders.append(engine)
     if first.modes:
         builders.append(modes)
     if first.campbell is not None:
@@ -1150,8 +1202,6 @@ def build_report(result, command: str = "") -> Report:
         builders.append(harmonic_balance)
     if any(v.verifications for v in result.variants):
         builders.append(verification)
-    if first.engine is not None:
-        builders.append(engine)
     sections = []
     for build in builders:
         t0 = time.perf_counter()
@@ -1168,6 +1218,11 @@ def build_report(result, command: str = "") -> Report:
     if any(v.validations for v in result.variants):
         t0 = time.perf_counter()
         sections.append(_with_time(validation(result), time.perf_counter() - t0))
+    # the appendix: every parameter, every element state, the versions
+    appendix = [model_summary, operating_points] if first.operating else [model_summary]
+    for build in appendix:
+        t0 = time.perf_counter()
+        sections.append(_with_time(build(result), time.perf_counter() - t0))
     sections.append(reproducibility(result, command or " ".join(sys.argv)))
     passed = result.passed
     met = sum(t.passed for v in result.variants for t in v.targets)

@@ -31,6 +31,7 @@ from torsionkit.datasets.readers import read_test_data
 from torsionkit.nonlinear.engine.excitation import read_pressure_trace
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.rattle import rattle_summary
+from torsionkit.nonlinear.verification import TOLERANCE as VERIFICATION_TOLERANCE
 from torsionkit.nonlinear.verification import orbit_departure, verify_point
 from torsionkit.nonlinear.warmup import compiling, ensure_compiled, wait_for
 from torsionkit.studies.study import (
@@ -263,10 +264,11 @@ class VariantResult:
         return all(t.passed for t in self.targets)
 
     def to_dict(self) -> dict:
-        """JSON-ready verdict: targets, flagged crossings and their HB assessment, validations.
+        """JSON-ready verdict: targets, flagged crossings, validations and verifications.
 
-        Speeds in [rpm] and SI values as the keys say; the free gears' rattle by HB per
-        operating point is :meth:`FreeGearRattle.summary` (rattle index in [W]).
+        Also the flagged crossings' HB assessment, the operating points and the engine's brake
+        torque and IMEP. Speeds in [rpm] and SI values as the keys say; the free gears' rattle
+        by HB per operating point is :meth:`FreeGearRattle.summary` (rattle index in [W]).
         """
         return {
             "name": self.variant.name,
@@ -287,8 +289,44 @@ class VariantResult:
             "flagged_harmonic_balance": [dict(a) for a in self.flag_assessment],
             "free_gear_rattle_by_hb": {op: fr.summary() for op, fr in self.hb_rattle.items()},
             "validations": [
-                {"test": Path(val.test).name, "passed": val.passed} for val in self.validations
+                {
+                    "test": Path(val.test).name,
+                    "passed": val.passed,
+                    "metrics": len(val.metrics),
+                    "metrics_passed": sum(bool(m.passed) for m in val.metrics),
+                    "notes": list(val.notes),
+                }
+                for val in self.validations
             ],
+            "verifications": [
+                {
+                    "op": ver.op,
+                    "rpm": float(ver.speed / RPM),
+                    "order": float(ver.order),
+                    "dof": dof,
+                    "hb_rad_s": float(ver.hb_amplitude[k]),
+                    "td_rad_s": float(ver.td_amplitude[k]),
+                    "difference": float(ver.difference[k]),
+                    "stable": None if ver.stable is None else bool(ver.stable),
+                    "confirmed": bool(ver.confirmed()[k]),
+                }
+                for ver in self.verifications
+                for k, dof in enumerate(ver.dofs)
+            ],
+            "operating_points": {
+                name: {
+                    "gear": str(state.point.gear),
+                    "rpm": float(state.point.engine_speed / RPM),
+                    "engine_torque_nm": float(state.engine_torque),
+                }
+                for name, state in self.operating.items()
+            },
+            "engine": None
+            if self.engine is None
+            else {
+                "brake_torque_nm": float(self.engine.brake_torque),
+                "mean_imep_pa": float(self.engine.mean_imep),
+            },
         }
 
 
@@ -341,12 +379,20 @@ class StudyResult:
         return pd.DataFrame(rows, columns=columns)
 
     def to_dict(self) -> dict:
-        """JSON-ready summary: verdict per variant and target, flagged list, design comparison."""
+        """JSON-ready summary: verdict per variant and target, flagged list, design comparison.
+
+        ``settings`` holds what the report's prose quotes: the study and the verification
+        tolerance.
+        """
         return {
             "study": self.study.name,
             "passed": self.passed,
             "variants": [v.to_dict() for v in self.variants],
             "comparison": [dict(c) for c in self.comparison],
+            "settings": {
+                "verification_tolerance": VERIFICATION_TOLERANCE,
+                "study": self.study.model_dump(mode="json"),
+            },
         }
 
 
