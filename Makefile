@@ -49,7 +49,7 @@ system-deps:
 	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO="sudo -n"; fi; \
 	  ( $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
 	      chromium poppler-utils libpango-1.0-0 libpangoft2-1.0-0 >/dev/null ) \
-	    || echo "make: could not install chromium/poppler-utils; those tests will skip" >&2; \
+	    || echo "make: could not install chromium/poppler-utils; those tests will skip (and fail where CI is set)" >&2; \
 	fi
 
 test: lint system-deps

@@ -244,6 +244,18 @@ def test_every_number_of_the_prose_is_one_of_the_studys_results(built):
     assert ("2610", stale) in unheld([stale], values)
 
 
+def test_a_missing_browser_or_rasterizer_fails_under_ci_and_skips_elsewhere(monkeypatch):
+    import figure_ink
+
+    monkeypatch.setattr(figure_ink.shutil, "which", lambda tool: None)
+    monkeypatch.setenv("CI", "1")
+    with pytest.raises(pytest.fail.Exception, match="CI is set and chromium is not installed"):
+        require("chromium")
+    monkeypatch.delenv("CI")
+    with pytest.raises(pytest.skip.Exception, match="pdftoppm is not installed"):
+        require("pdftoppm")
+
+
 def test_pdf_rendering_reads_nothing_outside_the_document():
     from torsionkit.errors import ConfigurationError
     from torsionkit.reports.render import render_pdf
