@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -52,14 +53,15 @@ def darkness(pixels: np.ndarray) -> float:
 def pdf_figure_ink(html: str, pdf: Path, folder: Path) -> dict[str, float]:
     """Ink of each figure's SVG box on the rasterized pages of ``pdf``, by figure id.
 
-    The boxes come from WeasyPrint's layout of ``html`` (the same layout that wrote ``pdf``).
+    The boxes come from WeasyPrint's layout of ``html`` without its scripts (the page the PDF
+    is written from).
     """
     import matplotlib.image as mpimg
 
     from torsionkit.reports.render import layout_pdf
 
     pdftoppm = require("pdftoppm")
-    document = layout_pdf(html)
+    document = layout_pdf(static_page(html))
     subprocess.run(
         [pdftoppm, "-r", str(DPI), "-png", str(pdf), str(folder / "page")],
         check=True,
@@ -83,6 +85,12 @@ def pdf_figure_ink(html: str, pdf: Path, folder: Path) -> dict[str, float]:
             crop = pixels[round(y0) : round(y1), round(x0) : round(x1)]
             ink[id_] = darkness(crop)
     return ink
+
+
+def static_page(html: str) -> str:
+    """Return ``html`` without its scripts and interactive figures' placeholders."""
+    html = re.sub(r"<script\b.*?</script>", "", html, flags=re.S)
+    return html.replace('<div class="interactive" hidden></div>', "")
 
 
 def not_alike(pdf: dict[str, float], chromium: dict[str, float]) -> dict[str, float]:
@@ -111,7 +119,11 @@ def script_ran(page_path: Path) -> bool:
 
 
 def chromium_figure_ink(page_path: Path) -> dict[str, float]:
-    """Ink of each figure's SVG as Chromium draws ``page_path`` (element screenshots)."""
+    """Ink of each figure's SVG as Chromium draws ``page_path`` without JavaScript.
+
+    Without JavaScript the page shows the static figures, which the PDF holds (element
+    screenshots).
+    """
     import matplotlib.image as mpimg
     from playwright.sync_api import sync_playwright
 
@@ -119,7 +131,7 @@ def chromium_figure_ink(page_path: Path) -> dict[str, float]:
     ink = {}
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport={"width": 900, "height": 1200})
+        page = browser.new_page(viewport={"width": 900, "height": 1200}, java_script_enabled=False)
         page.goto(page_path.as_uri())
         page.wait_for_load_state("load")
         for figure in page.query_selector_all("figure"):

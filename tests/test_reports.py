@@ -16,6 +16,7 @@ from figure_ink import (
     pdf_figure_ink,
     require,
     script_ran,
+    static_page,
 )
 from prose_numbers import held_values, prose, unheld
 from torsionkit.errors import ModelError
@@ -90,10 +91,20 @@ def test_report_folder_and_sections(built):
     page = (out / "report.html").read_text(encoding="utf-8")
     for section in EXPECTED_SECTIONS:
         assert f'<section id="{section}"' in page
-    # self-contained: no external resources
-    assert not re.search(r'(src|href)="(https?:)?//', page)
-    assert "<img" not in page  # figures are inline SVG
-    assert page.count("<svg") == len(list((out / "figures").glob("*.svg")))
+    # the markup (the scripts' text aside: Chromium's test checks that nothing is fetched)
+    markup = static_page(page)
+    assert not re.search(r'(src|href)="(https?:)?//', markup)
+    assert "<img" not in markup  # figures are inline SVG
+    assert markup.count("<svg") == len(list((out / "figures").glob("*.svg")))
+    # the plotting library inlined once, whatever the number of interactive figures
+    assert page.count("<script>") == 2  # the library and the lines drawing the figures
+    specs = re.findall(r'<figure id="figure-([^"]+)">\s*<div class="static">', page)
+    interactive = re.findall(
+        r'<figure id="figure-([^"]+)">(?:(?!</figure>).)*figure-spec', page, re.S
+    )
+    assert len(specs) == len(list((out / "figures").glob("*.svg")))
+    for kind in ("campbell-", "frf-", "orders-", "hb-", "time-"):
+        assert any(i.startswith(kind) for i in interactive), kind
     # every figure and table has its data
     assert len(list((out / "data").glob("figure-*.csv"))) >= 10
     assert len(list((out / "data").glob("table-*.csv"))) >= 8
@@ -277,19 +288,41 @@ def test_html_in_headless_chromium(built):
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.on("requestfailed", lambda r: errors.append(f"request failed: {r.url}"))
+        fetched = []
+        page.on("request", lambda r: fetched.append(r.url))
         page.goto((out / "report.html").as_uri())
         page.wait_for_load_state("load")
+        drawn = page.evaluate(
+            "Array.from(document.querySelectorAll('figure')).filter(f =>"
+            " f.querySelector('.figure-spec')).map(f => [f.id,"
+            " !!f.querySelector('.interactive .main-svg'), f.querySelector('.static').hidden])"
+        )
+        # hovering a Campbell curve's point shows its values with their units
+        page.evaluate(
+            "Plotly.Fx.hover(document.querySelector('[id^=figure-campbell] .interactive'),"
+            " [{curveNumber: 0, pointNumber: 2}])"
+        )
+        hover = page.evaluate(
+            "document.querySelector('[id^=figure-campbell] .hoverlayer').textContent"
+        )
         broken = page.evaluate(
             "Array.from(document.images).filter(i => !i.complete || i.naturalWidth === 0).length"
         )
         sections = page.evaluate("Array.from(document.querySelectorAll('section')).map(s => s.id)")
-        empty_svgs = page.evaluate(
-            "Array.from(document.querySelectorAll('figure svg'))"
-            ".filter(s => s.getBoundingClientRect().height < 20).length"
+        empty_svgs = page.evaluate(  # the figure shown: the static SVG or the interactive plot
+            "Array.from(document.querySelectorAll('figure')).filter(f => {"
+            " const s = f.querySelector('.static');"
+            " const shown = s.hidden ? f.querySelector('.interactive') : s.querySelector('svg');"
+            " return !shown || shown.getBoundingClientRect().height < 20; }).length"
         )
         page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=False)
         browser.close()
     assert errors == []
+    assert fetched == [(out / "report.html").as_uri()]  # the page itself, nothing else
+    assert len(drawn) >= 5
+    assert all(plot and hidden for _, plot, hidden in drawn), drawn
+    assert re.search(r"engine speed [\d.]+ rpm", hover), hover
+    assert re.search(r"frequency [\d.]+ Hz", hover), hover
     assert broken == 0
     assert empty_svgs == 0
     for section in EXPECTED_SECTIONS:

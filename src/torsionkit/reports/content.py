@@ -61,12 +61,16 @@ class Figure:
         The SVG document (``<svg ...>...</svg>``, no XML prolog).
     data : pandas.DataFrame
         Every number drawn.
+    interactive : dict or None
+        A Plotly figure specification of the same data for the HTML (JSON-ready; see
+        :mod:`torsionkit.reports.interactive`), or None.
     """
 
     id: str
     caption: str
     svg: str
     data: pd.DataFrame = field(default_factory=pd.DataFrame)
+    interactive: dict | None = None
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import time
 from importlib.resources import files
 from pathlib import Path
@@ -22,28 +23,40 @@ from markupsafe import Markup
 from torsionkit import __version__
 from torsionkit.errors import ConfigurationError
 from torsionkit.reports.content import Figure, Paragraph, Report, Table
+from torsionkit.reports.interactive import script_json
 from torsionkit.toolkit.outputs import atomic_folder
 
 
-def _blocks(section):
+def _blocks(section, interactive: bool = True):
     for block in section.blocks:
         if isinstance(block, Paragraph):
             yield {"kind": "paragraph", "item": block}
         elif isinstance(block, Table):
             yield {"kind": "table", "item": block}
         elif isinstance(block, Figure):
-            # matplotlib writes the SVG and escapes the text in it: trusted markup
-            yield {"kind": "figure", "item": block, "svg": Markup(block.svg)}
+            # matplotlib writes the SVG and escapes the text in it: trusted markup; the
+            # interactive specification's JSON escapes every <, > and &
+            spec = block.interactive if interactive else None
+            spec = None if spec is None else Markup(script_json(spec))
+            yield {"kind": "figure", "item": block, "svg": Markup(block.svg), "spec": spec}
 
 
-def render_html(report: Report) -> str:
-    """Return the report as one self-contained HTML document."""
+def render_html(report: Report, interactive: bool = True) -> str:
+    """Return the report as one self-contained HTML document.
+
+    With ``interactive``, the figures that carry a Plotly specification are drawn by Plotly
+    (its script inlined once) in place of their SVG when JavaScript runs; without it (the
+    PDF's source) the page holds no script.
+    """
     templates = files("torsionkit.reports") / "templates"
     env = jinja2.Environment(
         autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True
     )
     template = env.from_string((templates / "report.html.j2").read_text(encoding="utf-8"))
-    sections = [{"id": s.id, "title": s.title, "blocks": list(_blocks(s))} for s in report.sections]
+    sections = [
+        {"id": s.id, "title": s.title, "blocks": list(_blocks(s, interactive))}
+        for s in report.sections
+    ]
     view = {
         "title": report.title,
         "subtitle": report.subtitle,
@@ -52,7 +65,27 @@ def render_html(report: Report) -> str:
         "sections": sections,
     }
     css = (templates / "report.css").read_text(encoding="utf-8")
-    return template.render(report=view, css=Markup(css), version=__version__)
+    interactive = any(b.get("spec") for s in sections for b in s["blocks"])
+    # the plotting library's script once, inline: the page fetches nothing
+    library = Markup(_plotly_script()) if interactive else None
+    return template.render(report=view, css=Markup(css), version=__version__, plotly=library)
+
+
+def _plotly_script() -> str:
+    """Return Plotly's library as the text of one inline script element.
+
+    Raises
+    ------
+    ConfigurationError
+        The library holds ``</script`` or ``<!--``, which would end or break the element.
+    """
+    # deferred: plotly (its 4.8 MB script) loads only to write an interactive page
+    from plotly.offline import get_plotlyjs
+
+    text = get_plotlyjs()
+    if re.search(r"</script|<!--", text, flags=re.IGNORECASE):
+        raise ConfigurationError("plotly's script cannot be inlined: it holds </script or <!--")
+    return text
 
 
 def layout_pdf(html: str):
@@ -137,7 +170,7 @@ def write_report(
                 json.dumps(summary, indent=2, allow_nan=False, sort_keys=True), encoding="utf-8"
             )
         t0 = time.perf_counter()
-        (tmp / "report.pdf").write_bytes(render_pdf(html))
+        (tmp / "report.pdf").write_bytes(render_pdf(render_html(report, interactive=False)))
         seconds["pdf"] = time.perf_counter() - t0
         if timings is not None:
             (tmp / "timings.json").write_text(

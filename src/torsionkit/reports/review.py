@@ -25,6 +25,7 @@ import pandas as pd
 
 from torsionkit import __version__
 from torsionkit.nonlinear.verification import TOLERANCE as VERIFICATION_TOLERANCE
+from torsionkit.reports import interactive
 from torsionkit.reports import review_plots as plots
 from torsionkit.reports.content import Figure, Paragraph, Report, Section, Table, svg_of
 from torsionkit.reports.validation_plots import validation_plot
@@ -74,9 +75,53 @@ def file_id(text: str) -> str:
     return f"{safe}-{digest}" if safe else digest
 
 
-def _figure(id_: str, caption: str, made) -> Figure:
+def _figure(id_: str, caption: str, made, spec_of=None) -> Figure:
+    """Make a figure of (matplotlib figure, data); ``spec_of(data)`` gives its Plotly spec."""
     fig, data = made
-    return Figure(file_id(id_), caption, svg_of(fig), data)
+    spec = spec_of(data) if spec_of is not None and not data.empty else None
+    return Figure(file_id(id_), caption, svg_of(fig), data, spec)
+
+
+def _campbell_spec(data: pd.DataFrame) -> dict:
+    frame = data.assign(curve="gear " + data["branch"] + ", mode " + data["mode"].astype(str))
+    return interactive.spec(
+        frame, "rpm", "frequency_hz", "curve", "engine speed [rpm]", "frequency [Hz]"
+    )
+
+
+def _orders_spec(data: pd.DataFrame) -> dict:
+    frame = data.assign(amplitude_rpm=data["amplitude_si"] / RPM)
+    return interactive.spec(
+        frame, "rpm", "amplitude_rpm", "curve", "engine speed [rpm]", "input-shaft speed [rpm]"
+    )
+
+
+def _hb_spec(data: pd.DataFrame) -> dict:
+    return interactive.spec(
+        data, "rpm", "amplitude_rpm", "variant", "engine speed [rpm]", "input-shaft speed [rpm]"
+    )
+
+
+def _frf_spec(data: pd.DataFrame) -> dict:
+    return interactive.spec(
+        data,
+        "frequency_hz",
+        "input_shaft_speed_per_torque",
+        "variant",
+        "frequency [Hz]",
+        "input-shaft speed per engine torque [rad/s/(N·m)]",
+        log_x=True,
+        log_y=True,
+    )
+
+
+def _time_spec(data: pd.DataFrame) -> dict:
+    speeds = [c for c in ("crank_speed_rpm", "input_shaft_speed_rpm") if c in data.columns]
+    frame = data.melt(["variant", "time_s"], speeds, var_name="signal", value_name="speed_rpm")
+    frame["signal"] = frame["signal"].str.removesuffix("_speed_rpm")
+    return interactive.spec(
+        frame, "time_s", "speed_rpm", ["variant", "signal"], "time [s]", "speed [rpm]"
+    )
 
 
 def _safe_ids(section: Section) -> Section:
@@ -511,6 +556,7 @@ def campbell(result) -> Section:
                 f"campbell-{v.variant.name}",
                 f"Campbell diagram, {v.variant.name} (circles: flagged crossings)",
                 plots.campbell(v.campbell, v.flagged, result.study.speed_range),
+                _campbell_spec,
             )
         )
         table = v.campbell.crossings
@@ -551,6 +597,7 @@ def frequency_response(result) -> Section:
                 f"frf-{op}",
                 f"Frequency response and transmissibility at {op}",
                 plots.frf(items, op),
+                _frf_spec,
             )
         )
     return Section("frequency-response", "Bode and transmissibility", blocks)
@@ -576,6 +623,7 @@ def linear_orders(result) -> Section:
                     f"orders-{op}",
                     f"Linear order response of the input-shaft speed at {op} (0-peak)",
                     plots.linear_orders(items, "input_shaft", op),
+                    _orders_spec,
                 )
             )
     return Section("linear-orders", "Linear order response", blocks)
@@ -595,6 +643,7 @@ def harmonic_balance(result) -> Section:
                     f"Harmonic balance at {op}: input-shaft order {order:g} "
                     "(× unstable, dotted: jumps)",
                     plots.hb_response(items, "input_shaft", float(order), f"{op}, order {order:g}"),
+                    _hb_spec,
                 )
             )
         rows.extend(
@@ -777,6 +826,7 @@ def _flagged_hb(result) -> list:
                 plots.hb_response(
                     items, "input_shaft", order, f"{op}, order {order:g}", colours=colours
                 ),
+                _hb_spec,
             )
         )
     return blocks
@@ -971,6 +1021,7 @@ def maneuvers(result) -> list[Section]:
                 f"time-{name}",
                 f"Engine and input-shaft speed, {name}",
                 plots.time_signals(items, name),
+                _time_spec,
             )
         ]
         rows = []
@@ -1010,15 +1061,15 @@ def maneuvers(result) -> list[Section]:
             )
         )
         if any(name in v.simulations for v in result.variants) and sid == "drive":
-            curves = []
+            curves, key = [], None
             for v in result.variants:
                 sim = v.simulations.get(name)
                 if sim is None:
                     continue
                 firing = v.excited_orders[0]
-                key = next((k for k in sim.orders if k[1] == firing and k[0] != "crank"), None)
-                if key:
-                    tr = sim.orders[key]
+                found = next((k for k in sim.orders if k[1] == firing and k[0] != "crank"), None)
+                if found:
+                    key, tr = found, sim.orders[found]
                     curves.append(
                         (f"{v.variant.name}: {key[0]}", tr.speed, tr.amplitude / RPM, ".")
                     )
