@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from figure_ink import (
@@ -468,3 +469,24 @@ def test_figure_ids_of_hostile_variant_names_are_safe_distinct_file_names(tmp_pa
     assert sorted(p.name for p in (out / "data").iterdir()) == data
     assert sorted(p.name for p in (tmp_path / "parent").iterdir()) == [".report.lock", "report"]
     assert [p.name for p in tmp_path.iterdir()] == ["parent"]
+
+
+@pytest.fixture(scope="module")
+def six_cylinder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mwm") / "out"
+    _report(STUDIES / "mwm-study.toml", out)
+    return out
+
+
+def test_a_six_cylinder_report_draws_orders_3_6_9_and_every_figure(six_cylinder, tmp_path):
+    out = six_cylinder
+    campbell = (out / "figures" / "campbell-mwm.svg").read_text(encoding="utf-8")
+    assert re.findall(r'<g id="order-([\d.]+)"', campbell) == ["3", "6", "9"]
+    data = pd.read_csv(out / "data" / "figure-campbell-mwm.csv")
+    assert ((data["frequency_hz"] - 217.0).abs() < 5.0).any()  # its first crank mode drawn
+    html = (out / "report.html").read_text(encoding="utf-8")
+    pdf = pdf_figure_ink(html, out / "report.pdf", tmp_path)
+    browser = chromium_figure_ink(out / "report.html")
+    assert set(pdf) == set(browser) == {p.stem for p in (out / "figures").glob("*.svg")}
+    assert not_alike(pdf, browser) == {}
+    assert unheld(prose(html), held_values(out)) == []

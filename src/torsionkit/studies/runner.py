@@ -1087,7 +1087,9 @@ def _linear(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
             r.operating[name] = solve_operating_point(model, name, study.mounts)
             r.modes[name] = modal_analysis(linearize(model, name, mounts=study.mounts))
     with _timed(r.timings, "Campbell"):
-        r.campbell = campbell(model, speeds, gears=list(study.campbell_gears), mounts=study.mounts)
+        # a model without a gearbox has one branch, its engine and shafts as they are
+        gears = list(study.campbell_gears) if model.gearbox is not None else None
+        r.campbell = campbell(model, speeds, gears=gears, mounts=study.mounts)
         r.flagged = flag_crossings(model, r.campbell.crossings, lo, hi, study.flag_amplification)
     f = np.geomspace(1.0, 300.0, 600)
     for name in study.operating_points:
