@@ -2,19 +2,29 @@
 
 import html as html_lib
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
+from figure_ink import (
+    CHROMIUM_ARGS,
+    chromium_figure_ink,
+    not_alike,
+    pdf_figure_ink,
+    require,
+    script_ran,
+    static_page,
+)
+from prose_numbers import held_values, prose, unheld
 from torsionkit.errors import ModelError
 
 STUDIES = Path(__file__).parent / "data" / "studies"
 ARTIFACTS = Path(__file__).parents[1] / "test-artifacts"
-NASTY = "<script>alert(1)</script>"
+NASTY = "<script>window.alerted = 1</script>"
 
 
 def _study_with_a_nasty_name(folder: Path) -> Path:
@@ -82,14 +92,50 @@ def test_report_folder_and_sections(built):
     page = (out / "report.html").read_text(encoding="utf-8")
     for section in EXPECTED_SECTIONS:
         assert f'<section id="{section}"' in page
-    # self-contained: no external resources
-    assert not re.search(r'(src|href)="(https?:)?//', page)
-    assert "<img" not in page  # figures are inline SVG
-    assert page.count("<svg") == len(list((out / "figures").glob("*.svg")))
+    # the markup (the scripts' text aside: Chromium's test checks that nothing is fetched)
+    markup = static_page(page)
+    assert not re.search(r'(src|href)="(https?:)?//', markup)
+    assert "<img" not in markup  # figures are inline SVG
+    assert markup.count("<svg") == len(list((out / "figures").glob("*.svg")))
+    # the plotting library inlined once, whatever the number of interactive figures
+    assert page.count("<script>") == 2  # the library and the lines drawing the figures
+    specs = re.findall(r'<figure id="figure-([^"]+)">\s*<div class="static">', page)
+    interactive = re.findall(
+        r'<figure id="figure-([^"]+)">(?:(?!</figure>).)*figure-spec', page, re.S
+    )
+    assert len(specs) == len(list((out / "figures").glob("*.svg")))
+    for kind in ("campbell-", "frf-", "orders-", "hb-", "time-"):
+        assert any(i.startswith(kind) for i in interactive), kind
     # every figure and table has its data
     assert len(list((out / "data").glob("figure-*.csv"))) >= 10
     assert len(list((out / "data").glob("table-*.csv"))) >= 8
     assert "time per section" not in proc.stdout  # --quiet
+
+
+def test_findings_first_figures_next_parameters_in_the_appendix(built):
+    import json
+
+    from pypdf import PdfReader
+
+    _, out, _ = built
+    page = (out / "report.html").read_text(encoding="utf-8")
+    order = re.findall(r'<section id="([^"]+)"', page)
+    assert order[0] == "verdict"
+    assert order[-3:] == ["model", "operating-points", "reproducibility"]
+    # the verdict holds the comparison, the flagged resonances and what to do about them
+    verdict = page[page.index('<section id="verdict"') : page.index("</section>")]
+    for table in ("targets", "comparison", "flagged", "remedies"):
+        assert f'id="table-{table}"' in verdict
+    summary = json.loads((out / "summary.json").read_text())
+    flagged = [f for v in summary["variants"] for f in v["flagged"]]
+    remedies = verdict[verdict.index('id="table-remedies"') :]
+    remedies = remedies[remedies.index("<tbody>") : remedies.index("</tbody>")]
+    assert remedies.count("<tr") == len(flagged) > 0
+    # in the PDF: the verdict on the first page, every figure before the parameter tables
+    pages = [p.extract_text() for p in PdfReader(out / "report.pdf").pages]
+    assert "Targets per variant" in pages[0]
+    first_parameters = next(k for k, t in enumerate(pages) if "All component parameters" in t)
+    assert first_parameters > next(k for k, t in enumerate(pages) if "Campbell diagram," in t)
 
 
 def test_user_strings_are_escaped_in_html_and_intact_in_pdf(built):
@@ -124,8 +170,7 @@ def test_pdf_pages_are_not_blank_and_hold_the_key_numbers(built, tmp_path):
     from pypdf import PdfReader
 
     _, out, _ = built
-    if shutil.which("pdftoppm") is None:
-        pytest.skip("pdftoppm (poppler-utils) is not installed: make test installs it")
+    require("pdftoppm")
     reader = PdfReader(out / "report.pdf")
     pages = len(reader.pages)
     assert pages >= 5
@@ -151,55 +196,148 @@ def test_pdf_pages_are_not_blank_and_hold_the_key_numbers(built, tmp_path):
         for f in v["flagged"]:
             assert f"{f['rpm']:.0f}" in text
     assert "Verdict" in text
-    assert "Reproducibility" in text
+    assert "reproducibility" in text
+
+
+def test_every_figure_is_drawn_in_the_pdf_as_in_chromium(built, tmp_path):
+    _, out, _ = built
+    html = (out / "report.html").read_text(encoding="utf-8")
+    pdf = pdf_figure_ink(html, out / "report.pdf", tmp_path)
+    browser = chromium_figure_ink(out / "report.html")
+    figures = {p.stem for p in (out / "figures").glob("*.svg")}
+    assert set(pdf) == set(browser) == figures
+    assert "time-coast-idle-3" in figures  # the speed traces (drawn blank by WeasyPrint before)
+    assert not_alike(pdf, browser) == {}
+
+
+def test_the_figure_check_fails_on_a_blank_plot_frame(tmp_path):
+    # The same figure twice; in the PDF the second one's lines are gone (its frame, ticks and
+    # labels kept), as WeasyPrint left an SVG it failed to draw: the check names that figure.
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from torsionkit.reports.content import Figure, Report, Section, svg_of
+    from torsionkit.reports.render import render_html, render_pdf
+
+    def figure(id_):
+        fig, ax = plt.subplots(figsize=(7.5, 3.2))
+        t = np.linspace(0.0, 1.0, 500)
+        ax.plot(t, 800 + 100 * np.sin(30 * t), lw=0.8, gid="trace-1")
+        ax.plot(t, 700 + 100 * np.sin(30 * t), lw=0.6, ls="--", gid="trace-2")
+        ax.set_xlabel("time [s]")
+        return Figure(id_, id_, svg_of(fig))
+
+    drawn, blank = figure("drawn"), figure("blank")
+    report = Report("check", "", "", True, [Section("s", "S", [drawn, blank])])
+    html = render_html(report)
+    (tmp_path / "report.html").write_text(html, encoding="utf-8")
+    frame = re.sub(r'<g id="trace-\d">.*?</g>', "", blank.svg, flags=re.S)
+    assert frame != blank.svg
+    stripped = Report(
+        "check", "", "", True, [Section("s", "S", [drawn, Figure("blank", "blank", frame)])]
+    )
+    (tmp_path / "report.pdf").write_bytes(render_pdf(render_html(stripped)))
+    pdf = pdf_figure_ink(html, tmp_path / "report.pdf", tmp_path)
+    browser = chromium_figure_ink(tmp_path / "report.html")
+    assert list(not_alike(pdf, browser)) == ["blank"]
+
+
+def test_every_number_of_the_prose_is_one_of_the_studys_results(built):
+    _, out, _ = built
+    page = (out / "report.html").read_text(encoding="utf-8")
+    texts = prose(page)
+    assert any("Brake torque" in t for t in texts)  # paragraphs with numbers are read
+    values = held_values(out)
+    assert unheld(texts, values) == []
+    # prose written for one vehicle (compact-fwd, drive-3) is caught in another study's report
+    stale = "one-way +2 to +21 % at 2000 rpm and −16 to −1 % at 2610 rpm"
+    assert ("2610", stale) in unheld([stale], values)
+
+
+def test_a_missing_browser_or_rasterizer_fails_under_ci_and_skips_elsewhere(monkeypatch):
+    import figure_ink
+
+    monkeypatch.setattr(figure_ink.shutil, "which", lambda tool: None)
+    monkeypatch.setenv("CI", "1")
+    with pytest.raises(pytest.fail.Exception, match="CI is set and chromium is not installed"):
+        require("chromium")
+    monkeypatch.delenv("CI")
+    with pytest.raises(pytest.skip.Exception, match="pdftoppm is not installed"):
+        require("pdftoppm")
+
+
+def test_pdf_rendering_reads_nothing_outside_the_document():
+    from torsionkit.errors import ConfigurationError
+    from torsionkit.reports.render import render_pdf
+
+    with pytest.raises(ConfigurationError, match="fetches nothing"):
+        render_pdf('<html><body><img src="file:///etc/hostname"></body></html>')
 
 
 def test_html_in_headless_chromium(built):
-    chromium = shutil.which("chromium")
-    if chromium is None:
-        pytest.skip("chromium is not installed: make test installs Debian's chromium")
+    chromium = require("chromium")
     from playwright.sync_api import sync_playwright
 
     _, out, _ = built
     errors = []
     ARTIFACTS.mkdir(exist_ok=True)
     with sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=chromium,
-            args=[
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-quic",
-                "--no-first-run",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-            ],
-        )
+        browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1200, "height": 1600})
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.on("requestfailed", lambda r: errors.append(f"request failed: {r.url}"))
+        fetched = []
+        page.on("request", lambda r: fetched.append(r.url))
         page.goto((out / "report.html").as_uri())
         page.wait_for_load_state("load")
+        drawn = page.evaluate(
+            "Array.from(document.querySelectorAll('figure')).filter(f =>"
+            " f.querySelector('.figure-spec')).map(f => [f.id,"
+            " !!f.querySelector('.interactive .main-svg'), f.querySelector('.static').hidden])"
+        )
+        # hovering a Campbell curve's point shows its values with their units
+        page.evaluate(
+            "Plotly.Fx.hover(document.querySelector('[id^=figure-campbell] .interactive'),"
+            " [{curveNumber: 0, pointNumber: 2}])"
+        )
+        hover = page.evaluate(
+            "document.querySelector('[id^=figure-campbell] .hoverlayer').textContent"
+        )
         broken = page.evaluate(
             "Array.from(document.images).filter(i => !i.complete || i.naturalWidth === 0).length"
         )
         sections = page.evaluate("Array.from(document.querySelectorAll('section')).map(s => s.id)")
-        empty_svgs = page.evaluate(
-            "Array.from(document.querySelectorAll('figure svg'))"
-            ".filter(s => s.getBoundingClientRect().height < 20).length"
+        empty_svgs = page.evaluate(  # the figure shown: the static SVG or the interactive plot
+            "Array.from(document.querySelectorAll('figure')).filter(f => {"
+            " const s = f.querySelector('.static');"
+            " const shown = s.hidden ? f.querySelector('.interactive') : s.querySelector('svg');"
+            " return !shown || shown.getBoundingClientRect().height < 20; }).length"
         )
-        alerted = page.evaluate("typeof window.alerted === 'undefined'")
         page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=False)
         browser.close()
     assert errors == []
+    assert fetched == [(out / "report.html").as_uri()]  # the page itself, nothing else
+    assert len(drawn) >= 5
+    assert all(plot and hidden for _, plot, hidden in drawn), drawn
+    assert re.search(r"engine speed [\d.]+ rpm", hover), hover
+    assert re.search(r"frequency [\d.]+ Hz", hover), hover
     assert broken == 0
     assert empty_svgs == 0
-    assert alerted
     for section in EXPECTED_SECTIONS:
         assert section in sections
     assert (ARTIFACTS / "report.png").stat().st_size > 10_000
+    assert not script_ran(out / "report.html")  # the script in a variant's name is text
+
+
+def test_the_script_check_fails_on_an_unescaped_page(built, tmp_path):
+    _, out, _ = built
+    page = (out / "report.html").read_text(encoding="utf-8")
+    raw = tmp_path / "unescaped.html"
+    raw.write_text(page.replace(html_lib.escape(NASTY), NASTY, 1), encoding="utf-8")
+    assert script_ran(raw)
 
 
 def test_reports_are_deterministic(built, tmp_path):
@@ -331,3 +469,24 @@ def test_figure_ids_of_hostile_variant_names_are_safe_distinct_file_names(tmp_pa
     assert sorted(p.name for p in (out / "data").iterdir()) == data
     assert sorted(p.name for p in (tmp_path / "parent").iterdir()) == [".report.lock", "report"]
     assert [p.name for p in tmp_path.iterdir()] == ["parent"]
+
+
+@pytest.fixture(scope="module")
+def six_cylinder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mwm") / "out"
+    _report(STUDIES / "mwm-study.toml", out)
+    return out
+
+
+def test_a_six_cylinder_report_draws_orders_3_6_9_and_every_figure(six_cylinder, tmp_path):
+    out = six_cylinder
+    campbell = (out / "figures" / "campbell-mwm.svg").read_text(encoding="utf-8")
+    assert re.findall(r'<g id="order-([\d.]+)"', campbell) == ["3", "6", "9"]
+    data = pd.read_csv(out / "data" / "figure-campbell-mwm.csv")
+    assert ((data["frequency_hz"] - 217.0).abs() < 5.0).any()  # its first crank mode drawn
+    html = (out / "report.html").read_text(encoding="utf-8")
+    pdf = pdf_figure_ink(html, out / "report.pdf", tmp_path)
+    browser = chromium_figure_ink(out / "report.html")
+    assert set(pdf) == set(browser) == {p.stem for p in (out / "figures").glob("*.svg")}
+    assert not_alike(pdf, browser) == {}
+    assert unheld(prose(html), held_values(out)) == []

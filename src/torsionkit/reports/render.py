@@ -1,7 +1,8 @@
 """Render a :class:`~torsionkit.reports.content.Report` as self-contained HTML and as PDF.
 
 HTML: one jinja2 template with autoescaping (every user-supplied string is escaped), the
-stylesheet inlined, figures as inline SVG, no network access. PDF: WeasyPrint from the same HTML.
+stylesheet inlined, figures as inline vector SVG, no network access. PDF: WeasyPrint from the same
+HTML; it reads nothing but the document's own inline content.
 :func:`write_report` writes ``report.html``, ``report.pdf``, ``figures/*.svg`` and ``data/*``
 (CSV of every table and figure, ``summary.json``) into a folder atomically.
 """
@@ -9,6 +10,8 @@ stylesheet inlined, figures as inline SVG, no network access. PDF: WeasyPrint fr
 from __future__ import annotations
 
 import json
+import logging
+import re
 import time
 from importlib.resources import files
 from pathlib import Path
@@ -18,29 +21,42 @@ import pandas as pd
 from markupsafe import Markup
 
 from torsionkit import __version__
+from torsionkit.errors import ConfigurationError
 from torsionkit.reports.content import Figure, Paragraph, Report, Table
+from torsionkit.reports.interactive import script_json
 from torsionkit.toolkit.outputs import atomic_folder
 
 
-def _blocks(section):
+def _blocks(section, interactive: bool = True):
     for block in section.blocks:
         if isinstance(block, Paragraph):
             yield {"kind": "paragraph", "item": block}
         elif isinstance(block, Table):
             yield {"kind": "table", "item": block}
         elif isinstance(block, Figure):
-            # matplotlib writes the SVG and escapes the text in it: trusted markup
-            yield {"kind": "figure", "item": block, "svg": Markup(block.svg)}
+            # matplotlib writes the SVG and escapes the text in it: trusted markup; the
+            # interactive specification's JSON escapes every <, > and &
+            spec = block.interactive if interactive else None
+            spec = None if spec is None else Markup(script_json(spec))
+            yield {"kind": "figure", "item": block, "svg": Markup(block.svg), "spec": spec}
 
 
-def render_html(report: Report) -> str:
-    """Return the report as one self-contained HTML document."""
+def render_html(report: Report, interactive: bool = True) -> str:
+    """Return the report as one self-contained HTML document.
+
+    With ``interactive``, the figures that carry a Plotly specification are drawn by Plotly
+    (its script inlined once) in place of their SVG when JavaScript runs; without it (the
+    PDF's source) the page holds no script.
+    """
     templates = files("torsionkit.reports") / "templates"
     env = jinja2.Environment(
         autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True
     )
     template = env.from_string((templates / "report.html.j2").read_text(encoding="utf-8"))
-    sections = [{"id": s.id, "title": s.title, "blocks": list(_blocks(s))} for s in report.sections]
+    sections = [
+        {"id": s.id, "title": s.title, "blocks": list(_blocks(s, interactive))}
+        for s in report.sections
+    ]
     view = {
         "title": report.title,
         "subtitle": report.subtitle,
@@ -49,19 +65,79 @@ def render_html(report: Report) -> str:
         "sections": sections,
     }
     css = (templates / "report.css").read_text(encoding="utf-8")
-    return template.render(report=view, css=Markup(css), version=__version__)
+    interactive = any(b.get("spec") for s in sections for b in s["blocks"])
+    # the plotting library's script once, inline: the page fetches nothing
+    library = Markup(_plotly_script()) if interactive else None
+    return template.render(report=view, css=Markup(css), version=__version__, plotly=library)
+
+
+def _plotly_script() -> str:
+    """Return Plotly's library as the text of one inline script element.
+
+    Raises
+    ------
+    ConfigurationError
+        The library holds ``</script`` or ``<!--``, which would end or break the element.
+    """
+    # deferred: plotly (its 4.8 MB script) loads only to write an interactive page
+    from plotly.offline import get_plotlyjs
+
+    text = get_plotlyjs()
+    if re.search(r"</script|<!--", text, flags=re.IGNORECASE):
+        raise ConfigurationError("plotly's script cannot be inlined: it holds </script or <!--")
+    return text
+
+
+def layout_pdf(html: str):
+    """Return WeasyPrint's laid-out document of ``html`` (pages and boxes, before writing).
+
+    Only inline ``data:`` resources are read; any other URL stops the rendering with an error
+    (a fetcher that merely refused would leave the figure holding it silently undrawn).
+    """
+    # deferred: weasyprint (pango, cairo, fonts) loads only to write the PDF
+    import weasyprint
+    from weasyprint.urls import URLFetcher
+
+    fetcher = URLFetcher(allowed_protocols={"data"}, fail_on_errors=True)
+    return weasyprint.HTML(string=html, url_fetcher=fetcher).render()
+
+
+class _Errors(logging.Handler):
+    """Collects WeasyPrint's error records (e.g. an SVG it failed to draw)."""
+
+    def __init__(self):
+        super().__init__(logging.ERROR)
+        self.messages: list[str] = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
 
 
 def render_pdf(html: str) -> bytes:
-    """Return the PDF of ``html`` (WeasyPrint; no network: only inline content)."""
+    """Return the PDF of ``html`` (WeasyPrint; no network: only inline content).
+
+    Raises
+    ------
+    ConfigurationError
+        A resource outside the document, or an error WeasyPrint reported (a figure it could
+        not draw would be left blank).
+    """
     # deferred: weasyprint (pango, cairo, fonts) loads only to write the PDF
-    import weasyprint
+    from weasyprint.urls import FatalURLFetchingError
 
-    def no_fetch(url, *args, **kwargs):
-        raise ValueError(f"the report fetches nothing ({url})")
-
-    document = weasyprint.HTML(string=html, url_fetcher=no_fetch)
-    return document.write_pdf(pdf_identifier=b"torsionkit-report", uncompressed_pdf=False)
+    errors = _Errors()
+    logger = logging.getLogger("weasyprint")
+    logger.addHandler(errors)
+    try:
+        document = layout_pdf(html)
+        pdf = document.write_pdf(pdf_identifier=b"torsionkit-report", uncompressed_pdf=False)
+    except FatalURLFetchingError as error:
+        raise ConfigurationError(f"the report fetches nothing: {error}") from None
+    finally:
+        logger.removeHandler(errors)
+    if errors.messages:
+        raise ConfigurationError("the PDF renderer failed: " + "; ".join(errors.messages))
+    return pdf
 
 
 def write_report(
@@ -94,7 +170,7 @@ def write_report(
                 json.dumps(summary, indent=2, allow_nan=False, sort_keys=True), encoding="utf-8"
             )
         t0 = time.perf_counter()
-        (tmp / "report.pdf").write_bytes(render_pdf(html))
+        (tmp / "report.pdf").write_bytes(render_pdf(render_html(report, interactive=False)))
         seconds["pdf"] = time.perf_counter() - t0
         if timings is not None:
             (tmp / "timings.json").write_text(
