@@ -287,6 +287,11 @@ def test_monodromy_faults_are_reported():
     sol = continuation(problem, b, y0, 0.3, 0.32, 0.01).solutions[0]
     with pytest.raises(ConfigurationError, match="stability method"):
         stability(problem, b, sol, "floquet")
-    bare = HarmonicProblem(1, problem.stiffness, problem.law, problem.forcing, problem.omega)
+
+    # a dynamic stiffness given as a bare function says nothing of the mass and damping
+    def stiffness(p, k):
+        return problem.stiffness(p, k)
+
+    bare = HarmonicProblem(1, stiffness, problem.law, problem.forcing, problem.omega)
     with pytest.raises(ConfigurationError, match="constant mass and damping"):
         monodromy_stability(bare, b, sol)

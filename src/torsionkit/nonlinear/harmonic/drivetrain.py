@@ -45,9 +45,8 @@ from torsionkit.nonlinear.harmonic.stability import (
     METHODS,
     MIN_SAMPLES,
     floquet_multipliers,
-    hill_from_matrices,
+    hill_floquet,
     law_derivatives,
-    multipliers,
 )
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.laws import ContactLaw, DragLaw, IsolatorTable, evaluate
@@ -722,8 +721,7 @@ class DrivetrainHB:
         d0 += gk.T @ jx_full @ gk
         d1 += gk.T @ _block_diag(jv) @ gk
         d2 = np.kron(mass, eye)
-        lam = hill_from_matrices(d0, d1, d2, n, size)
-        mu = multipliers(lam, w)
+        mu = hill_floquet(d0, d1, d2, n, size, w).multipliers
         return bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
-from torsionkit.errors import NumericalError, TorsionkitError
+from torsionkit.errors import ConfigurationError, NumericalError, TorsionkitError
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft
 
 # The corrector holds p fixed where the unit tangent's p component (scaled) is at least this
@@ -42,7 +42,17 @@ _getrf, _getrs = lapack.dgetrf, lapack.dgetrs
 
 @dataclass
 class HarmonicProblem:
-    """A harmonic balance problem in m coordinates.
+    """A harmonic balance problem in m coordinates u(t).
+
+    The equations of motion and the residual's sign convention: the laws are restoring forces
+    on the left-hand side with the linear structure,
+
+        M·ü + C·u̇ + K·u + Gᵀ·f(G·u, G·u̇) = f_ext(t),
+
+    and in real Fourier coefficients (:class:`~torsionkit.nonlinear.harmonic.basis.FourierBasis`)
+    the residual is R(U, p) = Z·U + F_nl(U) − F_ext(p): Z(kω) the dynamic stiffness of each
+    harmonic (K − (kω)²·M + i·kω·C for a second-order structure), F_nl the coefficients of
+    Gᵀ·f by the AFT. A solution has R = 0.
 
     Parameters
     ----------
@@ -50,21 +60,29 @@ class HarmonicProblem:
         Number of coordinates.
     stiffness : callable
         ``stiffness(p, k) -> (Z, dZ/dp)``: complex m × m dynamic stiffness of harmonic k ≥ 0 at
-        parameter p, and its derivative.
+        parameter p, and its derivative. :class:`second_order` (constant M, C, K) also gives
+        the mass and damping the stability needs: they are then not given again.
     law : callable
-        Element-wise nonlinear law ``law(x, v) -> (f, df/dx, df/dv)`` on arrays (m, N); x, v the
-        coordinates and their time derivatives.
+        ``law(x, v) -> (f, df/dx, df/dv)`` on the q force channels x = G·u, v = G·u̇ sampled
+        over the period, arrays (q, N) [the coordinates' units, per second for v]; f (q, N)
+        the channels' forces. The derivatives are (q, N) where channel a's force depends on
+        channel a alone, or full blocks (q, q, N), ∂f_a/∂x_b, where it depends on several.
     forcing : callable
         ``forcing(p, basis) -> (F, dF/dp)``: coefficients (m, 2H+1) of the external force.
     omega : callable
         ``omega(p) -> (ω, dω/dp)``: base angular frequency at parameter p [rad/s].
     mass, damping : ndarray, optional
         M and C when Z(s) = K + s·C + s²·M with constant matrices (enables the stability by the
-        monodromy and by Hill's method).
+        monodromy and by Hill's method); taken from a :class:`second_order` stiffness when not
+        given, and checked against it when given (a ConfigurationError if they differ).
     law_at : callable, optional
         ``law_at(p) -> law`` when the laws depend on the parameter (replaces ``law``).
     stiffness_all : callable, optional
         ``stiffness_all(p) -> (Z, dZ/dp)`` of all harmonics 0…H at once, shape (H+1, m, m).
+    directions : ndarray, optional
+        G (q, m): each force channel as a combination of the coordinates (a law on x1 − x2:
+        the row [1, −1]); its force acts on the coordinates through Gᵀ. Default the identity
+        (q = m: channel e is coordinate e).
     """
 
     m: int
@@ -76,9 +94,32 @@ class HarmonicProblem:
     damping: NDArray | None = None
     law_at: object = None
     stiffness_all: object = None
+    directions: NDArray | None = None
     _memo: dict = field(default_factory=dict, repr=False)
     _derivatives: tuple | None = field(default=None, repr=False)  # of the last Jacobian
     _jacobian: tuple | None = field(default=None, repr=False)  # the last Jacobian, with its R
+
+    def __post_init__(self):
+        if isinstance(self.stiffness, second_order):
+            for name in ("mass", "damping"):
+                own = getattr(self.stiffness, name)
+                given = getattr(self, name)
+                if given is None:
+                    setattr(self, name, own)
+                elif np.shape(given) != own.shape or not np.allclose(
+                    np.atleast_2d(given), own, rtol=1e-12, atol=0.0
+                ):
+                    raise ConfigurationError(
+                        f"HarmonicProblem: the {name} given differs from the second-order "
+                        f"stiffness's (give it once, in second_order)"
+                    )
+        if self.directions is not None:
+            g = np.atleast_2d(np.asarray(self.directions, float))
+            if g.shape[1] != self.m:
+                raise ConfigurationError(
+                    f"HarmonicProblem: directions must have {self.m} columns (got {g.shape})"
+                )
+            self.directions = g
 
     def _cached(self, key, make):
         """Memoize per-parameter quantities (the corrector revisits each p several times)."""
@@ -160,34 +201,103 @@ class HarmonicProblem:
         w, dw = self.omega(p)
         z, dz = self.linear_operator(basis, p)
         fext, dfext = self.external_force(basis, p)
-        law = self.law_for(p)
-        if jacobian:
-            seen = []
-
-            def watched(x, v):
-                out = law(x, v)
-                seen.append(out)
-                return out
-
-            fnl, jx, jv, _ = aft(basis, watched, u, w, jacobian)
-            _, dfx, dfv = seen[0]
-            self._derivatives = (basis.samples, p, y.copy(), np.array(dfx), np.array(dfv))
-        else:
-            fnl, jx, jv, _ = aft(basis, law, u, w, jacobian)
-        r = z @ y + fnl.ravel() - np.asarray(fext).ravel()
         if not jacobian:
-            return r
-        d = basis.derivative
-        jac = z.copy()
+            fnl = self.nonlinear_force(basis, u, w, p)
+            return z @ y + fnl.ravel() - np.asarray(fext).ravel()
+        fnl, jnl, rate = self._nonlinear(basis, u, w, p)
+        r = z @ y + fnl.ravel() - np.asarray(fext).ravel()
+        jac = z + jnl
         dr_dp = dz @ y - np.asarray(dfext).ravel()
-        for e in range(self.m):
-            sl = slice(e * size, (e + 1) * size)
-            if jv[e].any():
-                jac[sl, sl] += jx[e] + w * jv[e] @ d
-                dr_dp[sl] += dw * (jv[e] @ (d @ u[e]))
-            else:  # no rate dependence: the same sums without their zero terms
-                jac[sl, sl] += jx[e]
+        if rate is not None:
+            dr_dp += dw * (rate @ (u @ basis.derivative.T).ravel())
         return r, jac, dr_dp
+
+    def nonlinear_force(self, basis: FourierBasis, u: NDArray, w: float, p: float) -> NDArray:
+        """Coefficients (m, 2H+1) of Gᵀ·f at coefficients ``u`` (m, 2H+1), ω = ``w`` [rad/s]."""
+        g = self.directions
+        forces, _, _, _ = aft(basis, self.law_for(p), u if g is None else g @ u, w, False)
+        return forces if g is None else g.T @ forces
+
+    def rate_jacobian(self, basis: FourierBasis, u: NDArray, p: float) -> NDArray:
+        """∂F_nl/∂U̇: the Jacobian of the nonlinear force's coefficients by those of the rates.
+
+        (m·(2H+1))², index e·(2H+1) + j; F_nl's Jacobian by U is its part through x plus this
+        times ω·D. [force / (coordinate/s)]
+        """
+        w, _ = self.omega(p)
+        rate = self._nonlinear(basis, np.atleast_2d(u), w, p, memo=False)[2]
+        return np.zeros((u.size, u.size)) if rate is None else rate
+
+    def _nonlinear(self, basis: FourierBasis, u: NDArray, w: float, p: float, memo=True):
+        """F_nl (m, 2H+1), dF_nl/dU and ∂F_nl/∂U̇ (None: no rate dependence), flat squares."""
+        size, m = basis.size, self.m
+        g = self.directions
+        law = self.law_for(p)
+        seen = []
+
+        def watched(x, v):
+            out = law(x, v)
+            seen.append(out)
+            return out
+
+        xq = u if g is None else g @ u
+        q = xq.shape[0]
+        forces, jx, jv, _ = _aft_blocks(basis, watched, xq, w)
+        _, dfx, dfv = seen[0]
+        if memo:
+            self._derivatives = (basis.samples, p, u.ravel().copy(), np.array(dfx), np.array(dfv))
+        d = basis.derivative
+        if g is None and jx.ndim == 3:  # per coordinate: the blocks on the diagonal
+            jac = np.zeros((m * size, m * size))
+            rate = None if jv is None else np.zeros_like(jac)
+            for e in range(m):
+                sl = slice(e * size, (e + 1) * size)
+                if jv is not None:
+                    jac[sl, sl] = jx[e] + w * jv[e] @ d
+                    rate[sl, sl] = jv[e]
+                else:  # no rate dependence: the same sums without their zero terms
+                    jac[sl, sl] = jx[e]
+            return forces, jac, rate
+        jq = _block_matrix(jx, q, size)
+        rq = None if jv is None else _block_matrix(jv, q, size)
+        if rq is not None:
+            jq = jq + w * rq @ np.kron(np.eye(q), d)
+        if g is None:
+            return forces, jq, rq
+        gk = np.kron(g, np.eye(size))
+        return g.T @ forces, gk.T @ jq @ gk, None if rq is None else gk.T @ rq @ gk
+
+
+def _aft_blocks(basis: FourierBasis, law, x: NDArray, w: float):
+    """Evaluate channel laws by AFT, with per-channel (q, N) or full (q, q, N) derivatives.
+
+    Returns the forces (q, 2H+1) and the Jacobian blocks through x and v: (q, 2H+1, 2H+1) per
+    channel or (q, q, 2H+1, 2H+1) full; the v blocks None where the law has no rate term.
+    """
+    d = basis.derivative
+    q = x.shape[0]
+    both = basis.to_time(np.concatenate([x, x @ d.T]))
+    f, dfx, dfv = law(both[:q], w * both[q:])
+    dfx, dfv = np.asarray(dfx, float), np.asarray(dfv, float)
+    if dfx.shape not in ((q, basis.samples), (q, q, basis.samples)) or dfv.shape != dfx.shape:
+        raise ConfigurationError(
+            f"law derivatives must be ({q}, N) or ({q}, {q}, N) alike (got {dfx.shape} and "
+            f"{dfv.shape})"
+        )
+    forces = basis.from_time(f)
+    jx = basis.multiplication(dfx)
+    jv = basis.multiplication(dfv) if np.any(dfv) else None
+    return forces, jx, jv, None
+
+
+def _block_matrix(blocks: NDArray, q: int, size: int) -> NDArray:
+    """(q·size)² matrix of per-channel blocks (q, size, size) or full blocks (q, q, size, size)."""
+    if blocks.ndim == 3:
+        out = np.zeros((q * size, q * size))
+        for a in range(q):
+            out[a * size : (a + 1) * size, a * size : (a + 1) * size] = blocks[a]
+        return out
+    return blocks.transpose(0, 2, 1, 3).reshape(q * size, q * size)
 
 
 @functools.lru_cache(maxsize=32)
@@ -776,4 +886,5 @@ def forcing_homotopy(problem: HarmonicProblem, p0: float) -> HarmonicProblem:
         lambda s: (w0, 0.0),
         mass=problem.mass,
         damping=problem.damping,
+        directions=problem.directions,
     )

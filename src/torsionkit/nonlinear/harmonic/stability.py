@@ -35,6 +35,7 @@ smears the law derivatives' kinks and peaks: its multipliers converge slowly wit
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,7 +44,7 @@ from scipy.linalg import lapack
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic import _floquet_kernels as kernels
-from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft
+from torsionkit.nonlinear.harmonic.basis import FourierBasis
 from torsionkit.nonlinear.harmonic.basis import basis as fourier_basis
 
 METHODS = ("monodromy", "hill")
@@ -64,26 +65,78 @@ MAX_CONDITION = 1e10
 
 def hill_exponents(problem, basis: FourierBasis, solution) -> NDArray:
     """Return the 2m Floquet exponents of ``solution`` by Hill's method. [1/s]"""
+    return hill_selection(problem, basis, solution).exponents
+
+
+def hill_selection(problem, basis: FourierBasis, solution) -> HillFloquet:
+    """Hill's exponents, multipliers and their accuracy at ``solution`` (:func:`hill_floquet`)."""
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("Hill's method needs a problem with constant mass and damping")
     m, size = problem.m, basis.size
     w = solution.omega
     y = solution.y.ravel()
     _, jac, _ = problem.residual(basis, y, solution.p)
-    _, _, jv, _ = aft(basis, problem.law_for(solution.p), solution.y, w)
     eye = np.eye(size)
     d = basis.derivative
     mass = np.atleast_2d(problem.mass)
     damping = np.atleast_2d(problem.damping)
     d1 = 2 * w * np.kron(mass, d) + np.kron(damping, eye)
-    for e in range(m):
-        sl = slice(e * size, (e + 1) * size)
-        d1[sl, sl] += jv[e]
-    return hill_from_matrices(jac, d1, np.kron(mass, eye), m, size)
+    d1 += problem.rate_jacobian(basis, solution.y, solution.p)
+    return hill_floquet(jac, d1, np.kron(mass, eye), m, size, w)
 
 
-def hill_from_matrices(d0: NDArray, d1: NDArray, d2: NDArray, m: int, size: int) -> NDArray:
-    """Return the 2m Floquet exponents of (λ²·Δ2 + λ·Δ1 + Δ0)·P = 0 (m coordinates, 2H+1 each)."""
+def hill_from_matrices(
+    d0: NDArray, d1: NDArray, d2: NDArray, m: int, size: int, omega: float
+) -> NDArray:
+    """Return the 2m Floquet exponents of (λ²·Δ2 + λ·Δ1 + Δ0)·P = 0 (m coordinates, 2H+1 each).
+
+    ``omega`` the base frequency [rad/s]; see :func:`hill_floquet`. [1/s]
+    """
+    return hill_floquet(d0, d1, d2, m, size, omega).exponents
+
+
+@dataclass(frozen=True)
+class HillFloquet:
+    """Floquet exponents and multipliers selected from Hill's eigenvalues.
+
+    Parameters
+    ----------
+    exponents : ndarray
+        The 2m exponents λ, one per family of replicas λ + i·k·ω. [1/s]
+    multipliers : ndarray
+        exp(λ·T), T = 2π/ω; real (the sign of its real part times its modulus) where the family
+        is its own conjugate. [-]
+    accuracy : ndarray
+        Per multiplier, |μ|·T·δ with δ the distance between the exponent shifted by ±i·ω and its
+        nearest replica: how far Hill's truncation leaves its replicas from being exact copies
+        (0 for an exact Hill matrix). [-]
+    real : ndarray of bool
+        Per multiplier, whether its family is its own conjugate (a real multiplier). [-]
+    """
+
+    exponents: NDArray
+    multipliers: NDArray
+    accuracy: NDArray
+    real: NDArray
+
+
+def hill_floquet(
+    d0: NDArray, d1: NDArray, d2: NDArray, m: int, size: int, omega: float
+) -> HillFloquet:
+    """Floquet exponents and multipliers of (λ²·Δ2 + λ·Δ1 + Δ0)·P = 0 by family selection.
+
+    The 2m(2H+1) eigenvalues are 2m families of replicas λ + i·k·ω (the same multiplier, the
+    eigenvector's harmonics shifted by k). The eigenvalues are visited in the order of their
+    eigenvectors' harmonic centroid (closest to 0 first: the best converged replicas); one is
+    kept unless it is a replica of one already kept: its difference from it, less the nearest
+    nonzero multiple i·k·ω, within 1.5 × the lesser of the two's replica distances δ (at most
+    ω/4). δ is the distance of λ ± i·ω from the nearest other eigenvalue: Hill's own accuracy.
+    A family whose conjugate is a replica of itself (|λ̄ − λ − i·k·ω| within the same bound for
+    some integer k) has a real multiplier: a positive one (λ real) or a negative one
+    (Im λ = ω/2 up to the truncation), which the truncation alone would split into a complex
+    pair. Centroids alone would keep both ±ω/2 replicas of a negative real multiplier's family
+    and drop another.
+    """
     n = m * size
     inv2 = np.linalg.inv(d2)
     a = np.zeros((2 * n, 2 * n))
@@ -91,9 +144,62 @@ def hill_from_matrices(d0: NDArray, d1: NDArray, d2: NDArray, m: int, size: int)
     a[n:, :n] = -inv2 @ d0
     a[n:, n:] = -inv2 @ d1
     lam, vec = linalg.eig(a)
+    if not np.all(np.isfinite(lam)):
+        raise NumericalError("Hill's method: the eigenvalues are not finite")
     centroid = _centroids(vec[:n], m, size)
-    keep = np.argsort(np.abs(centroid), kind="stable")[: 2 * m]
-    return lam[keep]
+    order = np.argsort(np.abs(centroid), kind="stable")
+    delta = _replica_distance(lam, omega)
+    kept: list[int] = []
+    for i in order:
+        if not any(_replicas(lam[i], lam[j], omega, _tol(delta[i], delta[j], omega)) for j in kept):
+            kept.append(int(i))
+        if len(kept) == 2 * m:
+            break
+    if len(kept) < 2 * m:
+        raise NumericalError(
+            f"Hill's method: only {len(kept)} of {2 * m} families of exponents found "
+            "(the harmonics do not resolve the replicas)"
+        )
+    exponents = lam[kept]
+    period = 2 * math.pi / omega
+    mu = np.exp(exponents * period)
+    real = np.array(
+        [
+            z.imag == 0.0
+            or _replicas(np.conj(z), z, omega, _tol(delta[i], delta[i], omega), conjugate=True)
+            for z, i in zip(exponents, kept, strict=True)
+        ]
+    )
+    mu = np.where(real, np.sign(mu.real) * np.abs(mu) + 0j, mu)
+    accuracy = np.abs(mu) * period * delta[kept]
+    return HillFloquet(exponents, mu, accuracy, real)
+
+
+def _replica_distance(lam: NDArray, omega: float) -> NDArray:
+    """Per eigenvalue, the distance of λ ± i·ω from the nearest other eigenvalue. [1/s]"""
+    out = np.empty(lam.size)
+    for i, z in enumerate(lam):
+        d = np.minimum(np.abs(lam - (z + 1j * omega)), np.abs(lam - (z - 1j * omega)))
+        d[i] = math.inf
+        out[i] = d.min()
+    return out
+
+
+def _tol(a: float, b: float, omega: float) -> float:
+    """Bound on the distance of two replicas: 1.5 × the lesser replica distance, below ω/4."""
+    return min(1.5 * min(a, b), 0.25 * omega)
+
+
+def _replicas(a: complex, b: complex, omega: float, tol: float, conjugate: bool = False) -> bool:
+    """Whether ``a`` − ``b`` is a nonzero multiple of i·ω within ``tol``.
+
+    Any multiple, 0 too, if ``conjugate`` (the conjugate of a family in the family).
+    """
+    diff = a - b
+    k = round(diff.imag / omega)
+    if k == 0 and not conjugate:
+        return False
+    return abs(diff - 1j * k * omega) <= tol
 
 
 def _centroids(vectors: NDArray, m: int, size: int) -> NDArray:
@@ -115,7 +221,7 @@ def multipliers(exponents: NDArray, omega: float) -> NDArray:
 
 def hill_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
     """``(stable, multipliers)`` of a solution by Hill's method (|μ| ≤ 1 + margin is stable)."""
-    mu = multipliers(hill_exponents(problem, basis, solution), solution.omega)
+    mu = hill_selection(problem, basis, solution).multipliers
     return bool(np.all(np.abs(mu) <= 1 + margin)), mu
 
 
@@ -137,7 +243,14 @@ def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 
     size = basis.size
     stiffness = problem.linear_operator(basis, p)[0][::size, ::size]
     dfx, dfv = _derivatives(problem, basis, solution)
-    mu = floquet_multipliers(problem.mass, problem.damping, stiffness, dfx, dfv, w)
+    if dfx.ndim != 2:
+        raise ConfigurationError(
+            "the monodromy needs each force channel's law on its own channel (derivatives "
+            "(q, N)); a law with full blocks (q, q, N) has Hill's method (method='hill')"
+        )
+    mu = floquet_multipliers(
+        problem.mass, problem.damping, stiffness, dfx, dfv, w, coupling=problem.directions
+    )
     return bool(np.all(np.abs(mu) <= 1 + margin)), mu
 
 
@@ -169,7 +282,9 @@ def _derivatives(problem, basis: FourierBasis, solution):
         if last is not None:
             return last
     law = problem.law_for(solution.p)
-    return law_derivatives(basis, law, solution.y, solution.omega, MIN_SAMPLES)
+    g = problem.directions
+    u = solution.y if g is None else g @ solution.y
+    return law_derivatives(basis, law, u, solution.omega, MIN_SAMPLES)
 
 
 def law_derivatives(basis: FourierBasis, law, u: NDArray, omega: float, samples: int = 0):
@@ -185,7 +300,7 @@ def law_derivatives(basis: FourierBasis, law, u: NDArray, omega: float, samples:
     both = basis.to_time(np.concatenate([u, u @ basis.derivative.T]))
     m = u.shape[0]
     _, dfx, dfv = law(both[:m], omega * both[m:])
-    return np.atleast_2d(dfx), np.atleast_2d(dfv)
+    return np.atleast_2d(np.asarray(dfx, float)), np.atleast_2d(np.asarray(dfv, float))
 
 
 def floquet_multipliers(
@@ -288,15 +403,17 @@ def floquet_multipliers(
     return mu[np.argsort(-np.abs(mu), kind="stable")]
 
 
-def bifurcation_kind(mu: NDArray) -> str:
+def bifurcation_kind(mu: NDArray, tol: float = 1e-6) -> str:
     """Name the loss of stability from the multiplier of largest modulus.
 
     ``fold`` (real, > 0: a turning point or a branch point), ``period doubling`` (real, < 0) or
-    ``Neimark-Sacker`` (a complex pair).
+    ``Neimark-Sacker`` (a complex pair). Real: |Im μ| ≤ ``tol``·max(|μ|, 1) (the monodromy's
+    real multipliers are exactly real; Hill's are made real by :func:`hill_floquet` where its
+    replicas say so, within its own accuracy).
     """
     k = int(np.argmax(np.abs(mu)))
-    z = mu[k]
-    if abs(z.imag) <= 1e-6 * max(abs(z), 1.0):
+    z = complex(np.asarray(mu)[k])
+    if abs(z.imag) <= tol * max(abs(z), 1.0):
         return "fold" if z.real > 0 else "period doubling"
     return "Neimark-Sacker"
 
