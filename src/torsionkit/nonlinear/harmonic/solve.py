@@ -420,15 +420,17 @@ def solve(
     y0: NDArray,
     p: float,
     tol: float = 1e-9,
-    aft_tol: float = 1e-6,
+    aft_tol: float | None = 1e-6,
     max_samples: int = 1 << 15,
 ) -> tuple[Solution, FourierBasis]:
     """Newton at fixed p, doubling the AFT samples until doubling no longer changes the result.
 
-    Returns the solution and the basis it was accepted with.
+    ``aft_tol`` None holds the basis's samples (no AFT check). Raises NumericalError where the
+    check asks for more than ``max_samples``. Returns the solution and the basis it was
+    accepted with.
     """
     y, res, it = newton(problem, basis, y0, p, tol)
-    while not aft_converged(problem, basis, y, p, aft_tol):
+    while aft_tol is not None and not aft_converged(problem, basis, y, p, aft_tol):
         if basis.samples * 2 > max_samples:
             raise NumericalError(
                 f"harmonic balance at p = {p:.6g}: the AFT does not converge up to "
@@ -454,13 +456,19 @@ class Branch:
     folds : list of float
         Parameter values at turning points (sign change of dp/ds), interpolated.
     failures : list of str
-        Points where the corrector failed and what was tried.
+        Every step not accepted as predicted, where and why: corrector failures, steps
+        rejected (a hard correction, a point far from its prediction, a tangent turned) and
+        retried smaller, stalls retried with more samples, and where the continuation stopped.
+    capped : list of float
+        Parameters of the points accepted at the ``max_samples`` cap although the AFT check
+        asked for more samples (their residual at twice the samples exceeds ``aft_tol``).
     """
 
     solutions: list[Solution]
     basis: FourierBasis
     folds: list[float] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)
+    capped: list[float] = field(default_factory=list)
 
     @property
     def p(self) -> NDArray:
@@ -484,7 +492,7 @@ def continuation(
     min_step: float | None = None,
     max_step: float | None = None,
     tol: float = 1e-9,
-    aft_tol: float = 1e-6,
+    aft_tol: float | None = 1e-6,
     p_scale: float | None = None,
     y_scale: float | None = None,
     stability=None,
@@ -501,9 +509,15 @@ def continuation(
     whenever an iteration reduces the residual by less than :data:`CHORD_CONTRACTION` (Newton
     throughout for problems of at most :data:`CHORD_SIZE` unknowns). The step grows after easy
     corrections and is halved after hard or failed ones; the last one ends at p_end. A failed
-    corrector is recorded and the step is retried smaller; below ``min_step`` the continuation
-    stops with that failure recorded. The AFT samples are doubled where a point needs them and
-    halved again where the branch no longer does (not below the initial basis's).
+    corrector or a rejected step is recorded (``Branch.failures``) and the step is retried
+    smaller; below ``min_step`` the continuation stops with that failure recorded.
+
+    The AFT samples N: a point is accepted when doubling N changes its residual by at most
+    ``aft_tol`` (relative to the forcing's norm); N is doubled where a point needs it, never
+    beyond ``max_samples`` (a point the check would take further is accepted at the cap and its
+    parameter recorded in ``Branch.capped``), and halved again where the branch no longer needs
+    it (not below the initial basis's). ``aft_tol=None`` is the fixed-N mode: every point at the
+    initial basis's N, no check.
 
     Parameters
     ----------
@@ -518,11 +532,15 @@ def continuation(
     callback : callable, optional
         Called with each accepted Solution.
     max_samples : int
-        Most AFT samples per period (doubled on stalls and by the AFT check).
+        Most AFT samples per period (doubled on stalls and by the AFT check), a hard cap.
     """
     direction = 1.0 if p_end >= p0 else -1.0
     floor = basis.samples  # the samples the branch may come back down to
-    first, basis = solve(problem, basis, y0, p0, tol, aft_tol)
+    if basis.samples > max_samples:
+        raise ConfigurationError(
+            f"continuation: the basis's {basis.samples} samples exceed max_samples {max_samples}"
+        )
+    first, basis = solve(problem, basis, y0, p0, tol, aft_tol, max_samples)
     y = first.y.ravel()
     scale_y = y_scale or max(float(np.linalg.norm(y)), 1e-12)
     p_scale = p_scale or abs(p_end - p0) / 1.0
@@ -536,6 +554,7 @@ def continuation(
     h = step
     bend = None
     hold = 0  # points to go before it may (after a stall that doubled them)
+    last_turn = 0.0  # the tangent's turn at the last step rejected for it [rad]
     while len(branch.solutions) < max_points:
         if (p - p_end) * direction >= 0:
             break
@@ -552,7 +571,8 @@ def continuation(
             ok, z, it, why = _end(problem, branch.basis, zp, frame, scales, tol)
         else:
             ok, z, it, why = _correct(problem, branch.basis, zp, frame, scales, tol)
-        if not ok and why.startswith("stalled") and branch.basis.samples < max_samples:
+        more = aft_tol is not None and 2 * branch.basis.samples <= max_samples
+        if not ok and why.startswith("stalled") and more:
             # Newton stalls at a small residual when the samples resolve a kink or a sharp
             # friction transition too coarsely: retry the step with twice the samples.
             branch.failures.append(
@@ -575,15 +595,38 @@ def continuation(
         new = _Frame.at(problem, branch.basis, y_new, p_new, scales, frame.tangent, direction)
         # Reject steps that cut a corner: a hard correction, a corrected point far from the
         # prediction or a tangent turned by more than 20° (the branch may have been switched).
+        # A turn that does not shrink with the step (by less than a third on halving) is a
+        # corner of the branch itself, as the sampled AFT has where a sample crosses a kink of
+        # a law: it is passed, not cut ever smaller.
         far = _norm(z - zp) > 0.5 * h
-        turned = float(new.tangent @ frame.tangent) < math.cos(math.radians(20.0))
-        if (it > HARD_CORRECTION or far or turned) and h > min_step:
+        turn = math.acos(max(-1.0, min(1.0, float(new.tangent @ frame.tangent))))
+        turned = turn > math.radians(20.0)
+        corner = turned and not far and it <= HARD_CORRECTION and 0 < last_turn < 1.5 * turn
+        if (it > HARD_CORRECTION or far or turned) and h > min_step and not corner:
+            why = (
+                f"a hard correction ({it} iterations)"
+                if it > HARD_CORRECTION
+                else "the point far from its prediction"
+                if far
+                else f"the tangent turned by {math.degrees(turn):.0f}°"
+            )
+            branch.failures.append(f"p = {p_new:.6g}, step {h:.2e}: rejected, {why}; halved")
+            last_turn = turn if turned else 0.0
             h *= 0.5
             continue
+        if corner:
+            branch.failures.append(
+                f"p = {p_new:.6g}, step {h:.2e}: the tangent turned by {math.degrees(turn):.0f}° "
+                "at half the step too: a corner of the branch, passed"
+            )
+        last_turn = 0.0
         basis_now = branch.basis
-        if not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
+        if aft_tol is not None and not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
             try:
                 while not aft_converged(problem, basis_now, y_new, p_new, aft_tol):
+                    if 2 * basis_now.samples > max_samples:
+                        branch.capped.append(p_new)
+                        break
                     basis_now = basis_now.doubled()
                     y_new, _, _ = newton(problem, basis_now, y_new, p_new, tol)
             except NumericalError as exc:
@@ -604,7 +647,7 @@ def continuation(
             new = _Frame.at(problem, basis_now, y_new, p_new, scales, frame.tangent, direction)
         branch.basis = basis_now
         hold -= 1
-        if basis_now.samples > floor and hold <= 0:
+        if aft_tol is not None and basis_now.samples > floor and hold <= 0:
             # Fewer samples where the branch no longer needs them: the next point at half the
             # samples when they too reproduce this one's residual within half the criterion.
             half = basis_now.halved()

@@ -1,0 +1,257 @@
+"""Hill's method on a contact problem with two negative real multipliers; laws of any form.
+
+Hill's multipliers (``stability.hill_floquet``: one exponent per family of replicas) against the
+exact monodromy of the same orbit's linearization (its law derivative a(t) ∈ {0, k_c} is
+piecewise constant: the product of the exact exponentials between its switch times, located on
+the Fourier series to 1e-15 rad), and laws on force directions and with full derivative blocks
+against finite differences, a second formulation and a closed form.
+"""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.optimize import brentq
+
+from torsionkit.errors import ConfigurationError
+from torsionkit.nonlinear.harmonic.basis import FourierBasis, basis
+from torsionkit.nonlinear.harmonic.examples import contact_two_dof, linear_start
+from torsionkit.nonlinear.harmonic.solve import (
+    HarmonicProblem,
+    continuation,
+    frequency_parameter,
+    newton,
+    second_order,
+)
+from torsionkit.nonlinear.harmonic.stability import (
+    bifurcation_kind,
+    hill_selection,
+    monodromy_stability,
+)
+
+CONTACT, GAP, FORCE, DAMPING = 20.0, 0.5, 0.2, 0.01
+STIFFNESS = np.array([[2.0, -1.0], [-1.0, 2.0]])
+
+
+def _exact_multipliers(c: np.ndarray, omega: float) -> np.ndarray:
+    """Monodromy of the orbit's linearization: a(t) = k_c where x2(t) > g, else 0."""
+    h = (c.size - 1) // 2
+    k = np.arange(1, h + 1)
+
+    def x2(t):
+        return c[0] + np.sum(c[1::2] * np.cos(k * t) + c[2::2] * np.sin(k * t)) - GAP
+
+    grid = np.linspace(0.0, 2 * math.pi, 4097)
+    vals = np.array([x2(t) for t in grid])
+    cuts = [
+        brentq(x2, grid[j], grid[j + 1], xtol=1e-15)
+        for j in range(4096)
+        if vals[j] * vals[j + 1] < 0
+    ]
+    cuts = [0.0, *cuts, 2 * math.pi]
+    damping = DAMPING * (STIFFNESS + np.eye(2))
+    phi = np.eye(4)
+    for a0, a1 in itertools.pairwise(cuts):
+        stiff = STIFFNESS.copy()
+        stiff[1, 1] += CONTACT * (x2(0.5 * (a0 + a1)) > 0)
+        a = np.zeros((4, 4))
+        a[:2, 2:] = np.eye(2)
+        a[2:, :2], a[2:, 2:] = -stiff, -damping
+        phi = expm(a * (a1 - a0) / omega) @ phi
+    return np.linalg.eigvals(phi)
+
+
+@pytest.fixture(scope="module")
+def contact_branch():
+    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
+    b = FourierBasis(21, 1024)
+    y0 = linear_start(problem, 0.5, b.size)
+    return problem, continuation(problem, b, y0, 0.5, 1.5, 0.02)
+
+
+def test_two_negative_real_multipliers_at_the_peak(contact_branch):
+    # At the amplitude peak of x2 (past the resonance's upper fold, on the unstable part) the
+    # orbit has four real multipliers, two of them negative (measured: exact −1.2912, −0.6549).
+    # Hill's (H = 21) gives each once, as a real number, and names the loss period doubling.
+    problem, branch = contact_branch
+    amp = [np.ptp(basis(21, s.samples).to_time(s.y[1])) for s in branch.solutions]
+    peak = branch.solutions[int(np.argmax(amp))]
+    used = basis(21, peak.samples)
+    ref = _exact_multipliers(peak.y[1], peak.omega)
+    sel = hill_selection(problem, used, peak)
+    negative = np.sort(sel.multipliers[sel.multipliers.real < 0].real)
+    assert negative.size == 2
+    assert np.all(sel.multipliers[sel.multipliers.real < 0].imag == 0.0)
+    np.testing.assert_allclose(negative, np.sort(ref[ref.real < 0].real), atol=2e-3)
+    assert bifurcation_kind(sel.multipliers) == "period doubling"
+    assert bifurcation_kind(ref) == "period doubling"
+    assert bifurcation_kind(monodromy_stability(problem, used, peak)[1]) == "period doubling"
+
+
+def test_hill_against_the_exact_monodromy_along_the_sweep(contact_branch):
+    # Every 25th point of Ω 0.5-1.5 through both folds (complex pairs, a Neimark-Sacker-like
+    # pair, two negative reals, a real pair above 1). The characteristic polynomial's
+    # coefficients (well conditioned where two multipliers nearly collide, unlike the roots)
+    # agree within 1e-2: Hill's truncation of the jumps of a(t) at H = 21 and the AFT's
+    # N ≤ 16384 samples, measured 6.5e-3 (2.1e-3 at H = 41: O(1/H)). Where the exact
+    # multipliers are 0.05 apart (no near collision), Hill's have as many negative reals
+    # and as many reals.
+    problem, branch = contact_branch
+    kinds = set()
+    for s in branch.solutions[::25]:
+        ref = _exact_multipliers(s.y[1], s.omega)
+        mu = hill_selection(problem, basis(21, s.samples), s).multipliers
+        np.testing.assert_allclose(np.poly(mu), np.poly(ref), atol=1e-2)
+        gaps = np.abs(ref[:, None] - ref[None, :]) + np.eye(4)
+        if gaps.min() > 0.05:
+            for sel in (lambda z: z.imag == 0, lambda z: (z.imag == 0) & (z.real < 0)):
+                assert sel(mu).sum() == sel(ref).sum()
+        kinds.add(int(((ref.imag == 0) & (ref.real < 0)).sum()))
+    assert kinds >= {0, 2}
+
+
+# ---------------------------------------------------------------- laws of any form
+# Two unit masses each on a unit spring to ground, a coupling element between them:
+# f(g, ġ) = k·g + γ·g³ + β·ġ·|ġ| on g = x1 − x2, the first mass forced.
+COUPLING = 0.5
+MASS2, DAMP2 = np.eye(2), 0.02 * np.eye(2)
+
+
+def _coupled(k, gamma, beta, full=False):
+    def element(g, gd):
+        return (
+            k * g + gamma * g**3 + beta * gd * np.abs(gd),
+            k + 3 * gamma * g**2,
+            2 * beta * np.abs(gd),
+        )
+
+    if full:  # the same element as two channels x1, x2 with full derivative blocks
+
+        def law(x, v):
+            f, dg, dgd = element(x[0] - x[1], v[0] - v[1])
+            dfx = np.array([[dg, -dg], [-dg, dg]])
+            dfv = np.array([[dgd, -dgd], [-dgd, dgd]])
+            return np.array([f, -f]), dfx, dfv
+
+        directions = None
+    else:
+        law = element
+        directions = np.array([[1.0, -1.0]])
+
+    def forcing(p, b):
+        f = np.zeros((2, b.size))
+        f[0, 1] = 0.3
+        return f, np.zeros_like(f)
+
+    return HarmonicProblem(
+        2,
+        second_order(MASS2, DAMP2, np.eye(2)),
+        law,
+        forcing,
+        frequency_parameter,
+        directions=directions,
+    )
+
+
+def test_coupled_law_jacobian_against_finite_differences():
+    # At coefficients with all harmonics present, Ω = 1.3: dR/dU and dR/dp of the law on
+    # x1 − x2 (a cubic spring and a quadratic damper) against central differences of the
+    # residual (step 1e-6: truncation ~1e-12, round-off ~1e-10 of the entries): within 1e-7
+    # of the largest entry. The coupled element fills the off-diagonal blocks (zero for a
+    # per-coordinate law). The same element as two channels with full derivative blocks
+    # gives the same residual and Jacobian to round-off.
+    b = FourierBasis(5, 64)
+    rng = np.random.default_rng(3)
+    y = rng.normal(scale=0.3, size=2 * b.size)
+    problem = _coupled(COUPLING, 2.0, 0.4)
+    r, jac, drdp = problem.residual(b, y, 1.3)
+    fd = np.empty_like(jac)
+    for j in range(y.size):
+        e = np.zeros_like(y)
+        e[j] = 1e-6
+        fd[:, j] = (
+            problem.residual(b, y + e, 1.3, False) - problem.residual(b, y - e, 1.3, False)
+        ) / 2e-6
+    scale = np.abs(jac).max()
+    np.testing.assert_allclose(jac, fd, atol=1e-7 * scale)
+    fdp = (
+        problem.residual(b, y, 1.3 + 1e-6, False) - problem.residual(b, y, 1.3 - 1e-6, False)
+    ) / 2e-6
+    np.testing.assert_allclose(drdp, fdp, atol=1e-7 * np.abs(drdp).max())
+    assert np.abs(jac[: b.size, b.size :]).max() > 0.1 * scale
+    full = _coupled(COUPLING, 2.0, 0.4, full=True)
+    r2, jac2, drdp2 = full.residual(b, y, 1.3)
+    np.testing.assert_allclose(r2, r, atol=1e-13)
+    np.testing.assert_allclose(jac2, jac, atol=1e-12 * scale)
+    np.testing.assert_allclose(drdp2, drdp, atol=1e-12 * np.abs(drdp).max())
+
+
+def test_linear_coupling_law_is_the_closed_form_response():
+    # k·(x1 − x2) as a law equals that spring in K: X = (K + k·[[1, −1], [−1, 1]] − Ω²M +
+    # iΩC)⁻¹·F, solved to Newton's 1e-12 (relative): held to 1e-10.
+    b = FourierBasis(3, 32)
+    problem = _coupled(COUPLING, 0.0, 0.0)
+    w = 1.1
+    y, _, _ = newton(problem, b, np.zeros(2 * b.size), w, tol=1e-12)
+    k = np.eye(2) + COUPLING * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    x = np.linalg.solve(k - w * w * MASS2 + 1j * w * DAMP2, [0.3, 0.0])
+    u = y.reshape(2, b.size)
+    np.testing.assert_allclose(u[:, 1] - 1j * u[:, 2], x, atol=1e-10)
+    np.testing.assert_allclose(u[:, 3:], 0.0, atol=1e-10)
+
+
+def test_coupled_law_stability_by_hill_and_the_monodromy():
+    # The cubic coupling (γ = 1, no damper term) along Ω 0.3-2.2, H = 7: at every 50th point
+    # the characteristic polynomial of Hill's multipliers equals that of the monodromy's on the
+    # element's direction (the law derivative held at 1024 samples; Hill's eigenvectors
+    # truncated at H = 7): measured within 7.8e-5, held to 2e-4.
+    problem = _coupled(COUPLING, 1.0, 0.0)
+    b = FourierBasis(7, 64)
+    y0 = linear_start(problem, 0.3, b.size)
+    branch = continuation(problem, b, y0, 0.3, 2.2, 0.02)
+    assert branch.p[-1] == pytest.approx(2.2)
+    for s in branch.solutions[::50]:
+        hill = hill_selection(problem, b, s).multipliers
+        mono = monodromy_stability(problem, b, s)[1]
+        np.testing.assert_allclose(np.poly(hill), np.poly(mono), atol=2e-4)
+
+
+def test_the_structure_is_given_once():
+    # mass and damping come from second_order; given again they must be the same
+    structure = second_order(MASS2, DAMP2, np.eye(2))
+    args = (lambda x, v: (x, 1 + 0 * x, 0 * v), None, frequency_parameter)
+    p = HarmonicProblem(2, structure, *args)
+    np.testing.assert_array_equal(p.mass, MASS2)
+    np.testing.assert_array_equal(p.damping, DAMP2)
+    HarmonicProblem(2, structure, *args, mass=MASS2.copy())
+    with pytest.raises(ConfigurationError, match="damping given differs"):
+        HarmonicProblem(2, structure, *args, damping=2 * DAMP2)
+    with pytest.raises(ConfigurationError, match="directions must have 2 columns"):
+        HarmonicProblem(2, structure, *args, directions=np.ones((1, 3)))
+
+
+# ---------------------------------------------------------------- samples
+
+
+def test_the_sample_cap_is_honoured_and_reported():
+    # The contact chain's kinks make the AFT check ask for more samples near the peak: with
+    # max_samples = 2048 no point exceeds it and the points held at the cap are listed; in the
+    # fixed-N mode (aft_tol=None) every point has the initial N and none is capped.
+    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
+    b = FourierBasis(21, 1024)
+    y0 = linear_start(problem, 0.5, b.size)
+    capped = continuation(problem, b, y0, 0.5, 1.5, 0.02, max_samples=2048)
+    assert max(s.samples for s in capped.solutions) == 2048
+    assert capped.capped
+    assert set(capped.capped) <= {s.p for s in capped.solutions if s.samples == 2048}
+    assert capped.p[-1] == pytest.approx(1.5)
+    fixed = continuation(problem, b, y0, 0.5, 1.5, 0.02, aft_tol=None)
+    assert {s.samples for s in fixed.solutions} == {1024}
+    assert not fixed.capped
+    assert fixed.p[-1] == pytest.approx(1.5)
+    # every step not accepted as predicted is recorded with where and why
+    assert all(f.startswith(("p = ", "stopped")) for f in capped.failures + fixed.failures)
+    with pytest.raises(ConfigurationError, match="exceed max_samples"):
+        continuation(problem, FourierBasis(21, 4096), y0, 0.5, 1.5, 0.02, max_samples=2048)
