@@ -9,6 +9,8 @@ against finite differences, a second formulation and a closed form.
 
 import itertools
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -255,3 +257,19 @@ def test_the_sample_cap_is_honoured_and_reported():
     assert all(f.startswith(("p = ", "stopped")) for f in capped.failures + fixed.failures)
     with pytest.raises(ConfigurationError, match="exceed max_samples"):
         continuation(problem, FourierBasis(21, 4096), y0, 0.5, 1.5, 0.02, max_samples=2048)
+
+
+# ---------------------------------------------------------------- the documented example
+
+DOCS = Path(__file__).parents[1] / "docs" / "harmonic-balance.md"
+
+
+def test_the_documented_example_prints_what_the_docs_say(capsys):
+    # docs/harmonic-balance.md, "A problem of your own": its code block run as it is prints
+    # the text block after it, line for line.
+    text = DOCS.read_text(encoding="utf-8")
+    part = text[text.index("## A problem of your own") :]
+    code = re.search(r"```python\n(.*?)```", part, re.S).group(1)
+    shown = re.search(r"```text\n(.*?)```", part, re.S).group(1)
+    exec(compile(code, str(DOCS), "exec"), {"__name__": "docs_example"})
+    assert capsys.readouterr().out == shown
