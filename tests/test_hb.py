@@ -647,6 +647,7 @@ def test_cli_hb_json(tmp_path):
     assert points[0]["rpm"] == pytest.approx(1400.0)
     assert points[-1]["rpm"] >= 1600.0
     assert all(isinstance(p["stable"], bool) for p in points)
+    assert data["stability_method"] == "monodromy"
     assert set(points[0]["amplitudes"]) >= {"isolator", "gear3.mesh", "final_drive"}
     assert points[0]["amplitudes"]["isolator"]["2"] > 0
     assert (tmp_path / "hb.csv").read_text().startswith("rpm,stable,")
@@ -659,6 +660,34 @@ def test_cli_hb_json(tmp_path):
     assert bad.returncode == 2
     assert "--rpm" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+CLI_HB = ["-m", "torsionkit", "hb", "compact-fwd", "--op", "coast-3", "--rpm", "1400:1600"]
+CLI_HB += ["--harmonics", "8", "--points", "10", "--json"]
+
+
+def test_cli_hb_stability_method():
+    # --stability-method hill: the same points and stability decisions as the monodromy's
+    # (docs/harmonic-balance.md: both stable on this sweep), the method named in the JSON.
+    import json
+    import subprocess
+    import sys
+
+    runs = {}
+    for method in ("monodromy", "hill"):
+        out = subprocess.run(
+            [sys.executable, *CLI_HB, "--stability-method", method],
+            capture_output=True,
+            text=True,
+            check=False,
+            timeout=600,
+        )
+        assert out.returncode == 0, out.stderr
+        runs[method] = json.loads(out.stdout)
+        assert runs[method]["stability_method"] == method
+    mono, hill = ([p["stable"] for p in runs[m]["points"]] for m in ("monodromy", "hill"))
+    assert hill == mono
+    assert all(isinstance(s, bool) for s in hill)
 
 
 def test_cli_hb_verify_at(tmp_path):

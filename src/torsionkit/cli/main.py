@@ -244,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="harmonic balance per engine order over engine speed, with stability and jumps",
         description="Periodic response of the isolator and the loaded contacts (and, with "
         "--free-gears, the free-gear meshes) to the engine's torque harmonics, continued over "
-        "engine speed through turning points; stability by Hill's method.",
+        "engine speed through turning points; stability by the monodromy (default) or by "
+        "Hill's method.",
         epilog="example: torsionkit hb compact-fwd --op coast-3 --rpm 800:3000 --harmonics 32 "
         "--json",
     )
@@ -285,7 +286,15 @@ def build_parser() -> argparse.ArgumentParser:
         "of it, after at least 20 periods (default 0.03; 0: all 60 periods)",
     )
     p.add_argument(
-        "--no-stability", dest="stability", action="store_false", help="skip Hill's method"
+        "--no-stability", dest="stability", action="store_false", help="skip the stability"
+    )
+    p.add_argument(
+        "--stability-method",
+        dest="stability_method",
+        choices=("monodromy", "hill"),
+        default="monodromy",
+        help="Floquet multipliers by the monodromy of the linearized periodic system (default) "
+        "or by Hill's method on 4 harmonics",
     )
     p.add_argument("--dofs", help="comma-separated DOFs whose speed to report (default: engine)")
     p.add_argument(
@@ -982,13 +991,20 @@ def _run_hb(args) -> int:
         raise ConfigurationError(
             f"--rattle-precision must be at least 0 and below 1 (got {args.rattle_precision})"
         )
-    result = hb.sweep(start * RPM, stop * RPM, points=args.points, stability=args.stability)
+    result = hb.sweep(
+        start * RPM,
+        stop * RPM,
+        points=args.points,
+        stability=args.stability,
+        stability_method=args.stability_method,
+    )
     rattle = None
     if args.rattle:
         rattle = free_gear_rattle(
             result, coupling=args.rattle_coupling, precision=args.rattle_precision
         )
     summary = result.to_dict(dofs=dofs, rattle=rattle)
+    summary["stability_method"] = args.stability_method if args.stability else None
     summary.update({"model": model.name, "op": args.op})
     if verify_at:
         # deferred: the simulator and the engine model load only to verify (--verify-at)
@@ -1060,7 +1076,8 @@ def _run_hb(args) -> int:
             text = "; ".join(f"{regime} {_span_text(runs)}" for regime, runs in spans.items())
             print(f"    {name:<12} {index.min():8.2f}-{index.max():.2f}   {text}")
     if args.stability:
-        print(f"  unstable points: {sum(1 for s in stable if s is False)}")
+        unstable = sum(1 for s in stable if s is False)
+        print(f"  unstable points: {unstable} (stability by {args.stability_method})")
     for f in summary["failures"]:
         print(f"  not converged: {f}")
     for a, b in summary["gaps_rpm"]:
