@@ -14,11 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, basis
+from torsionkit.nonlinear.harmonic.bifurcation import stability_losses
 from torsionkit.nonlinear.harmonic.examples import contact_two_dof, linear_start
 from torsionkit.nonlinear.harmonic.solve import (
     HarmonicProblem,
@@ -30,6 +32,7 @@ from torsionkit.nonlinear.harmonic.solve import (
 from torsionkit.nonlinear.harmonic.stability import (
     bifurcation_kind,
     hill_selection,
+    hill_stability,
     monodromy_stability,
 )
 
@@ -273,3 +276,74 @@ def test_the_documented_example_prints_what_the_docs_say(capsys):
     shown = re.search(r"```text\n(.*?)```", part, re.S).group(1)
     exec(compile(code, str(DOCS), "exec"), {"__name__": "docs_example"})
     assert capsys.readouterr().out == shown
+
+
+# ---------------------------------------------------------------- bifurcations
+
+
+def _contact_rhs(t, q, w):
+    x, v = q[:2], q[2:]
+    f = np.array([FORCE * math.cos(w * t), 0.0]) - DAMPING * (STIFFNESS + np.eye(2)) @ v
+    f -= STIFFNESS @ x
+    f[1] -= CONTACT * max(x[1] - GAP, 0.0)
+    return np.concatenate([v, f])
+
+
+def _flow(q, w):
+    span = (0, 2 * math.pi / w)
+    end = solve_ivp(_contact_rhs, span, q, args=(w,), method="DOP853", rtol=1e-11, atol=1e-13)
+    return end.y[:, -1]
+
+
+def _shooting_multipliers(q, w):
+    """Periodic orbit of the contact chain at Ω = ``w`` by shooting from ``q``; its multipliers.
+
+    Newton on P(q) − q, P the flow over a period (DOP853, rtol 1e-11, atol 1e-13), its
+    Jacobian by central differences (step 1e-6: precision ~1e-8), to |P(q) − q| < 1e-10.
+    """
+
+    def jacobian(q):
+        cols = [(_flow(q + 1e-6 * e, w) - _flow(q - 1e-6 * e, w)) / 2e-6 for e in np.eye(4)]
+        return np.column_stack(cols)
+
+    for _ in range(8):
+        r = _flow(q, w) - q
+        if np.abs(r).max() < 1e-10:
+            break
+        q = q - np.linalg.solve(jacobian(q) - np.eye(4), r)
+    assert np.abs(_flow(q, w) - q).max() < 1e-10
+    mu = np.linalg.eigvals(jacobian(q))
+    return mu[np.argsort(-np.abs(mu))]
+
+
+def test_bifurcations_located_and_named_against_time_domain_shooting():
+    # The contact chain's branch (H = 21, Hill's stability at every point) changes stability
+    # at two Neimark-Sacker points (a window of instability near Ω = 1), a period doubling
+    # and the lower fold. Each located (regula falsi on |μ| − 1 to 1e-10) and named; the true
+    # system's orbit by time-domain shooting has its leading multiplier inside the unit circle
+    # 1e-3 before and outside 1e-3 after each located point (or the reverse): the bifurcation
+    # within 1e-3 in frequency (by a script: the shooting's own crossings measured 9.8e-5,
+    # 2.0e-5 and 5.7e-6 from these). Unstable side: a complex pair for Neimark-Sacker, a real
+    # multiplier below −1 for the period doubling.
+    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
+    b = FourierBasis(21, 1024)
+    y0 = linear_start(problem, 0.5, b.size)
+    branch = continuation(problem, b, y0, 0.5, 1.5, 0.02, stability=hill_stability)
+    losses = stability_losses(problem, branch, hill_stability)
+    kinds = [x.kind for x in losses]
+    assert kinds == ["Neimark-Sacker", "Neimark-Sacker", "period doubling", "fold"]
+    assert losses[3].p == pytest.approx(branch.folds[1])
+    for x in losses[:3]:
+        assert abs(x.test) <= 1e-9
+        s = x.solution
+        used = basis(21, s.samples)
+        rates = s.omega * used.to_time(s.y @ used.derivative.T)
+        q0 = np.concatenate([used.to_time(s.y)[:, 0], rates[:, 0]])
+        below, above = (_shooting_multipliers(q0, x.p + d) for d in (-1e-3, 1e-3))
+        inside, outside = sorted((below, above), key=lambda mu: abs(mu[0]))
+        assert abs(inside[0]) < 1 < abs(outside[0])
+        if x.kind == "period doubling":
+            assert outside[0].imag == 0
+            assert outside[0].real < -1
+        else:
+            assert outside[0].imag != 0
