@@ -20,7 +20,7 @@ from scipy.optimize import brentq
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, basis
-from torsionkit.nonlinear.harmonic.bifurcation import stability_losses
+from torsionkit.nonlinear.harmonic.bifurcation import period_two_start, stability_losses
 from torsionkit.nonlinear.harmonic.examples import contact_two_dof, linear_start
 from torsionkit.nonlinear.harmonic.solve import (
     HarmonicProblem,
@@ -289,10 +289,29 @@ def _contact_rhs(t, q, w):
     return np.concatenate([v, f])
 
 
-def _flow(q, w):
-    span = (0, 2 * math.pi / w)
+def _flow(q, w, periods=1):
+    span = (0, 2 * math.pi / w * periods)
     end = solve_ivp(_contact_rhs, span, q, args=(w,), method="DOP853", rtol=1e-11, atol=1e-13)
     return end.y[:, -1]
+
+
+def _shoot(q, w, periods=1, tol=1e-10):
+    """Periodic orbit of the contact chain at Ω = ``w`` over ``periods`` forcing periods.
+
+    Newton on P(q) − q from ``q`` (P the flow, Jacobian by central differences) to
+    |P(q) − q| < ``tol``; its state.
+    """
+    for _ in range(30):
+        r = _flow(q, w, periods) - q
+        if np.abs(r).max() < tol:
+            break
+        cols = [
+            (_flow(q + 1e-6 * e, w, periods) - _flow(q - 1e-6 * e, w, periods)) / 2e-6
+            for e in np.eye(4)
+        ]
+        q = q - np.linalg.solve(np.column_stack(cols) - np.eye(4), r)
+    assert np.abs(_flow(q, w, periods) - q).max() < tol
+    return q
 
 
 def _shooting_multipliers(q, w):
@@ -347,3 +366,36 @@ def test_bifurcations_located_and_named_against_time_domain_shooting():
             assert outside[0].real < -1
         else:
             assert outside[0].imag != 0
+
+
+def test_period_two_branch_from_the_period_doubling_against_time_integration():
+    # From the located period doubling (Ω = 1.2542) the period-2 orbits on 42 harmonics of
+    # Ω/2 (8192 samples), at two sizes of the doubling mode (odd harmonics 1 % and 3 % of the
+    # orbit's norm, the parameter free): each against the time domain's period-2 orbit at its
+    # Ω (shooting over two forcing periods from the HB state, to 1e-5: so near the doubling the
+    # period-2 map has a multiplier near 1 and the differenced Jacobian stalls Newton at
+    # ~1e-6, a thousandth of the 1 % held): the peak-to-peak of x2 within
+    # 1 %, the odd harmonics real (the orbit's
+    # state after one forcing period differs from the start by 1 % of its swing or more;
+    # measured 2.2 % and 6 %). Swings measured 2.91432 against 2.91169 (0.09 %) at the
+    # smaller size; at 6 % (not held here) the HB's is 1.1 % above the time domain's.
+    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
+    b = FourierBasis(21, 1024)
+    y0 = linear_start(problem, 0.5, b.size)
+    branch = continuation(problem, b, y0, 0.5, 1.5, 0.02, stability=hill_stability)
+    pd = next(
+        x for x in stability_losses(problem, branch, hill_stability) if x.kind == "period doubling"
+    )
+    for size in (0.01, 0.03):
+        _, b2, y2, p2 = period_two_start(problem, pd.solution, 8192, size)
+        x = b2.to_time(y2)
+        rates = 0.5 * p2 * b2.to_time(y2 @ b2.derivative.T)
+        q = _shoot(np.concatenate([x[:, 0], rates[:, 0]]), p2, periods=2, tol=1e-5)
+        t = np.linspace(0.0, 4 * math.pi / p2, 4001)
+        span = (0.0, t[-1])
+        td = solve_ivp(
+            _contact_rhs, span, q, args=(p2,), method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t
+        )
+        swing = np.ptp(x[1])
+        assert np.ptp(td.y[1]) == pytest.approx(swing, rel=1e-2)
+        assert np.abs(_flow(q, p2) - q).max() > 0.01 * swing

@@ -7,7 +7,8 @@ crosses 1 is located by regula falsi on |μ| − 1 with a Newton solve at each t
 (:func:`~torsionkit.nonlinear.harmonic.solve.locate`), and named from that multiplier there
 (:func:`~torsionkit.nonlinear.harmonic.stability.bifurcation_kind`): period doubling (through
 −1) or Neimark-Sacker (a complex pair through the unit circle), or a branch point (+1 without
-a turn).
+a turn). From a period doubling the period-2 branch is started (:func:`period_two_start`) on
+the base frequency ω/2 (:func:`doubled_problem`) and continued like any other.
 """
 
 from __future__ import annotations
@@ -16,9 +17,17 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
+from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic.basis import basis as fourier_basis
-from torsionkit.nonlinear.harmonic.solve import Branch, Solution, locate
+from torsionkit.nonlinear.harmonic.solve import (
+    Branch,
+    HarmonicProblem,
+    Solution,
+    locate,
+    second_order,
+)
 from torsionkit.nonlinear.harmonic.stability import bifurcation_kind
 
 
@@ -78,3 +87,83 @@ def stability_losses(problem, branch: Branch, stability, tol: float = 1e-10) -> 
         z = complex(mu[int(np.argmax(np.abs(mu)))])
         out.append(Bifurcation(bifurcation_kind(mu), sol.p, z, abs(z) - 1.0, sol))
     return out
+
+
+def doubled_problem(problem: HarmonicProblem, p: float) -> HarmonicProblem:
+    """Return the problem on the base frequency ω/2: its period-2 orbits as periodic ones.
+
+    For problems with constant mass, damping and stiffness (K = Re Z(0) at ``p``); the forcing's
+    harmonic k becomes harmonic 2k, the laws and the force directions are the same.
+    """
+    if problem.mass is None or problem.damping is None:
+        raise ConfigurationError("the period-2 problem needs constant mass and damping")
+    stiffness = np.real(np.atleast_2d(problem.stiffness(p, 0)[0]))
+
+    def half(q):
+        w, dw = problem.omega(q)
+        return 0.5 * w, 0.5 * dw
+
+    def forcing(q, b):
+        f, df = problem.forcing(q, fourier_basis(b.harmonics // 2, b.samples))
+        return period_two_coefficients(np.asarray(f), b.size), period_two_coefficients(
+            np.asarray(df), b.size
+        )
+
+    return HarmonicProblem(
+        problem.m,
+        second_order(problem.mass, problem.damping, stiffness, half),
+        problem.law,
+        forcing,
+        half,
+        law_at=problem.law_at,
+        directions=problem.directions,
+    )
+
+
+def period_two_coefficients(c: NDArray, size: int) -> NDArray:
+    """Coefficients (m, 2H+1) of harmonics k of ω as harmonics 2k of ω/2, shape (m, ``size``)."""
+    c = np.atleast_2d(c)
+    h = (c.shape[1] - 1) // 2
+    out = np.zeros((c.shape[0], size))
+    out[:, 0] = c[:, 0]
+    out[:, 3 : 4 * h + 1 : 4] = c[:, 1::2]
+    out[:, 4 : 4 * h + 1 : 4] = c[:, 2::2]
+    return out
+
+
+def period_two_start(problem: HarmonicProblem, solution: Solution, samples: int, size=1e-2):
+    """Return the first point of the period-2 branch from the period doubling ``solution``.
+
+    ``solution`` a located period doubling of H harmonics; the period-2 problem on 2H
+    harmonics of ω/2 at ``samples`` samples. At the period doubling the period-1 orbit, as a
+    period-2 one, has a null vector of the Jacobian in the odd harmonics (the doubling's
+    Floquet mode, ω/2 apart). The first point is solved with its component along that
+    vector held at ``size`` × the orbit's coefficient norm and the parameter free (Newton on
+    the bordered system). Returns (period-2 problem, its basis, coefficients (m, 4H+1), p).
+    Raises NumericalError where Newton does not converge.
+    """
+    h = 2 * ((solution.y.shape[1] - 1) // 2)
+    b2 = fourier_basis(h, samples)
+    two = doubled_problem(problem, solution.p)
+    y1 = period_two_coefficients(solution.y, b2.size).ravel()
+    _, jac, _ = two.residual(b2, y1, solution.p)
+    k = np.arange(b2.size)
+    odd = np.tile(((k + 1) // 2) % 2 == 1, problem.m)  # the odd harmonics of ω/2
+    _, _, vt = np.linalg.svd(jac[np.ix_(odd, odd)])
+    v = np.zeros(y1.size)
+    v[odd] = vt[-1]
+    eps = size * float(np.linalg.norm(y1))
+    y, p = y1 + eps * v, solution.p
+    scale = max(float(np.linalg.norm(two.external_force(b2, p)[0])), 1e-300)
+    for _ in range(30):
+        r, jac, drdp = two.residual(b2, y, p)
+        g = float(v @ (y - y1)) - eps
+        if np.linalg.norm(r) <= 1e-10 * scale and abs(g) <= 1e-12 * max(eps, 1.0):
+            return two, b2, y.reshape(problem.m, b2.size), p
+        full = np.block([[jac, drdp[:, None]], [v[None, :], np.zeros((1, 1))]])
+        step = np.linalg.solve(full, -np.append(r, g))
+        y, p = y + step[:-1], p + step[-1]
+    raise NumericalError(
+        f"period-2 branch at p = {p:.6g}: the bordered Newton did not converge (residual "
+        f"{np.linalg.norm(r) / scale:.1e})"
+    )
