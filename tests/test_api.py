@@ -288,3 +288,52 @@ def test_linear_results_plot_their_data(model, tmp_path):
     assert path.stat().st_size > 10_000
     with pytest.raises(ConfigurationError, match="unknown plot"):
         modes.plot("waterfall")
+
+
+def test_multi_dimensional_results_export_to_xarray(model):
+    cb = tk.campbell(model, np.linspace(1000, 3000, 5) * tk.units.rpm, gears=[3])
+    ds = cb.to_xarray()
+    assert ds["frequency"].dims == ("branch", "speed", "mode")
+    branch = cb.branches[1]
+    modes = branch.frequencies.shape[1]
+    selected = ds["frequency"].sel(branch=f"gear 3 {branch.condition}").values[:, :modes]
+    np.testing.assert_array_equal(selected, branch.frequencies)
+    np.testing.assert_allclose(ds["rpm"], [1000, 1500, 2000, 2500, 3000])
+    hb = tk.harmonic_balance(model, "drive-3", ("1500 rpm", "1700 rpm"), harmonics=8, points=5)
+    hx = hb.to_xarray(dofs=["engine", "input_shaft"])
+    np.testing.assert_array_equal(
+        hx["speed_amplitude"].sel(order=2.0, dof="input_shaft"), hb.dof_speed("input_shaft", 2.0)
+    )
+    assert hx["speed_amplitude"].attrs["units"] == "rad/s"
+
+
+def test_order_cuts_and_maps_of_a_measurement_plot_and_export():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from torsionkit.datasets.analysis import measured_orders
+    from torsionkit.nonlinear.signals.order_tracking import order_map, resample_to_angle
+
+    t = np.arange(0.0, 2.0, 1 / 2000)
+    theta = 1500 * RPM * t + 0.5 * 200 * RPM * t**2  # a run-up at 200 rpm/s
+    x = (1500 + 200 * t) * RPM + 20 * RPM * np.cos(2 * theta)
+
+    def theta_of(tt):
+        return np.interp(tt, t, theta, left=np.nan, right=np.nan)
+
+    def time_of(aa):
+        return np.interp(aa, theta, t, left=np.nan, right=np.nan)
+
+    signal = resample_to_angle("n", t, x, theta_of, time_of, samples_per_rev=64)
+    waterfall = order_map(signal, revolutions=8)
+    da = waterfall.to_xarray()
+    assert da.dims == ("block", "order")
+    np.testing.assert_array_equal(da.values, waterfall.amplitude)
+    peak = float(da.sel(order=2.0).mean())
+    assert peak == pytest.approx(20 * RPM, rel=1e-3)  # order_map's documented 0.1 %
+    ax = waterfall.plot(unit="rpm", scale=30 / np.pi)
+    assert ax.collections  # the colour mesh
+    data = tk.read_test_data("compact-fwd-runup-3")
+    cut = measured_orders(data, (2.0,)).cuts()[0]
+    line = cut.plot().get_lines()[0]
+    np.testing.assert_array_equal(line.get_ydata(), cut.amplitude)

@@ -131,6 +131,44 @@ class CampbellResult:
 
         return linear_plots.campbell(self, ax=ax, speed_range=speed_range, flagged=flagged)
 
+    def to_xarray(self):
+        """Return the branches as an ``xarray.Dataset`` over (branch, speed, mode).
+
+        Variables ``frequency`` [Hz] and ``damping_ratio`` [-] (NaN where a branch has fewer
+        modes), coordinates ``speed`` [rad/s] with ``rpm``, ``branch`` (``"gear 3 drive"``)
+        with its ``gear`` and ``condition``, ``label`` per branch and mode.
+        """
+        # deferred: xarray loads only for this export
+        import xarray as xr
+
+        speeds = self.branches[0].speeds
+        modes = max(b.frequencies.shape[1] for b in self.branches)
+        shape = (len(self.branches), speeds.size, modes)
+        frequency = np.full(shape, np.nan)
+        damping = np.full(shape, np.nan)
+        labels = np.full((len(self.branches), modes), "", dtype=object)
+        for k, b in enumerate(self.branches):
+            m = b.frequencies.shape[1]
+            frequency[k, :, :m] = b.frequencies
+            damping[k, :, :m] = b.damping_ratios
+            labels[k, :m] = b.labels
+        return xr.Dataset(
+            {
+                "frequency": (("branch", "speed", "mode"), frequency, {"units": "Hz"}),
+                "damping_ratio": (("branch", "speed", "mode"), damping, {"units": "1"}),
+            },
+            coords={
+                "branch": [f"gear {b.gear} {b.condition}" for b in self.branches],
+                "gear": ("branch", [str(b.gear) for b in self.branches]),
+                "condition": ("branch", [b.condition for b in self.branches]),
+                "speed": ("speed", speeds, {"units": "rad/s"}),
+                "rpm": ("speed", speeds * 30 / np.pi, {"units": "rpm"}),
+                "mode": np.arange(1, modes + 1),
+                "label": (("branch", "mode"), labels),
+            },
+            attrs={"model": self.model, "mounts": self.mounts, "orders": list(self.orders)},
+        )
+
     def to_dataframe(self) -> pd.DataFrame:
         """Return the branches as a long table (the crossings are in :attr:`crossings`).
 

@@ -82,6 +82,28 @@ class OrderResponse:
         """Sum over orders of the amplitudes (the worst-case "vibratory" value) vs speed."""
         return np.abs(self.response[self.outputs.index(output)]).sum(axis=0)
 
+    def to_xarray(self):
+        """Return the complex 0-peak response as an ``xarray.DataArray`` (output, order, speed).
+
+        Coordinates ``speed`` [rad/s] with ``rpm``; each output's unit in ``unit``.
+        """
+        # deferred: xarray loads only for this export
+        import xarray as xr
+
+        return xr.DataArray(
+            self.response,
+            dims=("output", "order", "speed"),
+            coords={
+                "output": list(self.outputs),
+                "unit": ("output", list(self.units)),
+                "order": self.orders,
+                "speed": ("speed", self.speeds, {"units": "rad/s"}),
+                "rpm": ("speed", self.speeds * 30 / np.pi, {"units": "rpm"}),
+            },
+            name="response",
+            attrs={"amplitude": "complex, 0-peak"},
+        )
+
     def to_dataframe(self) -> pd.DataFrame:
         """Long table: rpm, order, output, amplitude (0-peak; speeds also in rpm), phase, unit."""
         frames = []

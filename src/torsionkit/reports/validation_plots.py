@@ -93,3 +93,19 @@ def order_map_plot(order_map, ax=None, unit: str = "", scale: float = 1.0):
     ax.set_ylabel("engine speed [rpm]")
     ax.set_title(order_map.signal, fontsize=9)
     return ax
+
+
+def order_cut(cut, ax=None):
+    """Amplitude of an order cut over engine speed; return the axis.
+
+    ``cut`` is an :class:`~torsionkit.nonlinear.signals.order_tracking.OrderCut`.
+    """
+    ax = axis(ax)
+    ax.plot(
+        cut.speed * 30 / math.pi, cut.amplitude, lw=1, label=f"{cut.signal} order {cut.order:g}"
+    )
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel(f"{cut.convention} amplitude [{cut.unit or '-'}]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return ax

@@ -1007,6 +1007,40 @@ class HBResult:
             raise ConfigurationError(f"unknown plot {kind!r}; choose from {', '.join(drawers)}")
         return drawers[kind](self, ax=ax, **options)
 
+    def to_xarray(self, orders=None, dofs=None):
+        """Return the 0-peak speed fluctuation per point, order and DOF as an ``xarray.Dataset``.
+
+        Variable ``speed_amplitude`` [rad/s] over (point, order, dof); the points are in
+        arclength order (a branch may turn back at folds), with ``speed`` [rad/s], ``rpm``
+        and ``stable`` per point. ``orders`` (default: the solved orders) and ``dofs``
+        (default: every DOF) select.
+        """
+        # deferred: xarray loads only for this export
+        import xarray as xr
+
+        orders = list(self.hb.orders if orders is None else orders)
+        dofs = list(self.hb.dt.dof_names if dofs is None else dofs)
+        values = np.array([[self.dof_speed(d, k) for d in dofs] for k in orders])  # (o, d, p)
+        stable = np.array([np.nan if s is None else float(s) for s in self.stable])
+        return xr.Dataset(
+            {
+                "speed_amplitude": (
+                    ("point", "order", "dof"),
+                    np.transpose(values, (2, 0, 1)),
+                    {"units": "rad/s", "amplitude": "0-peak"},
+                )
+            },
+            coords={
+                "point": np.arange(self.speeds.size),
+                "speed": ("point", self.speeds, {"units": "rad/s"}),
+                "rpm": ("point", self.speeds * 30 / np.pi, {"units": "rpm"}),
+                "stable": ("point", stable),
+                "order": orders,
+                "dof": dofs,
+            },
+            attrs={"model": self.hb.model.name, "operating_point": self.hb.point.name},
+        )
+
     def to_dataframe(self, orders=None, dofs=None) -> pd.DataFrame:
         """Return the sweep as a long table, one row per point and order.
 

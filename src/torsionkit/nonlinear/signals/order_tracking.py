@@ -339,6 +339,13 @@ class OrderCut:
     convention: str = "peak"
     unit: str = ""
 
+    def plot(self, ax=None):
+        """Draw the cut over engine speed (``validation_plots.order_cut``); return the axis."""
+        # deferred: the figures load matplotlib; the analysis needs none of it
+        from torsionkit.reports.validation_plots import order_cut
+
+        return order_cut(self, ax=ax)
+
     def to_dataframe(self) -> pd.DataFrame:
         """Return the cut as a table: speed_rpm, speed_rad_s, amplitude, count."""
         return pd.DataFrame(
@@ -454,6 +461,35 @@ class OrderMap:
     time: NDArray
     amplitude: NDArray
     convention: str = "peak"
+
+    def to_xarray(self):
+        """Return the map as an ``xarray.DataArray`` over (block, order), ``speed`` per block."""
+        # deferred: xarray loads only for this export
+        import xarray as xr
+
+        return xr.DataArray(
+            self.amplitude,
+            dims=("block", "order"),
+            coords={
+                "block": np.arange(self.speed.size),
+                "speed": ("block", self.speed, {"units": "rad/s"}),
+                "rpm": ("block", self.speed * 30 / np.pi, {"units": "rpm"}),
+                "time": ("block", self.time, {"units": "s"}),
+                "order": self.orders,
+            },
+            name=self.signal,
+            attrs={"convention": self.convention},
+        )
+
+    def plot(self, ax=None, unit: str = "", scale: float = 1.0):
+        """Draw the rpm-order map (:func:`~torsionkit.reports.validation_plots.order_map_plot`).
+
+        ``unit`` labels the colour bar, ``scale`` multiplies the amplitudes (e.g. 30/π for rpm).
+        """
+        # deferred: the figures load matplotlib; the analysis needs none of it
+        from torsionkit.reports.validation_plots import order_map_plot
+
+        return order_map_plot(self, ax=ax, unit=unit, scale=scale)
 
 
 def order_map(
