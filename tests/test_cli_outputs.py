@@ -149,3 +149,20 @@ def test_cycle_windows_from_the_command_line(bench_csv):
     single = run("orders", "--test", str(bench_csv), "--orders", "2", "-o", "-")
     leaked = pd.read_csv(io.StringIO(single.stdout))["amplitude"]
     assert np.max(np.abs(leaked / (20 * np.pi / 30) - 1)) > 1e-2
+
+
+def test_every_verbs_help_shows_its_examples_each_on_a_line_of_its_own():
+    import argparse
+
+    from torsionkit.cli.main import build_parser
+
+    parser = build_parser()
+    (verbs,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    for name, sub in verbs.choices.items():
+        text = sub.format_help()
+        _, _, examples = text.partition("\nexample")
+        assert examples, f"{name}: no example in its help"
+        lines = [line for line in examples.splitlines()[1:] if line.strip()]
+        starts = [line.strip() for line in lines if not line.startswith("      ")]
+        assert starts, name
+        assert all(line.startswith(("torsionkit ", "source ")) for line in starts), (name, lines)

@@ -11,6 +11,7 @@ import dataclasses
 import json
 import math
 import sys
+import textwrap
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -38,7 +39,32 @@ _EPILOG = """examples:
 """
 
 
+class _Formatter(argparse.HelpFormatter):
+    """Wrap descriptions and examples line by line: an example starts on a line of its own."""
+
+    def _fill_text(self, text, width, indent):
+        lines = []
+        for line in text.splitlines():
+            lead = line[: len(line) - len(line.lstrip())]
+            lines.append(
+                textwrap.fill(
+                    line.strip(),
+                    width,
+                    initial_indent=indent + lead,
+                    subsequent_indent=indent + lead + "    ",
+                    break_on_hyphens=False,
+                )
+                if line.strip()
+                else ""
+            )
+        return "\n".join(lines)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Formatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str):  # argparse's own errors: usage + message, exit 2
         self.print_usage(sys.stderr)
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
@@ -60,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
         "info",
         help="describe a model: DOFs, elements, constraints, parameters with units",
         description="Describe a model as assembled in one gear and mounting.",
-        epilog="example: torsionkit info compact-fwd --gear 3 --mounts flexible",
+        epilog="example:\n  torsionkit info compact-fwd --gear 3 --mounts flexible",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument("--gear", help="selected gear number or 'neutral' (default: the model's)")
@@ -73,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="check models and report every problem found",
         description="Check model files in every gear and mounting; exit 2 if any has problems. "
         "Values outside their plausible range are warnings (errors with --strict).",
-        epilog="example: torsionkit check compact-fwd my_vehicle.toml --strict",
+        epilog="example:\n  torsionkit check compact-fwd my_vehicle.toml --strict",
     )
     p.add_argument("models", nargs="+", help="model files (TOML) or bundled names")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
@@ -86,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
         "modes",
         help="natural frequencies, damping, mode shapes and modal energy at an operating point",
         description="Modal analysis of the linearized drivetrain at an operating point.",
-        epilog="example: torsionkit modes compact-fwd --op drive-3 --mounts fixed --json",
+        epilog="example:\n  torsionkit modes compact-fwd --op drive-3 --mounts fixed --json",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument(
@@ -109,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
         "bode",
         help="frequency response from an input torque to an output",
         description="Frequency response of the linearized drivetrain (one batched solve).",
-        epilog="example: torsionkit bode compact-fwd --op drive-3 --input engine "
+        epilog="example:\n  torsionkit bode compact-fwd --op drive-3 --input engine "
         "--response input_shaft --response isolator.torque",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
@@ -135,7 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
         "campbell",
         help="Campbell diagram per gear and condition with the table of order crossings",
         description="Natural frequencies vs engine speed, engine-order lines and their crossings.",
-        epilog="example: torsionkit campbell compact-fwd --gears 3,neutral --rpm 800:6000:100 "
+        epilog="example:\n  torsionkit campbell compact-fwd --gears 3,neutral --rpm 800:6000:100 "
         "-o crossings.csv",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
@@ -155,9 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="order response: speed fluctuation and torques per engine order vs engine speed",
         description="Linear order response of a model to the engine's torque harmonics (0-peak "
         "amplitudes), or computed order tracking of a measurement (--test).",
-        epilog="examples: torsionkit orders mwm-6cyl --linear --rpm 1000:2600:161 "
+        epilog="examples:\n  torsionkit orders mwm-6cyl --linear --rpm 1000:2600:161 "
         "--response throw6-flywheel --sum\n"
-        "          torsionkit orders --test compact-fwd-runup-3 --orders 2,4 -o cuts.csv",
+        "  torsionkit orders --test compact-fwd-runup-3 --orders 2,4 -o cuts.csv",
     )
     p.add_argument("model", nargs="?", help="model file (TOML) or bundled name (with --linear)")
     p.add_argument("--linear", action="store_true", help="linear order response of the model")
@@ -199,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="engine at steady speed and load: torque trace, mean pressures, torque harmonics",
         description="Crank-angle resolved engine at constant speed: torque vs crank angle "
         "(gas, inertia, friction), IMEP/BMEP/FMEP and the torque harmonics per order.",
-        epilog="example: torsionkit engine compact-fwd --rpm 2000 --load 0.5 --json",
+        epilog="example:\n  torsionkit engine compact-fwd --rpm 2000 --load 0.5 --json",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument("--rpm", type=float, required=True, help="engine speed [rpm]")
@@ -216,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="build the engine controller maps by running the engine model (mapping process)",
         description="Build and store the controller maps: request → manifold pressure, AFR, "
         "combustion phasing, with the brake torque they give.",
-        epilog="example: torsionkit engine-map compact-fwd -o maps.json",
+        epilog="example:\n  torsionkit engine-map compact-fwd -o maps.json",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument("-o", "--output-file", dest="output_file", help="maps file (JSON)")
@@ -229,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Compiled crank-angle resolved simulation of engine and drivetrain through a "
         "maneuver; writes summary.json, rattle_windows.csv, orders.csv, signals.csv and "
         "signals.parquet (and signals.mf4 with --mdf) into the output folder.",
-        epilog="example: torsionkit simulate compact-fwd --maneuver coast-isc-3 -o run/",
+        epilog="example:\n  torsionkit simulate compact-fwd --maneuver coast-isc-3 -o run/",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument(
@@ -266,7 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Periodic response of the isolator and the loaded contacts (and, with "
         "--free-gears, the free-gear meshes) to the engine's torque harmonics, continued over "
         "engine speed through turning points; stability by Hill's method.",
-        epilog="example: torsionkit hb compact-fwd --op coast-3 --rpm 800:3000 --harmonics 32 "
+        epilog="example:\n  torsionkit hb compact-fwd --op coast-3 --rpm 800:3000 --harmonics 32 "
         "--json",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
@@ -326,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
         "examples",
         help="list the bundled models and reference cases",
         description="List the bundled models, usable by name wherever a model path is accepted.",
-        epilog="example: torsionkit examples --json",
+        epilog="example:\n  torsionkit examples --json",
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(run=_run_examples)
@@ -336,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the JSON Schema of model files, for editors",
         description="Print (or write) the JSON Schema of model files: every field with its "
         "kind and SI unit; quantities as SI numbers or strings with a unit.",
-        epilog="example: torsionkit schema -o torsionkit-model.schema.json",
+        epilog="example:\n  torsionkit schema -o torsionkit-model.schema.json",
     )
     p.add_argument(
         "-o", "--output-file", dest="output_file", help="write the schema ('-': standard output)"
@@ -347,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
         "completion",
         help="print a shell completion script (bash or zsh)",
         description="Print a script that completes verbs, options, choices and bundled names.",
-        epilog="example: source <(torsionkit completion bash)",
+        epilog="example:\n  source <(torsionkit completion bash)",
     )
     p.add_argument("shell", choices=["bash", "zsh"], help="the shell")
     p.set_defaults(run=_run_completion)

@@ -34,7 +34,7 @@ def add_verbs(verbs) -> None:
         description="Run every analysis of a study file for each variant and write "
         "report.html, report.pdf, figures/, data/ (CSV of every number), summary.json and "
         "timings.json into the output folder, atomically.",
-        epilog="example: torsionkit report compact-fwd-study -o out/report",
+        epilog="example:\n  torsionkit report compact-fwd-study -o out/report",
     )
     _study_arguments(p)
 
@@ -44,7 +44,7 @@ def add_verbs(verbs) -> None:
         "rattle → verdict → report",
         description="The main job: every variant over the study's operating grid and maneuvers; "
         "writes the report and summary.json (verdict per variant and target, flagged list).",
-        epilog="example: torsionkit screen compact-fwd-study -o out/screen",
+        epilog="example:\n  torsionkit screen compact-fwd-study -o out/screen",
     )
     _study_arguments(p)
 
@@ -55,7 +55,7 @@ def add_verbs(verbs) -> None:
         "balance at the sweep's points. Each finished case is checkpointed in OUT/cases/; "
         "rerunning the same command resumes. Writes results.parquet/.csv, sensitivity.csv "
         "and sweep.json.",
-        epilog="example: torsionkit sweep compact-fwd-study --samples 200 -o out/sweep",
+        epilog="example:\n  torsionkit sweep compact-fwd-study --samples 200 -o out/sweep",
     )
     p.add_argument("study", help="study file (TOML) or bundled study name")
     p.add_argument("-o", "--output", required=True, help="output folder (resumed if it exists)")

@@ -52,7 +52,7 @@ def add_verbs(verbs) -> None:
         description="Compare the model with test data (time history, order cut, torsion curve "
         "or FRF; CSV, MDF4, TDMS or UFF 58). Exit 0 when every metric is within its tolerance, "
         "3 when one is not, 2 on bad input.",
-        epilog="example: torsionkit validate compact-fwd --test compact-fwd-runup-3 -o val/",
+        epilog="example:\n  torsionkit validate compact-fwd --test compact-fwd-runup-3 -o val/",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument("--test", required=True, help="test-data file or bundled test-data name")
@@ -76,7 +76,7 @@ def add_verbs(verbs) -> None:
         description="Convex identification (cvxpy) of the per-stage stiffness, engagement angles "
         "and loop widths from a quasi-static torsion curve; prints the result and writes it as a "
         "model-file isolator block.",
-        epilog="example: torsionkit identify-isolator compact-fwd-torsion-curve -o isolator.toml",
+        epilog="example:\n  torsionkit identify-isolator compact-fwd-torsion-curve -o iso.toml",
     )
     p.add_argument("curve", help="torsion-curve file (angle, torque, branch) or bundled name")
     p.add_argument("--grid", default="0.1 deg", help="spacing of candidate angles (unit string)")
