@@ -308,9 +308,9 @@ def guard_cache() -> None:
         return
 
     def load_overload(self, sig, target_context):
-        if _ours(self) and _older_than_kernel_sources(self, sig, target_context):
-            return None  # compiled before a kernel it may inline changed: compile it again
         try:
+            if _ours(self) and _older_than_kernel_sources(self, sig, target_context):
+                return None  # compiled before a kernel it may inline changed: compile it again
             return load(self, sig, target_context)
         except Exception as exc:  # any failure to read or rebuild the entry: compile it again
             if not _ours(self):
