@@ -58,8 +58,10 @@ system-deps:
 	    || echo "make: could not install chromium/poppler-utils; those tests will skip (and fail where CI is set)" >&2; \
 	fi
 
+# Two pytest workers (one per core), each taking whole test files (their module fixtures, such
+# as the bundled study's screening, run once).
 test: lint system-deps docs
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 BENCH_VENV := .venv-bench
 BENCH_STAMP := $(BENCH_VENV)/.installed
