@@ -87,9 +87,8 @@ def span(values, unit: str = "", scale: float = 1.0, digits: int = 4) -> str:
         return "none"
     if len(items) == 1:
         return fmt(items[0], unit, digits)
-    return f"{items[0]:.{digits}g} … {items[-1]:.{digits}g} {unit} ({len(items)} values)".replace(
-        "  ", " "
-    )
+    unit = f" {unit}" if unit else ""
+    return f"{items[0]:.{digits}g} … {items[-1]:.{digits}g}{unit} ({len(items)} values)"
 
 
 def listing(items, limit: int = 6, formatter: Callable = str) -> str:
