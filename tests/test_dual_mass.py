@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from order_levels import order_level
 from torsionkit.errors import ModelError
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.toolkit import model_from_dict, read_model
@@ -164,17 +165,11 @@ def test_bundled_dmf_isolates_order_2_at_the_transmission_input():
     # harmonics: the transmission input's speed fluctuation of compact-fwd-dmf is at least 3×
     # below compact-fwd's (single-mass flywheel, clutch isolator) at every speed of 1200-4000
     # rpm (measured: 9.1× at 1200 rpm, 194× at the single-mass isolator resonance near 2200 rpm).
-    from torsionkit.linear.orders import engine_harmonics, order_response
-    from torsionkit.linear.sweep import linear_sweep
-
     speeds = np.arange(1200.0, 4001.0, 100.0) * RPM
-    amplitude = {}
-    for name in ("compact-fwd", "compact-fwd-dmf"):
-        model = read_model(name)
-        sweep = linear_sweep(model, 3, 60.0, speeds)
-        harmonics = engine_harmonics(model, engine_torque=60.0)
-        response = order_response(sweep, harmonics, None, ["input_shaft"], np.array([2.0]))
-        amplitude[name] = np.abs(response.amplitude("input_shaft", 2.0))
+    amplitude = {
+        n: order_level(n, 3, 60.0, speeds, "input_shaft", 2.0)
+        for n in ("compact-fwd", "compact-fwd-dmf")
+    }
     assert (amplitude["compact-fwd"] >= 3.0 * amplitude["compact-fwd-dmf"]).all()
 
 

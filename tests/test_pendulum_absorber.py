@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from order_levels import order_level
 from torsionkit.errors import ConfigurationError, ModelError
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.linear.frequency import frequency_response
-from torsionkit.toolkit import assemble, model_from_dict
+from torsionkit.toolkit import assemble, model_from_dict, read_model
 from torsionkit.toolkit.operating_point import OperatingPoint
 
 RPM = math.pi / 30.0
@@ -99,18 +100,11 @@ def test_bundled_absorber_lowers_order_2_at_the_transmission_input():
     # pendulums' mode runs on an order line: its frequency over the engine speed is the same at
     # 1500 and 3500 rpm to 1 % (measured 2.24 and 2.22 per rev, 0.8 % apart: the carrier and
     # the drivetrain, whose modes do not scale with speed, couple it a little).
-    from torsionkit.linear.orders import engine_harmonics, order_response
-    from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit import read_model
-
     speeds = np.arange(1200.0, 4001.0, 100.0) * RPM
-    amplitude = {}
-    for name in ("compact-fwd-dmf", "compact-fwd-dmf-cpa"):
-        model = read_model(name)
-        sweep = linear_sweep(model, 3, 60.0, speeds)
-        harmonics = engine_harmonics(model, engine_torque=60.0)
-        response = order_response(sweep, harmonics, None, ["input_shaft"], np.array([2.0]))
-        amplitude[name] = np.abs(response.amplitude("input_shaft", 2.0))
+    amplitude = {
+        n: order_level(n, 3, 60.0, speeds, "input_shaft", 2.0)
+        for n in ("compact-fwd-dmf", "compact-fwd-dmf-cpa")
+    }
     assert (amplitude["compact-fwd-dmf"] >= 3.0 * amplitude["compact-fwd-dmf-cpa"]).all()
     model = read_model("compact-fwd-dmf-cpa")
     per_rpm = []
