@@ -117,10 +117,12 @@ class Drivetrain:
     engine_dofs : tuple of str
         DOF each engine cylinder acts on.
     housing, vehicle : str or None
-        Names of the housing and vehicle DOFs.
+        Names of the powertrain housing (the engine's reaction body) and vehicle DOFs.
     slip : bool
         Clutches and synchronizers are friction elements (the simulator's stick-slip topology)
         rather than rigid constraints.
+    housings : tuple of str
+        Every housing (reaction body) DOF, the powertrain housing first.
     """
 
     model: VehicleModel
@@ -136,6 +138,7 @@ class Drivetrain:
     housing: str | None
     vehicle: str | None
     slip: bool = False
+    housings: tuple[str, ...] = ()
 
     @cached_property
     def dof_names(self) -> tuple[str, ...]:
@@ -239,14 +242,14 @@ class Drivetrain:
     def effective_inertia(self, name: str, exclude: tuple[str, ...] = ()) -> float:
         """Inertia of the rigid group moving with DOF ``name``, referred to it. [kg·m²].
 
-        The housing is held fixed. Computed as 1/(t·M⁻¹·tᵀ) over the coordinates with inertia,
+        The housings are held fixed. Computed as 1/(t·M⁻¹·tᵀ) over the coordinates with inertia,
         where t is the DOF's row of the transformation.
         """
         row = self.transform[self.dof_index(name)]
         keep = [
             j
             for j, c in enumerate(self.coordinates)
-            if c not in self.massless and c != self.housing and c not in exclude
+            if c not in self.massless and c not in self.housings and c not in exclude
         ]
         t = row[keep]
         if not np.any(np.abs(t) > _TOL):
@@ -333,6 +336,15 @@ def _reference_problems(topo: Topology) -> list[Problem]:
     names = {d.name for d in topo.dofs}
     problems = []
     for link in topo.links:
+        if link.geared and link.body != HOUSING and link.body not in topo.housings:
+            problems.append(
+                Problem(
+                    f"component '{link.component}'",
+                    f"{link.name!r} reacts on {link.body!r}, which is not a housing (housings: "
+                    f"{', '.join(topo.housings) or 'none'})",
+                    link.body,
+                )
+            )
         for node in link.nodes:
             if node == GROUND or (node == HOUSING and link.kind == "drag"):
                 continue
@@ -361,11 +373,11 @@ def _propagate_senses(topo: Topology) -> tuple[dict[str, int], list[Problem]]:
     names = [d.name for d in topo.dofs]
     neighbours: dict[str, list[tuple[str, int, Link]]] = {n: [] for n in names}
     for link in topo.links:
-        nodes = [n for n in link.nodes if n in neighbours and n != topo.housing]
+        nodes = [n for n in link.nodes if n in neighbours and n not in topo.housings]
         if (
             link.kind in ("drag", "mount")
             and len(link.nodes) > 1
-            and link.nodes[1] in (HOUSING, GROUND, topo.housing)
+            and link.nodes[1] in (HOUSING, GROUND, *topo.housings)
         ):
             continue
         flip = -1 if (link.geared and link.external) else 1
@@ -374,9 +386,7 @@ def _propagate_senses(topo: Topology) -> tuple[dict[str, int], list[Problem]]:
                 if a != b:
                     sign = flip if link.geared else 1
                     neighbours[a].append((b, sign, link))
-    sense: dict[str, int] = {}
-    if topo.housing is not None:
-        sense[topo.housing] = 1
+    sense: dict[str, int] = dict.fromkeys(topo.housings, 1)
     starts = [n for n in topo.engine_dofs if n in neighbours] + names
     problems = []
     for start in starts:
@@ -409,14 +419,14 @@ def _build(model: VehicleModel, topo: Topology, sense: dict[str, int], source: s
 
     def vector(link: Link) -> NDArray:
         v = np.zeros(n)
-        for name, value in link.coupling(sense, topo.housing).items():
+        for name, value in link.coupling(sense, topo.housing, topo.housings).items():
             v[index[name]] += value
         return v
 
     constraint_links = [lk for lk in topo.links if lk.role == "constraint"]
     rows = [vector(lk) for lk in constraint_links]
     slaves = [index.get(lk.slave) if lk.slave else None for lk in constraint_links]
-    protected = {index[x] for x in (*topo.engine_dofs, topo.housing, topo.vehicle) if x in index}
+    protected = {index[x] for x in (*topo.engine_dofs, *topo.housings, topo.vehicle) if x in index}
     pivots, transform, independent = _eliminate(rows, slaves, protected, n)
 
     constraints = tuple(
@@ -455,6 +465,7 @@ def _build(model: VehicleModel, topo: Topology, sense: dict[str, int], source: s
         housing=topo.housing,
         vehicle=topo.vehicle,
         slip=any(lk.kind == "friction" for lk in elements_raw),
+        housings=topo.housings,
     )
     return _resolve_contact_damping(drivetrain)
 

@@ -36,7 +36,7 @@ from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.plausibility import MAX_DOFS, plausibility_problems
 from torsionkit.toolkit.wording import with_article
 
-_SINGLETONS = (Engine, Gearbox, Vehicle, Housing)
+_SINGLETONS = (Engine, Gearbox, Vehicle)
 
 
 @dataclass(frozen=True)
@@ -144,6 +144,7 @@ def check_model(model: VehicleModel, base_dir: Path | None = None) -> list[Probl
     problems += _name_problems(model)
     problems += _singleton_problems(model)
     problems += _reference_problems(model)
+    problems += _housing_problems(model)
     problems += _self_connections(model)
     problems += _file_problems(model, base_dir)
     if problems:
@@ -223,6 +224,35 @@ def _reference_problems(model: VehicleModel) -> list[Problem]:
             problems.append(
                 Problem(f"component '{c.name}'", "this inertia is not connected to anything")
             )
+    return problems
+
+
+def _housing_problems(model: VehicleModel) -> list[Problem]:
+    """Fields that name a reaction body must name a housing of the model."""
+    housings = [c.name for c in model.of_type(Housing)]
+    known = ", ".join(housings) or "none"
+    problems = []
+    for c in model.components:
+        fields = []
+        if isinstance(c, GearPair | Gearbox) and c.housing is not None:
+            fields.append(("housing", c.housing))
+        if isinstance(c, Housing) and c.mounted_on != GROUND:
+            fields.append(("mounted_on", c.mounted_on))
+        for field, target in fields:
+            if target not in housings:
+                problems.append(
+                    Problem(
+                        f"component '{c.name}' > {field}",
+                        f"no housing of that name (housings: {known})",
+                        target,
+                    )
+                )
+            elif target == c.name:
+                problems.append(
+                    Problem(
+                        f"component '{c.name}' > {field}", "a housing cannot hold itself", target
+                    )
+                )
     return problems
 
 

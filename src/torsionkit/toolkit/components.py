@@ -433,6 +433,14 @@ class GearPair:
         Total backlash along the pitch circle (the gap is ± backlash/2). [m]
     external : bool
         External mesh (the driven gear turns the other way); false for an internal gear.
+    housing : str or None
+        The housing (reaction body) that carries the pair's bearings and takes its reaction
+        torque; None: the powertrain housing (the model's first housing).
+    axes : {"parallel", "crossed"}
+        Parallel shafts (spur and helical gears): both gears react on the housing. Crossed
+        shafts (a bevel or hypoid final drive): the housing is modelled by its rotation about the
+        driven gear's axis, so only the driven gear's reaction reaches it; the drive gear's
+        (about its own axis) is taken by the housing's mounts directly.
     """
 
     type: Literal["gear_pair"] = "gear_pair"
@@ -449,6 +457,8 @@ class GearPair:
     damping_ratio: Ratio = 0.0
     backlash: Length = 0.0
     external: bool = True
+    housing: Name | None = None
+    axes: Literal["parallel", "crossed"] = "parallel"
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -555,6 +565,8 @@ class Gearbox:
     synchronizer_capacity : float or None
         Friction torque of a synchronizer cone while it synchronizes its free gear, referred to
         the free gear's shaft; needed by maneuvers that shift gears. [N·m]
+    housing : str or None
+        The housing (reaction body) of the gearbox; None: the powertrain housing.
     """
 
     type: Literal["gearbox"] = "gearbox"
@@ -570,6 +582,7 @@ class Gearbox:
     free_gear_drag_coulomb: NonNegativeTorque = 0.0
     free_gear_drag_viscous: Damping = 0.0
     synchronizer_capacity: PositiveTorque | None = None
+    housing: Name | None = None
 
     @model_validator(mode="after")
     def _gears(self):
@@ -619,7 +632,8 @@ class Drag:
     viscous : float
         Viscous drag coefficient. [N·m·s/rad]
     relative_to : str
-        ``"housing"`` (the default), ``"ground"`` or the name of an inertia.
+        ``"housing"`` (the default: the powertrain housing), ``"ground"``, the name of a housing
+        or the name of an inertia.
     """
 
     type: Literal["drag"] = "drag"
@@ -799,21 +813,29 @@ class ModelDamping:
 
 @component
 class Housing:
-    """The powertrain body (engine block and transaxle housing) rotating about its roll axis.
+    """A reaction body on its mounts: one rotation about the axis of the shafts it carries.
 
-    The engine's reaction torque and every gear mesh's reaction act on it. ``mounts = "fixed"`` in
-    the model or operating point grounds it; ``"flexible"`` puts it on its mounts.
+    A model may hold several: the powertrain (engine block with the gearbox or transaxle
+    housing, rolling about the crank axis), a rear axle carrier on the subframe (pitching about
+    the wheel axis), a transfer case. The first housing in the model is the powertrain housing:
+    the engine reacts on it, and so does every gear pair, gearbox and drag that names no other.
+    ``mounts = "fixed"`` in the model or operating point grounds every housing; ``"flexible"`` puts
+    each on its mounts (the element ``mounts`` of the powertrain housing, ``<name>.mounts`` of
+    the others).
 
     Parameters
     ----------
     name : str
         DOF name, ``"housing"`` by default.
     inertia : float
-        Roll inertia of the powertrain. [kg·m²]
+        Inertia about its axis (roll inertia of the powertrain). [kg·m²]
     mount_stiffness : float
-        Roll stiffness of the mounts. [N·m/rad]
+        Rotational stiffness of the mounts about that axis. [N·m/rad]
     mount_damping_ratio : float
-        Damping ratio of the powertrain roll mode on its mounts, c = 2ζ√(kJ). [-]
+        Damping ratio of the body's mode on its mounts, c = 2ζ√(kJ). [-]
+    mounted_on : str
+        What the mounts hold on to: ``"ground"`` (the body shell or subframe, the default) or
+        the name of another housing.
     """
 
     type: Literal["housing"] = "housing"
@@ -821,6 +843,7 @@ class Housing:
     inertia: quantity("inertia", gt=0.0)
     mount_stiffness: PositiveStiffness
     mount_damping_ratio: Ratio = 0.0
+    mounted_on: Name = GROUND
 
     @property
     def mount_damping(self) -> float:

@@ -7,7 +7,12 @@ over the physical DOFs is formed by :meth:`Link.coupling` once the senses are pr
 Coordinates are absolute rotation angles, each positive in its DOF's drive sense. The sense
 ``d = ±1`` of a DOF relative to the housing (the crank's sense) flips across every external gear
 mesh. A gear relation holds relative to the housing,
-(θ_a − d_a·φ_h) = i·(θ_b − d_b·φ_h), so mesh reaction torques reach the mounts.
+(θ_a − d_a·φ_h) = i·(θ_b − d_b·φ_h), so mesh reaction torques reach the mounts. A model may hold
+several housings (reaction bodies); each geared link and drag names the one it reacts on
+(``HOUSING``: the powertrain housing, the first). Every housing turns in the crank's sense
+(d = +1). A crossed-axes pair (bevel, hypoid) relates the drive gear's absolute angle to the
+driven gear's angle relative to its housing, θ_a = i·(θ_b − d_b·φ_h): the housing's coordinate
+is its rotation about the driven axis, which only the driven gear's reaction reaches.
 """
 
 from __future__ import annotations
@@ -96,6 +101,10 @@ class Link:
         The element's law parameters (None for constraints).
     slave : str or None
         The DOF a constraint preferably eliminates.
+    body : str
+        The housing a geared link reacts on (``HOUSING``: the powertrain housing).
+    crossed : bool
+        Crossed-axes gear pair: only the driven gear's reaction reaches ``body``.
     """
 
     name: str
@@ -107,13 +116,17 @@ class Link:
     external: bool = False
     law: object = None
     slave: str | None = None
+    body: str = HOUSING
+    crossed: bool = False
 
     @property
     def geared(self) -> bool:
         """True for gear meshes and rigid gear pairs (relations relative to the housing)."""
         return self.kind in {"mesh", "gear"}
 
-    def coupling(self, sense: dict[str, int], housing: str | None) -> dict[str, float]:
+    def coupling(
+        self, sense: dict[str, int], housing: str | None, housings: tuple[str, ...] = ()
+    ) -> dict[str, float]:
         """Coefficients of the link's relative coordinate over physical DOF names.
 
         Parameters
@@ -121,7 +134,9 @@ class Link:
         sense : dict
             Sense ±1 of each DOF relative to the housing.
         housing : str or None
-            Name of the housing DOF, or None when the housing is the ground.
+            Name of the powertrain housing DOF, or None when the housing is the ground.
+        housings : tuple of str
+            Names of every housing DOF (the powertrain housing first).
         """
         terms: dict[str, float] = {}
 
@@ -132,6 +147,8 @@ class Link:
                 return
             key = housing if name == HOUSING else name
             terms[key] = terms.get(key, 0.0) + value
+
+        references = (HOUSING, *housings)
 
         if self.kind == "differential":
             case, left, right = self.nodes
@@ -145,11 +162,11 @@ class Link:
             i = self.ratio
             add(a, 1.0)
             add(b, -i)
-            add(HOUSING, -(sense[a] - i * sense[b]))
+            add(self.body, i * sense[b] if self.crossed else -(sense[a] - i * sense[b]))
             return terms
         add(a, 1.0)
-        if b == HOUSING and housing is not None and a != housing:
-            add(HOUSING, -float(sense[a]))
+        if b in references and a not in references:
+            add(b, -float(sense[a]))
         elif b != HOUSING:
             add(b, -1.0)
         return terms
@@ -175,6 +192,10 @@ class Topology:
         Housing DOF name.
     vehicle : str or None
         Vehicle DOF name.
+    grounded : tuple of str
+        Housings held by fixed mounts.
+    housings : tuple of str
+        Every housing DOF, the powertrain housing (``housing``) first.
     """
 
     gear: int | str | None
@@ -185,6 +206,7 @@ class Topology:
     housing: str | None = None
     vehicle: str | None = None
     grounded: tuple[str, ...] = field(default_factory=tuple)
+    housings: tuple[str, ...] = field(default_factory=tuple)
 
 
 def expand(
@@ -200,7 +222,7 @@ def expand(
     dofs: list[Dof] = []
     links: list[Link] = []
     engine_dofs: tuple[str, ...] = ()
-    housing_name: str | None = None
+    housings: list[str] = []
     vehicle_name: str | None = None
     grounded: list[str] = []
 
@@ -214,7 +236,8 @@ def expand(
             else:
                 engine_dofs = tuple(c.cylinder_nodes)
         elif isinstance(c, Housing):
-            housing_name = c.name
+            mount_name = f"{c.name}.mounts" if housings else "mounts"
+            housings.append(c.name)
             dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
             if mounts == "fixed":
                 links.append(
@@ -223,7 +246,8 @@ def expand(
                 grounded.append(c.name)
             else:
                 law = LinearLaw(c.mount_stiffness, c.mount_damping)
-                links.append(Link("mounts", "element", "mount", (c.name, GROUND), c.name, law=law))
+                nodes = (c.name, c.mounted_on)
+                links.append(Link(mount_name, "element", "mount", nodes, c.name, law=law))
         elif isinstance(c, Vehicle):
             vehicle_name = c.name
             dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
@@ -280,7 +304,7 @@ def expand(
                     Link(c.name, "element", "contact", (c.upstream, c.downstream), c.name, law=law)
                 )
         elif isinstance(c, GearPair):
-            links.append(_gear_link(c.name, c, c.name))
+            links.append(_gear_link(c.name, c, c.name, c.housing))
         elif isinstance(c, Gearbox):
             new_dofs, new_links = _expand_gearbox(c, gear, slip)
             dofs.extend(new_dofs)
@@ -335,15 +359,17 @@ def expand(
         dofs=tuple(dofs),
         links=tuple(links),
         engine_dofs=engine_dofs,
-        housing=housing_name,
+        housing=housings[0] if housings else None,
         vehicle=vehicle_name,
         grounded=tuple(grounded),
+        housings=tuple(housings),
     )
 
 
-def _gear_link(name: str, pair: GearPair, component: str) -> Link:
+def _gear_link(name: str, pair: GearPair, component: str, body: str | None = None) -> Link:
     i = pair.speed_ratio
     nodes = (pair.drive, pair.driven)
+    reaction = {"body": body or HOUSING, "crossed": pair.axes == "crossed"}
     if pair.mesh == "rigid":
         return Link(
             name,
@@ -354,6 +380,7 @@ def _gear_link(name: str, pair: GearPair, component: str) -> Link:
             ratio=i,
             external=pair.external,
             slave=pair.driven,
+            **reaction,
         )
     r_drive, _ = pair.radii
     law = ContactLaw(
@@ -362,7 +389,17 @@ def _gear_link(name: str, pair: GearPair, component: str) -> Link:
         lash=pair.backlash / r_drive,
         damping_ratio=pair.damping_ratio,
     )
-    return Link(name, "element", "mesh", nodes, component, ratio=i, external=pair.external, law=law)
+    return Link(
+        name,
+        "element",
+        "mesh",
+        nodes,
+        component,
+        ratio=i,
+        external=pair.external,
+        law=law,
+        **reaction,
+    )
 
 
 def gearbox_gear_pair(box: Gearbox, number: int) -> GearPair:
@@ -397,7 +434,7 @@ def _expand_gearbox(
         shaft = box.input_shaft if g.free == "drive" else box.output_shaft
         dofs.append(Dof(free, g.free_inertia, 0.0, box.name))
         pair = gearbox_gear_pair(box, g.number)
-        links.append(_gear_link(pair.name, pair, box.name))
+        links.append(_gear_link(pair.name, pair, box.name, box.housing))
         if slip:
             # The synchronizer cone (capacity while synchronizing; the simulator holds the dog
             # engaged once the gear is synchronized) in parallel with the free gear's drag.
