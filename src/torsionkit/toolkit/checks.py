@@ -34,6 +34,7 @@ from torsionkit.toolkit.components import (
 from torsionkit.toolkit.engine_spec import Engine
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.plausibility import MAX_DOFS, plausibility_problems
+from torsionkit.toolkit.topology import CONSTANT_MESH
 from torsionkit.toolkit.wording import with_article
 
 _SINGLETONS = (Engine, Gearbox, Vehicle)
@@ -72,7 +73,8 @@ def count_dofs(components: list) -> int:
             dofs += 1
         elif kind == "gearbox":
             gears = item.get("gears", item.get("gear"))
-            dofs += len(gears) if isinstance(gears, list) else 0
+            if isinstance(gears, list):
+                dofs += sum(1 for g in gears if not (isinstance(g, dict) and g.get("direct")))
     return dofs
 
 
@@ -94,7 +96,7 @@ def dof_names(model: VehicleModel) -> list[str]:
         ):
             names.append(c.name)
         elif isinstance(c, Gearbox):
-            names.extend(f"gear{g.number}.free" for g in c.gears)
+            names.extend(f"gear{g.number}.free" for g in c.gears if not g.direct)
     return names
 
 
@@ -102,8 +104,11 @@ def _generated_names(c) -> list[str]:
     if isinstance(c, PendulumAbsorber):
         return [f"{c.name}.swing"]
     if isinstance(c, Gearbox):
-        out = []
+        out = [CONSTANT_MESH] if c.layout == "layshaft" else []
         for g in c.gears:
+            if g.direct:
+                out.append(f"gear{g.number}.sync")
+                continue
             out += [
                 f"gear{g.number}.free",
                 f"gear{g.number}.mesh",
@@ -123,7 +128,8 @@ def _references(c) -> list[tuple[str, str]]:
     if isinstance(c, PendulumAbsorber):
         return [("carrier", c.carrier)]
     if isinstance(c, Gearbox):
-        return [("input_shaft", c.input_shaft), ("output_shaft", c.output_shaft)]
+        shafts = [("input_shaft", c.input_shaft), ("output_shaft", c.output_shaft)]
+        return shafts + ([("layshaft", c.layshaft)] if c.layshaft is not None else [])
     if isinstance(c, Drag):
         return [("dof", c.dof), ("relative_to", c.relative_to)]
     if isinstance(c, Differential):
@@ -215,7 +221,7 @@ def _reference_problems(model: VehicleModel) -> list[Problem]:
         referenced.add(engine.name)
     box = model.gearbox
     if box is not None:
-        referenced.update(f"gear{g.number}.free" for g in box.gears)
+        referenced.update(f"gear{g.number}.free" for g in box.gears if not g.direct)
     vehicle = model.of_type(Vehicle)
     housing = model.of_type(Housing)
     referenced.update(c.name for c in (*vehicle, *housing))

@@ -503,42 +503,98 @@ class GearPair:
 class GearboxGear:
     """One gear of a gearbox: a fixed gear on one shaft meshing with a free gear on the other.
 
+    In a two-shaft gearbox the pair joins the input and the output shaft; in a layshaft gearbox
+    it joins the layshaft (drive) and the output shaft (driven). A direct gear of a layshaft
+    gearbox has no pair: its synchronizer locks the input shaft to the output shaft (ratio 1).
+
     Parameters
     ----------
     number : int
         Gear number (1, 2, …) used to select it.
+    teeth_drive, teeth_driven : int or None
+        Tooth counts of the gear on the drive shaft (input shaft or layshaft) and on the output
+        shaft; none for a direct gear.
+    free : {"drive", "driven"} or None
+        Which gear of the pair is free (idler) on its shaft: the drive gear or the driven gear;
+        its synchronizer locks it when selected. None for a direct gear.
+    free_inertia : float or None
+        Inertia of the free gear (none for a direct gear). [kg·m²]
+    mesh_stiffness, backlash, damping_ratio : float or None
+        Overrides of the gearbox's mesh values. [N/m], [m], [-]
+    direct : bool
+        A direct gear (layshaft gearboxes): input locked to output when selected.
+    """
+
+    number: int = Field(gt=0, le=MAX_GEAR_NUMBER)
+    teeth_drive: int | None = Field(default=None, gt=0, le=MAX_TEETH)
+    teeth_driven: int | None = Field(default=None, gt=0, le=MAX_TEETH)
+    free: Literal["drive", "driven"] | None = None
+    free_inertia: quantity("inertia", gt=0.0) | None = None
+    mesh_stiffness: LinearStiffness | None = None
+    backlash: Length | None = None
+    damping_ratio: Ratio | None = None
+    direct: bool = False
+
+    @model_validator(mode="after")
+    def _pair(self):
+        fields = ("teeth_drive", "teeth_driven", "free", "free_inertia")
+        if self.direct:
+            extra = ("mesh_stiffness", "backlash", "damping_ratio")
+            given = [f for f in (*fields, *extra) if getattr(self, f) is not None]
+            if given:
+                raise FieldError(
+                    given[0], f"a direct gear has no gear pair: remove {', '.join(given)}"
+                )
+            return self
+        for f in fields:
+            if getattr(self, f) is None:
+                raise FieldError(f, f"gear {self.number} needs {f} (or direct = true)")
+        return self
+
+    @property
+    def ratio(self) -> float:
+        """Speed ratio of its pair, drive shaft/output (1 for a direct gear). [-]"""
+        if self.direct:
+            return 1.0
+        return self.teeth_driven / self.teeth_drive
+
+
+@component
+class ConstantMesh:
+    """The constant-mesh pair of a layshaft gearbox: input shaft to layshaft, always meshed.
+
+    Parameters
+    ----------
     teeth_drive, teeth_driven : int
-        Tooth counts of the gear on the input shaft and on the output shaft.
-    free : {"drive", "driven"}
-        Which gear of the pair is free (idler) on its shaft: the drive gear on the input shaft or
-        the driven gear on the output shaft; its synchronizer locks it when selected.
-    free_inertia : float
-        Inertia of the free gear. [kg·m²]
+        Tooth counts of the gear on the input shaft and of the gear on the layshaft.
     mesh_stiffness, backlash, damping_ratio : float or None
         Overrides of the gearbox's mesh values. [N/m], [m], [-]
     """
 
-    number: int = Field(gt=0, le=MAX_GEAR_NUMBER)
     teeth_drive: int = Field(gt=0, le=MAX_TEETH)
     teeth_driven: int = Field(gt=0, le=MAX_TEETH)
-    free: Literal["drive", "driven"]
-    free_inertia: quantity("inertia", gt=0.0)
     mesh_stiffness: LinearStiffness | None = None
     backlash: Length | None = None
     damping_ratio: Ratio | None = None
 
     @property
     def ratio(self) -> float:
-        """Speed ratio input/output. [-]"""
+        """Speed ratio input/layshaft. [-]"""
         return self.teeth_driven / self.teeth_drive
 
 
 @component
 class Gearbox:
-    """A two-shaft gearbox described once with all its gears; ``gear`` selects the topology.
+    """A manual gearbox described once with all its gears; ``gear`` selects the topology.
 
     With gear g selected, g's free gear is locked to its shaft by its synchronizer; every other free
     gear turns on its shaft with drag and meshes with backlash (it may rattle).
+
+    ``layout = "two_shaft"``: every gear pair joins the input and the output shaft.
+    ``layout = "layshaft"`` (countershaft): the input and output shafts are coaxial; the
+    constant-mesh pair drives the layshaft from the input shaft, each gear pair joins the
+    layshaft to the output shaft (overall ratio i_c·i_g), and a direct gear locks the input
+    shaft to the output shaft (ratio 1).
 
     Parameters
     ----------
@@ -547,7 +603,8 @@ class Gearbox:
     input_shaft, output_shaft : str
         Names of the shaft inertias (with their fixed gears and hubs).
     center_distance : float
-        Shaft centre distance; pitch radii are a/(1+i) and a·i/(1+i). [m]
+        Shaft centre distance (input/output axis to the layshaft's in a layshaft gearbox); pitch
+        radii are a/(1+i) and a·i/(1+i). [m]
     gears : tuple of GearboxGear
         The forward gears.
     mesh : {"compliant", "rigid"}
@@ -567,6 +624,12 @@ class Gearbox:
         the free gear's shaft; needed by maneuvers that shift gears. [N·m]
     housing : str or None
         The housing (reaction body) of the gearbox; None: the powertrain housing.
+    layout : {"two_shaft", "layshaft"}
+        Two-shaft or layshaft (countershaft) gearbox.
+    layshaft : str or None
+        Name of the layshaft inertia (with its fixed gears) of a layshaft gearbox.
+    constant_mesh : ConstantMesh or None
+        The input-to-layshaft pair of a layshaft gearbox.
     """
 
     type: Literal["gearbox"] = "gearbox"
@@ -583,9 +646,28 @@ class Gearbox:
     free_gear_drag_viscous: Damping = 0.0
     synchronizer_capacity: PositiveTorque | None = None
     housing: Name | None = None
+    layout: Literal["two_shaft", "layshaft"] = "two_shaft"
+    layshaft: Name | None = None
+    constant_mesh: ConstantMesh | None = None
 
     @model_validator(mode="after")
     def _gears(self):
+        if self.layout == "layshaft":
+            for field in ("layshaft", "constant_mesh"):
+                if getattr(self, field) is None:
+                    raise FieldError(field, f"a layshaft gearbox needs {field}")
+        else:
+            for field in ("layshaft", "constant_mesh"):
+                if getattr(self, field) is not None:
+                    raise FieldError(field, f'{field} needs layout = "layshaft"')
+        direct = [k for k, g in enumerate(self.gears) if g.direct]
+        if direct and self.layout != "layshaft":
+            raise FieldError(
+                ("gears", direct[0], "direct"),
+                'a direct gear needs a layshaft gearbox (layout = "layshaft")',
+            )
+        if len(direct) > 1:
+            raise FieldError(("gears", direct[1], "direct"), "a gearbox has one direct gear")
         numbers = [g.number for g in self.gears]
         duplicates = sorted({n for n in numbers if numbers.count(n) > 1})
         if duplicates:
@@ -594,6 +676,8 @@ class Gearbox:
                 ("gears", second, "number"), f"gear numbers must be unique, repeated: {duplicates}"
             )
         for k, g in enumerate(self.gears):
+            if g.direct:
+                continue
             radius = self.center_distance * min(1.0, g.ratio) / (1.0 + g.ratio)
             if not radius >= SMALLEST:
                 raise FieldError(
@@ -602,7 +686,11 @@ class Gearbox:
                     f"the ratio {g.ratio:.3g}) is no machine's",
                 )
         if self.mesh == "compliant" and self.mesh_stiffness is None:
-            missing = [g.number for g in self.gears if g.mesh_stiffness is None]
+            missing = [g.number for g in self.gears if g.mesh_stiffness is None and not g.direct]
+            if self.constant_mesh is not None and self.constant_mesh.mesh_stiffness is None:
+                raise FieldError(
+                    "mesh_stiffness", "a compliant constant mesh needs mesh_stiffness [N/m]"
+                )
             if missing:
                 raise FieldError(
                     "mesh_stiffness", f"compliant meshes need mesh_stiffness (gears {missing})"
@@ -615,6 +703,15 @@ class Gearbox:
             if g.number == number:
                 return g
         raise KeyError(number)
+
+    def overall_ratio(self, number: int) -> float:
+        """Speed ratio input/output of gear ``number`` (i_c·i_g in a layshaft gearbox). [-]"""
+        g = self.gear(number)
+        if g.direct:
+            return 1.0
+        if self.constant_mesh is not None:
+            return self.constant_mesh.ratio * g.ratio
+        return g.ratio
 
 
 @component
@@ -856,6 +953,7 @@ __all__ = [
     "ArcSpringStage",
     "Backlash",
     "Clutch",
+    "ConstantMesh",
     "Differential",
     "Drag",
     "DualMassFlywheel",

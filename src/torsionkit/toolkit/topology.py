@@ -402,11 +402,46 @@ def _gear_link(name: str, pair: GearPair, component: str, body: str | None = Non
     )
 
 
+CONSTANT_MESH = "constant.mesh"
+"""Name of the constant-mesh pair of a layshaft gearbox (input shaft to layshaft)."""
+
+
+def gearbox_drive_shaft(box: Gearbox) -> str:
+    """Return the shaft that carries the pairs' drive gears: the layshaft or the input shaft."""
+    return box.layshaft if box.layout == "layshaft" else box.input_shaft
+
+
+def gearbox_constant_mesh(box: Gearbox) -> GearPair:
+    """Return the constant-mesh :class:`GearPair` of a layshaft gearbox (input to layshaft)."""
+    c = box.constant_mesh
+    i = c.ratio
+    return GearPair(
+        name=CONSTANT_MESH,
+        drive=box.input_shaft,
+        driven=box.layshaft,
+        teeth_drive=c.teeth_drive,
+        teeth_driven=c.teeth_driven,
+        pitch_radius_drive=box.center_distance / (1.0 + i),
+        pitch_radius_driven=box.center_distance * i / (1.0 + i),
+        mesh=box.mesh,
+        mesh_stiffness=c.mesh_stiffness if c.mesh_stiffness is not None else box.mesh_stiffness,
+        damping_ratio=c.damping_ratio if c.damping_ratio is not None else box.damping_ratio,
+        backlash=c.backlash if c.backlash is not None else box.backlash,
+        external=True,
+    )
+
+
 def gearbox_gear_pair(box: Gearbox, number: int) -> GearPair:
-    """Return the :class:`GearPair` of gear ``number`` of ``box`` (free gear ``gear<n>.free``)."""
+    """Return the :class:`GearPair` of gear ``number`` of ``box`` (free gear ``gear<n>.free``).
+
+    Raises ``ValueError`` for a direct gear, which has no pair.
+    """
     g = box.gear(number)
+    if g.direct:
+        raise ValueError(f"gear {number} of {box.name!r} is direct: it has no gear pair")
     free = f"gear{g.number}.free"
-    drive, driven = (box.input_shaft, free) if g.free == "driven" else (free, box.output_shaft)
+    shaft = gearbox_drive_shaft(box)
+    drive, driven = (shaft, free) if g.free == "driven" else (free, box.output_shaft)
     i = g.ratio
     return GearPair(
         name=f"gear{g.number}.mesh",
@@ -429,9 +464,15 @@ def _expand_gearbox(
 ) -> tuple[list[Dof], list[Link]]:
     dofs: list[Dof] = []
     links: list[Link] = []
+    if box.layout == "layshaft":
+        pair = gearbox_constant_mesh(box)
+        links.append(_gear_link(pair.name, pair, box.name, box.housing))
     for g in box.gears:
+        if g.direct:
+            links.extend(_direct_gear_links(box, g.number, gear, slip))
+            continue
         free = f"gear{g.number}.free"
-        shaft = box.input_shaft if g.free == "drive" else box.output_shaft
+        shaft = gearbox_drive_shaft(box) if g.free == "drive" else box.output_shaft
         dofs.append(Dof(free, g.free_inertia, 0.0, box.name))
         pair = gearbox_gear_pair(box, g.number)
         links.append(_gear_link(pair.name, pair, box.name, box.housing))
@@ -461,3 +502,15 @@ def _expand_gearbox(
                 Link(f"gear{g.number}.drag", "element", "drag", (free, shaft), box.name, law=law)
             )
     return dofs, links
+
+
+def _direct_gear_links(box: Gearbox, number: int, gear, slip: bool) -> list[Link]:
+    """Return the direct gear's synchronizer link between the input and the output shaft."""
+    nodes = (box.input_shaft, box.output_shaft)
+    name = f"gear{number}.sync"
+    if slip:
+        law = FrictionLaw(box.synchronizer_capacity or 0.0)
+        return [Link(name, "element", "friction", nodes, box.name, law=law)]
+    if gear == number:
+        return [Link(name, "constraint", "sync", nodes, box.name, slave=box.output_shaft)]
+    return []
