@@ -123,6 +123,8 @@ class Drivetrain:
         rather than rigid constraints.
     housings : tuple of str
         Every housing (reaction body) DOF, the powertrain housing first.
+    slipping : tuple of str
+        Limited-slip differentials assembled open (their side gears slip); the others are locked.
     """
 
     model: VehicleModel
@@ -139,6 +141,7 @@ class Drivetrain:
     vehicle: str | None
     slip: bool = False
     housings: tuple[str, ...] = ()
+    slipping: tuple[str, ...] = ()
 
     @cached_property
     def dof_names(self) -> tuple[str, ...]:
@@ -265,8 +268,13 @@ def assemble(
     *,
     source: str | None = None,
     slip: bool = False,
+    slipping: frozenset[str] | tuple[str, ...] = (),
 ) -> Drivetrain:
     """Assemble ``model`` with ``gear`` selected and the housing ``mounts`` (model defaults).
+
+    ``slipping`` names the limited-slip differentials to assemble open (side gears slipping);
+    the others are locked. :func:`~torsionkit.toolkit.operating_point.solve_operating_point`
+    decides it from the friction capacity at the operating point.
 
     Raises
     ------
@@ -277,18 +285,22 @@ def assemble(
         or unconnected DOFs, parts with no inertia), with every problem found.
     """
     gear, mounts = _configuration(model, gear, mounts)
-    topo = expand(model, gear, mounts, slip=slip)
+    slipping = frozenset(slipping)
+    topo = expand(model, gear, mounts, slip=slip, slipping=slipping)
     problems = _reference_problems(topo)
     if problems:
         raise ModelError(source or model.name, problems)
     sense, sense_problems = _propagate_senses(topo)
     if sense_problems:
         raise ModelError(source or model.name, sense_problems)
-    dt = _build(model, topo, sense, source or model.name)
+    dt = dataclasses.replace(
+        _build(model, topo, sense, source or model.name), slipping=tuple(sorted(slipping))
+    )
     if slip:
         # Contact damping derives from each contact's two-inertia mode; take it from the locked
         # configuration of ``gear`` so that a stuck clutch and synchronizer reproduce it exactly.
-        locked = {e.name: e.law for e in assemble(model, gear, mounts, source=source).elements}
+        locked = assemble(model, gear, mounts, source=source, slipping=slipping)
+        locked = {e.name: e.law for e in locked.elements}
         dt = Drivetrain(
             **{
                 **{f: getattr(dt, f) for f in dt.__dataclass_fields__},

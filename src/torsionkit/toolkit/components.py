@@ -792,6 +792,13 @@ def _check_table(x, y, x_name: str, y_name: str) -> None:
 class Differential:
     """Differential: θ_case = (θ_left + θ_right)/2 relative to the housing (open) or all locked.
 
+    A limited-slip differential holds its side gears together by friction (a preloaded clutch
+    pack, or the gear friction of a torque-sensing differential) up to the capacity
+    C = T_preload + (b − 1)/(b + 1)·|T_case|, with b the torque-bias ratio: the side torques then
+    obey T_high/T_low ≤ b (with no preload). While the torque difference |T_left − T_right| that
+    holding them together needs stays within C, it turns locked; beyond, its side gears slip
+    and it is open with the difference held at C.
+
     Parameters
     ----------
     name : str
@@ -800,8 +807,13 @@ class Differential:
         Inertia of the case with its ring gear.
     left, right : str
         Inertias of the side gears.
-    kind : {"open", "locked"}
-        Open (massless spiders) or locked (case and both sides turn together).
+    kind : {"open", "locked", "limited_slip"}
+        Open (massless spiders), locked (case and both sides turn together) or limited-slip.
+    preload : float
+        Friction torque between the side gears at no load (limited-slip). [N·m]
+    bias_ratio : float
+        Torque-bias ratio b ≥ 1, the largest ratio of the side torques the friction holds at no
+        preload (limited-slip; 1: no torque-sensing share). [-]
     """
 
     type: Literal["differential"] = "differential"
@@ -809,7 +821,30 @@ class Differential:
     case: Name
     left: Name
     right: Name
-    kind: Literal["open", "locked"] = "open"
+    kind: Literal["open", "locked", "limited_slip"] = "open"
+    preload: NonNegativeTorque = 0.0
+    bias_ratio: PositiveRatio = 1.0
+
+    @model_validator(mode="after")
+    def _limited_slip(self):
+        if self.kind != "limited_slip":
+            for field, neutral in (("preload", 0.0), ("bias_ratio", 1.0)):
+                if getattr(self, field) != neutral:
+                    raise FieldError(field, f'{field} needs kind = "limited_slip"')
+            return self
+        if self.bias_ratio < 1.0:
+            raise FieldError("bias_ratio", f"bias_ratio must be ≥ 1 (got {self.bias_ratio!r})")
+        if self.preload == 0.0 and self.bias_ratio == 1.0:
+            raise FieldError(
+                "bias_ratio",
+                "a limited-slip differential needs preload > 0 or bias_ratio > 1 (else it is open)",
+            )
+        return self
+
+    def capacity(self, case_torque: float) -> float:
+        """Friction capacity C = T_preload + (b − 1)/(b + 1)·|T_case| at a case torque. [N·m]"""
+        b = self.bias_ratio
+        return self.preload + (b - 1.0) / (b + 1.0) * abs(case_torque)
 
 
 @component

@@ -20,6 +20,16 @@ found in three steps:
    z = −(Nᵀ·F·N)⁻¹·Nᵀ·F·τ_p with F the diagonal of the flexibilities 1/k, exact. With nonlinear
    elements in a loop it is solved by Newton's method on z with the tangent flexibilities; a loop
    it does not converge on is refused, naming its elements.
+4. **Limited-slip differentials.** Each is first taken as locked (its friction holds the side
+   gears together); the torques its locks transmit to the side gears, T_left and T_right, are
+   constraint forces, found from the equilibrium of the physical DOFs (R ᵀ·λ balances what the
+   elements, loads and d'Alembert forces leave). If |T_left − T_right| stays within the friction
+   capacity C = T_preload + (b − 1)/(b + 1)·|T_left + T_right|, the state stands: the
+   differential is locked, and so is its linearization. Otherwise the side gears slip: the
+   differential is assembled open and the friction torque holds the difference at C (its sign
+   the locked state's), a self-equilibrated pair on the side gears; the linearization is the
+   open differential's. Sweeps over speed (:meth:`StaticSolver.sweep`) keep the drivetrain they
+   were given.
 """
 
 from __future__ import annotations
@@ -35,7 +45,7 @@ from scipy.optimize import brentq
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.toolkit.assembly import Drivetrain, assemble
-from torsionkit.toolkit.components import Vehicle
+from torsionkit.toolkit.components import Differential, Vehicle
 from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.laws import (
     BeyondStopError,
@@ -208,6 +218,12 @@ class OperatingState:
         Quasi-static acceleration of each kinematic group, by the name of its first DOF. [rad/s²]
     elements : tuple of ElementState
         State of every element.
+    constraint_forces : dict
+        Generalized force of each eliminated constraint's multiplier λ, by constraint name:
+        the torque the constraint puts on DOF i is coefficients_i·λ. [N·m]
+    differentials : dict
+        State of each limited-slip differential, by name (``locked`` or ``slipping``, with the
+        side-torque difference and the capacity).
     """
 
     drivetrain: Drivetrain
@@ -216,6 +232,8 @@ class OperatingState:
     engine_torque: float
     acceleration: dict
     elements: tuple[ElementState, ...] = field(default_factory=tuple)
+    constraint_forces: dict = field(default_factory=dict)
+    differentials: dict = field(default_factory=dict)
 
     def overview(self) -> Summary:
         """Return the point, the engine speed and torque, and the element states."""
@@ -225,6 +243,7 @@ class OperatingState:
             ("engine speed", f"{p.engine_speed * 30 / math.pi:.0f} rpm"),
             ("engine torque", f"{self.engine_torque:.4g} N·m"),
             ("elements", str(len(self.elements))),
+            *((f"differential {name}", text) for name, text in self.differentials.items()),
         ]
         return Summary(f"Operating state of {self.drivetrain.model.name}", rows)
 
@@ -243,9 +262,67 @@ class OperatingState:
 def solve_operating_point(
     model: VehicleModel, point: str | OperatingPoint, mounts: str | None = None
 ) -> OperatingState:
-    """Assemble ``model`` at ``point`` and solve its quasi-static state (see the module docs)."""
+    """Assemble ``model`` at ``point`` and solve its quasi-static state (see the module docs).
+
+    Limited-slip differentials are locked or slipping as their friction capacity decides at
+    ``point`` (step 4 of the module docs); the state's drivetrain is assembled accordingly.
+    """
     point = operating_point(point).with_mounts(mounts)
-    return StaticSolver(assemble(model, point.gear, point.mounts)).solve(point)
+    state = StaticSolver(assemble(model, point.gear, point.mounts)).solve(point)
+    limited = [d for d in model.of_type(Differential) if d.kind == "limited_slip"]
+    if not limited:
+        return state
+    states: dict[str, str] = {}
+    slipping: dict[str, float] = {}
+    for d in limited:
+        t_left, t_right = _side_torques(state, d)
+        difference = t_left - t_right
+        capacity = d.capacity(t_left + t_right)
+        scale = max(abs(t_left) + abs(t_right), 1.0)
+        if abs(difference) <= capacity + 1e-12 * scale:
+            states[d.name] = (
+                f"locked (side torques {t_left:.4g} and {t_right:.4g} N·m, difference "
+                f"{abs(difference):.4g} of capacity {capacity:.4g} N·m)"
+            )
+        else:
+            slipping[d.name] = math.copysign(capacity, difference)
+            states[d.name] = (
+                f"slipping (difference held at the capacity {capacity:.4g} N·m; locked it "
+                f"would need {abs(difference):.4g} N·m)"
+            )
+    if slipping:
+        dt = assemble(model, point.gear, point.mounts, slipping=frozenset(slipping))
+        extra = np.zeros(len(dt.dofs))
+        for d in limited:
+            if d.name in slipping:
+                # T_left − T_right = s·C: the friction pair s·C/2 on the left side gear, −s·C/2
+                # on the right one (both turn in the case's sense).
+                extra[dt.dof_index(d.left)] += 0.5 * slipping[d.name]
+                extra[dt.dof_index(d.right)] -= 0.5 * slipping[d.name]
+        state = StaticSolver(dt).solve(point, extra=extra)
+    return dataclasses.replace(state, differentials=states)
+
+
+def operating_drivetrain(model: VehicleModel, point: str | OperatingPoint) -> Drivetrain:
+    """Return ``model`` assembled for ``point``: limited-slip differentials as the point has them.
+
+    Without a limited-slip differential this is ``assemble(model, point.gear, point.mounts)``;
+    with one, the drivetrain of :func:`solve_operating_point` (each locked or slipping open).
+    """
+    point = operating_point(point)
+    if not any(d.kind == "limited_slip" for d in model.of_type(Differential)):
+        return assemble(model, point.gear, point.mounts)
+    return solve_operating_point(model, point).drivetrain
+
+
+def _side_torques(state: OperatingState, d: Differential) -> tuple[float, float]:
+    """Torques a locked differential's locks transmit to its side gears. [N·m]"""
+    dt = state.drivetrain
+    out = []
+    for side in (d.left, d.right):
+        c = next(c for c in dt.constraints if c.name == f"{d.name}.{side}")
+        out.append(float(c.coefficients[dt.dof_index(side)] * state.constraint_forces[c.name]))
+    return out[0], out[1]
 
 
 class StaticSolver:
@@ -271,6 +348,12 @@ class StaticSolver:
         self.modes = _group_modes(self.g, n)
         self.unit_speeds = _unit_speeds(dt, self.modes)
         self.drag_coupling = np.array([e.coupling for e in self.drags]).reshape(-1, len(dt.dofs))
+        self.elastic_coupling = np.array([e.coupling for e in self.elastic]).reshape(
+            -1, len(dt.dofs)
+        )
+        self._constraint_rows = np.array([c.coefficients for c in dt.constraints]).reshape(
+            -1, len(dt.dofs)
+        )
         self.ground_damping = np.array([d.damping_to_ground for d in dt.dofs])
         self.unit_engine = dt.transform.T @ dt.engine_input() if dt.engine_dofs else np.zeros(n)
         self.vehicle = next((c for c in dt.model.components if isinstance(c, Vehicle)), None)
@@ -285,13 +368,18 @@ class StaticSolver:
         ]
         self._compatibility = _linear_compatibility(self.elastic, self._self_stress)
 
-    def solve(self, point: OperatingPoint) -> OperatingState:
-        """Quasi-static state at ``point`` (its gear and mounts must be this drivetrain's)."""
+    def solve(self, point: OperatingPoint, extra: NDArray | None = None) -> OperatingState:
+        """Quasi-static state at ``point`` (its gear and mounts must be this drivetrain's).
+
+        ``extra`` is a further load on the physical DOFs (a slipping differential's friction
+        pair). [N·m]
+        """
         sweep = self.sweep(
             np.array([point.engine_speed]),
             point.engine_torque,
             point.vehicle_speed,
             name=point.name,
+            extra=extra,
         )
         dt = self.drivetrain
         states = []
@@ -308,8 +396,15 @@ class StaticSolver:
                 )
             )
         accelerations = {name: float(a[0]) for name, a in sweep.acceleration.items()}
+        forces = {c.name: float(sweep.constraint_force[0, k]) for k, c in enumerate(dt.constraints)}
         return OperatingState(
-            dt, point, sweep.speeds[0], float(sweep.engine_torque[0]), accelerations, tuple(states)
+            dt,
+            point,
+            sweep.speeds[0],
+            float(sweep.engine_torque[0]),
+            accelerations,
+            tuple(states),
+            forces,
         )
 
     def sweep(
@@ -318,11 +413,13 @@ class StaticSolver:
         engine_torque: float | None,
         vehicle_speed: float = 0.0,
         name: str = "sweep",
+        extra: NDArray | None = None,
     ) -> StaticSweep:
         """Quasi-static states at many engine speeds [rad/s] with one torque [N·m] (None: balance).
 
         All speeds are solved together; the result holds, per speed and element (in the
         drivetrain's element order), the torque, deflection and tangent stiffness and damping.
+        ``extra`` is a further load on the physical DOFs, the same at every speed. [N·m]
         """
         dt = self.drivetrain
         w = np.atleast_1d(np.asarray(engine_speed, float))
@@ -342,6 +439,8 @@ class StaticSolver:
         for j, e in enumerate(self.drags):
             drags[:, j] = evaluate(e.law, 0.0, rates[:, j])[0]  # the exact sign: ε = 0
         f = -self.ground_damping * speeds - drags @ self.drag_coupling
+        if extra is not None:
+            f = f + np.asarray(extra, float)
         if self.vehicle is not None:
             i = dt.dof_index(dt.vehicle)
             f[:, i] -= _road_torque(self.vehicle, speeds[:, i])
@@ -360,14 +459,20 @@ class StaticSolver:
         m = dt.mass_matrix
         effective = loads.copy()
         accelerations = {}
+        motion = np.zeros_like(loads)  # accelerations of the coordinates [rad/s²]
         for psi in self.modes:
             inertia = psi @ m @ psi
             if inertia <= 0.0:
                 continue
             alpha = (loads @ psi) / inertia
             effective -= np.outer(alpha, m @ psi)
+            motion += np.outer(alpha, psi)
             accelerations[dt.coordinates[int(np.flatnonzero(psi)[0])]] = alpha
         elastic_torque = self._element_torques(effective)
+        physical = f + np.outer(torque, dt.engine_input() if dt.engine_dofs else 0.0)
+        physical -= dt.inertias * (motion @ dt.transform.T)
+        physical -= elastic_torque @ self.elastic_coupling
+        constraint_force = self._constraint_forces(physical)
         n_el = len(dt.elements)
         torque_all = np.zeros((w.size, n_el))
         deflection = np.zeros((w.size, n_el))
@@ -391,8 +496,29 @@ class StaticSolver:
             torque_all[:, k] = drags[:, j]
             damping[:, k] = tangent(e.law, 0.0)[1]
         return StaticSweep(
-            dt, w, speeds, torque, accelerations, torque_all, deflection, stiffness, damping, rates
+            dt,
+            w,
+            speeds,
+            torque,
+            accelerations,
+            torque_all,
+            deflection,
+            stiffness,
+            damping,
+            rates,
+            constraint_force,
         )
+
+    def _constraint_forces(self, residual: NDArray) -> NDArray:
+        """Multipliers λ with Rᵀ·λ + residual = 0 on the physical DOFs (rows: speeds).
+
+        The residual is what the loads, the d'Alembert forces and the elements leave on each
+        physical DOF; the constraints carry it. Redundant constraints share by least squares.
+        """
+        rows = self._constraint_rows
+        if rows.shape[0] == 0:
+            return np.zeros((residual.shape[0], 0))
+        return np.linalg.lstsq(rows.T, -residual.T, rcond=None)[0].T
 
     def _element_torques(self, effective: NDArray) -> NDArray:
         """Solve equilibrium Σ −g_e·τ_e + f = 0 for the element torques (rows: speeds).
@@ -547,6 +673,9 @@ class StaticSweep:
         relative angle [rad], tangent stiffness [N·m/rad], tangent damping [N·m·s/rad].
     slip : ndarray
         Relative speed of each drag element, shape (S, drags). [rad/s]
+    constraint_force : ndarray
+        Multiplier λ of each eliminated constraint, shape (S, constraints): the constraint puts
+        coefficients_i·λ on physical DOF i. [N·m]
     """
 
     drivetrain: Drivetrain
@@ -559,6 +688,7 @@ class StaticSweep:
     stiffness: NDArray
     damping: NDArray
     slip: NDArray
+    constraint_force: NDArray | None = None
 
     def vehicle_speed(self) -> NDArray:
         """Vehicle speed per engine speed (0 without a vehicle). [m/s]"""

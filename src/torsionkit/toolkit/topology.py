@@ -210,9 +210,17 @@ class Topology:
 
 
 def expand(
-    model: VehicleModel, gear: int | str | None, mounts: str, *, slip: bool = False
+    model: VehicleModel,
+    gear: int | str | None,
+    mounts: str,
+    *,
+    slip: bool = False,
+    slipping: frozenset[str] = frozenset(),
 ) -> Topology:
     """Expand ``model`` into DOFs and links with ``gear`` selected and the housing ``mounts``.
+
+    A limited-slip differential is locked (its friction holds), or open when its name is in
+    ``slipping`` (its side gears slip; the operating point applies its friction torque).
 
     With ``slip``, clutches and synchronizers are friction elements (the simulator's stick-slip
     state machine decides whether they hold) instead of rigid constraints, and every free gear is
@@ -330,7 +338,7 @@ def expand(
                     )
                 )
         elif isinstance(c, Differential):
-            if c.kind == "open":
+            if c.kind == "open" or c.name in slipping:
                 links.append(
                     Link(
                         c.name,

@@ -48,7 +48,6 @@ from torsionkit.nonlinear.harmonic.stability import (
     hill_floquet,
     law_derivatives,
 )
-from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.display import Summary, listing, shows_summary, span
 from torsionkit.toolkit.laws import (
     ContactLaw,
@@ -58,7 +57,7 @@ from torsionkit.toolkit.laws import (
     at_speed,
     evaluate,
 )
-from torsionkit.toolkit.operating_point import StaticSolver
+from torsionkit.toolkit.operating_point import StaticSolver, operating_drivetrain
 
 RPM = math.pi / 30.0
 STRUCTURAL_FREQUENCY = 2 * math.pi * 100.0  # structural damping as viscous in the stability
@@ -147,7 +146,7 @@ class DrivetrainHB:
             raise ConfigurationError("friction_regularization must be > 0 rad/s")
         self.model = model
         self.point = point
-        self.dt = assemble(model, point.gear, point.mounts)
+        self.dt = operating_drivetrain(model, point)  # limited-slip differentials as at point
         self.solver = StaticSolver(self.dt)
         self.builder = LinearBuilder(self.dt)
         self.eps = float(friction_regularization)
