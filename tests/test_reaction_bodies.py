@@ -13,20 +13,19 @@ the sum of the half-shaft torques. These hold to the rounding of the static solv
 
 from __future__ import annotations
 
-import copy
 import math
-import tomllib
 
 import numpy as np
 import pytest
 import scipy.linalg
 
+from drivetrain_variants import component as _component
+from drivetrain_variants import rear_wheel_drive, reference
 from torsionkit.errors import ModelError
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.toolkit import GearPair, Housing, Inertia, Shaft, VehicleModel
 from torsionkit.toolkit.modelfile import model_from_dict
 from torsionkit.toolkit.operating_point import OperatingPoint, solve_operating_point
-from torsionkit.toolkit.registry import registered_model_path
 from torsionkit.toolkit.units import to_si
 
 GRADE = 0.05
@@ -37,44 +36,15 @@ POINT = OperatingPoint("steady-3", 3, 2000 * math.pi / 30, None)
 
 
 def _fwd_data() -> dict:
-    with registered_model_path("compact-fwd").open("rb") as f:
-        data = tomllib.load(f)
+    data = reference()
     for c in data["component"]:
         if c["type"] == "vehicle":
             c["grade"] = GRADE
     return data
 
 
-def _component(data: dict, name: str) -> dict:
-    return next(c for c in data["component"] if c.get("name") == name)
-
-
 def _rwd_data() -> dict:
-    """Return the reference car turned rear-wheel drive (propshaft, pinion, axle carrier)."""
-    data = copy.deepcopy(_fwd_data())
-    data["name"] = "rwd-test"
-    final = _component(data, "final_drive")
-    final.update(drive="pinion", axes="crossed", housing="axle_carrier")
-    _component(data, "halfshaft_left")["downstream"] = "wheel_rear_left"
-    _component(data, "halfshaft_right")["downstream"] = "wheel_rear_right"
-    data["component"] += [
-        {"type": "inertia", "name": "pinion", "inertia": "2.0e-3 kg*m^2"},
-        {
-            "type": "shaft",
-            "name": "propshaft",
-            "upstream": "output_shaft",
-            "downstream": "pinion",
-            "stiffness": "15000 N*m/rad",
-        },
-        {
-            "type": "housing",
-            "name": "axle_carrier",
-            "inertia": "2.5 kg*m^2",
-            "mount_stiffness": "120 kN*m/rad",
-            "mount_damping_ratio": 0.1,
-        },
-    ]
-    return data
+    return rear_wheel_drive(_fwd_data())
 
 
 @pytest.fixture(scope="module")
