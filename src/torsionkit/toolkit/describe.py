@@ -53,7 +53,14 @@ def drivetrain_summary(dt: Drivetrain) -> dict:
         "license": model.license,
         "gear": dt.gear,
         "gears": [g.number for g in model.gearbox.gears] if model.gearbox else [],
+        "gear_ratios": (
+            {str(g.number): model.gearbox.overall_ratio(g.number) for g in model.gearbox.gears}
+            if model.gearbox
+            else {}
+        ),
         "mounts": dt.mounts,
+        "housings": list(dt.housings),
+        "slipping_differentials": list(dt.slipping),
         "dofs": [
             {
                 "name": d.name,
@@ -99,6 +106,8 @@ def format_summary(summary: dict) -> str:
     if gears:
         lines.append(f"gear       {gear}   (gears {', '.join(map(str, gears))} or neutral)")
     lines.append(f"mounts     {summary['mounts']}")
+    if len(summary.get("housings", ())) > 1:
+        lines.append(f"housings   {', '.join(summary['housings'])} (the first: the powertrain)")
     lines.append("")
     lines.append(f"DOFs ({len(summary['dofs'])}, {len(summary['coordinates'])} independent)")
     lines.append(f"  {'name':<20} {'inertia [kg·m²]':>16} {'sense':>5}  role")
