@@ -79,3 +79,90 @@ def layshaft(data: dict | None = None) -> dict:
     )
     data["component"].append({"type": "inertia", "name": "layshaft", "inertia": "2.5e-3 kg*m^2"})
     return data
+
+
+def all_wheel_drive(data: dict | None = None) -> dict:
+    """Return ``data`` (default: the reference car) turned all-wheel drive.
+
+    The rear-wheel-drive layout with a transfer case on the gearbox output: an open centre
+    differential splits the torque between the rear propshaft and a transfer chain to the front
+    propshaft; a hypoid front final drive in a front axle carrier, its differential and half
+    shafts to the front wheels. The transfer case and the front carrier are housings of their own.
+    """
+    data = rear_wheel_drive(data)
+    data["name"] = "awd-test"
+    component(data, "propshaft")["upstream"] = "rear_output"
+
+    def inertia(name: str, value: str) -> dict:
+        return {"type": "inertia", "name": name, "inertia": value}
+
+    def shaft(name: str, upstream: str, downstream: str, stiffness: str) -> dict:
+        return {
+            "type": "shaft",
+            "name": name,
+            "upstream": upstream,
+            "downstream": downstream,
+            "stiffness": stiffness,
+        }
+
+    data["component"] += [
+        inertia("centre_case", "8e-3 kg*m^2"),
+        inertia("front_output", "1.5e-3 kg*m^2"),
+        inertia("rear_output", "1.5e-3 kg*m^2"),
+        inertia("front_shaft", "1.5e-3 kg*m^2"),
+        inertia("front_pinion", "1.5e-3 kg*m^2"),
+        inertia("front_differential", "0.025 kg*m^2"),
+        inertia("front_side_left", "1.5e-3 kg*m^2"),
+        inertia("front_side_right", "1.5e-3 kg*m^2"),
+        shaft("transfer_input", "output_shaft", "centre_case", "60000 N*m/rad"),
+        {
+            "type": "differential",
+            "name": "centre_differential",
+            "case": "centre_case",
+            "left": "front_output",
+            "right": "rear_output",
+        },
+        {
+            "type": "gear_pair",
+            "name": "transfer_gear",
+            "drive": "front_output",
+            "driven": "front_shaft",
+            "teeth_drive": 31,
+            "teeth_driven": 29,
+            "external": False,  # a chain: both sprockets turn one way
+            "housing": "transfer_case",
+        },
+        shaft("front_propshaft", "front_shaft", "front_pinion", "12000 N*m/rad"),
+        {
+            "type": "gear_pair",
+            "name": "front_final_drive",
+            "drive": "front_pinion",
+            "driven": "front_differential",
+            "ratio": 65 / 16 * 31 / 29,  # with the chain 29/31, the rear axle's overall 65/16
+            "axes": "crossed",
+            "housing": "front_carrier",
+        },
+        {
+            "type": "differential",
+            "name": "front_open_differential",
+            "case": "front_differential",
+            "left": "front_side_left",
+            "right": "front_side_right",
+        },
+        shaft("front_halfshaft_left", "front_side_left", "wheel_front_left", "9000 N*m/rad"),
+        shaft("front_halfshaft_right", "front_side_right", "wheel_front_right", "9000 N*m/rad"),
+        {
+            "type": "housing",
+            "name": "transfer_case",
+            "inertia": "0.8 kg*m^2",
+            "mount_stiffness": "80 kN*m/rad",
+            "mounted_on": "housing",
+        },
+        {
+            "type": "housing",
+            "name": "front_carrier",
+            "inertia": "1.5 kg*m^2",
+            "mount_stiffness": "100 kN*m/rad",
+        },
+    ]
+    return data

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from drivetrain_variants import all_wheel_drive, rear_wheel_drive, reference
 from drivetrain_variants import component as _component
-from drivetrain_variants import rear_wheel_drive, reference
 from torsionkit.errors import ModelError
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.toolkit import GearPair, Housing, Inertia, Shaft, VehicleModel
@@ -93,6 +93,72 @@ def test_front_wheel_drive_mounts_react_the_whole_axle_torque():
     assert axle == pytest.approx(_road_torque(data), rel=1e-9)
     d_wheel = dt.sense[dt.dof_index("side_left")]
     assert -state.element("mounts").torque == pytest.approx(d_wheel * axle, rel=1e-9)
+
+
+def _boundary_torque(state, inside: set[str], other_axis: tuple[str, ...] = ()) -> float:
+    """Absolute torque that the shafts crossing a body's boundary put on it, and ground damping.
+
+    A shaft's torque τ acts as −τ on its upstream DOF and +τ on its downstream one, each in
+    its own sense d; summed over the shafts with one end inside, except those ``other_axis``
+    turning about an axis square to the body's (a hypoid pinion's propshaft). [N·m]
+    """
+    dt = state.drivetrain
+    sense = {n: dt.sense[dt.dof_index(n)] for n in dt.dof_names}
+    total = 0.0
+    for e in dt.elements:
+        if e.kind != "spring" or e.name in other_axis:
+            continue
+        up, down = e.upstream in inside, e.downstream in inside
+        torque = state.element(e.name).torque
+        if up and not down:
+            total -= sense[e.upstream] * torque
+        elif down and not up:
+            total += sense[e.downstream] * torque
+    for d in dt.dofs:
+        if d.name in inside:
+            total -= sense[d.name] * d.damping_to_ground * state.speed(d.name)
+    return total
+
+
+def test_all_wheel_drive_every_body_reacts_what_crosses_its_boundary():
+    # Each body with its rotors, nothing accelerating: its mounts balance the torques of the
+    # shafts that cross its boundary (the mounts between the transfer case and the powertrain
+    # count for both). The powertrain holds every DOF not in another body or on the road.
+    data = all_wheel_drive(_fwd_data())
+    state = solve_operating_point(model_from_dict(data, "awd-test"), POINT)
+    dt = state.drivetrain
+    assert dt.housings == ("housing", "axle_carrier", "transfer_case", "front_carrier")
+    assert all(abs(a) < 1e-9 for a in state.acceleration.values())
+    bodies = {
+        "transfer_case": {"centre_case", "front_output", "rear_output", "front_shaft"},
+        "front_carrier": {
+            "front_pinion",
+            "front_differential",
+            "front_side_left",
+            "front_side_right",
+        },
+        "axle_carrier": {"pinion", "differential", "side_left", "side_right"},
+    }
+    road = {n for n in dt.dof_names if n.startswith("wheel_")} | {"vehicle"}
+    inside_other = set().union(*bodies.values()) | road | set(dt.housings)
+    bodies["housing"] = {n for n in dt.dof_names if n not in inside_other}
+    # Mount element torques k·φ: minus what each mount puts on its body; the transfer case's
+    # mounts hold it to the powertrain, so they put the opposite on the powertrain.
+    mount = {h: state.element("mounts" if h == "housing" else f"{h}.mounts").torque for h in bodies}
+    on_body = {h: -mount[h] for h in bodies}
+    on_body["housing"] += mount["transfer_case"]
+    # The carriers turn about the wheel axes: their pinions' propshafts, about the vehicle's
+    # long axis, give them nothing about theirs.
+    square = {"front_carrier": ("front_propshaft",), "axle_carrier": ("propshaft",)}
+    for body, inside in bodies.items():
+        expected = -_boundary_torque(state, inside, square.get(body, ()))
+        assert on_body[body] == pytest.approx(expected, rel=1e-9), body
+    # The open centre differential gives both outputs one torque, and both axles have the
+    # overall ratio 65/16 behind them: equal axle torques, whose sum is the road load.
+    front = sum(state.element(f"front_halfshaft_{s}").torque for s in ("left", "right"))
+    rear = sum(state.element(f"halfshaft_{s}").torque for s in ("left", "right"))
+    assert front == pytest.approx(rear, rel=1e-9)
+    assert front + rear == pytest.approx(_road_torque(data), rel=1e-9)
 
 
 def _small_rwd(**final):

@@ -165,10 +165,8 @@ class Link:
             add(self.body, i * sense[b] if self.crossed else -(sense[a] - i * sense[b]))
             return terms
         add(a, 1.0)
-        if b in references and a not in references:
-            add(b, -float(sense[a]))
-        elif b != HOUSING:
-            add(b, -1.0)
+        # Relative to a housing: that body's angle in the sense of ``a`` (housings turn +1).
+        add(b, -float(sense[a]) if b in references else -1.0)
         return terms
 
 
