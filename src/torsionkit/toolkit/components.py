@@ -433,6 +433,14 @@ class GearPair:
         Total backlash along the pitch circle (the gap is ± backlash/2). [m]
     external : bool
         External mesh (the driven gear turns the other way); false for an internal gear.
+    housing : str or None
+        The housing (reaction body) that carries the pair's bearings and takes its reaction
+        torque; None: the powertrain housing (the model's first housing).
+    axes : {"parallel", "crossed"}
+        Parallel shafts (spur and helical gears): both gears react on the housing. Crossed
+        shafts (a bevel or hypoid final drive): the housing is modelled by its rotation about the
+        driven gear's axis, so only the driven gear's reaction reaches it; the drive gear's
+        (about its own axis) is taken by the housing's mounts directly.
     """
 
     type: Literal["gear_pair"] = "gear_pair"
@@ -449,6 +457,8 @@ class GearPair:
     damping_ratio: Ratio = 0.0
     backlash: Length = 0.0
     external: bool = True
+    housing: Name | None = None
+    axes: Literal["parallel", "crossed"] = "parallel"
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -493,42 +503,98 @@ class GearPair:
 class GearboxGear:
     """One gear of a gearbox: a fixed gear on one shaft meshing with a free gear on the other.
 
+    In a two-shaft gearbox the pair joins the input and the output shaft; in a layshaft gearbox
+    it joins the layshaft (drive) and the output shaft (driven). A direct gear of a layshaft
+    gearbox has no pair: its synchronizer locks the input shaft to the output shaft (ratio 1).
+
     Parameters
     ----------
     number : int
         Gear number (1, 2, …) used to select it.
+    teeth_drive, teeth_driven : int or None
+        Tooth counts of the gear on the drive shaft (input shaft or layshaft) and on the output
+        shaft; none for a direct gear.
+    free : {"drive", "driven"} or None
+        Which gear of the pair is free (idler) on its shaft: the drive gear or the driven gear;
+        its synchronizer locks it when selected. None for a direct gear.
+    free_inertia : float or None
+        Inertia of the free gear (none for a direct gear). [kg·m²]
+    mesh_stiffness, backlash, damping_ratio : float or None
+        Overrides of the gearbox's mesh values. [N/m], [m], [-]
+    direct : bool
+        A direct gear (layshaft gearboxes): input locked to output when selected.
+    """
+
+    number: int = Field(gt=0, le=MAX_GEAR_NUMBER)
+    teeth_drive: int | None = Field(default=None, gt=0, le=MAX_TEETH)
+    teeth_driven: int | None = Field(default=None, gt=0, le=MAX_TEETH)
+    free: Literal["drive", "driven"] | None = None
+    free_inertia: quantity("inertia", gt=0.0) | None = None
+    mesh_stiffness: LinearStiffness | None = None
+    backlash: Length | None = None
+    damping_ratio: Ratio | None = None
+    direct: bool = False
+
+    @model_validator(mode="after")
+    def _pair(self):
+        fields = ("teeth_drive", "teeth_driven", "free", "free_inertia")
+        if self.direct:
+            extra = ("mesh_stiffness", "backlash", "damping_ratio")
+            given = [f for f in (*fields, *extra) if getattr(self, f) is not None]
+            if given:
+                raise FieldError(
+                    given[0], f"a direct gear has no gear pair: remove {', '.join(given)}"
+                )
+            return self
+        for f in fields:
+            if getattr(self, f) is None:
+                raise FieldError(f, f"gear {self.number} needs {f} (or direct = true)")
+        return self
+
+    @property
+    def ratio(self) -> float:
+        """Speed ratio of its pair, drive shaft/output (1 for a direct gear). [-]"""
+        if self.direct:
+            return 1.0
+        return self.teeth_driven / self.teeth_drive
+
+
+@component
+class ConstantMesh:
+    """The constant-mesh pair of a layshaft gearbox: input shaft to layshaft, always meshed.
+
+    Parameters
+    ----------
     teeth_drive, teeth_driven : int
-        Tooth counts of the gear on the input shaft and on the output shaft.
-    free : {"drive", "driven"}
-        Which gear of the pair is free (idler) on its shaft: the drive gear on the input shaft or
-        the driven gear on the output shaft; its synchronizer locks it when selected.
-    free_inertia : float
-        Inertia of the free gear. [kg·m²]
+        Tooth counts of the gear on the input shaft and of the gear on the layshaft.
     mesh_stiffness, backlash, damping_ratio : float or None
         Overrides of the gearbox's mesh values. [N/m], [m], [-]
     """
 
-    number: int = Field(gt=0, le=MAX_GEAR_NUMBER)
     teeth_drive: int = Field(gt=0, le=MAX_TEETH)
     teeth_driven: int = Field(gt=0, le=MAX_TEETH)
-    free: Literal["drive", "driven"]
-    free_inertia: quantity("inertia", gt=0.0)
     mesh_stiffness: LinearStiffness | None = None
     backlash: Length | None = None
     damping_ratio: Ratio | None = None
 
     @property
     def ratio(self) -> float:
-        """Speed ratio input/output. [-]"""
+        """Speed ratio input/layshaft. [-]"""
         return self.teeth_driven / self.teeth_drive
 
 
 @component
 class Gearbox:
-    """A two-shaft gearbox described once with all its gears; ``gear`` selects the topology.
+    """A manual gearbox described once with all its gears; ``gear`` selects the topology.
 
     With gear g selected, g's free gear is locked to its shaft by its synchronizer; every other free
     gear turns on its shaft with drag and meshes with backlash (it may rattle).
+
+    ``layout = "two_shaft"``: every gear pair joins the input and the output shaft.
+    ``layout = "layshaft"`` (countershaft): the input and output shafts are coaxial; the
+    constant-mesh pair drives the layshaft from the input shaft, each gear pair joins the
+    layshaft to the output shaft (overall ratio i_c·i_g), and a direct gear locks the input
+    shaft to the output shaft (ratio 1).
 
     Parameters
     ----------
@@ -537,7 +603,8 @@ class Gearbox:
     input_shaft, output_shaft : str
         Names of the shaft inertias (with their fixed gears and hubs).
     center_distance : float
-        Shaft centre distance; pitch radii are a/(1+i) and a·i/(1+i). [m]
+        Shaft centre distance (input/output axis to the layshaft's in a layshaft gearbox); pitch
+        radii are a/(1+i) and a·i/(1+i). [m]
     gears : tuple of GearboxGear
         The forward gears.
     mesh : {"compliant", "rigid"}
@@ -555,6 +622,14 @@ class Gearbox:
     synchronizer_capacity : float or None
         Friction torque of a synchronizer cone while it synchronizes its free gear, referred to
         the free gear's shaft; needed by maneuvers that shift gears. [N·m]
+    housing : str or None
+        The housing (reaction body) of the gearbox; None: the powertrain housing.
+    layout : {"two_shaft", "layshaft"}
+        Two-shaft or layshaft (countershaft) gearbox.
+    layshaft : str or None
+        Name of the layshaft inertia (with its fixed gears) of a layshaft gearbox.
+    constant_mesh : ConstantMesh or None
+        The input-to-layshaft pair of a layshaft gearbox.
     """
 
     type: Literal["gearbox"] = "gearbox"
@@ -570,9 +645,29 @@ class Gearbox:
     free_gear_drag_coulomb: NonNegativeTorque = 0.0
     free_gear_drag_viscous: Damping = 0.0
     synchronizer_capacity: PositiveTorque | None = None
+    housing: Name | None = None
+    layout: Literal["two_shaft", "layshaft"] = "two_shaft"
+    layshaft: Name | None = None
+    constant_mesh: ConstantMesh | None = None
 
     @model_validator(mode="after")
     def _gears(self):
+        if self.layout == "layshaft":
+            for field in ("layshaft", "constant_mesh"):
+                if getattr(self, field) is None:
+                    raise FieldError(field, f"a layshaft gearbox needs {field}")
+        else:
+            for field in ("layshaft", "constant_mesh"):
+                if getattr(self, field) is not None:
+                    raise FieldError(field, f'{field} needs layout = "layshaft"')
+        direct = [k for k, g in enumerate(self.gears) if g.direct]
+        if direct and self.layout != "layshaft":
+            raise FieldError(
+                ("gears", direct[0], "direct"),
+                'a direct gear needs a layshaft gearbox (layout = "layshaft")',
+            )
+        if len(direct) > 1:
+            raise FieldError(("gears", direct[1], "direct"), "a gearbox has one direct gear")
         numbers = [g.number for g in self.gears]
         duplicates = sorted({n for n in numbers if numbers.count(n) > 1})
         if duplicates:
@@ -581,6 +676,8 @@ class Gearbox:
                 ("gears", second, "number"), f"gear numbers must be unique, repeated: {duplicates}"
             )
         for k, g in enumerate(self.gears):
+            if g.direct:
+                continue
             radius = self.center_distance * min(1.0, g.ratio) / (1.0 + g.ratio)
             if not radius >= SMALLEST:
                 raise FieldError(
@@ -589,7 +686,11 @@ class Gearbox:
                     f"the ratio {g.ratio:.3g}) is no machine's",
                 )
         if self.mesh == "compliant" and self.mesh_stiffness is None:
-            missing = [g.number for g in self.gears if g.mesh_stiffness is None]
+            missing = [g.number for g in self.gears if g.mesh_stiffness is None and not g.direct]
+            if self.constant_mesh is not None and self.constant_mesh.mesh_stiffness is None:
+                raise FieldError(
+                    "mesh_stiffness", "a compliant constant mesh needs mesh_stiffness [N/m]"
+                )
             if missing:
                 raise FieldError(
                     "mesh_stiffness", f"compliant meshes need mesh_stiffness (gears {missing})"
@@ -602,6 +703,15 @@ class Gearbox:
             if g.number == number:
                 return g
         raise KeyError(number)
+
+    def overall_ratio(self, number: int) -> float:
+        """Speed ratio input/output of gear ``number`` (i_c·i_g in a layshaft gearbox). [-]"""
+        g = self.gear(number)
+        if g.direct:
+            return 1.0
+        if self.constant_mesh is not None:
+            return self.constant_mesh.ratio * g.ratio
+        return g.ratio
 
 
 @component
@@ -619,7 +729,8 @@ class Drag:
     viscous : float
         Viscous drag coefficient. [N·m·s/rad]
     relative_to : str
-        ``"housing"`` (the default), ``"ground"`` or the name of an inertia.
+        ``"housing"`` (the default: the powertrain housing), ``"ground"``, the name of a housing
+        or the name of an inertia.
     """
 
     type: Literal["drag"] = "drag"
@@ -681,6 +792,13 @@ def _check_table(x, y, x_name: str, y_name: str) -> None:
 class Differential:
     """Differential: θ_case = (θ_left + θ_right)/2 relative to the housing (open) or all locked.
 
+    A limited-slip differential holds its side gears together by friction (a preloaded clutch
+    pack, or the gear friction of a torque-sensing differential) up to the capacity
+    C = T_preload + (b − 1)/(b + 1)·|T_case|, with b the torque-bias ratio: the side torques then
+    obey T_high/T_low ≤ b (with no preload). While the torque difference |T_left − T_right| that
+    holding them together needs stays within C, it turns locked; beyond, its side gears slip
+    and it is open with the difference held at C.
+
     Parameters
     ----------
     name : str
@@ -689,8 +807,13 @@ class Differential:
         Inertia of the case with its ring gear.
     left, right : str
         Inertias of the side gears.
-    kind : {"open", "locked"}
-        Open (massless spiders) or locked (case and both sides turn together).
+    kind : {"open", "locked", "limited_slip"}
+        Open (massless spiders), locked (case and both sides turn together) or limited-slip.
+    preload : float
+        Friction torque between the side gears at no load (limited-slip). [N·m]
+    bias_ratio : float
+        Torque-bias ratio b ≥ 1, the largest ratio of the side torques the friction holds at no
+        preload (limited-slip; 1: no torque-sensing share). [-]
     """
 
     type: Literal["differential"] = "differential"
@@ -698,7 +821,30 @@ class Differential:
     case: Name
     left: Name
     right: Name
-    kind: Literal["open", "locked"] = "open"
+    kind: Literal["open", "locked", "limited_slip"] = "open"
+    preload: NonNegativeTorque = 0.0
+    bias_ratio: PositiveRatio = 1.0
+
+    @model_validator(mode="after")
+    def _limited_slip(self):
+        if self.kind != "limited_slip":
+            for field, neutral in (("preload", 0.0), ("bias_ratio", 1.0)):
+                if getattr(self, field) != neutral:
+                    raise FieldError(field, f'{field} needs kind = "limited_slip"')
+            return self
+        if self.bias_ratio < 1.0:
+            raise FieldError("bias_ratio", f"bias_ratio must be ≥ 1 (got {self.bias_ratio!r})")
+        if self.preload == 0.0 and self.bias_ratio == 1.0:
+            raise FieldError(
+                "bias_ratio",
+                "a limited-slip differential needs preload > 0 or bias_ratio > 1 (else it is open)",
+            )
+        return self
+
+    def capacity(self, case_torque: float) -> float:
+        """Friction capacity C = T_preload + (b − 1)/(b + 1)·|T_case| at a case torque. [N·m]"""
+        b = self.bias_ratio
+        return self.preload + (b - 1.0) / (b + 1.0) * abs(case_torque)
 
 
 @component
@@ -799,21 +945,29 @@ class ModelDamping:
 
 @component
 class Housing:
-    """The powertrain body (engine block and transaxle housing) rotating about its roll axis.
+    """A reaction body on its mounts: one rotation about the axis of the shafts it carries.
 
-    The engine's reaction torque and every gear mesh's reaction act on it. ``mounts = "fixed"`` in
-    the model or operating point grounds it; ``"flexible"`` puts it on its mounts.
+    A model may hold several: the powertrain (engine block with the gearbox or transaxle
+    housing, rolling about the crank axis), a rear axle carrier on the subframe (pitching about
+    the wheel axis), a transfer case. The first housing in the model is the powertrain housing:
+    the engine reacts on it, and so does every gear pair, gearbox and drag that names no other.
+    ``mounts = "fixed"`` in the model or operating point grounds every housing; ``"flexible"`` puts
+    each on its mounts (the element ``mounts`` of the powertrain housing, ``<name>.mounts`` of
+    the others).
 
     Parameters
     ----------
     name : str
         DOF name, ``"housing"`` by default.
     inertia : float
-        Roll inertia of the powertrain. [kg·m²]
+        Inertia about its axis (roll inertia of the powertrain). [kg·m²]
     mount_stiffness : float
-        Roll stiffness of the mounts. [N·m/rad]
+        Rotational stiffness of the mounts about that axis. [N·m/rad]
     mount_damping_ratio : float
-        Damping ratio of the powertrain roll mode on its mounts, c = 2ζ√(kJ). [-]
+        Damping ratio of the body's mode on its mounts, c = 2ζ√(kJ). [-]
+    mounted_on : str
+        What the mounts hold on to: ``"ground"`` (the body shell or subframe, the default) or
+        the name of another housing.
     """
 
     type: Literal["housing"] = "housing"
@@ -821,6 +975,7 @@ class Housing:
     inertia: quantity("inertia", gt=0.0)
     mount_stiffness: PositiveStiffness
     mount_damping_ratio: Ratio = 0.0
+    mounted_on: Name = GROUND
 
     @property
     def mount_damping(self) -> float:
@@ -833,6 +988,7 @@ __all__ = [
     "ArcSpringStage",
     "Backlash",
     "Clutch",
+    "ConstantMesh",
     "Differential",
     "Drag",
     "DualMassFlywheel",

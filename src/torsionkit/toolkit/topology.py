@@ -7,7 +7,12 @@ over the physical DOFs is formed by :meth:`Link.coupling` once the senses are pr
 Coordinates are absolute rotation angles, each positive in its DOF's drive sense. The sense
 ``d = ±1`` of a DOF relative to the housing (the crank's sense) flips across every external gear
 mesh. A gear relation holds relative to the housing,
-(θ_a − d_a·φ_h) = i·(θ_b − d_b·φ_h), so mesh reaction torques reach the mounts.
+(θ_a − d_a·φ_h) = i·(θ_b − d_b·φ_h), so mesh reaction torques reach the mounts. A model may hold
+several housings (reaction bodies); each geared link and drag names the one it reacts on
+(``HOUSING``: the powertrain housing, the first). Every housing turns in the crank's sense
+(d = +1). A crossed-axes pair (bevel, hypoid) relates the drive gear's absolute angle to the
+driven gear's angle relative to its housing, θ_a = i·(θ_b − d_b·φ_h): the housing's coordinate
+is its rotation about the driven axis, which only the driven gear's reaction reaches.
 """
 
 from __future__ import annotations
@@ -96,6 +101,10 @@ class Link:
         The element's law parameters (None for constraints).
     slave : str or None
         The DOF a constraint preferably eliminates.
+    body : str
+        The housing a geared link reacts on (``HOUSING``: the powertrain housing).
+    crossed : bool
+        Crossed-axes gear pair: only the driven gear's reaction reaches ``body``.
     """
 
     name: str
@@ -107,13 +116,17 @@ class Link:
     external: bool = False
     law: object = None
     slave: str | None = None
+    body: str = HOUSING
+    crossed: bool = False
 
     @property
     def geared(self) -> bool:
         """True for gear meshes and rigid gear pairs (relations relative to the housing)."""
         return self.kind in {"mesh", "gear"}
 
-    def coupling(self, sense: dict[str, int], housing: str | None) -> dict[str, float]:
+    def coupling(
+        self, sense: dict[str, int], housing: str | None, housings: tuple[str, ...] = ()
+    ) -> dict[str, float]:
         """Coefficients of the link's relative coordinate over physical DOF names.
 
         Parameters
@@ -121,7 +134,9 @@ class Link:
         sense : dict
             Sense ±1 of each DOF relative to the housing.
         housing : str or None
-            Name of the housing DOF, or None when the housing is the ground.
+            Name of the powertrain housing DOF, or None when the housing is the ground.
+        housings : tuple of str
+            Names of every housing DOF (the powertrain housing first).
         """
         terms: dict[str, float] = {}
 
@@ -132,6 +147,8 @@ class Link:
                 return
             key = housing if name == HOUSING else name
             terms[key] = terms.get(key, 0.0) + value
+
+        references = (HOUSING, *housings)
 
         if self.kind == "differential":
             case, left, right = self.nodes
@@ -145,13 +162,11 @@ class Link:
             i = self.ratio
             add(a, 1.0)
             add(b, -i)
-            add(HOUSING, -(sense[a] - i * sense[b]))
+            add(self.body, i * sense[b] if self.crossed else -(sense[a] - i * sense[b]))
             return terms
         add(a, 1.0)
-        if b == HOUSING and housing is not None and a != housing:
-            add(HOUSING, -float(sense[a]))
-        elif b != HOUSING:
-            add(b, -1.0)
+        # Relative to a housing: that body's angle in the sense of ``a`` (housings turn +1).
+        add(b, -float(sense[a]) if b in references else -1.0)
         return terms
 
 
@@ -175,6 +190,10 @@ class Topology:
         Housing DOF name.
     vehicle : str or None
         Vehicle DOF name.
+    grounded : tuple of str
+        Housings held by fixed mounts.
+    housings : tuple of str
+        Every housing DOF, the powertrain housing (``housing``) first.
     """
 
     gear: int | str | None
@@ -185,12 +204,21 @@ class Topology:
     housing: str | None = None
     vehicle: str | None = None
     grounded: tuple[str, ...] = field(default_factory=tuple)
+    housings: tuple[str, ...] = field(default_factory=tuple)
 
 
 def expand(
-    model: VehicleModel, gear: int | str | None, mounts: str, *, slip: bool = False
+    model: VehicleModel,
+    gear: int | str | None,
+    mounts: str,
+    *,
+    slip: bool = False,
+    slipping: frozenset[str] = frozenset(),
 ) -> Topology:
     """Expand ``model`` into DOFs and links with ``gear`` selected and the housing ``mounts``.
+
+    A limited-slip differential is locked (its friction holds), or open when its name is in
+    ``slipping`` (its side gears slip; the operating point applies its friction torque).
 
     With ``slip``, clutches and synchronizers are friction elements (the simulator's stick-slip
     state machine decides whether they hold) instead of rigid constraints, and every free gear is
@@ -200,7 +228,7 @@ def expand(
     dofs: list[Dof] = []
     links: list[Link] = []
     engine_dofs: tuple[str, ...] = ()
-    housing_name: str | None = None
+    housings: list[str] = []
     vehicle_name: str | None = None
     grounded: list[str] = []
 
@@ -214,7 +242,8 @@ def expand(
             else:
                 engine_dofs = tuple(c.cylinder_nodes)
         elif isinstance(c, Housing):
-            housing_name = c.name
+            mount_name = f"{c.name}.mounts" if housings else "mounts"
+            housings.append(c.name)
             dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
             if mounts == "fixed":
                 links.append(
@@ -223,7 +252,8 @@ def expand(
                 grounded.append(c.name)
             else:
                 law = LinearLaw(c.mount_stiffness, c.mount_damping)
-                links.append(Link("mounts", "element", "mount", (c.name, GROUND), c.name, law=law))
+                nodes = (c.name, c.mounted_on)
+                links.append(Link(mount_name, "element", "mount", nodes, c.name, law=law))
         elif isinstance(c, Vehicle):
             vehicle_name = c.name
             dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
@@ -280,7 +310,7 @@ def expand(
                     Link(c.name, "element", "contact", (c.upstream, c.downstream), c.name, law=law)
                 )
         elif isinstance(c, GearPair):
-            links.append(_gear_link(c.name, c, c.name))
+            links.append(_gear_link(c.name, c, c.name, c.housing))
         elif isinstance(c, Gearbox):
             new_dofs, new_links = _expand_gearbox(c, gear, slip)
             dofs.extend(new_dofs)
@@ -306,7 +336,7 @@ def expand(
                     )
                 )
         elif isinstance(c, Differential):
-            if c.kind == "open":
+            if c.kind == "open" or c.name in slipping:
                 links.append(
                     Link(
                         c.name,
@@ -335,15 +365,17 @@ def expand(
         dofs=tuple(dofs),
         links=tuple(links),
         engine_dofs=engine_dofs,
-        housing=housing_name,
+        housing=housings[0] if housings else None,
         vehicle=vehicle_name,
         grounded=tuple(grounded),
+        housings=tuple(housings),
     )
 
 
-def _gear_link(name: str, pair: GearPair, component: str) -> Link:
+def _gear_link(name: str, pair: GearPair, component: str, body: str | None = None) -> Link:
     i = pair.speed_ratio
     nodes = (pair.drive, pair.driven)
+    reaction = {"body": body or HOUSING, "crossed": pair.axes == "crossed"}
     if pair.mesh == "rigid":
         return Link(
             name,
@@ -354,6 +386,7 @@ def _gear_link(name: str, pair: GearPair, component: str) -> Link:
             ratio=i,
             external=pair.external,
             slave=pair.driven,
+            **reaction,
         )
     r_drive, _ = pair.radii
     law = ContactLaw(
@@ -362,14 +395,59 @@ def _gear_link(name: str, pair: GearPair, component: str) -> Link:
         lash=pair.backlash / r_drive,
         damping_ratio=pair.damping_ratio,
     )
-    return Link(name, "element", "mesh", nodes, component, ratio=i, external=pair.external, law=law)
+    return Link(
+        name,
+        "element",
+        "mesh",
+        nodes,
+        component,
+        ratio=i,
+        external=pair.external,
+        law=law,
+        **reaction,
+    )
+
+
+CONSTANT_MESH = "constant.mesh"
+"""Name of the constant-mesh pair of a layshaft gearbox (input shaft to layshaft)."""
+
+
+def gearbox_drive_shaft(box: Gearbox) -> str:
+    """Return the shaft that carries the pairs' drive gears: the layshaft or the input shaft."""
+    return box.layshaft if box.layout == "layshaft" else box.input_shaft
+
+
+def gearbox_constant_mesh(box: Gearbox) -> GearPair:
+    """Return the constant-mesh :class:`GearPair` of a layshaft gearbox (input to layshaft)."""
+    c = box.constant_mesh
+    i = c.ratio
+    return GearPair(
+        name=CONSTANT_MESH,
+        drive=box.input_shaft,
+        driven=box.layshaft,
+        teeth_drive=c.teeth_drive,
+        teeth_driven=c.teeth_driven,
+        pitch_radius_drive=box.center_distance / (1.0 + i),
+        pitch_radius_driven=box.center_distance * i / (1.0 + i),
+        mesh=box.mesh,
+        mesh_stiffness=c.mesh_stiffness if c.mesh_stiffness is not None else box.mesh_stiffness,
+        damping_ratio=c.damping_ratio if c.damping_ratio is not None else box.damping_ratio,
+        backlash=c.backlash if c.backlash is not None else box.backlash,
+        external=True,
+    )
 
 
 def gearbox_gear_pair(box: Gearbox, number: int) -> GearPair:
-    """Return the :class:`GearPair` of gear ``number`` of ``box`` (free gear ``gear<n>.free``)."""
+    """Return the :class:`GearPair` of gear ``number`` of ``box`` (free gear ``gear<n>.free``).
+
+    Raises ``ValueError`` for a direct gear, which has no pair.
+    """
     g = box.gear(number)
+    if g.direct:
+        raise ValueError(f"gear {number} of {box.name!r} is direct: it has no gear pair")
     free = f"gear{g.number}.free"
-    drive, driven = (box.input_shaft, free) if g.free == "driven" else (free, box.output_shaft)
+    shaft = gearbox_drive_shaft(box)
+    drive, driven = (shaft, free) if g.free == "driven" else (free, box.output_shaft)
     i = g.ratio
     return GearPair(
         name=f"gear{g.number}.mesh",
@@ -392,12 +470,18 @@ def _expand_gearbox(
 ) -> tuple[list[Dof], list[Link]]:
     dofs: list[Dof] = []
     links: list[Link] = []
+    if box.layout == "layshaft":
+        pair = gearbox_constant_mesh(box)
+        links.append(_gear_link(pair.name, pair, box.name, box.housing))
     for g in box.gears:
+        if g.direct:
+            links.extend(_direct_gear_links(box, g.number, gear, slip))
+            continue
         free = f"gear{g.number}.free"
-        shaft = box.input_shaft if g.free == "drive" else box.output_shaft
+        shaft = gearbox_drive_shaft(box) if g.free == "drive" else box.output_shaft
         dofs.append(Dof(free, g.free_inertia, 0.0, box.name))
         pair = gearbox_gear_pair(box, g.number)
-        links.append(_gear_link(pair.name, pair, box.name))
+        links.append(_gear_link(pair.name, pair, box.name, box.housing))
         if slip:
             # The synchronizer cone (capacity while synchronizing; the simulator holds the dog
             # engaged once the gear is synchronized) in parallel with the free gear's drag.
@@ -424,3 +508,15 @@ def _expand_gearbox(
                 Link(f"gear{g.number}.drag", "element", "drag", (free, shaft), box.name, law=law)
             )
     return dofs, links
+
+
+def _direct_gear_links(box: Gearbox, number: int, gear, slip: bool) -> list[Link]:
+    """Return the direct gear's synchronizer link between the input and the output shaft."""
+    nodes = (box.input_shaft, box.output_shaft)
+    name = f"gear{number}.sync"
+    if slip:
+        law = FrictionLaw(box.synchronizer_capacity or 0.0)
+        return [Link(name, "element", "friction", nodes, box.name, law=law)]
+    if gear == number:
+        return [Link(name, "constraint", "sync", nodes, box.name, slave=box.output_shaft)]
+    return []
