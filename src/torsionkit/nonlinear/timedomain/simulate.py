@@ -20,11 +20,11 @@ from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.engine import _kernels as ek
-from torsionkit.nonlinear.engine.control_unit import EngineControlUnit
-from torsionkit.nonlinear.engine.controller import SpeedDriver, maps_for
+from torsionkit.nonlinear.engine.controller import maps_for
 from torsionkit.nonlinear.engine.model import EngineModel
 from torsionkit.nonlinear.signals.fourier import OrderTracker, TrackedOrder, angle_fourier
 from torsionkit.nonlinear.timedomain import _kernels as sk
+from torsionkit.nonlinear.timedomain.initial_state import first_instant, maneuver_control_unit
 from torsionkit.nonlinear.timedomain.lowering import (
     LoweredDrivetrain,
     lower,
@@ -762,18 +762,17 @@ def simulate(
     low = lower(dt, friction_regularization=friction_regularization)
     n = low.n
     frictions = _FrictionSchedule(low, man)
-    # Quasi-static first instant.
-    u0 = man.request(0.0)
-    u_first = u0 if u0 is not None else maps.request_for(man.initial_speed, 0.0)
-    torque0 = maps.torque(man.initial_speed, u_first)
-    point = OperatingPoint(man.name, man.gear, man.initial_speed, torque0, man.vehicle_speed)
+    # Quasi-static first instant, under the torque of the control unit's first decision.
+    ecu = maneuver_control_unit(engine, maps, man)
+    first = first_instant(engine, maps, man, ecu)
+    point = OperatingPoint(man.name, man.gear, man.initial_speed, first.torque, man.vehicle_speed)
     state = StaticSolver(locked).solve(point)
     q0, v0 = static_coordinates(low, state)
     ncyl = engine.cylinders
     phases = np.array(engine.phases, float)
     theta = float(low.engine_row @ q0)
     mass, temperature, latch, residual, controls = emodel.initial_cylinders(
-        maps.control(man.initial_speed, u_first), man.initial_speed, theta
+        first.control, man.initial_speed, theta
     )
     y = np.concatenate([q0, v0, mass, temperature])
     ivc = (emodel.params[ek.IV_OPEN] + emodel.params[ek.IV_DUR]) % (4 * math.pi)
@@ -793,11 +792,7 @@ def simulate(
         ivc,
         evc,
     )
-    v_target = man.vehicle_target(0.0)
-    driver = None if v_target is None else SpeedDriver(target=v_target, feedforward=u_first)
-    ecu = EngineControlUnit.of(
-        engine, maps, man.speed_target(0.0) or engine.control.idle_speed, driver=driver
-    )
+    driver = ecu.driver
     span = 4 * math.pi / ncyl
     run = _Run(low, 400_000)
     run.tracker = _order_tracker(low, order_signals, orders, ncyl, cycle_windows)
