@@ -14,8 +14,13 @@ import copy
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
+from torsionkit.linear.linearize import LinearBuilder
 from torsionkit.nonlinear.engine.control_unit import EngineControlUnit
 from torsionkit.nonlinear.engine.controller import ControllerMaps, SpeedDriver
+from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
 from torsionkit.nonlinear.engine.model import CylinderControl
 from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
 from torsionkit.toolkit.engine_spec import Engine
@@ -92,3 +97,41 @@ def first_instant(
     actual = accessory_torque(engine, on_at is not None and on_at <= 0.0)
     control = maps.control(speed, decision.request, decision.fuel)
     return FirstInstant(decision.request, bool(decision.fuel), control, mapped + default - actual)
+
+
+def periodic_start(
+    state, lowered, harmonics: TorqueHarmonics, speed: float, theta: float
+) -> tuple[NDArray, NDArray]:
+    """Return the periodic part of the steady firing response at crank angle ``theta``.
+
+    The drivetrain linearized at ``state`` (its quasi-static operating state) under the
+    engine's torque harmonics at ``speed`` [rad/s] responds at each order k with
+    Q_k = Z(kΩ)⁻¹·Σ_j b_j·T_k·e^{−ikφ_j} (the linear order response); at crank angle θ [rad]
+    the steady motion is q = Re Σ_k Q_k·e^{ikθ}, v = Re Σ_k ikΩ·Q_k·e^{ikθ}. Added to the
+    quasi-static state, a run starts on the periodic steady state of the firing instead of
+    starting its transient. Returns (Δq [rad], Δv [rad/s]) in ``lowered``'s coordinates.
+    """
+    src = state.drivetrain
+    lin = LinearBuilder(src).build(state)
+    n_cyl = len(src.engine_dofs)
+    inputs = np.column_stack([lin.input_vector(f"engine.cyl{j + 1}") for j in range(n_cyl)])
+    forces = harmonics.per_cylinder() @ inputs.T  # (orders, n)
+    w = harmonics.orders * speed
+    z = (
+        (lin.stiffness + 1j * lin.structural)[None]
+        - (w**2)[:, None, None] * lin.mass
+        + (1j * w)[:, None, None] * lin.damping
+    )
+    q = np.linalg.solve(z, forces[..., None])[..., 0]  # (orders, n)
+    turn = np.exp(1j * harmonics.orders * theta)[:, None]
+    dq = np.real(np.sum(q * turn, axis=0))
+    dv = np.real(np.sum(1j * w[:, None] * q * turn, axis=0))
+    dst = lowered.drivetrain
+    if dst is src:
+        return dq, dv
+    order = [src.dof_index(name) for name in dst.dof_names]
+    x, xd = (src.transform @ dq)[order], (src.transform @ dv)[order]
+    return (
+        np.linalg.lstsq(dst.transform, x, rcond=None)[0],
+        np.linalg.lstsq(dst.transform, xd, rcond=None)[0],
+    )

@@ -24,7 +24,11 @@ from torsionkit.nonlinear.engine.controller import maps_for
 from torsionkit.nonlinear.engine.model import EngineModel
 from torsionkit.nonlinear.signals.fourier import OrderTracker, TrackedOrder, angle_fourier
 from torsionkit.nonlinear.timedomain import _kernels as sk
-from torsionkit.nonlinear.timedomain.initial_state import first_instant, maneuver_control_unit
+from torsionkit.nonlinear.timedomain.initial_state import (
+    first_instant,
+    maneuver_control_unit,
+    periodic_start,
+)
 from torsionkit.nonlinear.timedomain.lowering import (
     LoweredDrivetrain,
     lower,
@@ -770,6 +774,10 @@ def simulate(
     q0, v0 = static_coordinates(low, state)
     ncyl = engine.cylinders
     phases = np.array(engine.phases, float)
+    theta = float(low.engine_row @ q0)
+    firing = emodel.steady_state(man.initial_speed, first.control).harmonics
+    dq, dv = periodic_start(state, low, firing, man.initial_speed, theta)
+    q0, v0 = q0 + dq, v0 + dv
     theta = float(low.engine_row @ q0)
     mass, temperature, latch, residual, controls = emodel.initial_cylinders(
         first.control, man.initial_speed, theta
