@@ -237,6 +237,73 @@ class FrictionTable:
 
 
 @component
+class Boost:
+    """Turbocharger boost of a diesel: intake manifold pressure vs speed and load (a map).
+
+    At full load the manifold pressure follows ``full_load_pressure`` vs speed (linearly
+    interpolated, held flat outside the table); with no load it is ``no_load_pressure``; in
+    between it rises linearly with the load (the brake torque over the full-load torque at that
+    speed), as the exhaust energy that drives the turbine rises with the fuel.
+
+    Parameters
+    ----------
+    speed : tuple of float
+        Engine speeds, strictly increasing. [rad/s]
+    full_load_pressure : tuple of float
+        Absolute intake manifold pressure at full load at each speed. [Pa]
+    no_load_pressure : float
+        Absolute intake manifold pressure with no load (the turbocharger idling). [Pa]
+    """
+
+    speed: tuple[quantity("angular speed", ge=0.0), ...]
+    full_load_pressure: tuple[Pressure, ...]
+    no_load_pressure: Pressure = 101325.0
+
+    @model_validator(mode="after")
+    def _table(self):
+        _check_table(self.speed, self.full_load_pressure, "speed", "full_load_pressure")
+        for k, p in enumerate(self.full_load_pressure):
+            if p < self.no_load_pressure:
+                raise FieldError(
+                    ("full_load_pressure", k),
+                    f"the full-load boost {p:.6g} Pa lies below no_load_pressure "
+                    f"({self.no_load_pressure:.6g} Pa)",
+                )
+        return self
+
+    def pressure(self, speed: float, load: float) -> float:
+        """Manifold pressure at ``speed`` [rad/s] and ``load`` (0 none … 1 full) [-]. [Pa]"""
+        full = float(np.interp(speed, self.speed, self.full_load_pressure))
+        x = min(max(load, 0.0), 1.0)
+        return self.no_load_pressure + x * (full - self.no_load_pressure)
+
+
+@component
+class TorqueCurve:
+    """A full-load brake torque curve vs speed, linearly interpolated.
+
+    Parameters
+    ----------
+    speed : tuple of float
+        Engine speeds, strictly increasing. [rad/s]
+    torque : tuple of float
+        Full-load brake torque at each speed. [N·m]
+    """
+
+    speed: tuple[quantity("angular speed", ge=0.0), ...]
+    torque: tuple[quantity("torque", gt=0.0), ...]
+
+    @model_validator(mode="after")
+    def _table(self):
+        _check_table(self.speed, self.torque, "speed", "torque")
+        return self
+
+    def at(self, speed: float) -> float:
+        """Full-load torque at ``speed`` [rad/s] (held flat outside the table). [N·m]"""
+        return float(np.interp(speed, self.speed, self.torque))
+
+
+@component
 class Accessories:
     """Accessory loads on the crankshaft.
 
@@ -273,6 +340,11 @@ class EngineControl:
         Fuel is cut on overrun while the speed is above this. [rad/s]
     fuel_resume_below : float
         Fuel resumes, and idle speed control takes over, below this. [rad/s]
+    full_load_curve : TorqueCurve or None
+        Diesel: the full-load torque the fuel quantity is limited to, vs speed (else the smoke
+        limit alone sets the full load). [N·m]
+    smoke_limit : float
+        Diesel: the least air excess ratio λ = AFR / stoichiometric AFR of full load. [-]
     """
 
     full_load_torque: quantity("torque", gt=0.0)
@@ -281,6 +353,8 @@ class EngineControl:
     idle_speed_in_gear: quantity("angular speed", gt=0.0) | None = None
     fuel_cut_above: quantity("angular speed", gt=0.0)
     fuel_resume_below: quantity("angular speed", gt=0.0)
+    full_load_curve: TorqueCurve | None = None
+    smoke_limit: quantity("dimensionless", gt=0.5, le=10.0) = 1.3
 
     @model_validator(mode="after")
     def _speeds(self):
@@ -377,6 +451,9 @@ class Engine:
         Accessory loads.
     control : EngineControl or None
         Controller and idle-speed targets.
+    boost : Boost or None
+        Diesel: the turbocharger's boost map (without it a diesel runs at
+        ``manifolds.intake_pressure_max`` at every load).
     excitation : PressureTrace or None
         A measured excitation instead of, or besides, the thermodynamic model.
     """
@@ -407,6 +484,7 @@ class Engine:
     friction: FrictionTable | None = None
     accessories: Accessories = Accessories()
     control: EngineControl | None = None
+    boost: Boost | None = None
     excitation: PressureTrace | None = None
 
     @model_validator(mode="after")
@@ -451,6 +529,19 @@ class Engine:
                 "an engine needs an excitation: either valves, manifolds, combustion and fuel "
                 "(the thermodynamic model), or a measured excitation",
             )
+        if self.boost is not None and self.kind != "diesel":
+            raise FieldError(
+                "boost", "a boost map drives the fuel-quantity control of a diesel: kind = 'diesel'"
+            )
+        if self.boost is not None and self.manifolds is not None:
+            top = max(self.boost.full_load_pressure)
+            if top > self.manifolds.intake_pressure_max:
+                k = self.boost.full_load_pressure.index(top)
+                raise FieldError(
+                    ("boost", "full_load_pressure", k),
+                    f"the boost {top:.6g} Pa exceeds manifolds.intake_pressure_max "
+                    f"({self.manifolds.intake_pressure_max:.6g} Pa)",
+                )
         if self.valves is not None and self.compression_ratio is None:
             raise FieldError("compression_ratio", "the thermodynamic model needs compression_ratio")
         return self
@@ -500,6 +591,7 @@ class Engine:
 
 __all__ = [
     "Accessories",
+    "Boost",
     "Combustion",
     "Engine",
     "EngineControl",
@@ -508,5 +600,6 @@ __all__ = [
     "HeatTransfer",
     "Manifolds",
     "PressureTrace",
+    "TorqueCurve",
     "ValveTrain",
 ]

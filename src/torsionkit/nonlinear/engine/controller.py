@@ -308,40 +308,67 @@ DIESEL_DURATION = math.radians(50.0)
 """Diesel burn duration (diffusion Wiebe) used by the maps. [rad]"""
 
 
-def _build_diesel_maps(engine, model, speeds_rpm, requests) -> ControllerMaps:
-    """Build diesel maps: unthrottled, the request sets the fuel.
+DIESEL_STARTS_DEG = (-20.0, -15.0, -10.0, -5.0, 0.0)
+"""Start-of-combustion candidates [deg ATDC] of the diesel's best-torque search."""
+DIESEL_TORQUE_TOLERANCE = 0.05
+"""Brake torque within which the diesel maps' fuel quantity meets its target. [N·m]"""
 
-    The manifold is at its maximum pressure; the request sets the fuel through the air-fuel ratio
-    between a lean limit (AFR 80) and a smoke limit (1.3 × stoichiometric), and the start of
-    combustion is searched for best torque at each point.
+
+def _build_diesel_maps(engine, model, speeds_rpm, requests) -> ControllerMaps:
+    """Build diesel maps: load control by the fuel quantity (no throttle), boost from its map.
+
+    The request u maps linearly onto brake torque between zero (u = 0: the least fuel, the one
+    that overcomes friction, pumping and the accessories) and full load (u = 1: the smoke limit,
+    ``control.smoke_limit`` × stoichiometric, at full-load boost, capped by
+    ``control.full_load_curve`` when given). The intake pressure at each point comes from the
+    boost map at that load (u, the brake torque over full load), else the manifold's maximum;
+    the fuel quantity that gives the target torque is found by the secant method; the start of
+    combustion is the best-torque one at full load, held over the loads of that speed.
     """
     man = engine.manifolds
+    control = engine.control
+    boost = engine.boost
+    smoke = control.smoke_limit if control is not None else 1.3
+    curve = control.full_load_curve if control is not None else None
     if speeds_rpm is None:
+        # ten speeds, and the breakpoints of the boost map and the full-load curve between them
         top = max(engine.friction.speed) / RPM if engine.friction else 4000.0
-        speeds_rpm = np.linspace(600.0, top, 10)
+        corners = [*(boost.speed if boost else ()), *(curve.speed if curve else ())]
+        inside = [w / RPM for w in corners if 600.0 < w / RPM < top]
+        speeds_rpm = np.unique(np.round(np.concatenate([np.linspace(600.0, top, 10), inside])))
     speeds = np.asarray(speeds_rpm, float) * RPM
     u_grid = np.linspace(0.0, 1.0, requests)
     stoich = engine.fuel.stoichiometric_afr
-    # Fuel per cycle ∝ 1/AFR: interpolate the request linearly in fuel.
-    lean, rich = 1.0 / 80.0, 1.0 / (1.3 * stoich)
+    rich = 1.0 / (smoke * stoich)  # fuel per air at the smoke limit
     shape = (len(speeds), len(u_grid))
     p_tab, afr_tab, start_tab, dur_tab, bt = (np.zeros(shape) for _ in range(5))
     motored = np.zeros(len(speeds))
-    p = man.intake_pressure_max
+
+    def pressure(w, load):
+        return man.intake_pressure_max if boost is None else boost.pressure(w, load)
+
+    def torque(w, p, fuel, start):
+        return model.brake_torque(w, CylinderControl(p, 1.0 / fuel, start, DIESEL_DURATION))
+
     for i, w in enumerate(speeds):
+        p_full = pressure(w, 1.0)
+        candidates = [(torque(w, p_full, rich, s), s) for s in np.radians(DIESEL_STARTS_DEG)]
+        smoke_torque, start = max(candidates)
+        full = smoke_torque if curve is None else min(smoke_torque, curve.at(w))
         for j, u in enumerate(u_grid):
-            afr = 1.0 / (lean + u * (rich - lean))
-            best, best_start = -np.inf, 0.0
-            for start in np.radians([-20.0, -15.0, -10.0, -5.0, 0.0]):
-                torque = model.brake_torque(w, CylinderControl(p, afr, start, DIESEL_DURATION))
-                if torque > best:
-                    best, best_start = torque, start
-            p_tab[i, j], afr_tab[i, j] = p, afr
-            start_tab[i, j], dur_tab[i, j], bt[i, j] = best_start, DIESEL_DURATION, best
-        motored[i] = model.brake_torque(w, CylinderControl(p, stoich, 0.0, 1.0, firing=False))
+            p = pressure(w, u)
+            fuel, reached = _diesel_fuel(
+                lambda x, w=w, p=p, s=start: torque(w, p, x, s), u * full, rich
+            )
+            p_tab[i, j], afr_tab[i, j] = p, 1.0 / fuel
+            start_tab[i, j], dur_tab[i, j], bt[i, j] = start, DIESEL_DURATION, reached
+        motored[i] = model.brake_torque(
+            w, CylinderControl(pressure(w, 0.0), stoich, 0.0, 1.0, firing=False)
+        )
         if np.any(np.diff(bt[i]) <= 0):
             raise ConfigurationError(
-                f"diesel brake torque does not rise with fuel at {w / RPM:.0f} rpm"
+                f"diesel brake torque does not rise with fuel at {w / RPM:.0f} rpm: "
+                f"{np.round(bt[i], 2).tolist()} N·m"
             )
     return ControllerMaps(
         speeds,
@@ -353,7 +380,38 @@ def _build_diesel_maps(engine, model, speeds_rpm, requests) -> ControllerMaps:
         bt,
         motored,
         engine=engine.name,
-        meta={"kind": "diesel", "fuel": "linear in u"},
+        meta={"kind": "diesel", "fuel": "quantity for brake torque linear in u", "boost": "map"},
+    )
+
+
+def _diesel_fuel(torque, target: float, rich: float) -> tuple[float, float]:
+    """Fuel per air [-] giving brake ``torque(fuel)`` = ``target`` [N·m], and that torque.
+
+    The secant method from the smoke limit ``rich`` and a tenth of it (brake torque is nearly
+    affine in the fuel quantity at a fixed charge), kept within (0, rich].
+
+    Raises
+    ------
+    ConfigurationError
+        The smoke limit does not reach ``target``, or the search does not converge.
+    """
+    x0, x1 = rich, 0.1 * rich
+    f0, f1 = torque(x0) - target, torque(x1) - target
+    if f0 < -DIESEL_TORQUE_TOLERANCE:
+        raise ConfigurationError(
+            f"the smoke limit gives {f0 + target:.4g} N·m, below the target {target:.4g} N·m"
+        )
+    for _ in range(30):
+        if abs(f1) <= DIESEL_TORQUE_TOLERANCE:
+            return x1, f1 + target
+        if abs(f0) <= DIESEL_TORQUE_TOLERANCE:
+            return x0, f0 + target
+        x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
+        x2 = min(max(x2, 1e-4 * rich), rich)
+        x0, f0 = x1, f1
+        x1, f1 = x2, torque(x2) - target
+    raise ConfigurationError(
+        f"no fuel quantity found for {target:.4g} N·m (last {f1 + target:.4g})"
     )
 
 
@@ -377,7 +435,7 @@ def _best_torque(model, speed, pressure, afr) -> tuple[float, float]:
     return float(grid[k]), float(torque[k])
 
 
-MAPS_VERSION = 1
+MAPS_VERSION = 2
 """Bumped whenever the mapping process changes, so that cached maps are rebuilt."""
 
 
