@@ -420,3 +420,85 @@ def test_numpy_crank_functions_with_pin_offset_equal_the_kernels():
     ):
         expected = [kernel_f(t, r, r / lam, e) for t in theta]
         assert numpy_f(theta, r, lam, e) == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
+# ---------------------------------------------------------------- turbo diesel
+
+DIESEL_FILE = os.path.join(os.path.dirname(__file__), "data", "engines", "diesel-i6.toml")
+
+
+@pytest.fixture(scope="module")
+def diesel(tmp_path_factory):
+    engine = read_model(DIESEL_FILE).engine
+    return engine, EngineModel(engine), maps_for(engine, cache_dir=tmp_path_factory.mktemp("d"))
+
+
+def test_diesel_zero_request_is_zero_brake_torque(diesel):
+    # Load control by fuel quantity: a zero request burns the fuel that overcomes friction,
+    # pumping and the alternator, at the no-load boost. The engine model's own steady state at
+    # the maps' controls, at idle and at speeds between the maps' grid points: within ±15 N·m
+    # of zero (a fixed lean limit at full boost gave +92 N·m at 750 rpm, +98 N·m at 1500 rpm).
+    engine, model, maps = diesel
+    for rpm in (750.0, 900.0, 1500.0, 1700.0, 2700.0):
+        w = rpm * RPM
+        state = model.steady_state(w, maps.control(w, 0.0))
+        assert state.brake_torque == pytest.approx(0.0, abs=15.0), rpm
+        assert maps.control(w, 0.0).intake_pressure == pytest.approx(
+            engine.boost.no_load_pressure, rel=1e-12
+        )
+
+
+def test_diesel_full_load_follows_its_target_curve(diesel):
+    # u = 1: the fuel of the full-load curve at full-load boost, or less where the smoke limit
+    # (λ = 1.3) caps it (below 1000 rpm the turbocharger has not built its boost up): within
+    # 10 % of the curve at the map's grid points and between them.
+    engine, model, maps = diesel
+    curve = engine.control.full_load_curve
+    for rpm in (750.0, 1000.0, 1300.0, 1500.0, 2000.0, 3000.0, 4000.0):
+        w = rpm * RPM
+        control = maps.control(w, 1.0)
+        state = model.steady_state(w, control)
+        assert state.brake_torque == pytest.approx(curve.at(w), rel=0.10), rpm
+        assert control.air_fuel_ratio >= engine.control.smoke_limit * 14.5 * (1 - 1e-9)
+    # Boost rises with the load at every speed of the map, from no load to its full-load map.
+    assert np.all(np.diff(maps.intake_pressure, axis=1) >= 0.0)
+    full = np.interp(maps.speeds, engine.boost.speed, engine.boost.full_load_pressure)
+    assert maps.intake_pressure[:, -1] == pytest.approx(full, rel=1e-12)
+
+
+def test_diesel_idles_on_idle_speed_control(diesel):
+    # The engine alone on idle speed control at 750 rpm under a 6 N·m load (a gearbox's drag in
+    # neutral): the controller holds the target with the request of that load, 6 N·m over the
+    # full-load torque at 750 rpm (the accessories are in the maps' brake torque). With +92 N·m
+    # at zero request the speed ran away upwards.
+    _engine, model, maps = diesel
+    run = simulate_engine(
+        model, maps, 3.0, initial_speed=750 * RPM, idle_target=750 * RPM, load=lambda t, w: 6.0
+    )
+    late = run.time > 2.0  # the PI loop, tuned for a lighter crank, settles in about 2 s
+    assert np.mean(run.speed[late]) == pytest.approx(750 * RPM, abs=5 * RPM)
+    # The request's torque within 1 N·m (the maps interpolate the fuel linearly in the request).
+    held = maps.torque(750 * RPM, float(np.mean(run.request[late])))
+    assert held == pytest.approx(6.0, abs=1.0)
+
+
+def test_diesel_boost_errors_name_the_field(tmp_path):
+    from torsionkit.errors import ModelError
+
+    with open(DIESEL_FILE, encoding="utf-8") as f:
+        text = f.read()
+    high = tmp_path / "high.toml"
+    high.write_text(text.replace('"2.7 bar"', '"3.2 bar"', 1), encoding="utf-8")
+    out = _cli("check", str(high))
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert f"{high}: component 'engine' > boost > full_load_pressure[5]" in out.stderr
+    assert "exceeds manifolds.intake_pressure_max (280000 Pa) (got '3.2 bar')" in out.stderr
+    petrol = tmp_path / "petrol.toml"
+    petrol.write_text(text.replace('kind = "diesel"', 'kind = "SI"', 1), encoding="utf-8")
+    with pytest.raises(ModelError, match="boost: a boost map drives the fuel-quantity control"):
+        read_model(str(petrol))
+    low = tmp_path / "low.toml"
+    low.write_text(text.replace('no_load_pressure = "1.0 bar"', 'no_load_pressure = "1.2 bar"'))
+    with pytest.raises(ModelError, match=r"boost > full_load_pressure\[1\]: the full-load boost"):
+        read_model(str(low))

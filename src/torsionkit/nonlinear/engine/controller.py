@@ -114,10 +114,18 @@ class ControllerMaps:
         return self.speeds.tolist(), self.requests.tolist()
 
     def control(self, speed: float, request: float, firing: bool = True) -> CylinderControl:
-        """Cylinder controls for a request u [-] at ``speed`` [rad/s] (bilinear in the maps)."""
+        """Cylinder controls for a request u [-] at ``speed`` [rad/s] (bilinear in the maps).
+
+        A diesel's maps are interpolated in the fuel per air, 1/AFR (its fuel quantity, to which
+        the torque is nearly proportional), a petrol engine's in the air-fuel ratio.
+        """
+        if self.meta.get("kind") == "diesel":
+            afr = 1.0 / self._interp(1.0 / self.air_fuel_ratio, speed, request)
+        else:
+            afr = self._interp(self.air_fuel_ratio, speed, request)
         return CylinderControl(
             intake_pressure=self._interp(self.intake_pressure, speed, request),
-            air_fuel_ratio=self._interp(self.air_fuel_ratio, speed, request),
+            air_fuel_ratio=afr,
             combustion_start=self._interp(self.combustion_start, speed, request),
             burn_duration=self._interp(self.burn_duration, speed, request),
             firing=firing,
