@@ -8,6 +8,7 @@ mode (about 5 Hz) would stand out.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
 from torsionkit.toolkit import read_model
 
 RPM = math.pi / 30.0
+DATA = Path(__file__).parent / "data"
 
 
 @pytest.fixture(scope="module")
@@ -57,21 +59,48 @@ def test_first_instant_is_the_control_units_decision(maps):
     assert first_instant(engine, maps, cooled).torque == pytest.approx(first.torque - extra)
 
 
-def test_overrun_before_a_tip_in_starts_on_the_steady_firing_fluctuation(maps):
+def _diesel_car(folder) -> str:
+    """Write the compact car with the six-cylinder diesel of the engine tests; return its path."""
+    from torsionkit.datasets import BUNDLED
+
+    car = BUNDLED["compact-fwd"].file.read_text(encoding="utf-8")
+    diesel = (DATA / "engines" / "diesel-i6.toml").read_text(encoding="utf-8")
+    start = car.index('[[component]]\ntype = "engine"')
+    end = car.index("# ---------------------------------------------------------------- clutch")
+    engine = diesel[diesel.index("[[component]]") :]
+    text = car[:start] + engine + "\n" + car[end:]
+    text = text.replace('capacity = "250 N*m"', 'capacity = "700 N*m"', 1)
+    path = folder / "diesel-car.toml"
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("vehicle", "order"),
+    [("compact-fwd", 2.0), ("diesel", 3.0)],
+)
+def test_overrun_before_a_tip_in_starts_on_the_steady_firing_fluctuation(vehicle, order, tmp_path):
+    from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.timedomain.simulate import simulate
 
+    model = read_model(vehicle if vehicle != "diesel" else _diesel_car(tmp_path))
     man = _tip_in()
-    run = simulate(read_model("compact-fwd"), man, maps=maps)
-    # The order-2 crank-speed fluctuation of the first revolution equals that of the steady
-    # overrun that follows (revolutions 2-6, 0.03-0.18 s, while the speed drops by 0.4 %): 1 %.
-    # Started from the quasi-static state alone it is 13 % high (9.06 against 8.0 rpm).
-    order2 = run.orders[("crank", 2.0)]
-    assert order2.time[0] < 0.05
-    steady = float(np.mean(order2.amplitude[1:6]))
-    assert order2.amplitude[0] == pytest.approx(steady, rel=0.01)
+    run = simulate(model, man, maps=maps_for(model.engine))
+    # The firing-order crank-speed fluctuation of the first revolution equals that of the
+    # steady overrun that follows (revolutions 2-9, 0.03-0.27 s, their trend with the falling
+    # speed extrapolated back to the first): 1 %. Started from the quasi-static state alone, the
+    # four-cylinder's is 13 % high (9.06 against 8.0 rpm), the six-cylinder diesel's 14 % in
+    # its second revolution.
+    tracked = run.orders[("crank", order)]
+    assert tracked.time[0] < 0.05
+    later = slice(1, 9)
+    fit = np.polyfit(tracked.time[later], tracked.amplitude[later], 1)
+    steady = float(np.polyval(fit, tracked.time[0]))
+    assert tracked.amplitude[0] == pytest.approx(steady, rel=0.01)
     # No shuffle: the engine-cycle mean speed follows its quadratic (quasi-static) trend until
     # the tip-in within 5 % of the firing fluctuation. A start under the fired engine's torque
-    # while the fuel is cut sets the shuffle off at 11 rpm, more than the firing fluctuation.
+    # while the fuel is cut sets the shuffle off: 11 rpm on the four-cylinder, 42 rpm on the
+    # diesel, more than their firing fluctuations (8 and 3.3 rpm).
     theta, t = run.crank_angle(), run.time
     edges = np.arange(theta[0], theta[-1], 4 * math.pi)
     times = np.interp(edges, theta, t)
