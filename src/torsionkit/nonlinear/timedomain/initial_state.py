@@ -1,11 +1,13 @@
-"""The first instant of a maneuver: what the engine control unit decides, and the torque it gives.
+"""The first instant of a maneuver: the control unit's decision, its torque, the periodic start.
 
 A run starts from the quasi-static state of its first instant (the static equilibrium of the
 mean engine torque with the elastic windup and the uniform acceleration of the vehicle). That
 state holds only if the engine then delivers the torque it was solved for: the control unit's
 first decision (the request, idle speed control, the fuel cut on overrun) and the accessories of
-the first instant decide it. A state solved for the fired engine while the fuel is cut (or the
-other way round) starts the shuffle mode with the difference.
+the first instant decide it (:func:`first_instant`). A state solved for the fired engine while
+the fuel is cut (or the other way round) starts the shuffle mode with the difference. On that
+state the firing's periodic steady response (:func:`periodic_start`) is laid, so that the run
+does not start the transient of the firing fluctuation either.
 """
 
 from __future__ import annotations
