@@ -719,7 +719,9 @@ def simulate(
 ) -> SimulationResult:
     """Simulate ``model`` (with its engine and controller) through a maneuver.
 
-    The run starts from the quasi-static state of its first instant; the controller acts once per
+    The run starts in equilibrium: the quasi-static state of its first instant under the torque
+    of the control unit's first decision, with the firing's periodic response laid on it
+    (:mod:`~torsionkit.nonlinear.timedomain.initial_state`); the controller acts once per
     firing interval on the segment-mean crank speed: the maneuver's request table, or idle speed
     control when it asks for none (or asks for zero once fuel has resumed), fuel cut on overrun.
 
@@ -775,8 +777,8 @@ def simulate(
     ncyl = engine.cylinders
     phases = np.array(engine.phases, float)
     theta = float(low.engine_row @ q0)
-    firing = emodel.steady_state(man.initial_speed, first.control).harmonics
-    dq, dv = periodic_start(state, low, firing, man.initial_speed, theta)
+    harmonics = emodel.steady_state(man.initial_speed, first.control).harmonics
+    dq, dv = periodic_start(state, low, harmonics, man.initial_speed, theta)
     q0, v0 = q0 + dq, v0 + dv
     theta = float(low.engine_row @ q0)
     mass, temperature, latch, residual, controls = emodel.initial_cylinders(
