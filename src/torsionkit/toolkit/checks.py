@@ -37,6 +37,8 @@ from torsionkit.toolkit.plausibility import MAX_DOFS, plausibility_problems
 from torsionkit.toolkit.wording import with_article
 
 _SINGLETONS = (Engine, Gearbox, Vehicle, Housing)
+NOT_CONNECTED = "this inertia is not connected to anything"
+"""The message of an inertia that no element names."""
 
 
 @dataclass(frozen=True)
@@ -137,6 +139,14 @@ def _references(c) -> list[tuple[str, str]]:
 
 def check_model(model: VehicleModel, base_dir: Path | None = None) -> list[Problem]:
     """Return every problem of a field-validated model (empty list: the model is sound)."""
+    problems = static_problems(model, base_dir)
+    if problems:
+        return problems
+    return _configuration_problems(model)
+
+
+def static_problems(model: VehicleModel, base_dir: Path | None = None) -> list[Problem]:
+    """Return the problems found without assembling: names, references, self-connections, files."""
     dofs = len(dof_names(model))
     if dofs > MAX_DOFS:
         return [dof_limit_problem(dofs)]
@@ -146,9 +156,6 @@ def check_model(model: VehicleModel, base_dir: Path | None = None) -> list[Probl
     problems += _reference_problems(model)
     problems += _self_connections(model)
     problems += _file_problems(model, base_dir)
-    if problems:
-        return problems
-    problems += _configuration_problems(model)
     return problems
 
 
@@ -220,9 +227,7 @@ def _reference_problems(model: VehicleModel) -> list[Problem]:
     referenced.update(c.name for c in (*vehicle, *housing))
     for c in model.of_type(Inertia):
         if c.name not in referenced:
-            problems.append(
-                Problem(f"component '{c.name}'", "this inertia is not connected to anything")
-            )
+            problems.append(Problem(f"component '{c.name}'", NOT_CONNECTED))
     return problems
 
 

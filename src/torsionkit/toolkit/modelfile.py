@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import os
+import re
 import tomllib
 import warnings
 from pathlib import Path
@@ -24,7 +25,13 @@ import tomli_w
 from pydantic import TypeAdapter, ValidationError
 
 from torsionkit.errors import ModelError, Problem
-from torsionkit.toolkit.checks import check, count_dofs, dof_limit_problem
+from torsionkit.toolkit.checks import (
+    NOT_CONNECTED,
+    check,
+    count_dofs,
+    dof_limit_problem,
+    static_problems,
+)
 from torsionkit.toolkit.fields import FieldError
 from torsionkit.toolkit.model import COMPONENT_TYPES, VehicleModel
 from torsionkit.toolkit.outputs import write_text_atomic
@@ -87,13 +94,125 @@ def _validate(
     try:
         model = _ADAPTER.validate_python(data)
     except ValidationError as exc:
-        raise ModelError(source, _problems_from_validation(exc, data)) from None
+        problems = _problems_from_validation(exc, data)
+        problems += _problems_of_valid_part(exc, data, base_dir)
+        raise ModelError(source, problems) from None
     found = check(model, base_dir=base_dir)
+    raw = raw_values(data)
     if found.errors:
-        raise ModelError(source, found.errors)
-    if strict and found.warnings:
-        raise ModelError(source, found.warnings)
-    return model, found.warnings
+        raise ModelError(source, [as_written(p, raw) for p in found.errors])
+    warned = [as_written(p, raw) for p in found.warnings]
+    if strict and warned:
+        raise ModelError(source, warned)
+    return model, warned
+
+
+def _problems_of_valid_part(exc: ValidationError, data: dict, base_dir: Path | None) -> list:
+    """The checks across components (names, references) on the components that validated.
+
+    A file whose fields have errors is checked on the rest too, so that it reports every
+    problem at once. Problems that a failed component could explain (a reference to its name, an
+    inertia only it connects) are left out.
+    """
+    if not isinstance(data, dict) or not isinstance(data.get("components"), list):
+        return []
+    failed: set[int] = set()
+    top: set[str] = set()
+    for error in exc.errors(include_url=False):
+        loc = tuple(error.get("loc", ()))
+        if len(loc) >= 2 and loc[0] == "components" and isinstance(loc[1], int):
+            failed.add(loc[1])
+        elif loc:
+            top.add(str(loc[0]))
+    if "components" in top:
+        return []
+    components = data["components"]
+    original = [k for k in range(len(components)) if k not in failed]
+    kept = [components[k] for k in original]
+    if not kept:
+        return []
+    partial = {k: v for k, v in data.items() if k not in top and k != "components"}
+    partial.setdefault("name", "-")
+    partial["components"] = kept
+    try:
+        model = _ADAPTER.validate_python(partial)
+    except ValidationError:
+        return []
+    words = _strings([components[k] for k in sorted(failed)])
+    gearbox_failed = any(
+        isinstance(components[k], dict) and components[k].get("type") == "gearbox" for k in failed
+    )
+    out = []
+    for problem in static_problems(model, base_dir):
+        if failed and problem.message == NOT_CONNECTED and problem.field.split("'")[1] in words:
+            continue
+        if isinstance(problem.value, str) and problem.message.startswith("no DOF of that name"):
+            if problem.value in words or (gearbox_failed and problem.value.startswith("gear")):
+                continue
+        message = _INDEX.sub(
+            lambda m: f"component[{original[int(m.group(1)) - 1] + 1}]", problem.message
+        )
+        out.append(as_written(Problem(problem.field, message, problem.value), raw_values(data)))
+    return out
+
+
+_INDEX = re.compile(r"component\[(\d+)\]")
+
+
+def _strings(value: Any) -> set[str]:
+    """Every string inside nested tables and arrays."""
+    found: set[str] = set()
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, str):
+            found.add(item)
+        elif isinstance(item, dict):
+            stack.extend(item.values())
+        elif isinstance(item, list | tuple):
+            stack.extend(item)
+    return found
+
+
+def raw_values(data: dict) -> dict[str, str]:
+    """Map the field paths of a model file's values (as messages write them) to the text written.
+
+    Only values written as strings (``"12 deg"``) are kept: they are what a message echoes in
+    place of the SI number the field holds.
+    """
+    out: dict[str, str] = {}
+    components = data.get("components") if isinstance(data, dict) else None
+    if not isinstance(components, list):
+        return out
+    for index, item in enumerate(components):
+        stack = [((), item)]
+        while stack:
+            loc, value = stack.pop()
+            if isinstance(value, dict):
+                stack.extend(((*loc, k), v) for k, v in value.items())
+            elif isinstance(value, list):
+                stack.extend(((*loc, k), v) for k, v in enumerate(value))
+            elif isinstance(value, str) and loc:
+                out[_field_path(("components", index, *loc), data)] = value
+    return out
+
+
+def as_written(problem: Problem, raw: dict[str, str]) -> Problem:
+    """Return ``problem`` with its value as the file wrote it, where it was a unit string."""
+    text = raw.get(problem.field)
+    if text is None or isinstance(problem.value, str) or problem.value is None:
+        return problem
+    if not isinstance(problem.value, int | float) or isinstance(problem.value, bool):
+        return problem
+    return Problem(problem.field, _without_got(problem.message), text)
+
+
+_GOT = re.compile(r"\s*\(got [^()]*\)$")
+
+
+def _without_got(message: str) -> str:
+    """Drop a trailing ``(got <value>)`` from a message: the problem shows the value itself."""
+    return _GOT.sub("", message)
 
 
 def _warn(source: str, problems: list[Problem]) -> None:
@@ -308,7 +427,7 @@ def _problems_from_validation(exc: ValidationError, data: dict) -> list[Problem]
         loc = _strip_union_tags(tuple(error.get("loc", ())))
         cause = (error.get("ctx") or {}).get("error")
         if isinstance(cause, FieldError):  # a check across fields that names its field
-            error = {**error, "input": _dig(error.get("input"), cause.field)}
+            error = {**error, "input": _dig(error.get("input"), cause.field), "named": True}
             loc = (*loc, *cause.field)
         errors.append((loc, error))
     # A misspelled field shows as an unknown field plus a missing one: report it once, with a hint.
@@ -330,7 +449,10 @@ def _problems_from_validation(exc: ValidationError, data: dict) -> list[Problem]
         message = _message(error)
         if kind in _UNKNOWN and loc[:-1] in missing and _similar(loc[-1], missing[loc[:-1]]):
             message = f"unknown field; did you mean '{missing[loc[:-1]]}'?"
-        problems.append(Problem(_field_path(loc, data), message, _value(error)))
+        value = _value(error)
+        if error.get("named") and value is not None:  # the value as written, not in SI
+            message = _without_got(message)
+        problems.append(Problem(_field_path(loc, data), message, value))
     return problems
 
 
