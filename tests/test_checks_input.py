@@ -404,6 +404,6 @@ def test_a_study_refuses_a_maneuver_shifting_into_a_gear_the_variant_lacks(tmp_p
     with pytest.raises(ModelError) as info:
         read_study(study)
     (p,) = info.value.problems
-    assert p.field == f"maneuver[0] > name ({tmp_path / 'shift-9.toml'}: gear_schedule > value[3])"
+    assert p.field == f"maneuver[1] > name ({tmp_path / 'shift-9.toml'}: gear_schedule > value[3])"
     assert "gear 9 does not exist" in p.message
     assert "variant 'a'" in p.message

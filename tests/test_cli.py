@@ -305,19 +305,19 @@ BAD_STUDIES = Path(__file__).parent / "data" / "bad-studies"
 # Each broken study: (file, field path, value fragment, message fragment).
 STUDY_CORPUS = [
     ("negative_seed.toml", "sweep > seed", "(got -1)", "greater than or equal to 0"),
-    ("variant_name_with_slash.toml", "variant[0] > name", "'baseline/2024'", "file names"),
-    ("reversed_speed_range.toml", "speed_range[1]", "'800 rpm'", "must be increasing"),
-    ("infinite_speed_range.toml", "speed_range[1]", "'1e999 rpm'", "not a finite number"),
+    ("variant_name_with_slash.toml", "variant[1] > name", "'baseline/2024'", "file names"),
+    ("reversed_speed_range.toml", "speed_range[2]", "'800 rpm'", "must be increasing"),
+    ("infinite_speed_range.toml", "speed_range[2]", "'1e999 rpm'", "not a finite number"),
     ("hertz_engine_speed.toml", "engine_speed", "'33 Hz'", "ambiguous"),
     ("negative_speed_points.toml", "speed_points", "(got -5)", "greater than or equal to 5"),
-    ("zero_harmonics.toml", "harmonic_balance[0] > harmonics", "(got 0)", "greater than or equal"),
-    ("campbell_gear_9.toml", "campbell_gears[0]", "(got 9)", "gear 9 does not exist"),
-    ("operating_point_gear_7.toml", "operating_points[1]", "(got 7)", "gear 7 does not exist"),
-    ("maneuver_in_a_folder.toml", "maneuver[0] > name", "'maneuvers/shift-3-4.toml'", "'/'"),
+    ("zero_harmonics.toml", "harmonic_balance[1] > harmonics", "(got 0)", "greater than or equal"),
+    ("campbell_gear_9.toml", "campbell_gears[1]", "(got 9)", "gear 9 does not exist"),
+    ("operating_point_gear_7.toml", "operating_points[2]", "(got 7)", "gear 7 does not exist"),
+    ("maneuver_in_a_folder.toml", "maneuver[1] > name", "'maneuvers/shift-3-4.toml'", "'/'"),
     ("infinite_flag_amplification.toml", "flag_amplification", "(got inf)", "finite number"),
     ("grid_too_large.toml", "sweep > parameter", "1000000000 cases", "at most 1000000"),
-    ("negative_target_order.toml", "target[0] > order", "(got -2)", "greater than 0"),
-    ("nan_validation_order.toml", "validation[0] > orders[1]", "(got nan)", "finite number"),
+    ("negative_target_order.toml", "target[1] > order", "(got -2)", "greater than 0"),
+    ("nan_validation_order.toml", "validation[1] > orders[2]", "(got nan)", "finite number"),
     ("deep_nesting.toml", "", "", "nested deeper than 16 levels"),  # the whole file
 ]
 
@@ -351,5 +351,5 @@ def test_a_bad_study_exits_2_from_the_shell(tmp_path):
     out = run("report", str(path), "-o", str(tmp_path / "report"))
     assert out.returncode == 2
     assert "Traceback" not in out.stderr
-    assert f"{path}: variant[0] > name" in out.stderr
+    assert f"{path}: variant[1] > name" in out.stderr
     assert not (tmp_path / "report").exists()

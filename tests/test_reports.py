@@ -355,18 +355,18 @@ def test_reports_are_deterministic(built, tmp_path):
 BAD_STUDIES = {
     "unknown field": ("speed_rang = ['800 rpm', '4000 rpm']\n", "speed_rang", "unknown field"),
     "no variant": (None, "variant", "Field required"),
-    "unknown model": ("MODEL:does-not-exist", "variant[0] > model", "cannot be read"),
+    "unknown model": ("MODEL:does-not-exist", "variant[1] > model", "cannot be read"),
     "unknown maneuver": ("[[maneuver]]\nname = 'no-such-maneuver'\n", "maneuver", "no-such"),
     "unknown element": (
         "[[target]]\nname = 'x'\nmetric = 'rattle_index'\nmaneuver = 'coast-idle-3'\n"
         "element = 'gear9.mesh'\nmaximum = '1 W'\n",
-        "target[0] > element",
+        "target[1] > element",
         "gear9.mesh",
     ),
     "wrong unit": (
         "[[target]]\nname = 'x'\nmetric = 'rattle_index'\nmaneuver = 'coast-idle-3'\n"
         "element = 'gear2.mesh'\nmaximum = '1 kg'\n",
-        "target[0] > maximum",
+        "target[1] > maximum",
         "not a power",
     ),
     "empty range": ("speed_range = ['3000 rpm', '1000 rpm']\n", "speed_range", "increasing"),

@@ -149,13 +149,13 @@ BAD = {
     "unknown parameter": (
         "[sweep]\nbase = 'a'\n[[sweep.parameter]]\npath = 'isolator.stage[2].engage_cost'\n"
         "low = '-3 deg'\nhigh = '-1 deg'\n[[sweep.point]]\nop = 'coast-3'\nspeed = '1500 rpm'\n",
-        "sweep > parameter[0]",
+        "sweep > parameter[1]",
         "engage_cost",
     ),
     "unknown signal": (
         "[[target]]\nname = 't'\nmetric = 'order_amplitude'\noutput = 'input_shaft.sped'\n"
         "order = 2\nop = 'drive-3'\nmaximum = '1 rpm'\n",
-        "target[0] > output",
+        "target[1] > output",
         "input_shaft.sped",
     ),
     "empty operating grid": ("operating_points = []\n", "study", "operating grid is empty"),

@@ -489,11 +489,11 @@ def _problems(exc: ValidationError) -> list[Problem]:
 
 
 def _path(loc: tuple) -> str:
-    """Return a field path as the study's messages write it: ``variant[0] > name``."""
+    """Return a field path as the study's messages write it: ``variant[1] > name`` (1-based)."""
     parts: list[str] = []
     for part in loc:
         if isinstance(part, int) and parts:
-            parts[-1] = f"{parts[-1]}[{part}]"
+            parts[-1] = f"{parts[-1]}[{part + 1}]"
         else:
             parts.append(str(part))
     return " > ".join(parts) or "study"
@@ -521,7 +521,7 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
     """Check that models, maneuvers, operating points, tests, outputs and elements exist."""
     problems: list[Problem] = []
     models = {}
-    for k, v in enumerate(study.variant):
+    for k, v in enumerate(study.variant, start=1):
         try:
             models[v.name] = load_variant(resolve(v.model, folder), v.overrides, v.name)
         except ModelError as exc:
@@ -541,7 +541,7 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
             get_maneuver(resolve(name, folder))
         except Exception as exc:
             problems.append(Problem("maneuver", str(exc).splitlines()[0], name))
-    for k, spec in enumerate(study.validation):
+    for k, spec in enumerate(study.validation, start=1):
         if not Path(resolve_test_data(resolve(spec.test, folder))).exists():
             problems.append(Problem(f"validation[{k}] > test", "no such test file", spec.test))
         for key in spec.tolerances:
@@ -554,7 +554,7 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
         problems += _gear_problems(study, folder, name, model)
     if study.sweep is not None:
         problems += _check_sweep(study, folder)
-    for k, t in enumerate(study.target):
+    for k, t in enumerate(study.target, start=1):
         try:
             t.limit()
         except UnitError as exc:
@@ -621,13 +621,19 @@ def _gear_problems(study: Study, folder: Path, variant: str, model) -> list[Prob
         )
 
     problems = [
-        problem(f"campbell_gears[{k}]", g) for k, g in enumerate(study.campbell_gears) if lacks(g)
+        problem(f"campbell_gears[{k}]", g)
+        for k, g in enumerate(study.campbell_gears, start=1)
+        if lacks(g)
     ]
-    points = [(f"operating_points[{k}]", n) for k, n in enumerate(study.operating_points)]
-    points += [(f"harmonic_balance[{k}] > op", h.op) for k, h in enumerate(study.harmonic_balance)]
-    points += [(f"target[{k}] > op", t.op) for k, t in enumerate(study.target) if t.op]
+    points = [(f"operating_points[{k}]", n) for k, n in enumerate(study.operating_points, start=1)]
+    points += [
+        (f"harmonic_balance[{k}] > op", h.op) for k, h in enumerate(study.harmonic_balance, start=1)
+    ]
+    points += [(f"target[{k}] > op", t.op) for k, t in enumerate(study.target, start=1) if t.op]
     if study.sweep is not None:
-        points += [(f"sweep > point[{k}] > op", p.op) for k, p in enumerate(study.sweep.point)]
+        points += [
+            (f"sweep > point[{k}] > op", p.op) for k, p in enumerate(study.sweep.point, start=1)
+        ]
     for field, name in points:
         try:
             gear = operating_point(name).gear
@@ -635,8 +641,10 @@ def _gear_problems(study: Study, folder: Path, variant: str, model) -> list[Prob
             continue
         if lacks(gear):
             problems.append(problem(f"{field} ({name})", gear))
-    maneuvers = [(f"maneuver[{k}] > name", m.name) for k, m in enumerate(study.maneuver)]
-    maneuvers += [(f"target[{k}] > maneuver", t.maneuver) for k, t in enumerate(study.target)]
+    maneuvers = [(f"maneuver[{k}] > name", m.name) for k, m in enumerate(study.maneuver, start=1)]
+    maneuvers += [
+        (f"target[{k}] > maneuver", t.maneuver) for k, t in enumerate(study.target, start=1)
+    ]
     for field, name in maneuvers:
         if name is None:
             continue
@@ -678,7 +686,7 @@ def _check_sweep(study: Study, folder: Path) -> list[Problem]:
     problems = []
     sweep = study.sweep
     base = study.variant_named(sweep.base)
-    for k, p in enumerate(sweep.parameter):
+    for k, p in enumerate(sweep.parameter, start=1):
         try:
             lo, unit_lo = number_unit(p.low)
             hi, unit_hi = number_unit(p.high)
@@ -705,7 +713,7 @@ def _check_sweep(study: Study, folder: Path) -> list[Problem]:
         model = load_variant(resolve(base.model, folder), base.overrides, base.name)
     except ModelError:
         return problems
-    for k, pt in enumerate(sweep.point):
+    for k, pt in enumerate(sweep.point, start=1):
         try:
             point = operating_point(pt.op)
         except Exception as exc:
