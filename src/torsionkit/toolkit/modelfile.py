@@ -108,7 +108,7 @@ def _validate(
 
 
 def _problems_of_valid_part(exc: ValidationError, data: dict, base_dir: Path | None) -> list:
-    """The checks across components (names, references) on the components that validated.
+    """Return the problems across components (names, references) of the components that validated.
 
     A file whose fields have errors is checked on the rest too, so that it reports every
     problem at once. Problems that a failed component could explain (a reference to its name, an
@@ -146,9 +146,11 @@ def _problems_of_valid_part(exc: ValidationError, data: dict, base_dir: Path | N
     for problem in static_problems(model, base_dir):
         if failed and problem.message == NOT_CONNECTED and problem.field.split("'")[1] in words:
             continue
-        if isinstance(problem.value, str) and problem.message.startswith("no DOF of that name"):
-            if problem.value in words or (gearbox_failed and problem.value.startswith("gear")):
-                continue
+        explained = isinstance(problem.value, str) and (
+            problem.value in words or (gearbox_failed and problem.value.startswith("gear"))
+        )
+        if explained and problem.message.startswith("no DOF of that name"):
+            continue
         message = _INDEX.sub(
             lambda m: f"component[{original[int(m.group(1)) - 1] + 1}]", problem.message
         )
