@@ -167,7 +167,7 @@ class ManeuverSpec(_Strict):
     @field_validator("name")
     @classmethod
     def _name(cls, value):
-        return _no_folders(value, "a maneuver name")
+        return maneuver_name(_no_folders(value, "a maneuver name"))
 
     @field_validator("start_speeds")
     @classmethod
@@ -246,6 +246,11 @@ class Target(_Strict):
     maneuver: str | None = None
     element: str | None = None
     phase: str | None = None
+
+    @field_validator("maneuver")
+    @classmethod
+    def _maneuver(cls, value):
+        return None if value is None else maneuver_name(value)
 
     @model_validator(mode="after")
     def _fields(self):
@@ -512,9 +517,25 @@ def _dig(value, path: tuple):
 
 
 def resolve(reference: str, folder: Path) -> str:
-    """Return a bundled name as is, else a path relative to the study's folder."""
-    candidate = folder / reference
-    return str(candidate) if candidate.exists() else reference
+    """Return the file a study's reference names, else the reference as is (a bundled name).
+
+    A file next to the study is found by its file name (``tipin-3.toml``) or, like a bundled
+    one, by its name (``tipin-3``: the file ``tipin-3.toml``); a file there comes first.
+    """
+    if (folder / reference).exists():
+        return str(folder / reference)
+    if (folder / f"{reference}{FILE_SUFFIX}").is_file():
+        return str(folder / f"{reference}{FILE_SUFFIX}")
+    return reference
+
+
+FILE_SUFFIX = ".toml"
+"""The suffix of model and maneuver files, which a reference by name leaves out."""
+
+
+def maneuver_name(reference: str) -> str:
+    """Return the name a maneuver reference stands for: the file name without ``.toml``."""
+    return reference.removesuffix(FILE_SUFFIX) or reference
 
 
 def check_references(study: Study, folder: Path) -> list[Problem]:
@@ -539,6 +560,9 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
     for name in sorted(maneuvers):
         try:
             get_maneuver(resolve(name, folder))
+        except ConfigurationError as exc:  # neither a file next to the study nor bundled
+            message = f"no file {name}{FILE_SUFFIX} next to the study ({folder}), and {exc}"
+            problems.append(Problem("maneuver", message, name))
         except Exception as exc:
             problems.append(Problem("maneuver", str(exc).splitlines()[0], name))
     for k, spec in enumerate(study.validation, start=1):

@@ -202,9 +202,7 @@ def raw_values(data: dict) -> dict[str, str]:
 def as_written(problem: Problem, raw: dict[str, str]) -> Problem:
     """Return ``problem`` with its value as the file wrote it, where it was a unit string."""
     text = raw.get(problem.field)
-    if text is None or isinstance(problem.value, str) or problem.value is None:
-        return problem
-    if not isinstance(problem.value, int | float) or isinstance(problem.value, bool):
+    if text is None or problem.value is None or problem.value == text:
         return problem
     return Problem(problem.field, _without_got(problem.message), text)
 
