@@ -301,7 +301,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rpm", default="800:4000", help="START:STOP engine speeds [rpm]")
     p.add_argument("--harmonics", type=int, default=32, help="harmonics of the base frequency")
     p.add_argument("--orders", help="comma-separated excitation orders (default: all)")
-    p.add_argument("--points", type=int, default=200, help="about this many continuation points")
+    p.add_argument(
+        "--points",
+        type=int,
+        default=200,
+        help="engine speeds in the sweep, evenly spaced (the continuation adds refinement points "
+        "where the branch bends; they are counted, not listed)",
+    )
     p.add_argument(
         "--free-gears",
         dest="free_gears",
@@ -1028,6 +1034,7 @@ def _run_hb(args) -> int:
     # deferred: harmonic balance loads numba kernels; other verbs start without it
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
+    from torsionkit.nonlinear.harmonic.grid import on_grid
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.operating_point import operating_point
 
@@ -1060,13 +1067,16 @@ def _run_hb(args) -> int:
         raise ConfigurationError(
             f"--rattle-precision must be at least 0 and below 1 (got {args.rattle_precision})"
         )
-    result = hb.sweep(
-        start * RPM,
-        stop * RPM,
-        points=args.points,
+    # the continuation follows the branch (refinement points where it bends); the points
+    # reported are the branch at the --points speeds of the grid
+    branch = hb.sweep(start * RPM, stop * RPM, points=args.points, stability=False)
+    grid = on_grid(
+        branch,
+        np.linspace(start, stop, args.points) * RPM,
         stability=args.stability,
         stability_method=args.stability_method,
     )
+    result = grid.result
     rattle = None
     if args.rattle:
         rattle = free_gear_rattle(
@@ -1075,6 +1085,9 @@ def _run_hb(args) -> int:
     summary = result.to_dict(dofs=dofs, rattle=rattle)
     summary["stability_method"] = args.stability_method if args.stability else None
     summary.update({"model": model.name, "op": args.op})
+    summary["speeds"] = len(grid.speeds)
+    summary["refinement_points"] = grid.refinement_points
+    summary["missed_rpm"] = [x / RPM for x in grid.missed]
     if verify_at:
         # deferred: the simulator and the engine model load only to verify (--verify-at)
         from torsionkit.nonlinear.verification import verify_with_engine
@@ -1107,9 +1120,12 @@ def _run_hb(args) -> int:
             rows.append(row)
         write_output(args.output_file, pd.DataFrame(rows).to_csv(index=False))
     # A sweep with gaps (speeds without a solution) wrote what it found; its status says so.
-    status = EXIT_INCOMPLETE if summary["gaps_rpm"] else EXIT_OK
+    status = EXIT_INCOMPLETE if summary["gaps_rpm"] or grid.missed else EXIT_OK
     if status == EXIT_INCOMPLETE:
-        gaps = ", ".join(f"{lo:.0f}-{hi:.0f}" for lo, hi in summary["gaps_rpm"])
+        gaps = ", ".join(
+            [f"{lo:.0f}-{hi:.0f}" for lo, hi in summary["gaps_rpm"]]
+            + [f"{x:.0f}" for x in summary["missed_rpm"]]
+        )
         print(
             f"torsionkit hb: incomplete: no solution at {gaps} rpm; the other points are written "
             f"(exit status {EXIT_INCOMPLETE})",
@@ -1121,10 +1137,20 @@ def _run_hb(args) -> int:
     rpm = np.array([p["rpm"] for p in summary["points"]])
     stable = [p["stable"] for p in summary["points"]]
     print(
-        f"{model.name}, {args.op}: harmonic balance, {len(rpm)} points {rpm.min():.0f}-"
-        f"{rpm.max():.0f} rpm, H = {args.harmonics} (base: {summary['base_frequency']}), "
+        f"{model.name}, {args.op}: harmonic balance at {summary['speeds']} speeds "
+        f"{start:.0f}-{stop:.0f} rpm, H = {args.harmonics} (base: {summary['base_frequency']}), "
         f"nonlinear: {', '.join(summary['nonlinear_elements'])}"
     )
+    if len(rpm) > summary["speeds"]:
+        print(f"  {len(rpm)} points: a speed between turning points has one per branch")
+    if grid.refinement_points:
+        print(
+            f"  the continuation solved {grid.refinement_points} refinement points besides, "
+            "where the branch bends or the response changes fast (not listed)"
+        )
+    if grid.missed:
+        missed = ", ".join(f"{x / RPM:.0f}" for x in grid.missed)
+        print(f"  no solution on the grid at rpm: {missed}")
     jumps = ", ".join(f"{x:.0f}" for x in summary["jump_rpm"]) or "none"
     print(f"  turning points (jumps) at rpm: {jumps}")
     lost = summary["free_gear_contact_lost_rpm"]

@@ -59,6 +59,7 @@ from torsionkit.toolkit.laws import (
     evaluate,
 )
 from torsionkit.toolkit.operating_point import StaticSolver
+from torsionkit.toolkit.wording import speeds_in_rpm
 
 RPM = math.pi / 30.0
 STRUCTURAL_FREQUENCY = 2 * math.pi * 100.0  # structural damping as viscous in the stability
@@ -670,7 +671,7 @@ class DrivetrainHB:
                 y_scale=50.0 * float(np.linalg.norm(y0)),
             )
             parts.append(part)
-            failures.extend(part.failures)
+            failures.extend(speeds_in_rpm(part.failures))
             reached = max(x.p for x in part.solutions)
             stalled = bool(part.failures) and part.failures[-1].startswith("stopped")
             used += len(part.solutions)

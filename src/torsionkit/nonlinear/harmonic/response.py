@@ -8,7 +8,7 @@ line's ``hb`` verb does. Speeds may carry units.
 from __future__ import annotations
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB, HBResult
+from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB, HBResult
 from torsionkit.toolkit.modelfile import read_model
 from torsionkit.toolkit.operating_point import OperatingPoint, operating_point
 from torsionkit.toolkit.units import si_values
@@ -63,7 +63,8 @@ def harmonic_balance(
     start, stop = float(span[0]), float(span[-1])
     if not (start > 0 and stop > 0 and start != stop):
         raise ConfigurationError(
-            f"speeds: start and end must be positive and differ (got {start:g}, {stop:g} rad/s)"
+            f"speeds: start and end must be positive and differ (got {start / RPM:g}, "
+            f"{stop / RPM:g} rpm)"
         )
     hb = DrivetrainHB(model, point, harmonics=harmonics, orders=orders, free_gears=free_gears)
     return hb.sweep(
