@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 from torsionkit.errors import ConfigurationError
 
@@ -95,3 +96,14 @@ class Renamed(argparse.Action):
                 file=sys.stderr,
             )
             namespace._renamed_notice = True
+
+
+def maneuver_reference(name: str) -> str:
+    """Return a ``--maneuver`` value as the maneuver lookup takes it.
+
+    A maneuver file in the working folder is found by its name as a bundled one is
+    (``tipin-3`` for ``tipin-3.toml``); a file there comes before a bundled maneuver.
+    """
+    if not name.endswith(".toml") and Path(f"{name}.toml").is_file():
+        return f"{name}.toml"
+    return name

@@ -19,7 +19,7 @@ from pathlib import Path
 from torsionkit import __version__
 from torsionkit.cli import study as cli_study
 from torsionkit.cli import testdata as cli_testdata
-from torsionkit.cli.arguments import Renamed, parse_orders
+from torsionkit.cli.arguments import Renamed, maneuver_reference, parse_orders
 from torsionkit.cli.arguments import quoted as _quoted
 from torsionkit.cli.messages import plausibility_warnings, warning_line
 from torsionkit.cli.outputs import table_on_stdout, to_stdout, write_output
@@ -263,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="a bundled maneuver (idle-neutral, drive-sweep-3, tip-out-3, coast-isc-3, "
         "coast-idle-3, shift-2-3) or a maneuver file (*.toml: time tables of request, gear, "
-        "clutch and speed targets)",
+        "clutch and speed targets), by its file name or, in the working folder, its name",
     )
     p.add_argument("--duration", type=float, help="override the maneuver's duration [s]")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
@@ -922,7 +922,7 @@ def _run_simulate(args) -> int:
 
     prepare_folder(args.output_dir, "-o")  # before any work: not a file, a writable parent
     model = read_model(args.model)
-    man = get_maneuver(args.maneuver)
+    man = get_maneuver(maneuver_reference(args.maneuver))
     check_gears(man, model)  # the file and field of a gear the model lacks, before assembly
     if args.duration is not None:
         if not 0 < args.duration <= MAX_DURATION:
