@@ -235,3 +235,23 @@ def test_a_plausibility_warning_echoes_the_value_as_written(tmp_path):
     (p,) = found
     assert p.field == "component 'engine' > oscillating_mass"
     assert p.value == "500000 g"
+
+
+def test_a_study_reports_field_errors_with_unreadable_models_and_unknown_maneuvers(tmp_path):
+    # three problems of three kinds in one study: a field (harmonics 0), a variant's model
+    # with a field error of its own, a maneuver that is neither next to the study nor bundled
+    (tmp_path / "three.toml").write_text(THREE_PROBLEMS, encoding="utf-8")
+    path = _study(
+        tmp_path,
+        '[[variant]]\nname = "a"\nmodel = "three"\n'
+        '[[maneuver]]\nname = "tipin-9"\n'
+        '[[harmonic_balance]]\nop = "coast-3"\nharmonics = 0\n',
+    )
+    with pytest.raises(ModelError) as info:
+        read_study(path)
+    fields = [p.field for p in info.value.problems]
+    assert fields[0] == "harmonic_balance[1] > harmonics"
+    assert fields.count("variant[1] > model") == 3  # each of the model's problems
+    assert "maneuver[1] > name" in fields
+    model = [p for p in info.value.problems if p.field == "variant[1] > model"]
+    assert any("'-0.1 kg*m**2'" in p.message for p in model)

@@ -463,11 +463,64 @@ def read_study(path: str | Path) -> tuple[Study, Path]:
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
-        raise ModelError(shown, _problems(exc)) from None
+        problems = _problems(exc) + _references_of_valid_entries(data, file.parent)
+        raise ModelError(shown, problems) from None
     problems = check_references(study, file.parent)
     if problems:
         raise ModelError(shown, problems)
     return study, file.parent
+
+
+def _references_of_valid_entries(data, folder: Path) -> list[Problem]:
+    """Check the models and maneuvers of the entries that validate, in a study that does not.
+
+    A study with field errors elsewhere still reports its unreadable models and unknown
+    maneuvers, so that one run lists every problem.
+    """
+    if not isinstance(data, dict):
+        return []
+    problems: list[Problem] = []
+    variants = data.get("variant")
+    for k, entry in enumerate(variants if isinstance(variants, list) else [], start=1):
+        try:
+            v = Variant.model_validate(entry)
+        except ValidationError:
+            continue  # reported with the fields
+        problems += _model_problems(k, v, folder)[1]
+    maneuvers = data.get("maneuver")
+    for k, entry in enumerate(maneuvers if isinstance(maneuvers, list) else [], start=1):
+        try:
+            m = ManeuverSpec.model_validate(entry)
+        except ValidationError:
+            continue
+        problems += [
+            Problem(f"maneuver[{k}] > name", p.message, p.value)
+            for p in _maneuver_problems(m.name, folder)
+        ]
+    return problems
+
+
+def _model_problems(k: int, v: Variant, folder: Path) -> tuple[object, list[Problem]]:
+    """Read variant ``k``'s model (1-based); return it (None if unreadable) and its problems."""
+    try:
+        return load_variant(resolve(v.model, folder), v.overrides, v.name), []
+    except ModelError as exc:
+        where = f"variant[{k}] > " + ("overrides" if v.overrides else "model")
+        return None, [
+            Problem(where, f"cannot be read: {p.format()}", v.model) for p in exc.problems
+        ]
+
+
+def _maneuver_problems(name: str, folder: Path) -> list[Problem]:
+    """Return the problem of a maneuver that is neither a file next to the study nor bundled."""
+    try:
+        get_maneuver(resolve(name, folder))
+    except ConfigurationError as exc:  # neither a file next to the study nor bundled
+        message = f"no file {name}{FILE_SUFFIX} next to the study ({folder}), and {exc}"
+        return [Problem("maneuver", message, name)]
+    except Exception as exc:
+        return [Problem("maneuver", str(exc).splitlines()[0], name)]
+    return []
 
 
 def _problems(exc: ValidationError) -> list[Problem]:
@@ -543,12 +596,10 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
     problems: list[Problem] = []
     models = {}
     for k, v in enumerate(study.variant, start=1):
-        try:
-            models[v.name] = load_variant(resolve(v.model, folder), v.overrides, v.name)
-        except ModelError as exc:
-            where = f"variant[{k}] > " + ("overrides" if v.overrides else "model")
-            for p in exc.problems:
-                problems.append(Problem(where, f"cannot be read: {p.format()}", v.model))
+        model, found = _model_problems(k, v, folder)
+        if model is not None:
+            models[v.name] = model
+        problems += found
     points = set(study.operating_points) | {h.op for h in study.harmonic_balance}
     points |= {t.op for t in study.target if t.op}
     for name in sorted(points):
@@ -558,13 +609,7 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
             problems.append(Problem("operating point", str(exc), name))
     maneuvers = {m.name for m in study.maneuver} | {t.maneuver for t in study.target if t.maneuver}
     for name in sorted(maneuvers):
-        try:
-            get_maneuver(resolve(name, folder))
-        except ConfigurationError as exc:  # neither a file next to the study nor bundled
-            message = f"no file {name}{FILE_SUFFIX} next to the study ({folder}), and {exc}"
-            problems.append(Problem("maneuver", message, name))
-        except Exception as exc:
-            problems.append(Problem("maneuver", str(exc).splitlines()[0], name))
+        problems += _maneuver_problems(name, folder)
     for k, spec in enumerate(study.validation, start=1):
         if not Path(resolve_test_data(resolve(spec.test, folder))).exists():
             problems.append(Problem(f"validation[{k}] > test", "no such test file", spec.test))
