@@ -255,3 +255,30 @@ def test_a_study_reports_field_errors_with_unreadable_models_and_unknown_maneuve
     assert "maneuver[1] > name" in fields
     model = [p for p in info.value.problems if p.field == "variant[1] > model"]
     assert any("'-0.1 kg*m**2'" in p.message for p in model)
+
+
+def test_check_reads_study_and_maneuver_files_too(tmp_path):
+    # as a user runs it: a maneuver file of their own, and a study with problems of three kinds
+    (tmp_path / "tipin-3.toml").write_text(TIPIN, encoding="utf-8")
+    (tmp_path / "three.toml").write_text(THREE_PROBLEMS, encoding="utf-8")
+    study = _study(
+        tmp_path,
+        '[[variant]]\nname = "a"\nmodel = "three"\n'
+        '[[maneuver]]\nname = "tipin-9"\n'
+        '[[harmonic_balance]]\nop = "coast-3"\nharmonics = 0\n',
+    )
+    out = subprocess.run(
+        [sys.executable, "-m", "torsionkit", "check", "tipin-3.toml", str(study)],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert "tipin-3.toml: ok (maneuver tipin-3)" in out.stdout
+    lines = out.stderr.splitlines()
+    assert lines[0] == f"{study}: 5 problems found"
+    assert sum(ln.startswith(f"{study}: variant[1] > model: cannot be read") for ln in lines) == 3
+    assert any(ln.startswith(f"{study}: harmonic_balance[1] > harmonics") for ln in lines)
+    assert any(ln.startswith(f"{study}: maneuver[1] > name: no file tipin-9.toml") for ln in lines)

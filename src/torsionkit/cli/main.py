@@ -96,12 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = verbs.add_parser(
         "check",
-        help="check models and report every problem found",
-        description="Check model files in every gear and mounting; exit 2 if any has problems. "
+        help="check models, studies and maneuver files and report every problem found",
+        description="Check model files in every gear and mounting, study files with their "
+        "models, maneuvers and targets, and maneuver files; exit 2 if any has problems. "
         "Values outside their plausible range are warnings (errors with --strict).",
-        epilog="example:\n  torsionkit check compact-fwd my_vehicle.toml --strict",
+        epilog="example:\n  torsionkit check compact-fwd my_vehicle.toml my-study.toml --strict",
     )
-    p.add_argument("models", nargs="+", help="model files (TOML) or bundled names")
+    p.add_argument(
+        "models", nargs="+", help="model, study or maneuver files (TOML) or bundled names"
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.add_argument(
         "--strict", action="store_true", help="implausible values are errors, not warnings"
@@ -425,6 +428,10 @@ def _run_check(args) -> int:
 
     results = []
     for name in args.models:
+        kind = _file_kind(name)
+        if kind != "model":
+            results.append(_check_other(name, kind, args.json))
+            continue
         try:
             model, found = read_model_checked(name, strict=args.strict)
         except ModelError as exc:
@@ -450,11 +457,60 @@ def _run_check(args) -> int:
         _print_json({"ok": all(r["ok"] for r in results), "models": results})
     else:
         for r in results:
-            if r["ok"]:
+            if r["ok"] and "kind" in r:
+                print(f"{r['model']}: ok ({r['kind']} {r['name']})")
+            elif r["ok"]:
                 n = len(r["warnings"])
                 note = f"; {n} warning{'s' if n != 1 else ''}" if n else ""
                 print(f"{r['model']}: ok ({r['name']}, every gear and mounting{note})")
     return EXIT_OK if all(r["ok"] for r in results) else EXIT_INPUT
+
+
+def _file_kind(name: str) -> str:
+    """Whether ``check`` reads ``name`` as a model, a study or a maneuver file."""
+    # deferred: the study files load the toolkit's readers
+    from torsionkit.datasets.bundled_studies import bundled_study_path
+    from torsionkit.toolkit.modelfile import read_toml
+
+    if bundled_study_path(name) is not None:
+        return "study"
+    path = Path(name)
+    if not path.is_file():
+        return "model"
+    try:
+        data = read_toml(path)
+    except ModelError:
+        return "model"  # the model reader reports it
+    if "variant" in data and "component" not in data:
+        return "study"
+    if "initial_speed" in data and "component" not in data:
+        return "maneuver"
+    return "model"
+
+
+def _check_other(name: str, kind: str, as_json: bool) -> dict:
+    """Check a study or maneuver file; return its entry of ``check``'s results."""
+    # deferred: studies load the analyses' checks, maneuver files the simulator's tables
+    from torsionkit.nonlinear.timedomain.maneuver_file import read_maneuver
+    from torsionkit.studies.study import read_study
+
+    try:
+        title = read_study(name)[0].name if kind == "study" else read_maneuver(name).name
+    except ModelError as exc:
+        if not as_json:
+            print(exc.format(), file=sys.stderr)
+        problems = [
+            {"field": p.field, "message": p.message, "value": _jsonable(p.value)}
+            for p in exc.problems
+        ]
+        return {
+            "model": name,
+            "kind": kind,
+            "source": exc.source,
+            "ok": False,
+            "problems": problems,
+        }
+    return {"model": name, "kind": kind, "name": title, "ok": True, "problems": [], "warnings": []}
 
 
 def _jsonable(value):

@@ -516,7 +516,9 @@ def _maneuver_problems(name: str, folder: Path) -> list[Problem]:
     try:
         get_maneuver(resolve(name, folder))
     except ConfigurationError as exc:  # neither a file next to the study nor bundled
-        message = f"no file {name}{FILE_SUFFIX} next to the study ({folder}), and {exc}"
+        message = (
+            f"no file {name}{FILE_SUFFIX} next to the study (in {folder.resolve()}), and {exc}"
+        )
         return [Problem("maneuver", message, name)]
     except Exception as exc:
         return [Problem("maneuver", str(exc).splitlines()[0], name)]
