@@ -581,6 +581,7 @@ def test_cli_hb_rattle(tmp_path):
     import sys
 
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+    from torsionkit.nonlinear.harmonic.grid import on_grid
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.operating_point import operating_point
 
@@ -601,9 +602,9 @@ def test_cli_hb_rattle(tmp_path):
     assert rattle["coupling"] == "one-way"
     assert set(rattle["meshes"]) == {"gear1.mesh", "gear2.mesh", "gear4.mesh", "gear5.mesh"}
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
-    api = fg.free_gear_rattle(
-        hb.sweep(2100 * RPM, 2200 * RPM, points=3, stability=False), coupling="one-way"
-    )
+    sweep = hb.sweep(2100 * RPM, 2200 * RPM, points=3, stability=False)
+    grid = on_grid(sweep, np.linspace(2100, 2200, 3) * RPM, stability=False).result
+    api = fg.free_gear_rattle(grid, coupling="one-way")
     assert [p["rpm"] for p in data["points"]] == pytest.approx(api.speeds / RPM)
     for mesh in api.meshes:
         got = [p["free_gear_rattle_w"][mesh] for p in data["points"]]

@@ -20,6 +20,7 @@ from torsionkit.errors import NumericalError
 from torsionkit.nonlinear.harmonic.basis import basis
 from torsionkit.nonlinear.harmonic.drivetrain import RPM, HBResult
 from torsionkit.nonlinear.harmonic.solve import Branch, solve
+from torsionkit.toolkit.wording import speeds_in_rpm
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,8 @@ def on_grid(
                     aft_tol,
                 )
             except NumericalError as exc:
-                failures.append(f"{speed / RPM:.1f} rpm (on the grid): {exc}")
+                (why,) = speeds_in_rpm([str(exc)])
+                failures.append(f"{speed / RPM:.1f} rpm (on the grid): {why}")
                 continue
             if stability:
                 sol.stable, sol.multipliers = hb.floquet(sol, bas, stability_method, 4, problem)
