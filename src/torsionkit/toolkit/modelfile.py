@@ -142,9 +142,11 @@ def _problems_of_valid_part(exc: ValidationError, data: dict, base_dir: Path | N
     gearbox_failed = any(
         isinstance(components[k], dict) and components[k].get("type") == "gearbox" for k in failed
     )
+    raw = raw_values(data)
     out = []
     for problem in static_problems(model, base_dir):
-        if failed and problem.message == NOT_CONNECTED and problem.field.split("'")[1] in words:
+        name = problem.field.split("'")[1] if problem.field.count("'") >= 2 else None
+        if problem.message == NOT_CONNECTED and name in words:
             continue
         explained = isinstance(problem.value, str) and (
             problem.value in words or (gearbox_failed and problem.value.startswith("gear"))
@@ -154,7 +156,7 @@ def _problems_of_valid_part(exc: ValidationError, data: dict, base_dir: Path | N
         message = _INDEX.sub(
             lambda m: f"component[{original[int(m.group(1)) - 1] + 1}]", problem.message
         )
-        out.append(as_written(Problem(problem.field, message, problem.value), raw_values(data)))
+        out.append(as_written(Problem(problem.field, message, problem.value), raw))
     return out
 
 
