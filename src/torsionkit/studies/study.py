@@ -31,7 +31,8 @@ A study says what to analyse and what counts as good (docs/reports.md, study fil
 
 Models, maneuver files and test files are looked up relative to the study file, by file name or
 by name (``tipin-3`` for ``tipin-3.toml``, which comes before a bundled one), else by bundled
-name; a maneuver is named without ``.toml`` in titles and results. Every problem is reported with the file, the field path and the value, before anything is
+name; a maneuver is named without ``.toml`` in titles and results. Every problem is reported
+with the file, the field path (list entries counted from 1) and the value, before anything is
 computed: besides the fields themselves, the models of the variants, the maneuvers, operating
 points and Campbell gears against every variant's gearbox, test files, outputs and elements.
 Numbers must be finite; names that become parts of file names (variants, maneuvers, operating
