@@ -195,7 +195,8 @@ def resample_to_angle(
         per_rev = rev / (speed_min * dt)  # time samples per revolution at the lowest speed
     if not per_rev <= MAX_GRID_POINTS:
         raise NumericalError(
-            f"{name}: the crank speed falls to {speed_min:.3g} rad/s: {per_rev:.3g} time "
+            f"{name}: the crank speed falls to {speed_min * 30 / math.pi:.3g} rpm: "
+            f"{per_rev:.3g} time "
             f"samples per revolution there, more than {MAX_GRID_POINTS}"
         )
     dense = max(samples_per_rev, int(2 ** math.ceil(math.log2(per_rev))))
