@@ -88,3 +88,15 @@ def test_cli_hb_points_is_the_number_of_speeds():
     )
     assert "harmonic balance at 12 speeds 2300-3000 rpm" in text.stdout
     assert f"{data['refinement_points']} refinement points" in text.stdout
+
+
+def test_order_tracking_names_a_crank_speed_too_low_to_track_in_rpm():
+    from torsionkit.errors import NumericalError
+    from torsionkit.nonlinear.signals.order_tracking import resample_to_angle
+
+    speed = 1e-7  # [rad/s]: 9.55e-07 rpm
+    t = np.linspace(0.0, 1.0, 101)
+    with pytest.raises(NumericalError) as info:
+        resample_to_angle("n", t, np.ones_like(t), lambda x: speed * x, lambda a: a / speed)
+    assert "the crank speed falls to 9.55e-07 rpm" in str(info.value)
+    assert "rad/s" not in str(info.value)
