@@ -87,6 +87,9 @@ def test_cli_hb_points_is_the_number_of_speeds():
         timeout=600,
     )
     assert "harmonic balance at 12 speeds 2300-3000 rpm" in text.stdout
+    steps = [ln for ln in text.stdout.splitlines() if ln.startswith("  continuation: ")]
+    assert steps  # the rejected steps near the resonance, each at its speed in rpm
+    assert all(" rpm" in ln and "p = " not in ln for ln in steps)
     assert f"{data['refinement_points']} refinement points" in text.stdout
 
 

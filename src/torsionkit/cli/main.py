@@ -1230,7 +1230,7 @@ def _run_hb(args) -> int:
         unstable = sum(1 for s in stable if s is False)
         print(f"  unstable points: {unstable} (stability by {args.stability_method})")
     for f in summary["failures"]:
-        print(f"  not converged: {f}")
+        print(f"  continuation: {f}")
     for a, b in summary["gaps_rpm"]:
         print(f"  gap (no solution, continuation restarted past it): {a:.0f}-{b:.0f} rpm")
     first = summary["points"][0]["amplitudes"]
