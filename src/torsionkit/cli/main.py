@@ -19,7 +19,7 @@ from pathlib import Path
 from torsionkit import __version__
 from torsionkit.cli import study as cli_study
 from torsionkit.cli import testdata as cli_testdata
-from torsionkit.cli.arguments import Renamed, parse_orders
+from torsionkit.cli.arguments import Renamed, maneuver_reference, parse_orders
 from torsionkit.cli.arguments import quoted as _quoted
 from torsionkit.cli.messages import plausibility_warnings, warning_line
 from torsionkit.cli.outputs import table_on_stdout, to_stdout, write_output
@@ -96,12 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = verbs.add_parser(
         "check",
-        help="check models and report every problem found",
-        description="Check model files in every gear and mounting; exit 2 if any has problems. "
+        help="check models, studies and maneuver files and report every problem found",
+        description="Check model files in every gear and mounting, study files with their "
+        "models, maneuvers and targets, and maneuver files; exit 2 if any has problems. "
         "Values outside their plausible range are warnings (errors with --strict).",
-        epilog="example:\n  torsionkit check compact-fwd my_vehicle.toml --strict",
+        epilog="example:\n  torsionkit check compact-fwd my_vehicle.toml my-study.toml --strict",
     )
-    p.add_argument("models", nargs="+", help="model files (TOML) or bundled names")
+    p.add_argument(
+        "models", nargs="+", help="model, study or maneuver files (TOML) or bundled names"
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.add_argument(
         "--strict", action="store_true", help="implausible values are errors, not warnings"
@@ -263,7 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="a bundled maneuver (idle-neutral, drive-sweep-3, tip-out-3, coast-isc-3, "
         "coast-idle-3, shift-2-3) or a maneuver file (*.toml: time tables of request, gear, "
-        "clutch and speed targets)",
+        "clutch and speed targets), by its file name or, in the working folder, its name",
     )
     p.add_argument("--duration", type=float, help="override the maneuver's duration [s]")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
@@ -301,7 +304,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rpm", default="800:4000", help="START:STOP engine speeds [rpm]")
     p.add_argument("--harmonics", type=int, default=32, help="harmonics of the base frequency")
     p.add_argument("--orders", help="comma-separated excitation orders (default: all)")
-    p.add_argument("--points", type=int, default=200, help="about this many continuation points")
+    p.add_argument(
+        "--points",
+        type=int,
+        default=200,
+        help="engine speeds in the sweep, evenly spaced (the continuation adds refinement points "
+        "where the branch bends; they are counted, not listed)",
+    )
     p.add_argument(
         "--free-gears",
         dest="free_gears",
@@ -419,6 +428,10 @@ def _run_check(args) -> int:
 
     results = []
     for name in args.models:
+        kind = _file_kind(name)
+        if kind != "model":
+            results.append(_check_other(name, kind, args.json))
+            continue
         try:
             model, found = read_model_checked(name, strict=args.strict)
         except ModelError as exc:
@@ -444,11 +457,60 @@ def _run_check(args) -> int:
         _print_json({"ok": all(r["ok"] for r in results), "models": results})
     else:
         for r in results:
-            if r["ok"]:
+            if r["ok"] and "kind" in r:
+                print(f"{r['model']}: ok ({r['kind']} {r['name']})")
+            elif r["ok"]:
                 n = len(r["warnings"])
                 note = f"; {n} warning{'s' if n != 1 else ''}" if n else ""
                 print(f"{r['model']}: ok ({r['name']}, every gear and mounting{note})")
     return EXIT_OK if all(r["ok"] for r in results) else EXIT_INPUT
+
+
+def _file_kind(name: str) -> str:
+    """Whether ``check`` reads ``name`` as a model, a study or a maneuver file."""
+    # deferred: the study files load the toolkit's readers
+    from torsionkit.datasets.bundled_studies import bundled_study_path
+    from torsionkit.toolkit.modelfile import read_toml
+
+    if bundled_study_path(name) is not None:
+        return "study"
+    path = Path(name)
+    if not path.is_file():
+        return "model"
+    try:
+        data = read_toml(path)
+    except ModelError:
+        return "model"  # the model reader reports it
+    if "variant" in data and "component" not in data:
+        return "study"
+    if "initial_speed" in data and "component" not in data:
+        return "maneuver"
+    return "model"
+
+
+def _check_other(name: str, kind: str, as_json: bool) -> dict:
+    """Check a study or maneuver file; return its entry of ``check``'s results."""
+    # deferred: studies load the analyses' checks, maneuver files the simulator's tables
+    from torsionkit.nonlinear.timedomain.maneuver_file import read_maneuver
+    from torsionkit.studies.study import read_study
+
+    try:
+        title = read_study(name)[0].name if kind == "study" else read_maneuver(name).name
+    except ModelError as exc:
+        if not as_json:
+            print(exc.format(), file=sys.stderr)
+        problems = [
+            {"field": p.field, "message": p.message, "value": _jsonable(p.value)}
+            for p in exc.problems
+        ]
+        return {
+            "model": name,
+            "kind": kind,
+            "source": exc.source,
+            "ok": False,
+            "problems": problems,
+        }
+    return {"model": name, "kind": kind, "name": title, "ok": True, "problems": [], "warnings": []}
 
 
 def _jsonable(value):
@@ -916,7 +978,7 @@ def _run_simulate(args) -> int:
 
     prepare_folder(args.output_dir, "-o")  # before any work: not a file, a writable parent
     model = read_model(args.model)
-    man = get_maneuver(args.maneuver)
+    man = get_maneuver(maneuver_reference(args.maneuver))
     check_gears(man, model)  # the file and field of a gear the model lacks, before assembly
     if args.duration is not None:
         if not 0 < args.duration <= MAX_DURATION:
@@ -1028,6 +1090,7 @@ def _run_hb(args) -> int:
     # deferred: harmonic balance loads numba kernels; other verbs start without it
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
+    from torsionkit.nonlinear.harmonic.grid import on_grid
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.operating_point import operating_point
 
@@ -1060,13 +1123,16 @@ def _run_hb(args) -> int:
         raise ConfigurationError(
             f"--rattle-precision must be at least 0 and below 1 (got {args.rattle_precision})"
         )
-    result = hb.sweep(
-        start * RPM,
-        stop * RPM,
-        points=args.points,
+    # the continuation follows the branch (refinement points where it bends); the points
+    # reported are the branch at the --points speeds of the grid
+    branch = hb.sweep(start * RPM, stop * RPM, points=args.points, stability=False)
+    grid = on_grid(
+        branch,
+        np.linspace(start, stop, args.points) * RPM,
         stability=args.stability,
         stability_method=args.stability_method,
     )
+    result = grid.result
     rattle = None
     if args.rattle:
         rattle = free_gear_rattle(
@@ -1075,6 +1141,9 @@ def _run_hb(args) -> int:
     summary = result.to_dict(dofs=dofs, rattle=rattle)
     summary["stability_method"] = args.stability_method if args.stability else None
     summary.update({"model": model.name, "op": args.op})
+    summary["speeds"] = len(grid.speeds)
+    summary["refinement_points"] = grid.refinement_points
+    summary["missed_rpm"] = [x / RPM for x in grid.missed]
     if verify_at:
         # deferred: the simulator and the engine model load only to verify (--verify-at)
         from torsionkit.nonlinear.verification import verify_with_engine
@@ -1107,9 +1176,12 @@ def _run_hb(args) -> int:
             rows.append(row)
         write_output(args.output_file, pd.DataFrame(rows).to_csv(index=False))
     # A sweep with gaps (speeds without a solution) wrote what it found; its status says so.
-    status = EXIT_INCOMPLETE if summary["gaps_rpm"] else EXIT_OK
+    status = EXIT_INCOMPLETE if summary["gaps_rpm"] or grid.missed else EXIT_OK
     if status == EXIT_INCOMPLETE:
-        gaps = ", ".join(f"{lo:.0f}-{hi:.0f}" for lo, hi in summary["gaps_rpm"])
+        gaps = ", ".join(
+            [f"{lo:.0f}-{hi:.0f}" for lo, hi in summary["gaps_rpm"]]
+            + [f"{x:.0f}" for x in summary["missed_rpm"]]
+        )
         print(
             f"torsionkit hb: incomplete: no solution at {gaps} rpm; the other points are written "
             f"(exit status {EXIT_INCOMPLETE})",
@@ -1121,10 +1193,20 @@ def _run_hb(args) -> int:
     rpm = np.array([p["rpm"] for p in summary["points"]])
     stable = [p["stable"] for p in summary["points"]]
     print(
-        f"{model.name}, {args.op}: harmonic balance, {len(rpm)} points {rpm.min():.0f}-"
-        f"{rpm.max():.0f} rpm, H = {args.harmonics} (base: {summary['base_frequency']}), "
+        f"{model.name}, {args.op}: harmonic balance at {summary['speeds']} speeds "
+        f"{start:.0f}-{stop:.0f} rpm, H = {args.harmonics} (base: {summary['base_frequency']}), "
         f"nonlinear: {', '.join(summary['nonlinear_elements'])}"
     )
+    if len(rpm) > summary["speeds"]:
+        print(f"  {len(rpm)} points: a speed between turning points has one per branch")
+    if grid.refinement_points:
+        print(
+            f"  the continuation solved {grid.refinement_points} refinement points besides, "
+            "where the branch bends or the response changes fast (not listed)"
+        )
+    if grid.missed:
+        missed = ", ".join(f"{x / RPM:.0f}" for x in grid.missed)
+        print(f"  no solution on the grid at rpm: {missed}")
     jumps = ", ".join(f"{x:.0f}" for x in summary["jump_rpm"]) or "none"
     print(f"  turning points (jumps) at rpm: {jumps}")
     lost = summary["free_gear_contact_lost_rpm"]
@@ -1148,7 +1230,7 @@ def _run_hb(args) -> int:
         unstable = sum(1 for s in stable if s is False)
         print(f"  unstable points: {unstable} (stability by {args.stability_method})")
     for f in summary["failures"]:
-        print(f"  not converged: {f}")
+        print(f"  continuation: {f}")
     for a, b in summary["gaps_rpm"]:
         print(f"  gap (no solution, continuation restarted past it): {a:.0f}-{b:.0f} rpm")
     first = summary["points"][0]["amplitudes"]

@@ -29,8 +29,10 @@ A study says what to analyse and what counts as good (docs/reports.md, study fil
     element = "gear2.mesh"
     maximum = 0.05          # [W]
 
-Models, maneuver files and test files are looked up by bundled name or relative to the study
-file. Every problem is reported with the file, the field path and the value, before anything is
+Models, maneuver files and test files are looked up relative to the study file, by file name or
+by name (``tipin-3`` for ``tipin-3.toml``, which comes before a bundled one), else by bundled
+name; a maneuver is named without ``.toml`` in titles and results. Every problem is reported
+with the file, the field path (list entries counted from 1) and the value, before anything is
 computed: besides the fields themselves, the models of the variants, the maneuvers, operating
 points and Campbell gears against every variant's gearbox, test files, outputs and elements.
 Numbers must be finite; names that become parts of file names (variants, maneuvers, operating
@@ -167,7 +169,7 @@ class ManeuverSpec(_Strict):
     @field_validator("name")
     @classmethod
     def _name(cls, value):
-        return _no_folders(value, "a maneuver name")
+        return maneuver_name(_no_folders(value, "a maneuver name"))
 
     @field_validator("start_speeds")
     @classmethod
@@ -246,6 +248,11 @@ class Target(_Strict):
     maneuver: str | None = None
     element: str | None = None
     phase: str | None = None
+
+    @field_validator("maneuver")
+    @classmethod
+    def _maneuver(cls, value):
+        return None if value is None else maneuver_name(value)
 
     @model_validator(mode="after")
     def _fields(self):
@@ -458,11 +465,66 @@ def read_study(path: str | Path) -> tuple[Study, Path]:
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
-        raise ModelError(shown, _problems(exc)) from None
+        problems = _problems(exc) + _references_of_valid_entries(data, file.parent)
+        raise ModelError(shown, problems) from None
     problems = check_references(study, file.parent)
     if problems:
         raise ModelError(shown, problems)
     return study, file.parent
+
+
+def _references_of_valid_entries(data, folder: Path) -> list[Problem]:
+    """Check the models and maneuvers of the entries that validate, in a study that does not.
+
+    A study with field errors elsewhere still reports its unreadable models and unknown
+    maneuvers, so that one run lists every problem.
+    """
+    if not isinstance(data, dict):
+        return []
+    problems: list[Problem] = []
+    variants = data.get("variant")
+    for k, entry in enumerate(variants if isinstance(variants, list) else [], start=1):
+        try:
+            v = Variant.model_validate(entry)
+        except ValidationError:
+            continue  # reported with the fields
+        problems += _model_problems(k, v, folder)[1]
+    maneuvers = data.get("maneuver")
+    for k, entry in enumerate(maneuvers if isinstance(maneuvers, list) else [], start=1):
+        try:
+            m = ManeuverSpec.model_validate(entry)
+        except ValidationError:
+            continue
+        problems += [
+            Problem(f"maneuver[{k}] > name", p.message, p.value)
+            for p in _maneuver_problems(m.name, folder)
+        ]
+    return problems
+
+
+def _model_problems(k: int, v: Variant, folder: Path) -> tuple[object, list[Problem]]:
+    """Read variant ``k``'s model (1-based); return it (None if unreadable) and its problems."""
+    try:
+        return load_variant(resolve(v.model, folder), v.overrides, v.name), []
+    except ModelError as exc:
+        where = f"variant[{k}] > " + ("overrides" if v.overrides else "model")
+        return None, [
+            Problem(where, f"cannot be read: {p.format()}", v.model) for p in exc.problems
+        ]
+
+
+def _maneuver_problems(name: str, folder: Path) -> list[Problem]:
+    """Return the problem of a maneuver that is neither a file next to the study nor bundled."""
+    try:
+        get_maneuver(resolve(name, folder))
+    except ConfigurationError as exc:  # neither a file next to the study nor bundled
+        message = (
+            f"no file {name}{FILE_SUFFIX} next to the study (in {folder.resolve()}), and {exc}"
+        )
+        return [Problem("maneuver", message, name)]
+    except Exception as exc:
+        return [Problem("maneuver", str(exc).splitlines()[0], name)]
+    return []
 
 
 def _problems(exc: ValidationError) -> list[Problem]:
@@ -489,11 +551,11 @@ def _problems(exc: ValidationError) -> list[Problem]:
 
 
 def _path(loc: tuple) -> str:
-    """Return a field path as the study's messages write it: ``variant[0] > name``."""
+    """Return a field path as the study's messages write it: ``variant[1] > name`` (1-based)."""
     parts: list[str] = []
     for part in loc:
         if isinstance(part, int) and parts:
-            parts[-1] = f"{parts[-1]}[{part}]"
+            parts[-1] = f"{parts[-1]}[{part + 1}]"
         else:
             parts.append(str(part))
     return " > ".join(parts) or "study"
@@ -512,22 +574,36 @@ def _dig(value, path: tuple):
 
 
 def resolve(reference: str, folder: Path) -> str:
-    """Return a bundled name as is, else a path relative to the study's folder."""
-    candidate = folder / reference
-    return str(candidate) if candidate.exists() else reference
+    """Return the file a study's reference names, else the reference as is (a bundled name).
+
+    A file next to the study is found by its file name (``tipin-3.toml``) or, like a bundled
+    one, by its name (``tipin-3``: the file ``tipin-3.toml``); a file there comes first.
+    """
+    if (folder / reference).exists():
+        return str(folder / reference)
+    if (folder / f"{reference}{FILE_SUFFIX}").is_file():
+        return str(folder / f"{reference}{FILE_SUFFIX}")
+    return reference
+
+
+FILE_SUFFIX = ".toml"
+"""The suffix of model and maneuver files, which a reference by name leaves out."""
+
+
+def maneuver_name(reference: str) -> str:
+    """Return the name a maneuver reference stands for: the file name without ``.toml``."""
+    return reference.removesuffix(FILE_SUFFIX) or reference
 
 
 def check_references(study: Study, folder: Path) -> list[Problem]:
     """Check that models, maneuvers, operating points, tests, outputs and elements exist."""
     problems: list[Problem] = []
     models = {}
-    for k, v in enumerate(study.variant):
-        try:
-            models[v.name] = load_variant(resolve(v.model, folder), v.overrides, v.name)
-        except ModelError as exc:
-            where = f"variant[{k}] > " + ("overrides" if v.overrides else "model")
-            for p in exc.problems:
-                problems.append(Problem(where, f"cannot be read: {p.format()}", v.model))
+    for k, v in enumerate(study.variant, start=1):
+        model, found = _model_problems(k, v, folder)
+        if model is not None:
+            models[v.name] = model
+        problems += found
     points = set(study.operating_points) | {h.op for h in study.harmonic_balance}
     points |= {t.op for t in study.target if t.op}
     for name in sorted(points):
@@ -537,11 +613,8 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
             problems.append(Problem("operating point", str(exc), name))
     maneuvers = {m.name for m in study.maneuver} | {t.maneuver for t in study.target if t.maneuver}
     for name in sorted(maneuvers):
-        try:
-            get_maneuver(resolve(name, folder))
-        except Exception as exc:
-            problems.append(Problem("maneuver", str(exc).splitlines()[0], name))
-    for k, spec in enumerate(study.validation):
+        problems += _maneuver_problems(name, folder)
+    for k, spec in enumerate(study.validation, start=1):
         if not Path(resolve_test_data(resolve(spec.test, folder))).exists():
             problems.append(Problem(f"validation[{k}] > test", "no such test file", spec.test))
         for key in spec.tolerances:
@@ -554,7 +627,7 @@ def check_references(study: Study, folder: Path) -> list[Problem]:
         problems += _gear_problems(study, folder, name, model)
     if study.sweep is not None:
         problems += _check_sweep(study, folder)
-    for k, t in enumerate(study.target):
+    for k, t in enumerate(study.target, start=1):
         try:
             t.limit()
         except UnitError as exc:
@@ -621,13 +694,19 @@ def _gear_problems(study: Study, folder: Path, variant: str, model) -> list[Prob
         )
 
     problems = [
-        problem(f"campbell_gears[{k}]", g) for k, g in enumerate(study.campbell_gears) if lacks(g)
+        problem(f"campbell_gears[{k}]", g)
+        for k, g in enumerate(study.campbell_gears, start=1)
+        if lacks(g)
     ]
-    points = [(f"operating_points[{k}]", n) for k, n in enumerate(study.operating_points)]
-    points += [(f"harmonic_balance[{k}] > op", h.op) for k, h in enumerate(study.harmonic_balance)]
-    points += [(f"target[{k}] > op", t.op) for k, t in enumerate(study.target) if t.op]
+    points = [(f"operating_points[{k}]", n) for k, n in enumerate(study.operating_points, start=1)]
+    points += [
+        (f"harmonic_balance[{k}] > op", h.op) for k, h in enumerate(study.harmonic_balance, start=1)
+    ]
+    points += [(f"target[{k}] > op", t.op) for k, t in enumerate(study.target, start=1) if t.op]
     if study.sweep is not None:
-        points += [(f"sweep > point[{k}] > op", p.op) for k, p in enumerate(study.sweep.point)]
+        points += [
+            (f"sweep > point[{k}] > op", p.op) for k, p in enumerate(study.sweep.point, start=1)
+        ]
     for field, name in points:
         try:
             gear = operating_point(name).gear
@@ -635,8 +714,10 @@ def _gear_problems(study: Study, folder: Path, variant: str, model) -> list[Prob
             continue
         if lacks(gear):
             problems.append(problem(f"{field} ({name})", gear))
-    maneuvers = [(f"maneuver[{k}] > name", m.name) for k, m in enumerate(study.maneuver)]
-    maneuvers += [(f"target[{k}] > maneuver", t.maneuver) for k, t in enumerate(study.target)]
+    maneuvers = [(f"maneuver[{k}] > name", m.name) for k, m in enumerate(study.maneuver, start=1)]
+    maneuvers += [
+        (f"target[{k}] > maneuver", t.maneuver) for k, t in enumerate(study.target, start=1)
+    ]
     for field, name in maneuvers:
         if name is None:
             continue
@@ -678,7 +759,7 @@ def _check_sweep(study: Study, folder: Path) -> list[Problem]:
     problems = []
     sweep = study.sweep
     base = study.variant_named(sweep.base)
-    for k, p in enumerate(sweep.parameter):
+    for k, p in enumerate(sweep.parameter, start=1):
         try:
             lo, unit_lo = number_unit(p.low)
             hi, unit_hi = number_unit(p.high)
@@ -705,7 +786,7 @@ def _check_sweep(study: Study, folder: Path) -> list[Problem]:
         model = load_variant(resolve(base.model, folder), base.overrides, base.name)
     except ModelError:
         return problems
-    for k, pt in enumerate(sweep.point):
+    for k, pt in enumerate(sweep.point, start=1):
         try:
             point = operating_point(pt.op)
         except Exception as exc:
