@@ -161,3 +161,48 @@ def test_simulator_counts_dmf_stop_impacts_and_their_torque():
     assert summary["drive_impacts"] == 0
     assert summary["max_torque_nm"] == pytest.approx(hit.peak_torque.max())
     assert "STOP IMPACTS" in stop_lines({"dmf": hit})[0]
+
+
+@pytest.mark.parametrize(
+    ("verb", "stop", "reached"),
+    [
+        # drive-3 at 2100-2300 rpm without isolator hysteresis: the isolator at 8.39 deg
+        # swings by about 0.5 deg
+        ("hb", "8.6 deg", True),
+        ("hb", "13 deg", False),
+        # tip-out-3's first 0.3 s: the isolator between 9.41 and 9.58 deg
+        ("simulate", "9.55 deg", True),
+        ("simulate", "13 deg", False),
+    ],
+)
+def test_hb_and_simulate_print_and_write_the_stop_contact(tmp_path, capsys, verb, stop, reached):
+    import json
+
+    from torsionkit.cli.main import main
+    from torsionkit.studies.overrides import apply_overrides
+    from torsionkit.toolkit.modelfile import write_model
+
+    overrides = {"isolator.stop_drive": stop}
+    if verb == "hb":
+        overrides |= {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
+    path = write_model(apply_overrides("compact-fwd", overrides), tmp_path / "car.toml")
+    if verb == "hb":
+        argv = ["hb", str(path), "--op", "drive-3", "--rpm", "2100:2300", "--points", "3"]
+        argv += ["--harmonics", "8", "--no-stability", "--json"]
+    else:
+        argv = ["simulate", str(path), "--maneuver", "tip-out-3", "--duration", "0.3"]
+        argv += ["-o", str(tmp_path / "run"), "--no-progress"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    if verb == "hb":
+        stops = json.loads(out)["stops"]["isolator"]
+        assert stops["reached"] is reached
+        assert (stops["max_fraction"] > 0) is reached
+    else:
+        summary = json.loads((tmp_path / "run" / "summary.json").read_text(encoding="utf-8"))
+        stops = summary["stops"]["isolator"]
+        assert stops["reached"] is reached
+        assert (stops["impacts"] > 0) is reached
+        line = "isolator: STOP IMPACTS" if reached else "isolator: stops not reached"
+        assert line in out
+    assert stops["stop_drive_deg"] == pytest.approx(float(stop.split()[0]), rel=1e-12)

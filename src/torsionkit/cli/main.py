@@ -905,6 +905,7 @@ def _run_simulate(args) -> int:
     from tqdm import tqdm
 
     # deferred: the simulator loads numba kernels; other verbs start without it
+    from torsionkit.nonlinear.stops import simulation_stops, stop_lines
     from torsionkit.nonlinear.timedomain.maneuvers import check_gears
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
     from torsionkit.nonlinear.timedomain.rattle import rattle_metrics, rattle_summary
@@ -959,6 +960,7 @@ def _run_simulate(args) -> int:
     dt = result.lowered.drivetrain
     contacts = result.lowered.names_of(LawKind.CONTACT)
     metrics = {n: rattle_metrics(result, n, man.duration) for n in contacts}
+    stops = simulation_stops(result)
     summary = {
         "model": model.name,
         "maneuver": man.name,
@@ -972,6 +974,7 @@ def _run_simulate(args) -> int:
         "elements": rattle_summary(result, man),
         "friction": _friction_summary(result),
         "orders": sorted({f"{sig}:{k:g}" for sig, k in result.orders}),
+        "stops": {n: s.to_dict() for n, s in stops.items()},
     }
     windows = (
         pd.concat([m.windows for m in metrics.values()], ignore_index=True)
@@ -1006,6 +1009,8 @@ def _run_simulate(args) -> int:
         print(
             f"  {n:<14} impacts {m['impacts']:6d}   {m['rattle_index'] * 1e3:.3f} | {phases_text}"
         )
+    for line in stop_lines(stops):
+        print(f"  {line}")
     print(
         f"written: {target}/summary.json, rattle_windows.csv, orders.csv, signals.csv, "
         "signals.parquet" + (", signals.mf4" if args.mdf else "")
@@ -1028,6 +1033,7 @@ def _run_hb(args) -> int:
     # deferred: harmonic balance loads numba kernels; other verbs start without it
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
+    from torsionkit.nonlinear.stops import hb_stops, stop_lines
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.operating_point import operating_point
 
@@ -1074,6 +1080,8 @@ def _run_hb(args) -> int:
         )
     summary = result.to_dict(dofs=dofs, rattle=rattle)
     summary["stability_method"] = args.stability_method if args.stability else None
+    stops = hb_stops(result)
+    summary["stops"] = {n: s.to_dict() for n, s in stops.items()}
     summary.update({"model": model.name, "op": args.op})
     if verify_at:
         # deferred: the simulator and the engine model load only to verify (--verify-at)
@@ -1127,6 +1135,8 @@ def _run_hb(args) -> int:
     )
     jumps = ", ".join(f"{x:.0f}" for x in summary["jump_rpm"]) or "none"
     print(f"  turning points (jumps) at rpm: {jumps}")
+    for line in stop_lines(stops):
+        print(f"  {line}")
     lost = summary["free_gear_contact_lost_rpm"]
     if lost:
         print("  free gears (held on their drag flank, linear): contact lost (rattle; the held")
