@@ -184,6 +184,7 @@ def cover(result) -> Section:
             status,
         )
     )
+    blocks.extend(_missed(result))
     comparison = result.comparison
     if comparison:
         names = [v.variant.name for v in result.variants]
@@ -196,6 +197,8 @@ def cover(result) -> Section:
                 if x["spread_si"]:
                     lo, hi = x["spread_si"]
                     cell += f" ({lo * scale:.3g}–{hi * scale:.3g} over the runs)"
+                elif c.get("single_run"):
+                    cell += " (one run: no spread)"
                 cells.append(cell)
             for x in c["variants"][1:]:
                 text = f"{x['change']:+.1%}" if x["change"] is not None else "–"
@@ -226,6 +229,20 @@ def cover(result) -> Section:
                 pd.DataFrame(data_c),
             )
         )
+        single = [c["target"] for c in comparison if c.get("single_run")]
+        if single:
+            blocks.append(
+                Paragraph(
+                    "Caveat: "
+                    + "; ".join(single)
+                    + (" rests" if len(single) == 1 else " rest")
+                    + " on a single simulated run per variant, without an ensemble. Rattle "
+                    "depends on where each free gear starts in its lash and on the engine's "
+                    "starting phase, so one run gives no spread: its change cannot be told "
+                    "from run-to-run scatter. Give the maneuver start_speeds (an ensemble) to "
+                    "compare ranges."
+                )
+            )
     flag_rows, flag_data = [], []
     for v in result.variants:
         for r in v.flagged.itertuples():
@@ -259,6 +276,7 @@ def cover(result) -> Section:
                 "range exceeds the amplification threshold."
             )
         )
+    blocks.extend(_stop_contact(result))
     for v in result.variants:
         for val in v.validations:
             word = "passes" if val.passed else "fails"
@@ -270,6 +288,100 @@ def cover(result) -> Section:
                 )
             )
     return Section("verdict", "Verdict", blocks)
+
+
+def _missed(result) -> list:
+    """Name each missed target: its value, its maximum and the margin over it."""
+    lines = []
+    for v in result.variants:
+        for t in v.targets:
+            if t.passed:
+                continue
+            unit, scale = _target_unit(t.target)
+            over = f" ({t.margin:+.1%})" if t.margin is not None else ""
+            lines.append(
+                f"{v.variant.name}: {t.target.name} is {_fmt(t.value * scale)} {unit} against "
+                f"a maximum of {_fmt(t.limit * scale)} {unit}{over}, at {t.where}"
+            )
+    return [Paragraph("Targets missed: " + "; ".join(lines) + ".")] if lines else []
+
+
+def missed_targets(result) -> list[str]:
+    """Each missed target as ``variant: target value/maximum (margin)``, for the verdict line."""
+    out = []
+    for v in result.variants:
+        for t in v.targets:
+            if not t.passed:
+                unit, scale = _target_unit(t.target)
+                over = f", {t.margin:+.1%}" if t.margin is not None else ""
+                out.append(
+                    f"{v.variant.name}: {t.target.name} {_fmt(t.value * scale)}/"
+                    f"{_fmt(t.limit * scale)} {unit}{over}"
+                )
+    return out
+
+
+def _stop_contact(result) -> list:
+    """Tabulate the stop contact found in the sweeps and runs (a finding), or say there is none."""
+    rows, data = [], []
+    for v in result.variants:
+        for f in v.stop_findings():
+            if f["analysis"] == "harmonic balance":
+                spans = [
+                    f"{side} {lo:.0f}-{hi:.0f} rpm"
+                    if abs(hi - lo) >= 0.5
+                    else f"{side} {lo:.0f} rpm"
+                    for side in ("drive", "coast")
+                    for lo, hi in f[f"{side}_rpm"]
+                ]
+                extent = f"{f['max_fraction']:.0%} of the period at {f['max_fraction_rpm']:.0f} rpm"
+            else:
+                spans = [f"{f['drive_impacts']} drive, {f['coast_impacts']} coast impacts"]
+                extent = f"{f['time_at_stop_s']:.3g} s at the stops"
+            rows.append(
+                [
+                    v.variant.name,
+                    f"{f['analysis']}, {f['where']}",
+                    f["element"],
+                    "; ".join(spans),
+                    extent,
+                    f"{f['max_torque_nm']:.0f}",
+                ]
+            )
+            data.append({"variant": v.variant.name, **{k: f[k] for k in f if k != "times_s"}})
+    checked = any(v.hb_stops or v.stop_impacts for v in result.variants)
+    if not rows:
+        if not checked:
+            return []
+        names = sorted(
+            {
+                n
+                for v in result.variants
+                for t in (v.hb_stops, v.stop_impacts)
+                for e in t.values()
+                for n in e
+            }
+        )
+        if not names:
+            return []
+        return [
+            Paragraph(
+                f"Stop contact: {', '.join(names)} stay"
+                + ("s" if len(names) == 1 else "")
+                + " off their stops in every harmonic-balance sweep and simulated run."
+            )
+        ]
+    return [
+        Table(
+            "stop-contact",
+            "Stop contact (a finding): elements beyond their stop angles, where the stop "
+            "stiffness carries the torque; jumps and impacts follow",
+            ["variant", "where", "element", "at the stops", "extent", "peak torque [N·m]"],
+            rows,
+            pd.DataFrame(data),
+            ["fail"] * len(rows),
+        )
+    ]
 
 
 def _remedies(result) -> Table:
@@ -1278,9 +1390,13 @@ def build_report(result, command: str = "") -> Report:
     passed = result.passed
     met = sum(t.passed for v in result.variants for t in v.targets)
     total = sum(len(v.targets) for v in result.variants)
+    missed = missed_targets(result)
+    stops = sum(len(v.stop_findings()) for v in result.variants)
     verdict = (
-        f"{'All' if passed else 'Not all'} targets met: {met} of {total}; "
-        f"{sum(len(v.flagged) for v in result.variants)} flagged resonances"
+        f"{'All' if passed else 'Not all'} targets met: {met} of {total}"
+        + (f" (missed: {'; '.join(missed)})" if missed else "")
+        + f"; {sum(len(v.flagged) for v in result.variants)} flagged resonances"
+        + (f"; stop contact in {stops} analyses" if stops else "")
     )
     subtitle = " vs ".join(f"{v.variant.name} ({v.model.name})" for v in result.variants)
     sections = [_safe_ids(s) for s in sections]

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import FancyBboxPatch
 
+from torsionkit.reports.driven_path import driven_path
 from torsionkit.toolkit.laws import IsolatorTable
 
 RPM = math.pi / 30
@@ -35,41 +36,76 @@ def _colour(k: int) -> str:
 
 
 def topology(summary: dict):
-    """Chain diagram of the main torsional path: inertias as boxes, elements and rigid links."""
-    fig, axes = _fig(width=7.5, height=1.9)
+    """Diagram of the driven path (:func:`~torsionkit.reports.driven_path.driven_path`).
+
+    DOFs as boxes by their distance from the engine, parallel branches (the two half shafts
+    and driven wheels) stacked; compliant elements in red, rigid relations dashed.
+    """
+    path = driven_path(summary)
+    width = max(7.5, 0.75 * len(path.columns))
+    fig, axes = _fig(
+        width=width, height=1.2 + 0.75 * max((len(c) for c in path.columns), default=1)
+    )
     ax = axes[0, 0]
-    skip = ("gear", "wheel_rear", "side_", "housing", "wheel_front_right")
-    chain = [d["name"] for d in summary["dofs"] if not d["name"].startswith(skip)][:10]
-    x = {name: k for k, name in enumerate(chain)}
-    for name, k in x.items():
-        ax.add_patch(_box(k))
-        ax.text(k, 0, name.replace("_", "\n"), ha="center", va="center", fontsize=6.5)
-    rows, linked = [], set()
-    for e in summary["elements"]:
-        up, down = e.get("upstream"), e.get("downstream")
-        rows.append({"element": e["name"], "kind": e["kind"], "upstream": up, "downstream": down})
-        if up in x and down in x and abs(x[up] - x[down]) == 1:
-            k0, k1 = sorted((x[up], x[down]))
-            linked.add(k0)
-            ax.plot([k0 + 0.3, k1 - 0.3], [0, 0], color="C3", lw=1.4)
-            ax.text(0.5 * (k0 + k1), 0.42, e["name"], ha="center", fontsize=6, color="C3")
-    for k in range(len(chain) - 1):
-        if k not in linked:  # a rigid relation or an element outside the main path
-            ax.plot([k + 0.3, k + 0.7], [0, 0], color="0.5", lw=0.8, ls="--")
-    ax.set_xlim(-0.6, len(chain) - 0.4)
-    ax.set_ylim(-0.55, 0.65)
+    where = {
+        name: (k, -1.1 * row)
+        for k, column in enumerate(path.columns)
+        for row, name in enumerate(column)
+    }
+    for name, (x, y) in where.items():
+        ax.add_patch(_box(x, y))
+        label = name.replace("_", "\n").replace(".", ".\n")
+        longest = max(len(part) for part in label.split("\n"))
+        ax.text(x, y, label, ha="center", va="center", fontsize=6.5 if longest <= 8 else 5.2)
+    rows = []
+    for link in path.links:
+        (x0, y0), (x1, y1) = where[link.upstream], where[link.downstream]
+        style = (
+            {"color": "C3", "lw": 1.4}
+            if link.compliant
+            else {"color": "0.5", "lw": 0.8, "ls": "--"}
+        )
+        ax.plot([x0 + 0.33, x1 - 0.33], [y0, y1], **style)
+        if link.compliant:
+            ax.text(
+                0.5 * (x0 + x1),
+                0.5 * (y0 + y1) + 0.38,
+                link.name,
+                ha="center",
+                fontsize=6,
+                color="C3",
+            )
+        rows.append(
+            {
+                "link": link.name,
+                "compliant": link.compliant,
+                "upstream": link.upstream,
+                "downstream": link.downstream,
+            }
+        )
+    lowest = min((y for _, y in where.values()), default=0.0)
+    ax.set_xlim(-0.6, max(len(path.columns), 1) - 0.4)
+    ax.set_ylim(lowest - 0.55, 0.75)
     ax.axis("off")
+    gear = summary.get("gear")
     ax.set_title(
-        f"{summary.get('model', '')}: main torsional path, gear {summary.get('gear')} "
-        "(red: compliant elements; dashed: rigid relations)",
+        f"{summary.get('model', '')}: driven path"
+        + (f", gear {gear}" if gear is not None else "")
+        + " (red: compliant elements; dashed: rigid relations)",
         fontsize=8,
     )
-    return fig, pd.DataFrame(rows)
+    return fig, pd.DataFrame(rows, columns=["link", "compliant", "upstream", "downstream"])
 
 
-def _box(k: float):
+def _box(x: float, y: float = 0.0):
     return FancyBboxPatch(
-        (k - 0.3, -0.3), 0.6, 0.6, boxstyle="round,pad=0.02", fc="#eef3f8", ec="#34577a", lw=0.8
+        (x - 0.33, y - 0.3),
+        0.66,
+        0.6,
+        boxstyle="round,pad=0.02",
+        fc="#eef3f8",
+        ec="#34577a",
+        lw=0.8,
     )
 
 
@@ -94,46 +130,25 @@ def campbell(result, flagged: pd.DataFrame, speed_range):
     return fig, pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
 
 
-def modes(modal, title: str):
-    """Mode shapes (physical DOFs) and the energy distribution of the flexible modes < 300 Hz."""
+def modes(modal, title: str, below: float = 300.0, count: int = 5):
+    """Mode shapes and strain energy side by side (:meth:`ModalResult.plot`), with their data.
+
+    ``below`` [Hz] and ``count``: the flexible modes drawn, as the plot method takes them.
+    """
     fig, axes = _fig(1, 2, width=7.5, height=3.2)
-    flexible = [m for m in modal.modes if not m.rigid_body and m.frequency < 300][:5]
-    rows = []
-    names = list(flexible[0].shape) if flexible else []
-    for k, m in enumerate(flexible):
-        shape = np.real(np.array([m.shape[n] for n in names], complex))
-        shape = shape / (np.max(np.abs(shape)) or 1.0)
-        axes[0, 0].plot(
-            range(len(names)),
-            shape,
-            "o-",
-            ms=3,
-            lw=1,
-            color=_colour(k),
-            label=f"{m.frequency:.1f} Hz",
-        )
-        for name, value in zip(names, shape, strict=True):
-            rows.append({"mode_hz": m.frequency, "dof": name, "shape": value})
-    axes[0, 0].set_xticks(range(len(names)))
-    axes[0, 0].set_xticklabels(names, rotation=90, fontsize=5.5)
-    axes[0, 0].set_ylabel("normalized shape [-]")
-    axes[0, 0].legend(fontsize=6)
-    axes[0, 0].grid(True, alpha=0.3)
-    elements = sorted({e for m in flexible for e in m.strain_energy})
-    bottom = np.zeros(len(flexible))
-    for j, e in enumerate(elements):
-        share = np.array([m.strain_energy.get(e, 0.0) for m in flexible])
-        if share.max() < 0.05:
-            continue
-        axes[0, 1].bar(range(len(flexible)), share, bottom=bottom, label=e, color=_colour(j))
-        bottom += share
-    axes[0, 1].set_xticks(range(len(flexible)))
-    axes[0, 1].set_xticklabels([f"{m.frequency:.0f} Hz" for m in flexible], fontsize=7)
-    axes[0, 1].set_ylabel("strain energy share [-]")
-    axes[0, 1].legend(fontsize=6)
+    modal.plot("shapes", ax=axes[0, 0], below=below, count=count)
+    modal.plot("energy", ax=axes[0, 1], below=below, count=count)
+    flexible = [m for m in modal.modes if not m.rigid_body and m.frequency < below][:count]
+    names = [t.get_text() for t in axes[0, 0].get_xticklabels()]
+    drawn = [line for line in axes[0, 0].get_lines() if not line.get_label().startswith("_")]
+    rows = [  # the shapes as drawn, one line per mode
+        {"mode_hz": m.frequency, "dof": n, "shape": float(x)}
+        for m, line in zip(flexible, drawn, strict=True)
+        for n, x in zip(names, line.get_ydata(), strict=True)
+    ]
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    return fig, pd.DataFrame(rows)
+    return fig, pd.DataFrame(rows, columns=["mode_hz", "dof", "shape"])
 
 
 def frf(variants: list, op: str):

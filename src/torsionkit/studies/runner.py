@@ -29,6 +29,7 @@ import pandas as pd
 from torsionkit.datasets.bundled_tests import resolve_test_data
 from torsionkit.datasets.readers import read_test_data
 from torsionkit.nonlinear.engine.excitation import read_pressure_trace
+from torsionkit.nonlinear.stops import hb_stops, simulation_stops
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
 from torsionkit.nonlinear.timedomain.rattle import rattle_summary
 from torsionkit.nonlinear.verification import TOLERANCE as VERIFICATION_TOLERANCE
@@ -82,7 +83,7 @@ class TargetResult:
     spread: tuple[float, float] | None = None
 
     def to_dict(self) -> dict:
-        """JSON-ready: name, metric, value and limit (SI), where, verdict and spread (SI)."""
+        """JSON-ready: name, metric, value and limit (SI), where, verdict, spread (SI), margin."""
         return {
             "name": self.target.name,
             "metric": self.target.metric,
@@ -91,7 +92,13 @@ class TargetResult:
             "where": self.where,
             "passed": self.passed,
             "spread_si": list(self.spread) if self.spread else None,
+            "margin": self.margin,
         }
+
+    @property
+    def margin(self) -> float | None:
+        """How far the value lies above (> 0) or below (< 0) the limit, relative to it. [-]"""
+        return self.value / self.limit - 1.0 if self.limit else None
 
 
 @dataclass(frozen=True)
@@ -228,6 +235,12 @@ class VariantResult:
         ValidationResult per validation entry of this variant.
     targets : tuple of TargetResult
         Targets evaluated.
+    hb_stops : dict
+        Sweep label (the operating point, or the flagged window) → element with stops →
+        :class:`~torsionkit.nonlinear.stops.StopFractions` along that sweep.
+    stop_impacts : dict
+        Maneuver name → element with stops → :class:`~torsionkit.nonlinear.stops.StopImpacts`
+        in the maneuver's first run.
     timings : dict
         Wall time per analysis. [s]
     """
@@ -257,12 +270,38 @@ class VariantResult:
     isolator_trajectory: IsolatorTrajectory | None = None
     validations: tuple = ()
     targets: tuple[TargetResult, ...] = ()
+    hb_stops: dict = field(default_factory=dict)
+    stop_impacts: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
         """True when every target of this variant is met."""
         return all(t.passed for t in self.targets)
+
+    def stop_findings(self) -> list[dict]:
+        """Every sweep and run in which an element reaches its stops (a finding of the screen).
+
+        Each: ``analysis`` (``harmonic balance`` or ``simulation``), ``where`` (the sweep's
+        label or the maneuver), ``element`` and the summary of
+        :meth:`~torsionkit.nonlinear.stops.StopFractions.to_dict` or
+        :meth:`~torsionkit.nonlinear.stops.StopImpacts.to_dict` (angles [deg], speeds [rpm],
+        torques [N·m], times [s]).
+        """
+        out = []
+        for analysis, table in (
+            ("harmonic balance", self.hb_stops),
+            ("simulation", self.stop_impacts),
+        ):
+            for where, elements in table.items():
+                for name, stops in elements.items():
+                    if stops.reached:
+                        summary = stops.to_dict()
+                        summary.pop("fraction_per_point", None)
+                        out.append(
+                            {"analysis": analysis, "where": where, "element": name, **summary}
+                        )
+        return out
 
     def to_dict(self) -> dict:
         """JSON-ready verdict: targets, flagged crossings, validations and verifications.
@@ -288,6 +327,17 @@ class VariantResult:
                 for r in self.flagged.itertuples()
             ],
             "flagged_harmonic_balance": [dict(a) for a in self.flag_assessment],
+            "stop_contact": {
+                "reached": self.stop_findings(),
+                "harmonic_balance": {
+                    where: {n: s.to_dict() for n, s in elements.items()}
+                    for where, elements in self.hb_stops.items()
+                },
+                "simulations": {
+                    where: {n: s.to_dict() for n, s in elements.items()}
+                    for where, elements in self.stop_impacts.items()
+                },
+            },
             "free_gear_rattle_by_hb": {op: fr.summary() for op, fr in self.hb_rattle.items()},
             "validations": [
                 {
@@ -809,21 +859,29 @@ def compare_targets(variants: list) -> list[dict]:
 
     For a target taken on a maneuver ensemble, ``separated`` tells whether the ranges over the
     runs of the first variant and the other do not overlap (a change larger than the run-to-run
-    scatter); None without ensembles.
+    scatter); None without ensembles. ``single_run`` is True for a simulated target that some
+    variant took from one run: its change has no spread to be judged against.
 
     Returns
     -------
     list of dict
-        Per target: ``target``, ``baseline`` (the first variant's name) and ``variants``, each
-        with ``name``, ``value_si`` (SI), ``spread_si`` (SI, or None), ``change`` against the
-        baseline [-] and ``separated``; empty for fewer than two variants.
+        Per target: ``target``, ``baseline`` (the first variant's name), ``single_run`` and
+        ``variants``, each with ``name``, ``value_si`` (SI), ``spread_si`` (SI, or None),
+        ``change`` against the baseline [-] and ``separated``; empty for fewer than two
+        variants.
     """
     if len(variants) < 2:
         return []
     base = variants[0]
     out = []
     for k, t in enumerate(base.targets):
-        row = {"target": t.target.name, "baseline": base.variant.name, "variants": []}
+        simulated = t.target.maneuver is not None
+        row = {
+            "target": t.target.name,
+            "baseline": base.variant.name,
+            "single_run": simulated and any(v.targets[k].spread is None for v in variants),
+            "variants": [],
+        }
         for v in variants:
             other = v.targets[k]
             separated = None
@@ -1013,6 +1071,10 @@ def _finished(study: Study, draft: SimpleNamespace, folder: Path) -> VariantResu
     """Freeze a variant's results once its analyses are in; add ensembles, targets, flags."""
     draft.rattle = {name: ensemble_rattle(members) for name, members in draft.ensembles.items()}
     draft.isolator_trajectory = isolator_trajectory(draft.model, draft.simulations)
+    draft.hb_stops = {op: hb_stops(hb) for op, hb in draft.hb.items()}
+    for w in draft.hb_flagged:
+        draft.hb_stops[f"{w.op} {w.low / RPM:.0f}-{w.high / RPM:.0f} rpm"] = hb_stops(w.result)
+    draft.stop_impacts = {name: simulation_stops(sim) for name, sim in draft.simulations.items()}
     result = VariantResult(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in vars(draft).items()}
     )

@@ -1,0 +1,116 @@
+"""The driven path of a drivetrain summary: from the engine to the vehicle in the gear selected.
+
+The path is read from the summary's graph: DOFs are its nodes; its compliant elements and its
+rigid relations (clutch, spline, synchronizer, differential, rolling) are its edges. Drag
+elements and mounts carry no driving torque and the housing and ground are references, so
+they are left out. The driven path is every DOF on a shortest walk from the engine's DOF
+(the first) to the vehicle (or, without a vehicle, to the DOF farthest from the engine):
+both half shafts of an open differential and both driven wheels are on it; an idle gear
+or an undriven wheel (one rolling relation away from the vehicle) is not.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+#: Element kinds that carry the driving torque along the path.
+PATH_KINDS = ("spring", "isolator", "contact", "mesh", "tyre", "dual_mass_flywheel")
+
+#: Nodes that are references, not parts of the path.
+REFERENCES = ("housing", "ground")
+
+
+@dataclass(frozen=True)
+class Link:
+    """An edge of the driven path.
+
+    Parameters
+    ----------
+    name : str
+        The element or rigid relation.
+    upstream, downstream : str
+        The DOFs it joins (upstream nearer the engine).
+    compliant : bool
+        True for an element (a spring, an isolator, a mesh), False for a rigid relation.
+    """
+
+    name: str
+    upstream: str
+    downstream: str
+    compliant: bool
+
+
+@dataclass(frozen=True)
+class DrivenPath:
+    """The DOFs of the driven path by column (distance from the engine) and its links.
+
+    Parameters
+    ----------
+    columns : tuple of tuple of str
+        DOFs at each distance from the engine's DOF (parallel branches share a column).
+    links : tuple of Link
+        The edges between DOFs of the path.
+    """
+
+    columns: tuple[tuple[str, ...], ...]
+    links: tuple[Link, ...]
+
+    @property
+    def dofs(self) -> list[str]:
+        """Every DOF of the path, column by column."""
+        return [d for column in self.columns for d in column]
+
+
+def _edges(summary: dict) -> list[tuple[str, str, str, bool]]:
+    edges = []
+    for e in summary["elements"]:
+        if e["kind"] in PATH_KINDS:
+            edges.append((e["name"], e["upstream"], e["downstream"], True))
+    for c in summary.get("constraints", []):
+        nodes = c["nodes"]
+        edges.extend((c["name"], nodes[0], other, False) for other in nodes[1:])
+    return [e for e in edges if e[1] not in REFERENCES and e[2] not in REFERENCES]
+
+
+def _distances(start: str, adjacent: dict) -> dict[str, int]:
+    seen, queue = {start: 0}, deque([start])
+    while queue:
+        node = queue.popleft()
+        for other in adjacent.get(node, ()):
+            if other not in seen:
+                seen[other] = seen[node] + 1
+                queue.append(other)
+    return seen
+
+
+def driven_path(summary: dict) -> DrivenPath:
+    """Return the driven path of a drivetrain summary (``toolkit.describe.drivetrain_summary``).
+
+    Parameters
+    ----------
+    summary : dict
+        The summary: its ``dofs`` (the engine's first), ``elements`` and ``constraints``.
+    """
+    names = [d["name"] for d in summary["dofs"] if d["name"] not in REFERENCES]
+    if not names:
+        return DrivenPath((), ())
+    edges = _edges(summary)
+    adjacent: dict[str, list[str]] = {}
+    for _, a, b, _ in edges:
+        adjacent.setdefault(a, []).append(b)
+        adjacent.setdefault(b, []).append(a)
+    start = names[0]
+    from_start = _distances(start, adjacent)
+    end = "vehicle" if "vehicle" in from_start else max(from_start, key=from_start.get)
+    from_end = _distances(end, adjacent)
+    length = from_start[end]
+    on_path = [n for n in names if n in from_end and from_start.get(n, -1) + from_end[n] == length]
+    columns = tuple(tuple(n for n in on_path if from_start[n] == k) for k in range(length + 1))
+    inside = set(on_path)
+    links = []
+    for name, a, b, compliant in edges:
+        if a in inside and b in inside and abs(from_start[a] - from_start[b]) == 1:
+            up, down = (a, b) if from_start[a] < from_start[b] else (b, a)
+            links.append(Link(name, up, down, compliant))
+    return DrivenPath(columns, tuple(links))
