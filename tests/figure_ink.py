@@ -58,10 +58,10 @@ def pdf_figure_ink(html: str, pdf: Path, folder: Path) -> dict[str, float]:
     """
     import matplotlib.image as mpimg
 
-    from torsionkit.reports.render import layout_pdf
+    from torsionkit.reports.render import layout_pdf, pdf_source
 
     pdftoppm = require("pdftoppm")
-    document = layout_pdf(static_page(html))
+    document = layout_pdf(pdf_source(static_page(html)))
     subprocess.run(
         [pdftoppm, "-r", str(DPI), "-png", str(pdf), str(folder / "page")],
         check=True,
@@ -100,7 +100,13 @@ def not_alike(pdf: dict[str, float], chromium: dict[str, float]) -> dict[str, fl
 
 
 def _is_svg(box) -> bool:
-    return str(getattr(box, "element_tag", "")).endswith("}svg")
+    """Whether a layout box is a figure's SVG: inline, or an image of a ``data:`` SVG."""
+    tag = str(getattr(box, "element_tag", ""))
+    if tag.endswith("}svg"):
+        return True
+    element = getattr(box, "element", None)
+    source = element.get("src", "") if element is not None else ""
+    return tag == "img" and source.startswith("data:image/svg+xml")
 
 
 def script_ran(page_path: Path) -> bool:

@@ -219,7 +219,7 @@ def test_the_figure_check_fails_on_a_blank_plot_frame(tmp_path):
     import matplotlib.pyplot as plt
 
     from torsionkit.reports.content import Figure, Report, Section, svg_of
-    from torsionkit.reports.render import render_html, render_pdf
+    from torsionkit.reports.render import pdf_source, render_html, render_pdf
 
     def figure(id_):
         fig, ax = plt.subplots(figsize=(7.5, 3.2))
@@ -238,7 +238,7 @@ def test_the_figure_check_fails_on_a_blank_plot_frame(tmp_path):
     stripped = Report(
         "check", "", "", True, [Section("s", "S", [drawn, Figure("blank", "blank", frame)])]
     )
-    (tmp_path / "report.pdf").write_bytes(render_pdf(render_html(stripped)))
+    (tmp_path / "report.pdf").write_bytes(render_pdf(pdf_source(render_html(stripped))))
     pdf = pdf_figure_ink(html, tmp_path / "report.pdf", tmp_path)
     browser = chromium_figure_ink(tmp_path / "report.html")
     assert list(not_alike(pdf, browser)) == ["blank"]
@@ -490,3 +490,188 @@ def test_a_six_cylinder_report_draws_orders_3_6_9_and_every_figure(six_cylinder,
     assert set(pdf) == set(browser) == {p.stem for p in (out / "figures").glob("*.svg")}
     assert not_alike(pdf, browser) == {}
     assert unheld(prose(html), held_values(out)) == []
+
+
+def _rwd_summary() -> dict:
+    """Return a rear-wheel-drive drivetrain summary written by hand (as ``drivetrain_summary``)."""
+    dofs = [
+        "engine",
+        "clutch_disc",
+        "input_shaft",
+        "layshaft",
+        "output_shaft",
+        "propshaft_rear",
+        "pinion",
+        "differential",
+        "side_left",
+        "side_right",
+        "wheel_rear_left",
+        "wheel_rear_right",
+        "wheel_front_left",
+        "wheel_front_right",
+        "vehicle",
+        "housing",
+    ]
+
+    def element(name, kind, up, down):
+        return {"name": name, "kind": kind, "upstream": up, "downstream": down}
+
+    def relation(name, *nodes):
+        return {"name": name, "kind": "rigid", "nodes": list(nodes), "eliminates": nodes[-1]}
+
+    return {
+        "model": "rwd",
+        "gear": 4,
+        "dofs": [{"name": d} for d in dofs],
+        "elements": [
+            element("isolator", "isolator", "clutch_disc", "input_shaft"),
+            element("constant_mesh", "mesh", "input_shaft", "layshaft"),
+            element("gear4.mesh", "mesh", "layshaft", "output_shaft"),
+            element("propshaft", "spring", "output_shaft", "propshaft_rear"),
+            element("input_shaft.drag", "drag", "input_shaft", "housing"),
+            element("axle", "mesh", "pinion", "differential"),
+            element("halfshaft_left", "spring", "side_left", "wheel_rear_left"),
+            element("halfshaft_right", "spring", "side_right", "wheel_rear_right"),
+            element("mounts", "mount", "housing", "ground"),
+        ],
+        "constraints": [
+            relation("clutch", "engine", "clutch_disc"),
+            relation("rear_joint", "propshaft_rear", "pinion"),
+            relation("open_differential", "differential", "side_left", "side_right"),
+            *[
+                relation(f"{w}.rolling", w, "vehicle")
+                for w in (
+                    "wheel_rear_left",
+                    "wheel_rear_right",
+                    "wheel_front_left",
+                    "wheel_front_right",
+                )
+            ],
+        ],
+    }
+
+
+def test_the_driven_path_runs_from_the_engine_to_the_driven_wheels():
+    # compact-fwd in 3rd: the engine through the isolator, the 3rd-gear pair, the final drive
+    # and both half shafts to the front wheels; not the idle gears, the rear wheels, the
+    # drags, the mounts or the housing.
+    from torsionkit.reports.driven_path import driven_path
+    from torsionkit.toolkit import assemble, read_model
+    from torsionkit.toolkit.describe import drivetrain_summary
+
+    path = driven_path(drivetrain_summary(assemble(read_model("compact-fwd"), 3, None)))
+    assert path.columns[0] == ("engine",)
+    assert path.columns[-1] == ("vehicle",)
+    assert ("side_left", "side_right") in path.columns
+    assert ("wheel_front_left", "wheel_front_right") in path.columns
+    assert set(path.dofs).isdisjoint(
+        {"gear1.free", "gear2.free", "gear4.free", "wheel_rear_left", "housing"}
+    )
+    compliant = [link.name for link in path.links if link.compliant]
+    assert compliant == [
+        "isolator",
+        "gear3.mesh",
+        "final_drive",
+        "halfshaft_left",
+        "halfshaft_right",
+    ]
+    # rear-wheel drive: the propshaft, the axle, both half shafts and the rear wheels
+    rwd = driven_path(_rwd_summary())
+    names = [link.name for link in rwd.links if link.compliant]
+    assert names == [
+        "isolator",
+        "constant_mesh",
+        "gear4.mesh",
+        "propshaft",
+        "axle",
+        "halfshaft_left",
+        "halfshaft_right",
+    ]
+    assert ("wheel_rear_left", "wheel_rear_right") in rwd.columns
+    assert "wheel_front_left" not in rwd.dofs
+    # a chain without a vehicle: engine end to the far end
+    chain = driven_path(drivetrain_summary(assemble(read_model("mwm-6cyl"), None, None)))
+    assert chain.dofs[0] == "gear_train"
+    assert chain.dofs[-1] == "flywheel"
+    assert len(chain.links) == 8
+
+
+def test_the_report_shows_the_driven_path_stop_contact_and_the_single_run_caveat(built):
+    import json
+
+    _, out, _ = built
+    topology = pd.read_csv(out / "data" / "figure-topology.csv")
+    assert {"halfshaft_left", "halfshaft_right", "final_drive"} <= set(topology["link"])
+    assert not topology[["upstream", "downstream"]].isin(["wheel_rear_left"]).any().any()
+    page = (out / "report.html").read_text(encoding="utf-8")
+    verdict = page[page.index('<section id="verdict"') : page.index("</section>")]
+    # one run per maneuver (fast settings): the rattle comparison says it has no spread
+    assert "(one run: no spread)" in verdict
+    assert "Caveat: rattle of the 2nd-gear mesh rests on a single simulated run" in verdict
+    # stop contact: every sweep and run checked, each stop reported (the isolator stays off
+    # its stops in this study)
+    summary = json.loads((out / "summary.json").read_text())
+    for v in summary["variants"]:
+        stops = v["stop_contact"]
+        assert set(stops["harmonic_balance"]) >= {"drive-3"}
+        assert set(stops["simulations"]) == {"coast-idle-3"}
+        assert stops["reached"] == []
+        assert stops["simulations"]["coast-idle-3"]["isolator"]["impacts"] == 0
+    assert "Stop contact: isolator stays off their stops" not in verdict
+    assert (
+        "Stop contact: isolator stays off its stops" in verdict or "table-stop-contact" in verdict
+    )
+
+
+def _six_cylinder_models(folder: Path) -> None:
+    """Write compact-fwd and its modified isolator with an inline six beside the study."""
+    from torsionkit.datasets import BUNDLED
+
+    for name in ("compact-fwd", "compact-fwd-modified"):
+        text = BUNDLED[name].file.read_text(encoding="utf-8")
+        text = re.sub(r"^cylinders = 4$", "cylinders = 6", text, flags=re.M)
+        text = re.sub(
+            r"^firing_order = \[1, 3, 4, 2\]", "firing_order = [1, 5, 3, 6, 2, 4]", text, flags=re.M
+        )
+        text = re.sub(rf'^name = "{name}"$', f'name = "{name}-i6"', text, count=1, flags=re.M)
+        assert "cylinders = 6" in text
+        (folder / f"{name}-i6.toml").write_text(text, encoding="utf-8")
+
+
+@pytest.fixture(scope="module")
+def inline_six(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("i6")
+    _six_cylinder_models(folder)
+    study = folder / "study.toml"
+    study.write_text((STUDIES / "six-cylinder-study.toml").read_text(encoding="utf-8"))
+    _report(study, folder / "out")
+    return folder / "out"
+
+
+def test_an_inline_six_report_draws_its_orders_and_names_the_missed_target(inline_six):
+    import json
+
+    out = inline_six
+    # every order figure draws the engine's excited orders (3 and 6), not 2 and 4
+    curves = pd.read_csv(out / "data" / "figure-orders-drive-3.csv")["curve"].unique()
+    assert sorted(curves) == sorted(f"{v} order {k}" for v in ("i6", "i6-modified") for k in (3, 6))
+    hb_figures = sorted(p.stem for p in (out / "figures").glob("hb-*.svg"))
+    assert hb_figures == ["hb-drive-3-order-3", "hb-drive-3-order-6"]
+    campbell = (out / "figures" / "campbell-i6.svg").read_text(encoding="utf-8")
+    assert re.findall(r'<g id="order-([\d.]+)"', campbell)[:2] == ["3", "6"]
+    # the cover names the missed target, its value, its maximum and its margin
+    summary = json.loads((out / "summary.json").read_text())
+    page = (out / "report.html").read_text(encoding="utf-8")
+    for v in summary["variants"]:
+        (t,) = v["targets"]
+        assert not t["passed"]
+        assert t["margin"] == pytest.approx(t["value_si"] / t["limit_si"] - 1.0, rel=1e-12)
+        value = f"{t['value_si'] * 30 / np.pi:.4g}"
+        line = (
+            f"{v['name']}: order-3 input-shaft speed in drive is {value} rpm against a maximum "
+            f"of 30 rpm ({t['margin']:+.1%})"
+        )
+        assert html_lib.escape(line) in page or line in page
+        short = f"{v['name']}: order-3 input-shaft speed in drive {value} rpm over 30 rpm"
+        assert f"{short} ({t['margin']:+.1%})" in page  # the verdict line
+    assert unheld(prose(page), held_values(out)) == []

@@ -2,13 +2,17 @@
 
 HTML: one jinja2 template with autoescaping (every user-supplied string is escaped), the
 stylesheet inlined, figures as inline vector SVG, no network access. PDF: WeasyPrint from the same
-HTML; it reads nothing but the document's own inline content.
+HTML without scripts, each figure's SVG as a ``data:`` image (:func:`pdf_source`): the same
+vector drawing, but WeasyPrint then neither cascades the style sheet over the thousands of SVG
+nodes nor lays them out as boxes, which halves its layout time. It reads nothing but the
+document's own inline content.
 :func:`write_report` writes ``report.html``, ``report.pdf``, ``figures/*.svg`` and ``data/*``
 (CSV of every table and figure, ``summary.json``) into a folder atomically.
 """
 
 from __future__ import annotations
 
+import base64
 import json
 import logging
 import re
@@ -86,6 +90,23 @@ def _plotly_script() -> str:
     if re.search(r"</script|<!--", text, flags=re.IGNORECASE):
         raise ConfigurationError("plotly's script cannot be inlined: it holds </script or <!--")
     return text
+
+
+_SVG = re.compile(r"<svg\b.*?</svg>", flags=re.S)
+
+
+def pdf_source(html: str) -> str:
+    """Return ``html`` with every inline SVG as an ``<img>`` of a ``data:image/svg+xml`` URI.
+
+    The figures are matplotlib's SVG documents (one ``<svg>`` element each, no nesting; text
+    in them escaped), so each is replaced whole.
+    """
+
+    def image(match: re.Match) -> str:
+        data = base64.b64encode(match.group(0).encode("utf-8")).decode("ascii")
+        return f'<img alt="" src="data:image/svg+xml;base64,{data}">'
+
+    return _SVG.sub(image, html)
 
 
 def layout_pdf(html: str):
@@ -170,7 +191,8 @@ def write_report(
                 json.dumps(summary, indent=2, allow_nan=False, sort_keys=True), encoding="utf-8"
             )
         t0 = time.perf_counter()
-        (tmp / "report.pdf").write_bytes(render_pdf(render_html(report, interactive=False)))
+        pdf = render_pdf(pdf_source(render_html(report, interactive=False)))
+        (tmp / "report.pdf").write_bytes(pdf)
         seconds["pdf"] = time.perf_counter() - t0
         if timings is not None:
             (tmp / "timings.json").write_text(

@@ -307,15 +307,15 @@ def _missed(result) -> list:
 
 
 def missed_targets(result) -> list[str]:
-    """Each missed target as ``variant: target value/maximum (margin)``, for the verdict line."""
+    """Each missed target as ``variant: target value over maximum (margin)``, for the verdict."""
     out = []
     for v in result.variants:
         for t in v.targets:
             if not t.passed:
                 unit, scale = _target_unit(t.target)
-                over = f", {t.margin:+.1%}" if t.margin is not None else ""
+                over = f" ({t.margin:+.1%})" if t.margin is not None else ""
                 out.append(
-                    f"{v.variant.name}: {t.target.name} {_fmt(t.value * scale)}/"
+                    f"{v.variant.name}: {t.target.name} {_fmt(t.value * scale)} {unit} over "
                     f"{_fmt(t.limit * scale)} {unit}{over}"
                 )
     return out
@@ -364,11 +364,19 @@ def _stop_contact(result) -> list:
         )
         if not names:
             return []
+        analyses = [
+            label
+            for label, present in (
+                ("harmonic-balance sweep", any(v.hb_stops for v in result.variants)),
+                ("simulated run", any(v.stop_impacts for v in result.variants)),
+            )
+            if present
+        ]
         return [
             Paragraph(
-                f"Stop contact: {', '.join(names)} stay"
-                + ("s" if len(names) == 1 else "")
-                + " off their stops in every harmonic-balance sweep and simulated run."
+                f"Stop contact: {', '.join(names)} "
+                + ("stays off its" if len(names) == 1 else "stay off their")
+                + f" stops in every {' and every '.join(analyses)}."
             )
         ]
     return [
