@@ -419,6 +419,13 @@ class StudyResult:
                     + (f" (missed: {listing(missed, 3)})" if missed else ""),
                 )
             )
+        stops = [
+            f"{v.variant.name} {f['element']} ({f['analysis']}, {f['where']})"
+            for v in self.variants
+            for f in v.stop_findings()
+        ]
+        if stops:
+            rows.append(("stop contact", listing(stops, 3)))
         rows.append(("wall time", f"{self.wall_time:.3g} s"))
         return Summary(f"Study {self.study.name}", rows, self.to_dataframe())
 
