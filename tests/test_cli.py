@@ -174,7 +174,7 @@ def test_implausible_values_warn_and_strict_refuses(tmp_path):
 
 DRAG_WARNING = (
     "warning: component 'vehicle' > drag_area: outside the plausible range of a drag area, "
-    "0.01-30 m² (docs/model-format.md, plausibility) (got '45 m²')"
+    "0.01-30 m² (docs/model-format.md, plausibility) (got '45 m^2')"  # as written in the file
 )
 
 

@@ -112,7 +112,7 @@ def _problems_of_valid_part(exc: ValidationError, data: dict, base_dir: Path | N
 
     A file whose fields have errors is checked on the rest too, so that it reports every
     problem at once. Problems that a failed component could explain (a reference to its name, an
-    inertia only it connects) are left out.
+    inertia not connected: the failed one may connect it) are left out.
     """
     if not isinstance(data, dict) or not isinstance(data.get("components"), list):
         return []
@@ -145,8 +145,7 @@ def _problems_of_valid_part(exc: ValidationError, data: dict, base_dir: Path | N
     raw = raw_values(data)
     out = []
     for problem in static_problems(model, base_dir):
-        name = problem.field.split("'")[1] if problem.field.count("'") >= 2 else None
-        if problem.message == NOT_CONNECTED and name in words:
+        if problem.message == NOT_CONNECTED:  # a failed component may be what connects it
             continue
         explained = isinstance(problem.value, str) and (
             problem.value in words or (gearbox_failed and problem.value.startswith("gear"))
