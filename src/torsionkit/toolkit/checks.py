@@ -101,6 +101,8 @@ def dof_names(model: VehicleModel) -> list[str]:
 
 
 def _generated_names(c) -> list[str]:
+    if isinstance(c, Housing):
+        return [f"{c.name}.mounts"]
     if isinstance(c, PendulumAbsorber):
         return [f"{c.name}.swing"]
     if isinstance(c, Gearbox):
