@@ -109,3 +109,45 @@ def test_layshaft_ratios_carry_to_the_vehicle_speed():
     speed = state.speed("vehicle") * radius
     assert speed == pytest.approx(expected, rel=1e-12)
     assert dataclasses.replace(model, gear=4).gearbox.overall_ratio(4) == 1.0
+
+
+def test_cli_checks_and_analyses_a_rear_wheel_drive_layshaft_file(tmp_path):
+    # The three together in one model file written with units: rear axle carrier, layshaft box
+    # with a direct gear, limited-slip rear differential. `check` assembles it in every gear and
+    # neutral with both mountings; `modes` at a point in the direct gear agrees with the API.
+    import json
+    import subprocess
+    import sys
+
+    import tomli_w
+
+    from torsionkit.linear import linearize, modal_analysis
+
+    data = rear_wheel_drive(layshaft())
+    component(data, "open_differential").update(
+        kind="limited_slip", preload="40 N*m", bias_ratio=2.0
+    )
+    path = tmp_path / "rwd-layshaft.toml"
+    path.write_text(tomli_w.dumps(data), encoding="utf-8")
+
+    def run(*args):
+        out = subprocess.run(
+            [sys.executable, "-m", "torsionkit", *args],
+            capture_output=True,
+            text=True,
+            check=False,
+            timeout=600,
+        )
+        assert out.returncode == 0, out.stderr
+        return out.stdout
+
+    assert "axle_carrier" in run("info", str(path))
+    run("check", str(path))
+    point = "gear=4,rpm=2200,torque=80"
+    modes = json.loads(run("modes", str(path), "--op", point, "--json"))
+    found = [m["frequency_hz"] for m in modes["modes"] if not m["rigid_body"]]
+    model = model_from_dict(data, "rwd-layshaft")
+    expected = [
+        m.frequency for m in modal_analysis(linearize(model, point)).modes if not m.rigid_body
+    ]
+    assert found == pytest.approx(expected, rel=1e-9)
