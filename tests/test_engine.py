@@ -502,3 +502,17 @@ def test_diesel_boost_errors_name_the_field(tmp_path):
     low.write_text(text.replace('no_load_pressure = "1.0 bar"', 'no_load_pressure = "1.2 bar"'))
     with pytest.raises(ModelError, match=r"boost > full_load_pressure\[1\]: the full-load boost"):
         read_model(str(low))
+
+
+def test_model_format_doc_shows_the_diesel_test_engine():
+    # The doc's turbo-diesel example is the test engine's boost and control, line by line.
+    from pathlib import Path
+
+    doc = (Path(__file__).parents[1] / "docs" / "model-format.md").read_text(encoding="utf-8")
+    section = doc.split("## A turbo diesel engine", 1)[1]
+    block = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    with open(DIESEL_FILE, encoding="utf-8") as f:
+        lines = {line.split("#")[0].rstrip() for line in f.read().splitlines()}
+    shown = [line for line in block.splitlines() if line.strip()]
+    assert len(shown) > 10
+    assert [line for line in shown if line not in lines] == []
