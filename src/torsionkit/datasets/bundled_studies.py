@@ -16,6 +16,10 @@ BUNDLED_STUDIES: dict[str, tuple[str, str]] = {
         "studies/compact-fwd-isolation-study.toml",
         "single-mass flywheel and isolator vs dual-mass flywheel: order 2 isolation, rattle",
     ),
+    "rwd-sedan-i6d-study": (
+        "studies/rwd-sedan-i6d-study.toml",
+        "rear-wheel-drive turbo diesel: two isolator main stages, order 3, tip-in, rattle",
+    ),
 }
 
 

@@ -77,6 +77,13 @@ BUNDLED: dict[str, BundledModel] = {
             "CC0-1.0",
         ),
         BundledModel(
+            "rwd-sedan-i6d",
+            "vehicles/rwd-sedan-i6d.toml",
+            "RWD sedan, 3.0 L I6 turbo diesel, 6-speed layshaft manual, limited-slip rear axle",
+            "torsionkit bundled vehicle (values typical of the class, not one real car)",
+            "CC0-1.0",
+        ),
+        BundledModel(
             "friswell-5",
             "cases/friswell_5/model.toml",
             "Free-free chain of 5 inertias, reference natural frequencies and forced responses",
