@@ -7,6 +7,7 @@ the Fourier series to 1e-15 rad), and laws on force directions and with full der
 against finite differences, a second formulation and a closed form.
 """
 
+import functools
 import itertools
 import math
 import re
@@ -16,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
-from scipy.optimize import brentq
+from scipy.optimize import brentq, linear_sum_assignment
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, basis
@@ -79,7 +80,8 @@ def contact_branch():
 def test_two_negative_real_multipliers_at_the_peak(contact_branch):
     # At the amplitude peak of x2 (past the resonance's upper fold, on the unstable part) the
     # orbit has four real multipliers, two of them negative (measured: exact −1.2912, −0.6549).
-    # Hill's (H = 21) gives each once, as a real number, and names the loss period doubling.
+    # Hill's gives each once, as a real number, within 1e-3 of the exact (measured 1.6e-4),
+    # and names the loss period doubling.
     problem, branch = contact_branch
     amp = [np.ptp(basis(21, s.samples).to_time(s.y[1])) for s in branch.solutions]
     peak = branch.solutions[int(np.argmax(amp))]
@@ -89,26 +91,36 @@ def test_two_negative_real_multipliers_at_the_peak(contact_branch):
     negative = np.sort(sel.multipliers[sel.multipliers.real < 0].real)
     assert negative.size == 2
     assert np.all(sel.multipliers[sel.multipliers.real < 0].imag == 0.0)
-    np.testing.assert_allclose(negative, np.sort(ref[ref.real < 0].real), atol=2e-3)
+    np.testing.assert_allclose(negative, np.sort(ref[ref.real < 0].real), atol=1e-3)
     assert bifurcation_kind(sel.multipliers) == "period doubling"
     assert bifurcation_kind(ref) == "period doubling"
     assert bifurcation_kind(monodromy_stability(problem, used, peak)[1]) == "period doubling"
 
 
+def _deviation(mu, ref):
+    """Largest |μ − μ_ref| over the one-to-one assignment of least total distance."""
+    cost = np.abs(np.asarray(mu)[:, None] - np.asarray(ref)[None, :])
+    rows, cols = linear_sum_assignment(cost)
+    return float(cost[rows, cols].max())
+
+
 def test_hill_against_the_exact_monodromy_along_the_sweep(contact_branch):
     # Every 25th point of Ω 0.5-1.5 through both folds (complex pairs, a Neimark-Sacker-like
-    # pair, two negative reals, a real pair above 1). The characteristic polynomial's
-    # coefficients (well conditioned where two multipliers nearly collide, unlike the roots)
-    # agree within 1e-2: Hill's truncation of the jumps of a(t) at H = 21 and the AFT's
-    # N ≤ 16384 samples, measured 6.5e-3 (2.1e-3 at H = 41: O(1/H)). Where the exact
-    # multipliers are 0.05 apart (no near collision), Hill's have as many negative reals
-    # and as many reals.
+    # pair, two negative reals, a real pair above 1): Hill's multipliers (the default 3H = 63
+    # stability harmonics, the law derivative at 2^18 samples) against the exact monodromy of
+    # the same orbit's linearization, paired one to one: within 1e-3. Measured by a script at
+    # every third point: at most 8.2e-3 -> 8.2e-4 (Ω = 1.2855, where a complex pair is 0.01
+    # from colliding on the real axis: there an error ε of the characteristic polynomial moves
+    # the roots by ε/0.02). At the worst point the error falls with the stability harmonics
+    # and samples: 1.5e-3 (42, 2^18), 7.5e-4 (63, 2^18), 5.6e-4 (84, 2^18), 1.7e-4 (84, 2^20),
+    # 8.1e-5 (126, 2^20); on the solution's own H = 21 and N (≤ 16384) 8.5e-3, from both the
+    # truncation and the jump placed within half a sample.
     problem, branch = contact_branch
     kinds = set()
     for s in branch.solutions[::25]:
         ref = _exact_multipliers(s.y[1], s.omega)
         mu = hill_selection(problem, basis(21, s.samples), s).multipliers
-        np.testing.assert_allclose(np.poly(mu), np.poly(ref), atol=1e-2)
+        assert _deviation(mu, ref) <= 1e-3
         gaps = np.abs(ref[:, None] - ref[None, :]) + np.eye(4)
         if gaps.min() > 0.05:
             for sel in (lambda z: z.imag == 0, lambda z: (z.imag == 0) & (z.real < 0)):
@@ -335,7 +347,22 @@ def _shooting_multipliers(q, w):
     return mu[np.argsort(-np.abs(mu))]
 
 
-def test_bifurcations_located_and_named_against_time_domain_shooting():
+# Hill's on the solution's own 21 harmonics and samples (not 3H and 2^18): along a whole
+# branch the stability decisions and the located crossings only, each checked against
+# shooting below.
+FAST_HILL = functools.partial(hill_stability, harmonics=21, samples=0)
+
+
+@pytest.fixture(scope="module")
+def located():
+    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
+    b = FourierBasis(21, 1024)
+    y0 = linear_start(problem, 0.5, b.size)
+    branch = continuation(problem, b, y0, 0.5, 1.5, 0.02, stability=FAST_HILL)
+    return problem, branch, stability_losses(problem, branch, FAST_HILL)
+
+
+def test_bifurcations_located_and_named_against_time_domain_shooting(located):
     # The contact chain's branch (H = 21, Hill's stability at every point) changes stability
     # at two Neimark-Sacker points (a window of instability near Ω = 1), a period doubling
     # and the lower fold. Each located (regula falsi on |μ| − 1 to 1e-10) and named; the true
@@ -344,11 +371,7 @@ def test_bifurcations_located_and_named_against_time_domain_shooting():
     # within 1e-3 in frequency (by a script: the shooting's own crossings measured 9.8e-5,
     # 2.0e-5 and 5.7e-6 from these). Unstable side: a complex pair for Neimark-Sacker, a real
     # multiplier below −1 for the period doubling.
-    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
-    b = FourierBasis(21, 1024)
-    y0 = linear_start(problem, 0.5, b.size)
-    branch = continuation(problem, b, y0, 0.5, 1.5, 0.02, stability=hill_stability)
-    losses = stability_losses(problem, branch, hill_stability)
+    _, branch, losses = located
     kinds = [x.kind for x in losses]
     assert kinds == ["Neimark-Sacker", "Neimark-Sacker", "period doubling", "fold"]
     assert losses[3].p == pytest.approx(branch.folds[1])
@@ -368,7 +391,7 @@ def test_bifurcations_located_and_named_against_time_domain_shooting():
             assert outside[0].imag != 0
 
 
-def test_period_two_branch_from_the_period_doubling_against_time_integration():
+def test_period_two_branch_from_the_period_doubling_against_time_integration(located):
     # From the located period doubling (Ω = 1.2542) the period-2 orbits on 42 harmonics of
     # Ω/2 (8192 samples), at two sizes of the doubling mode (odd harmonics 1 % and 3 % of the
     # orbit's norm, the parameter free): each against the time domain's period-2 orbit at its
@@ -379,13 +402,8 @@ def test_period_two_branch_from_the_period_doubling_against_time_integration():
     # state after one forcing period differs from the start by 1 % of its swing or more;
     # measured 2.2 % and 6 %). Swings measured 2.91432 against 2.91169 (0.09 %) at the
     # smaller size; at 6 % (not held here) the HB's is 1.1 % above the time domain's.
-    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
-    b = FourierBasis(21, 1024)
-    y0 = linear_start(problem, 0.5, b.size)
-    branch = continuation(problem, b, y0, 0.5, 1.5, 0.02, stability=hill_stability)
-    pd = next(
-        x for x in stability_losses(problem, branch, hill_stability) if x.kind == "period doubling"
-    )
+    problem, _, losses = located
+    pd = next(x for x in losses if x.kind == "period doubling")
     for size in (0.01, 0.03):
         _, b2, y2, p2 = period_two_start(problem, pd.solution, 8192, size)
         x = b2.to_time(y2)

@@ -61,28 +61,53 @@ REACH = 0.25
 ZERO_TOL = 1e-9
 # Condition number of the constant part's eigenvectors beyond which they are not a basis.
 MAX_CONDITION = 1e10
+# Hill's method: stability harmonics per harmonic of the solution, and the fewest samples of
+# the law derivatives along the orbit (see :func:`hill_selection`).
+HILL_HARMONICS = 3
+HILL_SAMPLES = 2**18
 
 
-def hill_exponents(problem, basis: FourierBasis, solution) -> NDArray:
-    """Return the 2m Floquet exponents of ``solution`` by Hill's method. [1/s]"""
-    return hill_selection(problem, basis, solution).exponents
+def hill_exponents(problem, basis: FourierBasis, solution, harmonics=None, samples=None) -> NDArray:
+    """Return the 2m Floquet exponents of ``solution`` by Hill's (:func:`hill_selection`). [1/s]"""
+    return hill_selection(problem, basis, solution, harmonics, samples).exponents
 
 
-def hill_selection(problem, basis: FourierBasis, solution) -> HillFloquet:
-    """Hill's exponents, multipliers and their accuracy at ``solution`` (:func:`hill_floquet`)."""
+def hill_selection(
+    problem, basis: FourierBasis, solution, harmonics: int | None = None, samples: int | None = None
+) -> HillFloquet:
+    """Hill's exponents, multipliers and their accuracy at ``solution`` (:func:`hill_floquet`).
+
+    The perturbation is expanded on ``harmonics`` stability harmonics (default
+    ``HILL_HARMONICS`` × the solution's H; at least H), the solution's coefficients padded with
+    zeros, and the law derivatives along the orbit sampled at ``samples`` points (default
+    ``HILL_SAMPLES``; never fewer than the basis's N). Both truncations converge slowly where the
+    law derivatives jump (a contact, a clearance): the eigenvectors' harmonics decay only as 1/k,
+    and a jump's sampled Fourier coefficients place it within half a sample (an error in the
+    multipliers of about the jump's stiffness × T/(2N) relative to the modes it acts on).
+    """
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("Hill's method needs a problem with constant mass and damping")
-    m, size = problem.m, basis.size
-    w = solution.omega
-    y = solution.y.ravel()
-    _, jac, _ = problem.residual(basis, y, solution.p)
+    h = basis.harmonics
+    hs = HILL_HARMONICS * h if harmonics is None else int(harmonics)
+    if hs < h:
+        raise ConfigurationError(
+            f"Hill's method: {hs} stability harmonics, fewer than the solution's {h}"
+        )
+    ns = max(basis.samples, HILL_SAMPLES if samples is None else int(samples), 4 * hs + 2)
+    big = fourier_basis(hs, ns)
+    m, size = problem.m, big.size
+    u = np.zeros((m, size))
+    u[:, : basis.size] = np.reshape(solution.y, (m, basis.size))
+    w, p = solution.omega, solution.p
+    z, _ = problem.linear_operator(big, p)
+    _, jnl, rate = problem._nonlinear(big, u, w, p, memo=False)
     eye = np.eye(size)
-    d = basis.derivative
     mass = np.atleast_2d(problem.mass)
     damping = np.atleast_2d(problem.damping)
-    d1 = 2 * w * np.kron(mass, d) + np.kron(damping, eye)
-    d1 += problem.rate_jacobian(basis, solution.y, solution.p)
-    return hill_floquet(jac, d1, np.kron(mass, eye), m, size, w)
+    d1 = 2 * w * np.kron(mass, big.derivative) + np.kron(damping, eye)
+    if rate is not None:
+        d1 += rate
+    return hill_floquet(z + jnl, d1, np.kron(mass, eye), m, size, w)
 
 
 def hill_from_matrices(
@@ -219,9 +244,20 @@ def multipliers(exponents: NDArray, omega: float) -> NDArray:
     return np.exp(np.asarray(exponents) * 2 * math.pi / omega)
 
 
-def hill_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
-    """``(stable, multipliers)`` of a solution by Hill's method (|μ| ≤ 1 + margin is stable)."""
-    mu = hill_selection(problem, basis, solution).multipliers
+def hill_stability(
+    problem,
+    basis: FourierBasis,
+    solution,
+    margin: float = 1e-6,
+    harmonics: int | None = None,
+    samples: int | None = None,
+):
+    """``(stable, multipliers)`` of a solution by Hill's method (|μ| ≤ 1 + margin is stable).
+
+    ``harmonics``, ``samples``: the stability harmonics and the law derivatives' samples
+    (:func:`hill_selection`).
+    """
+    mu = hill_selection(problem, basis, solution, harmonics, samples).multipliers
     return bool(np.all(np.abs(mu) <= 1 + margin)), mu
 
 
