@@ -7,12 +7,14 @@ drivetrain), and against Hill's method (``method="hill"``), each at a tolerance 
 methods' precision (stated at each test).
 """
 
+import itertools
 import math
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
+from scipy.optimize import brentq, linear_sum_assignment
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, basis
@@ -25,6 +27,7 @@ from torsionkit.nonlinear.harmonic.solve import HarmonicProblem, continuation
 from torsionkit.nonlinear.harmonic.stability import (
     bifurcation_kind,
     floquet_multipliers,
+    hill_selection,
     hill_stability,
     law_derivatives,
     monodromy_multipliers,
@@ -197,6 +200,60 @@ def test_clearance_oscillator_monodromy_and_hill_agree():
         )
         np.testing.assert_allclose(_matched(s.multipliers, ref), ref, atol=2e-4)
     assert unstable > 5
+
+
+def _clearance_exact(c, omega, zeta):
+    """Monodromy of the clearance oscillator's linearization along coefficients ``c``.
+
+    The restoring force's slope is 1 beyond the unit half-gap (|x| > 1) and 0 within: the
+    product of the exact exponentials between the crossings of x(t) = ±1, located on the
+    Fourier series to 1e-15 rad.
+    """
+    h = (c.size - 1) // 2
+    k = np.arange(1, h + 1)
+
+    def x(t):
+        return c[0] + np.sum(c[1::2] * np.cos(k * t) + c[2::2] * np.sin(k * t))
+
+    grid = np.linspace(0.0, 2 * math.pi, 4097)
+    cuts = [0.0, 2 * math.pi]
+    for level in (1.0, -1.0):
+        vals = np.array([x(t) for t in grid]) - level
+        cuts += [
+            brentq(lambda t, lv=level: x(t) - lv, grid[j], grid[j + 1], xtol=1e-15)
+            for j in range(4096)
+            if vals[j] * vals[j + 1] < 0
+        ]
+    cuts.sort()
+    phi = np.eye(2)
+    for a0, a1 in itertools.pairwise(cuts):
+        slope = float(abs(x(0.5 * (a0 + a1))) > 1)
+        phi = expm(np.array([[0.0, 1.0], [-slope, -2 * zeta]]) * (a1 - a0) / omega) @ phi
+    return np.linalg.eigvals(phi)
+
+
+def test_clearance_oscillator_hill_against_the_exact_monodromy():
+    # The same branch (H = 15, Ω 0.2-1.4, through both folds and the impacts): at every point
+    # Hill's multipliers (the default 3H = 45 stability harmonics, the law derivative at 2^18
+    # samples) against the exact monodromy of the orbit's linearization, paired one to one:
+    # within 1e-3 (measured at most 5.4e-4, at Ω = 0.4597 near the lower fold; the held-sample
+    # monodromy at the solution's N ≤ 8192 is 9.4e-3 off there, the contact placed within half
+    # a sample).
+    zeta, fm, fa = 0.05, 0.1, 0.05
+    problem = clearance_oscillator(zeta, fm, fa)
+    b = FourierBasis(15, 1024)
+    y0 = in_contact_start(zeta, fm, fa, 0.2, b.size)
+    branch = continuation(problem, b, y0, 0.2, 1.4, 0.01)
+    kinds = set()
+    for s in branch.solutions:
+        ref = _clearance_exact(s.y[0], s.omega, zeta)
+        mu = hill_selection(problem, basis(15, s.samples), s).multipliers
+        cost = np.abs(mu[:, None] - ref[None, :])
+        rows, cols = linear_sum_assignment(cost)
+        assert cost[rows, cols].max() <= 1e-3
+        kinds.add((bool(np.any(ref.imag != 0)), bool(np.max(np.abs(ref)) > 1)))
+    # complex pairs and real ones, stable and unstable points
+    assert kinds >= {(True, False), (False, False), (False, True)}
 
 
 # ---------------------------------------------------------------- drivetrain

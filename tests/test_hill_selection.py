@@ -21,7 +21,11 @@ from scipy.optimize import brentq, linear_sum_assignment
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, basis
-from torsionkit.nonlinear.harmonic.bifurcation import period_two_start, stability_losses
+from torsionkit.nonlinear.harmonic.bifurcation import (
+    period_two_branch,
+    period_two_start,
+    stability_losses,
+)
 from torsionkit.nonlinear.harmonic.examples import contact_two_dof, linear_start
 from torsionkit.nonlinear.harmonic.solve import (
     HarmonicProblem,
@@ -374,7 +378,7 @@ def test_bifurcations_located_and_named_against_time_domain_shooting(located):
     _, branch, losses = located
     kinds = [x.kind for x in losses]
     assert kinds == ["Neimark-Sacker", "Neimark-Sacker", "period doubling", "fold"]
-    assert losses[3].p == pytest.approx(branch.folds[1])
+    assert losses[3].p == pytest.approx(branch.folds[1], abs=1e-3)
     for x in losses[:3]:
         assert abs(x.test) <= 1e-9
         s = x.solution
@@ -389,6 +393,42 @@ def test_bifurcations_located_and_named_against_time_domain_shooting(located):
             assert outside[0].real < -1
         else:
             assert outside[0].imag != 0
+
+
+def _state(s):
+    """Return the state (x, ẋ) at τ = 0 of a solution of the contact chain."""
+    used = basis(21, s.samples)
+    rates = s.omega * used.to_time(s.y @ used.derivative.T)
+    return np.concatenate([used.to_time(s.y)[:, 0], rates[:, 0]])
+
+
+def test_fold_located_against_time_domain_shooting(located):
+    # The lower fold of the contact chain (the stable upper branch meets the unstable middle
+    # one), located by regula falsi on the tangent's p component along the chord between its
+    # neighbours (to 1e-10), named a fold with a multiplier at +1 (Hill's, 1e-3 from it). The
+    # true system's fold by shooting: the two periodic orbits (from the neighbours' HB states)
+    # at Ω_f + δ, δ = 1e-3 and 2e-3, are d(δ) apart; near a fold d² grows linearly with the
+    # distance from it, which the two values extrapolate to the shooting's fold: within 1e-3
+    # in frequency of the located one (measured 5.4e-4, the HB truncation at H = 21; the
+    # continuation's interpolated turn was 2.4e-4 from the located one).
+    _, branch, losses = located
+    fold = losses[3]
+    assert fold.kind == "fold"
+    assert fold.solution.residual <= 1e-9
+    assert abs(fold.multiplier - 1.0) <= 1e-3
+    sols = branch.solutions
+    top = int(np.argmax(branch.p))  # the upper fold; the lower one comes after it
+    k = top + int(np.argmin(np.abs(branch.p[top:] - fold.p)))
+    a, b = sols[k - 3], sols[k + 3]
+    assert min(a.p, b.p) > fold.p  # both sides of the turn, orbits above Ω_f
+    dist = []
+    for delta in (1e-3, 2e-3):
+        w = fold.p + delta
+        dist.append(np.linalg.norm(_shoot(_state(a), w) - _shoot(_state(b), w)))
+    assert dist[0] > 1e-3  # two distinct orbits
+    slope = (dist[1] ** 2 - dist[0] ** 2) / 1e-3
+    shooting_fold = fold.p + 1e-3 - dist[0] ** 2 / slope
+    assert abs(shooting_fold - fold.p) <= 1e-3
 
 
 def test_period_two_branch_from_the_period_doubling_against_time_integration(located):
@@ -406,14 +446,43 @@ def test_period_two_branch_from_the_period_doubling_against_time_integration(loc
     pd = next(x for x in losses if x.kind == "period doubling")
     for size in (0.01, 0.03):
         _, b2, y2, p2 = period_two_start(problem, pd.solution, 8192, size)
-        x = b2.to_time(y2)
-        rates = 0.5 * p2 * b2.to_time(y2 @ b2.derivative.T)
-        q = _shoot(np.concatenate([x[:, 0], rates[:, 0]]), p2, periods=2, tol=1e-5)
-        t = np.linspace(0.0, 4 * math.pi / p2, 4001)
-        span = (0.0, t[-1])
-        td = solve_ivp(
-            _contact_rhs, span, q, args=(p2,), method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t
-        )
-        swing = np.ptp(x[1])
-        assert np.ptp(td.y[1]) == pytest.approx(swing, rel=1e-2)
-        assert np.abs(_flow(q, p2) - q).max() > 0.01 * swing
+        swing, td_swing, departure = _period_two_against_time_domain(b2, y2, p2)
+        assert td_swing == pytest.approx(swing, rel=1e-2)
+        assert departure > 0.01 * swing
+
+
+def _period_two_against_time_domain(b2, y2, p2):
+    """Return a period-2 HB orbit's swing of x2, the time domain's, its one-period departure.
+
+    The time domain's period-2 orbit at Ω = ``p2`` by shooting over two forcing periods from
+    the HB state at τ = 0 (to 1e-5), its x2 sampled at 4001 points over the two periods.
+    """
+    x = b2.to_time(y2)
+    rates = 0.5 * p2 * b2.to_time(y2 @ b2.derivative.T)
+    q = _shoot(np.concatenate([x[:, 0], rates[:, 0]]), p2, periods=2, tol=1e-5)
+    t = np.linspace(0.0, 4 * math.pi / p2, 4001)
+    td = solve_ivp(
+        _contact_rhs, (0.0, t[-1]), q, args=(p2,), method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t
+    )
+    return np.ptp(x[1]), np.ptp(td.y[1]), np.abs(_flow(q, p2) - q).max()
+
+
+def test_period_two_branch_continued_against_time_integration(located):
+    # The period-2 branch continued from the period doubling (Ω/2 base, 42 harmonics, 8192
+    # samples, fixed N) for 40 points towards higher Ω: the doubling mode grows along it, and
+    # at its 20th and 40th points the peak-to-peak of x2 agrees with the time domain's
+    # period-2 orbit within 1 % (measured by a script along 2000 points: the branch turns
+    # back near Ω = 1.2551 and 1.2572, a closed loop of period-2 orbits).
+    problem, _, losses = located
+    pd = next(x for x in losses if x.kind == "period doubling")
+    _, branch = period_two_branch(
+        problem, pd.solution, 8192, pd.p + 0.05, 0.02, max_points=40, aft_tol=None
+    )
+    assert len(branch.solutions) == 40
+    b2 = branch.basis
+    odd = [np.linalg.norm(s.y[:, 3::4]) + np.linalg.norm(s.y[:, 4::4]) for s in branch.solutions]
+    assert odd[-1] > 1.2 * odd[0]
+    for s in (branch.solutions[19], branch.solutions[-1]):
+        swing, td_swing, departure = _period_two_against_time_domain(b2, s.y, s.p)
+        assert td_swing == pytest.approx(swing, rel=1e-2)
+        assert departure > 0.01 * swing

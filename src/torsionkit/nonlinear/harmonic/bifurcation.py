@@ -7,8 +7,9 @@ crosses 1 is located by regula falsi on |μ| − 1 with a Newton solve at each t
 (:func:`~torsionkit.nonlinear.harmonic.solve.locate`), and named from that multiplier there
 (:func:`~torsionkit.nonlinear.harmonic.stability.bifurcation_kind`): period doubling (through
 −1) or Neimark-Sacker (a complex pair through the unit circle), or a branch point (+1 without
-a turn). From a period doubling the period-2 branch is started (:func:`period_two_start`) on
-the base frequency ω/2 (:func:`doubled_problem`) and continued like any other.
+a turn). Folds are located on the branch's tangent (:func:`locate_fold`). From a period
+doubling the period-2 branch is started (:func:`period_two_start`) on the base frequency ω/2
+(:func:`doubled_problem`) and continued like any other (:func:`period_two_branch`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from torsionkit.nonlinear.harmonic.solve import (
     Branch,
     HarmonicProblem,
     Solution,
+    continuation,
     locate,
     second_order,
 )
@@ -41,13 +43,14 @@ class Bifurcation:
         ``fold``, ``period doubling``, ``Neimark-Sacker`` (or ``fold`` for a real multiplier
         through +1 without a turn: a branch point).
     p : float
-        The parameter where it is located (a fold: interpolated by the continuation).
+        The parameter where it is located (a fold: the turning point, :func:`locate_fold`; the
+        continuation's interpolated one where that does not converge).
     multiplier : complex
-        The leading multiplier there (a fold: NaN, not evaluated at the turning point). [-]
+        The leading multiplier there (a fold: the one nearest +1; NaN where not refined). [-]
     test : float
-        |μ| − 1 of that multiplier at the located solution (a fold: NaN). [-]
+        |μ| − 1 of that multiplier at the located solution (NaN for a fold not refined). [-]
     solution : Solution or None
-        The located solution (None for a fold).
+        The located solution (None for a fold not refined).
     """
 
     kind: str
@@ -78,7 +81,15 @@ def stability_losses(problem, branch: Branch, stability, tol: float = 1e-10) -> 
         lo, hi = sorted((a.p, b.p))
         fold = [f for f in branch.folds if lo <= f <= hi]
         if fold:
-            out.append(Bifurcation("fold", fold[0], complex(np.nan), np.nan, None))
+            try:
+                sol = locate_fold(problem, fourier_basis(h, max(a.samples, b.samples)), a, b)
+            except NumericalError:  # not refined: the continuation's interpolated turn
+                out.append(Bifurcation("fold", fold[0], complex(np.nan), np.nan, None))
+                continue
+            _, mu = stability(problem, fourier_basis(h, sol.samples), sol)
+            sol.stable, sol.multipliers = bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
+            z = complex(mu[int(np.argmin(np.abs(mu - 1.0)))])
+            out.append(Bifurcation("fold", sol.p, z, abs(z) - 1.0, sol))
             continue
         used = fourier_basis(h, max(a.samples, b.samples))
         sol = locate(problem, used, a, b, lambda s: abs(leading(s)) - 1.0, tol)
@@ -89,6 +100,85 @@ def stability_losses(problem, branch: Branch, stability, tol: float = 1e-10) -> 
     return out
 
 
+def locate_fold(
+    problem, basis, a: Solution, b: Solution, tol: float = 1e-10, max_iter: int = 40
+) -> Solution:
+    """Locate the turning point of the branch between its points ``a`` and ``b``.
+
+    In the scaled variables z = ((U − U_a)/‖U_a‖, (p − p_a)/|p_a|) the branch near the turn is
+    a graph over the tangent d of whichever of a and b turns more (the smaller p component of
+    its unit tangent, the null vector of [dR/dU, dR/dp]): the point at σ solves R = 0 with
+    d·z = σ (Newton on the bordered system). The test function is the p component of the
+    branch's unit tangent there, oriented along d: it changes sign at the turn. Regula falsi
+    (Illinois) on σ until it is zero to ``tol`` or the bracket's p is within ``tol`` relative.
+    Raises NumericalError where a and b do not bracket a turn (as at a corner of a sampled
+    piecewise-linear law, where the tangent flips at every sample crossing) or a Newton solve
+    fails.
+    """
+    ya, yb = np.ravel(a.y), np.ravel(b.y)
+    sy = max(float(np.linalg.norm(ya)), 1e-300)
+    sp = max(abs(a.p), 1e-300)
+    zb = np.append((yb - ya) / sy, (b.p - a.p) / sp)
+    scale = max(float(np.linalg.norm(problem.external_force(basis, a.p)[0])), 1e-300)
+
+    def tangent(y, p):
+        _, jac, drdp = problem.residual(basis, y, p)
+        t = np.linalg.svd(np.column_stack([jac * sy, drdp * sp]))[2][-1]
+        return t if t @ zb >= 0 else -t
+
+    ta, tb = tangent(ya, a.p), tangent(yb, b.p)
+    d = ta if abs(ta[-1]) <= abs(tb[-1]) else tb
+    length = float(d @ zb)
+
+    def point(sigma, z):
+        for _ in range(30):
+            r, jac, drdp = problem.residual(basis, ya + z[:-1] * sy, a.p + z[-1] * sp)
+            g = float(d @ z) - sigma
+            full = np.block([[jac * sy, drdp[:, None] * sp], [d[None, :]]])
+            if np.linalg.norm(r) <= 1e-10 * scale and abs(g) <= 1e-12 * abs(length):
+                rhs = np.zeros(z.size)
+                rhs[-1] = 1.0
+                t = np.linalg.solve(full, rhs)
+                return z, float(t[-1] / np.linalg.norm(t))
+            z = z + np.linalg.solve(full, -np.append(r, g))
+        raise NumericalError(
+            f"fold between p = {a.p:.6g} and {b.p:.6g}: Newton on the chord did not converge "
+            f"at σ = {sigma:.3g}"
+        )
+
+    z_lo, f_lo = point(0.0, np.zeros_like(zb))
+    z_hi, f_hi = point(length, zb)
+    lo, hi = 0.0, length
+    if length <= 0 or f_lo * f_hi > 0:
+        raise NumericalError(
+            f"fold between p = {a.p:.6g} and {b.p:.6g}: the branch does not turn between them"
+        )
+    side, z = 0, z_lo
+    for _ in range(max_iter):
+        s = f_lo / (f_lo - f_hi)
+        sigma = lo + s * (hi - lo)
+        z, f = point(sigma, z_lo + s * (z_hi - z_lo))
+        if abs(f) <= tol or abs(z_hi[-1] - z_lo[-1]) * sp <= tol * max(1.0, abs(a.p)):
+            break
+        if f * f_lo > 0:
+            lo, z_lo, f_lo = sigma, z, f
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
+        else:
+            hi, z_hi, f_hi = sigma, z, f
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+    p = float(a.p + z[-1] * sp)
+    y = ya + z[:-1] * sy
+    r = problem.residual(basis, y, p, False)
+    w, _ = problem.omega(p)
+    return Solution(
+        p, w, y.reshape(problem.m, basis.size), float(np.linalg.norm(r)) / scale, 0, basis.samples
+    )
+
+
 def doubled_problem(problem: HarmonicProblem, p: float) -> HarmonicProblem:
     """Return the problem on the base frequency ω/2: its period-2 orbits as periodic ones.
 
@@ -97,6 +187,8 @@ def doubled_problem(problem: HarmonicProblem, p: float) -> HarmonicProblem:
     """
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("the period-2 problem needs constant mass and damping")
+    if problem.phased:
+        raise ConfigurationError("the period-2 problem of a phased law is not formed")
     stiffness = np.real(np.atleast_2d(problem.stiffness(p, 0)[0]))
 
     def half(q):
@@ -167,3 +259,24 @@ def period_two_start(problem: HarmonicProblem, solution: Solution, samples: int,
         f"period-2 branch at p = {p:.6g}: the bordered Newton did not converge (residual "
         f"{np.linalg.norm(r) / scale:.1e})"
     )
+
+
+def period_two_branch(
+    problem: HarmonicProblem,
+    solution: Solution,
+    samples: int,
+    p_end: float,
+    step: float,
+    size: float = 1e-2,
+    **options,
+):
+    """Continue the period-2 branch from the period doubling ``solution`` towards ``p_end``.
+
+    Started by :func:`period_two_start` (``samples``, ``size``) and continued by
+    :func:`~torsionkit.nonlinear.harmonic.solve.continuation` on the base frequency ω/2 (its
+    ``options``: ``max_points``, ``aft_tol``, ``stability`` …; ``step`` its initial step).
+    Returns (period-2 problem, Branch): the branch's coefficients (m, 4H+1) are harmonics of
+    ω/2, its parameter that of ``problem``.
+    """
+    two, b2, y2, p2 = period_two_start(problem, solution, samples, size)
+    return two, continuation(two, b2, y2, p2, p_end, step, **options)

@@ -67,6 +67,9 @@ class HarmonicProblem:
         over the period, arrays (q, N) [the coordinates' units, per second for v]; f (q, N)
         the channels' forces. The derivatives are (q, N) where channel a's force depends on
         channel a alone, or full blocks (q, q, N), ∂f_a/∂x_b, where it depends on several.
+        With ``phased`` the law is ``law(x, v, tau)``: also of the phase τ = ωt of the samples
+        (N,) [rad], uniform over [0, 2π) (explicitly time-dependent terms: a parametric
+        stiffness, a force of the phase).
     forcing : callable
         ``forcing(p, basis) -> (F, dF/dp)``: coefficients (m, 2H+1) of the external force.
     omega : callable
@@ -83,6 +86,8 @@ class HarmonicProblem:
         G (q, m): each force channel as a combination of the coordinates (a law on x1 − x2:
         the row [1, −1]); its force acts on the coordinates through Gᵀ. Default the identity
         (q = m: channel e is coordinate e).
+    phased : bool
+        Whether the law takes the samples' phase τ as a third argument (default False).
     """
 
     m: int
@@ -95,6 +100,7 @@ class HarmonicProblem:
     law_at: object = None
     stiffness_all: object = None
     directions: NDArray | None = None
+    phased: bool = False
     _memo: dict = field(default_factory=dict, repr=False)
     _derivatives: tuple | None = field(default=None, repr=False)  # of the last Jacobian
     _jacobian: tuple | None = field(default=None, repr=False)  # the last Jacobian, with its R
@@ -131,7 +137,8 @@ class HarmonicProblem:
 
     def law_for(self, p: float):
         """Return the nonlinear law at parameter ``p``."""
-        return self.law if self.law_at is None else self.law_at(p)
+        law = self.law if self.law_at is None else self.law_at(p)
+        return functools.partial(_with_phase, law) if self.phased else law
 
     def linear_operator(self, basis: FourierBasis, p: float) -> tuple[NDArray, NDArray]:
         """Real-coefficient matrices of Z and dZ/dp, shape (m·(2H+1),)·2, index e·(2H+1) + j."""
@@ -266,6 +273,12 @@ class HarmonicProblem:
             return forces, jq, rq
         gk = np.kron(g, np.eye(size))
         return g.T @ forces, gk.T @ jq @ gk, None if rq is None else gk.T @ rq @ gk
+
+
+def _with_phase(law, x: NDArray, v: NDArray):
+    """Evaluate a phased law at samples (q, N): its phase τ_n = 2π·n/N the third argument."""
+    n = np.shape(x)[-1]
+    return law(x, v, 2 * math.pi * np.arange(n) / n)
 
 
 def _aft_blocks(basis: FourierBasis, law, x: NDArray, w: float):
