@@ -175,9 +175,9 @@ def test_clearance_oscillator_monodromy_and_hill_agree():
     # Comparin-Singh clearance oscillator (ζ = 0.05, F_m = 0.1, F_a = 0.05), H = 15, Ω 0.2-1.4:
     # the branch through the impacting softening resonance, unstable between its folds. The
     # law's derivative jumps at each contact loss and gain. There the held samples place the
-    # switch to half a sample and Hill's 15 harmonics smear it: the moduli of the two methods'
-    # multipliers differ by up to 1.04e-2 (measured; each about as far from the time domain's,
-    # which follows the true orbit rather than the truncated HB one): held to 3e-2. The
+    # switch to half a sample: the moduli of the two methods' multipliers differ by up to
+    # 9.0e-3 (measured; Hill's, on 45 harmonics and 2^18 samples, is within 5.4e-4 of the
+    # exact monodromy, test below): held to 3e-2. The
     # stability decision is the same at every point (the largest modulus is at least 1.0e-2
     # from 1 at each). At every point the monodromy equals the exact product of the held
     # samples' exponentials to the collocation's precision (measured up to 4.2e-5 with blocks

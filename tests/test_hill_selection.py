@@ -405,17 +405,19 @@ def _state(s):
 def test_fold_located_against_time_domain_shooting(located):
     # The lower fold of the contact chain (the stable upper branch meets the unstable middle
     # one), located by regula falsi on the tangent's p component along the chord between its
-    # neighbours (to 1e-10), named a fold with a multiplier at +1 (Hill's, 1e-3 from it). The
+    # neighbours (to 1e-10), named a fold, its Jacobian singular. The
     # true system's fold by shooting: the two periodic orbits (from the neighbours' HB states)
     # at Ω_f + δ, δ = 1e-3 and 2e-3, are d(δ) apart; near a fold d² grows linearly with the
     # distance from it, which the two values extrapolate to the shooting's fold: within 1e-3
     # in frequency of the located one (measured 5.4e-4, the HB truncation at H = 21; the
     # continuation's interpolated turn was 2.4e-4 from the located one).
-    _, branch, losses = located
+    problem, branch, losses = located
     fold = losses[3]
     assert fold.kind == "fold"
     assert fold.solution.residual <= 1e-9
-    assert abs(fold.multiplier - 1.0) <= 1e-3
+    _, jac, _ = problem.residual(basis(21, fold.solution.samples), fold.solution.y.ravel(), fold.p)
+    sv = np.linalg.svd(jac, compute_uv=False)
+    assert sv[-1] <= 1e-5 * sv[0]  # the HB Jacobian singular at the turn (measured 7.9e-7)
     sols = branch.solutions
     top = int(np.argmax(branch.p))  # the upper fold; the lower one comes after it
     k = top + int(np.argmin(np.abs(branch.p[top:] - fold.p)))
@@ -480,7 +482,7 @@ def test_period_two_branch_continued_against_time_integration(located):
     )
     assert len(branch.solutions) == 40
     b2 = branch.basis
-    odd = [np.linalg.norm(s.y[:, 3::4]) + np.linalg.norm(s.y[:, 4::4]) for s in branch.solutions]
+    odd = [np.linalg.norm(s.y[:, 1::4]) + np.linalg.norm(s.y[:, 2::4]) for s in branch.solutions]
     assert odd[-1] > 1.2 * odd[0]
     for s in (branch.solutions[19], branch.solutions[-1]):
         swing, td_swing, departure = _period_two_against_time_domain(b2, s.y, s.p)

@@ -110,7 +110,7 @@ def locate_fold(
     its unit tangent, the null vector of [dR/dU, dR/dp]): the point at σ solves R = 0 with
     d·z = σ (Newton on the bordered system). The test function is the p component of the
     branch's unit tangent there, oriented along d: it changes sign at the turn. Regula falsi
-    (Illinois) on σ until it is zero to ``tol`` or the bracket's p is within ``tol`` relative.
+    (Illinois) on σ until it is zero to ``tol`` or the bracket in σ is ``tol`` of its length.
     Raises NumericalError where a and b do not bracket a turn (as at a corner of a sampled
     piecewise-linear law, where the tangent flips at every sample crossing) or a Newton solve
     fails.
@@ -158,7 +158,7 @@ def locate_fold(
         s = f_lo / (f_lo - f_hi)
         sigma = lo + s * (hi - lo)
         z, f = point(sigma, z_lo + s * (z_hi - z_lo))
-        if abs(f) <= tol or abs(z_hi[-1] - z_lo[-1]) * sp <= tol * max(1.0, abs(a.p)):
+        if abs(f) <= tol or hi - lo <= tol * length:  # (p is flat in σ at the turn)
             break
         if f * f_lo > 0:
             lo, z_lo, f_lo = sigma, z, f
