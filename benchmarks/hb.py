@@ -26,6 +26,7 @@ tree's timings to those. ``--only stability`` runs parts 1 and 3 only.
 """
 
 import dataclasses
+import functools
 import math
 import time
 
@@ -101,6 +102,9 @@ def clearance_walls() -> dict:
     methods = [("none", None), ("hill", st.hill_stability)]
     if hasattr(st, "monodromy_stability"):
         methods.insert(1, ("monodromy", st.monodromy_stability))
+    if hasattr(st, "HILL_HARMONICS"):  # Hill's on the solution's own basis as well
+        own = functools.partial(st.hill_stability, harmonics=15, samples=0)
+        methods.append(("hill on the solution's basis", own))
     out = {}
     for label, stability in methods:
         (wall, cpu), branch = _best(

@@ -15,6 +15,7 @@ worktree of an earlier commit) in a subprocess, without and with its stability (
 before the monodromy), and print the ratios.
 """
 
+import functools
 import math
 import time
 
@@ -138,6 +139,9 @@ def _ours() -> dict:
     methods = [("none", None), ("hill", st.hill_stability)]
     if hasattr(st, "monodromy_stability"):
         methods.insert(1, ("monodromy", st.monodromy_stability))
+    if hasattr(st, "HILL_HARMONICS"):  # Hill's on the solution's own basis as well
+        own = functools.partial(st.hill_stability, harmonics=15, samples=0)
+        methods.append(("hill on the solution's basis", own))
     for _, stability in methods:
         ours_run(0.02, stability)  # warm-up: compilation
     out = {}

@@ -216,9 +216,10 @@ def _clearance_exact(c, omega, zeta):
         return c[0] + np.sum(c[1::2] * np.cos(k * t) + c[2::2] * np.sin(k * t))
 
     grid = np.linspace(0.0, 2 * math.pi, 4097)
+    on_grid = c[0] + np.cos(np.outer(grid, k)) @ c[1::2] + np.sin(np.outer(grid, k)) @ c[2::2]
     cuts = [0.0, 2 * math.pi]
     for level in (1.0, -1.0):
-        vals = np.array([x(t) for t in grid]) - level
+        vals = on_grid - level
         cuts += [
             brentq(lambda t, lv=level: x(t) - lv, grid[j], grid[j + 1], xtol=1e-15)
             for j in range(4096)
@@ -323,6 +324,25 @@ def test_drivetrain_sweep_stability_by_either_method(coast):
 
 
 # ---------------------------------------------------------------- faults
+
+
+def test_drivetrain_at_600_rpm_hill_and_the_monodromy(coast):
+    # compact-fwd coast-3 at 600 rpm (the sweep's lowest speed: base frequency 10 Hz, the
+    # stiff modes far beyond the harmonics), H = 32: Hill's method on the drivetrain's 4
+    # harmonics against the monodromy, paired one to one: within 5e-3 (measured 2.2e-3), the
+    # rigid-body multiplier 1 and the decision (stable) the same by both.
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM
+
+    res = coast.solve_at([600 * RPM], stability=False)
+    sol = res.branch.solutions[0]
+    b = basis(32, sol.samples)
+    stable, mono = coast.floquet(sol, b, "monodromy")
+    hill_stable, mu = coast.floquet(sol, b, "hill", 4)
+    assert stable is hill_stable is True
+    cost = np.abs(mu[:, None] - mono[None, :])
+    rows, cols = linear_sum_assignment(cost)
+    assert cost[rows, cols].max() <= 5e-3
+    assert np.abs(mono).max() == pytest.approx(1.0, abs=1e-6)
 
 
 def test_monodromy_faults_are_reported():

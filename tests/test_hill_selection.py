@@ -54,7 +54,7 @@ def _exact_multipliers(c: np.ndarray, omega: float) -> np.ndarray:
         return c[0] + np.sum(c[1::2] * np.cos(k * t) + c[2::2] * np.sin(k * t)) - GAP
 
     grid = np.linspace(0.0, 2 * math.pi, 4097)
-    vals = np.array([x2(t) for t in grid])
+    vals = c[0] - GAP + np.cos(np.outer(grid, k)) @ c[1::2] + np.sin(np.outer(grid, k)) @ c[2::2]
     cuts = [
         brentq(x2, grid[j], grid[j + 1], xtol=1e-15)
         for j in range(4096)
