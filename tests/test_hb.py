@@ -3,6 +3,7 @@
 The monodromy method of the stability against references and Hill: tests/test_floquet.py.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -125,11 +126,20 @@ def _duffing():
     return duffing(ZETA, GAMMA, FORCE)
 
 
+def _own_hill(harmonics):
+    """Hill's stability on the solution's own harmonics and samples, at every point of a branch.
+
+    The stability decisions these branches are checked for; the defaults (3H harmonics, 2^18
+    samples) against exact monodromies in tests/test_hill_selection.py and test_floquet.py.
+    """
+    return functools.partial(hill_stability, harmonics=harmonics, samples=0)
+
+
 def _duffing_branch(harmonics):
     basis = FourierBasis(harmonics, 64)
     y0 = np.zeros((1, basis.size))
     y0[0, 1] = FORCE
-    return continuation(_duffing(), basis, y0, 0.3, 2.0, 0.02, stability=hill_stability)
+    return continuation(_duffing(), basis, y0, 0.3, 2.0, 0.02, stability=_own_hill(harmonics))
 
 
 def _first_harmonic(branch):
@@ -269,7 +279,8 @@ def _clearance(zeta, fm, fa):
     return clearance_oscillator(zeta, fm, fa)
 
 
-def _clearance_branch(zeta, fm, fa, harmonics=15, w0=0.2, w1=1.4, stability=hill_stability):
+def _clearance_branch(zeta, fm, fa, harmonics=15, w0=0.2, w1=1.4, stability="hill"):
+    stability = _own_hill(harmonics) if stability == "hill" else stability
     basis = FourierBasis(harmonics, 1024)
     y0 = np.zeros((1, basis.size))
     y0[0, 0] = 1 + fm

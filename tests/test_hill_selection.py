@@ -419,8 +419,9 @@ def test_fold_located_against_time_domain_shooting(located):
     sv = np.linalg.svd(jac, compute_uv=False)
     assert sv[-1] <= 1e-5 * sv[0]  # the HB Jacobian singular at the turn (measured 7.9e-7)
     sols = branch.solutions
-    top = int(np.argmax(branch.p))  # the upper fold; the lower one comes after it
-    k = top + int(np.argmin(np.abs(branch.p[top:] - fold.p)))
+    pp = branch.p
+    turns = [j for j in range(1, len(pp) - 1) if pp[j - 1] > pp[j] < pp[j + 1]]
+    k = min(turns, key=lambda j: abs(pp[j] - fold.p))  # the point where the branch turns
     a, b = sols[k - 3], sols[k + 3]
     assert min(a.p, b.p) > fold.p  # both sides of the turn, orbits above Ω_f
     dist = []

@@ -28,8 +28,10 @@ expanded on the same basis; for Z(s) = K + s·C + s²·M this is the quadratic e
 2m Floquet exponents, each repeated with shifts i·k·ω. One exponent per multiplier is kept: the
 one whose eigenvector is most centred on the harmonic index (the centroid of its energy over
 k = −H…H closest to 0). Sorting by the imaginary part instead would mis-select the exponents of
-a period doubling, whose two most central replicas sit at ±ω/2. Truncated to a few harmonics it
-smears the law derivatives' kinks and peaks: its multipliers converge slowly with the harmonics.
+a period doubling, whose two most central replicas sit at ±ω/2. The perturbation is expanded on
+``HILL_HARMONICS`` × H harmonics and the law derivatives sampled at ``HILL_SAMPLES`` points
+(:func:`hill_selection`): truncated to the solution's own few harmonics and samples it smears
+the law derivatives' kinks and peaks, and its multipliers converge slowly with both.
 """
 
 from __future__ import annotations
