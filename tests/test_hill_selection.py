@@ -7,6 +7,7 @@ the Fourier series to 1e-15 rad), and laws on force directions and with full der
 against finite differences, a second formulation and a closed form.
 """
 
+import functools
 import itertools
 import math
 import re
@@ -16,11 +17,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
-from scipy.optimize import brentq
+from scipy.optimize import brentq, linear_sum_assignment
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, basis
-from torsionkit.nonlinear.harmonic.bifurcation import period_two_start, stability_losses
+from torsionkit.nonlinear.harmonic.bifurcation import (
+    period_two_branch,
+    period_two_start,
+    stability_losses,
+)
 from torsionkit.nonlinear.harmonic.examples import contact_two_dof, linear_start
 from torsionkit.nonlinear.harmonic.solve import (
     HarmonicProblem,
@@ -49,7 +54,7 @@ def _exact_multipliers(c: np.ndarray, omega: float) -> np.ndarray:
         return c[0] + np.sum(c[1::2] * np.cos(k * t) + c[2::2] * np.sin(k * t)) - GAP
 
     grid = np.linspace(0.0, 2 * math.pi, 4097)
-    vals = np.array([x2(t) for t in grid])
+    vals = c[0] - GAP + np.cos(np.outer(grid, k)) @ c[1::2] + np.sin(np.outer(grid, k)) @ c[2::2]
     cuts = [
         brentq(x2, grid[j], grid[j + 1], xtol=1e-15)
         for j in range(4096)
@@ -79,7 +84,8 @@ def contact_branch():
 def test_two_negative_real_multipliers_at_the_peak(contact_branch):
     # At the amplitude peak of x2 (past the resonance's upper fold, on the unstable part) the
     # orbit has four real multipliers, two of them negative (measured: exact −1.2912, −0.6549).
-    # Hill's (H = 21) gives each once, as a real number, and names the loss period doubling.
+    # Hill's gives each once, as a real number, within 1e-3 of the exact (measured 1.6e-4),
+    # and names the loss period doubling.
     problem, branch = contact_branch
     amp = [np.ptp(basis(21, s.samples).to_time(s.y[1])) for s in branch.solutions]
     peak = branch.solutions[int(np.argmax(amp))]
@@ -89,26 +95,36 @@ def test_two_negative_real_multipliers_at_the_peak(contact_branch):
     negative = np.sort(sel.multipliers[sel.multipliers.real < 0].real)
     assert negative.size == 2
     assert np.all(sel.multipliers[sel.multipliers.real < 0].imag == 0.0)
-    np.testing.assert_allclose(negative, np.sort(ref[ref.real < 0].real), atol=2e-3)
+    np.testing.assert_allclose(negative, np.sort(ref[ref.real < 0].real), atol=1e-3)
     assert bifurcation_kind(sel.multipliers) == "period doubling"
     assert bifurcation_kind(ref) == "period doubling"
     assert bifurcation_kind(monodromy_stability(problem, used, peak)[1]) == "period doubling"
 
 
+def _deviation(mu, ref):
+    """Largest |μ − μ_ref| over the one-to-one assignment of least total distance."""
+    cost = np.abs(np.asarray(mu)[:, None] - np.asarray(ref)[None, :])
+    rows, cols = linear_sum_assignment(cost)
+    return float(cost[rows, cols].max())
+
+
 def test_hill_against_the_exact_monodromy_along_the_sweep(contact_branch):
     # Every 25th point of Ω 0.5-1.5 through both folds (complex pairs, a Neimark-Sacker-like
-    # pair, two negative reals, a real pair above 1). The characteristic polynomial's
-    # coefficients (well conditioned where two multipliers nearly collide, unlike the roots)
-    # agree within 1e-2: Hill's truncation of the jumps of a(t) at H = 21 and the AFT's
-    # N ≤ 16384 samples, measured 6.5e-3 (2.1e-3 at H = 41: O(1/H)). Where the exact
-    # multipliers are 0.05 apart (no near collision), Hill's have as many negative reals
-    # and as many reals.
+    # pair, two negative reals, a real pair above 1): Hill's multipliers (the default 3H = 63
+    # stability harmonics, the law derivative at 2^18 samples) against the exact monodromy of
+    # the same orbit's linearization, paired one to one: within 1e-3. Measured by a script at
+    # every third point: at most 8.2e-3 -> 8.2e-4 (Ω = 1.2855, where a complex pair is 0.01
+    # from colliding on the real axis: there an error ε of the characteristic polynomial moves
+    # the roots by ε/0.02). At the worst point the error falls with the stability harmonics
+    # and samples: 1.5e-3 (42, 2^18), 7.5e-4 (63, 2^18), 5.6e-4 (84, 2^18), 1.7e-4 (84, 2^20),
+    # 8.1e-5 (126, 2^20); on the solution's own H = 21 and N (≤ 16384) 8.5e-3, from both the
+    # truncation and the jump placed within half a sample.
     problem, branch = contact_branch
     kinds = set()
     for s in branch.solutions[::25]:
         ref = _exact_multipliers(s.y[1], s.omega)
         mu = hill_selection(problem, basis(21, s.samples), s).multipliers
-        np.testing.assert_allclose(np.poly(mu), np.poly(ref), atol=1e-2)
+        assert _deviation(mu, ref) <= 1e-3
         gaps = np.abs(ref[:, None] - ref[None, :]) + np.eye(4)
         if gaps.min() > 0.05:
             for sel in (lambda z: z.imag == 0, lambda z: (z.imag == 0) & (z.real < 0)):
@@ -335,7 +351,22 @@ def _shooting_multipliers(q, w):
     return mu[np.argsort(-np.abs(mu))]
 
 
-def test_bifurcations_located_and_named_against_time_domain_shooting():
+# Hill's on the solution's own 21 harmonics and samples (not 3H and 2^18): along a whole
+# branch the stability decisions and the located crossings only, each checked against
+# shooting below.
+FAST_HILL = functools.partial(hill_stability, harmonics=21, samples=0)
+
+
+@pytest.fixture(scope="module")
+def located():
+    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
+    b = FourierBasis(21, 1024)
+    y0 = linear_start(problem, 0.5, b.size)
+    branch = continuation(problem, b, y0, 0.5, 1.5, 0.02, stability=FAST_HILL)
+    return problem, branch, stability_losses(problem, branch, FAST_HILL)
+
+
+def test_bifurcations_located_and_named_against_time_domain_shooting(located):
     # The contact chain's branch (H = 21, Hill's stability at every point) changes stability
     # at two Neimark-Sacker points (a window of instability near Ω = 1), a period doubling
     # and the lower fold. Each located (regula falsi on |μ| − 1 to 1e-10) and named; the true
@@ -344,14 +375,10 @@ def test_bifurcations_located_and_named_against_time_domain_shooting():
     # within 1e-3 in frequency (by a script: the shooting's own crossings measured 9.8e-5,
     # 2.0e-5 and 5.7e-6 from these). Unstable side: a complex pair for Neimark-Sacker, a real
     # multiplier below −1 for the period doubling.
-    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
-    b = FourierBasis(21, 1024)
-    y0 = linear_start(problem, 0.5, b.size)
-    branch = continuation(problem, b, y0, 0.5, 1.5, 0.02, stability=hill_stability)
-    losses = stability_losses(problem, branch, hill_stability)
+    _, branch, losses = located
     kinds = [x.kind for x in losses]
     assert kinds == ["Neimark-Sacker", "Neimark-Sacker", "period doubling", "fold"]
-    assert losses[3].p == pytest.approx(branch.folds[1])
+    assert losses[3].p == pytest.approx(branch.folds[1], abs=1e-3)
     for x in losses[:3]:
         assert abs(x.test) <= 1e-9
         s = x.solution
@@ -368,7 +395,46 @@ def test_bifurcations_located_and_named_against_time_domain_shooting():
             assert outside[0].imag != 0
 
 
-def test_period_two_branch_from_the_period_doubling_against_time_integration():
+def _state(s):
+    """Return the state (x, ẋ) at τ = 0 of a solution of the contact chain."""
+    used = basis(21, s.samples)
+    rates = s.omega * used.to_time(s.y @ used.derivative.T)
+    return np.concatenate([used.to_time(s.y)[:, 0], rates[:, 0]])
+
+
+def test_fold_located_against_time_domain_shooting(located):
+    # The lower fold of the contact chain (the stable upper branch meets the unstable middle
+    # one), located by regula falsi on the tangent's p component along the chord between its
+    # neighbours (to 1e-10), named a fold, its Jacobian singular. The
+    # true system's fold by shooting: the two periodic orbits (from the neighbours' HB states)
+    # at Ω_f + δ, δ = 1e-3 and 2e-3, are d(δ) apart; near a fold d² grows linearly with the
+    # distance from it, which the two values extrapolate to the shooting's fold: within 1e-3
+    # in frequency of the located one (measured 5.4e-4, the HB truncation at H = 21; the
+    # continuation's interpolated turn was 2.4e-4 from the located one).
+    problem, branch, losses = located
+    fold = losses[3]
+    assert fold.kind == "fold"
+    assert fold.solution.residual <= 1e-9
+    _, jac, _ = problem.residual(basis(21, fold.solution.samples), fold.solution.y.ravel(), fold.p)
+    sv = np.linalg.svd(jac, compute_uv=False)
+    assert sv[-1] <= 1e-5 * sv[0]  # the HB Jacobian singular at the turn (measured 7.9e-7)
+    sols = branch.solutions
+    pp = branch.p
+    turns = [j for j in range(1, len(pp) - 1) if pp[j - 1] > pp[j] < pp[j + 1]]
+    k = min(turns, key=lambda j: abs(pp[j] - fold.p))  # the point where the branch turns
+    a, b = sols[k - 3], sols[k + 3]
+    assert min(a.p, b.p) > fold.p  # both sides of the turn, orbits above Ω_f
+    dist = []
+    for delta in (1e-3, 2e-3):
+        w = fold.p + delta
+        dist.append(np.linalg.norm(_shoot(_state(a), w) - _shoot(_state(b), w)))
+    assert dist[0] > 1e-3  # two distinct orbits
+    slope = (dist[1] ** 2 - dist[0] ** 2) / 1e-3
+    shooting_fold = fold.p + 1e-3 - dist[0] ** 2 / slope
+    assert abs(shooting_fold - fold.p) <= 1e-3
+
+
+def test_period_two_branch_from_the_period_doubling_against_time_integration(located):
     # From the located period doubling (Ω = 1.2542) the period-2 orbits on 42 harmonics of
     # Ω/2 (8192 samples), at two sizes of the doubling mode (odd harmonics 1 % and 3 % of the
     # orbit's norm, the parameter free): each against the time domain's period-2 orbit at its
@@ -379,23 +445,47 @@ def test_period_two_branch_from_the_period_doubling_against_time_integration():
     # state after one forcing period differs from the start by 1 % of its swing or more;
     # measured 2.2 % and 6 %). Swings measured 2.91432 against 2.91169 (0.09 %) at the
     # smaller size; at 6 % (not held here) the HB's is 1.1 % above the time domain's.
-    problem = contact_two_dof(CONTACT, GAP, FORCE, DAMPING)
-    b = FourierBasis(21, 1024)
-    y0 = linear_start(problem, 0.5, b.size)
-    branch = continuation(problem, b, y0, 0.5, 1.5, 0.02, stability=hill_stability)
-    pd = next(
-        x for x in stability_losses(problem, branch, hill_stability) if x.kind == "period doubling"
-    )
+    problem, _, losses = located
+    pd = next(x for x in losses if x.kind == "period doubling")
     for size in (0.01, 0.03):
         _, b2, y2, p2 = period_two_start(problem, pd.solution, 8192, size)
-        x = b2.to_time(y2)
-        rates = 0.5 * p2 * b2.to_time(y2 @ b2.derivative.T)
-        q = _shoot(np.concatenate([x[:, 0], rates[:, 0]]), p2, periods=2, tol=1e-5)
-        t = np.linspace(0.0, 4 * math.pi / p2, 4001)
-        span = (0.0, t[-1])
-        td = solve_ivp(
-            _contact_rhs, span, q, args=(p2,), method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t
-        )
-        swing = np.ptp(x[1])
-        assert np.ptp(td.y[1]) == pytest.approx(swing, rel=1e-2)
-        assert np.abs(_flow(q, p2) - q).max() > 0.01 * swing
+        swing, td_swing, departure = _period_two_against_time_domain(b2, y2, p2)
+        assert td_swing == pytest.approx(swing, rel=1e-2)
+        assert departure > 0.01 * swing
+
+
+def _period_two_against_time_domain(b2, y2, p2):
+    """Return a period-2 HB orbit's swing of x2, the time domain's, its one-period departure.
+
+    The time domain's period-2 orbit at Ω = ``p2`` by shooting over two forcing periods from
+    the HB state at τ = 0 (to 1e-5), its x2 sampled at 4001 points over the two periods.
+    """
+    x = b2.to_time(y2)
+    rates = 0.5 * p2 * b2.to_time(y2 @ b2.derivative.T)
+    q = _shoot(np.concatenate([x[:, 0], rates[:, 0]]), p2, periods=2, tol=1e-5)
+    t = np.linspace(0.0, 4 * math.pi / p2, 4001)
+    td = solve_ivp(
+        _contact_rhs, (0.0, t[-1]), q, args=(p2,), method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t
+    )
+    return np.ptp(x[1]), np.ptp(td.y[1]), np.abs(_flow(q, p2) - q).max()
+
+
+def test_period_two_branch_continued_against_time_integration(located):
+    # The period-2 branch continued from the period doubling (Ω/2 base, 42 harmonics, 8192
+    # samples, fixed N) for 40 points towards higher Ω: the doubling mode grows along it, and
+    # at its 20th and 40th points the peak-to-peak of x2 agrees with the time domain's
+    # period-2 orbit within 1 % (measured by a script along 2000 points: the branch turns
+    # back near Ω = 1.2551 and 1.2572, a closed loop of period-2 orbits).
+    problem, _, losses = located
+    pd = next(x for x in losses if x.kind == "period doubling")
+    _, branch = period_two_branch(
+        problem, pd.solution, 8192, pd.p + 0.05, 0.02, max_points=40, aft_tol=None
+    )
+    assert len(branch.solutions) == 40
+    b2 = branch.basis
+    odd = [np.linalg.norm(s.y[:, 1::4]) + np.linalg.norm(s.y[:, 2::4]) for s in branch.solutions]
+    assert odd[-1] > 1.2 * odd[0]
+    for s in (branch.solutions[19], branch.solutions[-1]):
+        swing, td_swing, departure = _period_two_against_time_domain(b2, s.y, s.p)
+        assert td_swing == pytest.approx(swing, rel=1e-2)
+        assert departure > 0.01 * swing
