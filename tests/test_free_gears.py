@@ -670,4 +670,7 @@ def test_verify_with_engine_compares_the_free_gears():
         assert r["regime"] == "irregular"
         assert 0 < r["td_error_w"] < 0.05 * r["td_w"]  # 2 s of blocks: a few per cent
         assert 0 < r["hb_error_w"] < 0.05 * r["hb_w"]
-        assert abs(r["difference"]) < 0.25  # the one-way budget of the test above
+        # The one-way budget of the test above: its 21 % model error plus 3 combined standard
+        # errors of the two irregular averages (here each one's own block estimate).
+        spread = math.hypot(r["td_error_w"] / r["td_w"], r["hb_error_w"] / r["hb_w"])
+        assert abs(r["difference"]) < 0.21 + 3 * spread, r
