@@ -206,3 +206,69 @@ def test_hb_and_simulate_print_and_write_the_stop_contact(tmp_path, capsys, verb
         line = "isolator: STOP IMPACTS" if reached else "isolator: stops not reached"
         assert line in out
     assert stops["stop_drive_deg"] == pytest.approx(float(stop.split()[0]), rel=1e-12)
+
+
+def test_the_report_cover_tabulates_each_stop_contact_as_a_finding():
+    # A variant whose HB sweep reaches the drive stop over two of three points and whose run
+    # hits the coast stop twice: one row each, the speeds, the fractions and the peak torques
+    # as computed; a variant reaching none adds no row.
+    import dataclasses
+    from types import SimpleNamespace
+
+    from torsionkit.nonlinear.stops import StopFractions, StopImpacts
+    from torsionkit.reports.review import _stop_contact
+    from torsionkit.studies.runner import VariantResult
+
+    sweep = StopFractions(
+        "isolator",
+        0.2,
+        -0.1,
+        np.array([1800.0, 1900.0, 2000.0]) * RPM,
+        np.array([0.0, 0.125, 0.25]),
+        np.zeros(3),
+        np.array([0.0, 80.0, 95.0]),
+    )
+    run = StopImpacts(
+        "isolator",
+        0.2,
+        -0.1,
+        np.array([0.5, 1.5]),
+        np.array([-1, -1]),
+        np.array([60.0, 70.0]),
+        0.01,
+    )
+    clear = dataclasses.replace(sweep, drive=np.zeros(3), peak_torque=np.zeros(3))
+    hit = VariantResult(
+        SimpleNamespace(name="hit"),
+        None,
+        hb_stops={"coast-3": {"isolator": sweep}},
+        stop_impacts={"tip-in": {"isolator": run}},
+    )
+    quiet = VariantResult(
+        SimpleNamespace(name="quiet"), None, hb_stops={"coast-3": {"isolator": clear}}
+    )
+    (table,) = _stop_contact(SimpleNamespace(variants=[hit, quiet]))
+    assert table.id == "stop-contact"
+    assert table.rows == [
+        [
+            "hit",
+            "harmonic balance, coast-3",
+            "isolator",
+            "drive 1900-2000 rpm",
+            "25% of the period at 2000 rpm",
+            "95",
+        ],
+        [
+            "hit",
+            "simulation, tip-in",
+            "isolator",
+            "0 drive, 2 coast impacts",
+            "0.01 s at the stops",
+            "70",
+        ],
+    ]
+    assert table.status == ["fail", "fail"]
+    (paragraph,) = _stop_contact(SimpleNamespace(variants=[quiet]))
+    assert paragraph.text == (
+        "Stop contact: isolator stays off its stops in every harmonic-balance sweep."
+    )

@@ -462,7 +462,9 @@ def model_summary(result) -> Section:
     first = result.variants[0]
     blocks.append(
         _figure(
-            "topology", f"Main torsional chain of {first.model.name}", plots.topology(first.summary)
+            "topology",
+            f"Driven path of {first.model.name}: engine to the driven wheels in the default gear",
+            plots.topology(first.summary),
         )
     )
     rows, data = [], []
