@@ -328,11 +328,11 @@ def _stop_contact(result) -> list:
         for f in v.stop_findings():
             if f["analysis"] == "harmonic balance":
                 spans = [
-                    f"{side} {lo:.0f}-{hi:.0f} rpm"
-                    if abs(hi - lo) >= 0.5
-                    else f"{side} {lo:.0f} rpm"
+                    f"{side} {min(run):.0f}-{max(run):.0f} rpm"
+                    if abs(run[1] - run[0]) >= 0.5
+                    else f"{side} {run[0]:.0f} rpm"
                     for side in ("drive", "coast")
-                    for lo, hi in f[f"{side}_rpm"]
+                    for run in f[f"{side}_rpm"]
                 ]
                 extent = f"{f['max_fraction']:.0%} of the period at {f['max_fraction_rpm']:.0f} rpm"
             else:
