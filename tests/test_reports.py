@@ -484,6 +484,11 @@ def test_a_six_cylinder_report_draws_orders_3_6_9_and_every_figure(six_cylinder,
     assert re.findall(r'<g id="order-([\d.]+)"', campbell) == ["3", "6", "9"]
     data = pd.read_csv(out / "data" / "figure-campbell-mwm.csv")
     assert ((data["frequency_hz"] - 217.0).abs() < 5.0).any()  # its first crank mode drawn
+    # its mode shapes at its own operating point (no bundled operating-point name assumed)
+    from torsionkit.reports.review import file_id
+
+    modes = [p.name for p in (out / "figures").glob("modes-*.svg")]
+    assert modes == [file_id("modes-mwm-rpm=1800,torque=500") + ".svg"]
     html = (out / "report.html").read_text(encoding="utf-8")
     pdf = pdf_figure_ink(html, out / "report.pdf", tmp_path)
     browser = chromium_figure_ink(out / "report.html")

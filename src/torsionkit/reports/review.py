@@ -655,15 +655,14 @@ def modes(result) -> Section:
         )
     )
     for v in result.variants:
-        for op in ("drive-3", "coast-3"):
-            if op in v.modes:
-                blocks.append(
-                    _figure(
-                        f"modes-{v.variant.name}-{op}",
-                        f"Mode shapes and energy distribution, {v.variant.name}, {op}",
-                        plots.modes(v.modes[op], f"{v.variant.name}, {op}"),
-                    )
+        for op, modal in v.modes.items():  # every operating point of the study
+            blocks.append(
+                _figure(
+                    f"modes-{v.variant.name}-{op}",
+                    f"Mode shapes and energy distribution, {v.variant.name}, {op}",
+                    plots.modes(modal, f"{v.variant.name}, {op}"),
                 )
+            )
     return Section("modes", "Modes", blocks)
 
 
