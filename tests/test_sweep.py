@@ -307,7 +307,7 @@ def test_design_comparison_says_whether_ensemble_ranges_separate():
 
     from torsionkit.studies.runner import TargetResult, compare_targets
 
-    target = SimpleNamespace(name="rattle")
+    target = SimpleNamespace(name="rattle", maneuver="coast-idle-3")
 
     def variant(name, value, spread):
         return SimpleNamespace(
@@ -323,6 +323,9 @@ def test_design_comparison_says_whether_ensemble_ranges_separate():
     assert [r["separated"] for r in rows] == [None, True, False, None]
     assert rows[1]["change"] == pytest.approx(1.6 / 2.5 - 1)
     assert compare_targets([base]) == []
+    # a simulated target that a variant took from one run has no spread to judge its change by
+    assert compare_targets([base, single])[0]["single_run"] is True
+    assert compare_targets([base, apart])[0]["single_run"] is False
 
 
 def test_screen_verifies_jumps_and_unstable_branches_in_time():
