@@ -328,11 +328,11 @@ def _stop_contact(result) -> list:
         for f in v.stop_findings():
             if f["analysis"] == "harmonic balance":
                 spans = [
-                    f"{side} {lo:.0f}-{hi:.0f} rpm"
-                    if abs(hi - lo) >= 0.5
-                    else f"{side} {lo:.0f} rpm"
+                    f"{side} {min(run):.0f}-{max(run):.0f} rpm"
+                    if abs(run[1] - run[0]) >= 0.5
+                    else f"{side} {run[0]:.0f} rpm"
                     for side in ("drive", "coast")
-                    for lo, hi in f[f"{side}_rpm"]
+                    for run in f[f"{side}_rpm"]
                 ]
                 extent = f"{f['max_fraction']:.0%} of the period at {f['max_fraction_rpm']:.0f} rpm"
             else:
@@ -462,7 +462,9 @@ def model_summary(result) -> Section:
     first = result.variants[0]
     blocks.append(
         _figure(
-            "topology", f"Main torsional chain of {first.model.name}", plots.topology(first.summary)
+            "topology",
+            f"Driven path of {first.model.name}: engine to the driven wheels in the default gear",
+            plots.topology(first.summary),
         )
     )
     rows, data = [], []
@@ -653,15 +655,14 @@ def modes(result) -> Section:
         )
     )
     for v in result.variants:
-        for op in ("drive-3", "coast-3"):
-            if op in v.modes:
-                blocks.append(
-                    _figure(
-                        f"modes-{v.variant.name}-{op}",
-                        f"Mode shapes and energy distribution, {v.variant.name}, {op}",
-                        plots.modes(v.modes[op], f"{v.variant.name}, {op}"),
-                    )
+        for op, modal in v.modes.items():  # every operating point of the study
+            blocks.append(
+                _figure(
+                    f"modes-{v.variant.name}-{op}",
+                    f"Mode shapes and energy distribution, {v.variant.name}, {op}",
+                    plots.modes(modal, f"{v.variant.name}, {op}"),
                 )
+            )
     return Section("modes", "Modes", blocks)
 
 
