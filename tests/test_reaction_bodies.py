@@ -244,3 +244,17 @@ def test_a_housing_mounted_on_an_unknown_body_is_refused():
     with pytest.raises(ModelError, match="mounted_on") as err:
         model_from_dict(data, "rwd-test.toml")
     assert "subframe" in str(err.value)
+
+
+def test_housings_mounted_on_each_other_in_a_ring_are_refused():
+    # The powertrain on the carrier and the carrier on the powertrain: no mount reaches the
+    # ground, the static solve has no solution. Refused at check time, naming the field.
+    data = _rwd_data()
+    _component(data, "housing")["mounted_on"] = "axle_carrier"
+    _component(data, "axle_carrier")["mounted_on"] = "housing"
+    with pytest.raises(ModelError, match="ring") as err:
+        model_from_dict(data, "rwd-test.toml")
+    text = str(err.value)
+    for part in ("rwd-test.toml", "mounted_on", "housing on axle_carrier on housing"):
+        assert part in text
+    assert text.count("ring") == 1

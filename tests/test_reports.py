@@ -527,7 +527,12 @@ def _rwd_summary() -> dict:
     return {
         "model": "rwd",
         "gear": 4,
-        "dofs": [{"name": d} for d in dofs],
+        "dofs": [{"name": d, "component": d} for d in dofs],
+        "components": [
+            {"name": "engine", "type": "engine"},
+            {"name": "vehicle", "type": "vehicle"},
+        ],
+        "housings": ["housing"],
         "elements": [
             element("isolator", "isolator", "clutch_disc", "input_shaft"),
             element("constant_mesh", "mesh", "input_shaft", "layshaft"),
@@ -594,6 +599,26 @@ def test_the_driven_path_runs_from_the_engine_to_the_driven_wheels():
     ]
     assert ("wheel_rear_left", "wheel_rear_right") in rwd.columns
     assert "wheel_front_left" not in rwd.dofs
+    # the bundled rear-wheel-drive sedan, its housing and vehicle renamed: the path still runs
+    # from the engine to the vehicle through the propshaft to the rear wheels
+    import tomllib
+
+    from torsionkit.datasets import BUNDLED
+    from torsionkit.toolkit.modelfile import model_from_dict
+
+    data = tomllib.loads(BUNDLED["rwd-sedan-i6d"].file.read_text(encoding="utf-8"))
+    for c in data["component"]:
+        if c["name"] == "housing":
+            c["name"] = "powertrain"
+        elif c["name"] == "vehicle":
+            c["name"] = "car"
+        elif c.get("relative_to") == "housing":
+            c["relative_to"] = "powertrain"
+    sedan = driven_path(drivetrain_summary(assemble(model_from_dict(data, "sedan"), 3, None)))
+    assert sedan.columns[0] == ("engine",)
+    assert sedan.columns[-1] == ("car",)
+    assert {"propshaft_centre", "pinion", "wheel_rear_left", "wheel_rear_right"} <= set(sedan.dofs)
+    assert set(sedan.dofs).isdisjoint({"wheel_front_left", "powertrain", "axle_carrier"})
     # a chain without a vehicle: engine end to the far end
     chain = driven_path(drivetrain_summary(assemble(read_model("mwm-6cyl"), None, None)))
     assert chain.dofs[0] == "gear_train"

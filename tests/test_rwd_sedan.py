@@ -71,21 +71,43 @@ def test_the_shuffle_strains_the_half_shafts_not_the_mounts(model):
 
 
 def test_the_diesel_idles_at_zero_request_and_reaches_full_load(model, tmp_path):
-    # Load control by fuel quantity: zero request is zero brake torque (within ±15 N·m) at the
-    # idle speed, and full request the full-load curve within 10 % where the boost has built.
+    # Load control by fuel quantity: the maps solve the fuel of zero brake torque at zero
+    # request and of the full-load curve at full request, at each speed of their grid (the boost
+    # map's speeds among them); the engine model's own steady state at those controls, a second
+    # evaluation, meets them to the maps' solve (0.05 N·m measured; held to 0.5 N·m). At idle
+    # the full-load curve is out of reach (the boost has not built: the smoke limit caps the
+    # fuel), so full load is checked where the boost map is at its plateau.
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.engine.model import EngineModel
 
     engine = model.engine
     em, maps = EngineModel(engine), maps_for(engine, cache_dir=tmp_path)
     idle = engine.control.idle_speed
-    assert em.steady_state(idle, maps.control(idle, 0.0)).brake_torque == pytest.approx(
-        0.0, abs=15.0
-    )
+    assert min(abs(maps.speeds - idle)) < 1e-9  # a grid speed
+    state = em.steady_state(idle, maps.control(idle, 0.0))
+    assert state.brake_torque == pytest.approx(0.0, abs=0.5)
     for rpm in (1500.0, 2500.0):
         w = rpm * RPM
+        assert min(abs(maps.speeds - w)) < 1e-9
         torque = em.steady_state(w, maps.control(w, 1.0)).brake_torque
-        assert torque == pytest.approx(engine.control.full_load_curve.at(w), rel=0.10)
+        assert torque == pytest.approx(engine.control.full_load_curve.at(w), abs=0.5)
+
+
+def test_a_smoke_limit_at_or_below_stoichiometric_is_refused():
+    import tomllib
+
+    from torsionkit.datasets import BUNDLED
+    from torsionkit.errors import ModelError
+    from torsionkit.toolkit.modelfile import model_from_dict
+
+    with BUNDLED[NAME].file.open("rb") as f:
+        data = tomllib.load(f)
+    engine = next(c for c in data["component"] if c["type"] == "engine")
+    engine["control"]["smoke_limit"] = 0.95
+    with pytest.raises(ModelError, match=r"control > smoke_limit") as err:
+        model_from_dict(data, "sedan.toml")
+    assert "sedan.toml" in str(err.value)
+    assert "0.95" in str(err.value)
 
 
 def test_fast_screen_of_the_bundled_study(tmp_path, model):

@@ -2,9 +2,10 @@
 
 The path is read from the summary's graph: DOFs are its nodes; its compliant elements and its
 rigid relations (clutch, spline, synchronizer, differential, rolling) are its edges. Drag
-elements and mounts carry no driving torque and the housing and ground are references, so
-they are left out. The driven path is every DOF on a shortest walk from the engine's DOF
-(the first) to the vehicle (or, without a vehicle, to the DOF farthest from the engine):
+elements and mounts carry no driving torque and the housings and ground are references, so
+they are left out. The driven path is every DOF on a shortest walk from the engine's DOF (the
+first of the engine component's, or the first DOF of a model without one) to the vehicle's
+(or, without a vehicle, to the DOF farthest from the engine):
 both half shafts of an open differential and both driven wheels are on it; an idle gear
 or an undriven wheel (one rolling relation away from the vehicle) is not.
 """
@@ -17,8 +18,8 @@ from dataclasses import dataclass
 #: Element kinds that carry the driving torque along the path.
 PATH_KINDS = ("spring", "isolator", "contact", "mesh", "tyre", "dual_mass_flywheel")
 
-#: Nodes that are references, not parts of the path.
-REFERENCES = ("housing", "ground")
+#: The node every model has as a reference, besides its housings.
+GROUND = "ground"
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,18 @@ class DrivenPath:
         return [d for column in self.columns for d in column]
 
 
+def _references(summary: dict) -> set[str]:
+    return {GROUND, "housing", *summary.get("housings", ())}
+
+
+def _of_type(summary: dict, kind: str) -> list[str]:
+    """DOFs added by components of type ``kind``, in the summary's order."""
+    types = {c["name"]: c["type"] for c in summary.get("components", ())}
+    return [d["name"] for d in summary["dofs"] if types.get(d.get("component")) == kind]
+
+
 def _edges(summary: dict) -> list[tuple[str, str, str, bool]]:
+    references = _references(summary)
     edges = []
     for e in summary["elements"]:
         if e["kind"] in PATH_KINDS:
@@ -70,7 +82,7 @@ def _edges(summary: dict) -> list[tuple[str, str, str, bool]]:
     for c in summary.get("constraints", []):
         nodes = c["nodes"]
         edges.extend((c["name"], nodes[0], other, False) for other in nodes[1:])
-    return [e for e in edges if e[1] not in REFERENCES and e[2] not in REFERENCES]
+    return [e for e in edges if e[1] not in references and e[2] not in references]
 
 
 def _distances(start: str, adjacent: dict) -> dict[str, int]:
@@ -90,9 +102,11 @@ def driven_path(summary: dict) -> DrivenPath:
     Parameters
     ----------
     summary : dict
-        The summary: its ``dofs`` (the engine's first), ``elements`` and ``constraints``.
+        The summary: its ``dofs``, ``elements``, ``constraints``, ``housings`` and
+        ``components`` (which say the engine's and the vehicle's DOFs).
     """
-    names = [d["name"] for d in summary["dofs"] if d["name"] not in REFERENCES]
+    references = _references(summary)
+    names = [d["name"] for d in summary["dofs"] if d["name"] not in references]
     if not names:
         return DrivenPath((), ())
     edges = _edges(summary)
@@ -100,9 +114,11 @@ def driven_path(summary: dict) -> DrivenPath:
     for _, a, b, _ in edges:
         adjacent.setdefault(a, []).append(b)
         adjacent.setdefault(b, []).append(a)
-    start = names[0]
+    engine = [n for n in _of_type(summary, "engine") if n in names]
+    start = engine[0] if engine else names[0]
     from_start = _distances(start, adjacent)
-    end = "vehicle" if "vehicle" in from_start else max(from_start, key=from_start.get)
+    vehicle = [n for n in _of_type(summary, "vehicle") if n in from_start]
+    end = vehicle[0] if vehicle else max(from_start, key=from_start.get)
     from_end = _distances(end, adjacent)
     length = from_start[end]
     on_path = [n for n in names if n in from_end and from_start.get(n, -1) + from_end[n] == length]

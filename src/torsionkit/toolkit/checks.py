@@ -266,6 +266,30 @@ def _housing_problems(model: VehicleModel) -> list[Problem]:
                         f"component '{c.name}' > {field}", "a housing cannot hold itself", target
                     )
                 )
+    return problems + _mounting_cycles(model)
+
+
+def _mounting_cycles(model: VehicleModel) -> list[Problem]:
+    """Housings mounted on each other in a ring: no chain of mounts reaches the ground."""
+    mounted_on = {c.name: c.mounted_on for c in model.of_type(Housing)}
+    problems, reported = [], set()
+    for start in mounted_on:
+        chain, body = [], start
+        while body in mounted_on and body not in chain:
+            chain.append(body)
+            body = mounted_on[body]
+        ring = chain[chain.index(body) :] if body in chain else []
+        if len(ring) > 1 and body not in reported:  # one on itself is reported above
+            reported.update(ring)
+            problems.append(
+                Problem(
+                    f"component '{body}' > mounted_on",
+                    "housings mounted on each other in a ring ("
+                    + " on ".join([*ring, body])
+                    + "): one of them must be mounted on the ground",
+                    mounted_on[body],
+                )
+            )
     return problems
 
 

@@ -344,7 +344,8 @@ class EngineControl:
         Diesel: the full-load torque the fuel quantity is limited to, vs speed (else the smoke
         limit alone sets the full load). [N·m]
     smoke_limit : float
-        Diesel: the least air excess ratio λ = AFR / stoichiometric AFR of full load. [-]
+        Diesel: the least air excess ratio λ = AFR / stoichiometric AFR of full load, above 1
+        (a diesel's diffusion flame smokes long before the stoichiometric mixture). [-]
     """
 
     full_load_torque: quantity("torque", gt=0.0)
@@ -354,7 +355,7 @@ class EngineControl:
     fuel_cut_above: quantity("angular speed", gt=0.0)
     fuel_resume_below: quantity("angular speed", gt=0.0)
     full_load_curve: TorqueCurve | None = None
-    smoke_limit: quantity("dimensionless", gt=0.5, le=10.0) = 1.3
+    smoke_limit: quantity("dimensionless", gt=1.0, le=10.0) = 1.3
 
     @model_validator(mode="after")
     def _speeds(self):

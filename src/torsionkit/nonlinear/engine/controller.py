@@ -365,9 +365,16 @@ def _build_diesel_maps(engine, model, speeds_rpm, requests) -> ControllerMaps:
         full = smoke_torque if curve is None else min(smoke_torque, curve.at(w))
         for j, u in enumerate(u_grid):
             p = pressure(w, u)
-            fuel, reached = _diesel_fuel(
-                lambda x, w=w, p=p, s=start: torque(w, p, x, s), u * full, rich
-            )
+            try:
+                fuel, reached = _diesel_fuel(
+                    lambda x, w=w, p=p, s=start: torque(w, p, x, s), u * full, rich
+                )
+            except ConfigurationError as exc:
+                raise ConfigurationError(
+                    f"engine {engine.name!r}: diesel maps at {w / RPM:.0f} rpm, request {u:.2f} "
+                    f"(intake {p / 1e5:.3g} bar, control > smoke_limit {smoke:.3g}): {exc}; check "
+                    "the boost map, control > full_load_curve and the friction table"
+                ) from None
             p_tab[i, j], afr_tab[i, j] = p, 1.0 / fuel
             start_tab[i, j], dur_tab[i, j], bt[i, j] = start, DIESEL_DURATION, reached
         motored[i] = model.brake_torque(
@@ -375,7 +382,8 @@ def _build_diesel_maps(engine, model, speeds_rpm, requests) -> ControllerMaps:
         )
         if np.any(np.diff(bt[i]) <= 0):
             raise ConfigurationError(
-                f"diesel brake torque does not rise with fuel at {w / RPM:.0f} rpm: "
+                f"engine {engine.name!r}: diesel brake torque does not rise with fuel at "
+                f"{w / RPM:.0f} rpm: "
                 f"{np.round(bt[i], 2).tolist()} N·m"
             )
     return ControllerMaps(
