@@ -31,6 +31,7 @@ from torsionkit.toolkit.laws import (
     IsolatorTable,
     LawKind,
     LinearLaw,
+    TyreSlipLaw,
     evaluate,
     tangent,
 )
@@ -53,6 +54,7 @@ def _laws():
         LawKind.DRAG: (DragLaw(0.4, 0.002), 1.0, 0.05),
         LawKind.FRICTION: (FrictionLaw(150.0, (0.0, 5.0, 20.0), (1.0, 0.85, 0.8)), 1.0, 30.0),
         LawKind.HYSTERESIS: (IsolatorHysteresis(_isolator()), 0.25, 3.0),
+        LawKind.SLIP: (TyreSlipLaw(8.0e4, 4000.0, 0.3, 50.0, 1.65, -0.5), 1.0, 8.0),
     }
 
 
@@ -173,7 +175,9 @@ def test_each_laws_slopes_are_its_differences(kind):
 
 
 @pytest.mark.parametrize(
-    "kind", [LawKind.LINEAR, LawKind.CONTACT, LawKind.ISOLATOR], ids=lambda k: k.name.lower()
+    "kind",
+    [LawKind.LINEAR, LawKind.CONTACT, LawKind.ISOLATOR, LawKind.SLIP],
+    ids=lambda k: k.name.lower(),
 )
 def test_the_linearizations_tangent_is_the_simulators_slope_without_friction(kind):
     """The tangent (k, c) at rest equals differences of the simulator's torque with ε = ∞.
@@ -227,6 +231,7 @@ def _code(path: pathlib.Path) -> str:
         (r"\babs\([^()]*\) > (?:half|0\.5 \*)", "toolkit/laws/contact.py"),  # the free play
         (r"STOP_STIFFNESS\] \* \(delta", "toolkit/laws/isolator.py"),  # isolator stops
         (r"\(delta - p\[base \+ [12]\]\)", "toolkit/laws/isolator.py"),  # isolator stages
+        (r"c \* math\.atan\(phi\)", "toolkit/laws/slip.py"),  # the magic formula
     ],
 )
 def test_each_law_formula_is_written_once(formula, home):
@@ -234,3 +239,22 @@ def test_each_law_formula_is_written_once(formula, home):
         str(path.relative_to(SRC)) for path in SRC.rglob("*.py") if re.search(formula, _code(path))
     )
     assert found == [home]
+
+
+def test_tyre_slip_curve_has_the_linear_slip_stiffness_at_zero_and_saturates_at_its_peak():
+    # dF/dκ at zero slip is B·C·D = C_κ (exact: the formula's slope at zero), so the torque's
+    # slope in the slip speed is r_w·C_κ/ω_v, the linear analysis's C_κ·r_w²/v; the force peaks
+    # at D where C·atan(φ) = π/2, and the curve is odd.
+    c_k, d, r, w = 8.0e4, 4000.0, 0.3, 50.0
+    law = TyreSlipLaw(c_k, d, r, w, 1.65, -0.5)
+    tau, k_t, c_t = evaluate(law, 0.0, 0.0)
+    assert (float(tau), float(k_t)) == (0.0, 0.0)
+    assert float(c_t) == pytest.approx(c_k * r / w, rel=1e-14)
+    assert law.damping == pytest.approx(c_k * r**2 / (w * r), rel=1e-14)
+    assert tangent(law, 0.0)[1] == pytest.approx(law.damping, rel=1e-14)
+    speeds = np.linspace(-40.0, 40.0, 8001)
+    torque = evaluate(law, 0.0, speeds)[0]
+    np.testing.assert_allclose(torque, -torque[::-1], rtol=0, atol=1e-12 * d * r)
+    assert np.abs(torque).max() == pytest.approx(d * r, rel=1e-6)  # on a 0.01 rad/s grid
+    assert law.state(1.0) == "slipping"
+    assert law.state(30.0) == "beyond the peak"

@@ -23,8 +23,17 @@ from torsionkit.toolkit.laws.isolator import BeyondStopError, IsolatorTable
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 from torsionkit.toolkit.laws.linear import LinearLaw
 from torsionkit.toolkit.laws.point import evaluate, law_point, tangent
+from torsionkit.toolkit.laws.slip import TyreSlipLaw
 
-LAWS = (LinearLaw, ContactLaw, IsolatorTable, DragLaw, FrictionLaw, IsolatorHysteresis)
+LAWS = (
+    LinearLaw,
+    ContactLaw,
+    IsolatorTable,
+    DragLaw,
+    FrictionLaw,
+    IsolatorHysteresis,
+    TyreSlipLaw,
+)
 """Every law type, in :class:`LawKind` order."""
 
 __all__ = [
@@ -38,6 +47,7 @@ __all__ = [
     "IsolatorTable",
     "LawKind",
     "LinearLaw",
+    "TyreSlipLaw",
     "evaluate",
     "law_point",
     "tangent",

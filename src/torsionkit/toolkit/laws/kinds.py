@@ -20,6 +20,8 @@ class LawKind(IntEnum):
     """Slipping friction clutch or synchronizer cone (stick-slip in the simulator)."""
     HYSTERESIS = 5
     """An isolator's stage friction as a stick-slip element (the simulator's exact hysteresis)."""
+    SLIP = 6
+    """A tyre's longitudinal slip, Pacejka's magic formula in the slip speed."""
 
 
 N_PARAMS = 22

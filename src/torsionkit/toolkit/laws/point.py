@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from torsionkit.toolkit.laws import contact, drag, friction, hysteresis, isolator, linear
+from torsionkit.toolkit.laws import contact, drag, friction, hysteresis, isolator, linear, slip
 from torsionkit.toolkit.laws.kinds import LawKind
 from torsionkit.toolkit.laws.rows import packed
 
@@ -23,6 +23,7 @@ ISOLATOR = int(LawKind.ISOLATOR)
 DRAG = int(LawKind.DRAG)
 FRICTION = int(LawKind.FRICTION)
 HYSTERESIS = int(LawKind.HYSTERESIS)
+SLIP = int(LawKind.SLIP)
 
 
 @njit(cache=True, inline="always")
@@ -57,6 +58,8 @@ def law_point(kind, delta, rate, p):
         return linear.point(delta, rate, p)
     if kind == HYSTERESIS:
         return hysteresis.point(delta, rate, p)
+    if kind == SLIP:
+        return slip.point(delta, rate, p)
     return math.nan, math.nan, math.nan
 
 

@@ -1,0 +1,118 @@
+"""Longitudinal tyre slip, Pacejka's magic formula, as a torque on the wheel against the road.
+
+The element joins a wheel (upstream) to the vehicle's rolling DOF (downstream, the vehicle's
+x/r_w); its relative speed δ̇ = ω_wheel − v/r_w gives the longitudinal slip κ = δ̇/ω_v with ω_v
+= v/r_w the rolling speed at the operating point. The tyre's force is
+
+    F(κ) = D·sin(C·atan(B·κ − E·(B·κ − atan(B·κ)))),   B = C_κ/(C·D),
+
+so that dF/dκ at zero slip is B·C·D = C_κ, the linear slip stiffness, and the torque on the
+wheel is τ = r_w·F. Its slope in δ̇ at zero slip, r_w·C_κ/ω_v = C_κ·r_w²/v, is the viscous
+coupling a linear slip stiffness gives the linear analysis.
+
+Packed row: ``[C_κ, D, C, E, r_w, ω_v]`` (slip stiffness [N], peak force [N], shape factor [-],
+curvature factor [-], rolling radius [m], rolling speed [rad/s]).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
+
+SLIP_STIFFNESS, PEAK, SHAPE, CURVATURE, RADIUS, ROLLING = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True, inline="always")
+def point(delta, rate, p):
+    """Return (τ, ∂τ/∂δ, ∂τ/∂δ̇) of the slipping tyre whose packed row is ``p``.
+
+    Parameters
+    ----------
+    delta : float
+        Relative angle (the tyre's torque does not depend on it). [rad]
+    rate : float
+        Slip speed ω_wheel − v/r_w. [rad/s]
+    p : ndarray
+        Packed row ``[C_κ, D, C, E, r_w, ω_v]``.
+    """
+    c_k, d, c, e, r, w = p[SLIP_STIFFNESS], p[PEAK], p[SHAPE], p[CURVATURE], p[RADIUS], p[ROLLING]
+    b = c_k / (c * d)
+    x = b * rate / w
+    phi = x - e * (x - math.atan(x))
+    dphi = 1.0 - e * (1.0 - 1.0 / (1.0 + x * x))
+    angle = c * math.atan(phi)
+    force = d * math.sin(angle)
+    slope = d * math.cos(angle) * c / (1.0 + phi * phi) * dphi * b / w
+    return r * force, 0.0, r * slope
+
+
+@dataclass(frozen=True)
+class TyreSlipLaw:
+    """Parameters of a tyre's longitudinal slip law (the magic formula).
+
+    Parameters
+    ----------
+    slip_stiffness : float
+        Longitudinal slip stiffness C_κ = dF/dκ at zero slip (> 0). [N]
+    peak_force : float
+        Peak longitudinal force D = μ·F_z (> 0). [N]
+    rolling_radius : float
+        Rolling radius r_w (> 0). [m]
+    rolling_speed : float
+        Rolling speed ω_v = v/r_w the slip is referred to (> 0). [rad/s]
+    shape : float
+        Shape factor C of the magic formula (1.65 is typical of longitudinal force). [-]
+    curvature : float
+        Curvature factor E (≤ 1). [-]
+    """
+
+    kind: ClassVar[LawKind] = LawKind.SLIP
+
+    slip_stiffness: float
+    peak_force: float
+    rolling_radius: float
+    rolling_speed: float
+    shape: float = 1.65
+    curvature: float = 0.0
+
+    def pack(self, eps: float = 0.0) -> NDArray:
+        """Return the packed parameter row (``eps`` [rad/s] is unused: no dry friction)."""
+        row = np.zeros(N_PARAMS)
+        row[SLIP_STIFFNESS], row[PEAK] = self.slip_stiffness, self.peak_force
+        row[SHAPE], row[CURVATURE] = self.shape, self.curvature
+        row[RADIUS], row[ROLLING] = self.rolling_radius, self.rolling_speed
+        return row
+
+    def parameters(self) -> dict:
+        """Return the parameters as plain data, the SI unit in each key."""
+        return {
+            "slip_stiffness_N": self.slip_stiffness,
+            "peak_force_N": self.peak_force,
+            "rolling_radius_m": self.rolling_radius,
+            "rolling_speed_rad_per_s": self.rolling_speed,
+            "shape": self.shape,
+            "curvature": self.curvature,
+        }
+
+    @property
+    def damping(self) -> float:
+        """Viscous coupling of the linear slip stiffness, C_κ·r_w/ω_v = C_κ·r_w²/v. [N·m·s/rad]"""
+        return self.slip_stiffness * self.rolling_radius / self.rolling_speed
+
+    def deflection(self, torque: ArrayLike) -> NDArray:
+        """Return the quasi-static deflection: none, the tyre carries torque by slip. [rad]"""
+        return np.zeros_like(np.asarray(torque, float))
+
+    def state(self, slip: float) -> str:
+        """Return the label of the slip speed ``slip`` [rad/s]: below or beyond the peak."""
+        b = self.slip_stiffness / (self.shape * self.peak_force)
+        x = abs(b * slip / self.rolling_speed)
+        phi = x - self.curvature * (x - math.atan(x))
+        return "beyond the peak" if self.shape * math.atan(phi) > math.pi / 2 else "slipping"
