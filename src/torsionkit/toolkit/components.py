@@ -38,6 +38,9 @@ from torsionkit.toolkit.fields import (
 from torsionkit.toolkit.fields import Inertia as InertiaValue
 from torsionkit.toolkit.plausibility import MAX_GEAR_NUMBER, MAX_TEETH, SMALLEST
 
+GRAVITY = 9.80665
+"""Standard gravity. [m/s²]"""
+
 GROUND = "ground"
 """Name of the fixed reference (chassis and road frame); not a DOF."""
 
@@ -852,7 +855,15 @@ class Vehicle:
     """Vehicle mass with road loads, carried by its wheels; adds the DOF ``name``.
 
     The vehicle DOF is the wheels' rolling angle x/r_w with inertia m·r_w². Kinematic tyres lock
-    every wheel to it (the paper's model); compliant tyres join each wheel to it by a spring-damper.
+    every wheel to it (the paper's model); compliant tyres join each wheel to it by a spring-damper;
+    slip tyres join each wheel to it by its longitudinal slip, so the wheels and the vehicle mass
+    are separate DOFs. A slip tyre transmits r_w·F(s) with s = (ω_w·r_w − v)/v the longitudinal
+    slip and F Pacejka's magic formula D·sin(C·atan(B·s − E·(B·s − atan(B·s)))), D = μ·F_z and
+    B = C_x/(C·D) (so that dF/ds = C_x at zero slip; see
+    :class:`~torsionkit.toolkit.laws.TyreSlipLaw`, regularized below 1 m/s). Linearized at an
+    operating point of small steady slip it is a viscous damper of C_x·r_w²/v per wheel (in wheel
+    rotation: τ = r_w·C_x·(ω_w − v/r_w)/(v/r_w)); the operating point gives each wheel's steady
+    slip, the root of r_w·F(s) = τ.
 
     Parameters
     ----------
@@ -872,12 +883,24 @@ class Vehicle:
         Road grade as an angle, positive uphill. [rad]
     wheels : tuple of str
         Inertias of the wheels (hub, brake, tyre), driven or not.
-    tyre : {"kinematic", "compliant"}
+    tyre : {"kinematic", "compliant", "slip"}
         Tyre model.
     tyre_stiffness : float
         Rotational stiffness of one tyre (compliant tyres). [N·m/rad]
     tyre_damping : float
         Rotational damping of one tyre (compliant tyres). [N·m·s/rad]
+    slip_stiffness : float
+        Longitudinal slip stiffness C_x = dF/ds at zero slip of one tyre (slip tyres; typically
+        10-20 times its wheel load). [N per unit slip]
+    peak_friction : float
+        Peak friction coefficient μ of the tyre on the road, D = μ·F_z (slip tyres). [-]
+    wheel_load : float, optional
+        Vertical load F_z of one tyre (slip tyres); default the vehicle's weight m·g shared
+        equally by the wheels. [N]
+    slip_shape : float
+        Shape factor C of the magic formula (1.65 is typical of longitudinal force). [-]
+    slip_curvature : float
+        Curvature factor E of the magic formula (≤ 1). [-]
     """
 
     type: Literal["vehicle"] = "vehicle"
@@ -889,15 +912,29 @@ class Vehicle:
     air_density: Density = 1.2
     grade: Angle = 0.0
     wheels: tuple[Name, ...] = Field(min_length=1)
-    tyre: Literal["kinematic", "compliant"] = "kinematic"
+    tyre: Literal["kinematic", "compliant", "slip"] = "kinematic"
     tyre_stiffness: Stiffness | None = None
     tyre_damping: Damping = 0.0
+    slip_stiffness: quantity("force", gt=0.0) | None = None
+    peak_friction: PositiveRatio = 1.0
+    wheel_load: quantity("force", gt=0.0) | None = None
+    slip_shape: PositiveRatio = 1.65
+    slip_curvature: quantity("dimensionless", le=1.0) = 0.0
 
     @model_validator(mode="after")
     def _tyre(self):
         if self.tyre == "compliant" and not self.tyre_stiffness:
             raise FieldError("tyre_stiffness", "compliant tyres need tyre_stiffness > 0 [N·m/rad]")
+        if self.tyre == "slip" and self.slip_stiffness is None:
+            raise FieldError("slip_stiffness", "slip tyres need slip_stiffness > 0 [N]")
         return self
+
+    @property
+    def tyre_load(self) -> float:
+        """Vertical load of one tyre F_z: ``wheel_load`` or m·g shared by the wheels. [N]"""
+        if self.wheel_load is not None:
+            return self.wheel_load
+        return self.mass * GRAVITY / len(self.wheels)
 
     @property
     def inertia(self) -> float:

@@ -51,6 +51,7 @@ from torsionkit.toolkit.laws import (
     BeyondStopError,
     ContactLaw,
     LinearLaw,
+    TyreSlipLaw,
     at_speed,
     evaluate,
     speed_dependent,
@@ -62,7 +63,7 @@ from torsionkit.toolkit.units import to_si
 GRAVITY = 9.80665
 """Standard gravity. [m/s²]"""
 
-ELASTIC_KINDS = ("spring", "isolator", "contact", "mesh", "mount", "tyre", "absorber")
+ELASTIC_KINDS = ("spring", "isolator", "contact", "mesh", "mount", "tyre", "slip", "absorber")
 
 
 @dataclass(frozen=True)
@@ -187,7 +188,10 @@ class ElementState:
         Tangent viscous damping. [N·m·s/rad]
     state : str
         ``linear``; for contacts ``drive flank``, ``coast flank`` or ``in lash``; for isolators the
-        engaged stages, e.g. ``stages 1+2``; for drags ``slipping`` or ``no slip``.
+        engaged stages, e.g. ``stages 1+2``; for drags ``slipping`` or ``no slip``; for slip
+        tyres ``slipping``.
+    slip : float
+        Steady longitudinal slip s = (ω_w·r_w − v)/v of a slip tyre (0 for other elements). [-]
     """
 
     name: str
@@ -197,6 +201,7 @@ class ElementState:
     stiffness: float
     damping: float
     state: str
+    slip: float = 0.0
 
 
 @shows_summary
@@ -393,6 +398,7 @@ class StaticSolver:
                     float(sweep.stiffness[0, k]),
                     float(sweep.damping[0, k]),
                     _state_label(e, sweep, k),
+                    _tyre_slip(e, sweep, k),
                 )
             )
         accelerations = {name: float(a[0]) for name, a in sweep.acceleration.items()}
@@ -700,7 +706,15 @@ class StaticSweep:
 
 
 def _tangent(e, tau: NDArray, speeds: NDArray):
-    """Deflection, tangent stiffness and damping of an elastic element for torques ``tau``."""
+    """Deflection, tangent stiffness and damping of an elastic element for torques ``tau``.
+
+    A slip tyre has no deflection: it carries its torque by its steady slip speed, and its
+    tangent is the slope of its curve there (a damper, C_x·r_w²/v at small slip).
+    """
+    if isinstance(e.law, TyreSlipLaw):
+        rates = np.array([_slip_speed(e, t, w) for t, w in zip(tau, speeds, strict=True)])
+        _, stiffness, damping = evaluate(e.law, np.zeros_like(rates), rates)
+        return np.zeros_like(rates), stiffness, damping
     try:
         deflection = e.law.deflection(tau)
     except BeyondStopError as err:
@@ -713,10 +727,35 @@ def _tangent(e, tau: NDArray, speeds: NDArray):
     return deflection, stiffness, damping
 
 
+def _slip_speed(e, torque: float, speed: float) -> float:
+    """Steady slip speed of slip tyre ``e`` carrying ``torque`` [N·m] at engine ``speed``."""
+    try:
+        return e.law.slip_speed(float(torque))
+    except ConfigurationError as err:
+        raise ConfigurationError(f"element {e.name!r} at {speed / RPM:.0f} rpm: {err}") from None
+
+
+def _slipping_law(e, sweep: StaticSweep):
+    """Return slip tyre ``e``'s law referred to its wheel's speed at the sweep's first speed."""
+    return at_speed(e.law, float(sweep.speeds[0, sweep.drivetrain.dof_index(e.upstream)]))
+
+
+def _tyre_slip(e, sweep: StaticSweep, k: int) -> float:
+    """Steady longitudinal slip of slip tyre ``e`` (0 for another element). [-]"""
+    if not isinstance(e.law, TyreSlipLaw):
+        return 0.0
+    law = _slipping_law(e, sweep)
+    rate = _slip_speed(dataclasses.replace(e, law=law), sweep.torque[0, k], sweep.engine_speed[0])
+    return rate / law.rolling_speed
+
+
 def _state_label(e, sweep: StaticSweep, k: int) -> str:
     if e.kind == "drag":
         j = [d.name for d in sweep.drivetrain.elements if d.kind == "drag"].index(e.name)
         return e.law.state(sweep.slip[0, j])
+    if isinstance(e.law, TyreSlipLaw):
+        law = _slipping_law(e, sweep)
+        return law.state(_tyre_slip(e, sweep, k) * law.rolling_speed)
     return e.law.state(sweep.deflection[0, k], sweep.torque[0, k])
 
 

@@ -44,7 +44,9 @@ from torsionkit.toolkit.laws import (
     IsolatorTable,
     LinearLaw,
     PendulumLaw,
+    TyreSlipLaw,
 )
+from torsionkit.toolkit.laws.slip import rolling_speed
 from torsionkit.toolkit.model import VehicleModel
 
 HOUSING = "housing"
@@ -85,7 +87,8 @@ class Link:
         Torque law or rigid relation.
     kind : str
         Element kinds: ``spring``, ``isolator``, ``contact``, ``mesh``, ``drag``, ``mount``,
-        ``tyre``, ``friction`` (a clutch or synchronizer that may slip: simulator only).
+        ``tyre``, ``slip`` (a slipping tyre), ``friction`` (a clutch or synchronizer that may
+        slip: simulator only).
         Constraint kinds: ``lock``, ``clutch``, ``sync``, ``bypass``, ``gear``, ``differential``,
         ``ground``, ``rolling``.
     nodes : tuple of str
@@ -268,6 +271,18 @@ def expand(
                             c.name,
                             slave=wheel,
                         )
+                    )
+                elif c.tyre == "slip":
+                    law = TyreSlipLaw(
+                        c.slip_stiffness,
+                        c.peak_friction * c.tyre_load,
+                        c.rolling_radius,
+                        rolling_speed(0.0, c.rolling_radius),  # referred to its speed later
+                        c.slip_shape,
+                        c.slip_curvature,
+                    )
+                    links.append(
+                        Link(f"{wheel}.tyre", "element", "slip", (wheel, c.name), c.name, law=law)
                     )
                 else:
                     law = LinearLaw(c.tyre_stiffness or 0.0, c.tyre_damping)

@@ -67,6 +67,7 @@ KINDS: dict[str, Kind] = {
         Kind("rotational stiffness", "N*m/rad", "N·m/rad"),
         Kind("rotational damping", "N*m*s/rad", "N·m·s/rad"),
         Kind("torque", "N*m", "N·m"),
+        Kind("force", "N", "N"),
         Kind("length", "m", "m"),
         Kind("area", "m**2", "m²"),
         Kind("volume", "m**3", "m³"),

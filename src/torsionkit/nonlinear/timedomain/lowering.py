@@ -11,7 +11,8 @@ engine's oscillating inertia J_osc(θ) = Σ m·x′² is added exactly at every 
 The initial state is the quasi-static state of the first instant: element deflections and mean
 speeds. A law that depends on its carrier's speed (a dual-mass flywheel's arc-spring friction)
 is lowered with the friction slot of its rows rewritten by :func:`set_carrier_speeds` as the
-speeds change (the simulator does it once per firing interval).
+speeds change (the simulator does it once per firing interval); a slip tyre's rows likewise
+take the vehicle's current rolling speed, the speed its slip is referred to.
 """
 
 from __future__ import annotations
@@ -33,8 +34,10 @@ from torsionkit.toolkit.laws import (
     LawKind,
     LinearLaw,
     PendulumLaw,
+    TyreSlipLaw,
 )
 from torsionkit.toolkit.laws.dual_mass import LOOP_WIDTH
+from torsionkit.toolkit.laws.slip import ROLLING, rolling_speed
 
 GRAVITY = 9.80665
 
@@ -234,6 +237,9 @@ def set_carrier_speeds(lowered: LoweredDrivetrain, params: NDArray, v: NDArray) 
         if isinstance(e.law, DualMassTable):
             speed = float(dt.transform[dt.dof_index(e.upstream)] @ v)
             params[k, LOOP_WIDTH] = 2.0 * float(e.law.friction(speed))
+        elif isinstance(e.law, TyreSlipLaw):  # the slip s = (ω_w − v/r_w)/(v/r_w)
+            speed = float(dt.transform[dt.dof_index(e.downstream)] @ v)
+            params[k, ROLLING] = rolling_speed(speed, e.law.rolling_radius)
 
 
 def static_coordinates(lowered: LoweredDrivetrain, state) -> tuple[NDArray, NDArray]:
@@ -262,4 +268,26 @@ def static_coordinates(lowered: LoweredDrivetrain, state) -> tuple[NDArray, NDAr
     if q is None:
         q = np.zeros(lowered.n)
     v = np.array([state.speeds[dt.dof_index(c)] for c in dt.coordinates])
-    return q, v
+    return q, _with_tyre_slip(dt, state, v)
+
+
+def _with_tyre_slip(dt: Drivetrain, state, v: NDArray) -> NDArray:
+    """Return the speeds ``v`` with each slip tyre's steady slip at the operating state.
+
+    The drivetrain keeps its speeds; the vehicle rolls slower by the slip speed of the tyre
+    carrying the largest torque (a driven wheel), and every other slip-tyre wheel turns at the
+    vehicle's rolling speed plus its own steady slip speed.
+    """
+    tyres = [e for e in dt.elements if isinstance(e.law, TyreSlipLaw)]
+    if not tyres:
+        return v
+    states = [state.element(e.name) for e in tyres]
+    lead = max(range(len(tyres)), key=lambda i: abs(states[i].torque))
+    x = dt.transform @ v
+    vehicle = dt.dof_index(tyres[lead].downstream)
+    rolling = rolling_speed(x[vehicle], tyres[lead].law.rolling_radius)
+    x[vehicle] -= states[lead].slip * rolling
+    for e, s in zip(tyres, states, strict=True):
+        if abs(s.torque) < abs(states[lead].torque) * (1.0 - 1e-9):
+            x[dt.dof_index(e.upstream)] = x[vehicle] + s.slip * rolling
+    return np.linalg.lstsq(dt.transform, x, rcond=None)[0]

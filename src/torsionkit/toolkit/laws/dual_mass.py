@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from torsionkit.toolkit.components import DualMassFlywheel
 from torsionkit.toolkit.laws.isolator import STAGE, IsolatorTable
 from torsionkit.toolkit.laws.pendulum import PendulumLaw
+from torsionkit.toolkit.laws.slip import TyreSlipLaw
 
 LOOP_WIDTH = STAGE + 3
 """Slot of the first stage's loop width in the packed row: 2·T_f(Ω). [N·m]"""
@@ -115,8 +116,12 @@ class DualMassTable(IsolatorTable):
 
 
 def speed_dependent(law) -> bool:
-    """Return whether ``law`` depends on the speed of its element's upstream DOF."""
-    return isinstance(law, DualMassTable | PendulumLaw)
+    """Return whether ``law`` depends on the speed of its element's upstream DOF.
+
+    A dual-mass flywheel's friction, a pendulum absorber's tuning, a slip tyre's rolling speed
+    (its upstream DOF is the wheel).
+    """
+    return isinstance(law, DualMassTable | PendulumLaw | TyreSlipLaw)
 
 
 def at_speed(law, speed: float):

@@ -12,10 +12,20 @@ coupling a linear slip stiffness gives the linear analysis.
 
 Packed row: ``[C_κ, D, C, E, r_w, ω_v]`` (slip stiffness [N], peak force [N], shape factor [-],
 curvature factor [-], rolling radius [m], rolling speed [rad/s]).
+
+Linearized at an operating point of steady slip κ₀ the element is a viscous damper: with
+κ = δ̇/ω_v, ∂τ/∂δ̇ = r_w·F′(κ₀)/ω_v, which at small slip (F′ = C_κ) is C_κ·r_w/ω_v = C_κ·r_w²/v
+per wheel in wheel-rotation coordinates; it has no stiffness (the torque does not depend on δ).
+The rolling speed is the law's parameter, referred to the operating point's (or, in the
+simulator, the vehicle's current) speed and held at least at :data:`LOW_SPEED`/r_w so that the
+slip stays finite at standstill (the slip law's regularization: below it the tyre is a viscous
+coupling C_κ·r_w²/LOW_SPEED). The steady slip carrying a torque τ is the root of r_w·F(κ) = τ
+(:meth:`TyreSlipLaw.slip_speed`), F = C_κ·κ for small slip.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -23,10 +33,23 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq
 
+from torsionkit.errors import ConfigurationError
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 
 SLIP_STIFFNESS, PEAK, SHAPE, CURVATURE, RADIUS, ROLLING = 0, 1, 2, 3, 4, 5
+
+LOW_SPEED = 1.0
+"""Vehicle speed below which the slip is referred to this speed instead (regularization). [m/s]"""
+
+
+def rolling_speed(speed: float, rolling_radius: float) -> float:
+    """Return the rolling speed the slip is referred to at a speed ``speed`` [rad/s]. [rad/s]
+
+    ``|speed|``, held at least at :data:`LOW_SPEED`/r_w (``rolling_radius`` [m]).
+    """
+    return max(abs(float(speed)), LOW_SPEED / rolling_radius)
 
 
 @njit(cache=True, inline="always")
@@ -109,6 +132,66 @@ class TyreSlipLaw:
     def deflection(self, torque: ArrayLike) -> NDArray:
         """Return the quasi-static deflection: none, the tyre carries torque by slip. [rad]"""
         return np.zeros_like(np.asarray(torque, float))
+
+    def at_speed(self, speed: float) -> TyreSlipLaw:
+        """Return the law referred to the rolling speed ``speed`` [rad/s] (regularized)."""
+        return dataclasses.replace(self, rolling_speed=rolling_speed(speed, self.rolling_radius))
+
+    def _phi(self, x: float) -> float:
+        return x - self.curvature * (x - math.atan(x))
+
+    def _peak_x(self) -> float:
+        """Return the B·κ of the peak force (∞ when the curve rises to its asymptote)."""
+        if self.shape <= 1.0:
+            return math.inf
+        target = math.tan(math.pi / (2.0 * self.shape))
+        hi = 1.0
+        while self._phi(hi) < target:
+            hi *= 2.0
+            if hi > 1e12:
+                return math.inf
+        return brentq(lambda x: self._phi(x) - target, 0.0, hi, xtol=1e-14, rtol=1e-14)
+
+    @property
+    def peak_slip(self) -> float:
+        """Slip κ at the peak force (∞ when the curve has no peak). [-]"""
+        return self._peak_x() * self.shape * self.peak_force / self.slip_stiffness
+
+    @property
+    def peak_torque(self) -> float:
+        """Largest torque the tyre transmits, r_w·F at the peak (r_w·D when C ≥ 1). [N·m]"""
+        if math.isfinite(self._peak_x()):
+            return self.rolling_radius * self.peak_force  # C·atan(φ) = π/2 there
+        limit = math.inf if self.curvature < 1.0 else math.pi / 2  # φ(∞)
+        return self.rolling_radius * self.peak_force * math.sin(self.shape * math.atan(limit))
+
+    def slip_speed(self, torque: float) -> float:
+        """Return the steady slip speed δ̇ = κ·ω_v that carries ``torque`` [N·m]. [rad/s]
+
+        The root of r_w·F(δ̇/ω_v) = τ below the peak; a torque at or beyond the peak cannot be
+        carried in steady state (the wheel spins up or locks).
+        """
+        torque = float(torque)
+        if torque == 0.0:
+            return 0.0
+        top = self.peak_torque
+        if abs(torque) >= top:
+            raise ConfigurationError(
+                f"tyre torque {torque:.4g} N·m exceeds the tyre's peak {top:.4g} N·m "
+                "(r_w·μ·F_z): the wheel cannot carry it in steady slip"
+            )
+        x_peak = self._peak_x()
+        b = self.slip_stiffness / (self.shape * self.peak_force)
+        hi = x_peak if math.isfinite(x_peak) else 1.0
+        force = abs(torque) / self.rolling_radius
+
+        def residual(x: float) -> float:
+            return self.peak_force * math.sin(self.shape * math.atan(self._phi(x))) - force
+
+        while residual(hi) < 0.0:
+            hi *= 2.0
+        x = brentq(residual, 0.0, hi, xtol=1e-15, rtol=1e-15)
+        return math.copysign(x / b * self.rolling_speed, torque)
 
     def state(self, slip: float) -> str:
         """Return the label of the slip speed ``slip`` [rad/s]: below or beyond the peak."""
