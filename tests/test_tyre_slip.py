@@ -1,0 +1,187 @@
+"""Slip tyres: the wheels and the vehicle mass joined by the longitudinal slip of each tyre."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import eig
+
+from torsionkit.errors import ConfigurationError, ModelError
+from torsionkit.linear import linearize
+from torsionkit.toolkit import assemble
+from torsionkit.toolkit.laws import TyreSlipLaw, evaluate
+from torsionkit.toolkit.modelfile import model_from_dict, read_toml, resolve_model_path
+from torsionkit.toolkit.operating_point import BUNDLED_POINTS, OperatingPoint, StaticSolver
+
+J1, JW, MASS, R, K, CX = 2.0, 1.2, 1300.0, 0.3, 8000.0, 5.0e4  # drive, wheel, vehicle, shaft
+G = 9.80665
+
+
+def shuffle_model(**tyre) -> dict:
+    """Return a drive inertia, a half shaft, one wheel and the vehicle on a slip tyre."""
+    vehicle = {
+        "type": "vehicle",
+        "name": "vehicle",
+        "mass": MASS,
+        "rolling_radius": R,
+        "wheels": ["wheel"],
+        "tyre": "slip",
+        "slip_stiffness": CX,
+    }
+    vehicle.update(tyre)
+    return {
+        "name": "shuffle",
+        "mounts": "fixed",
+        "component": [
+            {"type": "inertia", "name": "drive", "inertia": J1},
+            {
+                "type": "shaft",
+                "name": "half_shaft",
+                "upstream": "drive",
+                "downstream": "wheel",
+                "stiffness": K,
+            },
+            {"type": "inertia", "name": "wheel", "inertia": JW},
+            vehicle,
+        ],
+    }
+
+
+def oscillatory_roots(lam: np.ndarray) -> np.ndarray:
+    """Return the roots with positive imaginary part, by frequency."""
+    lam = lam[lam.imag > 1e-6]
+    return lam[np.argsort(np.abs(lam))]
+
+
+@pytest.mark.parametrize("speed", [5.0, 15.0, 40.0])
+def test_shuffle_mode_with_slip_tyres_is_the_three_inertia_closed_form(speed):
+    # J1 −k− J_w −c− J_v with c = C_x·r²/v and J_v = m·r²: det(λ²M + λC + K) = λ³·P(λ) with
+    # P = J1·J_w·J_v·λ³ + c·J1·(J_w + J_v)·λ² + k·J_v·(J1 + J_w)·λ + k·c·(J1 + J_w + J_v)
+    # (expanded by hand). Its complex root is the shuffle mode; the linearization's matrices
+    # give it by a state-space eigenproblem, equal to rounding (1e-9).
+    lin = linearize(
+        model_from_dict(shuffle_model()), OperatingPoint("rolling", None, speed / R, 0.0)
+    )
+    c = CX * R**2 / speed
+    assert lin.state.element("wheel.tyre").damping == pytest.approx(c, rel=1e-12)
+    assert lin.state.element("wheel.tyre").stiffness == 0.0
+    jv = MASS * R**2
+    poly = [J1 * JW * jv, c * J1 * (JW + jv), K * jv * (J1 + JW), K * c * (J1 + JW + jv)]
+    (closed,) = oscillatory_roots(np.roots(poly))
+    n = lin.mass.shape[0]
+    a = np.block(
+        [
+            [np.zeros((n, n)), np.eye(n)],
+            [-np.linalg.solve(lin.mass, lin.stiffness), -np.linalg.solve(lin.mass, lin.damping)],
+        ]
+    )
+    (found,) = oscillatory_roots(eig(a)[0])
+    assert abs(found) == pytest.approx(abs(closed), rel=1e-9)  # natural frequency
+    assert -found.real / abs(found) == pytest.approx(-closed.real / abs(closed), rel=1e-9)
+
+
+def test_a_stiff_slip_tyre_gives_the_kinematic_shuffle_mode():
+    # c = C_x·r²/v → ∞ locks the wheel to the vehicle: the kinematic shuffle mode
+    # ω² = k·(J1 + J_w + J_v)/(J1·(J_w + J_v)), approached as ω·J_w/c (here 1e-6; 1e-4 asked).
+    lin = linearize(
+        model_from_dict(shuffle_model(slip_stiffness=5.0e9)), OperatingPoint("r", None, 5 / R, 0)
+    )
+    n = lin.mass.shape[0]
+    a = np.block(
+        [
+            [np.zeros((n, n)), np.eye(n)],
+            [-np.linalg.solve(lin.mass, lin.stiffness), -np.linalg.solve(lin.mass, lin.damping)],
+        ]
+    )
+    found = oscillatory_roots(eig(a)[0])[0]
+    jv = MASS * R**2
+    assert abs(found) == pytest.approx(math.sqrt(K * (J1 + JW + jv) / (J1 * (JW + jv))), rel=1e-4)
+    assert -found.real / abs(found) < 1e-4
+
+
+def test_steady_slip_at_an_operating_point_is_the_magic_formula_root():
+    # The bundled car on slip tyres at drive-3: each front tyre carries its torque τ by the
+    # slip s with r·D·sin(C·atan(B·s)) = τ (E = 0), D = μ·m·g/4, B = C_x/(C·D); its tangent is
+    # r²·F′(s)/v. Rounding-exact (1e-9). F = C_x·s holds to the curve's bend there,
+    # F/(C_x·s) = 1 − (B·s)²·(2 + C²)/6 + O((B·s)⁴) (series of sin∘atan, about 0.8 % here);
+    # the undriven rear tyres carry their wheel's inertia torque only.
+    path = resolve_model_path("compact-fwd")
+    doc = copy.deepcopy(read_toml(path))
+    vehicle = next(c for c in doc["component"] if c.get("type") == "vehicle")
+    vehicle.update({"tyre": "slip", "slip_stiffness": "60000 N", "peak_friction": 1.0})
+    model = model_from_dict(doc, base_dir=path.parent)
+    state = StaticSolver(assemble(model, 3)).solve(BUNDLED_POINTS["drive-3"])
+    r, m = 0.295, 1250.0
+    d = m * G / 4
+    b = 6.0e4 / (1.65 * d)
+    v = state.speed("vehicle") * r
+    front = state.element("wheel_front_left.tyre")
+    s = front.slip
+    assert 0.002 < s < 0.02
+    assert r * d * math.sin(1.65 * math.atan(b * s)) == pytest.approx(front.torque, rel=1e-9)
+    slope = d * 1.65 * b * math.cos(1.65 * math.atan(b * s)) / (1 + (b * s) ** 2)
+    assert front.damping == pytest.approx(r**2 * slope / v, rel=1e-9)
+    bend = (b * s) ** 2 * (2 + 1.65**2) / 6
+    assert front.torque / r == pytest.approx(6.0e4 * s, rel=1.2 * bend)
+    assert front.torque / r == pytest.approx(6.0e4 * s * (1 - bend), rel=(b * s) ** 4)
+    assert abs(state.element("wheel_rear_left.tyre").slip) < 0.02 * s
+    assert front.state == "slipping"
+
+
+def test_the_slip_tyre_law_has_the_linear_slip_stiffness_at_zero_slip():
+    # The law the vehicle builds: at rolling speed ω_v = v/r its slope in the slip speed at zero
+    # slip is r·C_x/ω_v = C_x·r²/v (the magic formula's slope B·C·D = C_x, exact), and below
+    # 1 m/s the slip is referred to 1 m/s (the regularization).
+    dt = assemble(model_from_dict(shuffle_model(slip_curvature=-0.5)))
+    law = dt.element("wheel.tyre").law
+    assert isinstance(law, TyreSlipLaw)
+    assert law.peak_force == pytest.approx(MASS * G, rel=1e-15)  # one wheel: all the weight
+    at = law.at_speed(20.0 / R)
+    assert evaluate(at, 0.0, 0.0)[2] == pytest.approx(CX * R**2 / 20.0, rel=1e-12)
+    assert law.at_speed(0.0).rolling_speed == pytest.approx(1.0 / R, rel=1e-15)
+    # The steady slip speed inverts the curve up to its peak and refuses beyond it.
+    for torque in (-0.9 * at.peak_torque, 10.0, 0.5 * at.peak_torque):
+        rate = at.slip_speed(torque)
+        assert float(evaluate(at, 0.0, rate)[0]) == pytest.approx(torque, rel=1e-9)
+    with pytest.raises(ConfigurationError, match="peak"):
+        at.slip_speed(1.01 * at.peak_torque)
+
+
+def test_a_torque_beyond_the_tyres_grip_names_the_element():
+    # μ = 0.05: the front tyres' peak, 0.295 m · 0.05 · 3065 N = 45 N·m, is below the 149 N·m
+    # each carries at drive-3.
+    path = resolve_model_path("compact-fwd")
+    doc = copy.deepcopy(read_toml(path))
+    vehicle = next(c for c in doc["component"] if c.get("type") == "vehicle")
+    vehicle.update({"tyre": "slip", "slip_stiffness": "60000 N", "peak_friction": 0.05})
+    model = model_from_dict(doc, base_dir=path.parent)
+    with pytest.raises(ConfigurationError, match=r"wheel_front_left\.tyre.*peak"):
+        StaticSolver(assemble(model, 3)).solve(BUNDLED_POINTS["drive-3"])
+
+
+@pytest.mark.parametrize(
+    ("change", "field", "value"),
+    [
+        ({"slip_stiffness": "-50000 N"}, "slip_stiffness", "-50000 N"),
+        ({"slip_stiffness": None}, "slip_stiffness", None),
+        ({"peak_friction": -1.0}, "peak_friction", -1.0),
+        ({"wheel_load": "0 N"}, "wheel_load", "0 N"),
+        ({"slip_curvature": 2.0}, "slip_curvature", 2.0),
+    ],
+)
+def test_bad_slip_tyre_parameters_name_file_field_and_value(change, field, value):
+    doc = shuffle_model(**change)
+    vehicle = doc["component"][-1]
+    for key in [k for k, v in vehicle.items() if v is None]:
+        del vehicle[key]
+    with pytest.raises(ModelError) as info:
+        model_from_dict(doc, source="car.toml")
+    (p,) = info.value.problems
+    assert p.field == f"component 'vehicle' > {field}"
+    assert p.value == value
+    text = str(info.value)
+    assert "car.toml" in text
+    assert field in text
+    if value is not None:
+        assert str(value) in text
