@@ -185,3 +185,62 @@ def test_bad_slip_tyre_parameters_name_file_field_and_value(change, field, value
     assert field in text
     if value is not None:
         assert str(value) in text
+
+
+def test_simulated_steady_slip_matches_the_operating_point_and_the_momentum_balance():
+    # The bundled car on slip tyres accelerating in 3rd at 0.6 throttle (drive-sweep-3, 0.5 s).
+    # Over the last 0.2 s: (1) the vehicle's momentum, J_v·Δω_v + ∫T_road = Σ∫τ_tyre dt with the
+    # rear tyres carrying J_w·α_w, gives the front tyres' mean torque, and the magic formula
+    # inverted at it the slip; (2) the static solver at the window's mean engine speed, with the
+    # engine torque that gives the simulated vehicle acceleration (acceleration is linear in the
+    # torque: two points), gives its steady slip; (3) F = C_x·s holds to the curve's bend,
+    # (B·s)²·(2 + C²)/6 ≈ 1.3 %. The simulated mean slip oscillates ±20 % with the firing and
+    # the shuffle: its mean differs from the quasi-static slip by the curvature of F over that
+    # swing, (B·Δs)² ≈ 6e-4, and the road load at the mean speed by less; 5e-3 is asked of
+    # (1) and (2) (measured: 0.2 %).
+    import dataclasses
+
+    from scipy.optimize import brentq
+
+    from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
+    from torsionkit.nonlinear.timedomain.simulate import simulate
+
+    path = resolve_model_path("compact-fwd")
+    doc = copy.deepcopy(read_toml(path))
+    vehicle = next(c for c in doc["component"] if c.get("type") == "vehicle")
+    vehicle.update({"tyre": "slip", "slip_stiffness": "60000 N"})
+    model = model_from_dict(doc, base_dir=path.parent)
+    run = simulate(model, dataclasses.replace(BUNDLED_MANEUVERS["drive-sweep-3"], duration=0.5))
+    r, m, jw, cx = 0.295, 1250.0, 0.75, 6.0e4
+    d = m * G / 4
+    b = cx / (1.65 * d)
+    window = run.time > 0.3
+    t = run.time[window]
+
+    def mean(x):
+        return float(np.trapezoid(x[window], t) / (t[-1] - t[0]))
+
+    def change(x):
+        return float((x[window][-1] - x[window][0]) / (t[-1] - t[0]))
+
+    wheel, car = run.dof_speed("wheel_front_left"), run.dof_speed("vehicle")
+    slip = mean(wheel - car) / mean(car)
+    speed = car * r
+    road = (m * G * 0.011 + 0.5 * 1.2 * 0.62 * speed**2) * r
+    rear = jw * change(run.dof_speed("wheel_rear_left"))
+    front = (m * r**2 * change(car) + mean(road) + 2 * rear) / 2
+    momentum = brentq(lambda s: r * d * math.sin(1.65 * math.atan(b * s)) - front, 0.0, 0.1)
+    assert slip == pytest.approx(momentum, rel=5e-3)
+    solver = StaticSolver(assemble(model, 3))
+    engine = mean(run.dof_speed("engine"))
+
+    def car_acceleration(torque):
+        state = solver.solve(OperatingPoint("drive", 3, engine, torque))
+        ((key, alpha),) = state.acceleration.items()
+        return alpha * state.speed("vehicle") / state.speed(key)
+
+    low, high = car_acceleration(50.0), car_acceleration(100.0)
+    torque = 50.0 + 50.0 * (change(car) - low) / (high - low)
+    state = solver.solve(OperatingPoint("drive", 3, engine, torque))
+    assert slip == pytest.approx(state.element("wheel_front_left.tyre").slip, rel=5e-3)
+    assert slip == pytest.approx(front / r / cx, rel=1.2 * (b * slip) ** 2 * (2 + 1.65**2) / 6)
