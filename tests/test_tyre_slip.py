@@ -137,6 +137,12 @@ def test_the_slip_tyre_law_has_the_linear_slip_stiffness_at_zero_slip():
     law = dt.element("wheel.tyre").law
     assert isinstance(law, TyreSlipLaw)
     assert law.peak_force == pytest.approx(MASS * G, rel=1e-15)  # one wheel: all the weight
+    normalized = assemble(
+        model_from_dict(shuffle_model(slip_stiffness=None, normalized_slip_stiffness=12.0))
+    )
+    assert normalized.element("wheel.tyre").law.slip_stiffness == pytest.approx(
+        12.0 * MASS * G, rel=1e-15
+    )
     at = law.at_speed(20.0 / R)
     assert evaluate(at, 0.0, 0.0)[2] == pytest.approx(CX * R**2 / 20.0, rel=1e-12)
     assert law.at_speed(0.0).rolling_speed == pytest.approx(1.0 / R, rel=1e-15)
@@ -168,6 +174,7 @@ def test_a_torque_beyond_the_tyres_grip_names_the_element():
         ({"peak_friction": -1.0}, "peak_friction", -1.0),
         ({"wheel_load": "0 N"}, "wheel_load", "0 N"),
         ({"slip_curvature": 2.0}, "slip_curvature", 2.0),
+        ({"normalized_slip_stiffness": 12.0}, "normalized_slip_stiffness", 12.0),
     ],
 )
 def test_bad_slip_tyre_parameters_name_file_field_and_value(change, field, value):

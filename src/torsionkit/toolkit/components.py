@@ -892,6 +892,8 @@ class Vehicle:
     slip_stiffness : float
         Longitudinal slip stiffness C_x = dF/ds at zero slip of one tyre (slip tyres; typically
         10-20 times its wheel load). [N per unit slip]
+    normalized_slip_stiffness : float, optional
+        The slip stiffness given per wheel load instead, C_x/F_z (typically 10-20). [-]
     peak_friction : float
         Peak friction coefficient μ of the tyre on the road, D = μ·F_z (slip tyres). [-]
     wheel_load : float, optional
@@ -916,6 +918,7 @@ class Vehicle:
     tyre_stiffness: Stiffness | None = None
     tyre_damping: Damping = 0.0
     slip_stiffness: quantity("force", gt=0.0) | None = None
+    normalized_slip_stiffness: PositiveRatio | None = None
     peak_friction: PositiveRatio = 1.0
     wheel_load: quantity("force", gt=0.0) | None = None
     slip_shape: PositiveRatio = 1.65
@@ -925,9 +928,25 @@ class Vehicle:
     def _tyre(self):
         if self.tyre == "compliant" and not self.tyre_stiffness:
             raise FieldError("tyre_stiffness", "compliant tyres need tyre_stiffness > 0 [N·m/rad]")
-        if self.tyre == "slip" and self.slip_stiffness is None:
-            raise FieldError("slip_stiffness", "slip tyres need slip_stiffness > 0 [N]")
+        given = (self.slip_stiffness is not None) + (self.normalized_slip_stiffness is not None)
+        if self.tyre == "slip" and given == 0:
+            raise FieldError(
+                "slip_stiffness",
+                "slip tyres need slip_stiffness > 0 [N] (or normalized_slip_stiffness [-])",
+            )
+        if given == 2:
+            raise FieldError(
+                "normalized_slip_stiffness",
+                "give slip_stiffness [N] or normalized_slip_stiffness [-], not both",
+            )
         return self
+
+    @property
+    def tyre_slip_stiffness(self) -> float:
+        """Slip stiffness C_x of one tyre: ``slip_stiffness`` or the normalized one · F_z. [N]"""
+        if self.slip_stiffness is not None:
+            return self.slip_stiffness
+        return (self.normalized_slip_stiffness or 0.0) * self.tyre_load
 
     @property
     def tyre_load(self) -> float:

@@ -274,7 +274,7 @@ def expand(
                     )
                 elif c.tyre == "slip":
                     law = TyreSlipLaw(
-                        c.slip_stiffness,
+                        c.tyre_slip_stiffness,
                         c.peak_friction * c.tyre_load,
                         c.rolling_radius,
                         rolling_speed(0.0, c.rolling_radius),  # referred to its speed later
