@@ -249,6 +249,11 @@ class OperatingState:
             ("engine torque", f"{self.engine_torque:.4g} N·m"),
             ("elements", str(len(self.elements))),
             *((f"differential {name}", text) for name, text in self.differentials.items()),
+            *(
+                (f"slip of {e.name}", f"{100 * e.slip:.3g} % ({e.torque:.4g} N·m)")
+                for e in self.elements
+                if e.kind == "slip"
+            ),
         ]
         return Summary(f"Operating state of {self.drivetrain.model.name}", rows)
 
