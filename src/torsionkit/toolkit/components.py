@@ -863,7 +863,8 @@ class Vehicle:
     :class:`~torsionkit.toolkit.laws.TyreSlipLaw`, regularized below 1 m/s). Linearized at an
     operating point of small steady slip it is a viscous damper of C_x·r_w²/v per wheel (in wheel
     rotation: τ = r_w·C_x·(ω_w − v/r_w)/(v/r_w)); the operating point gives each wheel's steady
-    slip, the root of r_w·F(s) = τ.
+    slip, the root of r_w·F(s) = τ, and the damper at that slip, r_w²·F′(s)/v, which the linear
+    analyses and the harmonic balance take; the simulator evaluates the magic formula.
 
     Parameters
     ----------
