@@ -251,3 +251,39 @@ def test_simulated_steady_slip_matches_the_operating_point_and_the_momentum_bala
     state = solver.solve(OperatingPoint("drive", 3, engine, torque))
     assert slip == pytest.approx(state.element("wheel_front_left.tyre").slip, rel=5e-3)
     assert slip == pytest.approx(front / r / cx, rel=1.2 * (b * slip) ** 2 * (2 + 1.65**2) / 6)
+
+
+def test_simulated_free_shuffle_on_slip_tyres_is_the_linear_three_inertia_response():
+    # The simulator's magic formula against the linear closed form: the three-inertia model at
+    # 15 m/s, the drive inertia kicked by 0.5 rad/s, integrated freely for 1 s, against
+    # x(t) = exp(A·t)·x0 of M, C, K written out with c = C_x·r²/v. The slip stays below
+    # 0.3/50 = 0.6 %, B·s < 0.015, where the curve departs from its tangent by
+    # (B·s)²·(2 + C²)/6 < 2e-4; 5e-4 of the kick is asked (measured: 1.2e-5).
+    from scipy.linalg import expm
+
+    from torsionkit.nonlinear.timedomain.lowering import lower
+    from torsionkit.nonlinear.timedomain.simulate import run_free
+
+    speed, kick = 15.0, 0.5
+    dt = assemble(model_from_dict(shuffle_model()))
+    low = lower(dt)
+    rolling = speed / R
+    v0 = np.full(low.n, rolling)
+    v0[dt.coordinates.index("drive")] += kick
+    run = run_free(low, np.zeros(low.n), v0, 1.0)
+    c, jv = CX * R**2 / speed, MASS * R**2
+    m = np.diag([J1, JW, jv])
+    k = np.array([[K, -K, 0.0], [-K, K, 0.0], [0.0, 0.0, 0.0]])
+    damper = np.array([[0.0, 0.0, 0.0], [0.0, c, -c], [0.0, -c, c]])
+    a = np.block(
+        [[np.zeros((3, 3)), np.eye(3)], [-np.linalg.solve(m, k), -np.linalg.solve(m, damper)]]
+    )
+    order = [dt.coordinates.index(name) for name in ("drive", "wheel", "vehicle")]
+    x0 = np.r_[np.zeros(3), v0[order] - rolling]
+    reference = np.array([(expm(a * t) @ x0)[3] for t in run.time[::10]])
+    simulated = run.dof_speed("drive")[::10] - rolling
+    np.testing.assert_allclose(simulated, reference, rtol=0, atol=5e-4 * kick)
+    # The comparison spans the oscillation: the drive swings back below the common speed, to
+    # which the shared momentum J1·kick/(J1 + J_w + J_v) brings it.
+    assert reference.min() < -0.3 * kick
+    assert simulated[-1] == pytest.approx(J1 * kick / (J1 + JW + jv), rel=0.05)
