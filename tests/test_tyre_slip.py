@@ -287,3 +287,13 @@ def test_simulated_free_shuffle_on_slip_tyres_is_the_linear_three_inertia_respon
     # which the shared momentum J1·kick/(J1 + J_w + J_v) brings it.
     assert reference.min() < -0.3 * kick
     assert simulated[-1] == pytest.approx(J1 * kick / (J1 + JW + jv), rel=0.05)
+
+
+def test_slip_tyres_need_an_operating_point_and_are_regularized_at_standstill():
+    # Without an operating point there is no rolling speed to refer the slip to. At standstill
+    # the slip is that of 1 m/s: the damper C_x·r²/(1 m/s), exact.
+    model = model_from_dict(shuffle_model())
+    with pytest.raises(ConfigurationError, match=r"wheel\.tyre.*operating point"):
+        linearize(model, None)
+    lin = linearize(model, OperatingPoint("standing", None, 1e-6, 0.0))
+    assert lin.state.element("wheel.tyre").damping == pytest.approx(CX * R**2 / 1.0, rel=1e-12)
