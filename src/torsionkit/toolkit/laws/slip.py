@@ -45,7 +45,7 @@ LOW_SPEED = 1.0
 
 
 def rolling_speed(speed: float, rolling_radius: float) -> float:
-    """Return the rolling speed the slip is referred to at a speed ``speed`` [rad/s]. [rad/s]
+    """Return the rolling speed [rad/s] the slip is referred to at a speed ``speed`` [rad/s].
 
     ``|speed|``, held at least at :data:`LOW_SPEED`/r_w (``rolling_radius`` [m]).
     """
