@@ -30,10 +30,19 @@ from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 from torsionkit.toolkit.laws.linear import LinearLaw
 from torsionkit.toolkit.laws.pendulum import PendulumLaw
 from torsionkit.toolkit.laws.point import evaluate, law_point, tangent
+from torsionkit.toolkit.laws.slip import TyreSlipLaw
 
 guard_cache()
 
-LAWS = (LinearLaw, ContactLaw, IsolatorTable, DragLaw, FrictionLaw, IsolatorHysteresis)
+LAWS = (
+    LinearLaw,
+    ContactLaw,
+    IsolatorTable,
+    DragLaw,
+    FrictionLaw,
+    IsolatorHysteresis,
+    TyreSlipLaw,
+)
 """Every law type, in :class:`LawKind` order."""
 
 __all__ = [
@@ -49,6 +58,7 @@ __all__ = [
     "LawKind",
     "LinearLaw",
     "PendulumLaw",
+    "TyreSlipLaw",
     "at_speed",
     "evaluate",
     "law_point",
