@@ -62,6 +62,12 @@ class Plant(NamedTuple):
     sparsity pattern (``lin_i``, ``lin_j``, ``lin_k``, ``lin_c``) and M⁻¹ on its own (``m_i``,
     ``m_j``, ``m_v``); ``minv_b`` = M⁻¹·b and ``b_minv_b`` = bᵀ·M⁻¹·b; per element
     ``minv_g`` = M⁻¹·g and ``b_minv_g`` = bᵀ·M⁻¹·g.
+
+    A flexible crankshaft has ``throw_rows`` B, one row per cylinder: the angle of the cylinder's
+    throw relative to the block (no rows for a rigid crank, whose cylinders all act on b). Each
+    cylinder's gas and oscillating-mass torques then act on its own row, and the mass matrix is
+    M(θ) = M + Σ_c J_c(θ_c)·B_cᵀ·B_c, solved by the Woodbury identity with ``minv_throw`` = M⁻¹·Bᵀ
+    and ``throw_s`` = B·M⁻¹·Bᵀ; ``throw_inertia`` holds the J_c of the last evaluation.
     """
 
     n: int
@@ -88,10 +94,19 @@ class Plant(NamedTuple):
     b_minv_b: float
     minv_g: np.ndarray
     b_minv_g: np.ndarray
+    throw_rows: np.ndarray
+    minv_throw: np.ndarray
+    throw_s: np.ndarray
+    throw_inertia: np.ndarray
 
 
-def plant(n, minv, stiffness, damping, kinds, coupling, params, road, road_row, engine_row):
-    """Return the :class:`Plant` of these arrays, with its sparse and precomputed parts."""
+def plant(
+    n, minv, stiffness, damping, kinds, coupling, params, road, road_row, engine_row, throws=None
+):
+    """Return the :class:`Plant` of these arrays, with its sparse and precomputed parts.
+
+    ``throws``: the throw rows of a flexible crankshaft (cylinders × n), None for a rigid one.
+    """
     minv = np.ascontiguousarray(minv, dtype=float)
     coupling = np.ascontiguousarray(coupling, dtype=float).reshape(len(kinds), n)
     engine_row = np.ascontiguousarray(engine_row, dtype=float)
@@ -107,6 +122,9 @@ def plant(n, minv, stiffness, damping, kinds, coupling, params, road, road_row, 
     m_i, m_j = np.nonzero(minv)
     minv_b = minv @ engine_row
     minv_g = np.ascontiguousarray(coupling @ minv.T)
+    rows = np.zeros((0, n)) if throws is None else np.asarray(throws, dtype=float).reshape(-1, n)
+    rows = np.ascontiguousarray(rows)
+    minv_throw = np.ascontiguousarray(minv @ rows.T)
     return Plant(
         n,
         minv,
@@ -132,6 +150,10 @@ def plant(n, minv, stiffness, damping, kinds, coupling, params, road, road_row, 
         float(engine_row @ minv_b),
         minv_g,
         minv_g @ engine_row,
+        rows,
+        minv_throw,
+        np.ascontiguousarray(rows @ minv_throw),
+        np.zeros(rows.shape[0]),
     )
 
 
@@ -257,6 +279,37 @@ def _mass_solve(plant, extra_inertia, x, out):
 
 
 @njit(cache=True)
+def _mass_solve_throws(plant, x, out):
+    """Set out = M(θ)⁻¹·x, M(θ) = M_base + Σ_c J_c·B_cᵀ·B_c (Woodbury on the sparse M_base⁻¹).
+
+    M(θ)⁻¹ = M⁻¹ − M⁻¹·Bᵀ·(I + D·S)⁻¹·D·B·M⁻¹ with D = diag(J_c) and S = B·M⁻¹·Bᵀ: no inverse
+    of D, so a throw at its dead centre (J_c = 0) needs no special case.
+    """
+    n = x.size
+    for i in range(n):
+        out[i] = 0.0
+    m_i, m_j, m_v = plant.m_i, plant.m_j, plant.m_v
+    for k in range(m_v.size):
+        out[m_i[k]] += m_v[k] * x[m_j[k]]
+    rows, jc = plant.throw_rows, plant.throw_inertia
+    nc = jc.size
+    a = np.empty((nc, nc))
+    z = np.empty(nc)
+    for c in range(nc):
+        acc = 0.0
+        for i in range(n):
+            acc += rows[c, i] * out[i]
+        z[c] = jc[c] * acc
+        for d in range(nc):
+            a[c, d] = jc[c] * plant.throw_s[c, d]
+        a[c, c] += 1.0
+    _solve_small(a, z)
+    for c in range(nc):
+        for i in range(n):
+            out[i] -= plant.minv_throw[i, c] * z[c]
+
+
+@njit(cache=True)
 def _solve_small(a, b):
     """Solve a·x = b in place (b becomes x) by Gaussian elimination; False when not finite.
 
@@ -324,6 +377,9 @@ def _constrained(plant, extra_inertia, m, v, a, beta, work):
     scale = _sherman_morrison(plant, extra_inertia) if extra_inertia > 0.0 else 0.0
     for k in range(m):
         e = int(stuck[k])
+        if plant.throw_inertia.size > 0:
+            _mass_solve_throws(plant, plant.coupling[e], bcols[k])
+            continue
         shift = scale * plant.b_minv_g[e]
         for j in range(n):
             bcols[k, j] = plant.minv_g[e, j] - plant.minv_b[j] * shift
@@ -441,23 +497,47 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
             theta += engine_row[j] * q[j]
             omega += engine_row[j] * v[j]
         torque = extra_torque - np.interp(omega, fric_w, fric_t)
-        w_abs = max(abs(omega), 1e-3)
+        throws = plant.throw_rows
+        flexible = throws.shape[0] == ncyl
         for c in range(ncyl):
-            phi = (theta - phases[c]) % (4.0 * math.pi)
+            theta_c, omega_c = theta, omega
+            if flexible:  # the cylinder's own throw
+                theta_c, omega_c = theta0, 0.0
+                for j in range(n):
+                    theta_c += throws[c, j] * q[j]
+                    omega_c += throws[c, j] * v[j]
+            phi = (theta_c - phases[c]) % (4.0 * math.pi)
             cylinder_rhs(
-                phi, y[2 * n + c], y[2 * n + ncyl + c], w_abs, eng_p, controls[c], latch[c], scratch
+                phi,
+                y[2 * n + c],
+                y[2 * n + ncyl + c],
+                max(abs(omega_c), 1e-3),
+                eng_p,
+                controls[c],
+                latch[c],
+                scratch,
             )
-            out[2 * n + c] = scratch[0] * omega  # d/dt = ω·d/dφ
-            out[2 * n + ncyl + c] = scratch[1] * omega
-            torque += (scratch[2] - eng_p[31]) * eng_p[5] * scratch[9]
-            torque -= eng_p[M_OSC] * scratch[9] * scratch[10] * omega * omega
-            extra_inertia += eng_p[M_OSC] * scratch[9] * scratch[9]
+            out[2 * n + c] = scratch[0] * omega_c  # d/dt = ω·d/dφ
+            out[2 * n + ncyl + c] = scratch[1] * omega_c
+            t_c = (scratch[2] - eng_p[31]) * eng_p[5] * scratch[9]
+            t_c -= eng_p[M_OSC] * scratch[9] * scratch[10] * omega_c * omega_c
+            j_c = eng_p[M_OSC] * scratch[9] * scratch[9]
+            if flexible:
+                plant.throw_inertia[c] = j_c
+                for j in range(n):
+                    f[j] += throws[c, j] * t_c
+            else:
+                torque += t_c
+                extra_inertia += j_c
         for j in range(n):
             f[j] += engine_row[j] * torque
     # Accelerations: M(θ) = M_base + J_osc(θ)·b·bᵀ, solved by Sherman-Morrison on M_base⁻¹.
     if scratch.size > S_JOSC:
         scratch[S_JOSC] = extra_inertia
-    _mass_solve(plant, extra_inertia, f, a)
+    if plant.throw_inertia.size > 0 and ncyl > 0:
+        _mass_solve_throws(plant, f, a)
+    else:
+        _mass_solve(plant, extra_inertia, f, a)
     if n_stuck > 0:
         _stuck_rows(kinds, ep, work)
         lam = _constrained(plant, extra_inertia, n_stuck, v, a, STICK_BETA, work)
@@ -826,7 +906,14 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
             for j in range(n):
                 th0 += engine_row[j] * y[j]
                 th1 += engine_row[j] * y_new[j]
+            throws = plant.throw_rows
             for c in range(ncyl):
+                if throws.shape[0] == ncyl:  # a flexible crank: the cylinder's own throw
+                    th0 = theta0
+                    th1 = theta0
+                    for j in range(n):
+                        th0 += throws[c, j] * y[j]
+                        th1 += throws[c, j] * y_new[j]
                 a = (th0 - phases[c]) % (4.0 * math.pi)
                 b = (th1 - phases[c]) % (4.0 * math.pi)
                 if _between(a, b, evc):

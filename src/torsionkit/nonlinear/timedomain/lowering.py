@@ -7,7 +7,9 @@ rows on its coupling, its elastic-viscous law and its stages' friction
 (:class:`~torsionkit.toolkit.laws.IsolatorHysteresis`); a drag becomes a friction element of its
 Coulomb torque, its viscous part folded into C. With a regularization speed ε each dry friction
 is F·tanh(δ̇/ε) in its law's one row instead. The mass matrix holds the rigid inertias only; the
-engine's oscillating inertia J_osc(θ) = Σ m·x′² is added exactly at every evaluation (rank one).
+engine's oscillating inertia J_osc(θ) = Σ m·x′² is added exactly at every evaluation (rank one on
+a rigid crankshaft; on a flexible one, each cylinder's m·x′² on its own throw: rank one per
+throw, and inertias said to include the cycle-mean oscillating inertia have it taken out first).
 The initial state is the quasi-static state of the first instant: element deflections and mean
 speeds. A law that depends on its carrier's speed (a dual-mass flywheel's arc-spring friction)
 is lowered with the friction slot of its rows rewritten by :func:`set_carrier_speeds` as the
@@ -23,8 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
+from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
 from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import Vehicle
+from torsionkit.toolkit.engine_spec import Engine
 from torsionkit.toolkit.laws import (
     N_PARAMS,
     DualMassTable,
@@ -65,7 +69,11 @@ class LoweredDrivetrain:
         Road-load parameters [mass, rolling radius, rolling resistance, ½ρ·CdA, grade, g] and the
         vehicle coordinate's row (zeros without a vehicle).
     engine_row : ndarray
-        Reduced row of the crank angle relative to the block (zeros without an engine).
+        Reduced row of the crank angle relative to the block (zeros without an engine); on a
+        flexible crankshaft the mean of the throws' angles.
+    throw_rows : ndarray or None
+        Flexible crankshaft: the reduced row of each cylinder's throw angle relative to the
+        block (cylinders × n); None for a rigid crankshaft.
     friction_regularization : float, optional
         None: exact stick-slip dry friction; else its regularization speed ε. [rad/s]
     """
@@ -83,6 +91,7 @@ class LoweredDrivetrain:
     road_row: NDArray
     engine_row: NDArray
     friction_regularization: float | None = None
+    throw_rows: NDArray | None = None
 
     @property
     def n(self) -> int:
@@ -197,8 +206,11 @@ def lower(
         )
         road_row = t[dt.dof_index(dt.vehicle)].copy()
     engine_row = t.T @ dt.engine_input() if dt.engine_dofs else np.zeros(n)
+    throw_rows = None
     if dt.engine_dofs and len(set(dt.engine_dofs)) > 1:
-        raise ConfigurationError("the simulator supports a rigid crankshaft (one engine DOF) only")
+        throw_rows = np.array([t.T @ dt.engine_input(c) for c in range(1, len(dt.engine_dofs) + 1)])
+        mass = mass - _included_oscillating_inertia(dt) * (throw_rows.T @ throw_rows)
+        minv = np.linalg.inv(mass)
     return LoweredDrivetrain(
         drivetrain=dt,
         minv=minv,
@@ -213,7 +225,20 @@ def lower(
         road_row=road_row,
         engine_row=engine_row,
         friction_regularization=None if exact else float(friction_regularization),
+        throw_rows=throw_rows,
     )
+
+
+def _included_oscillating_inertia(dt: Drivetrain) -> float:
+    """Cycle-mean oscillating inertia per throw already held in the DOF inertias. [kg·m²]
+
+    Zero unless the engine says ``oscillating_inertia_included``; the simulator adds the exact
+    m·x′(θ)² of each throw itself.
+    """
+    e = next((c for c in dt.model.components if isinstance(c, Engine)), None)
+    if e is None or not e.oscillating_inertia_included:
+        return 0.0
+    return mean_oscillating_inertia(e.oscillating_mass, e.crank_radius, e.rod_ratio)
 
 
 def set_carrier_speeds(lowered: LoweredDrivetrain, params: NDArray, v: NDArray) -> None:

@@ -495,6 +495,7 @@ def plant_of(lowered: LoweredDrivetrain, params: NDArray | None = None) -> sk.Pl
         lowered.road,
         lowered.road_row,
         lowered.engine_row,
+        lowered.throw_rows,
     )
 
 
