@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from torsionkit.errors import NumericalError
+from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.engine import _kernels as kern
 from torsionkit.nonlinear.engine.control_unit import EngineControlUnit
 from torsionkit.nonlinear.engine.controller import ControllerMaps
@@ -99,6 +99,12 @@ def simulate_engine(
         Crank-angle step. [rad]
     """
     e = model.engine
+    if e.cylinder_nodes is not None:
+        raise ConfigurationError(
+            f"engine {e.name!r}: cylinder_nodes = {list(e.cylinder_nodes)} is a flexible "
+            "crankshaft, which the engine-alone run (a rigid crank) does not model; simulate the "
+            "drivetrain that holds the throws instead"
+        )
     n = e.cylinders
     params = model.params
     phases = np.array(e.phases, float)
