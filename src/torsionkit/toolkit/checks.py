@@ -29,6 +29,7 @@ from torsionkit.toolkit.components import (
     Isolator,
     PendulumAbsorber,
     Shaft,
+    TorsionalDamper,
     Vehicle,
 )
 from torsionkit.toolkit.engine_spec import Engine
@@ -63,6 +64,10 @@ def check(model: VehicleModel, base_dir: Path | None = None) -> Checked:
     return Checked(check_model(model, base_dir), plausibility_problems(model))
 
 
+DOF_KINDS = ("inertia", "vehicle", "housing", "pendulum_absorber", "torsional_damper")
+"""Component types that add one DOF each."""
+
+
 def count_dofs(components: list) -> int:
     """DOFs that the raw component tables of a model file create (before validation)."""
     dofs = 0
@@ -71,7 +76,7 @@ def count_dofs(components: list) -> int:
             continue
         kind = item.get("type")
         rigid_engine = kind == "engine" and item.get("cylinder_nodes") is None
-        if kind in ("inertia", "vehicle", "housing", "pendulum_absorber") or rigid_engine:
+        if kind in DOF_KINDS or rigid_engine:
             dofs += 1
         elif kind == "gearbox":
             gears = item.get("gears", item.get("gear"))
@@ -93,7 +98,7 @@ def dof_names(model: VehicleModel) -> list[str]:
     """Names of all DOFs the model's components create, in any configuration."""
     names: list[str] = []
     for c in model.components:
-        if isinstance(c, Inertia | Vehicle | Housing | PendulumAbsorber) or (
+        if isinstance(c, Inertia | Vehicle | Housing | PendulumAbsorber | TorsionalDamper) or (
             isinstance(c, Engine) and c.cylinder_nodes is None
         ):
             names.append(c.name)
@@ -107,6 +112,8 @@ def _generated_names(c) -> list[str]:
         return [f"{c.name}.mounts"]
     if isinstance(c, PendulumAbsorber):
         return [f"{c.name}.swing"]
+    if isinstance(c, TorsionalDamper):
+        return [f"{c.name}.coupling"]
     if isinstance(c, Gearbox):
         out = [CONSTANT_MESH] if c.layout == "layshaft" else []
         for g in c.gears:
@@ -131,6 +138,8 @@ def _references(c) -> list[tuple[str, str]]:
         return [("drive", c.drive), ("driven", c.driven)]
     if isinstance(c, PendulumAbsorber):
         return [("carrier", c.carrier)]
+    if isinstance(c, TorsionalDamper):
+        return [("hub", c.hub)]
     if isinstance(c, Gearbox):
         shafts = [("input_shaft", c.input_shaft), ("output_shaft", c.output_shaft)]
         return shafts + ([("layshaft", c.layshaft)] if c.layshaft is not None else [])

@@ -983,6 +983,57 @@ class Housing:
         return 2.0 * self.mount_damping_ratio * math.sqrt(self.mount_stiffness * self.inertia)
 
 
+@component
+class TorsionalDamper:
+    """Crankshaft torsional vibration damper: a ring inertia on a hub (the crank nose).
+
+    The ring is the DOF ``name``; the element ``<name>.coupling`` joins it to ``hub`` through the
+    rubber's stiffness and damping (a rubber damper, tuned near √(k/J_ring)) or through the
+    silicone oil's viscous coefficient alone (a viscous damper: ``stiffness`` 0).
+
+    Parameters
+    ----------
+    name : str
+        DOF name of the ring.
+    hub : str
+        Name of the inertia that carries the damper (the crank nose, pulley).
+    ring_inertia : float
+        Inertia of the ring (seismic mass). [kg·m²]
+    stiffness : float
+        Torsional stiffness of the rubber; 0 for a viscous damper. [N·m/rad]
+    damping : float
+        Viscous damping between ring and hub. [N·m·s/rad]
+    loss_factor : float
+        Structural (hysteretic) damping of the rubber, c = η·k/ω in the frequency domain. [-]
+    """
+
+    type: Literal["torsional_damper"] = "torsional_damper"
+    name: Name
+    hub: Name
+    ring_inertia: InertiaValue
+    stiffness: Stiffness = 0.0
+    damping: Damping = 0.0
+    loss_factor: Ratio = 0.0
+
+    @model_validator(mode="after")
+    def _coupled(self):
+        if not self.ring_inertia > 0.0:
+            raise FieldError("ring_inertia", "the damper's ring needs an inertia > 0")
+        if self.stiffness < 0.0:
+            raise FieldError("stiffness", "the rubber's stiffness must be >= 0")
+        if self.stiffness == 0.0 and not self.damping > 0.0:
+            raise FieldError(
+                "damping",
+                "a viscous damper (stiffness 0) needs a viscous coefficient damping > 0",
+            )
+        return self
+
+    @property
+    def tuning_frequency(self) -> float:
+        """Natural frequency of the ring on the held hub, √(k/J_ring). [rad/s]"""
+        return math.sqrt(self.stiffness / self.ring_inertia)
+
+
 __all__ = [
     "GROUND",
     "ArcSpringStage",
@@ -1002,5 +1053,6 @@ __all__ = [
     "ModelDamping",
     "PendulumAbsorber",
     "Shaft",
+    "TorsionalDamper",
     "Vehicle",
 ]

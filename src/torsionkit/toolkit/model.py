@@ -25,6 +25,7 @@ from torsionkit.toolkit.components import (
     ModelDamping,
     PendulumAbsorber,
     Shaft,
+    TorsionalDamper,
     Vehicle,
 )
 from torsionkit.toolkit.display import Summary, shows_summary
@@ -36,6 +37,7 @@ Component = Annotated[
     | Isolator
     | DualMassFlywheel
     | PendulumAbsorber
+    | TorsionalDamper
     | Backlash
     | GearPair
     | Gearbox
@@ -55,6 +57,7 @@ COMPONENT_TYPES: tuple[str, ...] = (
     "isolator",
     "dual_mass_flywheel",
     "pendulum_absorber",
+    "torsional_damper",
     "backlash",
     "gear_pair",
     "gearbox",

@@ -33,6 +33,7 @@ from torsionkit.toolkit.components import (
     Isolator,
     PendulumAbsorber,
     Shaft,
+    TorsionalDamper,
     Vehicle,
 )
 from torsionkit.toolkit.engine_spec import Engine
@@ -279,6 +280,11 @@ def expand(
             links.append(
                 Link(c.name, "element", "spring", (c.upstream, c.downstream), c.name, law=law)
             )
+        elif isinstance(c, TorsionalDamper):
+            dofs.append(Dof(c.name, c.ring_inertia, 0.0, c.name))
+            law = LinearLaw(c.stiffness, c.damping, c.loss_factor)
+            nodes = (c.hub, c.name)
+            links.append(Link(f"{c.name}.coupling", "element", "spring", nodes, c.name, law=law))
         elif isinstance(c, PendulumAbsorber):
             dofs.append(Dof(c.name, c.inertia, 0.0, c.name))
             law = PendulumLaw.from_component(c)
