@@ -109,6 +109,7 @@ CLASSES = {
     "isolator": components.Isolator,
     "dual_mass_flywheel": components.DualMassFlywheel,
     "pendulum_absorber": components.PendulumAbsorber,
+    "torsional_damper": components.TorsionalDamper,
     "backlash": components.Backlash,
     "gear_pair": components.GearPair,
     "gearbox": components.Gearbox,
