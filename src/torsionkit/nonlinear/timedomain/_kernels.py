@@ -519,15 +519,16 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
             )
             out[2 * n + c] = scratch[0] * omega_c  # d/dt = ω·d/dφ
             out[2 * n + ncyl + c] = scratch[1] * omega_c
-            t_c = (scratch[2] - eng_p[31]) * eng_p[5] * scratch[9]
-            t_c -= eng_p[M_OSC] * scratch[9] * scratch[10] * omega_c * omega_c
+            gas = (scratch[2] - eng_p[31]) * eng_p[5] * scratch[9]
+            inertial = eng_p[M_OSC] * scratch[9] * scratch[10] * omega_c * omega_c
             j_c = eng_p[M_OSC] * scratch[9] * scratch[9]
             if flexible:
                 plant.throw_inertia[c] = j_c
                 for j in range(n):
-                    f[j] += throws[c, j] * t_c
+                    f[j] += throws[c, j] * (gas - inertial)
             else:
-                torque += t_c
+                torque += gas
+                torque -= inertial
                 extra_inertia += j_c
         for j in range(n):
             f[j] += engine_row[j] * torque
