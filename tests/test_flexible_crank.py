@@ -157,3 +157,30 @@ def test_engine_alone_refuses_a_flexible_crank():
     engine = read_model(MODEL).engine
     with pytest.raises(ConfigurationError, match="cylinder_nodes"):
         simulate_engine(EngineModel(engine), maps_for(engine), 0.01, initial_speed=800 * RPM)
+
+
+def test_included_oscillating_inertia_is_taken_out_before_the_exact_one(tmp_path):
+    # Throws that hold the cycle-mean oscillating inertia (oscillating_inertia_included) lower
+    # to the simulator's mass matrix of throws that do not (the kernel adds the exact m·x′(θ)²
+    # itself): equal to rounding, 1e-12. Throws lighter than what they would include are refused.
+    from torsionkit.nonlinear.timedomain.lowering import lower
+    from torsionkit.toolkit.assembly import assemble
+
+    osc = 0.95 * _mean_x_prime_squared(0.045, 0.045 / 0.150)
+    text = _text()
+    held = text.replace(
+        "oscillating_inertia_included = false", "oscillating_inertia_included = true"
+    ).replace('inertia = "0.0113 kg*m^2"', f'inertia = "{0.0113 + osc:.12g} kg*m^2"')
+    assert held.count(f"{0.0113 + osc:.12g}") == 6
+    plain = lower(assemble(read_model(MODEL), 3, "fixed"))
+    included = lower(assemble(read_model(_write(tmp_path / "held.toml", held)), 3, "fixed"))
+    np.testing.assert_allclose(included.minv, plain.minv, rtol=1e-9, atol=1e-12 * plain.minv.max())
+    light = held.replace(f'inertia = "{0.0113 + osc:.12g} kg*m^2"', 'inertia = "0.0009 kg*m^2"')
+    model = read_model(_write(tmp_path / "light.toml", light))
+    with pytest.raises(ConfigurationError, match=r"oscillating_inertia_included.*'throw1'"):
+        lower(assemble(model, 3, "fixed"))
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path

@@ -209,8 +209,21 @@ def lower(
     throw_rows = None
     if dt.engine_dofs and len(set(dt.engine_dofs)) > 1:
         throw_rows = np.array([t.T @ dt.engine_input(c) for c in range(1, len(dt.engine_dofs) + 1)])
-        mass = mass - _included_oscillating_inertia(dt) * (throw_rows.T @ throw_rows)
-        minv = np.linalg.inv(mass)
+        included = _included_oscillating_inertia(dt)
+        if included > 0.0:
+            mass = mass - included * (throw_rows.T @ throw_rows)
+            light = [
+                node
+                for node in dict.fromkeys(dt.engine_dofs)
+                if dt.inertias[dt.dof_index(node)] <= included * dt.engine_dofs.count(node)
+            ]
+            if light:
+                raise ConfigurationError(
+                    f"engine: oscillating_inertia_included = true, but the inertia of "
+                    f"{', '.join(repr(x) for x in light)} is not above the cycle-mean oscillating "
+                    f"inertia it would include ({included:.4g} kg·m² per cylinder)"
+                )
+            minv = np.linalg.inv(mass)
     return LoweredDrivetrain(
         drivetrain=dt,
         minv=minv,
