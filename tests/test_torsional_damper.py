@@ -161,6 +161,38 @@ def test_damper_tuned_to_the_crank_mode_lowers_its_order_6_peak(tmp_path):
     assert tuned < mistuned / 1.5
 
 
+def test_viscous_damper_on_the_crank_nose_at_an_operating_point(tmp_path):
+    # The flexible-crank car with a viscous damper (ring 0.01 kg·m², 30 N·m·s/rad, no rubber) in
+    # 3rd under load: the coupling without stiffness has no static deflection (taken as 0, no
+    # NaN); the ring, dragged through the oil, damps the first crank mode (318 Hz): damping
+    # ratio 4.5e-5 without it (the shafts' loss factors are structural, outside ζ), 0.035 with
+    # it, the damped frequency 6 % lower.
+    import warnings
+
+    from torsionkit.linear.linearize import linearize
+    from torsionkit.linear.modes import modal_analysis
+
+    text = MODEL.read_text(encoding="utf-8")
+    damper = (
+        '\n[[component]]\ntype = "torsional_damper"\nname = "ring"\nhub = "pulley"\n'
+        "ring_inertia = 0.01\ndamping = 30.0\n"
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bare = modal_analysis(linearize(read_model(MODEL), "drive-3"))
+        lin = linearize(read_model(_write(tmp_path / "viscous.toml", text + damper)), "drive-3")
+        damped = modal_analysis(lin)
+    assert lin.state.element("ring.coupling").deflection == 0.0
+
+    def crank_mode(result):
+        return next(m for m in result.modes if 250 < m.frequency < 400 and "pulley" in m.shape)
+
+    before, after = crank_mode(bare), crank_mode(damped)
+    assert after.damping_ratio > 0.02
+    assert before.damping_ratio < 1e-3
+    assert after.damped_frequency < 0.97 * before.damped_frequency
+
+
 def _write(path: Path, text: str) -> Path:
     path.write_text(text, encoding="utf-8")
     return path

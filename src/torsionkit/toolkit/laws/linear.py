@@ -69,7 +69,13 @@ class LinearLaw:
         }
 
     def deflection(self, torque: ArrayLike) -> NDArray:
-        """Return the quasi-static deflection carrying ``torque`` [N·m]. [rad]"""
+        """Return the quasi-static deflection carrying ``torque`` [N·m]. [rad]
+
+        A law without stiffness (a viscous coupling) has no static deflection (it carries a
+        steady torque by a steady slip): taken as zero.
+        """
+        if self.stiffness == 0.0:
+            return np.zeros_like(np.asarray(torque, float))
         return np.asarray(torque, float) / self.stiffness
 
     def state(self, deflection: float, torque: float) -> str:
