@@ -164,18 +164,15 @@ def test_simulator_counts_dmf_stop_impacts_and_their_torque():
 
 
 @pytest.mark.parametrize(
-    ("verb", "stop", "reached"),
+    ("stop", "reached"),
     [
         # drive-3 at 2100-2300 rpm without isolator hysteresis: the isolator at 8.39 deg
         # swings by about 0.5 deg
-        ("hb", "8.6 deg", True),
-        ("hb", "13 deg", False),
-        # tip-out-3's first 0.3 s: the isolator between 9.41 and 9.58 deg
-        ("simulate", "9.55 deg", True),
-        ("simulate", "13 deg", False),
+        ("8.6 deg", True),
+        ("13 deg", False),
     ],
 )
-def test_hb_and_simulate_print_and_write_the_stop_contact(tmp_path, capsys, verb, stop, reached):
+def test_hb_prints_and_writes_the_stop_contact(tmp_path, capsys, stop, reached):
     import json
 
     from torsionkit.cli.main import main
@@ -183,29 +180,53 @@ def test_hb_and_simulate_print_and_write_the_stop_contact(tmp_path, capsys, verb
     from torsionkit.toolkit.modelfile import write_model
 
     overrides = {"isolator.stop_drive": stop}
-    if verb == "hb":
-        overrides |= {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
+    overrides |= {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
     path = write_model(apply_overrides("compact-fwd", overrides), tmp_path / "car.toml")
-    if verb == "hb":
-        argv = ["hb", str(path), "--op", "drive-3", "--rpm", "2100:2300", "--points", "3"]
-        argv += ["--harmonics", "8", "--no-stability", "--json"]
-    else:
-        argv = ["simulate", str(path), "--maneuver", "tip-out-3", "--duration", "0.3"]
-        argv += ["-o", str(tmp_path / "run"), "--no-progress"]
+    argv = ["hb", str(path), "--op", "drive-3", "--rpm", "2100:2300", "--points", "3"]
+    argv += ["--harmonics", "8", "--no-stability", "--json"]
     assert main(argv) == 0
-    out = capsys.readouterr().out
-    if verb == "hb":
-        stops = json.loads(out)["stops"]["isolator"]
-        assert stops["reached"] is reached
-        assert (stops["max_fraction"] > 0) is reached
-    else:
-        summary = json.loads((tmp_path / "run" / "summary.json").read_text(encoding="utf-8"))
+    stops = json.loads(capsys.readouterr().out)["stops"]["isolator"]
+    assert stops["reached"] is reached
+    assert (stops["max_fraction"] > 0) is reached
+    assert stops["stop_drive_deg"] == pytest.approx(float(stop.split()[0]), rel=1e-12)
+
+
+def test_simulate_prints_and_writes_the_stop_contact(tmp_path, capsys):
+    # tip-out-3's first 0.3 s, first with the isolator's own stop (13 deg, not reached: the run
+    # stays below it), then with the stop moved to three quarters of the way from the run's
+    # least to its largest isolator angle (reached: the same run up to the first contact).
+    import dataclasses
+    import json
+    import math
+
+    from torsionkit.cli.main import main
+    from torsionkit.nonlinear.timedomain.maneuvers import maneuver
+    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.studies.overrides import apply_overrides
+    from torsionkit.toolkit.modelfile import write_model
+
+    free = simulate(
+        apply_overrides("compact-fwd", {"isolator.stop_drive": "13 deg"}),
+        dataclasses.replace(maneuver("tip-out-3"), duration=0.3),
+    )
+    angle = np.degrees(free.element_angle("isolator"))
+    assert angle.max() < 13.0
+    inside = float(angle.min() + 0.75 * (angle.max() - angle.min()))
+    assert angle.max() - angle.min() > 0.05  # a swing to put the stop in
+    for stop, reached in ((13.0, False), (inside, True)):
+        folder = tmp_path / f"run-{stop:.3f}"
+        model = apply_overrides("compact-fwd", {"isolator.stop_drive": f"{stop!r} deg"})
+        path = write_model(model, folder.with_suffix(".toml"))
+        argv = ["simulate", str(path), "--maneuver", "tip-out-3", "--duration", "0.3"]
+        assert main([*argv, "-o", str(folder), "--no-progress"]) == 0
+        out = capsys.readouterr().out
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
         stops = summary["stops"]["isolator"]
         assert stops["reached"] is reached
         assert (stops["impacts"] > 0) is reached
         line = "isolator: STOP IMPACTS" if reached else "isolator: stops not reached"
         assert line in out
-    assert stops["stop_drive_deg"] == pytest.approx(float(stop.split()[0]), rel=1e-12)
+        assert math.isclose(stops["stop_drive_deg"], stop, rel_tol=1e-12)
 
 
 def test_the_report_cover_tabulates_each_stop_contact_as_a_finding():
