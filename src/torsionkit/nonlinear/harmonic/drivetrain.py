@@ -44,6 +44,8 @@ from torsionkit.nonlinear.harmonic.solve import (
 from torsionkit.nonlinear.harmonic.stability import (
     METHODS,
     MIN_SAMPLES,
+    HillSelectionError,
+    Stability,
     floquet_multipliers,
     hill_floquet,
     law_derivatives,
@@ -571,7 +573,9 @@ class DrivetrainHB:
             w, _ = self.base_omega(float(speed))
             sol = Solution(float(speed), w, y, 0.0, 0, b.samples)
             if stability:
-                sol.stable, sol.multipliers = self.floquet(sol, b, stability_method, 6)
+                out = self.floquet(sol, b, stability_method, 6)
+                sol.stable, sol.multipliers = out
+                sol.stability_method, sol.stability_fallback = out.method, out.fallback
             sols.append(sol)
         return HBResult(self, Branch(sols, b))
 
@@ -729,13 +733,15 @@ class DrivetrainHB:
         mu = floquet_multipliers(
             s.lin.mass, damping, s.stiffness, dfx, dfv, solution.omega, coupling=s.g
         )
-        return bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
+        return Stability(bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu, "monodromy")
 
     def hill(self, solution, b: FourierBasis, harmonics: int = 6):
         """``(stable, multipliers)`` by Hill's method on the full linear structure.
 
         The variational operator is the full solution's (law derivatives sampled on it),
         projected onto ``harmonics`` harmonics; structural damping enters as viscous at 100 Hz.
+        Where the selection loses multipliers they are the monodromy's (:meth:`monodromy`); the
+        returned :class:`~torsionkit.nonlinear.harmonic.stability.Stability` says which.
         """
         s = self.structure(solution.p)
         hs = min(harmonics, self.harmonics)
@@ -760,8 +766,12 @@ class DrivetrainHB:
         d0 += gk.T @ jx_full @ gk
         d1 += gk.T @ _block_diag(jv) @ gk
         d2 = np.kron(mass, eye)
-        mu = hill_floquet(d0, d1, d2, n, size, w).multipliers
-        return bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
+        try:
+            mu = hill_floquet(d0, d1, d2, n, size, w).multipliers
+        except HillSelectionError as error:
+            stable, mu = self.monodromy(solution, b)
+            return Stability(stable, mu, "monodromy", str(error))
+        return Stability(bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu, "hill")
 
 
 def _check_method(method: str) -> None:

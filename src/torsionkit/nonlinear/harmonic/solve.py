@@ -356,6 +356,10 @@ class Solution:
         Stability (None: not computed).
     multipliers : ndarray
         Floquet multipliers (empty: not computed).
+    stability_method : str
+        The method that gave the multipliers (``"hill"``, ``"monodromy"``; empty: not computed
+        or not said); ``stability_fallback``: why Hill's selection was set aside for the
+        monodromy (empty where it was not).
     """
 
     p: float
@@ -366,6 +370,8 @@ class Solution:
     samples: int
     stable: bool | None = None
     multipliers: NDArray = field(default_factory=lambda: np.zeros(0, complex))
+    stability_method: str = ""
+    stability_fallback: str = ""
 
 
 def newton(
@@ -491,6 +497,21 @@ class Branch:
     def coefficients(self) -> NDArray:
         """Coefficients per point, shape (points, m, 2H+1)."""
         return np.array([s.y for s in self.solutions])
+
+    def stability_methods(self) -> str:
+        """Which method gave the multipliers, e.g. ``"Hill (fallback: monodromy at 3 points)"``."""
+        return stability_summary(self.solutions)
+
+
+def stability_summary(solutions) -> str:
+    """Return the methods that gave the solutions' multipliers in a phrase (empty: none said)."""
+    methods = [s.stability_method for s in solutions if s.stability_method]
+    fallbacks = sum(1 for s in solutions if s.stability_fallback)
+    if not methods:
+        return ""
+    if fallbacks:
+        return f"Hill (fallback: monodromy at {fallbacks} point{'s' * (fallbacks != 1)})"
+    return "Hill" if methods[0] == "hill" else methods[0]
 
 
 def continuation(
@@ -693,7 +714,10 @@ def continuation(
 
 def _finish(problem, basis, sol, stability, callback) -> None:
     if stability is not None:
-        sol.stable, sol.multipliers = stability(problem, basis, sol)
+        out = stability(problem, basis, sol)
+        sol.stable, sol.multipliers = out
+        sol.stability_method = getattr(out, "method", "")
+        sol.stability_fallback = getattr(out, "fallback", "")
     if callback is not None:
         callback(sol)
 

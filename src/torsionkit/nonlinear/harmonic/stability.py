@@ -67,6 +67,13 @@ MAX_CONDITION = 1e10
 # the law derivatives along the orbit (see :func:`hill_selection`).
 HILL_HARMONICS = 3
 HILL_SAMPLES = 2**18
+# Hill's selection checks (:func:`_check_selection`): a family is resolved where its replicas
+# lie within this fraction of ω of λ ± i·ω; the bound on the exponents' sum against Liouville's
+# formula over one period, absolute and per unit of Hill's accuracy Σ T·δ.
+RESOLVED = 0.05
+NEGLIGIBLE = 1e-6
+LIOUVILLE_TOL = 1e-6
+LIOUVILLE_FACTOR = 10.0
 
 
 def hill_exponents(problem, basis: FourierBasis, solution, harmonics=None, samples=None) -> NDArray:
@@ -163,6 +170,15 @@ def hill_floquet(
     (Im λ = ω/2 up to the truncation), which the truncation alone would split into a complex
     pair. Centroids alone would keep both ±ω/2 replicas of a negative real multiplier's family
     and drop another.
+
+    Raises
+    ------
+    HillSelectionError
+        The selection lost multipliers (:func:`_check_selection`): fewer than 2m families, an
+        eigenvalue left out of every kept family whose replicas are resolved and whose
+        multiplier is larger than a kept one's (the stiff modes' eigenvalues beyond the
+        harmonic window are centred too and take its place), or, where every kept family is
+        resolved, the exponents' sum off Liouville's formula.
     """
     n = m * size
     inv2 = np.linalg.inv(d2)
@@ -183,12 +199,13 @@ def hill_floquet(
         if len(kept) == 2 * m:
             break
     if len(kept) < 2 * m:
-        raise NumericalError(
+        raise HillSelectionError(
             f"Hill's method: only {len(kept)} of {2 * m} families of exponents found "
             "(the harmonics do not resolve the replicas)"
         )
     exponents = lam[kept]
     period = 2 * math.pi / omega
+    _check_selection(lam, kept, delta, centroid, omega, np.einsum("ij,ji->", inv2, d1).real / size)
     mu = np.exp(exponents * period)
     real = np.array(
         [
@@ -200,6 +217,72 @@ def hill_floquet(
     mu = np.where(real, np.sign(mu.real) * np.abs(mu) + 0j, mu)
     accuracy = np.abs(mu) * period * delta[kept]
     return HillFloquet(exponents, mu, accuracy, real)
+
+
+class HillSelectionError(NumericalError):
+    """Hill's family selection lost multipliers (its harmonics do not resolve the replicas)."""
+
+
+def _check_selection(lam, kept: list[int], delta, centroid, omega: float, trace: float) -> None:
+    """Raise :class:`HillSelectionError` where the 2m kept families lost a multiplier.
+
+    ``trace`` = tr(Δ2⁻¹·Δ1)/(2H+1): −(the sum of the 2m exponents) by Liouville's formula
+    (det Φ(T) = exp(∫ tr A dt), A the first-order system's matrix; tr A = −tr(M⁻¹·(C + b(t)))
+    and the mean of b(t) is its harmonic 0, exact in the truncation). Two checks:
+
+    - **Left out:** an eigenvalue whose replicas are resolved (δ ≤ ``RESOLVED`` · ω), a replica
+      of no kept family (within the greater of the two's bounds), with a multiplier larger
+      than the smallest kept one by more than Hill's accuracy and above ``NEGLIGIBLE`` in
+      modulus, its eigenvector as centred as a kept one's (within half a harmonic; the
+      replicas at the window's edge are the least converged): a family the centring gave away
+      to an unresolved one (a multiplier below ``NEGLIGIBLE`` cannot move a stability decision).
+    - **Liouville:** where every kept family is resolved, T·|Σ Re λ + trace| within
+      ``LIOUVILLE_TOL`` + ``LIOUVILLE_FACTOR`` · Σ T·δ (Hill's own accuracy of the exponents).
+    """
+    period = 2 * math.pi / omega
+    chosen = lam[kept]
+    resolved = delta <= RESOLVED * omega
+    weakest = max(float(np.min(chosen.real)), math.log(NEGLIGIBLE) / period)
+    taken = np.zeros(lam.size, bool)
+    taken[kept] = True
+    centred = np.abs(centroid) <= np.abs(centroid[kept]).max() + 0.5
+    for i in np.flatnonzero(resolved & centred & ~taken & (lam.real > weakest)):
+        if (lam[i].real - weakest) * period <= 2 * delta[i] * period:
+            continue
+        if not any(
+            _replicas(lam[i], lam[j], omega, _tol(*[max(delta[i], delta[j])] * 2, omega), True)
+            for j in kept
+        ):
+            raise HillSelectionError(
+                f"Hill's method: the exponent {lam[i]:.6g} [1/s] (multiplier modulus "
+                f"{math.exp(lam[i].real * period):.4g}) is in no kept family: the selection "
+                "lost multipliers (the harmonics do not centre the replicas)"
+            )
+    if np.all(resolved[kept]):
+        off = abs(float(np.sum(chosen.real)) + trace) * period
+        bound = LIOUVILLE_TOL + LIOUVILLE_FACTOR * float(np.sum(delta[kept])) * period
+        if off > bound:
+            raise HillSelectionError(
+                f"Hill's method: the exponents' sum is off Liouville's formula by {off:.3g} "
+                f"over the period (bound {bound:.3g}): the selection lost multipliers"
+            )
+
+
+def liouville_determinant(mass, damping, dfv, omega: float, coupling=None) -> float:
+    """Return det Φ(T) of M·q̈ + C·q̇ + K·q + Gᵀ·(a(t)·G·q + b(t)·G·q̇) = 0 by Liouville's formula.
+
+    exp(−T·tr(M⁻¹·C) − Σ_e κ_e·∫ b_e dt), κ = diag(G·M⁻¹·Gᵀ): the product of the 2n
+    multipliers, whatever K and a(t). ``mass`` [kg·m²], ``damping`` [N·m·s/rad] (n, n); ``dfv``
+    b(t) [N·m·s/rad] at N uniform samples, (m, N); ``omega`` [rad/s]; ``coupling`` G (m, n)
+    (default the identity). [-]
+    """
+    mass = np.atleast_2d(np.asarray(mass, float))
+    inv = np.linalg.inv(mass)
+    g = np.eye(mass.shape[0]) if coupling is None else np.atleast_2d(np.asarray(coupling, float))
+    kappa = np.einsum("ej,jk,ek->e", g, inv, g)
+    period = 2 * math.pi / omega
+    mean = np.atleast_2d(np.asarray(dfv, float)).mean(axis=1)
+    return math.exp(-period * (np.trace(inv @ np.atleast_2d(damping)) + kappa @ mean))
 
 
 def _replica_distance(lam: NDArray, omega: float) -> NDArray:
@@ -257,10 +340,31 @@ def hill_stability(
     """``(stable, multipliers)`` of a solution by Hill's method (|μ| ≤ 1 + margin is stable).
 
     ``harmonics``, ``samples``: the stability harmonics and the law derivatives' samples
-    (:func:`hill_selection`).
+    (:func:`hill_selection`). Where the selection loses multipliers (a
+    :class:`HillSelectionError`) they are the monodromy's (:func:`monodromy_stability`): the
+    returned :class:`Stability` names the method and why.
     """
-    mu = hill_selection(problem, basis, solution, harmonics, samples).multipliers
-    return bool(np.all(np.abs(mu) <= 1 + margin)), mu
+    try:
+        mu = hill_selection(problem, basis, solution, harmonics, samples).multipliers
+    except HillSelectionError as error:
+        stable, mu = monodromy_stability(problem, basis, solution, margin)
+        return Stability(stable, mu, "monodromy", str(error))
+    return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "hill")
+
+
+class Stability(tuple):
+    """``(stable, multipliers)`` with the method that gave the multipliers.
+
+    ``method``: ``"hill"`` or ``"monodromy"``; ``fallback``: why Hill's selection was set aside
+    for the monodromy (empty where it was not).
+    """
+
+    def __new__(cls, stable: bool, multipliers: NDArray, method: str, fallback: str = ""):
+        """Hold ``(stable, multipliers)`` and the method (and fallback) that gave them."""
+        out = super().__new__(cls, (stable, multipliers))
+        out.method = method
+        out.fallback = fallback
+        return out
 
 
 def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
@@ -289,7 +393,7 @@ def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 
     mu = floquet_multipliers(
         problem.mass, problem.damping, stiffness, dfx, dfv, w, coupling=problem.directions
     )
-    return bool(np.all(np.abs(mu) <= 1 + margin)), mu
+    return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "monodromy")
 
 
 def _second_order(problem, p: float, w: float) -> bool:
