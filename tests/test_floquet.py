@@ -23,13 +23,15 @@ from torsionkit.nonlinear.harmonic.examples import (
     duffing,
     in_contact_start,
 )
-from torsionkit.nonlinear.harmonic.solve import HarmonicProblem, continuation
+from torsionkit.nonlinear.harmonic.solve import HarmonicProblem, continuation, stability_summary
 from torsionkit.nonlinear.harmonic.stability import (
+    HillSelectionError,
     bifurcation_kind,
     floquet_multipliers,
     hill_selection,
     hill_stability,
     law_derivatives,
+    liouville_determinant,
     monodromy_multipliers,
     monodromy_stability,
     stability,
@@ -190,7 +192,9 @@ def test_clearance_oscillator_monodromy_and_hill_agree():
     unstable = 0
     for s in branch.solutions:
         used = basis(15, s.samples)
-        stable, mu = hill_stability(problem, used, s)
+        out = hill_stability(problem, used, s)
+        stable, mu = out
+        assert (out.method, out.fallback) == ("hill", "")  # the selection's checks all pass
         assert stable == s.stable
         np.testing.assert_allclose(np.abs(_matched(s.multipliers, mu)), np.abs(mu), atol=3e-2)
         unstable += not stable
@@ -343,6 +347,61 @@ def test_drivetrain_at_600_rpm_hill_and_the_monodromy(coast):
     rows, cols = linear_sum_assignment(cost)
     assert cost[rows, cols].max() <= 5e-3
     assert np.abs(mono).max() == pytest.approx(1.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("harmonics", [16, 32])
+def test_drivetrain_at_600_rpm_hill_falls_back_to_the_monodromy(coast, harmonics):
+    # compact-fwd coast-3 at 600 rpm on 16 and 32 stability harmonics: the stiff modes'
+    # overdamped eigenvalues beyond the harmonic window are as centred as the slow families
+    # and take their places (the largest kept |μ| was 0, the rigid-body 1 lost). The check
+    # finds a resolved family left out of the kept ones and the multipliers are the
+    # monodromy's (the same orbit and linearization: equal to rounding), said by the result
+    # and recorded per point of a sweep. On 4 harmonics the selection holds (no fallback).
+    from torsionkit.nonlinear.harmonic.drivetrain import RPM
+
+    res = coast.solve_at([600 * RPM], stability=False)
+    sol = res.branch.solutions[0]
+    b = basis(32, sol.samples)
+    _, mono = coast.floquet(sol, b, "monodromy")
+    out = coast.floquet(sol, b, "hill", harmonics)
+    assert out.method == "monodromy"
+    assert "lost multipliers" in out.fallback
+    np.testing.assert_allclose(out[1], mono, rtol=0, atol=1e-12)
+    assert np.abs(out[1]).max() == pytest.approx(1.0, abs=1e-6)
+    assert coast.floquet(sol, b, "hill", 4).method == "hill"
+    sol.stability_method, sol.stability_fallback = out.method, out.fallback
+    assert stability_summary([sol, sol]) == "Hill (fallback: monodromy at 2 points)"
+
+
+def test_liouville_determinant_against_the_closed_form():
+    # x'' + (c + b(t))·x' + (1 + a(t))·x = 0, b(t) = b0 + b1·cos(ωt), a(t) = ε·cos(ωt): the
+    # product of the two multipliers is exp(−(c + b0)·T) whatever a(t) (Liouville).
+    # Liouville's determinant from the samples (their mean of b exact) against it to 1e-12
+    # relative (rounding); the monodromy's product of multipliers to 1e-6 (its exponential
+    # collocation of the departures: measured 4.5e-8 off).
+    c, b0, b1, eps, w = 0.05, 0.03, 0.02, 0.3, 1.7
+    period = 2 * math.pi / w
+    closed = math.exp(-(c + b0) * period)
+    t = np.arange(2048) * period / 2048
+    dfx = (eps * np.cos(w * t))[None]
+    dfv = (b0 + b1 * np.cos(w * t))[None]
+    assert liouville_determinant([[1.0]], [[c]], dfv, w) == pytest.approx(closed, rel=1e-12)
+    mu = floquet_multipliers([[1.0]], [[c]], [[1.0]], dfx, dfv, w)
+    assert np.prod(mu).real == pytest.approx(closed, rel=1e-6)
+    # a coupled law on x1 − x2 of two unit masses: κ = 2
+    g = np.array([[1.0, -1.0]])
+    two = liouville_determinant(np.eye(2), c * np.eye(2), dfv, w, coupling=g)
+    assert two == pytest.approx(math.exp(-(2 * c + 2 * b0) * period), rel=1e-12)
+    mu2 = floquet_multipliers(
+        np.eye(2), c * np.eye(2), np.array([[2.0, -1.0], [-1.0, 2.0]]), dfx, dfv, w, coupling=g
+    )
+    assert np.prod(mu2).real == pytest.approx(two, rel=1e-6)
+
+
+def test_hill_selection_errors_are_numerical_errors():
+    # the fallback's trigger is a NumericalError: callers that ask for Hill's selection
+    # itself (hill_selection, hill_floquet) still see the loss as a fault, never silently
+    assert issubclass(HillSelectionError, NumericalError)
 
 
 def test_monodromy_faults_are_reported():
