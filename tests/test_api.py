@@ -38,6 +38,42 @@ def test_every_name_of_the_namespace_is_a_function_not_a_module(name):
     assert name in dir(tk)
 
 
+def test_the_generic_harmonic_balance_is_at_the_door():
+    # the generic harmonic balance's names are the modules' own objects (not copies), and a
+    # problem posed through them solves: a linear oscillator (a zero law, ζ = 0.05, F = 0.1)
+    # at Ω = 0.5 against the closed form |X| = F/√((1 − Ω²)² + (2ζΩ)²), to 1e-9 relative
+    # (the Newton tolerance on a linear residual)
+    from torsionkit.nonlinear.harmonic import solve, stability
+
+    assert tk.HarmonicProblem is solve.HarmonicProblem
+    assert tk.hill_stability is stability.hill_stability
+
+    def law(x, v):
+        return np.zeros_like(x), np.zeros_like(x), np.zeros_like(v)
+
+    def forcing(p, b):
+        f = np.zeros((1, b.size))
+        f[0, 1] = 0.1
+        return f, np.zeros_like(f)
+
+    zeta = 0.05
+    problem = tk.HarmonicProblem(
+        1,
+        tk.second_order([[1.0]], [[2 * zeta]], [[1.0]]),
+        law,
+        forcing,
+        tk.frequency_parameter,
+    )
+    b = tk.FourierBasis(3, 64)
+    branch = tk.continuation(problem, b, np.zeros((1, b.size)), 0.5, 0.52, 0.01)
+    s = branch.solutions[0]
+    expected = 0.1 / math.hypot(1 - s.omega**2, 2 * zeta * s.omega)
+    assert math.hypot(s.y[0, 1], s.y[0, 2]) == pytest.approx(expected, rel=1e-9)
+    out = tk.monodromy_stability(problem, b, s)
+    assert out.method == "monodromy"
+    assert out[0] is True
+
+
 def test_an_unknown_name_is_an_attribute_error():
     with pytest.raises(AttributeError, match="no attribute 'modal'"):
         _ = tk.modal
