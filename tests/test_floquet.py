@@ -370,7 +370,7 @@ def test_drivetrain_at_600_rpm_hill_falls_back_to_the_monodromy(coast, harmonics
     assert np.abs(out[1]).max() == pytest.approx(1.0, abs=1e-6)
     assert coast.floquet(sol, b, "hill", 4).method == "hill"
     sol.stability_method, sol.stability_fallback = out.method, out.fallback
-    assert stability_summary([sol, sol]) == "Hill (fallback: monodromy at 2 points)"
+    assert stability_summary([sol, sol]) == "hill (fallback: monodromy at 2 points)"
 
 
 def test_liouville_determinant_against_the_closed_form():

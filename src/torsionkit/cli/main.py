@@ -1096,6 +1096,7 @@ def _run_hb(args) -> int:
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.nonlinear.harmonic.free_gears import free_gear_rattle
     from torsionkit.nonlinear.harmonic.grid import on_grid
+    from torsionkit.nonlinear.harmonic.solve import stability_summary
     from torsionkit.nonlinear.stops import hb_stops, stop_lines
     from torsionkit.toolkit.modelfile import read_model
     from torsionkit.toolkit.operating_point import operating_point
@@ -1238,7 +1239,8 @@ def _run_hb(args) -> int:
             print(f"    {name:<12} {index.min():8.2f}-{index.max():.2f}   {text}")
     if args.stability:
         unstable = sum(1 for s in stable if s is False)
-        print(f"  unstable points: {unstable} (stability by {args.stability_method})")
+        method = stability_summary(result.branch.solutions) or args.stability_method
+        print(f"  unstable points: {unstable} (stability by {method})")
     for f in summary["failures"]:
         print(f"  continuation: {f}")
     for a, b in summary["gaps_rpm"]:

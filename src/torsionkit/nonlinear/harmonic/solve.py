@@ -499,7 +499,7 @@ class Branch:
         return np.array([s.y for s in self.solutions])
 
     def stability_methods(self) -> str:
-        """Which method gave the multipliers, e.g. ``"Hill (fallback: monodromy at 3 points)"``."""
+        """Which method gave the multipliers, e.g. ``"hill (fallback: monodromy at 3 points)"``."""
         return stability_summary(self.solutions)
 
 
@@ -510,8 +510,8 @@ def stability_summary(solutions) -> str:
     if not methods:
         return ""
     if fallbacks:
-        return f"Hill (fallback: monodromy at {fallbacks} point{'s' * (fallbacks != 1)})"
-    return "Hill" if methods[0] == "hill" else methods[0]
+        return f"hill (fallback: monodromy at {fallbacks} point{'s' * (fallbacks != 1)})"
+    return methods[0]
 
 
 def continuation(
