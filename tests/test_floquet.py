@@ -256,6 +256,12 @@ def test_clearance_oscillator_hill_against_the_exact_monodromy():
         cost = np.abs(mu[:, None] - ref[None, :])
         rows, cols = linear_sum_assignment(cost)
         assert cost[rows, cols].max() <= 1e-3
+        # the contacts located between 4096 samples instead of 2^18 samples: the same
+        # accuracy (measured at most 3.9e-4), the harmonics' truncation left
+        located = hill_selection(problem, basis(15, s.samples), s, samples=4096, locate_jumps=True)
+        cost = np.abs(located.multipliers[:, None] - ref[None, :])
+        rows, cols = linear_sum_assignment(cost)
+        assert cost[rows, cols].max() <= 1e-3
         kinds.add((bool(np.any(ref.imag != 0)), bool(np.max(np.abs(ref)) > 1)))
     # complex pairs and real ones, stable and unstable points
     assert kinds >= {(True, False), (False, False), (False, True)}

@@ -71,6 +71,9 @@ HILL_SAMPLES = 2**18
 # lie within this fraction of ω of λ ± i·ω; the bound on the exponents' sum against Liouville's
 # formula over one period, absolute and per unit of Hill's accuracy Σ T·δ.
 RESOLVED = 0.05
+# A law derivative's step between two samples over this fraction of its range is a jump to
+# locate (``hill_selection(locate_jumps=True)``).
+JUMP_TOL = 0.05
 NEGLIGIBLE = 1e-6
 LIOUVILLE_TOL = 1e-6
 LIOUVILLE_FACTOR = 10.0
@@ -82,7 +85,12 @@ def hill_exponents(problem, basis: FourierBasis, solution, harmonics=None, sampl
 
 
 def hill_selection(
-    problem, basis: FourierBasis, solution, harmonics: int | None = None, samples: int | None = None
+    problem,
+    basis: FourierBasis,
+    solution,
+    harmonics: int | None = None,
+    samples: int | None = None,
+    locate_jumps: bool = False,
 ) -> HillFloquet:
     """Hill's exponents, multipliers and their accuracy at ``solution`` (:func:`hill_floquet`).
 
@@ -93,6 +101,10 @@ def hill_selection(
     law derivatives jump (a contact, a clearance): the eigenvectors' harmonics decay only as 1/k,
     and a jump's sampled Fourier coefficients place it within half a sample (an error in the
     multipliers of about the jump's stiffness × T/(2N) relative to the modes it acts on).
+
+    ``locate_jumps``: the law derivatives' jumps between samples located on the solution's
+    Fourier series and their Fourier coefficients corrected (:func:`_located_spectrum`; laws
+    per channel, not phased), so that far fewer ``samples`` give the same accuracy.
     """
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("Hill's method needs a problem with constant mass and damping")
@@ -109,7 +121,13 @@ def hill_selection(
     u[:, : basis.size] = np.reshape(solution.y, (m, basis.size))
     w, p = solution.omega, solution.p
     z, _ = problem.linear_operator(big, p)
-    _, jnl, rate = problem._nonlinear(big, u, w, p, memo=False)
+    located = None
+    if locate_jumps and not problem.phased:
+        located = _located_jacobian(problem, big, u, w, p)
+    if located is None:
+        _, jnl, rate = problem._nonlinear(big, u, w, p, memo=False)
+    else:
+        jnl, rate = located
     eye = np.eye(size)
     mass = np.atleast_2d(problem.mass)
     damping = np.atleast_2d(problem.damping)
@@ -117,6 +135,95 @@ def hill_selection(
     if rate is not None:
         d1 += rate
     return hill_floquet(z + jnl, d1, np.kron(mass, eye), m, size, w)
+
+
+def _located_jacobian(problem, big: FourierBasis, u: NDArray, w: float, p: float):
+    """Hill's law Jacobian and rate blocks on ``big`` with the derivatives' jumps located.
+
+    None where the law has full derivative blocks (q, q, N) (the plain AFT's then).
+    """
+    g = problem.directions
+    law = problem.law_for(p)
+    xq = u if g is None else g @ u
+    q, size, d = xq.shape[0], big.size, big.derivative
+    both = big.to_time(np.concatenate([xq, xq @ d.T]))
+    _, dfx, dfv = law(both[:q], w * both[q:])
+    dfx, dfv = np.atleast_2d(np.asarray(dfx, float)), np.atleast_2d(np.asarray(dfv, float))
+    if dfx.shape != (q, big.samples) or dfv.shape != dfx.shape:
+        return None
+    jx = _convolved(big, _located_spectrum(big, law, xq, w, dfx, 1))
+    jv = _convolved(big, _located_spectrum(big, law, xq, w, dfv, 2)) if np.any(dfv) else None
+    jac = np.zeros((q * size, q * size))
+    rate = None if jv is None else np.zeros_like(jac)
+    for e in range(q):
+        sl = slice(e * size, (e + 1) * size)
+        jac[sl, sl] = jx[e] if jv is None else jx[e] + w * jv[e] @ d
+        if jv is not None:
+            rate[sl, sl] = jv[e]
+    if g is None:
+        return jac, rate
+    gk = np.kron(g, np.eye(size))
+    return gk.T @ jac @ gk, None if rate is None else gk.T @ rate @ gk
+
+
+def _convolved(big: FourierBasis, spec: NDArray) -> NDArray:
+    """Real-basis multiplication matrices (q, 2H+1, 2H+1) of half spectra ``spec``."""
+    from torsionkit.nonlinear.harmonic.basis import _convolution
+
+    out = np.empty((spec.shape[0], big.size, big.size))
+    _convolution(np.ascontiguousarray(spec), big.harmonics, big.samples, out)
+    return out
+
+
+def _located_spectrum(big: FourierBasis, law, xq: NDArray, w: float, values, which: int):
+    """Half spectra (q, N/2+1) of law derivatives sampled at ``values`` (q, N), jumps located.
+
+    A jump: a step between two samples over ``JUMP_TOL`` of the channel's range and over 10 ×
+    both neighbouring steps. Its instant is bisected to 1e-12 of a sample on the Fourier
+    series (the law evaluated there, ``which`` 1: ∂f/∂x, 2: ∂f/∂v; the side it is on the
+    nearer sample value), and over that sample interval the trapezoid rule of the DFT is
+    replaced by the exact integral of each side's value times e^{−inτ}, n up to 2H: the
+    coefficients' error from O(1/N) to O(1/N²).
+    """
+    n = big.samples
+    spec = np.fft.rfft(values, axis=-1) / n
+    step = np.roll(values, -1, axis=-1) - values
+    size = np.abs(step)
+    span = np.ptp(values, axis=-1, keepdims=True)
+    big_step = (size > JUMP_TOL * span) & (size > 0)
+    isolated = (size > 10 * np.roll(size, 1, axis=-1)) & (size > 10 * np.roll(size, -1, axis=-1))
+    rows, cols = np.nonzero(big_step & isolated)
+    if rows.size == 0:
+        return spec
+    h = 2 * math.pi / n
+    left = values[rows, cols]
+    right = values[rows, (cols + 1) % n]
+    lo, hi = np.zeros(rows.size), np.ones(rows.size)
+    k = np.arange(1, big.harmonics + 1)
+    dx = xq @ big.derivative.T
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        tau = (cols + mid) * h
+        cos, sin = np.cos(np.outer(k, tau)), np.sin(np.outer(k, tau))
+        x = xq[:, :1] + xq[:, 1::2] @ cos + xq[:, 2::2] @ sin
+        v = w * (dx[:, :1] + dx[:, 1::2] @ cos + dx[:, 2::2] @ sin)
+        out = np.atleast_2d(np.asarray(law(x, v)[which], float))
+        val = out[rows, np.arange(rows.size)]
+        on_left = np.abs(val - left) <= np.abs(val - right)
+        lo, hi = np.where(on_left, mid, lo), np.where(on_left, hi, mid)
+    cut = (cols + 0.5 * (lo + hi)) * h
+    a, b = cols * h, (cols + 1) * h
+    m = np.arange(0, min(4 * big.harmonics + 2, n // 2 + 1))[:, None]  # G_n, n up to 2H
+
+    def integral(t0, t1):
+        safe = np.where(m == 0, 1, m)
+        part = (np.exp(-1j * safe * t1) - np.exp(-1j * safe * t0)) / (-1j * safe)
+        return np.where(m == 0, t1 - t0, part) / (2 * math.pi)
+
+    exact = left * integral(a, cut) + right * integral(cut, b)
+    trapezoid = 0.5 * (left * np.exp(-1j * m * a) + right * np.exp(-1j * m * b)) / n
+    np.add.at(spec, (rows, slice(0, m.shape[0])), (exact - trapezoid).T)
+    return spec
 
 
 def hill_from_matrices(
