@@ -9,7 +9,9 @@
    1 s of transient and 0.3 s to fit the order): the time integration is run at 6 speeds and
    scaled to the HB's number of points; both measured in this run.
 3. The Comparin-Singh clearance oscillator (ζ = 0.05, F_m = 0.1, F_a = 0.05), Ω 0.2-1.4, H = 15:
-   points, wall time, without stability, with the monodromy and with Hill's method.
+   points, wall time, without stability, with the monodromy and with Hill's method (its
+   defaults, on the solution's basis, and with the law derivatives' jumps located at 4096
+   samples); each stability's cost per point and its ratio to the monodromy's.
 4. The free-gear backlashes: compact-fwd in drive-3 (60 N·m), 600-4000 rpm, about 200 points,
    H = 32: the continuation, then the four free gears' rattle at every point by shooting on its
    shaft motion (one-way and two-way coupling; where the rattle is irregular, averaged until
@@ -105,6 +107,13 @@ def clearance_walls() -> dict:
     if hasattr(st, "HILL_HARMONICS"):  # Hill's on the solution's own basis as well
         own = functools.partial(st.hill_stability, harmonics=15, samples=0)
         methods.append(("hill on the solution's basis", own))
+    if "locate_jumps" in st.hill_selection.__code__.co_varnames:  # fewer samples, jumps located
+
+        def located(problem, basis, solution):
+            mu = st.hill_selection(problem, basis, solution, samples=4096, locate_jumps=True)
+            return bool(np.all(np.abs(mu.multipliers) <= 1 + 1e-6)), mu.multipliers
+
+        methods.append(("hill with the jumps located at 4096 samples", located))
     out = {}
     for label, stability in methods:
         (wall, cpu), branch = _best(
@@ -209,6 +218,18 @@ def clearance(walls: dict, baseline: dict | None = None) -> None:
             f"CPU {w['cpu']:.2f} s ({what}; best of 3), folds at "
             + ", ".join(f"{f:.4f}" for f in w["folds"])
         )
+    if "monodromy" in walls:
+        n = walls["none"]["points"]
+        base = walls["none"]["wall"]
+        mono = (walls["monodromy"]["wall"] - base) / n * 1e3
+        for label, w in walls.items():
+            if label in ("none", "monodromy"):
+                continue
+            cost = (w["wall"] - base) / n * 1e3
+            print(
+                f"clearance oscillator stability per point: {label} {cost:.1f} ms against the "
+                f"monodromy's {mono:.1f} ms ({cost / mono:.1f}x)"
+            )
     if baseline is not None:
         old = baseline["clearance"]
         new = walls.get("monodromy", walls["hill"])
