@@ -454,7 +454,10 @@ def hill_stability(
     try:
         mu = hill_selection(problem, basis, solution, harmonics, samples).multipliers
     except HillSelectionError as error:
-        stable, mu = monodromy_stability(problem, basis, solution, margin)
+        try:
+            stable, mu = monodromy_stability(problem, basis, solution, margin)
+        except (ConfigurationError, NumericalError) as other:
+            raise HillSelectionError(f"{error}; no monodromy to fall back to: {other}") from None
         return Stability(stable, mu, "monodromy", str(error))
     return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "hill")
 
