@@ -220,15 +220,18 @@ def clearance(walls: dict, baseline: dict | None = None) -> None:
         )
     if "monodromy" in walls:
         n = walls["none"]["points"]
-        base = walls["none"]["wall"]
-        mono = (walls["monodromy"]["wall"] - base) / n * 1e3
         for label, w in walls.items():
             if label in ("none", "monodromy"):
                 continue
-            cost = (w["wall"] - base) / n * 1e3
+            text = []
+            for kind in ("wall", "cpu"):  # CPU: the less sensitive to the machine's load
+                base = walls["none"][kind]
+                mono = (walls["monodromy"][kind] - base) / n * 1e3
+                cost = (w[kind] - base) / n * 1e3
+                text.append(f"{kind} {cost:.1f} ms against {mono:.1f} ms ({cost / mono:.1f}x)")
             print(
-                f"clearance oscillator stability per point: {label} {cost:.1f} ms against the "
-                f"monodromy's {mono:.1f} ms ({cost / mono:.1f}x)"
+                f"clearance oscillator stability per point, {label} against the monodromy: "
+                + "; ".join(text)
             )
     if baseline is not None:
         old = baseline["clearance"]
