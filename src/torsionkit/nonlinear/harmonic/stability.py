@@ -67,6 +67,16 @@ MAX_CONDITION = 1e10
 # the law derivatives along the orbit (see :func:`hill_selection`).
 HILL_HARMONICS = 3
 HILL_SAMPLES = 2**18
+# Hill's selection checks (:func:`_check_selection`): a family is resolved where its replicas
+# lie within this fraction of ω of λ ± i·ω; the bound on the exponents' sum against Liouville's
+# formula over one period, absolute and per unit of Hill's accuracy Σ T·δ.
+RESOLVED = 0.05
+# A law derivative's step between two samples over this fraction of its range is a jump to
+# locate (``hill_selection(locate_jumps=True)``).
+JUMP_TOL = 0.05
+NEGLIGIBLE = 1e-6
+LIOUVILLE_TOL = 1e-6
+LIOUVILLE_FACTOR = 10.0
 
 
 def hill_exponents(problem, basis: FourierBasis, solution, harmonics=None, samples=None) -> NDArray:
@@ -75,7 +85,12 @@ def hill_exponents(problem, basis: FourierBasis, solution, harmonics=None, sampl
 
 
 def hill_selection(
-    problem, basis: FourierBasis, solution, harmonics: int | None = None, samples: int | None = None
+    problem,
+    basis: FourierBasis,
+    solution,
+    harmonics: int | None = None,
+    samples: int | None = None,
+    locate_jumps: bool = False,
 ) -> HillFloquet:
     """Hill's exponents, multipliers and their accuracy at ``solution`` (:func:`hill_floquet`).
 
@@ -86,6 +101,10 @@ def hill_selection(
     law derivatives jump (a contact, a clearance): the eigenvectors' harmonics decay only as 1/k,
     and a jump's sampled Fourier coefficients place it within half a sample (an error in the
     multipliers of about the jump's stiffness × T/(2N) relative to the modes it acts on).
+
+    ``locate_jumps``: the law derivatives' jumps between samples located on the solution's
+    Fourier series and their Fourier coefficients corrected (:func:`_located_spectrum`; laws
+    per channel, not phased), so that far fewer ``samples`` give the same accuracy.
     """
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("Hill's method needs a problem with constant mass and damping")
@@ -102,7 +121,13 @@ def hill_selection(
     u[:, : basis.size] = np.reshape(solution.y, (m, basis.size))
     w, p = solution.omega, solution.p
     z, _ = problem.linear_operator(big, p)
-    _, jnl, rate = problem._nonlinear(big, u, w, p, memo=False)
+    located = None
+    if locate_jumps and not problem.phased:
+        located = _located_jacobian(problem, big, u, w, p)
+    if located is None:
+        _, jnl, rate = problem._nonlinear(big, u, w, p, memo=False)
+    else:
+        jnl, rate = located
     eye = np.eye(size)
     mass = np.atleast_2d(problem.mass)
     damping = np.atleast_2d(problem.damping)
@@ -110,6 +135,95 @@ def hill_selection(
     if rate is not None:
         d1 += rate
     return hill_floquet(z + jnl, d1, np.kron(mass, eye), m, size, w)
+
+
+def _located_jacobian(problem, big: FourierBasis, u: NDArray, w: float, p: float):
+    """Hill's law Jacobian and rate blocks on ``big`` with the derivatives' jumps located.
+
+    None where the law has full derivative blocks (q, q, N) (the plain AFT's then).
+    """
+    g = problem.directions
+    law = problem.law_for(p)
+    xq = u if g is None else g @ u
+    q, size, d = xq.shape[0], big.size, big.derivative
+    both = big.to_time(np.concatenate([xq, xq @ d.T]))
+    _, dfx, dfv = law(both[:q], w * both[q:])
+    dfx, dfv = np.atleast_2d(np.asarray(dfx, float)), np.atleast_2d(np.asarray(dfv, float))
+    if dfx.shape != (q, big.samples) or dfv.shape != dfx.shape:
+        return None
+    jx = _convolved(big, _located_spectrum(big, law, xq, w, dfx, 1))
+    jv = _convolved(big, _located_spectrum(big, law, xq, w, dfv, 2)) if np.any(dfv) else None
+    jac = np.zeros((q * size, q * size))
+    rate = None if jv is None else np.zeros_like(jac)
+    for e in range(q):
+        sl = slice(e * size, (e + 1) * size)
+        jac[sl, sl] = jx[e] if jv is None else jx[e] + w * jv[e] @ d
+        if jv is not None:
+            rate[sl, sl] = jv[e]
+    if g is None:
+        return jac, rate
+    gk = np.kron(g, np.eye(size))
+    return gk.T @ jac @ gk, None if rate is None else gk.T @ rate @ gk
+
+
+def _convolved(big: FourierBasis, spec: NDArray) -> NDArray:
+    """Real-basis multiplication matrices (q, 2H+1, 2H+1) of half spectra ``spec``."""
+    from torsionkit.nonlinear.harmonic.basis import _convolution
+
+    out = np.empty((spec.shape[0], big.size, big.size))
+    _convolution(np.ascontiguousarray(spec), big.harmonics, big.samples, out)
+    return out
+
+
+def _located_spectrum(big: FourierBasis, law, xq: NDArray, w: float, values, which: int):
+    """Half spectra (q, N/2+1) of law derivatives sampled at ``values`` (q, N), jumps located.
+
+    A jump: a step between two samples over ``JUMP_TOL`` of the channel's range and over 10 ×
+    both neighbouring steps. Its instant is bisected to 1e-12 of a sample on the Fourier
+    series (the law evaluated there, ``which`` 1: ∂f/∂x, 2: ∂f/∂v; the side it is on the
+    nearer sample value), and over that sample interval the trapezoid rule of the DFT is
+    replaced by the exact integral of each side's value times e^{−inτ}, n up to 2H: the
+    coefficients' error from O(1/N) to O(1/N²).
+    """
+    n = big.samples
+    spec = np.fft.rfft(values, axis=-1) / n
+    step = np.roll(values, -1, axis=-1) - values
+    size = np.abs(step)
+    span = np.ptp(values, axis=-1, keepdims=True)
+    big_step = (size > JUMP_TOL * span) & (size > 0)
+    isolated = (size > 10 * np.roll(size, 1, axis=-1)) & (size > 10 * np.roll(size, -1, axis=-1))
+    rows, cols = np.nonzero(big_step & isolated)
+    if rows.size == 0:
+        return spec
+    h = 2 * math.pi / n
+    left = values[rows, cols]
+    right = values[rows, (cols + 1) % n]
+    lo, hi = np.zeros(rows.size), np.ones(rows.size)
+    k = np.arange(1, big.harmonics + 1)
+    dx = xq @ big.derivative.T
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        tau = (cols + mid) * h
+        cos, sin = np.cos(np.outer(k, tau)), np.sin(np.outer(k, tau))
+        x = xq[:, :1] + xq[:, 1::2] @ cos + xq[:, 2::2] @ sin
+        v = w * (dx[:, :1] + dx[:, 1::2] @ cos + dx[:, 2::2] @ sin)
+        out = np.atleast_2d(np.asarray(law(x, v)[which], float))
+        val = out[rows, np.arange(rows.size)]
+        on_left = np.abs(val - left) <= np.abs(val - right)
+        lo, hi = np.where(on_left, mid, lo), np.where(on_left, hi, mid)
+    cut = (cols + 0.5 * (lo + hi)) * h
+    a, b = cols * h, (cols + 1) * h
+    m = np.arange(0, min(4 * big.harmonics + 2, n // 2 + 1))[:, None]  # G_n, n up to 2H
+
+    def integral(t0, t1):
+        safe = np.where(m == 0, 1, m)
+        part = (np.exp(-1j * safe * t1) - np.exp(-1j * safe * t0)) / (-1j * safe)
+        return np.where(m == 0, t1 - t0, part) / (2 * math.pi)
+
+    exact = left * integral(a, cut) + right * integral(cut, b)
+    trapezoid = 0.5 * (left * np.exp(-1j * m * a) + right * np.exp(-1j * m * b)) / n
+    np.add.at(spec, (rows, slice(0, m.shape[0])), (exact - trapezoid).T)
+    return spec
 
 
 def hill_from_matrices(
@@ -163,6 +277,15 @@ def hill_floquet(
     (Im λ = ω/2 up to the truncation), which the truncation alone would split into a complex
     pair. Centroids alone would keep both ±ω/2 replicas of a negative real multiplier's family
     and drop another.
+
+    Raises
+    ------
+    HillSelectionError
+        The selection lost multipliers (:func:`_check_selection`): fewer than 2m families, an
+        eigenvalue left out of every kept family whose replicas are resolved and whose
+        multiplier is larger than a kept one's (the stiff modes' eigenvalues beyond the
+        harmonic window are centred too and take its place), or, where every kept family is
+        resolved, the exponents' sum off Liouville's formula.
     """
     n = m * size
     inv2 = np.linalg.inv(d2)
@@ -183,12 +306,13 @@ def hill_floquet(
         if len(kept) == 2 * m:
             break
     if len(kept) < 2 * m:
-        raise NumericalError(
+        raise HillSelectionError(
             f"Hill's method: only {len(kept)} of {2 * m} families of exponents found "
             "(the harmonics do not resolve the replicas)"
         )
     exponents = lam[kept]
     period = 2 * math.pi / omega
+    _check_selection(lam, kept, delta, centroid, omega, np.einsum("ij,ji->", inv2, d1).real / size)
     mu = np.exp(exponents * period)
     real = np.array(
         [
@@ -200,6 +324,72 @@ def hill_floquet(
     mu = np.where(real, np.sign(mu.real) * np.abs(mu) + 0j, mu)
     accuracy = np.abs(mu) * period * delta[kept]
     return HillFloquet(exponents, mu, accuracy, real)
+
+
+class HillSelectionError(NumericalError):
+    """Hill's family selection lost multipliers (its harmonics do not resolve the replicas)."""
+
+
+def _check_selection(lam, kept: list[int], delta, centroid, omega: float, trace: float) -> None:
+    """Raise :class:`HillSelectionError` where the 2m kept families lost a multiplier.
+
+    ``trace`` = tr(Δ2⁻¹·Δ1)/(2H+1): −(the sum of the 2m exponents) by Liouville's formula
+    (det Φ(T) = exp(∫ tr A dt), A the first-order system's matrix; tr A = −tr(M⁻¹·(C + b(t)))
+    and the mean of b(t) is its harmonic 0, exact in the truncation). Two checks:
+
+    - **Left out:** an eigenvalue whose replicas are resolved (δ ≤ ``RESOLVED`` · ω), a replica
+      of no kept family (within the greater of the two's bounds), with a multiplier larger
+      than the smallest kept one by more than Hill's accuracy and above ``NEGLIGIBLE`` in
+      modulus, its eigenvector as centred as a kept one's (within half a harmonic; the
+      replicas at the window's edge are the least converged): a family the centring gave away
+      to an unresolved one (a multiplier below ``NEGLIGIBLE`` cannot move a stability decision).
+    - **Liouville:** where every kept family is resolved, T·|Σ Re λ + trace| within
+      ``LIOUVILLE_TOL`` + ``LIOUVILLE_FACTOR`` · Σ T·δ (Hill's own accuracy of the exponents).
+    """
+    period = 2 * math.pi / omega
+    chosen = lam[kept]
+    resolved = delta <= RESOLVED * omega
+    weakest = max(float(np.min(chosen.real)), math.log(NEGLIGIBLE) / period)
+    taken = np.zeros(lam.size, bool)
+    taken[kept] = True
+    centred = np.abs(centroid) <= np.abs(centroid[kept]).max() + 0.5
+    for i in np.flatnonzero(resolved & centred & ~taken & (lam.real > weakest)):
+        if (lam[i].real - weakest) * period <= 2 * delta[i] * period:
+            continue
+        if not any(
+            _replicas(lam[i], lam[j], omega, _tol(*[max(delta[i], delta[j])] * 2, omega), True)
+            for j in kept
+        ):
+            raise HillSelectionError(
+                f"Hill's method: the exponent {lam[i]:.6g} [1/s] (multiplier modulus "
+                f"{math.exp(lam[i].real * period):.4g}) is in no kept family: the selection "
+                "lost multipliers (the harmonics do not centre the replicas)"
+            )
+    if np.all(resolved[kept]):
+        off = abs(float(np.sum(chosen.real)) + trace) * period
+        bound = LIOUVILLE_TOL + LIOUVILLE_FACTOR * float(np.sum(delta[kept])) * period
+        if off > bound:
+            raise HillSelectionError(
+                f"Hill's method: the exponents' sum is off Liouville's formula by {off:.3g} "
+                f"over the period (bound {bound:.3g}): the selection lost multipliers"
+            )
+
+
+def liouville_determinant(mass, damping, dfv, omega: float, coupling=None) -> float:
+    """Return det Φ(T) of M·q̈ + C·q̇ + K·q + Gᵀ·(a(t)·G·q + b(t)·G·q̇) = 0 by Liouville's formula.
+
+    exp(−T·tr(M⁻¹·C) − Σ_e κ_e·∫ b_e dt), κ = diag(G·M⁻¹·Gᵀ): the product of the 2n
+    multipliers, whatever K and a(t). ``mass`` [kg·m²], ``damping`` [N·m·s/rad] (n, n); ``dfv``
+    b(t) [N·m·s/rad] at N uniform samples, (m, N); ``omega`` [rad/s]; ``coupling`` G (m, n)
+    (default the identity). [-]
+    """
+    mass = np.atleast_2d(np.asarray(mass, float))
+    inv = np.linalg.inv(mass)
+    g = np.eye(mass.shape[0]) if coupling is None else np.atleast_2d(np.asarray(coupling, float))
+    kappa = np.einsum("ej,jk,ek->e", g, inv, g)
+    period = 2 * math.pi / omega
+    mean = np.atleast_2d(np.asarray(dfv, float)).mean(axis=1)
+    return math.exp(-period * (np.trace(inv @ np.atleast_2d(damping)) + kappa @ mean))
 
 
 def _replica_distance(lam: NDArray, omega: float) -> NDArray:
@@ -257,10 +447,34 @@ def hill_stability(
     """``(stable, multipliers)`` of a solution by Hill's method (|μ| ≤ 1 + margin is stable).
 
     ``harmonics``, ``samples``: the stability harmonics and the law derivatives' samples
-    (:func:`hill_selection`).
+    (:func:`hill_selection`). Where the selection loses multipliers (a
+    :class:`HillSelectionError`) they are the monodromy's (:func:`monodromy_stability`): the
+    returned :class:`Stability` names the method and why.
     """
-    mu = hill_selection(problem, basis, solution, harmonics, samples).multipliers
-    return bool(np.all(np.abs(mu) <= 1 + margin)), mu
+    try:
+        mu = hill_selection(problem, basis, solution, harmonics, samples).multipliers
+    except HillSelectionError as error:
+        try:
+            stable, mu = monodromy_stability(problem, basis, solution, margin)
+        except (ConfigurationError, NumericalError) as other:
+            raise HillSelectionError(f"{error}; no monodromy to fall back to: {other}") from None
+        return Stability(stable, mu, "monodromy", str(error))
+    return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "hill")
+
+
+class Stability(tuple):
+    """``(stable, multipliers)`` with the method that gave the multipliers.
+
+    ``method``: ``"hill"`` or ``"monodromy"``; ``fallback``: why Hill's selection was set aside
+    for the monodromy (empty where it was not).
+    """
+
+    def __new__(cls, stable: bool, multipliers: NDArray, method: str, fallback: str = ""):
+        """Hold ``(stable, multipliers)`` and the method (and fallback) that gave them."""
+        out = super().__new__(cls, (stable, multipliers))
+        out.method = method
+        out.fallback = fallback
+        return out
 
 
 def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
@@ -289,7 +503,7 @@ def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 
     mu = floquet_multipliers(
         problem.mass, problem.damping, stiffness, dfx, dfv, w, coupling=problem.directions
     )
-    return bool(np.all(np.abs(mu) <= 1 + margin)), mu
+    return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "monodromy")
 
 
 def _second_order(problem, p: float, w: float) -> bool:
