@@ -51,6 +51,8 @@ class Bifurcation:
         |μ| − 1 of that multiplier at the located solution (NaN for a fold not refined). [-]
     solution : Solution or None
         The located solution (None for a fold not refined).
+    note : str
+        Why a fold was not refined (the locating solver's error), else empty.
     """
 
     kind: str
@@ -58,6 +60,7 @@ class Bifurcation:
     multiplier: complex
     test: float
     solution: Solution | None
+    note: str = ""
 
 
 def stability_losses(problem, branch: Branch, stability, tol: float = 1e-10) -> list[Bifurcation]:
@@ -83,8 +86,9 @@ def stability_losses(problem, branch: Branch, stability, tol: float = 1e-10) -> 
         if fold:
             try:
                 sol = locate_fold(problem, fourier_basis(h, max(a.samples, b.samples)), a, b)
-            except NumericalError:  # not refined: the continuation's interpolated turn
-                out.append(Bifurcation("fold", fold[0], complex(np.nan), np.nan, None))
+            except NumericalError as exc:  # not refined: the continuation's interpolated turn
+                note = f"not refined (the continuation's interpolated turn): {exc}"
+                out.append(Bifurcation("fold", fold[0], complex(np.nan), np.nan, None, note))
                 continue
             _, mu = stability(problem, fourier_basis(h, sol.samples), sol)
             sol.stable, sol.multipliers = bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
