@@ -438,24 +438,36 @@ def gearbox_drive_shaft(box: Gearbox) -> str:
     return box.layshaft if box.layout == "layshaft" else box.input_shaft
 
 
-def gearbox_constant_mesh(box: Gearbox) -> GearPair:
-    """Return the constant-mesh :class:`GearPair` of a layshaft gearbox (input to layshaft)."""
-    c = box.constant_mesh
-    i = c.ratio
+def _box_pair(box: Gearbox, name: str, drive: str, driven: str, spec) -> GearPair:
+    """Return the :class:`GearPair` ``name`` of ``box`` from ``spec`` (a gear, a constant mesh).
+
+    Its teeth, pitch radii from the box's centre distance, its own mesh values or the box's.
+    """
+    i = spec.ratio
+
+    def own(field: str):
+        value = getattr(spec, field)
+        return value if value is not None else getattr(box, field)
+
     return GearPair(
-        name=CONSTANT_MESH,
-        drive=box.input_shaft,
-        driven=box.layshaft,
-        teeth_drive=c.teeth_drive,
-        teeth_driven=c.teeth_driven,
+        name=name,
+        drive=drive,
+        driven=driven,
+        teeth_drive=spec.teeth_drive,
+        teeth_driven=spec.teeth_driven,
         pitch_radius_drive=box.center_distance / (1.0 + i),
         pitch_radius_driven=box.center_distance * i / (1.0 + i),
         mesh=box.mesh,
-        mesh_stiffness=c.mesh_stiffness if c.mesh_stiffness is not None else box.mesh_stiffness,
-        damping_ratio=c.damping_ratio if c.damping_ratio is not None else box.damping_ratio,
-        backlash=c.backlash if c.backlash is not None else box.backlash,
+        mesh_stiffness=own("mesh_stiffness"),
+        damping_ratio=own("damping_ratio"),
+        backlash=own("backlash"),
         external=True,
     )
+
+
+def gearbox_constant_mesh(box: Gearbox) -> GearPair:
+    """Return the constant-mesh :class:`GearPair` of a layshaft gearbox (input to layshaft)."""
+    return _box_pair(box, CONSTANT_MESH, box.input_shaft, box.layshaft, box.constant_mesh)
 
 
 def gearbox_gear_pair(box: Gearbox, number: int) -> GearPair:
@@ -469,21 +481,7 @@ def gearbox_gear_pair(box: Gearbox, number: int) -> GearPair:
     free = f"gear{g.number}.free"
     shaft = gearbox_drive_shaft(box)
     drive, driven = (shaft, free) if g.free == "driven" else (free, box.output_shaft)
-    i = g.ratio
-    return GearPair(
-        name=f"gear{g.number}.mesh",
-        drive=drive,
-        driven=driven,
-        teeth_drive=g.teeth_drive,
-        teeth_driven=g.teeth_driven,
-        pitch_radius_drive=box.center_distance / (1.0 + i),
-        pitch_radius_driven=box.center_distance * i / (1.0 + i),
-        mesh=box.mesh,
-        mesh_stiffness=g.mesh_stiffness if g.mesh_stiffness is not None else box.mesh_stiffness,
-        damping_ratio=g.damping_ratio if g.damping_ratio is not None else box.damping_ratio,
-        backlash=g.backlash if g.backlash is not None else box.backlash,
-        external=True,
-    )
+    return _box_pair(box, f"gear{g.number}.mesh", drive, driven, g)
 
 
 def _expand_gearbox(
