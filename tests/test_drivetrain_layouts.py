@@ -16,10 +16,8 @@ import numpy as np
 import pytest
 
 from drivetrain_variants import component, layshaft, rear_wheel_drive, reference
+from kernel_tangent import kernel_tangent
 from torsionkit.linear.linearize import LinearBuilder
-from torsionkit.nonlinear.timedomain import _kernels as sk
-from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
-from torsionkit.nonlinear.timedomain.simulate import plant_of
 from torsionkit.toolkit.modelfile import model_from_dict
 from torsionkit.toolkit.operating_point import operating_point, solve_operating_point
 
@@ -52,31 +50,8 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(case):
     build, point = CASES[case]
     model = model_from_dict(_without_hysteresis(build()), case)
     state = solve_operating_point(model, operating_point(point))
-    dt = state.drivetrain
-    low = lower(dt, friction_regularization=math.inf)
-    q0, v0 = static_coordinates(low, state)
-    n = low.n
-
-    def force(q, v):
-        out = np.zeros(2 * n)
-        sk.rhs(
-            0.0,
-            np.concatenate([q, v]),
-            plant_of(low),
-            sk.KernelEngine.none(),
-            sk.Prescribed(np.zeros(n), np.zeros(4)),
-            out,
-            np.zeros(11),
-        )
-        return dt.mass_matrix @ out[n:]
-
-    lin = LinearBuilder(dt).build(state)
-    k_num, c_num = np.zeros((n, n)), np.zeros((n, n))
-    for j in range(n):
-        dq = np.zeros(n)
-        dq[j] = 1e-9
-        k_num[:, j] = -(force(q0 + dq, v0) - force(q0 - dq, v0)) / 2e-9
-        c_num[:, j] = -(force(q0, v0 + dq) - force(q0, v0 - dq)) / 2e-9
+    lin = LinearBuilder(state.drivetrain).build(state)
+    k_num, c_num = kernel_tangent(state)
     # Central differences over 1e-9 rad of piecewise-linear laws away from their kinks: 1e-5
     # of the largest entry (the rounding at stiffnesses up to 5e5 N·m/rad).
     assert k_num == pytest.approx(lin.stiffness, abs=1e-5 * np.abs(lin.stiffness).max())

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from kernel_tangent import kernel_tangent
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.nonlinear.timedomain.lowering import lower
-from torsionkit.nonlinear.timedomain.simulate import Tolerances, plant_of, python_rhs, run_free
+from torsionkit.nonlinear.timedomain.simulate import Tolerances, python_rhs, run_free
 from torsionkit.toolkit import (
     Backlash,
     Inertia,
@@ -174,7 +175,6 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(point):
     import dataclasses
 
     from torsionkit.linear.linearize import LinearBuilder
-    from torsionkit.nonlinear.timedomain.lowering import static_coordinates
     from torsionkit.toolkit import read_model
     from torsionkit.toolkit.operating_point import solve_operating_point
 
@@ -192,32 +192,8 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(point):
     parts = (*parts, dataclasses.replace(engine, oscillating_inertia_included=True))
     model = dataclasses.replace(model, components=parts)
     state = solve_operating_point(model, point)
-    dt = state.drivetrain
-    low = lower(dt, friction_regularization=math.inf)  # the drags' dry friction left out
-    q0, v0 = static_coordinates(low, state)
-    n = low.n
-
-    def force(q, v):
-        out = np.zeros(2 * n)
-        sk.rhs(
-            0.0,
-            np.concatenate([q, v]),
-            plant_of(low),
-            sk.KernelEngine.none(),
-            sk.Prescribed(np.zeros(n), np.zeros(4)),
-            out,
-            np.zeros(11),
-        )
-        return dt.mass_matrix @ out[n:]  # generalized force
-
-    lin = LinearBuilder(dt).build(state)
-    k_num = np.zeros((n, n))
-    c_num = np.zeros((n, n))
-    for j in range(n):
-        dq = np.zeros(n)
-        dq[j] = 1e-9
-        k_num[:, j] = -(force(q0 + dq, v0) - force(q0 - dq, v0)) / 2e-9
-        c_num[:, j] = -(force(q0, v0 + dq) - force(q0, v0 - dq)) / 2e-9
+    lin = LinearBuilder(state.drivetrain).build(state)
+    k_num, c_num = kernel_tangent(state)  # the drags' dry friction left out
     # Central differences of piecewise-linear laws away from their kinks: 1e-5 of the largest
     # entry (rounding of differences over 1e-9 rad at stiffness up to 5e5 N·m/rad).
     assert k_num == pytest.approx(lin.stiffness, abs=1e-5 * np.abs(lin.stiffness).max())
