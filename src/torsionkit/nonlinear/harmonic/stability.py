@@ -46,7 +46,7 @@ from scipy.linalg import lapack
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic import _floquet_kernels as kernels
-from torsionkit.nonlinear.harmonic.basis import FourierBasis
+from torsionkit.nonlinear.harmonic.basis import FourierBasis, _convolution
 from torsionkit.nonlinear.harmonic.basis import basis as fourier_basis
 
 METHODS = ("monodromy", "hill")
@@ -168,8 +168,6 @@ def _located_jacobian(problem, big: FourierBasis, u: NDArray, w: float, p: float
 
 def _convolved(big: FourierBasis, spec: NDArray) -> NDArray:
     """Real-basis multiplication matrices (q, 2H+1, 2H+1) of half spectra ``spec``."""
-    from torsionkit.nonlinear.harmonic.basis import _convolution
-
     out = np.empty((spec.shape[0], big.size, big.size))
     _convolution(np.ascontiguousarray(spec), big.harmonics, big.samples, out)
     return out
