@@ -194,20 +194,14 @@ def order_response(
     first = harmonics(float(speeds[0]))
     orders = first.orders if orders is None else np.asarray(orders, float)
     check_orders(first, orders)
-    n_cyl = len(lin.drivetrain.engine_dofs)
-    inputs = np.column_stack([lin.input_vector(f"engine.cyl{j + 1}") for j in range(n_cyl)])
+    inputs = _cylinder_inputs(lin)
     forces = np.empty((len(speeds), len(orders), inputs.shape[0]), complex)
     for s, speed in enumerate(speeds):
         h = harmonics(float(speed))
         idx = [int(np.flatnonzero(np.isclose(h.orders, k))[0]) for k in orders]
         forces[s] = h.per_cylinder()[idx] @ inputs.T
     w = orders[None, :] * speeds[:, None]  # (speeds, orders)
-    z = (
-        (stiffness + 1j * structural)[:, None]
-        - (w**2)[..., None, None] * lin.mass
-        + (1j * w)[..., None, None] * damping[:, None]
-    )
-    q = np.linalg.solve(z, forces[..., None])[..., 0]  # (speeds, orders, n)
+    q = _solve_orders(lin.mass, stiffness, damping, structural, w, forces)  # (speeds, orders, n)
     response = np.zeros((len(outputs), len(orders), len(speeds)), complex)
     units = []
     for o, name in enumerate(outputs):
@@ -229,6 +223,45 @@ def order_response(
         response[o] = value
         units.append(unit)
     return OrderResponse(speeds, orders, tuple(outputs), response, tuple(units))
+
+
+def _cylinder_inputs(lin) -> NDArray:
+    """Input vectors (n, cylinders) of the cylinders' torques in ``lin``'s coordinates."""
+    n_cyl = len(lin.drivetrain.engine_dofs)
+    return np.column_stack([lin.input_vector(f"engine.cyl{j + 1}") for j in range(n_cyl)])
+
+
+def _solve_orders(mass, stiffness, damping, structural, w, forces) -> NDArray:
+    """Complex coordinate amplitudes Z(w)⁻¹·F: the models (..., n, n), ``w`` (..., orders)."""
+    z = (
+        (stiffness + 1j * structural)[..., None, :, :]
+        - (w**2)[..., None, None] * mass
+        + (1j * w)[..., None, None] * damping[..., None, :, :]
+    )
+    return np.linalg.solve(z, forces[..., None])[..., 0]
+
+
+def coordinate_orders(lin, harmonics: TorqueHarmonics, speed: float) -> tuple[NDArray, NDArray]:
+    """Steady response of ``lin``'s coordinates to every order of ``harmonics`` at ``speed``.
+
+    Parameters
+    ----------
+    lin : LinearModel
+        The linear model.
+    harmonics : TorqueHarmonics
+        One cylinder's torque harmonics, applied to each cylinder with its firing phase.
+    speed : float
+        Engine speed. [rad/s]
+
+    Returns
+    -------
+    tuple of ndarray
+        The angular frequencies k·Ω of the orders [rad/s] and the complex amplitudes Q_k of
+        the coordinates (orders, n), the motion being q = Re Σ_k Q_k·e^{ikθ}. [rad]
+    """
+    forces = harmonics.per_cylinder() @ _cylinder_inputs(lin).T  # (orders, n)
+    w = harmonics.orders * speed
+    return w, _solve_orders(lin.mass, lin.stiffness, lin.damping, lin.structural, w, forces)
 
 
 def engine_harmonics(

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.linear.linearize import LinearBuilder
+from torsionkit.linear.orders import coordinate_orders
 from torsionkit.nonlinear.engine.control_unit import EngineControlUnit
 from torsionkit.nonlinear.engine.controller import ControllerMaps, SpeedDriver
 from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
@@ -114,17 +115,7 @@ def periodic_start(
     starting its transient. Returns (Δq [rad], Δv [rad/s]) in ``lowered``'s coordinates.
     """
     src = state.drivetrain
-    lin = LinearBuilder(src).build(state)
-    n_cyl = len(src.engine_dofs)
-    inputs = np.column_stack([lin.input_vector(f"engine.cyl{j + 1}") for j in range(n_cyl)])
-    forces = harmonics.per_cylinder() @ inputs.T  # (orders, n)
-    w = harmonics.orders * speed
-    z = (
-        (lin.stiffness + 1j * lin.structural)[None]
-        - (w**2)[:, None, None] * lin.mass
-        + (1j * w)[:, None, None] * lin.damping
-    )
-    q = np.linalg.solve(z, forces[..., None])[..., 0]  # (orders, n)
+    w, q = coordinate_orders(LinearBuilder(src).build(state), harmonics, speed)  # q: (orders, n)
     turn = np.exp(1j * harmonics.orders * theta)[:, None]
     dq = np.real(np.sum(q * turn, axis=0))
     dv = np.real(np.sum(1j * w[:, None] * q * turn, axis=0))
