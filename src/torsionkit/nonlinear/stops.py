@@ -75,9 +75,7 @@ def entries(time: ArrayLike, delta: ArrayLike, stop_drive: float, stop_coast: fl
     for side, beyond, stop in ((1, d > stop_drive, stop_drive), (-1, d < stop_coast, stop_coast)):
         if not beyond.any():
             continue
-        edges = np.diff(np.concatenate([[0], beyond.astype(np.int8), [0]]))
-        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        for a, b in zip(starts, ends, strict=True):
+        for a, b in zip(*_spans(beyond), strict=True):
             if a == 0:
                 times.append(float(t[0]))
             else:
@@ -93,16 +91,15 @@ def entries(time: ArrayLike, delta: ArrayLike, stop_drive: float, stop_coast: fl
     )
 
 
+def _spans(mask: NDArray) -> tuple[NDArray, NDArray]:
+    """First and one-past-last index of each run of consecutive samples where ``mask`` holds."""
+    edges = np.diff(np.concatenate([[0], np.asarray(mask).astype(np.int8), [0]]))
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+
+
 def _runs(rpm: NDArray, mask: NDArray) -> list[list[float]]:
     """Speed runs [[first, last], …] [rpm] of consecutive points where ``mask`` holds."""
-    out, start = [], None
-    for k, on in enumerate(mask):
-        if on and start is None:
-            start = k
-        if start is not None and (not on or k == len(mask) - 1):
-            out.append([float(rpm[start]), float(rpm[k if on else k - 1])])
-            start = None
-    return out
+    return [[float(rpm[a]), float(rpm[b - 1])] for a, b in zip(*_spans(mask), strict=True)]
 
 
 @dataclass(frozen=True)

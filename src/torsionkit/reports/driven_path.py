@@ -15,11 +15,11 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
+from torsionkit.toolkit.components import GROUND
+from torsionkit.toolkit.topology import HOUSING
+
 #: Element kinds that carry the driving torque along the path.
 PATH_KINDS = ("spring", "isolator", "contact", "mesh", "tyre", "dual_mass_flywheel")
-
-#: The node every model has as a reference, besides its housings.
-GROUND = "ground"
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class DrivenPath:
 
 
 def _references(summary: dict) -> set[str]:
-    return {GROUND, "housing", *summary.get("housings", ())}
+    return {GROUND, HOUSING, *summary.get("housings", ())}
 
 
 def _of_type(summary: dict, kind: str) -> list[str]:

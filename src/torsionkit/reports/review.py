@@ -290,35 +290,33 @@ def cover(result) -> Section:
     return Section("verdict", "Verdict", blocks)
 
 
-def _missed(result) -> list:
-    """Name each missed target: its value, its maximum and the margin over it."""
-    lines = []
+def _missed_rows(result):
+    """Each missed target: (variant, target result, value, maximum with unit, margin text)."""
     for v in result.variants:
         for t in v.targets:
             if t.passed:
                 continue
             unit, scale = _target_unit(t.target)
             over = f" ({t.margin:+.1%})" if t.margin is not None else ""
-            lines.append(
-                f"{v.variant.name}: {t.target.name} is {_fmt(t.value * scale)} {unit} against "
-                f"a maximum of {_fmt(t.limit * scale)} {unit}{over}, at {t.where}"
-            )
+            value, limit = f"{_fmt(t.value * scale)} {unit}", f"{_fmt(t.limit * scale)} {unit}"
+            yield v.variant.name, t, value, limit, over
+
+
+def _missed(result) -> list:
+    """Name each missed target: its value, its maximum and the margin over it."""
+    lines = [
+        f"{name}: {t.target.name} is {value} against a maximum of {limit}{over}, at {t.where}"
+        for name, t, value, limit, over in _missed_rows(result)
+    ]
     return [Paragraph("Targets missed: " + "; ".join(lines) + ".")] if lines else []
 
 
 def missed_targets(result) -> list[str]:
     """Each missed target as ``variant: target value over maximum (margin)``, for the verdict."""
-    out = []
-    for v in result.variants:
-        for t in v.targets:
-            if not t.passed:
-                unit, scale = _target_unit(t.target)
-                over = f" ({t.margin:+.1%})" if t.margin is not None else ""
-                out.append(
-                    f"{v.variant.name}: {t.target.name} {_fmt(t.value * scale)} {unit} over "
-                    f"{_fmt(t.limit * scale)} {unit}{over}"
-                )
-    return out
+    return [
+        f"{name}: {t.target.name} {value} over {limit}{over}"
+        for name, t, value, limit, over in _missed_rows(result)
+    ]
 
 
 def _stop_contact(result) -> list:
@@ -349,10 +347,7 @@ def _stop_contact(result) -> list:
                 ]
             )
             data.append({"variant": v.variant.name, **{k: f[k] for k in f if k != "times_s"}})
-    checked = any(v.hb_stops or v.stop_impacts for v in result.variants)
     if not rows:
-        if not checked:
-            return []
         names = sorted(
             {
                 n
@@ -774,7 +769,7 @@ def harmonic_balance(result) -> Section:
         )
     for v in result.variants:
         for w in v.hb_flagged:
-            label = f"{w.op} {w.low / RPM:.0f}-{w.high / RPM:.0f} rpm (flagged)"
+            label = f"{w.label} (flagged)"
             rows.append(_sweep_row(v.variant.name, label, w.result, w.lifting))
     blocks.append(
         Table(

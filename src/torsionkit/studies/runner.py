@@ -127,6 +127,11 @@ class FlaggedHB:
     result: object
     lifting: tuple[str, ...] = ()
 
+    @property
+    def label(self) -> str:
+        """The window as ``<op> <low>-<high> rpm``."""
+        return f"{self.op} {self.low / RPM:.0f}-{self.high / RPM:.0f} rpm"
+
 
 @dataclass(frozen=True)
 class OrbitCheck:
@@ -1080,7 +1085,7 @@ def _finished(study: Study, draft: SimpleNamespace, folder: Path) -> VariantResu
     draft.isolator_trajectory = isolator_trajectory(draft.model, draft.simulations)
     draft.hb_stops = {op: hb_stops(hb) for op, hb in draft.hb.items()}
     for w in draft.hb_flagged:
-        draft.hb_stops[f"{w.op} {w.low / RPM:.0f}-{w.high / RPM:.0f} rpm"] = hb_stops(w.result)
+        draft.hb_stops[w.label] = hb_stops(w.result)
     draft.stop_impacts = {name: simulation_stops(sim) for name, sim in draft.simulations.items()}
     result = VariantResult(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in vars(draft).items()}

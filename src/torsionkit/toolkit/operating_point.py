@@ -45,7 +45,7 @@ from scipy.optimize import brentq
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.toolkit.assembly import Drivetrain, assemble
-from torsionkit.toolkit.components import Differential, Vehicle
+from torsionkit.toolkit.components import GRAVITY, Differential, Vehicle
 from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.laws import (
     BeyondStopError,
@@ -59,9 +59,6 @@ from torsionkit.toolkit.laws import (
 )
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.units import to_si
-
-GRAVITY = 9.80665
-"""Standard gravity. [m/s²]"""
 
 ELASTIC_KINDS = ("spring", "isolator", "contact", "mesh", "mount", "tyre", "slip", "absorber")
 

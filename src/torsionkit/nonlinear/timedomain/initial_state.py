@@ -123,8 +123,6 @@ def periodic_start(
     if dst is src:
         return dq, dv
     order = [src.dof_index(name) for name in dst.dof_names]
-    x, xd = (src.transform @ dq)[order], (src.transform @ dv)[order]
-    return (
-        np.linalg.lstsq(dst.transform, x, rcond=None)[0],
-        np.linalg.lstsq(dst.transform, xd, rcond=None)[0],
-    )
+    physical = (src.transform @ np.column_stack([dq, dv]))[order]
+    both = np.linalg.lstsq(dst.transform, physical, rcond=None)[0]
+    return both[:, 0], both[:, 1]

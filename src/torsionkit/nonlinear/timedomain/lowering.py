@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
 from torsionkit.toolkit.assembly import Drivetrain
-from torsionkit.toolkit.components import Vehicle
+from torsionkit.toolkit.components import GRAVITY, Vehicle
 from torsionkit.toolkit.engine_spec import Engine
 from torsionkit.toolkit.laws import (
     N_PARAMS,
@@ -42,8 +42,6 @@ from torsionkit.toolkit.laws import (
 )
 from torsionkit.toolkit.laws.dual_mass import LOOP_WIDTH
 from torsionkit.toolkit.laws.slip import ROLLING, rolling_speed
-
-GRAVITY = 9.80665
 
 
 @dataclass(frozen=True, eq=False)

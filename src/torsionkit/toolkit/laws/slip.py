@@ -137,6 +137,11 @@ class TyreSlipLaw:
         """Return the law referred to the rolling speed ``speed`` [rad/s] (regularized)."""
         return dataclasses.replace(self, rolling_speed=rolling_speed(speed, self.rolling_radius))
 
+    @property
+    def _b(self) -> float:
+        """The magic formula's stiffness factor B = C_x/(C·D). [-]"""
+        return self.slip_stiffness / (self.shape * self.peak_force)
+
     def _phi(self, x: float) -> float:
         return x - self.curvature * (x - math.atan(x))
 
@@ -155,7 +160,7 @@ class TyreSlipLaw:
     @property
     def peak_slip(self) -> float:
         """Slip κ at the peak force (∞ when the curve has no peak). [-]"""
-        return self._peak_x() * self.shape * self.peak_force / self.slip_stiffness
+        return self._peak_x() / self._b
 
     @property
     def peak_torque(self) -> float:
@@ -181,7 +186,7 @@ class TyreSlipLaw:
                 "(r_w·μ·F_z): the wheel cannot carry it in steady slip"
             )
         x_peak = self._peak_x()
-        b = self.slip_stiffness / (self.shape * self.peak_force)
+        b = self._b
         hi = x_peak if math.isfinite(x_peak) else 1.0
         force = abs(torque) / self.rolling_radius
 
@@ -195,7 +200,6 @@ class TyreSlipLaw:
 
     def state(self, slip: float) -> str:
         """Return the label of the slip speed ``slip`` [rad/s]: below or beyond the peak."""
-        b = self.slip_stiffness / (self.shape * self.peak_force)
-        x = abs(b * slip / self.rolling_speed)
-        phi = x - self.curvature * (x - math.atan(x))
-        return "beyond the peak" if self.shape * math.atan(phi) > math.pi / 2 else "slipping"
+        x = abs(self._b * slip / self.rolling_speed)
+        beyond = self.shape * math.atan(self._phi(x)) > math.pi / 2
+        return "beyond the peak" if beyond else "slipping"
