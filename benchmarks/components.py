@@ -39,7 +39,7 @@ def harmonic_balance() -> dict:
     """Seconds per HB point at drive-3, per model."""
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     speeds = list(np.linspace(1200, 4000, 10) * RPM)
     out = {}
@@ -52,7 +52,7 @@ def harmonic_balance() -> dict:
 def simulator() -> dict:
     """Seconds per simulated second of drive-sweep-3, per simulated model."""
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     short = dataclasses.replace(maneuver("drive-sweep-3"), duration=1.0)

@@ -16,7 +16,7 @@ import json, math, sys, time
 from torsionkit.toolkit import read_model
 from torsionkit.nonlinear.engine.controller import ControllerMaps
 from torsionkit.nonlinear.engine.model import EngineModel
-from torsionkit.nonlinear.engine.simulate import simulate_engine
+from torsionkit.nonlinear.engine.standalone import simulate_engine
 maps = ControllerMaps.load(sys.argv[1])
 duration = float(sys.argv[2])
 model = EngineModel(read_model("compact-fwd").engine)

@@ -68,7 +68,7 @@ def drivetrain_walls() -> dict:
     """Best-of-3 wall times of the coast-3 sweep per stability method, and its points. [s]"""
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     model = read_model("compact-fwd")
     point = BUNDLED_POINTS["coast-3"]
@@ -180,9 +180,9 @@ def drivetrain(walls: dict, baseline: dict | None = None) -> None:
 def versus_time_integration() -> None:
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
-    from torsionkit.nonlinear.timedomain.simulate import run_free
+    from torsionkit.nonlinear.timedomain.simulation import run_free
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     model = read_model("compact-fwd")
     point = BUNDLED_POINTS["coast-3"]
@@ -248,10 +248,10 @@ def free_gears() -> None:
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.nonlinear.harmonic.free_gears import BLOCK, MIN_BLOCKS, free_gear_rattle
     from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.nonlinear.verification import held_speed_model
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     model = read_model("compact-fwd")
     point = BUNDLED_POINTS["drive-3"]

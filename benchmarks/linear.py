@@ -27,7 +27,7 @@ def best_of(fn, repeats=5):
 
 
 def campbell_and_orders() -> tuple[int, int]:
-    from torsionkit.linear.campbell import campbell
+    from torsionkit.linear.campbell_diagram import campbell
     from torsionkit.linear.orders import order_response
     from torsionkit.linear.sweep import linear_sweep
     from torsionkit.nonlinear.engine.excitation import TorqueHarmonics

@@ -39,7 +39,7 @@ def coast_figures() -> dict:
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.timedomain import _kernels as sk
     from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     inside = [0.0]
@@ -137,9 +137,9 @@ def case():
     """Return the 0.5 s comparison case: drivetrain, initial state, forcing, tolerances."""
     from torsionkit.nonlinear.timedomain import _kernels as sk
     from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
-    from torsionkit.nonlinear.timedomain.simulate import Tolerances
+    from torsionkit.nonlinear.timedomain.simulation import Tolerances
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import solve_operating_point
+    from torsionkit.toolkit.operating_points import solve_operating_point
 
     state = solve_operating_point(read_model("compact-fwd"), "gear=3,rpm=1500,torque=-25")
     dt = state.drivetrain
@@ -153,7 +153,7 @@ def case():
 
 def scipy_run(span: float):
     """Run scipy RK45 over ``span`` on the case; return (wall time, solution)."""
-    from torsionkit.nonlinear.timedomain.simulate import python_rhs
+    from torsionkit.nonlinear.timedomain.simulation import python_rhs
 
     low, q0, v0, force, forcing, tol = case()
     n = low.n
@@ -172,7 +172,7 @@ def scipy_run(span: float):
 
 
 def versus_scipy() -> None:
-    from torsionkit.nonlinear.timedomain.simulate import run_free
+    from torsionkit.nonlinear.timedomain.simulation import run_free
 
     low, q0, v0, force, forcing, tol = case()
     n = low.n
@@ -214,7 +214,7 @@ def shift() -> None:
     """
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     model = read_model("compact-fwd")

@@ -8,7 +8,7 @@ import numpy as np
 
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
-from torsionkit.nonlinear.timedomain.simulate import plant_of
+from torsionkit.nonlinear.timedomain.simulation import plant_of
 
 STEP = 1e-9
 """Central-difference step in each coordinate and its speed. [rad, rad/s]"""

@@ -38,6 +38,18 @@ def test_every_name_of_the_namespace_is_a_function_not_a_module(name):
     assert name in dir(tk)
 
 
+def test_no_module_of_the_package_shadows_a_function_of_the_namespace():
+    # ``from torsionkit.linear import campbell`` must not give a module where ``tk.campbell``
+    # is a function: no module file anywhere in the package carries a namespace function's name
+    # (the command line's modules are its verbs, never imported for their functions)
+    package = Path(tk.__file__).parent
+    modules = {
+        path.stem for path in package.rglob("*.py") if "cli" not in path.relative_to(package).parts
+    }
+    functions = {name for name in tk._API if not name[0].isupper()}
+    assert modules & functions == set()
+
+
 def test_the_generic_harmonic_balance_is_at_the_door():
     # the generic harmonic balance's names are the modules' own objects (not copies), and a
     # problem posed through them solves: a linear oscillator (a zero law, ζ = 0.05, F = 0.1)
@@ -175,7 +187,7 @@ def test_frequency_response_takes_hertz_and_refuses_an_angular_speed(model):
 def test_harmonic_balance_is_the_sweep_of_the_command_line(model):
     # the one-call door gives the sweep DrivetrainHB gives with the same settings
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     result = tk.harmonic_balance(
         model, "drive-3", ("1500 rpm", "2000 rpm"), harmonics=8, points=10, stability=False

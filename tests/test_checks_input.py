@@ -374,7 +374,7 @@ def test_a_maneuver_is_checked_against_the_gearbox_of_the_model():
 
 def test_simulate_refuses_a_gear_the_model_lacks_before_any_work():
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
 
     path = DATA / "maneuvers" / "shift_into_gear_9.toml"
     man = maneuver(str(path))

@@ -22,7 +22,7 @@ import pytest
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.toolkit import read_model
 from torsionkit.toolkit.modelfile import model_from_dict
-from torsionkit.toolkit.operating_point import solve_operating_point
+from torsionkit.toolkit.operating_points import solve_operating_point
 
 K_LEFT, K_RIGHT = 11000.0, 7000.0
 """The reference vehicle's half-shaft stiffnesses. [N·m/rad]"""
@@ -174,7 +174,7 @@ def test_locked_axle_mode_sees_the_two_shafts_in_parallel():
 
 def test_modes_and_hb_at_drive_3_with_a_locked_differential(locked):
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     lin = linearize(locked, "drive-3")
     opened = linearize(read_model("compact-fwd"), "drive-3")

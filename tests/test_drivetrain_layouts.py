@@ -17,9 +17,9 @@ import pytest
 
 from drivetrain_variants import component, layshaft, rear_wheel_drive, reference
 from kernel_tangent import kernel_tangent
-from torsionkit.linear.linearize import LinearBuilder
+from torsionkit.linear.linearization import LinearBuilder
 from torsionkit.toolkit.modelfile import model_from_dict
-from torsionkit.toolkit.operating_point import operating_point, solve_operating_point
+from torsionkit.toolkit.operating_points import operating_point, solve_operating_point
 
 
 def _without_hysteresis(data: dict) -> dict:
@@ -60,7 +60,7 @@ def test_jacobian_of_the_simulator_equals_the_linear_model(case):
 
 def test_hb_with_the_free_gears_of_a_layshaft_box():
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     model = model_from_dict(layshaft(), "layshaft-test")
     hb = DrivetrainHB(model, BUNDLED_POINTS["drive-3"], harmonics=6)

@@ -10,7 +10,7 @@ from torsionkit.errors import ModelError
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.toolkit import model_from_dict, read_model
 from torsionkit.toolkit.laws import DualMassTable, evaluate, tangent
-from torsionkit.toolkit.operating_point import OperatingPoint
+from torsionkit.toolkit.operating_points import OperatingPoint
 
 DEG = math.pi / 180.0
 RPM = math.pi / 30.0
@@ -138,7 +138,7 @@ def test_simulated_loop_width_follows_the_centrifugal_formula(rpm):
     # 44.4 N·m at 3000 rpm). Within 1e-3 (measured 3e-6: the recorded speed differentiated
     # numerically, the crossing interpolated).
     from torsionkit.nonlinear.timedomain.lowering import lower
-    from torsionkit.nonlinear.timedomain.simulate import run_free
+    from torsionkit.nonlinear.timedomain.simulation import run_free
     from torsionkit.toolkit import assemble
 
     j2, amplitude, f = 0.06, 60.0, 0.5

@@ -13,7 +13,7 @@ from torsionkit.nonlinear.engine import _kernels as kern
 from torsionkit.nonlinear.engine.controller import maps_for
 from torsionkit.nonlinear.engine.crank import piston_lever, piston_lever_derivative, piston_travel
 from torsionkit.nonlinear.engine.model import CylinderControl, EngineModel
-from torsionkit.nonlinear.engine.simulate import mean_inertia, simulate_engine
+from torsionkit.nonlinear.engine.standalone import mean_inertia, simulate_engine
 from torsionkit.nonlinear.signals.fourier import angle_fourier
 from torsionkit.toolkit import read_model
 

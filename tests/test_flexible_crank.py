@@ -57,7 +57,7 @@ def _held_orders(model, dof: str, speed: float, torque: float, duration=1.2, win
     """Order 3 and 6 amplitudes of ``dof``'s speed on a dyno at a fixed request. [rad/s]"""
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.nonlinear.verification import held_speed_model
 
     held = held_speed_model(model)
@@ -126,8 +126,8 @@ def test_flexible_crank_modes_against_a_hand_assembled_chain(tmp_path):
     # J raised by the cycle-mean oscillating inertia m·mean(x′²) (exact slider-crank kinematics
     # by quadrature, 2e4 points: 1e-12), K the tridiagonal chain of the seven shafts. The
     # eigenvalues of (K, M) against the linear modes: 1e-9 relative.
-    from torsionkit.linear.linearize import linearize
-    from torsionkit.linear.modes import modal_analysis
+    from torsionkit.linear.linearization import linearize
+    from torsionkit.linear.modal import modal_analysis
 
     text = _text()
     body = text[text.index("[[component]]") : text.index(CLUTCH)]
@@ -152,7 +152,7 @@ def test_flexible_crank_modes_against_a_hand_assembled_chain(tmp_path):
 def test_engine_alone_refuses_a_flexible_crank():
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.engine.model import EngineModel
-    from torsionkit.nonlinear.engine.simulate import simulate_engine
+    from torsionkit.nonlinear.engine.standalone import simulate_engine
 
     engine = read_model(MODEL).engine
     with pytest.raises(ConfigurationError, match="cylinder_nodes"):

@@ -274,7 +274,7 @@ def test_clearance_oscillator_hill_against_the_exact_monodromy():
 def coast():
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     return DrivetrainHB(read_model("compact-fwd"), BUNDLED_POINTS["coast-3"], harmonics=32)
 

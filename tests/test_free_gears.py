@@ -288,10 +288,10 @@ def _on_dyno(rpm: float):
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.nonlinear.verification import held_speed_model
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import OperatingPoint
+    from torsionkit.toolkit.operating_points import OperatingPoint
 
     held = held_speed_model(read_model(bundled_model_path("compact-fwd")))
     maps = maps_for(held.engine)
@@ -454,7 +454,7 @@ def test_long_flight_samples_change_no_impact():
     """
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     sweep = hb.sweep(2000 * RPM, 2010 * RPM, points=2, stability=False)
@@ -491,7 +491,7 @@ def test_gear_sweeps_on_threads_are_the_point_by_point_ones():
     """
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     sweep = hb.sweep(1990 * RPM, 2030 * RPM, points=4, stability=False)
@@ -524,7 +524,7 @@ def test_closed_form_against_runge_kutta(drive3_on_dyno):
     """
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("drive-3"), harmonics=32)
     periodic = hb.sweep(2600 * RPM, 2620 * RPM, points=2, stability=False)
@@ -583,7 +583,7 @@ def test_cli_hb_rattle(tmp_path):
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.nonlinear.harmonic.grid import on_grid
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     def run(*extra):
         return subprocess.run(
@@ -644,7 +644,7 @@ def test_an_engaged_gear_held_at_light_load_is_not_a_free_gear():
     from torsionkit.errors import ConfigurationError
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     point = operating_point("gear=3,rpm=1000,torque=-1")
     hb = DrivetrainHB(read_model("compact-fwd"), point, harmonics=16)

@@ -560,12 +560,12 @@ def test_drivetrain_hb_small_excitation_is_the_linear_order_response():
     # drivetrain, order by order (to the Newton tolerance, 1e-8 relative).
     import dataclasses
 
-    from torsionkit.linear.linearize import LinearBuilder
+    from torsionkit.linear.linearization import LinearBuilder
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     model = read_model("compact-fwd")
     iso = model.component("isolator")
@@ -608,7 +608,7 @@ def test_hb_result_plots(tmp_path):
     matplotlib.use("Agg")
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     hb = DrivetrainHB(read_model("compact-fwd"), BUNDLED_POINTS["coast-3"], harmonics=8)
     result = hb.sweep(1400 * RPM, 1600 * RPM, points=10, stability=False)
@@ -757,7 +757,7 @@ def test_drivetrain_unstable_branch_is_left_by_the_time_domain():
     from torsionkit.nonlinear.harmonic.stability import bifurcation_kind
     from torsionkit.nonlinear.verification import orbit_departure
     from torsionkit.studies.overrides import apply_overrides
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     overrides = {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
     overrides["gearbox.free_gear_drag_coulomb"] = "5 N*m"
@@ -804,7 +804,7 @@ def test_worn_damper_jump_and_its_unstable_middle_branch_in_the_time_domain():
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.nonlinear.verification import orbit_departure
     from torsionkit.studies.overrides import apply_overrides
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     overrides = {f"isolator.stage[{i}].hysteresis": 0.0 for i in (1, 2, 3)}
     overrides["isolator.damping"] = 0.0
@@ -857,7 +857,7 @@ def test_free_gear_contact_margin_tells_rattle_from_a_closed_flank_in_the_time_d
     from torsionkit.nonlinear.verification import _run_single_order
     from torsionkit.studies.overrides import apply_overrides
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     point = BUNDLED_POINTS["drive-3"]
     sheet = DrivetrainHB(read_model("compact-fwd"), point, harmonics=16, orders=(2.0,))
@@ -892,7 +892,7 @@ def test_continuation_reports_a_stall_and_goes_on_past_it():
     # interval without a solution is recorded as a gap.
     from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     point = operating_point("gear=3,rpm=1500,torque=-1")
     hb = DrivetrainHB(read_model("compact-fwd"), point, harmonics=32)

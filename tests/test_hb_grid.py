@@ -13,7 +13,7 @@ import pytest
 from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB
 from torsionkit.nonlinear.harmonic.grid import on_grid
 from torsionkit.toolkit.modelfile import read_model
-from torsionkit.toolkit.operating_point import operating_point
+from torsionkit.toolkit.operating_points import operating_point
 from torsionkit.toolkit.wording import speed_text, speeds_in_rpm
 
 

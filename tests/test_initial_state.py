@@ -81,7 +81,7 @@ def _diesel_car(folder) -> str:
 )
 def test_overrun_before_a_tip_in_starts_on_the_steady_firing_fluctuation(vehicle, order, tmp_path):
     from torsionkit.nonlinear.engine.controller import maps_for
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
 
     model = read_model(vehicle if vehicle != "diesel" else _diesel_car(tmp_path))
     man = _tip_in()

@@ -138,8 +138,8 @@ def test_imports_inside_functions_say_why_they_are_deferred():
 @pytest.mark.parametrize(
     ("source", "target", "allowed"),
     [
-        ("torsionkit.toolkit.assembly", "torsionkit.linear.modes", False),
-        ("torsionkit.linear.modes", "torsionkit.toolkit.assembly", True),
+        ("torsionkit.toolkit.assembly", "torsionkit.linear.modal", False),
+        ("torsionkit.linear.modal", "torsionkit.toolkit.assembly", True),
         ("torsionkit.nonlinear.harmonic.solve", "torsionkit.nonlinear.timedomain.rattle", True),
         ("torsionkit.nonlinear.timedomain.rattle", "torsionkit.nonlinear.harmonic.solve", False),
         ("torsionkit.nonlinear.engine.model", "torsionkit.nonlinear.signals.fourier", False),

@@ -20,7 +20,7 @@ from torsionkit.errors import ModelError
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.toolkit import read_model
 from torsionkit.toolkit.modelfile import model_from_dict, model_to_dict
-from torsionkit.toolkit.operating_point import BUNDLED_POINTS, solve_operating_point
+from torsionkit.toolkit.operating_points import BUNDLED_POINTS, solve_operating_point
 
 K_LEFT, K_RIGHT = 11000.0, 7000.0
 """The reference vehicle's half-shaft stiffnesses. [N·m/rad]"""

@@ -307,8 +307,8 @@ def test_cli_orders_linear():
 def test_campbell_equals_pointwise_modal_analysis():
     import dataclasses
 
-    from torsionkit.linear.campbell import campbell
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.linear.campbell_diagram import campbell
+    from torsionkit.toolkit.operating_points import operating_point
 
     model = read_model("compact-fwd")
     speeds = np.array([1000.0, 2500.0, 4000.0]) * np.pi / 30
@@ -322,7 +322,7 @@ def test_campbell_equals_pointwise_modal_analysis():
 
 
 def test_campbell_crossings_closed_form():
-    from torsionkit.linear.campbell import campbell
+    from torsionkit.linear.campbell_diagram import campbell
 
     model = read_model("friswell-5")
     speeds = np.linspace(1000, 10000, 50) * np.pi / 30
@@ -334,7 +334,7 @@ def test_campbell_crossings_closed_form():
 
 
 def test_campbell_flags_the_transmission_resonance():
-    from torsionkit.linear.campbell import campbell
+    from torsionkit.linear.campbell_diagram import campbell
 
     speeds = np.linspace(800, 6000, 100) * np.pi / 30
     result = campbell(read_model("compact-fwd"), speeds, gears=[3])
@@ -428,7 +428,7 @@ def test_linear_sweep_equals_pointwise_linearization():
     import dataclasses
 
     from torsionkit.linear.sweep import linear_sweep
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     model = read_model("compact-fwd")
     speeds = np.array([900.0, 2000.0, 5000.0]) * np.pi / 30

@@ -23,7 +23,7 @@ def _order_lines(ax) -> list[float]:
 
 @pytest.fixture(scope="module")
 def mwm_campbell():
-    from torsionkit.linear.campbell import campbell
+    from torsionkit.linear.campbell_diagram import campbell
     from torsionkit.toolkit.modelfile import read_model
 
     return campbell(read_model("mwm-6cyl"), np.linspace(1000, 2600, 9) * RPM)
@@ -48,7 +48,7 @@ def test_six_cylinder_campbell_draws_orders_3_6_9_up_to_its_crank_mode(mwm_campb
 def test_four_cylinder_campbell_draws_orders_2_4_6():
     import matplotlib.pyplot as plt
 
-    from torsionkit.linear.campbell import campbell
+    from torsionkit.linear.campbell_diagram import campbell
     from torsionkit.toolkit.modelfile import read_model
 
     result = campbell(read_model("compact-fwd"), np.linspace(1500, 2600, 5) * RPM, gears=[3])

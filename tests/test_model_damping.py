@@ -118,7 +118,7 @@ def test_speed_sweeps_carry_the_models_damping_as_each_linear_model_does():
     from torsionkit.linear.sweep import linear_sweep
     from torsionkit.toolkit import read_model
     from torsionkit.toolkit.components import ModelDamping
-    from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
+    from torsionkit.toolkit.operating_points import OperatingPoint, StaticSolver
 
     base = read_model("compact-fwd")
     model = dataclasses.replace(

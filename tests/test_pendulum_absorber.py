@@ -10,7 +10,7 @@ from torsionkit.errors import ConfigurationError, ModelError
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.linear.frequency import frequency_response
 from torsionkit.toolkit import assemble, model_from_dict, read_model
-from torsionkit.toolkit.operating_point import OperatingPoint
+from torsionkit.toolkit.operating_points import OperatingPoint
 
 RPM = math.pi / 30.0
 COUNT, MASS, R, r = 4, 0.25, 0.08, 0.02  # n = √(R/r) = 2: tuned to order 2

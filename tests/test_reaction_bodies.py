@@ -25,7 +25,7 @@ from torsionkit.errors import ModelError
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.toolkit import GearPair, Housing, Inertia, Shaft, VehicleModel
 from torsionkit.toolkit.modelfile import model_from_dict
-from torsionkit.toolkit.operating_point import OperatingPoint, solve_operating_point
+from torsionkit.toolkit.operating_points import OperatingPoint, solve_operating_point
 from torsionkit.toolkit.units import to_si
 
 GRADE = 0.05

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from torsionkit.linear import linearize, modal_analysis
-from torsionkit.linear.campbell import campbell
+from torsionkit.linear.campbell_diagram import campbell
 from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
 from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
-from torsionkit.nonlinear.timedomain.simulate import run_free
+from torsionkit.nonlinear.timedomain.simulation import run_free
 from torsionkit.toolkit import read_model
-from torsionkit.toolkit.operating_point import BUNDLED_POINTS, solve_operating_point
+from torsionkit.toolkit.operating_points import BUNDLED_POINTS, solve_operating_point
 
 RPM = math.pi / 30
 

@@ -15,7 +15,7 @@ import pytest
 
 from torsionkit.linear import linearize, modal_analysis
 from torsionkit.toolkit import read_model
-from torsionkit.toolkit.operating_point import OperatingPoint, solve_operating_point
+from torsionkit.toolkit.operating_points import OperatingPoint, solve_operating_point
 
 RPM = math.pi / 30.0
 NAME = "rwd-sedan-i6d"

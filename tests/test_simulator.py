@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 from kernel_tangent import kernel_tangent
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.nonlinear.timedomain.lowering import lower
-from torsionkit.nonlinear.timedomain.simulate import Tolerances, python_rhs, run_free
+from torsionkit.nonlinear.timedomain.simulation import Tolerances, python_rhs, run_free
 from torsionkit.toolkit import (
     Backlash,
     Inertia,
@@ -174,9 +174,9 @@ def test_convergence_order_is_five():
 def test_jacobian_of_the_simulator_equals_the_linear_model(point):
     import dataclasses
 
-    from torsionkit.linear.linearize import LinearBuilder
+    from torsionkit.linear.linearization import LinearBuilder
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import solve_operating_point
+    from torsionkit.toolkit.operating_points import solve_operating_point
 
     # One source of truth: the element laws. Dry friction is excluded: hysteresis does
     # not enter the linear model, and its regularized law is steep at zero relative speed.
@@ -221,7 +221,7 @@ def test_modified_isolator_reduces_driving_gear_rattle_when_fuel_resumes(maps):
     # original 1.18-1.56 mW, modified 0.82-0.95 mW; means 1.35 and 0.90 mW).
     from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
     from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     rpm = math.pi / 30
@@ -257,7 +257,7 @@ def test_cli_signals_read_back_equal_to_the_simulation(tmp_path):
 
     from torsionkit.cli.main import main
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     out = tmp_path / "run"
@@ -415,9 +415,9 @@ def test_drive_sweep_transmission_resonance_against_the_linear_model(maps):
     # (±5.2 N·m of friction on stages 1-3) the friction damps the isolator mode away, the paper's
     # point that isolator hysteresis matters to this resonance.
 
-    from torsionkit.linear.campbell import campbell
+    from torsionkit.linear.campbell_diagram import campbell
     from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     rpm = math.pi / 30
@@ -453,7 +453,7 @@ def test_idle_neutral_isolation_against_the_linear_model(maps):
 
     from torsionkit.linear import linearize, transmissibility
     from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     model = read_model("compact-fwd")
@@ -529,7 +529,7 @@ def test_simulator_kernels_without_jit_equal_compiled(rattle):
         "import math, sys, numpy as np; sys.path.insert(0, %r);"
         "import test_simulator as t; from torsionkit.toolkit import assemble;"
         "from torsionkit.nonlinear.timedomain.lowering import lower;"
-        "from torsionkit.nonlinear.timedomain.simulate import Tolerances, run_free;"
+        "from torsionkit.nonlinear.timedomain.simulation import Tolerances, run_free;"
         "dt = assemble(t._rattle_model()); low = lower(dt);"
         "f = dt.transform.T @ np.eye(len(dt.dofs))[dt.dof_index('fly')];"
         "r = run_free(low, np.zeros(low.n), np.zeros(low.n), 0.02, f,"
@@ -617,7 +617,7 @@ def test_exact_stick_slip_agrees_with_regularized_friction(maps):
     import dataclasses
 
     from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     idle = dataclasses.replace(BUNDLED_MANEUVERS["idle-neutral"], duration=2.5)
@@ -638,7 +638,7 @@ def test_result_save_and_load_round_trip(tmp_path, maps):
 
     from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
     from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
-    from torsionkit.nonlinear.timedomain.simulate import SimulationResult, simulate
+    from torsionkit.nonlinear.timedomain.simulation import SimulationResult, simulate
     from torsionkit.toolkit import read_model
 
     man = dataclasses.replace(BUNDLED_MANEUVERS["coast-isc-3"], duration=0.2)
@@ -765,7 +765,7 @@ def test_stuck_clutch_and_synchronizer_equal_the_locked_drivetrain():
 
 @pytest.fixture(scope="module")
 def shift_run():
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit.modelfile import read_model
 
     return simulate(read_model("compact-fwd"), "shift-2-3")
@@ -867,7 +867,7 @@ def test_coasting_with_idle_speed_control_trace(maps):
     # throttle closed, and idle speed control catches the engine at 850 rpm. Measured: cut
     # −129 rpm/s, fueled −40 rpm/s, resume at 1196 rpm, dip to 826 rpm, 855 rpm at 12.9 s.
     from torsionkit.nonlinear.timedomain.maneuvers import RPM, Maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     man = Maneuver("coast-isc-2", 2, 1300 * RPM, 13.0, (0.0,), (0.0,), idle_target=850 * RPM)
@@ -933,9 +933,9 @@ def test_vehicle_speed_target_is_followed(maps):
     # 2000 rpm in 3rd: the driver controller (PI on the request, about 1 s loop) follows it, the
     # tracking error shrinks along the ramp (measured 0.44 m/s at 2 s, 0.24 m/s at 3.9 s).
     from torsionkit.nonlinear.timedomain.maneuvers import RPM, Maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
-    from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
+    from torsionkit.toolkit.operating_points import OperatingPoint, StaticSolver
 
     model = read_model("compact-fwd")
     dt = assemble(model, 3)

@@ -8,7 +8,7 @@ import pytest
 
 from torsionkit.errors import NumericalError
 from torsionkit.nonlinear.timedomain.maneuvers import maneuver
-from torsionkit.nonlinear.timedomain.simulate import simulate
+from torsionkit.nonlinear.timedomain.simulation import simulate
 from torsionkit.toolkit import read_model
 from torsionkit.toolkit.modelfile import resolve_model_path
 

@@ -13,7 +13,7 @@ from torsionkit.nonlinear.stops import (
     stop_lines,
 )
 from torsionkit.toolkit import assemble, model_from_dict
-from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
 DEG = math.pi / 180.0
 RPM = math.pi / 30.0
@@ -124,7 +124,7 @@ def _dmf_pair(stop_coast: str):
 
 def _dmf_run(amplitude: float):
     from torsionkit.nonlinear.timedomain.lowering import lower
-    from torsionkit.nonlinear.timedomain.simulate import run_free
+    from torsionkit.nonlinear.timedomain.simulation import run_free
 
     dt = assemble(_dmf_pair("-22 deg"), None, None)
     low = lower(dt)
@@ -201,7 +201,7 @@ def test_simulate_prints_and_writes_the_stop_contact(tmp_path, capsys):
 
     from torsionkit.cli.main import main
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.studies.overrides import apply_overrides
     from torsionkit.toolkit.modelfile import write_model
 

@@ -623,7 +623,7 @@ def test_time_history_validation_tells_a_stiffer_isolator_from_the_matching_mode
     from torsionkit.datasets.readers import write_test_data
     from torsionkit.datasets.synthetic import measurement_from_simulation
     from torsionkit.datasets.validation import Tolerances, validate
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
 
     stiff = _variant(tmp_path, "compact-fwd-stiff", *_STIFF_STAGE)

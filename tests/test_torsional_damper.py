@@ -58,7 +58,7 @@ damping = {damping}
 def _ratio(model, g: np.ndarray) -> np.ndarray:
     """|X₁/X_st| of the primary under a unit torque at frequency ratios g = ω/ω₁."""
     from torsionkit.linear.frequency import frequency_response
-    from torsionkit.linear.linearize import linearize
+    from torsionkit.linear.linearization import linearize
 
     r = frequency_response(
         linearize(model, None), ["primary"], ["primary.angle"], g * W1 / (2 * math.pi)
@@ -120,7 +120,7 @@ def test_damper_tuned_to_the_crank_mode_lowers_its_order_6_peak(tmp_path):
     # ring over the mode's inertia at the nose, 0.17), at Den Hartog's damping, cuts the peak at
     # least fivefold (measured 13-fold: 1.25 to 0.096 rad/s per N·m), and by more than the same
     # ring tuned 30 % too high (0.17 rad/s per N·m).
-    from torsionkit.linear.linearize import linearize
+    from torsionkit.linear.linearization import linearize
     from torsionkit.linear.orders import order_response
     from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
 
@@ -169,8 +169,8 @@ def test_viscous_damper_on_the_crank_nose_at_an_operating_point(tmp_path):
     # it, the damped frequency 6 % lower.
     import warnings
 
-    from torsionkit.linear.linearize import linearize
-    from torsionkit.linear.modes import modal_analysis
+    from torsionkit.linear.linearization import linearize
+    from torsionkit.linear.modal import modal_analysis
 
     text = MODEL.read_text(encoding="utf-8")
     damper = (

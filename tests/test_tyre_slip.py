@@ -12,7 +12,7 @@ from torsionkit.linear import linearize
 from torsionkit.toolkit import assemble
 from torsionkit.toolkit.laws import TyreSlipLaw, evaluate
 from torsionkit.toolkit.modelfile import model_from_dict, read_toml, resolve_model_path
-from torsionkit.toolkit.operating_point import BUNDLED_POINTS, OperatingPoint, StaticSolver
+from torsionkit.toolkit.operating_points import BUNDLED_POINTS, OperatingPoint, StaticSolver
 
 J1, JW, MASS, R, K, CX = 2.0, 1.2, 1300.0, 0.3, 8000.0, 5.0e4  # drive, wheel, vehicle, shaft
 G = 9.80665
@@ -210,7 +210,7 @@ def test_simulated_steady_slip_matches_the_operating_point_and_the_momentum_bala
     from scipy.optimize import brentq
 
     from torsionkit.nonlinear.timedomain.maneuvers import BUNDLED_MANEUVERS
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
 
     path = resolve_model_path("compact-fwd")
     doc = copy.deepcopy(read_toml(path))
@@ -262,7 +262,7 @@ def test_simulated_free_shuffle_on_slip_tyres_is_the_linear_three_inertia_respon
     from scipy.linalg import expm
 
     from torsionkit.nonlinear.timedomain.lowering import lower
-    from torsionkit.nonlinear.timedomain.simulate import run_free
+    from torsionkit.nonlinear.timedomain.simulation import run_free
 
     speed, kick = 15.0, 0.5
     dt = assemble(model_from_dict(shuffle_model()))

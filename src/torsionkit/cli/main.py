@@ -646,7 +646,7 @@ def _run_campbell(args) -> int:
     import numpy as np
 
     # deferred: torsionkit.linear loads python-control and matplotlib; other verbs start without it
-    from torsionkit.linear.campbell import campbell, default_orders
+    from torsionkit.linear.campbell_diagram import campbell, default_orders
     from torsionkit.toolkit.modelfile import read_model
 
     given = parse_orders(args.orders, half_orders=False)
@@ -752,7 +752,7 @@ def _run_orders(args) -> int:
     from torsionkit.linear.orders import check_orders, engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep
     from torsionkit.toolkit.modelfile import read_model, resolve_model_path
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     given = parse_orders(args.orders)
     model = read_model(args.model)
@@ -971,7 +971,7 @@ def _run_simulate(args) -> int:
     from torsionkit.nonlinear.timedomain.maneuvers import check_gears
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver as get_maneuver
     from torsionkit.nonlinear.timedomain.rattle import rattle_metrics, rattle_summary
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.laws import LawKind
     from torsionkit.toolkit.modelfile import read_model
@@ -1099,7 +1099,7 @@ def _run_hb(args) -> int:
     from torsionkit.nonlinear.harmonic.solve import stability_summary
     from torsionkit.nonlinear.stops import hb_stops, stop_lines
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     model = read_model(args.model)
     point = operating_point(args.op)
@@ -1309,7 +1309,7 @@ def _run_completion(args) -> int:
     from torsionkit.datasets import BUNDLED
     from torsionkit.datasets.bundled_studies import BUNDLED_STUDIES
     from torsionkit.datasets.bundled_tests import BUNDLED_TESTS
-    from torsionkit.toolkit.operating_point import BUNDLED_POINTS
+    from torsionkit.toolkit.operating_points import BUNDLED_POINTS
 
     names = sorted({*BUNDLED, *BUNDLED_STUDIES, *BUNDLED_TESTS})
     script = bash_script if args.shell == "bash" else zsh_script

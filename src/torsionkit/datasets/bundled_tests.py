@@ -125,7 +125,7 @@ def generate(name: str) -> TestData:
     if name == "compact-fwd-runup-3":
         # deferred: the simulator loads numba kernels, the synthetic data scipy.interpolate
         from torsionkit.datasets.synthetic import measurement_from_simulation
-        from torsionkit.nonlinear.timedomain.simulate import simulate
+        from torsionkit.nonlinear.timedomain.simulation import simulate
 
         result = simulate(model, "runup-3")
         return measurement_from_simulation(result, seed=1, metadata=base | {"maneuver": "runup-3"})

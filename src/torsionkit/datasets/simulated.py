@@ -1,7 +1,7 @@
 """A simulated run as test data: the channels a test bench would log, without a sensor model.
 
 :func:`run_as_test_data` turns a simulation result
-(:class:`~torsionkit.nonlinear.timedomain.simulate.SimulationResult`) into a time history in
+(:class:`~torsionkit.nonlinear.timedomain.simulation.SimulationResult`) into a time history in
 the test-data nomenclature (docs/test-data.md): ``time`` [s], ``engine_speed`` (the crank
 relative to the block, as a block-mounted encoder sees it) [rad/s], ``<dof>_speed`` [rad/s]
 per other degree of freedom and ``<element>_torque`` [N·m] per friction element of a run with

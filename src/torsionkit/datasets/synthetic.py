@@ -42,7 +42,7 @@ def measurement_from_simulation(
 ) -> TestData:
     """Sample a simulation result like a test bench.
 
-    ``result`` is a :class:`~torsionkit.nonlinear.timedomain.simulate.SimulationResult`.
+    ``result`` is a :class:`~torsionkit.nonlinear.timedomain.simulation.SimulationResult`.
 
     Parameters
     ----------

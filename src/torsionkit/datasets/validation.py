@@ -43,7 +43,7 @@ from torsionkit.toolkit import units
 from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.laws import IsolatorTable
 from torsionkit.toolkit.modelfile import read_model, resolve_model_path
-from torsionkit.toolkit.operating_point import operating_point
+from torsionkit.toolkit.operating_points import operating_point
 
 RPM = math.pi / 30
 
@@ -363,7 +363,7 @@ def validate_time_history(
     :func:`~torsionkit.datasets.analysis.measured_orders`).
     """
     # deferred: the simulator loads numba kernels; the other kinds of test data need none
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
 
     orders = tuple(float(k) for k in (orders or (2.0, 4.0)))
     measured = measured_orders(data, orders, cycle_windows=cycle_windows)

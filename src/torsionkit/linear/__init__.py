@@ -1,9 +1,9 @@
 """Linear analysis at operating points: linearization, modes with energy, frequency response."""
 
 from torsionkit.linear.frequency import FrequencyResponse, frequency_response, transmissibility
-from torsionkit.linear.linearize import LinearModel, linearize
-from torsionkit.linear.modes import ModalResult, Mode, modal_analysis
-from torsionkit.toolkit.operating_point import (
+from torsionkit.linear.linearization import LinearModel, linearize
+from torsionkit.linear.modal import ModalResult, Mode, modal_analysis
+from torsionkit.toolkit.operating_points import (
     BUNDLED_POINTS,
     OperatingPoint,
     OperatingState,

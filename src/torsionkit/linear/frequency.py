@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from torsionkit.linear.linearize import LinearModel
+from torsionkit.linear.linearization import LinearModel
 from torsionkit.toolkit.display import Summary, listing, shows_summary, span
 from torsionkit.toolkit.units import si_values
 

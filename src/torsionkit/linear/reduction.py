@@ -17,8 +17,8 @@ from numpy.typing import NDArray
 from scipy.linalg import cholesky, eigh, schur, solve_continuous_lyapunov, solve_sylvester, svd
 
 from torsionkit.errors import NumericalError
-from torsionkit.linear.linearize import LinearModel
-from torsionkit.linear.modes import modal_analysis
+from torsionkit.linear.linearization import LinearModel
+from torsionkit.linear.modal import modal_analysis
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,6 +1,6 @@
 """Linear models of one drivetrain over a speed sweep, assembled in batched form.
 
-One :class:`~torsionkit.toolkit.operating_point.StaticSweep` gives every element's tangent at every
+One :class:`~torsionkit.toolkit.operating_points.StaticSweep` gives every element's tangent at every
 speed; :func:`linear_sweep` turns them into stacked K and C (speed on the first axis), which the
 Campbell diagram and the linear order response consume without rebuilding anything per speed.
 """
@@ -13,10 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.linear.linearize import LinearBuilder, LinearModel, added_damping
+from torsionkit.linear.linearization import LinearBuilder, LinearModel, added_damping
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.model import VehicleModel
-from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver, StaticSweep
+from torsionkit.toolkit.operating_points import OperatingPoint, StaticSolver, StaticSweep
 from torsionkit.toolkit.units import si_values
 
 

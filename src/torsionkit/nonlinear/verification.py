@@ -33,8 +33,8 @@ from torsionkit.nonlinear.harmonic.free_gears import BLOCK, free_gear_rattle
 from torsionkit.nonlinear.timedomain.lowering import lower, static_coordinates
 from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
 from torsionkit.nonlinear.timedomain.rattle import rattle_metrics
-from torsionkit.nonlinear.timedomain.simulate import run_free, simulate
-from torsionkit.toolkit.operating_point import OperatingPoint, operating_point
+from torsionkit.nonlinear.timedomain.simulation import run_free, simulate
+from torsionkit.toolkit.operating_points import OperatingPoint, operating_point
 
 RPM = math.pi / 30
 

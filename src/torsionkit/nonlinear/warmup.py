@@ -61,7 +61,7 @@ def _base_cases() -> None:
     from torsionkit.nonlinear.engine.model import CylinderControl, EngineModel
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import StaticSolver, operating_point
+    from torsionkit.toolkit.operating_points import StaticSolver, operating_point
 
     model = read_model("compact-fwd")
     StaticSolver(assemble(model, 3)).solve(operating_point("drive-3"))
@@ -77,10 +77,10 @@ def _simulator_cases() -> None:
     # deferred: the simulator's modules load its kernels
     from torsionkit.nonlinear.engine.controller import maps_for
     from torsionkit.nonlinear.engine.model import EngineModel
-    from torsionkit.nonlinear.engine.simulate import simulate_engine
+    from torsionkit.nonlinear.engine.standalone import simulate_engine
     from torsionkit.nonlinear.timedomain.lowering import lower
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver
-    from torsionkit.nonlinear.timedomain.simulate import run_free, simulate
+    from torsionkit.nonlinear.timedomain.simulation import run_free, simulate
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.modelfile import read_model
 
@@ -98,7 +98,7 @@ def _harmonic_cases() -> None:
     # deferred: the harmonic balance's modules load its kernels, in the warm-up's process only
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit.modelfile import read_model
-    from torsionkit.toolkit.operating_point import operating_point
+    from torsionkit.toolkit.operating_points import operating_point
 
     hb = DrivetrainHB(read_model("compact-fwd"), operating_point("coast-3"), harmonics=4)
     hb.solve_at([1500 * RPM])  # the kernels of a sweep's points, and Hill's

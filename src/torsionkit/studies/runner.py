@@ -49,7 +49,7 @@ from torsionkit.toolkit.describe import drivetrain_summary
 from torsionkit.toolkit.display import Summary, listing, shows_summary
 from torsionkit.toolkit.laws import DualMassTable, IsolatorTable
 from torsionkit.toolkit.modelfile import resolve_model_path
-from torsionkit.toolkit.operating_point import operating_point, solve_operating_point
+from torsionkit.toolkit.operating_points import operating_point, solve_operating_point
 
 RPM = math.pi / 30
 
@@ -494,7 +494,7 @@ def _job_model(variant: Variant, folder: Path) -> tuple:
 def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=None):
     """Worker: simulate one variant through one maneuver (top level: picklable)."""
     # deferred: the simulator's kernels are numba-compiled
-    from torsionkit.nonlinear.timedomain.simulate import simulate
+    from torsionkit.nonlinear.timedomain.simulation import simulate
 
     wait_for("simulator")  # a warm-up compiling the kernels: theirs, once for all
     man = get_maneuver(maneuver_ref)
@@ -1166,7 +1166,7 @@ def _verify_hb(r: SimpleNamespace, op: str, hb_result, folder: Path, pool) -> No
 def _linear(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
     # deferred: the linear analyses load python-control and matplotlib (seconds at import)
     from torsionkit.linear import linearize, modal_analysis
-    from torsionkit.linear.campbell import campbell
+    from torsionkit.linear.campbell_diagram import campbell
     from torsionkit.linear.frequency import frequency_response, transmissibility
     from torsionkit.linear.orders import engine_harmonics, order_response
     from torsionkit.linear.sweep import linear_sweep

@@ -67,7 +67,7 @@ from torsionkit.toolkit import units
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.fields import FieldError
 from torsionkit.toolkit.modelfile import read_model, read_toml, shorten
-from torsionkit.toolkit.operating_point import operating_point
+from torsionkit.toolkit.operating_points import operating_point
 from torsionkit.toolkit.wording import with_article
 
 RPM = math.pi / 30

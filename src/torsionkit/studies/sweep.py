@@ -39,7 +39,7 @@ from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.warmup import ensure_compiled, wait_for
 from torsionkit.studies.study import load_variant, number_unit
 from torsionkit.studies.workers import process_pool
-from torsionkit.toolkit.operating_point import operating_point
+from torsionkit.toolkit.operating_points import operating_point
 from torsionkit.toolkit.outputs import write_bytes_atomic, write_text_atomic
 
 RPM = math.pi / 30

@@ -273,7 +273,7 @@ def assemble(
     """Assemble ``model`` with ``gear`` selected and the housing ``mounts`` (model defaults).
 
     ``slipping`` names the limited-slip differentials to assemble open (side gears slipping);
-    the others are locked. :func:`~torsionkit.toolkit.operating_point.solve_operating_point`
+    the others are locked. :func:`~torsionkit.toolkit.operating_points.solve_operating_point`
     decides it from the friction capacity at the operating point.
 
     Raises

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from scipy.linalg import eigh
 
 from torsionkit.errors import ConfigurationError, NumericalError
-from torsionkit.linear.linearize import LinearBuilder
+from torsionkit.linear.linearization import LinearBuilder
 from torsionkit.linear.orders import engine_harmonics
 from torsionkit.nonlinear.harmonic.basis import FourierBasis, aft, basis
 from torsionkit.nonlinear.harmonic.laws import PackedLaws
@@ -59,7 +59,7 @@ from torsionkit.toolkit.laws import (
     at_speed,
     evaluate,
 )
-from torsionkit.toolkit.operating_point import StaticSolver, operating_drivetrain
+from torsionkit.toolkit.operating_points import StaticSolver, operating_drivetrain
 from torsionkit.toolkit.wording import speeds_in_rpm
 
 RPM = math.pi / 30.0

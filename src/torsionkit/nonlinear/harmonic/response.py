@@ -10,7 +10,7 @@ from __future__ import annotations
 from torsionkit.errors import ConfigurationError
 from torsionkit.nonlinear.harmonic.drivetrain import RPM, DrivetrainHB, HBResult
 from torsionkit.toolkit.modelfile import read_model
-from torsionkit.toolkit.operating_point import OperatingPoint, operating_point
+from torsionkit.toolkit.operating_points import OperatingPoint, operating_point
 from torsionkit.toolkit.units import si_values
 
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from torsionkit.linear.linearize import LinearBuilder
+from torsionkit.linear.linearization import LinearBuilder
 from torsionkit.linear.orders import coordinate_orders
 from torsionkit.nonlinear.engine.control_unit import EngineControlUnit
 from torsionkit.nonlinear.engine.controller import ControllerMaps, SpeedDriver

@@ -23,12 +23,12 @@ from scipy.optimize import linear_sum_assignment
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.linear.frequency import frequency_response
-from torsionkit.linear.linearize import LinearBuilder, flexible_mode_ratios
+from torsionkit.linear.linearization import LinearBuilder, flexible_mode_ratios
 from torsionkit.linear.sweep import linear_sweep
 from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.model import VehicleModel
-from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
+from torsionkit.toolkit.operating_points import OperatingPoint, StaticSolver
 from torsionkit.toolkit.units import si_values
 
 RPM = np.pi / 30.0

@@ -42,7 +42,7 @@ from torsionkit.toolkit.assembly import assemble
 from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.laws import LawKind, evaluate
 from torsionkit.toolkit.modelfile import model_from_dict, model_to_dict
-from torsionkit.toolkit.operating_point import OperatingPoint, StaticSolver
+from torsionkit.toolkit.operating_points import OperatingPoint, StaticSolver
 from torsionkit.toolkit.outputs import atomic_folder
 
 RPM = math.pi / 30.0

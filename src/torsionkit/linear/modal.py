@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from scipy.linalg import eig, eigh
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.linear.linearize import LinearModel, where
+from torsionkit.linear.linearization import LinearModel, where
 from torsionkit.toolkit.display import Summary, shows_summary
 
 

@@ -23,7 +23,7 @@ from torsionkit.toolkit.assembly import Drivetrain, assemble
 from torsionkit.toolkit.components import ModelDamping, Vehicle
 from torsionkit.toolkit.display import Summary, listing, shows_summary
 from torsionkit.toolkit.model import VehicleModel
-from torsionkit.toolkit.operating_point import OperatingState, solve_operating_point
+from torsionkit.toolkit.operating_points import OperatingState, solve_operating_point
 
 if TYPE_CHECKING:
     import control
