@@ -1,7 +1,9 @@
 """Linear order response: steady response per engine order to the engine's torque harmonics.
 
 At crank speed Ω, order k excites at ω = kΩ with the force Σ_j b_j·T_k·e^{−ikφ_j} (cylinder j's
-input b_j, firing phase φ_j). Amplitudes are 0-peak: speed fluctuation [rad/s] (also in rpm),
+input b_j, firing phase φ_j). Cardan joints add their kinematic excitation at the orders 2n of
+their shafts' speed (:mod:`torsionkit.linear.joint_excitation`), and a shaft's torque with joints
+is that of its ends' angles. Amplitudes are 0-peak: speed fluctuation [rad/s] (also in rpm),
 angular acceleration [rad/s²], element torque [N·m].
 """
 
@@ -16,6 +18,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
+from torsionkit.linear.joint_excitation import JointExcitation, joint_excitation, state_excitation
 from torsionkit.linear.sweep import LinearSweep
 from torsionkit.nonlinear.engine.excitation import (
     TorqueHarmonics,
@@ -24,6 +27,7 @@ from torsionkit.nonlinear.engine.excitation import (
     trace_harmonics,
 )
 from torsionkit.toolkit.display import Summary, listing, shows_summary, span
+from torsionkit.toolkit.joints import cardan_shafts
 from torsionkit.toolkit.units import si_values
 
 RPM = np.pi / 30.0
@@ -192,14 +196,30 @@ def order_response(
         damping = np.broadcast_to(lin.damping, (len(speeds), *lin.damping.shape))
         structural = np.broadcast_to(lin.structural, (len(speeds), *lin.structural.shape))
     first = harmonics(float(speeds[0]))
-    orders = first.orders if orders is None else np.asarray(orders, float)
-    check_orders(first, orders)
+    joints = _joint_excitations(linear, lin, speeds)
+    kinematic = joints[0].orders if joints else np.zeros(0)
+    if orders is None:
+        orders = np.array(sorted({*first.orders, *kinematic}), float)
+        orders = orders[np.concatenate([[True], ~np.isclose(np.diff(orders), 0.0)])]
+    else:
+        orders = np.asarray(orders, float)
+    check_orders(first, [k for k in orders if not np.any(np.isclose(kinematic, k))])
     inputs = _cylinder_inputs(lin)
-    forces = np.empty((len(speeds), len(orders), inputs.shape[0]), complex)
+    forces = np.zeros((len(speeds), len(orders), inputs.shape[0]), complex)
+    leads = {}
     for s, speed in enumerate(speeds):
         h = harmonics(float(speed))
-        idx = [int(np.flatnonzero(np.isclose(h.orders, k))[0]) for k in orders]
-        forces[s] = h.per_cylinder()[idx] @ inputs.T
+        per_cylinder = h.per_cylinder() @ inputs.T
+        for k, order in enumerate(orders):
+            held = np.flatnonzero(np.isclose(h.orders, order))
+            if held.size:
+                forces[s, k] = per_cylinder[held[0]]
+            if joints:
+                at = np.isclose(joints[s].orders, order)
+                forces[s, k] += joints[s].forces[at].sum(axis=0)
+                for name, lead in joints[s].leads.items():
+                    leads.setdefault(name, np.zeros((len(orders), len(speeds)), complex))
+                    leads[name][k, s] = lead[at].sum()
     w = orders[None, :] * speeds[:, None]  # (speeds, orders)
     q = _solve_orders(lin.mass, stiffness, damping, structural, w, forces)  # (speeds, orders, n)
     response = np.zeros((len(outputs), len(orders), len(speeds)), complex)
@@ -217,12 +237,34 @@ def order_response(
                 k_e, c_e, eta = linear.element_tangents(element)
             else:
                 k_e, c_e, eta = lin.element_tangent(element)
+            # A shaft with Cardan joints acts on its ends' angles: the relative angle plus the lead.
+            angle = angle + leads.get(element, 0.0)
             value, unit = (k_e * (1 + 1j * eta) + 1j * wt * c_e) * angle, "N·m"
         else:
             value, unit = angle, "rad"
         response[o] = value
         units.append(unit)
     return OrderResponse(speeds, orders, tuple(outputs), response, tuple(units))
+
+
+def _joint_excitations(linear, lin, speeds) -> list[JointExcitation]:
+    """Return the Cardan joints' excitation at each speed (empty: the drivetrain has no joints)."""
+    shafts = cardan_shafts(lin.drivetrain)
+    if not shafts:
+        return []
+    if isinstance(linear, LinearSweep):
+        statics = linear.statics
+        names = [e.name for e in lin.drivetrain.elements]
+        return [
+            joint_excitation(
+                lin,
+                float(speed),
+                statics.speeds[s],
+                {x.element: statics.torque[s, names.index(x.element)] for x in shafts},
+            )
+            for s, speed in enumerate(speeds)
+        ]
+    return [state_excitation(lin, lin.state, float(speed)) for speed in speeds]
 
 
 def _cylinder_inputs(lin) -> NDArray:

@@ -83,6 +83,9 @@ class Shaft:
         Viscous damping. [N·m·s/rad]
     loss_factor : float
         Structural (hysteretic) damping, c = η·k/ω in the frequency domain. [-]
+    joint_upstream, joint_downstream : CardanJoint or None
+        A Cardan joint between the shaft's end and the inertia it joins there (a propshaft's
+        joints); its kinematic excitation acts on the shaft's spring.
     """
 
     type: Literal["shaft"] = "shaft"
@@ -92,6 +95,8 @@ class Shaft:
     stiffness: PositiveStiffness
     damping: Damping = 0.0
     loss_factor: Ratio = 0.0
+    joint_upstream: CardanJoint | None = None
+    joint_downstream: CardanJoint | None = None
 
 
 @component
@@ -1091,10 +1096,46 @@ class TorsionalDamper:
         return math.sqrt(self.stiffness / self.ring_inertia)
 
 
+@component
+class CardanJoint:
+    """A Cardan (Hooke) joint at one end of a shaft: a kinematic second-order excitation.
+
+    The shaft's end turns at φ = θ + s(θ − ψ) with θ the angle of the inertia the joint joins
+    the shaft to and s(x) = atan(t·sin 2x/(1 − t·cos 2x)), t = tan²(β/2): the output speed ratio
+    cos β/(1 − sin²β·sin²θ′) of a joint bent by β (θ′ its input yoke's angle from the plane of
+    the bend), with mean 1 and a fluctuation at twice the shaft speed (see
+    :mod:`torsionkit.toolkit.laws.cardan`). The shaft's spring acts on φ_up − φ_down. The joints
+    of one shaft are taken to bend in one plane; two equal joints with their yokes on the shaft
+    in phase (equal ``phase``) cancel, 90° apart they add.
+
+    Parameters
+    ----------
+    working_angle : float
+        Working (bend) angle β of the joint (0 < β ≤ 45°). [rad]
+    phase : float
+        Angle ψ of the shaft at which its own yoke of this joint lies in the plane of the bend.
+        [rad]
+    """
+
+    working_angle: Angle
+    phase: Angle = 0.0
+
+    @model_validator(mode="after")
+    def _bend(self):
+        if not 0.0 < self.working_angle <= math.pi / 4.0:
+            raise FieldError(
+                "working_angle",
+                f"working_angle must lie in (0, 45] deg (got {math.degrees(self.working_angle):.4g}"
+                " deg)",
+            )
+        return self
+
+
 __all__ = [
     "GROUND",
     "ArcSpringStage",
     "Backlash",
+    "CardanJoint",
     "Clutch",
     "ConstantMesh",
     "Differential",

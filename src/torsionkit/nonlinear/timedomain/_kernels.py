@@ -29,6 +29,7 @@ from torsionkit.nonlinear.engine._kernels import (
 )
 from torsionkit.nonlinear.engine._kernels import N_PARAMS as ENGINE_PARAMS
 from torsionkit.toolkit.laws import contact, friction, hysteresis
+from torsionkit.toolkit.laws.cardan import lead
 from torsionkit.toolkit.laws.friction_sign import regularized_sign
 from torsionkit.toolkit.laws.point import CONTACT, FRICTION, HYSTERESIS, law_point
 
@@ -68,6 +69,10 @@ class Plant(NamedTuple):
     cylinder's gas and oscillating-mass torques then act on its own row, and the mass matrix is
     M(θ) = M + Σ_c J_c(θ_c)·B_cᵀ·B_c, solved by the Woodbury identity with ``minv_throw`` = M⁻¹·Bᵀ
     and ``throw_s`` = B·M⁻¹·Bᵀ; ``throw_inertia`` holds the J_c of the last evaluation.
+
+    Shafts with Cardan joints have ``joint_rows`` (the rows of the absolute angles of the two
+    inertias each joins) and ``joint_params`` [k, c, t_up, ψ_up, t_down, ψ_down] (see
+    :func:`_joint_forces`).
     """
 
     n: int
@@ -98,14 +103,29 @@ class Plant(NamedTuple):
     minv_throw: np.ndarray
     throw_s: np.ndarray
     throw_inertia: np.ndarray
+    joint_rows: np.ndarray
+    joint_params: np.ndarray
 
 
 def plant(
-    n, minv, stiffness, damping, kinds, coupling, params, road, road_row, engine_row, throws=None
+    n,
+    minv,
+    stiffness,
+    damping,
+    kinds,
+    coupling,
+    params,
+    road,
+    road_row,
+    engine_row,
+    throws=None,
+    joints=None,
 ):
     """Return the :class:`Plant` of these arrays, with its sparse and precomputed parts.
 
     ``throws``: the throw rows of a flexible crankshaft (cylinders × n), None for a rigid one.
+    ``joints``: (rows (shafts × 2 × n), params (shafts × 6)) of the shafts with Cardan joints,
+    None for none.
     """
     minv = np.ascontiguousarray(minv, dtype=float)
     coupling = np.ascontiguousarray(coupling, dtype=float).reshape(len(kinds), n)
@@ -154,7 +174,17 @@ def plant(
         minv_throw,
         np.ascontiguousarray(rows @ minv_throw),
         np.zeros(rows.shape[0]),
+        *_joint_arrays(n, joints),
     )
+
+
+def _joint_arrays(n, joints):
+    """Return the Cardan shafts' rows and parameters as contiguous float arrays (empty for none)."""
+    if joints is None:
+        return np.zeros((0, 2, n)), np.zeros((0, 6))
+    rows, params = joints
+    rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, 2, n)
+    return rows, np.ascontiguousarray(params, dtype=float).reshape(rows.shape[0], 6)
 
 
 class KernelEngine(NamedTuple):
@@ -421,6 +451,35 @@ def _stuck_rows(kinds, ep, work):
 
 
 @njit(cache=True)
+def _joint_forces(rows, jp, q, v, f):
+    """Add to ``f`` what the Cardan joints add to their shafts' folded spring-dampers.
+
+    A shaft of stiffness k and damping c with joints of t = tan²(β/2) and phase ψ at its ends
+    acts on σ = φ_u − φ_d, each end φ = θ + s(θ − ψ) leading the absolute angle θ of the inertia
+    it joins (:func:`~torsionkit.toolkit.laws.cardan.lead`). Its torque τ = k·σ + c·σ̇ acts as
+    −τ·(1 + s′_u) on θ_u and +τ·(1 + s′_d) on θ_d; K and C already hold k·δ + c·δ̇ on δ = θ_u − θ_d,
+    so this adds −Δτ on δ, Δτ = k·(s_u − s_d) + c·(s′_u·θ̇_u − s′_d·θ̇_d), and −τ·(s′_u − s′_d)
+    on the two angles.
+    """
+    n = q.size
+    for m in range(jp.shape[0]):
+        th_u, th_d, w_u, w_d = 0.0, 0.0, 0.0, 0.0
+        for j in range(n):
+            th_u += rows[m, 0, j] * q[j]
+            th_d += rows[m, 1, j] * q[j]
+            w_u += rows[m, 0, j] * v[j]
+            w_d += rows[m, 1, j] * v[j]
+        s_u, ds_u = lead(th_u - jp[m, 3], jp[m, 2])
+        s_d, ds_d = lead(th_d - jp[m, 5], jp[m, 4])
+        k, c = jp[m, 0], jp[m, 1]
+        extra = k * (s_u - s_d) + c * (ds_u * w_u - ds_d * w_d)
+        tau = k * (th_u - th_d) + c * (w_u - w_d) + extra
+        for j in range(n):
+            r_u, r_d = rows[m, 0, j], rows[m, 1, j]
+            f[j] -= extra * (r_u - r_d) + tau * (ds_u * r_u - ds_d * r_d)
+
+
+@njit(cache=True)
 def rhs(t, y, plant, engine, prescribed, out, scratch):
     """Time derivative of the state ``y`` into ``out``; returns the crank speed.
 
@@ -473,6 +532,7 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
             ep[e, F_TORQUE] = tau
         for k in range(plant.nnz[e]):
             f[plant.cols[e, k]] -= plant.vals[e, k] * tau
+    _joint_forces(plant.joint_rows, plant.joint_params, q, v, f)
     # Road load on the vehicle coordinate.
     if road[0] > 0.0:
         w = 0.0

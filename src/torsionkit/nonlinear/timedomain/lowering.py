@@ -14,7 +14,10 @@ The initial state is the quasi-static state of the first instant: element deflec
 speeds. A law that depends on its carrier's speed (a dual-mass flywheel's arc-spring friction)
 is lowered with the friction slot of its rows rewritten by :func:`set_carrier_speeds` as the
 speeds change (the simulator does it once per firing interval); a slip tyre's rows likewise
-take the vehicle's current rolling speed, the speed its slip is referred to.
+take the vehicle's current rolling speed, the speed its slip is referred to. A shaft with
+Cardan joints keeps its spring-damper in K and C; the joints' kinematic lead and its torques are
+added exactly from the joint tables
+(:func:`~torsionkit.nonlinear.timedomain._kernels._joint_forces`).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from torsionkit.nonlinear.engine.crank import mean_oscillating_inertia
 from torsionkit.toolkit.assembly import Drivetrain
 from torsionkit.toolkit.components import GRAVITY, Vehicle
 from torsionkit.toolkit.engine_spec import Engine
+from torsionkit.toolkit.joints import cardan_shafts
 from torsionkit.toolkit.laws import (
     N_PARAMS,
     DualMassTable,
@@ -77,6 +81,12 @@ class LoweredDrivetrain:
         block (cylinders × n); None for a rigid crankshaft.
     friction_regularization : float, optional
         None: exact stick-slip dry friction; else its regularization speed ε. [rad/s]
+    joint_rows : ndarray or None
+        Shafts with Cardan joints: the reduced rows of the absolute angles of the two inertias
+        each joins (shafts × 2 × n); None without joints.
+    joint_params : ndarray or None
+        Per such shaft [k [N·m/rad], c [N·m·s/rad], tan²(β_up/2), ψ_up [rad], tan²(β_down/2),
+        ψ_down [rad]].
     """
 
     drivetrain: Drivetrain
@@ -93,6 +103,8 @@ class LoweredDrivetrain:
     engine_row: NDArray
     friction_regularization: float | None = None
     throw_rows: NDArray | None = None
+    joint_rows: NDArray | None = None
+    joint_params: NDArray | None = None
 
     @property
     def n(self) -> int:
@@ -240,7 +252,27 @@ def lower(
         engine_row=engine_row,
         friction_regularization=None if exact else float(friction_regularization),
         throw_rows=throw_rows,
+        **_joint_tables(dt),
     )
+
+
+def _joint_tables(dt: Drivetrain) -> dict:
+    """Return the rows and parameters of the shafts with Cardan joints (none: no tables)."""
+    shafts = cardan_shafts(dt)
+    if not shafts:
+        return {}
+    t = dt.transform
+    rows = np.array(
+        [[t[dt.dof_index(s.upstream)], t[dt.dof_index(s.downstream)]] for s in shafts], float
+    )
+    params = np.array(
+        [
+            [s.stiffness, s.damping, s.leads[0], s.phases[0], s.leads[1], s.phases[1]]
+            for s in shafts
+        ],
+        float,
+    )
+    return {"joint_rows": rows, "joint_params": params}
 
 
 def _included_oscillating_inertia(dt: Drivetrain) -> float:

@@ -496,6 +496,7 @@ def plant_of(lowered: LoweredDrivetrain, params: NDArray | None = None) -> sk.Pl
         lowered.road_row,
         lowered.engine_row,
         lowered.throw_rows,
+        None if lowered.joint_rows is None else (lowered.joint_rows, lowered.joint_params),
     )
 
 
