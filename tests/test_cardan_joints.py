@@ -203,3 +203,49 @@ def test_joint_fields_in_a_model_file():
         model_from_dict(data, "joint-file.toml")
     for part in ("joint-file.toml", "propshaft", "joint_upstream", "working_angle", "50 deg"):
         assert part in str(err.value)
+
+
+def test_the_bundled_sedans_joints_in_the_linear_order_response():
+    from pathlib import Path
+
+    from torsionkit.datasets import BUNDLED
+    from torsionkit.linear.linearization import linearize
+    from torsionkit.linear.orders import order_response
+    from torsionkit.nonlinear.engine.excitation import TorqueHarmonics
+    from torsionkit.toolkit import read_model
+    from torsionkit.toolkit.operating_points import OperatingPoint
+
+    path = BUNDLED["rwd-sedan-i6d"].file
+    doc = (Path(__file__).parents[1] / "docs" / "model-format.md").read_text(encoding="utf-8")
+    block = doc.split("### Cardan joints", 1)[1].split("```\n", 1)[1].split("```", 1)[0]
+    assert block in path.read_text(encoding="utf-8")  # the doc shows the file verbatim
+
+    model = read_model("rwd-sedan-i6d")
+    rpm = math.pi / 30
+    lin = linearize(model, OperatingPoint("fifth", 5, 2000 * rpm, 150.0))
+    # The engine's order 3 only (a harmonics table of one order), so that orders 2 and 4 come
+    # from the joints alone: the direct 5th turns the propshaft at the engine's speed.
+    table = TorqueHarmonics(
+        np.array([3.0]), np.array([100.0 + 0j]), 40.0, np.array(model.engine.phases, float)
+    )
+    speeds = np.array([1500.0, 2500.0]) * rpm
+    response = order_response(lin, lambda w: table, speeds, ["pinion", "propshaft_rear"])
+    assert response.orders == pytest.approx([2.0, 3.0, 4.0])
+    expected = [
+        joint_excitation(
+            lin,
+            w,
+            lin.state.speeds * w / lin.state.point.engine_speed,
+            {"propshaft_rear": lin.state.element("propshaft_rear").torque},
+        )
+        for w in speeds
+    ]
+    for s, (w, ex) in enumerate(zip(speeds, expected, strict=True)):
+        z = lin.stiffness - (2 * w) ** 2 * lin.mass + 2j * w * lin.damping
+        q = np.linalg.solve(z, ex.forces[0])
+        pinion = 2j * w * (lin.physical[lin.drivetrain.dof_index("pinion")] @ q)
+        assert response.response[0, 0, s] == pytest.approx(pinion, rel=1e-12)
+        # In phase, the centre and rear joints leave tan²(1.25°) − tan²(1°) of lead at order 2.
+        lead = lead_parameter(math.radians(2.5)) - lead_parameter(math.radians(2.0))
+        assert abs(ex.leads["propshaft_rear"][0]) == pytest.approx(lead, rel=1e-12)
+    assert np.all(np.abs(response.response[:, 0]) > 0.0)
