@@ -436,6 +436,10 @@ class Engine:
         Viscous part of the engine friction used by linear analysis. [N·m·s/rad]
     crankcase_pressure : float
         Pressure below the pistons. [Pa]
+    cylinder_scaling : tuple of float or None
+        Cylinder-to-cylinder variation: a factor on each cylinder's gas torque (its indicated
+        work at an unchanged pressure shape), by cylinder number; default 1 for every cylinder.
+        Unequal factors excite the half orders 0.5, 1, 1.5, … that equal cylinders cancel. [-]
     valves : ValveTrain or None
         Valve sizes and timing.
     manifolds : Manifolds or None
@@ -477,6 +481,7 @@ class Engine:
     oscillating_inertia_included: bool = False
     friction_damping: Damping = 0.0
     crankcase_pressure: Pressure = 101325.0
+    cylinder_scaling: tuple[quantity("dimensionless", gt=0.0, le=2.0), ...] | None = None
     valves: ValveTrain | None = None
     manifolds: Manifolds | None = None
     combustion: Combustion | None = None
@@ -504,6 +509,10 @@ class Engine:
         if self.cylinder_nodes is not None and len(self.cylinder_nodes) != n:
             raise FieldError(
                 "cylinder_nodes", f"cylinder_nodes must have {n} entries, one per cylinder"
+            )
+        if self.cylinder_scaling is not None and len(self.cylinder_scaling) != n:
+            raise FieldError(
+                "cylinder_scaling", f"cylinder_scaling must have {n} entries, one per cylinder"
             )
         if self.crank_radius >= self.conrod:
             raise FieldError(
@@ -577,6 +586,13 @@ class Engine:
         for position, cylinder in enumerate(self.firing_order):
             by_cylinder[cylinder - 1] = position * spacing
         return tuple(by_cylinder)
+
+    @property
+    def gas_scaling(self) -> tuple[float, ...]:
+        """Factor on each cylinder's gas torque, by cylinder number (1 without variation). [-]"""
+        if self.cylinder_scaling is None:
+            return (1.0,) * self.cylinders
+        return tuple(self.cylinder_scaling)
 
     @property
     def rigid_inertia(self) -> float:

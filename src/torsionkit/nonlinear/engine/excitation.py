@@ -45,16 +45,27 @@ class TorqueHarmonics:
         Mean torque of one cylinder. [N·m]
     phases : ndarray
         Firing-TDC crank angle of each cylinder. [rad]
+    gas : ndarray or None
+        Complex coefficient G_k of each order of one cylinder's gas torque alone (the part the
+        cylinders' ``scaling`` acts on). [N·m]
+    scaling : ndarray or None
+        Factor s_j on each cylinder's gas torque (cylinder-to-cylinder variation): cylinder j
+        contributes (T_k + (s_j − 1)·G_k)·e^{−ikφ_j}; None: all equal. [-]
     """
 
     orders: NDArray
     coefficients: NDArray
     mean: float
     phases: NDArray
+    gas: NDArray | None = None
+    scaling: NDArray | None = None
 
     def per_cylinder(self) -> NDArray:
         """Complex coefficient of each order for each cylinder, shape (orders, cylinders). [N·m]"""
-        return self.coefficients[:, None] * np.exp(-1j * np.outer(self.orders, self.phases))
+        own = np.broadcast_to(self.coefficients[:, None], (self.orders.size, self.phases.size))
+        if self.gas is not None and self.scaling is not None:
+            own = own + self.gas[:, None] * (np.asarray(self.scaling, float) - 1.0)[None, :]
+        return own * np.exp(-1j * np.outer(self.orders, self.phases))
 
     def total(self) -> NDArray:
         """Complex coefficient of each order of the summed torque of a rigid crankshaft. [N·m]"""
@@ -72,7 +83,11 @@ class TorqueHarmonics:
 
 
 def harmonics_of_trace(
-    torque: NDArray, phases: NDArray, max_order: float = 12.0
+    torque: NDArray,
+    phases: NDArray,
+    max_order: float = 12.0,
+    gas: NDArray | None = None,
+    scaling=None,
 ) -> TorqueHarmonics:
     """Harmonics of one cylinder's torque sampled uniformly over 720° from firing TDC.
 
@@ -84,6 +99,10 @@ def harmonics_of_trace(
         Firing-TDC crank angle of each cylinder. [rad]
     max_order : float
         Highest order kept. [-]
+    gas : ndarray, optional
+        The gas part of ``torque`` at the same angles, which ``scaling`` acts on. [N·m]
+    scaling : sequence of float, optional
+        Factor on each cylinder's gas torque (an engine's ``gas_scaling``). [-]
     """
     n = torque.size
     spectrum = np.fft.rfft(torque) / n
@@ -91,11 +110,14 @@ def harmonics_of_trace(
     if m_max >= n // 2:
         raise ConfigurationError(f"{n} samples cannot resolve order {max_order}")
     m = np.arange(1, m_max + 1)
+    varied = gas is not None and scaling is not None and np.any(np.asarray(scaling) != 1.0)
     return TorqueHarmonics(
         orders=m / 2.0,
         coefficients=2.0 * spectrum[m],
         mean=float(spectrum[0].real),
         phases=np.asarray(phases, float),
+        gas=2.0 * (np.fft.rfft(gas) / n)[m] if varied else None,
+        scaling=np.asarray(scaling, float) if varied else None,
     )
 
 
@@ -141,13 +163,15 @@ def crank_torque_parts(
     """Gas and inertia torque of all cylinders on the crank at crank angles ``theta`` [rad].
 
     ``pressures`` [Pa] has one row per cylinder, sampled at ``theta`` (cylinder j at its local
-    angle θ − φ_j). Returns the summed gas and inertia torque. [N·m]
+    angle θ − φ_j). Returns the summed gas torque (each cylinder's by its ``gas_scaling``) and
+    inertia torque. [N·m]
     """
     gas = np.zeros_like(np.asarray(theta, float))
     inertia = np.zeros_like(gas)
-    for phase, pressure in zip(engine.phases, pressures, strict=True):
+    cylinders = zip(engine.phases, pressures, engine.gas_scaling, strict=True)
+    for phase, pressure, scale in cylinders:
         g, i = cylinder_torque_parts(engine, np.mod(theta - phase, 4 * np.pi), pressure, speed)
-        gas += g
+        gas += scale * g
         inertia += i
     return gas, inertia
 
@@ -241,8 +265,9 @@ def trace_harmonics(
 ) -> TorqueHarmonics:
     """Torque harmonics of a pressure-trace engine at ``speed`` [rad/s] (gas + inertia)."""
     theta = np.linspace(0.0, 4 * np.pi, SAMPLES, endpoint=False)
-    torque = cylinder_torque(engine, theta, trace.pressure(theta, speed), speed)
-    return harmonics_of_trace(torque, np.array(engine.phases), max_order)
+    gas, inertia = cylinder_torque_parts(engine, theta, trace.pressure(theta, speed), speed)
+    phases = np.array(engine.phases)
+    return harmonics_of_trace(gas + inertia, phases, max_order, gas, engine.gas_scaling)
 
 
 def read_harmonics_table(path: Path, engine: Engine) -> TorqueHarmonics:
@@ -264,4 +289,13 @@ def read_harmonics_table(path: Path, engine: Engine) -> TorqueHarmonics:
     coefficients = table["amplitude [N*m]"].to_numpy(float) * np.exp(
         1j * np.deg2rad(table["phase [deg]"].to_numpy(float))
     )
-    return TorqueHarmonics(orders, coefficients, 0.0, np.array(engine.phases))
+    # A table does not split gas from inertia torque: the variation scales its torque whole.
+    varied = engine.cylinder_scaling is not None
+    return TorqueHarmonics(
+        orders,
+        coefficients,
+        0.0,
+        np.array(engine.phases),
+        gas=coefficients if varied else None,
+        scaling=np.array(engine.gas_scaling) if varied else None,
+    )

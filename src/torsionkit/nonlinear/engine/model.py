@@ -27,7 +27,7 @@ from torsionkit.nonlinear.engine.crank import piston_travel
 from torsionkit.nonlinear.engine.excitation import (
     TorqueHarmonics,
     crank_torque_parts,
-    cylinder_torque,
+    cylinder_torque_parts,
     harmonics_of_trace,
 )
 from torsionkit.toolkit.engine_spec import Engine
@@ -320,12 +320,15 @@ class EngineModel:
         )
         gas, inertia = crank_torque_parts(e, theta, pressure, speed)
         volume = _volume(e, self.params[kern.VC], theta)
-        imep = np.array([_cycle_work(pressure_local[j], volume) for j in range(n)]) / e.displacement
+        work = np.array([_cycle_work(pressure_local[j], volume) for j in range(n)])
+        imep = work * np.array(e.gas_scaling) / e.displacement  # the variation scales the work
         friction = e.friction_torque(speed)
         if accessories is None:
             accessories = _accessory_torque(e)
-        single = cylinder_torque(e, theta, pressure_local[0], speed)
-        harmonics = harmonics_of_trace(single, phases, max_order)
+        single_gas, single_inertia = cylinder_torque_parts(e, theta, pressure_local[0], speed)
+        harmonics = harmonics_of_trace(
+            single_gas + single_inertia, phases, max_order, single_gas, e.gas_scaling
+        )
         total = harmonics_of_trace(gas + inertia, np.zeros(1), max_order).coefficients
         return SteadyState(
             speed=speed,
@@ -417,8 +420,9 @@ def steady_state_from_trace(engine: Engine, trace, speed: float, max_order: floa
         engine.displacement / (engine.compression_ratio - 1) if engine.compression_ratio else 0
     )
     local_p = trace.pressure(theta, speed)
-    imep = np.full(n, _cycle_work(local_p, _volume(engine, clearance, theta)) / engine.displacement)
-    single = cylinder_torque(engine, theta, local_p, speed)
+    work = _cycle_work(local_p, _volume(engine, clearance, theta))
+    imep = work * np.array(engine.gas_scaling) / engine.displacement
+    single_gas, single_inertia = cylinder_torque_parts(engine, theta, local_p, speed)
     return SteadyState(
         speed=speed,
         angle=theta,
@@ -430,7 +434,9 @@ def steady_state_from_trace(engine: Engine, trace, speed: float, max_order: floa
         imep=imep,
         fuel_mass=np.full(n, np.nan),
         trapped_mass=np.full(n, np.nan),
-        harmonics=harmonics_of_trace(single, phases, max_order),
+        harmonics=harmonics_of_trace(
+            single_gas + single_inertia, phases, max_order, single_gas, engine.gas_scaling
+        ),
         total_harmonics=harmonics_of_trace(gas + inertia, np.zeros(1), max_order).coefficients,
         displacement=engine.total_displacement,
     )

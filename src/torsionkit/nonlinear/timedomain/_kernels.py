@@ -195,7 +195,8 @@ class KernelEngine(NamedTuple):
     residual mass per cylinder [kg], ``demand`` the controller's current controls, ``mask`` 0 for a
     cylinder that never fires, ``friction_speed``/``friction_torque`` the friction table [rad/s],
     [N·m], ``extra_torque`` the accessory pair torque [N·m], ``theta0`` the crank angle at q = 0
-    [rad], ``ivc``/``evc`` the valve-closing angles [rad].
+    [rad], ``ivc``/``evc`` the valve-closing angles [rad], ``gas_scaling`` the factor on each
+    cylinder's gas torque (cylinder-to-cylinder variation; empty: all 1).
     """
 
     params: np.ndarray
@@ -211,6 +212,7 @@ class KernelEngine(NamedTuple):
     theta0: float
     ivc: float
     evc: float
+    gas_scaling: np.ndarray = np.zeros(0)
 
     @classmethod
     def none(cls) -> KernelEngine:
@@ -230,6 +232,7 @@ class KernelEngine(NamedTuple):
             0.0,
             0.0,
             0.0,
+            empty,
         )
 
 
@@ -580,6 +583,8 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
             out[2 * n + c] = scratch[0] * omega_c  # d/dt = ω·d/dφ
             out[2 * n + ncyl + c] = scratch[1] * omega_c
             gas = (scratch[2] - eng_p[31]) * eng_p[5] * scratch[9]
+            if engine.gas_scaling.size == ncyl:
+                gas *= engine.gas_scaling[c]
             inertial = eng_p[M_OSC] * scratch[9] * scratch[10] * omega_c * omega_c
             j_c = eng_p[M_OSC] * scratch[9] * scratch[9]
             if flexible:

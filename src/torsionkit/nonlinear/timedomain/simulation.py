@@ -803,6 +803,7 @@ def simulate(
         0.0,
         ivc,
         evc,
+        np.array(engine.gas_scaling, float),
     )
     driver = ecu.driver
     span = 4 * math.pi / ncyl
