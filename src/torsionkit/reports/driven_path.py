@@ -8,6 +8,10 @@ first of the engine component's, or the first DOF of a model without one) to the
 (or, without a vehicle, to the DOF farthest from the engine):
 both half shafts of an open differential and both driven wheels are on it; an idle gear
 or an undriven wheel (one rolling relation away from the vehicle) is not.
+
+:func:`label_offsets` places the compliant links' labels of a diagram of the path: above the
+boxes, and below them where the link before in the same row has its label above, so that the
+labels of neighbouring links do not run into each other.
 """
 
 from __future__ import annotations
@@ -130,3 +134,41 @@ def driven_path(summary: dict) -> DrivenPath:
             up, down = (a, b) if from_start[a] < from_start[b] else (b, a)
             links.append(Link(name, up, down, compliant))
     return DrivenPath(columns, tuple(links))
+
+
+LABEL_ABOVE = 0.38
+"""Height of a link's label above its line, clear of the boxes (0.3 high). [axis units]"""
+LABEL_BELOW = -0.5
+"""Height of a label set below its line, clear of the boxes. [axis units]"""
+
+
+def label_offsets(path: DrivenPath, rows: dict[str, int] | None = None) -> dict[str, float]:
+    """Return the vertical offset of each compliant link's label from its line. [axis units]
+
+    The links of one row (the row of their upstream DOF's column position) are taken in column
+    order; a link whose neighbour on the left (the link ending where it starts) has its label
+    above gets its own below, and the other way round, so that two labels never share the
+    width between neighbouring boxes.
+
+    Parameters
+    ----------
+    path : DrivenPath
+        The driven path.
+    rows : dict, optional
+        Row of each DOF in the diagram; default its position in its column.
+    """
+    if rows is None:
+        rows = {name: row for column in path.columns for row, name in enumerate(column)}
+    column = {name: k for k, names in enumerate(path.columns) for name in names}
+    compliant = sorted(
+        (link for link in path.links if link.compliant), key=lambda x: column[x.upstream]
+    )
+    offsets: dict[str, float] = {}
+    last: dict[int, tuple[int, float]] = {}  # row → (column the last label ends at, its offset)
+    for link in compliant:
+        row, start = rows[link.upstream], column[link.upstream]
+        before = last.get(row)
+        below = before is not None and before[0] == start and before[1] == LABEL_ABOVE
+        offsets[link.name] = LABEL_BELOW if below else LABEL_ABOVE
+        last[row] = (column[link.downstream], offsets[link.name])
+    return offsets

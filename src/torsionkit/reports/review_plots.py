@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import FancyBboxPatch
 
-from torsionkit.reports.driven_path import driven_path
+from torsionkit.reports.driven_path import driven_path, label_offsets
 from torsionkit.toolkit.laws import IsolatorTable
 
 RPM = math.pi / 30
@@ -58,6 +58,7 @@ def topology(summary: dict):
         longest = max(len(part) for part in label.split("\n"))
         ax.text(x, y, label, ha="center", va="center", fontsize=6.5 if longest <= 8 else 5.2)
     rows = []
+    heights = label_offsets(path)
     for link in path.links:
         (x0, y0), (x1, y1) = where[link.upstream], where[link.downstream]
         style = (
@@ -69,7 +70,7 @@ def topology(summary: dict):
         if link.compliant:
             ax.text(
                 0.5 * (x0 + x1),
-                0.5 * (y0 + y1) + 0.38,
+                0.5 * (y0 + y1) + heights[link.name],
                 link.name,
                 ha="center",
                 fontsize=6,
