@@ -128,3 +128,40 @@ def test_a_scaling_per_cylinder_is_checked():
         assert part in str(err.value)
     engine["cylinder_scaling"] = [1.0, 1.02, 0.98, 1.0]
     assert model_from_dict(data, "variation.toml").engine.gas_scaling == (1.0, 1.02, 0.98, 1.0)
+
+
+def test_half_orders_in_the_simulator(model):
+    # On a dyno at 2000 rpm, 60 N·m in 3rd, the simulator's per-cylinder gas torque with the
+    # third cylinder at 1 + ε: the half orders of the engine speed (over engine-cycle windows)
+    # grow with ε, doubling with it to the second-order terms of the isolator's and the
+    # thermodynamics' response (measured 1.6-2 %: 5 %); with ε = 0 what is left (the
+    # controller's per-firing-interval steps, 3 % of the ε = 0.05 values) stays below 10 %.
+    # (verify_with_engine, the harmonic balance against a 2 s run at this point, gives orders
+    # 0.5 and 1.5 within 2.5 %.)
+    from torsionkit.nonlinear.engine.controller import maps_for
+    from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+    from torsionkit.nonlinear.timedomain.simulation import simulate
+    from torsionkit.nonlinear.verification import held_speed_model
+
+    maps = maps_for(model.engine)
+    man = Maneuver("held", 3, SPEED, 0.6, (0.0,), (maps.request_for(SPEED, 60.0),))
+
+    def half_orders(epsilon):
+        run = simulate(
+            held_speed_model(_varied(model, epsilon)),
+            man,
+            maps=maps,
+            order_signals=("engine",),
+            orders=HALF_ORDERS,
+            cycle_windows=True,
+        )
+        out = []
+        for k in HALF_ORDERS:
+            track = run.orders[("engine", k)]
+            out.append(float(np.mean(track.amplitude[track.time >= 0.3])))
+        return np.array(out)
+
+    nominal, small, large = half_orders(0.0), half_orders(0.05), half_orders(0.10)
+    assert np.all(small > 0.03)  # rad/s, orders 0.5, 1, 1.5
+    np.testing.assert_allclose(large, 2 * small, rtol=0.05)
+    assert np.all(nominal < 0.1 * small)
