@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from torsionkit.errors import ModelError
-from torsionkit.linear.joint_excitation import joint_excitation
+from torsionkit.linear.joint_excitation import joint_excitation, static_angles
 from torsionkit.linear.linearization import LinearBuilder
 from torsionkit.nonlinear.timedomain.lowering import lower
 from torsionkit.nonlinear.timedomain.simulation import Tolerances, run_free
@@ -107,20 +107,24 @@ def _chain(upstream=None, downstream=None, brake=C2) -> VehicleModel:
     )
 
 
-def _linear_amplitude(model, torque) -> float:
-    """0-peak order-2 speed fluctuation of the output from the linear excitation. [rad/s]"""
+def _linear_amplitude(model, torque) -> complex:
+    """Complex 0-peak order-2 speed fluctuation of the output from the linear excitation. [rad/s]
+
+    Referred to the input's angle, the output at the static twist τ₀/k behind it.
+    """
     dt = assemble(model)
     lin = LinearBuilder(dt).build(None)
-    ex = joint_excitation(lin, OMEGA, np.array([OMEGA, OMEGA]), {"propshaft": torque}, 1)
+    speeds, angles = np.array([OMEGA, OMEGA]), np.array([0.0, -torque / K])
+    ex = joint_excitation(lin, OMEGA, speeds, {"propshaft": torque}, 1, angles)
     assert ex.orders == pytest.approx([2.0])
     w = 2.0 * OMEGA
     z = lin.stiffness - w**2 * lin.mass + 1j * w * lin.damping
     q = np.linalg.solve(z, ex.forces[0])
-    return abs(1j * w * (lin.physical[dt.dof_index("output")] @ q))
+    return 1j * w * (lin.physical[dt.dof_index("output")] @ q)
 
 
-def _simulated_amplitude(model, torque) -> float:
-    """0-peak order-2 speed fluctuation of the output in the simulator's steady state. [rad/s]"""
+def _simulated_amplitude(model, torque) -> complex:
+    """Complex order-2 speed fluctuation of the output, referred to the input's angle. [rad/s]"""
     dt = assemble(model)
     q0 = np.linalg.lstsq(dt.transform, np.array([torque / K, 0.0]), rcond=None)[0]
     v0 = np.linalg.lstsq(dt.transform, np.array([OMEGA, OMEGA]), rcond=None)[0]
@@ -129,7 +133,8 @@ def _simulated_amplitude(model, torque) -> float:
     run = run_free(lower(dt), q0, v0, end, drive, (torque, 0, 0, 0), Tolerances(rtol=1e-9))
     window = np.linspace(end - 16 * math.pi / OMEGA, end, 4096, endpoint=False)  # 16 periods
     speed = np.interp(window, run.time, run.speeds @ dt.transform[dt.dof_index("output")])
-    return abs(2 * np.mean(speed * np.exp(-2j * OMEGA * window)))
+    angle = np.interp(window, run.time, run.coordinates @ dt.transform[dt.dof_index("input")])
+    return 2 * np.mean((speed - speed.mean()) * np.exp(-2j * angle))
 
 
 @pytest.mark.parametrize(
@@ -148,9 +153,9 @@ def test_linear_order_response_against_the_simulator(joints):
     simulated = _simulated_amplitude(model, torque)
     # The linear excitation is first order in t = tan²(β/2) = 2.7e-3; what it leaves out (the
     # lead times the vibration, the joints' parametric stiffness) is of the relative order
-    # t·(resonant gain) < 1 %.
-    assert simulated == pytest.approx(linear, rel=0.01)
-    assert linear > 1e-2  # rad/s: a fluctuation well above the integrator's precision
+    # t·(resonant gain) < 1 %, in amplitude and phase (the complex ratio).
+    assert abs(simulated / linear - 1.0) < 0.01
+    assert abs(linear) > 1e-2  # rad/s: a fluctuation well above the integrator's precision
 
 
 def test_two_equal_joints_in_phase_cancel():
@@ -161,9 +166,11 @@ def test_two_equal_joints_in_phase_cancel():
     )
     # Unloaded (no brake, no mean torque), the output turns with the input through one joint
     # (order 2 of its lead on the shaft) and exactly with it through the in-phase pair.
-    one = _simulated_amplitude(_chain(CardanJoint(working_angle=BETA), brake=0.0), 0.0)
-    both = _simulated_amplitude(
-        _chain(CardanJoint(working_angle=BETA), CardanJoint(working_angle=BETA), brake=0.0), 0.0
+    one = abs(_simulated_amplitude(_chain(CardanJoint(working_angle=BETA), brake=0.0), 0.0))
+    both = abs(
+        _simulated_amplitude(
+            _chain(CardanJoint(working_angle=BETA), CardanJoint(working_angle=BETA), brake=0.0), 0.0
+        )
     )
     assert one > 1e-2
     assert both < 1e-6 * one  # round-off of the integrator's rtol 1e-9 on the lead's cancellation
@@ -231,12 +238,16 @@ def test_the_bundled_sedans_joints_in_the_linear_order_response():
     speeds = np.array([1500.0, 2500.0]) * rpm
     response = order_response(lin, lambda w: table, speeds, ["pinion", "propshaft_rear"])
     assert response.orders == pytest.approx([2.0, 3.0, 4.0])
+    dt, state = lin.drivetrain, lin.state
+    deflections = np.array([state.element(e.name).deflection for e in dt.elements])
+    angles = static_angles(dt, deflections, state.speeds / state.point.engine_speed)
     expected = [
         joint_excitation(
             lin,
             w,
             lin.state.speeds * w / lin.state.point.engine_speed,
             {"propshaft_rear": lin.state.element("propshaft_rear").torque},
+            dof_angles=angles,
         )
         for w in speeds
     ]
@@ -245,7 +256,11 @@ def test_the_bundled_sedans_joints_in_the_linear_order_response():
         q = np.linalg.solve(z, ex.forces[0])
         pinion = 2j * w * (lin.physical[lin.drivetrain.dof_index("pinion")] @ q)
         assert response.response[0, 0, s] == pytest.approx(pinion, rel=1e-12)
-        # In phase, the centre and rear joints leave tan²(1.25°) − tan²(1°) of lead at order 2.
-        lead = lead_parameter(math.radians(2.5)) - lead_parameter(math.radians(2.0))
-        assert abs(ex.leads["propshaft_rear"][0]) == pytest.approx(lead, rel=1e-12)
+        # In phase, the centre and rear joints leave tan²(1.25°) − tan²(1°) of lead at order 2,
+        # each turned by twice its end's static angle (the shaft's twist between them).
+        up, down = (dt.dof_index(x) for x in ("propshaft_centre", "pinion"))
+        lead = lead_parameter(math.radians(2.5)) * np.exp(2j * angles[up]) - lead_parameter(
+            math.radians(2.0)
+        ) * np.exp(2j * angles[down])
+        assert abs(ex.leads["propshaft_rear"][0]) == pytest.approx(abs(lead), rel=1e-12)
     assert np.all(np.abs(response.response[:, 0]) > 0.0)

@@ -10,8 +10,9 @@ terms in both the lead and the vibration are left out), the shaft adds the gener
 
 at each such order, S and S′ the complex amplitudes of the leads and of their slopes s′ and τ₀
 the shaft's mean torque: the kinematic displacement on the spring and the mean torque through
-the fluctuating speed ratio. Angles are referred to the crank angle, each inertia's angle being
-its speed ratio times the crank angle (every angle zero at crank angle zero).
+the fluctuating speed ratio. Angles are referred to the crank angle θ_e: each inertia turns at
+θ = (Ω_s/Ω)·θ_e + θ₀, θ₀ its static angle at crank angle zero (the simulator's start: every
+coordinate at its static deflection, :func:`static_angles`).
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ def joint_excitation(
     dof_speeds: NDArray,
     shaft_torques: dict,
     harmonics: int = 2,
+    dof_angles: NDArray | None = None,
 ) -> JointExcitation:
     """Return the Cardan joints' forces on ``lin`` at ``engine_speed``.
 
@@ -68,14 +70,17 @@ def joint_excitation(
         Mean torque of each shaft with joints, by element name. [N·m]
     harmonics : int
         Harmonics 2n of the shaft speed kept per joint, n = 1 … ``harmonics``. [-]
+    dof_angles : ndarray, optional
+        Angle θ₀ of every physical DOF at crank angle zero; default zero. [rad]
     """
     dt = lin.drivetrain
     orders, forces, leads = [], [], {}
     shafts = cardan_shafts(dt)
+    angles = np.zeros(len(dt.dofs)) if dof_angles is None else np.asarray(dof_angles, float)
     for shaft in shafts:
         for n in range(1, harmonics + 1):
             order, force, lead = _shaft_order(
-                lin, shaft, n, engine_speed, dof_speeds, shaft_torques
+                lin, shaft, n, engine_speed, dof_speeds, shaft_torques, angles
             )
             orders.append(order)
             forces.append(force)
@@ -94,16 +99,18 @@ def joint_excitation(
     )
 
 
-def _shaft_order(lin, shaft: CardanShaft, n: int, engine_speed, dof_speeds, shaft_torques):
+def _shaft_order(lin, shaft: CardanShaft, n, engine_speed, dof_speeds, shaft_torques, angles):
     dt = lin.drivetrain
     i_u, i_d = dt.dof_index(shaft.upstream), dt.dof_index(shaft.downstream)
     speed = float(dof_speeds[i_u])
     ratio = speed / engine_speed
     sign = 1.0 if ratio >= 0.0 else -1.0
     lead, slope = [], []
-    for angle, phase in zip(shaft.working_angles, shaft.phases, strict=True):
+    ends = zip(shaft.working_angles, shaft.phases, (angles[i_u], angles[i_d]), strict=True)
+    for angle, phase, start in ends:
         a = lead_harmonics(angle, n)[-1] if angle > 0.0 else 0.0
-        turn = np.exp(-2j * n * phase)  # sin 2n(θ − ψ) = Re(−i·e^{−2inψ}·e^{2inθ})
+        # sin 2n(θ − ψ) with θ = r·θ_e + θ₀: Re(−i·e^{2in(θ₀ − ψ)}·e^{2inrθ_e}) for r > 0
+        turn = np.exp(2j * n * (start - phase))
         lead.append(-1j * a * turn)
         slope.append(2 * n * a * turn)
     if sign < 0.0:  # turning backwards: the order 2n·|r| of the conjugate
@@ -141,7 +148,35 @@ def state_excitation(lin, state, engine_speed: float, harmonics: int = 2) -> Joi
         )
     speeds = np.asarray(state.speeds, float) * (engine_speed / state.point.engine_speed)
     torques = {s.element: state.element(s.element).torque for s in cardan_shafts(lin.drivetrain)}
-    return joint_excitation(lin, engine_speed, speeds, torques, harmonics)
+    dt = state.drivetrain
+    deflections = np.array([state.element(e.name).deflection for e in dt.elements])
+    ratios = np.asarray(state.speeds, float) / state.point.engine_speed
+    angles = static_angles(dt, deflections, ratios)
+    return joint_excitation(lin, engine_speed, speeds, torques, harmonics, angles)
 
 
-__all__ = ["JointExcitation", "joint_excitation", "state_excitation"]
+def static_angles(dt, deflections: NDArray, ratios: NDArray) -> NDArray:
+    """Return each physical DOF's angle θ₀ at crank angle zero in a static state. [rad]
+
+    The coordinates at the elements' static deflections (least squares over the couplings, as
+    the simulator starts), less each DOF's speed ratio times the crank angle there.
+
+    Parameters
+    ----------
+    dt : Drivetrain
+        The assembled drivetrain.
+    deflections : ndarray
+        Static relative angle of every element, in element order (drags left out). [rad]
+    ratios : ndarray
+        Speed of each physical DOF per engine speed. [-]
+    """
+    keep = [k for k, e in enumerate(dt.elements) if e.kind != "drag"]
+    if not keep:
+        return np.zeros(len(dt.dofs))
+    rows = np.array([dt.reduced_coupling(dt.elements[k]) for k in keep])
+    q = np.linalg.lstsq(rows, np.asarray(deflections, float)[keep], rcond=None)[0]
+    crank = float((dt.transform.T @ dt.engine_input()) @ q) if dt.engine_dofs else 0.0
+    return dt.transform @ q - np.asarray(ratios, float) * crank
+
+
+__all__ = ["JointExcitation", "joint_excitation", "state_excitation", "static_angles"]

@@ -18,7 +18,12 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
-from torsionkit.linear.joint_excitation import JointExcitation, joint_excitation, state_excitation
+from torsionkit.linear.joint_excitation import (
+    JointExcitation,
+    joint_excitation,
+    state_excitation,
+    static_angles,
+)
 from torsionkit.linear.sweep import LinearSweep
 from torsionkit.nonlinear.engine.excitation import (
     TorqueHarmonics,
@@ -254,13 +259,15 @@ def _joint_excitations(linear, lin, speeds) -> list[JointExcitation]:
         return []
     if isinstance(linear, LinearSweep):
         statics = linear.statics
-        names = [e.name for e in lin.drivetrain.elements]
+        dt = lin.drivetrain
+        names = [e.name for e in dt.elements]
         return [
             joint_excitation(
                 lin,
                 float(speed),
                 statics.speeds[s],
                 {x.element: statics.torque[s, names.index(x.element)] for x in shafts},
+                dof_angles=static_angles(dt, statics.deflection[s], statics.speeds[s] / speed),
             )
             for s, speed in enumerate(speeds)
         ]
