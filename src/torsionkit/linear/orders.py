@@ -269,16 +269,28 @@ def engine_harmonics(
 ) -> Callable[[float], TorqueHarmonics]:
     """Return speed → torque harmonics of one cylinder of ``model``'s engine.
 
-    Sources, in order: a harmonics ``table`` file (orders, amplitude, phase for one cylinder, the
-    same at every speed); the engine's pressure trace (files relative to ``base_dir``, the model
-    file's folder); the crank-angle resolved engine model with its controller maps, at the request
+    A model without an engine but with a torque source gives the source's spectrum at the
+    source's speed (:func:`source_harmonics`). For an engine, the sources are, in order: a
+    harmonics ``table`` file (orders, amplitude, phase for one cylinder, the same at every
+    speed); the engine's pressure trace (files relative to ``base_dir``, the model file's
+    folder); the crank-angle resolved engine model with its controller maps, at the request
     that gives ``engine_torque`` [N·m] at each speed (or at the fixed ``request`` when None). A
     torque below the fired engine's closed-throttle torque at that speed is engine braking with
     the fuel cut: the harmonics are then the motored engine's.
     """
     engine = model.engine
+    if engine is None and model.torque_source is not None:
+        if table is not None:
+            raise ConfigurationError(
+                f"a harmonics table excites an engine; the torque source "
+                f"{model.torque_source.name!r} of model {model.name!r} has its spectrum in the "
+                "model file"
+            )
+        return source_harmonics(model)
     if engine is None:
-        raise ConfigurationError(f"model {model.name!r} has no engine to excite it")
+        raise ConfigurationError(
+            f"model {model.name!r} has neither an engine nor a torque source to excite it"
+        )
     if table is not None:
         return _FixedHarmonics(read_harmonics_table(Path(table), engine))
     if engine.excitation is not None:
@@ -298,6 +310,19 @@ def engine_harmonics(
     )
 
 
+def source_harmonics(model) -> Callable[[float], TorqueHarmonics]:
+    """Return speed → harmonics of ``model``'s torque source (one input, at phase 0).
+
+    The orders are per revolution of the source's DOF and the speed is that DOF's mean speed
+    [rad/s]; the harmonics' ``mean`` is the source's mean torque (0 when it leaves it to the
+    operating point). [N·m]
+    """
+    source = model.torque_source
+    if source is None:
+        raise ConfigurationError(f"model {model.name!r} has no torque source")
+    return _SourceHarmonics(source)
+
+
 # Speed → harmonics callables as small objects (picklable, unlike closures: results that hold
 # them travel between processes).
 @dataclass(frozen=True)
@@ -306,6 +331,19 @@ class _FixedHarmonics:
 
     def __call__(self, speed: float) -> TorqueHarmonics:
         return self.harmonics
+
+
+@dataclass(frozen=True)
+class _SourceHarmonics:
+    source: object
+
+    def __call__(self, speed: float) -> TorqueHarmonics:
+        return TorqueHarmonics(
+            self.source.order_values,
+            self.source.coefficients(speed),
+            float(self.source.mean_torque or 0.0),
+            np.zeros(1),
+        )
 
 
 @dataclass(frozen=True)

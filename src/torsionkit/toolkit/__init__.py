@@ -23,6 +23,7 @@ from torsionkit.toolkit.components import (
 from torsionkit.toolkit.engine_spec import Engine
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.modelfile import model_from_dict, model_to_dict, read_model, write_model
+from torsionkit.toolkit.sources import SourceOrder, TorqueSource
 
 __all__ = [
     "GROUND",
@@ -45,6 +46,8 @@ __all__ = [
     "Isolator",
     "IsolatorStage",
     "Shaft",
+    "SourceOrder",
+    "TorqueSource",
     "Vehicle",
     "VehicleModel",
     "assemble",

@@ -115,7 +115,8 @@ class Drivetrain:
     transform : ndarray
         θ = transform · q, shape (n_dofs, n_coordinates). [rad/rad]
     engine_dofs : tuple of str
-        DOF each engine cylinder acts on.
+        DOF each engine cylinder acts on; without an engine, the torque source's DOF (the
+        prime mover: the speed reference of the operating points, the input ``engine``).
     housing, vehicle : str or None
         Names of the powertrain housing (the engine's reaction body) and vehicle DOFs.
     slip : bool

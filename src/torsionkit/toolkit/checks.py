@@ -35,10 +35,11 @@ from torsionkit.toolkit.components import (
 from torsionkit.toolkit.engine_spec import Engine
 from torsionkit.toolkit.model import VehicleModel
 from torsionkit.toolkit.plausibility import MAX_DOFS, plausibility_problems
+from torsionkit.toolkit.sources import TorqueSource
 from torsionkit.toolkit.topology import CONSTANT_MESH
 from torsionkit.toolkit.wording import with_article
 
-_SINGLETONS = (Engine, Gearbox, Vehicle)
+_SINGLETONS = (Engine, Gearbox, Vehicle, TorqueSource)
 NOT_CONNECTED = "this inertia is not connected to anything"
 """The message of an inertia that no element names."""
 
@@ -149,6 +150,8 @@ def _references(c) -> list[tuple[str, str]]:
         return [("case", c.case), ("left", c.left), ("right", c.right)]
     if isinstance(c, Vehicle):
         return [(f"wheels[{k}]", w) for k, w in enumerate(c.wheels, start=1)]
+    if isinstance(c, TorqueSource):
+        return [("dof", c.dof)]
     if isinstance(c, Engine) and c.cylinder_nodes is not None:
         return [(f"cylinder_nodes[{k}]", w) for k, w in enumerate(c.cylinder_nodes, start=1)]
     return []
@@ -170,6 +173,7 @@ def static_problems(model: VehicleModel, base_dir: Path | None = None) -> list[P
     problems: list[Problem] = []
     problems += _name_problems(model)
     problems += _singleton_problems(model)
+    problems += _source_problems(model)
     problems += _reference_problems(model)
     problems += _housing_problems(model)
     problems += _self_connections(model)
@@ -208,10 +212,33 @@ def _singleton_problems(model: VehicleModel) -> list[Problem]:
             problems.append(
                 Problem(
                     f"component '{found[1].name}'",
-                    f"a model holds at most one {cls.__name__.lower()} (also: '{found[0].name}')",
+                    f"a model holds at most one {found[0].type.replace('_', ' ')} "
+                    f"(also: '{found[0].name}')",
                 )
             )
     return problems
+
+
+def _source_problems(model: VehicleModel) -> list[Problem]:
+    """Return the problems of a torque source: on a reference, or beside an engine."""
+    source, engine = model.torque_source, model.engine
+    if source is not None and source.dof in (GROUND, "housing"):
+        return [
+            Problem(
+                f"component '{source.name}' > dof",
+                "a torque source acts on an inertia, not on a reference",
+                source.dof,
+            )
+        ]
+    if source is None or engine is None:
+        return []
+    return [
+        Problem(
+            f"component '{source.name}'",
+            f"a torque source drives a model without an engine; this model has the engine "
+            f"'{engine.name}' (give its excitation in the engine component instead)",
+        )
+    ]
 
 
 def _reference_problems(model: VehicleModel) -> list[Problem]:

@@ -30,6 +30,7 @@ from torsionkit.toolkit.components import (
 )
 from torsionkit.toolkit.display import Summary, shows_summary
 from torsionkit.toolkit.engine_spec import Engine
+from torsionkit.toolkit.sources import TorqueSource
 
 Component = Annotated[
     Inertia
@@ -46,7 +47,8 @@ Component = Annotated[
     | Differential
     | Vehicle
     | Housing
-    | Engine,
+    | Engine
+    | TorqueSource,
     Field(discriminator="type"),
 ]
 """Any component of a model file, told apart by its ``type`` field."""
@@ -67,6 +69,7 @@ COMPONENT_TYPES: tuple[str, ...] = (
     "vehicle",
     "housing",
     "engine",
+    "torque_source",
 )
 
 Gear = int | Literal["neutral"]
@@ -136,6 +139,12 @@ class VehicleModel:
         """The engine component, if any."""
         engines = self.of_type(Engine)
         return engines[0] if engines else None
+
+    @property
+    def torque_source(self) -> TorqueSource | None:
+        """The torque source, if any."""
+        sources = self.of_type(TorqueSource)
+        return sources[0] if sources else None
 
     @property
     def gearbox(self) -> Gearbox | None:

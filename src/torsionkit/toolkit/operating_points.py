@@ -343,9 +343,12 @@ class StaticSolver:
     ----------
     drivetrain : Drivetrain
         The assembled drivetrain (one gear and mounting).
+    source_mean : bool
+        Without an engine, take the torque source's ``mean_torque`` where a point gives no
+        torque (False: balance the loads, as a speed controller's feed-forward does).
     """
 
-    def __init__(self, drivetrain: Drivetrain):
+    def __init__(self, drivetrain: Drivetrain, source_mean: bool = True):
         dt = drivetrain
         n = len(dt.coordinates)
         self.drivetrain = dt
@@ -363,6 +366,8 @@ class StaticSolver:
         )
         self.ground_damping = np.array([d.damping_to_ground for d in dt.dofs])
         self.unit_engine = dt.transform.T @ dt.engine_input() if dt.engine_dofs else np.zeros(n)
+        source = dt.model.torque_source if dt.model.engine is None and source_mean else None
+        self.source_torque = source.mean_torque if source is not None else None
         self.vehicle = next((c for c in dt.model.components if isinstance(c, Vehicle)), None)
         self._operator = self.g.T  # generalized force of unit element torques is −g
         self._rank = np.linalg.matrix_rank(self._operator) if self.elastic else 0
@@ -425,11 +430,16 @@ class StaticSolver:
     ) -> StaticSweep:
         """Quasi-static states at many engine speeds [rad/s] with one torque [N·m] (None: balance).
 
+        Without an engine the speeds and the torque are the torque source's (None: its
+        ``mean_torque``, or the balance when it states none).
+
         All speeds are solved together; the result holds, per speed and element (in the
         drivetrain's element order), the torque, deflection and tangent stiffness and damping.
         ``extra`` is a further load on the physical DOFs, the same at every speed. [N·m]
         """
         dt = self.drivetrain
+        if engine_torque is None:  # a torque source's own mean torque, if it states one
+            engine_torque = self.source_torque
         w = np.atleast_1d(np.asarray(engine_speed, float))
         for speed in w:
             if not speed > 0.0:

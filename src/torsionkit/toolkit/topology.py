@@ -49,6 +49,7 @@ from torsionkit.toolkit.laws import (
 )
 from torsionkit.toolkit.laws.slip import rolling_speed
 from torsionkit.toolkit.model import VehicleModel
+from torsionkit.toolkit.sources import TorqueSource
 
 HOUSING = "housing"
 """Reserved reference name: the housing DOF when there is one, else the ground."""
@@ -189,7 +190,8 @@ class Topology:
     links : tuple of Link
         Elements and constraints.
     engine_dofs : tuple of str
-        DOFs the engine's cylinders act on (one name per cylinder).
+        DOFs the prime mover acts on: the engine's cylinders (one name per cylinder), or the
+        torque source's DOF when the model has no engine.
     housing : str or None
         Housing DOF name.
     vehicle : str or None
@@ -245,6 +247,8 @@ def expand(
                 engine_dofs = (c.name,) * c.cylinders
             else:
                 engine_dofs = tuple(c.cylinder_nodes)
+        elif isinstance(c, TorqueSource) and model.engine is None:
+            engine_dofs = (c.dof,)
         elif isinstance(c, Housing):
             mount_name = f"{c.name}.mounts" if housings else "mounts"
             housings.append(c.name)

@@ -203,15 +203,43 @@ class KernelEngine(NamedTuple):
         )
 
 
-class Prescribed(NamedTuple):
-    """A prescribed torque (mean + amplitude·cos(ωt + φ))·vector on the reduced coordinates.
+_NO_ORDERS = np.zeros(0)
 
-    ``vector`` the generalized force of the unit torque; ``terms`` [mean [N·m], amplitude [N·m],
-    ω [rad/s], φ [rad]].
+
+class Prescribed(NamedTuple):
+    """A prescribed torque on the reduced coordinates: its unit generalized force ``vector``.
+
+    The torque is mean + amplitude·cos(ωt + φ) with ``terms`` [mean [N·m], amplitude [N·m],
+    ω [rad/s], φ [rad]], plus an order spectrum in the angle θ = ``angle0`` + ``angle_row``·q
+    (a torque source's DOF relative to the housing [rad]): Σ_k a_k·cos(k_k·θ) − b_k·sin(k_k·θ)
+    with ``orders`` k_k [-], ``cosine`` a_k and ``sine`` b_k [N·m] (the real and imaginary parts
+    of the complex coefficients C_k of Re Σ C_k·e^{ikθ}); no orders by default.
     """
 
     vector: np.ndarray
     terms: np.ndarray
+    angle_row: np.ndarray = _NO_ORDERS
+    angle0: float = 0.0
+    orders: np.ndarray = _NO_ORDERS
+    cosine: np.ndarray = _NO_ORDERS
+    sine: np.ndarray = _NO_ORDERS
+
+
+@njit(cache=True, inline="always")
+def order_torque(prescribed, q):
+    """Return the order-spectrum torque of ``prescribed`` at the coordinates ``q``. [N·m]"""
+    orders = prescribed.orders
+    if orders.size == 0:
+        return 0.0
+    theta = prescribed.angle0
+    row = prescribed.angle_row
+    for j in range(q.size):
+        theta += row[j] * q[j]
+    total = 0.0
+    for k in range(orders.size):
+        phase = orders[k] * theta
+        total += prescribed.cosine[k] * math.cos(phase) - prescribed.sine[k] * math.sin(phase)
+    return total
 
 
 class Settings(NamedTuple):
@@ -450,6 +478,7 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
         work = np.zeros(n_el * (n + n_el + 2))
     # Linear elements folded into matrices (on their sparsity pattern), the prescribed forcing.
     drive = forcing[0] + forcing[1] * math.cos(forcing[2] * t + forcing[3])
+    drive += order_torque(prescribed, q)
     for i in range(n):
         f[i] = forcing_vec[i] * drive
     lin_i, lin_j, lin_k, lin_c = plant.lin_i, plant.lin_j, plant.lin_k, plant.lin_c

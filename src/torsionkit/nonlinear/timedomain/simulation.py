@@ -417,9 +417,18 @@ class _Run:
         request: float = math.nan,
         gear: float = math.nan,
         firing: float = math.nan,
+        prescribed: sk.Prescribed | None = None,
     ):
-        """Run the compiled integrator once from ``t`` and keep what it recorded."""
+        """Run the compiled integrator once from ``t`` and keep what it recorded.
+
+        ``prescribed``, when given, is the prescribed torque in place of ``forcing_vector`` and
+        ``forcing`` (a torque source's order spectrum).
+        """
         self.counters[:] = 0
+        if prescribed is None:
+            prescribed = sk.Prescribed(
+                np.asarray(forcing_vector, float), np.asarray(forcing, float)
+            )
         status, t, h = sk.integrate(
             t,
             y,
@@ -427,7 +436,7 @@ class _Run:
             theta_end,
             self.plant,
             engine,
-            sk.Prescribed(np.asarray(forcing_vector, float), np.asarray(forcing, float)),
+            prescribed,
             sk.Settings(tol.rtol, tol.rtol_cylinder, tol.atol_angle, tol.atol_speed, tol.max_step),
             h,
             self.records,
@@ -720,6 +729,9 @@ def simulate(
 ) -> SimulationResult:
     """Simulate ``model`` (with its engine and controller) through a maneuver.
 
+    A model without an engine but with a torque source runs under the source's torque instead
+    (:func:`~torsionkit.nonlinear.timedomain.source_run.simulate_source`).
+
     The run starts in equilibrium: the quasi-static state of its first instant under the torque
     of the control unit's first decision, with the firing's periodic response laid on it
     (:mod:`~torsionkit.nonlinear.timedomain.initial_state`); the controller acts once per
@@ -760,8 +772,27 @@ def simulate(
     man = get_maneuver(maneuver)
     check_gears(man, model)
     engine = model.engine
+    if engine is None and model.torque_source is not None:
+        # deferred: the torque-source run builds on this module's run machinery (an import cycle)
+        from torsionkit.nonlinear.timedomain.source_run import simulate_source
+
+        return simulate_source(
+            model,
+            man,
+            mounts=mounts,
+            tolerances=tolerances,
+            progress=progress,
+            friction_regularization=friction_regularization,
+            slip=slip,
+            order_signals=order_signals,
+            orders=orders,
+            cycle_windows=cycle_windows,
+        )
     if engine is None or engine.valves is None:
-        raise ConfigurationError("simulate needs a model whose engine has a thermodynamic model")
+        raise ConfigurationError(
+            "simulate needs a model whose engine has a thermodynamic model, or a model without "
+            "an engine driven by a torque source"
+        )
     maps = maps or maps_for(engine)
     emodel = EngineModel(engine)
     locked = assemble(model, man.gear, mounts)
