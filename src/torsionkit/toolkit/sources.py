@@ -102,7 +102,7 @@ class TorqueSource:
             if twin is not None:
                 raise FieldError(
                     ("orders", index, "order"),
-                    f"order {entry.order:g} is given twice (also orders[{seen[twin]}])",
+                    f"order {entry.order:g} is given twice (also orders[{seen[twin] + 1}])",
                 )
             seen[entry.order] = index
         return self

@@ -1,0 +1,215 @@
+"""A torque source (a motor's mean torque and order spectrum) drives a model without engine.
+
+Checked against:
+
+- closed form: a rotor J₁ on a shaft (k, c) to a load J₂, free at both ends, forced on the rotor
+  by C·e^{ikΩt}: Θ₁ = (k + iωc − ω²J₂)·C / det Z(ω), ω = kΩ, det Z = (k + iωc − ω²J₁)(k + iωc −
+  ω²J₂) − (k + iωc)²; the linear order response solves the same 2 × 2 system, to rounding;
+- a second method: the e-drive test model (tests/data/e-drive.toml, an electric motor's ripple at
+  orders 6, 12 and 24 per revolution, linear drivetrain) by the linear order response, the
+  harmonic balance and the simulator. They must agree within 1 % (the issue's check). The HB
+  solves the same linear structure (its one nonlinear element, the rotor spline without free
+  play, stays closed); the simulator integrates in time (rtol 1e-7) and tracks the orders over
+  revolutions, the order 24 resolved by 40 steps per period (max_step 2e-5 s at 3000 rpm), its
+  tracking error ~(ωh)² below 0.3 %.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torsionkit.errors import ModelError
+from torsionkit.linear import linearize
+from torsionkit.linear.orders import engine_harmonics, order_response
+from torsionkit.linear.sweep import linear_sweep
+from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
+from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
+from torsionkit.nonlinear.timedomain.simulation import Tolerances, simulate
+from torsionkit.toolkit.modelfile import model_from_dict, read_model
+from torsionkit.toolkit.operating_points import operating_point, solve_operating_point
+
+RPM = math.pi / 30.0
+E_DRIVE = Path(__file__).parent / "data" / "e-drive.toml"
+ORDERS = (6.0, 12.0, 24.0)
+
+
+def _two_inertias(**source) -> dict:
+    return {
+        "name": "rotor-on-shaft",
+        "components": [
+            {"type": "inertia", "name": "rotor", "inertia": "0.02 kg*m^2"},
+            {"type": "inertia", "name": "load", "inertia": "0.10 kg*m^2"},
+            {
+                "type": "shaft",
+                "name": "shaft",
+                "upstream": "rotor",
+                "downstream": "load",
+                "stiffness": "10000 N*m/rad",
+                "damping": "0.5 N*m*s/rad",
+            },
+            {
+                "type": "torque_source",
+                "name": "motor",
+                "dof": "rotor",
+                "speed": ["1000 rpm", "5000 rpm"],
+                "orders": [
+                    {"order": 6, "amplitude": ["2 N*m", "6 N*m"], "phase": ["0 deg", "90 deg"]},
+                    {"order": 12, "amplitude": "1 N*m", "phase": "30 deg"},
+                ],
+                **source,
+            },
+        ],
+    }
+
+
+def test_spectrum_interpolates_the_complex_coefficient_and_accepts_units():
+    model = model_from_dict(_two_inertias())
+    source = model.torque_source
+    # halfway along the table: (2 + 6i)/2 for order 6 (its amplitude √10, phase atan 3)
+    c = source.coefficients(3000 * RPM)
+    assert c[0] == pytest.approx(1.0 + 3.0j, rel=1e-12)
+    assert c[1] == pytest.approx(np.exp(1j * math.radians(30.0)), rel=1e-12)
+    assert source.coefficients(0.0)[0] == pytest.approx(2.0)  # held flat outside the table
+    assert source.coefficients(9000 * RPM)[0] == pytest.approx(6.0j)
+
+
+def test_linear_order_response_equals_the_closed_form_of_a_rotor_on_a_shaft():
+    model = model_from_dict(_two_inertias())
+    speeds = np.array([800.0, 2200.0, 3000.0, 4700.0]) * RPM
+    result = order_response(linearize(model, None), engine_harmonics(model), speeds, ["rotor"])
+    j1, j2, k, c = 0.02, 0.10, 10000.0, 0.5
+    for o, order in enumerate(ORDERS[:2]):
+        w = order * speeds
+        z = k + 1j * w * c
+        det = (z - w**2 * j1) * (z - w**2 * j2) - z**2
+        forcing = np.array([model.torque_source.coefficients(s)[o] for s in speeds])
+        speed = 1j * w * (z - w**2 * j2) * forcing / det
+        np.testing.assert_allclose(result.response[0, o], speed, rtol=1e-10)
+
+
+def test_the_source_is_the_speed_reference_and_its_mean_torque_the_points():
+    state = solve_operating_point(model_from_dict(_two_inertias(mean_torque="5 N*m")), "rpm=2000")
+    assert state.speed("rotor") == pytest.approx(2000 * RPM)
+    assert state.engine_torque == 5.0
+    # free rotor and load: 5 N·m accelerate both, 5/(0.02 + 0.10) rad/s²
+    assert state.acceleration["rotor"] == pytest.approx(5.0 / 0.12, rel=1e-12)
+    given = solve_operating_point(model_from_dict(_two_inertias()), "rpm=2000,torque=1.2")
+    assert given.engine_torque == 1.2
+
+
+@pytest.mark.parametrize(
+    ("change", "field", "words"),
+    [
+        (lambda s: s["orders"][1].update(order=-12), "orders[2] > order", "must be > 0"),
+        (
+            lambda s: s["orders"][0].update(amplitude=["2 N*m"]),
+            "orders[1] > amplitude",
+            "amplitude has 1 values, speed has 2",
+        ),
+        (lambda s: s.pop("speed"), "orders[1] > amplitude", "needs the source's speed table"),
+        (
+            lambda s: s["orders"][1].update(order=6.0),
+            "orders[2] > order",
+            "order 6 is given twice (also orders[1])",
+        ),
+        (lambda s: s.update(dof="ground"), "dof", "acts on an inertia"),
+        (lambda s: s.update(dof="rotr"), "dof", "no DOF of that name"),
+        (lambda s: s.update(speed=["2000 rpm", "1000 rpm"]), "speed[2]", "must increase"),
+        (lambda s: s["orders"][0].update(phase="2 N*m"), "orders[1] > phase", "angle"),
+    ],
+)
+def test_bad_source_parameters_name_file_field_and_value(change, field, words):
+    data = _two_inertias()
+    change(data["components"][3])
+    with pytest.raises(ModelError) as caught:
+        model_from_dict(data, source="motor.toml")
+    text = str(caught.value)
+    assert "motor.toml" in text
+    assert f"component 'motor' > {field}" in text
+    assert words in text
+
+
+def test_a_source_beside_an_engine_is_refused():
+    engine = tomllib.loads(
+        (Path(__file__).parent / "data" / "flexible-crank-i6d.toml").read_text(encoding="utf-8")
+    )
+    components = engine.get("component", engine.get("components"))
+    first = next(c["name"] for c in components if c["type"] == "inertia")
+    source = {"type": "torque_source", "name": "motor", "dof": first}
+    source["orders"] = [{"order": 6, "amplitude": "1 N*m"}]
+    components.append(source)
+    with pytest.raises(ModelError, match="a torque source drives a model without an engine"):
+        model_from_dict(engine, source="hybrid.toml")
+
+
+@pytest.fixture(scope="module")
+def e_drive():
+    return read_model(E_DRIVE)
+
+
+def test_e_drive_linear_order_response_and_harmonic_balance_agree(e_drive):
+    speeds = np.array([3000.0, 5000.0]) * RPM
+    sweep = linear_sweep(e_drive, None, None, speeds, None)
+    linear = order_response(sweep, engine_harmonics(e_drive), None, ["rotor", "rotor_shaft"])
+    hb = DrivetrainHB(e_drive, operating_point("rpm=3000"), harmonics=24, samples=64)
+    assert hb.names == ("rotor_shaft",)  # the spline: a contact, held closed by the drive
+    assert list(hb.orders) == list(ORDERS)
+    result = hb.solve_at(speeds, stability=False)
+    for order in ORDERS:
+        np.testing.assert_allclose(
+            result.dof_speed("rotor", order), linear.amplitude("rotor", order), rtol=0.01
+        )
+        np.testing.assert_allclose(
+            result.element_torque("rotor_shaft", order),
+            linear.amplitude("rotor_shaft", order),
+            rtol=0.01,
+        )
+
+
+def test_e_drive_simulator_agrees_with_the_linear_order_response(e_drive):
+    speed = 3000 * RPM
+    tight = Tolerances(rtol=1e-7, atol_angle=1e-10, atol_speed=1e-7, max_step=2e-5)
+    run = simulate(
+        e_drive,
+        Maneuver("steady-3000", "neutral", speed, 0.06),
+        tolerances=tight,
+        order_signals=("rotor", "side_left"),
+    )
+    assert run.status == "reached the end time"
+    lin = linearize(e_drive, "rpm=3000")
+    linear = order_response(
+        lin, engine_harmonics(e_drive), np.array([speed]), ["rotor", "side_left"]
+    )
+    for signal in ("rotor", "side_left"):
+        for order in ORDERS:
+            tracked = run.orders[(signal, order)]
+            assert tracked.speed[-1] == pytest.approx(speed, rel=1e-4)  # held by the controller
+            assert tracked.amplitude[-1] == pytest.approx(
+                linear.amplitude(signal, order)[0], rel=0.01
+            )
+    # the drivetrain stayed linear: the spline's flanks never opened
+    assert run.element_angle("rotor_shaft").min() > 0.0
+
+
+def test_e_drive_follows_a_speed_ramp(e_drive):
+    man = Maneuver(
+        "ramp",
+        "neutral",
+        3000 * RPM,
+        0.3,
+        speed_target_times=(0.0, 0.3),
+        speed_target_values=(3000 * RPM, 3300 * RPM),
+    )
+    run = simulate(e_drive, man)
+    revolution = run.orders[("crank", 6.0)]
+    target = np.interp(revolution.time, man.speed_target_times, man.speed_target_values)
+    # the revolution means follow the target; the feed-forward torque lifts the mean torque by
+    # the group's inertia times the slope (1000 rpm/s)
+    np.testing.assert_allclose(revolution.speed, target, rtol=2e-3)
+    balance = solve_operating_point(e_drive, "rpm=3000").engine_torque
+    assert run.request[0] > balance + 1.0
