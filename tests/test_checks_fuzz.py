@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from torsionkit.datasets import BUNDLED
 from torsionkit.errors import TorsionkitError
-from torsionkit.toolkit import components, engine_spec
+from torsionkit.toolkit import components, engine_spec, sources
 from torsionkit.toolkit.fields import QuantityKind
 from torsionkit.toolkit.model import COMPONENT_TYPES
 from torsionkit.toolkit.modelfile import model_from_dict, read_toml, resolve_model_path
@@ -119,6 +119,7 @@ CLASSES = {
     "vehicle": components.Vehicle,
     "housing": components.Housing,
     "engine": engine_spec.Engine,
+    "torque_source": sources.TorqueSource,
 }
 assert set(CLASSES) == set(COMPONENT_TYPES)
 

@@ -29,7 +29,7 @@ from torsionkit.linear.orders import engine_harmonics, order_response
 from torsionkit.linear.sweep import linear_sweep
 from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
 from torsionkit.nonlinear.timedomain.maneuvers import Maneuver
-from torsionkit.nonlinear.timedomain.simulation import Tolerances, simulate
+from torsionkit.nonlinear.timedomain.simulation import Tolerances, run_free, simulate
 from torsionkit.toolkit.modelfile import model_from_dict, read_model
 from torsionkit.toolkit.operating_points import operating_point, solve_operating_point
 
@@ -213,3 +213,46 @@ def test_e_drive_follows_a_speed_ramp(e_drive):
     np.testing.assert_allclose(revolution.speed, target, rtol=2e-3)
     balance = solve_operating_point(e_drive, "rpm=3000").engine_torque
     assert run.request[0] > balance + 1.0
+
+
+def _torque_file(folder: Path, rows: list[str]) -> Path:
+    file = folder / "torque.csv"
+    file.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    return file
+
+
+def test_a_measured_torque_table_equals_the_same_torque_as_a_harmonic(tmp_path):
+    # 10 N·m·sin(ωt) at 40 Hz, sampled every 50 µs: linear between the samples it departs from
+    # the sine by at most (ωΔt)²/8 = 2e-5 of its amplitude; both runs at rtol 1e-8.
+    w = 2 * math.pi * 40.0
+    times = np.arange(0.0, 0.1 + 1e-9, 5e-5)
+    _torque_file(tmp_path, [f"{float(t)!r}; {10.0 * math.sin(w * t)!r}" for t in times])
+    model = model_from_dict(_two_inertias(torque_file="torque.csv"), base_dir=tmp_path)
+    tight = Tolerances(rtol=1e-8, atol_angle=1e-11, atol_speed=1e-8, max_step=1e-4)
+    man = Maneuver("measured", "neutral", 1000 * RPM, 0.1)
+    run = simulate(model, man, tolerances=tight, base_dir=tmp_path)
+    low = run.lowered
+    q0, v0 = np.zeros(low.n), np.full(low.n, 1000 * RPM)  # at rest relative, no torque at t = 0
+    forcing = (0.0, 10.0, w, -math.pi / 2)
+    reference = run_free(low, q0, v0, 0.1, low.engine_row, forcing, tight)
+    swing = np.ptp(reference.dof_speed("rotor"))
+    assert swing > 0.1  # the torque moves the rotor: rad/s
+    assert run.time[-1] == reference.time[-1] == pytest.approx(0.1)
+    # the end states: the table's departure (2e-5 of the torque) and the integrators' (1e-8 of
+    # 105 rad/s) stay far below 1e-4 of the swing
+    np.testing.assert_allclose(run.speeds[-1], reference.speeds[-1], atol=1e-4 * swing)
+    np.testing.assert_allclose(
+        run.coordinates[-1], reference.coordinates[-1], atol=1e-4 * swing * 0.1
+    )
+
+
+def test_a_bad_torque_table_names_the_file_row_and_text(tmp_path):
+    model = model_from_dict(_two_inertias(torque_file="torque.csv"))
+    _torque_file(tmp_path, ["0; 0", "0.1; 1", "0.1; 2"])
+    with pytest.raises(ModelError, match=r"torque.csv: row 3: time \[s\] must increase"):
+        simulate(model, Maneuver("m", "neutral", 1000 * RPM, 0.01), base_dir=tmp_path)
+    _torque_file(tmp_path, ["0; 0", "0.1; one"])
+    with pytest.raises(ModelError, match=r"row 2.*'0.1; one'"):
+        simulate(model, Maneuver("m", "neutral", 1000 * RPM, 0.01), base_dir=tmp_path)
+    with pytest.raises(ModelError, match=r"component 'motor' > torque_file: file not found"):
+        model_from_dict(_two_inertias(torque_file="absent.csv"), base_dir=tmp_path)

@@ -974,7 +974,7 @@ def _run_simulate(args) -> int:
     from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit.assembly import assemble
     from torsionkit.toolkit.laws import LawKind
-    from torsionkit.toolkit.modelfile import read_model
+    from torsionkit.toolkit.modelfile import read_model, resolve_model_path
     from torsionkit.toolkit.outputs import atomic_folder, prepare_folder, write_table
 
     prepare_folder(args.output_dir, "-o")  # before any work: not a file, a writable parent
@@ -1016,6 +1016,7 @@ def _run_simulate(args) -> int:
             progress=progress,
             orders=orders,
             order_signals=order_signals,
+            base_dir=resolve_model_path(args.model).parent,
         )
     finally:
         bar.close()

@@ -320,6 +320,11 @@ def source_harmonics(model) -> Callable[[float], TorqueHarmonics]:
     source = model.torque_source
     if source is None:
         raise ConfigurationError(f"model {model.name!r} has no torque source")
+    if not source.orders:
+        raise ConfigurationError(
+            f"the torque source {source.name!r} of model {model.name!r} has no order spectrum "
+            "(its measured torque_file drives the simulator only): give [[component.orders]]"
+        )
     return _SourceHarmonics(source)
 
 

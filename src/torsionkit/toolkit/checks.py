@@ -361,10 +361,14 @@ def _self_connections(model: VehicleModel) -> list[Problem]:
 
 
 def _file_problems(model: VehicleModel, base_dir: Path | None) -> list[Problem]:
+    source = model.torque_source
+    problems = []
+    file = source.torque_file if source is not None else None
+    if file is not None and base_dir is not None and not (base_dir / file).is_file():
+        problems.append(Problem(f"component '{source.name}' > torque_file", "file not found", file))
     engine = model.engine
     if engine is None or engine.excitation is None or base_dir is None:
-        return []
-    problems = []
+        return problems
     for field in ("curve_file", "peak_file"):
         name = getattr(engine.excitation, field)
         if not (base_dir / name).is_file():

@@ -11,7 +11,7 @@ revolution of that DOF, A_k the 0-peak amplitude and φ_k the phase of order k. 
 phases may be tables over the mean speed Ω; C_k is then interpolated linearly between the table's
 speeds as a complex number (held flat outside it). The source's DOF is the model's speed
 reference: the operating point's speed is its mean speed and the operating point's torque its
-mean torque.
+mean torque. A measured torque vs time (``torque_file``) drives the simulator instead.
 """
 
 from __future__ import annotations
@@ -67,6 +67,11 @@ class TorqueSource:
         amplitude and phase are single values). [rad/s]
     orders : tuple of SourceOrder
         The orders of the spectrum, each at most once.
+    torque_file : str or None
+        A measured torque vs time for the simulator: a file of ``time [s] ; torque [N·m]`` rows
+        (strictly increasing times, linear between them, held after the last), relative to the
+        model file. A run then applies it in place of the mean torque and the spectrum; the
+        linear analyses and the harmonic balance take the spectrum.
     """
 
     type: Literal["torque_source"] = "torque_source"
@@ -74,10 +79,17 @@ class TorqueSource:
     dof: Name
     mean_torque: Torque | None = None
     speed: tuple[quantity("angular speed", ge=0.0), ...] = ()
-    orders: tuple[SourceOrder, ...] = Field(min_length=1)
+    orders: tuple[SourceOrder, ...] = ()
+    torque_file: str | None = Field(default=None, min_length=1)
 
     @model_validator(mode="after")
     def _tables(self):
+        if not self.orders and self.torque_file is None:
+            raise FieldError(
+                "orders",
+                "a torque source needs an order spectrum ([[component.orders]] tables) or a "
+                "measured torque (torque_file)",
+            )
         if self.speed:
             _check_table(self.speed, self.speed, "speed", "speed")
         seen: dict[float, int] = {}

@@ -213,7 +213,9 @@ class Prescribed(NamedTuple):
     ω [rad/s], φ [rad]], plus an order spectrum in the angle θ = ``angle0`` + ``angle_row``·q
     (a torque source's DOF relative to the housing [rad]): Σ_k a_k·cos(k_k·θ) − b_k·sin(k_k·θ)
     with ``orders`` k_k [-], ``cosine`` a_k and ``sine`` b_k [N·m] (the real and imaginary parts
-    of the complex coefficients C_k of Re Σ C_k·e^{ikθ}); no orders by default.
+    of the complex coefficients C_k of Re Σ C_k·e^{ikθ}); no orders by default. A measured
+    torque vs time adds to them: times ``table_time`` [s] and torques ``table_torque`` [N·m],
+    linear between, held outside (none by default).
     """
 
     vector: np.ndarray
@@ -223,14 +225,19 @@ class Prescribed(NamedTuple):
     orders: np.ndarray = _NO_ORDERS
     cosine: np.ndarray = _NO_ORDERS
     sine: np.ndarray = _NO_ORDERS
+    table_time: np.ndarray = _NO_ORDERS
+    table_torque: np.ndarray = _NO_ORDERS
 
 
 @njit(cache=True, inline="always")
-def order_torque(prescribed, q):
-    """Return the order-spectrum torque of ``prescribed`` at the coordinates ``q``. [N·m]"""
+def order_torque(prescribed, t, q):
+    """Return the order-spectrum and measured torque of ``prescribed`` at ``t``, ``q``. [N·m]"""
+    measured = 0.0
+    if prescribed.table_time.size > 0:
+        measured = np.interp(t, prescribed.table_time, prescribed.table_torque)
     orders = prescribed.orders
     if orders.size == 0:
-        return 0.0
+        return measured
     theta = prescribed.angle0
     row = prescribed.angle_row
     for j in range(q.size):
@@ -239,7 +246,7 @@ def order_torque(prescribed, q):
     for k in range(orders.size):
         phase = orders[k] * theta
         total += prescribed.cosine[k] * math.cos(phase) - prescribed.sine[k] * math.sin(phase)
-    return total
+    return measured + total
 
 
 class Settings(NamedTuple):
@@ -478,7 +485,7 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
         work = np.zeros(n_el * (n + n_el + 2))
     # Linear elements folded into matrices (on their sparsity pattern), the prescribed forcing.
     drive = forcing[0] + forcing[1] * math.cos(forcing[2] * t + forcing[3])
-    drive += order_torque(prescribed, q)
+    drive += order_torque(prescribed, t, q)
     for i in range(n):
         f[i] = forcing_vec[i] * drive
     lin_i, lin_j, lin_k, lin_c = plant.lin_i, plant.lin_j, plant.lin_k, plant.lin_c

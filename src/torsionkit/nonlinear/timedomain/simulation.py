@@ -726,6 +726,7 @@ def simulate(
     order_signals: tuple[str, ...] | None = None,
     orders: tuple[float, ...] | None = None,
     cycle_windows: bool = False,
+    base_dir: Path | None = None,
 ) -> SimulationResult:
     """Simulate ``model`` (with its engine and controller) through a maneuver.
 
@@ -768,6 +769,8 @@ def simulate(
         Track every order over windows of an engine cycle (two revolutions), so that half
         orders do not leak into the integer orders (see
         :func:`~torsionkit.nonlinear.signals.fourier.window_for`).
+    base_dir : pathlib.Path, optional
+        The model file's folder, where a torque source's ``torque_file`` is read from.
     """
     man = get_maneuver(maneuver)
     check_gears(man, model)
@@ -787,6 +790,7 @@ def simulate(
             order_signals=order_signals,
             orders=orders,
             cycle_windows=cycle_windows,
+            base_dir=base_dir,
         )
     if engine is None or engine.valves is None:
         raise ConfigurationError(

@@ -14,18 +14,21 @@ revolution's duration) keeps the sampled loop stable on the inertia the torque m
 integral gain is K_p·``SPEED_INTEGRAL``. The run starts on the quasi-static state at the
 initial speed with the linear periodic response to the spectrum laid on it
 (:func:`~torsionkit.nonlinear.timedomain.initial_state.periodic_start`), so that a steady-speed
-maneuver starts on its steady state.
+maneuver starts on its steady state. A measured torque vs time (the source's ``torque_file``)
+is applied as it is instead, without a controller.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.linear.orders import source_harmonics
+from torsionkit.nonlinear.engine.excitation import _read_two_columns
 from torsionkit.nonlinear.timedomain import _kernels as sk
 from torsionkit.nonlinear.timedomain.initial_state import periodic_start
 from torsionkit.nonlinear.timedomain.lowering import lower, set_carrier_speeds, static_coordinates
@@ -77,6 +80,20 @@ class SpeedTarget:
         return float((self.values[k + 1] - self.values[k]) / span) if span > 0 else 0.0
 
 
+def read_torque_table(path: Path) -> np.ndarray:
+    """Read a measured torque: rows ``time [s] ; torque [N·m]``, times strictly increasing.
+
+    Returns an array (rows, 2) of times [s] and torques [N·m].
+
+    Raises
+    ------
+    ModelError
+        Naming the file, the row and its text: unreadable, a row that is not two numbers, times
+        that do not increase.
+    """
+    return _read_two_columns(path, "time [s]", "torque [N*m]")
+
+
 def group_inertia(state) -> float:
     """Inertia of the source's kinematic group referred to its DOF, Σ J_i·(Ω_i/Ω_s)². [kg·m²]"""
     dt = state.drivetrain
@@ -97,14 +114,20 @@ def simulate_source(
     order_signals: tuple[str, ...] | None = None,
     orders: tuple[float, ...] | None = None,
     cycle_windows: bool = False,
+    base_dir: Path | None = None,
 ) -> SimulationResult:
     """Simulate ``model``, driven by its torque source, through ``man`` (see the module docs).
 
     Parameters as :func:`~torsionkit.nonlinear.timedomain.simulation.simulate` (``tolerances``
-    None: the defaults); the order
-    signals default to ``crank`` (the source's DOF relative to the housing) and the orders to the
-    source's. The result's ``crank_speed`` is the speed of the source's DOF relative to the
-    housing, ``request`` the controller's mean torque [N·m] per step.
+    None: the defaults); the order signals default to ``crank`` (the source's DOF relative to
+    the housing) and the orders to the source's. The result's ``crank_speed`` is the speed of
+    the source's DOF relative to the housing, ``request`` the mean torque [N·m] per step (the
+    controller's, or the measured torque at each revolution's start).
+
+    A source with a measured ``torque_file`` (read from ``base_dir``, the model file's folder)
+    applies it instead of the mean torque and the spectrum: the run starts on the quasi-static
+    state at the maneuver's initial speed under the table's first torque, and no controller acts
+    (the speed is the drivetrain's response).
     """
     source = model.torque_source
     if source is None or model.engine is not None:
@@ -126,19 +149,30 @@ def simulate_source(
         state = solver.solve(point)
         return state.engine_torque, group_inertia(state)
 
-    torque0, inertia = feedforward(0.0)
-    torque0 += inertia * target.slope(0.0)
+    table = None
+    if source.torque_file is not None:
+        if base_dir is None:
+            raise ConfigurationError(
+                f"the torque source {source.name!r} reads its torque_file from the model "
+                "file's folder: give base_dir"
+            )
+        table = read_torque_table(Path(base_dir) / source.torque_file)
+        torque0, inertia = float(table[0, 1]), 1.0
+    else:
+        torque0, inertia = feedforward(0.0)
+        torque0 += inertia * target.slope(0.0)
     point = OperatingPoint(man.name, man.gear, man.initial_speed, torque0, man.vehicle_speed)
     state = solver.solve(point)
     q0, v0 = static_coordinates(low, state)
-    harmonics = source_harmonics(model)
-    theta = float(low.engine_row @ q0)
-    dq, dv = periodic_start(state, low, harmonics(man.initial_speed), man.initial_speed, theta)
-    q0, v0 = q0 + dq, v0 + dv
+    order_values = source.order_values
+    if table is None:
+        harmonics = source_harmonics(model)
+        theta = float(low.engine_row @ q0)
+        dq, dv = periodic_start(state, low, harmonics(man.initial_speed), man.initial_speed, theta)
+        q0, v0 = q0 + dq, v0 + dv
     y = np.concatenate([q0, v0])
     local = locked.effective_inertia(locked.engine_dofs[0])
     vector = np.asarray(low.engine_row, float)
-    order_values = harmonics(man.initial_speed).orders
     run = _Run(low, 400_000)
     tracked = tuple(orders) if orders is not None else tuple(float(k) for k in order_values)
     signals = order_signals if order_signals is not None else ("crank",)
@@ -152,21 +186,36 @@ def simulate_source(
     measured = float(man.initial_speed)
     integral = 0.0
     status = 0
+    measured_torque = (
+        sk.Prescribed(
+            vector,
+            np.zeros(4),
+            table_time=np.ascontiguousarray(table[:, 0]),
+            table_torque=np.ascontiguousarray(table[:, 1]),
+        )
+        if table is not None
+        else None
+    )
     while t < man.duration:
         goal = target.speed(t)
-        ff, _ = feedforward(t) if target.times.size else (torque0, inertia)
-        kp = SPEED_GAIN * local * abs(measured) / (2.0 * math.pi)
-        mean = ff + inertia * target.slope(t) + kp * (goal - measured + SPEED_INTEGRAL * integral)
-        coefficients = source.coefficients(max(measured, 0.0))
-        prescribed = sk.Prescribed(
-            vector,
-            np.array([mean, 0.0, 0.0, 0.0]),
-            vector,
-            0.0,
-            np.asarray(order_values, float),
-            np.ascontiguousarray(coefficients.real),
-            np.ascontiguousarray(coefficients.imag),
-        )
+        if measured_torque is not None:
+            mean = float(np.interp(t, table[:, 0], table[:, 1]))
+            prescribed = measured_torque
+        else:
+            ff, _ = feedforward(t) if target.times.size else (torque0, inertia)
+            kp = SPEED_GAIN * local * abs(measured) / (2.0 * math.pi)
+            error = goal - measured + SPEED_INTEGRAL * integral
+            mean = ff + inertia * target.slope(t) + kp * error
+            coefficients = source.coefficients(max(measured, 0.0))
+            prescribed = sk.Prescribed(
+                vector,
+                np.array([mean, 0.0, 0.0, 0.0]),
+                vector,
+                0.0,
+                np.asarray(order_values, float),
+                np.ascontiguousarray(coefficients.real),
+                np.ascontiguousarray(coefficients.imag),
+            )
         t_start, theta_start = t, float(low.engine_row @ y[:n])
         t_revolution = min(man.duration, t + 2.0 * math.pi / max(abs(measured), 1.0))
         set_carrier_speeds(low, run.params, y[n : 2 * n])
