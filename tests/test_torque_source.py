@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torsionkit.errors import ModelError
+from torsionkit.errors import ConfigurationError, ModelError
 from torsionkit.linear import linearize
 from torsionkit.linear.orders import engine_harmonics, order_response
 from torsionkit.linear.sweep import linear_sweep
@@ -169,6 +169,12 @@ def test_e_drive_linear_order_response_and_harmonic_balance_agree(e_drive):
             linear.amplitude("rotor_shaft", order),
             rtol=0.01,
         )
+
+
+def test_harmonic_balance_refuses_a_drivetrain_without_nonlinear_element():
+    model = model_from_dict(_two_inertias())
+    with pytest.raises(ConfigurationError, match=r"no nonlinear element.*orders MODEL --linear"):
+        DrivetrainHB(model, operating_point("rpm=3000"), harmonics=12)
 
 
 def test_e_drive_simulator_agrees_with_the_linear_order_response(e_drive):

@@ -200,6 +200,12 @@ class DrivetrainHB:
         }
         self.basis0 = basis(self.harmonics, samples)
         self.elements = self._nonlinear_elements()
+        if not self.elements:
+            raise ConfigurationError(
+                f"model {model.name!r} has no nonlinear element at {point.name!r} (an isolator, "
+                "a loaded contact or mesh, a free gear's drag): its periodic response is the "
+                "linear order response (torsionkit orders MODEL --linear)"
+            )
         self.names = tuple(e.name for e in self.elements)
         self.packed = PackedLaws.of([e.law for e in self.elements], self.eps)
         self._speed_dependent = any(isinstance(e.law, DualMassTable) for e in self.elements)
