@@ -16,6 +16,7 @@ Checked against:
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -262,3 +263,29 @@ def test_a_bad_torque_table_names_the_file_row_and_text(tmp_path):
         simulate(model, Maneuver("m", "neutral", 1000 * RPM, 0.01), base_dir=tmp_path)
     with pytest.raises(ModelError, match=r"component 'motor' > torque_file: file not found"):
         model_from_dict(_two_inertias(torque_file="absent.csv"), base_dir=tmp_path)
+
+
+def test_cli_runs_a_torque_source_model(tmp_path, capsys, e_drive):
+    from torsionkit.cli.main import main
+
+    args = ["orders", str(E_DRIVE), "--linear", "--rpm", "2000:4000:3", "--orders", "6,24"]
+    assert main(args) == 2  # the operating point closes the spline: it is required
+    assert "needs an operating point" in capsys.readouterr().err
+    assert main([*args, "--op", "rpm=3000", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    speeds = np.array([2000.0, 3000.0, 4000.0]) * RPM
+    sweep = linear_sweep(e_drive, None, None, speeds, None)
+    direct = order_response(sweep, engine_harmonics(e_drive), None, ["rotor"])
+    rotor = next(o for o in printed["outputs"] if o["name"] == "rotor")
+    np.testing.assert_allclose(
+        rotor["amplitude"]["24"], direct.amplitude("rotor", 24.0), rtol=1e-12
+    )
+    ramp = Path(__file__).parent / "data" / "maneuvers" / "e-drive-ramp.toml"
+    out = tmp_path / "run"
+    assert (
+        main(["simulate", str(E_DRIVE), "--maneuver", str(ramp), "-o", str(out), "--no-progress"])
+        == 0
+    )
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["status"] == "reached the end time"
+    assert {"crank:6", "crank:12", "crank:24"} <= set(summary["orders"])

@@ -527,11 +527,16 @@ def _linear_model(args):
     from torsionkit.toolkit.modelfile import read_model
 
     model = read_model(args.model)
-    if args.op is None and (model.engine is not None or model.gearbox is not None):
+    if args.op is None and _needs_point(model):
         raise ConfigurationError(
             "this model needs an operating point: --op idle-neutral|drive-3|..."
         )
     return linearize(model, args.op, mounts=args.mounts)
+
+
+def _needs_point(model) -> bool:
+    """Whether ``model``'s linearization depends on an operating point (engine, source, gears)."""
+    return any(x is not None for x in (model.engine, model.gearbox, model.torque_source))
 
 
 def _run_modes(args) -> int:
@@ -756,6 +761,11 @@ def _run_orders(args) -> int:
 
     given = parse_orders(args.orders)
     model = read_model(args.model)
+    if args.op is None and model.torque_source is not None:
+        raise ConfigurationError(
+            "a model driven by a torque source needs an operating point (its mean torque closes "
+            "the contacts): --op 'rpm=3000' or 'rpm=3000,torque=60'"
+        )
     speeds = _speed_range(args.rpm)
     torque = operating_point(args.op).engine_torque if args.op else None
     harmonics = engine_harmonics(
