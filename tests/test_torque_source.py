@@ -107,6 +107,7 @@ def test_the_source_is_the_speed_reference_and_its_mean_torque_the_points():
     ("change", "field", "words"),
     [
         (lambda s: s["orders"][1].update(order=-12), "orders[2] > order", "must be > 0"),
+        (lambda s: s["orders"][1].update(order=6.3), "orders[2] > order", "not a multiple of 0.5"),
         (
             lambda s: s["orders"][0].update(amplitude=["2 N*m"]),
             "orders[1] > amplitude",

@@ -37,7 +37,8 @@ class SourceOrder:
     Parameters
     ----------
     order : float
-        Order k: periods of the torque per mechanical revolution of the source's DOF (> 0). [-]
+        Order k: periods of the torque per mechanical revolution of the source's DOF, a positive
+        multiple of 0.5 (half orders: a cycle of two revolutions, as a four-stroke engine's). [-]
     amplitude : float or tuple of float
         0-peak amplitude A_k, or one per speed of the source's ``speed`` table. [N·m]
     phase : float or tuple of float
@@ -94,6 +95,12 @@ class TorqueSource:
             _check_table(self.speed, self.speed, "speed", "speed")
         seen: dict[float, int] = {}
         for index, entry in enumerate(self.orders):
+            if not float(2.0 * entry.order).is_integer():
+                raise FieldError(
+                    ("orders", index, "order"),
+                    f"order {entry.order:g} is not a multiple of 0.5 (the harmonic balance and the "
+                    "order tracking resolve orders of a two-revolution cycle at most)",
+                )
             for field in ("amplitude", "phase"):
                 value = getattr(entry, field)
                 if not isinstance(value, tuple):
