@@ -16,7 +16,8 @@ studies
     Study files, the study runner, screening and sweeps.
 
 The everyday API is at the top level and loads on first use (``import torsionkit`` itself loads
-none of numpy, pint or numba)::
+none of numpy, pint or numba, nor the installation's metadata: ``__version__`` is read on first
+use too)::
 
     import torsionkit as tk
 
@@ -30,12 +31,6 @@ none of numpy, pint or numba)::
 """
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("torsionkit")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
-    __version__ = "0.0.0+unknown"
 
 # name: (module, attribute); attribute None: the module's value is a call (see __getattr__)
 _API: dict[str, tuple[str, str]] = {
@@ -78,7 +73,9 @@ __all__ = ["__version__", "units", *_API]
 
 def __getattr__(name: str):
     """Load the everyday API on first use (PEP 562)."""
-    if name == "units":
+    if name == "__version__":
+        value = _installed_version()
+    elif name == "units":
         value = importlib.import_module("torsionkit.toolkit.units").registry()
     elif name in _API:
         module, attribute = _API[name]
@@ -87,6 +84,17 @@ def __getattr__(name: str):
         raise AttributeError(f"module 'torsionkit' has no attribute {name!r}")
     globals()[name] = value
     return value
+
+
+def _installed_version() -> str:
+    """Return the installed distribution's version (its metadata: a few tens of ms to load)."""
+    # deferred: importlib.metadata (email, zipfile, csv) loads only for the version
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("torsionkit")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
+        return "0.0.0+unknown"
 
 
 def __dir__() -> list[str]:

@@ -6,7 +6,7 @@ from pydantic import ConfigDict
 from pydantic.dataclasses import dataclass
 
 #: Configuration of every component: unknown fields are errors, nothing is coerced silently.
-COMPONENT_CONFIG = ConfigDict(extra="forbid", str_strip_whitespace=True)
+COMPONENT_CONFIG = ConfigDict(extra="forbid", str_strip_whitespace=True, defer_build=True)
 
 
 def component(cls):

@@ -483,7 +483,7 @@ class Engine:
     heat_transfer: HeatTransfer | None = None
     fuel: Fuel | None = None
     friction: FrictionTable | None = None
-    accessories: Accessories = Accessories()
+    accessories: Accessories = Field(default_factory=Accessories)
     control: EngineControl | None = None
     boost: Boost | None = None
     excitation: PressureTrace | None = None

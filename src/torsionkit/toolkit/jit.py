@@ -1,4 +1,13 @@
-"""The compiled kernels' on-disk cache (numba, ``cache=True``): checked on load, stamped once built.
+"""The compiled kernels: declared without numba, built on first use; their on-disk cache checked.
+
+Every torsionkit kernel is declared with :func:`njit`, numba's ``njit`` deferred: a module of
+kernels imports without numba (about 0.3 s), so that reading a model, describing it or starting the
+command line does not load it. The first call of any kernel from Python imports numba, builds
+every kernel declared so far (:func:`build_kernels`) and puts the built ones in the place of the
+declared ones in the modules that hold them, so that compiled callers see numba's own
+dispatchers; kernels declared after that are numba's at once.
+
+numba's on-disk cache (``cache=True``) is checked on load and stamped once built:
 
 numba keeps each compiled kernel in an index file (``*.nbi``) and one data file per signature
 (``*.nbc``), in ``__pycache__`` beside the source (or under ``NUMBA_CACHE_DIR``). It drops entries
@@ -23,14 +32,15 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import functools
 import hashlib
 import json
 import os
 import platform
 import sys
+import threading
 import warnings
-from collections.abc import Iterable, Iterator
-from importlib.metadata import PackageNotFoundError, version
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from torsionkit.toolkit.outputs import exclusive_lock, write_text_atomic
@@ -46,12 +56,131 @@ class DamagedCacheWarning(RuntimeWarning):
     """A compiled kernel's cache files could not be loaded; they were removed and recompiled."""
 
 
+class Kernel:
+    """A kernel declared with :func:`njit`, handed to numba when the first kernel is called.
+
+    It calls like the function (through numba's dispatcher, built on the first call of any
+    kernel) and answers for it (``__name__``, ``__doc__``, ``py_func``: the pure-Python
+    function; any other attribute is the dispatcher's).
+
+    Parameters
+    ----------
+    py_func : callable
+        The function to compile.
+    options : dict
+        numba's ``njit`` options (``cache=True``, ``inline="always"``…).
+    """
+
+    def __init__(self, py_func: Callable, options: dict):
+        functools.update_wrapper(self, py_func)
+        self.py_func = py_func
+        self.options = options
+        self.built = None
+
+    def __call__(self, *args, **kwargs):
+        """Call the compiled kernel (compiling or loading it on first use)."""
+        return self.dispatcher()(*args, **kwargs)
+
+    def dispatcher(self):
+        """Return numba's dispatcher of this kernel (building every declared kernel first)."""
+        if self.built is None:
+            build_kernels()
+        return self.built
+
+    @property
+    def _numba_type_(self):
+        # numba types an object by this attribute: a compiled caller that still holds the
+        # declared kernel (not one of the module globals replaced) calls the built one
+        return self.dispatcher()._numba_type_
+
+    def __getattr__(self, name: str):
+        if name.startswith("__") or name in {"built", "options", "py_func"}:
+            raise AttributeError(name)
+        return getattr(self.dispatcher(), name)
+
+    def __reduce__(self):
+        return _kernel_named, (self.py_func.__module__, self.py_func.__qualname__)
+
+    def __repr__(self) -> str:
+        state = "built" if self.built is not None else "declared"
+        return f"<torsionkit kernel {self.py_func.__module__}.{self.__qualname__} ({state})>"
+
+
+def _kernel_named(module: str, qualname: str):
+    """Return the kernel ``qualname`` of ``module`` (unpickling a :class:`Kernel`)."""
+    value = sys.modules.get(module) or __import__(module, fromlist=["_"])
+    for part in qualname.split("."):
+        value = getattr(value, part)
+    return value
+
+
+_DECLARED: list[Kernel] = []
+_BUILT: list = []  # numba's njit, once loaded (the kernels are built)
+_BUILDING = threading.RLock()
+
+
+def njit(**options) -> Callable[[Callable], Callable]:
+    """Numba's ``njit(**options)``, deferred: a :class:`Kernel` until the first kernel is called.
+
+    Once kernels are built (numba loaded), a kernel declared is numba's dispatcher at once.
+
+    Parameters
+    ----------
+    **options
+        numba's ``njit`` options (``cache=True``, ``inline="always"``, ``nogil=True``).
+    """
+
+    def declare(py_func: Callable):
+        with _BUILDING:
+            if _BUILT:
+                return _BUILT[0](**options)(py_func)
+            kernel = Kernel(py_func, options)
+            _DECLARED.append(kernel)
+            return kernel
+
+    return declare
+
+
+def build_kernels() -> None:
+    """Import numba and build every kernel declared so far, in the modules that hold them.
+
+    Installs the cache check (:func:`guard_cache`) first; each module of torsionkit that holds a
+    declared kernel (its own or one it imported) then holds numba's dispatcher of it instead.
+    Further calls do nothing.
+    """
+    with _BUILDING:
+        if _BUILT:
+            return
+        # deferred: numba loads when the first kernel is called, not with the modules declaring them
+        import numba
+
+        guard_cache()
+        for kernel in _DECLARED:
+            kernel.built = numba.njit(**kernel.options)(kernel.py_func)
+        for name, module in list(sys.modules.items()):
+            if name == "torsionkit" or name.startswith("torsionkit."):
+                space = getattr(module, "__dict__", {})
+                for key, value in list(space.items()):
+                    if isinstance(value, Kernel):
+                        space[key] = value.built
+        _DECLARED.clear()
+        _BUILT.append(numba.njit)
+
+
+def kernels_built() -> bool:
+    """Return whether numba is loaded and the declared kernels built (:func:`build_kernels`)."""
+    return bool(_BUILT)
+
+
 def cache_folder() -> Path:
     """Return the toolkit's cache folder: ``$TORSIONKIT_CACHE``, else ``~/.cache/torsionkit``."""
     return Path(os.environ.get("TORSIONKIT_CACHE") or Path.home() / ".cache" / "torsionkit")
 
 
 def _numba_version() -> str:
+    # deferred: importlib.metadata (email, zipfile) loads where the stamp is read or written
+    from importlib.metadata import PackageNotFoundError, version
+
     try:
         return version("numba")
     except PackageNotFoundError:  # pragma: no cover - numba is a dependency
@@ -94,6 +223,7 @@ def _described(paths: Iterable[Path]) -> dict[str, list[int]]:
 
 def dispatchers(modules: Iterable | None = None) -> list:
     """Return the cached numba kernels defined in ``modules`` (default: torsionkit's loaded)."""
+    build_kernels()
     # deferred: numba loads where kernels are checked or compiled, not with the stamp's check
     from numba.core.caching import FunctionCache
     from numba.core.registry import CPUDispatcher

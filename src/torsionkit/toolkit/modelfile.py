@@ -8,14 +8,27 @@ the field path and the value. Values outside their plausible range
 Files beyond the limits of :mod:`~torsionkit.toolkit.plausibility` (size, nesting, components,
 DOFs) are refused before any validation. Writing gives plain SI numbers; reading what was written
 gives an equal model.
+
+A model file read and found valid is kept, with its warnings, in the toolkit's cache folder
+(``models/``, :func:`~torsionkit.toolkit.jit.cache_folder`), under a digest of the file's bytes,
+its path, ``strict`` and the model code (the files of :mod:`torsionkit.toolkit`, pydantic's and
+Python's versions): reading it again, in any process, returns the model validated then without
+validating again (a few milliseconds against a tenth of a second). A model that names data files
+(an engine's pressure traces) is validated each time, and a cache entry that cannot be read is
+removed and the file validated.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import difflib
+import functools
+import hashlib
 import os
+import pickle
 import re
+import sys
 import tomllib
 import warnings
 from pathlib import Path
@@ -34,7 +47,7 @@ from torsionkit.toolkit.checks import (
 )
 from torsionkit.toolkit.fields import FieldError
 from torsionkit.toolkit.model import COMPONENT_TYPES, VehicleModel
-from torsionkit.toolkit.outputs import write_text_atomic
+from torsionkit.toolkit.outputs import write_bytes_atomic, write_text_atomic
 from torsionkit.toolkit.plausibility import (
     MAX_COMPONENTS,
     MAX_DOFS,
@@ -44,12 +57,11 @@ from torsionkit.toolkit.plausibility import (
 )
 from torsionkit.toolkit.registry import registered_model_path
 
-_ADAPTER = TypeAdapter(VehicleModel)
 
-
+@functools.cache
 def model_adapter() -> TypeAdapter:
-    """Return the pydantic adapter that validates a model (for its JSON Schema)."""
-    return _ADAPTER
+    """Return the pydantic adapter that validates a model (built on first use; its JSON Schema)."""
+    return TypeAdapter(VehicleModel)
 
 
 def model_from_dict(
@@ -92,7 +104,7 @@ def _validate(
     if size:
         raise ModelError(source, size)
     try:
-        model = _ADAPTER.validate_python(data)
+        model = model_adapter().validate_python(data)
     except ValidationError as exc:
         problems = _problems_from_validation(exc, data)
         problems += _problems_of_valid_part(exc, data, base_dir)
@@ -135,7 +147,7 @@ def _problems_of_valid_part(exc: ValidationError, data: dict, base_dir: Path | N
     partial.setdefault("name", "-")
     partial["components"] = kept
     try:
-        model = _ADAPTER.validate_python(partial)
+        model = model_adapter().validate_python(partial)
     except ValidationError:
         return []
     words = _strings([components[k] for k in sorted(failed)])
@@ -280,8 +292,81 @@ def read_model_checked(
         As :func:`read_model`.
     """
     file = resolve_model_path(path)
-    data = read_toml(file, shown=str(path))
-    return _validate(data, str(file), file.parent, strict)
+    raw = _read_bytes(file, shown=str(path))
+    entry = _cache_entry(raw, file, strict)
+    cached = _cached(entry)
+    if cached is not None:
+        return cached
+    data = _parse_toml(raw, file)
+    model, found = _validate(data, str(file), file.parent, strict)
+    _keep(entry, model, found)
+    return model, found
+
+
+MODEL_CACHE_VERSION = 1
+"""Bumped whenever the cached models' files change meaning."""
+
+
+@functools.cache
+def _code_signature() -> bytes:
+    """Return what a cached model depends on besides its file: the model code and its libraries."""
+    toolkit = Path(__file__).resolve().parent
+    described: list = [MODEL_CACHE_VERSION, sys.version, pickle.HIGHEST_PROTOCOL]
+    sources = [toolkit.parent / "errors.py", *sorted(toolkit.rglob("*.py"))]
+    for path in [*sources, Path(_pydantic_file())]:
+        with contextlib.suppress(OSError):
+            st = path.stat()
+            described.append([str(path), st.st_size, st.st_mtime_ns])
+    return repr(described).encode()
+
+
+def _pydantic_file() -> str:
+    """Return the file of the pydantic package loaded (its installation marks its version)."""
+    return sys.modules["pydantic"].__file__ or ""
+
+
+def _cache_entry(raw: bytes, file: Path, strict: bool) -> Path | None:
+    """Return the cache file of a model file's validated form (None: no cache folder)."""
+    # deferred: the cache folder's rule lives with the kernels' cache, not needed to validate
+    from torsionkit.toolkit.jit import cache_folder
+
+    digest = hashlib.sha256()
+    for part in (_code_signature(), str(file.resolve()).encode(), b"strict" * strict, raw):
+        digest.update(len(part).to_bytes(8, "little"))
+        digest.update(part)
+    try:
+        return cache_folder() / "models" / f"{digest.hexdigest()[:32]}.pickle"
+    except (OSError, RuntimeError):  # no home folder
+        return None
+
+
+def _cached(entry: Path | None) -> tuple[VehicleModel, list[Problem]] | None:
+    """Return the model and warnings kept in ``entry``, or None (missing or unreadable: removed)."""
+    if entry is None:
+        return None
+    try:
+        data = entry.read_bytes()
+    except OSError:
+        return None
+    try:
+        model, found = pickle.loads(data)  # the user's own cache folder, as pint's
+        if isinstance(model, VehicleModel) and all(isinstance(p, Problem) for p in found):
+            return model, list(found)
+    except Exception:  # a damaged or foreign entry: validate the file instead
+        pass
+    with contextlib.suppress(OSError):
+        entry.unlink()
+    return None
+
+
+def _keep(entry: Path | None, model: VehicleModel, found: list[Problem]) -> None:
+    """Keep a validated model in the cache (not one that names data files; errors ignored)."""
+    if entry is None or (model.engine is not None and model.engine.excitation is not None):
+        return
+    with contextlib.suppress(Exception):  # a model that does not pickle, a folder not writable
+        data = pickle.dumps((model, found), protocol=pickle.HIGHEST_PROTOCOL)
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(entry, data)
 
 
 def read_toml(file: Path, shown: str | None = None) -> dict:
@@ -291,6 +376,11 @@ def read_toml(file: Path, shown: str | None = None) -> dict:
     :data:`~torsionkit.toolkit.plausibility.MAX_FILE_BYTES` or nested deeper than
     :data:`~torsionkit.toolkit.plausibility.MAX_NESTING` are refused.
     """
+    return _parse_toml(_read_bytes(file, shown), file)
+
+
+def _read_bytes(file: Path, shown: str | None = None) -> bytes:
+    """Read a file's bytes; missing, unreadable or larger than the most read is a ModelError."""
     try:
         with file.open("rb") as stream:
             raw = stream.read(MAX_FILE_BYTES + 1)
@@ -311,6 +401,11 @@ def read_toml(file: Path, shown: str | None = None) -> dict:
                 )
             ],
         )
+    return raw
+
+
+def _parse_toml(raw: bytes, file: Path) -> dict:
+    """Parse a TOML file's bytes; malformed or too deeply nested is a ModelError."""
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:

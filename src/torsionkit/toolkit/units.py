@@ -14,24 +14,43 @@ needs an angle per time (``rpm``, ``rad/s``, ``deg/s``), so every frequency in h
 ``mHz``, ``kHz``, ``megahertz``…) and ``1/s`` are refused; a rotational stiffness or damping needs
 an angle in its denominator (``N*m/rad``, ``N*m/deg``); a **frequency** counts cycles per second
 [Hz] and refuses angular units (``rad/s``, ``rpm``). Plain numbers are SI and need no angle.
+
+pint is the one authority on units, and it loads on the first unit string it converts (its import
+and registry take a few tenths of a second). Each unit it converts (and checks) for a kind is
+remembered by its **factor**, the SI value of one of it, pint's own: pint converts a
+multiplicative unit as ``value * factor`` with that same factor, so ``number * factor`` is pint's
+result to the bit. The factors are kept in the toolkit's cache folder (``units.json``, for this
+pint version and this module's rules), so a later process reads a model written with units it has
+seen (the bundled ones, a user's own) without loading pint. A unit not seen before, an offset unit
+(``degC``), a refused one or a registry changed in the process (a unit defined, a context
+enabled) goes through pint.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import math
 import os
 import re
 import shutil
+import sys
+import threading
 from dataclasses import dataclass
 from functools import cache, lru_cache
+from importlib.util import find_spec
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pint
-from numpy.typing import NDArray
 
 from torsionkit.errors import UnitError
 from torsionkit.toolkit.wording import with_article
+
+if TYPE_CHECKING:
+    import pint
+    from numpy.typing import NDArray
 
 
 @dataclass(frozen=True)
@@ -110,7 +129,16 @@ def registry() -> pint.UnitRegistry:
     that cannot be read or written costs only the time: the registry is then built without it
     (and a damaged folder is removed).
     """
-    folder = _registry_cache()
+    # deferred: pint loads with the first unit it converts, not with the toolkit's numbers
+    import pint
+
+    built = _build_registry(pint)
+    _watch(built)
+    return built
+
+
+def _build_registry(pint) -> pint.UnitRegistry:
+    folder = _registry_cache(pint.__version__)
     if folder is not None and folder.is_dir():
         try:
             return pint.UnitRegistry(autoconvert_offset_to_baseunit=True, cache_folder=folder)
@@ -130,15 +158,154 @@ def registry() -> pint.UnitRegistry:
     return pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
 
 
-def _registry_cache() -> Path | None:
+def _registry_cache(pint_version: str) -> Path | None:
     """Return the folder of pint's parsed definitions, or None where there is no cache folder."""
+    try:
+        return _cache_folder() / f"pint-{pint_version}"
+    except (OSError, RuntimeError):  # no home folder
+        return None
+
+
+def _cache_folder() -> Path:
     # deferred: the kernels' cache module is this module's neighbour, not needed to parse units
     from torsionkit.toolkit.jit import cache_folder
 
+    return cache_folder()
+
+
+_CHANGED: list[str] = []  # the registry's changes in this process (a unit defined…)
+_WATCHED = ("define", "load_definitions", "enable_contexts")
+
+
+def _watch(ureg) -> None:
+    """Note any change of ``ureg`` through its public methods (see :func:`_pristine`)."""
+    for name in _WATCHED:
+        method = getattr(ureg, name)
+
+        def noted(*args, _method=method, _name=name, **kwargs):
+            _CHANGED.append(_name)
+            return _method(*args, **kwargs)
+
+        setattr(ureg, name, noted)
+    _PRISTINE.append((tuple(ureg.preprocessors), ureg.case_sensitive))
+
+
+_PRISTINE: list[tuple] = []
+
+
+def _pristine() -> bool:
+    """Whether pint's registry is as built (or not built): remembered factors are pint's."""
+    if not registry.cache_info().currsize:
+        return True
+    ureg = registry()
+    return not _CHANGED and (tuple(ureg.preprocessors), ureg.case_sensitive) == _PRISTINE[0]
+
+
+FACTORS_VERSION = 1
+"""Bumped whenever the remembered factors' file changes meaning."""
+
+_FACTORS: dict[str, float] = {}
+_FACTORS_STATE: dict[str, object] = {}  # "loaded": True once read, "signature": of this setup
+_FACTORS_LOCK = threading.Lock()
+
+
+def _factors_path() -> Path:
+    return _cache_folder() / "units.json"
+
+
+def _signature() -> dict:
+    """Return pint's installation (its files) and this module's digest: the factors' validity."""
+    if "signature" not in _FACTORS_STATE:
+        spec = find_spec("pint")
+        installed: list = []
+        if spec is not None and spec.origin:
+            with contextlib.suppress(OSError):
+                st = os.stat(spec.origin)
+                installed = [spec.origin, st.st_size, st.st_mtime_ns]
+        digest = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+        _FACTORS_STATE["signature"] = {
+            "version": FACTORS_VERSION,
+            "pint": installed,
+            "rules": digest,
+        }
+    return _FACTORS_STATE["signature"]  # type: ignore[return-value]
+
+
+def _load_factors() -> None:
+    """Read the remembered factors once per process (a missing or damaged file: none)."""
+    if _FACTORS_STATE.get("loaded"):
+        return
+    _FACTORS_STATE["loaded"] = True
     try:
-        return cache_folder() / f"pint-{pint.__version__}"
-    except (OSError, RuntimeError):  # no home folder
+        data = json.loads(_factors_path().read_text(encoding="utf-8"))
+    except (OSError, ValueError, RuntimeError):
+        return
+    if not isinstance(data, dict) or data.get("signature") != _signature():
+        return
+    factors = data.get("factors")
+    if not isinstance(factors, dict):
+        return
+    for key, value in factors.items():
+        if isinstance(key, str) and isinstance(value, float) and math.isfinite(value):
+            _FACTORS.setdefault(key, value)
+
+
+def _factor_key(direction: str, k: Kind, unit: str) -> str:
+    return f"{direction}|{k.name}|{unit}"
+
+
+def _known_factor(direction: str, k: Kind, unit: str) -> float | None:
+    """Return pint's factor remembered for ``unit`` (``"to"`` or ``"from"`` SI), or None."""
+    with _FACTORS_LOCK:
+        _load_factors()
+        factor = _FACTORS.get(_factor_key(direction, k, unit))
+    if factor is None or not _pristine():
         return None
+    return factor
+
+
+def _remember(direction: str, k: Kind, unit: str, ureg, number: float, result: float) -> None:
+    """Remember pint's factor of ``unit`` if pint converts it by that factor (not an offset)."""
+    if not _pristine():
+        return
+    source, target = (unit, k.si or "dimensionless")
+    if direction == "from":
+        source, target = target, source
+    try:
+        one = ureg.Quantity(1.0, source)
+        if not one._is_multiplicative:
+            return
+        factor = float(one.to(target).magnitude)
+    except Exception:  # no plain factor (logarithmic units): left to pint
+        return
+    if not math.isfinite(factor) or number * factor != result:
+        return
+    key = _factor_key(direction, k, unit)
+    with _FACTORS_LOCK:
+        _load_factors()
+        if _FACTORS.get(key) == factor:
+            return
+        _FACTORS[key] = factor
+        snapshot = dict(_FACTORS)
+    _write_factors(snapshot)
+
+
+def _write_factors(factors: dict[str, float]) -> None:
+    """Write the remembered factors atomically (merged with another process's; errors ignored)."""
+    # deferred: the output helpers are needed only when a new factor is remembered
+    from torsionkit.toolkit.outputs import write_text_atomic
+
+    with contextlib.suppress(OSError, ValueError, RuntimeError):
+        path = _factors_path()
+        with contextlib.suppress(OSError, ValueError):
+            data = json.loads(path.read_text(encoding="utf-8"))
+            if isinstance(data, dict) and data.get("signature") == _signature():
+                others = data.get("factors")
+                if isinstance(others, dict):
+                    factors = {**others, **factors}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = json.dumps({"signature": _signature(), "factors": factors}, indent=0)
+        write_text_atomic(path, text)
 
 
 def kind(name: str) -> Kind:
@@ -215,8 +382,14 @@ def _parse_string(text: str, k: Kind) -> float:
 
 def _convert(number: float, unit: str, text: str, k: Kind) -> float:
     """Convert ``number`` in ``unit`` (as written in ``text``) to the SI unit of ``k``."""
+    factor = _known_factor("to", k, unit)
+    if factor is not None:
+        return number * factor  # pint's product to the bit (see the module docstring)
     _check_exponents(unit, text)
     ureg = registry()
+    # deferred: pint's errors are those of the registry just built
+    import pint
+
     try:
         quantity = ureg.Quantity(number, unit)
     except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, AttributeError):
@@ -237,6 +410,7 @@ def _convert(number: float, unit: str, text: str, k: Kind) -> float:
     except Exception as exc:  # e.g. logarithmic units, which have no plain conversion factor
         raise UnitError(f"cannot convert {unit!r} to {k.label}: {exc}") from None
     _check_angle(quantity, unit, k)
+    _remember("to", k, unit, ureg, number, result)
     return result
 
 
@@ -294,8 +468,9 @@ def _check_angle(quantity, unit: str, k: Kind) -> None:
 
 
 def _is_quantity(value: object) -> bool:
-    """Whether ``value`` is a pint quantity (of any registry)."""
-    return isinstance(value, pint.Quantity) or (
+    """Whether ``value`` is a pint quantity (of any registry; none before pint is loaded)."""
+    pint = sys.modules.get("pint")
+    return (pint is not None and isinstance(value, pint.Quantity)) or (
         hasattr(value, "magnitude") and hasattr(value, "units") and hasattr(value, "to")
     )
 
@@ -351,5 +526,11 @@ def si_values(value: object, kind_name: str, name: str) -> NDArray:
 def from_si(value: float, kind_name: str, unit: str) -> float:
     """Convert an SI value of ``kind_name`` to ``unit`` (for display and file writers)."""
     k = kind(kind_name)
-    quantity = registry().Quantity(value, k.si or "dimensionless")
-    return float(quantity.to(unit).magnitude)
+    factor = _known_factor("from", k, unit)
+    if factor is not None:
+        return value * factor  # pint's product to the bit (see the module docstring)
+    ureg = registry()
+    quantity = ureg.Quantity(value, k.si or "dimensionless")
+    result = float(quantity.to(unit).magnitude)
+    _remember("from", k, unit, ureg, value, result)
+    return result

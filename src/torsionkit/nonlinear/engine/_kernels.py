@@ -16,7 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from torsionkit.toolkit.jit import njit
 
 R_GAS = 287.0
 CP0 = 950.0

@@ -37,7 +37,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from torsionkit.toolkit.jit import njit
 
 C1 = 0.5 - math.sqrt(3.0) / 6.0  # Gauss-Legendre nodes on [0, 1]
 C2 = 0.5 + math.sqrt(3.0) / 6.0

@@ -56,8 +56,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws import contact, drag
 
 P_A, P_B, P_KAPPA, P_K, P_C, P_LASH, P_COULOMB, P_VISCOUS, P_EPS, P_RHO0 = range(10)

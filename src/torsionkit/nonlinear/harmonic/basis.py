@@ -16,8 +16,9 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
+
+from torsionkit.toolkit.jit import njit
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws import N_PARAMS, law_point
 
 

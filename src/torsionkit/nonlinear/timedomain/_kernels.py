@@ -19,7 +19,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from torsionkit.nonlinear.engine._kernels import (
     M_OSC,
@@ -28,6 +27,7 @@ from torsionkit.nonlinear.engine._kernels import (
     cylinder_volume,
 )
 from torsionkit.nonlinear.engine._kernels import N_PARAMS as ENGINE_PARAMS
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws import contact, friction, hysteresis
 from torsionkit.toolkit.laws.friction_sign import regularized_sign
 from torsionkit.toolkit.laws.point import CONTACT, FRICTION, HYSTERESIS, law_point

@@ -14,12 +14,12 @@ linearization use it through :func:`evaluate` and :func:`tangent`, the harmonic 
 simulator call it in their compiled loops. Adding a law type is one module like these plus its
 :class:`LawKind` member and its branch in ``law_point`` (docs/element-laws.md shows how).
 
-Importing the laws (every analysis does, before it calls a kernel) installs the check of the
-kernels' on-disk cache: a damaged entry is compiled again instead of failing
+The point functions are declared with :func:`torsionkit.toolkit.jit.njit`: importing the laws
+(reading a model, assembling it) does not load numba; the first call of a kernel does, and installs
+the check of the kernels' on-disk cache: a damaged entry is compiled again instead of failing
 (:func:`~torsionkit.toolkit.jit.guard_cache`).
 """
 
-from torsionkit.toolkit.jit import guard_cache
 from torsionkit.toolkit.laws.contact import ContactLaw
 from torsionkit.toolkit.laws.drag import DragLaw
 from torsionkit.toolkit.laws.dual_mass import DualMassTable, at_speed, speed_dependent
@@ -31,8 +31,6 @@ from torsionkit.toolkit.laws.linear import LinearLaw
 from torsionkit.toolkit.laws.pendulum import PendulumLaw
 from torsionkit.toolkit.laws.point import evaluate, law_point, tangent
 from torsionkit.toolkit.laws.slip import TyreSlipLaw
-
-guard_cache()
 
 LAWS = (
     LinearLaw,

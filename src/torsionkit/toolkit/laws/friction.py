@@ -17,10 +17,10 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from torsionkit.errors import ConfigurationError
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 
 CAPACITY, MODE, DIRECTION, TORQUE, TABLE_LENGTH, TABLE = 0, 1, 2, 3, 4, 5

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws import isolator
 from torsionkit.toolkit.laws.friction import CAPACITY, DIRECTION, MODE, TORQUE
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind

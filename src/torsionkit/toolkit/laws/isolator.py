@@ -19,11 +19,11 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from torsionkit.errors import ConfigurationError
 from torsionkit.toolkit.components import Isolator
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws.friction_sign import regularized_sign
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 from torsionkit.toolkit.laws.rows import packed

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 
 STIFFNESS, DAMPING = 0, 1

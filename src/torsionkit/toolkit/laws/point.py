@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws import contact, drag, friction, hysteresis, isolator, linear, slip
 from torsionkit.toolkit.laws.kinds import LawKind
 from torsionkit.toolkit.laws.rows import packed

@@ -31,11 +31,10 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
 
 from torsionkit.errors import ConfigurationError
+from torsionkit.toolkit.jit import njit
 from torsionkit.toolkit.laws.kinds import N_PARAMS, LawKind
 
 SLIP_STIFFNESS, PEAK, SHAPE, CURVATURE, RADIUS, ROLLING = 0, 1, 2, 3, 4, 5
@@ -155,6 +154,9 @@ class TyreSlipLaw:
             hi *= 2.0
             if hi > 1e12:
                 return math.inf
+        # deferred: scipy loads where a tyre's slip is solved for, not with the model
+        from scipy.optimize import brentq
+
         return brentq(lambda x: self._phi(x) - target, 0.0, hi, xtol=1e-14, rtol=1e-14)
 
     @property
@@ -195,6 +197,9 @@ class TyreSlipLaw:
 
         while residual(hi) < 0.0:
             hi *= 2.0
+        # deferred: scipy loads where a tyre's slip is solved for, not with the model
+        from scipy.optimize import brentq
+
         x = brentq(residual, 0.0, hi, xtol=1e-15, rtol=1e-15)
         return math.copysign(x / b * self.rolling_speed, torque)
 
