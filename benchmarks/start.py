@@ -9,6 +9,11 @@
    whatever compiling it does itself (here: the warm-up it starts before its process pool).
    The trees alternate (cold, cold, warm, warm) so that both see the machine's load alike.
 
+3. With ``--compile``: the warm-up's cases (every kernel the analyses call) on an empty numba
+   cache, in one process, with numba's compile events: the compile time of each kernel, its
+   signatures (a kernel compiled for more than one is compiled once per argument type), and the
+   kernels the warm-up's stamp does not list (their cache is not checked as complete).
+
 Both are measured for this tree's code and, with ``--base SRC`` (default ``/tmp/startbase/src``
 if it exists: a worktree of the previous commit), for that code in the same run, each with its
 own numba cache folder (``NUMBA_CACHE_DIR`` under a scratch folder), alternating.
@@ -34,7 +39,7 @@ t0 = time.perf_counter()
 import numpy, pandas, tqdm
 import torsionkit.cli.main as cli
 from torsionkit.nonlinear.timedomain import _kernels as sk
-from torsionkit.nonlinear.timedomain import simulate as sim
+from torsionkit.nonlinear.timedomain import simulation as sim
 from torsionkit.nonlinear.timedomain import maneuvers, rattle
 from torsionkit.toolkit import assembly, laws, modelfile, outputs
 imports = time.perf_counter() - t0
@@ -87,10 +92,80 @@ sys.exit(status)
 """
 
 
+# The warm-up's cases on an empty numba cache, timing each compile of a torsionkit kernel.
+COMPILES = r"""
+import json, sys, time
+from numba.core import event
+
+spent, started = {}, {}
+
+class Timer(event.Listener):
+    def on_start(self, ev):
+        started[id(ev.data["dispatcher"])] = time.perf_counter()
+
+    def on_end(self, ev):
+        d = ev.data["dispatcher"]
+        if d.py_func.__module__.startswith("torsionkit"):
+            key = f"{d.py_func.__module__}.{d.py_func.__qualname__}"
+            took = time.perf_counter() - started.pop(id(d), time.perf_counter())
+            spent.setdefault(key, []).append(took)
+
+event.register("numba:compile", Timer())
+from torsionkit.nonlinear import warmup
+from torsionkit.toolkit import jit
+
+t0 = time.perf_counter()
+warmup.run_cases()
+total = time.perf_counter() - t0
+stamped = {f"{d.py_func.__module__}.{d.py_func.__qualname__}"
+           for d in jit.dispatchers(warmup._kernel_modules())}
+kernels = {f"{d.py_func.__module__}.{d.py_func.__qualname__}": [str(s) for s in d.signatures]
+           for d in jit.dispatchers()}
+print("COMPILES " + json.dumps({"total": total, "spent": spent, "stamped": sorted(stamped),
+                                 "kernels": kernels}))
+"""
+
+
+def compile_report(src: Path, scratch: Path) -> None:
+    """Print the compile time of each kernel on an empty numba cache, its signatures, the stamp."""
+    cache = scratch / f"numba-compile-{abs(hash(str(src)))}"
+    run = subprocess.run(
+        [sys.executable, "-c", COMPILES],
+        env=env_for(src, cache),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if run.returncode != 0:
+        raise SystemExit(f"compile report failed ({src}):\n{run.stderr[-3000:]}")
+    line = next(x for x in run.stdout.splitlines() if x.startswith("COMPILES "))
+    data = json.loads(line.removeprefix("COMPILES "))
+    spent = {k: sum(v) for k, v in data["spent"].items()}
+    print(
+        f"\nwarm-up cases on an empty numba cache ({src}): {data['total']:.1f} s, "
+        f"{sum(spent.values()):.1f} s compiling {len(spent)} kernels"
+    )
+    print("  slowest to compile (s, signatures):")
+    for name in sorted(spent, key=spent.get, reverse=True)[:12]:
+        print(f"    {spent[name]:6.2f}  {len(data['kernels'].get(name, []))}  {name}")
+    several = {k: v for k, v in data["kernels"].items() if len(v) > 1}
+    print(f"  kernels compiled for more than one signature: {len(several) or 'none'}")
+    for name, signatures in sorted(several.items()):
+        print(f"    {name}: {'; '.join(signatures)}")
+    unlisted = sorted(set(data["kernels"]) - set(data["stamped"]))
+    print(f"  kernels outside the warm-up's stamp: {', '.join(unlisted) or 'none'}")
+
+
 def env_for(src: Path, numba_cache: Path) -> dict:
-    """Return the environment of one tree's runs: its code, numba cache and toolkit cache."""
+    """Return the environment of one tree's runs: its code, numba cache and toolkit cache.
+
+    Each tree also has its folder of compiled bytecode (``PYTHONPYCACHEPREFIX``, kept when the
+    numba cache is deleted), as an installed package has its ``.pyc`` files.
+    """
     env = dict(os.environ, PYTHONPATH=str(src), NUMBA_CACHE_DIR=str(numba_cache))
     env["TORSIONKIT_CACHE"] = str(numba_cache.with_name(numba_cache.name + "-toolkit"))
+    env["PYTHONPYCACHEPREFIX"] = str(numba_cache.with_name(numba_cache.name + "-pycache"))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     return env
 
@@ -167,7 +242,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2, help="warm simulate runs per tree")
     parser.add_argument("--no-screen", action="store_true", help="skip the cold/warm screen")
     parser.add_argument("--rounds", type=int, default=1, help="cold/warm screen pairs per tree")
+    parser.add_argument(
+        "--compile", action="store_true", help="compile times per kernel (this tree) and exit"
+    )
     args = parser.parse_args()
+    if args.compile:
+        with tempfile.TemporaryDirectory(prefix="tk-compile-") as tmp:
+            compile_report(HERE, Path(tmp))
+        return
     trees = {"new": HERE}
     if args.base is not None:
         trees["old"] = args.base.resolve()

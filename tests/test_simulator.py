@@ -261,7 +261,7 @@ def test_cli_signals_read_back_equal_to_the_simulation(tmp_path):
     from torsionkit.toolkit import read_model
 
     out = tmp_path / "run"
-    args = ["simulate", "compact-fwd", "--maneuver", "coast-isc-3", "--duration", "0.05"]
+    args = ["simulate", "compact-fwd", "--maneuver", "coast-isc-3", "--duration", "0.05", "--csv"]
     assert main([*args, "-o", str(out), "--no-progress"]) == 0
     model = read_model("compact-fwd")
     run = simulate(model, dataclasses.replace(maneuver("coast-isc-3"), duration=0.05))
@@ -297,6 +297,7 @@ def test_cli_simulate_writes_summary_and_windows(tmp_path):
             str(out),
             "--signals",
             "engine,hub",
+            "--csv",
             "--no-progress",
         ],
         capture_output=True,

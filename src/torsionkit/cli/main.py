@@ -267,8 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
         "simulate",
         help="time-domain simulation of a maneuver: rattle metrics, signals, summary",
         description="Compiled crank-angle resolved simulation of engine and drivetrain through a "
-        "maneuver; writes summary.json, rattle_windows.csv, orders.csv, signals.csv and "
-        "signals.parquet (and signals.mf4 with --mdf) into the output folder.",
+        "maneuver; writes summary.json, rattle_windows.csv, orders.csv and signals.parquet "
+        "(and signals.csv with --csv, signals.mf4 with --mdf) into the output folder.",
         epilog="example:\n  torsionkit simulate compact-fwd --maneuver coast-isc-3 -o run/",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
@@ -282,6 +282,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the maneuver's duration [s]")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
     p.add_argument("--signals", help="comma-separated DOFs whose speed to store (default: all)")
+    p.add_argument(
+        "--csv",
+        action="store_true",
+        help="also write signals.csv (the signals as text, every float64 exactly; more than ten "
+        "times the time of signals.parquet to write, twice its size)",
+    )
     p.add_argument(
         "--mdf",
         action="store_true",
@@ -1061,8 +1067,9 @@ def _run_simulate(args) -> int:
     with atomic_folder(target) as scratch:
         (scratch / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
         windows.to_csv(scratch / "rattle_windows.csv", index=False)
-        write_table(scratch / "signals.csv", table)
         write_table(scratch / "signals.parquet", table)
+        if args.csv:
+            write_table(scratch / "signals.csv", table)
         result.orders_table().to_csv(scratch / "orders.csv", index=False)
         if args.mdf:
             # deferred: asammdf loads only when an MDF file is written
@@ -1084,9 +1091,11 @@ def _run_simulate(args) -> int:
         )
     for line in stop_lines(stops):
         print(f"  {line}")
+    optional = (("signals.csv", args.csv), ("signals.mf4", args.mdf))
+    extra = [name for name, wanted in optional if wanted]
     print(
-        f"written: {target}/summary.json, rattle_windows.csv, orders.csv, signals.csv, "
-        "signals.parquet" + (", signals.mf4" if args.mdf else "")
+        f"written: {target}/summary.json, rattle_windows.csv, orders.csv, signals.parquet"
+        + "".join(f", {name}" for name in extra)
     )
     return EXIT_OK
 

@@ -41,7 +41,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import null_space, qr
-from scipy.optimize import brentq
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.toolkit.assembly import Drivetrain, assemble
@@ -599,6 +598,9 @@ class StaticSolver:
             low, high = 2.0 * low, 2.0 * high
         else:
             return None
+        # deferred: scipy.optimize (a few tenths of a second) loads only where a loop is closed
+        from scipy.optimize import brentq
+
         z = brentq(mismatch, low, high, xtol=1e-13 * scale, rtol=4.0 * np.finfo(float).eps)
         # A contact resting in its lash carries no torque: where the root is its jump, put it
         # exactly there (the bracket resolves it only to within the tolerance).
