@@ -284,6 +284,16 @@ def test_a_changed_file_is_validated_again(tmp_path, model_cache):
     assert len(list(model_cache.glob("*.pickle"))) == 2  # an invalid file is never kept
 
 
+def test_the_cache_keeps_the_newest_models_only(tmp_path, model_cache, monkeypatch):
+    monkeypatch.setattr(modelfile, "MODEL_CACHE_ENTRIES", 2)
+    text = BUNDLED["compact-fwd"].file.read_text(encoding="utf-8")
+    for k in range(4):
+        path = tmp_path / f"model-{k}.toml"
+        path.write_text(text, encoding="utf-8")
+        modelfile.read_model(path)
+    assert len(list(model_cache.glob("*.pickle"))) == 2
+
+
 def test_a_damaged_cache_entry_is_removed_and_the_file_validated(tmp_path, model_cache):
     path = tmp_path / "model.toml"
     path.write_text(BUNDLED["compact-fwd"].file.read_text(encoding="utf-8"), encoding="utf-8")

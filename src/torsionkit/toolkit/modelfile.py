@@ -367,6 +367,25 @@ def _keep(entry: Path | None, model: VehicleModel, found: list[Problem]) -> None
         data = pickle.dumps((model, found), protocol=pickle.HIGHEST_PROTOCOL)
         entry.parent.mkdir(parents=True, exist_ok=True)
         write_bytes_atomic(entry, data)
+        _prune(entry.parent)
+
+
+MODEL_CACHE_ENTRIES = 256
+"""Most validated models kept in the cache folder; the ones written longest ago go first."""
+
+
+def _prune(folder: Path) -> None:
+    """Remove the entries beyond :data:`MODEL_CACHE_ENTRIES`, the least recently written first."""
+    entries = list(folder.glob("*.pickle"))
+    if len(entries) <= MODEL_CACHE_ENTRIES:
+        return
+    dated = []
+    for path in entries:
+        with contextlib.suppress(OSError):
+            dated.append((path.stat().st_mtime_ns, path))
+    for _, path in sorted(dated)[: len(dated) - MODEL_CACHE_ENTRIES]:
+        with contextlib.suppress(OSError):
+            path.unlink()
 
 
 def read_toml(file: Path, shown: str | None = None) -> dict:
