@@ -20,10 +20,10 @@ and registry take a few tenths of a second). Each unit it converts (and checks) 
 remembered by its **factor**, the SI value of one of it, pint's own: pint converts a
 multiplicative unit as ``value * factor`` with that same factor, so ``number * factor`` is pint's
 result to the bit. The factors are kept in the toolkit's cache folder (``units.json``, for this
-pint version and this module's rules), so a later process reads a model written with units it has
-seen (the bundled ones, a user's own) without loading pint. A unit not seen before, an offset unit
-(``degC``), a refused one or a registry changed in the process (a unit defined, a context
-enabled) goes through pint.
+pint installation and this module's rules), so a later process reads a model written with units
+it has seen (the bundled ones, a user's own) without loading pint. A unit not seen before, an
+offset unit (``degC``), a refused one or a registry changed in the process (a unit defined, a
+context enabled) goes through pint.
 """
 
 from __future__ import annotations
@@ -528,7 +528,7 @@ def from_si(value: float, kind_name: str, unit: str) -> float:
     k = kind(kind_name)
     factor = _known_factor("from", k, unit)
     if factor is not None:
-        return value * factor  # pint's product to the bit (see the module docstring)
+        return float(value * factor)  # pint's product to the bit (see the module docstring)
     ureg = registry()
     quantity = ureg.Quantity(value, k.si or "dimensionless")
     result = float(quantity.to(unit).magnitude)
