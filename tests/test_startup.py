@@ -374,6 +374,20 @@ def test_the_laws_are_numbas_kernels_once_built():
     assert point.contact is contact  # the law modules hold the built kernels themselves
 
 
+def test_the_warm_ups_stamp_covers_every_module_with_kernels():
+    # a module left out of the stamp is not checked as compiled: its kernels would compile in
+    # every process of a pool while the stamp says the cache is complete
+    from torsionkit.nonlinear import warmup
+
+    package = Path(jit.__file__).resolve().parents[1]
+    declaring = {
+        ".".join(("torsionkit", *path.relative_to(package).with_suffix("").parts))
+        for path in package.rglob("*.py")
+        if "@njit(" in path.read_text(encoding="utf-8") and path.name != "jit.py"
+    }
+    assert declaring == {m.__name__ for m in warmup._kernel_modules()}
+
+
 # -- what the command line loads ----------------------------------------------------------------
 
 LOADED = """

@@ -158,10 +158,19 @@ def _kernel_modules() -> list:
     """Import every module that defines cached kernels; return them."""
     # deferred: the kernels' modules load numba; the stamp check runs without them
     from torsionkit.nonlinear.engine import _kernels as engine_kernels
-    from torsionkit.nonlinear.harmonic import _rattle_kernels, basis
+    from torsionkit.nonlinear.harmonic import _floquet_kernels, _rattle_kernels, basis
     from torsionkit.nonlinear.harmonic import laws as hb_laws
     from torsionkit.nonlinear.timedomain import _kernels as sim_kernels
-    from torsionkit.toolkit.laws import contact, drag, friction, friction_sign, isolator, linear
+    from torsionkit.toolkit.laws import (
+        contact,
+        drag,
+        friction,
+        friction_sign,
+        hysteresis,
+        isolator,
+        linear,
+        slip,
+    )
     from torsionkit.toolkit.laws import point as law_point
 
     return [
@@ -169,13 +178,16 @@ def _kernel_modules() -> list:
         drag,
         friction,
         friction_sign,
+        hysteresis,
         isolator,
         linear,
+        slip,
         law_point,
         engine_kernels,
         sim_kernels,
         hb_laws,
         basis,
+        _floquet_kernels,
         _rattle_kernels,
     ]
 
