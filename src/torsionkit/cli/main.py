@@ -16,7 +16,7 @@ import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from torsionkit import __version__
+import torsionkit
 from torsionkit.cli import study as cli_study
 from torsionkit.cli import testdata as cli_testdata
 from torsionkit.cli.arguments import Renamed, maneuver_reference, parse_orders
@@ -70,6 +70,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
 
 
+class _Version(argparse.Action):
+    """``--version``: print the installed version (read only when asked) and exit."""
+
+    def __init__(self, option_strings, dest, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"torsionkit {torsionkit.__version__}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of the ``torsionkit`` command."""
     parser = _Parser(
@@ -78,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"torsionkit {__version__}")
+    parser.add_argument("--version", action=_Version, help="show program's version number and exit")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
 
@@ -256,8 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
         "simulate",
         help="time-domain simulation of a maneuver: rattle metrics, signals, summary",
         description="Compiled crank-angle resolved simulation of engine and drivetrain through a "
-        "maneuver; writes summary.json, rattle_windows.csv, orders.csv, signals.csv and "
-        "signals.parquet (and signals.mf4 with --mdf) into the output folder.",
+        "maneuver; writes summary.json, rattle_windows.csv, orders.csv and signals.parquet "
+        "(and signals.csv with --csv, signals.mf4 with --mdf) into the output folder.",
         epilog="example:\n  torsionkit simulate compact-fwd --maneuver coast-isc-3 -o run/",
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
@@ -271,6 +282,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the maneuver's duration [s]")
     p.add_argument("--mounts", choices=["fixed", "flexible"], help="housing mounting")
     p.add_argument("--signals", help="comma-separated DOFs whose speed to store (default: all)")
+    p.add_argument(
+        "--csv",
+        action="store_true",
+        help="also write signals.csv (the signals as text, every float64 exactly; more than ten "
+        "times the time of signals.parquet to write, twice its size)",
+    )
     p.add_argument(
         "--mdf",
         action="store_true",
@@ -1061,8 +1078,9 @@ def _run_simulate(args) -> int:
     with atomic_folder(target) as scratch:
         (scratch / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
         windows.to_csv(scratch / "rattle_windows.csv", index=False)
-        write_table(scratch / "signals.csv", table)
         write_table(scratch / "signals.parquet", table)
+        if args.csv:
+            write_table(scratch / "signals.csv", table)
         result.orders_table().to_csv(scratch / "orders.csv", index=False)
         if args.mdf:
             # deferred: asammdf loads only when an MDF file is written
@@ -1084,9 +1102,11 @@ def _run_simulate(args) -> int:
         )
     for line in stop_lines(stops):
         print(f"  {line}")
+    optional = (("signals.csv", args.csv), ("signals.mf4", args.mdf))
+    extra = [name for name, wanted in optional if wanted]
     print(
-        f"written: {target}/summary.json, rattle_windows.csv, orders.csv, signals.csv, "
-        "signals.parquet" + (", signals.mf4" if args.mdf else "")
+        f"written: {target}/summary.json, rattle_windows.csv, orders.csv, signals.parquet"
+        + "".join(f", {name}" for name in extra)
     )
     return EXIT_OK
 
