@@ -162,6 +162,7 @@ def _kernel_modules() -> list:
     from torsionkit.nonlinear.harmonic import laws as hb_laws
     from torsionkit.nonlinear.timedomain import _kernels as sim_kernels
     from torsionkit.toolkit.laws import (
+        cardan,
         contact,
         drag,
         friction,
@@ -174,6 +175,7 @@ def _kernel_modules() -> list:
     from torsionkit.toolkit.laws import point as law_point
 
     return [
+        cardan,
         contact,
         drag,
         friction,

@@ -361,7 +361,10 @@ def _cached(entry: Path | None) -> tuple[VehicleModel, list[Problem]] | None:
 
 def _keep(entry: Path | None, model: VehicleModel, found: list[Problem]) -> None:
     """Keep a validated model in the cache (not one that names data files; errors ignored)."""
-    if entry is None or (model.engine is not None and model.engine.excitation is not None):
+    names_files = (model.engine is not None and model.engine.excitation is not None) or any(
+        getattr(c, "torque_file", None) is not None for c in model.components
+    )
+    if entry is None or names_files:
         return
     with contextlib.suppress(Exception):  # a model that does not pickle, a folder not writable
         data = pickle.dumps((model, found), protocol=pickle.HIGHEST_PROTOCOL)

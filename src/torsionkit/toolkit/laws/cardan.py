@@ -29,8 +29,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
+
+from torsionkit.toolkit.jit import njit
 
 
 def lead_parameter(working_angle: float) -> float:
