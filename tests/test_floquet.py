@@ -375,7 +375,7 @@ def test_drivetrain_at_600_rpm_hill_falls_back_to_the_monodromy(coast, harmonics
     np.testing.assert_allclose(out[1], mono, rtol=0, atol=1e-12)
     assert np.abs(out[1]).max() == pytest.approx(1.0, abs=1e-6)
     assert coast.floquet(sol, b, "hill", 4).method == "hill"
-    sol.stability_method, sol.stability_fallback = out.method, out.fallback
+    sol.set_stability(out)
     assert stability_summary([sol, sol]) == "hill (fallback: monodromy at 2 points)"
 
 

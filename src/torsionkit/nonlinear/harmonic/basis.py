@@ -65,12 +65,20 @@ class FourierBasis:
         Re(G_{k−j} + G_{k+j}), sin-cos −Im(G_{k−j} + G_{k+j}), cos-sin Im(G_{k−j} − G_{k+j}),
         sin-sin Re(G_{k−j} − G_{k+j}); exactly the sampled product's projection.
         """
-        h = self.harmonics
         g = np.asarray(g, float)
         spec = np.fft.rfft(g.reshape(-1, g.shape[-1]), axis=-1) / self.samples
+        return self.spectrum_multiplication(spec).reshape(*g.shape[:-1], self.size, self.size)
+
+    def spectrum_multiplication(self, spec: NDArray) -> NDArray:
+        """Matrices (k, 2H+1, 2H+1) of :meth:`multiplication` from half spectra (k, N/2+1).
+
+        ``spec`` the discrete spectra G_n, n = 0…N/2 (``rfft(g)/N`` of the N samples, or the
+        same coefficients corrected, e.g. for a jump located between two samples).
+        """
+        spec = np.ascontiguousarray(np.atleast_2d(spec), dtype=complex)
         out = np.empty((spec.shape[0], self.size, self.size))
-        _convolution(spec, h, self.samples, out)
-        return out.reshape(*g.shape[:-1], self.size, self.size)
+        _convolution(spec, self.harmonics, self.samples, out)
+        return out
 
     @cached_property
     def tau(self) -> NDArray:
@@ -111,6 +119,16 @@ class FourierBasis:
         spec[..., 0] = c[..., 0] * n
         spec[..., 1 : self.harmonics + 1] = 0.5 * (c[..., 1::2] - 1j * c[..., 2::2]) * n
         return np.fft.irfft(spec, n=n, axis=-1)
+
+    def at(self, coefficients: NDArray, tau: NDArray) -> NDArray:
+        """Return the signals of coefficients (…, 2H+1) at phases ``tau`` (n,) [rad], (…, n).
+
+        The Fourier series summed at any τ (not only the N sampling instants).
+        """
+        c = np.asarray(coefficients, float)
+        k = np.arange(1, self.harmonics + 1)
+        arg = np.outer(k, np.atleast_1d(np.asarray(tau, float)))
+        return c[..., :1] + c[..., 1::2] @ np.cos(arg) + c[..., 2::2] @ np.sin(arg)
 
     def from_time(self, samples: NDArray) -> NDArray:
         """Coefficients (…, 2H+1) of the first H harmonics of samples (…, N)."""
@@ -191,22 +209,20 @@ def extrema(basis: FourierBasis, coefficients: NDArray) -> tuple[float, float]:
     """
     c = np.asarray(coefficients, float)
     x = basis.to_time(c)
-    k = np.arange(1, basis.harmonics + 1)
-    a, b = c[1::2], c[2::2]
+    rates = c @ basis.derivative.T  # d/dτ, and d²/dτ² below
+    both = np.stack([rates, rates @ basis.derivative.T])
     out = []
     for j in (int(np.argmin(x)), int(np.argmax(x))):
         t = basis.tau[j]
         for _ in range(20):
-            d1 = np.sum(k * (-a * np.sin(k * t) + b * np.cos(k * t)))
-            d2 = np.sum(k * k * (-a * np.cos(k * t) - b * np.sin(k * t)))
+            d1, d2 = basis.at(both, t)[:, 0]
             if d2 == 0.0:
                 break
             step = d1 / d2
             t -= step
             if abs(step) < 1e-14:
                 break
-        value = c[0] + np.sum(a * np.cos(k * t) + b * np.sin(k * t))
-        out.append(float(value))
+        out.append(float(basis.at(c, t)[0]))
     return min(out[0], float(x.min())), max(out[1], float(x.max()))
 
 

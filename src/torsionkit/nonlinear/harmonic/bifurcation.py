@@ -90,15 +90,15 @@ def stability_losses(problem, branch: Branch, stability, tol: float = 1e-10) -> 
                 note = f"not refined (the continuation's interpolated turn): {exc}"
                 out.append(Bifurcation("fold", fold[0], complex(np.nan), np.nan, None, note))
                 continue
-            _, mu = stability(problem, fourier_basis(h, sol.samples), sol)
-            sol.stable, sol.multipliers = bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
+            sol.set_stability(stability(problem, fourier_basis(h, sol.samples), sol))
+            mu = sol.multipliers
             z = complex(mu[int(np.argmin(np.abs(mu - 1.0)))])
             out.append(Bifurcation("fold", sol.p, z, abs(z) - 1.0, sol))
             continue
         used = fourier_basis(h, max(a.samples, b.samples))
         sol = locate(problem, used, a, b, lambda s: abs(leading(s)) - 1.0, tol)
-        _, mu = stability(problem, fourier_basis(h, sol.samples), sol)
-        sol.stable, sol.multipliers = bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu
+        sol.set_stability(stability(problem, fourier_basis(h, sol.samples), sol))
+        mu = sol.multipliers
         z = complex(mu[int(np.argmax(np.abs(mu)))])
         out.append(Bifurcation(bifurcation_kind(mu), sol.p, z, abs(z) - 1.0, sol))
     return out

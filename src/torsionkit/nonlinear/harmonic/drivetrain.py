@@ -48,6 +48,7 @@ from torsionkit.nonlinear.harmonic.stability import (
     Stability,
     floquet_multipliers,
     hill_floquet,
+    is_stable,
     law_derivatives,
 )
 from torsionkit.toolkit.display import Summary, listing, shows_summary, span
@@ -573,9 +574,7 @@ class DrivetrainHB:
             w, _ = self.base_omega(float(speed))
             sol = Solution(float(speed), w, y, 0.0, 0, b.samples)
             if stability:
-                out = self.floquet(sol, b, stability_method, 6)
-                sol.stable, sol.multipliers = out
-                sol.stability_method, sol.stability_fallback = out.method, out.fallback
+                sol.set_stability(self.floquet(sol, b, stability_method, 6))
             sols.append(sol)
         return HBResult(self, Branch(sols, b))
 
@@ -733,7 +732,7 @@ class DrivetrainHB:
         mu = floquet_multipliers(
             s.lin.mass, damping, s.stiffness, dfx, dfv, solution.omega, coupling=s.g
         )
-        return Stability(bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu, "monodromy")
+        return Stability(is_stable(mu), mu, "monodromy")
 
     def hill(self, solution, b: FourierBasis, harmonics: int = 6):
         """``(stable, multipliers)`` by Hill's method on the full linear structure.
@@ -771,7 +770,7 @@ class DrivetrainHB:
         except HillSelectionError as error:
             stable, mu = self.monodromy(solution, b)
             return Stability(stable, mu, "monodromy", str(error))
-        return Stability(bool(np.all(np.abs(mu) <= 1 + 1e-6)), mu, "hill")
+        return Stability(is_stable(mu), mu, "hill")
 
 
 def _check_method(method: str) -> None:

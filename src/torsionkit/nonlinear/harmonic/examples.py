@@ -6,8 +6,10 @@
   stiffness is kept in the linear part; the law is f(x) − x.
 - :func:`contact_two_dof`: two unit masses in a chain, ground–x1–x2–ground, unit springs,
   the second mass against a unilateral spring k_c·max(x2 − g, 0), the first forced.
+- :func:`twin_well_duffing`: x'' + δx' − x + x³ = F·cos(Ωt) (Holmes 1979), a period-doubling
+  cascade in each well.
 
-Both have constant mass and damping (the monodromy and Hill's method apply) and the base
+All have constant mass and damping (the monodromy and Hill's method apply) and the base
 frequency as parameter, unless ``omega`` says otherwise (e.g. Ω/2 for period-2 orbits, with the
 forcing on harmonic ``forcing_harmonic``).
 """
@@ -125,3 +127,21 @@ def linear_start(problem: HarmonicProblem, p: float, size: int):
     y = np.zeros((problem.m, size))
     y[:, 1], y[:, 2] = x.real, -x.imag
     return y
+
+
+def twin_well_duffing(delta: float, force: float) -> HarmonicProblem:
+    """Return the twin-well Duffing oscillator x'' + δ·x' − x + x³ = F·cos(Ωt).
+
+    ``delta`` δ, ``force`` F (nondimensional; Holmes 1979: δ = 0.25, F = 0.3 is chaotic at
+    Ω = 1). The linear part K = −1, the law x³; the parameter Ω.
+    """
+
+    def law(x, v):
+        return x**3, 3 * x**2, np.zeros_like(v)
+
+    def forcing(p, basis):
+        f = np.zeros((1, basis.size))
+        f[0, 1] = force
+        return f, np.zeros_like(f)
+
+    return HarmonicProblem(1, second_order(1.0, delta, -1.0), law, forcing, frequency_parameter)

@@ -103,9 +103,7 @@ def on_grid(
                 failures.append(f"{speed / RPM:.1f} rpm (on the grid): {why}")
                 continue
             if stability:
-                out = hb.floquet(sol, bas, stability_method, 4, problem)
-                sol.stable, sol.multipliers = out
-                sol.stability_method, sol.stability_fallback = out.method, out.fallback
+                sol.set_stability(hb.floquet(sol, bas, stability_method, 4, problem))
             found.append(sol)
             hit[j] = True
     if not found:

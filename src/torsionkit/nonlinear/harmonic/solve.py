@@ -373,6 +373,17 @@ class Solution:
     stability_method: str = ""
     stability_fallback: str = ""
 
+    def set_stability(self, result) -> None:
+        """Hold a stability result ``(stable, multipliers)`` at this point.
+
+        With the method and the fallback where the result says them (a
+        :class:`~torsionkit.nonlinear.harmonic.stability.Stability`); else they are empty.
+        """
+        stable, mu = result
+        self.stable, self.multipliers = bool(stable), np.asarray(mu)
+        self.stability_method = getattr(result, "method", "")
+        self.stability_fallback = getattr(result, "fallback", "")
+
 
 def newton(
     problem: HarmonicProblem,
@@ -714,10 +725,7 @@ def continuation(
 
 def _finish(problem, basis, sol, stability, callback) -> None:
     if stability is not None:
-        out = stability(problem, basis, sol)
-        sol.stable, sol.multipliers = out
-        sol.stability_method = getattr(out, "method", "")
-        sol.stability_fallback = getattr(out, "fallback", "")
+        sol.set_stability(stability(problem, basis, sol))
     if callback is not None:
         callback(sol)
 

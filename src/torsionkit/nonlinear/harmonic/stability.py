@@ -46,7 +46,7 @@ from scipy.linalg import lapack
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic import _floquet_kernels as kernels
-from torsionkit.nonlinear.harmonic.basis import FourierBasis, _convolution
+from torsionkit.nonlinear.harmonic.basis import FourierBasis
 from torsionkit.nonlinear.harmonic.basis import basis as fourier_basis
 
 METHODS = ("monodromy", "hill")
@@ -75,8 +75,20 @@ RESOLVED = 0.05
 # locate (``hill_selection(locate_jumps=True)``).
 JUMP_TOL = 0.05
 NEGLIGIBLE = 1e-6
+# Replicas within this fraction of ω of each other are replicas whatever Hill's accuracy says
+# (the eigenvalues' rounding; two families that close are one multiplier to within 6e-9).
+ROUNDING = 1e-9
 LIOUVILLE_TOL = 1e-6
 LIOUVILLE_FACTOR = 10.0
+
+
+# |μ| ≤ 1 + STABLE_MARGIN is stable (the multipliers' precision on a neutral mode).
+STABLE_MARGIN = 1e-6
+
+
+def is_stable(multipliers: NDArray, margin: float = STABLE_MARGIN) -> bool:
+    """Whether every multiplier has |μ| ≤ 1 + ``margin``. [-]"""
+    return bool(np.all(np.abs(multipliers) <= 1 + margin))
 
 
 def hill_exponents(problem, basis: FourierBasis, solution, harmonics=None, samples=None) -> NDArray:
@@ -151,8 +163,10 @@ def _located_jacobian(problem, big: FourierBasis, u: NDArray, w: float, p: float
     dfx, dfv = np.atleast_2d(np.asarray(dfx, float)), np.atleast_2d(np.asarray(dfv, float))
     if dfx.shape != (q, big.samples) or dfv.shape != dfx.shape:
         return None
-    jx = _convolved(big, _located_spectrum(big, law, xq, w, dfx, 1))
-    jv = _convolved(big, _located_spectrum(big, law, xq, w, dfv, 2)) if np.any(dfv) else None
+    jx = big.spectrum_multiplication(_located_spectrum(big, law, xq, w, dfx, 1))
+    jv = None
+    if np.any(dfv):
+        jv = big.spectrum_multiplication(_located_spectrum(big, law, xq, w, dfv, 2))
     jac = np.zeros((q * size, q * size))
     rate = None if jv is None else np.zeros_like(jac)
     for e in range(q):
@@ -164,13 +178,6 @@ def _located_jacobian(problem, big: FourierBasis, u: NDArray, w: float, p: float
         return jac, rate
     gk = np.kron(g, np.eye(size))
     return gk.T @ jac @ gk, None if rate is None else gk.T @ rate @ gk
-
-
-def _convolved(big: FourierBasis, spec: NDArray) -> NDArray:
-    """Real-basis multiplication matrices (q, 2H+1, 2H+1) of half spectra ``spec``."""
-    out = np.empty((spec.shape[0], big.size, big.size))
-    _convolution(np.ascontiguousarray(spec), big.harmonics, big.samples, out)
-    return out
 
 
 def _located_spectrum(big: FourierBasis, law, xq: NDArray, w: float, values, which: int):
@@ -197,15 +204,12 @@ def _located_spectrum(big: FourierBasis, law, xq: NDArray, w: float, values, whi
     left = values[rows, cols]
     right = values[rows, (cols + 1) % n]
     lo, hi = np.zeros(rows.size), np.ones(rows.size)
-    k = np.arange(1, big.harmonics + 1)
-    dx = xq @ big.derivative.T
+    q = xq.shape[0]
+    both = np.concatenate([xq, xq @ big.derivative.T])
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        tau = (cols + mid) * h
-        cos, sin = np.cos(np.outer(k, tau)), np.sin(np.outer(k, tau))
-        x = xq[:, :1] + xq[:, 1::2] @ cos + xq[:, 2::2] @ sin
-        v = w * (dx[:, :1] + dx[:, 1::2] @ cos + dx[:, 2::2] @ sin)
-        out = np.atleast_2d(np.asarray(law(x, v)[which], float))
+        at = big.at(both, (cols + mid) * h)
+        out = np.atleast_2d(np.asarray(law(at[:q], w * at[q:])[which], float))
         val = out[rows, np.arange(rows.size)]
         on_left = np.abs(val - left) <= np.abs(val - right)
         lo, hi = np.where(on_left, mid, lo), np.where(on_left, hi, mid)
@@ -401,8 +405,13 @@ def _replica_distance(lam: NDArray, omega: float) -> NDArray:
 
 
 def _tol(a: float, b: float, omega: float) -> float:
-    """Bound on the distance of two replicas: 1.5 × the lesser replica distance, below ω/4."""
-    return min(1.5 * min(a, b), 0.25 * omega)
+    """Bound on the distance of two replicas: 1.5 × the lesser replica distance, below ω/4.
+
+    Never below ``ROUNDING`` · ω: where Hill's matrix is exact to rounding (a smooth law) the
+    replica distances are themselves rounding, and a negative real multiplier's conjugate
+    replica (Im λ = ω/2) lies as far from ω/2 as they do.
+    """
+    return min(max(1.5 * min(a, b), ROUNDING * omega), 0.25 * omega)
 
 
 def _replicas(a: complex, b: complex, omega: float, tol: float, conjugate: bool = False) -> bool:
@@ -438,7 +447,7 @@ def hill_stability(
     problem,
     basis: FourierBasis,
     solution,
-    margin: float = 1e-6,
+    margin: float = STABLE_MARGIN,
     harmonics: int | None = None,
     samples: int | None = None,
 ):
@@ -457,7 +466,7 @@ def hill_stability(
         except (ConfigurationError, NumericalError) as other:
             raise HillSelectionError(f"{error}; no monodromy to fall back to: {other}") from None
         return Stability(stable, mu, "monodromy", str(error))
-    return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "hill")
+    return Stability(is_stable(mu, margin), mu, "hill")
 
 
 class Stability(tuple):
@@ -475,7 +484,7 @@ class Stability(tuple):
         return out
 
 
-def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
+def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = STABLE_MARGIN):
     """``(stable, multipliers)`` of a solution by its monodromy (|μ| ≤ 1 + margin is stable).
 
     For problems with constant mass and damping, Z(s) = K + s·C + s²·M: K is Z(0) (Z checked
@@ -501,7 +510,7 @@ def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 
     mu = floquet_multipliers(
         problem.mass, problem.damping, stiffness, dfx, dfv, w, coupling=problem.directions
     )
-    return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "monodromy")
+    return Stability(is_stable(mu, margin), mu, "monodromy")
 
 
 def _second_order(problem, p: float, w: float) -> bool:
@@ -513,7 +522,9 @@ def _second_order(problem, p: float, w: float) -> bool:
     return bool(np.abs(z1 - second).max() <= 1e-9 * scale and not np.any(np.imag(z0)))
 
 
-def stability(problem, basis: FourierBasis, solution, method: str = "monodromy", margin=1e-6):
+def stability(
+    problem, basis: FourierBasis, solution, method: str = "monodromy", margin=STABLE_MARGIN
+):
     """``(stable, multipliers)`` by ``method``: ``monodromy`` (default) or ``hill``."""
     if method == "monodromy":
         return monodromy_stability(problem, basis, solution, margin)
