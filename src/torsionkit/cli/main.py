@@ -1146,7 +1146,21 @@ def _run_hb(args) -> int:
             result, coupling=args.rattle_coupling, precision=args.rattle_precision
         )
     summary = result.to_dict(dofs=dofs, rattle=rattle)
+    # the method asked; per point the method that gave its multipliers, and where Hill's
+    # selection fell back to the monodromy, why (the text's "stability by" line in full)
     summary["stability_method"] = args.stability_method if args.stability else None
+    summary["stability_by"] = None
+    summary["stability_fallbacks"] = []
+    for p, sol in zip(summary["points"], result.branch.solutions, strict=True):
+        p["stability_method"] = (
+            (sol.stability_method or args.stability_method) if args.stability else None
+        )
+        if sol.stability_fallback:
+            summary["stability_fallbacks"].append({"rpm": p["rpm"], "why": sol.stability_fallback})
+    if args.stability:
+        summary["stability_by"] = (
+            stability_summary(result.branch.solutions) or args.stability_method
+        )
     stops = hb_stops(result)
     summary["stops"] = {n: s.to_dict() for n, s in stops.items()}
     summary.update({"model": model.name, "op": args.op})
@@ -1172,7 +1186,11 @@ def _run_hb(args) -> int:
     if args.output_file:
         rows = []
         for p in summary["points"]:
-            row = {"rpm": p["rpm"], "stable": p["stable"]}
+            row = {
+                "rpm": p["rpm"],
+                "stable": p["stable"],
+                "stability_method": p["stability_method"],
+            }
             for name, per in p["amplitudes"].items():
                 for order, value in per.items():
                     row[f"{name}_order{order}_nm"] = value
@@ -1239,8 +1257,7 @@ def _run_hb(args) -> int:
             print(f"    {name:<12} {index.min():8.2f}-{index.max():.2f}   {text}")
     if args.stability:
         unstable = sum(1 for s in stable if s is False)
-        method = stability_summary(result.branch.solutions) or args.stability_method
-        print(f"  unstable points: {unstable} (stability by {method})")
+        print(f"  unstable points: {unstable} (stability by {summary['stability_by']})")
     for f in summary["failures"]:
         print(f"  continuation: {f}")
     for a, b in summary["gaps_rpm"]:
