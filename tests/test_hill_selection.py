@@ -29,6 +29,7 @@ from torsionkit.nonlinear.harmonic.bifurcation import (
 from torsionkit.nonlinear.harmonic.examples import contact_two_dof, linear_start
 from torsionkit.nonlinear.harmonic.solve import (
     HarmonicProblem,
+    Solution,
     continuation,
     frequency_parameter,
     newton,
@@ -108,20 +109,62 @@ def _deviation(mu, ref):
     return float(cost[rows, cols].max())
 
 
+def _segments(branch):
+    """Index ranges of the contact chain's branch between its two turning points.
+
+    Up to the upper fold (Ω = 1.288), the middle part back down to the lower fold (1.107),
+    and on from it: the first point below 1.15 after the peak is on the middle part.
+    """
+    p = branch.p
+    j = int(np.flatnonzero((p < 1.15) & (np.arange(p.size) > np.argmax(p > 1.28)))[0])
+    k1 = int(np.argmax(p[:j]))
+    k2 = j + int(np.argmin(p[j:]))
+    return [range(0, k1 + 1), range(k1, k2 + 1), range(k2, p.size)]
+
+
+def _sweep(problem, branch):
+    """Solve the branch at Ω every 0.04 of each part between the turning points.
+
+    And every 2.5e-4 over Ω 1.2850-1.2860 of the first part (a complex pair meets on the real
+    axis there). Each by Newton at that Ω (the nearest continuation point's samples, fixed) from the
+    nearest continuation point of its part; within 0.002 of a turning point none.
+    """
+    out = []
+    for part, idx in enumerate(_segments(branch)):
+        sols = [branch.solutions[i] for i in idx]
+        p = np.array([s.p for s in sols])
+        grid = np.arange(np.ceil(p.min() / 0.04) * 0.04, p.max(), 0.04)
+        if part == 0:
+            grid = np.concatenate([grid, np.arange(1.2850, 1.28601, 2.5e-4)])
+        for w in grid:
+            if (part > 0 and w < p.min() + 0.002) or (part < 2 and w > p.max() - 0.002):
+                continue
+            near = sols[int(np.argmin(np.abs(p - w)))]
+            used = basis(21, near.samples)
+            y, res, _ = newton(problem, used, near.y, w)
+            assert np.linalg.norm(y - near.y.ravel()) < 0.05 * np.linalg.norm(near.y)  # its part
+            out.append(Solution(w, w, y.reshape(2, used.size), res, 0, near.samples))
+    return out
+
+
 def test_hill_against_the_exact_monodromy_along_the_sweep(contact_branch):
-    # Every 25th point of Ω 0.5-1.5 through both folds (complex pairs, a Neimark-Sacker-like
-    # pair, two negative reals, a real pair above 1): Hill's multipliers (the default 3H = 63
-    # stability harmonics, the law derivative at 2^18 samples) against the exact monodromy of
-    # the same orbit's linearization, paired one to one: within 1e-3. Measured by a script at
-    # every third point: at most 8.2e-3 -> 8.2e-4 (Ω = 1.2855, where a complex pair is 0.01
-    # from colliding on the real axis: there an error ε of the characteristic polynomial moves
-    # the roots by ε/0.02). At the worst point the error falls with the stability harmonics
-    # and samples: 1.5e-3 (42, 2^18), 7.5e-4 (63, 2^18), 5.6e-4 (84, 2^18), 1.7e-4 (84, 2^20),
-    # 8.1e-5 (126, 2^20); on the solution's own H = 21 and N (≤ 16384) 8.5e-3, from both the
-    # truncation and the jump placed within half a sample.
+    # Every point of a sweep of Ω 0.5-1.5 through both folds (every 0.04 of each part
+    # between them, and every 2.5e-4 where a complex pair meets on the real axis: complex
+    # pairs, two negative reals, a real pair above 1): Hill's multipliers (the defaults: 3H =
+    # 63 stability harmonics, 126 where two multipliers are within 0.02 of each other, the
+    # law derivative at 2^18 samples with its jumps located) against the exact monodromy of
+    # the same orbit's linearization, paired one to one: within 1e-3. Hill's error there:
+    # the truncation of the eigenvectors, whose harmonics decay slowly at the contact's
+    # jumps (the jumps' placement, O(1/N) unlocated, is O(1/N²) located), an error ε of the
+    # characteristic polynomial that moves two multipliers by about ε over their distance
+    # (√ε where they meet). Measured by a script at every point of the continuation (903
+    # points): at most 3.5e-4 (next to the meeting at Ω = 1.2855; 1.3e-4 on 126 harmonics
+    # where the pair is 0.007 apart, 9e-4 on 63). Unlocated, on 63 harmonics, the error was
+    # 4.5e-3 at Ω = 1.28546 (the pair 0.008 apart; Hill's gave two reals for a complex pair).
     problem, branch = contact_branch
-    kinds = set()
-    for s in branch.solutions[::25]:
+    sweep = _sweep(problem, branch)
+    kinds, closest = set(), []
+    for s in sweep:
         ref = _exact_multipliers(s.y[1], s.omega)
         mu = hill_selection(problem, basis(21, s.samples), s).multipliers
         assert _deviation(mu, ref) <= 1e-3
@@ -130,7 +173,9 @@ def test_hill_against_the_exact_monodromy_along_the_sweep(contact_branch):
             for sel in (lambda z: z.imag == 0, lambda z: (z.imag == 0) & (z.real < 0)):
                 assert sel(mu).sum() == sel(ref).sum()
         kinds.add(int(((ref.imag == 0) & (ref.real < 0)).sum()))
+        closest.append(gaps.min())
     assert kinds >= {0, 2}
+    assert min(closest) < 0.01  # the meeting of the pair is in the sweep
 
 
 # ---------------------------------------------------------------- laws of any form

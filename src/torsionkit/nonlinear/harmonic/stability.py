@@ -67,12 +67,15 @@ MAX_CONDITION = 1e10
 # the law derivatives along the orbit (see :func:`hill_selection`).
 HILL_HARMONICS = 3
 HILL_SAMPLES = 2**18
+# Two multipliers closer than this: Hill's on twice the stability harmonics (see
+# :func:`hill_selection`).
+CLOSE = 0.02
 # Hill's selection checks (:func:`_check_selection`): a family is resolved where its replicas
 # lie within this fraction of ω of λ ± i·ω; the bound on the exponents' sum against Liouville's
 # formula over one period, absolute and per unit of Hill's accuracy Σ T·δ.
 RESOLVED = 0.05
 # A law derivative's step between two samples over this fraction of its range is a jump to
-# locate (``hill_selection(locate_jumps=True)``).
+# locate (``hill_selection(locate_jumps=True)``, the default).
 JUMP_TOL = 0.05
 NEGLIGIBLE = 1e-6
 # Replicas within this fraction of ω of each other are replicas whatever Hill's accuracy says
@@ -102,21 +105,27 @@ def hill_selection(
     solution,
     harmonics: int | None = None,
     samples: int | None = None,
-    locate_jumps: bool = False,
+    locate_jumps: bool = True,
 ) -> HillFloquet:
     """Hill's exponents, multipliers and their accuracy at ``solution`` (:func:`hill_floquet`).
 
     The perturbation is expanded on ``harmonics`` stability harmonics (default
-    ``HILL_HARMONICS`` × the solution's H; at least H), the solution's coefficients padded with
-    zeros, and the law derivatives along the orbit sampled at ``samples`` points (default
-    ``HILL_SAMPLES``; never fewer than the basis's N). Both truncations converge slowly where the
-    law derivatives jump (a contact, a clearance): the eigenvectors' harmonics decay only as 1/k,
-    and a jump's sampled Fourier coefficients place it within half a sample (an error in the
-    multipliers of about the jump's stiffness × T/(2N) relative to the modes it acts on).
+    ``HILL_HARMONICS`` × the solution's H, and twice that where two multipliers lie within
+    ``CLOSE`` of each other; at least H), the solution's coefficients padded with zeros, and
+    the law derivatives along the orbit sampled at ``samples`` points (default
+    ``HILL_SAMPLES``; never fewer than the basis's N). Both truncations converge slowly where
+    the law derivatives jump (a contact, a clearance): the eigenvectors' harmonics decay only
+    as 1/k, and a jump's sampled Fourier coefficients place it within half a sample (an error
+    in the multipliers of about the jump's stiffness × T/(2N) relative to the modes it acts
+    on). Where two multipliers nearly meet (a complex pair about to become two reals, or the
+    reverse) an error ε of the characteristic polynomial moves them by about ε over their
+    distance (√ε where they meet): there the stability harmonics are doubled (ε about 8 times
+    smaller for a jump).
 
-    ``locate_jumps``: the law derivatives' jumps between samples located on the solution's
-    Fourier series and their Fourier coefficients corrected (:func:`_located_spectrum`; laws
-    per channel, not phased), so that far fewer ``samples`` give the same accuracy.
+    ``locate_jumps`` (default): the law derivatives' jumps between samples located on the
+    solution's Fourier series and their Fourier coefficients corrected
+    (:func:`_located_spectrum`; laws per channel, not phased): the coefficients' error from
+    O(1/N) to O(1/N²).
     """
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("Hill's method needs a problem with constant mass and damping")
@@ -126,11 +135,32 @@ def hill_selection(
         raise ConfigurationError(
             f"Hill's method: {hs} stability harmonics, fewer than the solution's {h}"
         )
+    out = _hill_on(problem, basis, solution, hs, samples, locate_jumps)
+    if harmonics is None and _closest(out.multipliers) < CLOSE:
+        out = _hill_on(problem, basis, solution, 2 * hs, samples, locate_jumps)
+    return out
+
+
+def _closest(mu: NDArray) -> float:
+    """Least distance between two of the multipliers ``mu`` above ``CLOSE`` in modulus. [-]
+
+    inf for fewer than two (the multipliers near 0, of strongly damped modes, are left out).
+    """
+    mu = mu[np.abs(mu) > CLOSE]
+    if mu.size < 2:
+        return math.inf
+    gaps = np.abs(mu[:, None] - mu[None, :])
+    return float(np.min(gaps[np.triu_indices(mu.size, 1)]))
+
+
+def _hill_on(problem, basis, solution, hs: int, samples, locate_jumps: bool) -> HillFloquet:
+    """Hill's selection at ``solution`` on ``hs`` stability harmonics (:func:`hill_selection`)."""
+    h = basis.harmonics
     ns = max(basis.samples, HILL_SAMPLES if samples is None else int(samples), 4 * hs + 2)
     big = fourier_basis(hs, ns)
     m, size = problem.m, big.size
     u = np.zeros((m, size))
-    u[:, : basis.size] = np.reshape(solution.y, (m, basis.size))
+    u[:, : 2 * h + 1] = np.reshape(solution.y, (m, basis.size))
     w, p = solution.omega, solution.p
     z, _ = problem.linear_operator(big, p)
     located = None
