@@ -178,8 +178,8 @@ def test_clearance_oscillator_monodromy_and_hill_agree():
     # the branch through the impacting softening resonance, unstable between its folds. The
     # law's derivative jumps at each contact loss and gain. There the held samples place the
     # switch to half a sample: the moduli of the two methods' multipliers differ by up to
-    # 9.0e-3 (measured; Hill's, on 45 harmonics and 2^18 samples, is within 5.4e-4 of the
-    # exact monodromy, test below): held to 3e-2. The
+    # 9.0e-3 (measured; Hill's, on 45 harmonics and 2^18 samples with the jumps located, is
+    # within 3.9e-4 of the exact monodromy, test below): held to 3e-2. The
     # stability decision is the same at every point (the largest modulus is at least 1.0e-2
     # from 1 at each). At every point the monodromy equals the exact product of the held
     # samples' exponentials to the collocation's precision (measured up to 4.2e-5 with blocks
@@ -240,10 +240,10 @@ def _clearance_exact(c, omega, zeta):
 def test_clearance_oscillator_hill_against_the_exact_monodromy():
     # The same branch (H = 15, Ω 0.2-1.4, through both folds and the impacts): at every point
     # Hill's multipliers (the default 3H = 45 stability harmonics, the law derivative at 2^18
-    # samples) against the exact monodromy of the orbit's linearization, paired one to one:
-    # within 1e-3 (measured at most 5.4e-4, at Ω = 0.4597 near the lower fold; the held-sample
-    # monodromy at the solution's N ≤ 8192 is 9.4e-3 off there, the contact placed within half
-    # a sample).
+    # samples, its jumps located) against the exact monodromy of the orbit's linearization,
+    # paired one to one: within 1e-3 (measured at most 3.9e-4, at Ω = 0.4558 near the lower
+    # fold; 5.4e-4 with the jumps unlocated; the held-sample monodromy at the solution's
+    # N ≤ 8192 is 9.4e-3 off there, the contact placed within half a sample).
     zeta, fm, fa = 0.05, 0.1, 0.05
     problem = clearance_oscillator(zeta, fm, fa)
     b = FourierBasis(15, 1024)

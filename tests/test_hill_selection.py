@@ -396,10 +396,12 @@ def _shooting_multipliers(q, w):
     return mu[np.argsort(-np.abs(mu))]
 
 
-# Hill's on the solution's own 21 harmonics and samples (not 3H and 2^18): along a whole
-# branch the stability decisions and the located crossings only, each checked against
-# shooting below.
-FAST_HILL = functools.partial(hill_stability, harmonics=21, samples=0)
+# Hill's on the solution's own 21 harmonics and samples (not 3H and 2^18), the jumps as the
+# AFT samples them (the linearization of the HB's own Jacobian): along a whole branch the
+# stability decisions and the located crossings only, each checked against shooting below.
+# (With the jumps located on these 21 harmonics the first Neimark-Sacker point moves by more
+# than 1e-3: the truncation at H = 21 is then uncompensated.)
+FAST_HILL = functools.partial(hill_stability, harmonics=21, samples=0, locate_jumps=False)
 
 
 @pytest.fixture(scope="module")

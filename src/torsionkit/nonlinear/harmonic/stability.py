@@ -480,16 +480,17 @@ def hill_stability(
     margin: float = STABLE_MARGIN,
     harmonics: int | None = None,
     samples: int | None = None,
+    locate_jumps: bool = True,
 ):
     """``(stable, multipliers)`` of a solution by Hill's method (|μ| ≤ 1 + margin is stable).
 
-    ``harmonics``, ``samples``: the stability harmonics and the law derivatives' samples
-    (:func:`hill_selection`). Where the selection loses multipliers (a
-    :class:`HillSelectionError`) they are the monodromy's (:func:`monodromy_stability`): the
-    returned :class:`Stability` names the method and why.
+    ``harmonics``, ``samples``, ``locate_jumps``: the stability harmonics, the law
+    derivatives' samples and whether their jumps are located (:func:`hill_selection`). Where
+    the selection loses multipliers (a :class:`HillSelectionError`) they are the monodromy's
+    (:func:`monodromy_stability`): the returned :class:`Stability` names the method and why.
     """
     try:
-        mu = hill_selection(problem, basis, solution, harmonics, samples).multipliers
+        mu = hill_selection(problem, basis, solution, harmonics, samples, locate_jumps).multipliers
     except HillSelectionError as error:
         try:
             stable, mu = monodromy_stability(problem, basis, solution, margin)
