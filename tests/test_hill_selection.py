@@ -84,9 +84,10 @@ def contact_branch():
 
 def test_two_negative_real_multipliers_at_the_peak(contact_branch):
     # At the amplitude peak of x2 (past the resonance's upper fold, on the unstable part) the
-    # orbit has four real multipliers, two of them negative (measured: exact −1.2912, −0.6549).
-    # Hill's gives each once, as a real number, within 1e-3 of the exact (measured 1.6e-4),
-    # and names the loss period doubling.
+    # orbit has two negative real multipliers (measured: exact −1.2917, −0.6546) and a complex
+    # pair 0.9391 ± 0.0116i about to meet on the real axis. Hill's gives each negative one
+    # once, as a real number, within 1e-3 of the exact (measured 1.9e-5; the pair 3.1e-4), and
+    # names the loss period doubling.
     problem, branch = contact_branch
     amp = [np.ptp(basis(21, s.samples).to_time(s.y[1])) for s in branch.solutions]
     peak = branch.solutions[int(np.argmax(amp))]
