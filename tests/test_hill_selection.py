@@ -158,10 +158,12 @@ def test_hill_against_the_exact_monodromy_along_the_sweep(contact_branch):
     # the truncation of the eigenvectors, whose harmonics decay slowly at the contact's
     # jumps (the jumps' placement, O(1/N) unlocated, is O(1/N²) located), an error ε of the
     # characteristic polynomial that moves two multipliers by about ε over their distance
-    # (√ε where they meet). Measured by a script at every point of the continuation (903
-    # points): at most 3.5e-4 (next to the meeting at Ω = 1.2855; 1.3e-4 on 126 harmonics
-    # where the pair is 0.007 apart, 9e-4 on 63). Unlocated, on 63 harmonics, the error was
-    # 4.5e-3 at Ω = 1.28546 (the pair 0.008 apart; Hill's gave two reals for a complex pair).
+    # (√ε where they meet). Measured by a script at every point of the continuation in
+    # contact (834 of its 903 points; the others are linear, Hill's exact to 1e-12): at most
+    # 3.5e-4 (next to the meeting at Ω = 1.2855; 1.3e-4 on 126 harmonics where the pair is
+    # 0.007 apart, 9e-4 on 63). Unlocated, on 63 harmonics, the error was 4.5e-3 at
+    # Ω = 1.28546 (the pair 0.008 apart; Hill's gave two reals for a complex pair). This
+    # sweep's 40 points: at most 2.9e-4.
     problem, branch = contact_branch
     sweep = _sweep(problem, branch)
     kinds, closest = set(), []
