@@ -29,7 +29,8 @@ expanded on the same basis; for Z(s) = K + s·C + s²·M this is the quadratic e
 one whose eigenvector is most centred on the harmonic index (the centroid of its energy over
 k = −H…H closest to 0). Sorting by the imaginary part instead would mis-select the exponents of
 a period doubling, whose two most central replicas sit at ±ω/2. The perturbation is expanded on
-``HILL_HARMONICS`` × H harmonics and the law derivatives sampled at ``HILL_SAMPLES`` points
+``HILL_HARMONICS`` × H harmonics (twice that where two multipliers nearly meet) and the law
+derivatives sampled at ``HILL_SAMPLES`` points, their jumps located between the samples
 (:func:`hill_selection`): truncated to the solution's own few harmonics and samples it smears
 the law derivatives' kinks and peaks, and its multipliers converge slowly with both.
 """
