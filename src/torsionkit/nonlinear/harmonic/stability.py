@@ -29,7 +29,8 @@ expanded on the same basis; for Z(s) = K + s·C + s²·M this is the quadratic e
 one whose eigenvector is most centred on the harmonic index (the centroid of its energy over
 k = −H…H closest to 0). Sorting by the imaginary part instead would mis-select the exponents of
 a period doubling, whose two most central replicas sit at ±ω/2. The perturbation is expanded on
-``HILL_HARMONICS`` × H harmonics and the law derivatives sampled at ``HILL_SAMPLES`` points
+``HILL_HARMONICS`` × H harmonics (twice that where two multipliers nearly meet) and the law
+derivatives sampled at ``HILL_SAMPLES`` points, their jumps located between the samples
 (:func:`hill_selection`): truncated to the solution's own few harmonics and samples it smears
 the law derivatives' kinks and peaks, and its multipliers converge slowly with both.
 """
@@ -46,7 +47,7 @@ from scipy.linalg import lapack
 
 from torsionkit.errors import ConfigurationError, NumericalError
 from torsionkit.nonlinear.harmonic import _floquet_kernels as kernels
-from torsionkit.nonlinear.harmonic.basis import FourierBasis, _convolution
+from torsionkit.nonlinear.harmonic.basis import FourierBasis
 from torsionkit.nonlinear.harmonic.basis import basis as fourier_basis
 
 METHODS = ("monodromy", "hill")
@@ -67,16 +68,31 @@ MAX_CONDITION = 1e10
 # the law derivatives along the orbit (see :func:`hill_selection`).
 HILL_HARMONICS = 3
 HILL_SAMPLES = 2**18
+# Two multipliers closer than this: Hill's on twice the stability harmonics (see
+# :func:`hill_selection`).
+CLOSE = 0.02
 # Hill's selection checks (:func:`_check_selection`): a family is resolved where its replicas
 # lie within this fraction of ω of λ ± i·ω; the bound on the exponents' sum against Liouville's
 # formula over one period, absolute and per unit of Hill's accuracy Σ T·δ.
 RESOLVED = 0.05
 # A law derivative's step between two samples over this fraction of its range is a jump to
-# locate (``hill_selection(locate_jumps=True)``).
+# locate (``hill_selection(locate_jumps=True)``, the default).
 JUMP_TOL = 0.05
 NEGLIGIBLE = 1e-6
+# Replicas within this fraction of ω of each other are replicas whatever Hill's accuracy says
+# (the eigenvalues' rounding; two families that close are one multiplier to within 6e-9).
+ROUNDING = 1e-9
 LIOUVILLE_TOL = 1e-6
 LIOUVILLE_FACTOR = 10.0
+
+
+# |μ| ≤ 1 + STABLE_MARGIN is stable (the multipliers' precision on a neutral mode).
+STABLE_MARGIN = 1e-6
+
+
+def is_stable(multipliers: NDArray, margin: float = STABLE_MARGIN) -> bool:
+    """Whether every multiplier has |μ| ≤ 1 + ``margin``. [-]"""
+    return bool(np.all(np.abs(multipliers) <= 1 + margin))
 
 
 def hill_exponents(problem, basis: FourierBasis, solution, harmonics=None, samples=None) -> NDArray:
@@ -90,21 +106,27 @@ def hill_selection(
     solution,
     harmonics: int | None = None,
     samples: int | None = None,
-    locate_jumps: bool = False,
+    locate_jumps: bool = True,
 ) -> HillFloquet:
     """Hill's exponents, multipliers and their accuracy at ``solution`` (:func:`hill_floquet`).
 
     The perturbation is expanded on ``harmonics`` stability harmonics (default
-    ``HILL_HARMONICS`` × the solution's H; at least H), the solution's coefficients padded with
-    zeros, and the law derivatives along the orbit sampled at ``samples`` points (default
-    ``HILL_SAMPLES``; never fewer than the basis's N). Both truncations converge slowly where the
-    law derivatives jump (a contact, a clearance): the eigenvectors' harmonics decay only as 1/k,
-    and a jump's sampled Fourier coefficients place it within half a sample (an error in the
-    multipliers of about the jump's stiffness × T/(2N) relative to the modes it acts on).
+    ``HILL_HARMONICS`` × the solution's H, and twice that where two multipliers lie within
+    ``CLOSE`` of each other; at least H), the solution's coefficients padded with zeros, and
+    the law derivatives along the orbit sampled at ``samples`` points (default
+    ``HILL_SAMPLES``; never fewer than the basis's N). Both truncations converge slowly where
+    the law derivatives jump (a contact, a clearance): the eigenvectors' harmonics decay only
+    as 1/k, and a jump's sampled Fourier coefficients place it within half a sample (an error
+    in the multipliers of about the jump's stiffness × T/(2N) relative to the modes it acts
+    on). Where two multipliers nearly meet (a complex pair about to become two reals, or the
+    reverse) an error ε of the characteristic polynomial moves them by about ε over their
+    distance (√ε where they meet): there the stability harmonics are doubled (ε about 8 times
+    smaller for a jump).
 
-    ``locate_jumps``: the law derivatives' jumps between samples located on the solution's
-    Fourier series and their Fourier coefficients corrected (:func:`_located_spectrum`; laws
-    per channel, not phased), so that far fewer ``samples`` give the same accuracy.
+    ``locate_jumps`` (default): the law derivatives' jumps between samples located on the
+    solution's Fourier series and their Fourier coefficients corrected
+    (:func:`_located_spectrum`; laws per channel, not phased): the coefficients' error from
+    O(1/N) to O(1/N²).
     """
     if problem.mass is None or problem.damping is None:
         raise ConfigurationError("Hill's method needs a problem with constant mass and damping")
@@ -114,11 +136,32 @@ def hill_selection(
         raise ConfigurationError(
             f"Hill's method: {hs} stability harmonics, fewer than the solution's {h}"
         )
+    out = _hill_on(problem, basis, solution, hs, samples, locate_jumps)
+    if harmonics is None and _closest(out.multipliers) < CLOSE:
+        out = _hill_on(problem, basis, solution, 2 * hs, samples, locate_jumps)
+    return out
+
+
+def _closest(mu: NDArray) -> float:
+    """Least distance between two of the multipliers ``mu`` above ``CLOSE`` in modulus. [-]
+
+    inf for fewer than two (the multipliers near 0, of strongly damped modes, are left out).
+    """
+    mu = mu[np.abs(mu) > CLOSE]
+    if mu.size < 2:
+        return math.inf
+    gaps = np.abs(mu[:, None] - mu[None, :])
+    return float(np.min(gaps[np.triu_indices(mu.size, 1)]))
+
+
+def _hill_on(problem, basis, solution, hs: int, samples, locate_jumps: bool) -> HillFloquet:
+    """Hill's selection at ``solution`` on ``hs`` stability harmonics (:func:`hill_selection`)."""
+    h = basis.harmonics
     ns = max(basis.samples, HILL_SAMPLES if samples is None else int(samples), 4 * hs + 2)
     big = fourier_basis(hs, ns)
     m, size = problem.m, big.size
     u = np.zeros((m, size))
-    u[:, : basis.size] = np.reshape(solution.y, (m, basis.size))
+    u[:, : 2 * h + 1] = np.reshape(solution.y, (m, basis.size))
     w, p = solution.omega, solution.p
     z, _ = problem.linear_operator(big, p)
     located = None
@@ -151,8 +194,10 @@ def _located_jacobian(problem, big: FourierBasis, u: NDArray, w: float, p: float
     dfx, dfv = np.atleast_2d(np.asarray(dfx, float)), np.atleast_2d(np.asarray(dfv, float))
     if dfx.shape != (q, big.samples) or dfv.shape != dfx.shape:
         return None
-    jx = _convolved(big, _located_spectrum(big, law, xq, w, dfx, 1))
-    jv = _convolved(big, _located_spectrum(big, law, xq, w, dfv, 2)) if np.any(dfv) else None
+    jx = big.spectrum_multiplication(_located_spectrum(big, law, xq, w, dfx, 1))
+    jv = None
+    if np.any(dfv):
+        jv = big.spectrum_multiplication(_located_spectrum(big, law, xq, w, dfv, 2))
     jac = np.zeros((q * size, q * size))
     rate = None if jv is None else np.zeros_like(jac)
     for e in range(q):
@@ -164,13 +209,6 @@ def _located_jacobian(problem, big: FourierBasis, u: NDArray, w: float, p: float
         return jac, rate
     gk = np.kron(g, np.eye(size))
     return gk.T @ jac @ gk, None if rate is None else gk.T @ rate @ gk
-
-
-def _convolved(big: FourierBasis, spec: NDArray) -> NDArray:
-    """Real-basis multiplication matrices (q, 2H+1, 2H+1) of half spectra ``spec``."""
-    out = np.empty((spec.shape[0], big.size, big.size))
-    _convolution(np.ascontiguousarray(spec), big.harmonics, big.samples, out)
-    return out
 
 
 def _located_spectrum(big: FourierBasis, law, xq: NDArray, w: float, values, which: int):
@@ -197,15 +235,12 @@ def _located_spectrum(big: FourierBasis, law, xq: NDArray, w: float, values, whi
     left = values[rows, cols]
     right = values[rows, (cols + 1) % n]
     lo, hi = np.zeros(rows.size), np.ones(rows.size)
-    k = np.arange(1, big.harmonics + 1)
-    dx = xq @ big.derivative.T
+    q = xq.shape[0]
+    both = np.concatenate([xq, xq @ big.derivative.T])
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        tau = (cols + mid) * h
-        cos, sin = np.cos(np.outer(k, tau)), np.sin(np.outer(k, tau))
-        x = xq[:, :1] + xq[:, 1::2] @ cos + xq[:, 2::2] @ sin
-        v = w * (dx[:, :1] + dx[:, 1::2] @ cos + dx[:, 2::2] @ sin)
-        out = np.atleast_2d(np.asarray(law(x, v)[which], float))
+        at = big.at(both, (cols + mid) * h)
+        out = np.atleast_2d(np.asarray(law(at[:q], w * at[q:])[which], float))
         val = out[rows, np.arange(rows.size)]
         on_left = np.abs(val - left) <= np.abs(val - right)
         lo, hi = np.where(on_left, mid, lo), np.where(on_left, hi, mid)
@@ -401,8 +436,13 @@ def _replica_distance(lam: NDArray, omega: float) -> NDArray:
 
 
 def _tol(a: float, b: float, omega: float) -> float:
-    """Bound on the distance of two replicas: 1.5 × the lesser replica distance, below ω/4."""
-    return min(1.5 * min(a, b), 0.25 * omega)
+    """Bound on the distance of two replicas: 1.5 × the lesser replica distance, below ω/4.
+
+    Never below ``ROUNDING`` · ω: where Hill's matrix is exact to rounding (a smooth law) the
+    replica distances are themselves rounding, and a negative real multiplier's conjugate
+    replica (Im λ = ω/2) lies as far from ω/2 as they do.
+    """
+    return min(max(1.5 * min(a, b), ROUNDING * omega), 0.25 * omega)
 
 
 def _replicas(a: complex, b: complex, omega: float, tol: float, conjugate: bool = False) -> bool:
@@ -438,26 +478,27 @@ def hill_stability(
     problem,
     basis: FourierBasis,
     solution,
-    margin: float = 1e-6,
+    margin: float = STABLE_MARGIN,
     harmonics: int | None = None,
     samples: int | None = None,
+    locate_jumps: bool = True,
 ):
     """``(stable, multipliers)`` of a solution by Hill's method (|μ| ≤ 1 + margin is stable).
 
-    ``harmonics``, ``samples``: the stability harmonics and the law derivatives' samples
-    (:func:`hill_selection`). Where the selection loses multipliers (a
-    :class:`HillSelectionError`) they are the monodromy's (:func:`monodromy_stability`): the
-    returned :class:`Stability` names the method and why.
+    ``harmonics``, ``samples``, ``locate_jumps``: the stability harmonics, the law
+    derivatives' samples and whether their jumps are located (:func:`hill_selection`). Where
+    the selection loses multipliers (a :class:`HillSelectionError`) they are the monodromy's
+    (:func:`monodromy_stability`): the returned :class:`Stability` names the method and why.
     """
     try:
-        mu = hill_selection(problem, basis, solution, harmonics, samples).multipliers
+        mu = hill_selection(problem, basis, solution, harmonics, samples, locate_jumps).multipliers
     except HillSelectionError as error:
         try:
             stable, mu = monodromy_stability(problem, basis, solution, margin)
         except (ConfigurationError, NumericalError) as other:
             raise HillSelectionError(f"{error}; no monodromy to fall back to: {other}") from None
         return Stability(stable, mu, "monodromy", str(error))
-    return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "hill")
+    return Stability(is_stable(mu, margin), mu, "hill")
 
 
 class Stability(tuple):
@@ -475,7 +516,7 @@ class Stability(tuple):
         return out
 
 
-def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 1e-6):
+def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = STABLE_MARGIN):
     """``(stable, multipliers)`` of a solution by its monodromy (|μ| ≤ 1 + margin is stable).
 
     For problems with constant mass and damping, Z(s) = K + s·C + s²·M: K is Z(0) (Z checked
@@ -501,7 +542,7 @@ def monodromy_stability(problem, basis: FourierBasis, solution, margin: float = 
     mu = floquet_multipliers(
         problem.mass, problem.damping, stiffness, dfx, dfv, w, coupling=problem.directions
     )
-    return Stability(bool(np.all(np.abs(mu) <= 1 + margin)), mu, "monodromy")
+    return Stability(is_stable(mu, margin), mu, "monodromy")
 
 
 def _second_order(problem, p: float, w: float) -> bool:
@@ -513,7 +554,9 @@ def _second_order(problem, p: float, w: float) -> bool:
     return bool(np.abs(z1 - second).max() <= 1e-9 * scale and not np.any(np.imag(z0)))
 
 
-def stability(problem, basis: FourierBasis, solution, method: str = "monodromy", margin=1e-6):
+def stability(
+    problem, basis: FourierBasis, solution, method: str = "monodromy", margin=STABLE_MARGIN
+):
     """``(stable, multipliers)`` by ``method``: ``monodromy`` (default) or ``hill``."""
     if method == "monodromy":
         return monodromy_stability(problem, basis, solution, margin)
