@@ -7,7 +7,8 @@ For this tree's code and, with ``--base SRC`` (a source folder of the previous c
    its own toolkit cache folder warmed by a first run: wall time, CPU time of the process and
    its workers, and the report's own timings (analyses, sections, HTML, PDF).
 2. The PDF step alone on the same page (the report written by this tree, without scripts):
-   CPU time, best of ``--repeats``, each tree rendering it as its ``write_report`` does.
+   CPU time, best of ``--repeats``, each tree rendering it as its ``write_report`` does (this
+   tree: the figures' JPEGs written beside the page; a tree without them: the figures' SVG).
 
 The machine may be shared: CPU times and the base/this ratios are the figures to read. Targets:
 the report under 45 s on 2 cores, the PDF step under 5 s.
@@ -32,12 +33,17 @@ REPORT = [sys.executable, "-m", "torsionkit", "report", "compact-fwd-study", "--
 REPORT += ["--quiet"]
 
 PDF_STEP = """
-import re, sys, time
+import inspect, re, sys, time
+from pathlib import Path
 from torsionkit.reports import render
-html = open(sys.argv[1], encoding="utf-8").read()
+page = Path(sys.argv[1])
+html = page.read_text(encoding="utf-8")
 html = re.sub(r"<script\\b.*?</script>", "", html, flags=re.S)
 html = html.replace('<div class="interactive" hidden></div>', "")
 source = getattr(render, "pdf_source", lambda page: page)  # as write_report renders it
+if len(inspect.signature(source).parameters) > 1:  # the figures' JPEGs beside the page
+    images = {p.stem: p.read_bytes() for p in (page.parent / "figures").glob("*.jpg")}
+    source = lambda page, source=source: source(page, images)
 render.render_pdf(source(html))  # load WeasyPrint and its fonts once
 best = float("inf")
 for _ in range(int(sys.argv[2])):

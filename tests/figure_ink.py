@@ -51,17 +51,18 @@ def darkness(pixels: np.ndarray) -> float:
 
 
 def pdf_figure_ink(html: str, pdf: Path, folder: Path) -> dict[str, float]:
-    """Ink of each figure's SVG box on the rasterized pages of ``pdf``, by figure id.
+    """Ink of each figure's image box on the rasterized pages of ``pdf``, by figure id.
 
-    The boxes come from WeasyPrint's layout of ``html`` without its scripts (the page the PDF
-    is written from).
+    The boxes come from WeasyPrint's layout of ``html`` without its scripts and with the
+    figures' JPEGs of ``figures/`` beside ``pdf`` (the page the PDF is written from).
     """
     import matplotlib.image as mpimg
 
     from torsionkit.reports.render import layout_pdf, pdf_source
 
     pdftoppm = require("pdftoppm")
-    document = layout_pdf(pdf_source(static_page(html)))
+    images = {p.stem: p.read_bytes() for p in (pdf.parent / "figures").glob("*.jpg")}
+    document = layout_pdf(pdf_source(static_page(html), images))
     subprocess.run(
         [pdftoppm, "-r", str(DPI), "-png", str(pdf), str(folder / "page")],
         check=True,
@@ -100,13 +101,13 @@ def not_alike(pdf: dict[str, float], chromium: dict[str, float]) -> dict[str, fl
 
 
 def _is_svg(box) -> bool:
-    """Whether a layout box is a figure's SVG: inline, or an image of a ``data:`` SVG."""
+    """Whether a layout box is a figure's drawing: inline SVG, or a ``data:`` SVG or JPEG."""
     tag = str(getattr(box, "element_tag", ""))
     if tag.endswith("}svg"):
         return True
     element = getattr(box, "element", None)
     source = element.get("src", "") if element is not None else ""
-    return tag == "img" and source.startswith("data:image/svg+xml")
+    return tag == "img" and source.startswith(("data:image/svg+xml", "data:image/jpeg"))
 
 
 def script_ran(page_path: Path) -> bool:

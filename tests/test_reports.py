@@ -97,6 +97,9 @@ def test_report_folder_and_sections(built):
     assert not re.search(r'(src|href)="(https?:)?//', markup)
     assert "<img" not in markup  # figures are inline SVG
     assert markup.count("<svg") == len(list((out / "figures").glob("*.svg")))
+    # each figure also as the JPEG the PDF shows
+    stems = {p.stem for p in (out / "figures").glob("*.svg")}
+    assert {p.stem for p in (out / "figures").glob("*.jpg")} == stems
     # the plotting library inlined once, whatever the number of interactive figures
     assert page.count("<script>") == 2  # the library and the lines drawing the figures
     specs = re.findall(r'<figure id="figure-([^"]+)">\s*<div class="static">', page)
@@ -210,35 +213,48 @@ def test_every_figure_is_drawn_in_the_pdf_as_in_chromium(built, tmp_path):
     assert not_alike(pdf, browser) == {}
 
 
-def test_the_figure_check_fails_on_a_blank_plot_frame(tmp_path):
+@pytest.mark.parametrize("drawing", ["svg", "raster"])
+def test_the_figure_check_fails_on_a_blank_plot_frame(tmp_path, drawing):
     # The same figure twice; in the PDF the second one's lines are gone (its frame, ticks and
-    # labels kept), as WeasyPrint left an SVG it failed to draw: the check names that figure.
+    # labels kept), as WeasyPrint left an SVG it failed to draw, or as a raster image drawn
+    # without them would show it: the check names that figure.
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from torsionkit.reports.content import Figure, Report, Section, svg_of
+    from torsionkit.reports.content import Figure, Report, Section, images_of
     from torsionkit.reports.render import pdf_source, render_html, render_pdf
 
-    def figure(id_):
+    def figure(id_, lines=True):
         fig, ax = plt.subplots(figsize=(7.5, 3.2))
         t = np.linspace(0.0, 1.0, 500)
-        ax.plot(t, 800 + 100 * np.sin(30 * t), lw=0.8, gid="trace-1")
-        ax.plot(t, 700 + 100 * np.sin(30 * t), lw=0.6, ls="--", gid="trace-2")
+        style = {} if lines else {"alpha": 0.0}
+        ax.plot(t, 800 + 100 * np.sin(30 * t), lw=0.8, gid="trace-1", **style)
+        ax.plot(t, 700 + 100 * np.sin(30 * t), lw=0.6, ls="--", gid="trace-2", **style)
         ax.set_xlabel("time [s]")
-        return Figure(id_, id_, svg_of(fig))
+        svg, raster = images_of(fig)
+        return Figure(id_, id_, svg, raster=raster if drawing == "raster" else b"")
 
     drawn, blank = figure("drawn"), figure("blank")
     report = Report("check", "", "", True, [Section("s", "S", [drawn, blank])])
     html = render_html(report)
     (tmp_path / "report.html").write_text(html, encoding="utf-8")
-    frame = re.sub(r'<g id="trace-\d">.*?</g>', "", blank.svg, flags=re.S)
-    assert frame != blank.svg
-    stripped = Report(
-        "check", "", "", True, [Section("s", "S", [drawn, Figure("blank", "blank", frame)])]
+    if drawing == "svg":
+        frame = re.sub(r'<g id="trace-\d">.*?</g>', "", blank.svg, flags=re.S)
+        assert frame != blank.svg
+        undrawn = Figure("blank", "blank", frame)
+    else:  # the raster of the same frame without its lines, the HTML's SVG with them
+        undrawn = figure("blank", lines=False)
+        assert undrawn.raster != blank.raster
+        (tmp_path / "figures").mkdir()
+        for fig in (drawn, undrawn):
+            (tmp_path / "figures" / f"{fig.id}.jpg").write_bytes(fig.raster)
+    stripped = Report("check", "", "", True, [Section("s", "S", [drawn, undrawn])])
+    images = {f.id: f.raster for f in stripped.figures() if f.raster}
+    (tmp_path / "report.pdf").write_bytes(
+        render_pdf(pdf_source(render_html(stripped, interactive=False), images))
     )
-    (tmp_path / "report.pdf").write_bytes(render_pdf(pdf_source(render_html(stripped))))
     pdf = pdf_figure_ink(html, tmp_path / "report.pdf", tmp_path)
     browser = chromium_figure_ink(tmp_path / "report.html")
     assert list(not_alike(pdf, browser)) == ["blank"]

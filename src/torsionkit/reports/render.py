@@ -2,12 +2,12 @@
 
 HTML: one jinja2 template with autoescaping (every user-supplied string is escaped), the
 stylesheet inlined, figures as inline vector SVG, no network access. PDF: WeasyPrint from the same
-HTML without scripts, each figure's SVG as a ``data:`` image (:func:`pdf_source`): the same
-vector drawing, but WeasyPrint then neither cascades the style sheet over the thousands of SVG
-nodes nor lays them out as boxes, which halves its layout time. It reads nothing but the
-document's own inline content.
-:func:`write_report` writes ``report.html``, ``report.pdf``, ``figures/*.svg`` and ``data/*``
-(CSV of every table and figure, ``summary.json``) into a folder atomically.
+HTML without scripts, each figure as a ``data:`` image (:func:`pdf_source`): its raster image,
+the same matplotlib drawing as a JPEG at :data:`~torsionkit.reports.content.RASTER_DPI`
+(WeasyPrint draws SVG node by node, seconds for a report's figures, and embeds a JPEG as it is),
+or its SVG where it has none. It reads nothing but the document's own inline content.
+:func:`write_report` writes ``report.html``, ``report.pdf``, ``figures/*.svg`` and ``*.jpg``, and
+``data/*`` (CSV of every table and figure, ``summary.json``) into a folder atomically.
 """
 
 from __future__ import annotations
@@ -93,20 +93,33 @@ def _plotly_script() -> str:
 
 
 _SVG = re.compile(r"<svg\b.*?</svg>", flags=re.S)
+_FIGURE_SVG = re.compile(
+    r'(<figure id="figure-(?P<id>[^"]+)">\s*<div class="static">)(?P<svg><svg\b.*?</svg>)',
+    flags=re.S,
+)
 
 
-def pdf_source(html: str) -> str:
-    """Return ``html`` with every inline SVG as an ``<img>`` of a ``data:image/svg+xml`` URI.
+def pdf_source(html: str, images: dict[str, bytes] | None = None) -> str:
+    """Return ``html`` with every inline SVG as an ``<img>`` of a ``data:`` URI.
 
-    The figures are matplotlib's SVG documents (one ``<svg>`` element each, no nesting; text
-    in them escaped), so each is replaced whole.
+    A figure whose id (``figure-<id>``) is a key of ``images`` shows that JPEG; any other SVG
+    is kept as a ``data:image/svg+xml`` image. The figures are matplotlib's SVG documents (one
+    ``<svg>`` element each, no nesting; text in them escaped), so each is replaced whole.
     """
+    images = images or {}
+
+    def figure(match: re.Match) -> str:
+        jpeg = images.get(match.group("id"))
+        if jpeg is None:
+            return match.group(0)
+        data = base64.b64encode(jpeg).decode("ascii")
+        return f'{match.group(1)}<img alt="" src="data:image/jpeg;base64,{data}">'
 
     def image(match: re.Match) -> str:
         data = base64.b64encode(match.group(0).encode("utf-8")).decode("ascii")
         return f'<img alt="" src="data:image/svg+xml;base64,{data}">'
 
-    return _SVG.sub(image, html)
+    return _SVG.sub(image, _FIGURE_SVG.sub(figure, html))
 
 
 def layout_pdf(html: str):
@@ -179,6 +192,8 @@ def write_report(
         (tmp / "data").mkdir()
         for fig in report.figures():
             (tmp / "figures" / f"{fig.id}.svg").write_text(fig.svg, encoding="utf-8")
+            if fig.raster:
+                (tmp / "figures" / f"{fig.id}.jpg").write_bytes(fig.raster)
             if not fig.data.empty:
                 fig.data.to_csv(tmp / "data" / f"figure-{fig.id}.csv", index=False)
         for table in report.tables():
@@ -191,7 +206,8 @@ def write_report(
                 json.dumps(summary, indent=2, allow_nan=False, sort_keys=True), encoding="utf-8"
             )
         t0 = time.perf_counter()
-        pdf = render_pdf(pdf_source(render_html(report, interactive=False)))
+        images = {fig.id: fig.raster for fig in report.figures() if fig.raster}
+        pdf = render_pdf(pdf_source(render_html(report, interactive=False), images))
         (tmp / "report.pdf").write_bytes(pdf)
         seconds["pdf"] = time.perf_counter() - t0
         if timings is not None:

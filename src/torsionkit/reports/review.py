@@ -27,7 +27,14 @@ from torsionkit import __version__
 from torsionkit.nonlinear.verification import TOLERANCE as VERIFICATION_TOLERANCE
 from torsionkit.reports import interactive
 from torsionkit.reports import review_plots as plots
-from torsionkit.reports.content import Figure, Paragraph, Report, Section, Table, svg_of
+from torsionkit.reports.content import (
+    Figure,
+    Paragraph,
+    Report,
+    Section,
+    Table,
+    images_of,
+)
 from torsionkit.reports.validation_plots import validation_plot
 from torsionkit.toolkit.modelfile import model_to_dict
 
@@ -79,7 +86,8 @@ def _figure(id_: str, caption: str, made, spec_of=None) -> Figure:
     """Make a figure of (matplotlib figure, data); ``spec_of(data)`` gives its Plotly spec."""
     fig, data = made
     spec = spec_of(data) if spec_of is not None and not data.empty else None
-    return Figure(file_id(id_), caption, svg_of(fig), data, spec)
+    svg, raster = images_of(fig)
+    return Figure(file_id(id_), caption, svg, data, spec, raster)
 
 
 def _campbell_spec(data: pd.DataFrame) -> dict:
@@ -1283,12 +1291,14 @@ def validation(result) -> Section:
                 )
                 for o in val.overlays
             ]
+            svg, raster = images_of(fig)
             blocks.append(
                 Figure(
                     f"validation-{v.variant.name}-{k}-overlays",
                     f"Test (black) and model (red), {v.variant.name}",
-                    svg_of(fig),
+                    svg,
                     pd.concat(rows_data, ignore_index=True),
+                    raster=raster,
                 )
             )
     return Section("validation", "Validation against test data", blocks)
