@@ -992,11 +992,12 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
     queue = list(jobs)  # results are taken in the jobs' order, whatever the order they run in
     if pool and compiling("rattle"):  # sweeps with free-gear rattle last: no worker waits long
         queue.sort(key=lambda key: _needs_rattle(jobs[key]))
+    harmonics: dict = {}  # variants of one engine share its harmonics per speed and torque
     try:
         futures = {key: pool.submit(jobs[key][0], *jobs[key][1]) for key in queue} if pool else {}
         for r in results:
             base = resolve_model_path(resolve(r.variant.model, folder)).parent
-            _linear(study, r, base, say)
+            _linear(study, r, base, say, harmonics)
             _engine(study, r, folder, say)
             ref = _job_model(r.variant, folder)
             fhb = study.flagged_harmonic_balance
@@ -1163,7 +1164,28 @@ def _verify_hb(r: SimpleNamespace, op: str, hb_result, folder: Path, pool) -> No
         r.timings[key] = r.timings.get(key, 0.0) + seconds
 
 
-def _linear(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
+@dataclass(frozen=True)
+class _SharedHarmonics:
+    """Speed → engine torque harmonics of ``of``, each speed computed once.
+
+    Variants that differ only downstream of the engine excite their order responses with the
+    same harmonics: the engine model's steady state per speed, most of a response's time.
+    """
+
+    of: object
+    done: dict = field(default_factory=dict, compare=False)
+
+    def __call__(self, speed: float):
+        key = float(speed)
+        if key not in self.done:
+            self.done[key] = self.of(speed)
+        return self.done[key]
+
+
+def _linear(
+    study: Study, r: SimpleNamespace, folder: Path, say, harmonics: dict | None = None
+) -> None:
+    """Run the linear analyses of one variant; ``harmonics`` keeps the engines' harmonics."""
     # deferred: the linear analyses load python-control and matplotlib (seconds at import)
     from torsionkit.linear import linearize, modal_analysis
     from torsionkit.linear.campbell_diagram import campbell
@@ -1197,7 +1219,13 @@ def _linear(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
             trans = transmissibility(lin, "engine", "input_shaft", f)
             r.frf[name] = (frf, trans)
         with _timed(r.timings, "linear order response"):
-            harmonics = engine_harmonics(model, folder, None, point.engine_torque, 0.5)
+            key = (model.engine, str(folder), point.engine_torque)
+            shared = None if harmonics is None else harmonics.get(key)
+            if shared is None:
+                of = engine_harmonics(model, folder, None, point.engine_torque, 0.5)
+                shared = _SharedHarmonics(of)
+                if harmonics is not None:
+                    harmonics[key] = shared
             sweep = linear_sweep(model, point.gear, point.engine_torque, speeds, study.mounts)
             outputs = [
                 o for o in ("engine", "hub", "input_shaft") if o in sweep.reference.dof_names
@@ -1205,7 +1233,7 @@ def _linear(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
             isolators = [
                 e.name for e in sweep.reference.drivetrain.elements if e.kind == "isolator"
             ]
-            r.orders[name] = order_response(sweep, harmonics, None, outputs + isolators)
+            r.orders[name] = order_response(sweep, shared, None, outputs + isolators)
     say(f"{r.variant.name}: linear analyses done")
 
 
