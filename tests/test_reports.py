@@ -479,7 +479,8 @@ def test_figure_ids_of_hostile_variant_names_are_safe_distinct_file_names(tmp_pa
     assert section.id == review.file_id("coasting-my maneuver") != "coasting-my maneuver"
     out = tmp_path / "parent" / "report"
     write_report(Report("hostile", "names", "verdict", True, [section]), out)
-    assert sorted(p.name for p in (out / "figures").iterdir()) == sorted(f"{i}.svg" for i in ids)
+    drawn = sorted(f"{i}.{kind}" for i in ids for kind in ("svg", "jpg"))  # HTML's, PDF's
+    assert sorted(p.name for p in (out / "figures").iterdir()) == drawn
     tables = [f"table-{review.file_id('crossings-a/b')}.csv"]
     data = sorted([*(f"figure-{i}.csv" for i in ids), *tables])
     assert sorted(p.name for p in (out / "data").iterdir()) == data
