@@ -161,36 +161,43 @@ JPEG = {"quality": 95, "subsampling": 0}
 
 def svg_of(fig) -> str:
     """Render a matplotlib figure to deterministic SVG text (and close it)."""
-    return images_of(fig, raster=False)[0]
+    return _svg(fig, "tight")
 
 
-def images_of(fig, raster: bool = True, dpi: float = RASTER_DPI) -> tuple[str, bytes]:
+def images_of(fig, dpi: float = RASTER_DPI) -> tuple[str, bytes]:
     """Render a matplotlib figure as deterministic SVG text and a JPEG at ``dpi`` [1/in].
 
     Both cropped to the figure's tight bounding box (padded as ``savefig`` pads it), found on
-    one raster drawing, whose pixels are the JPEG: the figure is drawn once to pixels and once
-    to SVG. Without ``raster`` the JPEG is empty. Closes the figure.
+    the raster drawing whose pixels are the JPEG: the figure is drawn once to pixels and once
+    to SVG. Closes the figure.
     """
     # deferred: matplotlib loads only to draw; rendering a built report needs none of it
     import matplotlib
-    import matplotlib.pyplot as plt
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     canvas = FigureCanvasAgg(fig)
     own = fig.get_dpi()  # the SVG's rasterized artists keep the figure's resolution
-    dpi = dpi if raster else own
     fig.set_dpi(dpi)
     canvas.draw()
     tight = fig.get_tightbbox(canvas.get_renderer())
     bbox = tight.padded(matplotlib.rcParams["savefig.pad_inches"])
-    image = _jpeg(fig, canvas, tight, bbox, dpi) if raster else b""
+    image = _jpeg(fig, canvas, tight, bbox, dpi)
     fig.set_dpi(own)
+    return _svg(fig, bbox), image
+
+
+def _svg(fig, bbox) -> str:
+    """SVG text of ``fig`` inside ``bbox`` (``"tight"`` or a box [in]); closes the figure."""
+    # deferred: matplotlib loads only to draw; rendering a built report needs none of it
+    import matplotlib
+    import matplotlib.pyplot as plt
+
     buffer = io.StringIO()
     with matplotlib.rc_context({"svg.hashsalt": "torsionkit", "svg.fonttype": "none"}):
         fig.savefig(buffer, format="svg", metadata={"Date": None}, bbox_inches=bbox)
     plt.close(fig)
     text = buffer.getvalue()
-    return text[text.index("<svg") :], image
+    return text[text.index("<svg") :]
 
 
 def _jpeg(fig, canvas, tight, bbox, dpi: float) -> bytes:
