@@ -67,7 +67,9 @@ class Plant(NamedTuple):
     throw relative to the block (no rows for a rigid crank, whose cylinders all act on b). Each
     cylinder's gas and oscillating-mass torques then act on its own row, and the mass matrix is
     M(θ) = M + Σ_c J_c(θ_c)·B_cᵀ·B_c, solved by the Woodbury identity with ``minv_throw`` = M⁻¹·Bᵀ
-    and ``throw_s`` = B·M⁻¹·Bᵀ; ``throw_inertia`` holds the J_c of the last evaluation.
+    and ``throw_s`` = B·M⁻¹·Bᵀ; ``throw_inertia`` holds the J_c of the last evaluation and
+    ``throw_work`` (cylinders × (cylinders + 2)) the factors of its I + D·S (see
+    :func:`_factor_throws`), the pivot rows and a work column.
     """
 
     n: int
@@ -98,6 +100,7 @@ class Plant(NamedTuple):
     minv_throw: np.ndarray
     throw_s: np.ndarray
     throw_inertia: np.ndarray
+    throw_work: np.ndarray
 
 
 def plant(
@@ -154,6 +157,7 @@ def plant(
         minv_throw,
         np.ascontiguousarray(rows @ minv_throw),
         np.zeros(rows.shape[0]),
+        np.zeros((rows.shape[0], rows.shape[0] + 2)),
     )
 
 
@@ -279,11 +283,32 @@ def _mass_solve(plant, extra_inertia, x, out):
 
 
 @njit(cache=True)
+def _factor_throws(plant):
+    """Factor I + D·S of the last evaluation's throw inertias D = diag(J_c) into ``throw_work``.
+
+    Once per evaluation: every solve with M(θ) in it (:func:`_mass_solve_throws`) reuses it.
+    """
+    jc, work = plant.throw_inertia, plant.throw_work
+    nc = jc.size
+    lu = work[:, :nc]
+    for c in range(nc):
+        for d in range(nc):
+            lu[c, d] = jc[c] * plant.throw_s[c, d]
+        lu[c, c] += 1.0
+    if not _factor_small(lu, work[:, nc]):  # not finite: no correction (the run diverges)
+        for c in range(nc):
+            for d in range(nc):
+                lu[c, d] = 1.0 if c == d else 0.0
+            work[c, nc] = c
+
+
+@njit(cache=True)
 def _mass_solve_throws(plant, x, out):
     """Set out = M(θ)⁻¹·x, M(θ) = M_base + Σ_c J_c·B_cᵀ·B_c (Woodbury on the sparse M_base⁻¹).
 
     M(θ)⁻¹ = M⁻¹ − M⁻¹·Bᵀ·(I + D·S)⁻¹·D·B·M⁻¹ with D = diag(J_c) and S = B·M⁻¹·Bᵀ: no inverse
-    of D, so a throw at its dead centre (J_c = 0) needs no special case.
+    of D, so a throw at its dead centre (J_c = 0) needs no special case. I + D·S is the one
+    factored by :func:`_factor_throws` for the present J_c.
     """
     n = x.size
     for i in range(n):
@@ -291,33 +316,31 @@ def _mass_solve_throws(plant, x, out):
     m_i, m_j, m_v = plant.m_i, plant.m_j, plant.m_v
     for k in range(m_v.size):
         out[m_i[k]] += m_v[k] * x[m_j[k]]
-    rows, jc = plant.throw_rows, plant.throw_inertia
+    rows, jc, work = plant.throw_rows, plant.throw_inertia, plant.throw_work
     nc = jc.size
-    a = np.empty((nc, nc))
-    z = np.empty(nc)
+    z = work[:, nc + 1]
     for c in range(nc):
         acc = 0.0
         for i in range(n):
             acc += rows[c, i] * out[i]
         z[c] = jc[c] * acc
-        for d in range(nc):
-            a[c, d] = jc[c] * plant.throw_s[c, d]
-        a[c, c] += 1.0
-    _solve_small(a, z)
+    _solve_factored(work[:, :nc], work[:, nc], z)
     for c in range(nc):
         for i in range(n):
             out[i] -= plant.minv_throw[i, c] * z[c]
 
 
 @njit(cache=True)
-def _solve_small(a, b):
-    """Solve a·x = b in place (b becomes x) by Gaussian elimination; False when not finite.
+def _factor_small(a, pivot):
+    """Factor ``a`` in place (Gaussian elimination, partial pivoting); False when not finite.
 
-    An unknown whose column has no pivot left (below 1e-12 of the largest diagonal entry) is
-    redundant, as two stuck friction elements on one coupling are: it is set to zero and its
-    equation, dependent on the others, is dropped, so the others carry the torque.
+    ``pivot[c]`` receives the row swapped with row c, or −1 where column c has no pivot left
+    (below 1e-12 of the largest diagonal entry): that unknown is redundant, as two stuck friction
+    elements on one coupling are; :func:`_solve_factored` sets it to zero and drops its
+    equation, dependent on the others, so the others carry the torque. Multipliers are kept
+    below the diagonal.
     """
-    m = b.size
+    m = pivot.size
     scale = 0.0
     for c in range(m):
         scale = max(scale, abs(a[c, c]))
@@ -332,22 +355,50 @@ def _solve_small(a, b):
             for k in range(m):
                 a[c, k] = 0.0
             a[c, c] = 1.0
-            b[c] = 0.0
+            pivot[c] = -1.0
             continue
+        pivot[c] = piv
         if piv != c:
             for k in range(m):
                 a[c, k], a[piv, k] = a[piv, k], a[c, k]
-            b[c], b[piv] = b[piv], b[c]
         for r in range(c + 1, m):
             f = a[r, c] / a[c, c]
-            for k in range(c, m):
+            for k in range(c + 1, m):
                 a[r, k] -= f * a[c, k]
-            b[r] -= f * b[c]
+            a[r, c] = f
+    return True
+
+
+@njit(cache=True)
+def _solve_factored(a, pivot, b):
+    """Solve a·x = b in place (b becomes x) with the factors of :func:`_factor_small`."""
+    m = b.size
+    for c in range(m):
+        piv = int(pivot[c])
+        if piv > c:
+            b[c], b[piv] = b[piv], b[c]
+    for c in range(m):
+        if pivot[c] < 0.0:
+            b[c] = 0.0
+            continue
+        for r in range(c + 1, m):
+            b[r] -= a[r, c] * b[c]
     for c in range(m - 1, -1, -1):
         acc = b[c]
         for k in range(c + 1, m):
             acc -= a[c, k] * b[k]
         b[c] = acc / a[c, c]
+
+
+@njit(cache=True)
+def _solve_small(a, b, pivot):
+    """Solve a·x = b in place (b becomes x, ``a`` its factors, ``pivot`` their pivot rows).
+
+    False when not finite; a redundant unknown is set to zero (see :func:`_factor_small`).
+    """
+    if not _factor_small(a, pivot):
+        return False
+    _solve_factored(a, pivot, b)
     return True
 
 
@@ -366,7 +417,7 @@ def _constrained(plant, extra_inertia, m, v, a, beta, work):
 
     The stuck rows are ``work[:m]`` (as floats). Solves (G·M⁻¹·Gᵀ)·λ = G·a + β·G·v and sets
     a ← a − M⁻¹·Gᵀ·λ, so that G·a = −β·G·v. The torques λ (a view into ``work``, of at least
-    m·(n + m + 2) entries) are NaN when the system is not finite; of redundant stuck elements
+    m·(n + m + 3) entries) are NaN when the system is not finite; of redundant stuck elements
     (parallel on one coupling) the first carries the torque.
     """
     n = a.size
@@ -374,6 +425,7 @@ def _constrained(plant, extra_inertia, m, v, a, beta, work):
     bcols = work[m : m + m * n].reshape((m, n))
     smat = work[m + m * n : m + m * n + m * m].reshape((m, m))
     lam = work[m + m * n + m * m : 2 * m + m * n + m * m]
+    pivot = work[2 * m + m * n + m * m : 3 * m + m * n + m * m]
     scale = _sherman_morrison(plant, extra_inertia) if extra_inertia > 0.0 else 0.0
     for k in range(m):
         e = int(stuck[k])
@@ -388,7 +440,7 @@ def _constrained(plant, extra_inertia, m, v, a, beta, work):
         lam[r] = _dot_row(plant, e, a) + beta * _dot_row(plant, e, v)
         for k in range(m):
             smat[r, k] = _dot_row(plant, e, bcols[k])
-    if not _solve_small(smat, lam):
+    if not _solve_small(smat, lam, pivot):
         lam[:] = np.nan
         return lam
     for k in range(m):
@@ -406,7 +458,7 @@ def stick_slip(kind):
 @njit(cache=True)
 def scratch_size(n, n_elements):
     """Length of the integrator's scratch for ``n`` coordinates and ``n_elements`` rows."""
-    return S_WORK + 3 * n + n_elements * (n + n_elements + 2)
+    return S_WORK + 3 * n + n_elements * (n + n_elements + 3)
 
 
 @njit(cache=True)
@@ -447,7 +499,7 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
     else:
         f = np.zeros(n)
         a = np.zeros(n)
-        work = np.zeros(n_el * (n + n_el + 2))
+        work = np.zeros(n_el * (n + n_el + 3))
     # Linear elements folded into matrices (on their sparsity pattern), the prescribed forcing.
     drive = forcing[0] + forcing[1] * math.cos(forcing[2] * t + forcing[3])
     for i in range(n):
@@ -536,6 +588,7 @@ def rhs(t, y, plant, engine, prescribed, out, scratch):
     if scratch.size > S_JOSC:
         scratch[S_JOSC] = extra_inertia
     if plant.throw_inertia.size > 0 and ncyl > 0:
+        _factor_throws(plant)
         _mass_solve_throws(plant, f, a)
     else:
         _mass_solve(plant, extra_inertia, f, a)
@@ -558,7 +611,7 @@ def _project_stuck(plant, extra_inertia, y):
     """
     n = plant.n
     n_el = plant.kinds.size
-    work = np.zeros(n_el * (n + n_el + 2))
+    work = np.zeros(n_el * (n + n_el + 3))
     m = _stuck_rows(plant.kinds, plant.params, work)
     if m == 0:
         return
