@@ -4,7 +4,9 @@
    inside the kernel's ``integrate`` calls), the whole ``simulate`` call, steps and rejected
    steps, for this tree and for a baseline commit (``--baseline``, default ``HEAD~1``: checked
    out into a temporary git worktree and run in a subprocess with its own numba cache), and the
-   ratio. The whole ``torsionkit simulate`` process (imports, run, writing the outputs) of both.
+   ratio, and the steps redone with their size cut to land on an event (every step attempt
+   costs six right-hand-side evaluations). The whole ``torsionkit simulate`` process (imports,
+   run, writing the outputs) of both.
 2. shift-2-3 with clutch and synchronizer stick-slip, and the cost of the stick-slip topology.
 3. The drivetrain of compact-fwd in 3rd gear driven by a prescribed coast torque plus order 2
    over 0.5 s, dry friction regularized (ε = 0.01 rad/s, so that scipy solves the same
@@ -43,12 +45,16 @@ def coast_figures() -> dict:
     from torsionkit.toolkit import read_model
 
     inside = [0.0]
+    redone = [None]
     integrate = sk.integrate
 
     def timed(*args):
         start = time.perf_counter()
         out = integrate(*args)
         inside[0] += time.perf_counter() - start
+        counters = args[-1].counters
+        if counters.size > 4:  # a kernel that counts the steps redone to land on events
+            redone[0] = (redone[0] or 0) + int(counters[4])
         return out
 
     sk.integrate = timed
@@ -58,6 +64,7 @@ def coast_figures() -> dict:
     simulate(model, dataclasses.replace(BUNDLED_MANEUVERS["coast-isc-3"], duration=0.01), maps=maps)
     first = time.perf_counter() - start
     inside[0] = 0.0
+    redone[0] = None
     run = simulate(model, "coast-isc-3", maps=maps)
     return {
         "first_call_s": first,
@@ -67,6 +74,7 @@ def coast_figures() -> dict:
         "steps": run.steps,
         "rejected": run.rejected_steps,
         "events": len(run.events),
+        "redone": redone[0],
     }
 
 
@@ -125,12 +133,17 @@ def versus_baseline(revision: str) -> None:
         ("process_s", "torsionkit simulate process [s]"),
     ):
         print(f"  {label:34s} {old[key]:7.2f} | {new[key]:7.2f}   ratio {old[key] / new[key]:.2f}x")
-    for key in ("steps", "rejected", "events"):
-        print(f"  {key:34s} {old[key]:7d} | {new[key]:7d}")
+    for key in ("steps", "rejected", "events", "redone"):
+        print(f"  {key:34s} {_count(old.get(key)):>7s} | {_count(new.get(key)):>7s}")
     print(
         f"  first call (JIT or cache load) [s] {old['first_call_s']:7.2f} | "
         f"{new['first_call_s']:7.2f}"
     )
+
+
+def _count(value) -> str:
+    """Return a count as text, n/a for a figure the kernel does not report."""
+    return "n/a" if value is None else str(value)
 
 
 def case():

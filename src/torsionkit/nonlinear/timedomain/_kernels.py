@@ -237,7 +237,8 @@ class Records(NamedTuple):
 
     Per accepted step ``time`` [s], ``state`` [q, v], ``crank`` speed [rad/s] and the torque
     [N·m] of each element of ``friction_rows`` (int64 element indices); ``events`` rows
-    [t, element, kind, δ̇, δ̈, τ]; ``counters`` [records, events, steps, rejected].
+    [t, element, kind, δ̇, δ̈, τ]; ``counters`` [records, events, steps, rejected, redone] (redone:
+    steps redone with their size cut to land on an event; the fifth entry is optional).
     """
 
     time: np.ndarray
@@ -788,7 +789,7 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
     contact entry, −1 exit, +2 friction sticks, −2 slips. A friction element's breakaway
     (transmitted torque reaching the capacity) and sticking (slip speed reaching zero) are
     located like contact events; its mode is switched at the state just past them.
-    ``rec.counters`` = [records, events, steps, rejected] is updated in place.
+    ``rec.counters`` = [records, events, steps, rejected, redone] is updated in place.
 
     Returns (status, t, h): status ``END`` reached t_end, ``CRANK_TARGET`` reached theta_end,
     ``BUFFER_FULL`` a buffer is full, ``DIVERGED`` the state became non-finite or non-physical,
@@ -954,6 +955,8 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
             h_resume = h * _growth(err, err_old)
             h = max(cut * h * (1.0 + 1e-7), 1e-11)
             retry = True
+            if counters.size > 4:
+                counters[4] += 1
             continue
         landed = retry
         retry = False

@@ -387,7 +387,7 @@ class _Run:
         self.rec_f = np.zeros((size, len(lowered.friction_names)))
         self.params = lowered.params.copy()  # friction modes and capacities change in a run
         self.ev = np.zeros((events, 6))
-        self.counters = np.zeros(4, dtype=np.int64)
+        self.counters = np.zeros(5, dtype=np.int64)
         self.plant = plant_of(lowered, self.params)
         self.records = sk.Records(
             self.rec_t,
@@ -400,7 +400,7 @@ class _Run:
         )
         self.chunks: list[tuple] = []
         self.tracker = None  # an OrderTracker fed with every chunk, if set
-        self.steps = self.rejected = 0
+        self.steps = self.rejected = self.redone = 0
         self.started = time.perf_counter()
 
     def integrate(
@@ -449,6 +449,7 @@ class _Run:
             self.tracker.feed(self.rec_t[:r], self.rec_y[:r])
         self.steps += int(self.counters[2])
         self.rejected += int(self.counters[3])
+        self.redone += int(self.counters[4])
         return status, t, h
 
     def result(self, status: int, t: float, with_request: bool) -> SimulationResult:
