@@ -43,7 +43,7 @@ F_CAP, F_MODE, F_DIR, F_TORQUE = (
     friction.TORQUE,
 )
 F_LOCK = friction.LOCK
-LASH, CONTACT_DAMPING = contact.LASH, contact.DAMPING
+LASH = contact.LASH
 # Run statuses of :func:`integrate` (their meaning: timedomain.status.RunStatus).
 END, CRANK_TARGET, BUFFER_FULL, DIVERGED, STEP_UNDERFLOW = 0, 1, 2, -1, -2
 
@@ -780,15 +780,12 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
     absolutely (``settings.atol_angle`` [rad]), speeds relatively (``settings.rtol``) and the
     cylinder gas states with their own ``settings.rtol_cylinder``. Contact entries and exits are
     located on a cubic Hermite interpolant of the step, and the step is redone with its size cut
-    to land just past them; the exit of a damped contact is not landed on (its torque has
-    already fallen to zero where spring and damper stopped pushing, inside the reach, so the
-    right-hand side is smooth across it) and is recorded at its crossing on the interpolant.
-    Each cylinder latches its fuel and the controller's ``demand`` at intake valve closing.
-    Records every accepted step into ``rec`` (``rec.friction``: the torque of each friction
-    element) and every event into ``rec.events`` rows [t, element, kind, δ̇, δ̈, τ]: kind +1
-    contact entry, −1 exit, +2 friction sticks, −2 slips. A friction element's breakaway
-    (transmitted torque reaching the capacity) and sticking (slip speed reaching zero) are
-    located like contact events; its mode is switched at the state just past them.
+    to land just past them. Each cylinder latches its fuel and the controller's ``demand`` at
+    intake valve closing. Records every accepted step into ``rec`` (``rec.friction``: the torque
+    of each friction element) and every event into ``rec.events`` rows [t, element, kind, δ̇, δ̈,
+    τ]: kind +1 contact entry, −1 exit, +2 friction sticks, −2 slips. A friction element's
+    breakaway (transmitted torque reaching the capacity) and sticking (slip speed reaching zero)
+    are located like contact events; its mode is switched at the state just past them.
     ``rec.counters`` = [records, events, steps, rejected, redone] is updated in place.
 
     Returns (status, t, h): status ``END`` reached t_end, ``CRANK_TARGET`` reached theta_end,
@@ -819,7 +816,6 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
     tmp = np.zeros(size)
     n_el = kinds.size
     inside = np.zeros(n_el, dtype=np.int64)
-    exit_at = np.zeros(n_el)  # the fraction of the step at which a contact exit was crossed
     for e in range(n_el):
         if kinds[e] == CONTACT:
             delta = 0.0
@@ -894,9 +890,6 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
                         lo = mid
                     else:
                         hi = mid
-                if now == 0 and ep[e, CONTACT_DAMPING] > 0.0:
-                    exit_at[e] = hi  # a damped contact has released before: no torque to land on
-                    continue
                 cut = min(cut, hi)
         for e in range(n_el):
             cap = ep[e, F_CAP]
@@ -1001,40 +994,6 @@ def integrate(t, y, t_end, theta_end, plant, engine, prescribed, settings, h, re
                 if controls[c, 0] != demand[0]:
                     controls[c, 0] = demand[0]
                     stale = True
-        # Exits of damped contacts, at their crossing on the step's interpolant (the step was
-        # not cut for them: the contact released before it, so its torque is zero on both sides).
-        for e in range(n_el):
-            if kinds[e] != CONTACT or inside[e] == 0 or ep[e, CONTACT_DAMPING] <= 0.0:
-                continue
-            d1 = 0.0
-            for j in range(n):
-                d1 += g[e, j] * y_new[j]
-            if contact.in_reach(d1, ep[e, LASH]):
-                continue
-            ne = counters[1]
-            if ne >= ev.shape[0]:
-                return BUFFER_FULL, t, h
-            s = exit_at[e]
-            d0 = 0.0
-            r0 = 0.0
-            r1 = 0.0
-            a0 = 0.0
-            a1 = 0.0
-            for j in range(n):
-                d0 += g[e, j] * y[j]
-                r0 += g[e, j] * y[n + j]
-                r1 += g[e, j] * y_new[n + j]
-                a0 += g[e, j] * k[0, n + j]
-                a1 += g[e, j] * k[6, n + j]
-            rate = _hermite(r0, a0, r1, a1, h_used, s)
-            ev[ne, 0] = t + s * h_used
-            ev[ne, 1] = e
-            ev[ne, 2] = -1.0
-            ev[ne, 3] = rate
-            ev[ne, 4] = a0 + s * (a1 - a0)
-            ev[ne, 5] = law_point(CONTACT, _hermite(d0, r0, d1, r1, h_used, s), rate, ep[e])[0]
-            counters[1] += 1
-            inside[e] = 0
         for i in range(size):
             y[i] = y_new[i]
             if not math.isfinite(y[i]):
