@@ -136,6 +136,28 @@ def test_bad_source_parameters_name_file_field_and_value(change, field, words):
     assert words in text
 
 
+@pytest.mark.parametrize(
+    ("amplitude", "problems"),
+    [
+        ("-1 N*m", ["orders[2] > amplitude: must be ≥ 0 N·m (got '-1 N*m')"]),
+        (
+            ["1 N*m", "-1 N*m"],
+            ["orders[2] > amplitude[2]: must be ≥ 0 N·m (got '-1 N*m')"],
+        ),
+    ],
+)
+def test_a_value_or_list_field_reports_only_the_form_written(amplitude, problems):
+    # a single value is not also "not a valid tuple", a list not also "not a number"; the
+    # element of a list is named by its 1-based index, without pydantic's branch tags
+    data = _two_inertias()
+    data["components"][3]["orders"][1]["amplitude"] = amplitude
+    data["components"][3]["speed"] = ["1000 rpm", "5000 rpm"]
+    with pytest.raises(ModelError) as caught:
+        model_from_dict(data, source="motor.toml")
+    lines = [line for line in str(caught.value).splitlines() if "component 'motor'" in line]
+    assert [line.split("component 'motor' > ", 1)[1] for line in lines] == problems
+
+
 def test_a_source_beside_an_engine_is_refused():
     engine = tomllib.loads(
         (Path(__file__).parent / "data" / "flexible-crank-i6d.toml").read_text(encoding="utf-8")

@@ -541,7 +541,8 @@ _UNKNOWN = {"extra_forbidden", "unexpected_keyword_argument"}
 
 def _problems_from_validation(exc: ValidationError, data: dict) -> list[Problem]:
     errors = []
-    for error in exc.errors(include_url=False):
+    raw = exc.errors(include_url=False)
+    for error in _without_branch_noise(raw):
         loc = _strip_union_tags(tuple(error.get("loc", ())))
         cause = (error.get("ctx") or {}).get("error")
         if isinstance(cause, FieldError):  # a check across fields that names its field
@@ -574,6 +575,39 @@ def _problems_from_validation(exc: ValidationError, data: dict) -> list[Problem]
     return problems
 
 
+def _without_branch_noise(errors: list[dict]) -> list[dict]:
+    """Drop the complaint of the branch a value was not written for, in a value-or-list field.
+
+    A field that takes one value or one per table entry (``A | tuple[A, ...]``) fails in both
+    branches: a single value written is also "not a valid tuple", a list written also "not a
+    number". The branch the value's form does not match is left out when the other branch
+    reported on the same field.
+    """
+
+    def branch(error: dict) -> tuple[tuple, bool] | None:
+        loc = tuple(error.get("loc", ()))
+        if not loc or not isinstance(loc[-1], str) or "[" not in loc[-1]:
+            return None
+        return loc[:-1], loc[-1].startswith("tuple[")
+
+    def noise(error: dict) -> bool:
+        tag = branch(error)
+        if tag is None:
+            return False
+        field, sequence_branch = tag
+        written_sequence = isinstance(error.get("input"), list | tuple)
+        if sequence_branch == written_sequence:
+            return False
+        return any(
+            other is not error
+            and tuple(other.get("loc", ()))[: len(field)] == field
+            and branch(other) != tag
+            for other in errors
+        )
+
+    return [error for error in errors if not noise(error)]
+
+
 def _dig(value: Any, path: tuple) -> Any:
     """Return the raw value at ``path`` (keys and list indices) inside ``value``, or None."""
     for part in path:
@@ -594,7 +628,10 @@ def _similar(a: object, b: object) -> bool:
 
 
 def _strip_union_tags(loc: tuple) -> tuple:
-    """Drop the union-member tags pydantic inserts (``'isolator'`` after the component index)."""
+    """Drop the union-member tags pydantic inserts.
+
+    These are ``'isolator'`` after the component index, and a validator's or a tuple branch's type.
+    """
     out: list = []
     for i, part in enumerate(loc):
         if (
@@ -605,7 +642,7 @@ def _strip_union_tags(loc: tuple) -> tuple:
             and part in COMPONENT_TYPES
         ):
             continue
-        if isinstance(part, str) and part.startswith("function-"):
+        if isinstance(part, str) and part.startswith(("function-", "tuple[")):
             continue
         out.append(part)
     return tuple(out)
