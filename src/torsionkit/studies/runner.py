@@ -503,7 +503,7 @@ def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=N
     if start is not None:
         man = dataclasses.replace(man, initial_speed=start)
     t0 = time.perf_counter()
-    result = simulate(load_variant(*model_ref), man)
+    result = simulate(load_variant(*model_ref), man, mounts=mounts)
     return result, rattle_summary(result, man), time.perf_counter() - t0
 
 
