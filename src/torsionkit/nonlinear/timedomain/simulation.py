@@ -54,8 +54,9 @@ RAMP_STEP = 1e-3
 class Tolerances:
     """Integrator tolerances.
 
-    The defaults keep the rattle metrics converged: on ``coast-isc-3`` the rattle index moves by
-    0.1 % and the impact count by 0.6 % against rtol = atol_speed = 1e-6, at half the steps.
+    The defaults are set for the rattle metrics, to be judged over an ensemble of runs (their
+    spread); the convergence order and the event comparison against DOP853 are checked at
+    tighter settings.
 
     Parameters
     ----------
