@@ -325,6 +325,11 @@ def test_linear_results_plot_their_data(model, tmp_path):
     np.testing.assert_allclose(
         ph.get_lines()[0].get_ydata(), np.degrees(np.angle(fr.response[0, 0]))
     )
+    # one output of several, named and coloured as one variant among others (the report's use)
+    (one, _) = fr.plot(phase=False, outputs=["input_shaft"], label="modified", color="C3")
+    (line,) = one.get_lines()
+    np.testing.assert_array_equal(line.get_ydata(), np.abs(fr.response[1, 0]))
+    assert (line.get_label(), line.get_color()) == ("modified", "C3")
     modes = tk.modes(lin)
     ax = modes.plot("shapes")
     flexible = [m for m in modes.modes if not m.rigid_body and m.frequency < 300]

@@ -61,12 +61,18 @@ class FrequencyResponse:
         """Phase of one pair. [rad]"""
         return np.angle(self.response[self.outputs.index(output), self.inputs.index(input)])
 
-    def plot(self, ax=None, *, phase: bool = True):
-        """Draw the Bode diagram (:func:`torsionkit.reports.linear_plots.bode`); return its axes."""
+    def plot(self, ax=None, *, phase: bool = True, outputs=None, label=None, color=None):
+        """Draw the Bode diagram (:func:`torsionkit.reports.linear_plots.bode`); return its axes.
+
+        ``outputs`` picks outputs (default all), ``label`` and ``color`` name and colour the
+        curves (e.g. one variant among several on the same axes).
+        """
         # deferred: the figures load matplotlib; the analysis needs none of it
         from torsionkit.reports import linear_plots
 
-        return linear_plots.bode(self, ax=ax, phase=phase)
+        return linear_plots.bode(
+            self, ax=ax, phase=phase, outputs=outputs, label=label, color=color
+        )
 
     def to_dataframe(self) -> pd.DataFrame:
         """Long table: frequency_hz, input, output, magnitude, phase_deg, unit."""

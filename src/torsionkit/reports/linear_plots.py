@@ -148,11 +148,20 @@ def _range(result, speed_range) -> tuple[float, float]:
     return float(speeds.min()), float(speeds.max())
 
 
-def bode(response, ax=None, *, phase: bool = True):
+def bode(
+    response,
+    ax=None,
+    *,
+    phase: bool = True,
+    outputs: list[str] | None = None,
+    label: str | None = None,
+    color=None,
+):
     """Draw |H| (log-log) and, with ``phase``, its phase of every output per input.
 
-    Returns the magnitude axis and the phase axis (``None`` without ``phase``); ``ax`` may be a
-    pair of axes.
+    ``outputs`` picks outputs (default all); ``label`` (e.g. a variant's name) replaces the
+    curves' "output / input [unit]" labels and ``color`` their colour. Returns the magnitude axis
+    and the phase axis (``None`` without ``phase``); ``ax`` may be a pair of axes.
     """
     if ax is None and phase:
         # deferred: pyplot loads only to make a new figure
@@ -166,11 +175,13 @@ def bode(response, ax=None, *, phase: bool = True):
     f = response.frequencies
     for i, name_in in enumerate(response.inputs):
         for j, name_out in enumerate(response.outputs):
+            if outputs is not None and name_out not in outputs:
+                continue
             h = response.response[j, i]
-            label = f"{name_out} / {name_in} [{response.units[j]}/(N·m)]"
-            mag.loglog(f, np.abs(h), lw=1, label=label)
+            text = label or f"{name_out} / {name_in} [{response.units[j]}/(N·m)]"
+            mag.loglog(f, np.abs(h), lw=1, label=text, color=color)
             if ph is not None:
-                ph.semilogx(f, np.degrees(np.angle(h)), lw=1)
+                ph.semilogx(f, np.degrees(np.angle(h)), lw=1, color=color)
     mag.set_ylabel("magnitude")
     mag.grid(True, which="both", alpha=0.3)
     mag.legend(fontsize=7)

@@ -158,8 +158,10 @@ def frf(variants: list, op: str):
     rows = []
     for k, (name, (response, trans)) in enumerate(variants):
         f = response.frequencies
-        h = np.abs(response.response[0, 0])
-        axes[0, 0].loglog(f, h, color=_colour(k), lw=1, label=name)
+        h = response.magnitude("input_shaft.speed", "engine")
+        response.plot(
+            ax=axes[0, 0], phase=False, outputs=["input_shaft.speed"], label=name, color=_colour(k)
+        )
         axes[0, 1].loglog(f, np.abs(trans), color=_colour(k), lw=1, label=name)
         rows.append(
             pd.DataFrame(
@@ -175,6 +177,7 @@ def frf(variants: list, op: str):
     axes[0, 1].set_ylabel("|transmissibility engine → input shaft| [-]", fontsize=7)
     for ax in axes[0]:
         ax.set_xlabel("frequency [Hz]")
+        ax.grid(False, which="minor")
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(f"frequency response at {op}", fontsize=9)
