@@ -318,6 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("model", help="model file (TOML) or bundled name")
     p.add_argument("--op", required=True, help="operating point: gear, engine torque, mounts")
+    p.add_argument(
+        "--mounts", choices=["fixed", "flexible"], help="housing mounting (overrides the --op's)"
+    )
     p.add_argument("--rpm", default="800:4000", help="START:STOP engine speeds [rpm]")
     p.add_argument("--harmonics", type=int, default=32, help="harmonics of the base frequency")
     p.add_argument("--orders", help="comma-separated excitation orders (default: all)")
@@ -1142,7 +1145,12 @@ def _run_hb(args) -> int:
         )
     orders = parse_orders(args.orders)
     hb = DrivetrainHB(
-        model, point, harmonics=args.harmonics, orders=orders, free_gears=args.free_gears
+        model,
+        point,
+        harmonics=args.harmonics,
+        orders=orders,
+        free_gears=args.free_gears,
+        mounts=args.mounts,
     )
     dofs = args.dofs.split(",") if args.dofs else [hb.dt.engine_dofs[0]]
     for name in dofs:
@@ -1194,7 +1202,7 @@ def _run_hb(args) -> int:
         )
     stops = hb_stops(result)
     summary["stops"] = {n: s.to_dict() for n, s in stops.items()}
-    summary.update({"model": model.name, "op": args.op})
+    summary.update({"model": model.name, "op": args.op, "mounts": hb.dt.mounts})
     summary["speeds"] = len(grid.speeds)
     summary["refinement_points"] = grid.refinement_points
     summary["missed_rpm"] = [x / RPM for x in grid.missed]
@@ -1210,6 +1218,7 @@ def _run_hb(args) -> int:
                 point.engine_torque,
                 orders=hb.orders[:2],
                 rattle=args.rattle_coupling if args.rattle else None,
+                mounts=hb.point.mounts,
             )
             for x in verify_at
         ]
@@ -1251,7 +1260,8 @@ def _run_hb(args) -> int:
     rpm = np.array([p["rpm"] for p in summary["points"]])
     stable = [p["stable"] for p in summary["points"]]
     print(
-        f"{model.name}, {args.op}: harmonic balance at {summary['speeds']} speeds "
+        f"{model.name}, {args.op}, mounts {summary['mounts']}: harmonic balance at "
+        f"{summary['speeds']} speeds "
         f"{start:.0f}-{stop:.0f} rpm, H = {args.harmonics} (base: {summary['base_frequency']}), "
         f"nonlinear: {', '.join(summary['nonlinear_elements'])}"
     )

@@ -134,6 +134,8 @@ def verify_point(
     harmonics: int = 16,
     duration: float = 1.2,
     fit_start: float = 0.8,
+    *,
+    mounts: str | None = None,
 ) -> Verification:
     """Verify the HB periodic solution at (``op``, ``speed`` [rad/s], ``order``) in time.
 
@@ -153,8 +155,11 @@ def verify_point(
         HB harmonics of the order's base frequency. [-]
     duration, fit_start : float
         Simulated time and start of the fitted interval. [s]
+    mounts : {"fixed", "flexible"}, optional
+        Override the point's mounting (default: the point's, else the model's); the run
+        simulates the HB's drivetrain, so both share it.
     """
-    point = operating_point(op)
+    point = operating_point(op).with_mounts(mounts)
     hb = DrivetrainHB(model, point, harmonics=harmonics, orders=(order,), structural="viscous")
     dofs = tuple(d for d in dofs if d in hb.dt.dof_names)
     solved = hb.solve_at([speed])
@@ -360,6 +365,7 @@ def verify_with_engine(
     maps=None,
     rattle: str | None = None,
     rattle_sample: int = 100,
+    mounts: str | None = None,
 ) -> EngineVerification:
     """Verify the multi-order HB at (``gear``, ``speed`` [rad/s]) against the full simulator.
 
@@ -375,6 +381,9 @@ def verify_with_engine(
     ``rattle`` (``"two-way"`` or ``"one-way"``): also compare the free gears' rattle index by
     shooting on the HB's shaft motion (``rattle_sample`` base periods averaged where it is
     irregular) with the run's over the window.
+
+    ``mounts`` (``"fixed"`` or ``"flexible"``; default the model's): the housing mounting of
+    both the run and the harmonic balance.
     """
     if model.engine is None or model.engine.valves is None:
         raise ConfigurationError("verify_with_engine needs a thermodynamic engine")
@@ -402,7 +411,9 @@ def verify_with_engine(
         idle_target=held.engine.control.idle_speed_in_gear,
         description="a fixed request on a dyno",
     )
-    run = simulate(held, man, maps=maps, order_signals=tuple(dofs), orders=tuple(orders))
+    run = simulate(
+        held, man, maps=maps, order_signals=tuple(dofs), orders=tuple(orders), mounts=mounts
+    )
     if fuel_cut and run.firing.max() > 0:
         raise ConfigurationError(
             f"the run left the fuel cut (the speed fell below "
@@ -422,7 +433,7 @@ def verify_with_engine(
     mean_speed = float(np.mean(first.mean[first.time > duration - window]))
     torque = maps.motored(mean_speed) if fuel_cut else maps.torque(mean_speed, request)
     point = OperatingPoint("held speed", gear, mean_speed, torque)
-    hb = DrivetrainHB(held, point, harmonics=harmonics, structural="viscous")
+    hb = DrivetrainHB(held, point, harmonics=harmonics, structural="viscous", mounts=mounts)
     solved = hb.solve_at([mean_speed])
     ours = np.array([[solved.dof_speed(d, k)[0] for k in orders] for d in dofs])
     checks = ()

@@ -510,12 +510,13 @@ def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=N
 def _needs_rattle(job: tuple) -> bool:
     """Return whether a job (function, arguments) follows the free gears' rattle."""
     fn, args = job
-    return fn is _hb_job and len(args) > 7 and args[7] != "off"
+    return fn is _hb_job and len(args) > 8 and args[8] != "off"
 
 
 def _hb_job(
     model_ref: tuple,
     op: str,
+    mounts: str | None,
     harmonics: int,
     points: int,
     stability: bool,
@@ -527,7 +528,8 @@ def _hb_job(
 ):
     """Worker: one harmonic-balance sweep of one variant (top level: picklable).
 
-    Returns the sweep, its wall time and the free gears lifting off along it (see
+    ``mounts`` overrides the point's mounting (None: the point's, else the model's). Returns
+    the sweep, its wall time and the free gears lifting off along it (see
     :func:`free_gears_lifting`), and with ``rattle`` (a coupling) the free gears' rattle along
     it and its wall time: ``(result, wall, lifting, (rattle_result, rattle_wall))``.
     """
@@ -537,7 +539,9 @@ def _hb_job(
 
     wait_for("harmonic")
     t0 = time.perf_counter()
-    hb = DrivetrainHB(load_variant(*model_ref), operating_point(op), harmonics=harmonics)
+    hb = DrivetrainHB(
+        load_variant(*model_ref), operating_point(op), harmonics=harmonics, mounts=mounts
+    )
     result = hb.sweep(lo, hi, points=points, stability=stability)
     wall = time.perf_counter() - t0
     lifting = free_gears_lifting(result)
@@ -588,11 +592,15 @@ def _orbit_job(model_ref: tuple, op: str, order: float, low: float, high: float)
     return OrbitCheck(op, low, high, departure, kind), time.perf_counter() - t0
 
 
-def _verify_job(model_ref: tuple, op: str, speed: float, order: float):
-    """Worker: time-domain verification of one flagged point (top level: picklable)."""
+def _verify_job(model_ref: tuple, op: str, speed: float, order: float, mounts: str | None = None):
+    """Worker: time-domain verification of one flagged point (top level: picklable).
+
+    ``mounts`` overrides the point's mounting (None: the point's, else the model's).
+    """
     wait_for("harmonic", "simulator")
     t0 = time.perf_counter()
-    return verify_point(load_variant(*model_ref), op, speed, order), time.perf_counter() - t0
+    model = load_variant(*model_ref)
+    return verify_point(model, op, speed, order, mounts=mounts), time.perf_counter() - t0
 
 
 def flagged_points(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float, float]]:
@@ -974,6 +982,7 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
             args = (
                 ref,
                 h.op,
+                study.mounts,
                 h.harmonics,
                 h.points,
                 h.stability,
@@ -1006,16 +1015,17 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                     _flag_reasons(study, r.flagged), fhb.window, lo, hi
                 ):
                     key = (r.variant.name, "hb-flag", (op, a, b, inside))
-                    args = (ref, op, fhb.harmonics, fhb.points, fhb.stability, a, b)
+                    args = (ref, op, study.mounts, fhb.harmonics, fhb.points, fhb.stability, a, b)
                     jobs[key] = (_hb_job, args)
                     if pool:
                         futures[key] = pool.submit(_hb_job, *args)
             if study.verify_flagged:
                 for op, speed, order in flagged_points(study, r.flagged):
                     key = (r.variant.name, "verify", (op, speed, order))
-                    jobs[key] = (_verify_job, (ref, op, speed, order))
+                    args = (ref, op, speed, order, study.mounts)
+                    jobs[key] = (_verify_job, args)
                     if pool:
-                        futures[key] = pool.submit(_verify_job, ref, op, speed, order)
+                        futures[key] = pool.submit(_verify_job, *args)
         for r in results:  # while the workers run
             _validations(study, r, folder, say)
         for key, (fn, args) in jobs.items():
@@ -1028,7 +1038,7 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                 if rattle is not None:
                     r.hb_rattle[which], r.timings[f"free-gear rattle by HB {which}"] = rattle
                 if study.verify_flagged:  # jumps and unstable branches: verified in time too
-                    _verify_hb(r, which, r.hb[which], folder, pool)
+                    _verify_hb(r, which, r.hb[which], folder, pool, study.mounts)
             elif what == "hb-flag":
                 op, a, b, inside = which
                 hb_result, wall, lifting, _ = out
@@ -1036,7 +1046,7 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                 key_t = "harmonic balance at flagged crossings"
                 r.timings[key_t] = r.timings.get(key_t, 0.0) + wall
                 if study.verify_flagged:
-                    _verify_hb(r, op, hb_result, folder, pool)
+                    _verify_hb(r, op, hb_result, folder, pool, study.mounts)
             elif what == "verify":
                 verification, wall = out
                 r.verifications.append(verification)
@@ -1135,8 +1145,10 @@ def _flag_reasons(study: Study, flagged: pd.DataFrame) -> list[tuple[str, float,
     ]
 
 
-def _verify_hb(r: SimpleNamespace, op: str, hb_result, folder: Path, pool) -> None:
-    """Verify the jumps and unstable branches of one HB sweep in the time domain."""
+def _verify_hb(
+    r: SimpleNamespace, op: str, hb_result, folder: Path, pool, mounts: str | None = None
+) -> None:
+    """Verify the jumps and unstable branches of one HB sweep in the time domain (on ``mounts``)."""
     ref = _job_model(r.variant, folder)
     order = r.excited_orders[0]
     todo = []
@@ -1144,7 +1156,7 @@ def _verify_hb(r: SimpleNamespace, op: str, hb_result, folder: Path, pool) -> No
         if any(c[0] == point and abs(c[1] - speed) < 1e-6 for c in r.hb_checks):
             continue  # the same jump found by a listed and a flagged sweep
         r.hb_checks.append((point, speed, k, why))
-        args = (ref, point, speed, k)
+        args = (ref, point, speed, k, mounts)
         todo.append(pool.submit(_verify_job, *args) if pool else args)
     orbits = []
     for low, high in unstable_runs(hb_result):

@@ -104,6 +104,8 @@ class DrivetrainHB:
         The model.
     point : OperatingPoint
         Gear, engine torque and mounting; its speed is replaced along the sweep.
+    mounts : {"fixed", "flexible"}, optional
+        Override the point's mounting (default: the point's, else the model's).
     harmonics : int
         Harmonics H of the base frequency. [-]
     samples : int
@@ -144,11 +146,13 @@ class DrivetrainHB:
         speed_grid: float = 50 * RPM,
         free_gears: bool = False,
         structural: str = "hysteretic",
+        mounts: str | None = None,
     ):
 
         if not friction_regularization > 0:
             raise ConfigurationError("friction_regularization must be > 0 rad/s")
         self.model = model
+        point = point.with_mounts(mounts)
         self.point = point
         self.dt = operating_drivetrain(model, point)  # limited-slip differentials as at point
         self.solver = StaticSolver(self.dt)
