@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 
 RPM = math.pi / 30
+TARGET = 1.5  # HB time per point of the DMF (+ CPA) against the single-mass model [-]
+DESIGNS = 2  # variants of compact-fwd-isolation-study
 MODELS = ("compact-fwd", "compact-fwd-dmf", "compact-fwd-dmf-cpa")
 
 
@@ -37,6 +39,7 @@ def _best(run, repeat: int = 3) -> float:
 
 def harmonic_balance() -> dict:
     """Seconds per HB point at drive-3, per model."""
+    # deferred: the harmonic balance's laws are numba-compiled, loaded only when measured
     from torsionkit.nonlinear.harmonic.drivetrain import DrivetrainHB
     from torsionkit.toolkit import read_model
     from torsionkit.toolkit.operating_points import BUNDLED_POINTS
@@ -51,6 +54,7 @@ def harmonic_balance() -> dict:
 
 def simulator() -> dict:
     """Seconds per simulated second of drive-sweep-3, per simulated model."""
+    # deferred: the simulator's kernels are numba-compiled, loaded only when measured
     from torsionkit.nonlinear.timedomain.maneuvers import maneuver
     from torsionkit.nonlinear.timedomain.simulation import simulate
     from torsionkit.toolkit import read_model
@@ -68,7 +72,8 @@ def screening() -> float:
     with tempfile.TemporaryDirectory() as folder:
         cmd = [sys.executable, "-m", "torsionkit", "screen", "compact-fwd-isolation-study"]
         start = time.perf_counter()
-        subprocess.run([*cmd, "--fast", "--quiet", "-o", str(Path(folder) / "out")], check=True)
+        out = ["--fast", "--quiet", "-o", str(Path(folder) / "out")]
+        subprocess.run([*cmd, *out], check=True, stdout=subprocess.DEVNULL)  # its summary: not ours
         return time.perf_counter() - start
 
 
@@ -77,12 +82,23 @@ def main() -> None:
     hb = harmonic_balance()
     for name, seconds in hb.items():
         ratio = seconds / hb["compact-fwd"]
-        print(f"HB drive-3, H = 32: {name:20s} {1e3 * seconds:8.1f} ms/point  ({ratio:.2f}×)")
+        verdict = (
+            ""
+            if name == "compact-fwd"
+            else f"  target ≤ {TARGET:g}×: " + ("met" if ratio <= TARGET else "not met")
+        )
+        print(
+            f"HB drive-3, H = 32: {name:20s} {1e3 * seconds:8.1f} ms/point  ({ratio:.2f}×){verdict}"
+        )
     sim = simulator()
     for name, seconds in sim.items():
         ratio = seconds / sim["compact-fwd"]
         print(f"simulate 1 s:       {name:20s} {seconds:8.2f} s        ({ratio:.2f}×)")
-    print(f"screen compact-fwd-isolation-study --fast: {screening():.1f} s for 2 designs")
+    wall = screening()
+    print(
+        f"screen compact-fwd-isolation-study --fast: {wall:.1f} s for {DESIGNS} designs "
+        f"({wall / DESIGNS:.1f} s per design)"
+    )
 
 
 if __name__ == "__main__":
