@@ -348,6 +348,26 @@ def _resolve_maneuver(data: TestData):
     )
 
 
+def time_history_maneuver(data: TestData) -> str:
+    """Return the maneuver a time history was run in: a bundled name or a maneuver file's path."""
+    return _resolve_maneuver(data)
+
+
+def time_history_signals(data: TestData) -> tuple[str, ...]:
+    """Return the simulator signals a time history's speeds are compared with, sorted by channel.
+
+    A pulse channel (``<dof>_encoder``, ``<dof>_tacho``) or a speed channel (``<dof>_speed``)
+    gives ``<dof>@housing`` (``crank`` for the engine): what :func:`validate_time_history`
+    tracks in the simulation, so that a run made beforehand with these signals can serve it.
+    """
+    names = set()
+    for column in data.channels:
+        for suffix in ("_encoder", "_tacho", "_speed"):
+            if column.endswith(suffix):
+                names.add(f"{column.removesuffix(suffix)}_speed")
+    return tuple(_model_signal(s) for s in sorted(names))
+
+
 def validate_time_history(
     model,
     data: TestData,
@@ -356,30 +376,47 @@ def validate_time_history(
     mounts=None,
     progress=None,
     cycle_windows: bool = False,
+    simulation=None,
 ) -> ValidationResult:
     """Simulate the test's maneuver and compare mean speeds and order cuts (see module doc).
 
     ``cycle_windows``: both the test and the simulation tracked over engine cycles (see
     :func:`~torsionkit.datasets.analysis.measured_orders`).
-    """
-    # deferred: the simulator loads numba kernels; the other kinds of test data need none
-    from torsionkit.nonlinear.timedomain.simulation import simulate
 
+    ``simulation``: a SimulationResult of ``model`` through the test's maneuver (on ``mounts``,
+    with ``cycle_windows`` as given here) that tracked the signals of
+    :func:`time_history_signals` at ``orders``; it is used instead of simulating again.
+    """
     orders = tuple(float(k) for k in (orders or (2.0, 4.0)))
     measured = measured_orders(data, orders, cycle_windows=cycle_windows)
     speed_signals = sorted({s for (s, _) in measured.tracked if s.endswith("_speed")})
     if not speed_signals:
         raise DataError(data.source, [Problem("channels", "no speed or pulse channel to compare")])
     dofs = {s: _model_signal(s) for s in speed_signals}
-    result = simulate(
-        model,
-        _resolve_maneuver(data),
-        mounts=mounts,
-        order_signals=tuple(dofs.values()),
-        orders=orders,
-        progress=progress,
-        cycle_windows=cycle_windows,
-    )
+    if simulation is None:
+        # deferred: the simulator loads numba kernels; the other kinds of test data need none
+        from torsionkit.nonlinear.timedomain.simulation import simulate
+
+        result = simulate(
+            model,
+            _resolve_maneuver(data),
+            mounts=mounts,
+            order_signals=tuple(dofs.values()),
+            orders=orders,
+            progress=progress,
+            cycle_windows=cycle_windows,
+        )
+    else:
+        result = simulation
+        missing = [
+            f"{s}:{k:g}" for s in dofs.values() for k in orders if (s, k) not in result.orders
+        ]
+        if missing:
+            raise ConfigurationError(
+                f"validation against {data.source}: the given simulation tracked no "
+                f"{', '.join(missing)} (signal:order); it tracked "
+                f"{', '.join(f'{s}:{k:g}' for s, k in result.orders) or 'nothing'}"
+            )
     metrics, overlays = [], []
     notes = list(measured.notes)
     notes.append(
@@ -649,6 +686,7 @@ def validate(
     model_folder: Path | None = None,
     progress=None,
     cycle_windows: bool = False,
+    simulation=None,
 ) -> ValidationResult:
     """Validate ``model`` against ``data`` (any kind; see the module docstring).
 
@@ -671,6 +709,9 @@ def validate(
     cycle_windows : bool
         Time histories: track the orders of test and model over engine cycles (two
         revolutions), so that half orders do not leak into the integer orders.
+    simulation : SimulationResult, optional
+        Time histories: a run of ``model`` through the test's maneuver to compare instead of
+        simulating again (see :func:`validate_time_history`).
     """
     if isinstance(model, str | Path):
         model_folder = model_folder or resolve_model_path(model).parent
@@ -679,7 +720,7 @@ def validate(
         model_folder = BUNDLED[model.name].file.parent
     if data.kind == "time-history":
         return validate_time_history(
-            model, data, orders, tolerances, mounts, progress, cycle_windows
+            model, data, orders, tolerances, mounts, progress, cycle_windows, simulation
         )
     if data.kind == "order-cut":
         return validate_order_cut(model, data, tolerances, model_folder)

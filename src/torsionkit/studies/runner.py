@@ -491,8 +491,13 @@ def _job_model(variant: Variant, folder: Path) -> tuple:
     return (resolve(variant.model, folder), dict(variant.overrides), variant.name)
 
 
-def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=None):
-    """Worker: simulate one variant through one maneuver (top level: picklable)."""
+def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=None, track=()):
+    """Worker: simulate one variant through one maneuver (top level: picklable).
+
+    ``track``: (signals, orders) followed by the run's order tracking besides its default ones
+    (the engine and the DOF after the isolator at the firing order and its double), for a
+    validation that compares this run.
+    """
     # deferred: the simulator's kernels are numba-compiled
     from torsionkit.nonlinear.timedomain.simulation import simulate
 
@@ -502,9 +507,67 @@ def _simulate_job(model_ref: tuple, maneuver_ref: str, duration, mounts, start=N
         man = dataclasses.replace(man, duration=min(duration, man.duration))
     if start is not None:
         man = dataclasses.replace(man, initial_speed=start)
+    model = load_variant(*model_ref)
+    signals = orders = None
+    if track:
+        signals, orders = _tracked(model, man.gear, mounts, *track)
     t0 = time.perf_counter()
-    result = simulate(load_variant(*model_ref), man, mounts=mounts)
+    result = simulate(model, man, mounts=mounts, order_signals=signals, orders=orders)
     return result, rattle_summary(result, man), time.perf_counter() - t0
+
+
+def _tracked(model, gear, mounts, signals, orders) -> tuple[tuple, tuple]:
+    """Return the simulator's default order signals and orders, then ``signals``, ``orders``."""
+    after = [e.downstream for e in assemble(model, gear, mounts).elements if e.kind == "isolator"]
+    base = ("crank", *after[:1])
+    cylinders = model.engine.cylinders if model.engine is not None else 0
+    firing = (cylinders / 2, float(cylinders)) if cylinders else ()
+    return (
+        tuple(dict.fromkeys((*base, *signals))),
+        tuple(dict.fromkeys((*firing, *(float(k) for k in orders)))),
+    )
+
+
+def _validation_plan(study: Study, folder: Path) -> list[tuple]:
+    """(spec, test data, maneuver or None) per validation entry, in the study's order.
+
+    The maneuver names the study maneuver whose first run a validation against a time history
+    compares: the test's maneuver, run in full from its own start (the settings the validation
+    simulates with itself); None: the validation simulates, if at all, for itself.
+    """
+    # deferred: validation loads scipy.signal and scipy.integrate (seconds), for test data only
+    from torsionkit.datasets.validation import time_history_maneuver
+
+    plan = []
+    for spec in study.validation:
+        data = read_test_data(resolve_test_data(resolve(spec.test, folder)))
+        chosen = None
+        if data.kind == "time-history" and data.metadata.get("maneuver"):
+            ref = time_history_maneuver(data)
+            for m in study.maneuver:
+                full = m.duration is None or m.duration >= get_maneuver(ref).duration
+                if resolve(m.name, folder) == ref and not m.start_speeds and full:
+                    chosen = m.name
+                    break
+        plan.append((spec, data, chosen))
+    return plan
+
+
+def _reused_runs(plan: list[tuple]) -> dict[tuple[str, str], tuple]:
+    """(variant, maneuver) → (signals, orders) its first run tracks for the plan's validations."""
+    # deferred: validation loads scipy.signal and scipy.integrate (seconds), for test data only
+    from torsionkit.datasets.validation import time_history_signals
+
+    runs: dict[tuple[str, str], tuple] = {}
+    for spec, data, chosen in plan:
+        if chosen is None:
+            continue
+        signals, orders = runs.get((spec.variant, chosen), ((), ()))
+        runs[(spec.variant, chosen)] = (
+            tuple(dict.fromkeys((*signals, *time_history_signals(data)))),
+            tuple(dict.fromkeys((*orders, *(float(k) for k in spec.orders or (2.0, 4.0))))),
+        )
+    return runs
 
 
 def _needs_rattle(job: tuple) -> bool:
@@ -967,6 +1030,8 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
         ref = resolve(v.model, folder)
         results.append(_draft(v, load_variant(ref, v.overrides, v.name)))
     lo, hi = study.speed_range
+    plan = _validation_plan(study, folder)
+    reused = _reused_runs(plan)  # the maneuver jobs' runs that validations compare
     jobs: dict[tuple, tuple] = {}
     for r in results:  # the slow analyses, longest first, as jobs
         ref = _job_model(r.variant, folder)
@@ -987,6 +1052,8 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
         for m in study.maneuver:
             for k, initial in enumerate(m.start_speeds or (None,)):
                 args = (ref, resolve(m.name, folder), m.duration, study.mounts, initial)
+                if k == 0 and (r.variant.name, m.name) in reused:
+                    args += (reused[(r.variant.name, m.name)],)
                 jobs[(r.variant.name, "simulate", (m.name, k))] = (_simulate_job, args)
     pool = process_pool(workers, say) if workers > 1 and jobs else None
     queue = list(jobs)  # results are taken in the jobs' order, whatever the order they run in
@@ -1016,8 +1083,8 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                     jobs[key] = (_verify_job, (ref, op, speed, order))
                     if pool:
                         futures[key] = pool.submit(_verify_job, ref, op, speed, order)
-        for r in results:  # while the workers run
-            _validations(study, r, folder, say)
+        for r in results:  # while the workers run: those that need no maneuver job's run
+            _validations(study, plan, r, folder, say)
         for key, (fn, args) in jobs.items():
             name, what, which = key
             r = next(x for x in results if x.variant.name == name)
@@ -1048,6 +1115,8 @@ def run_study(study: Study, folder: Path, workers: int = 2, progress=None) -> St
                 sim, rattle, wall = out
                 if member == 0:
                     r.simulations[name_m] = sim
+                    if (name, name_m) in reused:
+                        _validations(study, plan, r, folder, say, (name_m, sim))
                 r.ensembles.setdefault(name_m, []).append(rattle)
                 r.timings[f"simulate {name_m}"] = r.timings.get(f"simulate {name_m}", 0.0) + wall
             if what == "verify":
@@ -1098,28 +1167,36 @@ def _finished(study: Study, draft: SimpleNamespace, folder: Path) -> VariantResu
     )
 
 
-def _validations(study: Study, r: SimpleNamespace, folder: Path, say) -> None:
-    """Validate a variant against the study's test data (in this process, while jobs run)."""
+def _validations(
+    study: Study, plan: list, r: SimpleNamespace, folder: Path, say, run: tuple | None = None
+) -> None:
+    """Validate a variant against the study's test data (in this process, while jobs run).
+
+    Without ``run``: the validations of ``plan`` that compare no maneuver job's run. With
+    ``run`` (maneuver name, SimulationResult): those comparing that run. ``r.validations`` keeps
+    the study's order of the variant's validation entries.
+    """
     # deferred: validation loads scipy.signal and scipy.integrate (seconds), for test data only
     from torsionkit.datasets.validation import Tolerances, validate
 
     wait_for("simulator")
-    for spec in study.validation:
-        if spec.variant != r.variant.name:
+    mine = [(spec, data, chosen) for spec, data, chosen in plan if spec.variant == r.variant.name]
+    if len(r.validations) < len(mine):
+        r.validations[:] = [None] * len(mine)
+    for i, (spec, data, chosen) in enumerate(mine):
+        if chosen != (run[0] if run else None):
             continue
         with _timed(r.timings, "validation"):
-            data = read_test_data(resolve_test_data(resolve(spec.test, folder)))
             tol = Tolerances.parse([f"{k}={v}" for k, v in spec.tolerances.items()])
             ref = resolve(r.variant.model, folder)
-            r.validations.append(
-                validate(
-                    r.model,
-                    data,
-                    orders=spec.orders,
-                    tolerances=tol,
-                    mounts=study.mounts,
-                    model_folder=resolve_model_path(ref).parent,
-                )
+            r.validations[i] = validate(
+                r.model,
+                data,
+                orders=spec.orders,
+                tolerances=tol,
+                mounts=study.mounts,
+                model_folder=resolve_model_path(ref).parent,
+                simulation=run[1] if run else None,
             )
         say(f"{r.variant.name}: validated against {spec.test}")
 
