@@ -79,5 +79,5 @@ def test_the_validation_of_a_studys_maneuver_reuses_its_run_with_the_same_metric
 def test_a_given_run_without_the_signals_the_validation_needs_is_refused(study_folder):
     data = read_test_data(study_folder / "short-runup.csv")
     run = simulate(read_model("compact-fwd"), str(study_folder / "short-runup.toml"))
-    with pytest.raises(ConfigurationError, match="tracked no .*@housing"):
+    with pytest.raises(ConfigurationError, match=r"tracked no .*@housing"):
         validate(read_model("compact-fwd"), data, simulation=run)
